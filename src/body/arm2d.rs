@@ -1,0 +1,281 @@
+//! The 2-D robot of §5.2 (Fig. 8): a planar trunk patch at z = 0, a pan-tilt camera head in
+//! front of it, and an arm with two rotating DoF at a shoulder outside the patch whose link, a
+//! capsule, reaches the plane at the contact point. Occlusion is a line of sight from the camera
+//! to the focus that passes through the capsule.
+
+use super::params::{ParamDef, ParamValues};
+use super::table::{EventTable, Truth, bin, grid_dims};
+use crate::error::{Error, Result};
+use rand::{Rng, RngExt};
+use rayon::prelude::*;
+
+pub const PARAMS: &[ParamDef] = &[
+    p("patch_width", 0.4, "m", "width of the trunk patch, x in [0, patch_width]", 0.0, false),
+    p("patch_height", 0.4, "m", "height of the trunk patch, y in [0, patch_height]", 0.0, false),
+    p("camera_x", 0.2, "m", "camera head position, x", f64::NEG_INFINITY, true),
+    p("camera_y", 0.2, "m", "camera head position, y", f64::NEG_INFINITY, true),
+    p("camera_distance", 0.5, "m", "camera head distance in front of the patch (z)", 0.0, false),
+    p("shoulder_x", -0.1, "m", "shoulder position, x (outside the patch)", f64::NEG_INFINITY, true),
+    p("shoulder_y", 0.2, "m", "shoulder position, y", f64::NEG_INFINITY, true),
+    p("shoulder_z", 0.06, "m", "shoulder distance in front of the patch (z)", 0.0, false),
+    p("link_radius", 0.01, "m", "radius of the capsule link; its end cap rests on the patch", 0.0, false),
+    p("resolution", 8.0, "points", "quadrature points per node and axis for the event table", 2.0, true),
+];
+
+const fn p(
+    name: &'static str,
+    default: f64,
+    unit: &'static str,
+    doc: &'static str,
+    min: f64,
+    min_inclusive: bool,
+) -> ParamDef {
+    ParamDef { name, default, unit, doc, min, min_inclusive }
+}
+
+type V3 = [f64; 3];
+
+fn sub(a: V3, b: V3) -> V3 {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+fn dot(a: V3, b: V3) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+/// Squared distance between segments p1-q1 and p2-q2 (Ericson, Real-Time Collision Detection,
+/// §5.1.9).
+fn seg_seg_dist2(p1: V3, q1: V3, p2: V3, q2: V3) -> f64 {
+    let d1 = sub(q1, p1);
+    let d2 = sub(q2, p2);
+    let r = sub(p1, p2);
+    let a = dot(d1, d1);
+    let e = dot(d2, d2);
+    let f = dot(d2, r);
+    let (s, t);
+    let c = dot(d1, r);
+    let b = dot(d1, d2);
+    let denom = a * e - b * b;
+    let mut ss = if denom > 1e-300 { ((b * f - c * e) / denom).clamp(0.0, 1.0) } else { 0.0 };
+    let mut tt = (b * ss + f) / e;
+    if tt < 0.0 {
+        tt = 0.0;
+        ss = (-c / a).clamp(0.0, 1.0);
+    } else if tt > 1.0 {
+        tt = 1.0;
+        ss = ((b - c) / a).clamp(0.0, 1.0);
+    }
+    s = ss;
+    t = tt;
+    let c1 = [p1[0] + d1[0] * s, p1[1] + d1[1] * s, p1[2] + d1[2] * s];
+    let c2 = [p2[0] + d2[0] * t, p2[1] + d2[1] * t, p2[2] + d2[2] * t];
+    let d = sub(c1, c2);
+    dot(d, d)
+}
+
+/// A pan-tilt pointing device at `origin` whose axis meets the plane z = `plane_z`: pan turns
+/// about the device's vertical axis, tilt about the panned horizontal axis.
+#[derive(Debug, Clone, Copy)]
+struct PanTilt {
+    origin: V3,
+    hz: f64,
+}
+
+impl PanTilt {
+    fn new(origin: V3, plane_z: f64) -> Self {
+        Self { origin, hz: origin[2] - plane_z }
+    }
+
+    fn point(&self, pan: f64, tilt: f64) -> (f64, f64) {
+        let dx = self.hz * pan.tan();
+        let dy = (self.hz * self.hz + dx * dx).sqrt() * tilt.tan();
+        (self.origin[0] + dx, self.origin[1] + dy)
+    }
+
+    /// Density of the axis' hit point on the plane under a uniform (pan, tilt): the Jacobian
+    /// |d(pan, tilt) / d(x, y)|.
+    fn density(&self, x: f64, y: f64) -> f64 {
+        let dx = x - self.origin[0];
+        let dy = y - self.origin[1];
+        let h2 = self.hz * self.hz + dx * dx;
+        self.hz / (h2.sqrt() * (h2 + dy * dy))
+    }
+
+    /// Bounding box of the (pan, tilt) postures whose hit point lies in `[0,w] x [0,h]`.
+    fn bounds(&self, w: f64, h: f64) -> ((f64, f64), (f64, f64)) {
+        let (ox, oy, hz) = (self.origin[0], self.origin[1], self.hz);
+        let pan = (((0.0 - ox) / hz).atan(), ((w - ox) / hz).atan());
+        let dx_min = if (0.0..=w).contains(&ox) { 0.0 } else { ox.abs().min((w - ox).abs()) };
+        let dx_max = ox.abs().max((w - ox).abs());
+        let r_min = (hz * hz + dx_min * dx_min).sqrt();
+        let r_max = (hz * hz + dx_max * dx_max).sqrt();
+        let (lo, hi) = (0.0 - oy, h - oy);
+        let t_lo = if lo < 0.0 { (lo / r_min).atan() } else { (lo / r_max).atan() };
+        let t_hi = if hi > 0.0 { (hi / r_min).atan() } else { (hi / r_max).atan() };
+        (pan, (t_lo, t_hi))
+    }
+}
+
+/// A validated arm2d geometry with its quantisation into grids of cells.
+#[derive(Debug, Clone)]
+pub struct Arm2d {
+    nt: usize,
+    no: usize,
+    t_grid: (usize, usize),
+    o_grid: (usize, usize),
+    w: f64,
+    h: f64,
+    camera: V3,
+    shoulder: V3,
+    radius: f64,
+    resolution: usize,
+    cam: PanTilt,
+    arm: PanTilt,
+}
+
+impl Arm2d {
+    pub fn new(nt: usize, no: usize, v: &ParamValues) -> Result<Self> {
+        let (w, h) = (v.get("patch_width"), v.get("patch_height"));
+        let camera = [v.get("camera_x"), v.get("camera_y"), v.get("camera_distance")];
+        let shoulder = [v.get("shoulder_x"), v.get("shoulder_y"), v.get("shoulder_z")];
+        let radius = v.get("link_radius");
+        if (0.0..=w).contains(&shoulder[0]) && (0.0..=h).contains(&shoulder[1]) {
+            return Err(Error::config(
+                "body.shoulder_x",
+                "the shoulder must lie outside the patch: move shoulder_x or shoulder_y outside [0, patch_width] x [0, patch_height]",
+            ));
+        }
+        if shoulder[2] <= radius {
+            return Err(Error::config("body.shoulder_z", "the shoulder must be in front of the patch: shoulder_z > link_radius"));
+        }
+        if camera[2] <= shoulder[2] + radius {
+            return Err(Error::config(
+                "body.camera_distance",
+                "the camera must be in front of the arm: camera_distance > shoulder_z + link_radius",
+            ));
+        }
+        Ok(Self {
+            nt,
+            no,
+            t_grid: grid_dims(nt),
+            o_grid: grid_dims(no),
+            w,
+            h,
+            camera,
+            shoulder,
+            radius,
+            resolution: v.get("resolution").round() as usize,
+            cam: PanTilt::new(camera, 0.0),
+            arm: PanTilt::new(shoulder, radius),
+        })
+    }
+
+    pub fn nodes(&self) -> (usize, usize) {
+        (self.nt, self.no)
+    }
+
+    /// Grid shapes `(cols, rows)` of the double-touching and self-occlusion layers.
+    pub fn grids(&self) -> ((usize, usize), (usize, usize)) {
+        (self.t_grid, self.o_grid)
+    }
+
+    fn cell(&self, grid: (usize, usize), x: f64, y: f64) -> usize {
+        bin(y, 0.0, self.h, grid.1) * grid.0 + bin(x, 0.0, self.w, grid.0)
+    }
+
+    /// The cell's quadrature points `(x, y)`: `n x n` midpoints.
+    fn cell_points(&self, grid: (usize, usize), k: usize, n: usize) -> impl Iterator<Item = (f64, f64)> + '_ {
+        let (cw, ch) = (self.w / grid.0 as f64, self.h / grid.1 as f64);
+        let (x0, y0) = ((k % grid.0) as f64 * cw, (k / grid.0) as f64 * ch);
+        (0..n * n).map(move |m| {
+            let (a, b) = ((m % n) as f64 + 0.5, (m / n) as f64 + 0.5);
+            (x0 + a * cw / n as f64, y0 + b * ch / n as f64)
+        })
+    }
+
+    /// Whether the line of sight from the camera to the focus `(fx, fy)` passes through the arm
+    /// touching at `(px, py)`.
+    pub fn occluded(&self, (px, py): (f64, f64), (fx, fy): (f64, f64)) -> bool {
+        let tip = [px, py, self.radius];
+        let d2 = seg_seg_dist2(self.camera, [fx, fy, 0.0], self.shoulder, tip);
+        d2 <= self.radius * self.radius
+    }
+
+    /// The event table by midpoint quadrature, `points x points` per cell in both layers,
+    /// weighted by the posture densities of arm and camera.
+    pub fn table_at(&self, points: usize) -> EventTable {
+        let (nt, no) = (self.nt, self.no);
+        let foci: Vec<(usize, f64, f64, f64)> = (0..no)
+            .flat_map(|j| self.cell_points(self.o_grid, j, points).map(move |(x, y)| (j, x, y)))
+            .map(|(j, x, y)| (j, x, y, self.cam.density(x, y)))
+            .collect();
+        let z_cam: f64 = foci.iter().map(|f| f.3).sum();
+        let rows: Vec<(Vec<f64>, f64)> = (0..nt)
+            .into_par_iter()
+            .map(|i| {
+                let mut row = vec![0.0; no];
+                let mut mass = 0.0;
+                for (px, py) in self.cell_points(self.t_grid, i, points) {
+                    let wa = self.arm.density(px, py);
+                    mass += wa;
+                    for &(j, fx, fy, wc) in &foci {
+                        if self.occluded((px, py), (fx, fy)) {
+                            row[j] += wa * wc;
+                        }
+                    }
+                }
+                (row, mass)
+            })
+            .collect();
+        let z_arm: f64 = rows.iter().map(|r| r.1).sum();
+        let mut p = vec![0.0; nt * no];
+        let mut p_none = vec![0.0; nt];
+        for (i, (row, mass)) in rows.iter().enumerate() {
+            for j in 0..no {
+                p[i * no + j] = row[j] / (z_arm * z_cam);
+            }
+            p_none[i] = mass / z_arm - p[i * no..(i + 1) * no].iter().sum::<f64>();
+        }
+        EventTable { nt, no, p, p_none }
+    }
+
+    pub fn table(&self) -> EventTable {
+        self.table_at(self.resolution)
+    }
+
+    /// Estimated absolute error of [`Arm2d::table`]: its difference from the table at half the
+    /// resolution.
+    pub fn table_tolerance(&self) -> f64 {
+        self.table().max_abs_diff(&self.table_at((self.resolution / 2).max(1)))
+    }
+
+    /// Ground truth: the o-cell containing the centre of each t-cell.
+    pub fn truth(&self) -> Truth {
+        let pairs = (0..self.nt).map(|i| {
+            let (cols, rows) = self.t_grid;
+            let x = self.w * ((i % cols) as f64 + 0.5) / cols as f64;
+            let y = self.h * ((i / cols) as f64 + 0.5) / rows as f64;
+            (i, self.cell(self.o_grid, x, y))
+        });
+        Truth::from_pairs(self.nt, self.no, pairs)
+    }
+
+    fn sample_point<R: Rng + ?Sized>(&self, dev: &PanTilt, rng: &mut R) -> (f64, f64) {
+        let ((p0, p1), (t0, t1)) = dev.bounds(self.w, self.h);
+        loop {
+            let (x, y) = dev.point(rng.random_range(p0..p1), rng.random_range(t0..t1));
+            if (0.0..=self.w).contains(&x) && (0.0..=self.h).contains(&y) {
+                return (x, y);
+            }
+        }
+    }
+
+    /// One trial in direct mode: uniformly random (pan, tilt) postures of arm and camera
+    /// (restricted to those that reach the patch), evaluated on the geometry.
+    pub fn sample_trial<R: Rng + ?Sized>(&self, rng: &mut R) -> (usize, Option<usize>) {
+        let contact = self.sample_point(&self.arm, rng);
+        let focus = self.sample_point(&self.cam, rng);
+        let i = self.cell(self.t_grid, contact.0, contact.1);
+        let j = self.occluded(contact, focus).then(|| self.cell(self.o_grid, focus.0, focus.1));
+        (i, j)
+    }
+}

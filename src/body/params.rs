@@ -1,0 +1,86 @@
+//! Named, documented geometry parameters shared by the bodies: a parameter list with defaults
+//! and the `KEY=VALUE` override mechanism used by `--set` and by sweep specs.
+
+use crate::error::{Error, Result};
+
+/// One geometry parameter: its name, default value, unit and meaning.
+#[derive(Debug, Clone, Copy)]
+pub struct ParamDef {
+    pub name: &'static str,
+    pub default: f64,
+    pub unit: &'static str,
+    pub doc: &'static str,
+    /// Smallest allowed value (inclusive when `min_inclusive`).
+    pub min: f64,
+    pub min_inclusive: bool,
+}
+
+/// A concrete set of values for a body's parameter list.
+#[derive(Debug, Clone)]
+pub struct ParamValues {
+    defs: &'static [ParamDef],
+    values: Vec<f64>,
+}
+
+impl PartialEq for ParamValues {
+    fn eq(&self, other: &Self) -> bool {
+        std::ptr::eq(self.defs, other.defs) && self.values == other.values
+    }
+}
+
+impl ParamValues {
+    pub fn defaults(defs: &'static [ParamDef]) -> Self {
+        Self { defs, values: defs.iter().map(|d| d.default).collect() }
+    }
+
+    pub fn defs(&self) -> &'static [ParamDef] {
+        self.defs
+    }
+
+    pub fn get(&self, name: &str) -> f64 {
+        let k = self.index(name).unwrap_or_else(|| panic!("unknown body parameter {name}"));
+        self.values[k]
+    }
+
+    fn index(&self, name: &str) -> Option<usize> {
+        self.defs.iter().position(|d| d.name == name)
+    }
+
+    /// Sets one parameter, checking the name and the range.
+    pub fn set(&mut self, body: &str, name: &str, value: f64) -> Result<()> {
+        let Some(k) = self.index(name) else {
+            let known: Vec<&str> = self.defs.iter().map(|d| d.name).collect();
+            return Err(Error::config(
+                format!("body.{name}"),
+                format!("unknown parameter for body {body}; known: {}", known.join(", ")),
+            ));
+        };
+        let d = &self.defs[k];
+        let ok = value.is_finite() && if d.min_inclusive { value >= d.min } else { value > d.min };
+        if !ok {
+            let op = if d.min_inclusive { ">=" } else { ">" };
+            return Err(Error::config(
+                format!("body.{name}"),
+                format!("must be finite and {op} {} {} (got {value})", d.min, d.unit),
+            ));
+        }
+        self.values[k] = value;
+        Ok(())
+    }
+
+    /// Iterates `(name, value)` in definition order.
+    pub fn iter(&self) -> impl Iterator<Item = (&'static str, f64)> + '_ {
+        self.defs.iter().zip(&self.values).map(|(d, v)| (d.name, *v))
+    }
+}
+
+/// Parses one `KEY=VALUE` override.
+pub fn parse_assignment(s: &str) -> Result<(String, String)> {
+    match s.split_once('=') {
+        Some((k, v)) if !k.trim().is_empty() => Ok((k.trim().to_string(), v.trim().to_string())),
+        _ => Err(Error::config(
+            "--set",
+            format!("expected KEY=VALUE, got {s:?} (for example --set camera_distance=0.6)"),
+        )),
+    }
+}

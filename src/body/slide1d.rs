@@ -1,0 +1,221 @@
+//! The 1-D robot of §5.1 (Fig. 4 and 6), in a side view: a flat trunk on the x axis, a camera
+//! head with one rotating DoF at height `camera_distance`, and an arm with one sliding DoF whose
+//! round end-effector touches the trunk and whose link runs at `link_depth` to a shoulder beyond
+//! the left end of the trunk, between camera and trunk.
+
+use super::params::{ParamDef, ParamValues};
+use super::table::{EventTable, Truth, bin};
+use crate::error::{Error, Result};
+use rand::{Rng, RngExt};
+
+pub const PARAMS: &[ParamDef] = &[
+    p("trunk_length", 0.5, "m", "length of the trunk segment, x in [0, trunk_length]", 0.0, false),
+    p("camera_distance", 0.5, "m", "height of the camera's rotation axis above the trunk", 0.0, false),
+    p("camera_x", 0.25, "m", "position of the camera along the trunk", f64::NEG_INFINITY, true),
+    p("link_depth", 0.01, "m", "height of the link's centre line above the trunk", 0.0, true),
+    p("link_thickness", 0.01, "m", "thickness of the link", 0.0, true),
+    p("effector_radius", 0.005, "m", "radius of the round end-effector resting on the trunk", 0.0, true),
+    p("shoulder_x", -0.1, "m", "shoulder position along the trunk axis (beyond the left end: < 0)", f64::NEG_INFINITY, true),
+    p("resolution", 512.0, "points", "quadrature points per double-touching node for the event table", 2.0, true),
+];
+
+const fn p(
+    name: &'static str,
+    default: f64,
+    unit: &'static str,
+    doc: &'static str,
+    min: f64,
+    min_inclusive: bool,
+) -> ParamDef {
+    ParamDef { name, default, unit, doc, min, min_inclusive }
+}
+
+/// A validated slide1d geometry with its quantisation.
+#[derive(Debug, Clone)]
+pub struct Slide1d {
+    nt: usize,
+    no: usize,
+    len: f64,
+    cam_d: f64,
+    cam_x: f64,
+    link_lo: f64,
+    link_hi: f64,
+    radius: f64,
+    shoulder: f64,
+    resolution: usize,
+}
+
+impl Slide1d {
+    pub fn new(nt: usize, no: usize, v: &ParamValues) -> Result<Self> {
+        let s = Self {
+            nt,
+            no,
+            len: v.get("trunk_length"),
+            cam_d: v.get("camera_distance"),
+            cam_x: v.get("camera_x"),
+            link_lo: v.get("link_depth") - v.get("link_thickness") / 2.0,
+            link_hi: v.get("link_depth") + v.get("link_thickness") / 2.0,
+            radius: v.get("effector_radius"),
+            shoulder: v.get("shoulder_x"),
+            resolution: v.get("resolution").round() as usize,
+        };
+        if s.link_lo < 0.0 {
+            return Err(Error::config(
+                "body.link_depth",
+                "the link would cut into the trunk: link_depth must be >= link_thickness / 2",
+            ));
+        }
+        if s.cam_d <= s.link_hi.max(2.0 * s.radius) {
+            return Err(Error::config(
+                "body.camera_distance",
+                "the camera must be in front of the arm: camera_distance > link_depth + link_thickness/2 and > 2*effector_radius",
+            ));
+        }
+        if s.shoulder >= 0.0 {
+            return Err(Error::config("body.shoulder_x", "the shoulder must lie beyond the left end of the trunk (< 0)"));
+        }
+        Ok(s)
+    }
+
+    pub fn nodes(&self) -> (usize, usize) {
+        (self.nt, self.no)
+    }
+
+    /// Camera pan angle whose optical axis meets the trunk at `f`.
+    fn angle_of(&self, f: f64) -> f64 {
+        ((f - self.cam_x) / self.cam_d).atan()
+    }
+
+    fn focus_of(&self, phi: f64) -> f64 {
+        self.cam_x + self.cam_d * phi.tan()
+    }
+
+    /// Whether the line of sight from the camera to the focus `f` hits the arm touching at `s`
+    /// before it reaches the trunk (evaluated directly on the segment).
+    pub fn occluded(&self, s: f64, f: f64) -> bool {
+        let (cx, cy) = (self.cam_x, self.cam_d);
+        let (dx, dy) = (f - cx, -cy);
+        // End-effector disc centred at (s, r).
+        let (px, py) = (s - cx, self.radius - cy);
+        let t = ((px * dx + py * dy) / (dx * dx + dy * dy)).clamp(0.0, 1.0);
+        let (ex, ey) = (cx + t * dx - s, cy + t * dy - self.radius);
+        if ex * ex + ey * ey <= self.radius * self.radius {
+            return true;
+        }
+        // Link rectangle x in [shoulder, s], y in [link_lo, link_hi]: the sight line's x range
+        // across that height band.
+        if self.link_hi <= self.link_lo {
+            return false;
+        }
+        let x_at = |y: f64| cx + (1.0 - y / cy) * dx;
+        let (a, b) = (x_at(self.link_lo), x_at(self.link_hi));
+        a.min(b) <= s && a.max(b) >= self.shoulder
+    }
+
+    /// The occluded foci of a touch at `s` as (at most two) intervals on the trunk line: the
+    /// shadows, cast from the camera, of the end-effector disc and of the link rectangle.
+    fn shadows(&self, s: f64) -> [(f64, f64); 2] {
+        let (cx, cy) = (self.cam_x, self.cam_d);
+        // Disc: the two tangent rays from the camera.
+        let (vx, vy) = (s - cx, self.radius - cy);
+        let d = (vx * vx + vy * vy).sqrt();
+        let base = vy.atan2(vx);
+        let half = (self.radius / d).asin();
+        let hit = |theta: f64| cx - cy * theta.cos() / theta.sin();
+        let (a, b) = (hit(base - half), hit(base + half));
+        let disc = (a.min(b), a.max(b));
+        // Link: projections of the rectangle's corners.
+        let link = if self.link_hi > self.link_lo {
+            let proj = |x: f64, y: f64| cx + (x - cx) * cy / (cy - y);
+            let xs = [
+                proj(self.shoulder, self.link_lo),
+                proj(self.shoulder, self.link_hi),
+                proj(s, self.link_lo),
+                proj(s, self.link_hi),
+            ];
+            let lo = xs.iter().copied().fold(f64::INFINITY, f64::min);
+            let hi = xs.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            (lo, hi)
+        } else {
+            (0.0, 0.0)
+        };
+        [disc, link]
+    }
+
+    /// The event table by midpoint quadrature over the arm posture (`points` per t-node) and
+    /// the exact camera-angle measure of each shadow interval.
+    pub fn table_at(&self, points: usize) -> EventTable {
+        let (nt, no, len) = (self.nt, self.no, self.len);
+        let total = self.angle_of(len) - self.angle_of(0.0);
+        let edges: Vec<f64> = (0..=no).map(|j| self.angle_of(len * j as f64 / no as f64)).collect();
+        let mut p = vec![0.0; nt * no];
+        let mut p_none = vec![0.0; nt];
+        let w = 1.0 / (nt as f64 * points as f64 * total);
+        for i in 0..nt {
+            let row = &mut p[i * no..(i + 1) * no];
+            for m in 0..points {
+                let s = len * (i as f64 + (m as f64 + 0.5) / points as f64) / nt as f64;
+                let [a, b] = self.shadows(s);
+                // Union of the two intervals, clipped to the trunk.
+                let mut ivs = vec![a, b];
+                ivs.sort_by(|x, y| x.0.total_cmp(&y.0));
+                let merged = if ivs[1].0 <= ivs[0].1 {
+                    vec![(ivs[0].0, ivs[0].1.max(ivs[1].1))]
+                } else {
+                    ivs
+                };
+                for (lo, hi) in merged {
+                    let (lo, hi) = (lo.max(0.0), hi.min(len));
+                    if hi <= lo {
+                        continue;
+                    }
+                    let (alo, ahi) = (self.angle_of(lo), self.angle_of(hi));
+                    for j in bin(lo, 0.0, len, no)..=bin(hi, 0.0, len, no) {
+                        let overlap = ahi.min(edges[j + 1]) - alo.max(edges[j]);
+                        if overlap > 0.0 {
+                            row[j] += overlap * w;
+                        }
+                    }
+                }
+            }
+            p_none[i] = 1.0 / nt as f64 - row.iter().sum::<f64>();
+        }
+        EventTable { nt, no, p, p_none }
+    }
+
+    pub fn table(&self) -> EventTable {
+        self.table_at(self.resolution)
+    }
+
+    /// Estimated absolute error of [`Slide1d::table`]: its difference from the table at half the
+    /// resolution (midpoint quadrature of a continuous, piecewise smooth integrand).
+    pub fn table_tolerance(&self) -> f64 {
+        self.table().max_abs_diff(&self.table_at((self.resolution / 2).max(1)))
+    }
+
+    /// Ground truth: the o-node whose focus region contains the centre of the t-node's touches.
+    pub fn truth(&self) -> Truth {
+        let pairs = (0..self.nt).map(|i| {
+            let centre = self.len * (i as f64 + 0.5) / self.nt as f64;
+            (i, bin(centre, 0.0, self.len, self.no))
+        });
+        Truth::from_pairs(self.nt, self.no, pairs)
+    }
+
+    /// One trial in direct mode: a uniformly random arm posture and camera posture, evaluated on
+    /// the geometry.
+    pub fn sample_trial<R: Rng + ?Sized>(&self, rng: &mut R) -> (usize, Option<usize>) {
+        let s = rng.random_range(0.0..self.len);
+        let phi = rng.random_range(self.angle_of(0.0)..self.angle_of(self.len));
+        let f = self.focus_of(phi).clamp(0.0, self.len);
+        let i = bin(s, 0.0, self.len, self.nt);
+        let j = self.occluded(s, f).then(|| bin(f, 0.0, self.len, self.no));
+        (i, j)
+    }
+
+    /// Node layout for figures: the centre of each t-node and o-node along the trunk (m).
+    pub fn positions(&self) -> (Vec<f64>, Vec<f64>) {
+        let c = |n: usize| (0..n).map(|k| self.len * (k as f64 + 0.5) / n as f64).collect();
+        (c(self.nt), c(self.no))
+    }
+}

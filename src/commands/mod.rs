@@ -1,0 +1,21 @@
+//! The subcommands: each turns validated arguments into work and output.
+
+pub mod body;
+pub mod learn;
+pub mod run;
+pub mod sweep;
+
+use crate::cli::{BodyCommand, Cli, Command};
+use crate::error::Result;
+
+/// Runs a parsed command line.
+pub fn dispatch(cli: Cli) -> Result<()> {
+    match cli.command {
+        Command::Body(BodyCommand::Show(a)) => body::show(&a),
+        Command::Body(BodyCommand::Table { body: b, out, truth, force }) => body::table(&b, &out, truth.as_deref(), force),
+        Command::Learn(a) => learn::learn(&a),
+        Command::Run(a) => run::run(&a),
+        Command::Sweep(a) => sweep::sweep(&a),
+        Command::Merge { dir } => sweep::merge(&dir),
+    }
+}

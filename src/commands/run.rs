@@ -1,0 +1,68 @@
+//! `crossanchor run`: one seeded simulated run, printed with a terminal heatmap of W.
+
+use crate::body::Truth;
+use crate::cli::{RunArgs, body_spec};
+use crate::error::Result;
+use crate::learner::{Learner, LearnerParams};
+use crate::metrics::Thresholds;
+use crate::run::{RunPlan, Termination, run_with_learner};
+use crate::sampler::{EventSource, TableSampler};
+
+pub fn run(a: &RunArgs) -> Result<()> {
+    let spec = body_spec(a.body.as_deref().unwrap_or("slide1d"), a.nt, a.no, &a.set)?;
+    let params = a.learner.apply(LearnerParams::default())?;
+    let body = spec.build()?;
+    let plan = RunPlan { trials: a.trials.unwrap_or(4000), early_stop: None, thresholds: Thresholds::default() };
+    let seed = a.seed.unwrap_or(1);
+    let truth = body.truth();
+    let source = if a.direct { EventSource::Direct(body.clone()) } else { EventSource::Table(TableSampler::new(&body.table())) };
+    let (out, learner) = run_with_learner(&source, &truth, params, &plan, seed);
+    println!(
+        "body {} {}x{}  rule {}  eta {} eta_t {} eta_o {} sigma_t {} sigma_o {}  trials {}  seed {seed}{}",
+        spec.kind,
+        spec.nt,
+        spec.no,
+        params.rule.name(),
+        params.eta,
+        params.eta_t,
+        params.eta_o,
+        params.sigma_t,
+        params.sigma_o,
+        plan.trials,
+        if a.direct { "  (direct mode)" } else { "" }
+    );
+    let opt = |v: Option<u64>| v.map_or("-".to_string(), |v| v.to_string());
+    println!("status: {}", out.status.name());
+    if let Termination::Diverged(t) = out.termination {
+        println!("diverged at trial {t}: weights left [-1e6, 1e6]");
+        return Ok(());
+    }
+    println!("final error: {}", opt(out.final_errors));
+    println!("mapping accuracy: {:.3}", out.mapping_accuracy.unwrap_or(0.0));
+    println!("first zero trial: {}", opt(out.first_zero_trial));
+    println!("settle trial: {}", opt(out.settle_trial));
+    println!("events: {}", out.events);
+    print!("{}", heatmap(&learner, &truth));
+    Ok(())
+}
+
+/// W as a terminal heatmap: rows are t-nodes, columns o-nodes; shades from 0 to 1, with the
+/// true pairs in brackets.
+pub fn heatmap(l: &Learner, truth: &Truth) -> String {
+    const SHADES: [char; 5] = [' ', '░', '▒', '▓', '█'];
+    let mut s = String::from("W (rows: double-touching nodes, columns: self-occlusion nodes; [ ] = true pair; shade 0 ' ' .. 1 '█'):\n");
+    for i in 0..l.nt() {
+        s += &format!("{i:>4} ");
+        for j in 0..l.no() {
+            let w = l.weight(i, j).clamp(0.0, 1.0);
+            let c = SHADES[((w * 4.0).round() as usize).min(4)];
+            if truth.is_true(i, j) {
+                s += &format!("[{c}{c}]");
+            } else {
+                s += &format!(" {c}{c} ");
+            }
+        }
+        s += "\n";
+    }
+    s
+}

@@ -1,0 +1,67 @@
+//! `crossanchor sweep` and `crossanchor merge`.
+
+use crate::cli::SweepArgs;
+use crate::error::{Error, Result};
+use crate::sweep::plan::Shard;
+use crate::sweep::{Options, merge::merge as merge_dir, run_sweep};
+use std::path::Path;
+
+/// The shard and thread count of `--shard auto`, from Slurm's environment.
+pub fn slurm_shard(env: impl Fn(&str) -> Option<String>) -> Result<(Shard, Option<usize>)> {
+    let get = |k: &str| -> Result<u64> {
+        let v = env(k).ok_or_else(|| Error::config("--shard auto", format!("{k} is not set: --shard auto only works inside a Slurm array job; use --shard K/N elsewhere")))?;
+        v.trim().parse().map_err(|_| Error::config("--shard auto", format!("{k}={v:?} is not a whole number")))
+    };
+    let index = get("SLURM_ARRAY_TASK_ID")?;
+    let count = get("SLURM_ARRAY_TASK_COUNT")?;
+    if index >= count {
+        return Err(Error::config("--shard auto", format!("SLURM_ARRAY_TASK_ID={index} is not below SLURM_ARRAY_TASK_COUNT={count}")));
+    }
+    let threads = env("SLURM_CPUS_PER_TASK").and_then(|v| v.trim().parse().ok());
+    Ok((Shard { index, count }, threads))
+}
+
+/// Sets the size of rayon's global pool (once per process).
+pub fn set_threads(n: Option<usize>) -> Result<()> {
+    if let Some(n) = n {
+        if n == 0 {
+            return Err(Error::config("--threads", "must be >= 1"));
+        }
+        rayon::ThreadPoolBuilder::new().num_threads(n).build_global().map_err(|e| Error::config("--threads", e.to_string()))?;
+    }
+    Ok(())
+}
+
+pub fn sweep(a: &SweepArgs) -> Result<()> {
+    let sweep = crate::spec::load(&a.spec, &a.set, a.max_runs)?;
+    let (shard, slurm_threads) = match a.shard.as_deref() {
+        None => (Shard::ALL, None),
+        Some("auto") => slurm_shard(|k| std::env::var(k).ok())?,
+        Some(s) => (s.parse()?, None),
+    };
+    set_threads(a.threads.or(slurm_threads))?;
+    let s = run_sweep(&sweep, &a.out, Options { shard, resume: a.resume, progress: !a.quiet })?;
+    if a.quiet {
+        return Ok(());
+    }
+    if s.already_complete {
+        eprintln!("{}: already complete in {} (nothing to do)", sweep.name, a.out.display());
+    } else if let Some(m) = &s.merged {
+        eprintln!("{}: {} runs, {} converged, {} diverged; tables in {}", sweep.name, m.runs, m.converged, m.diverged, a.out.display());
+    } else {
+        eprintln!(
+            "{}: shard {shard} ran {} of {} chunks; run `crossanchor merge {}` once every shard is done",
+            sweep.name,
+            s.chunks_run,
+            s.chunks_total,
+            a.out.display()
+        );
+    }
+    Ok(())
+}
+
+pub fn merge(dir: &Path) -> Result<()> {
+    let m = merge_dir(dir)?;
+    eprintln!("merged {} runs ({} converged, {} diverged) into {}", m.runs, m.converged, m.diverged, dir.display());
+    Ok(())
+}

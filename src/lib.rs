@@ -1,0 +1,19 @@
+//! crossanchor: the cross-anchoring Hebbian model of visuo-tactile binding (Yoshikawa, Hosoda &
+//! Asada, 2004) as a data-parallel engine: robot bodies, the learner, its metrics, and sweeps of
+//! seeded runs over parameter grids.
+
+pub mod body;
+pub mod cli;
+pub mod commands;
+pub mod error;
+pub mod eventlog;
+pub mod fsutil;
+pub mod learner;
+pub mod metrics;
+pub mod run;
+pub mod sampler;
+pub mod schema;
+pub mod spec;
+pub mod sweep;
+
+pub use error::{Error, Result};

@@ -1,0 +1,156 @@
+//! The paper's metrics (Fig. 10): the matching error kept incrementally after every step, the
+//! per-pair binding trials, and the mapping accuracy.
+
+use crate::body::Truth;
+use crate::error::{Error, Result};
+use crate::learner::Learner;
+
+/// Thresholds of a mismatched connection: a wrong pair above `wrong`, or a true pair below
+/// `matched`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Thresholds {
+    pub wrong: f64,
+    pub matched: f64,
+}
+
+impl Default for Thresholds {
+    /// The paper's Fig. 10 values: 0.1 and 0.8.
+    fn default() -> Self {
+        Self { wrong: 0.1, matched: 0.8 }
+    }
+}
+
+impl Thresholds {
+    pub fn validate(self) -> Result<Self> {
+        if !(self.wrong.is_finite() && self.matched.is_finite() && self.wrong >= 0.0 && self.wrong < self.matched) {
+            return Err(Error::config(
+                "metrics.wrong_threshold",
+                format!("need 0 <= wrong < matched (got wrong = {}, matched = {})", self.wrong, self.matched),
+            ));
+        }
+        Ok(self)
+    }
+
+    #[inline]
+    pub fn mismatched(&self, is_true: bool, w: f64) -> bool {
+        if is_true { !(w >= self.matched) } else { !(w <= self.wrong) }
+    }
+}
+
+/// The matching error and binding trials, updated from the row and column a step changes.
+#[derive(Debug, Clone)]
+pub struct Matching {
+    th: Thresholds,
+    truth: Truth,
+    errors: u64,
+    /// Trial at which each true pair first passed `matched`, indexed as `truth.pairs()`.
+    binding: Vec<Option<u64>>,
+    pair_index: Vec<Option<usize>>,
+}
+
+impl Matching {
+    pub fn new(truth: Truth, th: Thresholds, learner: &Learner) -> Self {
+        let pairs = truth.pairs();
+        let mut pair_index = vec![None; truth.nt * truth.no];
+        for (k, &(i, j)) in pairs.iter().enumerate() {
+            pair_index[i * truth.no + j] = Some(k);
+        }
+        let mut m = Self { th, binding: vec![None; pairs.len()], truth, errors: 0, pair_index };
+        m.errors = m.count_all(learner);
+        for (k, &(i, j)) in pairs.iter().enumerate() {
+            if learner.weight(i, j) >= th.matched {
+                m.binding[k] = Some(0);
+            }
+        }
+        m
+    }
+
+    pub fn truth(&self) -> &Truth {
+        &self.truth
+    }
+
+    pub fn thresholds(&self) -> Thresholds {
+        self.th
+    }
+
+    /// The current number of mismatched connections.
+    pub fn errors(&self) -> u64 {
+        self.errors
+    }
+
+    /// Binding trial of each true pair, in the order of `truth().pairs()`.
+    pub fn binding_trials(&self) -> &[Option<u64>] {
+        &self.binding
+    }
+
+    /// The error recomputed from scratch (O(N_t N_o)).
+    pub fn count_all(&self, l: &Learner) -> u64 {
+        let mut e = 0;
+        for i in 0..l.nt() {
+            for j in 0..l.no() {
+                e += self.th.mismatched(self.truth.is_true(i, j), l.weight(i, j)) as u64;
+            }
+        }
+        e
+    }
+
+    fn count_cross(&self, l: &Learner, i: usize, j: Option<usize>) -> u64 {
+        let mut e = 0;
+        for (c, &w) in l.row(i).iter().enumerate() {
+            e += self.th.mismatched(self.truth.is_true(i, c), w) as u64;
+        }
+        if let Some(j) = j {
+            for (r, &w) in l.col(j).iter().enumerate() {
+                if r != i {
+                    e += self.th.mismatched(self.truth.is_true(r, j), w) as u64;
+                }
+            }
+        }
+        e
+    }
+
+    /// Call before a step that changes row `i` and (when given) column `j`.
+    pub fn before(&mut self, l: &Learner, i: usize, j: Option<usize>) {
+        self.errors -= self.count_cross(l, i, j);
+    }
+
+    /// Call after that step, at trial `trial`.
+    pub fn after(&mut self, l: &Learner, i: usize, j: Option<usize>, trial: u64) {
+        self.errors += self.count_cross(l, i, j);
+        let no = self.truth.no;
+        let mark = |r: usize, c: usize, w: f64, binding: &mut Vec<Option<u64>>| {
+            if let Some(k) = self.pair_index[r * no + c] {
+                if binding[k].is_none() && w >= self.th.matched {
+                    binding[k] = Some(trial);
+                }
+            }
+        };
+        for (c, &w) in l.row(i).iter().enumerate() {
+            mark(i, c, w, &mut self.binding);
+        }
+        if let Some(j) = j {
+            for (r, &w) in l.col(j).iter().enumerate() {
+                mark(r, j, w, &mut self.binding);
+            }
+        }
+    }
+}
+
+/// Share of t-nodes (with a true partner) whose strongest connection goes to a true o-node: can
+/// the robot look at the part it touches?
+pub fn mapping_accuracy(l: &Learner, truth: &Truth) -> f64 {
+    let mut hits = 0usize;
+    let mut nodes = 0usize;
+    for i in 0..l.nt() {
+        if truth.of_t(i).next().is_none() {
+            continue;
+        }
+        nodes += 1;
+        let row = l.row(i);
+        let best = (0..row.len()).fold(0, |b, c| if row[c] > row[b] { c } else { b });
+        if row[best] > 0.0 && truth.is_true(i, best) {
+            hits += 1;
+        }
+    }
+    if nodes == 0 { 0.0 } else { hits as f64 / nodes as f64 }
+}

@@ -1,0 +1,43 @@
+//! The sweep folder's layout and the Parquet schema of every table, in one place. Parameter
+//! columns are named by their dotted spec path (`learner.sigma`, `body.nt`, ...).
+//!
+//! | file | one row per | columns |
+//! |---|---|---|
+//! | `runs.parquet` | run | `point` u32, `replicate` u32, `seed` u64, parameter columns, `rule` str, `status` str (`converged`/`not_converged`/`diverged`), `final_errors` u32?, `first_zero_trial` u64?, `settle_trial` u64?, `mapping_accuracy` f64?, `trials` u64, `events` u64 |
+//! | `points.parquet` | grid point | `point`, parameter columns, `runs` u32, `converged` u32, `diverged` u32, `success_rate`, `success_lo`, `success_hi` (Wilson 95%), `settle_trial_{mean,p10,p50,p90}` f64?, `final_errors_{mean,p10,p50,p90}` f64?, `mean_mapping_accuracy` f64? |
+//! | `curves.parquet` | (run, curve trial) | `point`, `replicate`, `trial` u64, `errors` u32 |
+//! | `curve_summary.parquet` | (point, trial) | `point`, `trial`, `runs` u32, `mean`, `sd`, `min`, `p10`, `p50`, `p90`, `max` (f64) |
+//! | `snapshots.parquet` | weight | `point`, `replicate`, `trial`, `i` u32, `j` u32, `w` f64 |
+//! | `bindings.parquet` | true pair | `point`, `replicate`, `i` u32, `j` u32, `binding_trial` u64? |
+//!
+//! Parameter columns are Float64, except `body.nt`, `body.no` and `run.trials` (Int64) and
+//! `body.kind`, `learner.rule`, `learner.no_occlusion`, `learner.init` (String). Every file
+//! carries key-value metadata: `crossanchor.spec_hash`, `crossanchor.engine_version`,
+//! `crossanchor.git_commit`, `crossanchor.rng`.
+
+/// The manifest of a sweep folder (TOML).
+pub const MANIFEST: &str = "manifest.toml";
+/// Chunk parts live here until merged: `parts/<table>-<chunk>.parquet`.
+pub const PARTS_DIR: &str = "parts";
+
+pub const RUNS: &str = "runs";
+pub const POINTS: &str = "points";
+pub const CURVES: &str = "curves";
+pub const CURVE_SUMMARY: &str = "curve_summary";
+pub const SNAPSHOTS: &str = "snapshots";
+pub const BINDINGS: &str = "bindings";
+
+/// The per-run tables written as chunk parts; `points` and `curve_summary` are aggregated from
+/// them at merge.
+pub const PART_TABLES: [&str; 4] = [RUNS, CURVES, SNAPSHOTS, BINDINGS];
+
+pub const META_SPEC_HASH: &str = "crossanchor.spec_hash";
+pub const META_ENGINE: &str = "crossanchor.engine_version";
+pub const META_COMMIT: &str = "crossanchor.git_commit";
+pub const META_RNG: &str = "crossanchor.rng";
+pub const RNG_NAME: &str = "Xoshiro256PlusPlus; run seed = mix(mix(mix(spec_seed) ^ point) ^ replicate), mix = SplitMix64 finaliser";
+
+/// The file of a merged table in a sweep folder.
+pub fn table_file(table: &str) -> String {
+    format!("{table}.parquet")
+}

@@ -1,0 +1,577 @@
+//! Sweep specs: the raw TOML (parsed with serde, unknown keys rejected), `--set` overrides, and
+//! the validated, typed sweep the engine runs. Every grid point is validated before any work
+//! starts.
+
+use crate::body::{BodyKind, BodySpec};
+use crate::error::{Error, Result};
+use crate::learner::LearnerParams;
+use crate::metrics::Thresholds;
+use crate::run::RunPlan;
+use serde::Deserialize;
+use sha2::{Digest, Sha256};
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// Default cap on the number of runs (points x replicates) of one sweep.
+pub const DEFAULT_MAX_RUNS: u64 = 10_000_000;
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawSpec {
+    name: String,
+    #[serde(default)]
+    description: String,
+    seed: u64,
+    replicates: u64,
+    body: BTreeMap<String, toml::Value>,
+    #[serde(default)]
+    learner: RawLearner,
+    run: RawRun,
+    #[serde(default)]
+    metrics: RawMetrics,
+    #[serde(default)]
+    grid: RawGrid,
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawLearner {
+    rule: Option<String>,
+    eta: Option<f64>,
+    eta_t: Option<f64>,
+    eta_o: Option<f64>,
+    sigma: Option<f64>,
+    sigma_t: Option<f64>,
+    sigma_o: Option<f64>,
+    no_occlusion: Option<String>,
+    init: Option<String>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawRun {
+    trials: u64,
+    curve_every: Option<u64>,
+    #[serde(default)]
+    snapshots: Vec<u64>,
+    #[serde(default = "one")]
+    snapshot_replicates: u64,
+    early_stop: Option<u64>,
+}
+
+fn one() -> u64 {
+    1
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawMetrics {
+    wrong_threshold: Option<f64>,
+    matched_threshold: Option<f64>,
+}
+
+#[derive(Debug, Default, Deserialize)]
+struct RawGrid {
+    #[serde(default)]
+    zip: Vec<BTreeMap<String, RawAxis>>,
+    #[serde(flatten)]
+    axes: BTreeMap<String, RawAxis>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(untagged)]
+enum RawAxis {
+    List(Vec<toml::Value>),
+    Range(RawRange),
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawRange {
+    from: f64,
+    to: f64,
+    steps: u64,
+    #[serde(default)]
+    scale: Scale,
+}
+
+/// Spacing of a range axis.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Scale {
+    #[default]
+    Linear,
+    Log,
+}
+
+/// One grid value.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Value {
+    Num(f64),
+    Str(String),
+}
+
+impl std::fmt::Display for Value {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Value::Num(x) => write!(f, "{x}"),
+            Value::Str(s) => f.write_str(s),
+        }
+    }
+}
+
+/// A swept parameter: its dotted path, values and spacing.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Axis {
+    pub path: String,
+    pub values: Vec<Value>,
+    pub scale: Scale,
+}
+
+/// The swept dimensions: independent axes, and groups of axes that move together.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Dim {
+    Single(Axis),
+    Zip(Vec<Axis>),
+}
+
+impl Dim {
+    pub fn len(&self) -> usize {
+        match self {
+            Dim::Single(a) => a.values.len(),
+            Dim::Zip(v) => v[0].values.len(),
+        }
+    }
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+    pub fn axes(&self) -> &[Axis] {
+        match self {
+            Dim::Single(a) => std::slice::from_ref(a),
+            Dim::Zip(v) => v,
+        }
+    }
+}
+
+/// The run section of a spec.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunSection {
+    pub trials: u64,
+    pub curve_every: u64,
+    pub snapshots: Vec<u64>,
+    pub snapshot_replicates: u64,
+    pub early_stop: Option<u64>,
+}
+
+/// Everything one grid point runs with.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PointConfig {
+    pub body: BodySpec,
+    pub learner: LearnerParams,
+    pub plan: RunPlan,
+    /// The swept values of this point, by path.
+    pub values: Vec<(String, Value)>,
+}
+
+/// A validated sweep.
+#[derive(Debug, Clone)]
+pub struct Sweep {
+    pub name: String,
+    pub description: String,
+    pub seed: u64,
+    pub replicates: u64,
+    pub run: RunSection,
+    pub dims: Vec<Dim>,
+    pub points: Vec<PointConfig>,
+    /// The effective spec (overrides applied), canonical TOML.
+    pub canonical: String,
+    /// SHA-256 of `canonical`, hex.
+    pub hash: String,
+}
+
+impl Sweep {
+    pub fn runs(&self) -> u64 {
+        self.points.len() as u64 * self.replicates
+    }
+
+    /// The swept parameter paths in column order.
+    pub fn axis_paths(&self) -> Vec<String> {
+        self.dims.iter().flat_map(|d| d.axes().iter().map(|a| a.path.clone())).collect()
+    }
+}
+
+/// Finds the line and column of a dotted key in the spec source, for error messages.
+fn locate(src: &str, path: &str) -> Option<(usize, usize)> {
+    let (table, key) = match path.rsplit_once('.') {
+        Some((t, k)) => (Some(t), k),
+        None => (None, path),
+    };
+    let mut current: Option<String> = None;
+    for (n, line) in src.lines().enumerate() {
+        let t = line.trim();
+        if t.starts_with('[') {
+            current = Some(t.trim_matches(|c| c == '[' || c == ']').trim().to_string());
+            continue;
+        }
+        let in_table = match (table, &current) {
+            (None, None) => true,
+            (Some(tb), Some(c)) => tb == c,
+            _ => false,
+        };
+        if in_table {
+            let k = t.split('=').next().unwrap_or("").trim().trim_matches('"');
+            if k == key && t.contains('=') {
+                return Some((n + 1, line.find(key).unwrap_or(0) + 1));
+            }
+        }
+    }
+    None
+}
+
+/// Re-labels a config error with the line and column of its key in the spec file.
+fn at(src: &str, file: &Path, e: Error) -> Error {
+    match e {
+        Error::Config { key, msg } => match locate(src, &key) {
+            Some((l, c)) => Error::Config { key: format!("{}:{l}:{c}: {key}", file.display()), msg },
+            None => Error::Config { key: format!("{}: {key}", file.display()), msg },
+        },
+        e => e,
+    }
+}
+
+/// Parses a `--set` value as a TOML value (a number, a string, a list, an inline table), or as
+/// a bare string.
+fn parse_override_value(v: &str) -> toml::Value {
+    match toml::from_str::<toml::Table>(&format!("v = {v}")) {
+        Ok(mut t) => t.remove("v").unwrap_or_else(|| toml::Value::String(v.to_string())),
+        Err(_) => toml::Value::String(v.to_string()),
+    }
+}
+
+/// Applies `KEY=VALUE` overrides (dotted keys; a quoted last part for grid axes, as in
+/// `grid."learner.sigma"=[0.5, 1.0]`).
+fn apply_overrides(table: &mut toml::Table, sets: &[String]) -> Result<()> {
+    for s in sets {
+        let (k, v) = crate::body::params::parse_assignment(s)?;
+        let parts: Vec<String> = if let Some(rest) = k.strip_prefix("grid.") {
+            vec!["grid".into(), rest.trim_matches('"').to_string()]
+        } else {
+            k.split('.').map(str::to_string).collect()
+        };
+        let mut t = &mut *table;
+        for p in &parts[..parts.len() - 1] {
+            let entry = t.entry(p.clone()).or_insert_with(|| toml::Value::Table(toml::Table::new()));
+            t = entry.as_table_mut().ok_or_else(|| Error::config(format!("--set {k}"), format!("{p} is not a table")))?;
+        }
+        t.insert(parts.last().expect("non-empty key").clone(), parse_override_value(&v));
+    }
+    Ok(())
+}
+
+/// Reads, overrides and validates a sweep spec file.
+pub fn load(path: &Path, sets: &[String], max_runs: u64) -> Result<Sweep> {
+    let src = std::fs::read_to_string(path).map_err(|e| Error::file(path, format!("cannot read spec: {e}")))?;
+    parse(&src, path, sets, max_runs)
+}
+
+/// Parses and validates a sweep spec given as text (`file` names it in errors).
+pub fn parse(src: &str, file: &Path, sets: &[String], max_runs: u64) -> Result<Sweep> {
+    let mut table: toml::Table = toml::from_str(src).map_err(|e| toml_error(file, src, e))?;
+    apply_overrides(&mut table, sets)?;
+    let canonical = toml::to_string(&table).map_err(|e| Error::file(file, format!("cannot serialise spec: {e}")))?;
+    let raw: RawSpec = toml::from_str(&canonical).map_err(|e| {
+        // Report against the user's own text where possible.
+        match toml::from_str::<RawSpec>(src) {
+            Err(e2) if sets.is_empty() => toml_error(file, src, e2),
+            _ => Error::file(file, format!("after --set overrides: {}", one_line(&e.to_string()))),
+        }
+    })?;
+    let hash: String = Sha256::digest(canonical.as_bytes()).iter().map(|b| format!("{b:02x}")).collect();
+    validate(raw, canonical, hash, max_runs).map_err(|e| at(src, file, e))
+}
+
+fn one_line(s: &str) -> String {
+    s.lines().map(str::trim).filter(|l| !l.is_empty() && !l.starts_with('|')).collect::<Vec<_>>().join(" ")
+}
+
+fn toml_error(file: &Path, src: &str, e: toml::de::Error) -> Error {
+    let msg = one_line(e.message());
+    match e.span() {
+        Some(span) => {
+            let before = &src[..span.start.min(src.len())];
+            let line = before.matches('\n').count() + 1;
+            let col = span.start - before.rfind('\n').map_or(0, |p| p + 1) + 1;
+            Error::file(format!("{}:{line}:{col}", file.display()), msg)
+        }
+        None => Error::file(file, msg),
+    }
+}
+
+fn value_of(path: &str, v: &toml::Value) -> Result<Value> {
+    match v {
+        toml::Value::Integer(i) => Ok(Value::Num(*i as f64)),
+        toml::Value::Float(x) => Ok(Value::Num(*x)),
+        toml::Value::String(s) => Ok(Value::Str(s.clone())),
+        other => Err(Error::config(path, format!("expected a number or a string, got {}", other.type_str()))),
+    }
+}
+
+fn axis(path: &str, raw: &RawAxis) -> Result<Axis> {
+    let key = format!("grid.{path}");
+    let (values, scale) = match raw {
+        RawAxis::List(vs) => (vs.iter().map(|v| value_of(&key, v)).collect::<Result<Vec<_>>>()?, Scale::Linear),
+        RawAxis::Range(r) => {
+            if r.steps == 0 {
+                return Err(Error::config(key, "steps must be >= 1"));
+            }
+            if !(r.from.is_finite() && r.to.is_finite()) {
+                return Err(Error::config(key, "from and to must be finite"));
+            }
+            if r.scale == Scale::Log && !(r.from > 0.0 && r.to > 0.0) {
+                return Err(Error::config(key, "a log-spaced axis needs from > 0 and to > 0"));
+            }
+            let n = r.steps;
+            let vals = (0..n)
+                .map(|k| {
+                    let u = if n == 1 { 0.0 } else { k as f64 / (n - 1) as f64 };
+                    Value::Num(match r.scale {
+                        Scale::Linear => r.from + u * (r.to - r.from),
+                        Scale::Log => (r.from.ln() + u * (r.to.ln() - r.from.ln())).exp(),
+                    })
+                })
+                .collect();
+            (vals, r.scale)
+        }
+    };
+    if values.is_empty() {
+        return Err(Error::config(key, "the axis is empty: give at least one value"));
+    }
+    Ok(Axis { path: path.to_string(), values, scale })
+}
+
+/// Keys a grid axis may sweep, besides the body's geometry parameters.
+const LEARNER_KEYS: [&str; 9] = ["rule", "eta", "eta_t", "eta_o", "sigma", "sigma_t", "sigma_o", "no_occlusion", "init"];
+
+fn num(path: &str, v: &Value) -> Result<f64> {
+    match v {
+        Value::Num(x) => Ok(*x),
+        Value::Str(s) => Err(Error::config(path, format!("expected a number, got {s:?}"))),
+    }
+}
+
+fn text(path: &str, v: &Value) -> Result<String> {
+    match v {
+        Value::Str(s) => Ok(s.clone()),
+        Value::Num(x) => Err(Error::config(path, format!("expected a string, got {x}"))),
+    }
+}
+
+fn whole(path: &str, v: f64) -> Result<u64> {
+    if v.fract() != 0.0 || v < 0.0 {
+        return Err(Error::config(path, format!("must be a whole number >= 0 (got {v})")));
+    }
+    Ok(v as u64)
+}
+
+/// Applies one assignment to a point's config.
+fn assign(cfg: &mut PointConfig, run: &mut RunSection, path: &str, v: &Value) -> Result<()> {
+    let key = path;
+    match path.split_once('.') {
+        Some(("body", k)) => {
+            if k == "kind" {
+                return Err(Error::config(key, "the body kind cannot be swept; write one sweep per body"));
+            }
+            cfg.body.set(k, num(key, v)?)
+        }
+        Some(("learner", k)) => {
+            let l = &mut cfg.learner;
+            match k {
+                "rule" => l.rule = text(key, v)?.parse()?,
+                "no_occlusion" => l.no_occlusion = text(key, v)?.parse()?,
+                "init" => l.init = text(key, v)?.parse()?,
+                "eta" => l.eta = num(key, v)?,
+                "eta_t" => l.eta_t = num(key, v)?,
+                "eta_o" => l.eta_o = num(key, v)?,
+                "sigma" => {
+                    let s = num(key, v)?;
+                    if !(s > 0.0) {
+                        return Err(Error::config(key, format!("must be a finite number > 0 (got {s})")));
+                    }
+                    l.sigma_t = s;
+                    l.sigma_o = s;
+                }
+                "sigma_t" => l.sigma_t = num(key, v)?,
+                "sigma_o" => l.sigma_o = num(key, v)?,
+                _ => return Err(Error::config(key, format!("unknown learner key; known: {}", LEARNER_KEYS.join(", ")))),
+            }
+            Ok(())
+        }
+        Some(("run", "trials")) => {
+            run.trials = whole(key, num(key, v)?)?;
+            Ok(())
+        }
+        Some(("run", "early_stop")) => {
+            run.early_stop = Some(whole(key, num(key, v)?)?);
+            Ok(())
+        }
+        _ => Err(Error::config(
+            key,
+            "unknown parameter path; sweepable: body.<parameter>, body.nt, body.no, learner.<key>, run.trials, run.early_stop",
+        )),
+    }
+}
+
+fn validate(raw: RawSpec, canonical: String, hash: String, max_runs: u64) -> Result<Sweep> {
+    if raw.name.trim().is_empty() {
+        return Err(Error::config("name", "must not be empty"));
+    }
+    if raw.replicates == 0 {
+        return Err(Error::config("replicates", "must be >= 1"));
+    }
+    // Body.
+    let kind: BodyKind = match raw.body.get("kind") {
+        Some(toml::Value::String(s)) => s.parse().map_err(|e: Error| match e {
+            Error::Config { msg, .. } => Error::config("body.kind", msg),
+            e => e,
+        })?,
+        _ => return Err(Error::config("body.kind", "missing: set kind = \"slide1d\" or \"arm2d\"")),
+    };
+    let mut body = BodySpec::new(kind);
+    for (k, v) in &raw.body {
+        if k == "kind" {
+            continue;
+        }
+        let path = format!("body.{k}");
+        body.set(k, num(&path, &value_of(&path, v)?)?)?;
+    }
+    // Learner.
+    let rl = raw.learner;
+    let mut learner = LearnerParams::default();
+    if let Some(r) = rl.rule {
+        learner.rule = r.parse()?;
+    }
+    if let Some(v) = rl.no_occlusion {
+        learner.no_occlusion = v.parse()?;
+    }
+    if let Some(v) = rl.init {
+        learner.init = v.parse()?;
+    }
+    if let Some(v) = rl.eta {
+        learner.eta = v;
+    }
+    if let Some(v) = rl.eta_t {
+        learner.eta_t = v;
+    }
+    if let Some(v) = rl.eta_o {
+        learner.eta_o = v;
+    }
+    if let Some(s) = rl.sigma {
+        if !(s > 0.0) {
+            return Err(Error::config("learner.sigma", format!("must be a finite number > 0 (got {s})")));
+        }
+        learner.sigma_t = s;
+        learner.sigma_o = s;
+    }
+    if let Some(v) = rl.sigma_t {
+        learner.sigma_t = v;
+    }
+    if let Some(v) = rl.sigma_o {
+        learner.sigma_o = v;
+    }
+    // Run.
+    let rr = raw.run;
+    if rr.trials == 0 {
+        return Err(Error::config("run.trials", "must be >= 1"));
+    }
+    let curve_every = rr.curve_every.unwrap_or((rr.trials / 100).max(1));
+    if curve_every == 0 {
+        return Err(Error::config("run.curve_every", "must be >= 1"));
+    }
+    if rr.early_stop == Some(0) {
+        return Err(Error::config("run.early_stop", "must be >= 1 trial (or leave it out)"));
+    }
+    let run = RunSection {
+        trials: rr.trials,
+        curve_every,
+        snapshots: rr.snapshots,
+        snapshot_replicates: rr.snapshot_replicates,
+        early_stop: rr.early_stop,
+    };
+    let thresholds = Thresholds {
+        wrong: raw.metrics.wrong_threshold.unwrap_or(Thresholds::default().wrong),
+        matched: raw.metrics.matched_threshold.unwrap_or(Thresholds::default().matched),
+    }
+    .validate()?;
+    // Grid.
+    let mut dims = Vec::new();
+    for (path, a) in &raw.grid.axes {
+        dims.push(Dim::Single(axis(path, a)?));
+    }
+    for (z, group) in raw.grid.zip.iter().enumerate() {
+        let axes: Vec<Axis> = group.iter().map(|(p, a)| axis(p, a)).collect::<Result<_>>()?;
+        if axes.is_empty() {
+            return Err(Error::config(format!("grid.zip[{z}]"), "an empty [[grid.zip]] group: list at least one axis"));
+        }
+        if axes.iter().any(|a| a.values.len() != axes[0].values.len()) {
+            let sizes: Vec<String> = axes.iter().map(|a| format!("{} has {}", a.path, a.values.len())).collect();
+            return Err(Error::config(format!("grid.zip[{z}]"), format!("zipped axes must have equal lengths ({})", sizes.join(", "))));
+        }
+        dims.push(Dim::Zip(axes));
+    }
+    let mut seen = std::collections::BTreeSet::new();
+    for a in dims.iter().flat_map(|d| d.axes()) {
+        if !seen.insert(a.path.clone()) {
+            return Err(Error::config(format!("grid.{}", a.path), "swept twice; list each path once"));
+        }
+    }
+    let sizes: Vec<usize> = dims.iter().map(Dim::len).collect();
+    let n_points = sizes.iter().try_fold(1u64, |acc, &s| acc.checked_mul(s as u64)).unwrap_or(u64::MAX);
+    let n_runs = n_points.saturating_mul(raw.replicates);
+    if n_runs > max_runs {
+        let prod = if sizes.is_empty() { "1".to_string() } else { sizes.iter().map(|s| s.to_string()).collect::<Vec<_>>().join(" x ") };
+        return Err(Error::config(
+            "grid",
+            format!("{prod} = {n_points} points x {} replicates = {n_runs} runs exceeds the cap of {max_runs}; shrink the grid or raise --max-runs", raw.replicates),
+        ));
+    }
+    // Expand and validate every point (first axis slowest).
+    let mut points = Vec::with_capacity(n_points as usize);
+    for idx in 0..n_points {
+        let mut rem = idx;
+        let mut picks = vec![0usize; dims.len()];
+        for (d, &s) in sizes.iter().enumerate().rev() {
+            picks[d] = (rem % s as u64) as usize;
+            rem /= s as u64;
+        }
+        let mut cfg = PointConfig {
+            body: body.clone(),
+            learner,
+            plan: RunPlan { trials: run.trials, early_stop: run.early_stop, thresholds },
+            values: Vec::new(),
+        };
+        let mut prun = run.clone();
+        for (d, &k) in dims.iter().zip(&picks) {
+            for a in d.axes() {
+                let key = format!("grid.{}", a.path);
+                assign(&mut cfg, &mut prun, &a.path, &a.values[k]).map_err(|e| match e {
+                    Error::Config { msg, .. } => Error::config(key.clone(), format!("value {}: {msg}", a.values[k])),
+                    e => e,
+                })?;
+                cfg.values.push((a.path.clone(), a.values[k].clone()));
+            }
+        }
+        cfg.plan.trials = prun.trials;
+        cfg.plan.early_stop = prun.early_stop;
+        if cfg.plan.trials == 0 {
+            return Err(Error::config("run.trials", "must be >= 1"));
+        }
+        cfg.learner = cfg.learner.validate()?;
+        cfg.body.build()?;
+        points.push(cfg);
+    }
+    let max_trials = points.iter().map(|p| p.plan.trials).max().unwrap_or(run.trials);
+    if let Some(&t) = run.snapshots.iter().find(|&&t| t > max_trials) {
+        return Err(Error::config("run.snapshots", format!("trial {t} is beyond run.trials = {max_trials}")));
+    }
+    Ok(Sweep { name: raw.name, description: raw.description, seed: raw.seed, replicates: raw.replicates, run, dims, points, canonical, hash })
+}

@@ -1,0 +1,199 @@
+//! The sweep engine: every (grid point x replicate) of a validated spec, run in parallel with
+//! rayon in chunks; each finished chunk is written at once as Parquet parts, and the final
+//! tables are merged from the parts. Results depend only on the spec and each run's seed.
+
+pub mod columns;
+pub mod manifest;
+pub mod merge;
+pub mod parts;
+pub mod plan;
+pub mod progress;
+
+use crate::body::BodySpec;
+use crate::error::{Error, Result};
+use crate::run::{CurveObserver, Observer, SnapshotObserver, run, run_seed};
+use crate::sampler::{EventSource, TableSampler};
+use crate::spec::Sweep;
+use manifest::Manifest;
+use parts::RunRecord;
+use plan::{ChunkPlan, Shard};
+use rayon::prelude::*;
+use std::collections::HashMap;
+use std::path::Path;
+use std::sync::Arc;
+
+/// How to run a sweep.
+#[derive(Debug, Clone, Copy)]
+pub struct Options {
+    pub shard: Shard,
+    pub resume: bool,
+    /// Show a progress bar (on a terminal) or print a summary line.
+    pub progress: bool,
+}
+
+/// What a call to [`run_sweep`] did.
+#[derive(Debug, Clone)]
+pub struct Summary {
+    pub chunks_run: u64,
+    pub chunks_total: u64,
+    pub runs_run: u64,
+    pub trials_run: u64,
+    pub seconds: f64,
+    pub merged: Option<merge::MergeSummary>,
+    pub already_complete: bool,
+}
+
+/// The manifest a sweep folder gets.
+pub fn manifest_for(sweep: &Sweep) -> Manifest {
+    let body = sweep.points.first().map(|p| p.body.kind.name()).unwrap_or("").to_string();
+    Manifest {
+        name: sweep.name.clone(),
+        description: sweep.description.clone(),
+        spec_hash: sweep.hash.clone(),
+        engine_version: manifest::ENGINE_VERSION.into(),
+        git_commit: manifest::git_commit().into(),
+        body,
+        points: sweep.points.len() as u64,
+        replicates: sweep.replicates,
+        axes: sweep.axis_paths(),
+        scales: sweep
+            .dims
+            .iter()
+            .flat_map(|d| d.axes().iter().map(|a| if a.scale == crate::spec::Scale::Log { "log".into() } else { "linear".into() }))
+            .collect(),
+        plan: ChunkPlan::new(sweep.runs()),
+        spec: sweep.canonical.clone(),
+    }
+}
+
+/// Whether `dir` holds the merged tables of exactly this sweep.
+pub fn is_complete(dir: &Path, sweep: &Sweep) -> bool {
+    let want = manifest_for(sweep);
+    match Manifest::read(dir) {
+        Ok(Some(m)) if m.same_sweep(&want) => {
+            crate::schema::PART_TABLES.iter().chain(&[crate::schema::POINTS, crate::schema::CURVE_SUMMARY]).all(|t| dir.join(crate::schema::table_file(t)).exists())
+        }
+        _ => false,
+    }
+}
+
+/// Checks the output folder before any work: it must be new, empty, or hold this same sweep.
+fn prepare(dir: &Path, want: &Manifest, opts: &Options) -> Result<()> {
+    if dir.exists() {
+        if !dir.is_dir() {
+            return Err(Error::file(dir, "exists and is not a folder; choose another --out"));
+        }
+        match Manifest::read(dir)? {
+            Some(m) if m.same_sweep(want) => {
+                let sharded = opts.shard.count > 1;
+                if !opts.resume && !sharded && !merge::finished_chunks(dir).is_empty() {
+                    return Err(Error::file(dir, "holds an unfinished run of this sweep; pass --resume to continue it"));
+                }
+                return Ok(());
+            }
+            Some(m) => {
+                let why = if m.spec_hash != want.spec_hash {
+                    format!("holds another sweep ({:?}, spec hash {})", m.name, &m.spec_hash[..12])
+                } else {
+                    format!("holds this sweep from engine {} with another chunk plan", m.engine_version)
+                };
+                return Err(Error::file(dir, format!("{why}; choose another --out folder")));
+            }
+            None => {
+                if std::fs::read_dir(dir).map_err(|e| Error::file(dir, e))?.next().is_some() {
+                    return Err(Error::file(dir, "is not empty and holds no sweep; choose a new or empty --out folder"));
+                }
+            }
+        }
+    }
+    std::fs::create_dir_all(dir.join(crate::schema::PARTS_DIR)).map_err(|e| Error::file(dir, format!("cannot create: {e}")))?;
+    want.write(dir)
+}
+
+fn source_key(b: &BodySpec) -> String {
+    format!("{b:?}")
+}
+
+/// Runs the missing chunks of `opts.shard` into `dir`, then merges when the sweep is complete
+/// and not sharded.
+pub fn run_sweep(sweep: &Sweep, dir: &Path, opts: Options) -> Result<Summary> {
+    let want = manifest_for(sweep);
+    if is_complete(dir, sweep) && !opts.resume {
+        return Ok(Summary { chunks_run: 0, chunks_total: want.plan.chunks, runs_run: 0, trials_run: 0, seconds: 0.0, merged: None, already_complete: true });
+    }
+    prepare(dir, &want, &opts)?;
+    let plan = want.plan;
+    if opts.shard.count > 1 {
+        let d = dir.join("shards");
+        std::fs::create_dir_all(&d).map_err(|e| Error::file(&d, e))?;
+        crate::fsutil::write_atomic(&d.join(format!("of-{}", opts.shard.count)), |_| Ok(()))?;
+    }
+    let done: std::collections::HashSet<u64> = merge::finished_chunks(dir).into_iter().collect();
+    let todo: Vec<u64> = (0..plan.chunks).filter(|&c| opts.shard.owns(c) && !done.contains(&c)).collect();
+    // Event tables of the bodies these chunks need, compiled once.
+    let mut sources: HashMap<String, Arc<EventSource>> = HashMap::new();
+    for &c in &todo {
+        for r in plan.range(c) {
+            let b = &sweep.points[(r / sweep.replicates) as usize].body;
+            if !sources.contains_key(&source_key(b)) {
+                let body = b.build()?;
+                sources.insert(source_key(b), Arc::new(EventSource::Table(TableSampler::new(&body.table()))));
+            }
+        }
+    }
+    let truths: HashMap<String, crate::body::Truth> =
+        sweep.points.iter().map(|p| (source_key(&p.body), p.body.build().map(|b| b.truth()))).map(|(k, t)| t.map(|t| (k, t))).collect::<Result<_>>()?;
+    let params = columns::param_columns(sweep);
+    let total_runs: u64 = todo.iter().map(|&c| plan.range(c).count() as u64).sum();
+    let bar = progress::Progress::new(total_runs, opts.progress);
+    let start = std::time::Instant::now();
+    let trials: u64 = todo
+        .par_iter()
+        .map(|&c| -> Result<u64> {
+            let records: Vec<RunRecord> = plan
+                .range(c)
+                .into_par_iter()
+                .map(|r| {
+                    let (point, replicate) = (r / sweep.replicates, r % sweep.replicates);
+                    let cfg = &sweep.points[point as usize];
+                    let key = source_key(&cfg.body);
+                    let seed = run_seed(sweep.seed, point, replicate);
+                    let mut curve = CurveObserver::new(sweep.run.curve_every, cfg.plan.trials);
+                    let snaps = if replicate < sweep.run.snapshot_replicates { sweep.run.snapshots.clone() } else { Vec::new() };
+                    let mut snap = SnapshotObserver::new(snaps);
+                    let mut obs: [&mut dyn Observer; 2] = [&mut curve, &mut snap];
+                    let outcome = run(&sources[&key], &truths[&key], cfg.learner, &cfg.plan, seed, &mut obs);
+                    bar.run_done(outcome.trials);
+                    RunRecord {
+                        point: point as u32,
+                        replicate: replicate as u32,
+                        seed,
+                        rule: cfg.learner.rule.name(),
+                        outcome,
+                        curve: curve.points,
+                        snapshots: snap.snapshots,
+                    }
+                })
+                .collect();
+            let t: u64 = records.iter().map(|r| r.outcome.trials).sum();
+            let frames = parts::chunk_frames(&records, &params, &sweep.points).map_err(|e| Error::polars("building chunk tables", e))?;
+            parts::write_chunk(dir, c, &sweep.hash, frames)?;
+            Ok(t)
+        })
+        .collect::<Result<Vec<u64>>>()?
+        .into_iter()
+        .sum();
+    let seconds = start.elapsed().as_secs_f64();
+    bar.finish(seconds);
+    let complete = merge::finished_chunks(dir).len() as u64 == plan.chunks;
+    let merged = if complete && opts.shard.count == 1 { Some(merge::merge(dir)?) } else { None };
+    Ok(Summary {
+        chunks_run: todo.len() as u64,
+        chunks_total: plan.chunks,
+        runs_run: total_runs,
+        trials_run: trials,
+        seconds,
+        merged,
+        already_complete: false,
+    })
+}

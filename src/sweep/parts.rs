@@ -1,0 +1,177 @@
+//! Chunk parts: the per-run tables of one chunk, written as Parquet files into a temporary
+//! folder that is fsynced and renamed into `parts/cNNNNNN` when complete, so a crash keeps every
+//! finished chunk and never leaves a half-written one.
+
+use super::columns::{ParamCol, build};
+use crate::error::{Error, Result};
+use crate::run::Outcome;
+use crate::schema::{self, BINDINGS, CURVES, PARTS_DIR, RUNS, SNAPSHOTS};
+use crate::spec::PointConfig;
+use polars::prelude::*;
+use std::path::{Path, PathBuf};
+
+/// One finished run, with what its observers recorded.
+#[derive(Debug, Clone)]
+pub struct RunRecord {
+    pub point: u32,
+    pub replicate: u32,
+    pub seed: u64,
+    pub rule: &'static str,
+    pub outcome: Outcome,
+    pub curve: Vec<(u64, u64)>,
+    pub snapshots: Vec<(u64, faer::Mat<f64>)>,
+}
+
+pub fn chunk_dir(dir: &Path, chunk: u64) -> PathBuf {
+    dir.join(PARTS_DIR).join(format!("c{chunk:06}"))
+}
+
+/// The chunk id of a part folder name, if it is one.
+pub fn parse_chunk_name(name: &str) -> Option<u64> {
+    name.strip_prefix('c').filter(|s| s.len() == 6).and_then(|s| s.parse().ok())
+}
+
+/// Metadata every Parquet file carries.
+pub fn metadata(spec_hash: &str) -> KeyValueMetadata {
+    KeyValueMetadata::from_static(vec![
+        (schema::META_SPEC_HASH.into(), spec_hash.into()),
+        (schema::META_ENGINE.into(), super::manifest::ENGINE_VERSION.into()),
+        (schema::META_COMMIT.into(), super::manifest::git_commit().into()),
+        (schema::META_RNG.into(), schema::RNG_NAME.into()),
+    ])
+}
+
+/// Writes a frame as zstd Parquet with the sweep's metadata, fsynced.
+pub fn write_parquet(path: &Path, df: &mut DataFrame, spec_hash: &str) -> Result<()> {
+    let res = (|| -> PolarsResult<()> {
+        let f = std::fs::File::create(path)?;
+        ParquetWriter::new(&f)
+            .with_compression(ParquetCompression::Zstd(None))
+            .with_key_value_metadata(Some(metadata(spec_hash)))
+            .finish(df)?;
+        f.sync_all()?;
+        Ok(())
+    })();
+    res.map_err(|e| Error::polars(format!("writing {}", path.display()), e))
+}
+
+fn frame(columns: Vec<Column>) -> PolarsResult<DataFrame> {
+    let height = columns.first().map_or(0, |c| c.len());
+    DataFrame::new(height, columns)
+}
+
+/// The four per-run tables of a chunk.
+pub fn chunk_frames(records: &[RunRecord], params: &[ParamCol], configs: &[PointConfig]) -> PolarsResult<Vec<(&'static str, DataFrame)>> {
+    let points: Vec<u32> = records.iter().map(|r| r.point).collect();
+    let mut cols = vec![
+        Column::new("point".into(), &points),
+        Column::new("replicate".into(), records.iter().map(|r| r.replicate).collect::<Vec<u32>>()),
+        Column::new("seed".into(), records.iter().map(|r| r.seed).collect::<Vec<u64>>()),
+    ];
+    cols.extend(build(params, configs, &points));
+    let o = |f: fn(&Outcome) -> Option<u64>| records.iter().map(|r| f(&r.outcome)).collect::<Vec<Option<u64>>>();
+    cols.extend([
+        Column::new("rule".into(), records.iter().map(|r| r.rule).collect::<Vec<&str>>()),
+        Column::new("status".into(), records.iter().map(|r| r.outcome.status.name()).collect::<Vec<&str>>()),
+        Column::new(
+            "final_errors".into(),
+            records.iter().map(|r| r.outcome.final_errors.map(|e| e as u32)).collect::<Vec<Option<u32>>>(),
+        ),
+        Column::new("first_zero_trial".into(), o(|x| x.first_zero_trial)),
+        Column::new("settle_trial".into(), o(|x| x.settle_trial)),
+        Column::new("mapping_accuracy".into(), records.iter().map(|r| r.outcome.mapping_accuracy).collect::<Vec<Option<f64>>>()),
+        Column::new("trials".into(), records.iter().map(|r| r.outcome.trials).collect::<Vec<u64>>()),
+        Column::new("events".into(), records.iter().map(|r| r.outcome.events).collect::<Vec<u64>>()),
+    ]);
+    let runs = frame(cols)?;
+
+    let (mut cp, mut cr, mut ct, mut ce) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    for r in records {
+        for &(t, e) in &r.curve {
+            cp.push(r.point);
+            cr.push(r.replicate);
+            ct.push(t);
+            ce.push(e as u32);
+        }
+    }
+    let curves = frame(vec![
+        Column::new("point".into(), cp),
+        Column::new("replicate".into(), cr),
+        Column::new("trial".into(), ct),
+        Column::new("errors".into(), ce),
+    ])?;
+
+    let (mut sp, mut sr, mut st, mut si, mut sj, mut sw) = (vec![], vec![], vec![], vec![], vec![], vec![]);
+    for r in records {
+        for (t, w) in &r.snapshots {
+            for i in 0..w.nrows() {
+                for j in 0..w.ncols() {
+                    sp.push(r.point);
+                    sr.push(r.replicate);
+                    st.push(*t);
+                    si.push(i as u32);
+                    sj.push(j as u32);
+                    sw.push(w[(i, j)]);
+                }
+            }
+        }
+    }
+    let snapshots = frame(vec![
+        Column::new("point".into(), sp),
+        Column::new("replicate".into(), sr),
+        Column::new("trial".into(), st),
+        Column::new("i".into(), si),
+        Column::new("j".into(), sj),
+        Column::new("w".into(), sw),
+    ])?;
+
+    let (mut bp, mut br, mut bi, mut bj, mut bt) = (vec![], vec![], vec![], vec![], vec![]);
+    for r in records {
+        for &(i, j, t) in &r.outcome.bindings {
+            bp.push(r.point);
+            br.push(r.replicate);
+            bi.push(i as u32);
+            bj.push(j as u32);
+            bt.push(t);
+        }
+    }
+    let bindings = frame(vec![
+        Column::new("point".into(), bp),
+        Column::new("replicate".into(), br),
+        Column::new("i".into(), bi),
+        Column::new("j".into(), bj),
+        Column::new("binding_trial".into(), bt),
+    ])?;
+    Ok(vec![(RUNS, runs), (CURVES, curves), (SNAPSHOTS, snapshots), (BINDINGS, bindings)])
+}
+
+/// Writes a chunk's parts atomically: a temporary folder, fsynced files, then a rename.
+pub fn write_chunk(dir: &Path, chunk: u64, spec_hash: &str, frames: Vec<(&'static str, DataFrame)>) -> Result<()> {
+    let final_dir = chunk_dir(dir, chunk);
+    let tmp = dir.join(PARTS_DIR).join(format!(".tmp-c{chunk:06}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&tmp);
+    std::fs::create_dir_all(&tmp).map_err(|e| Error::file(&tmp, format!("cannot create: {e}")))?;
+    for (name, mut df) in frames {
+        write_parquet(&tmp.join(schema::table_file(name)), &mut df, spec_hash)?;
+    }
+    let stamp = format!("spec_hash = \"{spec_hash}\"\nchunk = {chunk}\n");
+    crate::fsutil::write_atomic(&tmp.join("chunk.toml"), |w| w.write_all(stamp.as_bytes()))?;
+    if let Ok(d) = std::fs::File::open(&tmp) {
+        let _ = d.sync_all();
+    }
+    std::fs::rename(&tmp, &final_dir).map_err(|e| {
+        let _ = std::fs::remove_dir_all(&tmp);
+        Error::file(&final_dir, format!("cannot move the finished chunk into place: {e}"))
+    })?;
+    if let Ok(d) = std::fs::File::open(dir.join(PARTS_DIR)) {
+        let _ = d.sync_all();
+    }
+    Ok(())
+}
+
+/// The spec hash recorded in a chunk folder.
+pub fn chunk_hash(path: &Path) -> Option<String> {
+    let s = std::fs::read_to_string(path.join("chunk.toml")).ok()?;
+    let t: toml::Table = toml::from_str(&s).ok()?;
+    t.get("spec_hash")?.as_str().map(str::to_string)
+}

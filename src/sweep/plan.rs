@@ -1,0 +1,67 @@
+//! The chunk plan: runs are numbered point-major (`run = point * replicates + replicate`) and cut
+//! into equal chunks; a shard `K/N` owns the chunks `c` with `c % N == K`.
+
+use crate::error::{Error, Result};
+use serde::{Deserialize, Serialize};
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ChunkPlan {
+    pub runs: u64,
+    pub chunk_runs: u64,
+    pub chunks: u64,
+}
+
+impl ChunkPlan {
+    /// Chunks of about `runs / 64` runs, between 1 and 256 runs each, so that a sweep has enough
+    /// chunks to share among threads and shards, and memory stays bounded by one chunk per
+    /// thread.
+    pub fn new(runs: u64) -> Self {
+        let chunk_runs = runs.div_ceil(64).clamp(1, 256);
+        Self { runs, chunk_runs, chunks: runs.div_ceil(chunk_runs) }
+    }
+
+    /// The runs of chunk `c`.
+    pub fn range(&self, c: u64) -> std::ops::Range<u64> {
+        let lo = c * self.chunk_runs;
+        lo..(lo + self.chunk_runs).min(self.runs)
+    }
+}
+
+/// Which chunks a process runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Shard {
+    pub index: u64,
+    pub count: u64,
+}
+
+impl Shard {
+    pub const ALL: Shard = Shard { index: 0, count: 1 };
+
+    pub fn owns(&self, chunk: u64) -> bool {
+        chunk % self.count == self.index
+    }
+
+    /// The shard that owns `chunk` when the sweep is split `count` ways.
+    pub fn of(chunk: u64, count: u64) -> u64 {
+        chunk % count
+    }
+}
+
+impl std::str::FromStr for Shard {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        let bad = || Error::config("--shard", format!("expected K/N with 0 <= K < N (for example 0/4) or auto, got {s:?}"));
+        let (k, n) = s.split_once('/').ok_or_else(bad)?;
+        let (index, count): (u64, u64) = (k.trim().parse().map_err(|_| bad())?, n.trim().parse().map_err(|_| bad())?);
+        if count == 0 || index >= count {
+            return Err(bad());
+        }
+        Ok(Shard { index, count })
+    }
+}
+
+impl std::fmt::Display for Shard {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}/{}", self.index, self.count)
+    }
+}
