@@ -18,7 +18,8 @@ pub const PARAMS: &[ParamDef] = &[
     p("shoulder_x", -0.1, "m", "shoulder position, x (outside the patch)", f64::NEG_INFINITY, true),
     p("shoulder_y", 0.2, "m", "shoulder position, y", f64::NEG_INFINITY, true),
     p("shoulder_z", 0.06, "m", "shoulder distance in front of the patch (z)", 0.0, false),
-    p("link_radius", 0.01, "m", "radius of the capsule link; its end cap rests on the patch", 0.0, false),
+    p("link_reach", 0.08, "m", "length of the link in view, from the contact toward the shoulder; beyond it the arm rises out of the line of sight", 0.0, true),
+    p("link_radius", 0.04, "m", "radius of the capsule link; its end cap rests on the patch", 0.0, false),
     p("resolution", 8.0, "points", "quadrature points per node and axis for the event table", 2.0, true),
 ];
 
@@ -127,6 +128,7 @@ pub struct Arm2d {
     camera: V3,
     shoulder: V3,
     radius: f64,
+    reach: f64,
     resolution: usize,
     cam: PanTilt,
     arm: PanTilt,
@@ -163,6 +165,7 @@ impl Arm2d {
             camera,
             shoulder,
             radius,
+            reach: v.get("link_reach"),
             resolution: v.get("resolution").round() as usize,
             cam: PanTilt::new(camera, 0.0),
             arm: PanTilt::new(shoulder, radius),
@@ -196,7 +199,11 @@ impl Arm2d {
     /// touching at `(px, py)`.
     pub fn occluded(&self, (px, py): (f64, f64), (fx, fy): (f64, f64)) -> bool {
         let tip = [px, py, self.radius];
-        let d2 = seg_seg_dist2(self.camera, [fx, fy, 0.0], self.shoulder, tip);
+        let back = sub(self.shoulder, tip);
+        let len = dot(back, back).sqrt();
+        let k = if len > 0.0 { (self.reach / len).min(1.0) } else { 0.0 };
+        let end = [tip[0] + k * back[0], tip[1] + k * back[1], tip[2] + k * back[2]];
+        let d2 = seg_seg_dist2(self.camera, [fx, fy, 0.0], end, tip);
         d2 <= self.radius * self.radius
     }
 

@@ -14,7 +14,8 @@ pub const PARAMS: &[ParamDef] = &[
     p("camera_x", 0.25, "m", "position of the camera along the trunk", f64::NEG_INFINITY, true),
     p("link_depth", 0.01, "m", "height of the link's centre line above the trunk", 0.0, true),
     p("link_thickness", 0.01, "m", "thickness of the link", 0.0, true),
-    p("effector_radius", 0.005, "m", "radius of the round end-effector resting on the trunk", 0.0, true),
+    p("effector_radius", 0.015, "m", "radius of the round end-effector resting on the trunk", 0.0, true),
+    p("link_reach", 0.03, "m", "length of the link in view, from the end-effector toward the shoulder; beyond it the arm rises out of the line of sight", 0.0, true),
     p("shoulder_x", -0.1, "m", "shoulder position along the trunk axis (beyond the left end: < 0)", f64::NEG_INFINITY, true),
     p("resolution", 512.0, "points", "quadrature points per double-touching node for the event table", 2.0, true),
 ];
@@ -42,6 +43,7 @@ pub struct Slide1d {
     link_hi: f64,
     radius: f64,
     shoulder: f64,
+    reach: f64,
     resolution: usize,
 }
 
@@ -57,6 +59,7 @@ impl Slide1d {
             link_hi: v.get("link_depth") + v.get("link_thickness") / 2.0,
             radius: v.get("effector_radius"),
             shoulder: v.get("shoulder_x"),
+            reach: v.get("link_reach"),
             resolution: v.get("resolution").round() as usize,
         };
         if s.link_lo < 0.0 {
@@ -109,7 +112,12 @@ impl Slide1d {
         }
         let x_at = |y: f64| cx + (1.0 - y / cy) * dx;
         let (a, b) = (x_at(self.link_lo), x_at(self.link_hi));
-        a.min(b) <= s && a.max(b) >= self.shoulder
+        a.min(b) <= s && a.max(b) >= self.link_end(s)
+    }
+
+    /// Where the visible part of the link ends, towards the shoulder, for a touch at `s`.
+    fn link_end(&self, s: f64) -> f64 {
+        self.shoulder.max(s - self.reach)
     }
 
     /// The occluded foci of a touch at `s` as (at most two) intervals on the trunk line: the
@@ -128,8 +136,8 @@ impl Slide1d {
         let link = if self.link_hi > self.link_lo {
             let proj = |x: f64, y: f64| cx + (x - cx) * cy / (cy - y);
             let xs = [
-                proj(self.shoulder, self.link_lo),
-                proj(self.shoulder, self.link_hi),
+                proj(self.link_end(s), self.link_lo),
+                proj(self.link_end(s), self.link_hi),
                 proj(s, self.link_lo),
                 proj(s, self.link_hi),
             ];

@@ -75,9 +75,9 @@ pub struct Cues {
     pub o: Vec<usize>,
 }
 
-/// Default candidate threshold for the cue analysis: a co-occurrence below 5% of a node's
-/// strongest one (boundary leakage from the end-effector's volume) is not a candidate.
-pub const CUE_THRESHOLD: f64 = 0.05;
+/// Default candidate threshold for the cue analysis: a co-occurrence below 15% of a node's
+/// strongest one is not a candidate: a round end-effector with volume always leaks a few percent across node boundaries, so no node is strictly unique (see README).
+pub const CUE_THRESHOLD: f64 = 0.15;
 
 /// The true pairing, known to the experimenter only.
 #[derive(Debug, Clone, PartialEq)]
