@@ -1,1 +1,91 @@
-fn main() { divan::main(); }
+//! Benchmarks of the engine's hot paths: a learner step at several sizes, event sampling, one
+//! whole run, a sweep chunk, and Parquet writing. `cargo bench` runs them all.
+
+use crossanchor::body::{BodyKind, BodySpec};
+use crossanchor::learner::{Learner, LearnerParams};
+use crossanchor::metrics::Thresholds;
+use crossanchor::run::{RunPlan, event_rng, run};
+use crossanchor::sampler::{EventSource, TableSampler};
+use divan::Bencher;
+use rand::RngExt;
+
+fn main() {
+    divan::main();
+}
+
+fn params() -> LearnerParams {
+    LearnerParams { eta_t: 2.0, eta_o: 2.0, sigma_t: 0.5, sigma_o: 0.5, ..Default::default() }
+}
+
+#[divan::bench(args = [10, 25, 50, 100])]
+fn learner_step(b: Bencher, n: usize) {
+    let mut l = Learner::new(n, n, params());
+    let mut rng = event_rng(1);
+    let events: Vec<(usize, usize)> = (0..4096).map(|_| (rng.random_range(0..n), rng.random_range(0..n))).collect();
+    let mut k = 0;
+    b.bench_local(|| {
+        let (i, j) = events[k & 4095];
+        k += 1;
+        l.step(i, j);
+    });
+}
+
+#[divan::bench(args = ["slide1d", "arm2d"])]
+fn event_sampling(b: Bencher, body: &str) {
+    let body = BodySpec::new(body.parse::<BodyKind>().unwrap()).build().unwrap();
+    let s = TableSampler::new(&body.table());
+    let mut rng = event_rng(2);
+    b.bench_local(|| {
+        let g = s.next_gap(&mut rng);
+        (g, s.event(&mut rng))
+    });
+}
+
+fn whole_run(body: &str, trials: u64) -> (EventSource, crossanchor::body::Truth, RunPlan) {
+    let body = BodySpec::new(body.parse::<BodyKind>().unwrap()).build().unwrap();
+    let plan = RunPlan { trials, early_stop: None, thresholds: Thresholds::default() };
+    (EventSource::Table(TableSampler::new(&body.table())), body.truth(), plan)
+}
+
+#[divan::bench(args = ["slide1d", "arm2d"], sample_count = 20)]
+fn one_run(b: Bencher, body: &str) {
+    let trials = if body == "slide1d" { 4_000 } else { 100_000 };
+    let (src, truth, plan) = whole_run(body, trials);
+    let mut seed = 0;
+    b.bench_local(|| {
+        seed += 1;
+        run(&src, &truth, params(), &plan, seed, &mut [])
+    });
+}
+
+#[divan::bench(sample_count = 10)]
+fn sweep_chunk(b: Bencher) {
+    let text = include_str!("../sweeps/smoke.toml");
+    let sweep = crossanchor::spec::parse(text, std::path::Path::new("smoke.toml"), &[], u64::MAX).unwrap();
+    b.bench_local(|| {
+        let dir = tempfile::tempdir().unwrap();
+        let opts =
+            crossanchor::sweep::Options { shard: crossanchor::sweep::plan::Shard::ALL, resume: false, progress: false };
+        crossanchor::sweep::run_sweep(&sweep, &dir.path().join("s"), opts).unwrap()
+    });
+}
+
+#[divan::bench(sample_count = 10)]
+fn parquet_write(b: Bencher) {
+    use polars::prelude::*;
+    let n = 100_000usize;
+    let df = DataFrame::new(
+        n,
+        vec![
+            Column::new("point".into(), (0..n as u32).collect::<Vec<u32>>()),
+            Column::new("trial".into(), (0..n as u64).collect::<Vec<u64>>()),
+            Column::new("errors".into(), (0..n as u32).map(|x| x % 7).collect::<Vec<u32>>()),
+        ],
+    )
+    .unwrap();
+    b.bench_local(|| {
+        let dir = tempfile::tempdir().unwrap();
+        let mut d = df.clone();
+        crossanchor::sweep::parts::write_parquet(&dir.path().join("t.parquet"), &mut d, "bench").unwrap()
+    });
+}

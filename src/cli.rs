@@ -8,7 +8,11 @@ use clap::{Args, Parser, Subcommand};
 use std::path::PathBuf;
 
 #[derive(Debug, Parser)]
-#[command(name = "crossanchor", version, about = "Cross-anchoring Hebbian learning of visuo-tactile binding (Yoshikawa, Hosoda & Asada 2004)")]
+#[command(
+    name = "crossanchor",
+    version,
+    about = "Cross-anchoring Hebbian learning of visuo-tactile binding (Yoshikawa, Hosoda & Asada 2004)"
+)]
 pub struct Cli {
     #[command(subcommand)]
     pub command: Command,
@@ -25,8 +29,25 @@ pub enum Command {
     Run(RunArgs),
     /// Run a sweep spec (grid points x replicates) in parallel into Parquet tables.
     Sweep(SweepArgs),
+    /// Write a Slurm job array (sweep.sbatch), its merge job and submit.sh for a sweep.
+    Slurm(SlurmArgs),
+    /// Reproduce the paper: run every sweep of sweeps/ into DIR (skipping complete ones), report
+    /// each, and write DIR/SUMMARY.md with each claim of the paper next to what we measured.
+    Reproduce {
+        /// Output folder.
+        #[arg(long, default_value = "results")]
+        out: PathBuf,
+        /// No progress bars.
+        #[arg(long)]
+        quiet: bool,
+    },
     /// Build the final tables of a sweep folder from its chunk parts.
     Merge {
+        /// The sweep folder.
+        dir: PathBuf,
+    },
+    /// Write PNG figures and REPORT.md for a sweep folder.
+    Report {
         /// The sweep folder.
         dir: PathBuf,
     },
@@ -59,6 +80,45 @@ pub struct SweepArgs {
     /// No progress bar or summary line.
     #[arg(long)]
     pub quiet: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct SlurmArgs {
+    /// The sweep spec (TOML), for example sweeps/paper-1d.toml.
+    pub spec: PathBuf,
+    /// Shards of the sweep, one array task each (several per task beyond --max-array-size).
+    #[arg(long)]
+    pub tasks: u64,
+    /// Sweep folder, on a filesystem every node sees: new, empty, or holding this same sweep.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Slurm partition of the jobs [default: the site's].
+    #[arg(long)]
+    pub partition: Option<String>,
+    /// Time limit of each job, in sbatch's format (e.g. 30, 2:00:00, 1-00:00:00) [default: the
+    /// partition's].
+    #[arg(long)]
+    pub time: Option<String>,
+    /// CPUs of each task, which is also its number of worker threads [default: 1].
+    #[arg(long)]
+    pub cpus_per_task: Option<u64>,
+    /// Run at most K array tasks at once (`--array=0-(N-1)%K`) [default: no limit].
+    #[arg(long, value_name = "K")]
+    pub max_parallel: Option<u64>,
+    /// The site's MaxArraySize (`scontrol show config | grep MaxArraySize`): array indices stay
+    /// below it, and with more tasks each array task runs several shards.
+    #[arg(long, value_name = "M", default_value_t = crate::slurm::DEFAULT_MAX_ARRAY_SIZE)]
+    pub max_array_size: u64,
+    /// The crossanchor binary the jobs run [default: this one].
+    #[arg(long)]
+    pub bin: Option<PathBuf>,
+    /// Override a spec value, KEY=VALUE with a dotted key (repeatable), as for `sweep`; the
+    /// jobs run DIR/spec.toml, the spec with the overrides applied.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+    /// Refuse grids with more runs (points x replicates) than this.
+    #[arg(long, default_value_t = crate::spec::DEFAULT_MAX_RUNS)]
+    pub max_runs: u64,
 }
 
 #[derive(Debug, Subcommand)]
@@ -120,7 +180,8 @@ pub fn body_spec(name: &str, nt: Option<f64>, no: Option<f64>, set: &[String]) -
     }
     for s in set {
         let (k, v) = parse_assignment(s)?;
-        let x: f64 = v.parse().map_err(|_| Error::config(format!("body.{k}"), format!("expected a number, got {v:?}")))?;
+        let x: f64 =
+            v.parse().map_err(|_| Error::config(format!("body.{k}"), format!("expected a number, got {v:?}")))?;
         spec.set(&k, x)?;
     }
     Ok(spec)
@@ -245,4 +306,14 @@ pub struct RunArgs {
     /// Evaluate the geometry on every trial (direct mode) instead of sampling the event table.
     #[arg(long)]
     pub direct: bool,
+    /// Take body, learner and run length from a sweep spec (TOML) instead of flags: grid point
+    /// `--point` and replicate `--replicate` of that sweep, with the sweep's own seed for it.
+    #[arg(long, conflicts_with_all = ["body", "nt", "no", "set", "trials"])]
+    pub spec: Option<PathBuf>,
+    /// Grid point of `--spec` to run.
+    #[arg(long, default_value_t = 0, requires = "spec")]
+    pub point: u64,
+    /// Replicate of `--spec` to run.
+    #[arg(long, default_value_t = 0, requires = "spec")]
+    pub replicate: u64,
 }

@@ -57,15 +57,27 @@ pub fn read_events(path: &Path, nt: usize, no: usize) -> Result<Vec<LoggedTrial>
         let line = k + 2;
         let rec = rec.map_err(|e| Error::Line { path: path.into(), line, msg: format!("malformed row: {e}") })?;
         if rec.len() != 3 {
-            return Err(Error::Line { path: path.into(), line, msg: format!("expected 3 fields, found {}", rec.len()) });
+            return Err(Error::Line {
+                path: path.into(),
+                line,
+                msg: format!("expected 3 fields, found {}", rec.len()),
+            });
         }
         let trial: u64 = field(path, line, "trial", &rec[0], None)?;
         if trial < last {
-            return Err(Error::Line { path: path.into(), line, msg: format!("trial {trial} comes after trial {last}: rows must be in trial order") });
+            return Err(Error::Line {
+                path: path.into(),
+                line,
+                msg: format!("trial {trial} comes after trial {last}: rows must be in trial order"),
+            });
         }
         last = trial;
         let t = field::<u32>(path, line, "t_node", &rec[1], Some(nt))? as usize;
-        let o = if rec[2].is_empty() { None } else { Some(field::<u32>(path, line, "o_node", &rec[2], Some(no))? as usize) };
+        let o = if rec[2].is_empty() {
+            None
+        } else {
+            Some(field::<u32>(path, line, "o_node", &rec[2], Some(no))? as usize)
+        };
         out.push(LoggedTrial { trial, t, o });
     }
     Ok(out)
@@ -80,7 +92,11 @@ pub fn read_truth(path: &Path, nt: usize, no: usize) -> Result<Truth> {
         let line = k + 2;
         let rec = rec.map_err(|e| Error::Line { path: path.into(), line, msg: format!("malformed row: {e}") })?;
         if rec.len() != 2 {
-            return Err(Error::Line { path: path.into(), line, msg: format!("expected 2 fields, found {}", rec.len()) });
+            return Err(Error::Line {
+                path: path.into(),
+                line,
+                msg: format!("expected 2 fields, found {}", rec.len()),
+            });
         }
         let t = field::<u32>(path, line, "t_node", &rec[0], Some(nt))? as usize;
         let o = field::<u32>(path, line, "o_node", &rec[1], Some(no))? as usize;

@@ -84,7 +84,12 @@ parse_enum!(NoOcclusion, "learner.no_occlusion", "skip" => NoOcclusion::Skip, "d
 impl std::str::FromStr for Init {
     type Err = Error;
     fn from_str(s: &str) -> Result<Self> {
-        let bad = || Error::config("learner.init", format!("expected \"zero\" or \"uniform:SCALE\" with 0 < SCALE <= 1, got {s:?}"));
+        let bad = || {
+            Error::config(
+                "learner.init",
+                format!("expected \"zero\" or \"uniform:SCALE\" with 0 < SCALE <= 1, got {s:?}"),
+            )
+        };
         if s == "zero" {
             return Ok(Init::Zero);
         }
@@ -129,14 +134,25 @@ impl LearnerParams {
     /// Checks every value's range; the error names the key.
     pub fn validate(self) -> Result<Self> {
         let positive = |key: &str, v: f64| {
-            if v.is_finite() && v > 0.0 { Ok(()) } else { Err(Error::config(key, format!("must be a finite number > 0 (got {v})"))) }
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(Error::config(key, format!("must be a finite number > 0 (got {v})")))
+            }
         };
         let nonneg = |key: &str, v: f64| {
-            if v.is_finite() && v >= 0.0 { Ok(()) } else { Err(Error::config(key, format!("must be a finite number >= 0 (got {v})"))) }
+            if v.is_finite() && v >= 0.0 {
+                Ok(())
+            } else {
+                Err(Error::config(key, format!("must be a finite number >= 0 (got {v})")))
+            }
         };
         positive("learner.eta", self.eta)?;
         if self.eta > 1.0 {
-            return Err(Error::config("learner.eta", format!("must be <= 1 (got {}); eq. 3 overshoots beyond", self.eta)));
+            return Err(Error::config(
+                "learner.eta",
+                format!("must be <= 1 (got {}); eq. 3 overshoots beyond", self.eta),
+            ));
         }
         nonneg("learner.eta_t", self.eta_t)?;
         nonneg("learner.eta_o", self.eta_o)?;
@@ -152,6 +168,41 @@ pub const DIVERGENCE_BOUND: f64 = 1e6;
 /// Steps between exact re-summations of the row and column sums.
 pub const RESUM_INTERVAL: u32 = 1024;
 
+/// Applies `w <- f(w, rate)` to every weight of a row or column, adds each change to the
+/// matching sum in `sums`, and returns the total change (accumulated in 8 lanes in a fixed
+/// order, so the same on every instruction set) and whether a weight left the sane bound.
+#[inline(always)]
+fn update_losers(v: &mut [f64], rates: &[f64], sums: &mut [f64], f: impl Fn(f64, f64) -> f64) -> (f64, bool) {
+    const L: usize = 8;
+    let mut acc = [0.0f64; L];
+    let mut bad = false;
+    let n = v.len();
+    let split = n - n % L;
+    let (vh, vt) = v.split_at_mut(split);
+    let (rh, rt) = rates[..n].split_at(split);
+    let (sh, st) = sums[..n].split_at_mut(split);
+    for ((vc, rc), sc) in vh.chunks_exact_mut(L).zip(rh.chunks_exact(L)).zip(sh.chunks_exact_mut(L)) {
+        for k in 0..L {
+            let old = vc[k];
+            let new = f(old, rc[k]);
+            vc[k] = new;
+            sc[k] += new - old;
+            acc[k] += new - old;
+            bad |= !(new.abs() <= DIVERGENCE_BOUND);
+        }
+    }
+    for k in 0..vt.len() {
+        let old = vt[k];
+        let new = f(old, rt[k]);
+        vt[k] = new;
+        st[k] += new - old;
+        acc[k] += new - old;
+        bad |= !(new.abs() <= DIVERGENCE_BOUND);
+    }
+    let total = ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7]));
+    (total, bad)
+}
+
 /// The learner's state: W (N_t x N_o, column-major, so column j is contiguous) and its transpose
 /// Wt (so row i is contiguous), the row and column sums, and scratch for the anchoring rates.
 #[derive(Debug, Clone)]
@@ -161,8 +212,9 @@ pub struct Learner {
     wt: Mat<f64>,
     rows: Vec<f64>,
     cols: Vec<f64>,
-    td: Vec<f64>,
-    od: Vec<f64>,
+    /// Scratch for the anchoring rates: td in `[0, nt)`, od in `[od_at, od_at + no)`.
+    rates: Vec<f64>,
+    od_at: usize,
     since_resum: u32,
     sane: bool,
 }
@@ -176,8 +228,8 @@ impl Learner {
             wt: Mat::zeros(no, nt),
             rows: vec![0.0; nt],
             cols: vec![0.0; no],
-            td: vec![0.0; nt],
-            od: vec![0.0; no],
+            rates: vec![0.0; nt.next_multiple_of(8) + no.next_multiple_of(8)],
+            od_at: nt.next_multiple_of(8),
             since_resum: 0,
             sane: true,
         }
@@ -266,82 +318,100 @@ impl Learner {
     }
 
     /// One learning step for the event (double-touch at `i`, occlusion at `j`). Every quantity
-    /// is computed from W as it stands at the start of the step.
+    /// is computed from W as it stands at the start of the step. Column `j` of W and row `i`
+    /// (column `i` of Wt) are contiguous; the other copy of each is mirrored afterwards.
     pub fn step(&mut self, i: usize, j: usize) {
+        use crate::fastexp::{Isa, isa};
+        match isa() {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: the feature was detected at run time.
+            Isa::Avx512 => unsafe { self.step_avx512(i, j) },
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: the feature was detected at run time.
+            Isa::Avx2 => unsafe { self.step_avx2(i, j) },
+            _ => self.step_generic(i, j),
+        }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f")]
+    unsafe fn step_avx512(&mut self, i: usize, j: usize) {
+        self.step_generic(i, j)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn step_avx2(&mut self, i: usize, j: usize) {
+        self.step_generic(i, j)
+    }
+
+    /// The step, compiled once per instruction set: the same IEEE operations in the same order.
+    #[inline(always)]
+    fn step_generic(&mut self, i: usize, j: usize) {
         let p = self.p;
         let (nt, no) = (self.nt(), self.no());
-        let wij = self.w[(i, j)];
-        let hebbian = p.rule == Rule::Hebbian;
-        // Anchoring rates (eq. 4).
-        if hebbian {
-            self.td.fill(1.0);
-            self.od.fill(1.0);
+        assert!(i < nt && j < no, "event ({i}, {j}) outside a {nt} x {no} network");
+        let (cs_w, cs_t) = (self.w.col_stride() as usize, self.wt.col_stride() as usize);
+        let (wp, tp) = (self.w.as_ptr_mut(), self.wt.as_ptr_mut());
+        // SAFETY: column j of W and column i of Wt are in bounds and in two distinct
+        // allocations, so the two slices never alias.
+        let (col, row) = unsafe {
+            (std::slice::from_raw_parts_mut(wp.add(j * cs_w), nt), std::slice::from_raw_parts_mut(tp.add(i * cs_t), no))
+        };
+        let wij = col[i];
+        // Anchoring rates (eq. 4): exp(-(R_k - W[k,j]) / sigma_t^2), exp(-(C_l - W[i,l]) / sigma_o^2),
+        // both in one scratch buffer (td at 0, od at `self.od_at`, padded to whole vectors) for a
+        // single pass of the exp kernel.
+        let oa = self.od_at;
+        if p.rule == Rule::Hebbian {
+            self.rates.fill(1.0);
         } else {
             let (ist, iso) = (1.0 / (p.sigma_t * p.sigma_t), 1.0 / (p.sigma_o * p.sigma_o));
-            let col = self.w.col_as_slice(j);
-            for k in 0..nt {
-                self.td[k] = (-(self.rows[k] - col[k]) * ist).exp();
+            for ((t, &w), &r) in self.rates[..nt].iter_mut().zip(col.iter()).zip(&self.rows) {
+                *t = (w - r) * ist;
             }
-            let row = self.wt.col_as_slice(i);
-            for l in 0..no {
-                self.od[l] = (-(self.cols[l] - row[l]) * iso).exp();
+            for ((o, &w), &c) in self.rates[oa..oa + no].iter_mut().zip(row.iter()).zip(&self.cols) {
+                *o = (w - c) * iso;
             }
+            crate::fastexp::exp_generic(&mut self.rates);
         }
+        let (td, od) = self.rates.split_at_mut(oa);
+        let (td, od) = (&mut td[..nt], &mut od[..no]);
         // Winner's update (eq. 3).
-        let delta = p.eta * (self.td[i] * self.od[j] - wij);
-        let mut bound: f64 = 0.0;
-        // Column losers k != i.
-        let mut col_change = 0.0;
-        {
-            let col = self.w.col_as_slice_mut(j);
-            for k in 0..nt {
-                if k == i {
-                    continue;
-                }
-                let old = col[k];
-                let new = match p.rule {
-                    Rule::SelfDecay | Rule::Hebbian => old * (1.0 - p.eta * p.eta_t * (1.0 - self.td[k])),
-                    Rule::WinnerDelta => old - p.eta_t * (1.0 - self.td[k]) * delta,
-                };
-                col[k] = new;
-                self.rows[k] += new - old;
-                col_change += new - old;
-                bound = bound.max(new.abs());
+        let delta = p.eta * (td[i] * od[j] - wij);
+        // Losers (eq. 5) of column j (k != i) and of row i (l != j). The winner's own rate is
+        // set to 1 for these loops, which leaves its weight exactly unchanged, so the loops run
+        // over whole slices without a branch.
+        let (ct, co) = (p.eta * p.eta_t, p.eta * p.eta_o);
+        td[i] = 1.0;
+        od[j] = 1.0;
+        let (col_change, bad_col) = match p.rule {
+            Rule::SelfDecay | Rule::Hebbian => {
+                update_losers(col, td, &mut self.rows, |w, d| w * (1.0 - ct * (1.0 - d)))
             }
-        }
-        // Row losers l != j.
-        let mut row_change = 0.0;
-        {
-            let row = self.wt.col_as_slice_mut(i);
-            for l in 0..no {
-                if l == j {
-                    continue;
-                }
-                let old = row[l];
-                let new = match p.rule {
-                    Rule::SelfDecay | Rule::Hebbian => old * (1.0 - p.eta * p.eta_o * (1.0 - self.od[l])),
-                    Rule::WinnerDelta => old - p.eta_o * (1.0 - self.od[l]) * delta,
-                };
-                row[l] = new;
-                self.cols[l] += new - old;
-                row_change += new - old;
-                bound = bound.max(new.abs());
+            Rule::WinnerDelta => update_losers(col, td, &mut self.rows, |w, d| w - p.eta_t * (1.0 - d) * delta),
+        };
+        let (row_change, bad_row) = match p.rule {
+            Rule::SelfDecay | Rule::Hebbian => {
+                update_losers(row, od, &mut self.cols, |w, d| w * (1.0 - co * (1.0 - d)))
             }
-            row[j] = wij + delta;
+            Rule::WinnerDelta => update_losers(row, od, &mut self.cols, |w, d| w - p.eta_o * (1.0 - d) * delta),
+        };
+        let bad = bad_col | bad_row | !((wij + delta).abs() <= DIVERGENCE_BOUND);
+        col[i] = wij + delta;
+        row[j] = wij + delta;
+        // Mirror column j into row j of Wt, and row i into row i of W.
+        for (k, &v) in col.iter().enumerate() {
+            // SAFETY: (j, k) is in bounds of Wt (no x nt).
+            unsafe { *tp.add(k * cs_t + j) = v };
         }
-        // Mirror the column into Wt and the row into W.
-        for k in 0..nt {
-            if k != i {
-                self.wt[(j, k)] = self.w[(k, j)];
-            }
-        }
-        for l in 0..no {
-            self.w[(i, l)] = self.wt[(l, i)];
+        for (l, &v) in row.iter().enumerate() {
+            // SAFETY: (i, l) is in bounds of W (nt x no).
+            unsafe { *wp.add(l * cs_w + i) = v };
         }
         self.cols[j] += col_change + delta;
         self.rows[i] += row_change + delta;
-        bound = bound.max((wij + delta).abs());
-        if !(bound <= DIVERGENCE_BOUND) {
+        if bad {
             self.sane = false;
         }
         self.after_update();

@@ -7,12 +7,16 @@ pub mod cli;
 pub mod commands;
 pub mod error;
 pub mod eventlog;
+pub mod fastexp;
 pub mod fsutil;
 pub mod learner;
 pub mod metrics;
+pub mod report;
+pub mod reproduce;
 pub mod run;
 pub mod sampler;
 pub mod schema;
+pub mod slurm;
 pub mod spec;
 pub mod sweep;
 

@@ -46,6 +46,9 @@ pub struct Matching {
     /// Trial at which each true pair first passed `matched`, indexed as `truth.pairs()`.
     binding: Vec<Option<u64>>,
     pair_index: Vec<Option<usize>>,
+    /// True o-nodes of each t-node and true t-nodes of each o-node.
+    row_true: Vec<Vec<usize>>,
+    col_true: Vec<Vec<usize>>,
 }
 
 impl Matching {
@@ -55,7 +58,9 @@ impl Matching {
         for (k, &(i, j)) in pairs.iter().enumerate() {
             pair_index[i * truth.no + j] = Some(k);
         }
-        let mut m = Self { th, binding: vec![None; pairs.len()], truth, errors: 0, pair_index };
+        let row_true = (0..truth.nt).map(|i| truth.of_t(i).collect()).collect();
+        let col_true = (0..truth.no).map(|j| truth.of_o(j).collect()).collect();
+        let mut m = Self { th, binding: vec![None; pairs.len()], truth, errors: 0, pair_index, row_true, col_true };
         m.errors = m.count_all(learner);
         for (k, &(i, j)) in pairs.iter().enumerate() {
             if learner.weight(i, j) >= th.matched {
@@ -94,17 +99,24 @@ impl Matching {
         e
     }
 
-    fn count_cross(&self, l: &Learner, i: usize, j: Option<usize>) -> u64 {
-        let mut e = 0;
-        for (c, &w) in l.row(i).iter().enumerate() {
-            e += self.th.mismatched(self.truth.is_true(i, c), w) as u64;
+    /// Mismatched connections among `values` (a row or column) whose true entries are `trues`.
+    #[inline]
+    fn count_line(&self, values: &[f64], trues: &[usize]) -> u64 {
+        let wrong = self.th.wrong;
+        let mut e = values.iter().filter(|&&w| !(w <= wrong)).count() as u64;
+        for &k in trues {
+            e -= !(values[k] <= wrong) as u64;
+            e += self.th.mismatched(true, values[k]) as u64;
         }
+        e
+    }
+
+    fn count_cross(&self, l: &Learner, i: usize, j: Option<usize>) -> u64 {
+        let mut e = self.count_line(l.row(i), &self.row_true[i]);
         if let Some(j) = j {
-            for (r, &w) in l.col(j).iter().enumerate() {
-                if r != i {
-                    e += self.th.mismatched(self.truth.is_true(r, j), w) as u64;
-                }
-            }
+            // Column j without its entry in row i, which the row already counted.
+            e += self.count_line(l.col(j), &self.col_true[j]);
+            e -= self.th.mismatched(self.truth.is_true(i, j), l.weight(i, j)) as u64;
         }
         e
     }
@@ -114,23 +126,25 @@ impl Matching {
         self.errors -= self.count_cross(l, i, j);
     }
 
+    fn mark(&mut self, r: usize, c: usize, w: f64, trial: u64) {
+        if let Some(k) = self.pair_index[r * self.truth.no + c] {
+            if self.binding[k].is_none() && w >= self.th.matched {
+                self.binding[k] = Some(trial);
+            }
+        }
+    }
+
     /// Call after that step, at trial `trial`.
     pub fn after(&mut self, l: &Learner, i: usize, j: Option<usize>, trial: u64) {
         self.errors += self.count_cross(l, i, j);
-        let no = self.truth.no;
-        let mark = |r: usize, c: usize, w: f64, binding: &mut Vec<Option<u64>>| {
-            if let Some(k) = self.pair_index[r * no + c] {
-                if binding[k].is_none() && w >= self.th.matched {
-                    binding[k] = Some(trial);
-                }
-            }
-        };
-        for (c, &w) in l.row(i).iter().enumerate() {
-            mark(i, c, w, &mut self.binding);
+        for k in 0..self.row_true[i].len() {
+            let c = self.row_true[i][k];
+            self.mark(i, c, l.weight(i, c), trial);
         }
         if let Some(j) = j {
-            for (r, &w) in l.col(j).iter().enumerate() {
-                mark(r, j, w, &mut self.binding);
+            for k in 0..self.col_true[j].len() {
+                let r = self.col_true[j][k];
+                self.mark(r, j, l.weight(r, j), trial);
             }
         }
     }

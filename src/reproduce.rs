@@ -29,12 +29,17 @@ fn read(dir: &Path, table: &str) -> Result<DataFrame> {
 fn f64s(df: &DataFrame, name: &str) -> Result<Vec<Option<f64>>> {
     let c = df.column(name).map_err(|e| Error::polars(name.to_string(), e))?;
     let s = c.as_materialized_series().cast(&DataType::Float64).map_err(|e| Error::polars(name.to_string(), e))?;
-    Ok(s.f64().map_err(|e| Error::polars(name.to_string(), e))?.into_iter().collect())
+    Ok(s.f64().map_err(|e| Error::polars(name.to_string(), e))?.iter().collect())
 }
 
 fn strs(df: &DataFrame, name: &str) -> Result<Vec<String>> {
     let c = df.column(name).map_err(|e| Error::polars(name.to_string(), e))?;
-    Ok(c.as_materialized_series().str().map_err(|e| Error::polars(name.to_string(), e))?.into_iter().map(|s| s.unwrap_or("").to_string()).collect())
+    Ok(c.as_materialized_series()
+        .str()
+        .map_err(|e| Error::polars(name.to_string(), e))?
+        .iter()
+        .map(|s| s.unwrap_or("").to_string())
+        .collect())
 }
 
 fn pct(x: Option<f64>) -> String {
@@ -62,7 +67,8 @@ fn point_line(points: &DataFrame, row: usize) -> Result<String> {
 fn final_error(dir: &Path) -> Result<(f64, f64, f64)> {
     let cs = read(dir, schema::CURVE_SUMMARY)?;
     let (p, t, m, sd) = (f64s(&cs, "point")?, f64s(&cs, "trial")?, f64s(&cs, "mean")?, f64s(&cs, "sd")?);
-    let k = (0..cs.height()).filter(|&k| p[k] == Some(0.0)).max_by(|&a, &b| t[a].partial_cmp(&t[b]).unwrap()).unwrap_or(0);
+    let k =
+        (0..cs.height()).filter(|&k| p[k] == Some(0.0)).max_by(|&a, &b| t[a].partial_cmp(&t[b]).unwrap()).unwrap_or(0);
     Ok((t[k].unwrap_or(0.0), m[k].unwrap_or(f64::NAN), sd[k].unwrap_or(0.0)))
 }
 
@@ -81,7 +87,8 @@ fn propagation(dir: &Path) -> Result<String> {
         v.sort_by(|a, b| a.partial_cmp(b).unwrap());
         if v.is_empty() { f64::NAN } else { v[v.len() / 2] }
     };
-    let meds: Vec<String> = per.iter_mut().map(|v| if v.is_empty() { "-".into() } else { format!("{:.0}", med(v)) }).collect();
+    let meds: Vec<String> =
+        per.iter_mut().map(|v| if v.is_empty() { "-".into() } else { format!("{:.0}", med(v)) }).collect();
     Ok(format!("median binding trial per t-node 0..{}: {}", n - 1, meds.join(", ")))
 }
 
@@ -104,7 +111,15 @@ fn success_summary(dir: &Path, paper: (f64, f64)) -> Result<String> {
         point_line(&p, best)?
     );
     if let Some(k) = nearest(&p, paper.0, paper.1)? {
-        let _ = write!(out, "; nearest point to the paper's sigma = {}, eta = {} (sigma = {:.3}, eta = {:.3}): {}", paper.0, paper.1, s[k].unwrap_or(0.0), e[k].unwrap_or(0.0), point_line(&p, k)?);
+        let _ = write!(
+            out,
+            "; nearest point to the paper's sigma = {}, eta = {} (sigma = {:.3}, eta = {:.3}): {}",
+            paper.0,
+            paper.1,
+            s[k].unwrap_or(0.0),
+            e[k].unwrap_or(0.0),
+            point_line(&p, k)?
+        );
     }
     Ok(out)
 }
@@ -134,7 +149,7 @@ pub fn reproduce(out: &Path, progress: bool) -> Result<String> {
             eprintln!("{name}: {} runs", sweep.runs());
             run_sweep(&sweep, &dir, Options { shard: Shard::ALL, resume: true, progress })?;
         }
-        crate::report::report(&dir)?;
+        crate::commands::report::report_command(&dir)?;
     }
     let secs = start.elapsed().as_secs_f64();
     let mut s = String::new();
@@ -146,12 +161,33 @@ pub fn reproduce(out: &Path, progress: bool) -> Result<String> {
     let _ = writeln!(s, "| paper claim | what we measured |\n|---|---|");
     let _ = writeln!(s, "| Fig. 7a: one-to-one binding of slide1d 10x10 at 4,000 trials | {} |", point_line(&p1, 0)?);
     let _ = writeln!(s, "| Fig. 7b: one-to-many binding, 12x6 | {} |", point_line(&p2, 0)?);
-    let _ = writeln!(s, "| Fig. 9, 10: arm2d 25x25, 100-run average error near 0 at 100,000 trials | mean error {m3:.2} (sd {sd3:.2}) of 625 connections at trial {t3:.0}; {} |", point_line(&p3, 0)?);
-    let _ = writeln!(s, "| §5.1: binding propagates from the cue nodes at the ends | slide1d 10x10, {} |", propagation(&d("paper-1d"))?);
-    let _ = writeln!(s, "| (not in the paper) success region over sigma x eta, slide1d | {} |", success_summary(&d("success-1d"), (1.0, 0.1))?);
-    let _ = writeln!(s, "| (not in the paper) success region over sigma x eta, arm2d | {} |", success_summary(&d("success-2d"), (3.0, 0.1))?);
+    let _ = writeln!(
+        s,
+        "| Fig. 9, 10: arm2d 25x25, 100-run average error near 0 at 100,000 trials | mean error {m3:.2} (sd {sd3:.2}) of 625 connections at trial {t3:.0}; {} |",
+        point_line(&p3, 0)?
+    );
+    let _ = writeln!(
+        s,
+        "| §5.1: binding propagates from the cue nodes at the ends | slide1d 10x10, {} |",
+        propagation(&d("paper-1d"))?
+    );
+    let _ = writeln!(
+        s,
+        "| (not in the paper) success region over sigma x eta, slide1d | {} |",
+        success_summary(&d("success-1d"), (1.0, 0.1))?
+    );
+    let _ = writeln!(
+        s,
+        "| (not in the paper) success region over sigma x eta, arm2d | {} |",
+        success_summary(&d("success-2d"), (3.0, 0.1))?
+    );
     let _ = writeln!(s, "| (not in the paper) rules on slide1d | {} |", rules_summary(&d("rules"))?);
     let _ = writeln!(s, "| (not in the paper) rules on arm2d | {} |", rules_summary(&d("rules-2d"))?);
     let _ = writeln!(s, "\nAll sweeps ran (or were found complete) in {secs:.1} s.");
+    let doc = format!(
+        "# Measured claims\n\nGenerated by `crossanchor reproduce` from the tables in this folder; do not edit. \
+         Each sweep's own `REPORT.md` has its figures and numbers.\n\n{s}"
+    );
+    crate::fsutil::write_atomic(&out.join("SUMMARY.md"), |w| w.write_all(doc.as_bytes()))?;
     Ok(s)
 }

@@ -255,9 +255,8 @@ pub fn run(
         zero.update(matching.errors(), t);
     };
     let state = State { learner: &learner, matching: &matching };
-    let bindings = |m: &Matching| {
-        truth.pairs().into_iter().zip(m.binding_trials()).map(|((i, j), b)| (i, j, *b)).collect()
-    };
+    let bindings =
+        |m: &Matching| truth.pairs().into_iter().zip(m.binding_trials()).map(|((i, j), b)| (i, j, *b)).collect();
     match termination {
         Termination::Diverged(at) => Outcome {
             status: crate::run::Status::Diverged,

@@ -35,7 +35,8 @@ pub const META_SPEC_HASH: &str = "crossanchor.spec_hash";
 pub const META_ENGINE: &str = "crossanchor.engine_version";
 pub const META_COMMIT: &str = "crossanchor.git_commit";
 pub const META_RNG: &str = "crossanchor.rng";
-pub const RNG_NAME: &str = "Xoshiro256PlusPlus; run seed = mix(mix(mix(spec_seed) ^ point) ^ replicate), mix = SplitMix64 finaliser";
+pub const RNG_NAME: &str =
+    "Xoshiro256PlusPlus; run seed = mix(mix(mix(spec_seed) ^ point) ^ replicate), mix = SplitMix64 finaliser";
 
 /// The file of a merged table in a sweep folder.
 pub fn table_file(table: &str) -> String {

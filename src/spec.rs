@@ -57,6 +57,7 @@ struct RawRun {
     #[serde(default = "one")]
     snapshot_replicates: u64,
     early_stop: Option<u64>,
+    chunk_runs: Option<u64>,
 }
 
 fn one() -> u64 {
@@ -161,6 +162,8 @@ pub struct RunSection {
     pub snapshots: Vec<u64>,
     pub snapshot_replicates: u64,
     pub early_stop: Option<u64>,
+    /// Runs per chunk (a part written at once); `None` picks it from the sweep's size.
+    pub chunk_runs: Option<u64>,
 }
 
 /// Everything one grid point runs with.
@@ -261,7 +264,9 @@ fn apply_overrides(table: &mut toml::Table, sets: &[String]) -> Result<()> {
         let mut t = &mut *table;
         for p in &parts[..parts.len() - 1] {
             let entry = t.entry(p.clone()).or_insert_with(|| toml::Value::Table(toml::Table::new()));
-            t = entry.as_table_mut().ok_or_else(|| Error::config(format!("--set {k}"), format!("{p} is not a table")))?;
+            t = entry
+                .as_table_mut()
+                .ok_or_else(|| Error::config(format!("--set {k}"), format!("{p} is not a table")))?;
         }
         t.insert(parts.last().expect("non-empty key").clone(), parse_override_value(&v));
     }
@@ -350,7 +355,8 @@ fn axis(path: &str, raw: &RawAxis) -> Result<Axis> {
 }
 
 /// Keys a grid axis may sweep, besides the body's geometry parameters.
-const LEARNER_KEYS: [&str; 9] = ["rule", "eta", "eta_t", "eta_o", "sigma", "sigma_t", "sigma_o", "no_occlusion", "init"];
+const LEARNER_KEYS: [&str; 9] =
+    ["rule", "eta", "eta_t", "eta_o", "sigma", "sigma_t", "sigma_o", "no_occlusion", "init"];
 
 fn num(path: &str, v: &Value) -> Result<f64> {
     match v {
@@ -402,7 +408,9 @@ fn assign(cfg: &mut PointConfig, run: &mut RunSection, path: &str, v: &Value) ->
                 }
                 "sigma_t" => l.sigma_t = num(key, v)?,
                 "sigma_o" => l.sigma_o = num(key, v)?,
-                _ => return Err(Error::config(key, format!("unknown learner key; known: {}", LEARNER_KEYS.join(", ")))),
+                _ => {
+                    return Err(Error::config(key, format!("unknown learner key; known: {}", LEARNER_KEYS.join(", "))));
+                }
             }
             Ok(())
         }
@@ -496,7 +504,11 @@ fn validate(raw: RawSpec, canonical: String, hash: String, max_runs: u64) -> Res
         snapshots: rr.snapshots,
         snapshot_replicates: rr.snapshot_replicates,
         early_stop: rr.early_stop,
+        chunk_runs: rr.chunk_runs,
     };
+    if rr.chunk_runs == Some(0) {
+        return Err(Error::config("run.chunk_runs", "must be >= 1 (or leave it out)"));
+    }
     let thresholds = Thresholds {
         wrong: raw.metrics.wrong_threshold.unwrap_or(Thresholds::default().wrong),
         matched: raw.metrics.matched_threshold.unwrap_or(Thresholds::default().matched),
@@ -514,7 +526,10 @@ fn validate(raw: RawSpec, canonical: String, hash: String, max_runs: u64) -> Res
         }
         if axes.iter().any(|a| a.values.len() != axes[0].values.len()) {
             let sizes: Vec<String> = axes.iter().map(|a| format!("{} has {}", a.path, a.values.len())).collect();
-            return Err(Error::config(format!("grid.zip[{z}]"), format!("zipped axes must have equal lengths ({})", sizes.join(", "))));
+            return Err(Error::config(
+                format!("grid.zip[{z}]"),
+                format!("zipped axes must have equal lengths ({})", sizes.join(", ")),
+            ));
         }
         dims.push(Dim::Zip(axes));
     }
@@ -528,10 +543,17 @@ fn validate(raw: RawSpec, canonical: String, hash: String, max_runs: u64) -> Res
     let n_points = sizes.iter().try_fold(1u64, |acc, &s| acc.checked_mul(s as u64)).unwrap_or(u64::MAX);
     let n_runs = n_points.saturating_mul(raw.replicates);
     if n_runs > max_runs {
-        let prod = if sizes.is_empty() { "1".to_string() } else { sizes.iter().map(|s| s.to_string()).collect::<Vec<_>>().join(" x ") };
+        let prod = if sizes.is_empty() {
+            "1".to_string()
+        } else {
+            sizes.iter().map(|s| s.to_string()).collect::<Vec<_>>().join(" x ")
+        };
         return Err(Error::config(
             "grid",
-            format!("{prod} = {n_points} points x {} replicates = {n_runs} runs exceeds the cap of {max_runs}; shrink the grid or raise --max-runs", raw.replicates),
+            format!(
+                "{prod} = {n_points} points x {} replicates = {n_runs} runs exceeds the cap of {max_runs}; shrink the grid or raise --max-runs",
+                raw.replicates
+            ),
         ));
     }
     // Expand and validate every point (first axis slowest).
@@ -573,5 +595,15 @@ fn validate(raw: RawSpec, canonical: String, hash: String, max_runs: u64) -> Res
     if let Some(&t) = run.snapshots.iter().find(|&&t| t > max_trials) {
         return Err(Error::config("run.snapshots", format!("trial {t} is beyond run.trials = {max_trials}")));
     }
-    Ok(Sweep { name: raw.name, description: raw.description, seed: raw.seed, replicates: raw.replicates, run, dims, points, canonical, hash })
+    Ok(Sweep {
+        name: raw.name,
+        description: raw.description,
+        seed: raw.seed,
+        replicates: raw.replicates,
+        run,
+        dims,
+        points,
+        canonical,
+        hash,
+    })
 }

@@ -12,7 +12,15 @@ fn learner_matches_golden_trace_for_all_rules() {
     let mut learners: Vec<(Rule, Learner)> = Rule::ALL
         .iter()
         .map(|&rule| {
-            let p = LearnerParams { rule, eta: 0.1, eta_t: 0.5, eta_o: 0.25, sigma_t: 0.7, sigma_o: 1.3, ..Default::default() };
+            let p = LearnerParams {
+                rule,
+                eta: 0.1,
+                eta_t: 0.5,
+                eta_o: 0.25,
+                sigma_t: 0.7,
+                sigma_o: 1.3,
+                ..Default::default()
+            };
             (rule, Learner::new(4, 3, p.validate().unwrap()))
         })
         .collect();

@@ -15,11 +15,18 @@ pub const PARAMS: &[ParamDef] = &[
     p("camera_x", 0.2, "m", "camera head position, x", f64::NEG_INFINITY, true),
     p("camera_y", 0.2, "m", "camera head position, y", f64::NEG_INFINITY, true),
     p("camera_distance", 0.5, "m", "camera head distance in front of the patch (z)", 0.0, false),
-    p("shoulder_x", -0.1, "m", "shoulder position, x (outside the patch)", f64::NEG_INFINITY, true),
+    p("shoulder_x", -0.4, "m", "shoulder position, x (outside the patch)", f64::NEG_INFINITY, true),
     p("shoulder_y", 0.2, "m", "shoulder position, y", f64::NEG_INFINITY, true),
     p("shoulder_z", 0.06, "m", "shoulder distance in front of the patch (z)", 0.0, false),
-    p("link_reach", 0.08, "m", "length of the link in view, from the contact toward the shoulder; beyond it the arm rises out of the line of sight", 0.0, true),
-    p("link_radius", 0.04, "m", "radius of the capsule link; its end cap rests on the patch", 0.0, false),
+    p(
+        "link_reach",
+        0.04,
+        "m",
+        "length of the link in view, from the contact toward the shoulder; beyond it the arm rises out of the line of sight",
+        0.0,
+        true,
+    ),
+    p("link_radius", 0.03, "m", "radius of the capsule link; its end cap rests on the patch", 0.0, false),
     p("resolution", 8.0, "points", "quadrature points per node and axis for the event table", 2.0, true),
 ];
 
@@ -147,7 +154,10 @@ impl Arm2d {
             ));
         }
         if shoulder[2] <= radius {
-            return Err(Error::config("body.shoulder_z", "the shoulder must be in front of the patch: shoulder_z > link_radius"));
+            return Err(Error::config(
+                "body.shoulder_z",
+                "the shoulder must be in front of the patch: shoulder_z > link_radius",
+            ));
         }
         if camera[2] <= shoulder[2] + radius {
             return Err(Error::config(

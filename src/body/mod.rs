@@ -50,9 +50,10 @@ impl BodyKind {
 impl std::str::FromStr for BodyKind {
     type Err = Error;
     fn from_str(s: &str) -> Result<Self> {
-        BodyKind::ALL.into_iter().find(|k| k.name() == s).ok_or_else(|| {
-            Error::config("body", format!("unknown body {s:?}; known bodies: slide1d, arm2d"))
-        })
+        BodyKind::ALL
+            .into_iter()
+            .find(|k| k.name() == s)
+            .ok_or_else(|| Error::config("body", format!("unknown body {s:?}; known bodies: slide1d, arm2d")))
     }
 }
 
@@ -82,7 +83,11 @@ impl BodySpec {
         match key {
             "nt" | "no" => {
                 let n = node_count(&format!("body.{key}"), value)?;
-                if key == "nt" { self.nt = n } else { self.no = n }
+                if key == "nt" {
+                    self.nt = n
+                } else {
+                    self.no = n
+                }
                 Ok(())
             }
             _ => self.params.set(self.kind.name(), key, value),

@@ -15,8 +15,22 @@ pub const PARAMS: &[ParamDef] = &[
     p("link_depth", 0.01, "m", "height of the link's centre line above the trunk", 0.0, true),
     p("link_thickness", 0.01, "m", "thickness of the link", 0.0, true),
     p("effector_radius", 0.015, "m", "radius of the round end-effector resting on the trunk", 0.0, true),
-    p("link_reach", 0.03, "m", "length of the link in view, from the end-effector toward the shoulder; beyond it the arm rises out of the line of sight", 0.0, true),
-    p("shoulder_x", -0.1, "m", "shoulder position along the trunk axis (beyond the left end: < 0)", f64::NEG_INFINITY, true),
+    p(
+        "link_reach",
+        0.03,
+        "m",
+        "length of the link in view, from the end-effector toward the shoulder; beyond it the arm rises out of the line of sight",
+        0.0,
+        true,
+    ),
+    p(
+        "shoulder_x",
+        -0.1,
+        "m",
+        "shoulder position along the trunk axis (beyond the left end: < 0)",
+        f64::NEG_INFINITY,
+        true,
+    ),
     p("resolution", 512.0, "points", "quadrature points per double-touching node for the event table", 2.0, true),
 ];
 
@@ -75,7 +89,10 @@ impl Slide1d {
             ));
         }
         if s.shoulder >= 0.0 {
-            return Err(Error::config("body.shoulder_x", "the shoulder must lie beyond the left end of the trunk (< 0)"));
+            return Err(Error::config(
+                "body.shoulder_x",
+                "the shoulder must lie beyond the left end of the trunk (< 0)",
+            ));
         }
         Ok(s)
     }
@@ -167,11 +184,7 @@ impl Slide1d {
                 // Union of the two intervals, clipped to the trunk.
                 let mut ivs = vec![a, b];
                 ivs.sort_by(|x, y| x.0.total_cmp(&y.0));
-                let merged = if ivs[1].0 <= ivs[0].1 {
-                    vec![(ivs[0].0, ivs[0].1.max(ivs[1].1))]
-                } else {
-                    ivs
-                };
+                let merged = if ivs[1].0 <= ivs[0].1 { vec![(ivs[0].0, ivs[0].1.max(ivs[1].1))] } else { ivs };
                 for (lo, hi) in merged {
                     let (lo, hi) = (lo.max(0.0), hi.min(len));
                     if hi <= lo {

@@ -102,10 +102,7 @@ impl Truth {
     }
 
     pub fn pairs(&self) -> Vec<(usize, usize)> {
-        (0..self.nt)
-            .flat_map(|i| (0..self.no).map(move |j| (i, j)))
-            .filter(|&(i, j)| self.is_true(i, j))
-            .collect()
+        (0..self.nt).flat_map(|i| (0..self.no).map(move |j| (i, j))).filter(|&(i, j)| self.is_true(i, j)).collect()
     }
 
     /// True o-nodes of t-node `i`.

@@ -22,7 +22,9 @@ pub fn describe(spec: &BodySpec, body: &Body, table: &EventTable, tol: f64, thre
     let (nt, no) = body.nodes();
     s += &format!("body {}  N_t = {nt}  N_o = {no}\n", spec.kind);
     if let Some(((tc, tr), (oc, or))) = body.grids() {
-        s += &format!("layout: t-nodes on a {tc} x {tr} grid, o-nodes on a {oc} x {or} grid (index = row * cols + col)\n");
+        s += &format!(
+            "layout: t-nodes on a {tc} x {tr} grid, o-nodes on a {oc} x {or} grid (index = row * cols + col)\n"
+        );
     }
     s += "parameters:\n";
     for (d, (_, v)) in spec.params.defs().iter().zip(spec.params.iter()) {
@@ -61,7 +63,9 @@ pub fn describe(spec: &BodySpec, body: &Body, table: &EventTable, tol: f64, thre
     s += "\n";
     let cues = table.cues(threshold);
     let strict = table.cues(0.0);
-    s += &format!("cue nodes (exactly one candidate partner; candidate = at least {threshold} of the node's strongest co-occurrence):\n");
+    s += &format!(
+        "cue nodes (exactly one candidate partner; candidate = at least {threshold} of the node's strongest co-occurrence):\n"
+    );
     s += &format!("  double-touching layer: {:?}\n", cues.t);
     s += &format!("  self-occlusion layer:  {:?}\n", cues.o);
     s += &format!("  strict (any non-zero co-occurrence): t {:?}, o {:?}\n", strict.t, strict.o);

@@ -56,7 +56,10 @@ pub fn learn(a: &LearnArgs) -> Result<()> {
                 }
                 l.step(e.t, j);
                 if !l.is_sane() {
-                    return Err(Error::config("learner.rule", format!("weights diverged at trial {} (winner-delta can diverge; try self-decay)", e.trial)));
+                    return Err(Error::config(
+                        "learner.rule",
+                        format!("weights diverged at trial {} (winner-delta can diverge; try self-decay)", e.trial),
+                    ));
                 }
                 if let Some(m) = m.as_mut() {
                     m.after(&l, e.t, Some(j), e.trial);

@@ -2,7 +2,9 @@
 
 pub mod body;
 pub mod learn;
+pub mod report;
 pub mod run;
+pub mod slurm;
 pub mod sweep;
 
 use crate::cli::{BodyCommand, Cli, Command};
@@ -12,10 +14,15 @@ use crate::error::Result;
 pub fn dispatch(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Body(BodyCommand::Show(a)) => body::show(&a),
-        Command::Body(BodyCommand::Table { body: b, out, truth, force }) => body::table(&b, &out, truth.as_deref(), force),
+        Command::Body(BodyCommand::Table { body: b, out, truth, force }) => {
+            body::table(&b, &out, truth.as_deref(), force)
+        }
         Command::Learn(a) => learn::learn(&a),
         Command::Run(a) => run::run(&a),
         Command::Sweep(a) => sweep::sweep(&a),
+        Command::Slurm(a) => slurm::slurm(&a),
         Command::Merge { dir } => sweep::merge(&dir),
+        Command::Reproduce { out, quiet } => crate::reproduce::reproduce(&out, !quiet).map(|s| print!("{s}")),
+        Command::Report { dir } => report::report_command(&dir),
     }
 }

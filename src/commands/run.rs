@@ -9,13 +9,35 @@ use crate::run::{RunPlan, Termination, run_with_learner};
 use crate::sampler::{EventSource, TableSampler};
 
 pub fn run(a: &RunArgs) -> Result<()> {
-    let spec = body_spec(a.body.as_deref().unwrap_or("slide1d"), a.nt, a.no, &a.set)?;
-    let params = a.learner.apply(LearnerParams::default())?;
+    let (spec, params, plan, seed) = match &a.spec {
+        Some(path) => {
+            let sweep = crate::spec::load(path, &[], u64::MAX)?;
+            let cfg = sweep.points.get(a.point as usize).ok_or_else(|| {
+                crate::Error::config(
+                    "--point",
+                    format!("the sweep has {} grid points (0..{})", sweep.points.len(), sweep.points.len() - 1),
+                )
+            })?;
+            if a.replicate >= sweep.replicates {
+                return Err(crate::Error::config(
+                    "--replicate",
+                    format!("the sweep has {} replicates", sweep.replicates),
+                ));
+            }
+            let seed = a.seed.unwrap_or_else(|| crate::run::run_seed(sweep.seed, a.point, a.replicate));
+            (cfg.body.clone(), a.learner.apply(cfg.learner)?, cfg.plan.clone(), seed)
+        }
+        None => {
+            let spec = body_spec(a.body.as_deref().unwrap_or("slide1d"), a.nt, a.no, &a.set)?;
+            let plan =
+                RunPlan { trials: a.trials.unwrap_or(4000), early_stop: None, thresholds: Thresholds::default() };
+            (spec, a.learner.apply(LearnerParams::default())?, plan, a.seed.unwrap_or(1))
+        }
+    };
     let body = spec.build()?;
-    let plan = RunPlan { trials: a.trials.unwrap_or(4000), early_stop: None, thresholds: Thresholds::default() };
-    let seed = a.seed.unwrap_or(1);
     let truth = body.truth();
-    let source = if a.direct { EventSource::Direct(body.clone()) } else { EventSource::Table(TableSampler::new(&body.table())) };
+    let source =
+        if a.direct { EventSource::Direct(body.clone()) } else { EventSource::Table(TableSampler::new(&body.table())) };
     let (out, learner) = run_with_learner(&source, &truth, params, &plan, seed);
     println!(
         "body {} {}x{}  rule {}  eta {} eta_t {} eta_o {} sigma_t {} sigma_o {}  trials {}  seed {seed}{}",
@@ -50,7 +72,9 @@ pub fn run(a: &RunArgs) -> Result<()> {
 /// true pairs in brackets.
 pub fn heatmap(l: &Learner, truth: &Truth) -> String {
     const SHADES: [char; 5] = [' ', '░', '▒', '▓', '█'];
-    let mut s = String::from("W (rows: double-touching nodes, columns: self-occlusion nodes; [ ] = true pair; shade 0 ' ' .. 1 '█'):\n");
+    let mut s = String::from(
+        "W (rows: double-touching nodes, columns: self-occlusion nodes; [ ] = true pair; shade 0 ' ' .. 1 '█'):\n",
+    );
     for i in 0..l.nt() {
         s += &format!("{i:>4} ");
         for j in 0..l.no() {

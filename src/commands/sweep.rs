@@ -9,13 +9,21 @@ use std::path::Path;
 /// The shard and thread count of `--shard auto`, from Slurm's environment.
 pub fn slurm_shard(env: impl Fn(&str) -> Option<String>) -> Result<(Shard, Option<usize>)> {
     let get = |k: &str| -> Result<u64> {
-        let v = env(k).ok_or_else(|| Error::config("--shard auto", format!("{k} is not set: --shard auto only works inside a Slurm array job; use --shard K/N elsewhere")))?;
+        let v = env(k).ok_or_else(|| {
+            Error::config(
+                "--shard auto",
+                format!("{k} is not set: --shard auto only works inside a Slurm array job; use --shard K/N elsewhere"),
+            )
+        })?;
         v.trim().parse().map_err(|_| Error::config("--shard auto", format!("{k}={v:?} is not a whole number")))
     };
     let index = get("SLURM_ARRAY_TASK_ID")?;
     let count = get("SLURM_ARRAY_TASK_COUNT")?;
     if index >= count {
-        return Err(Error::config("--shard auto", format!("SLURM_ARRAY_TASK_ID={index} is not below SLURM_ARRAY_TASK_COUNT={count}")));
+        return Err(Error::config(
+            "--shard auto",
+            format!("SLURM_ARRAY_TASK_ID={index} is not below SLURM_ARRAY_TASK_COUNT={count}"),
+        ));
     }
     let threads = env("SLURM_CPUS_PER_TASK").and_then(|v| v.trim().parse().ok());
     Ok((Shard { index, count }, threads))
@@ -27,7 +35,10 @@ pub fn set_threads(n: Option<usize>) -> Result<()> {
         if n == 0 {
             return Err(Error::config("--threads", "must be >= 1"));
         }
-        rayon::ThreadPoolBuilder::new().num_threads(n).build_global().map_err(|e| Error::config("--threads", e.to_string()))?;
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build_global()
+            .map_err(|e| Error::config("--threads", e.to_string()))?;
     }
     Ok(())
 }
@@ -47,7 +58,14 @@ pub fn sweep(a: &SweepArgs) -> Result<()> {
     if s.already_complete {
         eprintln!("{}: already complete in {} (nothing to do)", sweep.name, a.out.display());
     } else if let Some(m) = &s.merged {
-        eprintln!("{}: {} runs, {} converged, {} diverged; tables in {}", sweep.name, m.runs, m.converged, m.diverged, a.out.display());
+        eprintln!(
+            "{}: {} runs, {} converged, {} diverged; tables in {}",
+            sweep.name,
+            m.runs,
+            m.converged,
+            m.diverged,
+            a.out.display()
+        );
     } else {
         eprintln!(
             "{}: shard {shard} ran {} of {} chunks; run `crossanchor merge {}` once every shard is done",

@@ -79,8 +79,14 @@ pub fn build(cols: &[ParamCol], configs: &[PointConfig], points: &[u32]) -> Vec<
             let vals = points.iter().map(|&p| value(&configs[p as usize], &c.name));
             let name = PlSmallStr::from(c.name.as_str());
             match c.kind {
-                Kind::Float => Column::new(name, vals.map(|v| if let Value::Num(x) = v { x } else { f64::NAN }).collect::<Vec<f64>>()),
-                Kind::Int => Column::new(name, vals.map(|v| if let Value::Num(x) = v { x as i64 } else { 0 }).collect::<Vec<i64>>()),
+                Kind::Float => Column::new(
+                    name,
+                    vals.map(|v| if let Value::Num(x) = v { x } else { f64::NAN }).collect::<Vec<f64>>(),
+                ),
+                Kind::Int => Column::new(
+                    name,
+                    vals.map(|v| if let Value::Num(x) = v { x as i64 } else { 0 }).collect::<Vec<i64>>(),
+                ),
                 Kind::Str => Column::new(name, vals.map(|v| v.to_string()).collect::<Vec<String>>()),
             }
         })

@@ -44,7 +44,9 @@ impl Manifest {
             return Ok(None);
         }
         let s = std::fs::read_to_string(&p).map_err(|e| Error::file(&p, format!("cannot read: {e}")))?;
-        toml::from_str(&s).map(Some).map_err(|e| Error::file(&p, format!("not a crossanchor manifest: {}", e.message())))
+        toml::from_str(&s)
+            .map(Some)
+            .map_err(|e| Error::file(&p, format!("not a crossanchor manifest: {}", e.message())))
     }
 
     pub fn write(&self, dir: &Path) -> Result<()> {

@@ -39,21 +39,38 @@ pub fn finished_chunks(dir: &Path) -> Vec<u64> {
 pub fn check_parts(dir: &Path, m: &Manifest) -> Result<()> {
     let parts = dir.join(PARTS_DIR);
     let mut present = vec![false; m.plan.chunks as usize];
-    for e in std::fs::read_dir(&parts).map_err(|e| Error::file(&parts, format!("no parts to merge ({e}); run the sweep first")))? {
+    for e in std::fs::read_dir(&parts)
+        .map_err(|e| Error::file(&parts, format!("no parts to merge ({e}); run the sweep first")))?
+    {
         let e = e.map_err(|e| Error::file(&parts, e))?;
         let name = e.file_name().to_string_lossy().into_owned();
         if name.starts_with(".tmp-") {
             continue; // a chunk in flight or left by a killed process; never merged
         }
         let Some(c) = parse_chunk_name(&name).filter(|&c| c < m.plan.chunks) else {
-            return Err(Error::file(e.path(), "unexpected entry in parts/: not a chunk of this sweep's plan; remove it"));
+            return Err(Error::file(
+                e.path(),
+                "unexpected entry in parts/: not a chunk of this sweep's plan; remove it",
+            ));
         };
         match chunk_hash(&e.path()) {
             Some(h) if h == m.spec_hash => {}
             Some(h) => {
-                return Err(Error::file(e.path(), format!("belongs to another spec (hash {}), not {}; remove it and rerun its chunk", &h[..12.min(h.len())], &m.spec_hash[..12])));
+                return Err(Error::file(
+                    e.path(),
+                    format!(
+                        "belongs to another spec (hash {}), not {}; remove it and rerun its chunk",
+                        &h[..12.min(h.len())],
+                        &m.spec_hash[..12]
+                    ),
+                ));
             }
-            None => return Err(Error::file(e.path(), "incomplete chunk folder (no chunk.toml); remove it and rerun with --resume")),
+            None => {
+                return Err(Error::file(
+                    e.path(),
+                    "incomplete chunk folder (no chunk.toml); remove it and rerun with --resume",
+                ));
+            }
         }
         for t in PART_TABLES {
             let f = e.path().join(schema::table_file(t));
@@ -82,8 +99,8 @@ fn missing_error(dir: &Path, m: &Manifest, missing: &[u64]) -> Error {
             list(&shards),
             dir.display()
         );
-        if dir.join("sweep.sbatch").exists() {
-            msg += &format!(" or `sbatch --array={} {}`", list(&shards), dir.join("sweep.sbatch").display());
+        if let Some(cmd) = crate::slurm::rerun_hint(dir, n, &shards) {
+            msg += &format!(" or `{cmd}`");
         }
     }
     if shard_counts(dir).is_empty() {
@@ -137,7 +154,8 @@ fn concat_table(dir: &Path, m: &Manifest, table: &str) -> Result<u64> {
 }
 
 fn scan(path: PathBuf) -> Result<LazyFrame> {
-    LazyFrame::scan_parquet(PlRefPath::new(path.to_string_lossy().as_ref()), ScanArgsParquet::default()).map_err(pl("scanning"))
+    LazyFrame::scan_parquet(PlRefPath::new(path.to_string_lossy().as_ref()), ScanArgsParquet::default())
+        .map_err(pl("scanning"))
 }
 
 fn quantiles(name: &str, prefix: &str) -> Vec<Expr> {
@@ -170,21 +188,35 @@ pub struct MergeSummary {
 
 /// Builds the final tables of `dir` from its parts.
 pub fn merge(dir: &Path) -> Result<MergeSummary> {
-    let m = Manifest::read(dir)?.ok_or_else(|| Error::file(dir, "not a sweep folder (no manifest.toml); run `crossanchor sweep SPEC --out DIR` first"))?;
+    let m = Manifest::read(dir)?.ok_or_else(|| {
+        Error::file(dir, "not a sweep folder (no manifest.toml); run `crossanchor sweep SPEC --out DIR` first")
+    })?;
     check_parts(dir, &m)?;
     for t in PART_TABLES {
         let rows = concat_table(dir, &m, t)?;
         if t == RUNS && rows != m.plan.runs {
-            return Err(Error::file(dir.join("parts"), format!("parts hold {rows} runs, the plan has {}: duplicated or foreign parts", m.plan.runs)));
+            return Err(Error::file(
+                dir.join("parts"),
+                format!("parts hold {rows} runs, the plan has {}: duplicated or foreign parts", m.plan.runs),
+            ));
         }
     }
     let runs = scan(dir.join(schema::table_file(RUNS)))?;
-    let keys = runs.clone().select([col("point"), col("replicate")]).unique(None, UniqueKeepStrategy::Any).collect().map_err(pl("checking run keys"))?;
+    let keys = runs
+        .clone()
+        .select([col("point"), col("replicate")])
+        .unique(None, UniqueKeepStrategy::Any)
+        .collect()
+        .map_err(pl("checking run keys"))?;
     if keys.height() as u64 != m.plan.runs {
-        return Err(Error::file(dir.join("parts"), "duplicated runs (the same point and replicate twice): remove the duplicated chunk folders"));
+        return Err(Error::file(
+            dir.join("parts"),
+            "duplicated runs (the same point and replicate twice): remove the duplicated chunk folders",
+        ));
     }
     // Parameter columns are every runs column between `seed` and `rule`.
-    let names: Vec<String> = runs.clone().collect_schema().map_err(pl("reading schema"))?.iter_names().map(|n| n.to_string()).collect();
+    let names: Vec<String> =
+        runs.clone().collect_schema().map_err(pl("reading schema"))?.iter_names().map(|n| n.to_string()).collect();
     let lo = names.iter().position(|n| n == "seed").expect("seed column") + 1;
     let hi = names.iter().position(|n| n == "rule").expect("rule column");
     let mut aggs: Vec<Expr> = names[lo..hi].iter().map(|n| col(n.as_str()).first()).collect();
@@ -204,12 +236,18 @@ pub fn merge(dir: &Path) -> Result<MergeSummary> {
     let points = runs
         .group_by([col("point")])
         .agg(aggs)
-        .with_columns([p().alias("success_rate"), (centre() - half()).alias("success_lo"), (centre() + half()).alias("success_hi")])
+        .with_columns([
+            p().alias("success_rate"),
+            (centre() - half()).alias("success_lo"),
+            (centre() + half()).alias("success_hi"),
+        ])
         .sort(["point"], Default::default())
         .collect()
         .map_err(pl("aggregating points"))?;
-    let converged: f64 = points.column("converged").map_err(pl("points"))?.as_materialized_series().sum::<f64>().unwrap_or(0.0);
-    let diverged: f64 = points.column("diverged").map_err(pl("points"))?.as_materialized_series().sum::<f64>().unwrap_or(0.0);
+    let converged: f64 =
+        points.column("converged").map_err(pl("points"))?.as_materialized_series().sum::<f64>().unwrap_or(0.0);
+    let diverged: f64 =
+        points.column("diverged").map_err(pl("points"))?.as_materialized_series().sum::<f64>().unwrap_or(0.0);
     write_frame(dir, POINTS, points, &m.spec_hash)?;
     let e = || col("errors").cast(DataType::Float64);
     let summary = scan(dir.join(schema::table_file(crate::schema::CURVES)))?

@@ -59,9 +59,15 @@ pub fn manifest_for(sweep: &Sweep) -> Manifest {
         scales: sweep
             .dims
             .iter()
-            .flat_map(|d| d.axes().iter().map(|a| if a.scale == crate::spec::Scale::Log { "log".into() } else { "linear".into() }))
+            .flat_map(|d| {
+                d.axes().iter().map(|a| if a.scale == crate::spec::Scale::Log { "log".into() } else { "linear".into() })
+            })
             .collect(),
-        plan: ChunkPlan::new(sweep.runs()),
+        plan: ChunkPlan::new(
+            sweep.runs(),
+            sweep.points.iter().map(|p| p.plan.trials).max().unwrap_or(1),
+            sweep.run.chunk_runs,
+        ),
         spec: sweep.canonical.clone(),
     }
 }
@@ -70,9 +76,10 @@ pub fn manifest_for(sweep: &Sweep) -> Manifest {
 pub fn is_complete(dir: &Path, sweep: &Sweep) -> bool {
     let want = manifest_for(sweep);
     match Manifest::read(dir) {
-        Ok(Some(m)) if m.same_sweep(&want) => {
-            crate::schema::PART_TABLES.iter().chain(&[crate::schema::POINTS, crate::schema::CURVE_SUMMARY]).all(|t| dir.join(crate::schema::table_file(t)).exists())
-        }
+        Ok(Some(m)) if m.same_sweep(&want) => crate::schema::PART_TABLES
+            .iter()
+            .chain(&[crate::schema::POINTS, crate::schema::CURVE_SUMMARY])
+            .all(|t| dir.join(crate::schema::table_file(t)).exists()),
         _ => false,
     }
 }
@@ -87,7 +94,10 @@ fn prepare(dir: &Path, want: &Manifest, opts: &Options) -> Result<()> {
             Some(m) if m.same_sweep(want) => {
                 let sharded = opts.shard.count > 1;
                 if !opts.resume && !sharded && !merge::finished_chunks(dir).is_empty() {
-                    return Err(Error::file(dir, "holds an unfinished run of this sweep; pass --resume to continue it"));
+                    return Err(Error::file(
+                        dir,
+                        "holds an unfinished run of this sweep; pass --resume to continue it",
+                    ));
                 }
                 return Ok(());
             }
@@ -101,12 +111,16 @@ fn prepare(dir: &Path, want: &Manifest, opts: &Options) -> Result<()> {
             }
             None => {
                 if std::fs::read_dir(dir).map_err(|e| Error::file(dir, e))?.next().is_some() {
-                    return Err(Error::file(dir, "is not empty and holds no sweep; choose a new or empty --out folder"));
+                    return Err(Error::file(
+                        dir,
+                        "is not empty and holds no sweep; choose a new or empty --out folder",
+                    ));
                 }
             }
         }
     }
-    std::fs::create_dir_all(dir.join(crate::schema::PARTS_DIR)).map_err(|e| Error::file(dir, format!("cannot create: {e}")))?;
+    std::fs::create_dir_all(dir.join(crate::schema::PARTS_DIR))
+        .map_err(|e| Error::file(dir, format!("cannot create: {e}")))?;
     want.write(dir)
 }
 
@@ -119,7 +133,15 @@ fn source_key(b: &BodySpec) -> String {
 pub fn run_sweep(sweep: &Sweep, dir: &Path, opts: Options) -> Result<Summary> {
     let want = manifest_for(sweep);
     if is_complete(dir, sweep) && !opts.resume {
-        return Ok(Summary { chunks_run: 0, chunks_total: want.plan.chunks, runs_run: 0, trials_run: 0, seconds: 0.0, merged: None, already_complete: true });
+        return Ok(Summary {
+            chunks_run: 0,
+            chunks_total: want.plan.chunks,
+            runs_run: 0,
+            trials_run: 0,
+            seconds: 0.0,
+            merged: None,
+            already_complete: true,
+        });
     }
     prepare(dir, &want, &opts)?;
     let plan = want.plan;
@@ -141,8 +163,12 @@ pub fn run_sweep(sweep: &Sweep, dir: &Path, opts: Options) -> Result<Summary> {
             }
         }
     }
-    let truths: HashMap<String, crate::body::Truth> =
-        sweep.points.iter().map(|p| (source_key(&p.body), p.body.build().map(|b| b.truth()))).map(|(k, t)| t.map(|t| (k, t))).collect::<Result<_>>()?;
+    let truths: HashMap<String, crate::body::Truth> = sweep
+        .points
+        .iter()
+        .map(|p| (source_key(&p.body), p.body.build().map(|b| b.truth())))
+        .map(|(k, t)| t.map(|t| (k, t)))
+        .collect::<Result<_>>()?;
     let params = columns::param_columns(sweep);
     let total_runs: u64 = todo.iter().map(|&c| plan.range(c).count() as u64).sum();
     let bar = progress::Progress::new(total_runs, opts.progress);
@@ -159,7 +185,11 @@ pub fn run_sweep(sweep: &Sweep, dir: &Path, opts: Options) -> Result<Summary> {
                     let key = source_key(&cfg.body);
                     let seed = run_seed(sweep.seed, point, replicate);
                     let mut curve = CurveObserver::new(sweep.run.curve_every, cfg.plan.trials);
-                    let snaps = if replicate < sweep.run.snapshot_replicates { sweep.run.snapshots.clone() } else { Vec::new() };
+                    let snaps = if replicate < sweep.run.snapshot_replicates {
+                        sweep.run.snapshots.clone()
+                    } else {
+                        Vec::new()
+                    };
                     let mut snap = SnapshotObserver::new(snaps);
                     let mut obs: [&mut dyn Observer; 2] = [&mut curve, &mut snap];
                     let outcome = run(&sources[&key], &truths[&key], cfg.learner, &cfg.plan, seed, &mut obs);
@@ -176,7 +206,8 @@ pub fn run_sweep(sweep: &Sweep, dir: &Path, opts: Options) -> Result<Summary> {
                 })
                 .collect();
             let t: u64 = records.iter().map(|r| r.outcome.trials).sum();
-            let frames = parts::chunk_frames(&records, &params, &sweep.points).map_err(|e| Error::polars("building chunk tables", e))?;
+            let frames = parts::chunk_frames(&records, &params, &sweep.points)
+                .map_err(|e| Error::polars("building chunk tables", e))?;
             parts::write_chunk(dir, c, &sweep.hash, frames)?;
             Ok(t)
         })

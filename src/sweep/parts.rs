@@ -61,7 +61,11 @@ fn frame(columns: Vec<Column>) -> PolarsResult<DataFrame> {
 }
 
 /// The four per-run tables of a chunk.
-pub fn chunk_frames(records: &[RunRecord], params: &[ParamCol], configs: &[PointConfig]) -> PolarsResult<Vec<(&'static str, DataFrame)>> {
+pub fn chunk_frames(
+    records: &[RunRecord],
+    params: &[ParamCol],
+    configs: &[PointConfig],
+) -> PolarsResult<Vec<(&'static str, DataFrame)>> {
     let points: Vec<u32> = records.iter().map(|r| r.point).collect();
     let mut cols = vec![
         Column::new("point".into(), &points),
@@ -79,7 +83,10 @@ pub fn chunk_frames(records: &[RunRecord], params: &[ParamCol], configs: &[Point
         ),
         Column::new("first_zero_trial".into(), o(|x| x.first_zero_trial)),
         Column::new("settle_trial".into(), o(|x| x.settle_trial)),
-        Column::new("mapping_accuracy".into(), records.iter().map(|r| r.outcome.mapping_accuracy).collect::<Vec<Option<f64>>>()),
+        Column::new(
+            "mapping_accuracy".into(),
+            records.iter().map(|r| r.outcome.mapping_accuracy).collect::<Vec<Option<f64>>>(),
+        ),
         Column::new("trials".into(), records.iter().map(|r| r.outcome.trials).collect::<Vec<u64>>()),
         Column::new("events".into(), records.iter().map(|r| r.outcome.events).collect::<Vec<u64>>()),
     ]);

@@ -12,11 +12,13 @@ pub struct ChunkPlan {
 }
 
 impl ChunkPlan {
-    /// Chunks of about `runs / 64` runs, between 1 and 256 runs each, so that a sweep has enough
-    /// chunks to share among threads and shards, and memory stays bounded by one chunk per
-    /// thread.
-    pub fn new(runs: u64) -> Self {
-        let chunk_runs = runs.div_ceil(64).clamp(1, 256);
+    /// The default plan: chunks of at least `runs / 64` runs (so a sweep has at most 64 chunks
+    /// to share among threads and shards) and at least 10^7 / `trials` runs (so that short runs
+    /// are not dominated by writing parts), at most 1024 runs each (memory stays bounded by one
+    /// chunk per thread). `chunk_runs` overrides it.
+    pub fn new(runs: u64, trials: u64, chunk_runs: Option<u64>) -> Self {
+        let auto = runs.div_ceil(64).max(10_000_000u64.div_ceil(trials.max(1))).min(1024);
+        let chunk_runs = chunk_runs.unwrap_or(auto).clamp(1, runs.max(1));
         Self { runs, chunk_runs, chunks: runs.div_ceil(chunk_runs) }
     }
 
@@ -50,7 +52,8 @@ impl Shard {
 impl std::str::FromStr for Shard {
     type Err = Error;
     fn from_str(s: &str) -> Result<Self> {
-        let bad = || Error::config("--shard", format!("expected K/N with 0 <= K < N (for example 0/4) or auto, got {s:?}"));
+        let bad =
+            || Error::config("--shard", format!("expected K/N with 0 <= K < N (for example 0/4) or auto, got {s:?}"));
         let (k, n) = s.split_once('/').ok_or_else(bad)?;
         let (index, count): (u64, u64) = (k.trim().parse().map_err(|_| bad())?, n.trim().parse().map_err(|_| bad())?);
         if count == 0 || index >= count {

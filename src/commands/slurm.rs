@@ -1,0 +1,140 @@
+//! `crossanchor slurm`: prepares a sweep folder for a Slurm job array and writes its scripts.
+
+use crate::cli::SlurmArgs;
+use crate::error::{Error, Result};
+use crate::slurm::{Job, JobOptions, LOGS_DIR};
+use crate::sweep::manifest::Manifest;
+use crate::sweep::manifest_for;
+use std::path::{Path, PathBuf};
+
+fn absolute(p: &Path, what: &str) -> Result<PathBuf> {
+    std::path::absolute(p).map_err(|e| Error::config(what, format!("{}: {e}", p.display())))
+}
+
+/// The folder must be new, empty, or hold this same sweep (as `crossanchor sweep --out`).
+fn check_dir(dir: &Path, want: &Manifest) -> Result<bool> {
+    if !dir.exists() {
+        return Ok(false);
+    }
+    if !dir.is_dir() {
+        return Err(Error::file(dir, "exists and is not a folder; choose another --out"));
+    }
+    match Manifest::read(dir)? {
+        Some(m) if m.same_sweep(want) => Ok(true),
+        Some(m) => {
+            let why = if m.spec_hash != want.spec_hash {
+                format!("holds another sweep ({:?}, spec hash {})", m.name, &m.spec_hash[..12.min(m.spec_hash.len())])
+            } else {
+                format!("holds this sweep from engine {} with another chunk plan", m.engine_version)
+            };
+            Err(Error::file(dir, format!("{why}; choose another --out folder")))
+        }
+        None => {
+            if std::fs::read_dir(dir).map_err(|e| Error::file(dir, e))?.next().is_some() {
+                return Err(Error::file(dir, "is not empty and holds no sweep; choose a new or empty --out folder"));
+            }
+            Ok(false)
+        }
+    }
+}
+
+fn write_file(path: &Path, text: &str, mode: u32) -> Result<()> {
+    crate::fsutil::write_atomic(path, |w| w.write_all(text.as_bytes()))?;
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        std::fs::set_permissions(path, std::fs::Permissions::from_mode(mode)).map_err(|e| Error::file(path, e))?;
+    }
+    #[cfg(not(unix))]
+    let _ = mode;
+    Ok(())
+}
+
+fn mkdir(p: &Path) -> Result<()> {
+    std::fs::create_dir_all(p).map_err(|e| Error::file(p, format!("cannot create: {e}")))
+}
+
+fn count(n: u64, what: &str) -> String {
+    format!("{n} {what}{}", if n == 1 { "" } else { "s" })
+}
+
+pub fn slurm(a: &SlurmArgs) -> Result<()> {
+    let sweep = crate::spec::load(&a.spec, &a.set, a.max_runs)?;
+    let dir = absolute(&a.out, "--out")?;
+    let bin = match &a.bin {
+        Some(b) => {
+            let b = absolute(b, "--bin")?;
+            if !b.is_file() {
+                return Err(Error::config("--bin", format!("{} is not a file", b.display())));
+            }
+            b
+        }
+        None => std::env::current_exe()
+            .map_err(|e| Error::config("--bin", format!("cannot find this binary's path ({e}); pass --bin PATH")))?,
+    };
+    let max_runs = (a.max_runs != crate::spec::DEFAULT_MAX_RUNS).then_some(a.max_runs);
+    let opts = JobOptions {
+        tasks: a.tasks,
+        max_parallel: a.max_parallel,
+        max_array_size: Some(a.max_array_size),
+        partition: a.partition.clone(),
+        time: a.time.clone(),
+        cpus_per_task: a.cpus_per_task,
+        max_runs,
+    };
+    let job = Job::new(&sweep.name, &bin, &dir, &opts)?;
+    let want = manifest_for(&sweep);
+    // The jobs run the copy of the effective spec; it must be this same sweep.
+    let copy = crate::spec::parse(&sweep.canonical, &job.spec_path(), &[], a.max_runs)?;
+    if copy.hash != sweep.hash {
+        return Err(Error::file(
+            job.spec_path(),
+            "the effective spec does not read back as the same sweep (a bug); please report it",
+        ));
+    }
+    let has_manifest = check_dir(&dir, &want)?;
+    for d in [dir.join(crate::schema::PARTS_DIR), dir.join("shards"), dir.join(LOGS_DIR)] {
+        mkdir(&d)?;
+    }
+    if !has_manifest {
+        want.write(&dir)?;
+    }
+    // Record the split now, so that `merge` names missing shards even if no task ever started.
+    crate::fsutil::write_atomic(&dir.join("shards").join(format!("of-{}", job.shards)), |_| Ok(()))?;
+    write_file(&job.spec_path(), &sweep.canonical, 0o644)?;
+    write_file(&job.sweep_script_path(), &job.sweep_script(), 0o755)?;
+    write_file(&job.merge_script_path(), &job.merge_script(), 0o755)?;
+    write_file(&job.submit_script_path(), &job.submit_script(), 0o755)?;
+
+    let chunks = want.plan.chunks;
+    let per_task = if job.array == job.shards {
+        String::new()
+    } else {
+        format!(" (up to {} shards per task)", job.shards.div_ceil(job.array))
+    };
+    eprintln!(
+        "{}: {} runs in {}; {} as an array of {}{per_task}, {} each",
+        sweep.name,
+        want.plan.runs,
+        count(chunks, "chunk"),
+        count(job.shards, "shard"),
+        count(job.array, "task"),
+        count(job.cpus_per_task, "CPU")
+    );
+    if job.shards > chunks {
+        eprintln!(
+            "warning: only {} to share, so {} will have nothing to do; --tasks {chunks} is enough",
+            count(chunks, "chunk"),
+            count(job.shards - chunks, "shard")
+        );
+    }
+    eprintln!(
+        "wrote {}, {} and {}",
+        job.sweep_script_path().display(),
+        job.merge_script_path().display(),
+        job.submit_script_path().display()
+    );
+    eprintln!("submit the array and the merge job after it with `{}` or:", job.submit_script_path().display());
+    println!("{}", job.submit_command());
+    Ok(())
+}

@@ -1,0 +1,168 @@
+//! A branch-free polynomial exp over slices, dispatched at run time to AVX-512 or AVX2 code where
+//! the processor has it. Every instruction set performs the same IEEE operations in the same
+//! order (Rust never contracts `a * b + c` into an FMA), so results are bit-identical on a
+//! baseline x86-64, an AVX2 and an AVX-512 machine. `CROSSANCHOR_SIMD=baseline` forces the
+//! baseline path, for testing that claim.
+
+use std::sync::OnceLock;
+
+const LOG2E: f64 = std::f64::consts::LOG2_E;
+/// ln 2 split so that `k * LN2_HI` is exact for |k| < 2^11.
+const LN2_HI: f64 = 6.931_471_803_691_238_164_9e-1;
+const LN2_LO: f64 = 1.908_214_929_270_587_7e-10;
+/// 1.5 * 2^52: adding it rounds to the nearest integer, kept in the low mantissa bits.
+const MAGIC: f64 = 6_755_399_441_055_744.0;
+
+/// exp(x) for one value: Cody-Waite reduction to |r| <= ln(2)/2 and a degree-13 Taylor
+/// polynomial in Estrin's form (truncation error below 5e-18 relative), then scaling by 2^k. Arguments are
+/// clamped to [-708, 709]; the relative error is about 2 ulp.
+#[inline(always)]
+pub fn exp(x: f64) -> f64 {
+    let x = x.max(-708.0).min(709.0);
+    let t = x * LOG2E + MAGIC;
+    let k = t - MAGIC;
+    let r = (x - k * LN2_HI) - k * LN2_LO;
+    // Estrin's scheme: a shallow dependency chain, so several vectors overlap in flight.
+    let r2 = r * r;
+    let r4 = r2 * r2;
+    let r8 = r4 * r4;
+    let q0 = 1.0 + r;
+    let q1 = 0.5 + r * (1.0 / 6.0);
+    let q2 = 1.0 / 24.0 + r * (1.0 / 120.0);
+    let q3 = 1.0 / 720.0 + r * (1.0 / 5_040.0);
+    let q4 = 1.0 / 40_320.0 + r * (1.0 / 362_880.0);
+    let q5 = 1.0 / 3_628_800.0 + r * (1.0 / 39_916_800.0);
+    let q6 = 1.0 / 479_001_600.0 + r * (1.0 / 6_227_020_800.0);
+    let s0 = q0 + r2 * q1;
+    let s1 = q2 + r2 * q3;
+    let s2 = q4 + r2 * q5;
+    let t0 = s0 + r4 * s1;
+    let t1 = s2 + r4 * q6;
+    let p = t0 + r8 * t1;
+    let ki = (t.to_bits() as i64).wrapping_sub(MAGIC.to_bits() as i64);
+    let scale = f64::from_bits(((ki + 1023) as u64) << 52);
+    p * scale
+}
+
+/// `v[k] = exp(v[k])`, inlined into the caller (which chooses the instruction set).
+#[inline(always)]
+pub fn exp_generic(v: &mut [f64]) {
+    for x in v.iter_mut() {
+        *x = exp(*x);
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn exp_avx2(v: &mut [f64]) {
+    exp_generic(v)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn exp_avx512(v: &mut [f64]) {
+    exp_generic(v)
+}
+
+/// `v[k] = exp(v[k])` for every element.
+#[inline]
+pub fn exp_in_place(v: &mut [f64]) {
+    match isa() {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: the feature was detected at run time.
+        Isa::Avx512 => unsafe { exp_avx512(v) },
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: the feature was detected at run time.
+        Isa::Avx2 => unsafe { exp_avx2(v) },
+        _ => exp_generic(v),
+    }
+}
+
+#[inline(always)]
+fn scaled_exp_generic(v: &mut [f64], scale: f64) {
+    for x in v.iter_mut() {
+        *x = exp(*x * scale);
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn scaled_exp_avx2(v: &mut [f64], scale: f64) {
+    scaled_exp_generic(v, scale)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn scaled_exp_avx512(v: &mut [f64], scale: f64) {
+    scaled_exp_generic(v, scale)
+}
+
+/// The instruction set the exp kernels use.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Isa {
+    Baseline,
+    Avx2,
+    Avx512,
+}
+
+/// The instruction set chosen for this process (once).
+pub fn isa() -> Isa {
+    static ISA: OnceLock<Isa> = OnceLock::new();
+    *ISA.get_or_init(|| {
+        if std::env::var("CROSSANCHOR_SIMD").as_deref() == Ok("baseline") {
+            return Isa::Baseline;
+        }
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx512f") {
+                return Isa::Avx512;
+            }
+            if std::arch::is_x86_feature_detected!("avx2") {
+                return Isa::Avx2;
+            }
+        }
+        Isa::Baseline
+    })
+}
+
+/// `v[k] = exp(v[k] * scale)` for every element.
+#[inline]
+pub fn scaled_exp(v: &mut [f64], scale: f64) {
+    match isa() {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: the feature was detected at run time.
+        Isa::Avx512 => unsafe { scaled_exp_avx512(v, scale) },
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: the feature was detected at run time.
+        Isa::Avx2 => unsafe { scaled_exp_avx2(v, scale) },
+        _ => scaled_exp_generic(v, scale),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn exp_is_within_a_few_ulp_of_libm() {
+        let mut worst: f64 = 0.0;
+        for k in 0..200_000 {
+            let x = -40.0 + 80.0 * (k as f64) / 200_000.0;
+            let (a, b) = (exp(x), x.exp());
+            worst = worst.max(((a - b) / b).abs());
+        }
+        assert!(worst < 1e-15, "worst relative error {worst:e}");
+        assert_eq!(exp(0.0), 1.0);
+        assert!(exp(-1000.0) >= 0.0 && exp(-1000.0) < 1e-300);
+    }
+
+    #[test]
+    fn dispatched_kernel_equals_scalar_bit_for_bit() {
+        let xs: Vec<f64> = (0..1000).map(|k| -3.0 + 0.0071 * k as f64).collect();
+        let mut v = xs.clone();
+        scaled_exp(&mut v, -1.7);
+        for (x, y) in xs.iter().zip(&v) {
+            assert_eq!(exp(x * -1.7).to_bits(), y.to_bits());
+        }
+    }
+}

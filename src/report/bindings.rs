@@ -1,0 +1,276 @@
+//! `binding_order.png`: when each true pair gets bound (median over the replicates of point 0,
+//! p10–p90 whiskers) against the t-node index; for arm2d also the t-node grid coloured by the
+//! median binding trial. Shows the binding spreading from the cue nodes.
+
+use super::*;
+use std::collections::BTreeMap;
+
+/// Per true pair (i, j): the binding trials of the replicates that bound it, and how many did not.
+pub struct PairStats {
+    pub i: usize,
+    pub j: usize,
+    pub p10: f64,
+    pub p50: f64,
+    pub p90: f64,
+    pub bound: usize,
+    pub unbound: usize,
+}
+
+pub fn pair_stats(s: &Sweep) -> Result<Vec<PairStats>> {
+    let Some(b) = &s.bindings else {
+        return Ok(Vec::new());
+    };
+    let (p, i, j, t) = (u64s(b, "point")?, u64s(b, "i")?, u64s(b, "j")?, f64s(b, "binding_trial")?);
+    let mut g: BTreeMap<(usize, usize), (Vec<f64>, usize)> = BTreeMap::new();
+    for k in 0..b.height() {
+        let (Some(0), Some(i), Some(j)) = (p[k], i[k], j[k]) else {
+            continue;
+        };
+        let e = g.entry((i as usize, j as usize)).or_default();
+        match t[k] {
+            Some(v) if v.is_finite() => e.0.push(v),
+            _ => e.1 += 1,
+        }
+    }
+    Ok(g.into_iter()
+        .map(|((i, j), (mut v, unbound))| {
+            v.sort_by(f64::total_cmp);
+            PairStats {
+                i,
+                j,
+                p10: quantile(&v, 0.1),
+                p50: quantile(&v, 0.5),
+                p90: quantile(&v, 0.9),
+                bound: v.len(),
+                unbound,
+            }
+        })
+        .collect())
+}
+
+/// Grid shape `(cols, rows)` of `n` nodes: rows = the largest divisor of n not above sqrt(n).
+pub fn grid_shape(n: usize) -> (usize, usize) {
+    let rows = (1..=n).filter(|r| r * r <= n && n.is_multiple_of(*r)).max().unwrap_or(1);
+    (n / rows, rows)
+}
+
+fn index_plot<DB: DrawingBackend>(
+    area: &DrawingArea<DB, plotters::coord::Shift>,
+    st: &[PairStats],
+    nt: usize,
+    tmax: f64,
+    path: &Path,
+) -> Result<()> {
+    let mut chart = ChartBuilder::on(area)
+        .margin(12)
+        .margin_right(28)
+        .x_label_area_size(70)
+        .y_label_area_size(96)
+        .build_cartesian_2d(-0.5f64..nt as f64 - 0.5, 0f64..tmax * 1.32)
+        .map_err(de(path))?;
+    let every = if nt <= 12 { 1 } else { nt.div_ceil(8) };
+    chart
+        .configure_mesh()
+        .light_line_style(WHITE)
+        .bold_line_style(RGBColor(225, 225, 225))
+        .x_labels(nt + 1)
+        .x_label_formatter(&|x| {
+            let r = x.round();
+            if (x - r).abs() < 1e-6 && r >= 0.0 && (r as usize).is_multiple_of(every) {
+                format!("{}", r as usize)
+            } else {
+                String::new()
+            }
+        })
+        .y_label_formatter(&|v| num(*v))
+        .x_desc("t-node index i")
+        .y_desc("binding trial (trials)")
+        .x_label_style(font(TICK_PX))
+        .y_label_style(font(TICK_PX))
+        .axis_desc_style(font(LABEL_PX))
+        .draw()
+        .map_err(de(path))?;
+    let c = palette(0);
+    let bound: Vec<&PairStats> = st.iter().filter(|p| p.bound > 0).collect();
+    chart
+        .draw_series(bound.iter().flat_map(|p| {
+            let (x, d) = (p.i as f64, 0.12);
+            [
+                PathElement::new(vec![(x, p.p10), (x, p.p90)], c.stroke_width(2)),
+                PathElement::new(vec![(x - d, p.p10), (x + d, p.p10)], c.stroke_width(2)),
+                PathElement::new(vec![(x - d, p.p90), (x + d, p.p90)], c.stroke_width(2)),
+            ]
+        }))
+        .map_err(de(path))?
+        .label("p10–p90 over replicates")
+        .legend(move |(x, y)| PathElement::new(vec![(x + 12, y - 8), (x + 12, y + 8)], c.stroke_width(2)));
+    chart
+        .draw_series(bound.iter().map(|p| Circle::new((p.i as f64, p.p50), 6, c.filled())))
+        .map_err(de(path))?
+        .label("median over replicates that bound it")
+        .legend(move |(x, y)| Circle::new((x + 12, y), 6, c.filled()));
+    // Share of replicates that bound each pair, above its whisker, when some did not.
+    if st.iter().any(|p| p.unbound > 0) && nt <= 16 {
+        let style = font(16.0).color(&RGBColor(90, 90, 90)).pos(plotters::style::text_anchor::Pos::new(
+            plotters::style::text_anchor::HPos::Center,
+            plotters::style::text_anchor::VPos::Bottom,
+        ));
+        chart
+            .draw_series(st.iter().map(|p| {
+                let y = if p.bound > 0 { p.p90 } else { 0.0 };
+                Text::new(format!("{}/{}", p.bound, p.bound + p.unbound), (p.i as f64, y + tmax * 0.03), style.clone())
+            }))
+            .map_err(de(path))?
+            .label("n/N: replicates that bound the pair")
+            .legend(|(x, y)| Text::new("n/N", (x - 4, y - 8), font(16.0)));
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .label_font(font(LEGEND_PX))
+        .background_style(WHITE.mix(0.85))
+        .border_style(RGBColor(160, 160, 160))
+        .draw()
+        .map_err(de(path))?;
+    Ok(())
+}
+
+fn grid_plot<DB: DrawingBackend>(
+    area: &DrawingArea<DB, plotters::coord::Shift>,
+    st: &[PairStats],
+    nt: usize,
+    tmax: f64,
+    path: &Path,
+) -> Result<()> {
+    let (cols, rows) = grid_shape(nt);
+    let (w, h) = area.dim_in_pixel();
+    let bar_w = 140u32;
+    let (grid_area, bar) = area.split_horizontally(w - bar_w);
+    let (gw, gh) = grid_area.dim_in_pixel();
+    let (xlab, ylab, cap) = (56u32, 56u32, 34u32);
+    let cell =
+        ((gw.saturating_sub(ylab + 20)) / cols as u32).min(gh.saturating_sub(xlab + cap + 10) / rows as u32).max(8);
+    let (pw, ph) = (cell * cols as u32 + ylab + 10, cell * rows as u32 + xlab + cap);
+    let sub = grid_area.shrink(((gw.saturating_sub(pw)) as i32 / 2, 0), (pw, ph));
+    let mut chart = ChartBuilder::on(&sub)
+        .caption("median binding trial per t-node", font(LABEL_PX))
+        .x_label_area_size(xlab)
+        .y_label_area_size(ylab)
+        .margin_right(10)
+        .build_cartesian_2d(-0.5f64..cols as f64 - 0.5, -0.5f64..rows as f64 - 0.5)
+        .map_err(de(path))?;
+    chart
+        .configure_mesh()
+        .disable_mesh()
+        .x_labels(cols + 1)
+        .y_labels(rows + 1)
+        .x_label_formatter(&|x| {
+            let r = x.round();
+            if (x - r).abs() < 1e-6 && r >= 0.0 && (r as usize) < cols {
+                format!("{}", r as usize)
+            } else {
+                String::new()
+            }
+        })
+        .y_label_formatter(&|y| {
+            let r = y.round();
+            let row = rows as f64 - 1.0 - r;
+            if (y - r).abs() < 1e-6 && row >= 0.0 && (row as usize) < rows {
+                format!("{}", row as usize)
+            } else {
+                String::new()
+            }
+        })
+        .x_desc("column")
+        .y_desc("row")
+        .x_label_style(font(TICK_PX))
+        .y_label_style(font(TICK_PX))
+        .axis_desc_style(font(LABEL_PX))
+        .draw()
+        .map_err(de(path))?;
+    let mut med: Vec<Option<f64>> = vec![None; nt];
+    for p in st.iter().filter(|p| p.bound > 0 && p.i < nt) {
+        med[p.i] = Some(p.p50);
+    }
+    let yy = |r: usize| (rows - 1 - r) as f64;
+    for (i, m) in med.iter().enumerate() {
+        let (c, r) = ((i % cols) as f64, yy(i / cols));
+        let colour = m.map(|m| viridis(m / tmax)).unwrap_or(RGBColor(200, 200, 200));
+        chart
+            .draw_series(std::iter::once(Rectangle::new([(c - 0.5, r - 0.5), (c + 0.5, r + 0.5)], colour.filled())))
+            .map_err(de(path))?;
+        chart
+            .draw_series(std::iter::once(Rectangle::new(
+                [(c - 0.5, r - 0.5), (c + 0.5, r + 0.5)],
+                WHITE.stroke_width(1),
+            )))
+            .map_err(de(path))?;
+        if cell >= 34 {
+            let txt = m.map(num).unwrap_or_else(|| "—".into());
+            let tc = text_on(colour);
+            let style = font(if cell >= 60 && txt.len() <= 4 {
+                TICK_PX
+            } else if cell >= 60 {
+                18.0
+            } else {
+                15.0
+            })
+            .color(&tc)
+            .pos(plotters::style::text_anchor::Pos::new(
+                plotters::style::text_anchor::HPos::Center,
+                plotters::style::text_anchor::VPos::Center,
+            ));
+            chart.draw_series(std::iter::once(Text::new(txt, (c, r), style))).map_err(de(path))?;
+        }
+    }
+    let _ = h;
+    colour_bar(&bar, 0.0, tmax, "binding trial (trials)", path)?;
+    Ok(())
+}
+
+pub fn draw(s: &Sweep, out: &Path) -> Result<std::result::Result<Figure, String>> {
+    let st = pair_stats(s)?;
+    if st.is_empty() {
+        return Ok(Err("binding_order.png: bindings.parquet holds no true pairs of point 0".into()));
+    }
+    let (nt0, _) = s.nodes();
+    let nt = st.iter().map(|p| p.i + 1).max().unwrap_or(0).max(nt0);
+    let tmax = st.iter().filter(|p| p.bound > 0).map(|p| p.p90).fold(1.0f64, f64::max);
+    let reps = st.iter().map(|p| p.bound + p.unbound).max().unwrap_or(0);
+    let file = "binding_order.png";
+    let path = out.join(file);
+    let root = BitMapBackend::new(&path, WIDE).into_drawing_area();
+    root.fill(&WHITE).map_err(de(&path))?;
+    let area = root
+        .titled(&s.title(&format!("Binding order of the true pairs, point 0, {reps} replicates")), font(TITLE_PX))
+        .map_err(de(&path))?;
+    if s.is_arm2d() {
+        let (w, _) = area.dim_in_pixel();
+        let (l, r) = area.split_horizontally(w / 2);
+        grid_plot(&l, &st, nt, tmax, &path)?;
+        index_plot(&r, &st, nt, tmax, &path)?;
+    } else {
+        index_plot(&area, &st, nt, tmax, &path)?;
+    }
+    root.present().map_err(de(&path))?;
+    let first = st.iter().filter(|p| p.bound > 0).min_by(|a, b| a.p50.total_cmp(&b.p50));
+    let last = st.iter().filter(|p| p.bound > 0).max_by(|a, b| a.p50.total_cmp(&b.p50));
+    let mut notes = Vec::new();
+    if let (Some(f), Some(l)) = (first, last) {
+        notes.push(format!(
+            "First pair bound: t-node {} (median trial {}); last: t-node {} (median trial {}).",
+            f.i,
+            num(f.p50),
+            l.i,
+            num(l.p50)
+        ));
+    }
+    let unbound: usize = st.iter().map(|p| p.unbound).sum();
+    if unbound > 0 {
+        notes.push(format!(
+            "{unbound} of {} pair-runs never bound the pair.",
+            st.iter().map(|p| p.bound + p.unbound).sum::<usize>()
+        ));
+    }
+    Ok(Ok(Figure { file: file.into(), title: "Binding order".into(), notes }))
+}

@@ -1,0 +1,345 @@
+//! `error_curve.png` (mean matching error over replicates vs trial, with ±1 sd and p10–p90
+//! bands) and `rules.png` (error curves per learning rule; diverged runs left out and counted).
+
+use super::*;
+use std::collections::{BTreeMap, HashSet};
+
+/// A short name of an axis path for legends: `learner.sigma` → `σ`.
+pub fn axis_short(path: &str) -> String {
+    match path {
+        "learner.sigma" => "σ".into(),
+        "learner.sigma_t" => "σ_t".into(),
+        "learner.sigma_o" => "σ_o".into(),
+        "learner.eta" => "η".into(),
+        "learner.eta_t" => "η_t".into(),
+        "learner.eta_o" => "η_o".into(),
+        "learner.rule" => "rule".into(),
+        p => p.rsplit('.').next().unwrap_or(p).to_string(),
+    }
+}
+
+/// The per-point values of the swept axes, as "σ=0.4, η=0.1".
+pub fn point_labels(s: &Sweep, skip: &[&str]) -> Result<Vec<String>> {
+    let n = s.points.height();
+    let mut labels = vec![Vec::<String>::new(); n];
+    for a in &s.manifest.axes {
+        if skip.contains(&a.as_str()) || !has_column(&s.points, a) {
+            continue;
+        }
+        let vals: Vec<String> = match s.points.column(a).map(|c| c.dtype().is_numeric()) {
+            Ok(true) => f64s(&s.points, a)?.into_iter().map(|v| v.map(num).unwrap_or_default()).collect(),
+            _ => strs(&s.points, a)?,
+        };
+        for (l, v) in labels.iter_mut().zip(vals) {
+            l.push(format!("{}={v}", axis_short(a)));
+        }
+    }
+    Ok(labels.into_iter().map(|l| l.join(", ")).collect())
+}
+
+/// One curve: trial → (runs, mean, sd, p10, p90).
+#[derive(Debug, Clone, Default)]
+pub struct Curve {
+    pub trial: Vec<f64>,
+    pub runs: Vec<u64>,
+    pub mean: Vec<f64>,
+    pub sd: Vec<f64>,
+    pub p10: Vec<f64>,
+    pub p90: Vec<f64>,
+}
+
+impl Curve {
+    fn push(&mut self, t: f64, runs: u64, mean: f64, sd: f64, p10: f64, p90: f64) {
+        if !(t.is_finite() && mean.is_finite()) {
+            return;
+        }
+        self.trial.push(t);
+        self.runs.push(runs);
+        self.mean.push(mean);
+        self.sd.push(if sd.is_finite() { sd } else { 0.0 });
+        self.p10.push(if p10.is_finite() { p10 } else { mean });
+        self.p90.push(if p90.is_finite() { p90 } else { mean });
+    }
+    pub fn max_runs(&self) -> u64 {
+        self.runs.iter().copied().max().unwrap_or(0)
+    }
+    pub fn last_mean(&self) -> Option<f64> {
+        self.mean.last().copied()
+    }
+}
+
+/// Curves per point from `curve_summary.parquet`.
+pub fn summary_curves(s: &Sweep) -> Result<BTreeMap<u64, Curve>> {
+    let d = &s.curve_summary;
+    let (p, t, r, m, sd, p10, p90) = (
+        u64s(d, "point")?,
+        f64s(d, "trial")?,
+        u64s(d, "runs")?,
+        f64s(d, "mean")?,
+        f64s(d, "sd")?,
+        f64s(d, "p10")?,
+        f64s(d, "p90")?,
+    );
+    let mut out: BTreeMap<u64, Curve> = BTreeMap::new();
+    for k in 0..d.height() {
+        let (Some(p), Some(t), Some(m)) = (p[k], t[k], m[k]) else {
+            continue;
+        };
+        out.entry(p).or_default().push(
+            t,
+            r[k].unwrap_or(0),
+            m,
+            sd[k].unwrap_or(f64::NAN),
+            p10[k].unwrap_or(f64::NAN),
+            p90[k].unwrap_or(f64::NAN),
+        );
+    }
+    Ok(out)
+}
+
+/// Curves per point from `curves.parquet`, leaving out diverged runs.
+fn curves_without_diverged(s: &Sweep) -> Result<Option<BTreeMap<u64, Curve>>> {
+    let Some(c) = &s.curves else { return Ok(None) };
+    let (rp, rr, st) = (u64s(&s.runs, "point")?, u64s(&s.runs, "replicate")?, strs(&s.runs, "status")?);
+    let diverged: HashSet<(u64, u64)> =
+        (0..s.runs.height()).filter(|&k| st[k] == "diverged").filter_map(|k| Some((rp[k]?, rr[k]?))).collect();
+    let (p, r, t, e) = (u64s(c, "point")?, u64s(c, "replicate")?, u64s(c, "trial")?, f64s(c, "errors")?);
+    let mut groups: BTreeMap<(u64, u64), Vec<f64>> = BTreeMap::new();
+    for k in 0..c.height() {
+        let (Some(p), Some(r), Some(t), Some(e)) = (p[k], r[k], t[k], e[k]) else {
+            continue;
+        };
+        if diverged.contains(&(p, r)) || !e.is_finite() {
+            continue;
+        }
+        groups.entry((p, t)).or_default().push(e);
+    }
+    let mut out: BTreeMap<u64, Curve> = BTreeMap::new();
+    for ((p, t), mut v) in groups {
+        v.sort_by(f64::total_cmp);
+        let n = v.len() as f64;
+        let mean = v.iter().sum::<f64>() / n;
+        let sd = if v.len() > 1 { (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt() } else { 0.0 };
+        out.entry(p).or_default().push(t as f64, v.len() as u64, mean, sd, quantile(&v, 0.1), quantile(&v, 0.9));
+    }
+    Ok(Some(out))
+}
+
+/// The best and worst points by success rate (ties: lower / higher final error).
+pub fn best_worst(s: &Sweep) -> Result<(u64, u64)> {
+    let ids = u64s(&s.points, "point")?;
+    let rate = f64s(&s.points, "success_rate")?;
+    let fe = f64s(&s.points, "final_errors_mean")?;
+    let key = |k: usize| (rate[k].unwrap_or(0.0), -fe[k].unwrap_or(f64::INFINITY));
+    let cmp = |a: &usize, b: &usize| {
+        let (x, y) = (key(*a), key(*b));
+        x.0.total_cmp(&y.0).then(x.1.total_cmp(&y.1))
+    };
+    let idx: Vec<usize> = (0..s.points.height()).collect();
+    let best = idx.iter().copied().max_by(cmp).unwrap_or(0);
+    let worst = idx.iter().copied().min_by(cmp).unwrap_or(0);
+    Ok((ids[best].unwrap_or(0), ids[worst].unwrap_or(0)))
+}
+
+struct Line {
+    label: String,
+    curve: Curve,
+    colour: RGBColor,
+}
+
+fn draw_lines<DB: DrawingBackend>(
+    area: &DrawingArea<DB, plotters::coord::Shift>,
+    caption: Option<&str>,
+    lines: &[Line],
+    bands: bool,
+    path: &Path,
+) -> Result<()> {
+    let xmax = lines.iter().flat_map(|l| l.curve.trial.iter().copied()).fold(1.0f64, f64::max);
+    let ymax = lines
+        .iter()
+        .flat_map(|l| l.curve.mean.iter().zip(&l.curve.sd).map(|(m, s)| m + s).chain(l.curve.p90.iter().copied()))
+        .filter(|v| v.is_finite())
+        .fold(1.0f64, f64::max)
+        * (1.05 + 0.085 * (lines.len() + if bands { 2 } else { 0 }) as f64);
+    let mut b = ChartBuilder::on(area);
+    b.margin(12).margin_right(28).x_label_area_size(70).y_label_area_size(90);
+    if let Some(c) = caption {
+        b.caption(c, font(LABEL_PX));
+    }
+    let mut chart = b.build_cartesian_2d(0f64..xmax, 0f64..ymax).map_err(de(path))?;
+    chart
+        .configure_mesh()
+        .light_line_style(WHITE)
+        .bold_line_style(RGBColor(225, 225, 225))
+        .x_desc("trial (double-touching trials)")
+        .y_desc("matching error (t-nodes)")
+        .x_label_style(font(TICK_PX))
+        .y_label_style(font(TICK_PX))
+        .axis_desc_style(font(LABEL_PX))
+        .x_label_formatter(&|v| num(*v))
+        .y_label_formatter(&|v| num(*v))
+        .draw()
+        .map_err(de(path))?;
+    for l in lines {
+        let c = &l.curve;
+        if bands && c.trial.len() > 1 {
+            let band = |lo: Vec<f64>, hi: Vec<f64>| -> Vec<(f64, f64)> {
+                let mut pts: Vec<(f64, f64)> = c.trial.iter().copied().zip(hi).collect();
+                pts.extend(c.trial.iter().copied().zip(lo).rev());
+                pts
+            };
+            let outer = band(c.p10.clone(), c.p90.clone());
+            chart.draw_series(std::iter::once(Polygon::new(outer, l.colour.mix(0.10).filled()))).map_err(de(path))?;
+            let inner = band(
+                c.mean.iter().zip(&c.sd).map(|(m, s)| (m - s).max(0.0)).collect(),
+                c.mean.iter().zip(&c.sd).map(|(m, s)| m + s).collect(),
+            );
+            chart.draw_series(std::iter::once(Polygon::new(inner, l.colour.mix(0.22).filled()))).map_err(de(path))?;
+        }
+    }
+    for l in lines {
+        let colour = l.colour;
+        chart
+            .draw_series(LineSeries::new(
+                l.curve.trial.iter().copied().zip(l.curve.mean.iter().copied()),
+                colour.stroke_width(3),
+            ))
+            .map_err(de(path))?
+            .label(l.label.clone())
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], colour.stroke_width(3)));
+    }
+    if bands {
+        let grey = RGBColor(90, 90, 90);
+        chart
+            .draw_series(std::iter::empty::<Rectangle<(f64, f64)>>())
+            .map_err(de(path))?
+            .label("±1 sd band")
+            .legend(move |(x, y)| Rectangle::new([(x, y - 7), (x + 24, y + 7)], grey.mix(0.40).filled()));
+        chart
+            .draw_series(std::iter::empty::<Rectangle<(f64, f64)>>())
+            .map_err(de(path))?
+            .label("p10–p90 band")
+            .legend(move |(x, y)| Rectangle::new([(x, y - 7), (x + 24, y + 7)], grey.mix(0.15).filled()));
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .label_font(font(LEGEND_PX))
+        .background_style(WHITE.mix(0.85))
+        .border_style(RGBColor(160, 160, 160))
+        .draw()
+        .map_err(de(path))?;
+    Ok(())
+}
+
+pub fn error_curve(s: &Sweep, out: &Path) -> Result<std::result::Result<Figure, String>> {
+    let curves = summary_curves(s)?;
+    if curves.is_empty() {
+        return Ok(Err("error_curve.png: curve_summary.parquet is empty (run.curve_every = 0?)".into()));
+    }
+    let ids = u64s(&s.points, "point")?;
+    let labels = point_labels(s, &[])?;
+    let label_of = |p: u64| ids.iter().position(|&q| q == Some(p)).map(|k| labels[k].clone()).unwrap_or_default();
+    let (chosen, what): (Vec<(u64, &str)>, &str) = if curves.len() <= 6 {
+        (curves.keys().map(|&p| (p, "")).collect(), "")
+    } else {
+        let (b, w) = best_worst(s)?;
+        (vec![(b, "best"), (w, "worst")], ", best and worst point by success rate")
+    };
+    let mut lines = Vec::new();
+    let mut notes = Vec::new();
+    for (k, (p, tag)) in chosen.iter().enumerate() {
+        let Some(c) = curves.get(p) else { continue };
+        let mut label = if tag.is_empty() { format!("point {p}") } else { format!("{tag}: point {p}") };
+        let pl = label_of(*p);
+        if !pl.is_empty() {
+            label += &format!(" ({pl})");
+        }
+        label += &format!(", {} runs", c.max_runs());
+        notes.push(format!(
+            "{label}: final mean error {} at trial {}",
+            c.last_mean().map(num).unwrap_or("-".into()),
+            c.trial.last().map(|t| num(*t)).unwrap_or_default()
+        ));
+        lines.push(Line { label, curve: c.clone(), colour: palette(k) });
+    }
+    let file = "error_curve.png";
+    let path = out.join(file);
+    let root = BitMapBackend::new(&path, WIDE).into_drawing_area();
+    root.fill(&WHITE).map_err(de(&path))?;
+    let area = root
+        .titled(&s.title(&format!("Mean matching error over replicates{what}")), font(TITLE_PX))
+        .map_err(de(&path))?;
+    draw_lines(&area, None, &lines, true, &path)?;
+    root.present().map_err(de(&path))?;
+    Ok(Ok(Figure { file: file.into(), title: "Matching error curve".into(), notes }))
+}
+
+#[allow(clippy::needless_range_loop)]
+pub fn rules(s: &Sweep, out: &Path) -> Result<std::result::Result<Figure, String>> {
+    if !s.manifest.axes.iter().any(|a| a == "learner.rule") {
+        return Ok(Err("rules.png: learner.rule is not a swept axis".into()));
+    }
+    let curves = match curves_without_diverged(s)? {
+        Some(c) => c,
+        None => summary_curves(s)?,
+    };
+    let ids = u64s(&s.points, "point")?;
+    let runs = u64s(&s.points, "runs")?;
+    let div = u64s(&s.points, "diverged")?;
+    let body_axes: Vec<&str> = s.manifest.axes.iter().map(String::as_str).filter(|a| a.starts_with("body.")).collect();
+    let mut skip = body_axes.clone();
+    skip.push("learner.rule");
+    let other = point_labels(s, &skip)?;
+    let body_labels = point_labels(
+        s,
+        &s.manifest.axes.iter().map(String::as_str).filter(|a| !a.starts_with("body.")).collect::<Vec<_>>(),
+    )?;
+    let rule = if has_column(&s.points, "rule") { strs(&s.points, "rule")? } else { strs(&s.points, "learner.rule")? };
+    let mut panels: BTreeMap<String, Vec<usize>> = BTreeMap::new();
+    for k in 0..s.points.height() {
+        panels.entry(body_labels[k].clone()).or_default().push(k);
+    }
+    let panels: Vec<(String, Vec<usize>)> = panels.into_iter().take(4).collect();
+    let file = "rules.png";
+    let path = out.join(file);
+    let root = BitMapBackend::new(&path, WIDE).into_drawing_area();
+    root.fill(&WHITE).map_err(de(&path))?;
+    let area = root
+        .titled(&s.title("Matching error per learning rule (diverged runs left out)"), font(TITLE_PX))
+        .map_err(de(&path))?;
+    let areas = area.split_evenly((1, panels.len()));
+    let mut notes = Vec::new();
+    for ((name, members), a) in panels.iter().zip(&areas) {
+        let mut lines = Vec::new();
+        for (c, &k) in members.iter().enumerate() {
+            let p = ids[k].unwrap_or(0);
+            let (n, d) = (runs[k].unwrap_or(0), div[k].unwrap_or(0));
+            let mut label = rule[k].clone();
+            if !other[k].is_empty() {
+                label += &format!(" ({})", other[k]);
+            }
+            label += &format!(": {d} of {n} diverged");
+            let curve = curves.get(&p).cloned().unwrap_or_default();
+            notes.push(format!(
+                "point {p}: {label}{}",
+                curve
+                    .last_mean()
+                    .map(|m| format!(
+                        ", final mean error {} over the {} runs that did not diverge",
+                        num(m),
+                        curve.runs.last().copied().unwrap_or(0)
+                    ))
+                    .unwrap_or_else(|| ", no curve (every run diverged)".into())
+            ));
+            if curve.trial.is_empty() {
+                label += " (no curve)";
+            }
+            lines.push(Line { label, curve, colour: palette(c) });
+        }
+        let cap = if panels.len() > 1 { Some(name.as_str()) } else { None };
+        draw_lines(a, cap, &lines, lines.len() <= 3, &path)?;
+    }
+    root.present().map_err(de(&path))?;
+    Ok(Ok(Figure { file: file.into(), title: "Learning rules".into(), notes }))
+}

@@ -1,0 +1,320 @@
+//! Slurm job arrays for a sweep: the `sweep.sbatch` array script, the `merge.sbatch` job that
+//! follows it, and `submit.sh`, which submits both with the merge depending on the array.
+//!
+//! A sweep split into `N` shards runs as an array of `A = min(N, M)` tasks, `M` being the site's
+//! array limit (`MaxArraySize`: indices must stay below it). Array task `i` runs the shards
+//! `i, i + A, i + 2A, ...` below `N`. The shard count is written into the script, so a single
+//! task resubmitted alone (`sbatch --array=7 DIR/sweep.sbatch`) still runs shard 7 of `N`.
+
+use crate::error::{Error, Result};
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+/// The array script, beside the sweep's parts.
+pub const SWEEP_SCRIPT: &str = "sweep.sbatch";
+/// The merge job's script.
+pub const MERGE_SCRIPT: &str = "merge.sbatch";
+/// Submits the array, then the merge job with `--dependency=afterok` on it.
+pub const SUBMIT_SCRIPT: &str = "submit.sh";
+/// The copy of the effective spec (overrides applied) that the jobs run.
+pub const SPEC_COPY: &str = "spec.toml";
+/// Slurm's output files: `%A_%a.out` for array tasks, `merge_%j.out` for the merge job.
+pub const LOGS_DIR: &str = "logs";
+/// Slurm's default `MaxArraySize`: array indices run from 0 to 1000.
+pub const DEFAULT_MAX_ARRAY_SIZE: u64 = 1001;
+
+/// The first line after the shebang of every generated array script; `merge` reads it to name
+/// the array tasks of missing shards.
+const MARKER: &str = "# crossanchor-slurm:";
+
+/// Everything the generated scripts need, with absolute paths.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Job {
+    /// The sweep's name, for job names.
+    pub name: String,
+    /// The binary the jobs call.
+    pub bin: PathBuf,
+    /// The sweep folder.
+    pub dir: PathBuf,
+    /// Shards of the sweep (`--tasks`).
+    pub shards: u64,
+    /// Array tasks: `min(shards, max_array_size)`.
+    pub array: u64,
+    /// At most this many array tasks at once (`%K`).
+    pub max_parallel: Option<u64>,
+    pub partition: Option<String>,
+    pub time: Option<String>,
+    pub cpus_per_task: u64,
+    /// Passed on as `--max-runs` when the sweep needed it.
+    pub max_runs: Option<u64>,
+}
+
+/// Options of [`Job::new`] besides the paths.
+#[derive(Debug, Clone, Default)]
+pub struct JobOptions {
+    pub tasks: u64,
+    pub max_parallel: Option<u64>,
+    pub max_array_size: Option<u64>,
+    pub partition: Option<String>,
+    pub time: Option<String>,
+    pub cpus_per_task: Option<u64>,
+    pub max_runs: Option<u64>,
+}
+
+/// A value for an `#SBATCH` line: one word, nothing sbatch or the shell would read differently.
+fn sbatch_word(key: &str, v: &str) -> Result<()> {
+    if v.is_empty() || v.chars().any(|c| c.is_whitespace() || c.is_control() || "'\"\\`$%#;".contains(c)) {
+        return Err(Error::config(key, format!("{v:?} is not a plain word for an #SBATCH line")));
+    }
+    Ok(())
+}
+
+impl Job {
+    /// Checks the options and sizes the array. `bin` and `dir` must be absolute.
+    pub fn new(name: &str, bin: &Path, dir: &Path, o: &JobOptions) -> Result<Job> {
+        for (what, p) in [("--bin", bin), ("--out", dir)] {
+            if !p.is_absolute() {
+                return Err(Error::config(what, format!("{} is not an absolute path", p.display())));
+            }
+            if p.to_str().is_none_or(|s| s.chars().any(|c| c.is_control())) {
+                return Err(Error::config(what, format!("{} is not a printable UTF-8 path", p.display())));
+            }
+        }
+        // The folder appears in `#SBATCH --output=`, where sbatch splits on blanks and `%` is a
+        // pattern.
+        let d = dir.to_string_lossy();
+        if d.chars().any(|c| c.is_whitespace() || "'\"\\%#".contains(c)) {
+            return Err(Error::config(
+                "--out",
+                format!(
+                    "{d:?}: Slurm output paths cannot hold blanks, quotes, backslashes, '%' or '#'; choose another folder"
+                ),
+            ));
+        }
+        if o.tasks == 0 {
+            return Err(Error::config("--tasks", "must be >= 1"));
+        }
+        if o.max_parallel == Some(0) {
+            return Err(Error::config("--max-parallel", "must be >= 1"));
+        }
+        let limit = o.max_array_size.unwrap_or(DEFAULT_MAX_ARRAY_SIZE);
+        if limit == 0 {
+            return Err(Error::config("--max-array-size", "must be >= 1"));
+        }
+        let cpus = o.cpus_per_task.unwrap_or(1);
+        if cpus == 0 {
+            return Err(Error::config("--cpus-per-task", "must be >= 1"));
+        }
+        if let Some(p) = &o.partition {
+            sbatch_word("--partition", p)?;
+        }
+        if let Some(t) = &o.time {
+            sbatch_word("--time", t)?;
+        }
+        Ok(Job {
+            name: name.chars().map(|c| if c.is_ascii_alphanumeric() || "-_.".contains(c) { c } else { '_' }).collect(),
+            bin: bin.to_path_buf(),
+            dir: dir.to_path_buf(),
+            shards: o.tasks,
+            array: o.tasks.min(limit),
+            max_parallel: o.max_parallel,
+            partition: o.partition.clone(),
+            time: o.time.clone(),
+            cpus_per_task: cpus,
+            max_runs: o.max_runs,
+        })
+    }
+
+    /// The array task that runs `shard`.
+    pub fn task_of(&self, shard: u64) -> u64 {
+        shard % self.array
+    }
+
+    /// The shards array task `task` runs.
+    pub fn shards_of(&self, task: u64) -> Vec<u64> {
+        (task..self.shards).step_by(self.array as usize).collect()
+    }
+
+    pub fn sweep_script_path(&self) -> PathBuf {
+        self.dir.join(SWEEP_SCRIPT)
+    }
+
+    pub fn merge_script_path(&self) -> PathBuf {
+        self.dir.join(MERGE_SCRIPT)
+    }
+
+    pub fn submit_script_path(&self) -> PathBuf {
+        self.dir.join(SUBMIT_SCRIPT)
+    }
+
+    pub fn spec_path(&self) -> PathBuf {
+        self.dir.join(SPEC_COPY)
+    }
+
+    fn common_lines(&self, s: &mut String) {
+        let _ = writeln!(s, "#SBATCH --cpus-per-task={}", self.cpus_per_task);
+        if let Some(p) = &self.partition {
+            let _ = writeln!(s, "#SBATCH --partition={p}");
+        }
+        if let Some(t) = &self.time {
+            let _ = writeln!(s, "#SBATCH --time={t}");
+        }
+    }
+
+    /// `BIN sweep DIR/spec.toml --out DIR` and the options every shard takes, shell-quoted.
+    fn sweep_command(&self) -> String {
+        let mut c = format!("{} sweep {} --out {} --resume", sh(&self.bin), sh(&self.spec_path()), sh(&self.dir));
+        if let Some(m) = self.max_runs {
+            let _ = write!(c, " --max-runs {m}");
+        }
+        c
+    }
+
+    /// The array job script.
+    pub fn sweep_script(&self) -> String {
+        let (n, a) = (self.shards, self.array);
+        let mut s = String::from("#!/bin/bash\n");
+        let _ = writeln!(s, "{MARKER} shards={n} array={a}");
+        let _ = writeln!(s, "#SBATCH --job-name=crossanchor-{}", self.name);
+        let throttle = self.max_parallel.map(|k| format!("%{k}")).unwrap_or_default();
+        let _ = writeln!(s, "#SBATCH --array=0-{}{throttle}", a - 1);
+        let _ = writeln!(s, "#SBATCH --output={}/{LOGS_DIR}/%A_%a.out", self.dir.display());
+        self.common_lines(&mut s);
+        let _ = writeln!(s, "#");
+        let _ = writeln!(
+            s,
+            "# Written by `crossanchor slurm` (crossanchor {}) for the sweep in {}.",
+            env!("CARGO_PKG_VERSION"),
+            self.dir.display()
+        );
+        if a == n {
+            let _ = writeln!(s, "# Array task K runs shard K of {n}.");
+        } else {
+            let _ = writeln!(
+                s,
+                "# {n} shards in {a} array tasks: task K runs the shards K, K+{a}, K+{}, ... below {n}.",
+                2 * a
+            );
+        }
+        let _ = writeln!(s, "# A failed task can be resubmitted alone, for example task 0:");
+        let _ = writeln!(s, "#   sbatch --array=0 {}", self.sweep_script_path().display());
+        let _ = writeln!(s, "# It runs only the chunks of its own shards that are still missing.");
+        s.push_str("set -euo pipefail\n");
+        let _ = writeln!(s, "task=${{SLURM_ARRAY_TASK_ID:?submit this script with sbatch, it is an array job}}");
+        let _ = writeln!(s, "if (( task >= {a} )); then");
+        let _ = writeln!(s, "  echo \"array task $task is outside this sweep's array (0-{})\" >&2", a - 1);
+        let _ = writeln!(s, "  exit 2");
+        let _ = writeln!(s, "fi");
+        if a == n {
+            // `sbatch --array=7` alone runs with SLURM_ARRAY_TASK_COUNT=1: pin the sweep's count
+            // so that `--shard auto` still means shard 7 of N.
+            let _ = writeln!(s, "export SLURM_ARRAY_TASK_COUNT={n}");
+            let _ = writeln!(s, "exec {} --shard auto", self.sweep_command());
+        } else {
+            let _ = writeln!(s, "status=0");
+            let _ = writeln!(s, "for ((k = task; k < {n}; k += {a})); do");
+            let _ = writeln!(
+                s,
+                "  {} --shard \"$k/{n}\" --threads \"${{SLURM_CPUS_PER_TASK:-{}}}\" || status=$?",
+                self.sweep_command(),
+                self.cpus_per_task
+            );
+            let _ = writeln!(s, "done");
+            let _ = writeln!(s, "exit \"$status\"");
+        }
+        s
+    }
+
+    /// The merge job script.
+    pub fn merge_script(&self) -> String {
+        let mut s = String::from("#!/bin/bash\n");
+        let _ = writeln!(s, "#SBATCH --job-name=crossanchor-{}-merge", self.name);
+        let _ = writeln!(s, "#SBATCH --output={}/{LOGS_DIR}/merge_%j.out", self.dir.display());
+        self.common_lines(&mut s);
+        let _ = writeln!(s, "#");
+        let _ = writeln!(
+            s,
+            "# Builds the final tables once every shard of {} is done.",
+            self.sweep_script_path().display()
+        );
+        s.push_str("set -euo pipefail\n");
+        let _ = writeln!(s, "exec {} merge {}", sh(&self.bin), sh(&self.dir));
+        s
+    }
+
+    /// The helper that submits the array and the merge job after it; its arguments go to both
+    /// `sbatch` calls.
+    pub fn submit_script(&self) -> String {
+        let mut s = String::from("#!/bin/bash\n");
+        let _ =
+            writeln!(s, "# Submits the sweep array, then the merge job, which starts once every array task succeeded.");
+        let _ = writeln!(
+            s,
+            "# Arguments go to both sbatch calls, e.g. `{} --account=ACCOUNT` (or `--wait`).",
+            self.submit_script_path().display()
+        );
+        s.push_str("set -euo pipefail\n");
+        let _ = writeln!(s, "jid=$(sbatch --parsable \"$@\" {})", sh(&self.sweep_script_path()));
+        s.push_str("jid=${jid%%;*}\n");
+        s.push_str("echo \"sweep array: job $jid\"\n");
+        let _ = writeln!(
+            s,
+            "mid=$(sbatch --parsable --dependency=afterok:\"$jid\" \"$@\" {})",
+            sh(&self.merge_script_path())
+        );
+        s.push_str("echo \"merge: job ${mid%%;*} (after $jid)\"\n");
+        s
+    }
+
+    /// The one-line submission a user can paste.
+    pub fn submit_command(&self) -> String {
+        format!(
+            "jid=$(sbatch --parsable {}) && sbatch --dependency=afterok:${{jid%%;*}} {}",
+            sh(&self.sweep_script_path()),
+            sh(&self.merge_script_path())
+        )
+    }
+}
+
+/// Quotes a path for bash when it needs it.
+fn sh(p: &Path) -> String {
+    let s = p.to_string_lossy();
+    if s.chars().all(|c| c.is_ascii_alphanumeric() || "/._-+,=:@".contains(c)) {
+        s.into_owned()
+    } else {
+        format!("'{}'", s.replace('\'', r"'\''"))
+    }
+}
+
+/// The shard and array counts written in an array script by [`Job::sweep_script`].
+pub fn parse_marker(script: &str) -> Option<(u64, u64)> {
+    let line = script.lines().take(3).find_map(|l| l.strip_prefix(MARKER))?;
+    let mut shards = None;
+    let mut array = None;
+    for w in line.split_whitespace() {
+        match w.split_once('=') {
+            Some(("shards", v)) => shards = v.parse().ok(),
+            Some(("array", v)) => array = v.parse().ok(),
+            _ => {}
+        }
+    }
+    let (n, a) = (shards?, array?);
+    (a >= 1 && a <= n).then_some((n, a))
+}
+
+/// For `merge`: the `sbatch` command that reruns the missing shards (of a split into `count`)
+/// when `dir` holds an array script for that split; `None` when it holds none or one for
+/// another split. A hand-written script without the marker is taken as one task per shard.
+pub fn rerun_hint(dir: &Path, count: u64, missing_shards: &[u64]) -> Option<String> {
+    let path = dir.join(SWEEP_SCRIPT);
+    let script = std::fs::read_to_string(&path).ok()?;
+    let mut tasks: Vec<u64> = match parse_marker(&script) {
+        Some((n, a)) if n == count => missing_shards.iter().map(|k| k % a).collect(),
+        Some(_) => return None,
+        None => missing_shards.to_vec(),
+    };
+    tasks.sort_unstable();
+    tasks.dedup();
+    let list = tasks.iter().map(|t| t.to_string()).collect::<Vec<_>>().join(",");
+    Some(format!("sbatch --array={list} {}", path.display()))
+}
