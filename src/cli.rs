@@ -41,6 +41,15 @@ pub enum Command {
         #[arg(long)]
         quiet: bool,
     },
+    /// Measure the engine's throughput on this machine and print it as a table.
+    Bench {
+        /// A short version, well under a minute on 2 cores.
+        #[arg(long)]
+        quick: bool,
+        /// Also write the table, with the machine it ran on, to this Markdown file.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Build the final tables of a sweep folder from its chunk parts.
     Merge {
         /// The sweep folder.

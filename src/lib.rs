@@ -2,6 +2,7 @@
 //! Asada, 2004) as a data-parallel engine: robot bodies, the learner, its metrics, and sweeps of
 //! seeded runs over parameter grids.
 
+pub mod bench;
 pub mod body;
 pub mod cli;
 pub mod commands;

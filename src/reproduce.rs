@@ -46,6 +46,10 @@ fn pct(x: Option<f64>) -> String {
     x.map_or("-".into(), |v| format!("{:.0}%", 100.0 * v))
 }
 
+fn count(x: Option<f64>) -> String {
+    x.map_or("-".into(), |v| format!("{v:.0}"))
+}
+
 fn num(x: Option<f64>) -> String {
     x.map_or("-".into(), |v| if v.abs() >= 100.0 { format!("{v:.0}") } else { format!("{v:.2}") })
 }
@@ -56,7 +60,7 @@ fn point_line(points: &DataFrame, row: usize) -> Result<String> {
     Ok(format!(
         "{} converged of {} runs ({} to {}, Wilson 95%), median settle trial {}",
         pct(g("success_rate")?),
-        num(g("runs")?),
+        count(g("runs")?),
         pct(g("success_lo")?),
         pct(g("success_hi")?),
         num(g("settle_trial_p50")?)
@@ -130,7 +134,7 @@ fn rules_summary(dir: &Path) -> Result<String> {
     let (div, runs) = (f64s(&p, "diverged")?, f64s(&p, "runs")?);
     let mut parts = Vec::new();
     for (k, r) in rules.iter().enumerate() {
-        parts.push(format!("{r}: {}, {} of {} diverged", point_line(&p, k)?, num(div[k]), num(runs[k])));
+        parts.push(format!("{r}: {}, {} of {} diverged", point_line(&p, k)?, count(div[k]), count(runs[k])));
     }
     Ok(parts.join("; "))
 }

@@ -1,15 +1,27 @@
 //! Property tests of the incremental learner and the incremental matching error.
 //!
 //! The `Learner` keeps row and column sums incrementally (re-summing exactly every
-//! `RESUM_INTERVAL` steps) and mirrors W into its transpose; this file checks it against a naive
-//! reference that follows the rule text literally, recomputing every sum from scratch at the start
-//! of every step, on random event streams, sizes, parameters and rules.
+//! `RESUM_INTERVAL` steps), mirrors W into its transpose and evaluates the anchoring rates with its
+//! own exp; this file checks it against a naive reference that follows the rule text literally
+//! (plain `Vec<Vec<f64>>`, every row and column sum recomputed from scratch at the start of every
+//! step, `f64::exp`) on random event streams, sizes, parameters and all three rules, with
+//! interleaved `decay` calls.
+//!
+//! Two comparisons:
+//! * per step, over the whole parameter range: before every operation the reference takes the
+//!   learner's current weights, so each step is checked against the rule text on its own (the
+//!   running sums, re-summation and mirroring still carry over from step to step);
+//! * whole trajectories, reference and learner each on their own from the start, for self-decay and
+//!   hebbian in the bounded regime (eta <= 0.5, eta_t, eta_o <= 2, sigma >= 0.5). Outside it (and
+//!   for winner-delta) the map is chaotic or runs away, and any two correct implementations whose
+//!   sums round differently drift apart by far more than 1e-9 within a few hundred steps, so only
+//!   the per-step comparison is meaningful there.
 
 use crossanchor::body::Truth;
 use crossanchor::learner::{DIVERGENCE_BOUND, Init, Learner, LearnerParams, RESUM_INTERVAL, Rule};
 use crossanchor::metrics::{Matching, Thresholds};
 use proptest::prelude::*;
-use rand::SeedableRng;
+use rand::{RngExt, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
 
 /// One operation of a stream: a learning step for the event (i, j), or a decay of row i.
@@ -27,8 +39,7 @@ struct Naive {
 
 impl Naive {
     fn from_learner(l: &Learner) -> Self {
-        let w = (0..l.nt()).map(|i| (0..l.no()).map(|j| l.weight(i, j)).collect()).collect();
-        Naive { p: *l.params(), w }
+        Naive { p: *l.params(), w: weights(l) }
     }
 
     fn nt(&self) -> usize {
@@ -57,19 +68,13 @@ impl Naive {
             )
         };
         let delta = p.eta * (td[i] * od[j] - old[i][j]);
-        for k in 0..nt {
-            if k == i {
-                continue;
-            }
+        for k in (0..nt).filter(|&k| k != i) {
             self.w[k][j] = match p.rule {
                 Rule::SelfDecay | Rule::Hebbian => old[k][j] * (1.0 - p.eta * p.eta_t * (1.0 - td[k])),
                 Rule::WinnerDelta => old[k][j] - p.eta_t * (1.0 - td[k]) * delta,
             };
         }
-        for l in 0..no {
-            if l == j {
-                continue;
-            }
+        for l in (0..no).filter(|&l| l != j) {
             self.w[i][l] = match p.rule {
                 Rule::SelfDecay | Rule::Hebbian => old[i][l] * (1.0 - p.eta * p.eta_o * (1.0 - od[l])),
                 Rule::WinnerDelta => old[i][l] - p.eta_o * (1.0 - od[l]) * delta,
@@ -98,6 +103,10 @@ impl Naive {
     }
 }
 
+fn weights(l: &Learner) -> Vec<Vec<f64>> {
+    (0..l.nt()).map(|i| (0..l.no()).map(|j| l.weight(i, j)).collect()).collect()
+}
+
 fn apply(l: &mut Learner, op: Op) {
     match op {
         Op::Step(i, j) => l.step(i, j),
@@ -105,54 +114,16 @@ fn apply(l: &mut Learner, op: Op) {
     }
 }
 
-fn rule() -> impl Strategy<Value = Rule> {
-    prop_oneof![Just(Rule::SelfDecay), Just(Rule::WinnerDelta), Just(Rule::Hebbian)]
-}
-
-fn params() -> impl Strategy<Value = LearnerParams> {
-    let eta = prop_oneof![1 => Just(1.0), 8 => 1e-6..=1.0f64];
-    let coef = || prop_oneof![1 => Just(0.0), 1 => Just(3.0), 8 => 0.0..=3.0f64];
-    let sigma = || prop_oneof![1 => Just(0.2), 8 => 0.2..=3.0f64];
-    let init = prop_oneof![3 => Just(Init::Zero), 1 => (1e-3..=1.0f64).prop_map(Init::Uniform)];
-    (rule(), eta, coef(), coef(), sigma(), sigma(), init).prop_map(
-        |(rule, eta, eta_t, eta_o, sigma_t, sigma_o, init)| {
-            LearnerParams { rule, eta, eta_t, eta_o, sigma_t, sigma_o, init, ..Default::default() }
-                .validate()
-                .expect("strategy yields valid parameters")
-        },
-    )
-}
-
-/// Stream lengths: mostly short, sometimes past the re-summation interval (several times).
-fn stream_len() -> impl Strategy<Value = usize> {
-    let r = RESUM_INTERVAL as usize;
-    prop_oneof![3 => 0..200usize, 1 => (r + 1)..(3 * r + 100)]
-}
-
-fn ops(nt: usize, no: usize, len: usize, decay_weight: u32) -> impl Strategy<Value = Vec<Op>> {
-    let op = prop_oneof![
-        10 => (0..nt, 0..no).prop_map(|(i, j)| Op::Step(i, j)),
-        decay_weight => (0..nt).prop_map(Op::Decay),
-    ];
-    proptest::collection::vec(op, len)
-}
-
-/// A random case: sizes, parameters, an init seed and an operation stream.
-fn case() -> impl Strategy<Value = (usize, usize, LearnerParams, u64, Vec<Op>)> {
-    (1..=12usize, 1..=12usize, params(), any::<u64>(), stream_len(), 0..4u32)
-        .prop_flat_map(|(nt, no, p, seed, len, dw)| (Just(nt), Just(no), Just(p), Just(seed), ops(nt, no, len, dw)))
-}
-
-fn new_learner(nt: usize, no: usize, p: LearnerParams, seed: u64) -> Learner {
-    Learner::with_init(nt, no, p, &mut Xoshiro256PlusPlus::seed_from_u64(seed))
+fn peak_of(l: &Learner) -> f64 {
+    (0..l.nt()).flat_map(|i| l.row(i).iter().map(|w| w.abs())).fold(0.0, f64::max)
 }
 
 /// Checks the running row and column sums against sums recomputed from the weights, to
 /// 1e-12·(1 + |sum| + peak). `peak` is the largest |weight| seen so far in the run: a running sum
 /// carries the rounding of every value that passed through it since the last exact re-sum, so once
-/// diverging winner-delta weights have been large, a sum that has since cancelled to ~0 is only
-/// exact to ~1e-16·peak per update (up to RESUM_INTERVAL updates). For weights that stay within
-/// [-1, 1] the bound is the plain 1e-12·(1 + |sum|) up to a factor 2.
+/// runaway weights have been large, a sum that has since cancelled (say, a row zeroed by `decay`
+/// with eta = 1) is only exact to ~1e-16·peak per update. While the weights stay within [-1, 1] the
+/// bound is 1e-12·(1 + |sum|) up to a factor 2.
 fn check_sums(l: &Learner, step: usize, peak: f64) -> Result<(), TestCaseError> {
     for (k, &r) in l.row_sums().iter().enumerate() {
         let want: f64 = l.row(k).iter().sum();
@@ -173,57 +144,142 @@ fn check_sums(l: &Learner, step: usize, peak: f64) -> Result<(), TestCaseError> 
     Ok(())
 }
 
-/// Tolerance of a weight against the reference: 1e-9, relative for large values, plus a term for
-/// the scale of the run. In a winner-delta step the losers move by eta_t (1 - td) delta; the
-/// learner's td comes from running sums that carry ~1e-16·peak of rounding (see [`check_sums`]),
-/// so a loser whose reference td is exactly 1 (say, a row just zeroed by `decay` with eta = 1) can
-/// move by ~eta_t·|delta|·1e-16·peak/sigma² <= ~1e-14·peak². That term is below 1e-13 while the
-/// weights stay within [-1, 1] (self-decay, hebbian, early winner-delta), so there the check is
-/// 1e-9 absolute.
-fn weight_tolerance(want: f64, peak: f64) -> f64 {
-    1e-9 * want.abs().max(1.0) + 1e-14 * peak * peak
+/// Compares every weight with the reference (`tol(want)` each) and checks that the row and column
+/// views mirror W bit for bit.
+fn check_weights(l: &Learner, naive: &Naive, what: &str, tol: impl Fn(f64) -> f64) -> Result<(), TestCaseError> {
+    for i in 0..l.nt() {
+        for j in 0..l.no() {
+            let (got, want) = (l.weight(i, j), naive.w[i][j]);
+            prop_assert!((got - want).abs() <= tol(want), "{what}: w[{i},{j}] = {got:e}, reference {want:e}");
+            prop_assert_eq!(l.row(i)[j].to_bits(), got.to_bits(), "{}: row({})[{}] differs from W", what, i, j);
+            prop_assert_eq!(l.col(j)[i].to_bits(), got.to_bits(), "{}: col({})[{}] differs from W", what, j, i);
+        }
+    }
+    Ok(())
 }
 
-fn peak_of(l: &Learner) -> f64 {
-    (0..l.nt()).flat_map(|i| l.row(i).iter().map(|w| w.abs())).fold(0.0, f64::max)
+fn rule() -> impl Strategy<Value = Rule> {
+    prop_oneof![Just(Rule::SelfDecay), Just(Rule::WinnerDelta), Just(Rule::Hebbian)]
+}
+
+fn init() -> impl Strategy<Value = Init> {
+    prop_oneof![3 => Just(Init::Zero), 1 => (1e-3..=1.0f64).prop_map(Init::Uniform)]
+}
+
+/// Parameters over the whole valid range: eta in (0, 1], eta_t, eta_o in [0, 3], sigma in
+/// [0.2, 3], with the edges drawn on purpose now and then.
+fn params() -> impl Strategy<Value = LearnerParams> {
+    let eta = prop_oneof![1 => Just(1.0), 8 => 1e-6..=1.0f64];
+    let coef = || prop_oneof![1 => Just(0.0), 1 => Just(3.0), 8 => 0.0..=3.0f64];
+    let sigma = || prop_oneof![1 => Just(0.2), 8 => 0.2..=3.0f64];
+    (rule(), eta, coef(), coef(), sigma(), sigma(), init()).prop_map(
+        |(rule, eta, eta_t, eta_o, sigma_t, sigma_o, init)| {
+            LearnerParams { rule, eta, eta_t, eta_o, sigma_t, sigma_o, init, ..Default::default() }
+                .validate()
+                .expect("strategy yields valid parameters")
+        },
+    )
+}
+
+/// Self-decay or hebbian in the bounded regime, where whole trajectories are comparable.
+fn bounded_params() -> impl Strategy<Value = LearnerParams> {
+    let rule = prop_oneof![3 => Just(Rule::SelfDecay), 1 => Just(Rule::Hebbian)];
+    (rule, 1e-6..=0.5f64, 0.0..=2.0f64, 0.0..=2.0f64, 0.5..=3.0f64, 0.5..=3.0f64, init()).prop_map(
+        |(rule, eta, eta_t, eta_o, sigma_t, sigma_o, init)| {
+            LearnerParams { rule, eta, eta_t, eta_o, sigma_t, sigma_o, init, ..Default::default() }
+                .validate()
+                .expect("strategy yields valid parameters")
+        },
+    )
+}
+
+/// Stream lengths: mostly short, sometimes past the re-summation interval (up to three times).
+fn stream_len() -> impl Strategy<Value = usize> {
+    let r = RESUM_INTERVAL as usize;
+    prop_oneof![3 => 0..200usize, 1 => (r + 1)..(3 * r + 100)]
+}
+
+fn ops(nt: usize, no: usize, len: usize, decay_weight: u32) -> impl Strategy<Value = Vec<Op>> {
+    let op = prop_oneof![
+        10 => (0..nt, 0..no).prop_map(|(i, j)| Op::Step(i, j)),
+        decay_weight => (0..nt).prop_map(Op::Decay),
+    ];
+    proptest::collection::vec(op, len)
+}
+
+/// A random case: sizes (1..12 x 1..12), parameters, an init seed and an operation stream.
+fn case_with(
+    params: impl Strategy<Value = LearnerParams>,
+) -> impl Strategy<Value = (usize, usize, LearnerParams, u64, Vec<Op>)> {
+    (1..=12usize, 1..=12usize, params, any::<u64>(), stream_len(), 0..4u32)
+        .prop_flat_map(|(nt, no, p, seed, len, dw)| (Just(nt), Just(no), Just(p), Just(seed), ops(nt, no, len, dw)))
+}
+
+fn cases(default: u32) -> u32 {
+    std::env::var("PROPTEST_CASES").ok().and_then(|v| v.parse().ok()).unwrap_or(default)
+}
+
+fn new_learner(nt: usize, no: usize, p: LearnerParams, seed: u64) -> Learner {
+    Learner::with_init(nt, no, p, &mut Xoshiro256PlusPlus::seed_from_u64(seed))
+}
+
+/// Runs a stream through the learner and the reference, re-basing the reference on the learner's
+/// weights before every operation. Weights must agree to 1e-9 (relative above 1), widened by
+/// peak/1e3 once runaway weights have been large: the learner's running sums then carry ~1e-16·peak
+/// per update of rounding, which exp(·/sigma²) (sigma² >= 0.04) turns into relative errors of the
+/// rates of order 1e-13·peak. When the reference step leaves ±DIVERGENCE_BOUND, the learner must
+/// report `is_sane() == false`.
+fn per_step(nt: usize, no: usize, p: LearnerParams, seed: u64, ops: &[Op]) -> Result<(), TestCaseError> {
+    let mut l = new_learner(nt, no, p, seed);
+    prop_assert_eq!((l.nt(), l.no()), (nt, no));
+    let mut peak = peak_of(&l);
+    check_sums(&l, 0, peak)?;
+    for (n, &op) in ops.iter().enumerate() {
+        let mut naive = Naive::from_learner(&l);
+        apply(&mut l, op);
+        naive.apply(op);
+        if !naive.in_bounds() {
+            prop_assert!(
+                !l.is_sane(),
+                "step {} ({op:?}): the rule text leaves ±{DIVERGENCE_BOUND:e} but is_sane()",
+                n + 1
+            );
+            return Ok(());
+        }
+        prop_assert!(l.is_sane(), "step {} ({op:?}): is_sane() is false while the rule text stays in bounds", n + 1);
+        peak = peak.max(peak_of(&l));
+        let what = format!("step {} ({op:?}, rule {}, peak {peak:e})", n + 1, p.rule.name());
+        check_weights(&l, &naive, &what, |want| 1e-9 * want.abs().max(1.0) * (1.0 + peak / 1e3))?;
+        check_sums(&l, n + 1, peak)?;
+    }
+    Ok(())
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 256, ..ProptestConfig::default() })]
+    // 512 cases by default; PROPTEST_CASES overrides it (for longer soak runs).
+    #![proptest_config(ProptestConfig { cases: cases(512), ..ProptestConfig::default() })]
 
-    /// The incremental learner equals the naive rule text step by step, and its running row and
-    /// column sums equal recomputed sums.
+    /// Every step of the incremental learner is the rule text applied to the weights it stands on,
+    /// over the whole parameter range and all three rules; the running row and column sums equal
+    /// recomputed sums; divergence is reported exactly when the rule text leaves the bound.
     #[test]
-    fn learner_equals_naive_reference((nt, no, p, seed, ops) in case()) {
+    fn every_step_equals_rule_text((nt, no, p, seed, ops) in case_with(params())) {
+        per_step(nt, no, p, seed, &ops)?;
+    }
+
+    /// Whole trajectories: learner and reference each run the stream from the same initial weights
+    /// and stay within 1e-9 of each other over streams past the re-summation interval.
+    #[test]
+    fn trajectory_equals_naive_reference((nt, no, p, seed, ops) in case_with(bounded_params())) {
         let mut l = new_learner(nt, no, p, seed);
         let mut naive = Naive::from_learner(&l);
-        prop_assert_eq!((l.nt(), l.no()), (nt, no));
-        let mut peak = peak_of(&l);
-        check_sums(&l, 0, peak)?;
         for (n, &op) in ops.iter().enumerate() {
             apply(&mut l, op);
             naive.apply(op);
-            if !naive.in_bounds() {
-                // The reference left the sane range: the learner must say it diverged.
-                prop_assert!(!l.is_sane(), "step {}: naive weights left ±{DIVERGENCE_BOUND:e} but is_sane() is true", n + 1);
-                return Ok(());
-            }
-            prop_assert!(l.is_sane(), "step {} ({op:?}): is_sane() is false while the naive weights are within bounds", n + 1);
-            peak = peak.max(peak_of(&l));
-            for i in 0..nt {
-                for j in 0..no {
-                    let (got, want) = (l.weight(i, j), naive.w[i][j]);
-                    let tol = weight_tolerance(want, peak);
-                    prop_assert!(
-                        (got - want).abs() <= tol,
-                        "step {} ({:?}, rule {}): w[{},{}] = {:e}, naive {:e} (peak {:e})", n + 1, op, p.rule.name(), i, j, got, want, peak
-                    );
-                    // Row and column views mirror W.
-                    prop_assert_eq!(l.row(i)[j].to_bits(), got.to_bits());
-                    prop_assert_eq!(l.col(j)[i].to_bits(), got.to_bits());
-                }
-            }
-            check_sums(&l, n + 1, peak)?;
+            prop_assert!(naive.in_bounds() && l.is_sane(), "step {}: the bounded regime left the bound", n + 1);
+            let what = format!("step {} ({op:?}, rule {})", n + 1, p.rule.name());
+            check_weights(&l, &naive, &what, |want| 1e-9 * want.abs().max(1.0))?;
+            check_sums(&l, n + 1, 1.0)?;
         }
     }
 
@@ -231,7 +287,7 @@ proptest! {
     /// each true pair's binding trial is the first trial its weight reached `matched`.
     #[test]
     fn matching_error_equals_count_all(
-        (nt, no, p, seed, ops) in case(),
+        (nt, no, p, seed, ops) in case_with(params()),
         truth_bits in proptest::collection::vec(prop_oneof![2 => Just(false), 1 => Just(true)], 144),
         th in prop_oneof![
             3 => Just(Thresholds::default()),
@@ -277,8 +333,8 @@ proptest! {
     }
 }
 
-/// A fixed long stream under the paper's parameters crosses the re-summation interval several
-/// times and still matches the reference tightly (a deterministic companion to the proptest).
+/// A fixed long stream under the paper's parameters (near-diagonal events, some decays) crosses the
+/// re-summation interval five times and stays within 1e-9 of the reference trajectory.
 #[test]
 fn long_stream_crosses_resum_interval() {
     let p = LearnerParams { eta_t: 2.0, eta_o: 2.0, sigma_t: 0.5, sigma_o: 0.5, ..Default::default() };
@@ -286,7 +342,6 @@ fn long_stream_crosses_resum_interval() {
     let mut l = Learner::new(nt, no, p);
     let mut naive = Naive::from_learner(&l);
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(42);
-    use rand::RngExt;
     let steps = 5 * RESUM_INTERVAL as usize + 17;
     for n in 0..steps {
         let i = rng.random_range(0..nt);
@@ -294,12 +349,39 @@ fn long_stream_crosses_resum_interval() {
         let op = if rng.random_range(0..10) == 0 { Op::Decay(i) } else { Op::Step(i, j) };
         apply(&mut l, op);
         naive.apply(op);
-        for a in 0..nt {
-            for b in 0..no {
-                assert!((l.weight(a, b) - naive.w[a][b]).abs() <= 1e-9, "step {}: w[{a},{b}]", n + 1);
-            }
-        }
+        check_weights(&l, &naive, &format!("step {}", n + 1), |_| 1e-9).unwrap();
         check_sums(&l, n + 1, 1.0).unwrap();
     }
     assert!(l.is_sane());
+    // The paper's parameters learn the diagonal from these events.
+    for i in 0..nt {
+        assert!(l.weight(i, i) > 0.5, "w[{i},{i}] = {}", l.weight(i, i));
+    }
+}
+
+/// A rate whose exponent underflows must act as exp does: as (nearly) 0. Found by
+/// `every_step_equals_rule_text`: at the last step below, td of the winner's row is
+/// exp(-(R_2 - W[2,4]) / sigma_t²) with an exponent below -745, i.e. 0, so delta = 0 and nothing
+/// moves; a loser in the same column has td ~ 7e302, so a winner delta of even 1e-308 (what
+/// exp(-708) would give) moves that loser by ~2e-5.
+#[test]
+fn underflowing_rate_is_zero() {
+    let p = LearnerParams {
+        rule: Rule::WinnerDelta,
+        eta: 0.4437189709265264,
+        eta_t: 1.8154560114510325,
+        eta_o: 0.9789472909760213,
+        sigma_t: 0.39388133387045576,
+        sigma_o: 0.8498585397576197,
+        ..Default::default()
+    };
+    let events = [(0, 2), (2, 2), (0, 3), (2, 7), (0, 7), (0, 3), (1, 6), (0, 2), (2, 4)];
+    let mut l = Learner::new(3, 8, p);
+    for (n, &(i, j)) in events.iter().enumerate() {
+        let mut naive = Naive::from_learner(&l);
+        l.step(i, j);
+        naive.step(i, j);
+        assert!(naive.in_bounds() && l.is_sane());
+        check_weights(&l, &naive, &format!("step {} ({i}, {j})", n + 1), |want| 1e-9 * want.abs().max(1.0)).unwrap();
+    }
 }

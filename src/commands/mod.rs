@@ -10,6 +10,23 @@ pub mod sweep;
 use crate::cli::{BodyCommand, Cli, Command};
 use crate::error::Result;
 
+fn bench(quick: bool, out: Option<&std::path::Path>) -> Result<()> {
+    let t = std::time::Instant::now();
+    let rows = crate::bench::bench(quick)?;
+    let text = format!(
+        "Machine: {}\n\n{}\nTotal benchmark time {:.1} s ({}).\n",
+        crate::bench::machine(),
+        crate::bench::table(&rows),
+        t.elapsed().as_secs_f64(),
+        if quick { "crossanchor bench --quick" } else { "crossanchor bench" }
+    );
+    print!("{text}");
+    if let Some(p) = out {
+        crate::fsutil::write_atomic(p, |w| w.write_all(text.as_bytes()))?;
+    }
+    Ok(())
+}
+
 /// Runs a parsed command line.
 pub fn dispatch(cli: Cli) -> Result<()> {
     match cli.command {
@@ -22,6 +39,7 @@ pub fn dispatch(cli: Cli) -> Result<()> {
         Command::Sweep(a) => sweep::sweep(&a),
         Command::Slurm(a) => slurm::slurm(&a),
         Command::Merge { dir } => sweep::merge(&dir),
+        Command::Bench { quick, out } => bench(quick, out.as_deref()),
         Command::Reproduce { out, quiet } => crate::reproduce::reproduce(&out, !quiet).map(|s| print!("{s}")),
         Command::Report { dir } => report::report_command(&dir),
     }

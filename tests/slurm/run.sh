@@ -208,6 +208,8 @@ recover() { # DIR K N TASK
 }
 
 # --- 1. the sweep as a job array ------------------------------------------------------------
+if out=$("$BIN" sweep sweeps/smoke.toml --out "$T/outside" --shard auto 2>&1); then fail "--shard auto ran outside Slurm"; fi
+grep -q 'only works inside a Slurm array job' <<<"$out" || fail "--shard auto outside Slurm: unclear error: $out"
 t0=$(now)
 "$BIN" sweep sweeps/smoke.toml --out "$T/local" --quiet
 say "local sweep took $(since "$t0") s"
