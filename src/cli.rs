@@ -157,10 +157,10 @@ pub struct BodyArgs {
     #[arg(value_name = "BODY")]
     pub body: String,
     /// Double-touching nodes N_t [default: 10 for slide1d, 25 for arm2d].
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub nt: Option<f64>,
     /// Self-occlusion nodes N_o [default: as N_t's default].
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub no: Option<f64>,
     /// Set a geometry parameter, KEY=VALUE (repeatable); `crossanchor body show BODY` lists them.
     #[arg(long = "set", value_name = "KEY=VALUE")]
@@ -203,22 +203,22 @@ pub struct LearnerArgs {
     #[arg(long)]
     pub rule: Option<String>,
     /// Learning rate eta (eq. 3) [default: 0.1].
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub eta: Option<f64>,
     /// Competition coefficient eta_t of the double-touching layer (eq. 5) [default: 0.5].
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub eta_t: Option<f64>,
     /// Competition coefficient eta_o of the self-occlusion layer (eq. 5) [default: 0.5].
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub eta_o: Option<f64>,
     /// Anchoring width sigma, sets both sigma_t and sigma_o (eq. 4) [default: 1.0].
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub sigma: Option<f64>,
     /// Anchoring width sigma_t [default: 1.0].
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub sigma_t: Option<f64>,
     /// Anchoring width sigma_o [default: 1.0].
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub sigma_o: Option<f64>,
     /// Touches without a detected occlusion: skip (no update) or decay (row moves by -eta w)
     /// [default: skip].
@@ -274,10 +274,10 @@ pub struct LearnArgs {
     #[arg(long)]
     pub events: PathBuf,
     /// Double-touching nodes N_t of the log.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub nt: f64,
     /// Self-occlusion nodes N_o of the log.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub no: f64,
     #[command(flatten)]
     pub learner: LearnerArgs,
@@ -296,10 +296,10 @@ pub struct RunArgs {
     #[arg(long)]
     pub body: Option<String>,
     /// Double-touching nodes N_t [default: the body's paper size].
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub nt: Option<f64>,
     /// Self-occlusion nodes N_o [default: the body's paper size].
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub no: Option<f64>,
     /// Set a geometry parameter KEY=VALUE (repeatable).
     #[arg(long = "set", value_name = "KEY=VALUE")]

@@ -15,10 +15,12 @@ const MAGIC: f64 = 6_755_399_441_055_744.0;
 
 /// exp(x) for one value: Cody-Waite reduction to |r| <= ln(2)/2 and a degree-13 Taylor
 /// polynomial in Estrin's form (truncation error below 5e-18 relative), then scaling by 2^k. Arguments are
-/// clamped to [-708, 709]; the relative error is about 2 ulp.
+/// clamped to [-746, 710], just past the finite range, and 2^k is applied as two normal factors, so
+/// the result overflows to +inf and underflows through subnormals to 0 as libm's exp does (NaN stays
+/// NaN); the relative error is about 2 ulp.
 #[inline(always)]
 pub fn exp(x: f64) -> f64 {
-    let x = x.max(-708.0).min(709.0);
+    let x = x.clamp(-746.0, 710.0);
     let t = x * LOG2E + MAGIC;
     let k = t - MAGIC;
     let r = (x - k * LN2_HI) - k * LN2_LO;
@@ -40,8 +42,11 @@ pub fn exp(x: f64) -> f64 {
     let t1 = s2 + r4 * q6;
     let p = t0 + r8 * t1;
     let ki = (t.to_bits() as i64).wrapping_sub(MAGIC.to_bits() as i64);
-    let scale = f64::from_bits(((ki + 1023) as u64) << 52);
-    p * scale
+    // 2^k = 2^k1 * 2^(k - k1): both factors are normal for every k in [-1076, 1024].
+    let k1 = ki >> 1;
+    let s1 = f64::from_bits(((k1 + 1023) as u64) << 52);
+    let s2 = f64::from_bits(((ki - k1 + 1023) as u64) << 52);
+    p * s1 * s2
 }
 
 /// `v[k] = exp(v[k])`, inlined into the caller (which chooses the instruction set).

@@ -182,14 +182,16 @@ fn update_losers(v: &mut [f64], rates: &[f64], sums: &mut [f64], f: impl Fn(f64,
     let (rh, rt) = rates[..n].split_at(split);
     let (sh, st) = sums[..n].split_at_mut(split);
     for ((vc, rc), sc) in vh.chunks_exact_mut(L).zip(rh.chunks_exact(L)).zip(sh.chunks_exact_mut(L)) {
-        for k in 0..L {
-            let old = vc[k];
-            let new = f(old, rc[k]);
-            vc[k] = new;
-            sc[k] += new - old;
-            acc[k] += new - old;
-            bad |= !(new.abs() <= DIVERGENCE_BOUND);
-        }
+        let vc: &mut [f64; L] = vc.try_into().expect("chunk of L");
+        let rc: &[f64; L] = rc.try_into().expect("chunk of L");
+        let sc: &mut [f64; L] = sc.try_into().expect("chunk of L");
+        let old = *vc;
+        let new: [f64; L] = std::array::from_fn(|k| f(old[k], rc[k]));
+        let d: [f64; L] = std::array::from_fn(|k| new[k] - old[k]);
+        *vc = new;
+        *sc = std::array::from_fn(|k| sc[k] + d[k]);
+        acc = std::array::from_fn(|k| acc[k] + d[k]);
+        bad |= new.iter().fold(false, |b, x| b | !(x.abs() <= DIVERGENCE_BOUND));
     }
     for k in 0..vt.len() {
         let old = vt[k];
@@ -228,8 +230,8 @@ impl Learner {
             wt: Mat::zeros(no, nt),
             rows: vec![0.0; nt],
             cols: vec![0.0; no],
-            rates: vec![0.0; nt.next_multiple_of(8) + no.next_multiple_of(8)],
-            od_at: nt.next_multiple_of(8),
+            rates: vec![0.0; (nt + no).next_multiple_of(8)],
+            od_at: nt,
             since_resum: 0,
             sane: true,
         }
@@ -360,7 +362,7 @@ impl Learner {
         };
         let wij = col[i];
         // Anchoring rates (eq. 4): exp(-(R_k - W[k,j]) / sigma_t^2), exp(-(C_l - W[i,l]) / sigma_o^2),
-        // both in one scratch buffer (td at 0, od at `self.od_at`, padded to whole vectors) for a
+        // both in one scratch buffer (td at 0, od right after it, padded to whole vectors) for a
         // single pass of the exp kernel.
         let oa = self.od_at;
         if p.rule == Rule::Hebbian {

@@ -120,7 +120,7 @@ pub fn build_report(s: &Sweep, figs: &[report::Figure], skipped: &[String]) -> R
         m.git_commit,
         &m.spec_hash[..m.spec_hash.len().min(16)]
     );
-    r += "Success rate: share of runs that converged, with its Wilson 95% interval. Settle trial: the trial after which the matching error stayed 0. Final mean error: mean matching error (t-nodes) over the replicates at the last curve trial (`curve_summary.parquet`).\n\n";
+    r += "Success rate: share of runs that converged, with its Wilson 95% interval. Settle trial: the trial after which the matching error stayed 0. Final mean error: mean number of mismatched connections over the replicates at the last curve trial (`curve_summary.parquet`).\n\n";
     let np = s.points.height();
     if np <= 20 {
         r += "## Points\n\n";

@@ -172,7 +172,7 @@ fn draw_lines<DB: DrawingBackend>(
         .light_line_style(WHITE)
         .bold_line_style(RGBColor(225, 225, 225))
         .x_desc("trial (double-touching trials)")
-        .y_desc("matching error (t-nodes)")
+        .y_desc("mismatched connections")
         .x_label_style(font(TICK_PX))
         .y_label_style(font(TICK_PX))
         .axis_desc_style(font(LABEL_PX))
