@@ -33,16 +33,14 @@ fn check_header(path: &Path, r: &mut csv::Reader<std::fs::File>, want: &[&str]) 
     Ok(())
 }
 
-fn field<T: std::str::FromStr>(path: &Path, line: usize, name: &str, s: &str, limit: Option<usize>) -> Result<T>
+fn field<T>(path: &Path, line: usize, name: &str, s: &str, limit: Option<usize>) -> Result<T>
 where
-    T: Copy + Into<u64>,
+    T: std::str::FromStr + Copy + Into<u64>,
 {
     let bad = |msg: String| Error::Line { path: path.into(), line, msg };
     let v: T = s.parse().map_err(|_| bad(format!("{name} must be a non-negative integer, got {s:?}")))?;
-    if let Some(n) = limit {
-        if v.into() >= n as u64 {
-            return Err(bad(format!("{name} {s} is out of range: the layer has {n} nodes (0..{})", n - 1)));
-        }
+    if let Some(n) = limit.filter(|&n| v.into() >= n as u64) {
+        return Err(bad(format!("{name} {s} is out of range: the layer has {n} nodes (0..{})", n - 1)));
     }
     Ok(v)
 }

@@ -2,6 +2,10 @@
 //! Asada, 2004) as a data-parallel engine: robot bodies, the learner, its metrics, and sweeps of
 //! seeded runs over parameter grids.
 
+// Negated float comparisons (`!(x <= bound)`) are deliberate throughout: they treat NaN as out
+// of bounds.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 pub mod bench;
 pub mod body;
 pub mod cli;

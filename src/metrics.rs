@@ -127,10 +127,11 @@ impl Matching {
     }
 
     fn mark(&mut self, r: usize, c: usize, w: f64, trial: u64) {
-        if let Some(k) = self.pair_index[r * self.truth.no + c] {
-            if self.binding[k].is_none() && w >= self.th.matched {
-                self.binding[k] = Some(trial);
-            }
+        if let Some(k) = self.pair_index[r * self.truth.no + c]
+            && self.binding[k].is_none()
+            && w >= self.th.matched
+        {
+            self.binding[k] = Some(trial);
         }
     }
 

@@ -76,15 +76,19 @@ fn final_error(dir: &Path) -> Result<(f64, f64, f64)> {
     Ok((t[k].unwrap_or(0.0), m[k].unwrap_or(f64::NAN), sd[k].unwrap_or(0.0)))
 }
 
-/// Median binding trial of end pairs against centre pairs (point 0).
-fn propagation(dir: &Path) -> Result<String> {
+/// Median binding trial of the true pairs of point 0, per t-node, or per grid column of t-nodes
+/// when `cols` is given.
+fn propagation(dir: &Path, cols: Option<usize>) -> Result<String> {
     let b = read(dir, schema::BINDINGS)?;
     let (i, t) = (f64s(&b, "i")?, f64s(&b, "binding_trial")?);
-    let n = i.iter().flatten().fold(0.0f64, |a, &x| a.max(x)) as usize + 1;
+    let p = f64s(&b, "point")?;
+    let nodes = i.iter().flatten().fold(0.0f64, |a, &x| a.max(x)) as usize + 1;
+    let group = |i: usize| cols.map_or(i, |c| i % c);
+    let n = cols.unwrap_or(nodes);
     let mut per: Vec<Vec<f64>> = vec![Vec::new(); n];
     for k in 0..b.height() {
-        if let (Some(i), Some(t)) = (i[k], t[k]) {
-            per[i as usize].push(t);
+        if let (Some(0.0), Some(i), Some(t)) = (p[k], i[k], t[k]) {
+            per[group(i as usize)].push(t);
         }
     }
     let med = |v: &mut Vec<f64>| {
@@ -93,7 +97,8 @@ fn propagation(dir: &Path) -> Result<String> {
     };
     let meds: Vec<String> =
         per.iter_mut().map(|v| if v.is_empty() { "-".into() } else { format!("{:.0}", med(v)) }).collect();
-    Ok(format!("median binding trial per t-node 0..{}: {}", n - 1, meds.join(", ")))
+    let what = if cols.is_some() { "grid column (0 = shoulder side)" } else { "t-node" };
+    Ok(format!("median binding trial per {what} 0..{}: {}", n - 1, meds.join(", ")))
 }
 
 fn nearest(points: &DataFrame, sigma: f64, eta: f64) -> Result<Option<usize>> {
@@ -172,8 +177,9 @@ pub fn reproduce(out: &Path, progress: bool) -> Result<String> {
     );
     let _ = writeln!(
         s,
-        "| §5.1: binding propagates from the cue nodes at the ends | slide1d 10x10, {} |",
-        propagation(&d("paper-1d"))?
+        "| §5.1: binding propagates from the cue nodes at the ends | slide1d 10x10, {}; arm2d 25x25, {} |",
+        propagation(&d("paper-1d"), None)?,
+        propagation(&d("paper-2d"), Some(5))?
     );
     let _ = writeln!(
         s,

@@ -4,7 +4,7 @@
 //! | file | one row per | columns |
 //! |---|---|---|
 //! | `runs.parquet` | run | `point` u32, `replicate` u32, `seed` u64, parameter columns, `rule` str, `status` str (`converged`/`not_converged`/`diverged`), `final_errors` u32?, `first_zero_trial` u64?, `settle_trial` u64?, `mapping_accuracy` f64?, `trials` u64, `events` u64 |
-//! | `points.parquet` | grid point | `point`, parameter columns, `runs` u32, `converged` u32, `diverged` u32, `success_rate`, `success_lo`, `success_hi` (Wilson 95%), `settle_trial_{mean,p10,p50,p90}` f64?, `final_errors_{mean,p10,p50,p90}` f64?, `mean_mapping_accuracy` f64? |
+//! | `points.parquet` | grid point | `point`, parameter columns, `rule` str, `runs` u32, `converged` u32, `diverged` u32, `success_rate`, `success_lo`, `success_hi` (Wilson 95%), `settle_trial_{mean,p10,p50,p90}` f64?, `final_errors_{mean,p10,p50,p90}` f64?, `mean_mapping_accuracy` f64? |
 //! | `curves.parquet` | (run, curve trial) | `point`, `replicate`, `trial` u64, `errors` u32 |
 //! | `curve_summary.parquet` | (point, trial) | `point`, `trial`, `runs` u32, `mean`, `sd`, `min`, `p10`, `p50`, `p90`, `max` (f64) |
 //! | `snapshots.parquet` | weight | `point`, `replicate`, `trial`, `i` u32, `j` u32, `w` f64 |

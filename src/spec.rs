@@ -587,8 +587,16 @@ fn validate(raw: RawSpec, canonical: String, hash: String, max_runs: u64) -> Res
         if cfg.plan.trials == 0 {
             return Err(Error::config("run.trials", "must be >= 1"));
         }
-        cfg.learner = cfg.learner.validate()?;
-        cfg.body.build()?;
+        // A key that only fails at this point got its value from the grid: name the axis, not
+        // the fixed key (whose line the error would otherwise point at).
+        let swept = |e: Error| match e {
+            Error::Config { key, msg } if cfg.values.iter().any(|(p, _)| *p == key) => {
+                Error::config(format!("grid.{key}"), msg)
+            }
+            e => e,
+        };
+        cfg.learner = cfg.learner.validate().map_err(swept)?;
+        cfg.body.build().map_err(swept)?;
         points.push(cfg);
     }
     let max_trials = points.iter().map(|p| p.plan.trials).max().unwrap_or(run.trials);

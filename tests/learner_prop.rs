@@ -224,11 +224,13 @@ fn new_learner(nt: usize, no: usize, p: LearnerParams, seed: u64) -> Learner {
 }
 
 /// Runs a stream through the learner and the reference, re-basing the reference on the learner's
-/// weights before every operation. Weights must agree to 1e-9 (relative above 1), widened by
-/// peak/1e3 once runaway weights have been large: the learner's running sums then carry ~1e-16·peak
-/// per update of rounding, which exp(·/sigma²) (sigma² >= 0.04) turns into relative errors of the
-/// rates of order 1e-13·peak. When the reference step leaves ±DIVERGENCE_BOUND, the learner must
-/// report `is_sane() == false`.
+/// weights before every operation. Weights must agree to 1e-9 (relative above 1) plus 1e-13·peak²,
+/// where peak is the largest |weight| of the run so far. That second term is below 1e-13 while the
+/// weights stay within [-1, 1] and only matters for runaway weights: the learner's running sums then
+/// carry ~1e-16·peak of rounding per update since the last re-sum, which reaches a loser through
+/// (1 - rate)·delta with |delta| up to ~peak and d(rate)/d(sum) = rate/sigma² (sigma² >= 0.04); a
+/// loser next to a winner of 1.5e4 was seen off by 1e-6 that way. When the reference step leaves
+/// ±DIVERGENCE_BOUND, the learner must report `is_sane() == false`.
 fn per_step(nt: usize, no: usize, p: LearnerParams, seed: u64, ops: &[Op]) -> Result<(), TestCaseError> {
     let mut l = new_learner(nt, no, p, seed);
     prop_assert_eq!((l.nt(), l.no()), (nt, no));
@@ -249,15 +251,15 @@ fn per_step(nt: usize, no: usize, p: LearnerParams, seed: u64, ops: &[Op]) -> Re
         prop_assert!(l.is_sane(), "step {} ({op:?}): is_sane() is false while the rule text stays in bounds", n + 1);
         peak = peak.max(peak_of(&l));
         let what = format!("step {} ({op:?}, rule {}, peak {peak:e})", n + 1, p.rule.name());
-        check_weights(&l, &naive, &what, |want| 1e-9 * want.abs().max(1.0) * (1.0 + peak / 1e3))?;
+        check_weights(&l, &naive, &what, |want| 1e-9 * want.abs().max(1.0) + 1e-13 * peak * peak)?;
         check_sums(&l, n + 1, peak)?;
     }
     Ok(())
 }
 
 proptest! {
-    // 512 cases by default; PROPTEST_CASES overrides it (for longer soak runs).
-    #![proptest_config(ProptestConfig { cases: cases(512), ..ProptestConfig::default() })]
+    // 1024 cases by default; PROPTEST_CASES overrides it (for longer soak runs).
+    #![proptest_config(ProptestConfig { cases: cases(1024), ..ProptestConfig::default() })]
 
     /// Every step of the incremental learner is the rule text applied to the weights it stands on,
     /// over the whole parameter range and all three rules; the running row and column sums equal

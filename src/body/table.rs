@@ -127,7 +127,7 @@ pub fn bin(x: f64, lo: f64, hi: f64, n: usize) -> usize {
 /// Splits `n` nodes into a `cols x rows` grid, as square as `n` allows (`rows <= cols`).
 pub fn grid_dims(n: usize) -> (usize, usize) {
     let mut rows = (n as f64).sqrt().floor() as usize;
-    while rows > 1 && n % rows != 0 {
+    while rows > 1 && !n.is_multiple_of(rows) {
         rows -= 1;
     }
     let rows = rows.max(1);

@@ -12,8 +12,7 @@ pub fn show(args: &BodyArgs) -> Result<()> {
     let body = spec.build()?;
     let table = body.table();
     let tol = body.table_tolerance();
-    print!("{}", describe(&spec, &body, &table, tol, args.cue_threshold));
-    Ok(())
+    super::emit(&describe(&spec, &body, &table, tol, args.cue_threshold))
 }
 
 /// The text `body show` prints.

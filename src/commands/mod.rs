@@ -20,11 +20,20 @@ fn bench(quick: bool, out: Option<&std::path::Path>) -> Result<()> {
         t.elapsed().as_secs_f64(),
         if quick { "crossanchor bench --quick" } else { "crossanchor bench" }
     );
-    print!("{text}");
+    emit(&text)?;
     if let Some(p) = out {
         crate::fsutil::write_atomic(p, |w| w.write_all(text.as_bytes()))?;
     }
     Ok(())
+}
+
+/// Writes command output to stdout; a closed pipe (`crossanchor run | head`) is not an error.
+pub fn emit(s: &str) -> Result<()> {
+    use std::io::Write;
+    match std::io::stdout().lock().write_all(s.as_bytes()) {
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
+        r => r.map_err(|e| crate::Error::file("stdout", e)),
+    }
 }
 
 /// Runs a parsed command line.
@@ -40,7 +49,7 @@ pub fn dispatch(cli: Cli) -> Result<()> {
         Command::Slurm(a) => slurm::slurm(&a),
         Command::Merge { dir } => sweep::merge(&dir),
         Command::Bench { quick, out } => bench(quick, out.as_deref()),
-        Command::Reproduce { out, quiet } => crate::reproduce::reproduce(&out, !quiet).map(|s| print!("{s}")),
+        Command::Reproduce { out, quiet } => crate::reproduce::reproduce(&out, !quiet).and_then(|s| emit(&s)),
         Command::Report { dir } => report::report_command(&dir),
     }
 }

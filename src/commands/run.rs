@@ -7,6 +7,7 @@ use crate::learner::{Learner, LearnerParams};
 use crate::metrics::Thresholds;
 use crate::run::{RunPlan, Termination, run_with_learner};
 use crate::sampler::{EventSource, TableSampler};
+use std::fmt::Write as _;
 
 pub fn run(a: &RunArgs) -> Result<()> {
     let (spec, params, plan, seed) = match &a.spec {
@@ -38,8 +39,10 @@ pub fn run(a: &RunArgs) -> Result<()> {
     let truth = body.truth();
     let source =
         if a.direct { EventSource::Direct(body.clone()) } else { EventSource::Table(TableSampler::new(&body.table())) };
-    let (out, learner) = run_with_learner(&source, &truth, params, &plan, seed);
-    println!(
+    let (res, learner) = run_with_learner(&source, &truth, params, &plan, seed);
+    let mut out = String::new();
+    let _ = writeln!(
+        out,
         "body {} {}x{}  rule {}  eta {} eta_t {} eta_o {} sigma_t {} sigma_o {}  trials {}  seed {seed}{}",
         spec.kind,
         spec.nt,
@@ -54,18 +57,18 @@ pub fn run(a: &RunArgs) -> Result<()> {
         if a.direct { "  (direct mode)" } else { "" }
     );
     let opt = |v: Option<u64>| v.map_or("-".to_string(), |v| v.to_string());
-    println!("status: {}", out.status.name());
-    if let Termination::Diverged(t) = out.termination {
-        println!("diverged at trial {t}: weights left [-1e6, 1e6]");
-        return Ok(());
+    let _ = writeln!(out, "status: {}", res.status.name());
+    if let Termination::Diverged(t) = res.termination {
+        let _ = writeln!(out, "diverged at trial {t}: weights left [-1e6, 1e6]");
+        return super::emit(&out);
     }
-    println!("final error: {}", opt(out.final_errors));
-    println!("mapping accuracy: {:.3}", out.mapping_accuracy.unwrap_or(0.0));
-    println!("first zero trial: {}", opt(out.first_zero_trial));
-    println!("settle trial: {}", opt(out.settle_trial));
-    println!("events: {}", out.events);
-    print!("{}", heatmap(&learner, &truth));
-    Ok(())
+    let _ = writeln!(out, "final error: {}", opt(res.final_errors));
+    let _ = writeln!(out, "mapping accuracy: {:.3}", res.mapping_accuracy.unwrap_or(0.0));
+    let _ = writeln!(out, "first zero trial: {}", opt(res.first_zero_trial));
+    let _ = writeln!(out, "settle trial: {}", opt(res.settle_trial));
+    let _ = writeln!(out, "events: {}", res.events);
+    let _ = write!(out, "{}", heatmap(&learner, &truth));
+    super::emit(&out)
 }
 
 /// W as a terminal heatmap: rows are t-nodes, columns o-nodes; shades from 0 to 1, with the

@@ -233,13 +233,19 @@ pub fn merge(dir: &Path) -> Result<MergeSummary> {
     let denom = || lit(1.0) + lit(z2) / n();
     let centre = || (p() + lit(z2 / 2.0) / n()) / denom();
     let half = || lit(Z95) * (p() * (lit(1.0) - p()) / n() + lit(z2 / 4.0) / (n() * n())).sqrt() / denom();
+    // At p = 0 (or 1) the bound equals p exactly, but centre - half rounds to 5e-17 above 0 (and
+    // centre + half may round below 1): keep the bounds in [0, p] and [p, 1] so that the rate
+    // always lies in its own interval.
+    let clamp = |x: Expr, lo: Expr, hi: Expr| {
+        when(x.clone().lt(lo.clone())).then(lo).otherwise(when(x.clone().gt(hi.clone())).then(hi).otherwise(x))
+    };
     let points = runs
         .group_by([col("point")])
         .agg(aggs)
         .with_columns([
             p().alias("success_rate"),
-            (centre() - half()).alias("success_lo"),
-            (centre() + half()).alias("success_hi"),
+            clamp(centre() - half(), lit(0.0), p()).alias("success_lo"),
+            clamp(centre() + half(), p(), lit(1.0)).alias("success_hi"),
         ])
         .sort(["point"], Default::default())
         .collect()

@@ -154,13 +154,14 @@ pub fn run_sweep(sweep: &Sweep, dir: &Path, opts: Options) -> Result<Summary> {
     let todo: Vec<u64> = (0..plan.chunks).filter(|&c| opts.shard.owns(c) && !done.contains(&c)).collect();
     // Event tables of the bodies these chunks need, compiled once.
     let mut sources: HashMap<String, Arc<EventSource>> = HashMap::new();
-    for &c in &todo {
-        for r in plan.range(c) {
-            let b = &sweep.points[(r / sweep.replicates) as usize].body;
-            if !sources.contains_key(&source_key(b)) {
-                let body = b.build()?;
-                sources.insert(source_key(b), Arc::new(EventSource::Table(TableSampler::new(&body.table()))));
-            }
+    let points = todo.iter().flat_map(|&c| {
+        let r = plan.range(c);
+        r.start / sweep.replicates..=(r.end - 1) / sweep.replicates
+    });
+    for p in points {
+        let b = &sweep.points[p as usize].body;
+        if let std::collections::hash_map::Entry::Vacant(e) = sources.entry(source_key(b)) {
+            e.insert(Arc::new(EventSource::Table(TableSampler::new(&b.build()?.table()))));
         }
     }
     let truths: HashMap<String, crate::body::Truth> = sweep

@@ -32,7 +32,7 @@ impl Progress {
         let t = self.trials.fetch_add(trials, Ordering::Relaxed) + trials;
         if let Some(b) = &self.bar {
             b.inc(1);
-            if n % 16 == 0 {
+            if n.is_multiple_of(16) {
                 let s = self.start.elapsed().as_secs_f64().max(1e-9);
                 b.set_message(format!("{:.3e} trials/s", t as f64 / s));
             }

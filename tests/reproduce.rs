@@ -1,0 +1,33 @@
+//! `crossanchor reproduce` into a fresh folder regenerates exactly the tables committed in
+//! `results/` (their contents; the files' metadata names the git commit and may differ), and
+//! reports every sweep.
+
+use assert_cmd::Command;
+use polars::prelude::*;
+use std::path::Path;
+
+fn read(path: &Path) -> DataFrame {
+    let f = std::fs::File::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    ParquetReader::new(f).finish().expect("readable parquet")
+}
+
+#[test]
+fn reproduce_regenerates_the_committed_results() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("results");
+    Command::cargo_bin("crossanchor").unwrap().args(["reproduce", "--quiet", "--out"]).arg(&out).assert().success();
+    assert!(out.join("SUMMARY.md").exists());
+    for (name, _) in crossanchor::reproduce::SWEEPS {
+        assert!(out.join(name).join("REPORT.md").exists(), "{name} has no REPORT.md");
+        for t in ["runs", "points", "curves", "curve_summary", "snapshots", "bindings"] {
+            let file = format!("{t}.parquet");
+            let (fresh, committed) =
+                (read(&out.join(name).join(&file)), read(&root.join("results").join(name).join(&file)));
+            assert!(
+                fresh.equals_missing(&committed),
+                "results/{name}/{file} differs from a fresh reproduce: rerun `crossanchor reproduce --out /tmp/r` and commit its tables"
+            );
+        }
+    }
+}

@@ -1,0 +1,71 @@
+//! Results do not depend on the instruction set: a sweep run with the exp kernels forced to the
+//! baseline x86-64 path (`CROSSANCHOR_SIMD=baseline`) gives the same tables as the dispatched
+//! AVX2/AVX-512 path. And early stopping keeps each run's status and settle trial.
+
+use assert_cmd::Command;
+use polars::prelude::*;
+use std::path::Path;
+
+fn read(dir: &Path, table: &str) -> DataFrame {
+    let f = std::fs::File::open(dir.join(format!("{table}.parquet"))).expect("table exists");
+    ParquetReader::new(f).finish().expect("readable parquet")
+}
+
+fn sweep(spec: &str, out: &Path, env: Option<(&str, &str)>, sets: &[&str]) {
+    let mut c = Command::cargo_bin("crossanchor").unwrap();
+    c.args(["sweep", spec, "--out"]).arg(out).arg("--quiet");
+    for s in sets {
+        c.args(["--set", s]);
+    }
+    if let Some((k, v)) = env {
+        c.env(k, v);
+    }
+    c.current_dir(env!("CARGO_MANIFEST_DIR")).assert().success();
+}
+
+#[test]
+fn baseline_and_dispatched_exp_give_identical_tables() {
+    let tmp = tempfile::tempdir().unwrap();
+    for (spec, sets) in [
+        ("sweeps/smoke.toml", vec![]),
+        (
+            "sweeps/paper-2d.toml",
+            vec!["replicates=6", "run.trials=30000", "run.curve_every=1000", "run.snapshots=[0, 30000]"],
+        ),
+    ] {
+        let (a, b) = (tmp.path().join("fast"), tmp.path().join("baseline"));
+        let _ = std::fs::remove_dir_all(&a);
+        let _ = std::fs::remove_dir_all(&b);
+        sweep(spec, &a, None, &sets);
+        sweep(spec, &b, Some(("CROSSANCHOR_SIMD", "baseline")), &sets);
+        for t in ["runs", "points", "curves", "curve_summary", "snapshots", "bindings"] {
+            let (x, y) = (read(&a, t), read(&b, t));
+            assert!(x.height() > 0 || t == "snapshots", "{spec} {t} is empty");
+            assert!(x.equals_missing(&y), "{spec}: {t}.parquet differs between the dispatched and the baseline exp");
+        }
+    }
+}
+
+#[test]
+fn early_stop_keeps_status_and_settle_trial() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (full, early) = (tmp.path().join("full"), tmp.path().join("early"));
+    let sets = ["replicates=30", "learner.eta=0.2"];
+    sweep("sweeps/paper-1d.toml", &full, None, &sets);
+    let mut with_stop = sets.to_vec();
+    with_stop.push("run.early_stop=500");
+    sweep("sweeps/paper-1d.toml", &early, None, &with_stop);
+    let (a, b) = (read(&full, "runs"), read(&early, "runs"));
+    for col in ["status", "settle_trial", "first_zero_trial", "final_errors"] {
+        assert!(
+            a.column(col)
+                .unwrap()
+                .as_materialized_series()
+                .equals_missing(b.column(col).unwrap().as_materialized_series()),
+            "{col} differs with early stop"
+        );
+    }
+    // Early stop must actually shorten converged runs.
+    let trials = |df: &DataFrame| df.column("trials").unwrap().as_materialized_series().sum::<u64>().unwrap();
+    assert!(trials(&b) < trials(&a), "early stop simulated {} trials, the full sweep {}", trials(&b), trials(&a));
+}
