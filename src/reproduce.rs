@@ -3,6 +3,7 @@
 //! next to what we measured. Sweeps already complete in the output folder are skipped.
 
 use crate::error::{Error, Result};
+use crate::report::{f64s, strs};
 use crate::schema;
 use crate::sweep::{Options, is_complete, plan::Shard, run_sweep};
 use polars::prelude::*;
@@ -24,22 +25,6 @@ fn read(dir: &Path, table: &str) -> Result<DataFrame> {
     let p = dir.join(schema::table_file(table));
     let f = std::fs::File::open(&p).map_err(|e| Error::file(&p, e))?;
     ParquetReader::new(f).finish().map_err(|e| Error::polars(format!("reading {}", p.display()), e))
-}
-
-fn f64s(df: &DataFrame, name: &str) -> Result<Vec<Option<f64>>> {
-    let c = df.column(name).map_err(|e| Error::polars(name.to_string(), e))?;
-    let s = c.as_materialized_series().cast(&DataType::Float64).map_err(|e| Error::polars(name.to_string(), e))?;
-    Ok(s.f64().map_err(|e| Error::polars(name.to_string(), e))?.iter().collect())
-}
-
-fn strs(df: &DataFrame, name: &str) -> Result<Vec<String>> {
-    let c = df.column(name).map_err(|e| Error::polars(name.to_string(), e))?;
-    Ok(c.as_materialized_series()
-        .str()
-        .map_err(|e| Error::polars(name.to_string(), e))?
-        .iter()
-        .map(|s| s.unwrap_or("").to_string())
-        .collect())
 }
 
 fn pct(x: Option<f64>) -> String {

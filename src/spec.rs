@@ -452,40 +452,20 @@ fn validate(raw: RawSpec, canonical: String, hash: String, max_runs: u64) -> Res
         let path = format!("body.{k}");
         body.set(k, num(&path, &value_of(&path, v)?)?)?;
     }
-    // Learner.
+    // Learner: the same options as the command line's, validated the same way.
     let rl = raw.learner;
-    let mut learner = LearnerParams::default();
-    if let Some(r) = rl.rule {
-        learner.rule = r.parse()?;
+    let learner = crate::cli::LearnerArgs {
+        rule: rl.rule,
+        eta: rl.eta,
+        eta_t: rl.eta_t,
+        eta_o: rl.eta_o,
+        sigma: rl.sigma,
+        sigma_t: rl.sigma_t,
+        sigma_o: rl.sigma_o,
+        no_occlusion: rl.no_occlusion,
+        init: rl.init,
     }
-    if let Some(v) = rl.no_occlusion {
-        learner.no_occlusion = v.parse()?;
-    }
-    if let Some(v) = rl.init {
-        learner.init = v.parse()?;
-    }
-    if let Some(v) = rl.eta {
-        learner.eta = v;
-    }
-    if let Some(v) = rl.eta_t {
-        learner.eta_t = v;
-    }
-    if let Some(v) = rl.eta_o {
-        learner.eta_o = v;
-    }
-    if let Some(s) = rl.sigma {
-        if !(s > 0.0) {
-            return Err(Error::config("learner.sigma", format!("must be a finite number > 0 (got {s})")));
-        }
-        learner.sigma_t = s;
-        learner.sigma_o = s;
-    }
-    if let Some(v) = rl.sigma_t {
-        learner.sigma_t = v;
-    }
-    if let Some(v) = rl.sigma_o {
-        learner.sigma_o = v;
-    }
+    .apply(LearnerParams::default())?;
     // Run.
     let rr = raw.run;
     if rr.trials == 0 {

@@ -48,10 +48,9 @@ pub fn pair_stats(s: &Sweep) -> Result<Vec<PairStats>> {
         .collect())
 }
 
-/// Grid shape `(cols, rows)` of `n` nodes: rows = the largest divisor of n not above sqrt(n).
+/// Grid shape `(cols, rows)` of `n` nodes, as the arm2d body lays them out.
 pub fn grid_shape(n: usize) -> (usize, usize) {
-    let rows = (1..=n).filter(|r| r * r <= n && n.is_multiple_of(*r)).max().unwrap_or(1);
-    (n / rows, rows)
+    crate::body::table::grid_dims(n)
 }
 
 fn index_plot<DB: DrawingBackend>(
