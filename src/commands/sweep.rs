@@ -74,6 +74,12 @@ pub fn sweep(a: &SweepArgs) -> Result<()> {
             s.chunks_total,
             a.out.display()
         );
+        if s.chunks_total < shard.count {
+            eprintln!(
+                "note: the sweep has only {} chunks for {} shards, so some shards have nothing to do; split it finer with --set run.chunk_runs=R",
+                s.chunks_total, shard.count
+            );
+        }
     }
     Ok(())
 }
