@@ -215,6 +215,11 @@ fn case_with(
         .prop_flat_map(|(nt, no, p, seed, len, dw)| (Just(nt), Just(no), Just(p), Just(seed), ops(nt, no, len, dw)))
 }
 
+fn rng_seed() -> proptest::test_runner::RngSeed {
+    let seed = std::env::var("PROPTEST_RNG_SEED").ok().and_then(|s| s.parse().ok()).unwrap_or(2004);
+    proptest::test_runner::RngSeed::Fixed(seed)
+}
+
 fn cases(default: u32) -> u32 {
     std::env::var("PROPTEST_CASES").ok().and_then(|v| v.parse().ok()).unwrap_or(default)
 }
@@ -258,8 +263,14 @@ fn per_step(nt: usize, no: usize, p: LearnerParams, seed: u64, ops: &[Op]) -> Re
 }
 
 proptest! {
-    // 1024 cases by default; PROPTEST_CASES overrides it (for longer soak runs).
-    #![proptest_config(ProptestConfig { cases: cases(1024), ..ProptestConfig::default() })]
+    // 1024 cases by default; PROPTEST_CASES overrides it (for longer soak runs). A fixed seed
+    // keeps CI reproducible; PROPTEST_RNG_SEED picks another one.
+    #![proptest_config(ProptestConfig {
+        cases: cases(1024),
+        rng_seed: rng_seed(),
+        failure_persistence: None,
+        ..ProptestConfig::default()
+    })]
 
     /// Every step of the incremental learner is the rule text applied to the weights it stands on,
     /// over the whole parameter range and all three rules; the running row and column sums equal

@@ -255,22 +255,37 @@ pub fn merge(dir: &Path) -> Result<MergeSummary> {
     let diverged: f64 =
         points.column("diverged").map_err(pl("points"))?.as_materialized_series().sum::<f64>().unwrap_or(0.0);
     write_frame(dir, POINTS, points, &m.spec_hash)?;
+    // The curve summary, a block of about one chunk's runs at a time: the curves file holds one
+    // row group per chunk in point order, so each filtered scan reads only its own row groups and
+    // memory stays bounded by the block, not by the sweep.
     let e = || col("errors").cast(DataType::Float64);
-    let summary = scan(dir.join(schema::table_file(crate::schema::CURVES)))?
-        .group_by([col("point"), col("trial")])
-        .agg([
-            len().cast(DataType::UInt32).alias("runs"),
-            e().mean().alias("mean"),
-            e().std(1).alias("sd"),
-            e().min().alias("min"),
-            e().quantile(lit(0.1), QuantileMethod::Linear).alias("p10"),
-            e().quantile(lit(0.5), QuantileMethod::Linear).alias("p50"),
-            e().quantile(lit(0.9), QuantileMethod::Linear).alias("p90"),
-            e().max().alias("max"),
-        ])
-        .sort(["point", "trial"], Default::default())
-        .collect()
-        .map_err(pl("aggregating curves"))?;
+    let block = (m.plan.chunk_runs / m.replicates.max(1)).max(1);
+    let mut blocks = Vec::new();
+    for lo in (0..m.points).step_by(block as usize) {
+        let hi = (lo + block).min(m.points);
+        let part = scan(dir.join(schema::table_file(crate::schema::CURVES)))?
+            .filter(col("point").gt_eq(lit(lo as u32)).and(col("point").lt(lit(hi as u32))))
+            .group_by([col("point"), col("trial")])
+            .agg([
+                len().cast(DataType::UInt32).alias("runs"),
+                e().mean().alias("mean"),
+                e().std(1).alias("sd"),
+                e().min().alias("min"),
+                e().quantile(lit(0.1), QuantileMethod::Linear).alias("p10"),
+                e().quantile(lit(0.5), QuantileMethod::Linear).alias("p50"),
+                e().quantile(lit(0.9), QuantileMethod::Linear).alias("p90"),
+                e().max().alias("max"),
+            ])
+            .sort(["point", "trial"], Default::default())
+            .collect()
+            .map_err(pl("aggregating curves"))?;
+        blocks.push(part);
+    }
+    let mut summary = blocks.remove(0);
+    for b in &blocks {
+        summary.vstack_mut(b).map_err(pl("stacking the curve summary"))?;
+    }
+    summary.rechunk_mut();
     write_frame(dir, CURVE_SUMMARY, summary, &m.spec_hash)?;
     Ok(MergeSummary { runs: m.plan.runs, converged: converged as u64, diverged: diverged as u64 })
 }

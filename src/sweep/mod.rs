@@ -174,9 +174,23 @@ pub fn run_sweep(sweep: &Sweep, dir: &Path, opts: Options) -> Result<Summary> {
     let total_runs: u64 = todo.iter().map(|&c| plan.range(c).count() as u64).sum();
     let bar = progress::Progress::new(total_runs, opts.progress);
     let start = std::time::Instant::now();
-    let trials: u64 = todo
-        .par_iter()
-        .map(|&c| -> Result<u64> {
+    // Rayon computes the chunks; one writer thread, outside rayon's pool, turns each finished
+    // chunk into Parquet parts as soon as it arrives (polars' own thread pool must not be entered
+    // from a rayon worker, which would nest chunk jobs on that worker's stack). The bounded
+    // channel keeps at most a few finished chunks in memory.
+    let (tx, rx) = std::sync::mpsc::sync_channel::<(u64, Vec<RunRecord>)>(2);
+    let trials: u64 = std::thread::scope(|scope| -> Result<u64> {
+        let writer = scope.spawn(|| -> Result<u64> {
+            let mut trials = 0;
+            for (c, records) in rx {
+                trials += records.iter().map(|r| r.outcome.trials).sum::<u64>();
+                let frames = parts::chunk_frames(&records, &params, &sweep.points)
+                    .map_err(|e| Error::polars("building chunk tables", e))?;
+                parts::write_chunk(dir, c, &sweep.hash, frames)?;
+            }
+            Ok(trials)
+        });
+        let computed = todo.par_iter().try_for_each_with(tx, |tx, &c| -> Result<()> {
             let records: Vec<RunRecord> = plan
                 .range(c)
                 .into_par_iter()
@@ -206,15 +220,14 @@ pub fn run_sweep(sweep: &Sweep, dir: &Path, opts: Options) -> Result<Summary> {
                     }
                 })
                 .collect();
-            let t: u64 = records.iter().map(|r| r.outcome.trials).sum();
-            let frames = parts::chunk_frames(&records, &params, &sweep.points)
-                .map_err(|e| Error::polars("building chunk tables", e))?;
-            parts::write_chunk(dir, c, &sweep.hash, frames)?;
-            Ok(t)
-        })
-        .collect::<Result<Vec<u64>>>()?
-        .into_iter()
-        .sum();
+            // A closed channel means the writer stopped on an error, which it reports.
+            tx.send((c, records)).map_err(|_| Error::file(dir, "the part writer stopped"))
+        });
+        let written = writer.join().unwrap_or_else(|p| std::panic::resume_unwind(p));
+        // The writer's own error explains a stop better than the closed channel.
+        let trials = written?;
+        computed.map(|()| trials)
+    })?;
     let seconds = start.elapsed().as_secs_f64();
     bar.finish(seconds);
     let complete = merge::finished_chunks(dir).len() as u64 == plan.chunks;
