@@ -168,6 +168,39 @@ fn quantiles(name: &str, prefix: &str) -> Vec<Expr> {
     ]
 }
 
+/// Runs `query` on a merged per-run table a block of grid points at a time (about one chunk of
+/// runs each) and stacks the results. The table holds one row group per chunk in point order, so
+/// each filtered scan reads only its own row groups: memory stays bounded by the block, not by
+/// the sweep.
+fn in_blocks(
+    dir: &Path,
+    table: &str,
+    m: &Manifest,
+    ctx: &str,
+    query: impl Fn(LazyFrame) -> LazyFrame,
+) -> Result<DataFrame> {
+    let block = (m.plan.chunk_runs / m.replicates.max(1)).max(1);
+    let mut out: Option<DataFrame> = None;
+    for lo in (0..m.points).step_by(block as usize) {
+        let hi = (lo + block).min(m.points);
+        let part = query(
+            scan(dir.join(schema::table_file(table)))?
+                .filter(col("point").gt_eq(lit(lo as u32)).and(col("point").lt(lit(hi as u32)))),
+        )
+        .collect()
+        .map_err(pl(ctx))?;
+        match out.as_mut() {
+            None => out = Some(part),
+            Some(df) => {
+                df.vstack_mut(&part).map_err(pl(ctx))?;
+            }
+        }
+    }
+    let mut df = out.ok_or_else(|| Error::file(dir, "the sweep has no grid points"))?;
+    df.rechunk_mut();
+    Ok(df)
+}
+
 /// The Wilson score interval's z for 95%.
 const Z95: f64 = 1.959963984540054;
 
@@ -202,12 +235,9 @@ pub fn merge(dir: &Path) -> Result<MergeSummary> {
         }
     }
     let runs = scan(dir.join(schema::table_file(RUNS)))?;
-    let keys = runs
-        .clone()
-        .select([col("point"), col("replicate")])
-        .unique(None, UniqueKeepStrategy::Any)
-        .collect()
-        .map_err(pl("checking run keys"))?;
+    let keys = in_blocks(dir, RUNS, &m, "checking run keys", |lf| {
+        lf.select([col("point"), col("replicate")]).unique(None, UniqueKeepStrategy::Any)
+    })?;
     if keys.height() as u64 != m.plan.runs {
         return Err(Error::file(
             dir.join("parts"),
@@ -239,33 +269,24 @@ pub fn merge(dir: &Path) -> Result<MergeSummary> {
     let clamp = |x: Expr, lo: Expr, hi: Expr| {
         when(x.clone().lt(lo.clone())).then(lo).otherwise(when(x.clone().gt(hi.clone())).then(hi).otherwise(x))
     };
-    let points = runs
-        .group_by([col("point")])
-        .agg(aggs)
-        .with_columns([
-            p().alias("success_rate"),
-            clamp(centre() - half(), lit(0.0), p()).alias("success_lo"),
-            clamp(centre() + half(), p(), lit(1.0)).alias("success_hi"),
-        ])
-        .sort(["point"], Default::default())
-        .collect()
-        .map_err(pl("aggregating points"))?;
+    let points = in_blocks(dir, RUNS, &m, "aggregating points", |lf| {
+        lf.group_by([col("point")])
+            .agg(aggs.clone())
+            .with_columns([
+                p().alias("success_rate"),
+                clamp(centre() - half(), lit(0.0), p()).alias("success_lo"),
+                clamp(centre() + half(), p(), lit(1.0)).alias("success_hi"),
+            ])
+            .sort(["point"], Default::default())
+    })?;
     let converged: f64 =
         points.column("converged").map_err(pl("points"))?.as_materialized_series().sum::<f64>().unwrap_or(0.0);
     let diverged: f64 =
         points.column("diverged").map_err(pl("points"))?.as_materialized_series().sum::<f64>().unwrap_or(0.0);
     write_frame(dir, POINTS, points, &m.spec_hash)?;
-    // The curve summary, a block of about one chunk's runs at a time: the curves file holds one
-    // row group per chunk in point order, so each filtered scan reads only its own row groups and
-    // memory stays bounded by the block, not by the sweep.
     let e = || col("errors").cast(DataType::Float64);
-    let block = (m.plan.chunk_runs / m.replicates.max(1)).max(1);
-    let mut blocks = Vec::new();
-    for lo in (0..m.points).step_by(block as usize) {
-        let hi = (lo + block).min(m.points);
-        let part = scan(dir.join(schema::table_file(crate::schema::CURVES)))?
-            .filter(col("point").gt_eq(lit(lo as u32)).and(col("point").lt(lit(hi as u32))))
-            .group_by([col("point"), col("trial")])
+    let summary = in_blocks(dir, crate::schema::CURVES, &m, "aggregating curves", |lf| {
+        lf.group_by([col("point"), col("trial")])
             .agg([
                 len().cast(DataType::UInt32).alias("runs"),
                 e().mean().alias("mean"),
@@ -277,15 +298,7 @@ pub fn merge(dir: &Path) -> Result<MergeSummary> {
                 e().max().alias("max"),
             ])
             .sort(["point", "trial"], Default::default())
-            .collect()
-            .map_err(pl("aggregating curves"))?;
-        blocks.push(part);
-    }
-    let mut summary = blocks.remove(0);
-    for b in &blocks {
-        summary.vstack_mut(b).map_err(pl("stacking the curve summary"))?;
-    }
-    summary.rechunk_mut();
+    })?;
     write_frame(dir, CURVE_SUMMARY, summary, &m.spec_hash)?;
     Ok(MergeSummary { runs: m.plan.runs, converged: converged as u64, diverged: diverged as u64 })
 }
