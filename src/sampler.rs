@@ -1,5 +1,6 @@
 //! Where a run's events come from. From the event table, trials without an event cost nothing:
-//! the gap to the next event is geometric in the per-trial event probability, and the event is
+//! the gap to the next event is geometric in the per-trial event probability (the floor of an
+//! exponential), and the event is
 //! drawn from an alias table. The per-trial path is kept for `no_occlusion = "decay"` (which
 //! acts on touches without occlusion) and for direct mode, which evaluates the geometry on
 //! every trial.
@@ -7,7 +8,7 @@
 use crate::body::{Body, EventTable};
 use rand::Rng;
 use rand::distr::Distribution;
-use rand_distr::Geometric;
+use rand_distr::Exp1;
 use rand_distr::weighted::WeightedAliasIndex;
 
 /// One trial's outcome: a touch at `t`, and the detected occlusion, if any.
@@ -22,7 +23,10 @@ pub struct Trial {
 pub struct TableSampler {
     events: Vec<(u32, u32)>,
     alias: Option<WeightedAliasIndex<f64>>,
-    gap: Option<Geometric>,
+    /// 1 / -ln(1 - p_event): a unit exponential times this, rounded down, is the geometric
+    /// number of trials without an event before the next one. `None`: no events; `Some(0)`: every
+    /// trial has one.
+    gap_scale: Option<f64>,
     trials: Vec<Trial>,
     trial_alias: WeightedAliasIndex<f64>,
 }
@@ -50,16 +54,20 @@ impl TableSampler {
         }
         let p_event: f64 = weights.iter().sum();
         let alias = (!events.is_empty()).then(|| WeightedAliasIndex::new(weights).expect("positive event weights"));
-        let gap = (p_event > 0.0).then(|| Geometric::new(p_event.min(1.0)).expect("probability in (0, 1]"));
+        let gap_scale = (p_event > 0.0).then(|| if p_event >= 1.0 { 0.0 } else { -1.0 / (-p_event).ln_1p() });
         let trial_alias = WeightedAliasIndex::new(trial_weights).expect("a table with positive mass");
-        Self { events, alias, gap, trials, trial_alias }
+        Self { events, alias, gap_scale, trials, trial_alias }
     }
 
     /// The number of trials up to and including the next event (at least 1), or `None` when the
     /// table has no events.
     #[inline]
     pub fn next_gap<R: Rng + ?Sized>(&self, rng: &mut R) -> Option<u64> {
-        self.gap.as_ref().map(|g| g.sample(rng).saturating_add(1))
+        self.gap_scale.map(|s| {
+            let e: f64 = Exp1.sample(rng);
+            // `as` saturates: a gap beyond u64 (p_event ~ 0) is simply "never".
+            ((e * s).floor() as u64).saturating_add(1)
+        })
     }
 
     /// An event, given that the trial has one.
@@ -93,6 +101,33 @@ impl EventSource {
                 let (i, j) = b.sample_trial(rng);
                 Trial { t: i as u32, o: j.map(|j| j as u32) }
             }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::body::EventTable;
+
+    /// The gap is geometric: P(gap = k) = (1 - p)^(k - 1) p, with mean 1 / p.
+    #[test]
+    fn gaps_are_geometric_in_the_event_probability() {
+        for p in [0.03, 0.3, 0.9] {
+            let table = EventTable { nt: 1, no: 1, p: vec![p], p_none: vec![1.0 - p] };
+            let s = TableSampler::new(&table);
+            let mut rng = crate::run::event_rng(9);
+            let n = 400_000;
+            let gaps: Vec<u64> = (0..n).map(|_| s.next_gap(&mut rng).unwrap()).collect();
+            let mean = gaps.iter().sum::<u64>() as f64 / n as f64;
+            let sd_mean = ((1.0 - p) / (p * p) / n as f64).sqrt();
+            assert!((mean - 1.0 / p).abs() < 5.0 * sd_mean, "p = {p}: mean gap {mean}, expected {}", 1.0 / p);
+            let ones = gaps.iter().filter(|&&g| g == 1).count() as f64 / n as f64;
+            let sd_one = (p * (1.0 - p) / n as f64).sqrt();
+            assert!((ones - p).abs() < 5.0 * sd_one, "p = {p}: P(gap = 1) = {ones}");
+            let twos = gaps.iter().filter(|&&g| g == 2).count() as f64 / n as f64;
+            let q = p * (1.0 - p);
+            assert!((twos - q).abs() < 5.0 * (q * (1.0 - q) / n as f64).sqrt(), "p = {p}: P(gap = 2) = {twos}");
         }
     }
 }

@@ -146,10 +146,11 @@ pub fn draw(s: &Sweep, out: &Path) -> Result<std::result::Result<Figure, String>
                 Rectangle::new([(j as f64 - 0.5, yy(i) - 0.5), (j as f64 + 0.5, yy(i) + 0.5)], viridis(v(w)).filled())
             }))
             .map_err(de(&path))?;
+        // Small cells get a thin outline just outside the cell, so the weight stays visible.
+        let (d, stroke) = if lay.cell >= 14 { (0.40, 2) } else { (0.5, 1) };
         chart
             .draw_series(truth.iter().map(|&(i, j)| {
-                let d = 0.40;
-                Rectangle::new([(j as f64 - d, yy(i) - d), (j as f64 + d, yy(i) + d)], TRUE_PAIR.stroke_width(2))
+                Rectangle::new([(j as f64 - d, yy(i) - d), (j as f64 + d, yy(i) + d)], TRUE_PAIR.stroke_width(stroke))
             }))
             .map_err(de(&path))?;
     }
