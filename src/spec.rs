@@ -205,9 +205,11 @@ impl Sweep {
 
 /// Finds the line and column of a dotted key in the spec source, for error messages.
 fn locate(src: &str, path: &str) -> Option<(usize, usize)> {
-    let (table, key) = match path.rsplit_once('.') {
-        Some((t, k)) => (Some(t), k),
-        None => (None, path),
+    // Grid axes are quoted dotted keys of [grid]: `grid.learner.eta` is `"learner.eta"` there.
+    let (table, key) = match (path.strip_prefix("grid."), path.rsplit_once('.')) {
+        (Some(axis), _) => (Some("grid"), axis),
+        (None, Some((t, k))) => (Some(t), k),
+        (None, None) => (None, path),
     };
     let mut current: Option<String> = None;
     for (n, line) in src.lines().enumerate() {
