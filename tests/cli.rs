@@ -73,10 +73,14 @@ fn body_show_arm2d_prints_the_grid_layout() {
     assert!(out.contains(" 24->24\n"), "{out}");
 }
 
-fn read_table(path: &Path) -> Vec<(usize, i64, f64)> {
-    let text = std::fs::read_to_string(path).unwrap();
+/// Rows of a three-column CSV with the given header, parsed.
+fn read_csv3<A: std::str::FromStr, B: std::str::FromStr>(text: &str, header: &str) -> Vec<(A, B, f64)>
+where
+    A::Err: std::fmt::Debug,
+    B::Err: std::fmt::Debug,
+{
     let mut lines = text.lines();
-    assert_eq!(lines.next(), Some("i,j,p"), "header of {}", path.display());
+    assert_eq!(lines.next(), Some(header), "header:\n{text}");
     lines
         .map(|l| {
             let f: Vec<&str> = l.split(',').collect();
@@ -84,6 +88,10 @@ fn read_table(path: &Path) -> Vec<(usize, i64, f64)> {
             (f[0].parse().unwrap(), f[1].parse().unwrap(), f[2].parse().unwrap())
         })
         .collect()
+}
+
+fn read_table(path: &Path) -> Vec<(usize, i64, f64)> {
+    read_csv3(&std::fs::read_to_string(path).unwrap(), "i,j,p")
 }
 
 #[test]
@@ -167,15 +175,7 @@ fn write(path: &Path, text: &str) {
 const EVENTS: &str = "trial,t_node,o_node\n1,0,0\n2,1,1\n3,2,\n4,2,2\n5,0,0\n";
 
 fn read_weights(text: &str) -> Vec<(usize, usize, f64)> {
-    let mut lines = text.lines();
-    assert_eq!(lines.next(), Some("i,j,w"), "header:\n{text}");
-    lines
-        .map(|l| {
-            let f: Vec<&str> = l.split(',').collect();
-            assert_eq!(f.len(), 3, "row {l:?}");
-            (f[0].parse().unwrap(), f[1].parse().unwrap(), f[2].parse().unwrap())
-        })
-        .collect()
+    read_csv3(text, "i,j,w")
 }
 
 #[test]

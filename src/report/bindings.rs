@@ -123,15 +123,7 @@ fn index_plot<DB: DrawingBackend>(
             .label("n/N: replicates that bound the pair")
             .legend(|(x, y)| Text::new("n/N", (x - 4, y - 8), font(16.0)));
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .label_font(font(LEGEND_PX))
-        .background_style(WHITE.mix(0.85))
-        .border_style(RGBColor(160, 160, 160))
-        .draw()
-        .map_err(de(path))?;
-    Ok(())
+    draw_legend(&mut chart, path)
 }
 
 fn grid_plot<DB: DrawingBackend>(

@@ -221,15 +221,7 @@ fn draw_lines<DB: DrawingBackend>(
             .label("p10–p90 band")
             .legend(move |(x, y)| Rectangle::new([(x, y - 7), (x + 24, y + 7)], grey.mix(0.15).filled()));
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .label_font(font(LEGEND_PX))
-        .background_style(WHITE.mix(0.85))
-        .border_style(RGBColor(160, 160, 160))
-        .draw()
-        .map_err(de(path))?;
-    Ok(())
+    draw_legend(&mut chart, path)
 }
 
 pub fn error_curve(s: &Sweep, out: &Path) -> Result<std::result::Result<Figure, String>> {

@@ -202,6 +202,21 @@ pub fn palette(k: usize) -> RGBColor {
     P[k % P.len()]
 }
 
+/// The legend box every figure uses: upper right, on a translucent white background.
+pub fn draw_legend<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
+    chart: &mut ChartContext<'a, DB, CT>,
+    path: &Path,
+) -> Result<()> {
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .label_font(font(LEGEND_PX))
+        .background_style(WHITE.mix(0.85))
+        .border_style(RGBColor(160, 160, 160))
+        .draw()
+        .map_err(de(path))
+}
+
 pub fn font(px: f64) -> TextStyle<'static> {
     (FONT, px).into_font().into()
 }

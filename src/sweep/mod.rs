@@ -152,24 +152,19 @@ pub fn run_sweep(sweep: &Sweep, dir: &Path, opts: Options) -> Result<Summary> {
     }
     let done: std::collections::HashSet<u64> = merge::finished_chunks(dir).into_iter().collect();
     let todo: Vec<u64> = (0..plan.chunks).filter(|&c| opts.shard.owns(c) && !done.contains(&c)).collect();
-    // Event tables of the bodies these chunks need, compiled once.
-    let mut sources: HashMap<String, Arc<EventSource>> = HashMap::new();
+    // Event tables and truths of the bodies these chunks need, compiled once per distinct body.
+    let keys: Vec<String> = sweep.points.iter().map(|p| source_key(&p.body)).collect();
+    let mut sources: HashMap<&str, (Arc<EventSource>, crate::body::Truth)> = HashMap::new();
     let points = todo.iter().flat_map(|&c| {
         let r = plan.range(c);
         r.start / sweep.replicates..=(r.end - 1) / sweep.replicates
     });
     for p in points {
-        let b = &sweep.points[p as usize].body;
-        if let std::collections::hash_map::Entry::Vacant(e) = sources.entry(source_key(b)) {
-            e.insert(Arc::new(EventSource::Table(TableSampler::new(&b.build()?.table()))));
+        if let std::collections::hash_map::Entry::Vacant(e) = sources.entry(&keys[p as usize]) {
+            let body = sweep.points[p as usize].body.build()?;
+            e.insert((Arc::new(EventSource::Table(TableSampler::new(&body.table()))), body.truth()));
         }
     }
-    let truths: HashMap<String, crate::body::Truth> = sweep
-        .points
-        .iter()
-        .map(|p| (source_key(&p.body), p.body.build().map(|b| b.truth())))
-        .map(|(k, t)| t.map(|t| (k, t)))
-        .collect::<Result<_>>()?;
     let params = columns::param_columns(sweep);
     let total_runs: u64 = todo.iter().map(|&c| plan.range(c).count() as u64).sum();
     let bar = progress::Progress::new(total_runs, opts.progress);
@@ -197,7 +192,7 @@ pub fn run_sweep(sweep: &Sweep, dir: &Path, opts: Options) -> Result<Summary> {
                 .map(|r| {
                     let (point, replicate) = (r / sweep.replicates, r % sweep.replicates);
                     let cfg = &sweep.points[point as usize];
-                    let key = source_key(&cfg.body);
+                    let (source, truth) = &sources[keys[point as usize].as_str()];
                     let seed = run_seed(sweep.seed, point, replicate);
                     let mut curve = CurveObserver::new(sweep.run.curve_every, cfg.plan.trials);
                     let snaps = if replicate < sweep.run.snapshot_replicates {
@@ -207,7 +202,7 @@ pub fn run_sweep(sweep: &Sweep, dir: &Path, opts: Options) -> Result<Summary> {
                     };
                     let mut snap = SnapshotObserver::new(snaps);
                     let mut obs: [&mut dyn Observer; 2] = [&mut curve, &mut snap];
-                    let outcome = run(&sources[&key], &truths[&key], cfg.learner, &cfg.plan, seed, &mut obs);
+                    let outcome = run(source, truth, cfg.learner, &cfg.plan, seed, &mut obs);
                     bar.run_done(outcome.trials);
                     RunRecord {
                         point: point as u32,
