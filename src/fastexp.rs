@@ -1,17 +1,17 @@
-//! A branch-free polynomial exp over slices, dispatched at run time to AVX-512 or AVX2 code where
-//! the processor has it. Every instruction set performs the same IEEE operations in the same
+//! A branch-free polynomial exp (the scalar reference of [`crate::simd::exp`]), and the choice
+//! of instruction set at run time. Every instruction set performs the same IEEE operations in the same
 //! order (Rust never contracts `a * b + c` into an FMA), so results are bit-identical on a
 //! baseline x86-64, an AVX2 and an AVX-512 machine. `CROSSANCHOR_SIMD=baseline` forces the
 //! baseline path, for testing that claim.
 
 use std::sync::OnceLock;
 
-const LOG2E: f64 = std::f64::consts::LOG2_E;
+pub(crate) const LOG2E: f64 = std::f64::consts::LOG2_E;
 /// ln 2 split so that `k * LN2_HI` is exact for |k| < 2^11.
-const LN2_HI: f64 = f64::from_bits(0x3fe6_2e42_fee0_0000);
-const LN2_LO: f64 = f64::from_bits(0x3dea_39ef_3579_3c76);
+pub(crate) const LN2_HI: f64 = f64::from_bits(0x3fe6_2e42_fee0_0000);
+pub(crate) const LN2_LO: f64 = f64::from_bits(0x3dea_39ef_3579_3c76);
 /// 1.5 * 2^52: adding it rounds to the nearest integer, kept in the low mantissa bits.
-const MAGIC: f64 = 6_755_399_441_055_744.0;
+pub(crate) const MAGIC: f64 = 6_755_399_441_055_744.0;
 
 /// exp(x) for one value: Cody-Waite reduction to |r| <= ln(2)/2 and a degree-13 Taylor
 /// polynomial in Estrin's form (truncation error below 5e-18 relative), then scaling by 2^k. Arguments are
@@ -49,60 +49,7 @@ pub fn exp(x: f64) -> f64 {
     p * s1 * s2
 }
 
-/// `v[k] = exp(v[k])`, inlined into the caller (which chooses the instruction set).
-#[inline(always)]
-pub fn exp_generic(v: &mut [f64]) {
-    for x in v.iter_mut() {
-        *x = exp(*x);
-    }
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn exp_avx2(v: &mut [f64]) {
-    exp_generic(v)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f")]
-unsafe fn exp_avx512(v: &mut [f64]) {
-    exp_generic(v)
-}
-
-/// `v[k] = exp(v[k])` for every element.
-#[inline]
-pub fn exp_in_place(v: &mut [f64]) {
-    match isa() {
-        #[cfg(target_arch = "x86_64")]
-        // SAFETY: the feature was detected at run time.
-        Isa::Avx512 => unsafe { exp_avx512(v) },
-        #[cfg(target_arch = "x86_64")]
-        // SAFETY: the feature was detected at run time.
-        Isa::Avx2 => unsafe { exp_avx2(v) },
-        _ => exp_generic(v),
-    }
-}
-
-#[inline(always)]
-fn scaled_exp_generic(v: &mut [f64], scale: f64) {
-    for x in v.iter_mut() {
-        *x = exp(*x * scale);
-    }
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn scaled_exp_avx2(v: &mut [f64], scale: f64) {
-    scaled_exp_generic(v, scale)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f")]
-unsafe fn scaled_exp_avx512(v: &mut [f64], scale: f64) {
-    scaled_exp_generic(v, scale)
-}
-
-/// The instruction set the exp kernels use.
+/// The instruction set the learner's kernels use (see [`crate::simd`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Isa {
     Baseline,
@@ -110,38 +57,28 @@ pub enum Isa {
     Avx512,
 }
 
-/// The instruction set chosen for this process (once).
+/// The instruction set chosen for this process (once): the widest the processor has, or a
+/// narrower one named by `CROSSANCHOR_SIMD` (`baseline` or `avx2`), for testing that every
+/// instruction set gives the same bits.
 pub fn isa() -> Isa {
     static ISA: OnceLock<Isa> = OnceLock::new();
     *ISA.get_or_init(|| {
-        if std::env::var("CROSSANCHOR_SIMD").as_deref() == Ok("baseline") {
+        let cap = std::env::var("CROSSANCHOR_SIMD").unwrap_or_default();
+        if cap == "baseline" {
             return Isa::Baseline;
         }
         #[cfg(target_arch = "x86_64")]
         {
-            if std::arch::is_x86_feature_detected!("avx512f") {
+            use std::arch::is_x86_feature_detected as has;
+            if cap != "avx2" && has!("avx512f") && has!("popcnt") {
                 return Isa::Avx512;
             }
-            if std::arch::is_x86_feature_detected!("avx2") {
+            if has!("avx2") && has!("popcnt") {
                 return Isa::Avx2;
             }
         }
         Isa::Baseline
     })
-}
-
-/// `v[k] = exp(v[k] * scale)` for every element.
-#[inline]
-pub fn scaled_exp(v: &mut [f64], scale: f64) {
-    match isa() {
-        #[cfg(target_arch = "x86_64")]
-        // SAFETY: the feature was detected at run time.
-        Isa::Avx512 => unsafe { scaled_exp_avx512(v, scale) },
-        #[cfg(target_arch = "x86_64")]
-        // SAFETY: the feature was detected at run time.
-        Isa::Avx2 => unsafe { scaled_exp_avx2(v, scale) },
-        _ => scaled_exp_generic(v, scale),
-    }
 }
 
 #[cfg(test)]
@@ -159,15 +96,5 @@ mod tests {
         assert!(worst < 1e-15, "worst relative error {worst:e}");
         assert_eq!(exp(0.0), 1.0);
         assert!(exp(-1000.0) >= 0.0 && exp(-1000.0) < 1e-300);
-    }
-
-    #[test]
-    fn dispatched_kernel_equals_scalar_bit_for_bit() {
-        let xs: Vec<f64> = (0..1000).map(|k| -3.0 + 0.0071 * k as f64).collect();
-        let mut v = xs.clone();
-        scaled_exp(&mut v, -1.7);
-        for (x, y) in xs.iter().zip(&v) {
-            assert_eq!(exp(x * -1.7).to_bits(), y.to_bits());
-        }
     }
 }

@@ -4,6 +4,7 @@
 //! interval.
 
 use crate::error::{Error, Result};
+use crate::simd::{F64x8, Scalar};
 use faer::Mat;
 use rand::{Rng, RngExt};
 
@@ -168,45 +169,114 @@ pub const DIVERGENCE_BOUND: f64 = 1e6;
 /// Steps between exact re-summations of the row and column sums.
 pub const RESUM_INTERVAL: u32 = 1024;
 
-/// Applies `w <- f(w, rate)` to every weight of a row or column, adds each change to the
-/// matching sum in `sums`, and returns the total change (accumulated in 8 lanes in a fixed
-/// order, so the same on every instruction set) and whether a weight left the sane bound.
+/// What [`update_line`] saw of one row or column.
+#[derive(Debug, Clone, Copy, Default)]
+struct LineUpdate {
+    /// The total change (accumulated in 8 lanes in a fixed order, so the same on every
+    /// instruction set).
+    change: f64,
+    /// Whether a weight left the sane bound.
+    bad: bool,
+    /// Weights above the watch level before and after.
+    above_before: u32,
+    above_after: u32,
+}
+
+/// How the losers of a line move (eq. 5), given their rate d.
+#[derive(Debug, Clone, Copy)]
+enum Losers<V> {
+    /// w <- w (1 - c (1 - d)), c = eta eta_x.
+    Decay(V),
+    /// w <- w - eta_x (1 - d) delta.
+    Delta(V, V),
+}
+
+/// Moves the `n` losers of a row or column at `v` (the lane `winner` keeps its weight: its rate
+/// is taken as 1) and adds each change to the matching sum at `sums`, 8 lanes at a time. The
+/// rates are computed in registers: exp((w - sum) * scale), or 1 without a scale (Hebbian).
+/// The lanes past `n` of the last block are padding: read (they are in bounds), but left as they
+/// are and counted for nothing.
+///
+/// # Safety
+/// `v` and `sums` must each be valid for `n.next_multiple_of(8)` values and must not overlap.
 #[inline(always)]
-fn update_losers(v: &mut [f64], rates: &[f64], sums: &mut [f64], f: impl Fn(f64, f64) -> f64) -> (f64, bool) {
-    const L: usize = 8;
-    let mut acc = [0.0f64; L];
-    let mut bad = false;
-    let n = v.len();
-    let split = n - n % L;
-    let (vh, vt) = v.split_at_mut(split);
-    let (rh, rt) = rates[..n].split_at(split);
-    let (sh, st) = sums[..n].split_at_mut(split);
-    for ((vc, rc), sc) in vh.chunks_exact_mut(L).zip(rh.chunks_exact(L)).zip(sh.chunks_exact_mut(L)) {
-        let vc: &mut [f64; L] = vc.try_into().expect("chunk of L");
-        let rc: &[f64; L] = rc.try_into().expect("chunk of L");
-        let sc: &mut [f64; L] = sc.try_into().expect("chunk of L");
-        let old = *vc;
-        let new: [f64; L] = std::array::from_fn(|k| f(old[k], rc[k]));
-        let d: [f64; L] = std::array::from_fn(|k| new[k] - old[k]);
-        *vc = new;
-        *sc = std::array::from_fn(|k| sc[k] + d[k]);
-        acc = std::array::from_fn(|k| acc[k] + d[k]);
-        bad |= new.iter().fold(false, |b, x| b | !(x.abs() <= DIVERGENCE_BOUND));
+unsafe fn update_line<V: F64x8>(
+    v: *mut f64,
+    sums: *mut f64,
+    n: usize,
+    winner: usize,
+    watch: f64,
+    scale: Option<f64>,
+    losers: Losers<V>,
+) -> LineUpdate {
+    let (zero, one, bound, watch) = (V::splat(0.0), V::splat(1.0), V::splat(DIVERGENCE_BOUND), V::splat(watch));
+    let mut acc = zero;
+    let mut out = LineUpdate::default();
+    let mut bad = V::first(0);
+    for b in (0..n).step_by(8) {
+        let live = V::first(n - b);
+        // SAFETY: the block is within the n.next_multiple_of(8) values the caller guarantees.
+        let (old, s) = unsafe { (V::load(v.add(b)), V::load(sums.add(b))) };
+        // Whatever the padding holds (a cloned matrix need not copy it), its lanes compute on 0.
+        let (old, s) = (V::select(live, old, zero), V::select(live, s, zero));
+        let mut d = match scale {
+            Some(sc) => crate::simd::exp(old.sub(s).mul(V::splat(sc))),
+            None => one,
+        };
+        if (b..b + 8).contains(&winner) {
+            d = V::select(V::and_not(V::first(winner - b + 1), V::first(winner - b)), one, d);
+        }
+        let moved = match losers {
+            Losers::Decay(c) => old.mul(one.sub(c.mul(one.sub(d)))),
+            Losers::Delta(e, dv) => old.sub(e.mul(one.sub(d)).mul(dv)),
+        };
+        let new = V::select(live, moved, old);
+        let change = V::select(live, new.sub(old), zero);
+        // SAFETY: as above.
+        unsafe {
+            new.store(v.add(b));
+            s.add(change).store(sums.add(b));
+        }
+        acc = acc.add(change);
+        bad = V::or(bad, V::and_not(live, new.abs().le(bound)));
+        out.above_before += V::count(V::and_not(live, old.le(watch)));
+        out.above_after += V::count(V::and_not(live, new.le(watch)));
     }
-    for k in 0..vt.len() {
-        let old = vt[k];
-        let new = f(old, rt[k]);
-        vt[k] = new;
-        st[k] += new - old;
-        acc[k] += new - old;
-        bad |= !(new.abs() <= DIVERGENCE_BOUND);
+    out.bad = V::count(bad) > 0;
+    let a = acc.to_array();
+    out.change = ((a[0] + a[1]) + (a[2] + a[3])) + ((a[4] + a[5]) + (a[6] + a[7]));
+    out
+}
+
+/// How many weights of the last step's row and column (the winner counted once) lay above the
+/// learner's watch level before and after the step, so that a metric such as the matching error
+/// is kept without reading them again.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct StepCounts {
+    pub i: usize,
+    pub j: usize,
+    pub above_before: u32,
+    pub above_after: u32,
+}
+
+/// A zero matrix whose column padding (faer pads columns to whole 64-byte lines) is zero too:
+/// the step reads whole 8-lane blocks, and zeros keep the padding lanes' exp arguments at 0.
+fn padded_zeros(nrows: usize, ncols: usize) -> Mat<f64> {
+    let mut m = Mat::<f64>::zeros(nrows, ncols);
+    let stride = m.col_stride() as usize;
+    assert!(stride >= nrows.next_multiple_of(8), "faer pads columns to whole 8-lane blocks");
+    let p = m.as_ptr_mut();
+    for c in 0..ncols {
+        for k in nrows..nrows.next_multiple_of(8) {
+            // SAFETY: within column c's padded storage (stride >= the padded length).
+            unsafe { *p.add(c * stride + k) = 0.0 };
+        }
     }
-    let total = ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7]));
-    (total, bad)
+    m
 }
 
 /// The learner's state: W (N_t x N_o, column-major, so column j is contiguous) and its transpose
-/// Wt (so row i is contiguous), the row and column sums, and scratch for the anchoring rates.
+/// Wt (so row i is contiguous), and the row and column sums (padded to whole 8-lane blocks).
 #[derive(Debug, Clone)]
 pub struct Learner {
     p: LearnerParams,
@@ -214,11 +284,11 @@ pub struct Learner {
     wt: Mat<f64>,
     rows: Vec<f64>,
     cols: Vec<f64>,
-    /// Scratch for the anchoring rates: td in `[0, nt)`, od in `[od_at, od_at + no)`.
-    rates: Vec<f64>,
-    od_at: usize,
     since_resum: u32,
     sane: bool,
+    /// The watch level of [`StepCounts`] (`+inf` counts only non-finite weights).
+    watch: f64,
+    last: Option<StepCounts>,
 }
 
 impl Learner {
@@ -226,14 +296,14 @@ impl Learner {
     pub fn new(nt: usize, no: usize, p: LearnerParams) -> Self {
         Self {
             p,
-            w: Mat::zeros(nt, no),
-            wt: Mat::zeros(no, nt),
-            rows: vec![0.0; nt],
-            cols: vec![0.0; no],
-            rates: vec![0.0; (nt + no).next_multiple_of(8)],
-            od_at: nt,
+            w: padded_zeros(nt, no),
+            wt: padded_zeros(no, nt),
+            rows: vec![0.0; nt.next_multiple_of(8)],
+            cols: vec![0.0; no.next_multiple_of(8)],
             since_resum: 0,
             sane: true,
+            watch: f64::INFINITY,
+            last: None,
         }
     }
 
@@ -287,6 +357,21 @@ impl Learner {
         self.wt.col_as_slice(i)
     }
 
+    /// Sets the level above which each step counts the weights it touches (see [`StepCounts`]).
+    pub fn set_watch(&mut self, level: f64) {
+        self.watch = level;
+    }
+
+    /// The watch level.
+    pub fn watch(&self) -> f64 {
+        self.watch
+    }
+
+    /// The counts of the last [`Learner::step`] (`None` after a decay).
+    pub fn last_step(&self) -> Option<StepCounts> {
+        self.last
+    }
+
     /// Whether all weights stayed finite and within [`DIVERGENCE_BOUND`].
     pub fn is_sane(&self) -> bool {
         self.sane
@@ -294,19 +379,20 @@ impl Learner {
 
     /// Row sums R_k.
     pub fn row_sums(&self) -> &[f64] {
-        &self.rows
+        &self.rows[..self.nt()]
     }
 
     /// Column sums C_l.
     pub fn col_sums(&self) -> &[f64] {
-        &self.cols
+        &self.cols[..self.no()]
     }
 
     fn resum(&mut self) {
-        for (j, c) in self.cols.iter_mut().enumerate() {
+        let (nt, no) = (self.nt(), self.no());
+        for (j, c) in self.cols[..no].iter_mut().enumerate() {
             *c = self.w.col_as_slice(j).iter().sum();
         }
-        for (i, r) in self.rows.iter_mut().enumerate() {
+        for (i, r) in self.rows[..nt].iter_mut().enumerate() {
             *r = self.wt.col_as_slice(i).iter().sum();
         }
         self.since_resum = 0;
@@ -336,83 +422,93 @@ impl Learner {
     }
 
     #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx512f")]
+    #[target_feature(enable = "avx512f,popcnt")]
     unsafe fn step_avx512(&mut self, i: usize, j: usize) {
-        self.step_generic(i, j)
+        self.step_lanes::<crate::simd::Avx512>(i, j)
     }
 
     #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
+    #[target_feature(enable = "avx2,popcnt")]
     unsafe fn step_avx2(&mut self, i: usize, j: usize) {
-        self.step_generic(i, j)
+        self.step_lanes::<crate::simd::Avx2>(i, j)
     }
 
-    /// The step, compiled once per instruction set: the same IEEE operations in the same order.
-    #[inline(always)]
     fn step_generic(&mut self, i: usize, j: usize) {
+        self.step_lanes::<Scalar>(i, j)
+    }
+
+    /// The step, written once over 8-lane vectors: the same IEEE operations in the same order on
+    /// every instruction set. Whole blocks of 8 are read past the end of a row or column: faer
+    /// pads every column to a multiple of 8, and the sums are padded too.
+    #[inline(always)]
+    fn step_lanes<V: F64x8>(&mut self, i: usize, j: usize) {
         let p = self.p;
         let (nt, no) = (self.nt(), self.no());
         assert!(i < nt && j < no, "event ({i}, {j}) outside a {nt} x {no} network");
         let (cs_w, cs_t) = (self.w.col_stride() as usize, self.wt.col_stride() as usize);
+        let (ntp, nop) = (nt.next_multiple_of(8), no.next_multiple_of(8));
+        assert!(cs_w >= ntp && cs_t >= nop, "faer columns padded to whole 8-lane blocks");
         let (wp, tp) = (self.w.as_ptr_mut(), self.wt.as_ptr_mut());
-        // SAFETY: column j of W and column i of Wt are in bounds and in two distinct
-        // allocations, so the two slices never alias.
-        let (col, row) = unsafe {
-            (std::slice::from_raw_parts_mut(wp.add(j * cs_w), nt), std::slice::from_raw_parts_mut(tp.add(i * cs_t), no))
-        };
-        let wij = col[i];
-        // Anchoring rates (eq. 4): exp(-(R_k - W[k,j]) / sigma_t^2), exp(-(C_l - W[i,l]) / sigma_o^2),
-        // both in one scratch buffer (td at 0, od right after it, padded to whole vectors) for a
-        // single pass of the exp kernel.
-        let oa = self.od_at;
-        if p.rule == Rule::Hebbian {
-            self.rates.fill(1.0);
+        assert!(self.rows.len() >= ntp && self.cols.len() >= nop, "sums padded to whole 8-lane blocks");
+        // SAFETY: column j of W and column i of Wt hold ntp and nop values (checked above);
+        // they are in two distinct allocations, apart from the sums.
+        let (col, row) = unsafe { (wp.add(j * cs_w), tp.add(i * cs_t)) };
+        let (rows, cols) = (self.rows.as_mut_ptr(), self.cols.as_mut_ptr());
+        // SAFETY: i < nt.
+        let wij = unsafe { *col.add(i) };
+        // Anchoring rates (eq. 4): td_k = exp(-(R_k - W[k,j]) / sigma_t^2) and
+        // od_l = exp(-(C_l - W[i,l]) / sigma_o^2); 1 under the Hebbian baseline. The winner's
+        // two (for its update, eq. 3) are computed first, with the same operations as the lanes.
+        let (ist, iso) = (1.0 / (p.sigma_t * p.sigma_t), 1.0 / (p.sigma_o * p.sigma_o));
+        let (tdi, odj) = if p.rule == Rule::Hebbian {
+            (1.0, 1.0)
         } else {
-            let (ist, iso) = (1.0 / (p.sigma_t * p.sigma_t), 1.0 / (p.sigma_o * p.sigma_o));
-            for ((t, &w), &r) in self.rates[..nt].iter_mut().zip(col.iter()).zip(&self.rows) {
-                *t = (w - r) * ist;
-            }
-            for ((o, &w), &c) in self.rates[oa..oa + no].iter_mut().zip(row.iter()).zip(&self.cols) {
-                *o = (w - c) * iso;
-            }
-            crate::fastexp::exp_generic(&mut self.rates);
-        }
-        let (td, od) = self.rates.split_at_mut(oa);
-        let (td, od) = (&mut td[..nt], &mut od[..no]);
-        // Winner's update (eq. 3).
-        let delta = p.eta * (td[i] * od[j] - wij);
-        // Losers (eq. 5) of column j (k != i) and of row i (l != j). The winner's own rate is
-        // set to 1 for these loops, which leaves its weight exactly unchanged, so the loops run
-        // over whole slices without a branch.
-        let (ct, co) = (p.eta * p.eta_t, p.eta * p.eta_o);
-        td[i] = 1.0;
-        od[j] = 1.0;
-        let (col_change, bad_col) = match p.rule {
-            Rule::SelfDecay | Rule::Hebbian => {
-                update_losers(col, td, &mut self.rows, |w, d| w * (1.0 - ct * (1.0 - d)))
-            }
-            Rule::WinnerDelta => update_losers(col, td, &mut self.rows, |w, d| w - p.eta_t * (1.0 - d) * delta),
+            (crate::fastexp::exp((wij - self.rows[i]) * ist), crate::fastexp::exp((wij - self.cols[j]) * iso))
         };
-        let (row_change, bad_row) = match p.rule {
+        let delta = p.eta * (tdi * odj - wij);
+        // Losers (eq. 5) of column j (k != i) and of row i (l != j), their rates computed block by
+        // block in registers.
+        let (st, so) = if p.rule == Rule::Hebbian { (None, None) } else { (Some(ist), Some(iso)) };
+        let (lt, lo) = match p.rule {
             Rule::SelfDecay | Rule::Hebbian => {
-                update_losers(row, od, &mut self.cols, |w, d| w * (1.0 - co * (1.0 - d)))
+                (Losers::Decay(V::splat(p.eta * p.eta_t)), Losers::Decay(V::splat(p.eta * p.eta_o)))
             }
-            Rule::WinnerDelta => update_losers(row, od, &mut self.cols, |w, d| w - p.eta_o * (1.0 - d) * delta),
+            Rule::WinnerDelta => {
+                (Losers::Delta(V::splat(p.eta_t), V::splat(delta)), Losers::Delta(V::splat(p.eta_o), V::splat(delta)))
+            }
         };
-        let bad = bad_col | bad_row | !((wij + delta).abs() <= DIVERGENCE_BOUND);
-        col[i] = wij + delta;
-        row[j] = wij + delta;
-        // Mirror column j into row j of Wt, and row i into row i of W.
-        for (k, &v) in col.iter().enumerate() {
-            // SAFETY: (j, k) is in bounds of Wt (no x nt).
-            unsafe { *tp.add(k * cs_t + j) = v };
+        let watch = self.watch;
+        // SAFETY: col and rows hold ntp values, row and cols nop values; the column is not the
+        // row (different matrices), and neither overlaps the sums.
+        let (c, r) = unsafe {
+            (update_line::<V>(col, rows, nt, i, watch, st, lt), update_line::<V>(row, cols, no, j, watch, so, lo))
+        };
+        let new = wij + delta;
+        let bad = c.bad | r.bad | !(new.abs() <= DIVERGENCE_BOUND);
+        // Both lines counted the winner at the value their loop left (its own, unless delta is
+        // not finite), which is now replaced by the winner's update.
+        let above = |x: f64| !(x <= watch) as u32;
+        // SAFETY: i < nt, j < no; then the mirrors stay within W (nt x no) and Wt (no x nt).
+        unsafe {
+            let (left_c, left_r) = (above(*col.add(i)), above(*row.add(j)));
+            *col.add(i) = new;
+            *row.add(j) = new;
+            self.last = Some(StepCounts {
+                i,
+                j,
+                above_before: c.above_before + r.above_before - above(wij),
+                above_after: c.above_after + r.above_after - left_c - left_r + above(new),
+            });
+            // Mirror column j into row j of Wt, and row i into row i of W.
+            for k in 0..nt {
+                *tp.add(k * cs_t + j) = *col.add(k);
+            }
+            for l in 0..no {
+                *wp.add(l * cs_w + i) = *row.add(l);
+            }
         }
-        for (l, &v) in row.iter().enumerate() {
-            // SAFETY: (i, l) is in bounds of W (nt x no).
-            unsafe { *wp.add(l * cs_w + i) = v };
-        }
-        self.cols[j] += col_change + delta;
-        self.rows[i] += row_change + delta;
+        self.cols[j] += c.change + delta;
+        self.rows[i] += r.change + delta;
         if bad {
             self.sane = false;
         }
@@ -435,6 +531,7 @@ impl Learner {
             self.w[(i, l)] = self.wt[(l, i)];
         }
         self.rows[i] += change;
+        self.last = None;
         self.after_update();
     }
 }

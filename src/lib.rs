@@ -21,6 +21,7 @@ pub mod reproduce;
 pub mod run;
 pub mod sampler;
 pub mod schema;
+pub mod simd;
 pub mod slurm;
 pub mod spec;
 pub mod sweep;

@@ -49,6 +49,8 @@ pub struct Matching {
     /// True o-nodes of each t-node and true t-nodes of each o-node.
     row_true: Vec<Vec<usize>>,
     col_true: Vec<Vec<usize>>,
+    /// [`Matching::true_correction`] before the current step.
+    pending: i64,
 }
 
 impl Matching {
@@ -60,7 +62,8 @@ impl Matching {
         }
         let row_true = (0..truth.nt).map(|i| truth.of_t(i).collect()).collect();
         let col_true = (0..truth.no).map(|j| truth.of_o(j).collect()).collect();
-        let mut m = Self { th, binding: vec![None; pairs.len()], truth, errors: 0, pair_index, row_true, col_true };
+        let mut m =
+            Self { th, binding: vec![None; pairs.len()], truth, errors: 0, pair_index, row_true, col_true, pending: 0 };
         m.errors = m.count_all(learner);
         for (k, &(i, j)) in pairs.iter().enumerate() {
             if learner.weight(i, j) >= th.matched {
@@ -121,9 +124,32 @@ impl Matching {
         e
     }
 
-    /// Call before a step that changes row `i` and (when given) column `j`.
+    /// The error of the row `i` and column `j` (each weight once) minus its weights above
+    /// `wrong`: the part of [`Matching::count_cross`] that only the true pairs contribute.
+    fn true_correction(&self, l: &Learner, i: usize, j: usize) -> i64 {
+        let wrong = self.th.wrong;
+        let corr = |w: f64| self.th.mismatched(true, w) as i64 - !(w <= wrong) as i64;
+        let mut c: i64 = self.row_true[i].iter().map(|&k| corr(l.weight(i, k))).sum();
+        c += self.col_true[j].iter().map(|&k| corr(l.weight(k, j))).sum::<i64>();
+        if self.truth.is_true(i, j) {
+            c -= corr(l.weight(i, j));
+        }
+        c
+    }
+
+    /// Whether the learner counts, on each step, its weights above this metric's `wrong`.
+    fn fused(&self, l: &Learner) -> bool {
+        l.watch() == self.th.wrong
+    }
+
+    /// Call before a step that changes row `i` and (when given) column `j`. When the learner
+    /// watches `wrong` (see [`Learner::set_watch`]), only the true pairs are read here and the
+    /// step's own counts do the rest.
     pub fn before(&mut self, l: &Learner, i: usize, j: Option<usize>) {
-        self.errors -= self.count_cross(l, i, j);
+        match j {
+            Some(j) if self.fused(l) => self.pending = self.true_correction(l, i, j),
+            _ => self.errors -= self.count_cross(l, i, j),
+        }
     }
 
     fn mark(&mut self, r: usize, c: usize, w: f64, trial: u64) {
@@ -137,7 +163,18 @@ impl Matching {
 
     /// Call after that step, at trial `trial`.
     pub fn after(&mut self, l: &Learner, i: usize, j: Option<usize>, trial: u64) {
-        self.errors += self.count_cross(l, i, j);
+        match j {
+            Some(j) if self.fused(l) => {
+                let s = l
+                    .last_step()
+                    .filter(|s| (s.i, s.j) == (i, j))
+                    .expect("Matching::after follows Learner::step(i, j)");
+                let before = s.above_before as i64 + self.pending;
+                let after = s.above_after as i64 + self.true_correction(l, i, j);
+                self.errors = (self.errors as i64 - before + after) as u64;
+            }
+            _ => self.errors += self.count_cross(l, i, j),
+        }
         for k in 0..self.row_true[i].len() {
             let c = self.row_true[i][k];
             self.mark(i, c, l.weight(i, c), trial);

@@ -163,6 +163,10 @@ fn flush(observers: &mut [&mut dyn Observer], upto: u64, state: &State) {
     }
 }
 
+fn next_due(observers: &[&mut dyn Observer]) -> u64 {
+    observers.iter().filter_map(|o| o.next_due()).min().unwrap_or(u64::MAX)
+}
+
 /// Tracks when the error reached 0 and whether it stayed there.
 struct ZeroTracker {
     first: Option<u64>,
@@ -191,6 +195,8 @@ pub fn run(
 ) -> Outcome {
     let (nt, no) = (truth.nt, truth.no);
     let mut learner = Learner::with_init(nt, no, params, &mut init_rng(seed));
+    // The step counts the weights above `wrong` as it updates them, for the matching error.
+    learner.set_watch(plan.thresholds.wrong);
     let mut matching = Matching::new(truth.clone(), plan.thresholds, &learner);
     let mut rng = event_rng(seed);
     let mut zero = ZeroTracker { first: None, since: None };
@@ -198,6 +204,8 @@ pub fn run(
     let mut events = 0u64;
     let per_trial = params.no_occlusion == NoOcclusion::Decay || matches!(source, EventSource::Direct(_));
     let mut t = 0u64;
+    // The earliest trial an observer waits for.
+    let mut due = next_due(observers);
     let termination = loop {
         // The trial of the next learning step, and the step itself.
         let (next, step) = if per_trial {
@@ -228,7 +236,10 @@ pub fn run(
         if next > plan.trials {
             break Termination::TrialsDone;
         }
-        flush(observers, next - 1, &State { learner: &learner, matching: &matching });
+        if next > due {
+            flush(observers, next - 1, &State { learner: &learner, matching: &matching });
+            due = next_due(observers);
+        }
         t = next;
         let Some(tr) = step else { unreachable!() };
         let i = tr.t as usize;

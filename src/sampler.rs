@@ -65,8 +65,9 @@ impl TableSampler {
     pub fn next_gap<R: Rng + ?Sized>(&self, rng: &mut R) -> Option<u64> {
         self.gap_scale.map(|s| {
             let e: f64 = Exp1.sample(rng);
-            // `as` saturates: a gap beyond u64 (p_event ~ 0) is simply "never".
-            ((e * s).floor() as u64).saturating_add(1)
+            // e * s >= 0, so `as` (truncation) is the floor; it saturates, so a gap beyond u64
+            // (p_event ~ 0) is simply "never".
+            ((e * s) as u64).saturating_add(1)
         })
     }
 

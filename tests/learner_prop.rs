@@ -308,6 +308,10 @@ proptest! {
         ],
     ) {
         let mut l = new_learner(nt, no, p, seed);
+        // Half the cases use the step's own counts above `wrong`, half the full rescans.
+        if seed % 2 == 0 {
+            l.set_watch(th.wrong);
+        }
         let pairs: Vec<(usize, usize)> =
             (0..nt).flat_map(|i| (0..no).map(move |j| (i, j))).filter(|&(i, j)| truth_bits[i * 12 + j]).collect();
         let truth = Truth::from_pairs(nt, no, pairs.iter().copied());

@@ -1,6 +1,7 @@
-//! Results do not depend on the instruction set: a sweep run with the exp kernels forced to the
-//! baseline x86-64 path (`CROSSANCHOR_SIMD=baseline`) gives the same tables as the dispatched
-//! AVX2/AVX-512 path. And early stopping keeps each run's status and settle trial.
+//! Results do not depend on the instruction set: a sweep run with the learner's kernels forced to
+//! the baseline x86-64 path (`CROSSANCHOR_SIMD=baseline`) or to AVX2 (`CROSSANCHOR_SIMD=avx2`)
+//! gives the same tables as the dispatched path (AVX-512 where the processor has it). And early
+//! stopping keeps each run's status and settle trial.
 
 use assert_cmd::Command;
 use polars::prelude::*;
@@ -24,7 +25,7 @@ fn sweep(spec: &str, out: &Path, env: Option<(&str, &str)>, sets: &[&str]) {
 }
 
 #[test]
-fn baseline_and_dispatched_exp_give_identical_tables() {
+fn every_instruction_set_gives_identical_tables() {
     let tmp = tempfile::tempdir().unwrap();
     for (spec, sets) in [
         ("sweeps/smoke.toml", vec![]),
@@ -33,15 +34,21 @@ fn baseline_and_dispatched_exp_give_identical_tables() {
             vec!["replicates=6", "run.trials=30000", "run.curve_every=1000", "run.snapshots=[0, 30000]"],
         ),
     ] {
-        let (a, b) = (tmp.path().join("fast"), tmp.path().join("baseline"));
+        let a = tmp.path().join("dispatched");
         let _ = std::fs::remove_dir_all(&a);
-        let _ = std::fs::remove_dir_all(&b);
         sweep(spec, &a, None, &sets);
-        sweep(spec, &b, Some(("CROSSANCHOR_SIMD", "baseline")), &sets);
-        for t in ["runs", "points", "curves", "curve_summary", "snapshots", "bindings"] {
-            let (x, y) = (read(&a, t), read(&b, t));
-            assert!(x.height() > 0 || t == "snapshots", "{spec} {t} is empty");
-            assert!(x.equals_missing(&y), "{spec}: {t}.parquet differs between the dispatched and the baseline exp");
+        for isa in ["baseline", "avx2"] {
+            let b = tmp.path().join(isa);
+            let _ = std::fs::remove_dir_all(&b);
+            sweep(spec, &b, Some(("CROSSANCHOR_SIMD", isa)), &sets);
+            for t in ["runs", "points", "curves", "curve_summary", "snapshots", "bindings"] {
+                let (x, y) = (read(&a, t), read(&b, t));
+                assert!(x.height() > 0 || t == "snapshots", "{spec} {t} is empty");
+                assert!(
+                    x.equals_missing(&y),
+                    "{spec}: {t}.parquet differs between the dispatched and the {isa} kernels"
+                );
+            }
         }
     }
 }

@@ -46,6 +46,7 @@ pub fn learn(a: &LearnArgs) -> Result<()> {
         prepare_empty_dir(out)?;
     }
     let mut l = Learner::new(nt, no, params);
+    l.set_watch(Thresholds::default().wrong);
     let mut m = truth.map(|t| Matching::new(t, Thresholds::default(), &l));
     let mut curve = Vec::new();
     for e in &events {

@@ -1,9 +1,9 @@
 //! `merge`: checks that every chunk of the plan is present exactly once and belongs to this
 //! spec, concatenates the parts into the final per-run tables, and aggregates `points` and
-//! `curve_summary` with polars lazy scans.
+//! `curve_summary` with polars, block by block of complete grid points, in the same pass.
 
 use super::manifest::Manifest;
-use super::parts::{chunk_dir, chunk_hash, parse_chunk_name, write_parquet};
+use super::parts::{chunk_dir, chunk_hash, parse_chunk_name};
 use super::plan::Shard;
 use crate::error::{Error, Result};
 use crate::schema::{self, CURVE_SUMMARY, PART_TABLES, PARTS_DIR, POINTS, RUNS};
@@ -118,44 +118,91 @@ fn read_part(path: &Path) -> Result<DataFrame> {
     ParquetReader::new(f).finish().map_err(pl("reading a part"))
 }
 
-/// Concatenates one table's parts, in chunk order (which is point-major run order), into one
-/// file, one part in memory at a time.
-fn concat_table(dir: &Path, m: &Manifest, table: &str) -> Result<u64> {
-    let out = dir.join(schema::table_file(table));
-    let tmp = dir.join(format!(".{}.tmp{}", schema::table_file(table), std::process::id()));
-    let mut rows = 0u64;
-    let res = (|| -> Result<()> {
-        let f = std::fs::File::create(&tmp).map_err(|e| Error::file(&tmp, e))?;
-        let mut writer: Option<polars::io::parquet::write::BatchedWriter<&std::fs::File>> = None;
-        for c in 0..m.plan.chunks {
-            let df = read_part(&chunk_dir(dir, c).join(schema::table_file(table)))?;
-            rows += df.height() as u64;
-            if writer.is_none() {
-                writer = Some(
-                    ParquetWriter::new(&f)
-                        .with_compression(ParquetCompression::Zstd(None))
-                        .with_key_value_metadata(Some(super::parts::metadata(&m.spec_hash)))
-                        .batched(df.schema())
-                        .map_err(pl("starting a merged table"))?,
-                );
-            }
-            if df.height() > 0 {
-                writer.as_mut().expect("writer").write_batch(&df).map_err(pl("writing a merged table"))?;
-            }
-        }
-        writer.expect("a plan has at least one chunk").finish().map_err(pl("finishing a merged table"))?;
-        f.sync_all().map_err(|e| Error::file(&tmp, e))?;
-        std::fs::rename(&tmp, &out).map_err(|e| Error::file(&out, e))
-    })();
-    if res.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    res.map(|_| rows)
+/// One merged table being written: batches go to a temporary file that is fsynced and renamed
+/// into place only when the whole merge succeeded.
+struct TableOut {
+    tmp: PathBuf,
+    out: PathBuf,
+    file: std::fs::File,
+    writer: Option<polars::io::parquet::write::BatchedWriter<std::io::BufWriter<std::fs::File>>>,
+    hash: String,
 }
 
-fn scan(path: PathBuf) -> Result<LazyFrame> {
-    LazyFrame::scan_parquet(PlRefPath::new(path.to_string_lossy().as_ref()), ScanArgsParquet::default())
-        .map_err(pl("scanning"))
+impl TableOut {
+    fn new(dir: &Path, table: &str, hash: &str) -> Result<Self> {
+        let out = dir.join(schema::table_file(table));
+        let tmp = dir.join(format!(".{}.tmp{}", schema::table_file(table), std::process::id()));
+        let file = std::fs::File::create(&tmp).map_err(|e| Error::file(&tmp, e))?;
+        Ok(Self { tmp, out, file, writer: None, hash: hash.to_string() })
+    }
+
+    fn write(&mut self, df: &DataFrame) -> Result<()> {
+        if self.writer.is_none() {
+            let f = self.file.try_clone().map_err(|e| Error::file(&self.tmp, e))?;
+            self.writer = Some(
+                ParquetWriter::new(std::io::BufWriter::with_capacity(1 << 20, f))
+                    .with_compression(ParquetCompression::Zstd(None))
+                    .with_key_value_metadata(Some(super::parts::metadata(&self.hash)))
+                    .batched(df.schema())
+                    .map_err(pl("starting a merged table"))?,
+            );
+        }
+        if df.height() > 0 {
+            self.writer.as_mut().expect("writer").write_batch(df).map_err(pl("writing a merged table"))?;
+        }
+        Ok(())
+    }
+
+    fn finish(mut self) -> Result<()> {
+        let w = self.writer.take().ok_or_else(|| Error::file(&self.out, "nothing to write"))?;
+        w.finish().map_err(pl("finishing a merged table"))?;
+        self.file.sync_all().map_err(|e| Error::file(&self.tmp, e))?;
+        std::fs::rename(&self.tmp, &self.out).map_err(|e| Error::file(&self.out, e))
+    }
+}
+
+impl Drop for TableOut {
+    fn drop(&mut self) {
+        // Gone after a successful rename; removes the temporary file of a failed merge.
+        let _ = std::fs::remove_file(&self.tmp);
+    }
+}
+
+/// Rows of a per-run table (sorted by point) whose points are not yet all read: they wait
+/// until their point is complete, so every aggregate sees all replicates of its point.
+struct Pending {
+    df: Option<DataFrame>,
+}
+
+/// Aggregate once this many rows of complete points are waiting (bounds memory by the block,
+/// not by the sweep).
+const BLOCK_ROWS: usize = 1 << 17;
+
+impl Pending {
+    fn push(&mut self, part: &DataFrame, ctx: &str) -> Result<()> {
+        match self.df.as_mut() {
+            None => self.df = Some(part.clone()),
+            Some(df) => {
+                df.vstack_mut(part).map_err(pl(ctx))?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Takes the rows with `point < upto` once there are at least `min_rows` of them.
+    fn take_complete(&mut self, upto: u64, min_rows: usize, ctx: &str) -> Result<Option<DataFrame>> {
+        let Some(df) = self.df.as_ref() else { return Ok(None) };
+        let points = df.column("point").map_err(pl(ctx))?.u32().map_err(pl(ctx))?;
+        let n = points.iter().take_while(|p| p.is_some_and(|p| (p as u64) < upto)).count();
+        if n == 0 || n < min_rows {
+            return Ok(None);
+        }
+        let (head, tail) = df.split_at(n as i64);
+        self.df = (tail.height() > 0).then_some(tail);
+        let mut head = head;
+        head.rechunk_mut();
+        Ok(Some(head))
+    }
 }
 
 fn quantiles(name: &str, prefix: &str) -> Vec<Expr> {
@@ -168,88 +215,12 @@ fn quantiles(name: &str, prefix: &str) -> Vec<Expr> {
     ]
 }
 
-/// Runs `query` on a merged per-run table a block of grid points at a time (about one chunk of
-/// runs each) and stacks the results. The table holds one row group per chunk in point order, so
-/// each filtered scan reads only its own row groups: memory stays bounded by the block, not by
-/// the sweep.
-fn in_blocks(
-    dir: &Path,
-    table: &str,
-    m: &Manifest,
-    ctx: &str,
-    query: impl Fn(LazyFrame) -> LazyFrame,
-) -> Result<DataFrame> {
-    let block = (m.plan.chunk_runs / m.replicates.max(1)).max(1);
-    let mut out: Option<DataFrame> = None;
-    for lo in (0..m.points).step_by(block as usize) {
-        let hi = (lo + block).min(m.points);
-        let part = query(
-            scan(dir.join(schema::table_file(table)))?
-                .filter(col("point").gt_eq(lit(lo as u32)).and(col("point").lt(lit(hi as u32)))),
-        )
-        .collect()
-        .map_err(pl(ctx))?;
-        match out.as_mut() {
-            None => out = Some(part),
-            Some(df) => {
-                df.vstack_mut(&part).map_err(pl(ctx))?;
-            }
-        }
-    }
-    let mut df = out.ok_or_else(|| Error::file(dir, "the sweep has no grid points"))?;
-    df.rechunk_mut();
-    Ok(df)
-}
-
 /// The Wilson score interval's z for 95%.
 const Z95: f64 = 1.959963984540054;
 
-fn write_frame(dir: &Path, table: &str, mut df: DataFrame, hash: &str) -> Result<()> {
-    let out = dir.join(schema::table_file(table));
-    let tmp = dir.join(format!(".{}.tmp{}", schema::table_file(table), std::process::id()));
-    write_parquet(&tmp, &mut df, hash)?;
-    std::fs::rename(&tmp, &out).map_err(|e| Error::file(&out, e))
-}
-
-/// What a merge produced.
-#[derive(Debug, Clone)]
-pub struct MergeSummary {
-    pub runs: u64,
-    pub converged: u64,
-    pub diverged: u64,
-}
-
-/// Builds the final tables of `dir` from its parts.
-pub fn merge(dir: &Path) -> Result<MergeSummary> {
-    let m = Manifest::read(dir)?.ok_or_else(|| {
-        Error::file(dir, "not a sweep folder (no manifest.toml); run `crossanchor sweep SPEC --out DIR` first")
-    })?;
-    check_parts(dir, &m)?;
-    for t in PART_TABLES {
-        let rows = concat_table(dir, &m, t)?;
-        if t == RUNS && rows != m.plan.runs {
-            return Err(Error::file(
-                dir.join("parts"),
-                format!("parts hold {rows} runs, the plan has {}: duplicated or foreign parts", m.plan.runs),
-            ));
-        }
-    }
-    let runs = scan(dir.join(schema::table_file(RUNS)))?;
-    let keys = in_blocks(dir, RUNS, &m, "checking run keys", |lf| {
-        lf.select([col("point"), col("replicate")]).unique(None, UniqueKeepStrategy::Any)
-    })?;
-    if keys.height() as u64 != m.plan.runs {
-        return Err(Error::file(
-            dir.join("parts"),
-            "duplicated runs (the same point and replicate twice): remove the duplicated chunk folders",
-        ));
-    }
-    // Parameter columns are every runs column between `seed` and `rule`.
-    let names: Vec<String> =
-        runs.clone().collect_schema().map_err(pl("reading schema"))?.iter_names().map(|n| n.to_string()).collect();
-    let lo = names.iter().position(|n| n == "seed").expect("seed column") + 1;
-    let hi = names.iter().position(|n| n == "rule").expect("rule column");
-    let mut aggs: Vec<Expr> = names[lo..hi].iter().map(|n| col(n.as_str()).first()).collect();
+/// The `points` aggregation of a block of complete points of `runs`.
+fn points_query(lf: LazyFrame, param_names: &[String]) -> LazyFrame {
+    let mut aggs: Vec<Expr> = param_names.iter().map(|n| col(n.as_str()).first()).collect();
     aggs.push(col("rule").first());
     aggs.push(len().cast(DataType::UInt32).alias("runs"));
     aggs.push(col("status").eq(lit("converged")).sum().cast(DataType::UInt32).alias("converged"));
@@ -269,36 +240,130 @@ pub fn merge(dir: &Path) -> Result<MergeSummary> {
     let clamp = |x: Expr, lo: Expr, hi: Expr| {
         when(x.clone().lt(lo.clone())).then(lo).otherwise(when(x.clone().gt(hi.clone())).then(hi).otherwise(x))
     };
-    let points = in_blocks(dir, RUNS, &m, "aggregating points", |lf| {
-        lf.group_by([col("point")])
-            .agg(aggs.clone())
-            .with_columns([
-                p().alias("success_rate"),
-                clamp(centre() - half(), lit(0.0), p()).alias("success_lo"),
-                clamp(centre() + half(), p(), lit(1.0)).alias("success_hi"),
-            ])
-            .sort(["point"], Default::default())
-    })?;
-    let converged: f64 =
-        points.column("converged").map_err(pl("points"))?.as_materialized_series().sum::<f64>().unwrap_or(0.0);
-    let diverged: f64 =
-        points.column("diverged").map_err(pl("points"))?.as_materialized_series().sum::<f64>().unwrap_or(0.0);
-    write_frame(dir, POINTS, points, &m.spec_hash)?;
+    lf.group_by([col("point")])
+        .agg(aggs)
+        .with_columns([
+            p().alias("success_rate"),
+            clamp(centre() - half(), lit(0.0), p()).alias("success_lo"),
+            clamp(centre() + half(), p(), lit(1.0)).alias("success_hi"),
+        ])
+        .sort(["point"], Default::default())
+}
+
+/// The `curve_summary` aggregation of a block of complete points of `curves`.
+fn curves_query(lf: LazyFrame) -> LazyFrame {
     let e = || col("errors").cast(DataType::Float64);
-    let summary = in_blocks(dir, crate::schema::CURVES, &m, "aggregating curves", |lf| {
-        lf.group_by([col("point"), col("trial")])
-            .agg([
-                len().cast(DataType::UInt32).alias("runs"),
-                e().mean().alias("mean"),
-                e().std(1).alias("sd"),
-                e().min().alias("min"),
-                e().quantile(lit(0.1), QuantileMethod::Linear).alias("p10"),
-                e().quantile(lit(0.5), QuantileMethod::Linear).alias("p50"),
-                e().quantile(lit(0.9), QuantileMethod::Linear).alias("p90"),
-                e().max().alias("max"),
-            ])
-            .sort(["point", "trial"], Default::default())
+    lf.group_by([col("point"), col("trial")])
+        .agg([
+            len().cast(DataType::UInt32).alias("runs"),
+            e().mean().alias("mean"),
+            e().std(1).alias("sd"),
+            e().min().alias("min"),
+            e().quantile(lit(0.1), QuantileMethod::Linear).alias("p10"),
+            e().quantile(lit(0.5), QuantileMethod::Linear).alias("p50"),
+            e().quantile(lit(0.9), QuantileMethod::Linear).alias("p90"),
+            e().max().alias("max"),
+        ])
+        .sort(["point", "trial"], Default::default())
+}
+
+/// Fails unless the runs part of chunk `c` holds exactly the chunk's runs, in order.
+fn check_run_keys(dir: &Path, m: &Manifest, c: u64, runs: &DataFrame) -> Result<()> {
+    let bad = || {
+        Error::file(
+            chunk_dir(dir, c),
+            "holds runs that are not this chunk's (a duplicated or foreign part); remove it and rerun with --resume",
+        )
+    };
+    let range = m.plan.range(c);
+    if runs.height() as u64 != range.end - range.start {
+        return Err(bad());
+    }
+    let ctx = "checking run keys";
+    let points = runs.column("point").map_err(pl(ctx))?.u32().map_err(pl(ctx))?;
+    let reps = runs.column("replicate").map_err(pl(ctx))?.u32().map_err(pl(ctx))?;
+    for ((p, r), run) in points.iter().zip(reps.iter()).zip(range) {
+        let want = (run / m.replicates, run % m.replicates);
+        if p.map(u64::from) != Some(want.0) || r.map(u64::from) != Some(want.1) {
+            return Err(bad());
+        }
+    }
+    Ok(())
+}
+
+/// What a merge produced.
+#[derive(Debug, Clone)]
+pub struct MergeSummary {
+    pub runs: u64,
+    pub converged: u64,
+    pub diverged: u64,
+}
+
+/// Builds the final tables of `dir` from its parts in one pass over the chunks, in chunk order
+/// (point-major run order): each part is appended to its merged table, and each block of
+/// complete points is aggregated into `points` and `curve_summary` as soon as it is read, so
+/// memory is bounded by a chunk and a block, whatever the size of the sweep.
+pub fn merge(dir: &Path) -> Result<MergeSummary> {
+    let m = Manifest::read(dir)?.ok_or_else(|| {
+        Error::file(dir, "not a sweep folder (no manifest.toml); run `crossanchor sweep SPEC --out DIR` first")
     })?;
-    write_frame(dir, CURVE_SUMMARY, summary, &m.spec_hash)?;
-    Ok(MergeSummary { runs: m.plan.runs, converged: converged as u64, diverged: diverged as u64 })
+    check_parts(dir, &m)?;
+    let mut outs = Vec::new();
+    for t in PART_TABLES {
+        outs.push(TableOut::new(dir, t, &m.spec_hash)?);
+    }
+    let mut points_out = TableOut::new(dir, POINTS, &m.spec_hash)?;
+    let mut summary_out = TableOut::new(dir, CURVE_SUMMARY, &m.spec_hash)?;
+    let (mut runs, mut curves) = (Pending { df: None }, Pending { df: None });
+    let mut param_names: Option<Vec<String>> = None;
+    let (mut converged, mut diverged) = (0u64, 0u64);
+    for c in 0..m.plan.chunks {
+        for (t, out) in PART_TABLES.iter().zip(outs.iter_mut()) {
+            let df = read_part(&chunk_dir(dir, c).join(schema::table_file(t)))?;
+            out.write(&df)?;
+            if *t == RUNS {
+                check_run_keys(dir, &m, c, &df)?;
+                if param_names.is_none() {
+                    // Parameter columns are every runs column between `seed` and `rule`.
+                    let names: Vec<String> = df.get_column_names().iter().map(|n| n.to_string()).collect();
+                    let lo = names.iter().position(|n| n == "seed").expect("seed column") + 1;
+                    let hi = names.iter().position(|n| n == "rule").expect("rule column");
+                    param_names = Some(names[lo..hi].to_vec());
+                }
+                runs.push(&df, "aggregating points")?;
+            } else if *t == crate::schema::CURVES {
+                curves.push(&df, "aggregating curves")?;
+            }
+        }
+        let last = c + 1 == m.plan.chunks;
+        // Points below `upto` have all their runs read.
+        let upto = if last { u64::MAX } else { m.plan.range(c).end / m.replicates.max(1) };
+        let min_rows = if last { 1 } else { BLOCK_ROWS };
+        if let Some(block) = runs.take_complete(upto, min_rows, "aggregating points")? {
+            let ctx = "aggregating points";
+            let names = param_names.as_deref().expect("runs read");
+            let agg = points_query(block.lazy(), names).collect().map_err(pl(ctx))?;
+            let sum = |name: &str| -> Result<u64> {
+                Ok(agg.column(name).map_err(pl(ctx))?.as_materialized_series().sum::<f64>().unwrap_or(0.0) as u64)
+            };
+            converged += sum("converged")?;
+            diverged += sum("diverged")?;
+            points_out.write(&agg)?;
+        }
+        if let Some(block) = curves.take_complete(upto, min_rows, "aggregating curves")? {
+            summary_out.write(&curves_query(block.lazy()).collect().map_err(pl("aggregating curves"))?)?;
+        }
+    }
+    if points_out.writer.is_none() {
+        return Err(Error::file(dir, "the sweep has no grid points"));
+    }
+    if summary_out.writer.is_none() {
+        // No run recorded a curve point: an empty table with the summary's schema.
+        let empty = curves.df.take().unwrap_or_default();
+        summary_out.write(&curves_query(empty.lazy()).collect().map_err(pl("aggregating curves"))?)?;
+    }
+    for out in outs.into_iter().chain([points_out, summary_out]) {
+        out.finish()?;
+    }
+    Ok(MergeSummary { runs: m.plan.runs, converged, diverged })
 }

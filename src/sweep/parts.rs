@@ -41,12 +41,15 @@ pub fn metadata(spec_hash: &str) -> KeyValueMetadata {
     ])
 }
 
-/// Writes a frame as zstd Parquet with the sweep's metadata, fsynced.
+/// Writes a part as LZ4 Parquet (cheap to write and read back; the merged tables are zstd) with
+/// the sweep's metadata, fsynced.
 pub fn write_parquet(path: &Path, df: &mut DataFrame, spec_hash: &str) -> Result<()> {
     let res = (|| -> PolarsResult<()> {
         let f = std::fs::File::create(path)?;
-        ParquetWriter::new(&f)
-            .with_compression(ParquetCompression::Zstd(None))
+        // Buffered: the writer emits many small pieces (page and thrift headers), and the
+        // footer's flush reports any write error.
+        ParquetWriter::new(std::io::BufWriter::with_capacity(1 << 20, &f))
+            .with_compression(ParquetCompression::Lz4Raw)
             .with_key_value_metadata(Some(metadata(spec_hash)))
             .finish(df)?;
         f.sync_all()?;

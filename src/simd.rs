@@ -1,0 +1,445 @@
+//! Eight f64 lanes on three instruction sets: one AVX-512 register, two AVX2 registers, or a
+//! plain array (baseline x86-64 and every other target). Every operation is a single IEEE
+//! operation per lane (no FMA, no reassociation), so a kernel written once over [`F64x8`] gives
+//! the same bits on all three; [`exp`] is the learner's exponential in that form.
+
+/// Eight f64 lanes. Loads and stores are unaligned and touch exactly 8 values.
+pub trait F64x8: Copy {
+    /// One bit (or lane) per lane.
+    type Mask: Copy;
+    /// # Safety
+    /// `p` must be valid for reading 8 values.
+    unsafe fn load(p: *const f64) -> Self;
+    /// # Safety
+    /// `p` must be valid for writing 8 values.
+    unsafe fn store(self, p: *mut f64);
+    fn splat(x: f64) -> Self;
+    fn add(self, o: Self) -> Self;
+    fn sub(self, o: Self) -> Self;
+    fn mul(self, o: Self) -> Self;
+    /// `if self < o { self } else { o }` per lane (x86's MINPD: `o` when either is NaN).
+    fn min(self, o: Self) -> Self;
+    /// `if self > o { self } else { o }` per lane (x86's MAXPD: `o` when either is NaN).
+    fn max(self, o: Self) -> Self;
+    fn abs(self) -> Self;
+    /// `self <= o` per lane, false for NaN.
+    fn le(self, o: Self) -> Self::Mask;
+    /// The lanes below `n`.
+    fn first(n: usize) -> Self::Mask;
+    /// `m & !not`.
+    fn and_not(m: Self::Mask, not: Self::Mask) -> Self::Mask;
+    /// `a | b`.
+    fn or(a: Self::Mask, b: Self::Mask) -> Self::Mask;
+    fn count(m: Self::Mask) -> u32;
+    /// `if m { a } else { b }` per lane.
+    fn select(m: Self::Mask, a: Self, b: Self) -> Self;
+    /// The two normal factors of exp's scaling by 2^k, from `t = x * log2(e) + MAGIC`: 2^k1 and
+    /// 2^(k - k1) with k1 = floor(k / 2), k = bits(t) - bits(MAGIC).
+    fn exp_scales(t: Self) -> (Self, Self);
+    fn to_array(self) -> [f64; 8];
+}
+
+use crate::fastexp::{LN2_HI, LN2_LO, LOG2E, MAGIC};
+
+/// exp per lane, the same operations in the same order as [`crate::fastexp::exp`] (and so the
+/// same bits): clamp, Cody-Waite reduction, the degree-13 polynomial in Estrin's form, scaling.
+#[inline(always)]
+pub fn exp<V: F64x8>(x: V) -> V {
+    let s = V::splat;
+    // f64::clamp, NaN kept: min(hi, x) is x for NaN, and so is max(lo, .).
+    let x = s(-746.0).max(s(710.0).min(x));
+    let t = x.mul(s(LOG2E)).add(s(MAGIC));
+    let k = t.sub(s(MAGIC));
+    let r = x.sub(k.mul(s(LN2_HI))).sub(k.mul(s(LN2_LO)));
+    let r2 = r.mul(r);
+    let r4 = r2.mul(r2);
+    let r8 = r4.mul(r4);
+    let q = |a: f64, b: f64| s(a).add(r.mul(s(b)));
+    let q0 = s(1.0).add(r);
+    let q1 = q(0.5, 1.0 / 6.0);
+    let q2 = q(1.0 / 24.0, 1.0 / 120.0);
+    let q3 = q(1.0 / 720.0, 1.0 / 5_040.0);
+    let q4 = q(1.0 / 40_320.0, 1.0 / 362_880.0);
+    let q5 = q(1.0 / 3_628_800.0, 1.0 / 39_916_800.0);
+    let q6 = q(1.0 / 479_001_600.0, 1.0 / 6_227_020_800.0);
+    let s0 = q0.add(r2.mul(q1));
+    let s1 = q2.add(r2.mul(q3));
+    let s2 = q4.add(r2.mul(q5));
+    let t0 = s0.add(r4.mul(s1));
+    let t1 = s2.add(r4.mul(q6));
+    let p = t0.add(r8.mul(t1));
+    let (f1, f2) = V::exp_scales(t);
+    p.mul(f1).mul(f2)
+}
+
+/// The plain-array lanes: baseline code, and the reference for the others.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Scalar(pub [f64; 8]);
+
+impl Scalar {
+    #[inline(always)]
+    fn map(self, o: Self, f: impl Fn(f64, f64) -> f64) -> Self {
+        Scalar(std::array::from_fn(|k| f(self.0[k], o.0[k])))
+    }
+}
+
+impl F64x8 for Scalar {
+    type Mask = u8;
+    #[inline(always)]
+    unsafe fn load(p: *const f64) -> Self {
+        // SAFETY: the caller guarantees 8 readable values.
+        Scalar(unsafe { std::ptr::read_unaligned(p as *const [f64; 8]) })
+    }
+    #[inline(always)]
+    unsafe fn store(self, p: *mut f64) {
+        // SAFETY: the caller guarantees 8 writable values.
+        unsafe { std::ptr::write_unaligned(p as *mut [f64; 8], self.0) }
+    }
+    #[inline(always)]
+    fn splat(x: f64) -> Self {
+        Scalar([x; 8])
+    }
+    #[inline(always)]
+    fn add(self, o: Self) -> Self {
+        self.map(o, |a, b| a + b)
+    }
+    #[inline(always)]
+    fn sub(self, o: Self) -> Self {
+        self.map(o, |a, b| a - b)
+    }
+    #[inline(always)]
+    fn mul(self, o: Self) -> Self {
+        self.map(o, |a, b| a * b)
+    }
+    #[inline(always)]
+    fn min(self, o: Self) -> Self {
+        self.map(o, |a, b| if a < b { a } else { b })
+    }
+    #[inline(always)]
+    fn max(self, o: Self) -> Self {
+        self.map(o, |a, b| if a > b { a } else { b })
+    }
+    #[inline(always)]
+    fn abs(self) -> Self {
+        Scalar(self.0.map(f64::abs))
+    }
+    #[inline(always)]
+    fn le(self, o: Self) -> u8 {
+        (0..8).fold(0, |m, k| m | (((self.0[k] <= o.0[k]) as u8) << k))
+    }
+    #[inline(always)]
+    fn first(n: usize) -> u8 {
+        if n >= 8 { 0xff } else { (1u8 << n) - 1 }
+    }
+    #[inline(always)]
+    fn and_not(m: u8, not: u8) -> u8 {
+        m & !not
+    }
+    #[inline(always)]
+    fn or(a: u8, b: u8) -> u8 {
+        a | b
+    }
+    #[inline(always)]
+    fn count(m: u8) -> u32 {
+        m.count_ones()
+    }
+    #[inline(always)]
+    fn select(m: u8, a: Self, b: Self) -> Self {
+        Scalar(std::array::from_fn(|k| if m >> k & 1 == 1 { a.0[k] } else { b.0[k] }))
+    }
+    #[inline(always)]
+    fn exp_scales(t: Self) -> (Self, Self) {
+        let mut f1 = [0.0; 8];
+        let mut f2 = [0.0; 8];
+        for k in 0..8 {
+            let ki = (t.0[k].to_bits() as i64).wrapping_sub(MAGIC.to_bits() as i64);
+            let k1 = ki >> 1;
+            f1[k] = f64::from_bits((k1.wrapping_add(1023) as u64) << 52);
+            f2[k] = f64::from_bits((ki.wrapping_sub(k1).wrapping_add(1023) as u64) << 52);
+        }
+        (Scalar(f1), Scalar(f2))
+    }
+    #[inline(always)]
+    fn to_array(self) -> [f64; 8] {
+        self.0
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+pub use x86::{Avx2, Avx512};
+
+#[cfg(target_arch = "x86_64")]
+mod x86 {
+    //! The intrinsics are only reached through functions compiled with the matching
+    //! `#[target_feature]` after a run-time check (see [`crate::fastexp::isa`]).
+    use super::{F64x8, MAGIC};
+    use std::arch::x86_64::*;
+
+    /// One AVX-512 register.
+    #[derive(Debug, Clone, Copy)]
+    pub struct Avx512(__m512d);
+
+    impl F64x8 for Avx512 {
+        type Mask = __mmask8;
+        #[inline(always)]
+        unsafe fn load(p: *const f64) -> Self {
+            // SAFETY: the caller guarantees 8 readable values and AVX-512F.
+            Avx512(unsafe { _mm512_loadu_pd(p) })
+        }
+        #[inline(always)]
+        unsafe fn store(self, p: *mut f64) {
+            // SAFETY: as for load.
+            unsafe { _mm512_storeu_pd(p, self.0) }
+        }
+        #[inline(always)]
+        fn splat(x: f64) -> Self {
+            // SAFETY (for every method of this impl): only called from AVX-512F code.
+            Avx512(unsafe { _mm512_set1_pd(x) })
+        }
+        #[inline(always)]
+        fn add(self, o: Self) -> Self {
+            Avx512(unsafe { _mm512_add_pd(self.0, o.0) })
+        }
+        #[inline(always)]
+        fn sub(self, o: Self) -> Self {
+            Avx512(unsafe { _mm512_sub_pd(self.0, o.0) })
+        }
+        #[inline(always)]
+        fn mul(self, o: Self) -> Self {
+            Avx512(unsafe { _mm512_mul_pd(self.0, o.0) })
+        }
+        #[inline(always)]
+        fn min(self, o: Self) -> Self {
+            Avx512(unsafe { _mm512_min_pd(self.0, o.0) })
+        }
+        #[inline(always)]
+        fn max(self, o: Self) -> Self {
+            Avx512(unsafe { _mm512_max_pd(self.0, o.0) })
+        }
+        #[inline(always)]
+        fn abs(self) -> Self {
+            Avx512(unsafe { _mm512_abs_pd(self.0) })
+        }
+        #[inline(always)]
+        fn le(self, o: Self) -> __mmask8 {
+            unsafe { _mm512_cmp_pd_mask::<_CMP_LE_OQ>(self.0, o.0) }
+        }
+        #[inline(always)]
+        fn first(n: usize) -> __mmask8 {
+            if n >= 8 { 0xff } else { (1u8 << n) - 1 }
+        }
+        #[inline(always)]
+        fn and_not(m: __mmask8, not: __mmask8) -> __mmask8 {
+            m & !not
+        }
+        #[inline(always)]
+        fn or(a: __mmask8, b: __mmask8) -> __mmask8 {
+            a | b
+        }
+        #[inline(always)]
+        fn count(m: __mmask8) -> u32 {
+            m.count_ones()
+        }
+        #[inline(always)]
+        fn select(m: __mmask8, a: Self, b: Self) -> Self {
+            Avx512(unsafe { _mm512_mask_blend_pd(m, b.0, a.0) })
+        }
+        #[inline(always)]
+        fn exp_scales(t: Self) -> (Self, Self) {
+            unsafe {
+                let ki = _mm512_sub_epi64(_mm512_castpd_si512(t.0), _mm512_set1_epi64(MAGIC.to_bits() as i64));
+                let k1 = _mm512_srai_epi64::<1>(ki);
+                let bias = _mm512_set1_epi64(1023);
+                let f1 = _mm512_slli_epi64::<52>(_mm512_add_epi64(k1, bias));
+                let f2 = _mm512_slli_epi64::<52>(_mm512_add_epi64(_mm512_sub_epi64(ki, k1), bias));
+                (Avx512(_mm512_castsi512_pd(f1)), Avx512(_mm512_castsi512_pd(f2)))
+            }
+        }
+        #[inline(always)]
+        fn to_array(self) -> [f64; 8] {
+            let mut a = [0.0; 8];
+            unsafe { _mm512_storeu_pd(a.as_mut_ptr(), self.0) };
+            a
+        }
+    }
+
+    /// Two AVX2 registers: lanes 0-3 and 4-7.
+    #[derive(Debug, Clone, Copy)]
+    pub struct Avx2(__m256d, __m256d);
+
+    /// Both halves through one intrinsic (a macro, not a closure: a closure would not inherit
+    /// the caller's target features, and its intrinsic would not be inlined).
+    macro_rules! halves {
+        ($f:ident, $a:expr, $b:expr) => {{
+            let (a, b) = ($a, $b);
+            unsafe { Avx2($f(a.0, b.0), $f(a.1, b.1)) }
+        }};
+    }
+
+    impl F64x8 for Avx2 {
+        /// All-ones lanes where set.
+        type Mask = (__m256d, __m256d);
+        #[inline(always)]
+        unsafe fn load(p: *const f64) -> Self {
+            // SAFETY: the caller guarantees 8 readable values and AVX2.
+            unsafe { Avx2(_mm256_loadu_pd(p), _mm256_loadu_pd(p.add(4))) }
+        }
+        #[inline(always)]
+        unsafe fn store(self, p: *mut f64) {
+            // SAFETY: as for load.
+            unsafe {
+                _mm256_storeu_pd(p, self.0);
+                _mm256_storeu_pd(p.add(4), self.1);
+            }
+        }
+        #[inline(always)]
+        fn splat(x: f64) -> Self {
+            // SAFETY (for every method of this impl): only called from AVX2 code.
+            let v = unsafe { _mm256_set1_pd(x) };
+            Avx2(v, v)
+        }
+        #[inline(always)]
+        fn add(self, o: Self) -> Self {
+            halves!(_mm256_add_pd, self, o)
+        }
+        #[inline(always)]
+        fn sub(self, o: Self) -> Self {
+            halves!(_mm256_sub_pd, self, o)
+        }
+        #[inline(always)]
+        fn mul(self, o: Self) -> Self {
+            halves!(_mm256_mul_pd, self, o)
+        }
+        #[inline(always)]
+        fn min(self, o: Self) -> Self {
+            halves!(_mm256_min_pd, self, o)
+        }
+        #[inline(always)]
+        fn max(self, o: Self) -> Self {
+            halves!(_mm256_max_pd, self, o)
+        }
+        #[inline(always)]
+        fn abs(self) -> Self {
+            let m = unsafe { _mm256_castsi256_pd(_mm256_set1_epi64x(i64::MAX)) };
+            halves!(_mm256_and_pd, self, Avx2(m, m))
+        }
+        #[inline(always)]
+        fn le(self, o: Self) -> Self::Mask {
+            unsafe { (_mm256_cmp_pd::<_CMP_LE_OQ>(self.0, o.0), _mm256_cmp_pd::<_CMP_LE_OQ>(self.1, o.1)) }
+        }
+        #[inline(always)]
+        fn first(n: usize) -> Self::Mask {
+            unsafe {
+                let n = _mm256_set1_pd(n as f64);
+                let lo = _mm256_set_pd(3.0, 2.0, 1.0, 0.0);
+                let hi = _mm256_set_pd(7.0, 6.0, 5.0, 4.0);
+                (_mm256_cmp_pd::<_CMP_LT_OQ>(lo, n), _mm256_cmp_pd::<_CMP_LT_OQ>(hi, n))
+            }
+        }
+        #[inline(always)]
+        fn and_not(m: Self::Mask, not: Self::Mask) -> Self::Mask {
+            unsafe { (_mm256_andnot_pd(not.0, m.0), _mm256_andnot_pd(not.1, m.1)) }
+        }
+        #[inline(always)]
+        fn or(a: Self::Mask, b: Self::Mask) -> Self::Mask {
+            unsafe { (_mm256_or_pd(a.0, b.0), _mm256_or_pd(a.1, b.1)) }
+        }
+        #[inline(always)]
+        fn count(m: Self::Mask) -> u32 {
+            unsafe { (_mm256_movemask_pd(m.0) as u32).count_ones() + (_mm256_movemask_pd(m.1) as u32).count_ones() }
+        }
+        #[inline(always)]
+        fn select(m: Self::Mask, a: Self, b: Self) -> Self {
+            unsafe { Avx2(_mm256_blendv_pd(b.0, a.0, m.0), _mm256_blendv_pd(b.1, a.1, m.1)) }
+        }
+        #[inline(always)]
+        fn exp_scales(t: Self) -> (Self, Self) {
+            // AVX2 has no 64-bit arithmetic shift: floor(k / 2) = ((k + 2048) >> 1) - 1024 for
+            // the clamped k in [-1076, 1024] (for NaN the factors do not matter).
+            macro_rules! half {
+                ($t:expr) => {
+                    unsafe {
+                        let ki = _mm256_sub_epi64(_mm256_castpd_si256($t), _mm256_set1_epi64x(MAGIC.to_bits() as i64));
+                        let k1 = _mm256_sub_epi64(
+                            _mm256_srli_epi64::<1>(_mm256_add_epi64(ki, _mm256_set1_epi64x(2048))),
+                            _mm256_set1_epi64x(1024),
+                        );
+                        let bias = _mm256_set1_epi64x(1023);
+                        let f1 = _mm256_slli_epi64::<52>(_mm256_add_epi64(k1, bias));
+                        let f2 = _mm256_slli_epi64::<52>(_mm256_add_epi64(_mm256_sub_epi64(ki, k1), bias));
+                        (_mm256_castsi256_pd(f1), _mm256_castsi256_pd(f2))
+                    }
+                };
+            }
+            let (a, b) = (half!(t.0), half!(t.1));
+            (Avx2(a.0, b.0), Avx2(a.1, b.1))
+        }
+        #[inline(always)]
+        fn to_array(self) -> [f64; 8] {
+            let mut a = [0.0; 8];
+            unsafe {
+                _mm256_storeu_pd(a.as_mut_ptr(), self.0);
+                _mm256_storeu_pd(a.as_mut_ptr().add(4), self.1);
+            }
+            a
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn inputs() -> Vec<f64> {
+        let mut v: Vec<f64> = (0..4000).map(|k| -760.0 + 0.37 * k as f64).collect();
+        v.extend([0.0, -0.0, 1e-300, -1e-300, 709.9, 710.0, -745.2, -746.0, f64::INFINITY, f64::NEG_INFINITY]);
+        v.extend((0..800).map(|k| -3.0 + 0.0071 * k as f64));
+        while !v.len().is_multiple_of(8) {
+            v.push(0.5);
+        }
+        v
+    }
+
+    #[test]
+    fn scalar_lanes_exp_equals_the_scalar_exp() {
+        for c in inputs().chunks_exact(8) {
+            // SAFETY: a chunk of 8.
+            let got = exp(unsafe { Scalar::load(c.as_ptr()) }).to_array();
+            for (x, y) in c.iter().zip(got) {
+                assert_eq!(crate::fastexp::exp(*x).to_bits(), y.to_bits(), "exp({x})");
+            }
+        }
+        let nan = exp(Scalar::splat(f64::NAN)).to_array();
+        assert!(nan.iter().all(|x| x.is_nan()));
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn vector_lanes_equal_scalar_lanes_bit_for_bit() {
+        fn check(f: impl Fn(&[f64]) -> [f64; 8]) {
+            for c in inputs().chunks_exact(8) {
+                // SAFETY: a chunk of 8.
+                let want = exp(unsafe { Scalar::load(c.as_ptr()) }).to_array();
+                assert_eq!(want.map(f64::to_bits), f(c).map(f64::to_bits), "exp of {c:?}");
+            }
+        }
+        if std::arch::is_x86_feature_detected!("avx2") {
+            #[target_feature(enable = "avx2")]
+            fn e(c: &[f64]) -> [f64; 8] {
+                // SAFETY: a chunk of 8.
+                exp(unsafe { Avx2::load(c.as_ptr()) }).to_array()
+            }
+            // SAFETY: AVX2 was detected.
+            check(|c| unsafe { e(c) });
+        }
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            #[target_feature(enable = "avx512f")]
+            fn e(c: &[f64]) -> [f64; 8] {
+                // SAFETY: a chunk of 8.
+                exp(unsafe { Avx512::load(c.as_ptr()) }).to_array()
+            }
+            // SAFETY: AVX-512F was detected.
+            check(|c| unsafe { e(c) });
+        }
+    }
+}
