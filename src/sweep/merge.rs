@@ -1,7 +1,8 @@
 //! `merge`: checks that every chunk of the plan is present exactly once and belongs to this
 //! spec, concatenates the parts into the final per-run tables, and aggregates `points` and
-//! `curve_summary` with polars, block by block of complete grid points, in the same pass.
+//! `curve_summary` (see [`super::aggregate`]) in the same pass.
 
+use super::aggregate::{CurvesAgg, PointsAgg};
 use super::manifest::Manifest;
 use super::parts::{chunk_dir, chunk_hash, parse_chunk_name};
 use super::plan::Shard;
@@ -125,35 +126,59 @@ struct TableOut {
     out: PathBuf,
     file: std::fs::File,
     writer: Option<polars::io::parquet::write::BatchedWriter<std::io::BufWriter<std::fs::File>>>,
+    /// Rows waiting for their row group: parts are small, and the writer keeps metadata per
+    /// row group until the footer, so one row group per part would grow with the sweep.
+    queued: Option<DataFrame>,
     hash: String,
 }
+
+/// The size of a merged table's row groups in memory (about 8 MB).
+const ROW_GROUP_BYTES: usize = 8 << 20;
 
 impl TableOut {
     fn new(dir: &Path, table: &str, hash: &str) -> Result<Self> {
         let out = dir.join(schema::table_file(table));
         let tmp = dir.join(format!(".{}.tmp{}", schema::table_file(table), std::process::id()));
         let file = std::fs::File::create(&tmp).map_err(|e| Error::file(&tmp, e))?;
-        Ok(Self { tmp, out, file, writer: None, hash: hash.to_string() })
+        Ok(Self { tmp, out, file, writer: None, queued: None, hash: hash.to_string() })
     }
 
+    /// Queues `df`; a row group is written once the queue holds [`ROW_GROUP_BYTES`].
     fn write(&mut self, df: &DataFrame) -> Result<()> {
+        match self.queued.as_mut() {
+            None => self.queued = Some(df.clone()),
+            Some(q) => {
+                q.vstack_mut(df).map_err(pl("queueing a row group"))?;
+            }
+        }
+        if self.queued.as_ref().is_some_and(|q| q.estimated_size() >= ROW_GROUP_BYTES) {
+            self.flush()?;
+        }
+        Ok(())
+    }
+
+    /// Writes the queued rows as one row group (starting the file with their schema).
+    fn flush(&mut self) -> Result<()> {
+        let Some(mut q) = self.queued.take() else { return Ok(()) };
         if self.writer.is_none() {
             let f = self.file.try_clone().map_err(|e| Error::file(&self.tmp, e))?;
             self.writer = Some(
                 ParquetWriter::new(std::io::BufWriter::with_capacity(1 << 20, f))
                     .with_compression(ParquetCompression::Zstd(None))
                     .with_key_value_metadata(Some(super::parts::metadata(&self.hash)))
-                    .batched(df.schema())
+                    .batched(q.schema())
                     .map_err(pl("starting a merged table"))?,
             );
         }
-        if df.height() > 0 {
-            self.writer.as_mut().expect("writer").write_batch(df).map_err(pl("writing a merged table"))?;
+        if q.height() > 0 {
+            q.rechunk_mut();
+            self.writer.as_mut().expect("writer").write_batch(&q).map_err(pl("writing a merged table"))?;
         }
         Ok(())
     }
 
     fn finish(mut self) -> Result<()> {
+        self.flush()?;
         let w = self.writer.take().ok_or_else(|| Error::file(&self.out, "nothing to write"))?;
         w.finish().map_err(pl("finishing a merged table"))?;
         self.file.sync_all().map_err(|e| Error::file(&self.tmp, e))?;
@@ -166,105 +191,6 @@ impl Drop for TableOut {
         // Gone after a successful rename; removes the temporary file of a failed merge.
         let _ = std::fs::remove_file(&self.tmp);
     }
-}
-
-/// Rows of a per-run table (sorted by point) whose points are not yet all read: they wait
-/// until their point is complete, so every aggregate sees all replicates of its point.
-struct Pending {
-    df: Option<DataFrame>,
-}
-
-/// Aggregate once this many rows of complete points are waiting (bounds memory by the block,
-/// not by the sweep).
-const BLOCK_ROWS: usize = 1 << 17;
-
-impl Pending {
-    fn push(&mut self, part: &DataFrame, ctx: &str) -> Result<()> {
-        match self.df.as_mut() {
-            None => self.df = Some(part.clone()),
-            Some(df) => {
-                df.vstack_mut(part).map_err(pl(ctx))?;
-            }
-        }
-        Ok(())
-    }
-
-    /// Takes the rows with `point < upto` once there are at least `min_rows` of them.
-    fn take_complete(&mut self, upto: u64, min_rows: usize, ctx: &str) -> Result<Option<DataFrame>> {
-        let Some(df) = self.df.as_ref() else { return Ok(None) };
-        let points = df.column("point").map_err(pl(ctx))?.u32().map_err(pl(ctx))?;
-        let n = points.iter().take_while(|p| p.is_some_and(|p| (p as u64) < upto)).count();
-        if n == 0 || n < min_rows {
-            return Ok(None);
-        }
-        let (head, tail) = df.split_at(n as i64);
-        self.df = (tail.height() > 0).then_some(tail);
-        let mut head = head;
-        head.rechunk_mut();
-        Ok(Some(head))
-    }
-}
-
-fn quantiles(name: &str, prefix: &str) -> Vec<Expr> {
-    let c = || col(name).cast(DataType::Float64);
-    vec![
-        c().mean().alias(format!("{prefix}_mean")),
-        c().quantile(lit(0.1), QuantileMethod::Linear).alias(format!("{prefix}_p10")),
-        c().quantile(lit(0.5), QuantileMethod::Linear).alias(format!("{prefix}_p50")),
-        c().quantile(lit(0.9), QuantileMethod::Linear).alias(format!("{prefix}_p90")),
-    ]
-}
-
-/// The Wilson score interval's z for 95%.
-const Z95: f64 = 1.959963984540054;
-
-/// The `points` aggregation of a block of complete points of `runs`.
-fn points_query(lf: LazyFrame, param_names: &[String]) -> LazyFrame {
-    let mut aggs: Vec<Expr> = param_names.iter().map(|n| col(n.as_str()).first()).collect();
-    aggs.push(col("rule").first());
-    aggs.push(len().cast(DataType::UInt32).alias("runs"));
-    aggs.push(col("status").eq(lit("converged")).sum().cast(DataType::UInt32).alias("converged"));
-    aggs.push(col("status").eq(lit("diverged")).sum().cast(DataType::UInt32).alias("diverged"));
-    aggs.extend(quantiles("settle_trial", "settle_trial"));
-    aggs.extend(quantiles("final_errors", "final_errors"));
-    aggs.push(col("mapping_accuracy").mean().alias("mean_mapping_accuracy"));
-    let n = || col("runs").cast(DataType::Float64);
-    let p = || col("converged").cast(DataType::Float64) / n();
-    let z2 = Z95 * Z95;
-    let denom = || lit(1.0) + lit(z2) / n();
-    let centre = || (p() + lit(z2 / 2.0) / n()) / denom();
-    let half = || lit(Z95) * (p() * (lit(1.0) - p()) / n() + lit(z2 / 4.0) / (n() * n())).sqrt() / denom();
-    // At p = 0 (or 1) the bound equals p exactly, but centre - half rounds to 5e-17 above 0 (and
-    // centre + half may round below 1): keep the bounds in [0, p] and [p, 1] so that the rate
-    // always lies in its own interval.
-    let clamp = |x: Expr, lo: Expr, hi: Expr| {
-        when(x.clone().lt(lo.clone())).then(lo).otherwise(when(x.clone().gt(hi.clone())).then(hi).otherwise(x))
-    };
-    lf.group_by([col("point")])
-        .agg(aggs)
-        .with_columns([
-            p().alias("success_rate"),
-            clamp(centre() - half(), lit(0.0), p()).alias("success_lo"),
-            clamp(centre() + half(), p(), lit(1.0)).alias("success_hi"),
-        ])
-        .sort(["point"], Default::default())
-}
-
-/// The `curve_summary` aggregation of a block of complete points of `curves`.
-fn curves_query(lf: LazyFrame) -> LazyFrame {
-    let e = || col("errors").cast(DataType::Float64);
-    lf.group_by([col("point"), col("trial")])
-        .agg([
-            len().cast(DataType::UInt32).alias("runs"),
-            e().mean().alias("mean"),
-            e().std(1).alias("sd"),
-            e().min().alias("min"),
-            e().quantile(lit(0.1), QuantileMethod::Linear).alias("p10"),
-            e().quantile(lit(0.5), QuantileMethod::Linear).alias("p50"),
-            e().quantile(lit(0.9), QuantileMethod::Linear).alias("p90"),
-            e().max().alias("max"),
-        ])
-        .sort(["point", "trial"], Default::default())
 }
 
 /// Fails unless the runs part of chunk `c` holds exactly the chunk's runs, in order.
@@ -299,10 +225,13 @@ pub struct MergeSummary {
     pub diverged: u64,
 }
 
+/// Points aggregated before they are written out.
+const BLOCK_POINTS: usize = 4096;
+
 /// Builds the final tables of `dir` from its parts in one pass over the chunks, in chunk order
-/// (point-major run order): each part is appended to its merged table, and each block of
-/// complete points is aggregated into `points` and `curve_summary` as soon as it is read, so
-/// memory is bounded by a chunk and a block, whatever the size of the sweep.
+/// (point-major run order): each part is appended to its merged table and streamed through the
+/// per-point aggregates, so memory holds a chunk and a block of finished points, whatever the
+/// size of the sweep.
 pub fn merge(dir: &Path) -> Result<MergeSummary> {
     let m = Manifest::read(dir)?.ok_or_else(|| {
         Error::file(dir, "not a sweep folder (no manifest.toml); run `crossanchor sweep SPEC --out DIR` first")
@@ -314,54 +243,39 @@ pub fn merge(dir: &Path) -> Result<MergeSummary> {
     }
     let mut points_out = TableOut::new(dir, POINTS, &m.spec_hash)?;
     let mut summary_out = TableOut::new(dir, CURVE_SUMMARY, &m.spec_hash)?;
-    let (mut runs, mut curves) = (Pending { df: None }, Pending { df: None });
-    let mut param_names: Option<Vec<String>> = None;
-    let (mut converged, mut diverged) = (0u64, 0u64);
+    let mut points: Option<PointsAgg> = None;
+    let mut curves = CurvesAgg::default();
     for c in 0..m.plan.chunks {
         for (t, out) in PART_TABLES.iter().zip(outs.iter_mut()) {
             let df = read_part(&chunk_dir(dir, c).join(schema::table_file(t)))?;
             out.write(&df)?;
             if *t == RUNS {
                 check_run_keys(dir, &m, c, &df)?;
-                if param_names.is_none() {
-                    // Parameter columns are every runs column between `seed` and `rule`.
+                // Parameter columns are every runs column between `seed` and `rule`; `rule` too.
+                let agg = points.get_or_insert_with(|| {
                     let names: Vec<String> = df.get_column_names().iter().map(|n| n.to_string()).collect();
                     let lo = names.iter().position(|n| n == "seed").expect("seed column") + 1;
                     let hi = names.iter().position(|n| n == "rule").expect("rule column");
-                    param_names = Some(names[lo..hi].to_vec());
-                }
-                runs.push(&df, "aggregating points")?;
+                    PointsAgg::new(names[lo..=hi].to_vec())
+                });
+                agg.push(&df)?;
             } else if *t == crate::schema::CURVES {
-                curves.push(&df, "aggregating curves")?;
+                curves.push(&df)?;
             }
         }
         let last = c + 1 == m.plan.chunks;
-        // Points below `upto` have all their runs read.
-        let upto = if last { u64::MAX } else { m.plan.range(c).end / m.replicates.max(1) };
-        let min_rows = if last { 1 } else { BLOCK_ROWS };
-        if let Some(block) = runs.take_complete(upto, min_rows, "aggregating points")? {
-            let ctx = "aggregating points";
-            let names = param_names.as_deref().expect("runs read");
-            let agg = points_query(block.lazy(), names).collect().map_err(pl(ctx))?;
-            let sum = |name: &str| -> Result<u64> {
-                Ok(agg.column(name).map_err(pl(ctx))?.as_materialized_series().sum::<f64>().unwrap_or(0.0) as u64)
-            };
-            converged += sum("converged")?;
-            diverged += sum("diverged")?;
-            points_out.write(&agg)?;
+        let agg = points.as_mut().expect("runs read");
+        if (last || agg.pending() >= BLOCK_POINTS)
+            && let Some(df) = agg.take(last)?
+        {
+            points_out.write(&df)?;
         }
-        if let Some(block) = curves.take_complete(upto, min_rows, "aggregating curves")? {
-            summary_out.write(&curves_query(block.lazy()).collect().map_err(pl("aggregating curves"))?)?;
+        if last || curves.pending() >= BLOCK_POINTS {
+            summary_out.write(&curves.take(last)?)?;
         }
     }
-    if points_out.writer.is_none() {
-        return Err(Error::file(dir, "the sweep has no grid points"));
-    }
-    if summary_out.writer.is_none() {
-        // No run recorded a curve point: an empty table with the summary's schema.
-        let empty = curves.df.take().unwrap_or_default();
-        summary_out.write(&curves_query(empty.lazy()).collect().map_err(pl("aggregating curves"))?)?;
-    }
+    let agg = points.ok_or_else(|| Error::file(dir, "the sweep has no grid points"))?;
+    let (converged, diverged) = (agg.converged, agg.diverged);
     for out in outs.into_iter().chain([points_out, summary_out]) {
         out.finish()?;
     }

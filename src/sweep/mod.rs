@@ -2,6 +2,7 @@
 //! rayon in chunks; each finished chunk is written at once as Parquet parts, and the final
 //! tables are merged from the parts. Results depend only on the spec and each run's seed.
 
+pub mod aggregate;
 pub mod columns;
 pub mod manifest;
 pub mod merge;

@@ -1,0 +1,329 @@
+//! The per-point aggregates of a merge (`points` and `curve_summary`), streamed: runs arrive in
+//! point-major order, each point is summed into histograms of its integer values while it is
+//! read, and is written out as soon as its last run has passed. Memory holds one point, whatever
+//! the size of the sweep. Quantiles are exact (linear interpolation between order statistics,
+//! polars' `QuantileMethod::Linear`), read off the histograms.
+
+use crate::error::{Error, Result};
+use polars::prelude::*;
+use std::collections::BTreeMap;
+
+/// Counts of the values of one integer column (nulls left out).
+#[derive(Debug, Clone, Default)]
+pub struct Histogram {
+    counts: BTreeMap<u64, u64>,
+    n: u64,
+    sum: u128,
+}
+
+impl Histogram {
+    pub fn add(&mut self, v: u64) {
+        *self.counts.entry(v).or_default() += 1;
+        self.n += 1;
+        self.sum += v as u128;
+    }
+
+    pub fn len(&self) -> u64 {
+        self.n
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.n == 0
+    }
+
+    /// The mean, `None` without values.
+    pub fn mean(&self) -> Option<f64> {
+        (self.n > 0).then(|| self.sum as f64 / self.n as f64)
+    }
+
+    /// The sample standard deviation (n - 1 in the denominator), `None` below 2 values.
+    pub fn sd(&self) -> Option<f64> {
+        let mean = self.mean()?;
+        if self.n < 2 {
+            return None;
+        }
+        let ss: f64 = self.counts.iter().map(|(&v, &c)| c as f64 * (v as f64 - mean) * (v as f64 - mean)).sum();
+        Some((ss / (self.n - 1) as f64).sqrt())
+    }
+
+    pub fn min(&self) -> Option<f64> {
+        self.counts.keys().next().map(|&v| v as f64)
+    }
+
+    pub fn max(&self) -> Option<f64> {
+        self.counts.keys().next_back().map(|&v| v as f64)
+    }
+
+    /// The `k`-th smallest value (0-based), k < n.
+    fn order_stat(&self, k: u64) -> f64 {
+        let mut seen = 0;
+        for (&v, &c) in &self.counts {
+            seen += c;
+            if k < seen {
+                return v as f64;
+            }
+        }
+        unreachable!("k < n")
+    }
+
+    /// The `q` quantile with linear interpolation: at the fractional rank (n - 1) q, between
+    /// the order statistics below and above it.
+    pub fn quantile(&self, q: f64) -> Option<f64> {
+        if self.n == 0 {
+            return None;
+        }
+        let idx = (self.n - 1) as f64 * q;
+        let lo = (idx as u64).min(self.n - 1);
+        let hi = idx.ceil() as u64;
+        let lower = self.order_stat(lo);
+        if hi == lo {
+            return Some(lower);
+        }
+        let upper = self.order_stat(hi.min(self.n - 1));
+        Some(if lower == upper { lower } else { (idx - lo as f64) * (upper - lower) + lower })
+    }
+}
+
+/// The Wilson score interval's z for 95%.
+const Z95: f64 = 1.959963984540054;
+
+/// The Wilson 95% interval of `converged` successes in `n` runs, kept within [0, p] and [p, 1]
+/// (at p = 0 or 1 the bound equals p exactly, but the formula rounds a few ulp past it).
+pub fn wilson(converged: u32, n: u32) -> (f64, f64, f64) {
+    let n = n as f64;
+    let p = converged as f64 / n;
+    let z2 = Z95 * Z95;
+    let denom = 1.0 + z2 / n;
+    let centre = (p + z2 / 2.0 / n) / denom;
+    let half = Z95 * (p * (1.0 - p) / n + z2 / 4.0 / (n * n)).sqrt() / denom;
+    (p, (centre - half).clamp(0.0, p), (centre + half).clamp(p, 1.0))
+}
+
+/// One grid point's runs, as read so far.
+#[derive(Debug, Default)]
+struct PointAcc {
+    runs: u32,
+    converged: u32,
+    diverged: u32,
+    settle: Histogram,
+    final_errors: Histogram,
+    mapping_sum: f64,
+    mapping_n: u64,
+}
+
+/// Builds `points.parquet` from the runs, a part at a time.
+pub struct PointsAgg {
+    params: Vec<String>,
+    current: Option<(u32, PointAcc)>,
+    /// The finished points not yet written, and the parameter columns of their first runs.
+    done: Vec<(u32, PointAcc)>,
+    first_rows: Option<DataFrame>,
+    pub converged: u64,
+    pub diverged: u64,
+}
+
+fn pl(ctx: &'static str) -> impl FnOnce(PolarsError) -> Error {
+    move |e| Error::polars(ctx, e)
+}
+
+const CTX: &str = "aggregating points";
+
+impl PointsAgg {
+    /// `params`: the parameter columns (and `rule`), copied from each point's first run.
+    pub fn new(params: Vec<String>) -> Self {
+        Self { params, current: None, done: Vec::new(), first_rows: None, converged: 0, diverged: 0 }
+    }
+
+    /// Adds a part of the runs table (rows in point-major order, following the previous part).
+    pub fn push(&mut self, runs: &DataFrame) -> Result<()> {
+        let point = runs.column("point").map_err(pl(CTX))?.u32().map_err(pl(CTX))?.clone();
+        let status = runs.column("status").map_err(pl(CTX))?.str().map_err(pl(CTX))?.clone();
+        let settle = runs.column("settle_trial").map_err(pl(CTX))?.u64().map_err(pl(CTX))?.clone();
+        let errors = runs.column("final_errors").map_err(pl(CTX))?.u32().map_err(pl(CTX))?.clone();
+        let mapping = runs.column("mapping_accuracy").map_err(pl(CTX))?.f64().map_err(pl(CTX))?.clone();
+        let firsts = runs.select(self.params.iter().map(|s| s.as_str())).map_err(pl(CTX))?;
+        for (row, ((((p, st), s), e), m)) in
+            point.iter().zip(status.iter()).zip(settle.iter()).zip(errors.iter()).zip(mapping.iter()).enumerate()
+        {
+            let p = p.ok_or_else(|| Error::polars(CTX, PolarsError::NoData("null point".into())))?;
+            if self.current.as_ref().is_none_or(|c| c.0 != p) {
+                if let Some(c) = self.current.take() {
+                    self.done.push(c);
+                }
+                self.current = Some((p, PointAcc::default()));
+                let first = firsts.slice(row as i64, 1);
+                match self.first_rows.as_mut() {
+                    None => self.first_rows = Some(first),
+                    Some(df) => {
+                        df.vstack_mut(&first).map_err(pl(CTX))?;
+                    }
+                }
+            }
+            let acc = &mut self.current.as_mut().expect("current point").1;
+            acc.runs += 1;
+            match st {
+                Some("converged") => acc.converged += 1,
+                Some("diverged") => acc.diverged += 1,
+                _ => {}
+            }
+            if let Some(s) = s {
+                acc.settle.add(s);
+            }
+            if let Some(e) = e {
+                acc.final_errors.add(e as u64);
+            }
+            if let Some(m) = m {
+                acc.mapping_sum += m;
+                acc.mapping_n += 1;
+            }
+        }
+        Ok(())
+    }
+
+    /// The finished points, as a frame in the `points` schema; with `all`, the last point too.
+    pub fn take(&mut self, all: bool) -> Result<Option<DataFrame>> {
+        if all && let Some(c) = self.current.take() {
+            self.done.push(c);
+        }
+        if self.done.is_empty() {
+            return Ok(None);
+        }
+        let done = std::mem::take(&mut self.done);
+        // One first row per point started: the finished points', then the current point's.
+        let firsts = self.first_rows.take().expect("first rows of the points");
+        let rest = firsts.height() - done.len();
+        self.first_rows = (rest > 0).then(|| firsts.slice(done.len() as i64, rest));
+        let mut firsts = firsts.slice(0, done.len());
+        // One chunk per column, as the other columns have (the Parquet writer needs aligned chunks).
+        firsts.rechunk_mut();
+        let q = |h: &Histogram, q: f64| h.quantile(q);
+        let f = |name: &str, v: Vec<Option<f64>>| Column::new(name.into(), v);
+        let mut cols = vec![Column::new("point".into(), done.iter().map(|d| d.0).collect::<Vec<u32>>())];
+        cols.extend(firsts.columns().iter().cloned());
+        cols.push(Column::new("runs".into(), done.iter().map(|d| d.1.runs).collect::<Vec<u32>>()));
+        cols.push(Column::new("converged".into(), done.iter().map(|d| d.1.converged).collect::<Vec<u32>>()));
+        cols.push(Column::new("diverged".into(), done.iter().map(|d| d.1.diverged).collect::<Vec<u32>>()));
+        for (prefix, h) in [("settle_trial", 0), ("final_errors", 1)] {
+            let hist = |a: &PointAcc| if h == 0 { a.settle.clone() } else { a.final_errors.clone() };
+            let hs: Vec<Histogram> = done.iter().map(|d| hist(&d.1)).collect();
+            cols.push(f(&format!("{prefix}_mean"), hs.iter().map(Histogram::mean).collect()));
+            for (name, p) in [("p10", 0.1), ("p50", 0.5), ("p90", 0.9)] {
+                cols.push(f(&format!("{prefix}_{name}"), hs.iter().map(|x| q(x, p)).collect()));
+            }
+        }
+        cols.push(f(
+            "mean_mapping_accuracy",
+            done.iter().map(|d| (d.1.mapping_n > 0).then(|| d.1.mapping_sum / d.1.mapping_n as f64)).collect(),
+        ));
+        let w: Vec<(f64, f64, f64)> = done.iter().map(|d| wilson(d.1.converged, d.1.runs)).collect();
+        cols.push(Column::new("success_rate".into(), w.iter().map(|x| x.0).collect::<Vec<f64>>()));
+        cols.push(Column::new("success_lo".into(), w.iter().map(|x| x.1).collect::<Vec<f64>>()));
+        cols.push(Column::new("success_hi".into(), w.iter().map(|x| x.2).collect::<Vec<f64>>()));
+        self.converged += done.iter().map(|d| d.1.converged as u64).sum::<u64>();
+        self.diverged += done.iter().map(|d| d.1.diverged as u64).sum::<u64>();
+        Ok(Some(DataFrame::new(done.len(), cols).map_err(pl(CTX))?))
+    }
+
+    /// Finished points waiting to be written.
+    pub fn pending(&self) -> usize {
+        self.done.len()
+    }
+}
+
+/// Builds `curve_summary.parquet` from the curves, a part at a time.
+#[derive(Default)]
+pub struct CurvesAgg {
+    current: Option<(u32, BTreeMap<u64, Histogram>)>,
+    done: Vec<(u32, BTreeMap<u64, Histogram>)>,
+}
+
+impl CurvesAgg {
+    /// Adds a part of the curves table (rows in point-major order, following the previous part).
+    pub fn push(&mut self, curves: &DataFrame) -> Result<()> {
+        const C: &str = "aggregating curves";
+        let point = curves.column("point").map_err(pl(C))?.u32().map_err(pl(C))?.clone();
+        let trial = curves.column("trial").map_err(pl(C))?.u64().map_err(pl(C))?.clone();
+        let errors = curves.column("errors").map_err(pl(C))?.u32().map_err(pl(C))?.clone();
+        for ((p, t), e) in point.iter().zip(trial.iter()).zip(errors.iter()) {
+            let (Some(p), Some(t), Some(e)) = (p, t, e) else { continue };
+            if self.current.as_ref().is_none_or(|c| c.0 != p) {
+                if let Some(c) = self.current.take() {
+                    self.done.push(c);
+                }
+                self.current = Some((p, BTreeMap::new()));
+            }
+            self.current.as_mut().expect("current point").1.entry(t).or_default().add(e as u64);
+        }
+        Ok(())
+    }
+
+    /// The finished points' rows in the `curve_summary` schema; with `all`, the last point's too.
+    pub fn take(&mut self, all: bool) -> Result<DataFrame> {
+        if all && let Some(c) = self.current.take() {
+            self.done.push(c);
+        }
+        let done = std::mem::take(&mut self.done);
+        let rows: Vec<(u32, u64, &Histogram)> =
+            done.iter().flat_map(|(p, m)| m.iter().map(move |(t, h)| (*p, *t, h))).collect();
+        let f = |name: &str, g: &dyn Fn(&Histogram) -> Option<f64>| {
+            Column::new(name.into(), rows.iter().map(|r| g(r.2)).collect::<Vec<Option<f64>>>())
+        };
+        let cols = vec![
+            Column::new("point".into(), rows.iter().map(|r| r.0).collect::<Vec<u32>>()),
+            Column::new("trial".into(), rows.iter().map(|r| r.1).collect::<Vec<u64>>()),
+            Column::new("runs".into(), rows.iter().map(|r| r.2.len() as u32).collect::<Vec<u32>>()),
+            f("mean", &Histogram::mean),
+            f("sd", &Histogram::sd),
+            f("min", &Histogram::min),
+            f("p10", &|h| h.quantile(0.1)),
+            f("p50", &|h| h.quantile(0.5)),
+            f("p90", &|h| h.quantile(0.9)),
+            f("max", &Histogram::max),
+        ];
+        DataFrame::new(rows.len(), cols).map_err(pl("aggregating curves"))
+    }
+
+    /// Finished points waiting to be written.
+    pub fn pending(&self) -> usize {
+        self.done.len()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The histogram's statistics equal polars' on the same values.
+    #[test]
+    fn histogram_statistics_equal_polars() {
+        let mut rng = crate::run::event_rng(3);
+        for n in [1usize, 2, 3, 10, 57, 400] {
+            let vals: Vec<u64> = (0..n).map(|_| rand::RngExt::random_range(&mut rng, 0..40u64)).collect();
+            let mut h = Histogram::default();
+            vals.iter().for_each(|&v| h.add(v));
+            let s = Series::new("v".into(), vals.iter().map(|&v| v as f64).collect::<Vec<f64>>());
+            for q in [0.1, 0.5, 0.9] {
+                let want = s.quantile_reduce(q, QuantileMethod::Linear).unwrap().value().extract::<f64>();
+                assert_eq!(h.quantile(q), want, "n = {n}, q = {q}");
+            }
+            assert_eq!(h.mean(), s.mean());
+            let sd = s.std(1);
+            match (h.sd(), sd) {
+                (Some(a), Some(b)) => assert!((a - b).abs() <= 1e-12 * b.max(1.0), "n = {n}: sd {a} vs {b}"),
+                (a, b) => assert_eq!(a.is_none(), b.is_none_or(f64::is_nan), "n = {n}: sd {a:?} vs {b:?}"),
+            }
+            assert_eq!(h.min(), s.min::<f64>().unwrap());
+            assert_eq!(h.max(), s.max::<f64>().unwrap());
+        }
+    }
+
+    #[test]
+    fn wilson_interval_holds_the_rate() {
+        for (c, n) in [(0, 10), (10, 10), (3, 7), (1, 1)] {
+            let (p, lo, hi) = wilson(c, n);
+            assert!(lo <= p && p <= hi && lo >= 0.0 && hi <= 1.0, "{c}/{n}: {lo} {p} {hi}");
+        }
+        let (_, lo, hi) = wilson(5, 10);
+        assert!((lo - 0.2366).abs() < 1e-4 && (hi - 0.7634).abs() < 1e-4);
+    }
+}
