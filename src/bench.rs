@@ -94,69 +94,178 @@ fn runs(kind: BodyKind, n: usize, trials: u64, count: u64, threads: usize) -> Re
     })
 }
 
-/// A shipped sweep end to end (runs, Parquet parts, merge) into a temporary folder.
-fn sweep(name: &str, threads: usize) -> Result<Row> {
-    let text = crate::reproduce::SWEEPS.iter().find(|s| s.0 == name).expect("shipped sweep").1;
-    let sw = crate::spec::parse(text, std::path::Path::new(name), &[], u64::MAX)?;
-    let dir = std::env::temp_dir().join(format!("crossanchor-bench-{}-{name}-{threads}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    let t = Instant::now();
-    let opts = crate::sweep::Options { shard: crate::sweep::plan::Shard::ALL, resume: false, progress: false };
-    let s = pool(threads)?.install(|| crate::sweep::run_sweep(&sw, &dir, opts))?;
-    let seconds = t.elapsed().as_secs_f64();
-    let events = read_events(&dir)?;
-    let _ = std::fs::remove_dir_all(&dir);
-    Ok(Row {
-        workload: format!("sweep {name} (with Parquet)"),
-        size: String::new(),
-        runs: s.runs_run,
-        trials: s.trials_run,
-        events,
-        seconds,
-        threads,
-        speedup: None,
-    })
+/// A finished child process's wall time and peak resident memory.
+struct ChildRun {
+    seconds: f64,
+    peak_mb: f64,
 }
 
-fn read_events(dir: &std::path::Path) -> Result<u64> {
+/// Runs this executable with `args` as a child process, on the first `cores` CPUs it may use
+/// (all of them with `None`), and measures it.
+fn child(args: &[&std::ffi::OsStr], cores: Option<usize>) -> Result<ChildRun> {
+    use std::os::unix::process::CommandExt;
+    let exe = std::env::current_exe().map_err(|e| Error::file("crossanchor", e))?;
+    let mut cmd = std::process::Command::new(&exe);
+    cmd.args(args).stdout(std::process::Stdio::null());
+    if let Some(n) = cores {
+        // SAFETY: only async-signal-safe libc calls between fork and exec.
+        unsafe {
+            cmd.pre_exec(move || {
+                let mut set: libc::cpu_set_t = std::mem::zeroed();
+                if libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set) != 0 {
+                    return Err(std::io::Error::last_os_error());
+                }
+                let mut keep: libc::cpu_set_t = std::mem::zeroed();
+                let mut kept = 0;
+                for cpu in 0..libc::CPU_SETSIZE as usize {
+                    if kept < n && libc::CPU_ISSET(cpu, &set) {
+                        libc::CPU_SET(cpu, &mut keep);
+                        kept += 1;
+                    }
+                }
+                if libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &keep) != 0 {
+                    return Err(std::io::Error::last_os_error());
+                }
+                Ok(())
+            });
+        }
+    }
+    let t = Instant::now();
+    let c = cmd.spawn().map_err(|e| Error::file(&exe, e))?;
+    let (mut status, mut usage): (libc::c_int, libc::rusage) = (0, unsafe { std::mem::zeroed() });
+    // SAFETY: waits for our own child; `usage` is that child's alone.
+    let pid = unsafe { libc::wait4(c.id() as libc::pid_t, &mut status, 0, &mut usage) };
+    let seconds = t.elapsed().as_secs_f64();
+    if pid < 0 || !libc::WIFEXITED(status) || libc::WEXITSTATUS(status) != 0 {
+        return Err(Error::file(&exe, format!("benchmark child {args:?} failed (status {status})")));
+    }
+    // ru_maxrss is in KiB on Linux.
+    Ok(ChildRun { seconds, peak_mb: usage.ru_maxrss as f64 / 1024.0 })
+}
+
+/// Runs, trials and events of a merged sweep folder.
+fn read_totals(dir: &std::path::Path) -> Result<(u64, u64, u64)> {
     use polars::prelude::*;
     let p = dir.join("runs.parquet");
     let f = std::fs::File::open(&p).map_err(|e| Error::file(&p, e))?;
     let df = ParquetReader::new(f).finish().map_err(|e| Error::polars("bench", e))?;
-    let s = df.column("events").map_err(|e| Error::polars("bench", e))?.as_materialized_series().sum::<u64>();
-    s.map_err(|e| Error::polars("bench", e))
+    let sum = |c: &str| -> Result<u64> {
+        let s = df.column(c).map_err(|e| Error::polars("bench", e))?.as_materialized_series().sum::<u64>();
+        s.map_err(|e| Error::polars("bench", e))
+    };
+    Ok((df.height() as u64, sum("trials")?, sum("events")?))
 }
 
-/// Measures `f` with 1 and 2 threads and returns the 2-thread row with its speed-up.
-fn scaled(f: impl Fn(usize) -> Result<Row>) -> Result<Row> {
-    let one = f(1)?;
-    let mut two = f(2)?;
+/// A shipped sweep end to end (runs, Parquet parts, merge) as its own process on `cores` CPUs,
+/// into a temporary folder, with `sets` overrides. Returns the row and the peak memory.
+fn sweep_on(name: &str, cores: usize, sets: &[&str]) -> Result<(Row, f64)> {
+    let smoke = [("smoke", include_str!("../sweeps/smoke.toml"))];
+    let text = crate::reproduce::SWEEPS.iter().chain(&smoke).find(|s| s.0 == name).expect("shipped sweep").1;
+    let tmp = std::env::temp_dir().join(format!("crossanchor-bench-{}-{name}-{cores}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&tmp);
+    std::fs::create_dir_all(&tmp).map_err(|e| Error::file(&tmp, e))?;
+    let (spec, out) = (tmp.join(format!("{name}.toml")), tmp.join("out"));
+    std::fs::write(&spec, text).map_err(|e| Error::file(&spec, e))?;
+    let threads = cores.to_string();
+    let mut args: Vec<&std::ffi::OsStr> =
+        vec!["sweep".as_ref(), spec.as_os_str(), "--out".as_ref(), out.as_os_str(), "--quiet".as_ref()];
+    args.extend(["--threads".as_ref(), threads.as_ref() as &std::ffi::OsStr]);
+    for s in sets {
+        args.extend(["--set".as_ref(), s.as_ref() as &std::ffi::OsStr]);
+    }
+    let run = child(&args, Some(cores));
+    let totals = run.as_ref().ok().map(|_| read_totals(&out));
+    let _ = std::fs::remove_dir_all(&tmp);
+    let run = run?;
+    let (runs, trials, events) = totals.expect("measured")?;
+    let label = if sets.is_empty() { String::new() } else { format!(", {}", sets.join(" ")) };
+    Ok((
+        Row {
+            workload: format!("sweep {name} (with Parquet{label})"),
+            size: String::new(),
+            runs,
+            trials,
+            events,
+            seconds: run.seconds,
+            threads: cores,
+            speedup: None,
+        },
+        run.peak_mb,
+    ))
+}
+
+/// The best (shortest) of `reps` measurements: the machine's noise only ever adds time.
+fn best_of<T>(reps: usize, f: impl Fn() -> Result<T>, seconds: impl Fn(&T) -> f64) -> Result<T> {
+    let mut best = f()?;
+    for _ in 1..reps {
+        let r = f()?;
+        if seconds(&r) < seconds(&best) {
+            best = r;
+        }
+    }
+    Ok(best)
+}
+
+/// A sweep on 1 core and on 2 cores (each its own process, best of `reps`): the 2-core row
+/// with its speed-up.
+fn sweep_scaled(name: &str, reps: usize) -> Result<Row> {
+    let one = best_of(reps, || sweep_on(name, 1, &[]), |r| r.0.seconds)?.0;
+    let mut two = best_of(reps, || sweep_on(name, 2, &[]), |r| r.0.seconds)?.0;
     two.speedup = Some(one.seconds / two.seconds);
     Ok(two)
 }
 
-/// Runs the benchmark; `quick` keeps it well under a minute on 2 cores.
-pub fn bench(quick: bool) -> Result<Vec<Row>> {
+/// Peak memory of a sweep against its size.
+#[derive(Debug, Clone)]
+pub struct MemoryRow {
+    pub runs: u64,
+    pub seconds: f64,
+    pub peak_mb: f64,
+}
+
+/// The smoke sweep (slide1d 10x10, 2,000 trials) grown to `runs` runs in chunks of 1,024.
+fn memory(runs: u64) -> Result<MemoryRow> {
+    let reps = format!("replicates={}", runs / 4);
+    let (row, peak_mb) = sweep_on("smoke", 2, &[reps.as_str(), "run.chunk_runs=1024"])?;
+    Ok(MemoryRow { runs: row.runs, seconds: row.seconds, peak_mb })
+}
+
+/// Measures `f` with 1 and 2 threads (best of `reps` each) and returns the 2-thread row with
+/// its speed-up.
+fn scaled(reps: usize, f: impl Fn(usize) -> Result<Row>) -> Result<Row> {
+    let one = best_of(reps, || f(1), |r| r.seconds)?;
+    let mut two = best_of(reps, || f(2), |r| r.seconds)?;
+    two.speedup = Some(one.seconds / two.seconds);
+    Ok(two)
+}
+
+/// Runs the benchmark; `quick` keeps it well under a minute on 2 cores. Every timing is the best
+/// of 3.
+pub fn bench(quick: bool) -> Result<(Vec<Row>, Vec<MemoryRow>)> {
     let k = if quick { 1 } else { 10 };
+    let reps = 3;
     let mut rows = Vec::new();
     for n in [10, 25, 50, 100] {
-        rows.push(steps(n, 2_000_000 * k / (n as u64 / 10).max(1)));
+        rows.push(best_of(reps, || Ok(steps(n, 2_000_000 * k / (n as u64 / 10).max(1))), |r| r.seconds)?);
     }
-    rows.push(scaled(|t| runs(BodyKind::Slide1d, 10, 4_000, 2_000 * k, t))?);
-    rows.push(scaled(|t| runs(BodyKind::Arm2d, 25, 100_000, 400 * k, t))?);
+    rows.push(scaled(reps, |t| runs(BodyKind::Slide1d, 10, 4_000, 2_000 * k, t))?);
+    rows.push(scaled(reps, |t| runs(BodyKind::Arm2d, 25, 100_000, 400 * k, t))?);
     // Cost per event against the network size, and total time against runs x trials.
     for n in [10, 25, 50, 100] {
-        rows.push(runs(BodyKind::Arm2d, n, 100_000, 80 * k, 2)?);
+        rows.push(best_of(reps, || runs(BodyKind::Arm2d, n, 100_000, 80 * k, 2), |r| r.seconds)?);
     }
     for r in [100, 200, 400] {
-        rows.push(runs(BodyKind::Arm2d, 25, 100_000 * k, r, 2)?);
+        rows.push(best_of(reps, || runs(BodyKind::Arm2d, 25, 100_000 * k, r, 2), |r| r.seconds)?);
     }
-    rows.push(scaled(|t| sweep("paper-2d", t))?);
-    rows.push(scaled(|t| sweep("paper-1d", t))?);
+    rows.push(sweep_scaled("paper-2d", reps)?);
+    rows.push(sweep_scaled("paper-1d", reps)?);
+    rows.push(sweep_scaled("success-1d", reps)?);
     if !quick {
-        rows.push(scaled(|t| sweep("success-1d", t))?);
+        rows.push(sweep_scaled("success-2d", reps)?);
     }
-    Ok(rows)
+    let sizes: &[u64] = if quick { &[10_000, 100_000] } else { &[10_000, 100_000, 1_000_000] };
+    let memory = sizes.iter().map(|&n| memory(n)).collect::<Result<Vec<_>>>()?;
+    Ok((rows, memory))
 }
 
 /// The machine the numbers come from.
@@ -193,6 +302,22 @@ pub fn table(rows: &[Row]) -> String {
             r.events_per_s_core(),
             1e9 / r.events_per_s_core(),
             r.speedup.map_or("-".into(), |x| format!("{x:.2}x")),
+        );
+    }
+    s
+}
+
+/// The memory rows as a Markdown table.
+pub fn memory_table(rows: &[MemoryRow]) -> String {
+    let mut s = String::from("| sweep | runs | seconds | peak memory (MB) |\n|---|---:|---:|---:|\n");
+    for r in rows {
+        let _ = writeln!(
+            s,
+            "| smoke, replicates={}, run.chunk_runs=1024 | {} | {:.2} | {:.0} |",
+            r.runs / 4,
+            r.runs,
+            r.seconds,
+            r.peak_mb
         );
     }
     s

@@ -194,8 +194,8 @@ enum Losers<V> {
 /// Moves the `n` losers of a row or column at `v` (the lane `winner` keeps its weight: its rate
 /// is taken as 1) and adds each change to the matching sum at `sums`, 8 lanes at a time. The
 /// rates are computed in registers: exp((w - sum) * scale), or 1 without a scale (Hebbian).
-/// The lanes past `n` of the last block are padding: read (they are in bounds), but left as they
-/// are and counted for nothing.
+/// The lanes past `n` of the last block are padding: zero weights with zero sums, which move by
+/// exactly +0 (so they stay zero and add nothing), and they are counted for nothing.
 ///
 /// # Safety
 /// `v` and `sums` must each be valid for `n.next_multiple_of(8)` values and must not overlap.
@@ -217,8 +217,6 @@ unsafe fn update_line<V: F64x8>(
         let live = V::first(n - b);
         // SAFETY: the block is within the n.next_multiple_of(8) values the caller guarantees.
         let (old, s) = unsafe { (V::load(v.add(b)), V::load(sums.add(b))) };
-        // Whatever the padding holds (a cloned matrix need not copy it), its lanes compute on 0.
-        let (old, s) = (V::select(live, old, zero), V::select(live, s, zero));
         let mut d = match scale {
             Some(sc) => crate::simd::exp(old.sub(s).mul(V::splat(sc))),
             None => one,
@@ -230,8 +228,8 @@ unsafe fn update_line<V: F64x8>(
             Losers::Decay(c) => old.mul(one.sub(c.mul(one.sub(d)))),
             Losers::Delta(e, dv) => old.sub(e.mul(one.sub(d)).mul(dv)),
         };
-        let new = V::select(live, moved, old);
-        let change = V::select(live, new.sub(old), zero);
+        let new = moved;
+        let change = new.sub(old);
         // SAFETY: as above.
         unsafe {
             new.store(v.add(b));
@@ -259,6 +257,17 @@ pub struct StepCounts {
     pub above_after: u32,
 }
 
+impl Clone for Learner {
+    fn clone(&self) -> Self {
+        let copy = |m: &Mat<f64>| {
+            let mut c = padded_zeros(m.nrows(), m.ncols());
+            c.copy_from(m);
+            c
+        };
+        Self { w: copy(&self.w), wt: copy(&self.wt), rows: self.rows.clone(), cols: self.cols.clone(), ..*self }
+    }
+}
+
 /// A zero matrix whose column padding (faer pads columns to whole 64-byte lines) is zero too:
 /// the step reads whole 8-lane blocks, and zeros keep the padding lanes' exp arguments at 0.
 fn padded_zeros(nrows: usize, ncols: usize) -> Mat<f64> {
@@ -277,7 +286,11 @@ fn padded_zeros(nrows: usize, ncols: usize) -> Mat<f64> {
 
 /// The learner's state: W (N_t x N_o, column-major, so column j is contiguous) and its transpose
 /// Wt (so row i is contiguous), and the row and column sums (padded to whole 8-lane blocks).
-#[derive(Debug, Clone)]
+///
+/// The padding of W's and Wt's columns and of the sums is zero, and every step keeps it so
+/// (a padding lane has weight 0 and rate exp(0) = 1, so it moves by exactly +0); `Clone` is
+/// written out because faer's need not copy the padding.
+#[derive(Debug)]
 pub struct Learner {
     p: LearnerParams,
     w: Mat<f64>,

@@ -12,11 +12,12 @@ use crate::error::Result;
 
 fn bench(quick: bool, out: Option<&std::path::Path>) -> Result<()> {
     let t = std::time::Instant::now();
-    let rows = crate::bench::bench(quick)?;
+    let (rows, memory) = crate::bench::bench(quick)?;
     let text = format!(
-        "Machine: {}\n\n{}\nTotal benchmark time {:.1} s ({}).\n",
+        "Machine: {}\n\n{}\nPeak memory against sweep size (each sweep its own process, 2 cores):\n\n{}\nTotal benchmark time {:.1} s ({}).\n",
         crate::bench::machine(),
         crate::bench::table(&rows),
+        crate::bench::memory_table(&memory),
         t.elapsed().as_secs_f64(),
         if quick { "crossanchor bench --quick" } else { "crossanchor bench" }
     );
