@@ -182,6 +182,18 @@ struct LineUpdate {
     above_after: u32,
 }
 
+/// How [`update_line`] treats one row or column.
+#[derive(Debug, Clone, Copy)]
+struct LineRule<V> {
+    /// The rate is exp((w - sum) * scale), or 1 without a scale (Hebbian).
+    scale: Option<f64>,
+    losers: Losers<V>,
+    /// The level of [`StepCounts`].
+    watch: f64,
+    /// Skip blocks of eight zero losers (see [`Learner::skips_zeros`]).
+    skip_zeros: bool,
+}
+
 /// How the losers of a line move (eq. 5), given their rate d.
 #[derive(Debug, Clone, Copy)]
 enum Losers<V> {
@@ -200,15 +212,8 @@ enum Losers<V> {
 /// # Safety
 /// `v` and `sums` must each be valid for `n.next_multiple_of(8)` values and must not overlap.
 #[inline(always)]
-unsafe fn update_line<V: F64x8>(
-    v: *mut f64,
-    sums: *mut f64,
-    n: usize,
-    winner: usize,
-    watch: f64,
-    scale: Option<f64>,
-    losers: Losers<V>,
-) -> LineUpdate {
+unsafe fn update_line<V: F64x8>(v: *mut f64, sums: *mut f64, n: usize, winner: usize, rule: LineRule<V>) -> LineUpdate {
+    let LineRule { scale, losers, watch, skip_zeros } = rule;
     let (zero, one, bound, watch) = (V::splat(0.0), V::splat(1.0), V::splat(DIVERGENCE_BOUND), V::splat(watch));
     let mut acc = zero;
     let mut out = LineUpdate::default();
@@ -216,12 +221,19 @@ unsafe fn update_line<V: F64x8>(
     for b in (0..n).step_by(8) {
         let live = V::first(n - b);
         // SAFETY: the block is within the n.next_multiple_of(8) values the caller guarantees.
-        let (old, s) = unsafe { (V::load(v.add(b)), V::load(sums.add(b))) };
+        let old = unsafe { V::load(v.add(b)) };
+        let has_winner = (b..b + 8).contains(&winner);
+        if skip_zeros && !has_winner && V::count(old.abs().le(zero)) == 8 {
+            // Eight zero losers stay exactly zero (see `Learner::skips_zeros`): nothing to do.
+            continue;
+        }
+        // SAFETY: as above.
+        let s = unsafe { V::load(sums.add(b)) };
         let mut d = match scale {
             Some(sc) => crate::simd::exp(old.sub(s).mul(V::splat(sc))),
             None => one,
         };
-        if (b..b + 8).contains(&winner) {
+        if has_winner {
             d = V::select(V::and_not(V::first(winner - b + 1), V::first(winner - b)), one, d);
         }
         let moved = match losers {
@@ -302,6 +314,8 @@ pub struct Learner {
     /// The watch level of [`StepCounts`] (`+inf` counts only non-finite weights).
     watch: f64,
     last: Option<StepCounts>,
+    /// See [`Learner::skips_zeros`].
+    zero_skip: bool,
 }
 
 impl Learner {
@@ -317,6 +331,7 @@ impl Learner {
             sane: true,
             watch: f64::INFINITY,
             last: None,
+            zero_skip: true,
         }
     }
 
@@ -368,6 +383,26 @@ impl Learner {
     #[inline]
     pub fn row(&self, i: usize) -> &[f64] {
         self.wt.col_as_slice(i)
+    }
+
+    /// Whether a step may skip blocks of eight zero losers. Under self-decay with
+    /// eta eta_t <= 1 and eta eta_o <= 1 (and initial weights >= 0, as every `init` gives) all
+    /// weights stay >= 0, so every rate lies in [0, 1], every loser's factor
+    /// 1 - eta eta_x (1 - rate) is >= 0, and a zero loser stays exactly zero, adding nothing to its
+    /// sum and (with a watch level >= 0) nothing to the counts: skipping it changes no bit. Most
+    /// blocks are zero (pairs that never co-occur keep weight 0), so this halves the work.
+    pub fn skips_zeros(&self) -> bool {
+        let p = &self.p;
+        self.zero_skip
+            && p.rule == Rule::SelfDecay
+            && p.eta * p.eta_t <= 1.0
+            && p.eta * p.eta_o <= 1.0
+            && self.watch >= 0.0
+    }
+
+    /// Turns the zero-block skip off (for testing that it changes nothing).
+    pub fn set_zero_skip(&mut self, on: bool) {
+        self.zero_skip = on;
     }
 
     /// Sets the level above which each step counts the weights it touches (see [`StepCounts`]).
@@ -494,7 +529,11 @@ impl Learner {
         // SAFETY: col and rows hold ntp values, row and cols nop values; the column is not the
         // row (different matrices), and neither overlaps the sums.
         let (c, r) = unsafe {
-            (update_line::<V>(col, rows, nt, i, watch, st, lt), update_line::<V>(row, cols, no, j, watch, so, lo))
+            let skip_zeros = self.skips_zeros();
+            (
+                update_line::<V>(col, rows, nt, i, LineRule { scale: st, losers: lt, watch, skip_zeros }),
+                update_line::<V>(row, cols, no, j, LineRule { scale: so, losers: lo, watch, skip_zeros }),
+            )
         };
         let new = wij + delta;
         let bad = c.bad | r.bad | !(new.abs() <= DIVERGENCE_BOUND);

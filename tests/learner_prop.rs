@@ -296,6 +296,28 @@ proptest! {
         }
     }
 
+    /// Skipping blocks of eight zero losers (self-decay with eta eta_t, eta eta_o <= 1) changes no
+    /// bit: a learner with the skip and one without it stay identical in every weight, sum and
+    /// count, for every rule and parameter (the skip acts only where it is exact).
+    #[test]
+    fn zero_block_skip_changes_no_bit((nt, no, p, seed, ops) in case_with(params()), watch in 0.0..0.5f64) {
+        let mut a = new_learner(nt, no, p, seed);
+        let mut b = a.clone();
+        b.set_zero_skip(false);
+        a.set_watch(watch);
+        b.set_watch(watch);
+        let bits = |l: &Learner| -> Vec<u64> {
+            let w = (0..nt).flat_map(|i| l.row(i).to_vec());
+            w.chain(l.row_sums().iter().copied()).chain(l.col_sums().iter().copied()).map(f64::to_bits).collect()
+        };
+        for (n, &op) in ops.iter().enumerate() {
+            apply(&mut a, op);
+            apply(&mut b, op);
+            prop_assert_eq!(bits(&a), bits(&b), "step {} ({:?}): skipping zero blocks changed a bit", n + 1, op);
+            prop_assert_eq!(a.last_step(), b.last_step());
+        }
+    }
+
     /// The matching error kept incrementally around each step always equals a full recount, and
     /// each true pair's binding trial is the first trial its weight reached `matched`.
     #[test]
