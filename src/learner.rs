@@ -169,7 +169,7 @@ pub const DIVERGENCE_BOUND: f64 = 1e6;
 /// Steps between exact re-summations of the row and column sums.
 pub const RESUM_INTERVAL: u32 = 1024;
 
-/// What [`update_line`] saw of one row or column.
+/// What [`update_lines`] saw of one row or column.
 #[derive(Debug, Clone, Copy, Default)]
 struct LineUpdate {
     /// The total change (accumulated in 8 lanes in a fixed order, so the same on every
@@ -180,82 +180,139 @@ struct LineUpdate {
     /// Weights above the watch level before and after.
     above_before: u32,
     above_after: u32,
+    /// The rate the winner's lane computed (td_i or od_j).
+    winner_rate: f64,
 }
 
-/// How [`update_line`] treats one row or column.
-#[derive(Debug, Clone, Copy)]
-struct LineRule<V> {
-    /// The rate is exp((w - sum) * scale), or 1 without a scale (Hebbian).
-    scale: Option<f64>,
-    losers: Losers<V>,
-    /// The level of [`StepCounts`].
-    watch: f64,
-    /// Skip blocks of eight zero losers (see [`Learner::skips_zeros`]).
-    skip_zeros: bool,
-}
-
-/// How the losers of a line move (eq. 5), given their rate d.
-#[derive(Debug, Clone, Copy)]
-enum Losers<V> {
-    /// w <- w (1 - c (1 - d)), c = eta eta_x.
-    Decay(V),
-    /// w <- w - eta_x (1 - d) delta.
-    Delta(V, V),
-}
+/// The loser rules of [`update_lines`], as const parameters.
+const DECAY: u8 = 0;
+const HEBBIAN: u8 = 1;
+const DELTA: u8 = 2;
 
 /// Moves the `n` losers of a row or column at `v` (the lane `winner` keeps its weight: its rate
-/// is taken as 1) and adds each change to the matching sum at `sums`, 8 lanes at a time. The
-/// rates are computed in registers: exp((w - sum) * scale), or 1 without a scale (Hebbian).
+/// is taken as 1) and adds each change to the matching sum at `sums`, 8 lanes at a time, by
+/// `RULE`: DECAY w (1 - c (1 - d)), HEBBIAN the same with d = 1, DELTA w - c (1 - d) delta. The
+/// rates d = exp((w - sum) * scale) are computed in registers. With `SKIP`, blocks of eight zero
+/// losers are left alone (see [`Learner::skips_zeros`]).
 /// The lanes past `n` of the last block are padding: zero weights with zero sums, which move by
 /// exactly +0 (so they stay zero and add nothing), and they are counted for nothing.
 ///
 /// # Safety
 /// `v` and `sums` must each be valid for `n.next_multiple_of(8)` values and must not overlap.
-#[inline(always)]
-unsafe fn update_line<V: F64x8>(v: *mut f64, sums: *mut f64, n: usize, winner: usize, rule: LineRule<V>) -> LineUpdate {
-    let LineRule { scale, losers, watch, skip_zeros } = rule;
-    let (zero, one, bound, watch) = (V::splat(0.0), V::splat(1.0), V::splat(DIVERGENCE_BOUND), V::splat(watch));
-    let mut acc = zero;
-    let mut out = LineUpdate::default();
-    let mut bad = V::first(0);
-    for b in (0..n).step_by(8) {
-        let live = V::first(n - b);
+/// One row or column in [`update_lines`]: where it is, how its losers move, and what its blocks
+/// have added up so far.
+struct Line<V: F64x8> {
+    v: *mut f64,
+    sums: *mut f64,
+    n: usize,
+    winner: usize,
+    scale: V,
+    c: V,
+    delta: V,
+    watch: V,
+    acc: V,
+    bad: V::Mask,
+    out: LineUpdate,
+}
+
+impl<V: F64x8> Line<V> {
+    /// # Safety
+    /// `v` and `sums` must each be valid for `n.next_multiple_of(8)` values and must not overlap.
+    #[inline(always)]
+    fn new(v: *mut f64, sums: *mut f64, n: usize, winner: usize, scale: f64, c: f64, delta: f64, watch: f64) -> Self {
+        let s = V::splat;
+        Line {
+            v,
+            sums,
+            n,
+            winner,
+            scale: s(scale),
+            c: s(c),
+            delta: s(delta),
+            watch: s(watch),
+            acc: s(0.0),
+            bad: V::first(0),
+            out: LineUpdate::default(),
+        }
+    }
+
+    /// The block of lanes `b..b + 8`.
+    ///
+    /// # Safety
+    /// As for [`Line::new`], and `b < n`.
+    #[inline(always)]
+    unsafe fn block<const RULE: u8, const SKIP: bool>(&mut self, b: usize) {
+        let (zero, one) = (V::splat(0.0), V::splat(1.0));
+        let live = V::first(self.n - b);
         // SAFETY: the block is within the n.next_multiple_of(8) values the caller guarantees.
-        let old = unsafe { V::load(v.add(b)) };
-        let has_winner = (b..b + 8).contains(&winner);
-        if skip_zeros && !has_winner && V::count(old.abs().le(zero)) == 8 {
+        let old = unsafe { V::load(self.v.add(b)) };
+        let has_winner = (b..b + 8).contains(&self.winner);
+        if SKIP && !has_winner && V::count(old.abs().le(zero)) == 8 {
             // Eight zero losers stay exactly zero (see `Learner::skips_zeros`): nothing to do.
-            continue;
+            return;
         }
         // SAFETY: as above.
-        let s = unsafe { V::load(sums.add(b)) };
-        let mut d = match scale {
-            Some(sc) => crate::simd::exp(old.sub(s).mul(V::splat(sc))),
-            None => one,
-        };
+        let s = unsafe { V::load(self.sums.add(b)) };
+        let mut d = if RULE == HEBBIAN { one } else { crate::simd::exp(old.sub(s).mul(self.scale)) };
         if has_winner {
-            d = V::select(V::and_not(V::first(winner - b + 1), V::first(winner - b)), one, d);
+            // The winner's own rate, for its update (eq. 3); 1 for the loop.
+            self.out.winner_rate = d.to_array()[self.winner - b];
+            d = V::select(V::and_not(V::first(self.winner - b + 1), V::first(self.winner - b)), one, d);
         }
-        let moved = match losers {
-            Losers::Decay(c) => old.mul(one.sub(c.mul(one.sub(d)))),
-            Losers::Delta(e, dv) => old.sub(e.mul(one.sub(d)).mul(dv)),
+        let new = if RULE == DELTA {
+            old.sub(self.c.mul(one.sub(d)).mul(self.delta))
+        } else {
+            old.mul(one.sub(self.c.mul(one.sub(d))))
         };
-        let new = moved;
         let change = new.sub(old);
         // SAFETY: as above.
         unsafe {
-            new.store(v.add(b));
-            s.add(change).store(sums.add(b));
+            new.store(self.v.add(b));
+            s.add(change).store(self.sums.add(b));
         }
-        acc = acc.add(change);
-        bad = V::or(bad, V::and_not(live, new.abs().le(bound)));
-        out.above_before += V::count(V::and_not(live, old.le(watch)));
-        out.above_after += V::count(V::and_not(live, new.le(watch)));
+        self.acc = self.acc.add(change);
+        self.bad = V::or(self.bad, V::and_not(live, new.abs().le(V::splat(DIVERGENCE_BOUND))));
+        self.out.above_before += V::count(V::and_not(live, old.le(self.watch)));
+        self.out.above_after += V::count(V::and_not(live, new.le(self.watch)));
     }
-    out.bad = V::count(bad) > 0;
-    let a = acc.to_array();
-    out.change = ((a[0] + a[1]) + (a[2] + a[3])) + ((a[4] + a[5]) + (a[6] + a[7]));
-    out
+
+    #[inline(always)]
+    fn finish(mut self) -> LineUpdate {
+        self.out.bad = V::count(self.bad) > 0;
+        let a = self.acc.to_array();
+        self.out.change = ((a[0] + a[1]) + (a[2] + a[3])) + ((a[4] + a[5]) + (a[6] + a[7]));
+        self.out
+    }
+}
+
+/// Moves the losers of a column and a row (in each, the lane `winner` keeps its weight: its rate
+/// is taken as 1) and adds each change to the matching sum, 8 lanes at a time, the two lines'
+/// blocks interleaved so that their independent work overlaps. `RULE`: DECAY
+/// w (1 - c (1 - d)), HEBBIAN the same with d = 1, DELTA w - c (1 - d) delta, with the rates
+/// d = exp((w - sum) * scale) computed in registers. With `SKIP`, blocks of eight zero losers
+/// are left alone (see [`Learner::skips_zeros`]). The lanes past `n` of the last block are
+/// padding: zero weights with zero sums, which move by exactly +0 (so they stay zero and add
+/// nothing), and they are counted for nothing.
+///
+/// # Safety
+/// As for [`Line::new`], for both lines, which must not overlap each other.
+#[inline(always)]
+unsafe fn update_lines<V: F64x8, const RULE: u8, const SKIP: bool>(
+    mut a: Line<V>,
+    mut b: Line<V>,
+) -> (LineUpdate, LineUpdate) {
+    for k in (0..a.n.max(b.n)).step_by(8) {
+        // SAFETY: k < n for each line it is applied to.
+        unsafe {
+            if k < a.n {
+                a.block::<RULE, SKIP>(k);
+            }
+            if k < b.n {
+                b.block::<RULE, SKIP>(k);
+            }
+        }
+    }
+    (a.finish(), b.finish())
 }
 
 /// How many weights of the last step's row and column (the winner counted once) lay above the
@@ -508,32 +565,47 @@ impl Learner {
         // od_l = exp(-(C_l - W[i,l]) / sigma_o^2); 1 under the Hebbian baseline. The winner's
         // two (for its update, eq. 3) are computed first, with the same operations as the lanes.
         let (ist, iso) = (1.0 / (p.sigma_t * p.sigma_t), 1.0 / (p.sigma_o * p.sigma_o));
-        let (tdi, odj) = if p.rule == Rule::Hebbian {
-            (1.0, 1.0)
-        } else {
-            (crate::fastexp::exp((wij - self.rows[i]) * ist), crate::fastexp::exp((wij - self.cols[j]) * iso))
-        };
-        let delta = p.eta * (tdi * odj - wij);
+        let watch = self.watch;
         // Losers (eq. 5) of column j (k != i) and of row i (l != j), their rates computed block by
-        // block in registers.
-        let (st, so) = if p.rule == Rule::Hebbian { (None, None) } else { (Some(ist), Some(iso)) };
-        let (lt, lo) = match p.rule {
+        // block in registers. Self-decay and Hebbian losers do not depend on the winner's delta,
+        // so the winner's own rates come out of the same pass; winner-delta needs them first.
+        let (ct, co) = (p.eta * p.eta_t, p.eta * p.eta_o);
+        macro_rules! lines {
+            ($rule:expr, $skip:expr, $delta:expr) => {
+                // SAFETY: col and rows hold ntp values, row and cols nop values; the column is
+                // not the row (different matrices), and neither overlaps the sums.
+                unsafe {
+                    update_lines::<V, { $rule }, { $skip }>(
+                        Line::new(col, rows, nt, i, ist, ct, $delta, watch),
+                        Line::new(row, cols, no, j, iso, co, $delta, watch),
+                    )
+                }
+            };
+        }
+        let (c, r, delta) = match p.rule {
             Rule::SelfDecay | Rule::Hebbian => {
-                (Losers::Decay(V::splat(p.eta * p.eta_t)), Losers::Decay(V::splat(p.eta * p.eta_o)))
+                let (c, r) = match (p.rule, self.skips_zeros()) {
+                    (Rule::Hebbian, _) => lines!(HEBBIAN, false, 0.0),
+                    (_, true) => lines!(DECAY, true, 0.0),
+                    (_, false) => lines!(DECAY, false, 0.0),
+                };
+                let delta = p.eta * (c.winner_rate * r.winner_rate - wij);
+                (c, r, delta)
             }
             Rule::WinnerDelta => {
-                (Losers::Delta(V::splat(p.eta_t), V::splat(delta)), Losers::Delta(V::splat(p.eta_o), V::splat(delta)))
+                let tdi = crate::fastexp::exp((wij - self.rows[i]) * ist);
+                let odj = crate::fastexp::exp((wij - self.cols[j]) * iso);
+                let delta = p.eta * (tdi * odj - wij);
+                let (ct, co) = (p.eta_t, p.eta_o);
+                // SAFETY: as above.
+                let (c, r) = unsafe {
+                    update_lines::<V, DELTA, false>(
+                        Line::new(col, rows, nt, i, ist, ct, delta, watch),
+                        Line::new(row, cols, no, j, iso, co, delta, watch),
+                    )
+                };
+                (c, r, delta)
             }
-        };
-        let watch = self.watch;
-        // SAFETY: col and rows hold ntp values, row and cols nop values; the column is not the
-        // row (different matrices), and neither overlaps the sums.
-        let (c, r) = unsafe {
-            let skip_zeros = self.skips_zeros();
-            (
-                update_line::<V>(col, rows, nt, i, LineRule { scale: st, losers: lt, watch, skip_zeros }),
-                update_line::<V>(row, cols, no, j, LineRule { scale: so, losers: lo, watch, skip_zeros }),
-            )
         };
         let new = wij + delta;
         let bad = c.bad | r.bad | !(new.abs() <= DIVERGENCE_BOUND);

@@ -45,10 +45,10 @@ pub struct Matching {
     errors: u64,
     /// Trial at which each true pair first passed `matched`, indexed as `truth.pairs()`.
     binding: Vec<Option<u64>>,
-    pair_index: Vec<Option<usize>>,
-    /// True o-nodes of each t-node and true t-nodes of each o-node.
-    row_true: Vec<Vec<usize>>,
-    col_true: Vec<Vec<usize>>,
+    /// True o-nodes of each t-node and true t-nodes of each o-node, each with its index in
+    /// `binding`.
+    row_true: Vec<Vec<(usize, usize)>>,
+    col_true: Vec<Vec<(usize, usize)>>,
     /// [`Matching::true_correction`] before the current step.
     pending: i64,
 }
@@ -56,14 +56,12 @@ pub struct Matching {
 impl Matching {
     pub fn new(truth: Truth, th: Thresholds, learner: &Learner) -> Self {
         let pairs = truth.pairs();
-        let mut pair_index = vec![None; truth.nt * truth.no];
+        let (mut row_true, mut col_true) = (vec![Vec::new(); truth.nt], vec![Vec::new(); truth.no]);
         for (k, &(i, j)) in pairs.iter().enumerate() {
-            pair_index[i * truth.no + j] = Some(k);
+            row_true[i].push((j, k));
+            col_true[j].push((i, k));
         }
-        let row_true = (0..truth.nt).map(|i| truth.of_t(i).collect()).collect();
-        let col_true = (0..truth.no).map(|j| truth.of_o(j).collect()).collect();
-        let mut m =
-            Self { th, binding: vec![None; pairs.len()], truth, errors: 0, pair_index, row_true, col_true, pending: 0 };
+        let mut m = Self { th, binding: vec![None; pairs.len()], truth, errors: 0, row_true, col_true, pending: 0 };
         m.errors = m.count_all(learner);
         for (k, &(i, j)) in pairs.iter().enumerate() {
             if learner.weight(i, j) >= th.matched {
@@ -104,10 +102,10 @@ impl Matching {
 
     /// Mismatched connections among `values` (a row or column) whose true entries are `trues`.
     #[inline]
-    fn count_line(&self, values: &[f64], trues: &[usize]) -> u64 {
+    fn count_line(&self, values: &[f64], trues: &[(usize, usize)]) -> u64 {
         let wrong = self.th.wrong;
         let mut e = values.iter().filter(|&&w| !(w <= wrong)).count() as u64;
-        for &k in trues {
+        for &(k, _) in trues {
             e -= !(values[k] <= wrong) as u64;
             e += self.th.mismatched(true, values[k]) as u64;
         }
@@ -125,14 +123,27 @@ impl Matching {
     }
 
     /// The error of the row `i` and column `j` (each weight once) minus its weights above
-    /// `wrong`: the part of [`Matching::count_cross`] that only the true pairs contribute.
-    fn true_correction(&self, l: &Learner, i: usize, j: usize) -> i64 {
-        let wrong = self.th.wrong;
-        let corr = |w: f64| self.th.mismatched(true, w) as i64 - !(w <= wrong) as i64;
-        let mut c: i64 = self.row_true[i].iter().map(|&k| corr(l.weight(i, k))).sum();
-        c += self.col_true[j].iter().map(|&k| corr(l.weight(k, j))).sum::<i64>();
+    /// `wrong`: the part of [`Matching::count_cross`] that only the true pairs contribute. With
+    /// `mark`, also records the pairs that reach `matched` at this trial.
+    fn true_correction(&mut self, l: &Learner, i: usize, j: usize, mark: Option<u64>) -> i64 {
+        let (wrong, matched) = (self.th.wrong, self.th.matched);
+        let corr = |w: f64| !(w >= matched) as i64 - !(w <= wrong) as i64;
+        let (row, col) = (l.row(i), l.col(j));
+        let mut c = 0;
+        for (line, trues) in [(row, &self.row_true[i]), (col, &self.col_true[j])] {
+            for &(k, pair) in trues {
+                let w = line[k];
+                c += corr(w);
+                if let Some(trial) = mark
+                    && w >= matched
+                    && self.binding[pair].is_none()
+                {
+                    self.binding[pair] = Some(trial);
+                }
+            }
+        }
         if self.truth.is_true(i, j) {
-            c -= corr(l.weight(i, j));
+            c -= corr(row[j]);
         }
         c
     }
@@ -147,17 +158,14 @@ impl Matching {
     /// step's own counts do the rest.
     pub fn before(&mut self, l: &Learner, i: usize, j: Option<usize>) {
         match j {
-            Some(j) if self.fused(l) => self.pending = self.true_correction(l, i, j),
+            Some(j) if self.fused(l) => self.pending = self.true_correction(l, i, j, None),
             _ => self.errors -= self.count_cross(l, i, j),
         }
     }
 
-    fn mark(&mut self, r: usize, c: usize, w: f64, trial: u64) {
-        if let Some(k) = self.pair_index[r * self.truth.no + c]
-            && self.binding[k].is_none()
-            && w >= self.th.matched
-        {
-            self.binding[k] = Some(trial);
+    fn mark(&mut self, pair: usize, w: f64, trial: u64) {
+        if self.binding[pair].is_none() && w >= self.th.matched {
+            self.binding[pair] = Some(trial);
         }
     }
 
@@ -170,19 +178,21 @@ impl Matching {
                     .filter(|s| (s.i, s.j) == (i, j))
                     .expect("Matching::after follows Learner::step(i, j)");
                 let before = s.above_before as i64 + self.pending;
-                let after = s.above_after as i64 + self.true_correction(l, i, j);
+                let after = s.above_after as i64 + self.true_correction(l, i, j, Some(trial));
                 self.errors = (self.errors as i64 - before + after) as u64;
             }
-            _ => self.errors += self.count_cross(l, i, j),
-        }
-        for k in 0..self.row_true[i].len() {
-            let c = self.row_true[i][k];
-            self.mark(i, c, l.weight(i, c), trial);
-        }
-        if let Some(j) = j {
-            for k in 0..self.col_true[j].len() {
-                let r = self.col_true[j][k];
-                self.mark(r, j, l.weight(r, j), trial);
+            _ => {
+                self.errors += self.count_cross(l, i, j);
+                for k in 0..self.row_true[i].len() {
+                    let (c, pair) = self.row_true[i][k];
+                    self.mark(pair, l.weight(i, c), trial);
+                }
+                if let Some(j) = j {
+                    for k in 0..self.col_true[j].len() {
+                        let (r, pair) = self.col_true[j][k];
+                        self.mark(pair, l.weight(r, j), trial);
+                    }
+                }
             }
         }
     }
