@@ -216,9 +216,10 @@ struct Line<V: F64x8> {
 }
 
 impl<V: F64x8> Line<V> {
-    /// # Safety
-    /// `v` and `sums` must each be valid for `n.next_multiple_of(8)` values and must not overlap.
+    /// A line at `v` with its sums at `sums`; [`Line::block`] needs both to be valid for
+    /// `n.next_multiple_of(8)` values and not to overlap.
     #[inline(always)]
+    #[allow(clippy::too_many_arguments)] // a plain list of the line's fields
     fn new(v: *mut f64, sums: *mut f64, n: usize, winner: usize, scale: f64, c: f64, delta: f64, watch: f64) -> Self {
         let s = V::splat;
         Line {
