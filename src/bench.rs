@@ -1,6 +1,7 @@
-//! `crossanchor bench`: measured throughput of the engine on this machine, as a table: learner
-//! steps at several sizes, whole runs of both bodies, a sweep end to end with Parquet, and the
-//! speed-up from 1 to 2 threads. Numbers are printed, never asserted.
+//! `crossanchor bench`: measured throughput of the engine on this machine, as tables: learner
+//! steps at several sizes, whole runs of both bodies, sweeps end to end with Parquet (each its
+//! own process, on 1 and on 2 cores), the speed-up from 1 to 2 threads, and peak memory against
+//! sweep size. Every timing is the best of 3. Numbers are printed, never asserted.
 
 use crate::body::{BodyKind, BodySpec};
 use crate::error::{Error, Result};

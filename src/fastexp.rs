@@ -1,8 +1,8 @@
 //! A branch-free polynomial exp (the scalar reference of [`crate::simd::exp`]), and the choice
 //! of instruction set at run time. Every instruction set performs the same IEEE operations in the same
 //! order (Rust never contracts `a * b + c` into an FMA), so results are bit-identical on a
-//! baseline x86-64, an AVX2 and an AVX-512 machine. `CROSSANCHOR_SIMD=baseline` forces the
-//! baseline path, for testing that claim.
+//! baseline x86-64, an AVX2 and an AVX-512 machine. `CROSSANCHOR_SIMD=baseline` (or `avx2`)
+//! forces a narrower path, for testing that claim.
 
 use std::sync::OnceLock;
 

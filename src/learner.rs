@@ -1,7 +1,8 @@
 //! The cross-anchoring Hebbian learner (§4, eq. 1-5): dense weights on faer matrices and one
 //! learning step per event. The step only touches row `i` and column `j`, so it costs
 //! O(N_t + N_o); row and column sums are kept incrementally and re-summed exactly at a fixed
-//! interval.
+//! interval. The step runs 8 lanes at a time on [`crate::simd`], the same bits on every
+//! instruction set, and skips blocks of zero losers where that is exact.
 
 use crate::error::{Error, Result};
 use crate::simd::{F64x8, Scalar};
@@ -189,16 +190,6 @@ const DECAY: u8 = 0;
 const HEBBIAN: u8 = 1;
 const DELTA: u8 = 2;
 
-/// Moves the `n` losers of a row or column at `v` (the lane `winner` keeps its weight: its rate
-/// is taken as 1) and adds each change to the matching sum at `sums`, 8 lanes at a time, by
-/// `RULE`: DECAY w (1 - c (1 - d)), HEBBIAN the same with d = 1, DELTA w - c (1 - d) delta. The
-/// rates d = exp((w - sum) * scale) are computed in registers. With `SKIP`, blocks of eight zero
-/// losers are left alone (see [`Learner::skips_zeros`]).
-/// The lanes past `n` of the last block are padding: zero weights with zero sums, which move by
-/// exactly +0 (so they stay zero and add nothing), and they are counted for nothing.
-///
-/// # Safety
-/// `v` and `sums` must each be valid for `n.next_multiple_of(8)` values and must not overlap.
 /// One row or column in [`update_lines`]: where it is, how its losers move, and what its blocks
 /// have added up so far.
 struct Line<V: F64x8> {
