@@ -103,6 +103,7 @@ struct ChildRun {
 
 /// Runs this executable with `args` as a child process, on the first `cores` CPUs it may use
 /// (all of them with `None`), and measures it.
+#[cfg(target_os = "linux")]
 fn child(args: &[&std::ffi::OsStr], cores: Option<usize>) -> Result<ChildRun> {
     use std::os::unix::process::CommandExt;
     let exe = std::env::current_exe().map_err(|e| Error::file("crossanchor", e))?;
@@ -142,6 +143,23 @@ fn child(args: &[&std::ffi::OsStr], cores: Option<usize>) -> Result<ChildRun> {
     }
     // ru_maxrss is in KiB on Linux.
     Ok(ChildRun { seconds, peak_mb: usage.ru_maxrss as f64 / 1024.0 })
+}
+
+/// Elsewhere the child runs on all CPUs (its `--threads` still limits the workers) and its peak
+/// memory is not measured.
+#[cfg(not(target_os = "linux"))]
+fn child(args: &[&std::ffi::OsStr], _cores: Option<usize>) -> Result<ChildRun> {
+    let exe = std::env::current_exe().map_err(|e| Error::file("crossanchor", e))?;
+    let t = Instant::now();
+    let status = std::process::Command::new(&exe)
+        .args(args)
+        .stdout(std::process::Stdio::null())
+        .status()
+        .map_err(|e| Error::file(&exe, e))?;
+    if !status.success() {
+        return Err(Error::file(&exe, format!("benchmark child {args:?} failed ({status})")));
+    }
+    Ok(ChildRun { seconds: t.elapsed().as_secs_f64(), peak_mb: f64::NAN })
 }
 
 /// Runs, trials and events of a merged sweep folder.
@@ -314,11 +332,11 @@ pub fn memory_table(rows: &[MemoryRow]) -> String {
     for r in rows {
         let _ = writeln!(
             s,
-            "| smoke, replicates={}, run.chunk_runs=1024 | {} | {:.2} | {:.0} |",
+            "| smoke, replicates={}, run.chunk_runs=1024 | {} | {:.2} | {} |",
             r.runs / 4,
             r.runs,
             r.seconds,
-            r.peak_mb
+            if r.peak_mb.is_nan() { "-".to_string() } else { format!("{:.0}", r.peak_mb) }
         );
     }
     s
