@@ -307,6 +307,30 @@ unsafe fn update_lines<V: F64x8, const RULE: u8, const SKIP: bool>(
     (a.finish(), b.finish())
 }
 
+/// [`update_lines`] over only the blocks that `a_blocks` and `b_blocks` mark (bit k: lanes
+/// 8k..8k + 8), which must include every block holding a non-zero weight and the winner's.
+///
+/// # Safety
+/// As for [`update_lines`].
+#[inline(always)]
+unsafe fn update_marked<V: F64x8, const RULE: u8>(
+    mut a: Line<V>,
+    a_blocks: u64,
+    mut b: Line<V>,
+    b_blocks: u64,
+) -> (LineUpdate, LineUpdate) {
+    for (line, blocks) in [(&mut a, a_blocks), (&mut b, b_blocks)] {
+        let mut m = blocks;
+        while m != 0 {
+            let k = m.trailing_zeros() as usize * 8;
+            m &= m - 1;
+            // SAFETY: a marked block lies below n.
+            unsafe { line.block::<RULE, false>(k) };
+        }
+    }
+    (a.finish(), b.finish())
+}
+
 /// How many weights of the last step's row and column (the winner counted once) lay above the
 /// learner's watch level before and after the step, so that a metric such as the matching error
 /// is kept without reading them again.
@@ -325,7 +349,15 @@ impl Clone for Learner {
             c.copy_from(m);
             c
         };
-        Self { w: copy(&self.w), wt: copy(&self.wt), rows: self.rows.clone(), cols: self.cols.clone(), ..*self }
+        Self {
+            w: copy(&self.w),
+            wt: copy(&self.wt),
+            rows: self.rows.clone(),
+            cols: self.cols.clone(),
+            col_blocks: self.col_blocks.clone(),
+            row_blocks: self.row_blocks.clone(),
+            ..*self
+        }
     }
 }
 
@@ -365,6 +397,11 @@ pub struct Learner {
     last: Option<StepCounts>,
     /// See [`Learner::skips_zeros`].
     zero_skip: bool,
+    /// Bit b of `col_blocks[j]` (`row_blocks[i]`): block b of column j (row i) may hold a
+    /// non-zero weight. A zero weight only becomes non-zero as a winner, so the step keeps these
+    /// up to date; networks of more than 512 nodes a side do not use them.
+    col_blocks: Vec<u64>,
+    row_blocks: Vec<u64>,
 }
 
 impl Learner {
@@ -381,6 +418,8 @@ impl Learner {
             watch: f64::INFINITY,
             last: None,
             zero_skip: true,
+            col_blocks: vec![0; no],
+            row_blocks: vec![0; nt],
         }
     }
 
@@ -395,6 +434,8 @@ impl Learner {
                     l.wt[(j, i)] = v;
                 }
             }
+            l.col_blocks.fill(u64::MAX >> (64 - nt.div_ceil(8).clamp(1, 64)));
+            l.row_blocks.fill(u64::MAX >> (64 - no.div_ceil(8).clamp(1, 64)));
             l.resum();
         }
         l
@@ -439,7 +480,9 @@ impl Learner {
     /// weights stay >= 0, so every rate lies in [0, 1], every loser's factor
     /// 1 - eta eta_x (1 - rate) is >= 0, and a zero loser stays exactly zero, adding nothing to its
     /// sum and (with a watch level >= 0) nothing to the counts: skipping it changes no bit. Most
-    /// blocks are zero (pairs that never co-occur keep weight 0), so this halves the work.
+    /// blocks are zero (pairs that never co-occur keep weight 0), so this halves the work. The
+    /// step then visits only the blocks its per-line masks mark (a zero weight becomes non-zero
+    /// only as a winner), without reading the others.
     pub fn skips_zeros(&self) -> bool {
         let p = &self.p;
         self.zero_skip
@@ -578,6 +621,18 @@ impl Learner {
             Rule::SelfDecay | Rule::Hebbian => {
                 let (c, r) = match (p.rule, self.skips_zeros()) {
                     (Rule::Hebbian, _) => lines!(HEBBIAN, false, 0.0),
+                    (_, true) if nt <= 512 && no <= 512 => {
+                        let (cb, rb) = (self.col_blocks[j] | 1 << (i / 8), self.row_blocks[i] | 1 << (j / 8));
+                        // SAFETY: as in `lines!`; the marked blocks hold every non-zero weight.
+                        unsafe {
+                            update_marked::<V, DECAY>(
+                                Line::new(col, rows, nt, i, ist, ct, 0.0, watch),
+                                cb,
+                                Line::new(row, cols, no, j, iso, co, 0.0, watch),
+                                rb,
+                            )
+                        }
+                    }
                     (_, true) => lines!(DECAY, true, 0.0),
                     (_, false) => lines!(DECAY, false, 0.0),
                 };
@@ -625,6 +680,11 @@ impl Learner {
         }
         self.cols[j] += c.change + delta;
         self.rows[i] += r.change + delta;
+        if nt <= 512 && no <= 512 {
+            // The winner may have become non-zero.
+            self.col_blocks[j] |= 1 << (i / 8);
+            self.row_blocks[i] |= 1 << (j / 8);
+        }
         if bad {
             self.sane = false;
         }
