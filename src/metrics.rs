@@ -130,8 +130,12 @@ impl Matching {
         let corr = |w: f64| !(w >= matched) as i64 - !(w <= wrong) as i64;
         let (row, col) = (l.row(i), l.col(j));
         let mut c = 0;
-        for (line, trues) in [(row, &self.row_true[i]), (col, &self.col_true[j])] {
+        // The row's true pairs, then the column's but for (i, j), which the row already had.
+        for (line, trues, skip) in [(row, &self.row_true[i], usize::MAX), (col, &self.col_true[j], i)] {
             for &(k, pair) in trues {
+                if k == skip {
+                    continue;
+                }
                 let w = line[k];
                 c += corr(w);
                 if let Some(trial) = mark
@@ -141,9 +145,6 @@ impl Matching {
                     self.binding[pair] = Some(trial);
                 }
             }
-        }
-        if self.truth.is_true(i, j) {
-            c -= corr(row[j]);
         }
         c
     }
