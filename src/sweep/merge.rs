@@ -7,7 +7,7 @@ use super::manifest::Manifest;
 use super::parts::{chunk_dir, chunk_hash, parse_chunk_name};
 use super::plan::Shard;
 use crate::error::{Error, Result};
-use crate::schema::{self, CURVE_SUMMARY, PART_TABLES, PARTS_DIR, POINTS, RUNS};
+use crate::schema::{self, BINDINGS, CURVE_SUMMARY, CURVES, PART_TABLES, PARTS_DIR, POINTS, RUNS, SNAPSHOTS};
 use polars::prelude::*;
 use std::path::{Path, PathBuf};
 
@@ -237,46 +237,70 @@ pub fn merge(dir: &Path) -> Result<MergeSummary> {
         Error::file(dir, "not a sweep folder (no manifest.toml); run `crossanchor sweep SPEC --out DIR` first")
     })?;
     check_parts(dir, &m)?;
-    let mut outs = Vec::new();
-    for t in PART_TABLES {
-        outs.push(TableOut::new(dir, t, &m.spec_hash)?);
-    }
-    let mut points_out = TableOut::new(dir, POINTS, &m.spec_hash)?;
-    let mut summary_out = TableOut::new(dir, CURVE_SUMMARY, &m.spec_hash)?;
-    let mut points: Option<PointsAgg> = None;
-    let mut curves = CurvesAgg::default();
-    for c in 0..m.plan.chunks {
-        for (t, out) in PART_TABLES.iter().zip(outs.iter_mut()) {
-            let df = read_part(&chunk_dir(dir, c).join(schema::table_file(t)))?;
+    let m = &m;
+    let read = |c: u64, t: &str| read_part(&chunk_dir(dir, c).join(schema::table_file(t)));
+    // The runs with `points`, the curves with `curve_summary`, and the other two tables each go
+    // through the chunks in their own thread; nothing is renamed into place unless all succeed.
+    let runs = || -> Result<(TableOut, TableOut, u64, u64)> {
+        let (mut out, mut points_out) =
+            (TableOut::new(dir, RUNS, &m.spec_hash)?, TableOut::new(dir, POINTS, &m.spec_hash)?);
+        let mut points: Option<PointsAgg> = None;
+        for c in 0..m.plan.chunks {
+            let df = read(c, RUNS)?;
             out.write(&df)?;
-            if *t == RUNS {
-                check_run_keys(dir, &m, c, &df)?;
-                // Parameter columns are every runs column between `seed` and `rule`; `rule` too.
-                let agg = points.get_or_insert_with(|| {
-                    let names: Vec<String> = df.get_column_names().iter().map(|n| n.to_string()).collect();
-                    let lo = names.iter().position(|n| n == "seed").expect("seed column") + 1;
-                    let hi = names.iter().position(|n| n == "rule").expect("rule column");
-                    PointsAgg::new(names[lo..=hi].to_vec())
-                });
-                agg.push(&df)?;
-            } else if *t == crate::schema::CURVES {
-                curves.push(&df)?;
+            check_run_keys(dir, m, c, &df)?;
+            // Parameter columns are every runs column between `seed` and `rule`; `rule` too.
+            let agg = points.get_or_insert_with(|| {
+                let names: Vec<String> = df.get_column_names().iter().map(|n| n.to_string()).collect();
+                let lo = names.iter().position(|n| n == "seed").expect("seed column") + 1;
+                let hi = names.iter().position(|n| n == "rule").expect("rule column");
+                PointsAgg::new(names[lo..=hi].to_vec())
+            });
+            agg.push(&df)?;
+            let last = c + 1 == m.plan.chunks;
+            if (last || agg.pending() >= BLOCK_POINTS)
+                && let Some(df) = agg.take(last)?
+            {
+                points_out.write(&df)?;
             }
         }
-        let last = c + 1 == m.plan.chunks;
-        let agg = points.as_mut().expect("runs read");
-        if (last || agg.pending() >= BLOCK_POINTS)
-            && let Some(df) = agg.take(last)?
-        {
-            points_out.write(&df)?;
+        let agg = points.ok_or_else(|| Error::file(dir, "the sweep has no grid points"))?;
+        Ok((out, points_out, agg.converged, agg.diverged))
+    };
+    let curves = || -> Result<(TableOut, TableOut)> {
+        let (mut out, mut summary_out) =
+            (TableOut::new(dir, CURVES, &m.spec_hash)?, TableOut::new(dir, CURVE_SUMMARY, &m.spec_hash)?);
+        let mut agg = CurvesAgg::default();
+        for c in 0..m.plan.chunks {
+            let df = read(c, CURVES)?;
+            out.write(&df)?;
+            agg.push(&df)?;
+            let last = c + 1 == m.plan.chunks;
+            if last || agg.pending() >= BLOCK_POINTS {
+                summary_out.write(&agg.take(last)?)?;
+            }
         }
-        if last || curves.pending() >= BLOCK_POINTS {
-            summary_out.write(&curves.take(last)?)?;
+        Ok((out, summary_out))
+    };
+    let plain = |t: &'static str| -> Result<TableOut> {
+        let mut out = TableOut::new(dir, t, &m.spec_hash)?;
+        for c in 0..m.plan.chunks {
+            out.write(&read(c, t)?)?;
         }
+        Ok(out)
+    };
+    fn join<T>(h: std::thread::ScopedJoinHandle<'_, T>) -> T {
+        h.join().unwrap_or_else(|p| std::panic::resume_unwind(p))
     }
-    let agg = points.ok_or_else(|| Error::file(dir, "the sweep has no grid points"))?;
-    let (converged, diverged) = (agg.converged, agg.diverged);
-    for out in outs.into_iter().chain([points_out, summary_out]) {
+    let (runs, curves, snapshots, bindings) = std::thread::scope(|s| {
+        let (r, c, sn) = (s.spawn(runs), s.spawn(curves), s.spawn(|| plain(SNAPSHOTS)));
+        let b = plain(BINDINGS);
+        (join(r), join(c), join(sn), b)
+    });
+    let (runs_out, points_out, converged, diverged) = runs?;
+    let (curves_out, summary_out) = curves?;
+    let (snapshots, bindings) = (snapshots?, bindings?);
+    for out in [runs_out, curves_out, snapshots, bindings, points_out, summary_out] {
         out.finish()?;
     }
     Ok(MergeSummary { runs: m.plan.runs, converged, diverged })
