@@ -13,11 +13,11 @@ pub struct ChunkPlan {
 
 impl ChunkPlan {
     /// The default plan: chunks of at least `runs / 64` runs (so a sweep has at most 64 chunks
-    /// to share among threads and shards) and at least 10^7 / `trials` runs (so that short runs
-    /// are not dominated by writing parts), at most 1024 runs each (memory stays bounded by one
-    /// chunk per thread). `chunk_runs` overrides it.
+    /// to share among threads and shards) and at least 5 * 10^7 / `trials` runs (so that short
+    /// runs are not dominated by writing and merging parts: each chunk costs a few ms), at most
+    /// 1024 runs each (memory stays bounded by one chunk per thread). `chunk_runs` overrides it.
     pub fn new(runs: u64, trials: u64, chunk_runs: Option<u64>) -> Self {
-        let auto = runs.div_ceil(64).max(10_000_000u64.div_ceil(trials.max(1))).min(1024);
+        let auto = runs.div_ceil(64).max(50_000_000u64.div_ceil(trials.max(1))).min(1024);
         let chunk_runs = chunk_runs.unwrap_or(auto).clamp(1, runs.max(1));
         Self { runs, chunk_runs, chunks: runs.div_ceil(chunk_runs) }
     }
