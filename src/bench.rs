@@ -45,20 +45,40 @@ fn params() -> LearnerParams {
     LearnerParams { eta_t: 2.0, eta_o: 2.0, sigma_t: 0.5, sigma_o: 0.5, ..Default::default() }
 }
 
-/// Learner steps alone on random events, one thread.
+/// Learner steps alone on random events (every weight soon non-zero: the dense worst case), one
+/// thread.
 fn steps(n: usize, count: u64) -> Row {
-    let mut l = Learner::new(n, n, params());
     let mut rng = event_rng(n as u64);
     let ev: Vec<(usize, usize)> = (0..4096).map(|_| (rng.random_range(0..n), rng.random_range(0..n))).collect();
+    timed_steps("learner step (random events)", n, params(), &ev, count)
+}
+
+/// Learner steps alone on events drawn from `body`'s own event table (so with its sparsity),
+/// one thread: the step's share of a run's time per event.
+fn table_steps(kind: BodyKind, n: usize, count: u64) -> Result<Row> {
+    let mut spec = BodySpec::new(kind);
+    spec.set("nt", n as f64)?;
+    spec.set("no", n as f64)?;
+    let s = TableSampler::new(&spec.build()?.table());
+    let mut rng = event_rng(n as u64);
+    // A ring of 2^16 events, replayed: the table's distribution without its memory traffic.
+    let ev: Vec<(usize, usize)> = (0..1 << 16).map(|_| s.event(&mut rng)).collect();
+    let p = LearnerParams { eta: if kind == BodyKind::Slide1d { 0.2 } else { 0.1 }, ..params() };
+    Ok(timed_steps(&format!("learner step ({kind} events)"), n, p, &ev, count))
+}
+
+fn timed_steps(workload: &str, n: usize, p: LearnerParams, ev: &[(usize, usize)], count: u64) -> Row {
+    let mut l = Learner::new(n, n, p);
+    l.set_watch(Thresholds::default().wrong);
     let t = Instant::now();
     for k in 0..count as usize {
-        let (i, j) = ev[k & 4095];
+        let (i, j) = ev[k % ev.len()];
         l.step(i, j);
     }
     let seconds = t.elapsed().as_secs_f64();
     std::hint::black_box(l.weight(0, 0));
     Row {
-        workload: "learner step".into(),
+        workload: workload.into(),
         size: format!("{n}x{n}"),
         runs: 0,
         trials: 0,
@@ -267,6 +287,8 @@ pub fn bench(quick: bool) -> Result<(Vec<Row>, Vec<MemoryRow>)> {
     for n in [10, 25, 50, 100] {
         rows.push(best_of(reps, || Ok(steps(n, 2_000_000 * k / (n as u64 / 10).max(1))), |r| r.seconds)?);
     }
+    rows.push(best_of(reps, || table_steps(BodyKind::Slide1d, 10, 1_000_000 * k), |r| r.seconds)?);
+    rows.push(best_of(reps, || table_steps(BodyKind::Arm2d, 25, 1_000_000 * k), |r| r.seconds)?);
     rows.push(scaled(reps, |t| runs(BodyKind::Slide1d, 10, 4_000, 2_000 * k, t))?);
     rows.push(scaled(reps, |t| runs(BodyKind::Arm2d, 25, 100_000, 400 * k, t))?);
     // Cost per event against the network size, and total time against runs x trials.
