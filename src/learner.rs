@@ -233,18 +233,12 @@ impl<V: F64x8> Line<V> {
     /// # Safety
     /// As for [`Line::new`], and `b < n`.
     #[inline(always)]
-    unsafe fn block<const RULE: u8, const SKIP: bool>(&mut self, b: usize) {
-        let (zero, one) = (V::splat(0.0), V::splat(1.0));
+    unsafe fn block<const RULE: u8>(&mut self, b: usize) {
+        let one = V::splat(1.0);
         let live = V::first(self.n - b);
         // SAFETY: the block is within the n.next_multiple_of(8) values the caller guarantees.
-        let old = unsafe { V::load(self.v.add(b)) };
+        let (old, s) = unsafe { (V::load(self.v.add(b)), V::load(self.sums.add(b))) };
         let has_winner = (b..b + 8).contains(&self.winner);
-        if SKIP && !has_winner && V::count(old.abs().le(zero)) == 8 {
-            // Eight zero losers stay exactly zero (see `Learner::skips_zeros`): nothing to do.
-            return;
-        }
-        // SAFETY: as above.
-        let s = unsafe { V::load(self.sums.add(b)) };
         let mut d = if RULE == HEBBIAN { one } else { crate::simd::exp(old.sub(s).mul(self.scale)) };
         if has_winner {
             // The winner's own rate, for its update (eq. 3); 1 for the loop.
@@ -281,26 +275,22 @@ impl<V: F64x8> Line<V> {
 /// is taken as 1) and adds each change to the matching sum, 8 lanes at a time, the two lines'
 /// blocks interleaved so that their independent work overlaps. `RULE`: DECAY
 /// w (1 - c (1 - d)), HEBBIAN the same with d = 1, DELTA w - c (1 - d) delta, with the rates
-/// d = exp((w - sum) * scale) computed in registers. With `SKIP`, blocks of eight zero losers
-/// are left alone (see [`Learner::skips_zeros`]). The lanes past `n` of the last block are
+/// d = exp((w - sum) * scale) computed in registers. The lanes past `n` of the last block are
 /// padding: zero weights with zero sums, which move by exactly +0 (so they stay zero and add
 /// nothing), and they are counted for nothing.
 ///
 /// # Safety
 /// As for [`Line::new`], for both lines, which must not overlap each other.
 #[inline(always)]
-unsafe fn update_lines<V: F64x8, const RULE: u8, const SKIP: bool>(
-    mut a: Line<V>,
-    mut b: Line<V>,
-) -> (LineUpdate, LineUpdate) {
+unsafe fn update_lines<V: F64x8, const RULE: u8>(mut a: Line<V>, mut b: Line<V>) -> (LineUpdate, LineUpdate) {
     for k in (0..a.n.max(b.n)).step_by(8) {
         // SAFETY: k < n for each line it is applied to.
         unsafe {
             if k < a.n {
-                a.block::<RULE, SKIP>(k);
+                a.block::<RULE>(k);
             }
             if k < b.n {
-                b.block::<RULE, SKIP>(k);
+                b.block::<RULE>(k);
             }
         }
     }
@@ -308,7 +298,8 @@ unsafe fn update_lines<V: F64x8, const RULE: u8, const SKIP: bool>(
 }
 
 /// [`update_lines`] over only the blocks that `a_blocks` and `b_blocks` mark (bit k: lanes
-/// 8k..8k + 8), which must include every block holding a non-zero weight and the winner's.
+/// 8k..8k + 8), which must include every block holding a non-zero weight and the winner's: the
+/// others are zero losers, which stay exactly zero (see [`Learner::skips_zeros`]).
 ///
 /// # Safety
 /// As for [`update_lines`].
@@ -325,7 +316,7 @@ unsafe fn update_marked<V: F64x8, const RULE: u8>(
             let k = m.trailing_zeros() as usize * 8;
             m &= m - 1;
             // SAFETY: a marked block lies below n.
-            unsafe { line.block::<RULE, false>(k) };
+            unsafe { line.block::<RULE>(k) };
         }
     }
     (a.finish(), b.finish())
@@ -399,7 +390,7 @@ pub struct Learner {
     zero_skip: bool,
     /// Bit b of `col_blocks[j]` (`row_blocks[i]`): block b of column j (row i) may hold a
     /// non-zero weight. A zero weight only becomes non-zero as a winner, so the step keeps these
-    /// up to date; networks of more than 512 nodes a side do not use them.
+    /// up to date; networks of more than 512 nodes a side have none and do not skip.
     col_blocks: Vec<u64>,
     row_blocks: Vec<u64>,
 }
@@ -482,14 +473,20 @@ impl Learner {
     /// sum and (with a watch level >= 0) nothing to the counts: skipping it changes no bit. Most
     /// blocks are zero (pairs that never co-occur keep weight 0), so this halves the work. The
     /// step then visits only the blocks its per-line masks mark (a zero weight becomes non-zero
-    /// only as a winner), without reading the others.
+    /// only as a winner), without reading the others; so it needs the masks.
     pub fn skips_zeros(&self) -> bool {
         let p = &self.p;
         self.zero_skip
+            && self.has_masks()
             && p.rule == Rule::SelfDecay
             && p.eta * p.eta_t <= 1.0
             && p.eta * p.eta_o <= 1.0
             && self.watch >= 0.0
+    }
+
+    /// Whether the network is small enough for the block masks: at most 64 blocks of 8 a line.
+    fn has_masks(&self) -> bool {
+        self.nt() <= 512 && self.no() <= 512
     }
 
     /// Turns the zero-block skip off (for testing that it changes nothing).
@@ -606,11 +603,11 @@ impl Learner {
         // so the winner's own rates come out of the same pass; winner-delta needs them first.
         let (ct, co) = (p.eta * p.eta_t, p.eta * p.eta_o);
         macro_rules! lines {
-            ($rule:expr, $skip:expr, $delta:expr) => {
+            ($rule:expr, $delta:expr) => {
                 // SAFETY: col and rows hold ntp values, row and cols nop values; the column is
                 // not the row (different matrices), and neither overlaps the sums.
                 unsafe {
-                    update_lines::<V, { $rule }, { $skip }>(
+                    update_lines::<V, { $rule }>(
                         Line::new(col, rows, nt, i, ist, ct, $delta, watch),
                         Line::new(row, cols, no, j, iso, co, $delta, watch),
                     )
@@ -620,8 +617,8 @@ impl Learner {
         let (c, r, delta) = match p.rule {
             Rule::SelfDecay | Rule::Hebbian => {
                 let (c, r) = match (p.rule, self.skips_zeros()) {
-                    (Rule::Hebbian, _) => lines!(HEBBIAN, false, 0.0),
-                    (_, true) if nt <= 512 && no <= 512 => {
+                    (Rule::Hebbian, _) => lines!(HEBBIAN, 0.0),
+                    (_, true) => {
                         let (cb, rb) = (self.col_blocks[j] | 1 << (i / 8), self.row_blocks[i] | 1 << (j / 8));
                         // SAFETY: as in `lines!`; the marked blocks hold every non-zero weight.
                         unsafe {
@@ -633,8 +630,7 @@ impl Learner {
                             )
                         }
                     }
-                    (_, true) => lines!(DECAY, true, 0.0),
-                    (_, false) => lines!(DECAY, false, 0.0),
+                    (_, false) => lines!(DECAY, 0.0),
                 };
                 let delta = p.eta * (c.winner_rate * r.winner_rate - wij);
                 (c, r, delta)
@@ -646,7 +642,7 @@ impl Learner {
                 let (ct, co) = (p.eta_t, p.eta_o);
                 // SAFETY: as above.
                 let (c, r) = unsafe {
-                    update_lines::<V, DELTA, false>(
+                    update_lines::<V, DELTA>(
                         Line::new(col, rows, nt, i, ist, ct, delta, watch),
                         Line::new(row, cols, no, j, iso, co, delta, watch),
                     )
@@ -680,7 +676,7 @@ impl Learner {
         }
         self.cols[j] += c.change + delta;
         self.rows[i] += r.change + delta;
-        if nt <= 512 && no <= 512 {
+        if self.has_masks() {
             // The winner may have become non-zero.
             self.col_blocks[j] |= 1 << (i / 8);
             self.row_blocks[i] |= 1 << (j / 8);

@@ -111,6 +111,13 @@ struct PointAcc {
     mapping_n: u64,
 }
 
+impl PointAcc {
+    /// The final errors' histogram, or the settle trials'.
+    fn hist(&self, errors: bool) -> &Histogram {
+        if errors { &self.final_errors } else { &self.settle }
+    }
+}
+
 /// Builds `points.parquet` from the runs, a part at a time.
 pub struct PointsAgg {
     params: Vec<String>,
@@ -203,12 +210,10 @@ impl PointsAgg {
         cols.push(Column::new("runs".into(), done.iter().map(|d| d.1.runs).collect::<Vec<u32>>()));
         cols.push(Column::new("converged".into(), done.iter().map(|d| d.1.converged).collect::<Vec<u32>>()));
         cols.push(Column::new("diverged".into(), done.iter().map(|d| d.1.diverged).collect::<Vec<u32>>()));
-        for (prefix, h) in [("settle_trial", 0), ("final_errors", 1)] {
-            let hist = |a: &PointAcc| if h == 0 { a.settle.clone() } else { a.final_errors.clone() };
-            let hs: Vec<Histogram> = done.iter().map(|d| hist(&d.1)).collect();
-            cols.push(f(&format!("{prefix}_mean"), hs.iter().map(Histogram::mean).collect()));
+        for (prefix, errors) in [("settle_trial", false), ("final_errors", true)] {
+            cols.push(f(&format!("{prefix}_mean"), done.iter().map(|d| d.1.hist(errors).mean()).collect()));
             for (name, p) in [("p10", 0.1), ("p50", 0.5), ("p90", 0.9)] {
-                cols.push(f(&format!("{prefix}_{name}"), hs.iter().map(|x| q(x, p)).collect()));
+                cols.push(f(&format!("{prefix}_{name}"), done.iter().map(|d| q(d.1.hist(errors), p)).collect()));
             }
         }
         cols.push(f(
