@@ -33,7 +33,7 @@ fn learner_step(b: Bencher, n: usize) {
 #[divan::bench(args = ["slide1d", "arm2d"])]
 fn event_sampling(b: Bencher, body: &str) {
     let body = BodySpec::new(body.parse::<BodyKind>().unwrap()).build().unwrap();
-    let s = TableSampler::new(&body.table());
+    let s = TableSampler::new(&body.table(), &body.truth());
     let mut rng = event_rng(2);
     b.bench_local(|| {
         let g = s.next_gap(&mut rng);
@@ -44,7 +44,7 @@ fn event_sampling(b: Bencher, body: &str) {
 fn whole_run(body: &str, trials: u64) -> (EventSource, crossanchor::body::Truth, RunPlan) {
     let body = BodySpec::new(body.parse::<BodyKind>().unwrap()).build().unwrap();
     let plan = RunPlan { trials, early_stop: None, thresholds: Thresholds::default() };
-    (EventSource::Table(TableSampler::new(&body.table())), body.truth(), plan)
+    (EventSource::Table(TableSampler::new(&body.table(), &body.truth())), body.truth(), plan)
 }
 
 #[divan::bench(args = ["slide1d", "arm2d"], sample_count = 20)]

@@ -3,15 +3,17 @@
 //! own process, on 1 and on 2 cores), the speed-up from 1 to 2 threads, and peak memory against
 //! sweep size. Every timing is the best of 3. Numbers are printed, never asserted.
 
-use crate::body::{BodyKind, BodySpec};
+use crate::body::{BodyKind, BodySpec, Truth};
 use crate::error::{Error, Result};
 use crate::learner::{Learner, LearnerParams};
 use crate::metrics::Thresholds;
 use crate::run::{RunPlan, event_rng, run, run_seed};
 use crate::sampler::{EventSource, TableSampler};
+use crate::support::Support;
 use rand::RngExt;
 use rayon::prelude::*;
 use std::fmt::Write as _;
+use std::sync::Arc;
 use std::time::Instant;
 
 /// One measured workload.
@@ -50,7 +52,8 @@ fn params() -> LearnerParams {
 fn steps(n: usize, count: u64) -> Row {
     let mut rng = event_rng(n as u64);
     let ev: Vec<(usize, usize)> = (0..4096).map(|_| (rng.random_range(0..n), rng.random_range(0..n))).collect();
-    timed_steps("learner step (random events)", n, params(), &ev, count)
+    let diagonal = Truth::from_pairs(n, n, (0..n).map(|k| (k, k)));
+    timed_steps("learner step (random events)", params(), &diagonal, None, &ev, count)
 }
 
 /// Learner steps alone on events drawn from `body`'s own event table (so with its sparsity),
@@ -59,17 +62,32 @@ fn table_steps(kind: BodyKind, n: usize, count: u64) -> Result<Row> {
     let mut spec = BodySpec::new(kind);
     spec.set("nt", n as f64)?;
     spec.set("no", n as f64)?;
-    let s = TableSampler::new(&spec.build()?.table());
+    let body = spec.build()?;
+    let s = TableSampler::new(&body.table(), &body.truth());
     let mut rng = event_rng(n as u64);
     // A ring of 2^16 events, replayed: the table's distribution without its memory traffic.
     let ev: Vec<(usize, usize)> = (0..1 << 16).map(|_| s.event(&mut rng)).collect();
     let p = LearnerParams { eta: if kind == BodyKind::Slide1d { 0.2 } else { 0.1 }, ..params() };
-    Ok(timed_steps(&format!("learner step ({kind} events)"), n, p, &ev, count))
+    Ok(timed_steps(&format!("learner step ({kind} events)"), p, &body.truth(), Some(s.support()), &ev, count))
 }
 
-fn timed_steps(workload: &str, n: usize, p: LearnerParams, ev: &[(usize, usize)], count: u64) -> Row {
-    let mut l = Learner::new(n, n, p);
-    l.set_watch(Thresholds::default().wrong);
+/// `count` steps over the events `ev`, counting the matching error of `truth` as runs do, with
+/// the support where given.
+fn timed_steps(
+    workload: &str,
+    p: LearnerParams,
+    truth: &Truth,
+    support: Option<&Arc<Support>>,
+    ev: &[(usize, usize)],
+    count: u64,
+) -> Row {
+    let n = truth.nt;
+    let mut l = Learner::new(n, truth.no, p);
+    if let Some(s) = support {
+        l.set_support(s.clone());
+    }
+    let th = Thresholds::default();
+    l.set_watch(th.wrong, th.matched, truth);
     let t = Instant::now();
     for k in 0..count as usize {
         let (i, j) = ev[k % ev.len()];
@@ -95,7 +113,7 @@ fn runs(kind: BodyKind, n: usize, trials: u64, count: u64, threads: usize) -> Re
     spec.set("nt", n as f64)?;
     spec.set("no", n as f64)?;
     let body = spec.build()?;
-    let src = EventSource::Table(TableSampler::new(&body.table()));
+    let src = EventSource::Table(TableSampler::new(&body.table(), &body.truth()));
     let truth = body.truth();
     let plan = RunPlan { trials, early_stop: None, thresholds: Thresholds::default() };
     let p = LearnerParams { eta: if kind == BodyKind::Slide1d { 0.2 } else { 0.1 }, ..params() };

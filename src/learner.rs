@@ -4,10 +4,13 @@
 //! interval. The step runs 8 lanes at a time on [`crate::simd`], the same bits on every
 //! instruction set, and skips blocks of zero losers where that is exact.
 
+use crate::body::Truth;
 use crate::error::{Error, Result};
 use crate::simd::{F64x8, Scalar};
+use crate::support::{Lookup, PairPlan, Support};
 use faer::Mat;
 use rand::{Rng, RngExt};
+use std::sync::Arc;
 
 /// Which reading of eq. 5 updates the losers.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -170,17 +173,19 @@ pub const DIVERGENCE_BOUND: f64 = 1e6;
 /// Steps between exact re-summations of the row and column sums.
 pub const RESUM_INTERVAL: u32 = 1024;
 
-/// What [`update_lines`] saw of one row or column.
+/// What a step saw of one row or column.
 #[derive(Debug, Clone, Copy, Default)]
 struct LineUpdate {
-    /// The total change (accumulated in 8 lanes in a fixed order, so the same on every
-    /// instruction set).
+    /// The total change (accumulated per lane k mod 8 in ascending order, then summed as a
+    /// fixed tree, so the same on every instruction set and in both kernels).
     change: f64,
     /// Whether a weight left the sane bound.
     bad: bool,
-    /// Weights above the watch level before and after.
-    above_before: u32,
-    above_after: u32,
+    /// Mismatched weights (see [`Learner::set_watch`]) before and after, the winner not counted.
+    before: u32,
+    after: u32,
+    /// Whether a true pair reached `matched`.
+    crossed: bool,
     /// The rate the winner's lane computed (td_i or od_j).
     winner_rate: f64,
 }
@@ -190,38 +195,97 @@ const DECAY: u8 = 0;
 const HEBBIAN: u8 = 1;
 const DELTA: u8 = 2;
 
+/// The watch levels of a block: a lane is fine when `lo <= w <= hi`; a true pair has
+/// `lo = matched`, any other `hi = wrong`.
+#[inline(always)]
+fn levels<V: F64x8>(truth: V::Mask, wrong: V, matched: V) -> (V, V) {
+    (V::select(truth, matched, V::splat(f64::NEG_INFINITY)), V::select(truth, V::splat(f64::INFINITY), wrong))
+}
+
+/// What a block of lanes adds to the counts of a [`LineUpdate`]: mismatched lanes of `count`
+/// before and after, and whether a true lane reached its lower level.
+#[inline(always)]
+fn tally<V: F64x8>(out: &mut LineUpdate, count: V::Mask, truth: V::Mask, lo: V, hi: V, old: V, new: V) {
+    let (lo_old, lo_new) = (lo.le(old), lo.le(new));
+    out.before += V::count(V::and_not(count, V::and(lo_old, old.le(hi))));
+    out.after += V::count(V::and_not(count, V::and(lo_new, new.le(hi))));
+    out.crossed |= V::count(V::and(truth, V::and_not(lo_new, lo_old))) > 0;
+}
+
+/// [`tally`] for the zero-skip regime, where losers only move down (their factor lies in
+/// [0, 1]): a lane's status can change only if it drops below `wrong` or below `matched`, which
+/// is rare, so the exact tally runs only for the blocks where some lane did (the others add as
+/// much before as after, which does not change the difference the counts are for).
+#[inline(always)]
+#[allow(clippy::too_many_arguments)] // the block's state, as for `tally`
+fn tally_falling<V: F64x8>(out: &mut LineUpdate, count: V::Mask, bits: u8, wrong: V, matched: V, old: V, new: V) {
+    let fell_wrong = V::and_not(new.le(wrong), old.le(wrong));
+    let fell_matched = V::and_not(matched.le(old), matched.le(new));
+    if V::any(V::and(count, V::or(fell_wrong, fell_matched))) {
+        let truth = V::from_bits(bits);
+        let (lo, hi) = levels(truth, wrong, matched);
+        tally(out, count, truth, lo, hi, old, new);
+    }
+}
+
+/// The lane `k` alone.
+#[inline(always)]
+fn lane<V: F64x8>(k: usize) -> V::Mask {
+    V::and_not(V::first(k + 1), V::first(k))
+}
+
+/// The loser update of eq. 5 (self-decay and Hebbian): w (1 - c (1 - d)).
+#[inline(always)]
+fn decayed<V: F64x8>(old: V, c: V, d: V) -> V {
+    let one = V::splat(1.0);
+    old.mul(one.sub(c.mul(one.sub(d))))
+}
+
 /// One row or column in [`update_lines`]: where it is, how its losers move, and what its blocks
 /// have added up so far.
 struct Line<V: F64x8> {
     v: *mut f64,
     sums: *mut f64,
+    /// One byte of truth bits per block.
+    truth: *const u8,
     n: usize,
     winner: usize,
     scale: V,
     c: V,
     delta: V,
-    watch: V,
+    wrong: V,
+    matched: V,
     acc: V,
     bad: V::Mask,
     out: LineUpdate,
 }
 
+/// A line's place and rule for [`Line::new`].
+struct LineAt {
+    v: *mut f64,
+    sums: *mut f64,
+    truth: *const u8,
+    n: usize,
+    winner: usize,
+}
+
 impl<V: F64x8> Line<V> {
-    /// A line at `v` with its sums at `sums`; [`Line::block`] needs both to be valid for
-    /// `n.next_multiple_of(8)` values and not to overlap.
+    /// A line at `at.v` with its sums at `at.sums`; [`Line::block`] needs both to be valid for
+    /// `n.next_multiple_of(8)` values and not to overlap, and `at.truth` for `n.div_ceil(8)`.
     #[inline(always)]
-    #[allow(clippy::too_many_arguments)] // a plain list of the line's fields
-    fn new(v: *mut f64, sums: *mut f64, n: usize, winner: usize, scale: f64, c: f64, delta: f64, watch: f64) -> Self {
+    fn new(at: LineAt, scale: f64, c: f64, delta: f64, (wrong, matched): (f64, f64)) -> Self {
         let s = V::splat;
         Line {
-            v,
-            sums,
-            n,
-            winner,
+            v: at.v,
+            sums: at.sums,
+            truth: at.truth,
+            n: at.n,
+            winner: at.winner,
             scale: s(scale),
             c: s(c),
             delta: s(delta),
-            watch: s(watch),
+            wrong: s(wrong),
+            matched: s(matched),
             acc: s(0.0),
             bad: V::first(0),
             out: LineUpdate::default(),
@@ -233,23 +297,22 @@ impl<V: F64x8> Line<V> {
     /// # Safety
     /// As for [`Line::new`], and `b < n`.
     #[inline(always)]
-    unsafe fn block<const RULE: u8>(&mut self, b: usize) {
+    unsafe fn block<const RULE: u8, const FALLING: bool>(&mut self, b: usize) {
         let one = V::splat(1.0);
         let live = V::first(self.n - b);
         // SAFETY: the block is within the n.next_multiple_of(8) values the caller guarantees.
-        let (old, s) = unsafe { (V::load(self.v.add(b)), V::load(self.sums.add(b))) };
+        let (old, s, bits) = unsafe { (V::load(self.v.add(b)), V::load(self.sums.add(b)), *self.truth.add(b / 8)) };
         let has_winner = (b..b + 8).contains(&self.winner);
         let mut d = if RULE == HEBBIAN { one } else { crate::simd::exp(old.sub(s).mul(self.scale)) };
+        let mut count = live;
         if has_winner {
             // The winner's own rate, for its update (eq. 3); 1 for the loop.
             self.out.winner_rate = d.to_array()[self.winner - b];
-            d = V::select(V::and_not(V::first(self.winner - b + 1), V::first(self.winner - b)), one, d);
+            let w = lane::<V>(self.winner - b);
+            d = V::select(w, one, d);
+            count = V::and_not(live, w);
         }
-        let new = if RULE == DELTA {
-            old.sub(self.c.mul(one.sub(d)).mul(self.delta))
-        } else {
-            old.mul(one.sub(self.c.mul(one.sub(d))))
-        };
+        let new = if RULE == DELTA { old.sub(self.c.mul(one.sub(d)).mul(self.delta)) } else { decayed(old, self.c, d) };
         let change = new.sub(old);
         // SAFETY: as above.
         unsafe {
@@ -258,17 +321,27 @@ impl<V: F64x8> Line<V> {
         }
         self.acc = self.acc.add(change);
         self.bad = V::or(self.bad, V::and_not(live, new.abs().le(V::splat(DIVERGENCE_BOUND))));
-        self.out.above_before += V::count(V::and_not(live, old.le(self.watch)));
-        self.out.above_after += V::count(V::and_not(live, new.le(self.watch)));
+        if FALLING {
+            tally_falling(&mut self.out, count, bits, self.wrong, self.matched, old, new);
+        } else {
+            let truth = V::from_bits(bits);
+            let (lo, hi) = levels(truth, self.wrong, self.matched);
+            tally(&mut self.out, count, truth, lo, hi, old, new);
+        }
     }
 
     #[inline(always)]
     fn finish(mut self) -> LineUpdate {
         self.out.bad = V::count(self.bad) > 0;
-        let a = self.acc.to_array();
-        self.out.change = ((a[0] + a[1]) + (a[2] + a[3])) + ((a[4] + a[5]) + (a[6] + a[7]));
+        self.out.change = tree(self.acc.to_array());
         self.out
     }
+}
+
+/// The fixed summation order of eight lane accumulators.
+#[inline(always)]
+fn tree(a: [f64; 8]) -> f64 {
+    ((a[0] + a[1]) + (a[2] + a[3])) + ((a[4] + a[5]) + (a[6] + a[7]))
 }
 
 /// Moves the losers of a column and a row (in each, the lane `winner` keeps its weight: its rate
@@ -287,10 +360,10 @@ unsafe fn update_lines<V: F64x8, const RULE: u8>(mut a: Line<V>, mut b: Line<V>)
         // SAFETY: k < n for each line it is applied to.
         unsafe {
             if k < a.n {
-                a.block::<RULE>(k);
+                a.block::<RULE, false>(k);
             }
             if k < b.n {
-                b.block::<RULE>(k);
+                b.block::<RULE, false>(k);
             }
         }
     }
@@ -299,38 +372,149 @@ unsafe fn update_lines<V: F64x8, const RULE: u8>(mut a: Line<V>, mut b: Line<V>)
 
 /// [`update_lines`] over only the blocks that `a_blocks` and `b_blocks` mark (bit k: lanes
 /// 8k..8k + 8), which must include every block holding a non-zero weight and the winner's: the
-/// others are zero losers, which stay exactly zero (see [`Learner::skips_zeros`]).
+/// others are zero losers, which stay exactly zero (see [`Learner::set_support`]).
 ///
 /// # Safety
 /// As for [`update_lines`].
 #[inline(always)]
-unsafe fn update_marked<V: F64x8, const RULE: u8>(
+unsafe fn update_marked<V: F64x8>(
     mut a: Line<V>,
     a_blocks: u64,
     mut b: Line<V>,
     b_blocks: u64,
 ) -> (LineUpdate, LineUpdate) {
-    for (line, blocks) in [(&mut a, a_blocks), (&mut b, b_blocks)] {
-        let mut m = blocks;
-        while m != 0 {
-            let k = m.trailing_zeros() as usize * 8;
-            m &= m - 1;
-            // SAFETY: a marked block lies below n.
-            unsafe { line.block::<RULE>(k) };
-        }
+    // Two plain loops (not one over both lines), so that each line's state stays in registers.
+    let (mut ma, mut mb) = (a_blocks, b_blocks);
+    while ma != 0 {
+        let k = ma.trailing_zeros() as usize * 8;
+        ma &= ma - 1;
+        // SAFETY: a marked block lies below n.
+        unsafe { a.block::<DECAY, true>(k) };
+    }
+    while mb != 0 {
+        let k = mb.trailing_zeros() as usize * 8;
+        mb &= mb - 1;
+        // SAFETY: as above.
+        unsafe { b.block::<DECAY, true>(k) };
     }
     (a.finish(), b.finish())
 }
 
-/// How many weights of the last step's row and column (the winner counted once) lay above the
-/// learner's watch level before and after the step, so that a metric such as the matching error
-/// is kept without reading them again.
+/// Where the gathered step of [`update_gathered`] reads and writes.
+struct Gathered<'a> {
+    /// Column j of W and row i (column i of Wt), and the row and column sums.
+    col: *mut f64,
+    row: *mut f64,
+    rows: *mut f64,
+    cols: *mut f64,
+    /// The mirrors: W's storage and its column stride (row i of W is at `w + i + l * cs_w`), and
+    /// the same of Wt.
+    w: *mut f64,
+    cs_w: usize,
+    t: *mut f64,
+    cs_t: usize,
+    i: usize,
+    j: usize,
+    plan: PairPlan,
+    support: &'a Support,
+}
+
+/// The self-decay step of [`update_lines`] over only the support's entries of column j and
+/// row i (every other weight there is zero and a zero loser stays exactly zero): the pair's
+/// lanes are gathered into 8-lane blocks, column entries first, each with its own scale and
+/// rate, and written back (with their mirrors) lane by lane. Each line's change is summed per
+/// index mod 8 in ascending order and then as [`tree`], exactly as [`update_lines`] sums it (a
+/// skipped zero adds +0, which changes no sum), so both kernels give the same bits.
+///
+/// # Safety
+/// The pointers of `g` as for [`update_lines`], and the plan's lanes index within the lines.
+#[inline(always)]
+unsafe fn update_gathered<V: F64x8>(
+    g: &Gathered,
+    (ist, iso): (f64, f64),
+    (ct, co): (f64, f64),
+    (wrong, matched): (f64, f64),
+) -> (LineUpdate, LineUpdate) {
+    let s = V::splat;
+    let one = s(1.0);
+    let p = g.plan;
+    let (nc, n) = (p.nc as usize, (p.nc + p.nr) as usize);
+    let (wc, wr) = (p.wc as usize, (p.nc + p.wr) as usize);
+    let (mut c_out, mut r_out) = (LineUpdate::default(), LineUpdate::default());
+    let (mut c_acc, mut r_acc) = ([0.0f64; 8], [0.0f64; 8]);
+    let mut bad = V::first(0);
+    let first_block = p.start as usize / 8;
+    for off in (0..n).step_by(8) {
+        let (idx, bits) = g.support.block(first_block + off / 8);
+        let live = V::first(n - off);
+        let cm = V::first(nc.saturating_sub(off));
+        let rm = V::and_not(live, cm);
+        // SAFETY: the plan's lanes index within the column and the row (and so within the sums).
+        let (old, sum) = unsafe {
+            let z = s(0.0);
+            (z.gather(cm, g.col, idx).gather(rm, g.row, idx), z.gather(cm, g.rows, idx).gather(rm, g.cols, idx))
+        };
+        let mut d = crate::simd::exp(old.sub(sum).mul(V::select(cm, s(ist), s(iso))));
+        let mut winners = V::first(0);
+        let ours = |k: usize| (off..off + 8).contains(&k);
+        if ours(wc) {
+            c_out.winner_rate = d.to_array()[wc - off];
+            winners = lane::<V>(wc - off);
+        }
+        if ours(wr) {
+            r_out.winner_rate = d.to_array()[wr - off];
+            winners = V::or(winners, lane::<V>(wr - off));
+        }
+        d = V::select(winners, one, d);
+        let new = decayed(old, V::select(cm, s(ct), s(co)), d);
+        let change = new.sub(old);
+        bad = V::or(bad, V::and_not(live, new.abs().le(s(DIVERGENCE_BOUND))));
+        // The counts go to the column's update; only their sum matters.
+        tally_falling(&mut c_out, V::and_not(live, winners), bits, s(wrong), s(matched), old, new);
+        let (nw, ns, ch) = (new.to_array(), sum.add(change).to_array(), change.to_array());
+        let top = n.min(off + 8);
+        // SAFETY: as above; the mirrors lie within W and Wt.
+        unsafe {
+            for e in off..nc.min(top) {
+                let k = idx[e - off] as usize;
+                *g.col.add(k) = nw[e - off];
+                *g.rows.add(k) = ns[e - off];
+                *g.t.add(k * g.cs_t + g.j) = nw[e - off];
+                c_acc[k & 7] += ch[e - off];
+            }
+            for e in nc.max(off)..top {
+                let l = idx[e - off] as usize;
+                *g.row.add(l) = nw[e - off];
+                *g.cols.add(l) = ns[e - off];
+                *g.w.add(l * g.cs_w + g.i) = nw[e - off];
+                r_acc[l & 7] += ch[e - off];
+            }
+        }
+    }
+    c_out.bad = V::count(bad) > 0;
+    c_out.change = tree(c_acc);
+    r_out.change = tree(r_acc);
+    (c_out, r_out)
+}
+
+/// How many weights of the last step's row and column (each weight once) were mismatched in
+/// the sense of [`Learner::set_watch`] before and after the step, among those it visited (the
+/// others did not change), and whether a true pair reached `matched`: a metric such as the
+/// matching error is kept from these without reading the weights again.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct StepCounts {
     pub i: usize,
     pub j: usize,
-    pub above_before: u32,
-    pub above_after: u32,
+    pub before: u32,
+    pub after: u32,
+    pub crossed: bool,
+}
+
+impl StepCounts {
+    /// The change of the mismatched count.
+    pub fn change(&self) -> i64 {
+        self.after as i64 - self.before as i64
+    }
 }
 
 impl Clone for Learner {
@@ -345,6 +529,8 @@ impl Clone for Learner {
             wt: copy(&self.wt),
             rows: self.rows.clone(),
             cols: self.cols.clone(),
+            watch: self.watch.clone(),
+            support: self.support.clone(),
             col_blocks: self.col_blocks.clone(),
             row_blocks: self.row_blocks.clone(),
             ..*self
@@ -368,6 +554,54 @@ fn padded_zeros(nrows: usize, ncols: usize) -> Mat<f64> {
     m
 }
 
+/// The levels of [`Learner::set_watch`] and the truth bits of every line, one byte per block of
+/// 8: column j's at `col[j * nt.div_ceil(8)..]`, row i's at `row[i * no.div_ceil(8)..]`.
+#[derive(Debug, Clone)]
+struct Watch {
+    wrong: f64,
+    matched: f64,
+    truth: Option<Truth>,
+    /// Blocks of a column.
+    ntb: usize,
+    col: Vec<u8>,
+    row: Vec<u8>,
+}
+
+impl Watch {
+    /// No levels: only non-finite weights count.
+    fn none(nt: usize, no: usize) -> Self {
+        let (ntb, nob) = (nt.div_ceil(8), no.div_ceil(8));
+        Watch {
+            wrong: f64::INFINITY,
+            matched: f64::INFINITY,
+            truth: None,
+            ntb,
+            col: vec![0; no * ntb],
+            row: vec![0; nt * nob],
+        }
+    }
+
+    fn new(wrong: f64, matched: f64, truth: &Truth) -> Self {
+        let (nt, no) = (truth.nt, truth.no);
+        let (ntb, nob) = (nt.div_ceil(8), no.div_ceil(8));
+        let mut w = Watch { wrong, matched, truth: Some(truth.clone()), ..Watch::none(nt, no) };
+        for (i, j) in truth.pairs() {
+            w.col[j * ntb + i / 8] |= 1 << (i % 8);
+            w.row[i * nob + j / 8] |= 1 << (j % 8);
+        }
+        w
+    }
+
+    fn is_true(&self, i: usize, j: usize) -> bool {
+        self.col[j * self.ntb + i / 8] >> (i % 8) & 1 == 1
+    }
+
+    /// Whether `w` is mismatched at a pair of this truth.
+    fn mismatched(&self, is_true: bool, w: f64) -> bool {
+        if is_true { !(w >= self.matched) } else { !(w <= self.wrong) }
+    }
+}
+
 /// The learner's state: W (N_t x N_o, column-major, so column j is contiguous) and its transpose
 /// Wt (so row i is contiguous), and the row and column sums (padded to whole 8-lane blocks).
 ///
@@ -382,15 +616,20 @@ pub struct Learner {
     rows: Vec<f64>,
     cols: Vec<f64>,
     since_resum: u32,
+    steps: u64,
     sane: bool,
-    /// The watch level of [`StepCounts`] (`+inf` counts only non-finite weights).
-    watch: f64,
+    watch: Watch,
     last: Option<StepCounts>,
+    /// See [`Learner::set_support`].
+    support: Option<Arc<Support>>,
+    /// Whether every non-zero weight lies in the support: true from zero weights until a step
+    /// at a pair outside it.
+    within_support: bool,
     /// See [`Learner::skips_zeros`].
     zero_skip: bool,
     /// Bit b of `col_blocks[j]` (`row_blocks[i]`): block b of column j (row i) may hold a
-    /// non-zero weight. A zero weight only becomes non-zero as a winner, so the step keeps these
-    /// up to date; networks of more than 512 nodes a side have none and do not skip.
+    /// non-zero weight. A zero weight only becomes non-zero as a winner, so every step marks
+    /// its winner; networks of more than 512 nodes a side have none (see [`Learner::skips_zeros`]).
     col_blocks: Vec<u64>,
     row_blocks: Vec<u64>,
 }
@@ -405,12 +644,15 @@ impl Learner {
             rows: vec![0.0; nt.next_multiple_of(8)],
             cols: vec![0.0; no.next_multiple_of(8)],
             since_resum: 0,
+            steps: 0,
             sane: true,
-            watch: f64::INFINITY,
+            watch: Watch::none(nt, no),
             last: None,
+            support: None,
+            within_support: true,
             zero_skip: true,
-            col_blocks: vec![0; no],
-            row_blocks: vec![0; nt],
+            col_blocks: if nt <= 512 && no <= 512 { vec![0; no] } else { Vec::new() },
+            row_blocks: if nt <= 512 && no <= 512 { vec![0; nt] } else { Vec::new() },
         }
     }
 
@@ -425,6 +667,7 @@ impl Learner {
                     l.wt[(j, i)] = v;
                 }
             }
+            l.within_support = false;
             l.col_blocks.fill(u64::MAX >> (64 - nt.div_ceil(8).clamp(1, 64)));
             l.row_blocks.fill(u64::MAX >> (64 - no.div_ceil(8).clamp(1, 64)));
             l.resum();
@@ -466,42 +709,62 @@ impl Learner {
         self.wt.col_as_slice(i)
     }
 
-    /// Whether a step may skip blocks of eight zero losers. Under self-decay with
-    /// eta eta_t <= 1 and eta eta_o <= 1 (and initial weights >= 0, as every `init` gives) all
-    /// weights stay >= 0, so every rate lies in [0, 1], every loser's factor
-    /// 1 - eta eta_x (1 - rate) is >= 0, and a zero loser stays exactly zero, adding nothing to its
-    /// sum and (with a watch level >= 0) nothing to the counts: skipping it changes no bit. Most
-    /// blocks are zero (pairs that never co-occur keep weight 0), so this halves the work. The
-    /// step then visits only the blocks its per-line masks mark (a zero weight becomes non-zero
-    /// only as a winner), without reading the others; so it needs the masks.
+    /// Whether a step may skip zero losers. Under self-decay with eta eta_t <= 1 and
+    /// eta eta_o <= 1 (and initial weights >= 0, as every `init` gives) all weights stay >= 0,
+    /// so every rate lies in [0, 1], every loser's factor 1 - eta eta_x (1 - rate) is >= 0, and
+    /// a zero loser stays exactly zero, adding nothing to its sum or the counts: skipping it
+    /// changes no bit. The step then visits only the blocks its per-line masks mark (a zero
+    /// weight becomes non-zero only as a winner), or, with a [`Support`], gathers the few
+    /// entries that can be non-zero at all. Most weights are zero (pairs that never co-occur
+    /// keep weight 0), so this halves the work and more.
     pub fn skips_zeros(&self) -> bool {
         let p = &self.p;
         self.zero_skip
-            && self.has_masks()
+            && self.nt() <= 512
+            && self.no() <= 512
             && p.rule == Rule::SelfDecay
             && p.eta * p.eta_t <= 1.0
             && p.eta * p.eta_o <= 1.0
-            && self.watch >= 0.0
     }
 
-    /// Whether the network is small enough for the block masks: at most 64 blocks of 8 a line.
-    fn has_masks(&self) -> bool {
-        self.nt() <= 512 && self.no() <= 512
-    }
-
-    /// Turns the zero-block skip off (for testing that it changes nothing).
+    /// Turns every zero skip off (for testing that it changes nothing).
     pub fn set_zero_skip(&mut self, on: bool) {
         self.zero_skip = on;
     }
 
-    /// Sets the level above which each step counts the weights it touches (see [`StepCounts`]).
-    pub fn set_watch(&mut self, level: f64) {
-        self.watch = level;
+    /// Lets the steps gather only the entries of `support` in their row and column (see
+    /// [`Support`]) where [`Learner::skips_zeros`]: from zero weights only winners become
+    /// non-zero, so as long as every event lies in the support, every other weight is zero. A
+    /// step outside it (or random initial weights) turns this off for good. Call before the
+    /// first step; with [`Learner::set_watch`], give both the same truth.
+    pub fn set_support(&mut self, support: Arc<Support>) {
+        assert_eq!(support.nodes(), (self.nt(), self.no()), "support of another network size");
+        assert_eq!(self.steps, 0, "set_support before the first step");
+        if let Some(t) = &self.watch.truth {
+            assert!(t == support.truth(), "support and watch of different truths");
+        }
+        self.support = Some(support);
     }
 
-    /// The watch level.
-    pub fn watch(&self) -> f64 {
-        self.watch
+    /// Whether the next step may gather the support's entries (see [`Learner::set_support`]).
+    pub fn uses_support(&self) -> bool {
+        self.support.is_some() && self.within_support && self.skips_zeros()
+    }
+
+    /// Makes each step count, among the weights it visits, the mismatched ones of the matching
+    /// error (Fig. 10): a true pair's weight below `matched`, another's above `wrong` (see
+    /// [`StepCounts`]).
+    pub fn set_watch(&mut self, wrong: f64, matched: f64, truth: &Truth) {
+        assert_eq!((truth.nt, truth.no), (self.nt(), self.no()), "truth of another network size");
+        if let Some(s) = &self.support {
+            assert!(s.truth() == truth, "support and watch of different truths");
+        }
+        self.watch = Watch::new(wrong, matched, truth);
+    }
+
+    /// The levels `(wrong, matched)` the steps count against, if set.
+    pub fn watch(&self) -> Option<(f64, f64)> {
+        self.watch.truth.as_ref().map(|_| (self.watch.wrong, self.watch.matched))
     }
 
     /// The counts of the last [`Learner::step`] (`None` after a decay).
@@ -536,6 +799,7 @@ impl Learner {
     }
 
     fn after_update(&mut self) {
+        self.steps += 1;
         self.since_resum += 1;
         if self.since_resum >= RESUM_INTERVAL {
             self.resum();
@@ -587,50 +851,77 @@ impl Learner {
         assert!(cs_w >= ntp && cs_t >= nop, "faer columns padded to whole 8-lane blocks");
         let (wp, tp) = (self.w.as_ptr_mut(), self.wt.as_ptr_mut());
         assert!(self.rows.len() >= ntp && self.cols.len() >= nop, "sums padded to whole 8-lane blocks");
+        let (ntb, nob) = (ntp / 8, nop / 8);
+        assert!(self.watch.col.len() >= no * ntb && self.watch.row.len() >= nt * nob, "a truth byte per block");
         // SAFETY: column j of W and column i of Wt hold ntp and nop values (checked above);
         // they are in two distinct allocations, apart from the sums.
         let (col, row) = unsafe { (wp.add(j * cs_w), tp.add(i * cs_t)) };
         let (rows, cols) = (self.rows.as_mut_ptr(), self.cols.as_mut_ptr());
+        // SAFETY: j < no, i < nt (checked above).
+        let (col_truth, row_truth) =
+            unsafe { (self.watch.col.as_ptr().add(j * ntb), self.watch.row.as_ptr().add(i * nob)) };
+        let (col_at, row_at) = (
+            LineAt { v: col, sums: rows, truth: col_truth, n: nt, winner: i },
+            LineAt { v: row, sums: cols, truth: row_truth, n: no, winner: j },
+        );
         // SAFETY: i < nt.
         let wij = unsafe { *col.add(i) };
         // Anchoring rates (eq. 4): td_k = exp(-(R_k - W[k,j]) / sigma_t^2) and
-        // od_l = exp(-(C_l - W[i,l]) / sigma_o^2); 1 under the Hebbian baseline. The winner's
-        // two (for its update, eq. 3) are computed first, with the same operations as the lanes.
+        // od_l = exp(-(C_l - W[i,l]) / sigma_o^2); 1 under the Hebbian baseline.
         let (ist, iso) = (1.0 / (p.sigma_t * p.sigma_t), 1.0 / (p.sigma_o * p.sigma_o));
-        let watch = self.watch;
+        let levels = (self.watch.wrong, self.watch.matched);
+        // Where the step goes: the support's entries of the two lines, or the whole lines.
+        let skip = self.skips_zeros();
+        let lookup = self.support.as_deref().filter(|_| self.uses_support()).map_or(Lookup::Whole, |s| s.lookup(i, j));
+        if lookup == Lookup::Outside {
+            self.within_support = false;
+        }
+        let plan = match lookup {
+            Lookup::Plan(plan) => Some(plan),
+            _ => None,
+        };
+        // The blocks that may hold a non-zero weight, the winner's included.
+        let marked = || (self.col_blocks[j] | 1 << (i / 8), self.row_blocks[i] | 1 << (j / 8));
         // Losers (eq. 5) of column j (k != i) and of row i (l != j), their rates computed block by
         // block in registers. Self-decay and Hebbian losers do not depend on the winner's delta,
         // so the winner's own rates come out of the same pass; winner-delta needs them first.
         let (ct, co) = (p.eta * p.eta_t, p.eta * p.eta_o);
-        macro_rules! lines {
-            ($rule:expr, $delta:expr) => {
-                // SAFETY: col and rows hold ntp values, row and cols nop values; the column is
-                // not the row (different matrices), and neither overlaps the sums.
-                unsafe {
-                    update_lines::<V, { $rule }>(
-                        Line::new(col, rows, nt, i, ist, ct, $delta, watch),
-                        Line::new(row, cols, no, j, iso, co, $delta, watch),
-                    )
-                }
-            };
-        }
         let (c, r, delta) = match p.rule {
             Rule::SelfDecay | Rule::Hebbian => {
-                let (c, r) = match (p.rule, self.skips_zeros()) {
-                    (Rule::Hebbian, _) => lines!(HEBBIAN, 0.0),
-                    (_, true) => {
-                        let (cb, rb) = (self.col_blocks[j] | 1 << (i / 8), self.row_blocks[i] | 1 << (j / 8));
-                        // SAFETY: as in `lines!`; the marked blocks hold every non-zero weight.
+                let (c, r) = match (p.rule, plan) {
+                    // SAFETY (all three): col and rows hold ntp values, row and cols nop values;
+                    // the column is not the row (different matrices), and neither overlaps the
+                    // sums; the truth bytes were checked above.
+                    (Rule::Hebbian, _) => unsafe {
+                        update_lines::<V, HEBBIAN>(
+                            Line::new(col_at, ist, ct, 0.0, levels),
+                            Line::new(row_at, iso, co, 0.0, levels),
+                        )
+                    },
+                    (_, Some(plan)) => {
+                        let support = self.support.as_deref().expect("a plan comes from the support");
+                        let g = Gathered { col, row, rows, cols, w: wp, cs_w, t: tp, cs_t, i, j, plan, support };
+                        // SAFETY: as above; the support's lanes index within the lines.
+                        unsafe { update_gathered::<V>(&g, (ist, iso), (ct, co), levels) }
+                    }
+                    (_, None) if skip => {
+                        let (cb, rb) = marked();
+                        // SAFETY: as above; the marked blocks hold every non-zero weight.
                         unsafe {
-                            update_marked::<V, DECAY>(
-                                Line::new(col, rows, nt, i, ist, ct, 0.0, watch),
+                            update_marked::<V>(
+                                Line::new(col_at, ist, ct, 0.0, levels),
                                 cb,
-                                Line::new(row, cols, no, j, iso, co, 0.0, watch),
+                                Line::new(row_at, iso, co, 0.0, levels),
                                 rb,
                             )
                         }
                     }
-                    (_, false) => lines!(DECAY, 0.0),
+                    (_, None) => unsafe {
+                        update_lines::<V, DECAY>(
+                            Line::new(col_at, ist, ct, 0.0, levels),
+                            Line::new(row_at, iso, co, 0.0, levels),
+                        )
+                    },
                 };
                 let delta = p.eta * (c.winner_rate * r.winner_rate - wij);
                 (c, r, delta)
@@ -643,8 +934,8 @@ impl Learner {
                 // SAFETY: as above.
                 let (c, r) = unsafe {
                     update_lines::<V, DELTA>(
-                        Line::new(col, rows, nt, i, ist, ct, delta, watch),
-                        Line::new(row, cols, no, j, iso, co, delta, watch),
+                        Line::new(col_at, ist, ct, delta, levels),
+                        Line::new(row_at, iso, co, delta, levels),
                     )
                 };
                 (c, r, delta)
@@ -652,31 +943,34 @@ impl Learner {
         };
         let new = wij + delta;
         let bad = c.bad | r.bad | !(new.abs() <= DIVERGENCE_BOUND);
-        // Both lines counted the winner at the value their loop left (its own, unless delta is
-        // not finite), which is now replaced by the winner's update.
-        let above = |x: f64| !(x <= watch) as u32;
+        // The lines did not count the winner; it is counted here, at its own update.
+        let is_true = self.watch.is_true(i, j);
+        let mism = |w: f64| self.watch.mismatched(is_true, w) as u32;
+        self.last = Some(StepCounts {
+            i,
+            j,
+            before: c.before + r.before + mism(wij),
+            after: c.after + r.after + mism(new),
+            crossed: c.crossed | r.crossed | (is_true && new >= self.watch.matched && !(wij >= self.watch.matched)),
+        });
         // SAFETY: i < nt, j < no; then the mirrors stay within W (nt x no) and Wt (no x nt).
         unsafe {
-            let (left_c, left_r) = (above(*col.add(i)), above(*row.add(j)));
             *col.add(i) = new;
             *row.add(j) = new;
-            self.last = Some(StepCounts {
-                i,
-                j,
-                above_before: c.above_before + r.above_before - above(wij),
-                above_after: c.above_after + r.above_after - left_c - left_r + above(new),
-            });
-            // Mirror column j into row j of Wt, and row i into row i of W.
-            for k in 0..nt {
-                *tp.add(k * cs_t + j) = *col.add(k);
-            }
-            for l in 0..no {
-                *wp.add(l * cs_w + i) = *row.add(l);
+            // The gathered kernel mirrored its lanes; the whole-line kernels mirror here: column
+            // j into row j of Wt, and row i into row i of W.
+            if plan.is_none() {
+                for k in 0..nt {
+                    *tp.add(k * cs_t + j) = *col.add(k);
+                }
+                for l in 0..no {
+                    *wp.add(l * cs_w + i) = *row.add(l);
+                }
             }
         }
         self.cols[j] += c.change + delta;
         self.rows[i] += r.change + delta;
-        if self.has_masks() {
+        if self.col_blocks.len() == no {
             // The winner may have become non-zero.
             self.col_blocks[j] |= 1 << (i / 8);
             self.row_blocks[i] |= 1 << (j / 8);

@@ -49,8 +49,8 @@ pub struct Matching {
     /// `binding`.
     row_true: Vec<Vec<(usize, usize)>>,
     col_true: Vec<Vec<(usize, usize)>>,
-    /// [`Matching::true_correction`] before the current step.
-    pending: i64,
+    /// Whether the learner counts for this metric (see [`Matching::attach`]).
+    attached: bool,
 }
 
 impl Matching {
@@ -61,7 +61,8 @@ impl Matching {
             row_true[i].push((j, k));
             col_true[j].push((i, k));
         }
-        let mut m = Self { th, binding: vec![None; pairs.len()], truth, errors: 0, row_true, col_true, pending: 0 };
+        let mut m =
+            Self { th, binding: vec![None; pairs.len()], truth, errors: 0, row_true, col_true, attached: false };
         m.errors = m.count_all(learner);
         for (k, &(i, j)) in pairs.iter().enumerate() {
             if learner.weight(i, j) >= th.matched {
@@ -122,51 +123,43 @@ impl Matching {
         e
     }
 
-    /// The error of the row `i` and column `j` (each weight once) minus its weights above
-    /// `wrong`: the part of [`Matching::count_cross`] that only the true pairs contribute. With
-    /// `mark`, also records the pairs that reach `matched` at this trial.
-    fn true_correction(&mut self, l: &Learner, i: usize, j: usize, mark: Option<u64>) -> i64 {
-        let (wrong, matched) = (self.th.wrong, self.th.matched);
-        let corr = |w: f64| !(w >= matched) as i64 - !(w <= wrong) as i64;
-        let (row, col) = (l.row(i), l.col(j));
-        let mut c = 0;
-        // The row's true pairs, then the column's but for (i, j), which the row already had.
-        for (line, trues, skip) in [(row, &self.row_true[i], usize::MAX), (col, &self.col_true[j], i)] {
-            for &(k, pair) in trues {
-                if k == skip {
-                    continue;
-                }
-                let w = line[k];
-                c += corr(w);
-                if let Some(trial) = mark
-                    && w >= matched
-                    && self.binding[pair].is_none()
-                {
-                    self.binding[pair] = Some(trial);
-                }
-            }
-        }
-        c
+    /// Makes `l` count this metric's mismatched connections as it steps (see
+    /// [`Learner::set_watch`]): then [`Matching::before`] and [`Matching::after`] of a step read
+    /// no weights, except, when a true pair reached `matched`, the true pairs of its row and
+    /// column. Only for the learner this metric follows.
+    pub fn attach(&mut self, l: &mut Learner) {
+        l.set_watch(self.th.wrong, self.th.matched, &self.truth);
+        self.attached = true;
     }
 
-    /// Whether the learner counts, on each step, its weights above this metric's `wrong`.
     fn fused(&self, l: &Learner) -> bool {
-        l.watch() == self.th.wrong
+        self.attached && l.watch() == Some((self.th.wrong, self.th.matched))
     }
 
-    /// Call before a step that changes row `i` and (when given) column `j`. When the learner
-    /// watches `wrong` (see [`Learner::set_watch`]), only the true pairs are read here and the
-    /// step's own counts do the rest.
+    /// Call before a step that changes row `i` and (when given) column `j`.
     pub fn before(&mut self, l: &Learner, i: usize, j: Option<usize>) {
-        match j {
-            Some(j) if self.fused(l) => self.pending = self.true_correction(l, i, j, None),
-            _ => self.errors -= self.count_cross(l, i, j),
+        if !(j.is_some() && self.fused(l)) {
+            self.errors -= self.count_cross(l, i, j);
         }
     }
 
     fn mark(&mut self, pair: usize, w: f64, trial: u64) {
         if self.binding[pair].is_none() && w >= self.th.matched {
             self.binding[pair] = Some(trial);
+        }
+    }
+
+    /// Records the true pairs of row `i` and column `j` that reach `matched` at `trial`.
+    fn mark_lines(&mut self, l: &Learner, i: usize, j: Option<usize>, trial: u64) {
+        for k in 0..self.row_true[i].len() {
+            let (c, pair) = self.row_true[i][k];
+            self.mark(pair, l.weight(i, c), trial);
+        }
+        if let Some(j) = j {
+            for k in 0..self.col_true[j].len() {
+                let (r, pair) = self.col_true[j][k];
+                self.mark(pair, l.weight(r, j), trial);
+            }
         }
     }
 
@@ -178,22 +171,14 @@ impl Matching {
                     .last_step()
                     .filter(|s| (s.i, s.j) == (i, j))
                     .expect("Matching::after follows Learner::step(i, j)");
-                let before = s.above_before as i64 + self.pending;
-                let after = s.above_after as i64 + self.true_correction(l, i, j, Some(trial));
-                self.errors = (self.errors as i64 - before + after) as u64;
+                self.errors = (self.errors as i64 + s.change()) as u64;
+                if s.crossed {
+                    self.mark_lines(l, i, Some(j), trial);
+                }
             }
             _ => {
                 self.errors += self.count_cross(l, i, j);
-                for k in 0..self.row_true[i].len() {
-                    let (c, pair) = self.row_true[i][k];
-                    self.mark(pair, l.weight(i, c), trial);
-                }
-                if let Some(j) = j {
-                    for k in 0..self.col_true[j].len() {
-                        let (r, pair) = self.col_true[j][k];
-                        self.mark(pair, l.weight(r, j), trial);
-                    }
-                }
+                self.mark_lines(l, i, j, trial);
             }
         }
     }

@@ -195,9 +195,12 @@ pub fn run(
 ) -> Outcome {
     let (nt, no) = (truth.nt, truth.no);
     let mut learner = Learner::with_init(nt, no, params, &mut init_rng(seed));
-    // The step counts the weights above `wrong` as it updates them, for the matching error.
-    learner.set_watch(plan.thresholds.wrong);
+    if let EventSource::Table(s) = source {
+        learner.set_support(s.support().clone());
+    }
     let mut matching = Matching::new(truth.clone(), plan.thresholds, &learner);
+    // The step counts the mismatched connections as it updates them.
+    matching.attach(&mut learner);
     let mut rng = event_rng(seed);
     let mut zero = ZeroTracker { first: None, since: None };
     zero.update(matching.errors(), 0);

@@ -5,11 +5,13 @@
 //! acts on touches without occlusion) and for direct mode, which evaluates the geometry on
 //! every trial.
 
-use crate::body::{Body, EventTable};
+use crate::body::{Body, EventTable, Truth};
+use crate::support::Support;
 use rand::Rng;
 use rand::distr::Distribution;
 use rand_distr::Exp1;
 use rand_distr::weighted::WeightedAliasIndex;
+use std::sync::Arc;
 
 /// One trial's outcome: a touch at `t`, and the detected occlusion, if any.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -29,10 +31,13 @@ pub struct TableSampler {
     gap_scale: Option<f64>,
     trials: Vec<Trial>,
     trial_alias: WeightedAliasIndex<f64>,
+    support: Arc<Support>,
 }
 
 impl TableSampler {
-    pub fn new(table: &EventTable) -> Self {
+    /// The sampler of `table`, with its [`Support`] (whose lanes know `truth`, for the matching
+    /// error the learner counts as it steps).
+    pub fn new(table: &EventTable, truth: &Truth) -> Self {
         let mut events = Vec::new();
         let mut weights = Vec::new();
         let mut trials = Vec::new();
@@ -56,7 +61,12 @@ impl TableSampler {
         let alias = (!events.is_empty()).then(|| WeightedAliasIndex::new(weights).expect("positive event weights"));
         let gap_scale = (p_event > 0.0).then(|| if p_event >= 1.0 { 0.0 } else { -1.0 / (-p_event).ln_1p() });
         let trial_alias = WeightedAliasIndex::new(trial_weights).expect("a table with positive mass");
-        Self { events, alias, gap_scale, trials, trial_alias }
+        Self { events, alias, gap_scale, trials, trial_alias, support: Arc::new(Support::new(table, truth)) }
+    }
+
+    /// The pairs that can be events, laid out for the learner's step.
+    pub fn support(&self) -> &Arc<Support> {
+        &self.support
     }
 
     /// The number of trials up to and including the next event (at least 1), or `None` when the
@@ -116,7 +126,7 @@ mod tests {
     fn gaps_are_geometric_in_the_event_probability() {
         for p in [0.03, 0.3, 0.9] {
             let table = EventTable { nt: 1, no: 1, p: vec![p], p_none: vec![1.0 - p] };
-            let s = TableSampler::new(&table);
+            let s = TableSampler::new(&table, &Truth::from_pairs(1, 1, [(0, 0)]));
             let mut rng = crate::run::event_rng(9);
             let n = 400_000;
             let gaps: Vec<u64> = (0..n).map(|_| s.next_gap(&mut rng).unwrap()).collect();

@@ -31,6 +31,17 @@ pub trait F64x8: Copy {
     /// `a | b`.
     fn or(a: Self::Mask, b: Self::Mask) -> Self::Mask;
     fn count(m: Self::Mask) -> u32;
+    /// Whether any lane is set.
+    fn any(m: Self::Mask) -> bool;
+    /// `a & b`.
+    fn and(a: Self::Mask, b: Self::Mask) -> Self::Mask;
+    /// The lanes whose bit is set in `bits` (bit k: lane k).
+    fn from_bits(bits: u8) -> Self::Mask;
+    /// `self` with each lane `k` of `m` replaced by `*base.offset(idx[k])`.
+    ///
+    /// # Safety
+    /// `base.offset(idx[k])` must be valid for reading for every lane `k` in `m`.
+    unsafe fn gather(self, m: Self::Mask, base: *const f64, idx: &[i32; 8]) -> Self;
     /// `if m { a } else { b }` per lane.
     fn select(m: Self::Mask, a: Self, b: Self) -> Self;
     /// The two normal factors of exp's scaling by 2^k, from `t = x * log2(e) + MAGIC`: 2^k1 and
@@ -144,6 +155,28 @@ impl F64x8 for Scalar {
         m.count_ones()
     }
     #[inline(always)]
+    fn any(m: u8) -> bool {
+        m != 0
+    }
+    #[inline(always)]
+    fn and(a: u8, b: u8) -> u8 {
+        a & b
+    }
+    #[inline(always)]
+    fn from_bits(bits: u8) -> u8 {
+        bits
+    }
+    #[inline(always)]
+    unsafe fn gather(mut self, m: u8, base: *const f64, idx: &[i32; 8]) -> Self {
+        for (k, (v, &x)) in self.0.iter_mut().zip(idx).enumerate() {
+            if m >> k & 1 == 1 {
+                // SAFETY: the caller guarantees the lanes of m.
+                *v = unsafe { *base.offset(x as isize) };
+            }
+        }
+        self
+    }
+    #[inline(always)]
     fn select(m: u8, a: Self, b: Self) -> Self {
         Scalar(std::array::from_fn(|k| if m >> k & 1 == 1 { a.0[k] } else { b.0[k] }))
     }
@@ -239,6 +272,26 @@ mod x86 {
         #[inline(always)]
         fn count(m: __mmask8) -> u32 {
             m.count_ones()
+        }
+        #[inline(always)]
+        fn any(m: __mmask8) -> bool {
+            m != 0
+        }
+        #[inline(always)]
+        fn and(a: __mmask8, b: __mmask8) -> __mmask8 {
+            a & b
+        }
+        #[inline(always)]
+        fn from_bits(bits: u8) -> __mmask8 {
+            bits
+        }
+        #[inline(always)]
+        unsafe fn gather(self, m: __mmask8, base: *const f64, idx: &[i32; 8]) -> Self {
+            // SAFETY: the caller guarantees the lanes of m; idx is 8 readable i32.
+            unsafe {
+                let v = _mm256_loadu_si256(idx.as_ptr() as *const __m256i);
+                Avx512(_mm512_mask_i32gather_pd::<8>(self.0, m, v, base))
+            }
         }
         #[inline(always)]
         fn select(m: __mmask8, a: Self, b: Self) -> Self {
@@ -347,6 +400,36 @@ mod x86 {
         #[inline(always)]
         fn count(m: Self::Mask) -> u32 {
             unsafe { (_mm256_movemask_pd(m.0) as u32).count_ones() + (_mm256_movemask_pd(m.1) as u32).count_ones() }
+        }
+        #[inline(always)]
+        fn any(m: Self::Mask) -> bool {
+            unsafe { _mm256_movemask_pd(_mm256_or_pd(m.0, m.1)) != 0 }
+        }
+        #[inline(always)]
+        fn and(a: Self::Mask, b: Self::Mask) -> Self::Mask {
+            unsafe { (_mm256_and_pd(a.0, b.0), _mm256_and_pd(a.1, b.1)) }
+        }
+        #[inline(always)]
+        fn from_bits(bits: u8) -> Self::Mask {
+            unsafe {
+                let b = _mm256_set1_epi64x(bits as i64);
+                let lo = _mm256_set_epi64x(8, 4, 2, 1);
+                let hi = _mm256_set_epi64x(128, 64, 32, 16);
+                let m = |sel| _mm256_castsi256_pd(_mm256_cmpeq_epi64(_mm256_and_si256(b, sel), sel));
+                (m(lo), m(hi))
+            }
+        }
+        #[inline(always)]
+        unsafe fn gather(self, m: Self::Mask, base: *const f64, idx: &[i32; 8]) -> Self {
+            // SAFETY: the caller guarantees the lanes of m; idx is 8 readable i32.
+            unsafe {
+                let lo = _mm_loadu_si128(idx.as_ptr() as *const __m128i);
+                let hi = _mm_loadu_si128(idx.as_ptr().add(4) as *const __m128i);
+                Avx2(
+                    _mm256_mask_i32gather_pd::<8>(self.0, base, lo, m.0),
+                    _mm256_mask_i32gather_pd::<8>(self.1, base, hi, m.1),
+                )
+            }
         }
         #[inline(always)]
         fn select(m: Self::Mask, a: Self, b: Self) -> Self {

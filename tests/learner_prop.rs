@@ -17,12 +17,14 @@
 //!   sums round differently drift apart by far more than 1e-9 within a few hundred steps, so only
 //!   the per-step comparison is meaningful there.
 
-use crossanchor::body::Truth;
+use crossanchor::body::{EventTable, Truth};
 use crossanchor::learner::{DIVERGENCE_BOUND, Init, Learner, LearnerParams, RESUM_INTERVAL, Rule};
 use crossanchor::metrics::{Matching, Thresholds};
+use crossanchor::support::Support;
 use proptest::prelude::*;
 use rand::{RngExt, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
+use std::sync::Arc;
 
 /// One operation of a stream: a learning step for the event (i, j), or a decay of row i.
 #[derive(Debug, Clone, Copy)]
@@ -296,25 +298,57 @@ proptest! {
         }
     }
 
-    /// Skipping blocks of eight zero losers (self-decay with eta eta_t, eta eta_o <= 1) changes no
-    /// bit: a learner with the skip and one without it stay identical in every weight, sum and
-    /// count, for every rule and parameter (the skip acts only where it is exact).
+    /// Skipping zero losers (self-decay with eta eta_t, eta eta_o <= 1) changes no bit, whether
+    /// the step visits the marked blocks or gathers a support's entries: a learner with the skips
+    /// and one without them stay identical in every weight and sum, and count the same change of
+    /// the matching error, for every rule and parameter (the skips act only where they are exact).
+    /// Half the streams keep to a band (at most three columns a row, so the support's lines are
+    /// short enough to gather); the support holds the stream's pairs, or all but one (then a step
+    /// lands outside it and the learner must stop gathering).
     #[test]
-    fn zero_block_skip_changes_no_bit((nt, no, p, seed, ops) in case_with(params()), watch in 0.0..0.5f64) {
+    fn zero_skip_changes_no_bit(
+        (nt, no, p, seed, ops) in case_with(params()),
+        band in prop_oneof![Just(None), (0..3usize).prop_map(Some)],
+        drop_one in any::<bool>(),
+        truth_bits in proptest::collection::vec(prop_oneof![2 => Just(false), 1 => Just(true)], 144),
+        th in (0.0..0.5f64, 0.5..1.0f64).prop_map(|(wrong, matched)| Thresholds { wrong, matched }),
+    ) {
+        let ops: Vec<Op> = ops
+            .into_iter()
+            .map(|op| match (op, band) {
+                (Op::Step(i, j), Some(w)) => Op::Step(i, (i + j % (w + 1)) % no),
+                (op, _) => op,
+            })
+            .collect();
+        let truth = Truth::from_pairs(nt, no, (0..nt).flat_map(|i| (0..no).map(move |j| (i, j))).filter(|&(i, j)| truth_bits[i * 12 + j]));
+        let mut pairs: Vec<(usize, usize)> = ops.iter().filter_map(|op| match *op { Op::Step(i, j) => Some((i, j)), _ => None }).collect();
+        pairs.sort_unstable();
+        pairs.dedup();
+        if drop_one && pairs.len() > 1 {
+            pairs.remove(seed as usize % pairs.len());
+        }
+        let table = EventTable {
+            nt,
+            no,
+            p: (0..nt * no).map(|k| if pairs.binary_search(&(k / no, k % no)).is_ok() { 1.0 } else { 0.0 }).collect(),
+            p_none: vec![0.0; nt],
+        };
         let mut a = new_learner(nt, no, p, seed);
         let mut b = a.clone();
         b.set_zero_skip(false);
-        a.set_watch(watch);
-        b.set_watch(watch);
+        a.set_support(Arc::new(Support::new(&table, &truth)));
+        a.set_watch(th.wrong, th.matched, &truth);
+        b.set_watch(th.wrong, th.matched, &truth);
         let bits = |l: &Learner| -> Vec<u64> {
             let w = (0..nt).flat_map(|i| l.row(i).to_vec());
             w.chain(l.row_sums().iter().copied()).chain(l.col_sums().iter().copied()).map(f64::to_bits).collect()
         };
+        let counts = |l: &Learner| l.last_step().map(|s| (s.i, s.j, s.change(), s.crossed));
         for (n, &op) in ops.iter().enumerate() {
             apply(&mut a, op);
             apply(&mut b, op);
-            prop_assert_eq!(bits(&a), bits(&b), "step {} ({:?}): skipping zero blocks changed a bit", n + 1, op);
-            prop_assert_eq!(a.last_step(), b.last_step());
+            prop_assert_eq!(bits(&a), bits(&b), "step {} ({:?}): skipping zeros changed a bit", n + 1, op);
+            prop_assert_eq!(counts(&a), counts(&b), "step {} ({:?})", n + 1, op);
         }
     }
 
@@ -330,14 +364,14 @@ proptest! {
         ],
     ) {
         let mut l = new_learner(nt, no, p, seed);
-        // Half the cases use the step's own counts above `wrong`, half the full rescans.
-        if seed % 2 == 0 {
-            l.set_watch(th.wrong);
-        }
         let pairs: Vec<(usize, usize)> =
             (0..nt).flat_map(|i| (0..no).map(move |j| (i, j))).filter(|&(i, j)| truth_bits[i * 12 + j]).collect();
         let truth = Truth::from_pairs(nt, no, pairs.iter().copied());
         let mut m = Matching::new(truth.clone(), th, &l);
+        // Half the cases use the step's own counts, half the full rescans.
+        if seed % 2 == 0 {
+            m.attach(&mut l);
+        }
         prop_assert_eq!(m.errors(), m.count_all(&l));
         // Reference binding trials, in the order of truth.pairs().
         let mut binding: Vec<Option<u64>> =

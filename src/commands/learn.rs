@@ -46,8 +46,10 @@ pub fn learn(a: &LearnArgs) -> Result<()> {
         prepare_empty_dir(out)?;
     }
     let mut l = Learner::new(nt, no, params);
-    l.set_watch(Thresholds::default().wrong);
     let mut m = truth.map(|t| Matching::new(t, Thresholds::default(), &l));
+    if let Some(m) = m.as_mut() {
+        m.attach(&mut l);
+    }
     let mut curve = Vec::new();
     for e in &events {
         match e.o {

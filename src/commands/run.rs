@@ -37,8 +37,11 @@ pub fn run(a: &RunArgs) -> Result<()> {
     };
     let body = spec.build()?;
     let truth = body.truth();
-    let source =
-        if a.direct { EventSource::Direct(body.clone()) } else { EventSource::Table(TableSampler::new(&body.table())) };
+    let source = if a.direct {
+        EventSource::Direct(body.clone())
+    } else {
+        EventSource::Table(TableSampler::new(&body.table(), &body.truth()))
+    };
     let (res, learner) = run_with_learner(&source, &truth, params, &plan, seed);
     let mut out = String::new();
     let _ = writeln!(

@@ -163,7 +163,8 @@ pub fn run_sweep(sweep: &Sweep, dir: &Path, opts: Options) -> Result<Summary> {
     for p in points {
         if let std::collections::hash_map::Entry::Vacant(e) = sources.entry(&keys[p as usize]) {
             let body = sweep.points[p as usize].body.build()?;
-            e.insert((Arc::new(EventSource::Table(TableSampler::new(&body.table()))), body.truth()));
+            let truth = body.truth();
+            e.insert((Arc::new(EventSource::Table(TableSampler::new(&body.table(), &truth))), truth));
         }
     }
     let params = columns::param_columns(sweep);
