@@ -602,6 +602,53 @@ impl Watch {
     }
 }
 
+/// What every step uses of the parameters, computed once (the same operations as in the step,
+/// so the same bits).
+#[derive(Debug, Clone, Copy)]
+struct Consts {
+    /// 1 / sigma_t^2 and 1 / sigma_o^2.
+    ist: f64,
+    iso: f64,
+    /// eta eta_t and eta eta_o.
+    ct: f64,
+    co: f64,
+    /// Whether zero losers stay exactly zero (see [`Learner::skips_zeros`]).
+    zeros_stay: bool,
+}
+
+impl Consts {
+    fn new(p: &LearnerParams, nt: usize, no: usize) -> Self {
+        let (ct, co) = (p.eta * p.eta_t, p.eta * p.eta_o);
+        Consts {
+            ist: 1.0 / (p.sigma_t * p.sigma_t),
+            iso: 1.0 / (p.sigma_o * p.sigma_o),
+            ct,
+            co,
+            zeros_stay: nt <= 512 && no <= 512 && p.rule == Rule::SelfDecay && ct <= 1.0 && co <= 1.0,
+        }
+    }
+}
+
+/// Copies lanes `0..n` of `src` to `dst + k * stride`, only within the blocks of 8 that
+/// `blocks` marks (all of them when `None`).
+///
+/// # Safety
+/// `src` valid for reading `n` values, `dst + k * stride` for writing for every `k < n`.
+#[inline(always)]
+unsafe fn mirror(src: *const f64, n: usize, blocks: Option<u64>, dst: *mut f64, stride: usize) {
+    // SAFETY (both loops): k < n.
+    match blocks {
+        None => (0..n).for_each(|k| unsafe { *dst.add(k * stride) = *src.add(k) }),
+        Some(mut m) => {
+            while m != 0 {
+                let b = m.trailing_zeros() as usize * 8;
+                m &= m - 1;
+                (b..n.min(b + 8)).for_each(|k| unsafe { *dst.add(k * stride) = *src.add(k) });
+            }
+        }
+    }
+}
+
 /// The learner's state: W (N_t x N_o, column-major, so column j is contiguous) and its transpose
 /// Wt (so row i is contiguous), and the row and column sums (padded to whole 8-lane blocks).
 ///
@@ -611,6 +658,7 @@ impl Watch {
 #[derive(Debug)]
 pub struct Learner {
     p: LearnerParams,
+    k: Consts,
     w: Mat<f64>,
     wt: Mat<f64>,
     rows: Vec<f64>,
@@ -639,6 +687,7 @@ impl Learner {
     pub fn new(nt: usize, no: usize, p: LearnerParams) -> Self {
         Self {
             p,
+            k: Consts::new(&p, nt, no),
             w: padded_zeros(nt, no),
             wt: padded_zeros(no, nt),
             rows: vec![0.0; nt.next_multiple_of(8)],
@@ -718,13 +767,7 @@ impl Learner {
     /// entries that can be non-zero at all. Most weights are zero (pairs that never co-occur
     /// keep weight 0), so this halves the work and more.
     pub fn skips_zeros(&self) -> bool {
-        let p = &self.p;
-        self.zero_skip
-            && self.nt() <= 512
-            && self.no() <= 512
-            && p.rule == Rule::SelfDecay
-            && p.eta * p.eta_t <= 1.0
-            && p.eta * p.eta_o <= 1.0
+        self.zero_skip && self.k.zeros_stay
     }
 
     /// Turns every zero skip off (for testing that it changes nothing).
@@ -847,14 +890,14 @@ impl Learner {
         let (nt, no) = (self.nt(), self.no());
         assert!(i < nt && j < no, "event ({i}, {j}) outside a {nt} x {no} network");
         let (cs_w, cs_t) = (self.w.col_stride() as usize, self.wt.col_stride() as usize);
-        let (ntp, nop) = (nt.next_multiple_of(8), no.next_multiple_of(8));
-        assert!(cs_w >= ntp && cs_t >= nop, "faer columns padded to whole 8-lane blocks");
+        let (ntb, nob) = (nt.div_ceil(8), no.div_ceil(8));
+        // Fixed at construction (`padded_zeros`, `new`, `Watch`); checked in debug builds.
+        debug_assert!(cs_w >= 8 * ntb && cs_t >= 8 * nob, "faer columns padded to whole 8-lane blocks");
+        debug_assert!(self.rows.len() >= 8 * ntb && self.cols.len() >= 8 * nob, "sums padded to whole blocks");
+        debug_assert!(self.watch.col.len() >= no * ntb && self.watch.row.len() >= nt * nob, "a truth byte per block");
         let (wp, tp) = (self.w.as_ptr_mut(), self.wt.as_ptr_mut());
-        assert!(self.rows.len() >= ntp && self.cols.len() >= nop, "sums padded to whole 8-lane blocks");
-        let (ntb, nob) = (ntp / 8, nop / 8);
-        assert!(self.watch.col.len() >= no * ntb && self.watch.row.len() >= nt * nob, "a truth byte per block");
-        // SAFETY: column j of W and column i of Wt hold ntp and nop values (checked above);
-        // they are in two distinct allocations, apart from the sums.
+        // SAFETY: column j of W and column i of Wt hold whole blocks (i < nt, j < no, and the
+        // padding above); they are in two distinct allocations, apart from the sums.
         let (col, row) = unsafe { (wp.add(j * cs_w), tp.add(i * cs_t)) };
         let (rows, cols) = (self.rows.as_mut_ptr(), self.cols.as_mut_ptr());
         // SAFETY: j < no, i < nt (checked above).
@@ -868,7 +911,7 @@ impl Learner {
         let wij = unsafe { *col.add(i) };
         // Anchoring rates (eq. 4): td_k = exp(-(R_k - W[k,j]) / sigma_t^2) and
         // od_l = exp(-(C_l - W[i,l]) / sigma_o^2); 1 under the Hebbian baseline.
-        let (ist, iso) = (1.0 / (p.sigma_t * p.sigma_t), 1.0 / (p.sigma_o * p.sigma_o));
+        let Consts { ist, iso, ct, co, .. } = self.k;
         let levels = (self.watch.wrong, self.watch.matched);
         // Where the step goes: the support's entries of the two lines, or the whole lines.
         let skip = self.skips_zeros();
@@ -881,11 +924,10 @@ impl Learner {
             _ => None,
         };
         // The blocks that may hold a non-zero weight, the winner's included.
-        let marked = || (self.col_blocks[j] | 1 << (i / 8), self.row_blocks[i] | 1 << (j / 8));
+        let marked = skip.then(|| (self.col_blocks[j] | 1 << (i / 8), self.row_blocks[i] | 1 << (j / 8)));
         // Losers (eq. 5) of column j (k != i) and of row i (l != j), their rates computed block by
         // block in registers. Self-decay and Hebbian losers do not depend on the winner's delta,
         // so the winner's own rates come out of the same pass; winner-delta needs them first.
-        let (ct, co) = (p.eta * p.eta_t, p.eta * p.eta_o);
         let (c, r, delta) = match p.rule {
             Rule::SelfDecay | Rule::Hebbian => {
                 let (c, r) = match (p.rule, plan) {
@@ -904,8 +946,7 @@ impl Learner {
                         // SAFETY: as above; the support's lanes index within the lines.
                         unsafe { update_gathered::<V>(&g, (ist, iso), (ct, co), levels) }
                     }
-                    (_, None) if skip => {
-                        let (cb, rb) = marked();
+                    (_, None) if let Some((cb, rb)) = marked => {
                         // SAFETY: as above; the marked blocks hold every non-zero weight.
                         unsafe {
                             update_marked::<V>(
@@ -957,15 +998,11 @@ impl Learner {
         unsafe {
             *col.add(i) = new;
             *row.add(j) = new;
-            // The gathered kernel mirrored its lanes; the whole-line kernels mirror here: column
-            // j into row j of Wt, and row i into row i of W.
+            // The gathered kernel mirrored its lanes; the others mirror here what they may have
+            // changed: column j into row j of Wt, and row i into row i of W.
             if plan.is_none() {
-                for k in 0..nt {
-                    *tp.add(k * cs_t + j) = *col.add(k);
-                }
-                for l in 0..no {
-                    *wp.add(l * cs_w + i) = *row.add(l);
-                }
+                mirror(col, nt, marked.map(|m| m.0), tp.add(j), cs_t);
+                mirror(row, no, marked.map(|m| m.1), wp.add(i), cs_w);
             }
         }
         self.cols[j] += c.change + delta;
