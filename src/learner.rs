@@ -228,6 +228,20 @@ fn tally_falling<V: F64x8>(out: &mut LineUpdate, count: V::Mask, bits: u8, wrong
     }
 }
 
+/// The kernels of a step, chosen before it (see [`Learner::step`]): the support's entries
+/// gathered into one block, the blocks the masks mark, or the whole lines (any rule).
+#[derive(Debug, Clone, Copy)]
+enum Kernel {
+    Gathered(PairPlan),
+    Marked(u64, u64),
+    Lines,
+}
+
+/// [`Kernel`] as const parameters, one copy of the step each.
+const GATHERED: u8 = 0;
+const MARKED: u8 = 1;
+const LINES: u8 = 2;
+
 /// The lane `k` alone.
 #[inline(always)]
 fn lane<V: F64x8>(k: usize) -> V::Mask {
@@ -854,41 +868,76 @@ impl Learner {
     /// (column `i` of Wt) are contiguous; the other copy of each is mirrored afterwards.
     pub fn step(&mut self, i: usize, j: usize) {
         use crate::fastexp::{Isa, isa};
+        let (nt, no) = (self.nt(), self.no());
+        assert!(i < nt && j < no, "event ({i}, {j}) outside a {nt} x {no} network");
+        let kernel = self.kernel(i, j);
+        // Each kernel on each instruction set is its own function: one function holding them all
+        // spilled most of its registers.
+        macro_rules! on {
+            ($f:ident) => {
+                match kernel {
+                    Kernel::Gathered(_) => self.$f::<GATHERED>(i, j, kernel),
+                    Kernel::Marked(..) => self.$f::<MARKED>(i, j, kernel),
+                    Kernel::Lines => self.$f::<LINES>(i, j, kernel),
+                }
+            };
+        }
         match isa() {
             #[cfg(target_arch = "x86_64")]
             // SAFETY: the feature was detected at run time.
-            Isa::Avx512 => unsafe { self.step_avx512(i, j) },
+            Isa::Avx512 => unsafe { on!(step_avx512) },
             #[cfg(target_arch = "x86_64")]
             // SAFETY: the feature was detected at run time.
-            Isa::Avx2 => unsafe { self.step_avx2(i, j) },
-            _ => self.step_generic(i, j),
+            Isa::Avx2 => unsafe { on!(step_avx2) },
+            _ => on!(step_generic),
         }
+    }
+
+    /// Which kernel the step at (i, j) takes (see [`Kernel`]).
+    #[inline]
+    fn kernel(&mut self, i: usize, j: usize) -> Kernel {
+        if !self.skips_zeros() {
+            return Kernel::Lines;
+        }
+        if self.uses_support() {
+            match self.support.as_deref().map(|s| s.lookup(i, j)) {
+                Some(Lookup::Plan(plan)) => return Kernel::Gathered(plan),
+                Some(Lookup::Outside) => self.within_support = false,
+                _ => {}
+            }
+        }
+        // The blocks that may hold a non-zero weight, the winner's included.
+        Kernel::Marked(self.col_blocks[j] | 1 << (i / 8), self.row_blocks[i] | 1 << (j / 8))
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx512f,popcnt")]
-    unsafe fn step_avx512(&mut self, i: usize, j: usize) {
-        self.step_lanes::<crate::simd::Avx512>(i, j)
+    #[inline(never)]
+    unsafe fn step_avx512<const K: u8>(&mut self, i: usize, j: usize, kernel: Kernel) {
+        self.step_lanes::<crate::simd::Avx512, K>(i, j, kernel)
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,popcnt")]
-    unsafe fn step_avx2(&mut self, i: usize, j: usize) {
-        self.step_lanes::<crate::simd::Avx2>(i, j)
+    #[inline(never)]
+    unsafe fn step_avx2<const K: u8>(&mut self, i: usize, j: usize, kernel: Kernel) {
+        self.step_lanes::<crate::simd::Avx2, K>(i, j, kernel)
     }
 
-    fn step_generic(&mut self, i: usize, j: usize) {
-        self.step_lanes::<Scalar>(i, j)
+    #[inline(never)]
+    fn step_generic<const K: u8>(&mut self, i: usize, j: usize, kernel: Kernel) {
+        self.step_lanes::<Scalar, K>(i, j, kernel)
     }
 
     /// The step, written once over 8-lane vectors: the same IEEE operations in the same order on
     /// every instruction set. Whole blocks of 8 are read past the end of a row or column: faer
     /// pads every column to a multiple of 8, and the sums are padded too.
     #[inline(always)]
-    fn step_lanes<V: F64x8>(&mut self, i: usize, j: usize) {
+    fn step_lanes<V: F64x8, const K: u8>(&mut self, i: usize, j: usize, kernel: Kernel) {
         let p = self.p;
         let (nt, no) = (self.nt(), self.no());
-        assert!(i < nt && j < no, "event ({i}, {j}) outside a {nt} x {no} network");
+        // Checked in `step`; again here, as the unsafe code below relies on it.
+        assert!(i < nt && j < no);
         let (cs_w, cs_t) = (self.w.col_stride() as usize, self.wt.col_stride() as usize);
         let (ntb, nob) = (nt.div_ceil(8), no.div_ceil(8));
         // Fixed at construction (`padded_zeros`, `new`, `Watch`); checked in debug builds.
@@ -913,24 +962,22 @@ impl Learner {
         // od_l = exp(-(C_l - W[i,l]) / sigma_o^2); 1 under the Hebbian baseline.
         let Consts { ist, iso, ct, co, .. } = self.k;
         let levels = (self.watch.wrong, self.watch.matched);
-        // Where the step goes: the support's entries of the two lines, or the whole lines.
-        let skip = self.skips_zeros();
-        let lookup = self.support.as_deref().filter(|_| self.uses_support()).map_or(Lookup::Whole, |s| s.lookup(i, j));
-        if lookup == Lookup::Outside {
-            self.within_support = false;
-        }
-        let plan = match lookup {
-            Lookup::Plan(plan) => Some(plan),
-            _ => None,
+        // K says which kernel this copy of the step holds; `kernel` carries its data.
+        let (plan, marked) = match (K, kernel) {
+            (GATHERED, Kernel::Gathered(plan)) => (Some(plan), None),
+            (MARKED, Kernel::Marked(cb, rb)) => (None, Some((cb, rb))),
+            (LINES, Kernel::Lines) => (None, None),
+            _ => unreachable!("the kernel of step_lanes::<K> is K"),
         };
-        // The blocks that may hold a non-zero weight, the winner's included.
-        let marked = skip.then(|| (self.col_blocks[j] | 1 << (i / 8), self.row_blocks[i] | 1 << (j / 8)));
         // Losers (eq. 5) of column j (k != i) and of row i (l != j), their rates computed block by
         // block in registers. Self-decay and Hebbian losers do not depend on the winner's delta,
         // so the winner's own rates come out of the same pass; winner-delta needs them first.
-        let (c, r, delta) = match p.rule {
+        // Only the whole-lines copy (K = LINES) serves other rules than self-decay.
+        let rule = if K == LINES { p.rule } else { Rule::SelfDecay };
+        let (c, r, delta) = match rule {
             Rule::SelfDecay | Rule::Hebbian => {
-                let (c, r) = match (p.rule, plan) {
+                let (c, r) = match (rule, plan) {
+                    // (Only one of these arms is reachable in each copy of the step.)
                     // SAFETY (all three): col and rows hold ntp values, row and cols nop values;
                     // the column is not the row (different matrices), and neither overlaps the
                     // sums; the truth bytes were checked above.
@@ -946,7 +993,10 @@ impl Learner {
                         // SAFETY: as above; the support's lanes index within the lines.
                         unsafe { update_gathered::<V>(&g, (ist, iso), (ct, co), levels) }
                     }
-                    (_, None) if let Some((cb, rb)) = marked => {
+                    (_, None)
+                        if K == MARKED
+                            && let Some((cb, rb)) = marked =>
+                    {
                         // SAFETY: as above; the marked blocks hold every non-zero weight.
                         unsafe {
                             update_marked::<V>(
