@@ -820,16 +820,19 @@ impl Learner {
     }
 
     /// The levels `(wrong, matched)` the steps count against, if set.
+    #[inline]
     pub fn watch(&self) -> Option<(f64, f64)> {
         self.watch.truth.as_ref().map(|_| (self.watch.wrong, self.watch.matched))
     }
 
     /// The counts of the last [`Learner::step`] (`None` after a decay).
+    #[inline]
     pub fn last_step(&self) -> Option<StepCounts> {
         self.last
     }
 
     /// Whether all weights stayed finite and within [`DIVERGENCE_BOUND`].
+    #[inline]
     pub fn is_sane(&self) -> bool {
         self.sane
     }

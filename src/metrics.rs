@@ -81,6 +81,7 @@ impl Matching {
     }
 
     /// The current number of mismatched connections.
+    #[inline]
     pub fn errors(&self) -> u64 {
         self.errors
     }
@@ -132,11 +133,13 @@ impl Matching {
         self.attached = true;
     }
 
+    #[inline]
     fn fused(&self, l: &Learner) -> bool {
         self.attached && l.watch() == Some((self.th.wrong, self.th.matched))
     }
 
     /// Call before a step that changes row `i` and (when given) column `j`.
+    #[inline]
     pub fn before(&mut self, l: &Learner, i: usize, j: Option<usize>) {
         if !(j.is_some() && self.fused(l)) {
             self.errors -= self.count_cross(l, i, j);
@@ -164,6 +167,7 @@ impl Matching {
     }
 
     /// Call after that step, at trial `trial`.
+    #[inline]
     pub fn after(&mut self, l: &Learner, i: usize, j: Option<usize>, trial: u64) {
         match j {
             Some(j) if self.fused(l) => {
