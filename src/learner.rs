@@ -2,7 +2,9 @@
 //! learning step per event. The step only touches row `i` and column `j`, so it costs
 //! O(N_t + N_o); row and column sums are kept incrementally and re-summed exactly at a fixed
 //! interval. The step runs 8 lanes at a time on [`crate::simd`], the same bits on every
-//! instruction set, and skips blocks of zero losers where that is exact.
+//! instruction set, skips zero losers where that is exact (marked blocks, or the few entries of
+//! a [`Support`] gathered into one block), and counts the matching error's mismatched weights as
+//! it updates them.
 
 use crate::body::Truth;
 use crate::error::{Error, Result};
