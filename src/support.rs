@@ -130,9 +130,4 @@ impl Support {
     pub(crate) fn block(&self, b: usize) -> (&[i32; 8], u8) {
         (self.lanes[8 * b..8 * b + 8].try_into().expect("8 lanes"), self.truth_bits[b])
     }
-
-    /// How many of the support's pairs gather their lanes, and how many visit whole blocks.
-    pub fn kernels(&self) -> (usize, usize) {
-        (self.plans.len(), self.pair.iter().filter(|&&p| p == Entry::Whole).count())
-    }
 }
