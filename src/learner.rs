@@ -465,10 +465,22 @@ unsafe fn update_gathered<V: F64x8>(
         let live = V::first(n - off);
         let cm = V::first(nc.saturating_sub(off));
         let rm = V::and_not(live, cm);
-        // SAFETY: the plan's lanes index within the column and the row (and so within the sums).
+        // SAFETY: the plan's lanes index within the column and the row (and so within the sums);
+        // its windows lie within the padded lines. Padding lanes: zero either way.
         let (old, sum) = unsafe {
             let z = s(0.0);
-            (z.gather(cm, g.col, idx).gather(rm, g.row, idx), z.gather(cm, g.rows, idx).gather(rm, g.cols, idx))
+            match p.windows {
+                Some(w) => {
+                    // (No closure here: it would not inherit the target features.)
+                    let (c0, r0) = (w.c0 as usize, w.r0 as usize);
+                    let old = V::permute2(V::load(g.col.add(c0)), V::load(g.row.add(r0)), w.perm);
+                    let sum = V::permute2(V::load(g.rows.add(c0)), V::load(g.cols.add(r0)), w.perm);
+                    (V::select(live, old, z), V::select(live, sum, z))
+                }
+                None => {
+                    (z.gather(cm, g.col, idx).gather(rm, g.row, idx), z.gather(cm, g.rows, idx).gather(rm, g.cols, idx))
+                }
+            }
         };
         let mut d = crate::simd::exp(old.sub(sum).mul(V::select(cm, s(ist), s(iso))));
         let mut winners = V::first(0);

@@ -42,6 +42,8 @@ pub trait F64x8: Copy {
     /// # Safety
     /// `base.offset(idx[k])` must be valid for reading for every lane `k` in `m`.
     unsafe fn gather(self, m: Self::Mask, base: *const f64, idx: &[i32; 8]) -> Self;
+    /// Lane k of `a` (`idx[k] < 8`) or of `b` (`idx[k] - 8`), for `idx[k] < 16`.
+    fn permute2(a: Self, b: Self, idx: [u8; 8]) -> Self;
     /// `if m { a } else { b }` per lane.
     fn select(m: Self::Mask, a: Self, b: Self) -> Self;
     /// The two normal factors of exp's scaling by 2^k, from `t = x * log2(e) + MAGIC`: 2^k1 and
@@ -177,6 +179,10 @@ impl F64x8 for Scalar {
         self
     }
     #[inline(always)]
+    fn permute2(a: Self, b: Self, idx: [u8; 8]) -> Self {
+        Scalar(idx.map(|k| if k < 8 { a.0[k as usize] } else { b.0[(k & 7) as usize] }))
+    }
+    #[inline(always)]
     fn select(m: u8, a: Self, b: Self) -> Self {
         Scalar(std::array::from_fn(|k| if m >> k & 1 == 1 { a.0[k] } else { b.0[k] }))
     }
@@ -291,6 +297,13 @@ mod x86 {
             unsafe {
                 let v = _mm256_loadu_si256(idx.as_ptr() as *const __m256i);
                 Avx512(_mm512_mask_i32gather_pd::<8>(self.0, m, v, base))
+            }
+        }
+        #[inline(always)]
+        fn permute2(a: Self, b: Self, idx: [u8; 8]) -> Self {
+            unsafe {
+                let i = _mm512_cvtepu8_epi64(_mm_loadl_epi64(idx.as_ptr() as *const __m128i));
+                Avx512(_mm512_permutex2var_pd(a.0, i, b.0))
             }
         }
         #[inline(always)]
@@ -430,6 +443,15 @@ mod x86 {
                     _mm256_mask_i32gather_pd::<8>(self.1, base, hi, m.1),
                 )
             }
+        }
+        #[inline(always)]
+        fn permute2(a: Self, b: Self, idx: [u8; 8]) -> Self {
+            // No two-source permute of 8 lanes in AVX2: through memory (this path serves AVX2
+            // machines, where it needs to be right, not fastest).
+            let (x, y) = (a.to_array(), b.to_array());
+            let v = idx.map(|k| if k < 8 { x[k as usize] } else { y[(k & 7) as usize] });
+            // SAFETY: 8 readable values.
+            unsafe { Avx2::load(v.as_ptr()) }
         }
         #[inline(always)]
         fn select(m: Self::Mask, a: Self, b: Self) -> Self {

@@ -16,6 +16,36 @@ pub(crate) struct PairPlan {
     pub nr: u32,
     pub wc: u32,
     pub wr: u32,
+    /// When the column's entries lie within the 8 indices from `c0` and the row's within the 8
+    /// from `r0` (both windows inside the padded lines): lane k is lane `perm[k]` of the column's
+    /// window (< 8) or `perm[k] - 8` of the row's, so two loads and a permute replace a gather.
+    pub windows: Option<Windows>,
+}
+
+/// See [`PairPlan::windows`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) struct Windows {
+    pub c0: u32,
+    pub r0: u32,
+    pub perm: [u8; 8],
+}
+
+/// The windows of a pair whose column entries are `c` (of a column of `nt`) and row entries `r`
+/// (of a row of `no`), if each fits in 8 consecutive indices.
+fn windows(c: &[usize], r: &[usize], nt: usize, no: usize) -> Option<Windows> {
+    let start = |v: &[usize], n: usize| {
+        let (lo, hi) = (*v.first()?, *v.last()?);
+        (hi - lo < 8).then(|| lo.min(n.next_multiple_of(8) - 8))
+    };
+    let (c0, r0) = (start(c, nt)?, start(r, no)?);
+    let mut perm = [0u8; 8];
+    for (p, &k) in perm.iter_mut().zip(c) {
+        *p = (k - c0) as u8;
+    }
+    for (p, &l) in perm[c.len()..].iter_mut().zip(r) {
+        *p = 8 + (l - r0) as u8;
+    }
+    Some(Windows { c0: c0 as u32, r0: r0 as u32, perm })
 }
 
 /// A pair's entry in [`Support::pair`]: [`Lookup`] with indices into the plan tables.
@@ -92,6 +122,7 @@ impl Support {
                     nr: r.len() as u32,
                     wc: at(c, i),
                     wr: at(r, j),
+                    windows: windows(c, r, nt, no),
                 };
                 s.pair[i * no + j] = Entry::Plan(s.plans.len() as u32);
                 s.plans.push(plan);
