@@ -1,8 +1,9 @@
 //! The support of a body's event table: the pairs (i, j) that can ever be an event. Under
 //! self-decay from zero weights only a step's winner can leave 0, so every non-zero weight lies
 //! in the support, and a step at (i, j) need only visit the support's entries of column j and
-//! row i (about 3 of 10 at slide1d 10x10, 6 of 25 at arm2d 25x25). For each pair this lays those
-//! entries out once, column then row, as the 8-lane blocks the learner's step gathers.
+//! row i (about 3 of 10 at slide1d 10x10, 6 of 25 at arm2d 25x25). For each pair with few
+//! enough, this lays those entries out once, column then row, as the 8-lane block the learner's
+//! step gathers, or builds from two loads and a permute where each line's entries are close.
 
 use crate::body::{EventTable, Truth};
 
