@@ -437,10 +437,11 @@ struct Gathered<'a> {
 
 /// The self-decay step of [`update_lines`] over only the support's entries of column j and
 /// row i (every other weight there is zero and a zero loser stays exactly zero): the pair's
-/// lanes are gathered into 8-lane blocks, column entries first, each with its own scale and
-/// rate, and written back (with their mirrors) lane by lane. Each line's change is summed per
-/// index mod 8 in ascending order and then as [`tree`], exactly as [`update_lines`] sums it (a
-/// skipped zero adds +0, which changes no sum), so both kernels give the same bits.
+/// lanes (at most 8, see [`crate::support`]) form one 8-lane block, column entries first, each
+/// with its own scale and rate, and are written back (with their mirrors) lane by lane. Each
+/// line's change is summed per index mod 8 in ascending order and then as [`tree`], exactly as
+/// [`update_lines`] sums it (a skipped zero adds +0, which changes no sum), so both kernels give
+/// the same bits.
 ///
 /// # Safety
 /// The pointers of `g` as for [`update_lines`], and the plan's lanes index within the lines.
@@ -452,74 +453,61 @@ unsafe fn update_gathered<V: F64x8>(
     (wrong, matched): (f64, f64),
 ) -> (LineUpdate, LineUpdate) {
     let s = V::splat;
-    let one = s(1.0);
     let p = g.plan;
     let (nc, n) = (p.nc as usize, (p.nc + p.nr) as usize);
+    let (idx, bits) = g.support.block(p.start as usize / 8);
+    let live = V::first(n);
+    let cm = V::first(nc);
+    let rm = V::and_not(live, cm);
+    // SAFETY: the plan's lanes index within the column and the row (and so within the sums);
+    // its windows lie within the padded lines. Padding lanes: zero either way.
+    let (old, sum) = unsafe {
+        let z = s(0.0);
+        match p.windows {
+            Some(w) => {
+                // (No closure here: it would not inherit the target features.)
+                let (c0, r0) = (w.c0 as usize, w.r0 as usize);
+                let old = V::permute2(V::load(g.col.add(c0)), V::load(g.row.add(r0)), w.perm);
+                let sum = V::permute2(V::load(g.rows.add(c0)), V::load(g.cols.add(r0)), w.perm);
+                (V::select(live, old, z), V::select(live, sum, z))
+            }
+            None => {
+                (z.gather(cm, g.col, idx).gather(rm, g.row, idx), z.gather(cm, g.rows, idx).gather(rm, g.cols, idx))
+            }
+        }
+    };
+    let d = crate::simd::exp(old.sub(sum).mul(V::select(cm, s(ist), s(iso))));
+    // The winner's two rates, for its update (eq. 3); 1 for the losers' loop.
     let (wc, wr) = (p.wc as usize, (p.nc + p.wr) as usize);
-    let (mut c_out, mut r_out) = (LineUpdate::default(), LineUpdate::default());
+    let rates = d.to_array();
+    let winners = V::or(lane::<V>(wc), lane::<V>(wr));
+    let d = V::select(winners, s(1.0), d);
+    let new = decayed(old, V::select(cm, s(ct), s(co)), d);
+    let change = new.sub(old);
+    let bad = V::and_not(live, new.abs().le(s(DIVERGENCE_BOUND)));
+    // The counts go to the column's update; only their sum matters.
+    let mut c_out = LineUpdate { winner_rate: rates[wc], bad: V::count(bad) > 0, ..LineUpdate::default() };
+    let mut r_out = LineUpdate { winner_rate: rates[wr], ..LineUpdate::default() };
+    tally_falling(&mut c_out, V::and_not(live, winners), bits, s(wrong), s(matched), old, new);
+    let (nw, ns, ch) = (new.to_array(), sum.add(change).to_array(), change.to_array());
     let (mut c_acc, mut r_acc) = ([0.0f64; 8], [0.0f64; 8]);
-    let mut bad = V::first(0);
-    let first_block = p.start as usize / 8;
-    for off in (0..n).step_by(8) {
-        let (idx, bits) = g.support.block(first_block + off / 8);
-        let live = V::first(n - off);
-        let cm = V::first(nc.saturating_sub(off));
-        let rm = V::and_not(live, cm);
-        // SAFETY: the plan's lanes index within the column and the row (and so within the sums);
-        // its windows lie within the padded lines. Padding lanes: zero either way.
-        let (old, sum) = unsafe {
-            let z = s(0.0);
-            match p.windows {
-                Some(w) => {
-                    // (No closure here: it would not inherit the target features.)
-                    let (c0, r0) = (w.c0 as usize, w.r0 as usize);
-                    let old = V::permute2(V::load(g.col.add(c0)), V::load(g.row.add(r0)), w.perm);
-                    let sum = V::permute2(V::load(g.rows.add(c0)), V::load(g.cols.add(r0)), w.perm);
-                    (V::select(live, old, z), V::select(live, sum, z))
-                }
-                None => {
-                    (z.gather(cm, g.col, idx).gather(rm, g.row, idx), z.gather(cm, g.rows, idx).gather(rm, g.cols, idx))
-                }
-            }
-        };
-        let mut d = crate::simd::exp(old.sub(sum).mul(V::select(cm, s(ist), s(iso))));
-        let mut winners = V::first(0);
-        let ours = |k: usize| (off..off + 8).contains(&k);
-        if ours(wc) {
-            c_out.winner_rate = d.to_array()[wc - off];
-            winners = lane::<V>(wc - off);
+    // SAFETY: as above; the mirrors lie within W and Wt.
+    unsafe {
+        for e in 0..nc {
+            let k = idx[e] as usize;
+            *g.col.add(k) = nw[e];
+            *g.rows.add(k) = ns[e];
+            *g.t.add(k * g.cs_t + g.j) = nw[e];
+            c_acc[k & 7] += ch[e];
         }
-        if ours(wr) {
-            r_out.winner_rate = d.to_array()[wr - off];
-            winners = V::or(winners, lane::<V>(wr - off));
-        }
-        d = V::select(winners, one, d);
-        let new = decayed(old, V::select(cm, s(ct), s(co)), d);
-        let change = new.sub(old);
-        bad = V::or(bad, V::and_not(live, new.abs().le(s(DIVERGENCE_BOUND))));
-        // The counts go to the column's update; only their sum matters.
-        tally_falling(&mut c_out, V::and_not(live, winners), bits, s(wrong), s(matched), old, new);
-        let (nw, ns, ch) = (new.to_array(), sum.add(change).to_array(), change.to_array());
-        let top = n.min(off + 8);
-        // SAFETY: as above; the mirrors lie within W and Wt.
-        unsafe {
-            for e in off..nc.min(top) {
-                let k = idx[e - off] as usize;
-                *g.col.add(k) = nw[e - off];
-                *g.rows.add(k) = ns[e - off];
-                *g.t.add(k * g.cs_t + g.j) = nw[e - off];
-                c_acc[k & 7] += ch[e - off];
-            }
-            for e in nc.max(off)..top {
-                let l = idx[e - off] as usize;
-                *g.row.add(l) = nw[e - off];
-                *g.cols.add(l) = ns[e - off];
-                *g.w.add(l * g.cs_w + g.i) = nw[e - off];
-                r_acc[l & 7] += ch[e - off];
-            }
+        for e in nc..n {
+            let l = idx[e] as usize;
+            *g.row.add(l) = nw[e];
+            *g.cols.add(l) = ns[e];
+            *g.w.add(l * g.cs_w + g.i) = nw[e];
+            r_acc[l & 7] += ch[e];
         }
     }
-    c_out.bad = V::count(bad) > 0;
     c_out.change = tree(c_acc);
     r_out.change = tree(r_acc);
     (c_out, r_out)
@@ -588,7 +576,8 @@ fn padded_zeros(nrows: usize, ncols: usize) -> Mat<f64> {
 struct Watch {
     wrong: f64,
     matched: f64,
-    truth: Option<Truth>,
+    /// Whether levels were set (else only non-finite weights count).
+    set: bool,
     /// Blocks of a column.
     ntb: usize,
     col: Vec<u8>,
@@ -602,7 +591,7 @@ impl Watch {
         Watch {
             wrong: f64::INFINITY,
             matched: f64::INFINITY,
-            truth: None,
+            set: false,
             ntb,
             col: vec![0; no * ntb],
             row: vec![0; nt * nob],
@@ -612,7 +601,7 @@ impl Watch {
     fn new(wrong: f64, matched: f64, truth: &Truth) -> Self {
         let (nt, no) = (truth.nt, truth.no);
         let (ntb, nob) = (nt.div_ceil(8), no.div_ceil(8));
-        let mut w = Watch { wrong, matched, truth: Some(truth.clone()), ..Watch::none(nt, no) };
+        let mut w = Watch { wrong, matched, set: true, ..Watch::none(nt, no) };
         for (i, j) in truth.pairs() {
             w.col[j * ntb + i / 8] |= 1 << (i % 8);
             w.row[i * nob + j / 8] |= 1 << (j % 8);
@@ -628,6 +617,11 @@ impl Watch {
     fn mismatched(&self, is_true: bool, w: f64) -> bool {
         if is_true { !(w >= self.matched) } else { !(w <= self.wrong) }
     }
+}
+
+/// Whether a network has per-line block masks: at most 64 blocks of 8 a line.
+fn masks_fit(nt: usize, no: usize) -> bool {
+    nt <= 512 && no <= 512
 }
 
 /// What every step uses of the parameters, computed once (the same operations as in the step,
@@ -652,7 +646,7 @@ impl Consts {
             iso: 1.0 / (p.sigma_o * p.sigma_o),
             ct,
             co,
-            zeros_stay: nt <= 512 && no <= 512 && p.rule == Rule::SelfDecay && ct <= 1.0 && co <= 1.0,
+            zeros_stay: masks_fit(nt, no) && p.rule == Rule::SelfDecay && ct <= 1.0 && co <= 1.0,
         }
     }
 }
@@ -728,8 +722,8 @@ impl Learner {
             support: None,
             within_support: true,
             zero_skip: true,
-            col_blocks: if nt <= 512 && no <= 512 { vec![0; no] } else { Vec::new() },
-            row_blocks: if nt <= 512 && no <= 512 { vec![0; nt] } else { Vec::new() },
+            col_blocks: if masks_fit(nt, no) { vec![0; no] } else { Vec::new() },
+            row_blocks: if masks_fit(nt, no) { vec![0; nt] } else { Vec::new() },
         }
     }
 
@@ -807,13 +801,11 @@ impl Learner {
     /// [`Support`]) where [`Learner::skips_zeros`]: from zero weights only winners become
     /// non-zero, so as long as every event lies in the support, every other weight is zero. A
     /// step outside it (or random initial weights) turns this off for good. Call before the
-    /// first step; with [`Learner::set_watch`], give both the same truth.
+    /// first step and before [`Learner::set_watch`], which checks that both have the same truth.
     pub fn set_support(&mut self, support: Arc<Support>) {
         assert_eq!(support.nodes(), (self.nt(), self.no()), "support of another network size");
         assert_eq!(self.steps, 0, "set_support before the first step");
-        if let Some(t) = &self.watch.truth {
-            assert!(t == support.truth(), "support and watch of different truths");
-        }
+        assert!(!self.watch.set, "set_support before set_watch");
         self.support = Some(support);
     }
 
@@ -836,7 +828,7 @@ impl Learner {
     /// The levels `(wrong, matched)` the steps count against, if set.
     #[inline]
     pub fn watch(&self) -> Option<(f64, f64)> {
-        self.watch.truth.as_ref().map(|_| (self.watch.wrong, self.watch.matched))
+        self.watch.set.then_some((self.watch.wrong, self.watch.matched))
     }
 
     /// The counts of the last [`Learner::step`] (`None` after a decay).

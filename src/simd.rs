@@ -85,6 +85,41 @@ pub fn exp<V: F64x8>(x: V) -> V {
     p.mul(f1).mul(f2)
 }
 
+/// The mask operations of the implementations whose mask is a byte, one bit a lane (the plain
+/// array and AVX-512's `__mmask8`).
+macro_rules! u8_mask_ops {
+    () => {
+        #[inline(always)]
+        fn first(n: usize) -> u8 {
+            if n >= 8 { 0xff } else { (1u8 << n) - 1 }
+        }
+        #[inline(always)]
+        fn and_not(m: u8, not: u8) -> u8 {
+            m & !not
+        }
+        #[inline(always)]
+        fn or(a: u8, b: u8) -> u8 {
+            a | b
+        }
+        #[inline(always)]
+        fn count(m: u8) -> u32 {
+            m.count_ones()
+        }
+        #[inline(always)]
+        fn any(m: u8) -> bool {
+            m != 0
+        }
+        #[inline(always)]
+        fn and(a: u8, b: u8) -> u8 {
+            a & b
+        }
+        #[inline(always)]
+        fn from_bits(bits: u8) -> u8 {
+            bits
+        }
+    };
+}
+
 /// The plain-array lanes: baseline code, and the reference for the others.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Scalar(pub [f64; 8]);
@@ -140,34 +175,7 @@ impl F64x8 for Scalar {
     fn le(self, o: Self) -> u8 {
         (0..8).fold(0, |m, k| m | (((self.0[k] <= o.0[k]) as u8) << k))
     }
-    #[inline(always)]
-    fn first(n: usize) -> u8 {
-        if n >= 8 { 0xff } else { (1u8 << n) - 1 }
-    }
-    #[inline(always)]
-    fn and_not(m: u8, not: u8) -> u8 {
-        m & !not
-    }
-    #[inline(always)]
-    fn or(a: u8, b: u8) -> u8 {
-        a | b
-    }
-    #[inline(always)]
-    fn count(m: u8) -> u32 {
-        m.count_ones()
-    }
-    #[inline(always)]
-    fn any(m: u8) -> bool {
-        m != 0
-    }
-    #[inline(always)]
-    fn and(a: u8, b: u8) -> u8 {
-        a & b
-    }
-    #[inline(always)]
-    fn from_bits(bits: u8) -> u8 {
-        bits
-    }
+    u8_mask_ops!();
     #[inline(always)]
     unsafe fn gather(mut self, m: u8, base: *const f64, idx: &[i32; 8]) -> Self {
         for (k, (v, &x)) in self.0.iter_mut().zip(idx).enumerate() {
@@ -263,34 +271,7 @@ mod x86 {
         fn le(self, o: Self) -> __mmask8 {
             unsafe { _mm512_cmp_pd_mask::<_CMP_LE_OQ>(self.0, o.0) }
         }
-        #[inline(always)]
-        fn first(n: usize) -> __mmask8 {
-            if n >= 8 { 0xff } else { (1u8 << n) - 1 }
-        }
-        #[inline(always)]
-        fn and_not(m: __mmask8, not: __mmask8) -> __mmask8 {
-            m & !not
-        }
-        #[inline(always)]
-        fn or(a: __mmask8, b: __mmask8) -> __mmask8 {
-            a | b
-        }
-        #[inline(always)]
-        fn count(m: __mmask8) -> u32 {
-            m.count_ones()
-        }
-        #[inline(always)]
-        fn any(m: __mmask8) -> bool {
-            m != 0
-        }
-        #[inline(always)]
-        fn and(a: __mmask8, b: __mmask8) -> __mmask8 {
-            a & b
-        }
-        #[inline(always)]
-        fn from_bits(bits: u8) -> __mmask8 {
-            bits
-        }
+        u8_mask_ops!();
         #[inline(always)]
         unsafe fn gather(self, m: __mmask8, base: *const f64, idx: &[i32; 8]) -> Self {
             // SAFETY: the caller guarantees the lanes of m; idx is 8 readable i32.

@@ -7,9 +7,9 @@
 
 use crate::body::{EventTable, Truth};
 
-/// One pair's lanes: `lanes[start..start + nc]` are the rows k of column j in the support
-/// (ascending, the winner i among them at `start + wc`), then `nr` columns l of row i (ascending,
-/// the winner j at `start + nc + wr`), padded to whole blocks of 8.
+/// One pair's lanes, one block of 8: `lanes[start..start + nc]` are the rows k of column j in
+/// the support (ascending, the winner i among them at `start + wc`), then `nr` columns l of row
+/// i (ascending, the winner j at `start + nc + wr`), padded to 8.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(crate) struct PairPlan {
     pub start: u32,
@@ -73,6 +73,8 @@ pub(crate) enum Lookup {
 /// larger ones visit whole blocks: each gathered lane costs its own scalar writes, which
 /// outweigh the blocks they save beyond one block (measured in instructions per event).
 const GATHER_LANES: usize = 8;
+// The learner's gathered kernel and the windows' permutation hold one block.
+const _: () = assert!(GATHER_LANES <= 8);
 
 /// The support's per-pair lane plans, with the truth of every lane (for the matching error the
 /// step counts as it goes).
