@@ -2,14 +2,13 @@
 //! learning step per event. The step only touches row `i` and column `j`, so it costs
 //! O(N_t + N_o); row and column sums are kept incrementally and re-summed exactly at a fixed
 //! interval. The step runs 8 lanes at a time on [`crate::simd`], the same bits on every
-//! instruction set, skips zero losers where that is exact (marked blocks, or the few entries of
-//! a [`Support`] gathered into one block), and counts the matching error's mismatched weights as
-//! it updates them.
+//! instruction set, skips zero losers where that is exact (marked blocks, or each line's window
+//! of a [`Support`]), and counts the matching error's mismatched weights as it updates them.
 
 use crate::body::Truth;
 use crate::error::{Error, Result};
 use crate::simd::{F64x8, Scalar};
-use crate::support::{Lookup, PairPlan, Support};
+use crate::support::Support;
 use faer::Mat;
 use rand::{Rng, RngExt};
 use std::sync::Arc;
@@ -230,19 +229,21 @@ fn tally_falling<V: F64x8>(out: &mut LineUpdate, count: V::Mask, bits: u8, wrong
     }
 }
 
-/// The kernels of a step, chosen before it (see [`Learner::step`]): the support's entries
-/// gathered into one block, the blocks the masks mark, or the whole lines (any rule).
+/// The kernels of a step, chosen before it (see [`Learner::step`]): each line's window of this
+/// many blocks, the blocks the masks mark, or the whole lines (any rule).
 #[derive(Debug, Clone, Copy)]
 enum Kernel {
-    Gathered(PairPlan),
+    Windowed(usize),
     Marked(u64, u64),
     Lines,
 }
 
-/// [`Kernel`] as const parameters, one copy of the step each.
-const GATHERED: u8 = 0;
+/// [`Kernel`] as const parameters, one copy of the step each; windows of B blocks are
+/// `WINDOWED + B - 1`.
 const MARKED: u8 = 1;
 const LINES: u8 = 2;
+const WINDOWED: u8 = 3;
+const _: () = assert!(crate::support::MAX_WINDOW_BLOCKS == 4, "one copy of the step per window width");
 
 /// The lane `k` alone.
 #[inline(always)]
@@ -273,6 +274,8 @@ struct Line<V: F64x8> {
     matched: V,
     acc: V,
     bad: V::Mask,
+    /// The winner's rate, in its lane (windowed blocks).
+    rate: V,
     out: LineUpdate,
 }
 
@@ -304,6 +307,7 @@ impl<V: F64x8> Line<V> {
             matched: s(matched),
             acc: s(0.0),
             bad: V::first(0),
+            rate: s(0.0),
             out: LineUpdate::default(),
         }
     }
@@ -346,18 +350,48 @@ impl<V: F64x8> Line<V> {
         }
     }
 
+    /// The self-decay block of lanes `b..b + 8` of a window, which need not start at a multiple
+    /// of 8 (see [`update_windowed`]), with the block's bits of the window's lanes: the
+    /// support's but the winner (`count`), the true pairs, and the winner. Lanes outside the
+    /// support (padding included) are zero and stay zero, so they need no mask.
+    ///
+    /// # Safety
+    /// As for [`Line::block`], with `b + 8` within the padded line.
+    #[inline(always)]
+    unsafe fn window_block(&mut self, b: usize, count: u8, truth: u8, winner: u8) {
+        // SAFETY: the block is within the padded line.
+        let (old, s) = unsafe { (V::load(self.v.add(b)), V::load(self.sums.add(b))) };
+        let d = crate::simd::exp(old.sub(s).mul(self.scale));
+        let w = V::from_bits(winner);
+        self.rate = V::select(w, d, self.rate);
+        let new = decayed(old, self.c, V::select(w, V::splat(1.0), d));
+        let change = new.sub(old);
+        // SAFETY: as above.
+        unsafe {
+            new.store(self.v.add(b));
+            s.add(change).store(self.sums.add(b));
+        }
+        self.acc = self.acc.add(change);
+        self.bad = V::or(self.bad, V::and_not(V::first(8), new.abs().le(V::splat(DIVERGENCE_BOUND))));
+        tally_falling(&mut self.out, V::from_bits(count), truth, self.wrong, self.matched, old, new);
+    }
+
+    /// [`Line::finish`] of a window starting at `start`: lane k of the accumulator holds the
+    /// indices congruent to `start + k` mod 8, so it is put back in index order before the sum.
+    #[inline(always)]
+    fn finish_window(mut self, start: usize) -> LineUpdate {
+        self.out.winner_rate = self.rate.lane(self.winner.wrapping_sub(start) % 8);
+        self.out.bad = V::count(self.bad) > 0;
+        self.out.change = self.acc.rotate(start % 8).tree();
+        self.out
+    }
+
     #[inline(always)]
     fn finish(mut self) -> LineUpdate {
         self.out.bad = V::count(self.bad) > 0;
-        self.out.change = tree(self.acc.to_array());
+        self.out.change = self.acc.tree();
         self.out
     }
-}
-
-/// The fixed summation order of eight lane accumulators.
-#[inline(always)]
-fn tree(a: [f64; 8]) -> f64 {
-    ((a[0] + a[1]) + (a[2] + a[3])) + ((a[4] + a[5]) + (a[6] + a[7]))
 }
 
 /// Moves the losers of a column and a row (in each, the lane `winner` keeps its weight: its rate
@@ -416,101 +450,40 @@ unsafe fn update_marked<V: F64x8>(
     (a.finish(), b.finish())
 }
 
-/// Where the gathered step of [`update_gathered`] reads and writes.
-struct Gathered<'a> {
-    /// Column j of W and row i (column i of Wt), and the row and column sums.
-    col: *mut f64,
-    row: *mut f64,
-    rows: *mut f64,
-    cols: *mut f64,
-    /// The mirrors: W's storage and its column stride (row i of W is at `w + i + l * cs_w`), and
-    /// the same of Wt.
-    w: *mut f64,
-    cs_w: usize,
-    t: *mut f64,
-    cs_t: usize,
-    i: usize,
-    j: usize,
-    plan: PairPlan,
-    support: &'a Support,
+/// A line's window for [`update_windowed`]: where it starts, and the bits of its lanes (see
+/// [`Line::window_block`]).
+#[derive(Debug, Clone, Copy)]
+struct WindowAt {
+    start: usize,
+    count: u32,
+    truth: u32,
+    winner: u32,
 }
 
-/// The self-decay step of [`update_lines`] over only the support's entries of column j and
-/// row i (every other weight there is zero and a zero loser stays exactly zero): the pair's
-/// lanes (at most 8, see [`crate::support`]) form one 8-lane block, column entries first, each
-/// with its own scale and rate, and are written back (with their mirrors) lane by lane. Each
-/// line's change is summed per index mod 8 in ascending order and then as [`tree`], exactly as
-/// [`update_lines`] sums it (a skipped zero adds +0, which changes no sum), so both kernels give
-/// the same bits.
+/// The self-decay step of [`update_lines`] over only the `B` blocks of each line's window
+/// (see [`crate::support::LineWindows`]), which hold every non-zero weight of the line: the
+/// others are zero losers, which stay exactly zero. Each lane's changes are summed in ascending
+/// index order as in [`update_lines`] (a skipped zero adds +0, which changes no sum), so both
+/// give the same bits.
 ///
 /// # Safety
-/// The pointers of `g` as for [`update_lines`], and the plan's lanes index within the lines.
+/// As for [`update_lines`], and the windows inside the padded lines.
 #[inline(always)]
-unsafe fn update_gathered<V: F64x8>(
-    g: &Gathered,
-    (ist, iso): (f64, f64),
-    (ct, co): (f64, f64),
-    (wrong, matched): (f64, f64),
+unsafe fn update_windowed<V: F64x8, const B: usize>(
+    mut a: Line<V>,
+    aw: WindowAt,
+    mut b: Line<V>,
+    bw: WindowAt,
 ) -> (LineUpdate, LineUpdate) {
-    let s = V::splat;
-    let p = g.plan;
-    let (nc, n) = (p.nc as usize, (p.nc + p.nr) as usize);
-    let (idx, bits) = g.support.block(p.start as usize / 8);
-    let live = V::first(n);
-    let cm = V::first(nc);
-    let rm = V::and_not(live, cm);
-    // SAFETY: the plan's lanes index within the column and the row (and so within the sums);
-    // its windows lie within the padded lines. Padding lanes: zero either way.
-    let (old, sum) = unsafe {
-        let z = s(0.0);
-        match p.windows {
-            Some(w) => {
-                // (No closure here: it would not inherit the target features.)
-                let (c0, r0) = (w.c0 as usize, w.r0 as usize);
-                let old = V::permute2(V::load(g.col.add(c0)), V::load(g.row.add(r0)), w.perm);
-                let sum = V::permute2(V::load(g.rows.add(c0)), V::load(g.cols.add(r0)), w.perm);
-                (V::select(live, old, z), V::select(live, sum, z))
-            }
-            None => {
-                (z.gather(cm, g.col, idx).gather(rm, g.row, idx), z.gather(cm, g.rows, idx).gather(rm, g.cols, idx))
-            }
-        }
-    };
-    let d = crate::simd::exp(old.sub(sum).mul(V::select(cm, s(ist), s(iso))));
-    // The winner's two rates, for its update (eq. 3); 1 for the losers' loop.
-    let (wc, wr) = (p.wc as usize, (p.nc + p.wr) as usize);
-    let rates = d.to_array();
-    let winners = V::or(lane::<V>(wc), lane::<V>(wr));
-    let d = V::select(winners, s(1.0), d);
-    let new = decayed(old, V::select(cm, s(ct), s(co)), d);
-    let change = new.sub(old);
-    let bad = V::and_not(live, new.abs().le(s(DIVERGENCE_BOUND)));
-    // The counts go to the column's update; only their sum matters.
-    let mut c_out = LineUpdate { winner_rate: rates[wc], bad: V::count(bad) > 0, ..LineUpdate::default() };
-    let mut r_out = LineUpdate { winner_rate: rates[wr], ..LineUpdate::default() };
-    tally_falling(&mut c_out, V::and_not(live, winners), bits, s(wrong), s(matched), old, new);
-    let (nw, ns, ch) = (new.to_array(), sum.add(change).to_array(), change.to_array());
-    let (mut c_acc, mut r_acc) = ([0.0f64; 8], [0.0f64; 8]);
-    // SAFETY: as above; the mirrors lie within W and Wt.
-    unsafe {
-        for e in 0..nc {
-            let k = idx[e] as usize;
-            *g.col.add(k) = nw[e];
-            *g.rows.add(k) = ns[e];
-            *g.t.add(k * g.cs_t + g.j) = nw[e];
-            c_acc[k & 7] += ch[e];
-        }
-        for e in nc..n {
-            let l = idx[e] as usize;
-            *g.row.add(l) = nw[e];
-            *g.cols.add(l) = ns[e];
-            *g.w.add(l * g.cs_w + g.i) = nw[e];
-            r_acc[l & 7] += ch[e];
+    let byte = |x: u32, m: usize| (x >> (8 * m)) as u8;
+    for m in 0..B {
+        // SAFETY: as the caller guarantees.
+        unsafe {
+            a.window_block(aw.start + 8 * m, byte(aw.count, m), byte(aw.truth, m), byte(aw.winner, m));
+            b.window_block(bw.start + 8 * m, byte(bw.count, m), byte(bw.truth, m), byte(bw.winner, m));
         }
     }
-    c_out.change = tree(c_acc);
-    r_out.change = tree(r_acc);
-    (c_out, r_out)
+    (a.finish_window(aw.start), b.finish_window(bw.start))
 }
 
 /// How many weights of the last step's row and column (each weight once) were mismatched in
@@ -885,7 +858,10 @@ impl Learner {
         macro_rules! on {
             ($f:ident) => {
                 match kernel {
-                    Kernel::Gathered(_) => self.$f::<GATHERED>(i, j, kernel),
+                    Kernel::Windowed(1) => self.$f::<WINDOWED>(i, j, kernel),
+                    Kernel::Windowed(2) => self.$f::<{ WINDOWED + 1 }>(i, j, kernel),
+                    Kernel::Windowed(3) => self.$f::<{ WINDOWED + 2 }>(i, j, kernel),
+                    Kernel::Windowed(_) => self.$f::<{ WINDOWED + 3 }>(i, j, kernel),
                     Kernel::Marked(..) => self.$f::<MARKED>(i, j, kernel),
                     Kernel::Lines => self.$f::<LINES>(i, j, kernel),
                 }
@@ -909,10 +885,11 @@ impl Learner {
             return Kernel::Lines;
         }
         if self.uses_support() {
-            match self.support.as_deref().map(|s| s.lookup(i, j)) {
-                Some(Lookup::Plan(plan)) => return Kernel::Gathered(plan),
-                Some(Lookup::Outside) => self.within_support = false,
-                _ => {}
+            let support = self.support.as_deref().expect("uses_support");
+            if !support.contains(i, j) {
+                self.within_support = false;
+            } else if let Some(w) = support.windows() {
+                return Kernel::Windowed(w.blocks);
             }
         }
         // The blocks that may hold a non-zero weight, the winner's included.
@@ -972,12 +949,13 @@ impl Learner {
         let Consts { ist, iso, ct, co, .. } = self.k;
         let levels = (self.watch.wrong, self.watch.matched);
         // K says which kernel this copy of the step holds; `kernel` carries its data.
-        let (plan, marked) = match (K, kernel) {
-            (GATHERED, Kernel::Gathered(plan)) => (Some(plan), None),
-            (MARKED, Kernel::Marked(cb, rb)) => (None, Some((cb, rb))),
-            (LINES, Kernel::Lines) => (None, None),
+        let marked = match (K, kernel) {
+            (MARKED, Kernel::Marked(cb, rb)) => Some((cb, rb)),
+            (LINES, Kernel::Lines) => None,
+            (WINDOWED.., Kernel::Windowed(b)) if b == (K - WINDOWED + 1) as usize => None,
             _ => unreachable!("the kernel of step_lanes::<K> is K"),
         };
+        let windows = if K >= WINDOWED { self.support.as_deref().and_then(Support::windows) } else { None };
         // Losers (eq. 5) of column j (k != i) and of row i (l != j), their rates computed block by
         // block in registers. Self-decay and Hebbian losers do not depend on the winner's delta,
         // so the winner's own rates come out of the same pass; winner-delta needs them first.
@@ -985,7 +963,7 @@ impl Learner {
         let rule = if K == LINES { p.rule } else { Rule::SelfDecay };
         let (c, r, delta) = match rule {
             Rule::SelfDecay | Rule::Hebbian => {
-                let (c, r) = match (rule, plan) {
+                let (c, r) = match (rule, windows) {
                     // (Only one of these arms is reachable in each copy of the step.)
                     // SAFETY (all three): col and rows hold ntp values, row and cols nop values;
                     // the column is not the row (different matrices), and neither overlaps the
@@ -996,16 +974,28 @@ impl Learner {
                             Line::new(row_at, iso, co, 0.0, levels),
                         )
                     },
-                    (_, Some(plan)) => {
-                        let support = self.support.as_deref().expect("a plan comes from the support");
-                        let g = Gathered { col, row, rows, cols, w: wp, cs_w, t: tp, cs_t, i, j, plan, support };
-                        // SAFETY: as above; the support's lanes index within the lines.
-                        unsafe { update_gathered::<V>(&g, (ist, iso), (ct, co), levels) }
+                    (_, Some(w)) => {
+                        let (c0, r0) = (w.col[j] as usize, w.row[i] as usize);
+                        let on = self.watch.set as u32;
+                        let (cw, rw) = (1u32 << (i - c0), 1u32 << (j - r0));
+                        let ca =
+                            WindowAt { start: c0, count: w.col_bits[j] & !cw, truth: w.col_truth[j] * on, winner: cw };
+                        let ra =
+                            WindowAt { start: r0, count: w.row_bits[i] & !rw, truth: w.row_truth[i] * on, winner: rw };
+                        let (cl, rl) =
+                            (Line::new(col_at, ist, ct, 0.0, levels), Line::new(row_at, iso, co, 0.0, levels));
+                        // SAFETY: as above; the windows lie inside the padded lines and hold every
+                        // non-zero weight of theirs, and the truth bytes have one byte to spare.
+                        unsafe {
+                            match K - WINDOWED {
+                                0 => update_windowed::<V, 1>(cl, ca, rl, ra),
+                                1 => update_windowed::<V, 2>(cl, ca, rl, ra),
+                                2 => update_windowed::<V, 3>(cl, ca, rl, ra),
+                                _ => update_windowed::<V, 4>(cl, ca, rl, ra),
+                            }
+                        }
                     }
-                    (_, None)
-                        if K == MARKED
-                            && let Some((cb, rb)) = marked =>
-                    {
+                    (_, None) if let Some((cb, rb)) = marked => {
                         // SAFETY: as above; the marked blocks hold every non-zero weight.
                         unsafe {
                             update_marked::<V>(
@@ -1057,9 +1047,20 @@ impl Learner {
         unsafe {
             *col.add(i) = new;
             *row.add(j) = new;
-            // The gathered kernel mirrored its lanes; the others mirror here what they may have
-            // changed: column j into row j of Wt, and row i into row i of W.
-            if plan.is_none() {
+            // The mirrors of what the step may have changed: column j into row j of Wt, and row
+            // i into row i of W.
+            if let Some(w) = windows {
+                // Only the support's entries of the two lines can have changed.
+                let (cl, rl) = (w.col_len, w.row_len);
+                for &k in &w.col_entries[j * cl..][..cl] {
+                    let k = k as usize;
+                    *tp.add(k * cs_t + j) = *col.add(k);
+                }
+                for &l in &w.row_entries[i * rl..][..rl] {
+                    let l = l as usize;
+                    *wp.add(l * cs_w + i) = *row.add(l);
+                }
+            } else {
                 mirror(col, nt, marked.map(|m| m.0), tp.add(j), cs_t);
                 mirror(row, no, marked.map(|m| m.1), wp.add(i), cs_w);
             }

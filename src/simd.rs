@@ -37,19 +37,18 @@ pub trait F64x8: Copy {
     fn and(a: Self::Mask, b: Self::Mask) -> Self::Mask;
     /// The lanes whose bit is set in `bits` (bit k: lane k).
     fn from_bits(bits: u8) -> Self::Mask;
-    /// `self` with each lane `k` of `m` replaced by `*base.offset(idx[k])`.
-    ///
-    /// # Safety
-    /// `base.offset(idx[k])` must be valid for reading for every lane `k` in `m`.
-    unsafe fn gather(self, m: Self::Mask, base: *const f64, idx: &[i32; 8]) -> Self;
-    /// Lane k of `a` (`idx[k] < 8`) or of `b` (`idx[k] - 8`), for `idx[k] < 16`.
-    fn permute2(a: Self, b: Self, idx: [u8; 8]) -> Self;
     /// `if m { a } else { b }` per lane.
     fn select(m: Self::Mask, a: Self, b: Self) -> Self;
     /// The two normal factors of exp's scaling by 2^k, from `t = x * log2(e) + MAGIC`: 2^k1 and
     /// 2^(k - k1) with k1 = floor(k / 2), k = bits(t) - bits(MAGIC).
     fn exp_scales(t: Self) -> (Self, Self);
     fn to_array(self) -> [f64; 8];
+    /// Lane `k` (< 8).
+    fn lane(self, k: usize) -> f64;
+    /// The lanes moved up by `r` (< 8), round: lane `(k + r) % 8` of the result is lane `k`.
+    fn rotate(self, r: usize) -> Self;
+    /// The lanes' sum in a fixed order: ((a0 + a1) + (a2 + a3)) + ((a4 + a5) + (a6 + a7)).
+    fn tree(self) -> f64;
 }
 
 use crate::fastexp::{LN2_HI, LN2_LO, LOG2E, MAGIC};
@@ -177,20 +176,6 @@ impl F64x8 for Scalar {
     }
     u8_mask_ops!();
     #[inline(always)]
-    unsafe fn gather(mut self, m: u8, base: *const f64, idx: &[i32; 8]) -> Self {
-        for (k, (v, &x)) in self.0.iter_mut().zip(idx).enumerate() {
-            if m >> k & 1 == 1 {
-                // SAFETY: the caller guarantees the lanes of m.
-                *v = unsafe { *base.offset(x as isize) };
-            }
-        }
-        self
-    }
-    #[inline(always)]
-    fn permute2(a: Self, b: Self, idx: [u8; 8]) -> Self {
-        Scalar(idx.map(|k| if k < 8 { a.0[k as usize] } else { b.0[(k & 7) as usize] }))
-    }
-    #[inline(always)]
     fn select(m: u8, a: Self, b: Self) -> Self {
         Scalar(std::array::from_fn(|k| if m >> k & 1 == 1 { a.0[k] } else { b.0[k] }))
     }
@@ -209,6 +194,19 @@ impl F64x8 for Scalar {
     #[inline(always)]
     fn to_array(self) -> [f64; 8] {
         self.0
+    }
+    #[inline(always)]
+    fn lane(self, k: usize) -> f64 {
+        self.0[k]
+    }
+    #[inline(always)]
+    fn rotate(self, r: usize) -> Self {
+        Scalar(std::array::from_fn(|k| self.0[(k + 8 - r) % 8]))
+    }
+    #[inline(always)]
+    fn tree(self) -> f64 {
+        let a = self.0;
+        ((a[0] + a[1]) + (a[2] + a[3])) + ((a[4] + a[5]) + (a[6] + a[7]))
     }
 }
 
@@ -273,21 +271,6 @@ mod x86 {
         }
         u8_mask_ops!();
         #[inline(always)]
-        unsafe fn gather(self, m: __mmask8, base: *const f64, idx: &[i32; 8]) -> Self {
-            // SAFETY: the caller guarantees the lanes of m; idx is 8 readable i32.
-            unsafe {
-                let v = _mm256_loadu_si256(idx.as_ptr() as *const __m256i);
-                Avx512(_mm512_mask_i32gather_pd::<8>(self.0, m, v, base))
-            }
-        }
-        #[inline(always)]
-        fn permute2(a: Self, b: Self, idx: [u8; 8]) -> Self {
-            unsafe {
-                let i = _mm512_cvtepu8_epi64(_mm_loadl_epi64(idx.as_ptr() as *const __m128i));
-                Avx512(_mm512_permutex2var_pd(a.0, i, b.0))
-            }
-        }
-        #[inline(always)]
         fn select(m: __mmask8, a: Self, b: Self) -> Self {
             Avx512(unsafe { _mm512_mask_blend_pd(m, b.0, a.0) })
         }
@@ -307,6 +290,27 @@ mod x86 {
             let mut a = [0.0; 8];
             unsafe { _mm512_storeu_pd(a.as_mut_ptr(), self.0) };
             a
+        }
+        #[inline(always)]
+        fn lane(self, k: usize) -> f64 {
+            unsafe { _mm512_cvtsd_f64(_mm512_permutexvar_pd(_mm512_set1_epi64(k as i64), self.0)) }
+        }
+        #[inline(always)]
+        fn rotate(self, r: usize) -> Self {
+            // vpermpd reads the low 3 bits of each index: lane k takes lane (k + 8 - r) % 8.
+            unsafe {
+                let i = _mm512_add_epi64(_mm512_set_epi64(7, 6, 5, 4, 3, 2, 1, 0), _mm512_set1_epi64((8 - r) as i64));
+                Avx512(_mm512_permutexvar_pd(i, self.0))
+            }
+        }
+        #[inline(always)]
+        fn tree(self) -> f64 {
+            unsafe {
+                // Lanes 0, 2, 4, 6: a0 + a1, ...; then lanes 0 and 4: (a0 + a1) + (a2 + a3), ...
+                let s1 = _mm512_add_pd(self.0, _mm512_permute_pd::<0x55>(self.0));
+                let s2 = _mm512_add_pd(s1, _mm512_permutex_pd::<0b10>(s1));
+                _mm512_cvtsd_f64(s2) + _mm256_cvtsd_f64(_mm512_extractf64x4_pd::<1>(s2))
+            }
         }
     }
 
@@ -414,27 +418,6 @@ mod x86 {
             }
         }
         #[inline(always)]
-        unsafe fn gather(self, m: Self::Mask, base: *const f64, idx: &[i32; 8]) -> Self {
-            // SAFETY: the caller guarantees the lanes of m; idx is 8 readable i32.
-            unsafe {
-                let lo = _mm_loadu_si128(idx.as_ptr() as *const __m128i);
-                let hi = _mm_loadu_si128(idx.as_ptr().add(4) as *const __m128i);
-                Avx2(
-                    _mm256_mask_i32gather_pd::<8>(self.0, base, lo, m.0),
-                    _mm256_mask_i32gather_pd::<8>(self.1, base, hi, m.1),
-                )
-            }
-        }
-        #[inline(always)]
-        fn permute2(a: Self, b: Self, idx: [u8; 8]) -> Self {
-            // No two-source permute of 8 lanes in AVX2: through memory (this path serves AVX2
-            // machines, where it needs to be right, not fastest).
-            let (x, y) = (a.to_array(), b.to_array());
-            let v = idx.map(|k| if k < 8 { x[k as usize] } else { y[(k & 7) as usize] });
-            // SAFETY: 8 readable values.
-            unsafe { Avx2::load(v.as_ptr()) }
-        }
-        #[inline(always)]
         fn select(m: Self::Mask, a: Self, b: Self) -> Self {
             unsafe { Avx2(_mm256_blendv_pd(b.0, a.0, m.0), _mm256_blendv_pd(b.1, a.1, m.1)) }
         }
@@ -468,6 +451,28 @@ mod x86 {
                 _mm256_storeu_pd(a.as_mut_ptr().add(4), self.1);
             }
             a
+        }
+        #[inline(always)]
+        fn lane(self, k: usize) -> f64 {
+            self.to_array()[k]
+        }
+        #[inline(always)]
+        fn rotate(self, r: usize) -> Self {
+            let a = self.to_array();
+            let v: [f64; 8] = std::array::from_fn(|k| a[(k + 8 - r) % 8]);
+            // SAFETY: 8 readable values.
+            unsafe { Avx2::load(v.as_ptr()) }
+        }
+        #[inline(always)]
+        fn tree(self) -> f64 {
+            // Per half, lanes 0 and 2: a0 + a1 and a2 + a3 (a macro: see `halves`).
+            macro_rules! half {
+                ($h:expr) => {{
+                    let s = _mm256_add_pd($h, _mm256_permute_pd::<0b0101>($h));
+                    _mm256_cvtsd_f64(s) + _mm_cvtsd_f64(_mm256_extractf128_pd::<1>(s))
+                }};
+            }
+            unsafe { half!(self.0) + half!(self.1) }
         }
     }
 }
@@ -526,6 +531,46 @@ mod tests {
             }
             // SAFETY: AVX-512F was detected.
             check(|c| unsafe { e(c) });
+        }
+    }
+
+    /// The lane moves and the fixed sum tree give the plain lanes' values on every instruction set.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn lane_rotate_and_tree_equal_the_plain_lanes() {
+        fn lanes<V: F64x8>(c: &[f64]) -> Vec<u64> {
+            // SAFETY: a chunk of 8.
+            let v = unsafe { V::load(c.as_ptr()) };
+            let mut out: Vec<f64> = (0..8).map(|k| v.lane(k)).collect();
+            for r in 0..8 {
+                out.extend(v.rotate(r).to_array());
+            }
+            out.push(v.tree());
+            out.into_iter().map(f64::to_bits).collect()
+        }
+        // Values whose sums round differently in other orders.
+        let c: Vec<f64> = (0..8)
+            .map(|k| (1.0 + k as f64 * 0.37).powi(7 * k as i32 - 20) * if k % 3 == 0 { -1.0 } else { 1.0 })
+            .collect();
+        let want = lanes::<Scalar>(&c);
+        let a = c.clone();
+        assert_eq!(f64::from_bits(want[8 + 8 * 3 + 3]), a[0], "rotate(3) puts lane 0 at lane 3");
+        assert_eq!(want[72], (((a[0] + a[1]) + (a[2] + a[3])) + ((a[4] + a[5]) + (a[6] + a[7]))).to_bits());
+        if std::arch::is_x86_feature_detected!("avx2") {
+            #[target_feature(enable = "avx2")]
+            fn f(c: &[f64]) -> Vec<u64> {
+                lanes::<Avx2>(c)
+            }
+            // SAFETY: AVX2 was detected.
+            assert_eq!(want, unsafe { f(&c) }, "AVX2");
+        }
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            #[target_feature(enable = "avx512f")]
+            fn f(c: &[f64]) -> Vec<u64> {
+                lanes::<Avx512>(c)
+            }
+            // SAFETY: AVX-512F was detected.
+            assert_eq!(want, unsafe { f(&c) }, "AVX-512");
         }
     }
 }

@@ -299,12 +299,12 @@ proptest! {
     }
 
     /// Skipping zero losers (self-decay with eta eta_t, eta eta_o <= 1) changes no bit, whether
-    /// the step visits the marked blocks or gathers a support's entries: a learner with the skips
-    /// and one without them stay identical in every weight and sum, and count the same change of
-    /// the matching error, for every rule and parameter (the skips act only where they are exact).
-    /// Half the streams keep to a band (at most three columns a row, so the support's lines are
-    /// short enough to gather); the support holds the stream's pairs, or all but one (then a step
-    /// lands outside it and the learner must stop gathering).
+    /// the step visits the marked blocks or each line's window of a support: a learner with the
+    /// skips and one without them stay identical in every weight and sum, and count the same
+    /// change of the matching error, for every rule and parameter (the skips act only where they
+    /// are exact). Half the streams keep to a band (at most three columns a row, so the support's
+    /// windows are one block); the support holds the stream's pairs, or all but one (then a step
+    /// lands outside it and the learner must fall back to the marked blocks).
     #[test]
     fn zero_skip_changes_no_bit(
         (nt, no, p, seed, ops) in case_with(params()),
