@@ -14,13 +14,15 @@ pub(crate) const LN2_LO: f64 = f64::from_bits(0x3dea_39ef_3579_3c76);
 pub(crate) const MAGIC: f64 = 6_755_399_441_055_744.0;
 
 /// exp(x) for one value: Cody-Waite reduction to |r| <= ln(2)/2 and a degree-13 Taylor
-/// polynomial in Estrin's form (truncation error below 5e-18 relative), then scaling by 2^k. Arguments are
-/// clamped to [-746, 710], just past the finite range, and 2^k is applied as two normal factors, so
-/// the result overflows to +inf and underflows through subnormals to 0 as libm's exp does (NaN stays
-/// NaN); the relative error is about 2 ulp.
+/// polynomial in Estrin's form (truncation error below 5e-18 relative), then scaling by 2^k.
+/// Arguments are clamped to [-709, 710], so that k lies in [-1023, 1024] and one multiplication
+/// by 2^k, built in the exponent field, applies it: the relative error is about 2 ulp wherever
+/// the result is a normal number, k = -1023 gives exactly 0 (so exp flushes to 0 below
+/// x ≈ -708.74, where libm's result would be subnormal), and k = 1024 gives +inf (from
+/// x ≈ 709.44, where libm's overflows from 709.78). NaN stays NaN.
 #[inline(always)]
 pub fn exp(x: f64) -> f64 {
-    let x = x.clamp(-746.0, 710.0);
+    let x = x.clamp(-709.0, 710.0);
     let t = x * LOG2E + MAGIC;
     let k = t - MAGIC;
     let r = (x - k * LN2_HI) - k * LN2_LO;
@@ -41,13 +43,19 @@ pub fn exp(x: f64) -> f64 {
     let t0 = s0 + r4 * s1;
     let t1 = s2 + r4 * q6;
     let p = t0 + r8 * t1;
-    let ki = (t.to_bits() as i64).wrapping_sub(MAGIC.to_bits() as i64);
-    // 2^k = 2^k1 * 2^(k - k1): both factors are normal for every k in [-1076, 1024].
-    let k1 = ki >> 1;
-    let s1 = f64::from_bits(((k1 + 1023) as u64) << 52);
-    let s2 = f64::from_bits(((ki - k1 + 1023) as u64) << 52);
-    p * s1 * s2
+    p * f64::from_bits(scale_bits(t.to_bits()))
 }
+
+/// The bits of 2^k from those of `t = x * LOG2E + MAGIC`, where k = bits(t) - bits(MAGIC) lies
+/// in [-1023, 1024] for the clamped x: k + 1023 in the exponent field (0 for k = -1023, the
+/// bits of +inf for k = 1024).
+#[inline(always)]
+pub(crate) const fn scale_bits(t: u64) -> u64 {
+    t.wrapping_sub(SCALE_OFFSET) << 52
+}
+
+/// bits(MAGIC) - 1023, so that bits(t) minus it is k + 1023.
+pub(crate) const SCALE_OFFSET: u64 = MAGIC.to_bits() - 1023;
 
 /// The instruction set the learner's kernels use (see [`crate::simd`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -95,6 +103,12 @@ mod tests {
         }
         assert!(worst < 1e-15, "worst relative error {worst:e}");
         assert_eq!(exp(0.0), 1.0);
-        assert!(exp(-1000.0) >= 0.0 && exp(-1000.0) < 1e-300);
+        assert_eq!(exp(-1000.0), 0.0);
+        assert_eq!(exp(-708.8), 0.0);
+        let tiny = exp(-708.3);
+        assert!(tiny.is_normal() && ((tiny - (-708.3f64).exp()) / tiny).abs() < 1e-15);
+        assert_eq!(exp(709.5), f64::INFINITY);
+        assert!(((exp(709.4) - 709.4f64.exp()) / exp(709.4)).abs() < 1e-15);
+        assert!(exp(f64::NAN).is_nan());
     }
 }

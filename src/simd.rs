@@ -39,9 +39,8 @@ pub trait F64x8: Copy {
     fn from_bits(bits: u8) -> Self::Mask;
     /// `if m { a } else { b }` per lane.
     fn select(m: Self::Mask, a: Self, b: Self) -> Self;
-    /// The two normal factors of exp's scaling by 2^k, from `t = x * log2(e) + MAGIC`: 2^k1 and
-    /// 2^(k - k1) with k1 = floor(k / 2), k = bits(t) - bits(MAGIC).
-    fn exp_scales(t: Self) -> (Self, Self);
+    /// exp's scaling 2^k from `t = x * log2(e) + MAGIC` (see [`crate::fastexp::scale_bits`]).
+    fn exp_scale(t: Self) -> Self;
     fn to_array(self) -> [f64; 8];
     /// Lane `k` (< 8).
     fn lane(self, k: usize) -> f64;
@@ -59,7 +58,7 @@ use crate::fastexp::{LN2_HI, LN2_LO, LOG2E, MAGIC};
 pub fn exp<V: F64x8>(x: V) -> V {
     let s = V::splat;
     // f64::clamp, NaN kept: min(hi, x) is x for NaN, and so is max(lo, .).
-    let x = s(-746.0).max(s(710.0).min(x));
+    let x = s(-709.0).max(s(710.0).min(x));
     let t = x.mul(s(LOG2E)).add(s(MAGIC));
     let k = t.sub(s(MAGIC));
     let r = x.sub(k.mul(s(LN2_HI))).sub(k.mul(s(LN2_LO)));
@@ -80,8 +79,7 @@ pub fn exp<V: F64x8>(x: V) -> V {
     let t0 = s0.add(r4.mul(s1));
     let t1 = s2.add(r4.mul(q6));
     let p = t0.add(r8.mul(t1));
-    let (f1, f2) = V::exp_scales(t);
-    p.mul(f1).mul(f2)
+    p.mul(V::exp_scale(t))
 }
 
 /// The mask operations of the implementations whose mask is a byte, one bit a lane (the plain
@@ -180,16 +178,8 @@ impl F64x8 for Scalar {
         Scalar(std::array::from_fn(|k| if m >> k & 1 == 1 { a.0[k] } else { b.0[k] }))
     }
     #[inline(always)]
-    fn exp_scales(t: Self) -> (Self, Self) {
-        let mut f1 = [0.0; 8];
-        let mut f2 = [0.0; 8];
-        for k in 0..8 {
-            let ki = (t.0[k].to_bits() as i64).wrapping_sub(MAGIC.to_bits() as i64);
-            let k1 = ki >> 1;
-            f1[k] = f64::from_bits((k1.wrapping_add(1023) as u64) << 52);
-            f2[k] = f64::from_bits((ki.wrapping_sub(k1).wrapping_add(1023) as u64) << 52);
-        }
-        (Scalar(f1), Scalar(f2))
+    fn exp_scale(t: Self) -> Self {
+        Scalar(t.0.map(|x| f64::from_bits(crate::fastexp::scale_bits(x.to_bits()))))
     }
     #[inline(always)]
     fn to_array(self) -> [f64; 8] {
@@ -217,7 +207,8 @@ pub use x86::{Avx2, Avx512};
 mod x86 {
     //! The intrinsics are only reached through functions compiled with the matching
     //! `#[target_feature]` after a run-time check (see [`crate::fastexp::isa`]).
-    use super::{F64x8, MAGIC};
+    use super::F64x8;
+    use crate::fastexp::SCALE_OFFSET;
     use std::arch::x86_64::*;
 
     /// One AVX-512 register.
@@ -275,14 +266,10 @@ mod x86 {
             Avx512(unsafe { _mm512_mask_blend_pd(m, b.0, a.0) })
         }
         #[inline(always)]
-        fn exp_scales(t: Self) -> (Self, Self) {
+        fn exp_scale(t: Self) -> Self {
             unsafe {
-                let ki = _mm512_sub_epi64(_mm512_castpd_si512(t.0), _mm512_set1_epi64(MAGIC.to_bits() as i64));
-                let k1 = _mm512_srai_epi64::<1>(ki);
-                let bias = _mm512_set1_epi64(1023);
-                let f1 = _mm512_slli_epi64::<52>(_mm512_add_epi64(k1, bias));
-                let f2 = _mm512_slli_epi64::<52>(_mm512_add_epi64(_mm512_sub_epi64(ki, k1), bias));
-                (Avx512(_mm512_castsi512_pd(f1)), Avx512(_mm512_castsi512_pd(f2)))
+                let k = _mm512_sub_epi64(_mm512_castpd_si512(t.0), _mm512_set1_epi64(SCALE_OFFSET as i64));
+                Avx512(_mm512_castsi512_pd(_mm512_slli_epi64::<52>(k)))
             }
         }
         #[inline(always)]
@@ -422,26 +409,16 @@ mod x86 {
             unsafe { Avx2(_mm256_blendv_pd(b.0, a.0, m.0), _mm256_blendv_pd(b.1, a.1, m.1)) }
         }
         #[inline(always)]
-        fn exp_scales(t: Self) -> (Self, Self) {
-            // AVX2 has no 64-bit arithmetic shift: floor(k / 2) = ((k + 2048) >> 1) - 1024 for
-            // the clamped k in [-1076, 1024] (for NaN the factors do not matter).
+        fn exp_scale(t: Self) -> Self {
             macro_rules! half {
                 ($t:expr) => {
                     unsafe {
-                        let ki = _mm256_sub_epi64(_mm256_castpd_si256($t), _mm256_set1_epi64x(MAGIC.to_bits() as i64));
-                        let k1 = _mm256_sub_epi64(
-                            _mm256_srli_epi64::<1>(_mm256_add_epi64(ki, _mm256_set1_epi64x(2048))),
-                            _mm256_set1_epi64x(1024),
-                        );
-                        let bias = _mm256_set1_epi64x(1023);
-                        let f1 = _mm256_slli_epi64::<52>(_mm256_add_epi64(k1, bias));
-                        let f2 = _mm256_slli_epi64::<52>(_mm256_add_epi64(_mm256_sub_epi64(ki, k1), bias));
-                        (_mm256_castsi256_pd(f1), _mm256_castsi256_pd(f2))
+                        let k = _mm256_sub_epi64(_mm256_castpd_si256($t), _mm256_set1_epi64x(SCALE_OFFSET as i64));
+                        _mm256_castsi256_pd(_mm256_slli_epi64::<52>(k))
                     }
                 };
             }
-            let (a, b) = (half!(t.0), half!(t.1));
-            (Avx2(a.0, b.0), Avx2(a.1, b.1))
+            Avx2(half!(t.0), half!(t.1))
         }
         #[inline(always)]
         fn to_array(self) -> [f64; 8] {
