@@ -527,7 +527,7 @@ mod tests {
         }
         // Values whose sums round differently in other orders.
         let c: Vec<f64> = (0..8)
-            .map(|k| (1.0 + k as f64 * 0.37).powi(7 * k as i32 - 20) * if k % 3 == 0 { -1.0 } else { 1.0 })
+            .map(|k| (1.0 + k as f64 * 0.37).powi(7 * k - 20) * if k % 3 == 0 { -1.0 } else { 1.0 })
             .collect();
         let want = lanes::<Scalar>(&c);
         let a = c.clone();
