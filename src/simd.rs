@@ -526,9 +526,8 @@ mod tests {
             out.into_iter().map(f64::to_bits).collect()
         }
         // Values whose sums round differently in other orders.
-        let c: Vec<f64> = (0..8)
-            .map(|k| (1.0 + k as f64 * 0.37).powi(7 * k - 20) * if k % 3 == 0 { -1.0 } else { 1.0 })
-            .collect();
+        let c: Vec<f64> =
+            (0..8).map(|k| (1.0 + k as f64 * 0.37).powi(7 * k - 20) * if k % 3 == 0 { -1.0 } else { 1.0 }).collect();
         let want = lanes::<Scalar>(&c);
         let a = c.clone();
         assert_eq!(f64::from_bits(want[8 + 8 * 3 + 3]), a[0], "rotate(3) puts lane 0 at lane 3");

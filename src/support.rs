@@ -47,8 +47,19 @@ impl LineWindows {
         if blocks > MAX_WINDOW_BLOCKS || 8 * blocks > ntp.min(nop) {
             return None;
         }
+        // A window starts at a multiple of 8 where one such covers the line's entries (whole
+        // cache lines: an unaligned block spans two), else at the first entry.
         let starts = |lines: &[Vec<usize>], padded: usize| {
-            lines.iter().map(|v| v.first().map_or(0, |&lo| lo.min(padded - 8 * blocks)) as u32).collect()
+            let start = |v: &Vec<usize>| {
+                let (Some(&lo), Some(&hi)) = (v.first(), v.last()) else { return 0 };
+                let aligned = lo / 8 * 8;
+                if hi < aligned + 8 * blocks && aligned + 8 * blocks <= padded {
+                    aligned
+                } else {
+                    lo.min(padded - 8 * blocks)
+                }
+            };
+            lines.iter().map(|v| start(v) as u32).collect()
         };
         let entries = |lines: &[Vec<usize>]| {
             let len = lines.iter().map(Vec::len).max().unwrap_or(0);
