@@ -455,6 +455,8 @@ unsafe fn update_marked<V: F64x8>(
 #[derive(Debug, Clone, Copy)]
 struct WindowAt {
     start: usize,
+    /// Blocks of the window (1 to the kernel's B).
+    blocks: usize,
     count: u32,
     truth: u32,
     winner: u32,
@@ -476,11 +478,16 @@ unsafe fn update_windowed<V: F64x8, const B: usize>(
     bw: WindowAt,
 ) -> (LineUpdate, LineUpdate) {
     let byte = |x: u32, m: usize| (x >> (8 * m)) as u8;
+    // Every window has a first block; the others only where the line needs them.
     for m in 0..B {
         // SAFETY: as the caller guarantees.
         unsafe {
-            a.window_block(aw.start + 8 * m, byte(aw.count, m), byte(aw.truth, m), byte(aw.winner, m));
-            b.window_block(bw.start + 8 * m, byte(bw.count, m), byte(bw.truth, m), byte(bw.winner, m));
+            if m == 0 || m < aw.blocks {
+                a.window_block(aw.start + 8 * m, byte(aw.count, m), byte(aw.truth, m), byte(aw.winner, m));
+            }
+            if m == 0 || m < bw.blocks {
+                b.window_block(bw.start + 8 * m, byte(bw.count, m), byte(bw.truth, m), byte(bw.winner, m));
+            }
         }
     }
     (a.finish_window(aw.start), b.finish_window(bw.start))
@@ -978,10 +985,20 @@ impl Learner {
                         let (c0, r0) = (w.col[j] as usize, w.row[i] as usize);
                         let on = self.watch.set as u32;
                         let (cw, rw) = (1u32 << (i - c0), 1u32 << (j - r0));
-                        let ca =
-                            WindowAt { start: c0, count: w.col_bits[j] & !cw, truth: w.col_truth[j] * on, winner: cw };
-                        let ra =
-                            WindowAt { start: r0, count: w.row_bits[i] & !rw, truth: w.row_truth[i] * on, winner: rw };
+                        let ca = WindowAt {
+                            start: c0,
+                            blocks: w.col_blocks[j] as usize,
+                            count: w.col_bits[j] & !cw,
+                            truth: w.col_truth[j] * on,
+                            winner: cw,
+                        };
+                        let ra = WindowAt {
+                            start: r0,
+                            blocks: w.row_blocks[i] as usize,
+                            count: w.row_bits[i] & !rw,
+                            truth: w.row_truth[i] * on,
+                            winner: rw,
+                        };
                         let (cl, rl) =
                             (Line::new(col_at, ist, ct, 0.0, levels), Line::new(row_at, iso, co, 0.0, levels));
                         // SAFETY: as above; the windows lie inside the padded lines and hold every

@@ -9,9 +9,9 @@ use crate::body::{EventTable, Truth};
 /// The widest window of [`LineWindows`], in blocks of 8.
 pub(crate) const MAX_WINDOW_BLOCKS: usize = 4;
 
-/// Every line's support entries within one window of `blocks` whole 8-lane blocks, the same
-/// width for every line: column j's window starts at `col[j]` (row i's at `row[i]`), not
-/// necessarily at a multiple of 8, and lies inside the padded line. The step then updates
+/// Every line's support entries within one window of at most `blocks` whole 8-lane blocks:
+/// column j's window is `col_blocks[j]` blocks from `col[j]` (row i's `row_blocks[i]` from
+/// `row[i]`), not necessarily at a multiple of 8, inside the padded line. The step then updates
 /// exactly those blocks, with no mask to follow, and mirrors only the line's support entries:
 /// `col_entries[j * col_len..][..col_len]` are the rows of column j in the support, repeated
 /// at the end up to the longest column's count (a repeated mirror writes the same value again),
@@ -22,6 +22,8 @@ pub(crate) struct LineWindows {
     pub blocks: usize,
     pub col: Vec<u32>,
     pub row: Vec<u32>,
+    pub col_blocks: Vec<u8>,
+    pub row_blocks: Vec<u8>,
     pub col_len: usize,
     pub row_len: usize,
     pub col_entries: Vec<u32>,
@@ -47,19 +49,17 @@ impl LineWindows {
         if blocks > MAX_WINDOW_BLOCKS || 8 * blocks > ntp.min(nop) {
             return None;
         }
-        // A window starts at a multiple of 8 where one such covers the line's entries (whole
-        // cache lines: an unaligned block spans two), else at the first entry.
-        let starts = |lines: &[Vec<usize>], padded: usize| {
-            let start = |v: &Vec<usize>| {
+        // A line's window has as many blocks as its span needs. It starts at a multiple of 8
+        // where such a window covers the line's entries (whole cache lines: an unaligned block
+        // spans two), else at the first entry.
+        let line_blocks = |lines: &[Vec<usize>]| lines.iter().map(|v| span(v).div_ceil(8).max(1) as u8).collect();
+        let starts = |lines: &[Vec<usize>], nb: &[u8], padded: usize| {
+            let start = |v: &Vec<usize>, nb: usize| {
                 let (Some(&lo), Some(&hi)) = (v.first(), v.last()) else { return 0 };
                 let aligned = lo / 8 * 8;
-                if hi < aligned + 8 * blocks && aligned + 8 * blocks <= padded {
-                    aligned
-                } else {
-                    lo.min(padded - 8 * blocks)
-                }
+                if hi < aligned + 8 * nb && aligned + 8 * nb <= padded { aligned } else { lo.min(padded - 8 * nb) }
             };
-            lines.iter().map(|v| start(v) as u32).collect()
+            lines.iter().zip(nb).map(|(v, &nb)| start(v, nb as usize) as u32).collect()
         };
         let entries = |lines: &[Vec<usize>]| {
             let len = lines.iter().map(Vec::len).max().unwrap_or(0);
@@ -71,7 +71,9 @@ impl LineWindows {
             (len, e)
         };
         let ((col_len, col_entries), (row_len, row_entries)) = (entries(col), entries(row));
-        let (col, row): (Vec<u32>, Vec<u32>) = (starts(col_lines, ntp), starts(row_lines, nop));
+        let (col_blocks, row_blocks): (Vec<u8>, Vec<u8>) = (line_blocks(col_lines), line_blocks(row_lines));
+        let (col, row): (Vec<u32>, Vec<u32>) =
+            (starts(col_lines, &col_blocks, ntp), starts(row_lines, &row_blocks, nop));
         // The bits of a line's window lanes (from `start`) for which `f(index)` holds.
         let bits = |start: u32, f: &dyn Fn(usize) -> bool| {
             (0..8 * blocks).filter(|&e| f(start as usize + e)).fold(0u32, |m, e| m | 1 << e)
@@ -84,6 +86,8 @@ impl LineWindows {
             row_truth: (0..nt).map(|i| bits(row[i], &|l| l < no && truth.is_true(i, l))).collect(),
             col,
             row,
+            col_blocks,
+            row_blocks,
             col_len,
             row_len,
             col_entries,
