@@ -982,23 +982,15 @@ impl Learner {
                         )
                     },
                     (_, Some(w)) => {
-                        let (c0, r0) = (w.col[j] as usize, w.row[i] as usize);
+                        // A line's window, its lanes' bits, and its winner (inside the window).
                         let on = self.watch.set as u32;
-                        let (cw, rw) = (1u32 << (i - c0), 1u32 << (j - r0));
-                        let ca = WindowAt {
-                            start: c0,
-                            blocks: w.col_blocks[j] as usize,
-                            count: w.col_bits[j] & !cw,
-                            truth: w.col_truth[j] * on,
-                            winner: cw,
+                        let at = |start: u32, blocks: u8, bits: u32, truth: u32, winner: usize| {
+                            let w = 1u32 << (winner - start as usize);
+                            let (start, blocks) = (start as usize, blocks as usize);
+                            WindowAt { start, blocks, count: bits & !w, truth: truth * on, winner: w }
                         };
-                        let ra = WindowAt {
-                            start: r0,
-                            blocks: w.row_blocks[i] as usize,
-                            count: w.row_bits[i] & !rw,
-                            truth: w.row_truth[i] * on,
-                            winner: rw,
-                        };
+                        let ca = at(w.col[j], w.col_blocks[j], w.col_bits[j], w.col_truth[j], i);
+                        let ra = at(w.row[i], w.row_blocks[i], w.row_bits[i], w.row_truth[i], j);
                         let (cl, rl) =
                             (Line::new(col_at, ist, ct, 0.0, levels), Line::new(row_at, iso, co, 0.0, levels));
                         // SAFETY: as above; the windows lie inside the padded lines and hold every
