@@ -560,8 +560,9 @@ struct Watch {
     set: bool,
     /// Blocks of a column.
     ntb: usize,
-    col: Vec<u8>,
-    row: Vec<u8>,
+    /// The truth's bits (see [`Truth`]): shared, so a run's watch costs no copy.
+    col: Arc<[u8]>,
+    row: Arc<[u8]>,
 }
 
 impl Watch {
@@ -573,20 +574,14 @@ impl Watch {
             matched: f64::INFINITY,
             set: false,
             ntb,
-            col: vec![0; no * ntb],
-            row: vec![0; nt * nob],
+            col: vec![0; no * ntb].into(),
+            row: vec![0; nt * nob].into(),
         }
     }
 
     fn new(wrong: f64, matched: f64, truth: &Truth) -> Self {
-        let (nt, no) = (truth.nt, truth.no);
-        let (ntb, nob) = (nt.div_ceil(8), no.div_ceil(8));
-        let mut w = Watch { wrong, matched, set: true, ..Watch::none(nt, no) };
-        for (i, j) in truth.pairs() {
-            w.col[j * ntb + i / 8] |= 1 << (i % 8);
-            w.row[i * nob + j / 8] |= 1 << (j % 8);
-        }
-        w
+        let (col, row) = truth.line_bits();
+        Watch { wrong, matched, set: true, ntb: truth.nt.div_ceil(8), col, row }
     }
 
     fn is_true(&self, i: usize, j: usize) -> bool {

@@ -45,26 +45,15 @@ pub struct Matching {
     errors: u64,
     /// Trial at which each true pair first passed `matched`, indexed as `truth.pairs()`.
     binding: Vec<Option<u64>>,
-    /// True o-nodes of each t-node and true t-nodes of each o-node, each with its index in
-    /// `binding`.
-    row_true: Vec<Vec<(usize, usize)>>,
-    col_true: Vec<Vec<(usize, usize)>>,
     /// Whether the learner counts for this metric (see [`Matching::attach`]).
     attached: bool,
 }
 
 impl Matching {
     pub fn new(truth: Truth, th: Thresholds, learner: &Learner) -> Self {
-        let pairs = truth.pairs();
-        let (mut row_true, mut col_true) = (vec![Vec::new(); truth.nt], vec![Vec::new(); truth.no]);
-        for (k, &(i, j)) in pairs.iter().enumerate() {
-            row_true[i].push((j, k));
-            col_true[j].push((i, k));
-        }
-        let mut m =
-            Self { th, binding: vec![None; pairs.len()], truth, errors: 0, row_true, col_true, attached: false };
+        let mut m = Self { th, binding: vec![None; truth.pairs().len()], truth, errors: 0, attached: false };
         m.errors = m.count_all(learner);
-        for (k, &(i, j)) in pairs.iter().enumerate() {
+        for (k, &(i, j)) in m.truth.pairs().iter().enumerate() {
             if learner.weight(i, j) >= th.matched {
                 m.binding[k] = Some(0);
             }
@@ -115,10 +104,10 @@ impl Matching {
     }
 
     fn count_cross(&self, l: &Learner, i: usize, j: Option<usize>) -> u64 {
-        let mut e = self.count_line(l.row(i), &self.row_true[i]);
+        let mut e = self.count_line(l.row(i), self.truth.pairs_of_t(i));
         if let Some(j) = j {
             // Column j without its entry in row i, which the row already counted.
-            e += self.count_line(l.col(j), &self.col_true[j]);
+            e += self.count_line(l.col(j), self.truth.pairs_of_o(j));
             e -= self.th.mismatched(self.truth.is_true(i, j), l.weight(i, j)) as u64;
         }
         e
@@ -154,13 +143,12 @@ impl Matching {
 
     /// Records the true pairs of row `i` and column `j` that reach `matched` at `trial`.
     fn mark_lines(&mut self, l: &Learner, i: usize, j: Option<usize>, trial: u64) {
-        for k in 0..self.row_true[i].len() {
-            let (c, pair) = self.row_true[i][k];
+        let truth = self.truth.clone();
+        for &(c, pair) in truth.pairs_of_t(i) {
             self.mark(pair, l.weight(i, c), trial);
         }
         if let Some(j) = j {
-            for k in 0..self.col_true[j].len() {
-                let (r, pair) = self.col_true[j][k];
+            for &(r, pair) in truth.pairs_of_o(j) {
                 self.mark(pair, l.weight(r, j), trial);
             }
         }

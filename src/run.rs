@@ -111,7 +111,9 @@ pub struct CurveObserver {
 
 impl CurveObserver {
     pub fn new(every: u64, trials: u64) -> Self {
-        Self { every: every.max(1), last: trials, next: Some(0), points: Vec::new() }
+        // Room for every point of a run (up to a bound), so that a run does not regrow it.
+        let points = Vec::with_capacity((trials / every.max(1) + 2).min(4096) as usize);
+        Self { every: every.max(1), last: trials, next: Some(0), points }
     }
 }
 
@@ -269,8 +271,7 @@ pub fn run(
         zero.update(matching.errors(), t);
     };
     let state = State { learner: &learner, matching: &matching };
-    let bindings =
-        |m: &Matching| truth.pairs().into_iter().zip(m.binding_trials()).map(|((i, j), b)| (i, j, *b)).collect();
+    let bindings = |m: &Matching| truth.pairs().iter().zip(m.binding_trials()).map(|(&(i, j), b)| (i, j, *b)).collect();
     match termination {
         Termination::Diverged(at) => Outcome {
             status: crate::run::Status::Diverged,

@@ -392,7 +392,7 @@ proptest! {
                 }
             }
             prop_assert_eq!(m.errors(), m.count_all(&l), "after step {} ({:?})", trial, op);
-            for (b, &(i, j)) in binding.iter_mut().zip(&truth.pairs()) {
+            for (b, &(i, j)) in binding.iter_mut().zip(truth.pairs()) {
                 if b.is_none() && l.weight(i, j) >= th.matched {
                     *b = Some(trial);
                 }

@@ -2,6 +2,8 @@
 //! detection and of each touch without occlusion, plus the ground truth and the cue analysis
 //! that the morphological constraint of §3.2 is stated in.
 
+use std::sync::Arc;
+
 /// Per-trial event probabilities. `p[i * no + j]` is the probability that a trial touches
 /// t-node `i` and detects an occlusion at o-node `j`; `p_none[i]` that it touches `i` and
 /// detects no occlusion. All entries sum to 1.
@@ -79,12 +81,54 @@ pub struct Cues {
 /// strongest one is not a candidate: a round end-effector with volume always leaks a few percent across node boundaries, so no node is strictly unique (see README).
 pub const CUE_THRESHOLD: f64 = 0.15;
 
-/// The true pairing, known to the experimenter only.
+/// The true pairing, known to the experimenter only. Cheap to clone (shared), with the lookups
+/// every run needs built once: the pairs in order, each node's pairs, and each line's truth as
+/// bits for the learner's blocks of 8.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Truth {
     pub nt: usize,
     pub no: usize,
+    data: Arc<TruthData>,
+}
+
+#[derive(Debug, PartialEq)]
+struct TruthData {
     mask: Vec<bool>,
+    pairs: Vec<(usize, usize)>,
+    /// `(o-node, index in pairs)` of t-node i's pairs at `by_t[t_start[i]..t_start[i + 1]]`.
+    t_start: Vec<usize>,
+    by_t: Vec<(usize, usize)>,
+    /// `(t-node, index in pairs)` of o-node j's pairs, likewise.
+    o_start: Vec<usize>,
+    by_o: Vec<(usize, usize)>,
+    /// Bit i % 8 of byte `j * nt.div_ceil(8) + i / 8`: whether (i, j) is true (the columns);
+    /// bit j % 8 of byte `i * no.div_ceil(8) + j / 8` likewise (the rows).
+    col_bits: Arc<[u8]>,
+    row_bits: Arc<[u8]>,
+}
+
+/// Each node's `(other node, index in pairs)`, grouped by node (`node` maps a pair to
+/// `(node, other node)`): the start of every node's group, and the groups.
+fn group(
+    n: usize,
+    pairs: &[(usize, usize)],
+    node: impl Fn(usize, usize) -> (usize, usize),
+) -> (Vec<usize>, Vec<(usize, usize)>) {
+    let mut start = vec![0; n + 1];
+    for &(i, j) in pairs {
+        start[node(i, j).0 + 1] += 1;
+    }
+    for k in 0..n {
+        start[k + 1] += start[k];
+    }
+    let mut next = start.clone();
+    let mut by = vec![(0, 0); pairs.len()];
+    for (k, &(i, j)) in pairs.iter().enumerate() {
+        let (at, other) = node(i, j);
+        by[next[at]] = (other, k);
+        next[at] += 1;
+    }
+    (start, by)
 }
 
 impl Truth {
@@ -93,26 +137,56 @@ impl Truth {
         for (i, j) in pairs {
             mask[i * no + j] = true;
         }
-        Self { nt, no, mask }
+        let pairs: Vec<(usize, usize)> =
+            (0..nt).flat_map(|i| (0..no).map(move |j| (i, j))).filter(|&(i, j)| mask[i * no + j]).collect();
+        let (t_start, by_t) = group(nt, &pairs, |i, j| (i, j));
+        let (o_start, by_o) = group(no, &pairs, |i, j| (j, i));
+        let (ntb, nob) = (nt.div_ceil(8), no.div_ceil(8));
+        let (mut col_bits, mut row_bits) = (vec![0u8; no * ntb], vec![0u8; nt * nob]);
+        for &(i, j) in &pairs {
+            col_bits[j * ntb + i / 8] |= 1 << (i % 8);
+            row_bits[i * nob + j / 8] |= 1 << (j % 8);
+        }
+        let (col_bits, row_bits) = (col_bits.into(), row_bits.into());
+        let data = TruthData { mask, pairs, t_start, by_t, o_start, by_o, col_bits, row_bits };
+        Self { nt, no, data: Arc::new(data) }
     }
 
     #[inline]
     pub fn is_true(&self, i: usize, j: usize) -> bool {
-        self.mask[i * self.no + j]
+        self.data.mask[i * self.no + j]
     }
 
-    pub fn pairs(&self) -> Vec<(usize, usize)> {
-        (0..self.nt).flat_map(|i| (0..self.no).map(move |j| (i, j))).filter(|&(i, j)| self.is_true(i, j)).collect()
+    /// The true pairs in row order (i, then j).
+    pub fn pairs(&self) -> &[(usize, usize)] {
+        &self.data.pairs
+    }
+
+    /// `(o-node, index in pairs())` of t-node `i`'s true pairs.
+    #[inline]
+    pub fn pairs_of_t(&self, i: usize) -> &[(usize, usize)] {
+        &self.data.by_t[self.data.t_start[i]..self.data.t_start[i + 1]]
+    }
+
+    /// `(t-node, index in pairs())` of o-node `j`'s true pairs.
+    #[inline]
+    pub fn pairs_of_o(&self, j: usize) -> &[(usize, usize)] {
+        &self.data.by_o[self.data.o_start[j]..self.data.o_start[j + 1]]
+    }
+
+    /// The columns' and the rows' truth as bits (see `TruthData`), shared.
+    pub(crate) fn line_bits(&self) -> (Arc<[u8]>, Arc<[u8]>) {
+        (self.data.col_bits.clone(), self.data.row_bits.clone())
     }
 
     /// True o-nodes of t-node `i`.
     pub fn of_t(&self, i: usize) -> impl Iterator<Item = usize> + '_ {
-        (0..self.no).filter(move |&j| self.is_true(i, j))
+        self.pairs_of_t(i).iter().map(|&(j, _)| j)
     }
 
     /// True t-nodes of o-node `j`.
     pub fn of_o(&self, j: usize) -> impl Iterator<Item = usize> + '_ {
-        (0..self.nt).filter(move |&i| self.is_true(i, j))
+        self.pairs_of_o(j).iter().map(|&(i, _)| i)
     }
 }
 
