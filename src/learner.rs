@@ -359,9 +359,29 @@ impl<V: F64x8> Line<V> {
     /// As for [`Line::block`], with `b + 8` within the padded line.
     #[inline(always)]
     unsafe fn window_block(&mut self, b: usize, count: u8, truth: u8, winner: u8) {
+        // SAFETY: as the caller guarantees.
+        let (old, s, x) = unsafe { self.window_inputs(b) };
+        // SAFETY: as above.
+        unsafe { self.window_apply(b, (old, s, crate::simd::exp(x)), count, truth, winner) };
+    }
+
+    /// A window block's weights, sums and rate arguments (w - sum) / sigma^2.
+    ///
+    /// # Safety
+    /// As for [`Line::window_block`].
+    #[inline(always)]
+    unsafe fn window_inputs(&self, b: usize) -> (V, V, V) {
         // SAFETY: the block is within the padded line.
         let (old, s) = unsafe { (V::load(self.v.add(b)), V::load(self.sums.add(b))) };
-        let d = crate::simd::exp(old.sub(s).mul(self.scale));
+        (old, s, old.sub(s).mul(self.scale))
+    }
+
+    /// [`Line::window_block`] with the block's rates `d` computed.
+    ///
+    /// # Safety
+    /// As for [`Line::window_block`].
+    #[inline(always)]
+    unsafe fn window_apply(&mut self, b: usize, (old, s, d): (V, V, V), count: u8, truth: u8, winner: u8) {
         let w = V::from_bits(winner);
         self.rate = V::select(w, d, self.rate);
         let new = decayed(old, self.c, V::select(w, V::splat(1.0), d));
@@ -478,15 +498,22 @@ unsafe fn update_windowed<V: F64x8, const B: usize>(
     bw: WindowAt,
 ) -> (LineUpdate, LineUpdate) {
     let byte = |x: u32, m: usize| (x >> (8 * m)) as u8;
-    // Every window has a first block; the others only where the line needs them.
+    // Every window has a first block; the others only where the line needs them. Where both
+    // lines have the block, their exps run in lockstep (`exp2`).
     for m in 0..B {
+        let (pa, pb) = (aw.start + 8 * m, bw.start + 8 * m);
+        let (ha, hb) = (m == 0 || m < aw.blocks, m == 0 || m < bw.blocks);
         // SAFETY: as the caller guarantees.
         unsafe {
-            if m == 0 || m < aw.blocks {
-                a.window_block(aw.start + 8 * m, byte(aw.count, m), byte(aw.truth, m), byte(aw.winner, m));
-            }
-            if m == 0 || m < bw.blocks {
-                b.window_block(bw.start + 8 * m, byte(bw.count, m), byte(bw.truth, m), byte(bw.winner, m));
+            if ha && hb {
+                let ((oa, sa, xa), (ob, sb, xb)) = (a.window_inputs(pa), b.window_inputs(pb));
+                let (da, db) = crate::simd::exp2(xa, xb);
+                a.window_apply(pa, (oa, sa, da), byte(aw.count, m), byte(aw.truth, m), byte(aw.winner, m));
+                b.window_apply(pb, (ob, sb, db), byte(bw.count, m), byte(bw.truth, m), byte(bw.winner, m));
+            } else if ha {
+                a.window_block(pa, byte(aw.count, m), byte(aw.truth, m), byte(aw.winner, m));
+            } else if hb {
+                b.window_block(pb, byte(bw.count, m), byte(bw.truth, m), byte(bw.winner, m));
             }
         }
     }

@@ -52,6 +52,17 @@ pub trait F64x8: Copy {
 
 use crate::fastexp::{LN2_HI, LN2_LO, LOG2E, MAGIC};
 
+/// The Taylor coefficients of exp from 1/2! on, in pairs (1/k!, 1/(k+1)!): Estrin's scheme's
+/// first level is c_k + r c_(k+1).
+const EXP_PAIRS: [(f64, f64); 6] = [
+    (0.5, 1.0 / 6.0),
+    (1.0 / 24.0, 1.0 / 120.0),
+    (1.0 / 720.0, 1.0 / 5_040.0),
+    (1.0 / 40_320.0, 1.0 / 362_880.0),
+    (1.0 / 3_628_800.0, 1.0 / 39_916_800.0),
+    (1.0 / 479_001_600.0, 1.0 / 6_227_020_800.0),
+];
+
 /// exp per lane, the same operations in the same order as [`crate::fastexp::exp`] (and so the
 /// same bits): clamp, Cody-Waite reduction, the degree-13 polynomial in Estrin's form, scaling.
 #[inline(always)]
@@ -65,14 +76,10 @@ pub fn exp<V: F64x8>(x: V) -> V {
     let r2 = r.mul(r);
     let r4 = r2.mul(r2);
     let r8 = r4.mul(r4);
-    let q = |a: f64, b: f64| s(a).add(r.mul(s(b)));
     let q0 = s(1.0).add(r);
-    let q1 = q(0.5, 1.0 / 6.0);
-    let q2 = q(1.0 / 24.0, 1.0 / 120.0);
-    let q3 = q(1.0 / 720.0, 1.0 / 5_040.0);
-    let q4 = q(1.0 / 40_320.0, 1.0 / 362_880.0);
-    let q5 = q(1.0 / 3_628_800.0, 1.0 / 39_916_800.0);
-    let q6 = q(1.0 / 479_001_600.0, 1.0 / 6_227_020_800.0);
+    // (Calls, not `array::map`: map's closure would not inherit the target features.)
+    let q = |k: usize| s(EXP_PAIRS[k].0).add(r.mul(s(EXP_PAIRS[k].1)));
+    let (q1, q2, q3, q4, q5, q6) = (q(0), q(1), q(2), q(3), q(4), q(5));
     let s0 = q0.add(r2.mul(q1));
     let s1 = q2.add(r2.mul(q3));
     let s2 = q4.add(r2.mul(q5));
@@ -80,6 +87,37 @@ pub fn exp<V: F64x8>(x: V) -> V {
     let t1 = s2.add(r4.mul(q6));
     let p = t0.add(r8.mul(t1));
     p.mul(V::exp_scale(t))
+}
+
+/// [`exp`] of two vectors, statement by statement in lockstep, so that the two chains of
+/// dependent operations are interleaved in the instruction stream and overlap in the processor
+/// (one exp's chain is about 60 cycles; the processor can run two at once). The same bits as
+/// two calls of [`exp`].
+#[inline(always)]
+pub fn exp2<V: F64x8>(x: V, y: V) -> (V, V) {
+    let s = V::splat;
+    let (lo, hi) = (s(-709.0), s(710.0));
+    let (x, y) = (lo.max(hi.min(x)), lo.max(hi.min(y)));
+    let (tx, ty) = (x.mul(s(LOG2E)).add(s(MAGIC)), y.mul(s(LOG2E)).add(s(MAGIC)));
+    let (kx, ky) = (tx.sub(s(MAGIC)), ty.sub(s(MAGIC)));
+    let rx = x.sub(kx.mul(s(LN2_HI))).sub(kx.mul(s(LN2_LO)));
+    let ry = y.sub(ky.mul(s(LN2_HI))).sub(ky.mul(s(LN2_LO)));
+    let (rx2, ry2) = (rx.mul(rx), ry.mul(ry));
+    let (rx4, ry4) = (rx2.mul(rx2), ry2.mul(ry2));
+    let (rx8, ry8) = (rx4.mul(rx4), ry4.mul(ry4));
+    let q0 = (s(1.0).add(rx), s(1.0).add(ry));
+    let q = |k: usize| {
+        let (a, b) = EXP_PAIRS[k];
+        (s(a).add(rx.mul(s(b))), s(a).add(ry.mul(s(b))))
+    };
+    let (q1, q2, q3, q4, q5, q6) = (q(0), q(1), q(2), q(3), q(4), q(5));
+    let s0 = (q0.0.add(rx2.mul(q1.0)), q0.1.add(ry2.mul(q1.1)));
+    let s1 = (q2.0.add(rx2.mul(q3.0)), q2.1.add(ry2.mul(q3.1)));
+    let s2 = (q4.0.add(rx2.mul(q5.0)), q4.1.add(ry2.mul(q5.1)));
+    let t0 = (s0.0.add(rx4.mul(s1.0)), s0.1.add(ry4.mul(s1.1)));
+    let t1 = (s2.0.add(rx4.mul(q6.0)), s2.1.add(ry4.mul(q6.1)));
+    let p = (t0.0.add(rx8.mul(t1.0)), t0.1.add(ry8.mul(t1.1)));
+    (p.0.mul(V::exp_scale(tx)), p.1.mul(V::exp_scale(ty)))
 }
 
 /// The mask operations of the implementations whose mask is a byte, one bit a lane (the plain
@@ -508,6 +546,19 @@ mod tests {
             }
             // SAFETY: AVX-512F was detected.
             check(|c| unsafe { e(c) });
+        }
+    }
+
+    /// exp2 is two exps, bit for bit.
+    #[test]
+    fn exp2_is_two_exps() {
+        let v = inputs();
+        for (c, d) in v.chunks_exact(8).zip(v.chunks_exact(8).rev()) {
+            // SAFETY: chunks of 8.
+            let (x, y) = unsafe { (Scalar::load(c.as_ptr()), Scalar::load(d.as_ptr())) };
+            let (a, b) = exp2(x, y);
+            assert_eq!(a.to_array().map(f64::to_bits), exp(x).to_array().map(f64::to_bits));
+            assert_eq!(b.to_array().map(f64::to_bits), exp(y).to_array().map(f64::to_bits));
         }
     }
 
