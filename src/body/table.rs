@@ -91,7 +91,8 @@ pub struct Truth {
     data: Arc<TruthData>,
 }
 
-#[derive(Debug, PartialEq)]
+/// (`Eq`, so that comparing two handles of the same data is a pointer comparison.)
+#[derive(Debug, PartialEq, Eq)]
 struct TruthData {
     mask: Vec<bool>,
     pairs: Vec<(usize, usize)>,
