@@ -787,8 +787,8 @@ impl Learner {
     /// so every rate lies in [0, 1], every loser's factor 1 - eta eta_x (1 - rate) is >= 0, and
     /// a zero loser stays exactly zero, adding nothing to its sum or the counts: skipping it
     /// changes no bit. The step then visits only the blocks its per-line masks mark (a zero
-    /// weight becomes non-zero only as a winner), or, with a [`Support`], gathers the few
-    /// entries that can be non-zero at all. Most weights are zero (pairs that never co-occur
+    /// weight becomes non-zero only as a winner), or, with a [`Support`], each line's window
+    /// of the entries that can be non-zero at all. Most weights are zero (pairs that never co-occur
     /// keep weight 0), so this halves the work and more.
     pub fn skips_zeros(&self) -> bool {
         self.zero_skip && self.k.zeros_stay
@@ -799,8 +799,8 @@ impl Learner {
         self.zero_skip = on;
     }
 
-    /// Lets the steps gather only the entries of `support` in their row and column (see
-    /// [`Support`]) where [`Learner::skips_zeros`]: from zero weights only winners become
+    /// Lets the steps visit only each line's window of `support`'s entries (see [`Support`])
+    /// where [`Learner::skips_zeros`]: from zero weights only winners become
     /// non-zero, so as long as every event lies in the support, every other weight is zero. A
     /// step outside it (or random initial weights) turns this off for good. Call before the
     /// first step and before [`Learner::set_watch`], which checks that both have the same truth.
@@ -811,7 +811,7 @@ impl Learner {
         self.support = Some(support);
     }
 
-    /// Whether the next step may gather the support's entries (see [`Learner::set_support`]).
+    /// Whether the next step may use the support's windows (see [`Learner::set_support`]).
     pub fn uses_support(&self) -> bool {
         self.support.is_some() && self.within_support && self.skips_zeros()
     }
