@@ -39,7 +39,8 @@ pub trait F64x8: Copy {
     fn from_bits(bits: u8) -> Self::Mask;
     /// `if m { a } else { b }` per lane.
     fn select(m: Self::Mask, a: Self, b: Self) -> Self;
-    /// exp's scaling 2^k from `t = x * log2(e) + MAGIC` (k + 1023 in the exponent field; k = bits(t) - bits(MAGIC) lies in [-1023, 1024] for the clamped x).
+    /// exp's scaling 2^k from `t = x * log2(e) + MAGIC`: k + 1023 in the exponent field, where
+    /// k = bits(t) - bits(MAGIC) lies in [-1023, 1024] for the clamped x.
     fn exp_scale(t: Self) -> Self;
     fn to_array(self) -> [f64; 8];
     /// Lane `k` (< 8).
