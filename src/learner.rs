@@ -214,16 +214,16 @@ fn tally<V: F64x8>(out: &mut LineUpdate, count: V::Mask, truth: V::Mask, lo: V, 
 }
 
 /// [`tally`] for the zero-skip regime, where losers only move down (their factor lies in
-/// [0, 1]): a lane's status can change only if it drops below `wrong` or below `matched`, which
-/// is rare, so the exact tally runs only for the blocks where some lane did (the others add as
-/// much before as after, which does not change the difference the counts are for).
+/// [0, 1]): a lane's status can change only if it drops below its level (`wrong`, or `matched`
+/// for a true pair), which is rare, so the exact tally runs only for the blocks where some lane
+/// has its level between its new and its old weight (the others add as much before as after,
+/// which does not change the difference the counts are for). Two comparisons a block.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)] // the block's state, as for `tally`
 fn tally_falling<V: F64x8>(out: &mut LineUpdate, count: V::Mask, bits: u8, wrong: V, matched: V, old: V, new: V) {
-    let fell_wrong = V::and_not(new.le(wrong), old.le(wrong));
-    let fell_matched = V::and_not(matched.le(old), matched.le(new));
-    if V::any(V::and(count, V::or(fell_wrong, fell_matched))) {
-        let truth = V::from_bits(bits);
+    let truth = V::from_bits(bits);
+    let level = V::select(truth, matched, wrong);
+    if V::any(V::and(count, V::and(new.le(level), level.le(old)))) {
         let (lo, hi) = levels(truth, wrong, matched);
         tally(out, count, truth, lo, hi, old, new);
     }
