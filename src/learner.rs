@@ -327,14 +327,33 @@ impl<V: F64x8> Line<V> {
         let mut count = live;
         if has_winner {
             // The winner's own rate, for its update (eq. 3); 1 for the loop.
-            self.out.winner_rate = d.to_array()[self.winner - b];
+            self.out.winner_rate = d.lane(self.winner - b);
             let w = lane::<V>(self.winner - b);
             d = V::select(w, one, d);
             count = V::and_not(live, w);
         }
         let new = if RULE == DELTA { old.sub(self.c.mul(one.sub(d)).mul(self.delta)) } else { decayed(old, self.c, d) };
-        let change = new.sub(old);
         // SAFETY: as above.
+        unsafe { self.commit::<FALLING>(b, (old, s, new), live, count, bits) };
+    }
+
+    /// Stores a block's new weights and sums, adds its changes, checks the bound for the `live`
+    /// lanes and counts the mismatched lanes of `count` (`bits`: the true ones), exactly
+    /// (`FALLING` false) or with [`tally_falling`]'s quick check.
+    ///
+    /// # Safety
+    /// As for the block that calls it.
+    #[inline(always)]
+    unsafe fn commit<const FALLING: bool>(
+        &mut self,
+        b: usize,
+        (old, s, new): (V, V, V),
+        live: V::Mask,
+        count: V::Mask,
+        bits: u8,
+    ) {
+        let change = new.sub(old);
+        // SAFETY: as the caller guarantees.
         unsafe {
             new.store(self.v.add(b));
             s.add(change).store(self.sums.add(b));
@@ -385,15 +404,8 @@ impl<V: F64x8> Line<V> {
         let w = V::from_bits(winner);
         self.rate = V::select(w, d, self.rate);
         let new = decayed(old, self.c, V::select(w, V::splat(1.0), d));
-        let change = new.sub(old);
-        // SAFETY: as above.
-        unsafe {
-            new.store(self.v.add(b));
-            s.add(change).store(self.sums.add(b));
-        }
-        self.acc = self.acc.add(change);
-        self.bad = V::or(self.bad, V::and_not(V::first(8), new.abs().le(V::splat(DIVERGENCE_BOUND))));
-        tally_falling(&mut self.out, V::from_bits(count), truth, self.wrong, self.matched, old, new);
+        // SAFETY: as the caller guarantees.
+        unsafe { self.commit::<true>(b, (old, s, new), V::first(8), V::from_bits(count), truth) };
     }
 
     /// [`Line::finish`] of a window starting at `start`: lane k of the accumulator holds the
@@ -401,9 +413,8 @@ impl<V: F64x8> Line<V> {
     #[inline(always)]
     fn finish_window(mut self, start: usize) -> LineUpdate {
         self.out.winner_rate = self.rate.lane(self.winner.wrapping_sub(start) % 8);
-        self.out.bad = V::count(self.bad) > 0;
-        self.out.change = self.acc.rotate(start % 8).tree();
-        self.out
+        self.acc = self.acc.rotate(start % 8);
+        self.finish()
     }
 
     #[inline(always)]
@@ -992,16 +1003,15 @@ impl Learner {
         let rule = if K == LINES { p.rule } else { Rule::SelfDecay };
         let (c, r, delta) = match rule {
             Rule::SelfDecay | Rule::Hebbian => {
+                let lines = move || (Line::new(col_at, ist, ct, 0.0, levels), Line::new(row_at, iso, co, 0.0, levels));
                 let (c, r) = match (rule, windows) {
                     // (Only one of these arms is reachable in each copy of the step.)
                     // SAFETY (all three): col and rows hold ntp values, row and cols nop values;
                     // the column is not the row (different matrices), and neither overlaps the
                     // sums; the truth bytes were checked above.
                     (Rule::Hebbian, _) => unsafe {
-                        update_lines::<V, HEBBIAN>(
-                            Line::new(col_at, ist, ct, 0.0, levels),
-                            Line::new(row_at, iso, co, 0.0, levels),
-                        )
+                        let (cl, rl) = lines();
+                        update_lines::<V, HEBBIAN>(cl, rl)
                     },
                     (_, Some(w)) => {
                         // A line's window, its lanes' bits, and its winner (inside the window).
@@ -1013,10 +1023,9 @@ impl Learner {
                         };
                         let ca = at(w.col[j], w.col_blocks[j], w.col_bits[j], w.col_truth[j], i);
                         let ra = at(w.row[i], w.row_blocks[i], w.row_bits[i], w.row_truth[i], j);
-                        let (cl, rl) =
-                            (Line::new(col_at, ist, ct, 0.0, levels), Line::new(row_at, iso, co, 0.0, levels));
+                        let (cl, rl) = lines();
                         // SAFETY: as above; the windows lie inside the padded lines and hold every
-                        // non-zero weight of theirs, and the truth bytes have one byte to spare.
+                        // non-zero weight of theirs.
                         unsafe {
                             match K - WINDOWED {
                                 0 => update_windowed::<V, 1>(cl, ca, rl, ra),
@@ -1028,20 +1037,12 @@ impl Learner {
                     }
                     (_, None) if let Some((cb, rb)) = marked => {
                         // SAFETY: as above; the marked blocks hold every non-zero weight.
-                        unsafe {
-                            update_marked::<V>(
-                                Line::new(col_at, ist, ct, 0.0, levels),
-                                cb,
-                                Line::new(row_at, iso, co, 0.0, levels),
-                                rb,
-                            )
-                        }
+                        let (cl, rl) = lines();
+                        unsafe { update_marked::<V>(cl, cb, rl, rb) }
                     }
                     (_, None) => unsafe {
-                        update_lines::<V, DECAY>(
-                            Line::new(col_at, ist, ct, 0.0, levels),
-                            Line::new(row_at, iso, co, 0.0, levels),
-                        )
+                        let (cl, rl) = lines();
+                        update_lines::<V, DECAY>(cl, rl)
                     },
                 };
                 let delta = p.eta * (c.winner_rate * r.winner_rate - wij);

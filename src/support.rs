@@ -37,13 +37,12 @@ pub(crate) struct LineWindows {
 const _: () = assert!(8 * MAX_WINDOW_BLOCKS <= 32, "a window's lanes are the bits of a u32");
 
 impl LineWindows {
-    /// The windows of lines with these support entries (`col[j]`: the rows of column j), if
+    /// The windows of lines with these support entries (`col_lines[j]`: the rows of column j), if
     /// every line's entries fit in [`MAX_WINDOW_BLOCKS`] blocks that fit in both padded lines.
-    fn new(col: &[Vec<usize>], row: &[Vec<usize>], truth: &Truth) -> Option<Self> {
+    fn new(col_lines: &[Vec<usize>], row_lines: &[Vec<usize>], truth: &Truth) -> Option<Self> {
         let (nt, no) = (truth.nt, truth.no);
-        let (col_lines, row_lines) = (col, row);
         let span = |v: &Vec<usize>| v.last().map_or(0, |&hi| hi - v[0] + 1);
-        let widest = col.iter().chain(row).map(span).max()?;
+        let widest = col_lines.iter().chain(row_lines).map(span).max()?;
         let blocks = widest.div_ceil(8).max(1);
         let (ntp, nop) = (nt.next_multiple_of(8), no.next_multiple_of(8));
         if blocks > MAX_WINDOW_BLOCKS || 8 * blocks > ntp.min(nop) {
@@ -70,7 +69,7 @@ impl LineWindows {
             }
             (len, e)
         };
-        let ((col_len, col_entries), (row_len, row_entries)) = (entries(col), entries(row));
+        let ((col_len, col_entries), (row_len, row_entries)) = (entries(col_lines), entries(row_lines));
         let (col_blocks, row_blocks): (Vec<u8>, Vec<u8>) = (line_blocks(col_lines), line_blocks(row_lines));
         let (col, row): (Vec<u32>, Vec<u32>) =
             (starts(col_lines, &col_blocks, ntp), starts(row_lines, &row_blocks, nop));
