@@ -44,7 +44,8 @@ fn event_sampling(b: Bencher, body: &str) {
 fn whole_run(body: &str, trials: u64) -> (EventSource, crossanchor::body::Truth, RunPlan) {
     let body = BodySpec::new(body.parse::<BodyKind>().unwrap()).build().unwrap();
     let plan = RunPlan { trials, early_stop: None, thresholds: Thresholds::default() };
-    (EventSource::Table(TableSampler::new(&body.table(), &body.truth())), body.truth(), plan)
+    let truth = body.truth();
+    (EventSource::Table(TableSampler::new(&body.table(), &truth)), truth, plan)
 }
 
 #[divan::bench(args = ["slide1d", "arm2d"], sample_count = 20)]

@@ -63,12 +63,13 @@ fn table_steps(kind: BodyKind, n: usize, count: u64) -> Result<Row> {
     spec.set("nt", n as f64)?;
     spec.set("no", n as f64)?;
     let body = spec.build()?;
-    let s = TableSampler::new(&body.table(), &body.truth());
+    let truth = body.truth();
+    let s = TableSampler::new(&body.table(), &truth);
     let mut rng = event_rng(n as u64);
     // A ring of 2^16 events, replayed: the table's distribution without its memory traffic.
     let ev: Vec<(usize, usize)> = (0..1 << 16).map(|_| s.event(&mut rng)).collect();
     let p = LearnerParams { eta: if kind == BodyKind::Slide1d { 0.2 } else { 0.1 }, ..params() };
-    Ok(timed_steps(&format!("learner step ({kind} events)"), p, &body.truth(), Some(s.support()), &ev, count))
+    Ok(timed_steps(&format!("learner step ({kind} events)"), p, &truth, Some(s.support()), &ev, count))
 }
 
 /// `count` steps over the events `ev`, counting the matching error of `truth` as runs do, with
@@ -113,8 +114,8 @@ fn runs(kind: BodyKind, n: usize, trials: u64, count: u64, threads: usize) -> Re
     spec.set("nt", n as f64)?;
     spec.set("no", n as f64)?;
     let body = spec.build()?;
-    let src = EventSource::Table(TableSampler::new(&body.table(), &body.truth()));
     let truth = body.truth();
+    let src = EventSource::Table(TableSampler::new(&body.table(), &truth));
     let plan = RunPlan { trials, early_stop: None, thresholds: Thresholds::default() };
     let p = LearnerParams { eta: if kind == BodyKind::Slide1d { 0.2 } else { 0.1 }, ..params() };
     let t = Instant::now();

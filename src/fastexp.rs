@@ -10,6 +10,8 @@ pub(crate) const LOG2E: f64 = std::f64::consts::LOG2_E;
 /// ln 2 split so that `k * LN2_HI` is exact for |k| < 2^11.
 pub(crate) const LN2_HI: f64 = f64::from_bits(0x3fe6_2e42_fee0_0000);
 pub(crate) const LN2_LO: f64 = f64::from_bits(0x3dea_39ef_3579_3c76);
+/// exp's arguments are clamped to this range (see [`exp`]).
+pub(crate) const EXP_CLAMP: (f64, f64) = (-709.0, 710.0);
 /// 1.5 * 2^52: adding it rounds to the nearest integer, kept in the low mantissa bits.
 pub(crate) const MAGIC: f64 = 6_755_399_441_055_744.0;
 
@@ -22,7 +24,7 @@ pub(crate) const MAGIC: f64 = 6_755_399_441_055_744.0;
 /// x ≈ 709.44, where libm's overflows from 709.78). NaN stays NaN.
 #[inline(always)]
 pub fn exp(x: f64) -> f64 {
-    let x = x.clamp(-709.0, 710.0);
+    let x = x.clamp(EXP_CLAMP.0, EXP_CLAMP.1);
     let t = x * LOG2E + MAGIC;
     let k = t - MAGIC;
     let r = (x - k * LN2_HI) - k * LN2_LO;

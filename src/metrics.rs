@@ -135,21 +135,20 @@ impl Matching {
         }
     }
 
-    fn mark(&mut self, pair: usize, w: f64, trial: u64) {
-        if self.binding[pair].is_none() && w >= self.th.matched {
-            self.binding[pair] = Some(trial);
-        }
-    }
-
     /// Records the true pairs of row `i` and column `j` that reach `matched` at `trial`.
     fn mark_lines(&mut self, l: &Learner, i: usize, j: Option<usize>, trial: u64) {
-        let truth = self.truth.clone();
+        let Self { truth, binding, th, .. } = self;
+        let mut mark = |pair: usize, w: f64| {
+            if binding[pair].is_none() && w >= th.matched {
+                binding[pair] = Some(trial);
+            }
+        };
         for &(c, pair) in truth.pairs_of_t(i) {
-            self.mark(pair, l.weight(i, c), trial);
+            mark(pair, l.weight(i, c));
         }
         if let Some(j) = j {
             for &(r, pair) in truth.pairs_of_o(j) {
-                self.mark(pair, l.weight(r, j), trial);
+                mark(pair, l.weight(r, j));
             }
         }
     }

@@ -51,7 +51,7 @@ pub trait F64x8: Copy {
     fn tree(self) -> f64;
 }
 
-use crate::fastexp::{LN2_HI, LN2_LO, LOG2E, MAGIC};
+use crate::fastexp::{EXP_CLAMP, LN2_HI, LN2_LO, LOG2E, MAGIC};
 
 /// The Taylor coefficients of exp from 1/2! on, in pairs (1/k!, 1/(k+1)!): Estrin's scheme's
 /// first level is c_k + r c_(k+1).
@@ -66,28 +66,10 @@ const EXP_PAIRS: [(f64, f64); 6] = [
 
 /// exp per lane, the same operations in the same order as [`crate::fastexp::exp`] (and so the
 /// same bits): clamp, Cody-Waite reduction, the degree-13 polynomial in Estrin's form, scaling.
+/// It is the first half of [`exp2`] (the compiler drops the second, the same computation).
 #[inline(always)]
 pub fn exp<V: F64x8>(x: V) -> V {
-    let s = V::splat;
-    // f64::clamp, NaN kept: min(hi, x) is x for NaN, and so is max(lo, .).
-    let x = s(-709.0).max(s(710.0).min(x));
-    let t = x.mul(s(LOG2E)).add(s(MAGIC));
-    let k = t.sub(s(MAGIC));
-    let r = x.sub(k.mul(s(LN2_HI))).sub(k.mul(s(LN2_LO)));
-    let r2 = r.mul(r);
-    let r4 = r2.mul(r2);
-    let r8 = r4.mul(r4);
-    let q0 = s(1.0).add(r);
-    // (Calls, not `array::map`: map's closure would not inherit the target features.)
-    let q = |k: usize| s(EXP_PAIRS[k].0).add(r.mul(s(EXP_PAIRS[k].1)));
-    let (q1, q2, q3, q4, q5, q6) = (q(0), q(1), q(2), q(3), q(4), q(5));
-    let s0 = q0.add(r2.mul(q1));
-    let s1 = q2.add(r2.mul(q3));
-    let s2 = q4.add(r2.mul(q5));
-    let t0 = s0.add(r4.mul(s1));
-    let t1 = s2.add(r4.mul(q6));
-    let p = t0.add(r8.mul(t1));
-    p.mul(V::exp_scale(t))
+    exp2(x, x).0
 }
 
 /// [`exp`] of two vectors, statement by statement in lockstep, so that the two chains of
@@ -97,7 +79,8 @@ pub fn exp<V: F64x8>(x: V) -> V {
 #[inline(always)]
 pub fn exp2<V: F64x8>(x: V, y: V) -> (V, V) {
     let s = V::splat;
-    let (lo, hi) = (s(-709.0), s(710.0));
+    // f64::clamp, NaN kept: min(hi, x) is x for NaN, and so is max(lo, .).
+    let (lo, hi) = (s(EXP_CLAMP.0), s(EXP_CLAMP.1));
     let (x, y) = (lo.max(hi.min(x)), lo.max(hi.min(y)));
     let (tx, ty) = (x.mul(s(LOG2E)).add(s(MAGIC)), y.mul(s(LOG2E)).add(s(MAGIC)));
     let (kx, ky) = (tx.sub(s(MAGIC)), ty.sub(s(MAGIC)));

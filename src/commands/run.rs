@@ -40,7 +40,7 @@ pub fn run(a: &RunArgs) -> Result<()> {
     let source = if a.direct {
         EventSource::Direct(body.clone())
     } else {
-        EventSource::Table(TableSampler::new(&body.table(), &body.truth()))
+        EventSource::Table(TableSampler::new(&body.table(), &truth))
     };
     let (res, learner) = run_with_learner(&source, &truth, params, &plan, seed);
     let mut out = String::new();
