@@ -90,11 +90,8 @@ pub fn exp2<V: F64x8>(x: V, y: V) -> (V, V) {
     let (rx4, ry4) = (rx2.mul(rx2), ry2.mul(ry2));
     let (rx8, ry8) = (rx4.mul(rx4), ry4.mul(ry4));
     let q0 = (s(1.0).add(rx), s(1.0).add(ry));
-    let q = |k: usize| {
-        let (a, b) = EXP_PAIRS[k];
-        (s(a).add(rx.mul(s(b))), s(a).add(ry.mul(s(b))))
-    };
-    let (q1, q2, q3, q4, q5, q6) = (q(0), q(1), q(2), q(3), q(4), q(5));
+    let (q1, q2, q3) = (pair(EXP_PAIRS[0], rx, ry), pair(EXP_PAIRS[1], rx, ry), pair(EXP_PAIRS[2], rx, ry));
+    let (q4, q5, q6) = (pair(EXP_PAIRS[3], rx, ry), pair(EXP_PAIRS[4], rx, ry), pair(EXP_PAIRS[5], rx, ry));
     let s0 = (q0.0.add(rx2.mul(q1.0)), q0.1.add(ry2.mul(q1.1)));
     let s1 = (q2.0.add(rx2.mul(q3.0)), q2.1.add(ry2.mul(q3.1)));
     let s2 = (q4.0.add(rx2.mul(q5.0)), q4.1.add(ry2.mul(q5.1)));
@@ -102,6 +99,16 @@ pub fn exp2<V: F64x8>(x: V, y: V) -> (V, V) {
     let t1 = (s2.0.add(rx4.mul(q6.0)), s2.1.add(ry4.mul(q6.1)));
     let p = (t0.0.add(rx8.mul(t1.0)), t0.1.add(ry8.mul(t1.1)));
     (p.0.mul(V::exp_scale(tx)), p.1.mul(V::exp_scale(ty)))
+}
+
+/// Estrin's first level c_k + r c_(k+1) for two vectors. A function, not a closure inside
+/// [`exp2`]: a closure is not always inlined, and out of line it lacks the caller's target
+/// features, so every intrinsic in it becomes a call (the AVX2 step took 10x as long; the same
+/// holds for `array::map`).
+#[inline(always)]
+fn pair<V: F64x8>((a, b): (f64, f64), x: V, y: V) -> (V, V) {
+    let s = V::splat;
+    (s(a).add(x.mul(s(b))), s(a).add(y.mul(s(b))))
 }
 
 /// The mask operations of the implementations whose mask is a byte, one bit a lane (the plain
@@ -422,8 +429,12 @@ mod x86 {
                 let b = _mm256_set1_epi64x(bits as i64);
                 let lo = _mm256_set_epi64x(8, 4, 2, 1);
                 let hi = _mm256_set_epi64x(128, 64, 32, 16);
-                let m = |sel| _mm256_castsi256_pd(_mm256_cmpeq_epi64(_mm256_and_si256(b, sel), sel));
-                (m(lo), m(hi))
+                macro_rules! m {
+                    ($sel:expr) => {
+                        _mm256_castsi256_pd(_mm256_cmpeq_epi64(_mm256_and_si256(b, $sel), $sel))
+                    };
+                }
+                (m!(lo), m!(hi))
             }
         }
         #[inline(always)]
