@@ -5,6 +5,7 @@
 
 use crate::body::{BodyKind, BodySpec, Truth};
 use crate::error::{Error, Result};
+use crate::fastexp::Isa;
 use crate::learner::{Learner, LearnerParams};
 use crate::metrics::Thresholds;
 use crate::run::{RunPlan, event_rng, run, run_seed};
@@ -53,12 +54,13 @@ fn steps(n: usize, count: u64) -> Row {
     let mut rng = event_rng(n as u64);
     let ev: Vec<(usize, usize)> = (0..4096).map(|_| (rng.random_range(0..n), rng.random_range(0..n))).collect();
     let diagonal = Truth::from_pairs(n, n, (0..n).map(|k| (k, k)));
-    timed_steps("learner step (random events)", params(), &diagonal, None, &ev, count)
+    timed_steps("learner step (random events)", params(), &diagonal, None, &ev, count, None)
 }
 
 /// Learner steps alone on events drawn from `body`'s own event table (so with its sparsity),
-/// one thread: the step's share of a run's time per event.
-fn table_steps(kind: BodyKind, n: usize, count: u64) -> Result<Row> {
+/// one thread: the step's share of a run's time per event; on the kernels of `isa` where given
+/// (else the dispatched ones).
+fn table_steps(kind: BodyKind, n: usize, count: u64, isa: Option<Isa>) -> Result<Row> {
     let mut spec = BodySpec::new(kind);
     spec.set("nt", n as f64)?;
     spec.set("no", n as f64)?;
@@ -69,7 +71,11 @@ fn table_steps(kind: BodyKind, n: usize, count: u64) -> Result<Row> {
     // A ring of 2^16 events, replayed: the table's distribution without its memory traffic.
     let ev: Vec<(usize, usize)> = (0..1 << 16).map(|_| s.event(&mut rng)).collect();
     let p = LearnerParams { eta: if kind == BodyKind::Slide1d { 0.2 } else { 0.1 }, ..params() };
-    Ok(timed_steps(&format!("learner step ({kind} events)"), p, &truth, Some(s.support()), &ev, count))
+    let label = match isa {
+        Some(isa) => format!("learner step ({kind} events, {} kernels)", isa.name()),
+        None => format!("learner step ({kind} events)"),
+    };
+    Ok(timed_steps(&label, p, &truth, Some(s.support()), &ev, count, isa))
 }
 
 /// `count` steps over the events `ev`, counting the matching error of `truth` as runs do, with
@@ -81,9 +87,13 @@ fn timed_steps(
     support: Option<&Arc<Support>>,
     ev: &[(usize, usize)],
     count: u64,
+    isa: Option<Isa>,
 ) -> Row {
     let n = truth.nt;
     let mut l = Learner::new(n, truth.no, p);
+    if let Some(isa) = isa {
+        l.set_isa(isa);
+    }
     if let Some(s) = support {
         l.set_support(s.clone());
     }
@@ -306,8 +316,14 @@ pub fn bench(quick: bool) -> Result<(Vec<Row>, Vec<MemoryRow>)> {
     for n in [10, 25, 50, 100] {
         rows.push(best_of(reps, || Ok(steps(n, 2_000_000 * k / (n as u64 / 10).max(1))), |r| r.seconds)?);
     }
-    rows.push(best_of(reps, || table_steps(BodyKind::Slide1d, 10, 1_000_000 * k), |r| r.seconds)?);
-    rows.push(best_of(reps, || table_steps(BodyKind::Arm2d, 25, 1_000_000 * k), |r| r.seconds)?);
+    rows.push(best_of(reps, || table_steps(BodyKind::Slide1d, 10, 1_000_000 * k, None), |r| r.seconds)?);
+    rows.push(best_of(reps, || table_steps(BodyKind::Arm2d, 25, 1_000_000 * k, None), |r| r.seconds)?);
+    // The narrower kernels this processor also runs (a cluster's nodes may have only those).
+    for isa in [Isa::Avx2, Isa::Baseline].into_iter().filter(|&i| i.available() && i != crate::fastexp::isa()) {
+        for (kind, n) in [(BodyKind::Slide1d, 10), (BodyKind::Arm2d, 25)] {
+            rows.push(best_of(reps, || table_steps(kind, n, 300_000 * k, Some(isa)), |r| r.seconds)?);
+        }
+    }
     rows.push(scaled(reps, |t| runs(BodyKind::Slide1d, 10, 4_000, 2_000 * k, t))?);
     rows.push(scaled(reps, |t| runs(BodyKind::Arm2d, 25, 100_000, 400 * k, t))?);
     // Cost per event against the network size, and total time against runs x trials.

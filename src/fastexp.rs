@@ -67,6 +67,31 @@ pub enum Isa {
     Avx512,
 }
 
+impl Isa {
+    pub fn name(self) -> &'static str {
+        match self {
+            Isa::Baseline => "baseline",
+            Isa::Avx2 => "AVX2",
+            Isa::Avx512 => "AVX-512",
+        }
+    }
+
+    /// Whether this processor can run the kernels of this instruction set.
+    pub fn available(self) -> bool {
+        match self {
+            Isa::Baseline => true,
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx2 => std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("popcnt"),
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx512 => {
+                std::arch::is_x86_feature_detected!("avx512f") && std::arch::is_x86_feature_detected!("popcnt")
+            }
+            #[cfg(not(target_arch = "x86_64"))]
+            _ => false,
+        }
+    }
+}
+
 /// The instruction set chosen for this process (once): the widest the processor has, or a
 /// narrower one named by `CROSSANCHOR_SIMD` (`baseline` or `avx2`), for testing that every
 /// instruction set gives the same bits.
@@ -77,15 +102,11 @@ pub fn isa() -> Isa {
         if cap == "baseline" {
             return Isa::Baseline;
         }
-        #[cfg(target_arch = "x86_64")]
-        {
-            use std::arch::is_x86_feature_detected as has;
-            if cap != "avx2" && has!("avx512f") && has!("popcnt") {
-                return Isa::Avx512;
-            }
-            if has!("avx2") && has!("popcnt") {
-                return Isa::Avx2;
-            }
+        if cap != "avx2" && Isa::Avx512.available() {
+            return Isa::Avx512;
+        }
+        if Isa::Avx2.available() {
+            return Isa::Avx2;
         }
         Isa::Baseline
     })

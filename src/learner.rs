@@ -710,6 +710,11 @@ pub struct Learner {
     within_support: bool,
     /// See [`Learner::skips_zeros`].
     zero_skip: bool,
+    /// The blocks of the support's windows while the steps use them, else 0 (see
+    /// [`Learner::uses_support`]): the step's kernel choice in one byte.
+    windowed: u8,
+    /// The instruction set of the kernels (see [`crate::fastexp::isa`]).
+    isa: crate::fastexp::Isa,
     /// Bit b of `col_blocks[j]` (`row_blocks[i]`): block b of column j (row i) may hold a
     /// non-zero weight. A zero weight only becomes non-zero as a winner, so every step marks
     /// its winner; networks of more than 512 nodes a side have none (see [`Learner::skips_zeros`]).
@@ -735,6 +740,8 @@ impl Learner {
             support: None,
             within_support: true,
             zero_skip: true,
+            windowed: 0,
+            isa: crate::fastexp::isa(),
             col_blocks: if masks_fit(nt, no) { vec![0; no] } else { Vec::new() },
             row_blocks: if masks_fit(nt, no) { vec![0; nt] } else { Vec::new() },
         }
@@ -752,6 +759,7 @@ impl Learner {
                 }
             }
             l.within_support = false;
+            l.refresh_windowed();
             l.col_blocks.fill(u64::MAX >> (64 - nt.div_ceil(8).clamp(1, 64)));
             l.row_blocks.fill(u64::MAX >> (64 - no.div_ceil(8).clamp(1, 64)));
             l.resum();
@@ -793,6 +801,21 @@ impl Learner {
         self.wt.col_as_slice(i)
     }
 
+    /// The instruction set of the kernels: [`crate::fastexp::isa`] unless set.
+    pub fn isa(&self) -> crate::fastexp::Isa {
+        self.isa
+    }
+
+    /// Runs the kernels on `isa` (every instruction set gives the same bits; this is for
+    /// comparing their speed and their results within one process).
+    ///
+    /// # Panics
+    /// If this processor lacks `isa`.
+    pub fn set_isa(&mut self, isa: crate::fastexp::Isa) {
+        assert!(isa.available(), "this processor cannot run the {} kernels", isa.name());
+        self.isa = isa;
+    }
+
     /// Whether a step may skip zero losers. Under self-decay with eta eta_t <= 1 and
     /// eta eta_o <= 1 (and initial weights >= 0, as every `init` gives) all weights stay >= 0,
     /// so every rate lies in [0, 1], every loser's factor 1 - eta eta_x (1 - rate) is >= 0, and
@@ -808,6 +831,7 @@ impl Learner {
     /// Turns every zero skip off (for testing that it changes nothing).
     pub fn set_zero_skip(&mut self, on: bool) {
         self.zero_skip = on;
+        self.refresh_windowed();
     }
 
     /// Lets the steps visit only each line's window of `support`'s entries (see [`Support`])
@@ -820,6 +844,16 @@ impl Learner {
         assert_eq!(self.steps, 0, "set_support before the first step");
         assert!(!self.watch.set, "set_support before set_watch");
         self.support = Some(support);
+        self.refresh_windowed();
+    }
+
+    /// Sets [`Learner::windowed`](Self) from the support, its windows and the zero skip.
+    fn refresh_windowed(&mut self) {
+        let windows = self.support.as_deref().and_then(Support::windows);
+        self.windowed = match windows {
+            Some(w) if self.uses_support() => w.blocks as u8,
+            _ => 0,
+        };
     }
 
     /// Whether the next step may use the support's windows (see [`Learner::set_support`]).
@@ -889,10 +923,11 @@ impl Learner {
     /// is computed from W as it stands at the start of the step. Column `j` of W and row `i`
     /// (column `i` of Wt) are contiguous; the other copy of each is mirrored afterwards.
     pub fn step(&mut self, i: usize, j: usize) {
-        use crate::fastexp::{Isa, isa};
+        use crate::fastexp::Isa;
         let (nt, no) = (self.nt(), self.no());
         assert!(i < nt && j < no, "event ({i}, {j}) outside a {nt} x {no} network");
         let kernel = self.kernel(i, j);
+        let isa = self.isa;
         // Each kernel on each instruction set is its own function: one function holding them all
         // spilled most of its registers.
         macro_rules! on {
@@ -907,30 +942,35 @@ impl Learner {
                 }
             };
         }
-        match isa() {
+        match isa {
             #[cfg(target_arch = "x86_64")]
-            // SAFETY: the feature was detected at run time.
+            // SAFETY: `self.isa` is always available here (`isa()` or the check of `set_isa`).
             Isa::Avx512 => unsafe { on!(step_avx512) },
             #[cfg(target_arch = "x86_64")]
-            // SAFETY: the feature was detected at run time.
+            // SAFETY: `self.isa` is always available here (`isa()` or the check of `set_isa`).
             Isa::Avx2 => unsafe { on!(step_avx2) },
             _ => on!(step_generic),
         }
     }
 
     /// Which kernel the step at (i, j) takes (see [`Kernel`]).
-    #[inline]
+    #[inline(always)]
     fn kernel(&mut self, i: usize, j: usize) -> Kernel {
+        if self.windowed != 0 {
+            if let Some(s) = &self.support
+                && s.contains(i, j)
+            {
+                return Kernel::Windowed(self.windowed as usize);
+            }
+            self.within_support = false;
+            self.refresh_windowed();
+        }
         if !self.skips_zeros() {
             return Kernel::Lines;
         }
-        if self.uses_support() {
-            let support = self.support.as_deref().expect("uses_support");
-            if !support.contains(i, j) {
-                self.within_support = false;
-            } else if let Some(w) = support.windows() {
-                return Kernel::Windowed(w.blocks);
-            }
+        // (A support without windows only needs its `within_support` kept.)
+        if self.uses_support() && !self.support.as_deref().expect("uses_support").contains(i, j) {
+            self.within_support = false;
         }
         // The blocks that may hold a non-zero weight, the winner's included.
         Kernel::Marked(self.col_blocks[j] | 1 << (i / 8), self.row_blocks[i] | 1 << (j / 8))
@@ -1016,13 +1056,12 @@ impl Learner {
                     (_, Some(w)) => {
                         // A line's window, its lanes' bits, and its winner (inside the window).
                         let on = self.watch.set as u32;
-                        let at = |start: u32, blocks: u8, bits: u32, truth: u32, winner: usize| {
-                            let w = 1u32 << (winner - start as usize);
-                            let (start, blocks) = (start as usize, blocks as usize);
-                            WindowAt { start, blocks, count: bits & !w, truth: truth * on, winner: w }
+                        let at = |w: &crate::support::Window, winner: usize| {
+                            let (start, blocks) = (w.start as usize, w.blocks as usize);
+                            let bit = 1u32 << (winner - start);
+                            WindowAt { start, blocks, count: w.bits & !bit, truth: w.truth * on, winner: bit }
                         };
-                        let ca = at(w.col[j], w.col_blocks[j], w.col_bits[j], w.col_truth[j], i);
-                        let ra = at(w.row[i], w.row_blocks[i], w.row_bits[i], w.row_truth[i], j);
+                        let (ca, ra) = (at(&w.col[j], i), at(&w.row[i], j));
                         let (cl, rl) = lines();
                         // SAFETY: as above; the windows lie inside the padded lines and hold every
                         // non-zero weight of theirs.
@@ -1082,15 +1121,21 @@ impl Learner {
             // The mirrors of what the step may have changed: column j into row j of Wt, and row
             // i into row i of W.
             if let Some(w) = windows {
-                // Only the support's entries of the two lines can have changed.
-                let (cl, rl) = (w.col_len, w.row_len);
-                for &k in &w.col_entries[j * cl..][..cl] {
-                    let k = k as usize;
-                    *tp.add(k * cs_t + j) = *col.add(k);
+                // Only the support's lanes of the two windows can have changed.
+                let (cw, rw) = (&w.col[j], &w.row[i]);
+                let (mut m, col0) = (cw.bits, col.add(cw.start as usize));
+                let to = tp.add(cw.start as usize * cs_t + j);
+                while m != 0 {
+                    let e = m.trailing_zeros() as usize;
+                    m &= m - 1;
+                    *to.add(e * cs_t) = *col0.add(e);
                 }
-                for &l in &w.row_entries[i * rl..][..rl] {
-                    let l = l as usize;
-                    *wp.add(l * cs_w + i) = *row.add(l);
+                let (mut m, row0) = (rw.bits, row.add(rw.start as usize));
+                let to = wp.add(rw.start as usize * cs_w + i);
+                while m != 0 {
+                    let e = m.trailing_zeros() as usize;
+                    m &= m - 1;
+                    *to.add(e * cs_w) = *row0.add(e);
                 }
             } else {
                 mirror(col, nt, marked.map(|m| m.0), tp.add(j), cs_t);

@@ -9,29 +9,28 @@ use crate::body::{EventTable, Truth};
 /// The widest window of [`LineWindows`], in blocks of 8.
 pub(crate) const MAX_WINDOW_BLOCKS: usize = 4;
 
+/// One line's window (see [`LineWindows`]): where it starts in the padded line, how many
+/// blocks of 8 it has, and the bits of its lanes (bit e: lane `start + e`) that are in the
+/// support and that are true pairs. One record of 16 bytes, so a step reads a line's window
+/// from one place.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(C)]
+pub(crate) struct Window {
+    pub start: u32,
+    pub blocks: u32,
+    pub bits: u32,
+    pub truth: u32,
+}
+
 /// Every line's support entries within one window of at most `blocks` whole 8-lane blocks:
-/// column j's window is `col_blocks[j]` blocks from `col[j]` (row i's `row_blocks[i]` from
-/// `row[i]`), not necessarily at a multiple of 8, inside the padded line. The step then updates
-/// exactly those blocks, with no mask to follow, and mirrors only the line's support entries:
-/// `col_entries[j * col_len..][..col_len]` are the rows of column j in the support, repeated
-/// at the end up to the longest column's count (a repeated mirror writes the same value again),
-/// likewise `row_entries` with `row_len`. Bit e of `col_bits[j]` is set when lane e of the
-/// window is in the support, of `col_truth[j]` when it is a true pair (likewise for rows).
+/// column j's window is `col[j]`, row i's `row[i]`, not necessarily at a multiple of 8, inside
+/// the padded line. The step then updates exactly those blocks, with no mask to follow, and
+/// mirrors only the line's support lanes (the set bits of its `bits`).
 #[derive(Debug, Clone)]
 pub(crate) struct LineWindows {
     pub blocks: usize,
-    pub col: Vec<u32>,
-    pub row: Vec<u32>,
-    pub col_blocks: Vec<u8>,
-    pub row_blocks: Vec<u8>,
-    pub col_len: usize,
-    pub row_len: usize,
-    pub col_entries: Vec<u32>,
-    pub row_entries: Vec<u32>,
-    pub col_bits: Vec<u32>,
-    pub row_bits: Vec<u32>,
-    pub col_truth: Vec<u32>,
-    pub row_truth: Vec<u32>,
+    pub col: Vec<Window>,
+    pub row: Vec<Window>,
 }
 
 const _: () = assert!(8 * MAX_WINDOW_BLOCKS <= 32, "a window's lanes are the bits of a u32");
@@ -51,46 +50,24 @@ impl LineWindows {
         // A line's window has as many blocks as its span needs. It starts at a multiple of 8
         // where such a window covers the line's entries (whole cache lines: an unaligned block
         // spans two), else at the first entry.
-        let line_blocks = |lines: &[Vec<usize>]| lines.iter().map(|v| span(v).div_ceil(8).max(1) as u8).collect();
-        let starts = |lines: &[Vec<usize>], nb: &[u8], padded: usize| {
-            let start = |v: &Vec<usize>, nb: usize| {
-                let (Some(&lo), Some(&hi)) = (v.first(), v.last()) else { return 0 };
-                let aligned = lo / 8 * 8;
-                if hi < aligned + 8 * nb && aligned + 8 * nb <= padded { aligned } else { lo.min(padded - 8 * nb) }
+        let window = |v: &Vec<usize>, padded: usize, is_true: &dyn Fn(usize) -> bool| {
+            let nb = span(v).div_ceil(8).max(1);
+            let start = match (v.first(), v.last()) {
+                (Some(&lo), Some(&hi)) => {
+                    let aligned = lo / 8 * 8;
+                    if hi < aligned + 8 * nb && aligned + 8 * nb <= padded { aligned } else { lo.min(padded - 8 * nb) }
+                }
+                _ => 0,
             };
-            lines.iter().zip(nb).map(|(v, &nb)| start(v, nb as usize) as u32).collect()
-        };
-        let entries = |lines: &[Vec<usize>]| {
-            let len = lines.iter().map(Vec::len).max().unwrap_or(0);
-            let mut e = Vec::with_capacity(lines.len() * len);
-            for v in lines {
-                let last = v.last().copied().unwrap_or(0);
-                e.extend((0..len).map(|k| v.get(k).copied().unwrap_or(last) as u32));
-            }
-            (len, e)
-        };
-        let ((col_len, col_entries), (row_len, row_entries)) = (entries(col_lines), entries(row_lines));
-        let (col_blocks, row_blocks): (Vec<u8>, Vec<u8>) = (line_blocks(col_lines), line_blocks(row_lines));
-        let (col, row): (Vec<u32>, Vec<u32>) =
-            (starts(col_lines, &col_blocks, ntp), starts(row_lines, &row_blocks, nop));
-        // The bits of a line's window lanes (from `start`) for which `f(index)` holds.
-        let bits = |start: u32, f: &dyn Fn(usize) -> bool| {
-            (0..8 * blocks).filter(|&e| f(start as usize + e)).fold(0u32, |m, e| m | 1 << e)
+            // The bits of the window's lanes whose index passes `f`.
+            let bits =
+                |f: &dyn Fn(usize) -> bool| (0..8 * blocks).filter(|&e| f(start + e)).fold(0u32, |m, e| m | 1 << e);
+            Window { start: start as u32, blocks: nb as u32, bits: bits(&|k| v.contains(&k)), truth: bits(is_true) }
         };
         Some(LineWindows {
             blocks,
-            col_bits: (0..no).map(|j| bits(col[j], &|k| col_lines[j].contains(&k))).collect(),
-            row_bits: (0..nt).map(|i| bits(row[i], &|l| row_lines[i].contains(&l))).collect(),
-            col_truth: (0..no).map(|j| bits(col[j], &|k| k < nt && truth.is_true(k, j))).collect(),
-            row_truth: (0..nt).map(|i| bits(row[i], &|l| l < no && truth.is_true(i, l))).collect(),
-            col,
-            row,
-            col_blocks,
-            row_blocks,
-            col_len,
-            row_len,
-            col_entries,
-            row_entries,
+            col: (0..no).map(|j| window(&col_lines[j], ntp, &|k| k < nt && truth.is_true(k, j))).collect(),
+            row: (0..nt).map(|i| window(&row_lines[i], nop, &|l| l < no && truth.is_true(i, l))).collect(),
         })
     }
 }

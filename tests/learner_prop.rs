@@ -18,6 +18,7 @@
 //!   the per-step comparison is meaningful there.
 
 use crossanchor::body::{EventTable, Truth};
+use crossanchor::fastexp::Isa;
 use crossanchor::learner::{DIVERGENCE_BOUND, Init, Learner, LearnerParams, RESUM_INTERVAL, Rule};
 use crossanchor::metrics::{Matching, Thresholds};
 use crossanchor::support::Support;
@@ -304,7 +305,9 @@ proptest! {
     /// change of the matching error, for every rule and parameter (the skips act only where they
     /// are exact). Half the streams keep to a band (at most three columns a row, so the support's
     /// windows are one block); the support holds the stream's pairs, or all but one (then a step
-    /// lands outside it and the learner must fall back to the marked blocks).
+    /// lands outside it and the learner must fall back to the marked blocks). A third learner,
+    /// the first's twin on a narrower instruction set (baseline or AVX2, where the processor has
+    /// it), stays identical too.
     #[test]
     fn zero_skip_changes_no_bit(
         (nt, no, p, seed, ops) in case_with(params()),
@@ -312,6 +315,7 @@ proptest! {
         drop_one in any::<bool>(),
         truth_bits in proptest::collection::vec(prop_oneof![2 => Just(false), 1 => Just(true)], 144),
         th in (0.0..0.5f64, 0.5..1.0f64).prop_map(|(wrong, matched)| Thresholds { wrong, matched }),
+        isa in prop_oneof![Just(Isa::Baseline), Just(Isa::Avx2)],
     ) {
         let ops: Vec<Op> = ops
             .into_iter()
@@ -339,6 +343,10 @@ proptest! {
         a.set_support(Arc::new(Support::new(&table, &truth)));
         a.set_watch(th.wrong, th.matched, &truth);
         b.set_watch(th.wrong, th.matched, &truth);
+        let mut c = a.clone();
+        if isa.available() {
+            c.set_isa(isa);
+        }
         let bits = |l: &Learner| -> Vec<u64> {
             let w = (0..nt).flat_map(|i| l.row(i).to_vec());
             w.chain(l.row_sums().iter().copied()).chain(l.col_sums().iter().copied()).map(f64::to_bits).collect()
@@ -347,8 +355,11 @@ proptest! {
         for (n, &op) in ops.iter().enumerate() {
             apply(&mut a, op);
             apply(&mut b, op);
+            apply(&mut c, op);
             prop_assert_eq!(bits(&a), bits(&b), "step {} ({:?}): skipping zeros changed a bit", n + 1, op);
             prop_assert_eq!(counts(&a), counts(&b), "step {} ({:?})", n + 1, op);
+            prop_assert_eq!(bits(&a), bits(&c), "step {} ({:?}): the {} kernels changed a bit", n + 1, op, c.isa().name());
+            prop_assert_eq!(counts(&a), counts(&c), "step {} ({:?}), {} kernels", n + 1, op, c.isa().name());
         }
     }
 
