@@ -8,7 +8,7 @@ use crate::error::{Error, Result};
 use crate::fastexp::Isa;
 use crate::learner::{Learner, LearnerParams};
 use crate::metrics::Thresholds;
-use crate::run::{RunPlan, event_rng, run, run_seed};
+use crate::run::{Job, RunPlan, event_rng, run, run_pair, run_seed};
 use crate::sampler::{EventSource, TableSampler};
 use crate::support::Support;
 use rand::RngExt;
@@ -129,8 +129,26 @@ fn runs(kind: BodyKind, n: usize, trials: u64, count: u64, threads: usize) -> Re
     let plan = RunPlan { trials, early_stop: None, thresholds: Thresholds::default() };
     let p = LearnerParams { eta: if kind == BodyKind::Slide1d { 0.2 } else { 0.1 }, ..params() };
     let t = Instant::now();
+    // In pairs, as a sweep runs them (see `run_pair`).
+    let job = |r: u64| Job {
+        source: &src,
+        truth: &truth,
+        params: p,
+        plan: &plan,
+        seed: run_seed(1, 0, r),
+        observers: &mut [],
+    };
+    let ids: Vec<u64> = (0..count).collect();
     let events: u64 = pool(threads)?.install(|| {
-        (0..count).into_par_iter().map(|r| run(&src, &truth, p, &plan, run_seed(1, 0, r), &mut []).events).sum()
+        ids.par_chunks(2)
+            .map(|pair| match *pair {
+                [a, b] => {
+                    let (x, y) = run_pair(job(a), job(b));
+                    x.events + y.events
+                }
+                _ => pair.iter().map(|&r| run(&src, &truth, p, &plan, run_seed(1, 0, r), &mut []).events).sum(),
+            })
+            .sum()
     });
     Ok(Row {
         workload: format!("run {kind}"),

@@ -8,7 +8,7 @@
 use crate::body::Truth;
 use crate::error::{Error, Result};
 use crate::simd::{F64x8, Scalar};
-use crate::support::Support;
+use crate::support::{LineWindows, Support};
 use faer::Mat;
 use rand::{Rng, RngExt};
 use std::sync::Arc;
@@ -280,6 +280,7 @@ struct Line<V: F64x8> {
 }
 
 /// A line's place and rule for [`Line::new`].
+#[derive(Clone, Copy)]
 struct LineAt {
     v: *mut f64,
     sums: *mut f64,
@@ -508,27 +509,97 @@ unsafe fn update_windowed<V: F64x8, const B: usize>(
     mut b: Line<V>,
     bw: WindowAt,
 ) -> (LineUpdate, LineUpdate) {
-    let byte = |x: u32, m: usize| (x >> (8 * m)) as u8;
-    // Every window has a first block; the others only where the line needs them. Where both
-    // lines have the block, their exps run in lockstep (`exp2`).
     for m in 0..B {
-        let (pa, pb) = (aw.start + 8 * m, bw.start + 8 * m);
-        let (ha, hb) = (m == 0 || m < aw.blocks, m == 0 || m < bw.blocks);
+        // SAFETY: as the caller guarantees.
+        unsafe { window_blocks(&mut a, &aw, &mut b, &bw, m) };
+    }
+    (a.finish_window(aw.start), b.finish_window(bw.start))
+}
+
+/// Block `m` of two lines' windows (see [`update_windowed`]). Every window has a first block;
+/// the others only where the line needs them. Where both lines have the block, their exps run
+/// in lockstep (`exp2`).
+///
+/// # Safety
+/// As for [`update_windowed`].
+#[inline(always)]
+unsafe fn window_blocks<V: F64x8>(a: &mut Line<V>, aw: &WindowAt, b: &mut Line<V>, bw: &WindowAt, m: usize) {
+    let byte = |x: u32| (x >> (8 * m)) as u8;
+    let (pa, pb) = (aw.start + 8 * m, bw.start + 8 * m);
+    let (ha, hb) = (m == 0 || m < aw.blocks, m == 0 || m < bw.blocks);
+    // SAFETY: as the caller guarantees.
+    unsafe {
+        if ha && hb {
+            let ((oa, sa, xa), (ob, sb, xb)) = (a.window_inputs(pa), b.window_inputs(pb));
+            let (da, db) = crate::simd::exp2(xa, xb);
+            a.window_apply(pa, (oa, sa, da), byte(aw.count), byte(aw.truth), byte(aw.winner));
+            b.window_apply(pb, (ob, sb, db), byte(bw.count), byte(bw.truth), byte(bw.winner));
+        } else if ha {
+            a.window_block(pa, byte(aw.count), byte(aw.truth), byte(aw.winner));
+        } else if hb {
+            b.window_block(pb, byte(bw.count), byte(bw.truth), byte(bw.winner));
+        }
+    }
+}
+
+/// Where a step at (i, j) reads and writes: its two lines (column j of W and row i, column i of
+/// Wt), both matrices with their column strides, and the winner's weight before the step.
+#[derive(Clone, Copy)]
+struct StepAt {
+    i: usize,
+    j: usize,
+    col_at: LineAt,
+    row_at: LineAt,
+    wp: *mut f64,
+    tp: *mut f64,
+    cs_w: usize,
+    cs_t: usize,
+    wij: f64,
+}
+
+/// What a step's mirrors copy into the other matrix: each line's window's support lanes, or the
+/// blocks the masks mark (the whole lines with `None`).
+#[derive(Clone, Copy)]
+enum Mirror {
+    Windows(crate::support::Window, crate::support::Window),
+    Blocks(Option<(u64, u64)>),
+}
+
+/// [`update_windowed`] for two steps' columns and rows at once, block by block, so that the two
+/// steps' blocks follow each other closely: each line's result is the same as alone.
+///
+/// # Safety
+/// As for [`update_windowed`], for each pair of lines.
+#[inline(always)]
+unsafe fn update_windowed_four<V: F64x8, const B: usize>(lines: [(Line<V>, WindowAt); 4]) -> [LineUpdate; 4] {
+    let [(mut a, aw), (mut b, bw), (mut c, cw), (mut d, dw)] = lines;
+    for m in 0..B {
+        let has = |w: &WindowAt| m == 0 || m < w.blocks;
         // SAFETY: as the caller guarantees.
         unsafe {
-            if ha && hb {
-                let ((oa, sa, xa), (ob, sb, xb)) = (a.window_inputs(pa), b.window_inputs(pb));
-                let (da, db) = crate::simd::exp2(xa, xb);
-                a.window_apply(pa, (oa, sa, da), byte(aw.count, m), byte(aw.truth, m), byte(aw.winner, m));
-                b.window_apply(pb, (ob, sb, db), byte(bw.count, m), byte(bw.truth, m), byte(bw.winner, m));
-            } else if ha {
-                a.window_block(pa, byte(aw.count, m), byte(aw.truth, m), byte(aw.winner, m));
-            } else if hb {
-                b.window_block(pb, byte(bw.count, m), byte(bw.truth, m), byte(bw.winner, m));
+            if has(&aw) && has(&bw) && has(&cw) && has(&dw) {
+                // All four inputs, then all four exps, then the updates: the two steps' chains
+                // as close together as they go.
+                let at = |w: &WindowAt| w.start + 8 * m;
+                let (ia, ib) = (a.window_inputs(at(&aw)), b.window_inputs(at(&bw)));
+                let (ic, id) = (c.window_inputs(at(&cw)), d.window_inputs(at(&dw)));
+                let (ea, eb) = crate::simd::exp2(ia.2, ib.2);
+                let (ec, ed) = crate::simd::exp2(ic.2, id.2);
+                let apply = |x: &mut Line<V>, w: &WindowAt, (o, s, _): (V, V, V), e: V| {
+                    let byte = |bits: u32| (bits >> (8 * m)) as u8;
+                    x.window_apply(at(w), (o, s, e), byte(w.count), byte(w.truth), byte(w.winner))
+                };
+                apply(&mut a, &aw, ia, ea);
+                apply(&mut b, &bw, ib, eb);
+                apply(&mut c, &cw, ic, ec);
+                apply(&mut d, &dw, id, ed);
+            } else {
+                window_blocks(&mut a, &aw, &mut b, &bw, m);
+                window_blocks(&mut c, &cw, &mut d, &dw, m);
             }
         }
     }
-    (a.finish_window(aw.start), b.finish_window(bw.start))
+    [a.finish_window(aw.start), b.finish_window(bw.start), c.finish_window(cw.start), d.finish_window(dw.start)]
 }
 
 /// How many weights of the last step's row and column (each weight once) were mismatched in
@@ -670,7 +741,7 @@ impl Consts {
 /// # Safety
 /// `src` valid for reading `n` values, `dst + k * stride` for writing for every `k < n`.
 #[inline(always)]
-unsafe fn mirror(src: *const f64, n: usize, blocks: Option<u64>, dst: *mut f64, stride: usize) {
+unsafe fn copy_strided(src: *const f64, n: usize, blocks: Option<u64>, dst: *mut f64, stride: usize) {
     // SAFETY (both loops): k < n.
     match blocks {
         None => (0..n).for_each(|k| unsafe { *dst.add(k * stride) = *src.add(k) }),
@@ -923,10 +994,16 @@ impl Learner {
     /// is computed from W as it stands at the start of the step. Column `j` of W and row `i`
     /// (column `i` of Wt) are contiguous; the other copy of each is mirrored afterwards.
     pub fn step(&mut self, i: usize, j: usize) {
-        use crate::fastexp::Isa;
         let (nt, no) = (self.nt(), self.no());
         assert!(i < nt && j < no, "event ({i}, {j}) outside a {nt} x {no} network");
         let kernel = self.kernel(i, j);
+        self.step_with(i, j, kernel);
+    }
+
+    /// [`Learner::step`] with its kernel chosen.
+    #[inline(always)]
+    fn step_with(&mut self, i: usize, j: usize, kernel: Kernel) {
+        use crate::fastexp::Isa;
         let isa = self.isa;
         // Each kernel on each instruction set is its own function: one function holding them all
         // spilled most of its registers.
@@ -951,6 +1028,87 @@ impl Learner {
             Isa::Avx2 => unsafe { on!(step_avx2) },
             _ => on!(step_generic),
         }
+    }
+
+    /// Steps two learners, `a` at (i, j) and then `b` at (k, l): the same bits as `a.step(i, j)`
+    /// followed by `b.step(k, l)`. Where both steps take windows of the same width on the same
+    /// instruction set, the four lines' blocks run side by side, so that the two steps' chains of
+    /// dependent operations overlap in the processor.
+    pub fn step_pair(a: &mut Learner, (i, j): (usize, usize), b: &mut Learner, (k, l): (usize, usize)) {
+        use crate::fastexp::Isa;
+        assert!(i < a.nt() && j < a.no(), "event ({i}, {j}) outside a {} x {} network", a.nt(), a.no());
+        assert!(k < b.nt() && l < b.no(), "event ({k}, {l}) outside a {} x {} network", b.nt(), b.no());
+        let (ka, kb) = (a.kernel(i, j), b.kernel(k, l));
+        let blocks = match (ka, kb) {
+            (Kernel::Windowed(x), Kernel::Windowed(y)) if x == y && a.isa == b.isa => x,
+            _ => {
+                a.step_with(i, j, ka);
+                b.step_with(k, l, kb);
+                return;
+            }
+        };
+        macro_rules! on {
+            ($f:ident) => {
+                match blocks {
+                    1 => Self::$f::<1>(a, (i, j), b, (k, l)),
+                    2 => Self::$f::<2>(a, (i, j), b, (k, l)),
+                    3 => Self::$f::<3>(a, (i, j), b, (k, l)),
+                    _ => Self::$f::<4>(a, (i, j), b, (k, l)),
+                }
+            };
+        }
+        match a.isa {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `a.isa` is always available here (`isa()` or the check of `set_isa`).
+            Isa::Avx512 => unsafe { on!(pair_avx512) },
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: as above.
+            Isa::Avx2 => unsafe { on!(pair_avx2) },
+            _ => on!(pair_generic),
+        }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f,popcnt")]
+    #[inline(never)]
+    unsafe fn pair_avx512<const B: usize>(a: &mut Learner, ea: (usize, usize), b: &mut Learner, eb: (usize, usize)) {
+        Self::pair_lanes::<crate::simd::Avx512, B>(a, ea, b, eb)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,popcnt")]
+    #[inline(never)]
+    unsafe fn pair_avx2<const B: usize>(a: &mut Learner, ea: (usize, usize), b: &mut Learner, eb: (usize, usize)) {
+        Self::pair_lanes::<crate::simd::Avx2, B>(a, ea, b, eb)
+    }
+
+    #[inline(never)]
+    fn pair_generic<const B: usize>(a: &mut Learner, ea: (usize, usize), b: &mut Learner, eb: (usize, usize)) {
+        Self::pair_lanes::<Scalar, B>(a, ea, b, eb)
+    }
+
+    /// [`Learner::step_pair`] where both steps take windows of `B` blocks (checked by the caller).
+    #[inline(always)]
+    fn pair_lanes<V: F64x8, const B: usize>(
+        a: &mut Learner,
+        (i, j): (usize, usize),
+        b: &mut Learner,
+        (k, l): (usize, usize),
+    ) {
+        let (ata, atb) = (a.step_at(i, j), b.step_at(k, l));
+        fn windows(x: &Learner) -> &LineWindows {
+            x.support.as_deref().and_then(Support::windows).expect("windowed kernel")
+        }
+        let (wa, wb) = (windows(a), windows(b));
+        let (ma, mb) = (Mirror::Windows(wa.col[j], wa.row[i]), Mirror::Windows(wb.col[l], wb.row[k]));
+        let (ca, ra) = a.window_lines::<V>(&ata, wa);
+        let (cb, rb) = b.window_lines::<V>(&atb, wb);
+        // SAFETY: as for the windowed kernel of `step_lanes`, for each learner.
+        let [ca, ra, cb, rb] = unsafe { update_windowed_four::<V, B>([ca, ra, cb, rb]) };
+        let da = a.p.eta * (ca.winner_rate * ra.winner_rate - ata.wij);
+        let db = b.p.eta * (cb.winner_rate * rb.winner_rate - atb.wij);
+        a.finish_step(ata, (ca, ra), da, ma);
+        b.finish_step(atb, (cb, rb), db, mb);
     }
 
     /// Which kernel the step at (i, j) takes (see [`Kernel`]).
@@ -995,12 +1153,9 @@ impl Learner {
         self.step_lanes::<Scalar, K>(i, j, kernel)
     }
 
-    /// The step, written once over 8-lane vectors: the same IEEE operations in the same order on
-    /// every instruction set. Whole blocks of 8 are read past the end of a row or column: faer
-    /// pads every column to a multiple of 8, and the sums are padded too.
+    /// Where a step at (i, j) reads and writes (see [`StepAt`]).
     #[inline(always)]
-    fn step_lanes<V: F64x8, const K: u8>(&mut self, i: usize, j: usize, kernel: Kernel) {
-        let p = self.p;
+    fn step_at(&mut self, i: usize, j: usize) -> StepAt {
         let (nt, no) = (self.nt(), self.no());
         // Checked in `step`; again here, as the unsafe code below relies on it.
         assert!(i < nt && j < no);
@@ -1018,12 +1173,46 @@ impl Learner {
         // SAFETY: j < no, i < nt (checked above).
         let (col_truth, row_truth) =
             unsafe { (self.watch.col.as_ptr().add(j * ntb), self.watch.row.as_ptr().add(i * nob)) };
-        let (col_at, row_at) = (
-            LineAt { v: col, sums: rows, truth: col_truth, n: nt, winner: i },
-            LineAt { v: row, sums: cols, truth: row_truth, n: no, winner: j },
-        );
-        // SAFETY: i < nt.
-        let wij = unsafe { *col.add(i) };
+        StepAt {
+            i,
+            j,
+            col_at: LineAt { v: col, sums: rows, truth: col_truth, n: nt, winner: i },
+            row_at: LineAt { v: row, sums: cols, truth: row_truth, n: no, winner: j },
+            wp,
+            tp,
+            cs_w,
+            cs_t,
+            // SAFETY: i < nt.
+            wij: unsafe { *col.add(i) },
+        }
+    }
+
+    /// The self-decay lines of a windowed step at `at`, with their windows (see
+    /// [`update_windowed`]): a line's window, its lanes' bits, and its winner (inside the window).
+    #[inline(always)]
+    fn window_lines<V: F64x8>(&self, at: &StepAt, w: &LineWindows) -> ((Line<V>, WindowAt), (Line<V>, WindowAt)) {
+        let on = self.watch.set as u32;
+        let window = |w: &crate::support::Window, winner: usize| {
+            let (start, blocks) = (w.start as usize, w.blocks as usize);
+            let bit = 1u32 << (winner - start);
+            WindowAt { start, blocks, count: w.bits & !bit, truth: w.truth * on, winner: bit }
+        };
+        let Consts { ist, iso, ct, co, .. } = self.k;
+        let levels = (self.watch.wrong, self.watch.matched);
+        (
+            (Line::new(at.col_at, ist, ct, 0.0, levels), window(&w.col[at.j], at.i)),
+            (Line::new(at.row_at, iso, co, 0.0, levels), window(&w.row[at.i], at.j)),
+        )
+    }
+
+    /// The step, written once over 8-lane vectors: the same IEEE operations in the same order on
+    /// every instruction set. Whole blocks of 8 are read past the end of a row or column: faer
+    /// pads every column to a multiple of 8, and the sums are padded too.
+    #[inline(always)]
+    fn step_lanes<V: F64x8, const K: u8>(&mut self, i: usize, j: usize, kernel: Kernel) {
+        let p = self.p;
+        let at = self.step_at(i, j);
+        let (col_at, row_at, wij) = (at.col_at, at.row_at, at.wij);
         // Anchoring rates (eq. 4): td_k = exp(-(R_k - W[k,j]) / sigma_t^2) and
         // od_l = exp(-(C_l - W[i,l]) / sigma_o^2); 1 under the Hebbian baseline.
         let Consts { ist, iso, ct, co, .. } = self.k;
@@ -1054,15 +1243,7 @@ impl Learner {
                         update_lines::<V, HEBBIAN>(cl, rl)
                     },
                     (_, Some(w)) => {
-                        // A line's window, its lanes' bits, and its winner (inside the window).
-                        let on = self.watch.set as u32;
-                        let at = |w: &crate::support::Window, winner: usize| {
-                            let (start, blocks) = (w.start as usize, w.blocks as usize);
-                            let bit = 1u32 << (winner - start);
-                            WindowAt { start, blocks, count: w.bits & !bit, truth: w.truth * on, winner: bit }
-                        };
-                        let (ca, ra) = (at(&w.col[j], i), at(&w.row[i], j));
-                        let (cl, rl) = lines();
+                        let ((cl, ca), (rl, ra)) = self.window_lines::<V>(&at, w);
                         // SAFETY: as above; the windows lie inside the padded lines and hold every
                         // non-zero weight of theirs.
                         unsafe {
@@ -1102,6 +1283,20 @@ impl Learner {
                 (c, r, delta)
             }
         };
+        let mirror = match windows {
+            Some(w) => Mirror::Windows(w.col[j], w.row[i]),
+            None => Mirror::Blocks(marked),
+        };
+        self.finish_step(at, (c, r), delta, mirror);
+    }
+
+    /// The rest of a step after its lines: the winner's own update by `delta`, the step's counts
+    /// (the lines did not count the winner), the mirrors of what changed, the sums, the block
+    /// marks and the divergence check.
+    #[inline(always)]
+    fn finish_step(&mut self, at: StepAt, (c, r): (LineUpdate, LineUpdate), delta: f64, mirror: Mirror) {
+        let StepAt { i, j, wij, wp, tp, cs_w, cs_t, .. } = at;
+        let (col, row, nt, no) = (at.col_at.v, at.row_at.v, at.col_at.n, at.row_at.n);
         let new = wij + delta;
         let bad = c.bad | r.bad | !(new.abs() <= DIVERGENCE_BOUND);
         // The lines did not count the winner; it is counted here, at its own update.
@@ -1120,9 +1315,8 @@ impl Learner {
             *row.add(j) = new;
             // The mirrors of what the step may have changed: column j into row j of Wt, and row
             // i into row i of W.
-            if let Some(w) = windows {
+            if let Mirror::Windows(cw, rw) = mirror {
                 // Only the support's lanes of the two windows can have changed.
-                let (cw, rw) = (&w.col[j], &w.row[i]);
                 let (mut m, col0) = (cw.bits, col.add(cw.start as usize));
                 let to = tp.add(cw.start as usize * cs_t + j);
                 while m != 0 {
@@ -1137,9 +1331,9 @@ impl Learner {
                     m &= m - 1;
                     *to.add(e * cs_w) = *row0.add(e);
                 }
-            } else {
-                mirror(col, nt, marked.map(|m| m.0), tp.add(j), cs_t);
-                mirror(row, no, marked.map(|m| m.1), wp.add(i), cs_w);
+            } else if let Mirror::Blocks(marked) = mirror {
+                copy_strided(col, nt, marked.map(|m| m.0), tp.add(j), cs_t);
+                copy_strided(row, no, marked.map(|m| m.1), wp.add(i), cs_w);
             }
         }
         self.cols[j] += c.change + delta;

@@ -186,6 +186,224 @@ impl ZeroTracker {
     }
 }
 
+/// One run's inputs (see [`run`]).
+pub struct Job<'a, 'o> {
+    pub source: &'a EventSource,
+    pub truth: &'a Truth,
+    pub params: LearnerParams,
+    pub plan: &'a RunPlan,
+    pub seed: u64,
+    pub observers: &'a mut [&'o mut dyn Observer],
+}
+
+/// What a run does at its next trial with anything to do.
+#[derive(Debug, Clone, Copy)]
+enum Next {
+    /// A learning step at (i, j).
+    Step(usize, usize),
+    /// A touch at `i` with no occlusion, decayed (`no_occlusion = "decay"`).
+    Decay(usize),
+    /// A touch at `i` with no occlusion and nothing to learn.
+    Idle,
+    /// The run is over.
+    End(Termination),
+}
+
+/// The state of one run between its trials: [`RunLoop::next`] finds the next trial with work,
+/// the learner does that work, and [`RunLoop::after`] keeps the metrics. [`run`] drives one
+/// run; [`run_pair`] drives two side by side, stepping their learners together.
+struct RunLoop<'a, 'o> {
+    source: &'a EventSource,
+    truth: &'a Truth,
+    params: LearnerParams,
+    plan: &'a RunPlan,
+    observers: &'a mut [&'o mut dyn Observer],
+    learner: Learner,
+    matching: Matching,
+    rng: Xoshiro256PlusPlus,
+    zero: ZeroTracker,
+    events: u64,
+    per_trial: bool,
+    /// The trial of the last work.
+    t: u64,
+    /// The earliest trial an observer waits for.
+    due: u64,
+}
+
+impl<'a, 'o> RunLoop<'a, 'o> {
+    fn new(job: Job<'a, 'o>) -> Self {
+        let Job { source, truth, params, plan, seed, observers } = job;
+        let mut learner = Learner::with_init(truth.nt, truth.no, params, &mut init_rng(seed));
+        if let EventSource::Table(s) = source {
+            learner.set_support(s.support().clone());
+        }
+        let mut matching = Matching::new(truth.clone(), plan.thresholds, &learner);
+        // The step counts the mismatched connections as it updates them.
+        matching.attach(&mut learner);
+        let mut zero = ZeroTracker { first: None, since: None };
+        zero.update(matching.errors(), 0);
+        let per_trial = params.no_occlusion == NoOcclusion::Decay || matches!(source, EventSource::Direct(_));
+        let due = next_due(observers);
+        RunLoop {
+            source,
+            truth,
+            params,
+            plan,
+            observers,
+            learner,
+            matching,
+            rng: event_rng(seed),
+            zero,
+            events: 0,
+            per_trial,
+            t: 0,
+            due,
+        }
+    }
+
+    /// Draws the next trial with a learning step (or, trial by trial, the next trial), and does
+    /// what comes before it: an early stop, the end of the run, the observers due until then.
+    #[inline]
+    fn next(&mut self) -> Next {
+        let plan = self.plan;
+        let (next, step) = if self.per_trial {
+            (self.t + 1, Some(self.source.trial(&mut self.rng)))
+        } else {
+            let EventSource::Table(s) = self.source else { unreachable!() };
+            match s.next_gap(&mut self.rng) {
+                Some(g) => {
+                    let next = self.t.saturating_add(g);
+                    if next > plan.trials {
+                        (next, None)
+                    } else {
+                        let (i, j) = s.event(&mut self.rng);
+                        (next, Some(crate::sampler::Trial { t: i as u32, o: Some(j as u32) }))
+                    }
+                }
+                None => (u64::MAX, None),
+            }
+        };
+        if let (Some(stop), Some(z)) = (plan.early_stop, self.zero.since) {
+            let at = z.saturating_add(stop);
+            if at < next.min(plan.trials.saturating_add(1)) && at <= plan.trials {
+                flush(self.observers, at, &State { learner: &self.learner, matching: &self.matching });
+                return Next::End(Termination::EarlyStop(at));
+            }
+        }
+        if next > plan.trials {
+            return Next::End(Termination::TrialsDone);
+        }
+        if next > self.due {
+            flush(self.observers, next - 1, &State { learner: &self.learner, matching: &self.matching });
+            self.due = next_due(self.observers);
+        }
+        self.t = next;
+        let Some(tr) = step else { unreachable!() };
+        match tr.o {
+            Some(j) => Next::Step(tr.t as usize, j as usize),
+            None if self.params.no_occlusion == NoOcclusion::Decay => Next::Decay(tr.t as usize),
+            None => Next::Idle,
+        }
+    }
+
+    /// Call before the learner's work of `n`.
+    #[inline]
+    fn before(&mut self, n: Next) {
+        match n {
+            Next::Step(i, j) => self.matching.before(&self.learner, i, Some(j)),
+            Next::Decay(i) => self.matching.before(&self.learner, i, None),
+            Next::Idle | Next::End(_) => {}
+        }
+    }
+
+    /// Call after the learner's work of `n`: keeps the metrics, and ends the run if it diverged.
+    #[inline]
+    fn after(&mut self, n: Next) -> Option<Termination> {
+        let t = self.t;
+        match n {
+            Next::Step(i, j) => {
+                if !self.learner.is_sane() {
+                    return Some(Termination::Diverged(t));
+                }
+                self.matching.after(&self.learner, i, Some(j), t);
+                self.events += 1;
+            }
+            Next::Decay(i) => {
+                self.matching.after(&self.learner, i, None, t);
+                self.events += 1;
+            }
+            Next::Idle => {}
+            Next::End(termination) => return Some(termination),
+        }
+        self.zero.update(self.matching.errors(), t);
+        None
+    }
+
+    /// `n` done alone: the work and what comes around it.
+    #[inline]
+    fn work(&mut self, n: Next) -> Option<Termination> {
+        self.before(n);
+        match n {
+            Next::Step(i, j) => self.learner.step(i, j),
+            Next::Decay(i) => self.learner.decay(i),
+            Next::Idle | Next::End(_) => {}
+        }
+        self.after(n)
+    }
+
+    /// The run's outcome, once it ended by `termination`.
+    fn outcome(self, termination: Termination) -> Outcome {
+        let RunLoop { truth, plan, observers, learner, matching, zero, events, .. } = self;
+        let bindings =
+            |m: &Matching| truth.pairs().iter().zip(m.binding_trials()).map(|(&(i, j), b)| (i, j, *b)).collect();
+        match termination {
+            Termination::Diverged(at) => Outcome {
+                status: crate::run::Status::Diverged,
+                termination,
+                trials: at,
+                events,
+                final_errors: None,
+                first_zero_trial: zero.first,
+                settle_trial: None,
+                mapping_accuracy: None,
+                bindings: bindings(&matching),
+            },
+            _ => {
+                // An early-stopped run is taken to stay converged: observers see its final state
+                // up to the planned length.
+                flush(observers, plan.trials, &State { learner: &learner, matching: &matching });
+                let errors = matching.errors();
+                let trials = match termination {
+                    Termination::EarlyStop(at) => at,
+                    _ => plan.trials,
+                };
+                Outcome {
+                    status: if errors == 0 { Status::Converged } else { Status::NotConverged },
+                    termination,
+                    trials,
+                    events,
+                    final_errors: Some(errors),
+                    first_zero_trial: zero.first,
+                    settle_trial: if errors == 0 { zero.since } else { None },
+                    mapping_accuracy: Some(mapping_accuracy(&learner, truth)),
+                    bindings: bindings(&matching),
+                }
+            }
+        }
+    }
+
+    /// Works through the rest of the run alone.
+    fn finish(mut self, mut ended: Option<Termination>) -> Outcome {
+        loop {
+            if let Some(termination) = ended {
+                return self.outcome(termination);
+            }
+            let n = self.next();
+            ended = self.work(n);
+        }
+    }
+}
+
 /// Runs one seeded exploration of `plan.trials` trials.
 pub fn run(
     source: &EventSource,
@@ -195,117 +413,27 @@ pub fn run(
     seed: u64,
     observers: &mut [&mut dyn Observer],
 ) -> Outcome {
-    let (nt, no) = (truth.nt, truth.no);
-    let mut learner = Learner::with_init(nt, no, params, &mut init_rng(seed));
-    if let EventSource::Table(s) = source {
-        learner.set_support(s.support().clone());
-    }
-    let mut matching = Matching::new(truth.clone(), plan.thresholds, &learner);
-    // The step counts the mismatched connections as it updates them.
-    matching.attach(&mut learner);
-    let mut rng = event_rng(seed);
-    let mut zero = ZeroTracker { first: None, since: None };
-    zero.update(matching.errors(), 0);
-    let mut events = 0u64;
-    let per_trial = params.no_occlusion == NoOcclusion::Decay || matches!(source, EventSource::Direct(_));
-    let mut t = 0u64;
-    // The earliest trial an observer waits for.
-    let mut due = next_due(observers);
-    let termination = loop {
-        // The trial of the next learning step, and the step itself.
-        let (next, step) = if per_trial {
-            let tr = source.trial(&mut rng);
-            (t + 1, Some(tr))
+    RunLoop::new(Job { source, truth, params, plan, seed, observers }).finish(None)
+}
+
+/// Runs two seeded explorations side by side: the same outcomes (and observations) as [`run`]
+/// of each, but while both have a learning step to do, their learners step together
+/// ([`Learner::step_pair`]), so that the two steps overlap in the processor.
+pub fn run_pair(a: Job, b: Job) -> (Outcome, Outcome) {
+    let (mut x, mut y) = (RunLoop::new(a), RunLoop::new(b));
+    let (mut ex, mut ey) = (None, None);
+    while ex.is_none() && ey.is_none() {
+        let (nx, ny) = (x.next(), y.next());
+        if let (Next::Step(i, j), Next::Step(k, l)) = (nx, ny) {
+            x.before(nx);
+            y.before(ny);
+            Learner::step_pair(&mut x.learner, (i, j), &mut y.learner, (k, l));
+            (ex, ey) = (x.after(nx), y.after(ny));
         } else {
-            let EventSource::Table(s) = source else { unreachable!() };
-            match s.next_gap(&mut rng) {
-                Some(g) => {
-                    let next = t.saturating_add(g);
-                    if next > plan.trials {
-                        (next, None)
-                    } else {
-                        let (i, j) = s.event(&mut rng);
-                        (next, Some(crate::sampler::Trial { t: i as u32, o: Some(j as u32) }))
-                    }
-                }
-                None => (u64::MAX, None),
-            }
-        };
-        if let (Some(stop), Some(z)) = (plan.early_stop, zero.since) {
-            let at = z.saturating_add(stop);
-            if at < next.min(plan.trials.saturating_add(1)) && at <= plan.trials {
-                flush(observers, at, &State { learner: &learner, matching: &matching });
-                break Termination::EarlyStop(at);
-            }
-        }
-        if next > plan.trials {
-            break Termination::TrialsDone;
-        }
-        if next > due {
-            flush(observers, next - 1, &State { learner: &learner, matching: &matching });
-            due = next_due(observers);
-        }
-        t = next;
-        let Some(tr) = step else { unreachable!() };
-        let i = tr.t as usize;
-        match tr.o {
-            Some(j) => {
-                let j = j as usize;
-                matching.before(&learner, i, Some(j));
-                learner.step(i, j);
-                if !learner.is_sane() {
-                    break Termination::Diverged(t);
-                }
-                matching.after(&learner, i, Some(j), t);
-            }
-            None if params.no_occlusion == NoOcclusion::Decay => {
-                matching.before(&learner, i, None);
-                learner.decay(i);
-                matching.after(&learner, i, None, t);
-            }
-            None => {}
-        }
-        if tr.o.is_some() || params.no_occlusion == NoOcclusion::Decay {
-            events += 1;
-        }
-        zero.update(matching.errors(), t);
-    };
-    let state = State { learner: &learner, matching: &matching };
-    let bindings = |m: &Matching| truth.pairs().iter().zip(m.binding_trials()).map(|(&(i, j), b)| (i, j, *b)).collect();
-    match termination {
-        Termination::Diverged(at) => Outcome {
-            status: crate::run::Status::Diverged,
-            termination,
-            trials: at,
-            events,
-            final_errors: None,
-            first_zero_trial: zero.first,
-            settle_trial: None,
-            mapping_accuracy: None,
-            bindings: bindings(&matching),
-        },
-        _ => {
-            // An early-stopped run is taken to stay converged: observers see its final state
-            // up to the planned length.
-            flush(observers, plan.trials, &state);
-            let errors = matching.errors();
-            let trials = match termination {
-                Termination::EarlyStop(at) => at,
-                _ => plan.trials,
-            };
-            Outcome {
-                status: if errors == 0 { Status::Converged } else { Status::NotConverged },
-                termination,
-                trials,
-                events,
-                final_errors: Some(errors),
-                first_zero_trial: zero.first,
-                settle_trial: if errors == 0 { zero.since } else { None },
-                mapping_accuracy: Some(mapping_accuracy(&learner, truth)),
-                bindings: bindings(&matching),
-            }
+            (ex, ey) = (x.work(nx), y.work(ny));
         }
     }
+    (x.finish(ex), y.finish(ey))
 }
 
 /// Runs one seeded exploration and also returns the final learner.
@@ -329,4 +457,61 @@ pub fn run_with_learner(
     let out = run(source, truth, params, plan, seed, &mut [&mut last]);
     let learner = last.0.unwrap_or_else(|| Learner::new(truth.nt, truth.no, params));
     (out, learner)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::body::{BodyKind, BodySpec};
+    use crate::sampler::TableSampler;
+
+    /// Two runs side by side give each the outcome and the curve it has alone: on both bodies
+    /// (one- and two-block windows), with runs of different lengths, an early stop, and a run
+    /// that decays beside one that skips (so the pair steps together only part of the time).
+    #[test]
+    fn run_pair_equals_two_runs() {
+        let plan = |trials, early_stop| RunPlan { trials, early_stop, thresholds: Thresholds::default() };
+        let p = LearnerParams { eta: 0.2, eta_t: 2.0, eta_o: 2.0, sigma_t: 0.5, sigma_o: 0.5, ..Default::default() };
+        let decay = LearnerParams { no_occlusion: NoOcclusion::Decay, ..p };
+        for kind in [BodyKind::Slide1d, BodyKind::Arm2d] {
+            let body = BodySpec::new(kind).build().unwrap();
+            let truth = body.truth();
+            let src = EventSource::Table(TableSampler::new(&body.table(), &truth));
+            let cases = [
+                ((p, plan(4000, None)), (p, plan(4000, None))),
+                ((p, plan(2500, None)), (p, plan(6000, None))),
+                ((p, plan(8000, Some(300))), (p, plan(3000, None))),
+                ((decay, plan(3000, None)), (p, plan(3000, None))),
+            ];
+            for (n, ((pa, plan_a), (pb, plan_b))) in cases.into_iter().enumerate() {
+                let seeds = (run_seed(7, n as u64, 0), run_seed(7, n as u64, 1));
+                let curve = |plan: &RunPlan| CurveObserver::new(50, plan.trials);
+                let (mut ca, mut cb) = (curve(&plan_a), curve(&plan_b));
+                let (a, b) = run_pair(
+                    Job {
+                        source: &src,
+                        truth: &truth,
+                        params: pa,
+                        plan: &plan_a,
+                        seed: seeds.0,
+                        observers: &mut [&mut ca],
+                    },
+                    Job {
+                        source: &src,
+                        truth: &truth,
+                        params: pb,
+                        plan: &plan_b,
+                        seed: seeds.1,
+                        observers: &mut [&mut cb],
+                    },
+                );
+                let (mut ca1, mut cb1) = (curve(&plan_a), curve(&plan_b));
+                let a1 = run(&src, &truth, pa, &plan_a, seeds.0, &mut [&mut ca1]);
+                let b1 = run(&src, &truth, pb, &plan_b, seeds.1, &mut [&mut cb1]);
+                assert!(a1.events > 0 && b1.events > 0, "{kind} case {n}: runs without events test nothing");
+                assert_eq!((a, ca.points), (a1, ca1.points), "{kind} case {n}: the first run differs");
+                assert_eq!((b, cb.points), (b1, cb1.points), "{kind} case {n}: the second run differs");
+            }
+        }
+    }
 }

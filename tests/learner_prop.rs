@@ -265,6 +265,30 @@ fn per_step(nt: usize, no: usize, p: LearnerParams, seed: u64, ops: &[Op]) -> Re
     Ok(())
 }
 
+/// The truth of `truth_bits` (bit i * 12 + j: (i, j) is true) and an event table whose support
+/// is the pairs the stream steps at, less one of them (picked by `drop`) where given.
+fn stream_table(nt: usize, no: usize, ops: &[Op], truth_bits: &[bool], drop: Option<u64>) -> (Truth, EventTable) {
+    let truth = Truth::from_pairs(
+        nt,
+        no,
+        (0..nt).flat_map(|i| (0..no).map(move |j| (i, j))).filter(|&(i, j)| truth_bits[i * 12 + j]),
+    );
+    let mut pairs: Vec<(usize, usize)> = ops
+        .iter()
+        .filter_map(|op| match *op {
+            Op::Step(i, j) => Some((i, j)),
+            _ => None,
+        })
+        .collect();
+    pairs.sort_unstable();
+    pairs.dedup();
+    if let Some(seed) = drop.filter(|_| pairs.len() > 1) {
+        pairs.remove(seed as usize % pairs.len());
+    }
+    let p = (0..nt * no).map(|k| if pairs.binary_search(&(k / no, k % no)).is_ok() { 1.0 } else { 0.0 }).collect();
+    (truth, EventTable { nt, no, p, p_none: vec![0.0; nt] })
+}
+
 proptest! {
     // 1024 cases by default; PROPTEST_CASES overrides it (for longer soak runs). A fixed seed
     // keeps CI reproducible; PROPTEST_RNG_SEED picks another one.
@@ -324,19 +348,7 @@ proptest! {
                 (op, _) => op,
             })
             .collect();
-        let truth = Truth::from_pairs(nt, no, (0..nt).flat_map(|i| (0..no).map(move |j| (i, j))).filter(|&(i, j)| truth_bits[i * 12 + j]));
-        let mut pairs: Vec<(usize, usize)> = ops.iter().filter_map(|op| match *op { Op::Step(i, j) => Some((i, j)), _ => None }).collect();
-        pairs.sort_unstable();
-        pairs.dedup();
-        if drop_one && pairs.len() > 1 {
-            pairs.remove(seed as usize % pairs.len());
-        }
-        let table = EventTable {
-            nt,
-            no,
-            p: (0..nt * no).map(|k| if pairs.binary_search(&(k / no, k % no)).is_ok() { 1.0 } else { 0.0 }).collect(),
-            p_none: vec![0.0; nt],
-        };
+        let (truth, table) = stream_table(nt, no, &ops, &truth_bits, drop_one.then_some(seed));
         let mut a = new_learner(nt, no, p, seed);
         let mut b = a.clone();
         b.set_zero_skip(false);
@@ -360,6 +372,48 @@ proptest! {
             prop_assert_eq!(counts(&a), counts(&b), "step {} ({:?})", n + 1, op);
             prop_assert_eq!(bits(&a), bits(&c), "step {} ({:?}): the {} kernels changed a bit", n + 1, op, c.isa().name());
             prop_assert_eq!(counts(&a), counts(&c), "step {} ({:?}), {} kernels", n + 1, op, c.isa().name());
+        }
+    }
+
+    /// `Learner::step_pair` (two learners' steps side by side) leaves both learners exactly as
+    /// two plain steps do, in every weight, sum and count: on the same support's windows (the
+    /// side-by-side kernel), or with one learner pushed off its support (each alone).
+    #[test]
+    fn step_pair_equals_two_steps(
+        (nt, no, p, seed, ops) in case_with(bounded_params()),
+        shift in 1..50usize,
+        drop_one in any::<bool>(),
+        truth_bits in proptest::collection::vec(prop_oneof![2 => Just(false), 1 => Just(true)], 144),
+    ) {
+        let other: Vec<Op> = (0..ops.len()).map(|n| ops[(n + shift) % ops.len()]).collect();
+        let (truth, table) = stream_table(nt, no, &ops, &truth_bits, drop_one.then_some(seed));
+        let support = Arc::new(Support::new(&table, &truth));
+        let setup = |seed: u64| {
+            let mut l = new_learner(nt, no, p, seed);
+            l.set_support(support.clone());
+            l.set_watch(0.1, 0.8, &truth);
+            l
+        };
+        let (mut a, mut b) = (setup(seed), setup(seed ^ 1));
+        let (mut a2, mut b2) = (a.clone(), b.clone());
+        // Every weight's and sum's bits, and the last step's counts.
+        let state = |l: &Learner| {
+            let w = (0..nt).flat_map(|i| l.row(i).to_vec());
+            let bits = w.chain(l.row_sums().iter().copied()).chain(l.col_sums().iter().copied()).map(f64::to_bits);
+            (bits.collect::<Vec<u64>>(), l.last_step())
+        };
+        for (n, (&x, &y)) in ops.iter().zip(&other).enumerate() {
+            match (x, y) {
+                (Op::Step(i, j), Op::Step(k, l)) => Learner::step_pair(&mut a, (i, j), &mut b, (k, l)),
+                _ => {
+                    apply(&mut a, x);
+                    apply(&mut b, y);
+                }
+            }
+            apply(&mut a2, x);
+            apply(&mut b2, y);
+            prop_assert_eq!(state(&a), state(&a2), "step {} ({:?} beside {:?}): the first learner differs", n + 1, x, y);
+            prop_assert_eq!(state(&b), state(&b2), "step {} ({:?} beside {:?}): the second learner differs", n + 1, x, y);
         }
     }
 

@@ -12,7 +12,7 @@ pub mod progress;
 
 use crate::body::BodySpec;
 use crate::error::{Error, Result};
-use crate::run::{CurveObserver, Observer, SnapshotObserver, run, run_seed};
+use crate::run::{CurveObserver, Job, Observer, SnapshotObserver, run, run_pair, run_seed};
 use crate::sampler::{EventSource, TableSampler};
 use crate::spec::Sweep;
 use manifest::Manifest;
@@ -188,33 +188,37 @@ pub fn run_sweep(sweep: &Sweep, dir: &Path, opts: Options) -> Result<Summary> {
             Ok(trials)
         });
         let computed = todo.par_iter().try_for_each_with(tx, |tx, &c| -> Result<()> {
-            let records: Vec<RunRecord> = plan
-                .range(c)
-                .into_par_iter()
-                .map(|r| {
-                    let (point, replicate) = (r / sweep.replicates, r % sweep.replicates);
-                    let cfg = &sweep.points[point as usize];
-                    let (source, truth) = &sources[keys[point as usize].as_str()];
-                    let seed = run_seed(sweep.seed, point, replicate);
-                    let mut curve = CurveObserver::new(sweep.run.curve_every, cfg.plan.trials);
-                    let snaps = if replicate < sweep.run.snapshot_replicates {
-                        sweep.run.snapshots.clone()
-                    } else {
-                        Vec::new()
+            // Runs go in pairs (`run_pair`: two runs' steps overlap in the processor); each run's
+            // result is the same as alone.
+            let ids: Vec<u64> = plan.range(c).collect();
+            let records: Vec<RunRecord> = ids
+                .par_chunks(2)
+                .flat_map_iter(|pair| {
+                    let mut runs: Vec<Pending> = pair.iter().map(|&r| Pending::new(sweep, r)).collect();
+                    let job = |(point, seed): (u64, u64), observers| {
+                        let cfg = &sweep.points[point as usize];
+                        let (source, truth) = &sources[keys[point as usize].as_str()];
+                        Job { source, truth, params: cfg.learner, plan: &cfg.plan, seed, observers }
                     };
-                    let mut snap = SnapshotObserver::new(snaps);
-                    let mut obs: [&mut dyn Observer; 2] = [&mut curve, &mut snap];
-                    let outcome = run(source, truth, cfg.learner, &cfg.plan, seed, &mut obs);
-                    bar.run_done(outcome.trials);
-                    RunRecord {
-                        point: point as u32,
-                        replicate: replicate as u32,
-                        seed,
-                        rule: cfg.learner.rule.name(),
-                        outcome,
-                        curve: curve.points,
-                        snapshots: snap.snapshots,
-                    }
+                    let outcomes = match runs.as_mut_slice() {
+                        [a, b] => {
+                            let (ka, kb) = ((a.point, a.seed), (b.point, b.seed));
+                            let (mut oa, mut ob) = (a.observers(), b.observers());
+                            let (x, y) = run_pair(job(ka, &mut oa[..]), job(kb, &mut ob[..]));
+                            vec![x, y]
+                        }
+                        [a] => {
+                            let ka = (a.point, a.seed);
+                            let mut oa = a.observers();
+                            let Job { source, truth, params, plan, seed, observers } = job(ka, &mut oa[..]);
+                            vec![run(source, truth, params, plan, seed, observers)]
+                        }
+                        _ => unreachable!("chunks of two"),
+                    };
+                    runs.into_iter().zip(outcomes).map(|(p, outcome)| {
+                        bar.run_done(outcome.trials);
+                        p.record(sweep, outcome)
+                    })
                 })
                 .collect();
             // A closed channel means the writer stopped on an error, which it reports.
@@ -238,4 +242,44 @@ pub fn run_sweep(sweep: &Sweep, dir: &Path, opts: Options) -> Result<Summary> {
         merged,
         already_complete: false,
     })
+}
+
+/// A run of a sweep before it runs: its place, seed and observers.
+struct Pending {
+    point: u64,
+    replicate: u64,
+    seed: u64,
+    curve: CurveObserver,
+    snap: SnapshotObserver,
+}
+
+impl Pending {
+    fn new(sweep: &Sweep, r: u64) -> Self {
+        let (point, replicate) = (r / sweep.replicates, r % sweep.replicates);
+        let cfg = &sweep.points[point as usize];
+        let snaps = if replicate < sweep.run.snapshot_replicates { sweep.run.snapshots.clone() } else { Vec::new() };
+        Pending {
+            point,
+            replicate,
+            seed: run_seed(sweep.seed, point, replicate),
+            curve: CurveObserver::new(sweep.run.curve_every, cfg.plan.trials),
+            snap: SnapshotObserver::new(snaps),
+        }
+    }
+
+    fn observers(&mut self) -> [&mut dyn Observer; 2] {
+        [&mut self.curve, &mut self.snap]
+    }
+
+    fn record(self, sweep: &Sweep, outcome: crate::run::Outcome) -> RunRecord {
+        RunRecord {
+            point: self.point as u32,
+            replicate: self.replicate as u32,
+            seed: self.seed,
+            rule: sweep.points[self.point as usize].learner.rule.name(),
+            outcome,
+            curve: self.curve.points,
+            snapshots: self.snap.snapshots,
+        }
+    }
 }
