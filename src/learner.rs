@@ -993,6 +993,7 @@ impl Learner {
     /// One learning step for the event (double-touch at `i`, occlusion at `j`). Every quantity
     /// is computed from W as it stands at the start of the step. Column `j` of W and row `i`
     /// (column `i` of Wt) are contiguous; the other copy of each is mirrored afterwards.
+    #[inline]
     pub fn step(&mut self, i: usize, j: usize) {
         let (nt, no) = (self.nt(), self.no());
         assert!(i < nt && j < no, "event ({i}, {j}) outside a {nt} x {no} network");

@@ -263,7 +263,7 @@ impl<'a, 'o> RunLoop<'a, 'o> {
 
     /// Draws the next trial with a learning step (or, trial by trial, the next trial), and does
     /// what comes before it: an early stop, the end of the run, the observers due until then.
-    #[inline]
+    #[inline(always)]
     fn next(&mut self) -> Next {
         let plan = self.plan;
         let (next, step) = if self.per_trial {
@@ -307,7 +307,7 @@ impl<'a, 'o> RunLoop<'a, 'o> {
     }
 
     /// Call before the learner's work of `n`.
-    #[inline]
+    #[inline(always)]
     fn before(&mut self, n: Next) {
         match n {
             Next::Step(i, j) => self.matching.before(&self.learner, i, Some(j)),
@@ -317,7 +317,7 @@ impl<'a, 'o> RunLoop<'a, 'o> {
     }
 
     /// Call after the learner's work of `n`: keeps the metrics, and ends the run if it diverged.
-    #[inline]
+    #[inline(always)]
     fn after(&mut self, n: Next) -> Option<Termination> {
         let t = self.t;
         match n {
@@ -340,7 +340,7 @@ impl<'a, 'o> RunLoop<'a, 'o> {
     }
 
     /// `n` done alone: the work and what comes around it.
-    #[inline]
+    #[inline(always)]
     fn work(&mut self, n: Next) -> Option<Termination> {
         self.before(n);
         match n {

@@ -58,7 +58,7 @@ impl AliasTable {
         Some(AliasTable { keep, alias })
     }
 
-    #[inline]
+    #[inline(always)]
     pub fn sample<R: Rng + ?Sized>(&self, rng: &mut R) -> usize {
         let m = rng.next_u64() as u128 * self.keep.len() as u128;
         let (k, low) = ((m >> 64) as usize, m as u64);
@@ -125,7 +125,7 @@ impl TableSampler {
 
     /// The number of trials up to and including the next event (at least 1), or `None` when the
     /// table has no events.
-    #[inline]
+    #[inline(always)]
     pub fn next_gap<R: Rng + ?Sized>(&self, rng: &mut R) -> Option<u64> {
         self.gap_scale.map(|s| {
             let e: f64 = Exp1.sample(rng);
@@ -136,7 +136,7 @@ impl TableSampler {
     }
 
     /// An event, given that the trial has one.
-    #[inline]
+    #[inline(always)]
     pub fn event<R: Rng + ?Sized>(&self, rng: &mut R) -> (usize, usize) {
         let (i, j) = self.events[self.alias.as_ref().expect("table has events").sample(rng)];
         (i as usize, j as usize)
