@@ -122,9 +122,21 @@ impl Matching {
         self.attached = true;
     }
 
+    /// Whether `l` counts this metric's mismatched connections as it steps (see
+    /// [`Matching::attach`]), so that [`Matching::after_step`] may follow its steps.
     #[inline]
-    fn fused(&self, l: &Learner) -> bool {
+    pub fn fused(&self, l: &Learner) -> bool {
         self.attached && l.watch() == Some((self.th.wrong, self.th.matched))
+    }
+
+    /// [`Matching::after`] of a step of a [`Matching::fused`] learner, from the counts it kept
+    /// (`s`, its [`Learner::last_step`]), at trial `trial`.
+    #[inline]
+    pub fn after_step(&mut self, l: &Learner, s: crate::learner::StepCounts, trial: u64) {
+        self.errors = (self.errors as i64 + s.change()) as u64;
+        if s.crossed {
+            self.mark_lines(l, s.i, Some(s.j), trial);
+        }
     }
 
     /// Call before a step that changes row `i` and (when given) column `j`.
@@ -162,10 +174,7 @@ impl Matching {
                     .last_step()
                     .filter(|s| (s.i, s.j) == (i, j))
                     .expect("Matching::after follows Learner::step(i, j)");
-                self.errors = (self.errors as i64 + s.change()) as u64;
-                if s.crossed {
-                    self.mark_lines(l, i, Some(j), trial);
-                }
+                self.after_step(l, s, trial);
             }
             _ => {
                 self.errors += self.count_cross(l, i, j);

@@ -224,6 +224,8 @@ struct RunLoop<'a, 'o> {
     zero: ZeroTracker,
     events: u64,
     per_trial: bool,
+    /// Whether the learner counts the matching error as it steps (always, as attached here).
+    fused: bool,
     /// The trial of the last work.
     t: u64,
     /// The earliest trial an observer waits for.
@@ -244,6 +246,7 @@ impl<'a, 'o> RunLoop<'a, 'o> {
         zero.update(matching.errors(), 0);
         let per_trial = params.no_occlusion == NoOcclusion::Decay || matches!(source, EventSource::Direct(_));
         let due = next_due(observers);
+        let fused = matching.fused(&learner);
         RunLoop {
             source,
             truth,
@@ -256,6 +259,7 @@ impl<'a, 'o> RunLoop<'a, 'o> {
             zero,
             events: 0,
             per_trial,
+            fused,
             t: 0,
             due,
         }
@@ -310,7 +314,8 @@ impl<'a, 'o> RunLoop<'a, 'o> {
     #[inline(always)]
     fn before(&mut self, n: Next) {
         match n {
-            Next::Step(i, j) => self.matching.before(&self.learner, i, Some(j)),
+            Next::Step(i, j) if !self.fused => self.matching.before(&self.learner, i, Some(j)),
+            Next::Step(..) => {}
             Next::Decay(i) => self.matching.before(&self.learner, i, None),
             Next::Idle | Next::End(_) => {}
         }
@@ -325,7 +330,10 @@ impl<'a, 'o> RunLoop<'a, 'o> {
                 if !self.learner.is_sane() {
                     return Some(Termination::Diverged(t));
                 }
-                self.matching.after(&self.learner, i, Some(j), t);
+                match self.learner.last_step() {
+                    Some(s) if self.fused => self.matching.after_step(&self.learner, s, t),
+                    _ => self.matching.after(&self.learner, i, Some(j), t),
+                }
                 self.events += 1;
             }
             Next::Decay(i) => {
