@@ -1,10 +1,10 @@
 //! Benchmarks of the engine's hot paths: a learner step at several sizes, event sampling, one
-//! whole run, a sweep chunk, and Parquet writing. `cargo bench` runs them all.
+//! whole run, a pair of runs side by side, a sweep chunk, and Parquet writing. `cargo bench` runs them all.
 
 use crossanchor::body::{BodyKind, BodySpec};
 use crossanchor::learner::{Learner, LearnerParams};
 use crossanchor::metrics::Thresholds;
-use crossanchor::run::{RunPlan, event_rng, run};
+use crossanchor::run::{Job, RunPlan, event_rng, run, run_pair};
 use crossanchor::sampler::{EventSource, TableSampler};
 use divan::Bencher;
 use rand::RngExt;
@@ -56,6 +56,19 @@ fn one_run(b: Bencher, body: &str) {
     b.bench_local(|| {
         seed += 1;
         run(&src, &truth, params(), &plan, seed, &mut [])
+    });
+}
+
+/// Two runs side by side, as a sweep runs them (`run_pair`): compare with twice `one_run`.
+#[divan::bench(args = ["slide1d", "arm2d"], sample_count = 20)]
+fn pair_of_runs(b: Bencher, body: &str) {
+    let trials = if body == "slide1d" { 4_000 } else { 100_000 };
+    let (src, truth, plan) = whole_run(body, trials);
+    let mut seed = 0;
+    b.bench_local(|| {
+        seed += 2;
+        let job = |seed| Job { source: &src, truth: &truth, params: params(), plan: &plan, seed, observers: &mut [] };
+        run_pair(job(seed), job(seed + 1))
     });
 }
 
