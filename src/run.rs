@@ -521,5 +521,26 @@ mod tests {
                 assert_eq!((b, cb.points), (b1, cb1.points), "{kind} case {n}: the second run differs");
             }
         }
+        // Two bodies of different sizes side by side (as at a sweep's point boundary), both
+        // with one-block windows.
+        let bodies: Vec<_> = [(10.0, 10.0), (12.0, 6.0)]
+            .into_iter()
+            .map(|(nt, no)| {
+                let mut spec = BodySpec::new(BodyKind::Slide1d);
+                spec.set("nt", nt).unwrap();
+                spec.set("no", no).unwrap();
+                let body = spec.build().unwrap();
+                let truth = body.truth();
+                (EventSource::Table(TableSampler::new(&body.table(), &truth)), truth)
+            })
+            .collect();
+        let plan = plan(4000, None);
+        let ((sa, ta), (sb, tb)) = (&bodies[0], &bodies[1]);
+        let (a, b) = run_pair(
+            Job { source: sa, truth: ta, params: p, plan: &plan, seed: 11, observers: &mut [] },
+            Job { source: sb, truth: tb, params: p, plan: &plan, seed: 12, observers: &mut [] },
+        );
+        assert_eq!(a, run(sa, ta, p, &plan, 11, &mut []), "10x10 beside 12x6");
+        assert_eq!(b, run(sb, tb, p, &plan, 12, &mut []), "12x6 beside 10x10");
     }
 }
