@@ -4,6 +4,7 @@
 //! interval. The step runs 8 lanes at a time on [`crate::simd`], the same bits on every
 //! instruction set, skips zero losers where that is exact (marked blocks, or each line's window
 //! of a [`Support`]), and counts the matching error's mismatched weights as it updates them.
+//! [`Learner::step_pair`] steps two learners at once, so that their independent steps overlap.
 
 use crate::body::Truth;
 use crate::error::{Error, Result};
@@ -1158,7 +1159,7 @@ impl Learner {
     #[inline(always)]
     fn step_at(&mut self, i: usize, j: usize) -> StepAt {
         let (nt, no) = (self.nt(), self.no());
-        // Checked in `step`; again here, as the unsafe code below relies on it.
+        // Checked in `step` and `step_pair`; again here, as the unsafe code below relies on it.
         assert!(i < nt && j < no);
         let (cs_w, cs_t) = (self.w.col_stride() as usize, self.wt.col_stride() as usize);
         let (ntb, nob) = (nt.div_ceil(8), no.div_ceil(8));

@@ -1,6 +1,7 @@
 //! The runner: it owns the trial loop of one seeded run, applies one learning step per event,
 //! keeps the metrics, calls observers (curves, snapshots) at their trials, and ends with an
-//! explicit termination reason.
+//! explicit termination reason. [`run_pair`] runs two seeded runs side by side, each with the
+//! same result as alone.
 
 use crate::body::Truth;
 use crate::learner::{Learner, LearnerParams, NoOcclusion};
