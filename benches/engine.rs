@@ -1,5 +1,6 @@
 //! Benchmarks of the engine's hot paths: a learner step at several sizes, event sampling, one
-//! whole run, a pair of runs side by side, a sweep chunk, and Parquet writing. `cargo bench` runs them all.
+//! whole run, a pair of runs side by side, a sweep chunk, and Parquet writing. `cargo bench`
+//! runs them all.
 
 use crossanchor::body::{BodyKind, BodySpec};
 use crossanchor::learner::{Learner, LearnerParams};
@@ -41,7 +42,10 @@ fn event_sampling(b: Bencher, body: &str) {
     });
 }
 
-fn whole_run(body: &str, trials: u64) -> (EventSource, crossanchor::body::Truth, RunPlan) {
+/// A body's table, truth and the plan of its paper sweep's length (4,000 trials at slide1d,
+/// 100,000 at arm2d).
+fn whole_run(body: &str) -> (EventSource, crossanchor::body::Truth, RunPlan) {
+    let trials = if body == "slide1d" { 4_000 } else { 100_000 };
     let body = BodySpec::new(body.parse::<BodyKind>().unwrap()).build().unwrap();
     let plan = RunPlan { trials, early_stop: None, thresholds: Thresholds::default() };
     let truth = body.truth();
@@ -50,8 +54,7 @@ fn whole_run(body: &str, trials: u64) -> (EventSource, crossanchor::body::Truth,
 
 #[divan::bench(args = ["slide1d", "arm2d"], sample_count = 20)]
 fn one_run(b: Bencher, body: &str) {
-    let trials = if body == "slide1d" { 4_000 } else { 100_000 };
-    let (src, truth, plan) = whole_run(body, trials);
+    let (src, truth, plan) = whole_run(body);
     let mut seed = 0;
     b.bench_local(|| {
         seed += 1;
@@ -62,8 +65,7 @@ fn one_run(b: Bencher, body: &str) {
 /// Two runs side by side, as a sweep runs them (`run_pair`): compare with twice `one_run`.
 #[divan::bench(args = ["slide1d", "arm2d"], sample_count = 20)]
 fn pair_of_runs(b: Bencher, body: &str) {
-    let trials = if body == "slide1d" { 4_000 } else { 100_000 };
-    let (src, truth, plan) = whole_run(body, trials);
+    let (src, truth, plan) = whole_run(body);
     let mut seed = 0;
     b.bench_local(|| {
         seed += 2;

@@ -8,7 +8,7 @@ use crate::error::{Error, Result};
 use crate::fastexp::Isa;
 use crate::learner::{Learner, LearnerParams};
 use crate::metrics::Thresholds;
-use crate::run::{Job, RunPlan, event_rng, run, run_pair, run_seed};
+use crate::run::{Job, RunPlan, event_rng, run_job, run_pair, run_seed};
 use crate::sampler::{EventSource, TableSampler};
 use crate::support::Support;
 use rand::RngExt;
@@ -146,7 +146,7 @@ fn runs(kind: BodyKind, n: usize, trials: u64, count: u64, threads: usize) -> Re
                     let (x, y) = run_pair(job(a), job(b));
                     x.events + y.events
                 }
-                _ => pair.iter().map(|&r| run(&src, &truth, p, &plan, run_seed(1, 0, r), &mut []).events).sum(),
+                _ => pair.iter().map(|&r| run_job(job(r)).events).sum(),
             })
             .sum()
     });

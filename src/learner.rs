@@ -580,20 +580,18 @@ unsafe fn update_windowed_four<V: F64x8, const B: usize>(lines: [(Line<V>, Windo
         unsafe {
             if has(&aw) && has(&bw) && has(&cw) && has(&dw) {
                 // All four inputs, then all four exps, then the updates: the two steps' chains
-                // as close together as they go.
-                let at = |w: &WindowAt| w.start + 8 * m;
-                let (ia, ib) = (a.window_inputs(at(&aw)), b.window_inputs(at(&bw)));
-                let (ic, id) = (c.window_inputs(at(&cw)), d.window_inputs(at(&dw)));
+                // as close together as they go. (No closure touches a vector here: out of line, a
+                // closure would lack the kernel's target features.)
+                let (pa, pb, pc, pd) = (aw.start + 8 * m, bw.start + 8 * m, cw.start + 8 * m, dw.start + 8 * m);
+                let (ia, ib) = (a.window_inputs(pa), b.window_inputs(pb));
+                let (ic, id) = (c.window_inputs(pc), d.window_inputs(pd));
                 let (ea, eb) = crate::simd::exp2(ia.2, ib.2);
                 let (ec, ed) = crate::simd::exp2(ic.2, id.2);
-                let apply = |x: &mut Line<V>, w: &WindowAt, (o, s, _): (V, V, V), e: V| {
-                    let byte = |bits: u32| (bits >> (8 * m)) as u8;
-                    x.window_apply(at(w), (o, s, e), byte(w.count), byte(w.truth), byte(w.winner))
-                };
-                apply(&mut a, &aw, ia, ea);
-                apply(&mut b, &bw, ib, eb);
-                apply(&mut c, &cw, ic, ec);
-                apply(&mut d, &dw, id, ed);
+                let byte = |bits: u32| (bits >> (8 * m)) as u8;
+                a.window_apply(pa, (ia.0, ia.1, ea), byte(aw.count), byte(aw.truth), byte(aw.winner));
+                b.window_apply(pb, (ib.0, ib.1, eb), byte(bw.count), byte(bw.truth), byte(bw.winner));
+                c.window_apply(pc, (ic.0, ic.1, ec), byte(cw.count), byte(cw.truth), byte(cw.winner));
+                d.window_apply(pd, (id.0, id.1, ed), byte(dw.count), byte(dw.truth), byte(dw.winner));
             } else {
                 window_blocks(&mut a, &aw, &mut b, &bw, m);
                 window_blocks(&mut c, &cw, &mut d, &dw, m);
@@ -753,6 +751,20 @@ unsafe fn copy_strided(src: *const f64, n: usize, blocks: Option<u64>, dst: *mut
                 (b..n.min(b + 8)).for_each(|k| unsafe { *dst.add(k * stride) = *src.add(k) });
             }
         }
+    }
+}
+
+/// Copies lane `e` of `src` to `dst + e * stride` for each set bit `e` of `bits`.
+///
+/// # Safety
+/// `src` valid for reading, and `dst + e * stride` for writing, at every such `e`.
+#[inline(always)]
+unsafe fn copy_lanes(src: *const f64, mut bits: u32, dst: *mut f64, stride: usize) {
+    while bits != 0 {
+        let e = bits.trailing_zeros() as usize;
+        bits &= bits - 1;
+        // SAFETY: as the caller guarantees.
+        unsafe { *dst.add(e * stride) = *src.add(e) };
     }
 }
 
@@ -1317,25 +1329,17 @@ impl Learner {
             *row.add(j) = new;
             // The mirrors of what the step may have changed: column j into row j of Wt, and row
             // i into row i of W.
-            if let Mirror::Windows(cw, rw) = mirror {
+            match mirror {
                 // Only the support's lanes of the two windows can have changed.
-                let (mut m, col0) = (cw.bits, col.add(cw.start as usize));
-                let to = tp.add(cw.start as usize * cs_t + j);
-                while m != 0 {
-                    let e = m.trailing_zeros() as usize;
-                    m &= m - 1;
-                    *to.add(e * cs_t) = *col0.add(e);
+                Mirror::Windows(cw, rw) => {
+                    let (cs, rs) = (cw.start as usize, rw.start as usize);
+                    copy_lanes(col.add(cs), cw.bits, tp.add(cs * cs_t + j), cs_t);
+                    copy_lanes(row.add(rs), rw.bits, wp.add(rs * cs_w + i), cs_w);
                 }
-                let (mut m, row0) = (rw.bits, row.add(rw.start as usize));
-                let to = wp.add(rw.start as usize * cs_w + i);
-                while m != 0 {
-                    let e = m.trailing_zeros() as usize;
-                    m &= m - 1;
-                    *to.add(e * cs_w) = *row0.add(e);
+                Mirror::Blocks(marked) => {
+                    copy_strided(col, nt, marked.map(|m| m.0), tp.add(j), cs_t);
+                    copy_strided(row, no, marked.map(|m| m.1), wp.add(i), cs_w);
                 }
-            } else if let Mirror::Blocks(marked) = mirror {
-                copy_strided(col, nt, marked.map(|m| m.0), tp.add(j), cs_t);
-                copy_strided(row, no, marked.map(|m| m.1), wp.add(i), cs_w);
             }
         }
         self.cols[j] += c.change + delta;

@@ -422,7 +422,12 @@ pub fn run(
     seed: u64,
     observers: &mut [&mut dyn Observer],
 ) -> Outcome {
-    RunLoop::new(Job { source, truth, params, plan, seed, observers }).finish(None)
+    run_job(Job { source, truth, params, plan, seed, observers })
+}
+
+/// [`run`] of a [`Job`].
+pub fn run_job(job: Job) -> Outcome {
+    RunLoop::new(job).finish(None)
 }
 
 /// Runs two seeded explorations side by side: the same outcomes (and observations) as [`run`]

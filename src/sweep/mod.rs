@@ -12,7 +12,7 @@ pub mod progress;
 
 use crate::body::BodySpec;
 use crate::error::{Error, Result};
-use crate::run::{CurveObserver, Job, Observer, SnapshotObserver, run, run_pair, run_seed};
+use crate::run::{CurveObserver, Job, Observer, SnapshotObserver, run_job, run_pair, run_seed};
 use crate::sampler::{EventSource, TableSampler};
 use crate::spec::Sweep;
 use manifest::Manifest;
@@ -210,8 +210,7 @@ pub fn run_sweep(sweep: &Sweep, dir: &Path, opts: Options) -> Result<Summary> {
                         [a] => {
                             let ka = (a.point, a.seed);
                             let mut oa = a.observers();
-                            let Job { source, truth, params, plan, seed, observers } = job(ka, &mut oa[..]);
-                            vec![run(source, truth, params, plan, seed, observers)]
+                            vec![run_job(job(ka, &mut oa[..]))]
                         }
                         _ => unreachable!("chunks of two"),
                     };
