@@ -1330,11 +1330,12 @@ impl Learner {
             // The mirrors of what the step may have changed: column j into row j of Wt, and row
             // i into row i of W.
             match mirror {
-                // Only the support's lanes of the two windows can have changed.
+                // Only the support's lanes of the two windows can have changed; the winner's
+                // two copies are stored above.
                 Mirror::Windows(cw, rw) => {
                     let (cs, rs) = (cw.start as usize, rw.start as usize);
-                    copy_lanes(col.add(cs), cw.bits, tp.add(cs * cs_t + j), cs_t);
-                    copy_lanes(row.add(rs), rw.bits, wp.add(rs * cs_w + i), cs_w);
+                    copy_lanes(col.add(cs), cw.bits & !(1 << (i - cs)), tp.add(cs * cs_t + j), cs_t);
+                    copy_lanes(row.add(rs), rw.bits & !(1 << (j - rs)), wp.add(rs * cs_w + i), cs_w);
                 }
                 Mirror::Blocks(marked) => {
                     copy_strided(col, nt, marked.map(|m| m.0), tp.add(j), cs_t);
