@@ -275,15 +275,10 @@ impl<'a, 'o> RunLoop<'a, 'o> {
             (self.t + 1, Some(self.source.trial(&mut self.rng)))
         } else {
             let EventSource::Table(s) = self.source else { unreachable!() };
-            match s.next_gap(&mut self.rng) {
-                Some(g) => {
+            match s.next_event(&mut self.rng) {
+                Some((g, (i, j))) => {
                     let next = self.t.saturating_add(g);
-                    if next > plan.trials {
-                        (next, None)
-                    } else {
-                        let (i, j) = s.event(&mut self.rng);
-                        (next, Some(crate::sampler::Trial { t: i as u32, o: Some(j as u32) }))
-                    }
+                    (next, Some(crate::sampler::Trial { t: i as u32, o: Some(j as u32) }))
                 }
                 None => (u64::MAX, None),
             }
