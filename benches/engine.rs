@@ -36,10 +36,9 @@ fn event_sampling(b: Bencher, body: &str) {
     let body = BodySpec::new(body.parse::<BodyKind>().unwrap()).build().unwrap();
     let s = TableSampler::new(&body.table(), &body.truth());
     let mut rng = event_rng(2);
-    b.bench_local(|| {
-        let g = s.next_gap(&mut rng);
-        (g, s.event(&mut rng))
-    });
+    // As a run draws: the gap and the event together where the table has a joint table
+    // (slide1d), else the gap and then the event (arm2d).
+    b.bench_local(|| s.next_event(&mut rng));
 }
 
 /// A body's table, truth and the plan of its paper sweep's length (4,000 trials at slide1d,

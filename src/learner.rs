@@ -831,6 +831,38 @@ impl Learner {
         }
     }
 
+    /// Makes this learner what [`Learner::new`] of its size with `p` gives, keeping its storage
+    /// (the runner reuses learners between runs: zeroing W and Wt costs less than allocating them).
+    pub fn reset(&mut self, p: LearnerParams) {
+        let (nt, no) = (self.nt(), self.no());
+        // The whole padded storage, padding included (a diverged run may have left NaN there).
+        for m in [&mut self.w, &mut self.wt] {
+            let (stride, padded) = (m.col_stride() as usize, m.nrows().next_multiple_of(8));
+            for c in 0..m.ncols() {
+                // SAFETY: column c's padded values, within its storage (as in `padded_zeros`).
+                unsafe { std::ptr::write_bytes(m.as_ptr_mut().add(c * stride), 0, padded) };
+            }
+        }
+        self.rows.fill(0.0);
+        self.cols.fill(0.0);
+        self.col_blocks.fill(0);
+        self.row_blocks.fill(0);
+        self.p = p;
+        self.k = Consts::new(&p, nt, no);
+        self.since_resum = 0;
+        self.steps = 0;
+        self.sane = true;
+        if self.watch.set {
+            self.watch = Watch::none(nt, no);
+        }
+        self.last = None;
+        self.support = None;
+        self.within_support = true;
+        self.zero_skip = true;
+        self.windowed = 0;
+        self.isa = crate::fastexp::isa();
+    }
+
     /// A learner with the initial weights of `p.init`, drawn from `rng` when random.
     pub fn with_init<R: Rng + ?Sized>(nt: usize, no: usize, p: LearnerParams, rng: &mut R) -> Self {
         let mut l = Self::new(nt, no, p);

@@ -82,13 +82,7 @@ impl Matching {
 
     /// The error recomputed from scratch (O(N_t N_o)).
     pub fn count_all(&self, l: &Learner) -> u64 {
-        let mut e = 0;
-        for i in 0..l.nt() {
-            for j in 0..l.no() {
-                e += self.th.mismatched(self.truth.is_true(i, j), l.weight(i, j)) as u64;
-            }
-        }
-        e
+        (0..l.no()).map(|j| self.count_line(l.col(j), self.truth.pairs_of_o(j))).sum()
     }
 
     /// Mismatched connections among `values` (a row or column) whose true entries are `trues`.
@@ -190,13 +184,15 @@ pub fn mapping_accuracy(l: &Learner, truth: &Truth) -> f64 {
     let mut hits = 0usize;
     let mut nodes = 0usize;
     for i in 0..l.nt() {
-        if truth.of_t(i).next().is_none() {
+        if truth.pairs_of_t(i).is_empty() {
             continue;
         }
         nodes += 1;
         let row = l.row(i);
-        let best = (0..row.len()).fold(0, |b, c| if row[c] > row[b] { c } else { b });
-        if row[best] > 0.0 && truth.is_true(i, best) {
+        // The first strongest connection (as a fold over indices, with no bounds checks).
+        let (best, w) =
+            row.iter().enumerate().fold((0, row[0]), |(b, wb), (c, &w)| if w > wb { (c, w) } else { (b, wb) });
+        if w > 0.0 && truth.is_true(i, best) {
             hits += 1;
         }
     }

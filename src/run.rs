@@ -236,7 +236,11 @@ struct RunLoop<'a, 'o> {
 impl<'a, 'o> RunLoop<'a, 'o> {
     fn new(job: Job<'a, 'o>) -> Self {
         let Job { source, truth, params, plan, seed, observers } = job;
-        let mut learner = Learner::with_init(truth.nt, truth.no, params, &mut init_rng(seed));
+        let mut learner = spare_learner(truth.nt, truth.no, params);
+        if let crate::learner::Init::Uniform(_) = params.init {
+            // (Only random weights need the init stream, whose seeding costs as much as an event.)
+            learner = Learner::with_init(truth.nt, truth.no, params, &mut init_rng(seed));
+        }
         if let EventSource::Table(s) = source {
             learner.set_support(s.support().clone());
         }
@@ -358,6 +362,9 @@ impl<'a, 'o> RunLoop<'a, 'o> {
     /// The run's outcome, once it ended by `termination`.
     fn outcome(self, termination: Termination) -> Outcome {
         let RunLoop { truth, plan, observers, learner, matching, zero, events, .. } = self;
+        // The learner goes back to this thread's spares once the outcome is made.
+        let spare = Spare(Some(learner));
+        let learner = spare.0.as_ref().expect("just set");
         let bindings =
             |m: &Matching| truth.pairs().iter().zip(m.binding_trials()).map(|(&(i, j), b)| (i, j, *b)).collect();
         match termination {
@@ -375,7 +382,7 @@ impl<'a, 'o> RunLoop<'a, 'o> {
             _ => {
                 // An early-stopped run is taken to stay converged: observers see its final state
                 // up to the planned length.
-                flush(observers, plan.trials, &State { learner: &learner, matching: &matching });
+                flush(observers, plan.trials, &State { learner, matching: &matching });
                 let errors = matching.errors();
                 let trials = match termination {
                     Termination::EarlyStop(at) => at,
@@ -389,7 +396,7 @@ impl<'a, 'o> RunLoop<'a, 'o> {
                     final_errors: Some(errors),
                     first_zero_trial: zero.first,
                     settle_trial: if errors == 0 { zero.since } else { None },
-                    mapping_accuracy: Some(mapping_accuracy(&learner, truth)),
+                    mapping_accuracy: Some(mapping_accuracy(learner, truth)),
                     bindings: bindings(&matching),
                 }
             }
@@ -404,6 +411,42 @@ impl<'a, 'o> RunLoop<'a, 'o> {
             }
             let n = self.next();
             ended = self.work(n);
+        }
+    }
+}
+
+thread_local! {
+    /// Learners of this thread's finished runs, for its next runs to reuse: a slide1d run of
+    /// 4,000 trials costs about 18 us, and allocating its learner would add 1-2% to that.
+    static SPARES: std::cell::RefCell<Vec<Learner>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
+/// A fresh learner (all weights 0, as [`Learner::new`]), from this thread's spares if one has
+/// this size.
+fn spare_learner(nt: usize, no: usize, params: LearnerParams) -> Learner {
+    let spare =
+        SPARES.with_borrow_mut(|s| s.iter().position(|l| (l.nt(), l.no()) == (nt, no)).map(|k| s.swap_remove(k)));
+    match spare {
+        Some(mut l) => {
+            l.reset(params);
+            l
+        }
+        None => Learner::new(nt, no, params),
+    }
+}
+
+/// Puts a finished run's learner back among the spares when dropped (two runs in a pair, so
+/// keep two).
+struct Spare(Option<Learner>);
+
+impl Drop for Spare {
+    fn drop(&mut self) {
+        if let Some(l) = self.0.take() {
+            SPARES.with_borrow_mut(|s| {
+                if s.len() < 2 {
+                    s.push(l)
+                }
+            });
         }
     }
 }

@@ -289,6 +289,20 @@ fn stream_table(nt: usize, no: usize, ops: &[Op], truth_bits: &[bool], drop: Opt
     (truth, EventTable { nt, no, p, p_none: vec![0.0; nt] })
 }
 
+/// The matching error by its definition, entry by entry.
+fn naive_count(l: &Learner, truth: &Truth, th: Thresholds) -> u64 {
+    let mut e = 0;
+    for i in 0..l.nt() {
+        for j in 0..l.no() {
+            // Mismatched unless the weight reaches its level; NaN is always mismatched.
+            let w = l.weight(i, j);
+            let fine = if truth.is_true(i, j) { w >= th.matched } else { w <= th.wrong };
+            e += (!fine) as u64;
+        }
+    }
+    e
+}
+
 proptest! {
     // 1024 cases by default; PROPTEST_CASES overrides it (for longer soak runs). A fixed seed
     // keeps CI reproducible; PROPTEST_RNG_SEED picks another one.
@@ -417,6 +431,41 @@ proptest! {
         }
     }
 
+    /// A reset learner (the runner reuses learners between runs) is a new one: after any stream,
+    /// even one that diverged, `reset` with other parameters, given the same support and watch,
+    /// steps to the same bits and counts as `Learner::new`.
+    #[test]
+    fn reset_learner_equals_new(
+        (nt, no, p, seed, ops) in case_with(params()),
+        p2 in bounded_params(),
+        truth_bits in proptest::collection::vec(prop_oneof![2 => Just(false), 1 => Just(true)], 144),
+    ) {
+        let (truth, table) = stream_table(nt, no, &ops, &truth_bits, None);
+        let support = Arc::new(Support::new(&table, &truth));
+        let setup = |l: &mut Learner| {
+            l.set_support(support.clone());
+            l.set_watch(0.1, 0.8, &truth);
+        };
+        let mut used = new_learner(nt, no, p, seed);
+        setup(&mut used);
+        ops.iter().for_each(|&op| apply(&mut used, op));
+        used.reset(p2);
+        let mut fresh = Learner::new(nt, no, p2);
+        setup(&mut used);
+        setup(&mut fresh);
+        let state = |l: &Learner| {
+            let w = (0..nt).flat_map(|i| l.row(i).to_vec()).chain((0..no).flat_map(|j| l.col(j).to_vec()));
+            let bits = w.chain(l.row_sums().iter().copied()).chain(l.col_sums().iter().copied()).map(f64::to_bits);
+            (bits.collect::<Vec<u64>>(), l.last_step(), l.is_sane(), l.uses_support(), *l.params())
+        };
+        prop_assert_eq!(state(&used), state(&fresh), "right after the reset");
+        for (n, &op) in ops.iter().enumerate() {
+            apply(&mut used, op);
+            apply(&mut fresh, op);
+            prop_assert_eq!(state(&used), state(&fresh), "step {} ({:?}) after the reset", n + 1, op);
+        }
+    }
+
     /// The matching error kept incrementally around each step always equals a full recount, and
     /// each true pair's binding trial is the first trial its weight reached `matched`.
     #[test]
@@ -457,6 +506,7 @@ proptest! {
                 }
             }
             prop_assert_eq!(m.errors(), m.count_all(&l), "after step {} ({:?})", trial, op);
+            prop_assert_eq!(m.count_all(&l), naive_count(&l, &truth, th), "count_all after step {}", trial);
             for (b, &(i, j)) in binding.iter_mut().zip(truth.pairs()) {
                 if b.is_none() && l.weight(i, j) >= th.matched {
                     *b = Some(trial);
