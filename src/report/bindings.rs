@@ -1,6 +1,7 @@
-//! `binding_order.png`: when each true pair gets bound (median over the replicates of point 0,
+//! `binding_order.png`: when each true pair gets bound (median over the replicates of one point,
 //! p10–p90 whiskers) against the t-node index; for arm2d also the t-node grid coloured by the
-//! median binding trial. Shows the binding spreading from the cue nodes.
+//! median binding trial. Shows the binding spreading from the cue nodes. A sweep of several points
+//! shows its best point by success rate (the report's "best point").
 
 use super::*;
 use std::collections::BTreeMap;
@@ -16,16 +17,20 @@ pub struct PairStats {
     pub unbound: usize,
 }
 
-pub fn pair_stats(s: &Sweep) -> Result<Vec<PairStats>> {
+/// The true pairs' binding trials over the replicates of `point`.
+pub fn pair_stats(s: &Sweep, point: u64) -> Result<Vec<PairStats>> {
     let Some(b) = &s.bindings else {
         return Ok(Vec::new());
     };
     let (p, i, j, t) = (u64s(b, "point")?, u64s(b, "i")?, u64s(b, "j")?, f64s(b, "binding_trial")?);
     let mut g: BTreeMap<(usize, usize), (Vec<f64>, usize)> = BTreeMap::new();
     for k in 0..b.height() {
-        let (Some(0), Some(i), Some(j)) = (p[k], i[k], j[k]) else {
+        let (Some(q), Some(i), Some(j)) = (p[k], i[k], j[k]) else {
             continue;
         };
+        if q != point {
+            continue;
+        }
         let e = g.entry((i as usize, j as usize)).or_default();
         match t[k] {
             Some(v) if v.is_finite() => e.0.push(v),
@@ -60,12 +65,14 @@ fn index_plot<DB: DrawingBackend>(
     tmax: f64,
     path: &Path,
 ) -> Result<()> {
+    let labels = st.iter().any(|p| p.unbound > 0) && nt <= 16;
     let mut chart = ChartBuilder::on(area)
         .margin(12)
         .margin_right(28)
         .x_label_area_size(70)
         .y_label_area_size(96)
-        .build_cartesian_2d(-0.5f64..nt as f64 - 0.5, 0f64..tmax * 1.32)
+        // Headroom for the legend, and above the whiskers for their n/N labels where drawn.
+        .build_cartesian_2d(-0.5f64..nt as f64 - 0.5, 0f64..tmax * if labels { 1.55 } else { 1.32 })
         .map_err(de(path))?;
     let every = if nt <= 12 { 1 } else { nt.div_ceil(8) };
     chart
@@ -109,7 +116,7 @@ fn index_plot<DB: DrawingBackend>(
         .label("median over replicates that bound it")
         .legend(move |(x, y)| Circle::new((x + 12, y), 6, c.filled()));
     // Share of replicates that bound each pair, above its whisker, when some did not.
-    if st.iter().any(|p| p.unbound > 0) && nt <= 16 {
+    if labels {
         let style = font(16.0).color(&RGBColor(90, 90, 90)).pos(plotters::style::text_anchor::Pos::new(
             plotters::style::text_anchor::HPos::Center,
             plotters::style::text_anchor::VPos::Bottom,
@@ -220,9 +227,10 @@ fn grid_plot<DB: DrawingBackend>(
 }
 
 pub fn draw(s: &Sweep, out: &Path) -> Result<std::result::Result<Figure, String>> {
-    let st = pair_stats(s)?;
+    let point = super::curves::best_worst(s)?.0;
+    let st = pair_stats(s, point)?;
     if st.is_empty() {
-        return Ok(Err("binding_order.png: bindings.parquet holds no true pairs of point 0".into()));
+        return Ok(Err(format!("binding_order.png: bindings.parquet holds no true pairs of point {point}")));
     }
     let (nt0, _) = s.nodes();
     let nt = st.iter().map(|p| p.i + 1).max().unwrap_or(0).max(nt0);
@@ -233,7 +241,7 @@ pub fn draw(s: &Sweep, out: &Path) -> Result<std::result::Result<Figure, String>
     let root = BitMapBackend::new(&path, WIDE).into_drawing_area();
     root.fill(&WHITE).map_err(de(&path))?;
     let area = root
-        .titled(&s.title(&format!("Binding order of the true pairs, point 0, {reps} replicates")), font(TITLE_PX))
+        .titled(&s.title(&format!("Binding order of the true pairs, point {point}, {reps} replicates")), font(TITLE_PX))
         .map_err(de(&path))?;
     if s.is_arm2d() {
         let (w, _) = area.dim_in_pixel();
