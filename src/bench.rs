@@ -316,13 +316,13 @@ fn memory(runs: u64) -> Result<MemoryRow> {
     Ok(MemoryRow { runs: row.runs, seconds: row.seconds, peak_mb })
 }
 
-/// Measures `f` with 1 and 2 threads (best of `reps` each) and returns the 2-thread row with
-/// its speed-up.
-fn scaled(reps: usize, f: impl Fn(usize) -> Result<Row>) -> Result<Row> {
+/// Measures `f` with 1 and 2 threads (best of `reps` each) and returns both rows, the 2-thread
+/// one with its speed-up: a core's throughput alone, and with the other core busy too.
+fn scaled(reps: usize, f: impl Fn(usize) -> Result<Row>) -> Result<[Row; 2]> {
     let one = best_of(reps, || f(1), |r| r.seconds)?;
     let mut two = best_of(reps, || f(2), |r| r.seconds)?;
     two.speedup = Some(one.seconds / two.seconds);
-    Ok(two)
+    Ok([one, two])
 }
 
 /// Runs the benchmark; `quick` keeps it well under a minute on 2 cores. Every timing is the best
@@ -342,8 +342,8 @@ pub fn bench(quick: bool) -> Result<(Vec<Row>, Vec<MemoryRow>)> {
             rows.push(best_of(reps, || table_steps(kind, n, 300_000 * k, Some(isa)), |r| r.seconds)?);
         }
     }
-    rows.push(scaled(reps, |t| runs(BodyKind::Slide1d, 10, 4_000, 2_000 * k, t))?);
-    rows.push(scaled(reps, |t| runs(BodyKind::Arm2d, 25, 100_000, 400 * k, t))?);
+    rows.extend(scaled(reps, |t| runs(BodyKind::Slide1d, 10, 4_000, 2_000 * k, t))?);
+    rows.extend(scaled(reps, |t| runs(BodyKind::Arm2d, 25, 100_000, 400 * k, t))?);
     // Cost per event against the network size, and total time against runs x trials.
     for n in [10, 25, 50, 100] {
         rows.push(best_of(reps, || runs(BodyKind::Arm2d, n, 100_000, 80 * k, 2), |r| r.seconds)?);

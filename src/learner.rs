@@ -834,6 +834,32 @@ impl Learner {
     /// Makes this learner what [`Learner::new`] of its size with `p` gives, keeping its storage
     /// (the runner reuses learners between runs: zeroing W and Wt costs less than allocating them).
     pub fn reset(&mut self, p: LearnerParams) {
+        self.clear(p);
+        if self.watch.set {
+            self.watch = Watch::none(self.nt(), self.no());
+        }
+        self.support = None;
+        self.windowed = 0;
+    }
+
+    /// [`Learner::reset`] that keeps the support and the watch: what `reset(p)` followed by
+    /// [`Learner::set_support`] and [`Learner::set_watch`] of the same gives, with no reference
+    /// count touched (the runner's runs share one support and truth, across threads).
+    pub fn restart(&mut self, p: LearnerParams) {
+        self.clear(p);
+        self.refresh_windowed();
+    }
+
+    /// Whether the steps use `support` (the same one, not only an equal one).
+    pub fn has_support(&self, support: Option<&Arc<Support>>) -> bool {
+        match (&self.support, support) {
+            (Some(a), Some(b)) => Arc::ptr_eq(a, b),
+            (a, b) => a.is_none() && b.is_none(),
+        }
+    }
+
+    /// All weights, sums and marks 0, parameters `p`, no steps; the support and watch as they are.
+    fn clear(&mut self, p: LearnerParams) {
         let (nt, no) = (self.nt(), self.no());
         // The whole padded storage, padding included (a diverged run may have left NaN there).
         for m in [&mut self.w, &mut self.wt] {
@@ -852,14 +878,9 @@ impl Learner {
         self.since_resum = 0;
         self.steps = 0;
         self.sane = true;
-        if self.watch.set {
-            self.watch = Watch::none(nt, no);
-        }
         self.last = None;
-        self.support = None;
         self.within_support = true;
         self.zero_skip = true;
-        self.windowed = 0;
         self.isa = crate::fastexp::isa();
     }
 

@@ -52,13 +52,18 @@ pub struct Matching {
 impl Matching {
     pub fn new(truth: Truth, th: Thresholds, learner: &Learner) -> Self {
         let mut m = Self { th, binding: vec![None; truth.pairs().len()], truth, errors: 0, attached: false };
-        m.errors = m.count_all(learner);
-        for (k, &(i, j)) in m.truth.pairs().iter().enumerate() {
-            if learner.weight(i, j) >= th.matched {
-                m.binding[k] = Some(0);
-            }
-        }
+        m.restart(learner);
         m
+    }
+
+    /// Starts over on `learner` (as [`Matching::new`] with this truth and these thresholds, and
+    /// still attached if it was).
+    pub fn restart(&mut self, learner: &Learner) {
+        self.errors = self.count_all(learner);
+        let Self { truth, binding, th, .. } = self;
+        for (b, &(i, j)) in binding.iter_mut().zip(truth.pairs()) {
+            *b = (learner.weight(i, j) >= th.matched).then_some(0);
+        }
     }
 
     pub fn truth(&self) -> &Truth {

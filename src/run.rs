@@ -236,17 +236,7 @@ struct RunLoop<'a, 'o> {
 impl<'a, 'o> RunLoop<'a, 'o> {
     fn new(job: Job<'a, 'o>) -> Self {
         let Job { source, truth, params, plan, seed, observers } = job;
-        let mut learner = spare_learner(truth.nt, truth.no, params);
-        if let crate::learner::Init::Uniform(_) = params.init {
-            // (Only random weights need the init stream, whose seeding costs as much as an event.)
-            learner = Learner::with_init(truth.nt, truth.no, params, &mut init_rng(seed));
-        }
-        if let EventSource::Table(s) = source {
-            learner.set_support(s.support().clone());
-        }
-        let mut matching = Matching::new(truth.clone(), plan.thresholds, &learner);
-        // The step counts the mismatched connections as it updates them.
-        matching.attach(&mut learner);
+        let (learner, matching) = start(source, truth, params, plan.thresholds, seed);
         let mut zero = ZeroTracker { first: None, since: None };
         zero.update(matching.errors(), 0);
         let per_trial = params.no_occlusion == NoOcclusion::Decay || matches!(source, EventSource::Direct(_));
@@ -362,9 +352,9 @@ impl<'a, 'o> RunLoop<'a, 'o> {
     /// The run's outcome, once it ended by `termination`.
     fn outcome(self, termination: Termination) -> Outcome {
         let RunLoop { truth, plan, observers, learner, matching, zero, events, .. } = self;
-        // The learner goes back to this thread's spares once the outcome is made.
-        let spare = Spare(Some(learner));
-        let learner = spare.0.as_ref().expect("just set");
+        // The learner and the metric go back to this thread's spares once the outcome is made.
+        let spare = Spare(Some((learner, matching)));
+        let (learner, matching) = spare.0.as_ref().map(|(l, m)| (l, m)).expect("just set");
         let bindings =
             |m: &Matching| truth.pairs().iter().zip(m.binding_trials()).map(|(&(i, j), b)| (i, j, *b)).collect();
         match termination {
@@ -377,12 +367,12 @@ impl<'a, 'o> RunLoop<'a, 'o> {
                 first_zero_trial: zero.first,
                 settle_trial: None,
                 mapping_accuracy: None,
-                bindings: bindings(&matching),
+                bindings: bindings(matching),
             },
             _ => {
                 // An early-stopped run is taken to stay converged: observers see its final state
                 // up to the planned length.
-                flush(observers, plan.trials, &State { learner, matching: &matching });
+                flush(observers, plan.trials, &State { learner, matching });
                 let errors = matching.errors();
                 let trials = match termination {
                     Termination::EarlyStop(at) => at,
@@ -397,7 +387,7 @@ impl<'a, 'o> RunLoop<'a, 'o> {
                     first_zero_trial: zero.first,
                     settle_trial: if errors == 0 { zero.since } else { None },
                     mapping_accuracy: Some(mapping_accuracy(learner, truth)),
-                    bindings: bindings(&matching),
+                    bindings: bindings(matching),
                 }
             }
         }
@@ -416,35 +406,57 @@ impl<'a, 'o> RunLoop<'a, 'o> {
 }
 
 thread_local! {
-    /// Learners of this thread's finished runs, for its next runs to reuse: a slide1d run of
-    /// 4,000 trials costs about 18 us, and allocating its learner would add 1-2% to that.
-    static SPARES: std::cell::RefCell<Vec<Learner>> = const { std::cell::RefCell::new(Vec::new()) };
+    /// The learners and metrics of this thread's finished runs, for its next runs to reuse: a
+    /// slide1d run of 4,000 trials costs about 18 us, and allocating its learner would add 1-2%
+    /// to that. Reused for a run of the same support, truth and thresholds, they also leave the
+    /// reference counts of those shared tables alone, which two threads would contend for.
+    static SPARES: std::cell::RefCell<Vec<(Learner, Matching)>> = const { std::cell::RefCell::new(Vec::new()) };
 }
 
-/// A fresh learner (all weights 0, as [`Learner::new`]), from this thread's spares if one has
-/// this size.
-fn spare_learner(nt: usize, no: usize, params: LearnerParams) -> Learner {
-    let spare =
-        SPARES.with_borrow_mut(|s| s.iter().position(|l| (l.nt(), l.no()) == (nt, no)).map(|k| s.swap_remove(k)));
-    match spare {
-        Some(mut l) => {
+/// A run's learner, as [`Learner::with_init`] with `params` and the run's init stream gives it,
+/// stepping on the source's support, and its matching error, attached: from this thread's spares
+/// where one has the size (and, to be kept whole, the same support, truth and thresholds).
+fn start(source: &EventSource, truth: &Truth, params: LearnerParams, th: Thresholds, seed: u64) -> (Learner, Matching) {
+    let support = match source {
+        EventSource::Table(s) => Some(s.support()),
+        EventSource::Direct(_) => None,
+    };
+    let fits = |l: &Learner| (l.nt(), l.no()) == (truth.nt, truth.no);
+    let spare = SPARES.with_borrow_mut(|s| s.iter().position(|(l, _)| fits(l)).map(|k| s.swap_remove(k)));
+    let random = matches!(params.init, crate::learner::Init::Uniform(_));
+    let mut learner = match spare {
+        Some((mut l, mut m)) if !random => {
+            if l.has_support(support) && m.truth().is(truth) && m.thresholds() == th && m.fused(&l) {
+                l.restart(params);
+                m.restart(&l);
+                return (l, m);
+            }
             l.reset(params);
             l
         }
-        None => Learner::new(nt, no, params),
+        // (Only random weights need the init stream, whose seeding costs as much as an event.)
+        _ if random => Learner::with_init(truth.nt, truth.no, params, &mut init_rng(seed)),
+        _ => Learner::new(truth.nt, truth.no, params),
+    };
+    if let Some(s) = support {
+        learner.set_support(s.clone());
     }
+    let mut matching = Matching::new(truth.clone(), th, &learner);
+    // The step counts the mismatched connections as it updates them.
+    matching.attach(&mut learner);
+    (learner, matching)
 }
 
-/// Puts a finished run's learner back among the spares when dropped (two runs in a pair, so
-/// keep two).
-struct Spare(Option<Learner>);
+/// Puts a finished run's learner and metric back among the spares when dropped (two runs in a
+/// pair, so keep two).
+struct Spare(Option<(Learner, Matching)>);
 
 impl Drop for Spare {
     fn drop(&mut self) {
-        if let Some(l) = self.0.take() {
+        if let Some(x) = self.0.take() {
             SPARES.with_borrow_mut(|s| {
                 if s.len() < 2 {
-                    s.push(l)
+                    s.push(x)
                 }
             });
         }

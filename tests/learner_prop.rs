@@ -433,11 +433,12 @@ proptest! {
 
     /// A reset learner (the runner reuses learners between runs) is a new one: after any stream,
     /// even one that diverged, `reset` with other parameters, given the same support and watch,
-    /// steps to the same bits and counts as `Learner::new`.
+    /// or `restart`, which keeps them, steps to the same bits and counts as `Learner::new`.
     #[test]
     fn reset_learner_equals_new(
         (nt, no, p, seed, ops) in case_with(params()),
         p2 in bounded_params(),
+        restart in any::<bool>(),
         truth_bits in proptest::collection::vec(prop_oneof![2 => Just(false), 1 => Just(true)], 144),
     ) {
         let (truth, table) = stream_table(nt, no, &ops, &truth_bits, None);
@@ -449,9 +450,16 @@ proptest! {
         let mut used = new_learner(nt, no, p, seed);
         setup(&mut used);
         ops.iter().for_each(|&op| apply(&mut used, op));
-        used.reset(p2);
+        let p2 = LearnerParams { init: Init::Zero, ..p2 };
+        if restart {
+            used.restart(p2);
+            prop_assert!(used.has_support(Some(&support)));
+        } else {
+            used.reset(p2);
+            prop_assert!(used.has_support(None) && used.watch().is_none());
+            setup(&mut used);
+        }
         let mut fresh = Learner::new(nt, no, p2);
-        setup(&mut used);
         setup(&mut fresh);
         let state = |l: &Learner| {
             let w = (0..nt).flat_map(|i| l.row(i).to_vec()).chain((0..no).flat_map(|j| l.col(j).to_vec()));

@@ -175,6 +175,11 @@ impl Truth {
         &self.data.by_o[self.data.o_start[j]..self.data.o_start[j + 1]]
     }
 
+    /// Whether `other` is this truth (the same shared data, not only equal).
+    pub fn is(&self, other: &Truth) -> bool {
+        Arc::ptr_eq(&self.data, &other.data)
+    }
+
     /// The columns' and the rows' truth as bits (see `TruthData`), shared.
     pub(crate) fn line_bits(&self) -> (Arc<[u8]>, Arc<[u8]>) {
         (self.data.col_bits.clone(), self.data.row_bits.clone())
