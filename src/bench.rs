@@ -1,7 +1,7 @@
 //! `crossanchor bench`: measured throughput of the engine on this machine, as tables: learner
 //! steps at several sizes, whole runs of both bodies, sweeps end to end with Parquet (each its
 //! own process, on 1 and on 2 cores), the speed-up from 1 to 2 threads, and peak memory against
-//! sweep size. Every timing is the best of 3. Numbers are printed, never asserted.
+//! sweep size. Every timing is the best of 5 (3 with `--quick`). Numbers are printed, never asserted.
 
 use crate::body::{BodyKind, BodySpec, Truth};
 use crate::error::{Error, Result};
@@ -326,10 +326,10 @@ fn scaled(reps: usize, f: impl Fn(usize) -> Result<Row>) -> Result<[Row; 2]> {
 }
 
 /// Runs the benchmark; `quick` keeps it well under a minute on 2 cores. Every timing is the best
-/// of 3.
+/// of 3 (of 5 in the full run: on a shared host, other tenants only ever add time).
 pub fn bench(quick: bool) -> Result<(Vec<Row>, Vec<MemoryRow>)> {
     let k = if quick { 1 } else { 10 };
-    let reps = 3;
+    let reps = if quick { 3 } else { 5 };
     let mut rows = Vec::new();
     for n in [10, 25, 50, 100] {
         rows.push(best_of(reps, || Ok(steps(n, 2_000_000 * k / (n as u64 / 10).max(1))), |r| r.seconds)?);
