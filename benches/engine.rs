@@ -31,7 +31,8 @@ fn learner_step(b: Bencher, n: usize) {
     });
 }
 
-#[divan::bench(args = ["slide1d", "arm2d"])]
+// (A fixed sample size: left to itself, divan timed single draws here, below its timer's precision.)
+#[divan::bench(args = ["slide1d", "arm2d"], sample_size = 4096)]
 fn event_sampling(b: Bencher, body: &str) {
     let body = BodySpec::new(body.parse::<BodyKind>().unwrap()).build().unwrap();
     let s = TableSampler::new(&body.table(), &body.truth());
