@@ -18,11 +18,16 @@ fn params() -> LearnerParams {
     LearnerParams { eta_t: 2.0, eta_o: 2.0, sigma_t: 0.5, sigma_o: 0.5, ..Default::default() }
 }
 
-#[divan::bench(args = [10, 25, 50, 100])]
+/// A step on uniformly random events, once they have filled the weights in (the steady, dense
+/// case: from zero weights the first steps skip most blocks).
+#[divan::bench(args = [10, 25, 50, 100], sample_size = 1024)]
 fn learner_step(b: Bencher, n: usize) {
     let mut l = Learner::new(n, n, params());
     let mut rng = event_rng(1);
     let events: Vec<(usize, usize)> = (0..4096).map(|_| (rng.random_range(0..n), rng.random_range(0..n))).collect();
+    for &(i, j) in events.iter().cycle().take(4 * n * n) {
+        l.step(i, j);
+    }
     let mut k = 0;
     b.bench_local(|| {
         let (i, j) = events[k & 4095];
