@@ -448,12 +448,16 @@ fn start(source: &EventSource, truth: &Truth, params: LearnerParams, th: Thresho
 }
 
 /// Puts a finished run's learner and metric back among the spares when dropped (two runs in a
-/// pair, so keep two).
+/// pair, so keep two), if the learner is small: a large network's run costs far more than its
+/// allocation, and a thread should not hold on to 2 x 2 x N_t x N_o weights after its sweep.
 struct Spare(Option<(Learner, Matching)>);
+
+/// The most weights (N_t x N_o) of a spare learner: W and Wt of 512 KB each.
+const SPARE_MAX_WEIGHTS: usize = 1 << 16;
 
 impl Drop for Spare {
     fn drop(&mut self) {
-        if let Some(x) = self.0.take() {
+        if let Some(x) = self.0.take().filter(|(l, _)| l.nt() * l.no() <= SPARE_MAX_WEIGHTS) {
             SPARES.with_borrow_mut(|s| {
                 if s.len() < 2 {
                     s.push(x)
