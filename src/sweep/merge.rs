@@ -177,11 +177,16 @@ impl TableOut {
         Ok(())
     }
 
-    fn finish(mut self) -> Result<()> {
+    /// Writes the footer and makes the temporary file durable.
+    fn seal(&mut self) -> Result<()> {
         self.flush()?;
         let w = self.writer.take().ok_or_else(|| Error::file(&self.out, "nothing to write"))?;
         w.finish().map_err(pl("finishing a merged table"))?;
-        self.file.sync_all().map_err(|e| Error::file(&self.tmp, e))?;
+        self.file.sync_all().map_err(|e| Error::file(&self.tmp, e))
+    }
+
+    /// Moves the sealed file into place.
+    fn place(self) -> Result<()> {
         std::fs::rename(&self.tmp, &self.out).map_err(|e| Error::file(&self.out, e))
     }
 }
@@ -300,8 +305,15 @@ pub fn merge(dir: &Path) -> Result<MergeSummary> {
     let (runs_out, points_out, converged, diverged) = runs?;
     let (curves_out, summary_out) = curves?;
     let (snapshots, bindings) = (snapshots?, bindings?);
-    for out in [runs_out, curves_out, snapshots, bindings, points_out, summary_out] {
-        out.finish()?;
+    // All six sealed side by side (each ends with an fsync), then, only if all succeeded, put in
+    // place.
+    let mut outs = [runs_out, curves_out, snapshots, bindings, points_out, summary_out];
+    std::thread::scope(|s| {
+        let sealing: Vec<_> = outs.iter_mut().map(|o| s.spawn(move || o.seal())).collect();
+        sealing.into_iter().try_for_each(join)
+    })?;
+    for out in outs {
+        out.place()?;
     }
     Ok(MergeSummary { runs: m.plan.runs, converged, diverged })
 }

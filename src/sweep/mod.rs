@@ -175,15 +175,24 @@ pub fn run_sweep(sweep: &Sweep, dir: &Path, opts: Options) -> Result<Summary> {
     // chunk into Parquet parts as soon as it arrives (polars' own thread pool must not be entered
     // from a rayon worker, which would nest chunk jobs on that worker's stack). The bounded
     // channel keeps at most a few finished chunks in memory.
+    // A third thread makes each written chunk durable and moves it into place (fsync takes
+    // most of a chunk's writing time, and would hold up the writer and so the runs).
     let (tx, rx) = std::sync::mpsc::sync_channel::<(u64, Vec<RunRecord>)>(2);
+    let (sync_tx, sync_rx) = std::sync::mpsc::channel::<parts::WrittenChunk>();
     let trials: u64 = std::thread::scope(|scope| -> Result<u64> {
-        let writer = scope.spawn(|| -> Result<u64> {
+        let syncer =
+            scope.spawn(move || -> Result<()> { sync_rx.into_iter().try_for_each(parts::WrittenChunk::commit) });
+        let writer = scope.spawn(move || -> Result<u64> {
             let mut trials = 0;
             for (c, records) in rx {
                 trials += records.iter().map(|r| r.outcome.trials).sum::<u64>();
                 let frames = parts::chunk_frames(&records, &params, &sweep.points)
                     .map_err(|e| Error::polars("building chunk tables", e))?;
-                parts::write_chunk(dir, c, &sweep.hash, frames)?;
+                let written = parts::write_chunk_files(dir, c, &sweep.hash, frames)?;
+                // A closed channel means the syncer stopped on an error, which it reports.
+                if sync_tx.send(written).is_err() {
+                    break;
+                }
             }
             Ok(trials)
         });
@@ -224,7 +233,9 @@ pub fn run_sweep(sweep: &Sweep, dir: &Path, opts: Options) -> Result<Summary> {
             tx.send((c, records)).map_err(|_| Error::file(dir, "the part writer stopped"))
         });
         let written = writer.join().unwrap_or_else(|p| std::panic::resume_unwind(p));
-        // The writer's own error explains a stop better than the closed channel.
+        let synced = syncer.join().unwrap_or_else(|p| std::panic::resume_unwind(p));
+        // The writer's and the syncer's own errors explain a stop better than a closed channel.
+        synced?;
         let trials = written?;
         computed.map(|()| trials)
     })?;

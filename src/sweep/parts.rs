@@ -42,7 +42,7 @@ pub fn metadata(spec_hash: &str) -> KeyValueMetadata {
 }
 
 /// Writes a part as LZ4 Parquet (cheap to write and read back; the merged tables are zstd) with
-/// the sweep's metadata, fsynced.
+/// the sweep's metadata, not yet fsynced (see [`WrittenChunk::commit`]).
 pub fn write_parquet(path: &Path, df: &mut DataFrame, spec_hash: &str) -> Result<()> {
     let res = (|| -> PolarsResult<()> {
         let f = std::fs::File::create(path)?;
@@ -52,7 +52,6 @@ pub fn write_parquet(path: &Path, df: &mut DataFrame, spec_hash: &str) -> Result
             .with_compression(ParquetCompression::Lz4Raw)
             .with_key_value_metadata(Some(metadata(spec_hash)))
             .finish(df)?;
-        f.sync_all()?;
         Ok(())
     })();
     res.map_err(|e| Error::polars(format!("writing {}", path.display()), e))
@@ -155,28 +154,69 @@ pub fn chunk_frames(
     Ok(vec![(RUNS, runs), (CURVES, curves), (SNAPSHOTS, snapshots), (BINDINGS, bindings)])
 }
 
-/// Writes a chunk's parts atomically: a temporary folder, fsynced files, then a rename.
+/// Writes a chunk's parts atomically: [`write_chunk_files`], then [`WrittenChunk::commit`].
 pub fn write_chunk(dir: &Path, chunk: u64, spec_hash: &str, frames: Vec<(&'static str, DataFrame)>) -> Result<()> {
+    write_chunk_files(dir, chunk, spec_hash, frames)?.commit()
+}
+
+/// A chunk's parts written into their temporary folder, not yet durable nor in place.
+#[derive(Debug)]
+pub struct WrittenChunk {
+    tmp: PathBuf,
+    final_dir: PathBuf,
+    files: Vec<PathBuf>,
+}
+
+/// Writes a chunk's part files and its `chunk.toml` into a temporary folder beside its place;
+/// [`WrittenChunk::commit`] then makes them durable and moves them into place. The two steps
+/// are apart so that the fsyncs, which take most of a chunk's writing time, can wait on another
+/// thread while the next chunk is encoded.
+pub fn write_chunk_files(
+    dir: &Path,
+    chunk: u64,
+    spec_hash: &str,
+    frames: Vec<(&'static str, DataFrame)>,
+) -> Result<WrittenChunk> {
     let final_dir = chunk_dir(dir, chunk);
     let tmp = dir.join(PARTS_DIR).join(format!(".tmp-c{chunk:06}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&tmp);
     std::fs::create_dir_all(&tmp).map_err(|e| Error::file(&tmp, format!("cannot create: {e}")))?;
+    let mut files = Vec::new();
     for (name, mut df) in frames {
-        write_parquet(&tmp.join(schema::table_file(name)), &mut df, spec_hash)?;
+        let path = tmp.join(schema::table_file(name));
+        write_parquet(&path, &mut df, spec_hash)?;
+        files.push(path);
     }
-    let stamp = format!("spec_hash = \"{spec_hash}\"\nchunk = {chunk}\n");
-    crate::fsutil::write_atomic(&tmp.join("chunk.toml"), |w| w.write_all(stamp.as_bytes()))?;
-    if let Ok(d) = std::fs::File::open(&tmp) {
-        let _ = d.sync_all();
+    let stamp = tmp.join("chunk.toml");
+    std::fs::write(&stamp, format!("spec_hash = \"{spec_hash}\"\nchunk = {chunk}\n"))
+        .map_err(|e| Error::file(&stamp, format!("cannot write: {e}")))?;
+    files.push(stamp);
+    Ok(WrittenChunk { tmp, final_dir, files })
+}
+
+impl WrittenChunk {
+    /// Fsyncs the chunk's files and folder, then renames the folder into place (and fsyncs
+    /// `parts/`): a crash at any point leaves either no chunk or a whole one.
+    pub fn commit(self) -> Result<()> {
+        for f in &self.files {
+            std::fs::File::open(f)
+                .and_then(|f| f.sync_all())
+                .map_err(|e| Error::file(f, format!("cannot sync: {e}")))?;
+        }
+        if let Ok(d) = std::fs::File::open(&self.tmp) {
+            let _ = d.sync_all();
+        }
+        std::fs::rename(&self.tmp, &self.final_dir).map_err(|e| {
+            let _ = std::fs::remove_dir_all(&self.tmp);
+            Error::file(&self.final_dir, format!("cannot move the finished chunk into place: {e}"))
+        })?;
+        if let Some(parts) = self.final_dir.parent()
+            && let Ok(d) = std::fs::File::open(parts)
+        {
+            let _ = d.sync_all();
+        }
+        Ok(())
     }
-    std::fs::rename(&tmp, &final_dir).map_err(|e| {
-        let _ = std::fs::remove_dir_all(&tmp);
-        Error::file(&final_dir, format!("cannot move the finished chunk into place: {e}"))
-    })?;
-    if let Ok(d) = std::fs::File::open(dir.join(PARTS_DIR)) {
-        let _ = d.sync_all();
-    }
-    Ok(())
 }
 
 /// The spec hash recorded in a chunk folder.
