@@ -225,8 +225,6 @@ struct RunLoop<'a, 'o> {
     zero: ZeroTracker,
     events: u64,
     per_trial: bool,
-    /// Whether the learner counts the matching error as it steps (always, as attached here).
-    fused: bool,
     /// The trial of the last work.
     t: u64,
     /// The earliest trial an observer waits for.
@@ -241,7 +239,9 @@ impl<'a, 'o> RunLoop<'a, 'o> {
         zero.update(matching.errors(), 0);
         let per_trial = params.no_occlusion == NoOcclusion::Decay || matches!(source, EventSource::Direct(_));
         let due = next_due(observers);
-        let fused = matching.fused(&learner);
+        // The learner counts the matching error as it steps (see `start`), so `after` takes a
+        // step's counts from it.
+        debug_assert!(matching.fused(&learner));
         RunLoop {
             source,
             truth,
@@ -254,7 +254,6 @@ impl<'a, 'o> RunLoop<'a, 'o> {
             zero,
             events: 0,
             per_trial,
-            fused,
             t: 0,
             due,
         }
@@ -303,11 +302,9 @@ impl<'a, 'o> RunLoop<'a, 'o> {
     /// Call before the learner's work of `n`.
     #[inline(always)]
     fn before(&mut self, n: Next) {
-        match n {
-            Next::Step(i, j) if !self.fused => self.matching.before(&self.learner, i, Some(j)),
-            Next::Step(..) => {}
-            Next::Decay(i) => self.matching.before(&self.learner, i, None),
-            Next::Idle | Next::End(_) => {}
+        // (A step needs nothing: the learner counts as it steps.)
+        if let Next::Decay(i) = n {
+            self.matching.before(&self.learner, i, None);
         }
     }
 
@@ -316,14 +313,12 @@ impl<'a, 'o> RunLoop<'a, 'o> {
     fn after(&mut self, n: Next) -> Option<Termination> {
         let t = self.t;
         match n {
-            Next::Step(i, j) => {
+            Next::Step(..) => {
                 if !self.learner.is_sane() {
                     return Some(Termination::Diverged(t));
                 }
-                match self.learner.last_step() {
-                    Some(s) if self.fused => self.matching.after_step(&self.learner, s, t),
-                    _ => self.matching.after(&self.learner, i, Some(j), t),
-                }
+                let s = self.learner.last_step().expect("a step leaves its counts");
+                self.matching.after_step(&self.learner, s, t);
                 self.events += 1;
             }
             Next::Decay(i) => {
@@ -351,13 +346,11 @@ impl<'a, 'o> RunLoop<'a, 'o> {
 
     /// The run's outcome, once it ended by `termination`.
     fn outcome(self, termination: Termination) -> Outcome {
-        let RunLoop { truth, plan, observers, learner, matching, zero, events, .. } = self;
-        // The learner and the metric go back to this thread's spares once the outcome is made.
-        let spare = Spare(Some((learner, matching)));
-        let (learner, matching) = spare.0.as_ref().map(|(l, m)| (l, m)).expect("just set");
+        let RunLoop { truth, plan, observers, learner: l, matching: m, zero, events, .. } = self;
+        let (learner, matching) = (&l, &m);
         let bindings =
             |m: &Matching| truth.pairs().iter().zip(m.binding_trials()).map(|(&(i, j), b)| (i, j, *b)).collect();
-        match termination {
+        let outcome = match termination {
             Termination::Diverged(at) => Outcome {
                 status: crate::run::Status::Diverged,
                 termination,
@@ -390,7 +383,10 @@ impl<'a, 'o> RunLoop<'a, 'o> {
                     bindings: bindings(matching),
                 }
             }
-        }
+        };
+        // The learner and the metric go back to this thread's spares.
+        keep_spare(l, m);
+        outcome
     }
 
     /// Works through the rest of the run alone.
@@ -447,23 +443,19 @@ fn start(source: &EventSource, truth: &Truth, params: LearnerParams, th: Thresho
     (learner, matching)
 }
 
-/// Puts a finished run's learner and metric back among the spares when dropped (two runs in a
-/// pair, so keep two), if the learner is small: a large network's run costs far more than its
-/// allocation, and a thread should not hold on to 2 x 2 x N_t x N_o weights after its sweep.
-struct Spare(Option<(Learner, Matching)>);
-
 /// The most weights (N_t x N_o) of a spare learner: W and Wt of 512 KB each.
 const SPARE_MAX_WEIGHTS: usize = 1 << 16;
 
-impl Drop for Spare {
-    fn drop(&mut self) {
-        if let Some(x) = self.0.take().filter(|(l, _)| l.nt() * l.no() <= SPARE_MAX_WEIGHTS) {
-            SPARES.with_borrow_mut(|s| {
-                if s.len() < 2 {
-                    s.push(x)
-                }
-            });
-        }
+/// Puts a finished run's learner and metric among this thread's spares (two, for a pair) if the
+/// learner is small: a large network's run costs far more than its allocation, and a thread
+/// should not hold on to 2 x 2 x N_t x N_o weights after its sweep.
+fn keep_spare(learner: Learner, matching: Matching) {
+    if learner.nt() * learner.no() <= SPARE_MAX_WEIGHTS {
+        SPARES.with_borrow_mut(|s| {
+            if s.len() < 2 {
+                s.push((learner, matching))
+            }
+        });
     }
 }
 

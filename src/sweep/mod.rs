@@ -174,9 +174,9 @@ pub fn run_sweep(sweep: &Sweep, dir: &Path, opts: Options) -> Result<Summary> {
     // Rayon computes the chunks; one writer thread, outside rayon's pool, turns each finished
     // chunk into Parquet parts as soon as it arrives (polars' own thread pool must not be entered
     // from a rayon worker, which would nest chunk jobs on that worker's stack). The bounded
-    // channel keeps at most a few finished chunks in memory.
-    // A third thread makes each written chunk durable and moves it into place (fsync takes
-    // most of a chunk's writing time, and would hold up the writer and so the runs).
+    // channel keeps at most a few finished chunks in memory. A third thread makes each written
+    // chunk durable and moves it into place (fsync takes most of a chunk's writing time, and
+    // would hold up the writer and so the runs).
     let (tx, rx) = std::sync::mpsc::sync_channel::<(u64, Vec<RunRecord>)>(2);
     let (sync_tx, sync_rx) = std::sync::mpsc::channel::<parts::WrittenChunk>();
     let trials: u64 = std::thread::scope(|scope| -> Result<u64> {

@@ -154,11 +154,6 @@ pub fn chunk_frames(
     Ok(vec![(RUNS, runs), (CURVES, curves), (SNAPSHOTS, snapshots), (BINDINGS, bindings)])
 }
 
-/// Writes a chunk's parts atomically: [`write_chunk_files`], then [`WrittenChunk::commit`].
-pub fn write_chunk(dir: &Path, chunk: u64, spec_hash: &str, frames: Vec<(&'static str, DataFrame)>) -> Result<()> {
-    write_chunk_files(dir, chunk, spec_hash, frames)?.commit()
-}
-
 /// A chunk's parts written into their temporary folder, not yet durable nor in place.
 #[derive(Debug)]
 pub struct WrittenChunk {
