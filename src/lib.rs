@@ -26,5 +26,6 @@ pub mod slurm;
 pub mod spec;
 pub mod support;
 pub mod sweep;
+pub(crate) mod tableio;
 
 pub use error::{Error, Result};

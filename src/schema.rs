@@ -38,6 +38,46 @@ pub const META_RNG: &str = "crossanchor.rng";
 pub const RNG_NAME: &str =
     "Xoshiro256PlusPlus; run seed = mix(mix(mix(spec_seed) ^ point) ^ replicate), mix = SplitMix64 finaliser";
 
+/// Column names, used by every writer and reader of the tables (never as literals elsewhere).
+pub mod col {
+    pub const POINT: &str = "point";
+    pub const REPLICATE: &str = "replicate";
+    pub const SEED: &str = "seed";
+    pub const RULE: &str = "rule";
+    pub const STATUS: &str = "status";
+    pub const FINAL_ERRORS: &str = "final_errors";
+    pub const FIRST_ZERO_TRIAL: &str = "first_zero_trial";
+    pub const SETTLE_TRIAL: &str = "settle_trial";
+    pub const MAPPING_ACCURACY: &str = "mapping_accuracy";
+    pub const TRIALS: &str = "trials";
+    pub const EVENTS: &str = "events";
+    pub const RUNS: &str = "runs";
+    pub const CONVERGED: &str = "converged";
+    pub const DIVERGED: &str = "diverged";
+    pub const SUCCESS_RATE: &str = "success_rate";
+    pub const SUCCESS_LO: &str = "success_lo";
+    pub const SUCCESS_HI: &str = "success_hi";
+    pub const MEAN_MAPPING_ACCURACY: &str = "mean_mapping_accuracy";
+    pub const TRIAL: &str = "trial";
+    pub const ERRORS: &str = "errors";
+    pub const MEAN: &str = "mean";
+    pub const SD: &str = "sd";
+    pub const MIN: &str = "min";
+    pub const P10: &str = "p10";
+    pub const P50: &str = "p50";
+    pub const P90: &str = "p90";
+    pub const MAX: &str = "max";
+    pub const I: &str = "i";
+    pub const J: &str = "j";
+    pub const W: &str = "w";
+    pub const BINDING_TRIAL: &str = "binding_trial";
+
+    /// A summary column of `points`: `settle_trial_p50`, `final_errors_mean`, ...
+    pub fn summary(metric: &str, stat: &str) -> String {
+        format!("{metric}_{stat}")
+    }
+}
+
 /// The file of a merged table in a sweep folder.
 pub fn table_file(table: &str) -> String {
     format!("{table}.parquet")
