@@ -4,11 +4,14 @@
 
 pub mod aggregate;
 pub mod columns;
+pub mod integrity;
+pub mod lock;
 pub mod manifest;
 pub mod merge;
 pub mod parts;
 pub mod plan;
 pub mod progress;
+pub mod stop;
 
 use crate::body::BodySpec;
 use crate::error::{Error, Result};

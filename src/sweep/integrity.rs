@@ -1,0 +1,175 @@
+//! Checksums of what a sweep writes. A chunk's `chunk.toml` records the SHA-256 of each of its
+//! part files when the chunk is sealed; the merge writes `tables.sha256` (the format of
+//! `sha256sum`, so `sha256sum -c tables.sha256` checks it too) beside the final tables. Merge
+//! and resume verify both, so a changed byte is found and named instead of merged.
+
+use crate::error::{Error, Result};
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+use std::collections::BTreeMap;
+use std::io::Read;
+use std::path::{Path, PathBuf};
+
+/// The file that seals a chunk folder.
+pub const CHUNK_STAMP: &str = "chunk.toml";
+/// The checksums of a sweep folder's final tables.
+pub const TABLE_SUMS: &str = "tables.sha256";
+
+/// The SHA-256 of a file, hex.
+pub fn digest(path: &Path) -> Result<String> {
+    let mut f = std::fs::File::open(path).map_err(|e| Error::file(path, format!("cannot open: {e}")))?;
+    let mut h = Sha256::new();
+    let mut buf = vec![0u8; 1 << 16];
+    loop {
+        let n = f.read(&mut buf).map_err(|e| Error::file(path, format!("cannot read: {e}")))?;
+        if n == 0 {
+            break;
+        }
+        h.update(&buf[..n]);
+    }
+    Ok(hex(&h.finalize()))
+}
+
+fn hex(bytes: &[u8]) -> String {
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+/// A chunk's seal: its sweep, its number, and the checksum of each part file by name.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ChunkStamp {
+    pub spec_hash: String,
+    pub chunk: u64,
+    /// File name (`runs.parquet`, ...) to SHA-256. Empty in chunks written before checksums.
+    #[serde(default)]
+    pub sha256: BTreeMap<String, String>,
+}
+
+impl ChunkStamp {
+    /// The stamp of the chunk folder `dir` holding `files` (hashed now).
+    pub fn seal(spec_hash: &str, chunk: u64, files: &[PathBuf]) -> Result<ChunkStamp> {
+        let mut sha256 = BTreeMap::new();
+        for f in files {
+            let name = f.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+            sha256.insert(name, digest(f)?);
+        }
+        Ok(ChunkStamp { spec_hash: spec_hash.to_string(), chunk, sha256 })
+    }
+
+    pub fn render(&self) -> String {
+        toml::to_string(self).unwrap_or_default()
+    }
+
+    /// The stamp of a chunk folder, or why it has none that can be read.
+    pub fn read(chunk_dir: &Path) -> std::result::Result<ChunkStamp, String> {
+        let p = chunk_dir.join(CHUNK_STAMP);
+        let s = std::fs::read_to_string(&p).map_err(|e| format!("no readable {CHUNK_STAMP} ({e})"))?;
+        toml::from_str(&s).map_err(|e| format!("a damaged {CHUNK_STAMP} ({})", e.message()))
+    }
+
+    /// Checks every part of `chunk_dir` against the stamp: `Err` names the first file that is
+    /// missing or whose bytes changed.
+    pub fn verify(&self, chunk_dir: &Path, parts: &[String]) -> std::result::Result<(), (PathBuf, String)> {
+        for name in parts {
+            let f = chunk_dir.join(name);
+            let Some(want) = self.sha256.get(name) else {
+                return Err((f, format!("has no checksum in {CHUNK_STAMP}")));
+            };
+            match digest(&f) {
+                Err(_) if !f.exists() => return Err((f, "missing part file".into())),
+                Err(e) => return Err((f, e.to_string())),
+                Ok(got) if &got != want => {
+                    return Err((f, format!("checksum mismatch (SHA-256 {}, sealed as {})", &got[..12], short(want))));
+                }
+                Ok(_) => {}
+            }
+        }
+        Ok(())
+    }
+}
+
+fn short(h: &str) -> &str {
+    crate::tableio::short_hash(h, 12)
+}
+
+/// Writes `tables.sha256` for the given final table files of `dir`, atomically.
+pub fn write_table_sums(dir: &Path, files: &[String]) -> Result<()> {
+    let mut text = String::new();
+    for name in files {
+        text += &format!("{}  {name}\n", digest(&dir.join(name))?);
+    }
+    crate::fsutil::write_atomic(&dir.join(TABLE_SUMS), |w| w.write_all(text.as_bytes()))
+}
+
+/// The state of a folder's final tables.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Tables {
+    /// Every table is there and matches `tables.sha256`.
+    Intact,
+    /// No `tables.sha256` (a folder merged before checksums): the tables were not verified.
+    Unsealed,
+    /// The first table that is missing or changed, and how.
+    Damaged(PathBuf, String),
+}
+
+/// Verifies the final tables `files` of `dir` against `tables.sha256`.
+pub fn verify_tables(dir: &Path, files: &[String]) -> Tables {
+    let Ok(text) = std::fs::read_to_string(dir.join(TABLE_SUMS)) else {
+        return Tables::Unsealed;
+    };
+    let sums: BTreeMap<&str, &str> = text.lines().filter_map(|l| l.split_once("  ").map(|(h, n)| (n, h))).collect();
+    for name in files {
+        let f = dir.join(name);
+        let Some(&want) = sums.get(name.as_str()) else {
+            return Tables::Damaged(dir.join(TABLE_SUMS), format!("lists no checksum for {name}"));
+        };
+        match digest(&f) {
+            Err(_) if !f.exists() => return Tables::Damaged(f, "missing".into()),
+            Err(e) => return Tables::Damaged(f, e.to_string()),
+            Ok(got) if got != want => return Tables::Damaged(f, "checksum mismatch with tables.sha256".into()),
+            Ok(_) => {}
+        }
+    }
+    Tables::Intact
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_changed_byte_is_found_and_named() {
+        let d = tempfile::tempdir().unwrap();
+        let f = d.path().join("runs.parquet");
+        std::fs::write(&f, b"PAR1 some bytes PAR1").unwrap();
+        let stamp = ChunkStamp::seal("abc", 3, std::slice::from_ref(&f)).unwrap();
+        let back: ChunkStamp = toml::from_str(&stamp.render()).unwrap();
+        assert_eq!(back, stamp);
+        let names = vec!["runs.parquet".to_string()];
+        assert!(stamp.verify(d.path(), &names).is_ok());
+        std::fs::write(&f, b"PAR1 some bytez PAR1").unwrap();
+        let (path, why) = stamp.verify(d.path(), &names).unwrap_err();
+        assert_eq!(path, f);
+        assert!(why.contains("checksum mismatch"), "{why}");
+        std::fs::remove_file(&f).unwrap();
+        assert!(stamp.verify(d.path(), &names).unwrap_err().1.contains("missing"));
+    }
+
+    #[test]
+    fn table_sums_verify_and_detect_truncation() {
+        let d = tempfile::tempdir().unwrap();
+        let names = vec!["runs.parquet".to_string(), "points.parquet".to_string()];
+        assert_eq!(verify_tables(d.path(), &names), Tables::Unsealed);
+        for n in &names {
+            std::fs::write(d.path().join(n), n.repeat(100)).unwrap();
+        }
+        write_table_sums(d.path(), &names).unwrap();
+        assert_eq!(verify_tables(d.path(), &names), Tables::Intact);
+        // The format is sha256sum's.
+        let line = std::fs::read_to_string(d.path().join(TABLE_SUMS)).unwrap().lines().next().unwrap().to_string();
+        assert_eq!(line, format!("{}  runs.parquet", digest(&d.path().join("runs.parquet")).unwrap()));
+        let f = d.path().join("points.parquet");
+        std::fs::write(&f, &std::fs::read(&f).unwrap()[..10]).unwrap();
+        assert!(matches!(verify_tables(d.path(), &names), Tables::Damaged(p, _) if p == f));
+    }
+}
