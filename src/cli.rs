@@ -1,9 +1,12 @@
 //! The command line: raw clap arguments, turned into validated, typed configurations before any
 //! work starts.
 
-use crate::body::{BodyKind, BodySpec, params::parse_assignment};
+use crate::body::{BodyKind, BodySpec, MAX_NODES, params::parse_assignment};
+use crate::config::LearnerOptions;
 use crate::error::{Error, Result};
-use crate::learner::LearnerParams;
+use crate::learner::{Init, LearnerParams, NoOcclusion, Rule};
+use crate::sweep::plan::ShardChoice;
+use clap::error::{ContextKind, ContextValue, ErrorKind};
 use clap::{Args, Parser, Subcommand};
 use std::path::PathBuf;
 
@@ -16,6 +19,31 @@ use std::path::PathBuf;
 pub struct Cli {
     #[command(subcommand)]
     pub command: Command,
+}
+
+impl Cli {
+    /// Parses the process's arguments. A flag whose value does not parse into its type gives
+    /// the one-line error of that type (naming its key, or else the flag); clap's other errors,
+    /// `--help` and `--version` are clap's own (printed, and the process exits).
+    pub fn parse_args() -> Result<Cli> {
+        Cli::try_parse().map_err(|e| value_error(&e).unwrap_or_else(|| e.exit()))
+    }
+}
+
+/// The one-line error of a flag value that did not parse, if `e` is one.
+fn value_error(e: &clap::Error) -> Option<Error> {
+    if e.kind() != ErrorKind::ValueValidation {
+        return None;
+    }
+    let source = std::error::Error::source(e)?;
+    if let Some(Error::Config { key, msg }) = source.downcast_ref::<Error>() {
+        return Some(Error::config(key.clone(), msg.clone()));
+    }
+    let flag = match e.get(ContextKind::InvalidArg) {
+        Some(ContextValue::String(s)) => s.split_whitespace().next().unwrap_or(s).to_string(),
+        _ => "argument".to_string(),
+    };
+    Some(Error::config(flag, source.to_string()))
 }
 
 #[derive(Debug, Subcommand)]
@@ -79,7 +107,7 @@ pub struct SweepArgs {
     /// Run only shard K of N (K/N, K from 0 to N-1), or `auto` to read it from Slurm's
     /// SLURM_ARRAY_TASK_ID and SLURM_ARRAY_TASK_COUNT.
     #[arg(long)]
-    pub shard: Option<String>,
+    pub shard: Option<ShardChoice>,
     /// Worker threads [default: all cores; SLURM_CPUS_PER_TASK with --shard auto].
     #[arg(long)]
     pub threads: Option<usize>,
@@ -155,16 +183,9 @@ pub enum BodyCommand {
 pub struct BodyArgs {
     /// Body: slide1d (§5.1) or arm2d (§5.2).
     #[arg(value_name = "BODY")]
-    pub body: String,
-    /// Double-touching nodes N_t [default: 10 for slide1d, 25 for arm2d].
-    #[arg(long, allow_negative_numbers = true)]
-    pub nt: Option<f64>,
-    /// Self-occlusion nodes N_o [default: as N_t's default].
-    #[arg(long, allow_negative_numbers = true)]
-    pub no: Option<f64>,
-    /// Set a geometry parameter, KEY=VALUE (repeatable); `crossanchor body show BODY` lists them.
-    #[arg(long = "set", value_name = "KEY=VALUE")]
-    pub set: Vec<String>,
+    pub body: BodyKind,
+    #[command(flatten)]
+    pub geometry: GeometryArgs,
     /// Candidate threshold of the cue analysis: a co-occurrence counts as a candidate when at
     /// least this share of the node's strongest one.
     #[arg(long, default_value_t = crate::body::CUE_THRESHOLD)]
@@ -173,27 +194,51 @@ pub struct BodyArgs {
 
 impl BodyArgs {
     pub fn spec(&self) -> Result<BodySpec> {
-        body_spec(&self.body, self.nt, self.no, &self.set)
+        self.geometry.spec(self.body)
     }
 }
 
-/// Builds a body spec from a name, node counts and `KEY=VALUE` overrides.
-pub fn body_spec(name: &str, nt: Option<f64>, no: Option<f64>, set: &[String]) -> Result<BodySpec> {
-    let kind: BodyKind = name.parse()?;
-    let mut spec = BodySpec::new(kind);
-    if let Some(n) = nt {
-        spec.set("nt", n)?;
+/// A body's node counts and geometry parameters, shared by `body` and `run`.
+#[derive(Debug, Args, Clone, Default)]
+pub struct GeometryArgs {
+    /// Double-touching nodes N_t [default: the body's paper size, 10 for slide1d, 25 for arm2d].
+    #[arg(long, allow_negative_numbers = true, value_parser = node_count_arg)]
+    pub nt: Option<usize>,
+    /// Self-occlusion nodes N_o [default: the body's paper size, as N_t's].
+    #[arg(long, allow_negative_numbers = true, value_parser = node_count_arg)]
+    pub no: Option<usize>,
+    /// Set a geometry parameter, KEY=VALUE (repeatable); `crossanchor body show BODY` lists them.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+}
+
+impl GeometryArgs {
+    /// The spec of a `kind` body with these node counts and parameters.
+    pub fn spec(&self, kind: BodyKind) -> Result<BodySpec> {
+        let mut spec = BodySpec::new(kind);
+        if let Some(n) = self.nt {
+            spec.nt = n;
+        }
+        if let Some(n) = self.no {
+            spec.no = n;
+        }
+        for s in &self.set {
+            let (k, v) = parse_assignment(s)?;
+            let x: f64 =
+                v.parse().map_err(|_| Error::config(format!("body.{k}"), format!("expected a number, got {v:?}")))?;
+            spec.set(&k, x)?;
+        }
+        Ok(spec)
     }
-    if let Some(n) = no {
-        spec.set("no", n)?;
+}
+
+/// A node count flag: a whole number from 1 to [`MAX_NODES`] (negative ones get this message,
+/// not clap's "unexpected argument").
+fn node_count_arg(s: &str) -> std::result::Result<usize, String> {
+    match s.trim().parse::<i64>() {
+        Ok(n) if (1..=MAX_NODES as i64).contains(&n) => Ok(n as usize),
+        _ => Err(format!("must be a whole number from 1 to {MAX_NODES} (got {s})")),
     }
-    for s in set {
-        let (k, v) = parse_assignment(s)?;
-        let x: f64 =
-            v.parse().map_err(|_| Error::config(format!("body.{k}"), format!("expected a number, got {v:?}")))?;
-        spec.set(&k, x)?;
-    }
-    Ok(spec)
 }
 
 /// Learner options; unset options keep the paper's §5.1 defaults.
@@ -201,7 +246,7 @@ pub fn body_spec(name: &str, nt: Option<f64>, no: Option<f64>, set: &[String]) -
 pub struct LearnerArgs {
     /// Learning rule: self-decay, winner-delta or hebbian [default: self-decay].
     #[arg(long)]
-    pub rule: Option<String>,
+    pub rule: Option<Rule>,
     /// Learning rate eta (eq. 3) [default: 0.1].
     #[arg(long, allow_negative_numbers = true)]
     pub eta: Option<f64>,
@@ -223,48 +268,23 @@ pub struct LearnerArgs {
     /// Touches without a detected occlusion: skip (no update) or decay (row moves by -eta w)
     /// [default: skip].
     #[arg(long)]
-    pub no_occlusion: Option<String>,
+    pub no_occlusion: Option<NoOcclusion>,
     /// Initial weights: zero, or uniform:SCALE for uniform random weights in [0, SCALE) from the
     /// run's own init stream [default: zero].
     #[arg(long)]
-    pub init: Option<String>,
+    pub init: Option<Init>,
 }
 
 impl LearnerArgs {
+    /// The options these flags set.
+    pub fn options(&self) -> LearnerOptions {
+        let Self { rule, eta, eta_t, eta_o, sigma, sigma_t, sigma_o, no_occlusion, init } = self.clone();
+        LearnerOptions { rule, eta, eta_t, eta_o, sigma, sigma_t, sigma_o, no_occlusion, init }
+    }
+
     /// Applies the set options onto `base` and validates the result.
-    pub fn apply(&self, mut p: LearnerParams) -> Result<LearnerParams> {
-        if let Some(r) = &self.rule {
-            p.rule = r.parse()?;
-        }
-        if let Some(v) = self.eta {
-            p.eta = v;
-        }
-        if let Some(v) = self.eta_t {
-            p.eta_t = v;
-        }
-        if let Some(v) = self.eta_o {
-            p.eta_o = v;
-        }
-        if let Some(v) = self.sigma {
-            if !(v > 0.0) {
-                return Err(Error::config("learner.sigma", format!("must be a finite number > 0 (got {v})")));
-            }
-            p.sigma_t = v;
-            p.sigma_o = v;
-        }
-        if let Some(v) = self.sigma_t {
-            p.sigma_t = v;
-        }
-        if let Some(v) = self.sigma_o {
-            p.sigma_o = v;
-        }
-        if let Some(v) = &self.no_occlusion {
-            p.no_occlusion = v.parse()?;
-        }
-        if let Some(v) = &self.init {
-            p.init = v.parse()?;
-        }
-        p.validate()
+    pub fn apply(&self, base: LearnerParams) -> Result<LearnerParams> {
+        self.options().apply(base)
     }
 }
 
@@ -274,11 +294,11 @@ pub struct LearnArgs {
     #[arg(long)]
     pub events: PathBuf,
     /// Double-touching nodes N_t of the log.
-    #[arg(long, allow_negative_numbers = true)]
-    pub nt: f64,
+    #[arg(long, allow_negative_numbers = true, value_parser = node_count_arg)]
+    pub nt: usize,
     /// Self-occlusion nodes N_o of the log.
-    #[arg(long, allow_negative_numbers = true)]
-    pub no: f64,
+    #[arg(long, allow_negative_numbers = true, value_parser = node_count_arg)]
+    pub no: usize,
     #[command(flatten)]
     pub learner: LearnerArgs,
     /// Ground truth, CSV t_node,o_node; needed for the error curve.
@@ -294,16 +314,9 @@ pub struct LearnArgs {
 pub struct RunArgs {
     /// Body: slide1d or arm2d [default: slide1d].
     #[arg(long)]
-    pub body: Option<String>,
-    /// Double-touching nodes N_t [default: the body's paper size].
-    #[arg(long, allow_negative_numbers = true)]
-    pub nt: Option<f64>,
-    /// Self-occlusion nodes N_o [default: the body's paper size].
-    #[arg(long, allow_negative_numbers = true)]
-    pub no: Option<f64>,
-    /// Set a geometry parameter KEY=VALUE (repeatable).
-    #[arg(long = "set", value_name = "KEY=VALUE")]
-    pub set: Vec<String>,
+    pub body: Option<BodyKind>,
+    #[command(flatten)]
+    pub geometry: GeometryArgs,
     /// Double-touching trials [default: 4000].
     #[arg(long)]
     pub trials: Option<u64>,

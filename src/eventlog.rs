@@ -13,24 +13,32 @@ pub struct LoggedTrial {
     pub o: Option<usize>,
 }
 
-fn reader(path: &Path) -> Result<csv::Reader<std::fs::File>> {
-    csv::ReaderBuilder::new()
+/// The rows of the CSV file at `path`, each with its line number, once the header is `header`
+/// and each row has as many fields.
+fn rows(path: &Path, header: &[&str]) -> Result<impl Iterator<Item = Result<(usize, csv::StringRecord)>>> {
+    let mut r = csv::ReaderBuilder::new()
         .trim(csv::Trim::All)
         .from_path(path)
-        .map_err(|e| Error::file(path, format!("cannot open: {e}")))
-}
-
-fn check_header(path: &Path, r: &mut csv::Reader<std::fs::File>, want: &[&str]) -> Result<()> {
+        .map_err(|e| Error::file(path, format!("cannot open: {e}")))?;
     let h = r.headers().map_err(|e| Error::file(path, e))?;
     let got: Vec<&str> = h.iter().collect();
-    if got != want {
+    if got != header {
         return Err(Error::Line {
             path: path.into(),
             line: 1,
-            msg: format!("expected header {:?}, found {:?}", want.join(","), got.join(",")),
+            msg: format!("expected header {:?}, found {:?}", header.join(","), got.join(",")),
         });
     }
-    Ok(())
+    let (path, n) = (path.to_path_buf(), header.len());
+    Ok(r.into_records().enumerate().map(move |(k, rec)| {
+        let line = k + 2;
+        let bad = |msg: String| Error::Line { path: path.clone(), line, msg };
+        let rec = rec.map_err(|e| bad(format!("malformed row: {e}")))?;
+        if rec.len() != n {
+            return Err(bad(format!("expected {n} fields, found {}", rec.len())));
+        }
+        Ok((line, rec))
+    }))
 }
 
 fn field<T>(path: &Path, line: usize, name: &str, s: &str, limit: Option<usize>) -> Result<T>
@@ -45,22 +53,17 @@ where
     Ok(v)
 }
 
+/// A node index field of a layer of `n` nodes.
+fn node(path: &Path, line: usize, name: &str, s: &str, n: usize) -> Result<usize> {
+    Ok(field::<u32>(path, line, name, s, Some(n))? as usize)
+}
+
 /// Reads an event log for a network of `nt x no` nodes. Trials must not decrease.
 pub fn read_events(path: &Path, nt: usize, no: usize) -> Result<Vec<LoggedTrial>> {
-    let mut r = reader(path)?;
-    check_header(path, &mut r, &["trial", "t_node", "o_node"])?;
     let mut out = Vec::new();
     let mut last = 0u64;
-    for (k, rec) in r.records().enumerate() {
-        let line = k + 2;
-        let rec = rec.map_err(|e| Error::Line { path: path.into(), line, msg: format!("malformed row: {e}") })?;
-        if rec.len() != 3 {
-            return Err(Error::Line {
-                path: path.into(),
-                line,
-                msg: format!("expected 3 fields, found {}", rec.len()),
-            });
-        }
+    for row in rows(path, &["trial", "t_node", "o_node"])? {
+        let (line, rec) = row?;
         let trial: u64 = field(path, line, "trial", &rec[0], None)?;
         if trial < last {
             return Err(Error::Line {
@@ -70,12 +73,8 @@ pub fn read_events(path: &Path, nt: usize, no: usize) -> Result<Vec<LoggedTrial>
             });
         }
         last = trial;
-        let t = field::<u32>(path, line, "t_node", &rec[1], Some(nt))? as usize;
-        let o = if rec[2].is_empty() {
-            None
-        } else {
-            Some(field::<u32>(path, line, "o_node", &rec[2], Some(no))? as usize)
-        };
+        let t = node(path, line, "t_node", &rec[1], nt)?;
+        let o = if rec[2].is_empty() { None } else { Some(node(path, line, "o_node", &rec[2], no)?) };
         out.push(LoggedTrial { trial, t, o });
     }
     Ok(out)
@@ -83,22 +82,10 @@ pub fn read_events(path: &Path, nt: usize, no: usize) -> Result<Vec<LoggedTrial>
 
 /// Reads a truth file `t_node,o_node`, one row per true pair.
 pub fn read_truth(path: &Path, nt: usize, no: usize) -> Result<Truth> {
-    let mut r = reader(path)?;
-    check_header(path, &mut r, &["t_node", "o_node"])?;
     let mut pairs = Vec::new();
-    for (k, rec) in r.records().enumerate() {
-        let line = k + 2;
-        let rec = rec.map_err(|e| Error::Line { path: path.into(), line, msg: format!("malformed row: {e}") })?;
-        if rec.len() != 2 {
-            return Err(Error::Line {
-                path: path.into(),
-                line,
-                msg: format!("expected 2 fields, found {}", rec.len()),
-            });
-        }
-        let t = field::<u32>(path, line, "t_node", &rec[0], Some(nt))? as usize;
-        let o = field::<u32>(path, line, "o_node", &rec[1], Some(no))? as usize;
-        pairs.push((t, o));
+    for row in rows(path, &["t_node", "o_node"])? {
+        let (line, rec) = row?;
+        pairs.push((node(path, line, "t_node", &rec[0], nt)?, node(path, line, "o_node", &rec[1], no)?));
     }
     Ok(Truth::from_pairs(nt, no, pairs))
 }

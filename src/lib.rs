@@ -10,6 +10,7 @@ pub mod bench;
 pub mod body;
 pub mod cli;
 pub mod commands;
+pub mod config;
 pub mod error;
 pub mod eventlog;
 pub mod fastexp;

@@ -1,8 +1,6 @@
-use clap::Parser;
-
 fn main() -> std::process::ExitCode {
-    let cli = crossanchor::cli::Cli::parse();
-    match crossanchor::commands::dispatch(cli) {
+    let run = crossanchor::cli::Cli::parse_args().and_then(crossanchor::commands::dispatch);
+    match run {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e}");

@@ -1,6 +1,7 @@
 //! The runner: it owns the trial loop of one seeded run, applies one learning step per event,
 //! keeps the metrics, calls observers (curves, snapshots) at their trials, and ends with an
-//! explicit termination reason. [`run_pair`] runs two seeded runs side by side, each with the
+//! explicit termination reason. Its events come from an [`EventSource`]: the body's event table,
+//! its geometry, or a recorded log. [`run_pair`] runs two seeded runs side by side, each with the
 //! same result as alone.
 
 use crate::body::Truth;
@@ -237,7 +238,7 @@ impl<'a, 'o> RunLoop<'a, 'o> {
         let (learner, matching) = start(source, truth, params, plan.thresholds, seed);
         let mut zero = ZeroTracker { first: None, since: None };
         zero.update(matching.errors(), 0);
-        let per_trial = params.no_occlusion == NoOcclusion::Decay || matches!(source, EventSource::Direct(_));
+        let per_trial = params.no_occlusion == NoOcclusion::Decay || source.per_trial();
         let due = next_due(observers);
         // The learner counts the matching error as it steps (see `start`), so `after` takes a
         // step's counts from it.
@@ -265,7 +266,11 @@ impl<'a, 'o> RunLoop<'a, 'o> {
     fn next(&mut self) -> Next {
         let plan = self.plan;
         let (next, step) = if self.per_trial {
-            (self.t + 1, Some(self.source.trial(&mut self.rng)))
+            match self.source.trial(self.t, &mut self.rng) {
+                Some(tr) => (self.t + 1, Some(tr)),
+                // The end of a log: no more events.
+                None => (u64::MAX, None),
+            }
         } else {
             let EventSource::Table(s) = self.source else { unreachable!() };
             match s.next_event(&mut self.rng) {
@@ -415,7 +420,7 @@ thread_local! {
 fn start(source: &EventSource, truth: &Truth, params: LearnerParams, th: Thresholds, seed: u64) -> (Learner, Matching) {
     let support = match source {
         EventSource::Table(s) => Some(s.support()),
-        EventSource::Direct(_) => None,
+        EventSource::Direct(_) | EventSource::Log(_) => None,
     };
     let fits = |l: &Learner| (l.nt(), l.no()) == (truth.nt, truth.no);
     let spare = SPARES.with_borrow_mut(|s| s.iter().position(|(l, _)| fits(l)).map(|k| s.swap_remove(k)));
@@ -496,14 +501,8 @@ pub fn run_pair(a: Job, b: Job) -> (Outcome, Outcome) {
     (x.finish(ex), y.finish(ey))
 }
 
-/// Runs one seeded exploration and also returns the final learner.
-pub fn run_with_learner(
-    source: &EventSource,
-    truth: &Truth,
-    params: LearnerParams,
-    plan: &RunPlan,
-    seed: u64,
-) -> (Outcome, Learner) {
+/// [`run_job`], also returning the final learner.
+pub fn run_with_learner(job: Job) -> (Outcome, Learner) {
     struct Last(Option<Learner>, u64);
     impl Observer for Last {
         fn next_due(&self) -> Option<u64> {
@@ -513,8 +512,12 @@ pub fn run_with_learner(
             self.0 = Some(s.learner.clone());
         }
     }
+    let Job { source, truth, params, plan, seed, observers } = job;
     let mut last = Last(None, plan.trials);
-    let out = run(source, truth, params, plan, seed, &mut [&mut last]);
+    let mut all: Vec<&mut dyn Observer> = observers.iter_mut().map(|o| &mut **o as &mut dyn Observer).collect();
+    all.push(&mut last);
+    let out = run(source, truth, params, plan, seed, &mut all);
+    drop(all);
     let learner = last.0.unwrap_or_else(|| Learner::new(truth.nt, truth.no, params));
     (out, learner)
 }

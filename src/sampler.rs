@@ -270,18 +270,30 @@ pub enum EventSource {
     Table(TableSampler),
     /// Continuous postures sampled and evaluated on the geometry on every trial.
     Direct(Body),
+    /// Recorded trials (a robot's event log), one per trial of the run: its trial `k` is the
+    /// log's `k`-th entry. A run longer than the log has no events after it.
+    Log(Vec<Trial>),
 }
 
 impl EventSource {
-    /// One trial drawn per trial (the slow path).
-    pub fn trial<R: Rng + ?Sized>(&self, rng: &mut R) -> Trial {
+    /// Trial `index` (0-based) of a run, taken trial by trial (the slow path): drawn, or read
+    /// from the log (`None` past its end).
+    #[inline]
+    pub fn trial<R: Rng + ?Sized>(&self, index: u64, rng: &mut R) -> Option<Trial> {
         match self {
-            EventSource::Table(s) => s.trial(rng),
+            EventSource::Table(s) => Some(s.trial(rng)),
             EventSource::Direct(b) => {
                 let (i, j) = b.sample_trial(rng);
-                Trial { t: i as u32, o: j.map(|j| j as u32) }
+                Some(Trial { t: i as u32, o: j.map(|j| j as u32) })
             }
+            EventSource::Log(trials) => usize::try_from(index).ok().and_then(|k| trials.get(k)).copied(),
         }
+    }
+
+    /// Whether the source gives its trials one at a time (a log, or direct mode), rather than
+    /// the gaps between events.
+    pub fn per_trial(&self) -> bool {
+        !matches!(self, EventSource::Table(_))
     }
 }
 

@@ -1,6 +1,13 @@
 //! The sweep folder's layout and the Parquet schema of every table, in one place. Parameter
 //! columns are named by their dotted spec path (`learner.sigma`, `body.nt`, ...).
 //!
+//! A sweep folder holds `manifest.toml`, the merged tables below (`<table>.parquet`), and, until
+//! and after the merge, `parts/`: one folder `parts/cNNNNNN` per finished chunk (NNNNNN its
+//! number, six digits), holding that chunk's rows of the four per-run tables as
+//! `<table>.parquet` and a `chunk.toml` with the spec hash and the chunk number. A chunk is
+//! written into `parts/.tmp-cNNNNNN-<pid>` and renamed into place when complete. `shards/of-N`
+//! records that the sweep was split into `N` shards.
+//!
 //! | file | one row per | columns |
 //! |---|---|---|
 //! | `runs.parquet` | run | `point` u32, `replicate` u32, `seed` u64, parameter columns, `rule` str, `status` str (`converged`/`not_converged`/`diverged`), `final_errors` u32?, `first_zero_trial` u64?, `settle_trial` u64?, `mapping_accuracy` f64?, `trials` u64, `events` u64 |
@@ -10,15 +17,19 @@
 //! | `snapshots.parquet` | weight | `point`, `replicate`, `trial`, `i` u32, `j` u32, `w` f64 |
 //! | `bindings.parquet` | true pair | `point`, `replicate`, `i` u32, `j` u32, `binding_trial` u64? |
 //!
-//! Parameter columns are Float64, except `body.nt`, `body.no` and `run.trials` (Int64) and
+//! Parameter columns are Float64, except `body.nt`, `body.no`, `run.trials` and `run.early_stop` (Int64) and
 //! `body.kind`, `learner.rule`, `learner.no_occlusion`, `learner.init` (String). Every file
 //! carries key-value metadata: `crossanchor.spec_hash`, `crossanchor.engine_version`,
 //! `crossanchor.git_commit`, `crossanchor.rng`.
 
 /// The manifest of a sweep folder (TOML).
 pub const MANIFEST: &str = "manifest.toml";
-/// Chunk parts live here until merged: `parts/<table>-<chunk>.parquet`.
+/// Chunk parts: `parts/cNNNNNN/<table>.parquet` and `parts/cNNNNNN/chunk.toml`.
 pub const PARTS_DIR: &str = "parts";
+/// A chunk folder's stamp: its spec hash and chunk number (TOML).
+pub const CHUNK_STAMP: &str = "chunk.toml";
+/// The shard counts a sweep was split into, as empty files `shards/of-N`.
+pub const SHARDS_DIR: &str = "shards";
 
 pub const RUNS: &str = "runs";
 pub const POINTS: &str = "points";
@@ -71,6 +82,22 @@ pub mod col {
     pub const J: &str = "j";
     pub const W: &str = "w";
     pub const BINDING_TRIAL: &str = "binding_trial";
+
+    // Parameter columns, named by their spec path; a swept path is a column too.
+    pub const BODY_KIND: &str = "body.kind";
+    pub const BODY_NT: &str = "body.nt";
+    pub const BODY_NO: &str = "body.no";
+    pub const LEARNER_RULE: &str = "learner.rule";
+    pub const LEARNER_ETA: &str = "learner.eta";
+    pub const LEARNER_ETA_T: &str = "learner.eta_t";
+    pub const LEARNER_ETA_O: &str = "learner.eta_o";
+    pub const LEARNER_SIGMA: &str = "learner.sigma";
+    pub const LEARNER_SIGMA_T: &str = "learner.sigma_t";
+    pub const LEARNER_SIGMA_O: &str = "learner.sigma_o";
+    pub const LEARNER_NO_OCCLUSION: &str = "learner.no_occlusion";
+    pub const LEARNER_INIT: &str = "learner.init";
+    pub const RUN_TRIALS: &str = "run.trials";
+    pub const RUN_EARLY_STOP: &str = "run.early_stop";
 
     /// A summary column of `points`: `settle_trial_p50`, `final_errors_mean`, ...
     pub fn summary(metric: &str, stat: &str) -> String {

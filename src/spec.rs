@@ -3,11 +3,12 @@
 //! starts.
 
 use crate::body::{BodyKind, BodySpec};
+use crate::config::LearnerOptions;
 use crate::error::{Error, Result};
 use crate::learner::LearnerParams;
 use crate::metrics::Thresholds;
 use crate::run::RunPlan;
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -96,13 +97,28 @@ struct RawRange {
     scale: Scale,
 }
 
-/// Spacing of a range axis.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize)]
+/// Spacing of a range axis (a list axis is `linear`); stored by name in the manifest.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Scale {
     #[default]
     Linear,
     Log,
+}
+
+impl Scale {
+    pub fn name(self) -> &'static str {
+        match self {
+            Scale::Linear => "linear",
+            Scale::Log => "log",
+        }
+    }
+}
+
+impl std::fmt::Display for Scale {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
 }
 
 /// One grid value.
@@ -183,6 +199,8 @@ pub struct Sweep {
     pub description: String,
     pub seed: u64,
     pub replicates: u64,
+    /// The body every point runs (its kind cannot be swept).
+    pub body: BodyKind,
     pub run: RunSection,
     pub dims: Vec<Dim>,
     pub points: Vec<PointConfig>,
@@ -381,6 +399,24 @@ fn whole(path: &str, v: f64) -> Result<u64> {
     Ok(v as u64)
 }
 
+/// The learner option a grid value of `learner.<k>` sets.
+fn learner_option(key: &str, k: &str, v: &Value) -> Result<LearnerOptions> {
+    let mut o = LearnerOptions::default();
+    match k {
+        "rule" => o.rule = Some(text(key, v)?.parse()?),
+        "no_occlusion" => o.no_occlusion = Some(text(key, v)?.parse()?),
+        "init" => o.init = Some(text(key, v)?.parse()?),
+        "eta" => o.eta = Some(num(key, v)?),
+        "eta_t" => o.eta_t = Some(num(key, v)?),
+        "eta_o" => o.eta_o = Some(num(key, v)?),
+        "sigma" => o.sigma = Some(num(key, v)?),
+        "sigma_t" => o.sigma_t = Some(num(key, v)?),
+        "sigma_o" => o.sigma_o = Some(num(key, v)?),
+        _ => return Err(Error::config(key, format!("unknown learner key; known: {}", LEARNER_KEYS.join(", ")))),
+    }
+    Ok(o)
+}
+
 /// Applies one assignment to a point's config.
 fn assign(cfg: &mut PointConfig, run: &mut RunSection, path: &str, v: &Value) -> Result<()> {
     let key = path;
@@ -392,28 +428,7 @@ fn assign(cfg: &mut PointConfig, run: &mut RunSection, path: &str, v: &Value) ->
             cfg.body.set(k, num(key, v)?)
         }
         Some(("learner", k)) => {
-            let l = &mut cfg.learner;
-            match k {
-                "rule" => l.rule = text(key, v)?.parse()?,
-                "no_occlusion" => l.no_occlusion = text(key, v)?.parse()?,
-                "init" => l.init = text(key, v)?.parse()?,
-                "eta" => l.eta = num(key, v)?,
-                "eta_t" => l.eta_t = num(key, v)?,
-                "eta_o" => l.eta_o = num(key, v)?,
-                "sigma" => {
-                    let s = num(key, v)?;
-                    if !(s > 0.0) {
-                        return Err(Error::config(key, format!("must be a finite number > 0 (got {s})")));
-                    }
-                    l.sigma_t = s;
-                    l.sigma_o = s;
-                }
-                "sigma_t" => l.sigma_t = num(key, v)?,
-                "sigma_o" => l.sigma_o = num(key, v)?,
-                _ => {
-                    return Err(Error::config(key, format!("unknown learner key; known: {}", LEARNER_KEYS.join(", "))));
-                }
-            }
+            cfg.learner = learner_option(key, k, v)?.overlay(cfg.learner)?;
             Ok(())
         }
         Some(("run", "trials")) => {
@@ -438,8 +453,46 @@ fn validate(raw: RawSpec, canonical: String, hash: String, max_runs: u64) -> Res
     if raw.replicates == 0 {
         return Err(Error::config("replicates", "must be >= 1"));
     }
-    // Body.
-    let kind: BodyKind = match raw.body.get("kind") {
+    let body = body_section(&raw.body)?;
+    // The same options as the command line's, laid over the defaults the same way.
+    let learner = raw.learner.options()?.apply(LearnerParams::default())?;
+    let run = run_section(raw.run)?;
+    let thresholds = Thresholds {
+        wrong: raw.metrics.wrong_threshold.unwrap_or(Thresholds::default().wrong),
+        matched: raw.metrics.matched_threshold.unwrap_or(Thresholds::default().matched),
+    }
+    .validate()?;
+    let dims = grid_dims(&raw.grid)?;
+    let n_points = check_size(&dims, raw.replicates, max_runs)?;
+    let base = PointConfig {
+        body,
+        learner,
+        plan: RunPlan { trials: run.trials, early_stop: run.early_stop, thresholds },
+        values: Vec::new(),
+    };
+    // Expand and validate every point (first axis slowest).
+    let points = (0..n_points).map(|idx| grid_point(&dims, &base, &run, idx)).collect::<Result<Vec<_>>>()?;
+    let max_trials = points.iter().map(|p| p.plan.trials).max().unwrap_or(run.trials);
+    if let Some(&t) = run.snapshots.iter().find(|&&t| t > max_trials) {
+        return Err(Error::config("run.snapshots", format!("trial {t} is beyond run.trials = {max_trials}")));
+    }
+    Ok(Sweep {
+        name: raw.name,
+        description: raw.description,
+        seed: raw.seed,
+        replicates: raw.replicates,
+        body: base.body.kind,
+        run,
+        dims,
+        points,
+        canonical,
+        hash,
+    })
+}
+
+/// The `[body]` section: its kind, then its node counts and geometry parameters.
+fn body_section(raw: &BTreeMap<String, toml::Value>) -> Result<BodySpec> {
+    let kind: BodyKind = match raw.get("kind") {
         Some(toml::Value::String(s)) => s.parse().map_err(|e: Error| match e {
             Error::Config { msg, .. } => Error::config("body.kind", msg),
             e => e,
@@ -447,29 +500,35 @@ fn validate(raw: RawSpec, canonical: String, hash: String, max_runs: u64) -> Res
         _ => return Err(Error::config("body.kind", "missing: set kind = \"slide1d\" or \"arm2d\"")),
     };
     let mut body = BodySpec::new(kind);
-    for (k, v) in &raw.body {
+    for (k, v) in raw {
         if k == "kind" {
             continue;
         }
         let path = format!("body.{k}");
         body.set(k, num(&path, &value_of(&path, v)?)?)?;
     }
-    // Learner: the same options as the command line's, validated the same way.
-    let rl = raw.learner;
-    let learner = crate::cli::LearnerArgs {
-        rule: rl.rule,
-        eta: rl.eta,
-        eta_t: rl.eta_t,
-        eta_o: rl.eta_o,
-        sigma: rl.sigma,
-        sigma_t: rl.sigma_t,
-        sigma_o: rl.sigma_o,
-        no_occlusion: rl.no_occlusion,
-        init: rl.init,
+    Ok(body)
+}
+
+impl RawLearner {
+    /// The options of the `[learner]` section, parsed into their types.
+    fn options(self) -> Result<LearnerOptions> {
+        Ok(LearnerOptions {
+            rule: self.rule.as_deref().map(str::parse).transpose()?,
+            eta: self.eta,
+            eta_t: self.eta_t,
+            eta_o: self.eta_o,
+            sigma: self.sigma,
+            sigma_t: self.sigma_t,
+            sigma_o: self.sigma_o,
+            no_occlusion: self.no_occlusion.as_deref().map(str::parse).transpose()?,
+            init: self.init.as_deref().map(str::parse).transpose()?,
+        })
     }
-    .apply(LearnerParams::default())?;
-    // Run.
-    let rr = raw.run;
+}
+
+/// The `[run]` section, checked.
+fn run_section(rr: RawRun) -> Result<RunSection> {
     if rr.trials == 0 {
         return Err(Error::config("run.trials", "must be >= 1"));
     }
@@ -480,28 +539,26 @@ fn validate(raw: RawSpec, canonical: String, hash: String, max_runs: u64) -> Res
     if rr.early_stop == Some(0) {
         return Err(Error::config("run.early_stop", "must be >= 1 trial (or leave it out)"));
     }
-    let run = RunSection {
+    if rr.chunk_runs == Some(0) {
+        return Err(Error::config("run.chunk_runs", "must be >= 1 (or leave it out)"));
+    }
+    Ok(RunSection {
         trials: rr.trials,
         curve_every,
         snapshots: rr.snapshots,
         snapshot_replicates: rr.snapshot_replicates,
         early_stop: rr.early_stop,
         chunk_runs: rr.chunk_runs,
-    };
-    if rr.chunk_runs == Some(0) {
-        return Err(Error::config("run.chunk_runs", "must be >= 1 (or leave it out)"));
-    }
-    let thresholds = Thresholds {
-        wrong: raw.metrics.wrong_threshold.unwrap_or(Thresholds::default().wrong),
-        matched: raw.metrics.matched_threshold.unwrap_or(Thresholds::default().matched),
-    }
-    .validate()?;
-    // Grid.
+    })
+}
+
+/// The `[grid]` section's dimensions: its single axes, then its zipped groups; no path twice.
+fn grid_dims(grid: &RawGrid) -> Result<Vec<Dim>> {
     let mut dims = Vec::new();
-    for (path, a) in &raw.grid.axes {
+    for (path, a) in &grid.axes {
         dims.push(Dim::Single(axis(path, a)?));
     }
-    for (z, group) in raw.grid.zip.iter().enumerate() {
+    for (z, group) in grid.zip.iter().enumerate() {
         let axes: Vec<Axis> = group.iter().map(|(p, a)| axis(p, a)).collect::<Result<_>>()?;
         if axes.is_empty() {
             return Err(Error::config(format!("grid.zip[{z}]"), "an empty [[grid.zip]] group: list at least one axis"));
@@ -521,9 +578,14 @@ fn validate(raw: RawSpec, canonical: String, hash: String, max_runs: u64) -> Res
             return Err(Error::config(format!("grid.{}", a.path), "swept twice; list each path once"));
         }
     }
+    Ok(dims)
+}
+
+/// The number of grid points, unless the runs (points x replicates) exceed `max_runs`.
+fn check_size(dims: &[Dim], replicates: u64, max_runs: u64) -> Result<u64> {
     let sizes: Vec<usize> = dims.iter().map(Dim::len).collect();
     let n_points = sizes.iter().try_fold(1u64, |acc, &s| acc.checked_mul(s as u64)).unwrap_or(u64::MAX);
-    let n_runs = n_points.saturating_mul(raw.replicates);
+    let n_runs = n_points.saturating_mul(replicates);
     if n_runs > max_runs {
         let prod = if sizes.is_empty() {
             "1".to_string()
@@ -533,67 +595,48 @@ fn validate(raw: RawSpec, canonical: String, hash: String, max_runs: u64) -> Res
         return Err(Error::config(
             "grid",
             format!(
-                "{prod} = {n_points} points x {} replicates = {n_runs} runs exceeds the cap of {max_runs}; shrink the grid or raise --max-runs",
-                raw.replicates
+                "{prod} = {n_points} points x {replicates} replicates = {n_runs} runs exceeds the cap of {max_runs}; shrink the grid or raise --max-runs"
             ),
         ));
     }
-    // Expand and validate every point (first axis slowest).
-    let mut points = Vec::with_capacity(n_points as usize);
-    for idx in 0..n_points {
-        let mut rem = idx;
-        let mut picks = vec![0usize; dims.len()];
-        for (d, &s) in sizes.iter().enumerate().rev() {
-            picks[d] = (rem % s as u64) as usize;
-            rem /= s as u64;
-        }
-        let mut cfg = PointConfig {
-            body: body.clone(),
-            learner,
-            plan: RunPlan { trials: run.trials, early_stop: run.early_stop, thresholds },
-            values: Vec::new(),
-        };
-        let mut prun = run.clone();
-        for (d, &k) in dims.iter().zip(&picks) {
-            for a in d.axes() {
-                let key = format!("grid.{}", a.path);
-                assign(&mut cfg, &mut prun, &a.path, &a.values[k]).map_err(|e| match e {
-                    Error::Config { msg, .. } => Error::config(key.clone(), format!("value {}: {msg}", a.values[k])),
-                    e => e,
-                })?;
-                cfg.values.push((a.path.clone(), a.values[k].clone()));
-            }
-        }
-        cfg.plan.trials = prun.trials;
-        cfg.plan.early_stop = prun.early_stop;
-        if cfg.plan.trials == 0 {
-            return Err(Error::config("run.trials", "must be >= 1"));
-        }
-        // A key that only fails at this point got its value from the grid: name the axis, not
-        // the fixed key (whose line the error would otherwise point at).
-        let swept = |e: Error| match e {
-            Error::Config { key, msg } if cfg.values.iter().any(|(p, _)| *p == key) => {
-                Error::config(format!("grid.{key}"), msg)
-            }
-            e => e,
-        };
-        cfg.learner = cfg.learner.validate().map_err(swept)?;
-        cfg.body.build().map_err(swept)?;
-        points.push(cfg);
+    Ok(n_points)
+}
+
+/// Grid point `idx` (first axis slowest): the fixed config with its swept values, validated.
+fn grid_point(dims: &[Dim], base: &PointConfig, run: &RunSection, idx: u64) -> Result<PointConfig> {
+    let mut rem = idx;
+    let mut picks = vec![0usize; dims.len()];
+    for (d, dim) in dims.iter().enumerate().rev() {
+        let s = dim.len() as u64;
+        picks[d] = (rem % s) as usize;
+        rem /= s;
     }
-    let max_trials = points.iter().map(|p| p.plan.trials).max().unwrap_or(run.trials);
-    if let Some(&t) = run.snapshots.iter().find(|&&t| t > max_trials) {
-        return Err(Error::config("run.snapshots", format!("trial {t} is beyond run.trials = {max_trials}")));
+    let mut cfg = base.clone();
+    let mut prun = run.clone();
+    for (d, &k) in dims.iter().zip(&picks) {
+        for a in d.axes() {
+            let key = format!("grid.{}", a.path);
+            assign(&mut cfg, &mut prun, &a.path, &a.values[k]).map_err(|e| match e {
+                Error::Config { msg, .. } => Error::config(key.clone(), format!("value {}: {msg}", a.values[k])),
+                e => e,
+            })?;
+            cfg.values.push((a.path.clone(), a.values[k].clone()));
+        }
     }
-    Ok(Sweep {
-        name: raw.name,
-        description: raw.description,
-        seed: raw.seed,
-        replicates: raw.replicates,
-        run,
-        dims,
-        points,
-        canonical,
-        hash,
-    })
+    cfg.plan.trials = prun.trials;
+    cfg.plan.early_stop = prun.early_stop;
+    if cfg.plan.trials == 0 {
+        return Err(Error::config("run.trials", "must be >= 1"));
+    }
+    // A key that only fails at this point got its value from the grid: name the axis, not
+    // the fixed key (whose line the error would otherwise point at).
+    let swept = |e: Error| match e {
+        Error::Config { key, msg } if cfg.values.iter().any(|(p, _)| *p == key) => {
+            Error::config(format!("grid.{key}"), msg)
+        }
+        e => e,
+    };
+    cfg.learner = cfg.learner.validate().map_err(swept)?;
+    cfg.body.build().map_err(swept)?;
+    Ok(cfg)
 }

@@ -26,9 +26,9 @@ pub(crate) fn read_if_exists(path: &Path) -> Result<Option<DataFrame>> {
     read(path).map(Some)
 }
 
-const REBUILD: &str = "move it aside and rerun the command that wrote it";
+pub(crate) const REBUILD: &str = "move it aside and rerun the command that wrote it";
 
-fn one_line(e: &PolarsError) -> String {
+pub(crate) fn one_line(e: &PolarsError) -> String {
     e.to_string().lines().map(str::trim).filter(|l| !l.is_empty()).collect::<Vec<_>>().join(" ")
 }
 

@@ -246,8 +246,10 @@ fn learn_with_truth_writes_weights_and_curve() {
 #[test]
 fn bad_flags_give_one_line_errors() {
     one_line_error(ca().args(["run", "--body", "foo"]), &["foo", "slide1d"]);
-    one_line_error(ca().args(["run", "--nt", "0"]), &["body.nt"]);
-    one_line_error(ca().args(["run", "--no", "2.5"]), &["body.no"]);
+    one_line_error(ca().args(["run", "--nt", "0"]), &["--nt", "1 to 4096"]);
+    one_line_error(ca().args(["run", "--no", "2.5"]), &["--no", "2.5"]);
+    one_line_error(ca().args(["run", "--nt", "-1"]), &["--nt", "whole number", "-1"]);
+    one_line_error(ca().args(["run", "--set", "nt=0"]), &["body.nt"]);
     one_line_error(ca().args(["run", "--sigma", "0"]), &["learner.sigma"]);
     one_line_error(ca().args(["run", "--sigma", "-1"]), &["learner.sigma", "-1"]);
     one_line_error(ca().args(["run", "--eta", "0"]), &["learner.eta"]);
@@ -258,7 +260,14 @@ fn bad_flags_give_one_line_errors() {
     one_line_error(ca().args(["run", "--set", "camera_distance=abc"]), &["body.camera_distance"]);
     one_line_error(ca().args(["run", "--set", "shoulder_x=0.2"]), &["body.shoulder_x"]);
     one_line_error(ca().args(["body", "show", "arm2d", "--set", "shoulder_x=0.1"]), &["body.shoulder_x"]);
-    one_line_error(ca().args(["body", "show", "slide1d", "--nt", "-3"]), &["body.nt"]);
+    one_line_error(ca().args(["body", "show", "slide1d", "--nt", "-3"]), &["--nt", "-3"]);
+    one_line_error(ca().args(["body", "show", "cube"]), &["body", "cube", "arm2d"]);
+    // Typed flags: the value's own error, as one line.
+    one_line_error(ca().args(["run", "--no-occlusion", "maybe"]), &["learner.no_occlusion", "skip, decay"]);
+    one_line_error(ca().args(["run", "--init", "uniform:2"]), &["learner.init", "uniform:SCALE"]);
+    one_line_error(ca().args(["run", "--trials", "many"]), &["--trials", "invalid digit"]);
+    one_line_error(ca().args(["sweep", "x.toml", "--out", "o", "--shard", "4/2"]), &["--shard", "K/N"]);
+    one_line_error(ca().args(["sweep", "x.toml", "--out", "o", "--shard", "autox"]), &["--shard", "auto"]);
 }
 
 #[test]

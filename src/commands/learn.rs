@@ -1,12 +1,15 @@
-//! `crossanchor learn`: the learner on a real robot's event log.
+//! `crossanchor learn`: the learner on a real robot's event log, run by the same loop as a
+//! simulated run (`run::run`), with the log as its source of events.
 
-use crate::body::node_count;
+use crate::body::Truth;
 use crate::cli::LearnArgs;
 use crate::error::{Error, Result};
-use crate::eventlog::{read_events, read_truth};
+use crate::eventlog::{LoggedTrial, read_events, read_truth};
 use crate::fsutil::write_atomic;
-use crate::learner::{Learner, LearnerParams, NoOcclusion};
-use crate::metrics::{Matching, Thresholds};
+use crate::learner::{Init, Learner, LearnerParams};
+use crate::metrics::Thresholds;
+use crate::run::{CurveObserver, Job, RunPlan, Termination, run_with_learner};
+use crate::sampler::{EventSource, Trial};
 use std::io::Write;
 use std::path::Path;
 
@@ -33,11 +36,48 @@ fn write_weights(w: &mut dyn Write, l: &Learner) -> std::io::Result<()> {
     Ok(())
 }
 
+/// A log's replay: the final weights and, with a truth, the matching error after each logged
+/// row, with the row's logged trial.
+pub struct Replay {
+    pub learner: Learner,
+    pub curve: Option<Vec<(u64, u64)>>,
+}
+
+/// Runs a `nt x no` learner from zero weights through the logged events, one trial of the run
+/// per logged row (the rows' own trial numbers label the curve; they may repeat or skip).
+/// Without a truth the run's matching error follows no pairs and is not reported. Fails if the
+/// weights diverge, naming the logged trial.
+pub fn replay(
+    events: &[LoggedTrial],
+    truth: Option<&Truth>,
+    nt: usize,
+    no: usize,
+    params: LearnerParams,
+) -> Result<Replay> {
+    let none = Truth::from_pairs(nt, no, []);
+    let source = EventSource::Log(events.iter().map(|e| Trial { t: e.t as u32, o: e.o.map(|j| j as u32) }).collect());
+    let plan = RunPlan { trials: events.len() as u64, early_stop: None, thresholds: Thresholds::default() };
+    // Every row (and row 0, before the first).
+    let mut curve = CurveObserver::new(1, plan.trials);
+    let truth_or_none = truth.unwrap_or(&none);
+    let job = Job { source: &source, truth: truth_or_none, params, plan: &plan, seed: 0, observers: &mut [&mut curve] };
+    let (outcome, learner) = run_with_learner(job);
+    // Run trial k (from 1) is the log's row k - 1.
+    let logged = |k: u64| k.checked_sub(1).and_then(|r| events.get(r as usize)).map_or(k, |e| e.trial);
+    if let Termination::Diverged(k) = outcome.termination {
+        return Err(Error::config(
+            "learner.rule",
+            format!("weights diverged at trial {} (winner-delta can diverge; try self-decay)", logged(k)),
+        ));
+    }
+    let curve = truth.map(|_| curve.points.iter().skip(1).map(|&(k, e)| (logged(k), e)).collect());
+    Ok(Replay { learner, curve })
+}
+
 pub fn learn(a: &LearnArgs) -> Result<()> {
-    let nt = node_count("--nt", a.nt)?;
-    let no = node_count("--no", a.no)?;
+    let (nt, no) = (a.nt, a.no);
     let params = a.learner.apply(LearnerParams::default())?;
-    if !matches!(params.init, crate::learner::Init::Zero) {
+    if !matches!(params.init, Init::Zero) {
         return Err(Error::config("--init", "learn starts from zero weights; random init is for simulated runs"));
     }
     let events = read_events(&a.events, nt, no)?;
@@ -45,44 +85,7 @@ pub fn learn(a: &LearnArgs) -> Result<()> {
     if let Some(out) = &a.out {
         prepare_empty_dir(out)?;
     }
-    let mut l = Learner::new(nt, no, params);
-    let mut m = truth.map(|t| Matching::new(t, Thresholds::default(), &l));
-    if let Some(m) = m.as_mut() {
-        m.attach(&mut l);
-    }
-    let mut curve = Vec::new();
-    for e in &events {
-        match e.o {
-            Some(j) => {
-                if let Some(m) = m.as_mut() {
-                    m.before(&l, e.t, Some(j));
-                }
-                l.step(e.t, j);
-                if !l.is_sane() {
-                    return Err(Error::config(
-                        "learner.rule",
-                        format!("weights diverged at trial {} (winner-delta can diverge; try self-decay)", e.trial),
-                    ));
-                }
-                if let Some(m) = m.as_mut() {
-                    m.after(&l, e.t, Some(j), e.trial);
-                }
-            }
-            None if params.no_occlusion == NoOcclusion::Decay => {
-                if let Some(m) = m.as_mut() {
-                    m.before(&l, e.t, None);
-                }
-                l.decay(e.t);
-                if let Some(m) = m.as_mut() {
-                    m.after(&l, e.t, None, e.trial);
-                }
-            }
-            None => {}
-        }
-        if let Some(m) = &m {
-            curve.push((e.trial, m.errors()));
-        }
-    }
+    let Replay { learner: l, curve } = replay(&events, truth.as_ref(), nt, no, params)?;
     match &a.out {
         None => {
             let stdout = std::io::stdout();
@@ -91,10 +94,10 @@ pub fn learn(a: &LearnArgs) -> Result<()> {
         }
         Some(out) => {
             write_atomic(&out.join("weights.csv"), |w| write_weights(w, &l))?;
-            if m.is_some() {
+            if let Some(curve) = &curve {
                 write_atomic(&out.join("curve.csv"), |w| {
                     writeln!(w, "trial,errors")?;
-                    for (t, e) in &curve {
+                    for (t, e) in curve {
                         writeln!(w, "{t},{e}")?;
                     }
                     Ok(())

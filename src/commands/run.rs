@@ -1,11 +1,12 @@
 //! `crossanchor run`: one seeded simulated run, printed with a terminal heatmap of W.
 
+use crate::body::BodyKind;
 use crate::body::Truth;
-use crate::cli::{RunArgs, body_spec};
+use crate::cli::RunArgs;
 use crate::error::Result;
 use crate::learner::{Learner, LearnerParams};
 use crate::metrics::Thresholds;
-use crate::run::{RunPlan, Termination, run_with_learner};
+use crate::run::{Job, RunPlan, Termination, run_with_learner};
 use crate::sampler::{EventSource, TableSampler};
 use std::fmt::Write as _;
 
@@ -29,7 +30,7 @@ pub fn run(a: &RunArgs) -> Result<()> {
             (cfg.body.clone(), a.learner.apply(cfg.learner)?, cfg.plan.clone(), seed)
         }
         None => {
-            let spec = body_spec(a.body.as_deref().unwrap_or("slide1d"), a.nt, a.no, &a.set)?;
+            let spec = a.geometry.spec(a.body.unwrap_or(BodyKind::Slide1d))?;
             let plan =
                 RunPlan { trials: a.trials.unwrap_or(4000), early_stop: None, thresholds: Thresholds::default() };
             (spec, a.learner.apply(LearnerParams::default())?, plan, a.seed.unwrap_or(1))
@@ -42,7 +43,8 @@ pub fn run(a: &RunArgs) -> Result<()> {
     } else {
         EventSource::Table(TableSampler::new(&body.table(), &truth))
     };
-    let (res, learner) = run_with_learner(&source, &truth, params, &plan, seed);
+    let (res, learner) =
+        run_with_learner(Job { source: &source, truth: &truth, params, plan: &plan, seed, observers: &mut [] });
     let mut out = String::new();
     let _ = writeln!(
         out,

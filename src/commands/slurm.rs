@@ -3,39 +3,12 @@
 use crate::cli::SlurmArgs;
 use crate::error::{Error, Result};
 use crate::slurm::{Job, JobOptions, LOGS_DIR};
-use crate::sweep::manifest::Manifest;
+use crate::spec::Sweep;
 use crate::sweep::manifest_for;
 use std::path::{Path, PathBuf};
 
 fn absolute(p: &Path, what: &str) -> Result<PathBuf> {
     std::path::absolute(p).map_err(|e| Error::config(what, format!("{}: {e}", p.display())))
-}
-
-/// The folder must be new, empty, or hold this same sweep (as `crossanchor sweep --out`).
-fn check_dir(dir: &Path, want: &Manifest) -> Result<bool> {
-    if !dir.exists() {
-        return Ok(false);
-    }
-    if !dir.is_dir() {
-        return Err(Error::file(dir, "exists and is not a folder; choose another --out"));
-    }
-    match Manifest::read(dir)? {
-        Some(m) if m.same_sweep(want) => Ok(true),
-        Some(m) => {
-            let why = if m.spec_hash != want.spec_hash {
-                format!("holds another sweep ({:?}, spec hash {})", m.name, &m.spec_hash[..12.min(m.spec_hash.len())])
-            } else {
-                format!("holds this sweep from engine {} with another chunk plan", m.engine_version)
-            };
-            Err(Error::file(dir, format!("{why}; choose another --out folder")))
-        }
-        None => {
-            if std::fs::read_dir(dir).map_err(|e| Error::file(dir, e))?.next().is_some() {
-                return Err(Error::file(dir, "is not empty and holds no sweep; choose a new or empty --out folder"));
-            }
-            Ok(false)
-        }
-    }
 }
 
 fn write_file(path: &Path, text: &str, mode: u32) -> Result<()> {
@@ -58,9 +31,8 @@ fn count(n: u64, what: &str) -> String {
     format!("{n} {what}{}", if n == 1 { "" } else { "s" })
 }
 
-pub fn slurm(a: &SlurmArgs) -> Result<()> {
-    let sweep = crate::spec::load(&a.spec, &a.set, a.max_runs)?;
-    let dir = absolute(&a.out, "--out")?;
+/// The job of `a`'s flags for `sweep`, in the folder `dir`.
+fn job(a: &SlurmArgs, sweep: &Sweep, dir: &Path) -> Result<Job> {
     let bin = match &a.bin {
         Some(b) => {
             let b = absolute(b, "--bin")?;
@@ -82,7 +54,13 @@ pub fn slurm(a: &SlurmArgs) -> Result<()> {
         cpus_per_task: a.cpus_per_task,
         max_runs,
     };
-    let job = Job::new(&sweep.name, &bin, &dir, &opts)?;
+    Job::new(&sweep.name, &bin, dir, &opts)
+}
+
+pub fn slurm(a: &SlurmArgs) -> Result<()> {
+    let sweep = crate::spec::load(&a.spec, &a.set, a.max_runs)?;
+    let dir = absolute(&a.out, "--out")?;
+    let job = job(a, &sweep, &dir)?;
     let want = manifest_for(&sweep);
     // The jobs run the copy of the effective spec; it must be this same sweep.
     let copy = crate::spec::parse(&sweep.canonical, &job.spec_path(), &[], a.max_runs)?;
@@ -92,21 +70,27 @@ pub fn slurm(a: &SlurmArgs) -> Result<()> {
             "the effective spec does not read back as the same sweep (a bug); please report it",
         ));
     }
-    let has_manifest = check_dir(&dir, &want)?;
-    for d in [dir.join(crate::schema::PARTS_DIR), dir.join("shards"), dir.join(LOGS_DIR)] {
+    // The folder must be new, empty, or hold this same sweep (as `crossanchor sweep --out`).
+    let has_manifest = crate::sweep::holds_sweep(&dir, &want)?;
+    for d in [dir.join(crate::schema::PARTS_DIR), dir.join(LOGS_DIR)] {
         mkdir(&d)?;
     }
     if !has_manifest {
         want.write(&dir)?;
     }
     // Record the split now, so that `merge` names missing shards even if no task ever started.
-    crate::fsutil::write_atomic(&dir.join("shards").join(format!("of-{}", job.shards)), |_| Ok(()))?;
+    crate::sweep::merge::record_split(&dir, job.shards)?;
     write_file(&job.spec_path(), &sweep.canonical, 0o644)?;
     write_file(&job.sweep_script_path(), &job.sweep_script(), 0o755)?;
     write_file(&job.merge_script_path(), &job.merge_script(), 0o755)?;
     write_file(&job.submit_script_path(), &job.submit_script(), 0o755)?;
+    report(&sweep, &job, want.plan.chunks);
+    println!("{}", job.submit_command());
+    Ok(())
+}
 
-    let chunks = want.plan.chunks;
+/// What `slurm` prepared, on stderr.
+fn report(sweep: &Sweep, job: &Job, chunks: u64) {
     let per_task = if job.array == job.shards {
         String::new()
     } else {
@@ -115,7 +99,7 @@ pub fn slurm(a: &SlurmArgs) -> Result<()> {
     eprintln!(
         "{}: {} runs in {}; {} as an array of {}{per_task}, {} each",
         sweep.name,
-        want.plan.runs,
+        sweep.runs(),
         count(chunks, "chunk"),
         count(job.shards, "shard"),
         count(job.array, "task"),
@@ -135,6 +119,4 @@ pub fn slurm(a: &SlurmArgs) -> Result<()> {
         job.submit_script_path().display()
     );
     eprintln!("submit the array and the merge job after it with `{}` or:", job.submit_script_path().display());
-    println!("{}", job.submit_command());
-    Ok(())
 }

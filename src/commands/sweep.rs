@@ -2,8 +2,8 @@
 
 use crate::cli::SweepArgs;
 use crate::error::{Error, Result};
-use crate::sweep::plan::Shard;
-use crate::sweep::{Options, merge::merge as merge_dir, run_sweep};
+use crate::sweep::plan::{Shard, ShardChoice};
+use crate::sweep::{Options, merge::merge_with, run_sweep};
 use std::path::Path;
 
 /// The shard and thread count of `--shard auto`, from Slurm's environment.
@@ -45,10 +45,10 @@ pub fn set_threads(n: Option<usize>) -> Result<()> {
 
 pub fn sweep(a: &SweepArgs) -> Result<()> {
     let sweep = crate::spec::load(&a.spec, &a.set, a.max_runs)?;
-    let (shard, slurm_threads) = match a.shard.as_deref() {
+    let (shard, slurm_threads) = match a.shard {
         None => (Shard::ALL, None),
-        Some("auto") => slurm_shard(|k| std::env::var(k).ok())?,
-        Some(s) => (s.parse()?, None),
+        Some(ShardChoice::Auto) => slurm_shard(|k| std::env::var(k).ok())?,
+        Some(ShardChoice::Only(s)) => (s, None),
     };
     set_threads(a.threads.or(slurm_threads))?;
     let s = run_sweep(&sweep, &a.out, Options { shard, resume: a.resume, progress: !a.quiet })?;
@@ -85,7 +85,9 @@ pub fn sweep(a: &SweepArgs) -> Result<()> {
 }
 
 pub fn merge(dir: &Path) -> Result<()> {
-    let m = merge_dir(dir)?;
+    // The missing-chunks error also names the Slurm array tasks to resubmit, where the folder
+    // was prepared by `crossanchor slurm`.
+    let m = merge_with(dir, &crate::slurm::rerun_hint)?;
     eprintln!("merged {} runs ({} converged, {} diverged) into {}", m.runs, m.converged, m.diverged, dir.display());
     Ok(())
 }

@@ -223,7 +223,7 @@ pub fn draw(s: &Sweep, out: &Path, kind: Kind) -> Result<std::result::Result<Fig
         lx += 40 + strip.estimate_text_size(t, &font(LEGEND_PX)).map(|s| s.0 as i32).unwrap_or(200) + 40;
     }
     let mut notes = Vec::new();
-    let paper = paper_values(&s.manifest.body).and_then(|(sig, eta)| {
+    let paper = paper_values(s.manifest.body.name()).and_then(|(sig, eta)| {
         let at = |a: &str| match a {
             "learner.sigma" => Some(sig),
             "learner.eta" => Some(eta),

@@ -93,7 +93,7 @@ impl Sweep {
     }
 
     pub fn is_arm2d(&self) -> bool {
-        self.manifest.body == "arm2d"
+        self.manifest.body == crate::body::BodyKind::Arm2d
     }
 
     /// The manifest's scale of an axis ("log" or "linear").
@@ -103,7 +103,7 @@ impl Sweep {
             .iter()
             .position(|a| a == axis)
             .and_then(|k| self.manifest.scales.get(k))
-            .map(String::as_str)
+            .map(|s| s.name())
             .unwrap_or("linear")
     }
 

@@ -5,6 +5,8 @@
 //! polars' `QuantileMethod::Linear`), read off the histograms.
 
 use crate::error::{Error, Result};
+use crate::run::Status;
+use crate::schema::col;
 use polars::prelude::*;
 use std::collections::BTreeMap;
 
@@ -143,11 +145,11 @@ impl PointsAgg {
 
     /// Adds a part of the runs table (rows in point-major order, following the previous part).
     pub fn push(&mut self, runs: &DataFrame) -> Result<()> {
-        let point = runs.column("point").map_err(pl(CTX))?.u32().map_err(pl(CTX))?.clone();
-        let status = runs.column("status").map_err(pl(CTX))?.str().map_err(pl(CTX))?.clone();
-        let settle = runs.column("settle_trial").map_err(pl(CTX))?.u64().map_err(pl(CTX))?.clone();
-        let errors = runs.column("final_errors").map_err(pl(CTX))?.u32().map_err(pl(CTX))?.clone();
-        let mapping = runs.column("mapping_accuracy").map_err(pl(CTX))?.f64().map_err(pl(CTX))?.clone();
+        let point = runs.column(col::POINT).map_err(pl(CTX))?.u32().map_err(pl(CTX))?.clone();
+        let status = runs.column(col::STATUS).map_err(pl(CTX))?.str().map_err(pl(CTX))?.clone();
+        let settle = runs.column(col::SETTLE_TRIAL).map_err(pl(CTX))?.u64().map_err(pl(CTX))?.clone();
+        let errors = runs.column(col::FINAL_ERRORS).map_err(pl(CTX))?.u32().map_err(pl(CTX))?.clone();
+        let mapping = runs.column(col::MAPPING_ACCURACY).map_err(pl(CTX))?.f64().map_err(pl(CTX))?.clone();
         let firsts = runs.select(self.params.iter().map(|s| s.as_str())).map_err(pl(CTX))?;
         for (row, ((((p, st), s), e), m)) in
             point.iter().zip(status.iter()).zip(settle.iter()).zip(errors.iter()).zip(mapping.iter()).enumerate()
@@ -169,8 +171,8 @@ impl PointsAgg {
             let acc = &mut self.current.as_mut().expect("current point").1;
             acc.runs += 1;
             match st {
-                Some("converged") => acc.converged += 1,
-                Some("diverged") => acc.diverged += 1,
+                Some(x) if x == Status::Converged.name() => acc.converged += 1,
+                Some(x) if x == Status::Diverged.name() => acc.diverged += 1,
                 _ => {}
             }
             if let Some(s) = s {
@@ -205,25 +207,25 @@ impl PointsAgg {
         firsts.rechunk_mut();
         let q = |h: &Histogram, q: f64| h.quantile(q);
         let f = |name: &str, v: Vec<Option<f64>>| Column::new(name.into(), v);
-        let mut cols = vec![Column::new("point".into(), done.iter().map(|d| d.0).collect::<Vec<u32>>())];
+        let mut cols = vec![Column::new(col::POINT.into(), done.iter().map(|d| d.0).collect::<Vec<u32>>())];
         cols.extend(firsts.columns().iter().cloned());
-        cols.push(Column::new("runs".into(), done.iter().map(|d| d.1.runs).collect::<Vec<u32>>()));
-        cols.push(Column::new("converged".into(), done.iter().map(|d| d.1.converged).collect::<Vec<u32>>()));
-        cols.push(Column::new("diverged".into(), done.iter().map(|d| d.1.diverged).collect::<Vec<u32>>()));
-        for (prefix, errors) in [("settle_trial", false), ("final_errors", true)] {
-            cols.push(f(&format!("{prefix}_mean"), done.iter().map(|d| d.1.hist(errors).mean()).collect()));
-            for (name, p) in [("p10", 0.1), ("p50", 0.5), ("p90", 0.9)] {
-                cols.push(f(&format!("{prefix}_{name}"), done.iter().map(|d| q(d.1.hist(errors), p)).collect()));
+        cols.push(Column::new(col::RUNS.into(), done.iter().map(|d| d.1.runs).collect::<Vec<u32>>()));
+        cols.push(Column::new(col::CONVERGED.into(), done.iter().map(|d| d.1.converged).collect::<Vec<u32>>()));
+        cols.push(Column::new(col::DIVERGED.into(), done.iter().map(|d| d.1.diverged).collect::<Vec<u32>>()));
+        for (metric, errors) in [(col::SETTLE_TRIAL, false), (col::FINAL_ERRORS, true)] {
+            cols.push(f(&col::summary(metric, col::MEAN), done.iter().map(|d| d.1.hist(errors).mean()).collect()));
+            for (stat, p) in [(col::P10, 0.1), (col::P50, 0.5), (col::P90, 0.9)] {
+                cols.push(f(&col::summary(metric, stat), done.iter().map(|d| q(d.1.hist(errors), p)).collect()));
             }
         }
         cols.push(f(
-            "mean_mapping_accuracy",
+            col::MEAN_MAPPING_ACCURACY,
             done.iter().map(|d| (d.1.mapping_n > 0).then(|| d.1.mapping_sum / d.1.mapping_n as f64)).collect(),
         ));
         let w: Vec<(f64, f64, f64)> = done.iter().map(|d| wilson(d.1.converged, d.1.runs)).collect();
-        cols.push(Column::new("success_rate".into(), w.iter().map(|x| x.0).collect::<Vec<f64>>()));
-        cols.push(Column::new("success_lo".into(), w.iter().map(|x| x.1).collect::<Vec<f64>>()));
-        cols.push(Column::new("success_hi".into(), w.iter().map(|x| x.2).collect::<Vec<f64>>()));
+        cols.push(Column::new(col::SUCCESS_RATE.into(), w.iter().map(|x| x.0).collect::<Vec<f64>>()));
+        cols.push(Column::new(col::SUCCESS_LO.into(), w.iter().map(|x| x.1).collect::<Vec<f64>>()));
+        cols.push(Column::new(col::SUCCESS_HI.into(), w.iter().map(|x| x.2).collect::<Vec<f64>>()));
         self.converged += done.iter().map(|d| d.1.converged as u64).sum::<u64>();
         self.diverged += done.iter().map(|d| d.1.diverged as u64).sum::<u64>();
         Ok(Some(DataFrame::new(done.len(), cols).map_err(pl(CTX))?))
@@ -246,9 +248,9 @@ impl CurvesAgg {
     /// Adds a part of the curves table (rows in point-major order, following the previous part).
     pub fn push(&mut self, curves: &DataFrame) -> Result<()> {
         const C: &str = "aggregating curves";
-        let point = curves.column("point").map_err(pl(C))?.u32().map_err(pl(C))?.clone();
-        let trial = curves.column("trial").map_err(pl(C))?.u64().map_err(pl(C))?.clone();
-        let errors = curves.column("errors").map_err(pl(C))?.u32().map_err(pl(C))?.clone();
+        let point = curves.column(col::POINT).map_err(pl(C))?.u32().map_err(pl(C))?.clone();
+        let trial = curves.column(col::TRIAL).map_err(pl(C))?.u64().map_err(pl(C))?.clone();
+        let errors = curves.column(col::ERRORS).map_err(pl(C))?.u32().map_err(pl(C))?.clone();
         for ((p, t), e) in point.iter().zip(trial.iter()).zip(errors.iter()) {
             let (Some(p), Some(t), Some(e)) = (p, t, e) else { continue };
             if self.current.as_ref().is_none_or(|c| c.0 != p) {
@@ -274,16 +276,16 @@ impl CurvesAgg {
             Column::new(name.into(), rows.iter().map(|r| g(r.2)).collect::<Vec<Option<f64>>>())
         };
         let cols = vec![
-            Column::new("point".into(), rows.iter().map(|r| r.0).collect::<Vec<u32>>()),
-            Column::new("trial".into(), rows.iter().map(|r| r.1).collect::<Vec<u64>>()),
-            Column::new("runs".into(), rows.iter().map(|r| r.2.len() as u32).collect::<Vec<u32>>()),
-            f("mean", &Histogram::mean),
-            f("sd", &Histogram::sd),
-            f("min", &Histogram::min),
-            f("p10", &|h| h.quantile(0.1)),
-            f("p50", &|h| h.quantile(0.5)),
-            f("p90", &|h| h.quantile(0.9)),
-            f("max", &Histogram::max),
+            Column::new(col::POINT.into(), rows.iter().map(|r| r.0).collect::<Vec<u32>>()),
+            Column::new(col::TRIAL.into(), rows.iter().map(|r| r.1).collect::<Vec<u64>>()),
+            Column::new(col::RUNS.into(), rows.iter().map(|r| r.2.len() as u32).collect::<Vec<u32>>()),
+            f(col::MEAN, &Histogram::mean),
+            f(col::SD, &Histogram::sd),
+            f(col::MIN, &Histogram::min),
+            f(col::P10, &|h| h.quantile(0.1)),
+            f(col::P50, &|h| h.quantile(0.5)),
+            f(col::P90, &|h| h.quantile(0.9)),
+            f(col::MAX, &Histogram::max),
         ];
         DataFrame::new(rows.len(), cols).map_err(pl("aggregating curves"))
     }

@@ -1,6 +1,7 @@
 //! The parameter columns of `runs` and `points`: the swept paths plus the main fixed
 //! parameters, with their Parquet types (see `schema`).
 
+use crate::schema::col;
 use crate::spec::{PointConfig, Sweep, Value};
 use polars::prelude::*;
 
@@ -19,17 +20,17 @@ pub struct ParamCol {
 }
 
 const FIXED: [(&str, Kind); 11] = [
-    ("body.kind", Kind::Str),
-    ("body.nt", Kind::Int),
-    ("body.no", Kind::Int),
-    ("learner.eta", Kind::Float),
-    ("learner.eta_t", Kind::Float),
-    ("learner.eta_o", Kind::Float),
-    ("learner.sigma_t", Kind::Float),
-    ("learner.sigma_o", Kind::Float),
-    ("learner.no_occlusion", Kind::Str),
-    ("learner.init", Kind::Str),
-    ("run.trials", Kind::Int),
+    (col::BODY_KIND, Kind::Str),
+    (col::BODY_NT, Kind::Int),
+    (col::BODY_NO, Kind::Int),
+    (col::LEARNER_ETA, Kind::Float),
+    (col::LEARNER_ETA_T, Kind::Float),
+    (col::LEARNER_ETA_O, Kind::Float),
+    (col::LEARNER_SIGMA_T, Kind::Float),
+    (col::LEARNER_SIGMA_O, Kind::Float),
+    (col::LEARNER_NO_OCCLUSION, Kind::Str),
+    (col::LEARNER_INIT, Kind::Str),
+    (col::RUN_TRIALS, Kind::Int),
 ];
 
 /// The parameter columns of a sweep: swept paths first, then the fixed ones.
@@ -37,8 +38,8 @@ pub fn param_columns(sweep: &Sweep) -> Vec<ParamCol> {
     let mut cols: Vec<ParamCol> = Vec::new();
     for path in sweep.axis_paths() {
         let kind = FIXED.iter().find(|f| f.0 == path).map(|f| f.1).unwrap_or(match path.as_str() {
-            "learner.rule" | "learner.no_occlusion" | "learner.init" => Kind::Str,
-            "run.early_stop" => Kind::Int,
+            col::LEARNER_RULE | col::LEARNER_NO_OCCLUSION | col::LEARNER_INIT => Kind::Str,
+            col::RUN_EARLY_STOP => Kind::Int,
             _ => Kind::Float,
         });
         cols.push(ParamCol { name: path, kind });
@@ -57,17 +58,17 @@ fn value(cfg: &PointConfig, name: &str) -> Value {
     }
     let l = &cfg.learner;
     match name {
-        "body.kind" => Value::Str(cfg.body.kind.name().into()),
-        "body.nt" => Value::Num(cfg.body.nt as f64),
-        "body.no" => Value::Num(cfg.body.no as f64),
-        "learner.eta" => Value::Num(l.eta),
-        "learner.eta_t" => Value::Num(l.eta_t),
-        "learner.eta_o" => Value::Num(l.eta_o),
-        "learner.sigma_t" => Value::Num(l.sigma_t),
-        "learner.sigma_o" => Value::Num(l.sigma_o),
-        "learner.no_occlusion" => Value::Str(l.no_occlusion.name().into()),
-        "learner.init" => Value::Str(l.init.label()),
-        "run.trials" => Value::Num(cfg.plan.trials as f64),
+        col::BODY_KIND => Value::Str(cfg.body.kind.name().into()),
+        col::BODY_NT => Value::Num(cfg.body.nt as f64),
+        col::BODY_NO => Value::Num(cfg.body.no as f64),
+        col::LEARNER_ETA => Value::Num(l.eta),
+        col::LEARNER_ETA_T => Value::Num(l.eta_t),
+        col::LEARNER_ETA_O => Value::Num(l.eta_o),
+        col::LEARNER_SIGMA_T => Value::Num(l.sigma_t),
+        col::LEARNER_SIGMA_O => Value::Num(l.sigma_o),
+        col::LEARNER_NO_OCCLUSION => Value::Str(l.no_occlusion.name().into()),
+        col::LEARNER_INIT => Value::Str(l.init.label()),
+        col::RUN_TRIALS => Value::Num(cfg.plan.trials as f64),
         _ => Value::Str(String::new()),
     }
 }

@@ -2,9 +2,11 @@
 //! git commit where known, and the chunk plan. Resume, shards and merge check it.
 
 use super::plan::ChunkPlan;
+use crate::body::BodyKind;
 use crate::error::{Error, Result};
 use crate::fsutil::write_atomic;
 use crate::schema::MANIFEST;
+use crate::spec::Scale;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -23,12 +25,14 @@ pub struct Manifest {
     pub spec_hash: String,
     pub engine_version: String,
     pub git_commit: String,
-    pub body: String,
+    /// Stored by name (`"slide1d"`, `"arm2d"`).
+    #[serde(with = "body_name")]
+    pub body: BodyKind,
     pub points: u64,
     pub replicates: u64,
     pub axes: Vec<String>,
-    /// `"log"` or `"linear"` for each of `axes`.
-    pub scales: Vec<String>,
+    /// The spacing of each of `axes` (`"log"` or `"linear"`).
+    pub scales: Vec<Scale>,
     pub plan: ChunkPlan,
     pub spec: String,
 }
@@ -58,5 +62,40 @@ impl Manifest {
     /// differ).
     pub fn same_sweep(&self, other: &Manifest) -> bool {
         self.spec_hash == other.spec_hash && self.engine_version == other.engine_version && self.plan == other.plan
+    }
+}
+
+/// A body kind as its name, the form the manifest stores.
+mod body_name {
+    use crate::body::BodyKind;
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(kind: &BodyKind, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(kind.name())
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<BodyKind, D::Error> {
+        let name = String::deserialize(d)?;
+        name.parse().map_err(|e: crate::error::Error| serde::de::Error::custom(e.to_string()))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every committed manifest parses into its typed fields and writes back as the same text.
+    #[test]
+    fn committed_manifests_round_trip_unchanged() {
+        let results = Path::new(env!("CARGO_MANIFEST_DIR")).join("results");
+        let mut seen = 0;
+        for e in std::fs::read_dir(&results).unwrap() {
+            let dir = e.unwrap().path();
+            let Some(m) = Manifest::read(&dir).unwrap() else { continue };
+            let text = std::fs::read_to_string(Manifest::path(&dir)).unwrap();
+            assert_eq!(toml::to_string(&m).unwrap(), text, "{}", dir.display());
+            seen += 1;
+        }
+        assert!(seen >= 5, "only {seen} manifests under results/");
     }
 }

@@ -7,13 +7,24 @@ use super::manifest::Manifest;
 use super::parts::{chunk_dir, chunk_hash, parse_chunk_name};
 use super::plan::Shard;
 use crate::error::{Error, Result};
-use crate::schema::{self, BINDINGS, CURVE_SUMMARY, CURVES, PART_TABLES, PARTS_DIR, POINTS, RUNS, SNAPSHOTS};
+use crate::schema::{
+    self, BINDINGS, CHUNK_STAMP, CURVE_SUMMARY, CURVES, PART_TABLES, PARTS_DIR, POINTS, RUNS, SHARDS_DIR, SNAPSHOTS,
+    col,
+};
+use crate::tableio::short_hash;
 use polars::prelude::*;
 use std::path::{Path, PathBuf};
 
-/// Shard counts this folder has been split into (recorded by `sweep --shard`).
+/// Records that the sweep in `dir` is split into `count` shards (see [`shard_counts`]).
+pub fn record_split(dir: &Path, count: u64) -> Result<()> {
+    let d = dir.join(SHARDS_DIR);
+    std::fs::create_dir_all(&d).map_err(|e| Error::file(&d, format!("cannot create: {e}")))?;
+    crate::fsutil::write_atomic(&d.join(format!("of-{count}")), |_| Ok(()))
+}
+
+/// Shard counts this folder has been split into (recorded by `sweep --shard` and `slurm`).
 pub fn shard_counts(dir: &Path) -> Vec<u64> {
-    let mut v: Vec<u64> = std::fs::read_dir(dir.join("shards"))
+    let mut v: Vec<u64> = std::fs::read_dir(dir.join(SHARDS_DIR))
         .into_iter()
         .flatten()
         .flatten()
@@ -37,7 +48,7 @@ pub fn finished_chunks(dir: &Path) -> Vec<u64> {
 
 /// Fails unless every chunk of the plan is present, belongs to this spec, and nothing else is in
 /// `parts/`.
-pub fn check_parts(dir: &Path, m: &Manifest) -> Result<()> {
+pub fn check_parts(dir: &Path, m: &Manifest, hint: RerunHint) -> Result<()> {
     let parts = dir.join(PARTS_DIR);
     let mut present = vec![false; m.plan.chunks as usize];
     for e in std::fs::read_dir(&parts)
@@ -61,15 +72,15 @@ pub fn check_parts(dir: &Path, m: &Manifest) -> Result<()> {
                     e.path(),
                     format!(
                         "belongs to another spec (hash {}), not {}; remove it and rerun its chunk",
-                        &h[..12.min(h.len())],
-                        &m.spec_hash[..12]
+                        short_hash(&h, 12),
+                        short_hash(&m.spec_hash, 12)
                     ),
                 ));
             }
             None => {
                 return Err(Error::file(
                     e.path(),
-                    "incomplete chunk folder (no chunk.toml); remove it and rerun with --resume",
+                    format!("incomplete chunk folder (no {CHUNK_STAMP}); remove it and rerun with --resume"),
                 ));
             }
         }
@@ -85,10 +96,19 @@ pub fn check_parts(dir: &Path, m: &Manifest) -> Result<()> {
     if missing.is_empty() {
         return Ok(());
     }
-    Err(missing_error(dir, m, &missing))
+    Err(missing_error(dir, m, &missing, hint))
 }
 
-fn missing_error(dir: &Path, m: &Manifest, missing: &[u64]) -> Error {
+/// Another way to rerun the missing shards of a split, if the folder knows one (a job
+/// scheduler's command, for example): given the folder, the shard count and the missing shards.
+pub type RerunHint<'h> = &'h dyn Fn(&Path, u64, &[u64]) -> Option<String>;
+
+/// No other way than `crossanchor sweep` itself.
+pub fn no_hint(_: &Path, _: u64, _: &[u64]) -> Option<String> {
+    None
+}
+
+fn missing_error(dir: &Path, m: &Manifest, missing: &[u64], hint: RerunHint) -> Error {
     let list = |v: &[u64]| v.iter().map(|c| c.to_string()).collect::<Vec<_>>().join(",");
     let mut msg = format!("{} of {} chunks missing (chunks {})", missing.len(), m.plan.chunks, list(missing));
     for n in shard_counts(dir) {
@@ -100,7 +120,7 @@ fn missing_error(dir: &Path, m: &Manifest, missing: &[u64]) -> Error {
             list(&shards),
             dir.display()
         );
-        if let Some(cmd) = crate::slurm::rerun_hint(dir, n, &shards) {
+        if let Some(cmd) = hint(dir, n, &shards) {
             msg += &format!(" or `{cmd}`");
         }
     }
@@ -112,11 +132,6 @@ fn missing_error(dir: &Path, m: &Manifest, missing: &[u64]) -> Error {
 
 fn pl(ctx: &str) -> impl FnOnce(PolarsError) -> Error + '_ {
     move |e| Error::polars(ctx.to_string(), e)
-}
-
-fn read_part(path: &Path) -> Result<DataFrame> {
-    let f = std::fs::File::open(path).map_err(|e| Error::file(path, e))?;
-    ParquetReader::new(f).finish().map_err(pl("reading a part"))
 }
 
 /// One merged table being written: batches go to a temporary file that is fsynced and renamed
@@ -211,8 +226,8 @@ fn check_run_keys(dir: &Path, m: &Manifest, c: u64, runs: &DataFrame) -> Result<
         return Err(bad());
     }
     let ctx = "checking run keys";
-    let points = runs.column("point").map_err(pl(ctx))?.u32().map_err(pl(ctx))?;
-    let reps = runs.column("replicate").map_err(pl(ctx))?.u32().map_err(pl(ctx))?;
+    let points = runs.column(col::POINT).map_err(pl(ctx))?.u32().map_err(pl(ctx))?;
+    let reps = runs.column(col::REPLICATE).map_err(pl(ctx))?.u32().map_err(pl(ctx))?;
     for ((p, r), run) in points.iter().zip(reps.iter()).zip(range) {
         let want = (run / m.replicates, run % m.replicates);
         if p.map(u64::from) != Some(want.0) || r.map(u64::from) != Some(want.1) {
@@ -220,6 +235,100 @@ fn check_run_keys(dir: &Path, m: &Manifest, c: u64, runs: &DataFrame) -> Result<
         }
     }
     Ok(())
+}
+
+/// The part file of table `t` of chunk `c`.
+fn part(dir: &Path, c: u64, t: &str) -> PathBuf {
+    chunk_dir(dir, c).join(schema::table_file(t))
+}
+
+/// Reads a part, and names it in the errors of `then`'s work on it.
+fn with_part<T>(dir: &Path, c: u64, t: &str, then: impl FnOnce(DataFrame) -> Result<T>) -> Result<T> {
+    let path = part(dir, c, t);
+    then(crate::tableio::read(&path)?).map_err(|e| match e {
+        Error::Polars { context, source } => {
+            Error::file(&path, format!("{context}: {}; {}", crate::tableio::one_line(&source), crate::tableio::REBUILD))
+        }
+        e => e,
+    })
+}
+
+/// Merges the runs parts into `runs`, aggregating `points` as they pass; returns both tables
+/// and the converged and diverged counts.
+fn merge_runs(dir: &Path, m: &Manifest) -> Result<(TableOut, TableOut, u64, u64)> {
+    let (mut out, mut points_out) =
+        (TableOut::new(dir, RUNS, &m.spec_hash)?, TableOut::new(dir, POINTS, &m.spec_hash)?);
+    let mut points: Option<PointsAgg> = None;
+    for c in 0..m.plan.chunks {
+        with_part(dir, c, RUNS, |df| {
+            out.write(&df)?;
+            check_run_keys(dir, m, c, &df)?;
+            let agg = match points {
+                Some(ref mut agg) => agg,
+                None => {
+                    let params = param_columns(&df).map_err(|msg| Error::file(part(dir, c, RUNS), msg))?;
+                    points.insert(PointsAgg::new(params))
+                }
+            };
+            agg.push(&df)
+        })?;
+        let agg = points.as_mut().ok_or_else(|| Error::file(dir, "no runs part was read"))?;
+        let last = c + 1 == m.plan.chunks;
+        if (last || agg.pending() >= BLOCK_POINTS)
+            && let Some(df) = agg.take(last)?
+        {
+            points_out.write(&df)?;
+        }
+    }
+    let agg = points.ok_or_else(|| Error::file(dir, "the sweep has no grid points"))?;
+    Ok((out, points_out, agg.converged, agg.diverged))
+}
+
+/// Merges the curves parts into `curves`, aggregating `curve_summary` as they pass.
+fn merge_curves(dir: &Path, m: &Manifest) -> Result<(TableOut, TableOut)> {
+    let (mut out, mut summary_out) =
+        (TableOut::new(dir, CURVES, &m.spec_hash)?, TableOut::new(dir, CURVE_SUMMARY, &m.spec_hash)?);
+    let mut agg = CurvesAgg::default();
+    for c in 0..m.plan.chunks {
+        with_part(dir, c, CURVES, |df| {
+            out.write(&df)?;
+            agg.push(&df)
+        })?;
+        let last = c + 1 == m.plan.chunks;
+        if last || agg.pending() >= BLOCK_POINTS {
+            summary_out.write(&agg.take(last)?)?;
+        }
+    }
+    Ok((out, summary_out))
+}
+
+/// Concatenates the parts of table `t`.
+fn merge_plain(dir: &Path, m: &Manifest, t: &str) -> Result<TableOut> {
+    let mut out = TableOut::new(dir, t, &m.spec_hash)?;
+    for c in 0..m.plan.chunks {
+        with_part(dir, c, t, |df| out.write(&df))?;
+    }
+    Ok(out)
+}
+
+/// The columns `points` copies from each point's first run: the parameter columns, which are
+/// every runs column between `seed` and `rule`, and `rule`.
+fn param_columns(runs: &DataFrame) -> std::result::Result<Vec<String>, String> {
+    let names: Vec<String> = runs.get_column_names().iter().map(|n| n.to_string()).collect();
+    let at = |c: &str| {
+        names.iter().position(|n| n == c).ok_or_else(|| {
+            format!("a runs part without its {c:?} column; remove the chunk folder and rerun with --resume")
+        })
+    };
+    let (lo, hi) = (at(col::SEED)? + 1, at(col::RULE)?);
+    if hi < lo {
+        return Err(format!(
+            "a runs part with {:?} before {:?}; remove the chunk folder and rerun with --resume",
+            col::RULE,
+            col::SEED
+        ));
+    }
+    Ok(names[lo..=hi].to_vec())
 }
 
 /// What a merge produced.
@@ -238,68 +347,25 @@ const BLOCK_POINTS: usize = 4096;
 /// per-point aggregates, so memory holds a chunk and a block of finished points, whatever the
 /// size of the sweep.
 pub fn merge(dir: &Path) -> Result<MergeSummary> {
+    merge_with(dir, &no_hint)
+}
+
+/// [`merge`], whose error for missing chunks also offers `hint`'s way to rerun them.
+pub fn merge_with(dir: &Path, hint: RerunHint) -> Result<MergeSummary> {
     let m = Manifest::read(dir)?.ok_or_else(|| {
         Error::file(dir, "not a sweep folder (no manifest.toml); run `crossanchor sweep SPEC --out DIR` first")
     })?;
-    check_parts(dir, &m)?;
+    check_parts(dir, &m, hint)?;
     let m = &m;
-    let read = |c: u64, t: &str| read_part(&chunk_dir(dir, c).join(schema::table_file(t)));
     // The runs with `points`, the curves with `curve_summary`, and the other two tables each go
     // through the chunks in their own thread; nothing is renamed into place unless all succeed.
-    let runs = || -> Result<(TableOut, TableOut, u64, u64)> {
-        let (mut out, mut points_out) =
-            (TableOut::new(dir, RUNS, &m.spec_hash)?, TableOut::new(dir, POINTS, &m.spec_hash)?);
-        let mut points: Option<PointsAgg> = None;
-        for c in 0..m.plan.chunks {
-            let df = read(c, RUNS)?;
-            out.write(&df)?;
-            check_run_keys(dir, m, c, &df)?;
-            // Parameter columns are every runs column between `seed` and `rule`; `rule` too.
-            let agg = points.get_or_insert_with(|| {
-                let names: Vec<String> = df.get_column_names().iter().map(|n| n.to_string()).collect();
-                let lo = names.iter().position(|n| n == "seed").expect("seed column") + 1;
-                let hi = names.iter().position(|n| n == "rule").expect("rule column");
-                PointsAgg::new(names[lo..=hi].to_vec())
-            });
-            agg.push(&df)?;
-            let last = c + 1 == m.plan.chunks;
-            if (last || agg.pending() >= BLOCK_POINTS)
-                && let Some(df) = agg.take(last)?
-            {
-                points_out.write(&df)?;
-            }
-        }
-        let agg = points.ok_or_else(|| Error::file(dir, "the sweep has no grid points"))?;
-        Ok((out, points_out, agg.converged, agg.diverged))
-    };
-    let curves = || -> Result<(TableOut, TableOut)> {
-        let (mut out, mut summary_out) =
-            (TableOut::new(dir, CURVES, &m.spec_hash)?, TableOut::new(dir, CURVE_SUMMARY, &m.spec_hash)?);
-        let mut agg = CurvesAgg::default();
-        for c in 0..m.plan.chunks {
-            let df = read(c, CURVES)?;
-            out.write(&df)?;
-            agg.push(&df)?;
-            let last = c + 1 == m.plan.chunks;
-            if last || agg.pending() >= BLOCK_POINTS {
-                summary_out.write(&agg.take(last)?)?;
-            }
-        }
-        Ok((out, summary_out))
-    };
-    let plain = |t: &'static str| -> Result<TableOut> {
-        let mut out = TableOut::new(dir, t, &m.spec_hash)?;
-        for c in 0..m.plan.chunks {
-            out.write(&read(c, t)?)?;
-        }
-        Ok(out)
-    };
     fn join<T>(h: std::thread::ScopedJoinHandle<'_, T>) -> T {
         h.join().unwrap_or_else(|p| std::panic::resume_unwind(p))
     }
     let (runs, curves, snapshots, bindings) = std::thread::scope(|s| {
-        let (r, c, sn) = (s.spawn(runs), s.spawn(curves), s.spawn(|| plain(SNAPSHOTS)));
-        let b = plain(BINDINGS);
+        let (r, c) = (s.spawn(|| merge_runs(dir, m)), s.spawn(|| merge_curves(dir, m)));
+        let sn = s.spawn(|| merge_plain(dir, m, SNAPSHOTS));
+        let b = merge_plain(dir, m, BINDINGS);
         (join(r), join(c), join(sn), b)
     });
     let (runs_out, points_out, converged, diverged) = runs?;

@@ -5,7 +5,7 @@
 use super::columns::{ParamCol, build};
 use crate::error::{Error, Result};
 use crate::run::Outcome;
-use crate::schema::{self, BINDINGS, CURVES, PARTS_DIR, RUNS, SNAPSHOTS};
+use crate::schema::{self, BINDINGS, CHUNK_STAMP, CURVES, PARTS_DIR, RUNS, SNAPSHOTS, col};
 use crate::spec::PointConfig;
 use polars::prelude::*;
 use std::path::{Path, PathBuf};
@@ -68,32 +68,45 @@ pub fn chunk_frames(
     params: &[ParamCol],
     configs: &[PointConfig],
 ) -> PolarsResult<Vec<(&'static str, DataFrame)>> {
+    Ok(vec![
+        (RUNS, runs_frame(records, params, configs)?),
+        (CURVES, curves_frame(records)?),
+        (SNAPSHOTS, snapshots_frame(records)?),
+        (BINDINGS, bindings_frame(records)?),
+    ])
+}
+
+/// One row per run: its keys, parameters and outcome.
+fn runs_frame(records: &[RunRecord], params: &[ParamCol], configs: &[PointConfig]) -> PolarsResult<DataFrame> {
     let points: Vec<u32> = records.iter().map(|r| r.point).collect();
     let mut cols = vec![
-        Column::new("point".into(), &points),
-        Column::new("replicate".into(), records.iter().map(|r| r.replicate).collect::<Vec<u32>>()),
-        Column::new("seed".into(), records.iter().map(|r| r.seed).collect::<Vec<u64>>()),
+        Column::new(col::POINT.into(), &points),
+        Column::new(col::REPLICATE.into(), records.iter().map(|r| r.replicate).collect::<Vec<u32>>()),
+        Column::new(col::SEED.into(), records.iter().map(|r| r.seed).collect::<Vec<u64>>()),
     ];
     cols.extend(build(params, configs, &points));
     let o = |f: fn(&Outcome) -> Option<u64>| records.iter().map(|r| f(&r.outcome)).collect::<Vec<Option<u64>>>();
     cols.extend([
-        Column::new("rule".into(), records.iter().map(|r| r.rule).collect::<Vec<&str>>()),
-        Column::new("status".into(), records.iter().map(|r| r.outcome.status.name()).collect::<Vec<&str>>()),
+        Column::new(col::RULE.into(), records.iter().map(|r| r.rule).collect::<Vec<&str>>()),
+        Column::new(col::STATUS.into(), records.iter().map(|r| r.outcome.status.name()).collect::<Vec<&str>>()),
         Column::new(
-            "final_errors".into(),
+            col::FINAL_ERRORS.into(),
             records.iter().map(|r| r.outcome.final_errors.map(|e| e as u32)).collect::<Vec<Option<u32>>>(),
         ),
-        Column::new("first_zero_trial".into(), o(|x| x.first_zero_trial)),
-        Column::new("settle_trial".into(), o(|x| x.settle_trial)),
+        Column::new(col::FIRST_ZERO_TRIAL.into(), o(|x| x.first_zero_trial)),
+        Column::new(col::SETTLE_TRIAL.into(), o(|x| x.settle_trial)),
         Column::new(
-            "mapping_accuracy".into(),
+            col::MAPPING_ACCURACY.into(),
             records.iter().map(|r| r.outcome.mapping_accuracy).collect::<Vec<Option<f64>>>(),
         ),
-        Column::new("trials".into(), records.iter().map(|r| r.outcome.trials).collect::<Vec<u64>>()),
-        Column::new("events".into(), records.iter().map(|r| r.outcome.events).collect::<Vec<u64>>()),
+        Column::new(col::TRIALS.into(), records.iter().map(|r| r.outcome.trials).collect::<Vec<u64>>()),
+        Column::new(col::EVENTS.into(), records.iter().map(|r| r.outcome.events).collect::<Vec<u64>>()),
     ]);
-    let runs = frame(cols)?;
+    frame(cols)
+}
 
+/// One row per curve point of each run.
+fn curves_frame(records: &[RunRecord]) -> PolarsResult<DataFrame> {
     let (mut cp, mut cr, mut ct, mut ce) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     for r in records {
         for &(t, e) in &r.curve {
@@ -103,13 +116,16 @@ pub fn chunk_frames(
             ce.push(e as u32);
         }
     }
-    let curves = frame(vec![
-        Column::new("point".into(), cp),
-        Column::new("replicate".into(), cr),
-        Column::new("trial".into(), ct),
-        Column::new("errors".into(), ce),
-    ])?;
+    frame(vec![
+        Column::new(col::POINT.into(), cp),
+        Column::new(col::REPLICATE.into(), cr),
+        Column::new(col::TRIAL.into(), ct),
+        Column::new(col::ERRORS.into(), ce),
+    ])
+}
 
+/// One row per weight of each snapshot.
+fn snapshots_frame(records: &[RunRecord]) -> PolarsResult<DataFrame> {
     let (mut sp, mut sr, mut st, mut si, mut sj, mut sw) = (vec![], vec![], vec![], vec![], vec![], vec![]);
     for r in records {
         for (t, w) in &r.snapshots {
@@ -125,15 +141,18 @@ pub fn chunk_frames(
             }
         }
     }
-    let snapshots = frame(vec![
-        Column::new("point".into(), sp),
-        Column::new("replicate".into(), sr),
-        Column::new("trial".into(), st),
-        Column::new("i".into(), si),
-        Column::new("j".into(), sj),
-        Column::new("w".into(), sw),
-    ])?;
+    frame(vec![
+        Column::new(col::POINT.into(), sp),
+        Column::new(col::REPLICATE.into(), sr),
+        Column::new(col::TRIAL.into(), st),
+        Column::new(col::I.into(), si),
+        Column::new(col::J.into(), sj),
+        Column::new(col::W.into(), sw),
+    ])
+}
 
+/// One row per true pair of each run, with its binding trial.
+fn bindings_frame(records: &[RunRecord]) -> PolarsResult<DataFrame> {
     let (mut bp, mut br, mut bi, mut bj, mut bt) = (vec![], vec![], vec![], vec![], vec![]);
     for r in records {
         for &(i, j, t) in &r.outcome.bindings {
@@ -144,14 +163,13 @@ pub fn chunk_frames(
             bt.push(t);
         }
     }
-    let bindings = frame(vec![
-        Column::new("point".into(), bp),
-        Column::new("replicate".into(), br),
-        Column::new("i".into(), bi),
-        Column::new("j".into(), bj),
-        Column::new("binding_trial".into(), bt),
-    ])?;
-    Ok(vec![(RUNS, runs), (CURVES, curves), (SNAPSHOTS, snapshots), (BINDINGS, bindings)])
+    frame(vec![
+        Column::new(col::POINT.into(), bp),
+        Column::new(col::REPLICATE.into(), br),
+        Column::new(col::I.into(), bi),
+        Column::new(col::J.into(), bj),
+        Column::new(col::BINDING_TRIAL.into(), bt),
+    ])
 }
 
 /// A chunk's parts written into their temporary folder, not yet durable nor in place.
@@ -182,7 +200,7 @@ pub fn write_chunk_files(
         write_parquet(&path, &mut df, spec_hash)?;
         files.push(path);
     }
-    let stamp = tmp.join("chunk.toml");
+    let stamp = tmp.join(CHUNK_STAMP);
     std::fs::write(&stamp, format!("spec_hash = \"{spec_hash}\"\nchunk = {chunk}\n"))
         .map_err(|e| Error::file(&stamp, format!("cannot write: {e}")))?;
     files.push(stamp);
@@ -216,7 +234,7 @@ impl WrittenChunk {
 
 /// The spec hash recorded in a chunk folder.
 pub fn chunk_hash(path: &Path) -> Option<String> {
-    let s = std::fs::read_to_string(path.join("chunk.toml")).ok()?;
+    let s = std::fs::read_to_string(path.join(CHUNK_STAMP)).ok()?;
     let t: toml::Table = toml::from_str(&s).ok()?;
     t.get("spec_hash")?.as_str().map(str::to_string)
 }

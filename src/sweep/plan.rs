@@ -63,6 +63,20 @@ impl std::str::FromStr for Shard {
     }
 }
 
+/// What `--shard` asks for: one shard `K/N`, or `auto`, Slurm's array task.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ShardChoice {
+    Only(Shard),
+    Auto,
+}
+
+impl std::str::FromStr for ShardChoice {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        if s == "auto" { Ok(ShardChoice::Auto) } else { s.parse().map(ShardChoice::Only) }
+    }
+}
+
 impl std::fmt::Display for Shard {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(f, "{}/{}", self.index, self.count)
