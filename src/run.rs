@@ -526,7 +526,40 @@ pub fn run_with_learner(job: Job) -> (Outcome, Learner) {
 mod tests {
     use super::*;
     use crate::body::{BodyKind, BodySpec};
-    use crate::sampler::TableSampler;
+    use crate::sampler::{TableSampler, Trial};
+
+    /// A log as the source: its trials in order, one per trial of the run, decayed or stepped
+    /// as a plain replay would; a plan longer than the log has no events after it.
+    #[test]
+    fn a_log_source_replays_its_trials_in_order() {
+        let log: Vec<(u32, Option<u32>)> =
+            vec![(0, Some(0)), (1, Some(1)), (2, None), (2, Some(2)), (0, Some(1)), (1, None)];
+        let trials: Vec<Trial> = log.iter().map(|&(t, o)| Trial { t, o }).collect();
+        let truth = Truth::from_pairs(3, 3, [(0, 0), (1, 1), (2, 2)]);
+        let p = LearnerParams { eta: 0.3, no_occlusion: NoOcclusion::Decay, ..Default::default() };
+        let plan = RunPlan { trials: 10, early_stop: None, thresholds: Thresholds::default() };
+        let mut curve = CurveObserver::new(1, plan.trials);
+        let source = EventSource::Log(trials);
+        let job = Job { source: &source, truth: &truth, params: p, plan: &plan, seed: 3, observers: &mut [&mut curve] };
+        let (out, l) = run_with_learner(job);
+        let mut want = Learner::new(3, 3, p);
+        for &(t, o) in &log {
+            match o {
+                Some(j) => want.step(t as usize, j as usize),
+                None => want.decay(t as usize),
+            }
+        }
+        assert_eq!((out.termination, out.trials, out.events), (Termination::TrialsDone, 10, 6));
+        for (i, j) in (0..3).flat_map(|i| (0..3).map(move |j| (i, j))) {
+            assert_eq!(l.weight(i, j), want.weight(i, j), "w[{i},{j}]");
+        }
+        assert_eq!(curve.points.iter().map(|p| p.0).collect::<Vec<_>>(), (0..=10).collect::<Vec<_>>());
+        assert!(
+            curve.points[6..].iter().all(|p| p.1 == curve.points[6].1),
+            "no events after the log: {:?}",
+            curve.points
+        );
+    }
 
     /// Two runs side by side give each the outcome and the curve it has alone: on both bodies
     /// (one- and two-block windows), with runs of different lengths, an early stop, and a run

@@ -26,7 +26,7 @@ pub(crate) fn read_if_exists(path: &Path) -> Result<Option<DataFrame>> {
     read(path).map(Some)
 }
 
-pub(crate) const REBUILD: &str = "move it aside and rerun the command that wrote it";
+const REBUILD: &str = "move it aside and rerun the command that wrote it";
 
 pub(crate) fn one_line(e: &PolarsError) -> String {
     e.to_string().lines().map(str::trim).filter(|l| !l.is_empty()).collect::<Vec<_>>().join(" ")

@@ -87,7 +87,7 @@ pub fn check_parts(dir: &Path, m: &Manifest, hint: RerunHint) -> Result<()> {
         for t in PART_TABLES {
             let f = e.path().join(schema::table_file(t));
             if !f.exists() {
-                return Err(Error::file(f, "missing part file; remove the chunk folder and rerun with --resume"));
+                return Err(Error::file(f, format!("missing part file; {RERUN_CHUNK}")));
             }
         }
         present[c as usize] = true;
@@ -237,6 +237,9 @@ fn check_run_keys(dir: &Path, m: &Manifest, c: u64, runs: &DataFrame) -> Result<
     Ok(())
 }
 
+/// What to do about a damaged part.
+const RERUN_CHUNK: &str = "remove the chunk folder and rerun with --resume";
+
 /// The part file of table `t` of chunk `c`.
 fn part(dir: &Path, c: u64, t: &str) -> PathBuf {
     chunk_dir(dir, c).join(schema::table_file(t))
@@ -247,7 +250,7 @@ fn with_part<T>(dir: &Path, c: u64, t: &str, then: impl FnOnce(DataFrame) -> Res
     let path = part(dir, c, t);
     then(crate::tableio::read(&path)?).map_err(|e| match e {
         Error::Polars { context, source } => {
-            Error::file(&path, format!("{context}: {}; {}", crate::tableio::one_line(&source), crate::tableio::REBUILD))
+            Error::file(&path, format!("{context}: {}; {RERUN_CHUNK}", crate::tableio::one_line(&source)))
         }
         e => e,
     })
@@ -316,17 +319,11 @@ fn merge_plain(dir: &Path, m: &Manifest, t: &str) -> Result<TableOut> {
 fn param_columns(runs: &DataFrame) -> std::result::Result<Vec<String>, String> {
     let names: Vec<String> = runs.get_column_names().iter().map(|n| n.to_string()).collect();
     let at = |c: &str| {
-        names.iter().position(|n| n == c).ok_or_else(|| {
-            format!("a runs part without its {c:?} column; remove the chunk folder and rerun with --resume")
-        })
+        names.iter().position(|n| n == c).ok_or_else(|| format!("a runs part without its {c:?} column; {RERUN_CHUNK}"))
     };
     let (lo, hi) = (at(col::SEED)? + 1, at(col::RULE)?);
     if hi < lo {
-        return Err(format!(
-            "a runs part with {:?} before {:?}; remove the chunk folder and rerun with --resume",
-            col::RULE,
-            col::SEED
-        ));
+        return Err(format!("a runs part with {:?} before {:?}; {RERUN_CHUNK}", col::RULE, col::SEED));
     }
     Ok(names[lo..=hi].to_vec())
 }
