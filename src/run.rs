@@ -1,6 +1,7 @@
 //! The runner: it owns the trial loop of one seeded run, applies one learning step per event,
 //! keeps the metrics, calls observers (curves, snapshots) at their trials, and ends with an
-//! explicit termination reason. [`run_pair`] runs two seeded runs side by side, each with the
+//! explicit termination reason. Its events come from an [`EventSource`]: the body's event table,
+//! its geometry, or a recorded log. [`run_pair`] runs two seeded runs side by side, each with the
 //! same result as alone.
 
 use crate::body::Truth;
@@ -237,7 +238,7 @@ impl<'a, 'o> RunLoop<'a, 'o> {
         let (learner, matching) = start(source, truth, params, plan.thresholds, seed);
         let mut zero = ZeroTracker { first: None, since: None };
         zero.update(matching.errors(), 0);
-        let per_trial = params.no_occlusion == NoOcclusion::Decay || matches!(source, EventSource::Direct(_));
+        let per_trial = params.no_occlusion == NoOcclusion::Decay || source.per_trial();
         let due = next_due(observers);
         // The learner counts the matching error as it steps (see `start`), so `after` takes a
         // step's counts from it.
@@ -265,7 +266,11 @@ impl<'a, 'o> RunLoop<'a, 'o> {
     fn next(&mut self) -> Next {
         let plan = self.plan;
         let (next, step) = if self.per_trial {
-            (self.t + 1, Some(self.source.trial(&mut self.rng)))
+            match self.source.trial(self.t, &mut self.rng) {
+                Some(tr) => (self.t + 1, Some(tr)),
+                // The end of a log: no more events.
+                None => (u64::MAX, None),
+            }
         } else {
             let EventSource::Table(s) = self.source else { unreachable!() };
             match s.next_event(&mut self.rng) {
@@ -415,7 +420,7 @@ thread_local! {
 fn start(source: &EventSource, truth: &Truth, params: LearnerParams, th: Thresholds, seed: u64) -> (Learner, Matching) {
     let support = match source {
         EventSource::Table(s) => Some(s.support()),
-        EventSource::Direct(_) => None,
+        EventSource::Direct(_) | EventSource::Log(_) => None,
     };
     let fits = |l: &Learner| (l.nt(), l.no()) == (truth.nt, truth.no);
     let spare = SPARES.with_borrow_mut(|s| s.iter().position(|(l, _)| fits(l)).map(|k| s.swap_remove(k)));
@@ -496,14 +501,8 @@ pub fn run_pair(a: Job, b: Job) -> (Outcome, Outcome) {
     (x.finish(ex), y.finish(ey))
 }
 
-/// Runs one seeded exploration and also returns the final learner.
-pub fn run_with_learner(
-    source: &EventSource,
-    truth: &Truth,
-    params: LearnerParams,
-    plan: &RunPlan,
-    seed: u64,
-) -> (Outcome, Learner) {
+/// [`run_job`], also returning the final learner.
+pub fn run_with_learner(job: Job) -> (Outcome, Learner) {
     struct Last(Option<Learner>, u64);
     impl Observer for Last {
         fn next_due(&self) -> Option<u64> {
@@ -513,8 +512,12 @@ pub fn run_with_learner(
             self.0 = Some(s.learner.clone());
         }
     }
+    let Job { source, truth, params, plan, seed, observers } = job;
     let mut last = Last(None, plan.trials);
-    let out = run(source, truth, params, plan, seed, &mut [&mut last]);
+    let mut all: Vec<&mut dyn Observer> = observers.iter_mut().map(|o| &mut **o as &mut dyn Observer).collect();
+    all.push(&mut last);
+    let out = run(source, truth, params, plan, seed, &mut all);
+    drop(all);
     let learner = last.0.unwrap_or_else(|| Learner::new(truth.nt, truth.no, params));
     (out, learner)
 }
@@ -523,7 +526,40 @@ pub fn run_with_learner(
 mod tests {
     use super::*;
     use crate::body::{BodyKind, BodySpec};
-    use crate::sampler::TableSampler;
+    use crate::sampler::{TableSampler, Trial};
+
+    /// A log as the source: its trials in order, one per trial of the run, decayed or stepped
+    /// as a plain replay would; a plan longer than the log has no events after it.
+    #[test]
+    fn a_log_source_replays_its_trials_in_order() {
+        let log: Vec<(u32, Option<u32>)> =
+            vec![(0, Some(0)), (1, Some(1)), (2, None), (2, Some(2)), (0, Some(1)), (1, None)];
+        let trials: Vec<Trial> = log.iter().map(|&(t, o)| Trial { t, o }).collect();
+        let truth = Truth::from_pairs(3, 3, [(0, 0), (1, 1), (2, 2)]);
+        let p = LearnerParams { eta: 0.3, no_occlusion: NoOcclusion::Decay, ..Default::default() };
+        let plan = RunPlan { trials: 10, early_stop: None, thresholds: Thresholds::default() };
+        let mut curve = CurveObserver::new(1, plan.trials);
+        let source = EventSource::Log(trials);
+        let job = Job { source: &source, truth: &truth, params: p, plan: &plan, seed: 3, observers: &mut [&mut curve] };
+        let (out, l) = run_with_learner(job);
+        let mut want = Learner::new(3, 3, p);
+        for &(t, o) in &log {
+            match o {
+                Some(j) => want.step(t as usize, j as usize),
+                None => want.decay(t as usize),
+            }
+        }
+        assert_eq!((out.termination, out.trials, out.events), (Termination::TrialsDone, 10, 6));
+        for (i, j) in (0..3).flat_map(|i| (0..3).map(move |j| (i, j))) {
+            assert_eq!(l.weight(i, j), want.weight(i, j), "w[{i},{j}]");
+        }
+        assert_eq!(curve.points.iter().map(|p| p.0).collect::<Vec<_>>(), (0..=10).collect::<Vec<_>>());
+        assert!(
+            curve.points[6..].iter().all(|p| p.1 == curve.points[6].1),
+            "no events after the log: {:?}",
+            curve.points
+        );
+    }
 
     /// Two runs side by side give each the outcome and the curve it has alone: on both bodies
     /// (one- and two-block windows), with runs of different lengths, an early stop, and a run
