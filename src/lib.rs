@@ -24,6 +24,7 @@ pub mod schema;
 pub mod simd;
 pub mod slurm;
 pub mod spec;
+pub(crate) mod stats;
 pub mod support;
 pub mod sweep;
 pub(crate) mod tableio;

@@ -1,12 +1,12 @@
 //! `crossanchor reproduce`: runs the paper's sweeps (shipped in `sweeps/`, embedded in the
-//! binary), reports each one, and writes `results/README.md`, which sets each claim of the paper
-//! next to what we measured. Sweeps already complete in the output folder are skipped.
+//! binary), reports each one, and writes `SUMMARY.md`, the table that sets each claim of the
+//! paper next to what we measured. Sweeps already complete in the output folder are skipped, so
+//! on a clean checkout of `results/` it rewrites every file as it was.
 
 use crate::error::{Error, Result};
-use crate::report::{f64s, strs};
-use crate::schema;
+use crate::report::{self, Style, Table};
+use crate::schema::{self, col};
 use crate::sweep::{Options, is_complete, plan::Shard, run_sweep};
-use polars::prelude::*;
 use std::fmt::Write as _;
 use std::path::Path;
 
@@ -21,97 +21,106 @@ pub const SWEEPS: [(&str, &str); 7] = [
     ("rules-2d", include_str!("../sweeps/rules-2d.toml")),
 ];
 
-fn read(dir: &Path, table: &str) -> Result<DataFrame> {
-    let p = dir.join(schema::table_file(table));
-    let f = std::fs::File::open(&p).map_err(|e| Error::file(&p, e))?;
-    ParquetReader::new(f).finish().map_err(|e| Error::polars(format!("reading {}", p.display()), e))
+fn read(dir: &Path, table: &str) -> Result<Table> {
+    Table::read(dir, table)
 }
 
 fn pct(x: Option<f64>) -> String {
-    x.map_or("-".into(), |v| format!("{:.0}%", 100.0 * v))
-}
-
-fn count(x: Option<f64>) -> String {
-    x.map_or("-".into(), |v| format!("{v:.0}"))
+    Style::Percent.or_dash(x)
 }
 
 fn num(x: Option<f64>) -> String {
-    x.map_or("-".into(), |v| if v.abs() >= 100.0 { format!("{v:.0}") } else { format!("{v:.2}") })
+    Style::Compact.or_dash(x)
+}
+
+fn fixed(d: usize, x: Option<f64>) -> String {
+    Style::Fixed(d).or_dash(x)
+}
+
+/// An order key of a value read from a table: NaN and missing values rank lowest.
+fn rank(v: Option<f64>) -> f64 {
+    v.filter(|v| !v.is_nan()).unwrap_or(f64::NEG_INFINITY)
 }
 
 /// One point's headline: success rate with its interval, median settle trial.
-fn point_line(points: &DataFrame, row: usize) -> Result<String> {
-    let g = |n: &str| f64s(points, n).map(|v| v[row]);
+fn point_line(points: &Table, row: usize) -> Result<String> {
+    let g = |n: &str| points.f64s(n).map(|v| v.get(row).copied().flatten());
     Ok(format!(
         "{} converged of {} runs ({} to {}, Wilson 95%), median settle trial {}",
-        pct(g("success_rate")?),
-        count(g("runs")?),
-        pct(g("success_lo")?),
-        pct(g("success_hi")?),
-        num(g("settle_trial_p50")?)
+        pct(g(col::SUCCESS_RATE)?),
+        num(g(col::RUNS)?),
+        pct(g(col::SUCCESS_LO)?),
+        pct(g(col::SUCCESS_HI)?),
+        num(g(&col::summary(col::SETTLE_TRIAL, col::P50))?)
     ))
 }
 
-/// Final mean error of point 0 from `curve_summary`.
-fn final_error(dir: &Path) -> Result<(f64, f64, f64)> {
+/// Trial, mean and sd of point 0's last curve trial in `curve_summary`.
+fn final_error(dir: &Path) -> Result<(Option<f64>, Option<f64>, Option<f64>)> {
     let cs = read(dir, schema::CURVE_SUMMARY)?;
-    let (p, t, m, sd) = (f64s(&cs, "point")?, f64s(&cs, "trial")?, f64s(&cs, "mean")?, f64s(&cs, "sd")?);
-    let k =
-        (0..cs.height()).filter(|&k| p[k] == Some(0.0)).max_by(|&a, &b| t[a].partial_cmp(&t[b]).unwrap()).unwrap_or(0);
-    Ok((t[k].unwrap_or(0.0), m[k].unwrap_or(f64::NAN), sd[k].unwrap_or(0.0)))
+    let (p, t, m, sd) = (cs.u64s(col::POINT)?, cs.f64s(col::TRIAL)?, cs.f64s(col::MEAN)?, cs.f64s(col::SD)?);
+    let last = (0..cs.height()).filter(|&k| p[k] == Some(0)).max_by(|&a, &b| rank(t[a]).total_cmp(&rank(t[b])));
+    let k = last.ok_or_else(|| Error::file(&cs.path, "holds no curve of point 0; run the sweep again"))?;
+    Ok((t[k], m[k], sd[k]))
 }
 
 /// Median binding trial of the true pairs of point 0, per t-node, or per grid column of t-nodes
-/// when `cols` is given.
+/// when `cols` is given. The median is the upper middle order statistic.
 fn propagation(dir: &Path, cols: Option<usize>) -> Result<String> {
     let b = read(dir, schema::BINDINGS)?;
-    let (i, t) = (f64s(&b, "i")?, f64s(&b, "binding_trial")?);
-    let p = f64s(&b, "point")?;
-    let nodes = i.iter().flatten().fold(0.0f64, |a, &x| a.max(x)) as usize + 1;
+    let (p, i, t) = (b.u64s(col::POINT)?, b.u64s(col::I)?, b.f64s(col::BINDING_TRIAL)?);
+    let top = i.iter().flatten().copied().max().unwrap_or(0);
+    if top >= crate::body::MAX_NODES as u64 {
+        return Err(Error::file(&b.path, format!("t-node {top} is beyond the largest network; run the sweep again")));
+    }
+    let nodes = top as usize + 1;
     let group = |i: usize| cols.map_or(i, |c| i % c);
     let n = cols.unwrap_or(nodes);
     let mut per: Vec<Vec<f64>> = vec![Vec::new(); n];
     for k in 0..b.height() {
-        if let (Some(0.0), Some(i), Some(t)) = (p[k], i[k], t[k]) {
+        if let (Some(0), Some(i), Some(t)) = (p[k], i[k], t[k].filter(|t| t.is_finite())) {
             per[group(i as usize)].push(t);
         }
     }
-    let med = |v: &mut Vec<f64>| {
-        v.sort_by(|a, b| a.partial_cmp(b).unwrap());
-        if v.is_empty() { f64::NAN } else { v[v.len() / 2] }
-    };
-    let meds: Vec<String> =
-        per.iter_mut().map(|v| if v.is_empty() { "-".into() } else { format!("{:.0}", med(v)) }).collect();
+    let meds: Vec<String> = per
+        .iter_mut()
+        .map(|v| {
+            v.sort_by(f64::total_cmp);
+            fixed(0, v.get(v.len() / 2).copied())
+        })
+        .collect();
     let what = if cols.is_some() { "grid column (0 = shoulder side)" } else { "t-node" };
     Ok(format!("median binding trial per {what} 0..{}: {}", n - 1, meds.join(", ")))
 }
 
-fn nearest(points: &DataFrame, sigma: f64, eta: f64) -> Result<Option<usize>> {
-    let (Ok(s), Ok(e)) = (f64s(points, "learner.sigma"), f64s(points, "learner.eta")) else { return Ok(None) };
+/// The point nearest to (sigma, eta) on log axes.
+fn nearest(points: &Table, sigma: f64, eta: f64) -> Result<Option<usize>> {
+    let (Ok(s), Ok(e)) = (points.f64s("learner.sigma"), points.f64s("learner.eta")) else { return Ok(None) };
     let d = |k: usize| (s[k].unwrap_or(0.0).ln() - sigma.ln()).powi(2) + (e[k].unwrap_or(0.0).ln() - eta.ln()).powi(2);
-    Ok((0..points.height()).min_by(|&a, &b| d(a).partial_cmp(&d(b)).unwrap()))
+    Ok((0..points.height()).filter(|&k| !d(k).is_nan()).min_by(|&a, &b| d(a).total_cmp(&d(b))))
 }
 
 fn success_summary(dir: &Path, paper: (f64, f64)) -> Result<String> {
     let p = read(dir, schema::POINTS)?;
-    let (sr, s, e) = (f64s(&p, "success_rate")?, f64s(&p, "learner.sigma")?, f64s(&p, "learner.eta")?);
+    let (sr, s, e) = (p.f64s(col::SUCCESS_RATE)?, p.f64s("learner.sigma")?, p.f64s("learner.eta")?);
     let good = sr.iter().filter(|v| v.unwrap_or(0.0) >= 0.5).count();
-    let best = (0..p.height()).max_by(|&a, &b| sr[a].partial_cmp(&sr[b]).unwrap()).unwrap_or(0);
+    let best = (0..p.height()).max_by(|&a, &b| rank(sr[a]).total_cmp(&rank(sr[b])));
+    let best = best.ok_or_else(|| Error::file(&p.path, "holds no grid point; run the sweep again"))?;
     let mut out = format!(
-        "{good} of {} grid points bind in at least half the runs; best sigma = {:.3}, eta = {:.3}: {}",
+        "{good} of {} grid points bind in at least half the runs; best sigma = {}, eta = {}: {}",
         p.height(),
-        s[best].unwrap_or(0.0),
-        e[best].unwrap_or(0.0),
+        fixed(3, s[best]),
+        fixed(3, e[best]),
         point_line(&p, best)?
     );
     if let Some(k) = nearest(&p, paper.0, paper.1)? {
         let _ = write!(
             out,
-            "; nearest point to the paper's sigma = {}, eta = {} (sigma = {:.3}, eta = {:.3}): {}",
-            paper.0,
-            paper.1,
-            s[k].unwrap_or(0.0),
-            e[k].unwrap_or(0.0),
+            "; nearest point to the paper's sigma = {}, eta = {} (sigma = {}, eta = {}): {}",
+            report::num(paper.0),
+            report::num(paper.1),
+            fixed(3, s[k]),
+            fixed(3, e[k]),
             point_line(&p, k)?
         );
     }
@@ -120,16 +129,17 @@ fn success_summary(dir: &Path, paper: (f64, f64)) -> Result<String> {
 
 fn rules_summary(dir: &Path) -> Result<String> {
     let p = read(dir, schema::POINTS)?;
-    let rules = strs(&p, "learner.rule")?;
-    let (div, runs) = (f64s(&p, "diverged")?, f64s(&p, "runs")?);
+    let rules = p.strs("learner.rule")?;
+    let (div, runs) = (p.f64s(col::DIVERGED)?, p.f64s(col::RUNS)?);
     let mut parts = Vec::new();
     for (k, r) in rules.iter().enumerate() {
-        parts.push(format!("{r}: {}, {} of {} diverged", point_line(&p, k)?, count(div[k]), count(runs[k])));
+        parts.push(format!("{r}: {}, {} of {} diverged", point_line(&p, k)?, num(div[k]), num(runs[k])));
     }
     Ok(parts.join("; "))
 }
 
-/// Runs every paper sweep into `out` and writes `out/README.md`.
+/// Runs every paper sweep into `out`, reports each, and writes `out/SUMMARY.md`. Returns the
+/// summary table and how long it all took (which stays out of the committed file).
 pub fn reproduce(out: &Path, progress: bool) -> Result<String> {
     std::fs::create_dir_all(out).map_err(|e| Error::file(out, e))?;
     let start = std::time::Instant::now();
@@ -146,6 +156,17 @@ pub fn reproduce(out: &Path, progress: bool) -> Result<String> {
         crate::commands::report::report_command(&dir)?;
     }
     let secs = start.elapsed().as_secs_f64();
+    let table = summary(out)?;
+    let doc = format!(
+        "# Measured claims\n\nGenerated by `crossanchor reproduce` from the tables in this folder; do not edit. \
+         Each sweep's own `REPORT.md` has its figures and numbers.\n\n{table}"
+    );
+    crate::fsutil::write_atomic(&out.join("SUMMARY.md"), |w| w.write_all(doc.as_bytes()))?;
+    Ok(format!("{table}\nAll sweeps ran (or were found complete) in {secs:.1} s.\n"))
+}
+
+/// The markdown table of SUMMARY.md: each claim of the paper and what the sweeps in `out` show.
+fn summary(out: &Path) -> Result<String> {
     let mut s = String::new();
     let d = |n: &str| out.join(n);
     let p1 = read(&d("paper-1d"), schema::POINTS)?;
@@ -157,7 +178,10 @@ pub fn reproduce(out: &Path, progress: bool) -> Result<String> {
     let _ = writeln!(s, "| Fig. 7b: one-to-many binding, 12x6 | {} |", point_line(&p2, 0)?);
     let _ = writeln!(
         s,
-        "| Fig. 9, 10: arm2d 25x25, 100-run average error near 0 at 100,000 trials | mean error {m3:.2} (sd {sd3:.2}) of 625 connections at trial {t3:.0}; {} |",
+        "| Fig. 9, 10: arm2d 25x25, 100-run average error near 0 at 100,000 trials | mean error {} (sd {}) of 625 connections at trial {}; {} |",
+        fixed(2, m3),
+        fixed(2, sd3),
+        fixed(0, t3),
         point_line(&p3, 0)?
     );
     let _ = writeln!(
@@ -178,11 +202,90 @@ pub fn reproduce(out: &Path, progress: bool) -> Result<String> {
     );
     let _ = writeln!(s, "| (not in the paper) rules on slide1d | {} |", rules_summary(&d("rules"))?);
     let _ = writeln!(s, "| (not in the paper) rules on arm2d | {} |", rules_summary(&d("rules-2d"))?);
-    let _ = writeln!(s, "\nAll sweeps ran (or were found complete) in {secs:.1} s.");
-    let doc = format!(
-        "# Measured claims\n\nGenerated by `crossanchor reproduce` from the tables in this folder; do not edit. \
-         Each sweep's own `REPORT.md` has its figures and numbers.\n\n{s}"
-    );
-    crate::fsutil::write_atomic(&out.join("SUMMARY.md"), |w| w.write_all(doc.as_bytes()))?;
     Ok(s)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use polars::prelude::*;
+
+    fn write(dir: &Path, table: &str, cols: Vec<Column>) {
+        let height = cols.first().map_or(0, |c| c.len());
+        let mut df = DataFrame::new(height, cols).unwrap();
+        let f = std::fs::File::create(dir.join(schema::table_file(table))).unwrap();
+        ParquetWriter::new(f).finish(&mut df).unwrap();
+    }
+
+    fn f64col(name: &str, v: &[f64]) -> Column {
+        Column::new(name.into(), v.to_vec())
+    }
+
+    /// Tables with NaNs, missing columns, no rows or absurd indices give a sane line or a
+    /// one-line error naming the file, never a panic.
+    #[test]
+    fn hostile_tables_do_not_panic() {
+        let tmp = tempfile::tempdir().unwrap();
+        let dir = tmp.path();
+        let nan = f64::NAN;
+        let point_cols = |sr: &[f64]| {
+            let n = sr.len();
+            vec![
+                Column::new(col::POINT.into(), (0..n as u32).collect::<Vec<u32>>()),
+                f64col("learner.sigma", &[nan, 1.0, 0.0][..n]),
+                f64col("learner.eta", &[0.1, nan, 0.1][..n]),
+                f64col(col::SUCCESS_RATE, sr),
+                f64col(col::SUCCESS_LO, &vec![nan; n]),
+                f64col(col::SUCCESS_HI, &vec![1.0; n]),
+                f64col(col::RUNS, &vec![10.0; n]),
+                f64col(&col::summary(col::SETTLE_TRIAL, col::P50), &vec![nan; n]),
+            ]
+        };
+        write(dir, schema::POINTS, point_cols(&[nan, 0.5, nan]));
+        let line = success_summary(dir, (1.0, 0.1)).unwrap();
+        assert!(line.starts_with("1 of 3 grid points"), "{line}");
+        assert!(line.contains("best sigma = 1.000, eta = -: 50% converged of 10 runs (- to 100%"), "{line}");
+
+        write(dir, schema::POINTS, point_cols(&[]));
+        let e = success_summary(dir, (1.0, 0.1)).unwrap_err().to_string();
+        assert!(e.contains("points.parquet") && e.contains("no grid point") && !e.contains('\n'), "{e}");
+
+        // A curve summary without point 0, and one without its `mean` column.
+        let cs = |with_mean: bool| {
+            let mut c = vec![
+                Column::new(col::POINT.into(), vec![1u32, 2]),
+                Column::new(col::TRIAL.into(), vec![10u64, 20]),
+                f64col(col::SD, &[0.0, nan]),
+            ];
+            if with_mean {
+                c.push(f64col(col::MEAN, &[nan, 1.0]));
+            }
+            c
+        };
+        write(dir, schema::CURVE_SUMMARY, cs(true));
+        let e = final_error(dir).unwrap_err().to_string();
+        assert!(e.contains("curve_summary.parquet") && e.contains("point 0") && !e.contains('\n'), "{e}");
+        write(dir, schema::CURVE_SUMMARY, cs(false));
+        let e = final_error(dir).unwrap_err().to_string();
+        assert!(e.contains("curve_summary.parquet") && e.contains("`mean`") && !e.contains('\n'), "{e}");
+
+        // Bindings with a NaN trial, and with a t-node index no network has.
+        let b = |i: u32| {
+            vec![
+                Column::new(col::POINT.into(), vec![0u32, 0]),
+                Column::new(col::I.into(), vec![0u32, i]),
+                f64col(col::BINDING_TRIAL, &[nan, 7.0]),
+            ]
+        };
+        write(dir, schema::BINDINGS, b(1));
+        assert_eq!(propagation(dir, None).unwrap(), "median binding trial per t-node 0..1: -, 7");
+        write(dir, schema::BINDINGS, b(u32::MAX));
+        let e = propagation(dir, None).unwrap_err().to_string();
+        assert!(e.contains("bindings.parquet") && !e.contains('\n'), "{e}");
+
+        // Not a Parquet file at all.
+        std::fs::write(dir.join(schema::table_file(schema::POINTS)), b"PAR1 not really").unwrap();
+        let e = rules_summary(dir).unwrap_err().to_string();
+        assert!(e.contains("points.parquet") && !e.contains('\n'), "{e}");
+    }
 }

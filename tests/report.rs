@@ -1,5 +1,6 @@
 //! `crossanchor report`: runs the smoke sweep, reports on it, and checks the figures and the
-//! numbers in REPORT.md against the tables.
+//! numbers in REPORT.md against the tables; damaged copies of the folder give a sane report or a
+//! one-line error, never a panic.
 
 use assert_cmd::cargo::cargo_bin_cmd;
 use crossanchor::commands::report::fmt_rate;
@@ -61,4 +62,87 @@ fn report_on_the_smoke_sweep() {
             .unwrap_or_else(|| panic!("no row for point {k}:\n{md}"));
         assert!(row.contains(&s), "point {k}: {s} not in {row}");
     }
+}
+
+fn read_parquet(p: &Path) -> DataFrame {
+    ParquetReader::new(std::fs::File::open(p).unwrap()).finish().unwrap()
+}
+
+fn write_parquet(p: &Path, mut df: DataFrame) {
+    ParquetWriter::new(std::fs::File::create(p).unwrap()).finish(&mut df).unwrap();
+}
+
+/// A copy of the sweep folder `from` (its top-level files) at `to`.
+fn copy_sweep(from: &Path, to: &Path) -> std::path::PathBuf {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap() {
+        let e = e.unwrap();
+        if e.file_type().unwrap().is_file() {
+            std::fs::copy(e.path(), to.join(e.file_name())).unwrap();
+        }
+    }
+    to.to_path_buf()
+}
+
+/// `crossanchor report DIR` fails with one line on stderr that contains every one of `words`.
+fn fails_with_one_line(dir: &Path, words: &[&str]) {
+    let out = cargo_bin_cmd!("crossanchor").arg("report").arg(dir).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "expected an error, not a panic or success:\n{err}");
+    assert_eq!(err.trim_end().lines().count(), 1, "not one line:\n{err}");
+    for w in words {
+        assert!(err.contains(w), "{w:?} not in {err}");
+    }
+}
+
+#[test]
+fn report_on_hostile_files() {
+    let tmp = tempfile::tempdir().unwrap();
+    let good = tmp.path().join("smoke");
+    let spec = Path::new(env!("CARGO_MANIFEST_DIR")).join("sweeps/smoke.toml");
+    cargo_bin_cmd!("crossanchor").arg("sweep").arg(&spec).arg("--out").arg(&good).arg("--quiet").assert().success();
+
+    // A short spec hash in the manifest.
+    let dir = copy_sweep(&good, &tmp.path().join("short-hash"));
+    let m = std::fs::read_to_string(dir.join("manifest.toml")).unwrap();
+    let m: String = m
+        .lines()
+        .map(|l| if l.starts_with("spec_hash") { "spec_hash = \"ab\"".to_string() } else { l.to_string() })
+        .collect::<Vec<_>>()
+        .join("\n");
+    std::fs::write(dir.join("manifest.toml"), m).unwrap();
+    cargo_bin_cmd!("crossanchor").arg("report").arg(&dir).assert().success();
+    let md = std::fs::read_to_string(dir.join("REPORT.md")).unwrap();
+    assert!(md.contains("spec hash `ab`"), "{md}");
+
+    // NaNs in the points table: the report draws, with "-" for what is not a number.
+    let dir = copy_sweep(&good, &tmp.path().join("nan"));
+    let mut points = read_parquet(&dir.join("points.parquet"));
+    let h = points.height();
+    for c in ["success_rate", "success_lo", "settle_trial_p50"] {
+        points.with_column(Column::new(c.into(), vec![f64::NAN; h])).unwrap();
+    }
+    write_parquet(&dir.join("points.parquet"), points);
+    cargo_bin_cmd!("crossanchor").arg("report").arg(&dir).assert().success();
+    let md = std::fs::read_to_string(dir.join("REPORT.md")).unwrap();
+    let row = md.lines().find(|l| l.starts_with("| 0 |")).unwrap_or_else(|| panic!("no row of point 0:\n{md}"));
+    assert!(row.contains("| - | - |"), "rate and settle trial should read \"-\": {row}");
+    assert!(dir.join("figures/success_map.png").exists());
+
+    // A missing column, a file that is not Parquet, a manifest whose spec does not parse.
+    let dir = copy_sweep(&good, &tmp.path().join("no-status"));
+    let runs = read_parquet(&dir.join("runs.parquet")).drop("status").unwrap();
+    write_parquet(&dir.join("runs.parquet"), runs);
+    fails_with_one_line(&dir, &["runs.parquet", "`status`"]);
+
+    let dir = copy_sweep(&good, &tmp.path().join("garbage"));
+    std::fs::write(dir.join("curve_summary.parquet"), b"PAR1 this is no table").unwrap();
+    fails_with_one_line(&dir, &["curve_summary.parquet"]);
+
+    let dir = copy_sweep(&good, &tmp.path().join("bad-spec"));
+    let m = std::fs::read_to_string(dir.join("manifest.toml")).unwrap();
+    let m = m.replace("kind = \"slide1d\"", "kind = \"tentacle\"");
+    assert!(m.contains("tentacle"), "the manifest's spec names no body kind:\n{m}");
+    std::fs::write(dir.join("manifest.toml"), m).unwrap();
+    fails_with_one_line(&dir, &["manifest.toml", "tentacle"]);
 }

@@ -1,8 +1,10 @@
 //! `crossanchor reproduce` into a fresh folder regenerates exactly the tables committed in
-//! `results/` (their contents; the files' metadata names the git commit and may differ), and
-//! reports every sweep.
+//! `results/` (their contents; the files' metadata names the git commit and may differ) and
+//! `SUMMARY.md` (which holds no timing, so a rerun leaves the checkout clean), and reports every
+//! sweep.
 
 use assert_cmd::Command;
+use crossanchor::schema;
 use polars::prelude::*;
 use std::path::Path;
 
@@ -17,11 +19,12 @@ fn reproduce_regenerates_the_committed_results() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("results");
     Command::cargo_bin("crossanchor").unwrap().args(["reproduce", "--quiet", "--out"]).arg(&out).assert().success();
-    assert!(out.join("SUMMARY.md").exists());
     for (name, _) in crossanchor::reproduce::SWEEPS {
         assert!(out.join(name).join("REPORT.md").exists(), "{name} has no REPORT.md");
-        for t in ["runs", "points", "curves", "curve_summary", "snapshots", "bindings"] {
-            let file = format!("{t}.parquet");
+        for t in
+            [schema::RUNS, schema::POINTS, schema::CURVES, schema::CURVE_SUMMARY, schema::SNAPSHOTS, schema::BINDINGS]
+        {
+            let file = schema::table_file(t);
             let (fresh, committed) =
                 (read(&out.join(name).join(&file)), read(&root.join("results").join(name).join(&file)));
             assert!(
@@ -30,4 +33,10 @@ fn reproduce_regenerates_the_committed_results() {
             );
         }
     }
+    let summary = |dir: &Path| std::fs::read_to_string(dir.join("SUMMARY.md")).unwrap();
+    assert_eq!(
+        summary(&out),
+        summary(&root.join("results")),
+        "results/SUMMARY.md differs from a fresh reproduce: rerun `crossanchor reproduce` and commit it"
+    );
 }

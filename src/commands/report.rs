@@ -3,45 +3,57 @@
 
 use crate::error::Result;
 use crate::report::curves::{axis_short, best_worst, summary_curves};
-use crate::report::{self, Sweep, f64s, num, strs, u64s};
+use crate::report::{self, Drawing, Figures, Style, Sweep, num, scale_name};
+use crate::run::Status;
+use crate::schema::col;
+use crate::stats::quantile_sorted;
 use std::fmt::Write as _;
 use std::path::Path;
 
 /// How a success rate and its Wilson interval appear in REPORT.md.
 pub fn fmt_rate(rate: Option<f64>, lo: Option<f64>, hi: Option<f64>) -> String {
-    match (rate, lo, hi) {
-        (Some(r), Some(l), Some(h)) => format!("{r:.3} [{l:.3}, {h:.3}]"),
-        (Some(r), _, _) => format!("{r:.3}"),
+    let f = |v| Style::Fixed(3).of(v);
+    let finite = |v: Option<f64>| v.filter(|v| v.is_finite());
+    match (finite(rate), finite(lo), finite(hi)) {
+        (Some(r), Some(l), Some(h)) => format!("{} [{}, {}]", f(r), f(l), f(h)),
+        (Some(r), _, _) => f(r),
         _ => "-".into(),
     }
 }
 
 fn opt(v: Option<f64>) -> String {
-    v.filter(|v| v.is_finite()).map(num).unwrap_or_else(|| "-".into())
+    Style::Compact.or_dash(v)
+}
+
+/// The swept axes' columns of `points`, each as its cells in the table.
+fn axis_cells(s: &Sweep) -> Result<Vec<(String, Vec<String>)>> {
+    let p = &s.points;
+    let mut axes = Vec::new();
+    for a in &s.axes {
+        if !p.has(a) {
+            continue;
+        }
+        let v = if p.column(a).map(|c| c.dtype().is_numeric()).unwrap_or(false) {
+            p.f64s(a)?.into_iter().map(opt).collect()
+        } else {
+            p.strs(a)?
+        };
+        axes.push((a.clone(), v));
+    }
+    Ok(axes)
 }
 
 /// The markdown table of the given point rows.
 fn points_table(s: &Sweep, rows: &[usize]) -> Result<String> {
     let p = &s.points;
-    let ids = u64s(p, "point")?;
-    let runs = u64s(p, "runs")?;
-    let conv = u64s(p, "converged")?;
-    let div = u64s(p, "diverged")?;
-    let (rate, lo, hi) = (f64s(p, "success_rate")?, f64s(p, "success_lo")?, f64s(p, "success_hi")?);
-    let settle = f64s(p, "settle_trial_p50")?;
+    let ids = p.u64s(col::POINT)?;
+    let runs = p.u64s(col::RUNS)?;
+    let conv = p.u64s(col::CONVERGED)?;
+    let div = p.u64s(col::DIVERGED)?;
+    let (rate, lo, hi) = (p.f64s(col::SUCCESS_RATE)?, p.f64s(col::SUCCESS_LO)?, p.f64s(col::SUCCESS_HI)?);
+    let settle = p.f64s(&col::summary(col::SETTLE_TRIAL, col::P50))?;
     let curves = summary_curves(s)?;
-    let mut axes: Vec<(String, Vec<String>)> = Vec::new();
-    for a in &s.manifest.axes {
-        if !report::has_column(p, a) {
-            continue;
-        }
-        let v = if p.column(a).map(|c| c.dtype().is_numeric()).unwrap_or(false) {
-            f64s(p, a)?.into_iter().map(opt).collect()
-        } else {
-            strs(p, a)?
-        };
-        axes.push((a.clone(), v));
-    }
+    let axes = axis_cells(s)?;
     let mut t = String::from("| point |");
     for (a, _) in &axes {
         let _ = write!(t, " {} (`{a}`) |", axis_short(a));
@@ -72,76 +84,77 @@ fn points_table(s: &Sweep, rows: &[usize]) -> Result<String> {
     Ok(t)
 }
 
-pub fn build_report(s: &Sweep, figs: &[report::Figure], skipped: &[String]) -> Result<String> {
+/// REPORT.md's opening list: the sweep, its runs, the overall numbers, where it came from.
+fn overview(s: &Sweep) -> Result<String> {
     let m = &s.manifest;
-    let status = strs(&s.runs, "status")?;
+    let status = s.runs.strs(col::STATUS)?;
     let n = status.len();
-    let count = |w: &str| status.iter().filter(|s| s.as_str() == w).count();
-    let (conv, div) = (count("converged"), count("diverged"));
-    let mut settle: Vec<f64> = f64s(&s.runs, "settle_trial")?.into_iter().flatten().filter(|v| v.is_finite()).collect();
+    let count = |w: Status| status.iter().filter(|s| s.as_str() == w.name()).count();
+    let (conv, div) = (count(Status::Converged), count(Status::Diverged));
+    let mut settle: Vec<f64> =
+        s.runs.f64s(col::SETTLE_TRIAL)?.into_iter().flatten().filter(|v| v.is_finite()).collect();
     settle.sort_by(f64::total_cmp);
     let mut r = String::new();
     let _ = writeln!(r, "# Sweep report: {}\n", m.name);
     if !m.description.is_empty() {
         let _ = writeln!(r, "{}\n", m.description);
     }
-    let _ = writeln!(r, "- body: **{}**", m.body);
-    let axes = if m.axes.is_empty() {
+    let _ = writeln!(r, "- body: **{}**", s.body);
+    let axes = if s.axes.is_empty() {
         "none".to_string()
     } else {
-        m.axes.iter().zip(&m.scales).map(|(a, sc)| format!("`{a}` ({sc})")).collect::<Vec<_>>().join(", ")
+        s.axes.iter().map(|a| format!("`{a}` ({})", scale_name(s.scale(a)))).collect::<Vec<_>>().join(", ")
     };
-    let _ =
-        writeln!(r, "- grid points: **{}** (swept axes: {axes}), replicates per point: **{}**", m.points, m.replicates);
+    let (points, reps) = (s.spec.points.len(), s.spec.replicates);
+    let _ = writeln!(r, "- grid points: **{points}** (swept axes: {axes}), replicates per point: **{reps}**");
     let _ = writeln!(
         r,
         "- runs: **{n}**; converged: **{conv}**, not converged: **{}**, diverged: **{div}**",
         n - conv - div
     );
-    let _ = writeln!(
-        r,
-        "- overall success rate: **{}**",
-        if n > 0 { format!("{:.3}", conv as f64 / n as f64) } else { "-".into() }
-    );
+    let overall = (n > 0).then(|| conv as f64 / n as f64);
+    let _ = writeln!(r, "- overall success rate: **{}**", Style::Fixed(3).or_dash(overall));
     if !settle.is_empty() {
         let _ = writeln!(
             r,
             "- median settle trial over the {} converged runs: **{}** (p10 {}, p90 {})",
             settle.len(),
-            num(report::quantile(&settle, 0.5)),
-            num(report::quantile(&settle, 0.1)),
-            num(report::quantile(&settle, 0.9))
+            num(quantile_sorted(&settle, 0.5)),
+            num(quantile_sorted(&settle, 0.1)),
+            num(quantile_sorted(&settle, 0.9))
         );
     }
-    let _ = writeln!(
-        r,
-        "- engine {}, git commit `{}`, spec hash `{}`\n",
-        m.engine_version,
-        m.git_commit,
-        &m.spec_hash[..m.spec_hash.len().min(16)]
-    );
-    r += "Success rate: share of runs that converged, with its Wilson 95% interval. Settle trial: the trial after which the matching error stayed 0. Final mean error: mean number of mismatched connections over the replicates at the last curve trial (`curve_summary.parquet`).\n\n";
+    let hash = crate::tableio::short_hash(&m.spec_hash, 16);
+    let _ = writeln!(r, "- engine {}, git commit `{}`, spec hash `{hash}`\n", m.engine_version, m.git_commit);
+    Ok(r)
+}
+
+/// REPORT.md's points section: every point, or the best and worst 5 of a large grid.
+fn points_section(s: &Sweep) -> Result<String> {
     let np = s.points.height();
     if np <= 20 {
-        r += "## Points\n\n";
-        r += &points_table(s, &(0..np).collect::<Vec<_>>())?;
-    } else {
-        let rate = f64s(&s.points, "success_rate")?;
-        let mut idx: Vec<usize> = (0..np).collect();
-        idx.sort_by(|&a, &b| rate[b].unwrap_or(0.0).total_cmp(&rate[a].unwrap_or(0.0)).then(a.cmp(&b)));
-        let (b, w) = best_worst(s)?;
-        let _ = writeln!(
-            r,
-            "## Points\n\n{np} points; best point by success rate: {b}, worst: {w}.\n\n### Best 5 points\n"
-        );
-        r += &points_table(s, &idx[..5])?;
-        r += "\n### Worst 5 points\n\n";
-        let worst: Vec<usize> = idx[np - 5..].iter().rev().copied().collect();
-        r += &points_table(s, &worst)?;
-        r += "\nEvery point is in `points.parquet`.\n";
+        return Ok(format!("## Points\n\n{}", points_table(s, &(0..np).collect::<Vec<_>>())?));
     }
+    let rate = s.points.f64s(col::SUCCESS_RATE)?;
+    let mut idx: Vec<usize> = (0..np).collect();
+    idx.sort_by(|&a, &b| rate[b].unwrap_or(0.0).total_cmp(&rate[a].unwrap_or(0.0)).then(a.cmp(&b)));
+    let (b, w) = best_worst(s)?;
+    let mut r =
+        format!("## Points\n\n{np} points; best point by success rate: {b}, worst: {w}.\n\n### Best 5 points\n\n");
+    r += &points_table(s, &idx[..5])?;
+    r += "\n### Worst 5 points\n\n";
+    let worst: Vec<usize> = idx[np - 5..].iter().rev().copied().collect();
+    r += &points_table(s, &worst)?;
+    r += "\nEvery point is in `points.parquet`.\n";
+    Ok(r)
+}
+
+pub fn build_report(s: &Sweep, drawing: &Drawing) -> Result<String> {
+    let mut r = overview(s)?;
+    r += "Success rate: share of runs that converged, with its Wilson 95% interval. Settle trial: the trial after which the matching error stayed 0. Final mean error: mean number of mismatched connections over the replicates at the last curve trial (`curve_summary.parquet`).\n\n";
+    r += &points_section(s)?;
     r += "\n## Figures\n\n";
-    for f in figs {
+    for f in &drawing.figures {
         let _ = writeln!(r, "### {}\n\n![{}]({}/{})\n", f.title, f.title, report::FIGURES_DIR, f.file);
         for n in &f.notes {
             let _ = writeln!(r, "- {n}");
@@ -150,9 +163,9 @@ pub fn build_report(s: &Sweep, figs: &[report::Figure], skipped: &[String]) -> R
             r += "\n";
         }
     }
-    if !skipped.is_empty() {
+    if !drawing.skipped.is_empty() {
         r += "Not drawn (the sweep lacks the data):\n\n";
-        for s in skipped {
+        for s in &drawing.skipped {
             let _ = writeln!(r, "- {s}");
         }
     }
@@ -161,10 +174,15 @@ pub fn build_report(s: &Sweep, figs: &[report::Figure], skipped: &[String]) -> R
 
 pub fn report_command(dir: &Path) -> Result<()> {
     let s = Sweep::load(dir)?;
-    let (figs, skipped) = report::draw_all(&s)?;
-    let md = build_report(&s, &figs, &skipped)?;
+    let drawing = Figures::default().draw_all(&s)?;
+    let md = build_report(&s, &drawing)?;
     let out = dir.join("REPORT.md");
     crate::fsutil::write_atomic(&out, |w| w.write_all(md.as_bytes()))?;
-    println!("wrote {} and {} figures in {}", out.display(), figs.len(), dir.join(report::FIGURES_DIR).display());
+    println!(
+        "wrote {} and {} figures in {}",
+        out.display(),
+        drawing.figures.len(),
+        dir.join(report::FIGURES_DIR).display()
+    );
     Ok(())
 }

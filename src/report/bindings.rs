@@ -4,6 +4,8 @@
 //! shows its best point by success rate (the report's "best point").
 
 use super::*;
+use crate::stats::quantile_sorted;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
 use std::collections::BTreeMap;
 
 /// Per true pair (i, j): the binding trials of the replicates that bound it, and how many did not.
@@ -22,13 +24,13 @@ pub fn pair_stats(s: &Sweep, point: u64) -> Result<Vec<PairStats>> {
     let Some(b) = &s.bindings else {
         return Ok(Vec::new());
     };
-    let (p, i, j, t) = (u64s(b, "point")?, u64s(b, "i")?, u64s(b, "j")?, f64s(b, "binding_trial")?);
+    let (p, i, j, t) = (b.u64s(col::POINT)?, b.u64s(col::I)?, b.u64s(col::J)?, b.f64s(col::BINDING_TRIAL)?);
     let mut g: BTreeMap<(usize, usize), (Vec<f64>, usize)> = BTreeMap::new();
     for k in 0..b.height() {
         let (Some(q), Some(i), Some(j)) = (p[k], i[k], j[k]) else {
             continue;
         };
-        if q != point {
+        if q != point || i >= crate::body::MAX_NODES as u64 || j >= crate::body::MAX_NODES as u64 {
             continue;
         }
         let e = g.entry((i as usize, j as usize)).or_default();
@@ -43,9 +45,9 @@ pub fn pair_stats(s: &Sweep, point: u64) -> Result<Vec<PairStats>> {
             PairStats {
                 i,
                 j,
-                p10: quantile(&v, 0.1),
-                p50: quantile(&v, 0.5),
-                p90: quantile(&v, 0.9),
+                p10: quantile_sorted(&v, 0.1),
+                p50: quantile_sorted(&v, 0.5),
+                p90: quantile_sorted(&v, 0.9),
                 bound: v.len(),
                 unbound,
             }
@@ -58,13 +60,7 @@ pub fn grid_shape(n: usize) -> (usize, usize) {
     crate::body::table::grid_dims(n)
 }
 
-fn index_plot<DB: DrawingBackend>(
-    area: &DrawingArea<DB, plotters::coord::Shift>,
-    st: &[PairStats],
-    nt: usize,
-    tmax: f64,
-    path: &Path,
-) -> Result<()> {
+fn index_plot(area: &Area, st: &[PairStats], nt: usize, tmax: f64, path: &Path) -> Result<()> {
     let labels = st.iter().any(|p| p.unbound > 0) && nt <= 16;
     let mut chart = ChartBuilder::on(area)
         .margin(12)
@@ -117,10 +113,7 @@ fn index_plot<DB: DrawingBackend>(
         .legend(move |(x, y)| Circle::new((x + 12, y), 6, c.filled()));
     // Share of replicates that bound each pair, above its whisker, when some did not.
     if labels {
-        let style = font(16.0).color(&RGBColor(90, 90, 90)).pos(plotters::style::text_anchor::Pos::new(
-            plotters::style::text_anchor::HPos::Center,
-            plotters::style::text_anchor::VPos::Bottom,
-        ));
+        let style = font(16.0).color(&RGBColor(90, 90, 90)).pos(Pos::new(HPos::Center, VPos::Bottom));
         chart
             .draw_series(st.iter().map(|p| {
                 let y = if p.bound > 0 { p.p90 } else { 0.0 };
@@ -133,15 +126,9 @@ fn index_plot<DB: DrawingBackend>(
     draw_legend(&mut chart, path)
 }
 
-fn grid_plot<DB: DrawingBackend>(
-    area: &DrawingArea<DB, plotters::coord::Shift>,
-    st: &[PairStats],
-    nt: usize,
-    tmax: f64,
-    path: &Path,
-) -> Result<()> {
+fn grid_plot(area: &Area, st: &[PairStats], nt: usize, tmax: f64, path: &Path) -> Result<()> {
     let (cols, rows) = grid_shape(nt);
-    let (w, h) = area.dim_in_pixel();
+    let (w, _) = area.dim_in_pixel();
     let bar_w = 140u32;
     let (grid_area, bar) = area.split_horizontally(w - bar_w);
     let (gw, gh) = grid_area.dim_in_pixel();
@@ -186,6 +173,22 @@ fn grid_plot<DB: DrawingBackend>(
         .axis_desc_style(font(LABEL_PX))
         .draw()
         .map_err(de(path))?;
+    grid_cells(&mut chart, st, nt, (cols, rows), cell, tmax, path)?;
+    colour_bar(&bar, 0.0, tmax, "binding trial (trials)", path)?;
+    Ok(())
+}
+
+/// The t-node grid's cells, coloured by the median binding trial (grey: never bound), with the
+/// trial written in when the cells are large enough.
+fn grid_cells(
+    chart: &mut Chart,
+    st: &[PairStats],
+    nt: usize,
+    (cols, rows): (usize, usize),
+    cell: u32,
+    tmax: f64,
+    path: &Path,
+) -> Result<()> {
     let mut med: Vec<Option<f64>> = vec![None; nt];
     for p in st.iter().filter(|p| p.bound > 0 && p.i < nt) {
         med[p.i] = Some(p.p50);
@@ -214,44 +217,53 @@ fn grid_plot<DB: DrawingBackend>(
                 15.0
             })
             .color(&tc)
-            .pos(plotters::style::text_anchor::Pos::new(
-                plotters::style::text_anchor::HPos::Center,
-                plotters::style::text_anchor::VPos::Center,
-            ));
+            .pos(Pos::new(HPos::Center, VPos::Center));
             chart.draw_series(std::iter::once(Text::new(txt, (c, r), style))).map_err(de(path))?;
         }
     }
-    let _ = h;
-    colour_bar(&bar, 0.0, tmax, "binding trial (trials)", path)?;
     Ok(())
 }
 
-pub fn draw(s: &Sweep, out: &Path) -> Result<std::result::Result<Figure, String>> {
+/// `binding_order.png`.
+pub struct BindingOrder;
+
+impl Plot for BindingOrder {
+    fn file(&self) -> &'static str {
+        "binding_order.png"
+    }
+
+    fn title(&self) -> &'static str {
+        "Binding order"
+    }
+
+    fn draw(&self, s: &Sweep, path: &Path) -> Result<Drawn> {
+        draw(s, path)
+    }
+}
+
+fn draw(s: &Sweep, path: &Path) -> Result<Drawn> {
     let point = super::curves::best_worst(s)?.0;
     let st = pair_stats(s, point)?;
     if st.is_empty() {
-        return Ok(Err(format!("binding_order.png: bindings.parquet holds no true pairs of point {point}")));
+        return Ok(Drawn::Skipped(format!("bindings.parquet holds no true pairs of point {point}")));
     }
-    let (nt0, _) = s.nodes();
+    let (nt0, _) = s.nodes(point);
     let nt = st.iter().map(|p| p.i + 1).max().unwrap_or(0).max(nt0);
     let tmax = st.iter().filter(|p| p.bound > 0).map(|p| p.p90).fold(1.0f64, f64::max);
     let reps = st.iter().map(|p| p.bound + p.unbound).max().unwrap_or(0);
-    let file = "binding_order.png";
-    let path = out.join(file);
-    let root = BitMapBackend::new(&path, WIDE).into_drawing_area();
-    root.fill(&WHITE).map_err(de(&path))?;
+    let root = canvas(path, WIDE)?;
     let area = root
         .titled(&s.title(&format!("Binding order of the true pairs, point {point}, {reps} replicates")), font(TITLE_PX))
-        .map_err(de(&path))?;
-    if s.is_arm2d() {
+        .map_err(de(path))?;
+    if s.body == BodyKind::Arm2d {
         let (w, _) = area.dim_in_pixel();
         let (l, r) = area.split_horizontally(w / 2);
-        grid_plot(&l, &st, nt, tmax, &path)?;
-        index_plot(&r, &st, nt, tmax, &path)?;
+        grid_plot(&l, &st, nt, tmax, path)?;
+        index_plot(&r, &st, nt, tmax, path)?;
     } else {
-        index_plot(&area, &st, nt, tmax, &path)?;
+        index_plot(&area, &st, nt, tmax, path)?;
     }
-    root.present().map_err(de(&path))?;
+    root.present().map_err(de(path))?;
     let first = st.iter().filter(|p| p.bound > 0).min_by(|a, b| a.p50.total_cmp(&b.p50));
     let last = st.iter().filter(|p| p.bound > 0).max_by(|a, b| a.p50.total_cmp(&b.p50));
     let mut notes = Vec::new();
@@ -271,5 +283,5 @@ pub fn draw(s: &Sweep, out: &Path) -> Result<std::result::Result<Figure, String>
             st.iter().map(|p| p.bound + p.unbound).sum::<usize>()
         ));
     }
-    Ok(Ok(Figure { file: file.into(), title: "Binding order".into(), notes }))
+    Ok(Drawn::Figure(notes))
 }

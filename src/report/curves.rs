@@ -2,6 +2,7 @@
 //! bands) and `rules.png` (error curves per learning rule; diverged runs left out and counted).
 
 use super::*;
+use crate::stats::quantile_sorted;
 use std::collections::{BTreeMap, HashSet};
 
 /// A short name of an axis path for legends: `learner.sigma` → `σ`.
@@ -22,13 +23,13 @@ pub fn axis_short(path: &str) -> String {
 pub fn point_labels(s: &Sweep, skip: &[&str]) -> Result<Vec<String>> {
     let n = s.points.height();
     let mut labels = vec![Vec::<String>::new(); n];
-    for a in &s.manifest.axes {
-        if skip.contains(&a.as_str()) || !has_column(&s.points, a) {
+    for a in &s.axes {
+        if skip.contains(&a.as_str()) || !s.points.has(a) {
             continue;
         }
         let vals: Vec<String> = match s.points.column(a).map(|c| c.dtype().is_numeric()) {
-            Ok(true) => f64s(&s.points, a)?.into_iter().map(|v| v.map(num).unwrap_or_default()).collect(),
-            _ => strs(&s.points, a)?,
+            Ok(true) => s.points.f64s(a)?.into_iter().map(|v| v.map(num).unwrap_or_default()).collect(),
+            _ => s.points.strs(a)?,
         };
         for (l, v) in labels.iter_mut().zip(vals) {
             l.push(format!("{}={v}", axis_short(a)));
@@ -72,13 +73,13 @@ impl Curve {
 pub fn summary_curves(s: &Sweep) -> Result<BTreeMap<u64, Curve>> {
     let d = &s.curve_summary;
     let (p, t, r, m, sd, p10, p90) = (
-        u64s(d, "point")?,
-        f64s(d, "trial")?,
-        u64s(d, "runs")?,
-        f64s(d, "mean")?,
-        f64s(d, "sd")?,
-        f64s(d, "p10")?,
-        f64s(d, "p90")?,
+        d.u64s(col::POINT)?,
+        d.f64s(col::TRIAL)?,
+        d.u64s(col::RUNS)?,
+        d.f64s(col::MEAN)?,
+        d.f64s(col::SD)?,
+        d.f64s(col::P10)?,
+        d.f64s(col::P90)?,
     );
     let mut out: BTreeMap<u64, Curve> = BTreeMap::new();
     for k in 0..d.height() {
@@ -100,10 +101,12 @@ pub fn summary_curves(s: &Sweep) -> Result<BTreeMap<u64, Curve>> {
 /// Curves per point from `curves.parquet`, leaving out diverged runs.
 fn curves_without_diverged(s: &Sweep) -> Result<Option<BTreeMap<u64, Curve>>> {
     let Some(c) = &s.curves else { return Ok(None) };
-    let (rp, rr, st) = (u64s(&s.runs, "point")?, u64s(&s.runs, "replicate")?, strs(&s.runs, "status")?);
-    let diverged: HashSet<(u64, u64)> =
-        (0..s.runs.height()).filter(|&k| st[k] == "diverged").filter_map(|k| Some((rp[k]?, rr[k]?))).collect();
-    let (p, r, t, e) = (u64s(c, "point")?, u64s(c, "replicate")?, u64s(c, "trial")?, f64s(c, "errors")?);
+    let (rp, rr, st) = (s.runs.u64s(col::POINT)?, s.runs.u64s(col::REPLICATE)?, s.runs.strs(col::STATUS)?);
+    let diverged: HashSet<(u64, u64)> = (0..s.runs.height())
+        .filter(|&k| st[k] == crate::run::Status::Diverged.name())
+        .filter_map(|k| Some((rp[k]?, rr[k]?)))
+        .collect();
+    let (p, r, t, e) = (c.u64s(col::POINT)?, c.u64s(col::REPLICATE)?, c.u64s(col::TRIAL)?, c.f64s(col::ERRORS)?);
     let mut groups: BTreeMap<(u64, u64), Vec<f64>> = BTreeMap::new();
     for k in 0..c.height() {
         let (Some(p), Some(r), Some(t), Some(e)) = (p[k], r[k], t[k], e[k]) else {
@@ -120,16 +123,23 @@ fn curves_without_diverged(s: &Sweep) -> Result<Option<BTreeMap<u64, Curve>>> {
         let n = v.len() as f64;
         let mean = v.iter().sum::<f64>() / n;
         let sd = if v.len() > 1 { (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt() } else { 0.0 };
-        out.entry(p).or_default().push(t as f64, v.len() as u64, mean, sd, quantile(&v, 0.1), quantile(&v, 0.9));
+        out.entry(p).or_default().push(
+            t as f64,
+            v.len() as u64,
+            mean,
+            sd,
+            quantile_sorted(&v, 0.1),
+            quantile_sorted(&v, 0.9),
+        );
     }
     Ok(Some(out))
 }
 
 /// The best and worst points by success rate (ties: lower / higher final error).
 pub fn best_worst(s: &Sweep) -> Result<(u64, u64)> {
-    let ids = u64s(&s.points, "point")?;
-    let rate = f64s(&s.points, "success_rate")?;
-    let fe = f64s(&s.points, "final_errors_mean")?;
+    let ids = s.points.u64s(col::POINT)?;
+    let rate = s.points.f64s(col::SUCCESS_RATE)?;
+    let fe = s.points.f64s(&col::summary(col::FINAL_ERRORS, col::MEAN))?;
     let key = |k: usize| (rate[k].unwrap_or(0.0), -fe[k].unwrap_or(f64::INFINITY));
     let cmp = |a: &usize, b: &usize| {
         let (x, y) = (key(*a), key(*b));
@@ -224,12 +234,46 @@ fn draw_lines<DB: DrawingBackend>(
     draw_legend(&mut chart, path)
 }
 
-pub fn error_curve(s: &Sweep, out: &Path) -> Result<std::result::Result<Figure, String>> {
+/// `error_curve.png`.
+pub struct ErrorCurve;
+
+impl Plot for ErrorCurve {
+    fn file(&self) -> &'static str {
+        "error_curve.png"
+    }
+
+    fn title(&self) -> &'static str {
+        "Matching error curve"
+    }
+
+    fn draw(&self, s: &Sweep, path: &Path) -> Result<Drawn> {
+        error_curve(s, path)
+    }
+}
+
+/// `rules.png`.
+pub struct Rules;
+
+impl Plot for Rules {
+    fn file(&self) -> &'static str {
+        "rules.png"
+    }
+
+    fn title(&self) -> &'static str {
+        "Learning rules"
+    }
+
+    fn draw(&self, s: &Sweep, path: &Path) -> Result<Drawn> {
+        rules(s, path)
+    }
+}
+
+fn error_curve(s: &Sweep, path: &Path) -> Result<Drawn> {
     let curves = summary_curves(s)?;
     if curves.is_empty() {
-        return Ok(Err("error_curve.png: curve_summary.parquet is empty (run.curve_every = 0?)".into()));
+        return Ok(Drawn::Skipped("curve_summary.parquet is empty (run.curve_every = 0?)".into()));
     }
-    let ids = u64s(&s.points, "point")?;
+    let ids = s.points.u64s(col::POINT)?;
     let labels = point_labels(s, &[])?;
     let label_of = |p: u64| ids.iter().position(|&q| q == Some(p)).map(|k| labels[k].clone()).unwrap_or_default();
     let (chosen, what): (Vec<(u64, &str)>, &str) = if curves.len() <= 6 {
@@ -255,51 +299,42 @@ pub fn error_curve(s: &Sweep, out: &Path) -> Result<std::result::Result<Figure, 
         ));
         lines.push(Line { label, curve: c.clone(), colour: palette(k) });
     }
-    let file = "error_curve.png";
-    let path = out.join(file);
-    let root = BitMapBackend::new(&path, WIDE).into_drawing_area();
-    root.fill(&WHITE).map_err(de(&path))?;
+    let root = canvas(path, WIDE)?;
     let area = root
         .titled(&s.title(&format!("Mean matching error over replicates{what}")), font(TITLE_PX))
-        .map_err(de(&path))?;
-    draw_lines(&area, None, &lines, true, &path)?;
-    root.present().map_err(de(&path))?;
-    Ok(Ok(Figure { file: file.into(), title: "Matching error curve".into(), notes }))
+        .map_err(de(path))?;
+    draw_lines(&area, None, &lines, true, path)?;
+    root.present().map_err(de(path))?;
+    Ok(Drawn::Figure(notes))
 }
 
-#[allow(clippy::needless_range_loop)]
-pub fn rules(s: &Sweep, out: &Path) -> Result<std::result::Result<Figure, String>> {
-    if !s.manifest.axes.iter().any(|a| a == "learner.rule") {
-        return Ok(Err("rules.png: learner.rule is not a swept axis".into()));
+fn rules(s: &Sweep, path: &Path) -> Result<Drawn> {
+    if !s.axes.iter().any(|a| a == "learner.rule") {
+        return Ok(Drawn::Skipped("learner.rule is not a swept axis".into()));
     }
     let curves = match curves_without_diverged(s)? {
         Some(c) => c,
         None => summary_curves(s)?,
     };
-    let ids = u64s(&s.points, "point")?;
-    let runs = u64s(&s.points, "runs")?;
-    let div = u64s(&s.points, "diverged")?;
-    let body_axes: Vec<&str> = s.manifest.axes.iter().map(String::as_str).filter(|a| a.starts_with("body.")).collect();
+    let ids = s.points.u64s(col::POINT)?;
+    let runs = s.points.u64s(col::RUNS)?;
+    let div = s.points.u64s(col::DIVERGED)?;
+    let body_axes: Vec<&str> = s.axes.iter().map(String::as_str).filter(|a| a.starts_with("body.")).collect();
     let mut skip = body_axes.clone();
     skip.push("learner.rule");
     let other = point_labels(s, &skip)?;
-    let body_labels = point_labels(
-        s,
-        &s.manifest.axes.iter().map(String::as_str).filter(|a| !a.starts_with("body.")).collect::<Vec<_>>(),
-    )?;
-    let rule = if has_column(&s.points, "rule") { strs(&s.points, "rule")? } else { strs(&s.points, "learner.rule")? };
+    let body_labels =
+        point_labels(s, &s.axes.iter().map(String::as_str).filter(|a| !a.starts_with("body.")).collect::<Vec<_>>())?;
+    let rule = if s.points.has(col::RULE) { s.points.strs(col::RULE)? } else { s.points.strs("learner.rule")? };
     let mut panels: BTreeMap<String, Vec<usize>> = BTreeMap::new();
     for k in 0..s.points.height() {
         panels.entry(body_labels[k].clone()).or_default().push(k);
     }
     let panels: Vec<(String, Vec<usize>)> = panels.into_iter().take(4).collect();
-    let file = "rules.png";
-    let path = out.join(file);
-    let root = BitMapBackend::new(&path, WIDE).into_drawing_area();
-    root.fill(&WHITE).map_err(de(&path))?;
+    let root = canvas(path, WIDE)?;
     let area = root
         .titled(&s.title("Matching error per learning rule (diverged runs left out)"), font(TITLE_PX))
-        .map_err(de(&path))?;
+        .map_err(de(path))?;
     let areas = area.split_evenly((1, panels.len()));
     let mut notes = Vec::new();
     for ((name, members), a) in panels.iter().zip(&areas) {
@@ -330,8 +365,8 @@ pub fn rules(s: &Sweep, out: &Path) -> Result<std::result::Result<Figure, String
             lines.push(Line { label, curve, colour: palette(c) });
         }
         let cap = if panels.len() > 1 { Some(name.as_str()) } else { None };
-        draw_lines(a, cap, &lines, lines.len() <= 3, &path)?;
+        draw_lines(a, cap, &lines, lines.len() <= 3, path)?;
     }
-    root.present().map_err(de(&path))?;
-    Ok(Ok(Figure { file: file.into(), title: "Learning rules".into(), notes }))
+    root.present().map_err(de(path))?;
+    Ok(Drawn::Figure(notes))
 }

@@ -5,12 +5,19 @@
 
 pub mod bindings;
 pub mod curves;
+pub mod format;
 pub mod maps;
 pub mod weights;
 
+pub use format::{Style, num};
+
+use crate::body::BodyKind;
 use crate::error::{Error, Result};
-use crate::schema;
+use crate::schema::{self, col};
+use crate::spec::{self, Scale};
 use crate::sweep::manifest::Manifest;
+use plotters::coord::Shift;
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use polars::prelude::*;
 use std::path::{Path, PathBuf};
@@ -31,6 +38,11 @@ pub const LEGEND_PX: f64 = 21.0;
 
 static FONT_BYTES: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
 
+/// A drawing area of a figure.
+pub type Area<'a> = DrawingArea<BitMapBackend<'a>, Shift>;
+/// A chart with two numeric axes.
+pub type Chart<'a, 'b> = ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
 /// Registers the embedded font as plotters' `sans-serif` (once per process).
 pub fn register_font() {
     static ONCE: std::sync::Once = std::sync::Once::new();
@@ -41,25 +53,88 @@ pub fn register_font() {
     });
 }
 
-/// The tables and manifest of a sweep folder.
+/// A table of a sweep folder and the file it came from, which every error about it names.
+pub struct Table {
+    pub path: PathBuf,
+    pub df: DataFrame,
+}
+
+impl std::ops::Deref for Table {
+    type Target = DataFrame;
+    fn deref(&self) -> &DataFrame {
+        &self.df
+    }
+}
+
+impl Table {
+    /// Reads the table `name` of the sweep folder `dir`, if it is there.
+    pub fn read_if_exists(dir: &Path, name: &str) -> Result<Option<Table>> {
+        let path = dir.join(schema::table_file(name));
+        Ok(crate::tableio::read_if_exists(&path)?.map(|df| Table { path, df }))
+    }
+
+    /// Reads the table `name` of the sweep folder `dir`, which must be there.
+    pub fn read(dir: &Path, name: &str) -> Result<Table> {
+        Self::read_if_exists(dir, name)?.ok_or_else(|| {
+            Error::file(
+                dir.join(schema::table_file(name)),
+                "missing; run `crossanchor merge DIR` (or finish the sweep) first",
+            )
+        })
+    }
+
+    /// The column `name` cast to `to`; an error naming the file and the column otherwise.
+    fn cast(&self, name: &str, to: &DataType) -> Result<Column> {
+        let bad = |why: String| {
+            Error::file(
+                &self.path,
+                format!(
+                    "column `{name}` {why}; the table is damaged or from another engine version: run its sweep again into a fresh folder"
+                ),
+            )
+        };
+        let c = self.df.column(name).map_err(|_| bad("is missing".into()))?;
+        c.cast(to).map_err(|_| bad(format!("is not readable as {to}")))
+    }
+
+    /// A column as f64 values (nulls as None).
+    pub fn f64s(&self, name: &str) -> Result<Vec<Option<f64>>> {
+        let c = self.cast(name, &DataType::Float64)?;
+        Ok(c.f64().map_err(|e| Error::polars(name, e))?.iter().collect())
+    }
+
+    /// A column as u64 values (nulls, and values that are no u64, as None).
+    pub fn u64s(&self, name: &str) -> Result<Vec<Option<u64>>> {
+        let c = self.cast(name, &DataType::UInt64)?;
+        Ok(c.u64().map_err(|e| Error::polars(name, e))?.iter().collect())
+    }
+
+    /// A column as strings (nulls as "").
+    pub fn strs(&self, name: &str) -> Result<Vec<String>> {
+        let c = self.cast(name, &DataType::String)?;
+        Ok(c.str().map_err(|e| Error::polars(name, e))?.iter().map(|s| s.unwrap_or("").to_string()).collect())
+    }
+
+    pub fn has(&self, name: &str) -> bool {
+        self.df.get_column_names().iter().any(|n| n.as_str() == name)
+    }
+}
+
+/// The tables and manifest of a sweep folder, and the manifest's spec parsed into its sweep:
+/// the body, the grid and the node counts come from there.
 pub struct Sweep {
     pub dir: PathBuf,
     pub manifest: Manifest,
-    pub runs: DataFrame,
-    pub points: DataFrame,
-    pub curve_summary: DataFrame,
-    pub curves: Option<DataFrame>,
-    pub snapshots: Option<DataFrame>,
-    pub bindings: Option<DataFrame>,
-}
-
-fn read_table(dir: &Path, table: &str) -> Result<Option<DataFrame>> {
-    let p = dir.join(schema::table_file(table));
-    if !p.exists() {
-        return Ok(None);
-    }
-    let f = std::fs::File::open(&p).map_err(|e| Error::file(&p, e))?;
-    ParquetReader::new(f).finish().map(Some).map_err(|e| Error::polars(format!("reading {}", p.display()), e))
+    pub spec: spec::Sweep,
+    pub body: BodyKind,
+    /// The swept parameter paths, in column order.
+    pub axes: Vec<String>,
+    pub runs: Table,
+    pub points: Table,
+    pub curve_summary: Table,
+    pub curves: Option<Table>,
+    pub snapshots: Option<Table>,
+    pub bindings: Option<Table>,
 }
 
 impl Sweep {
@@ -67,96 +142,77 @@ impl Sweep {
         let manifest = Manifest::read(dir)?.ok_or_else(|| {
             Error::file(dir, "not a sweep folder (no manifest.toml); run `crossanchor sweep SPEC --out DIR` first")
         })?;
-        let need = |t: &str| -> Result<DataFrame> {
-            read_table(dir, t)?.ok_or_else(|| {
-                Error::file(
-                    dir.join(schema::table_file(t)),
-                    "missing; run `crossanchor merge DIR` (or finish the sweep) first",
-                )
-            })
-        };
+        let mpath = Manifest::path(dir);
+        let spec = spec::parse(&manifest.spec, &mpath, &[], u64::MAX).map_err(|e| {
+            Error::file(&mpath, format!("its spec does not parse ({e}); run the sweep again into a fresh folder"))
+        })?;
+        let body = spec
+            .points
+            .first()
+            .map(|p| p.body.kind)
+            .ok_or_else(|| Error::file(&mpath, "its spec has no grid points"))?;
         Ok(Sweep {
             dir: dir.to_path_buf(),
-            runs: need(schema::RUNS)?,
-            points: need(schema::POINTS)?,
-            curve_summary: need(schema::CURVE_SUMMARY)?,
-            curves: read_table(dir, schema::CURVES)?,
-            snapshots: read_table(dir, schema::SNAPSHOTS)?,
-            bindings: read_table(dir, schema::BINDINGS)?,
+            axes: spec.axis_paths(),
+            runs: Table::read(dir, schema::RUNS)?,
+            points: Table::read(dir, schema::POINTS)?,
+            curve_summary: Table::read(dir, schema::CURVE_SUMMARY)?,
+            curves: Table::read_if_exists(dir, schema::CURVES)?,
+            snapshots: Table::read_if_exists(dir, schema::SNAPSHOTS)?,
+            bindings: Table::read_if_exists(dir, schema::BINDINGS)?,
             manifest,
+            spec,
+            body,
         })
     }
 
     /// "name (body)" for figure titles.
     pub fn title(&self, what: &str) -> String {
-        format!("{what} — {} ({})", self.manifest.name, self.manifest.body)
+        format!("{what} — {} ({})", self.manifest.name, self.body)
     }
 
-    pub fn is_arm2d(&self) -> bool {
-        self.manifest.body == "arm2d"
-    }
-
-    /// The manifest's scale of an axis ("log" or "linear").
-    pub fn scale(&self, axis: &str) -> &str {
-        self.manifest
-            .axes
+    /// The swept axis at `path` and the index of its dimension in the grid.
+    pub fn axis(&self, path: &str) -> Option<(usize, &spec::Axis)> {
+        self.spec
+            .dims
             .iter()
-            .position(|a| a == axis)
-            .and_then(|k| self.manifest.scales.get(k))
-            .map(String::as_str)
-            .unwrap_or("linear")
+            .enumerate()
+            .find_map(|(d, dim)| dim.axes().iter().find(|a| a.path == path).map(|a| (d, a)))
     }
 
-    /// The number of double-touching and self-occlusion nodes, from the spec (or the data).
-    pub fn nodes(&self) -> (usize, usize) {
-        let spec: Option<toml::Table> = toml::from_str(&self.manifest.spec).ok();
-        let body = spec.as_ref().and_then(|s| s.get("body")).and_then(|b| b.as_table());
-        let get = |k: &str| {
-            body.and_then(|b| b.get(k)).and_then(|v| v.as_integer().or_else(|| v.as_float().map(|f| f as i64)))
-        };
-        let from_points =
-            |k: &str| f64s(&self.points, k).ok().and_then(|v| v.into_iter().flatten().next()).map(|f| f as i64);
-        let nt = from_points("body.nt").or_else(|| get("nt"));
-        let no = from_points("body.no").or_else(|| get("no"));
-        let default = if self.is_arm2d() { 25 } else { 10 };
-        (nt.unwrap_or(default).max(1) as usize, no.unwrap_or(default).max(1) as usize)
+    /// The spacing of a swept axis (linear when `path` is not swept).
+    pub fn scale(&self, path: &str) -> Scale {
+        self.axis(path).map(|(_, a)| a.scale).unwrap_or_default()
+    }
+
+    /// The number of double-touching and self-occlusion nodes of grid point `point`.
+    pub fn nodes(&self, point: u64) -> (usize, usize) {
+        let p = usize::try_from(point).ok().and_then(|p| self.spec.points.get(p));
+        p.map(|p| (p.body.nt, p.body.no)).unwrap_or_else(|| self.body.default_nodes())
     }
 }
 
-fn pe(ctx: &str) -> impl FnOnce(PolarsError) -> Error + '_ {
-    move |e| Error::polars(ctx.to_string(), e)
-}
-
-/// A column as f64 values (nulls as None).
-pub fn f64s(df: &DataFrame, name: &str) -> Result<Vec<Option<f64>>> {
-    let c = df.column(name).map_err(pe(name))?.cast(&DataType::Float64).map_err(pe(name))?;
-    Ok(c.f64().map_err(pe(name))?.iter().collect())
-}
-
-/// A column as u64 values (nulls as None).
-pub fn u64s(df: &DataFrame, name: &str) -> Result<Vec<Option<u64>>> {
-    let c = df.column(name).map_err(pe(name))?.cast(&DataType::UInt64).map_err(pe(name))?;
-    Ok(c.u64().map_err(pe(name))?.iter().collect())
-}
-
-/// A column as strings (nulls and non-strings as "").
-pub fn strs(df: &DataFrame, name: &str) -> Result<Vec<String>> {
-    let c = df.column(name).map_err(pe(name))?.cast(&DataType::String).map_err(pe(name))?;
-    Ok(c.str().map_err(pe(name))?.iter().map(|s| s.unwrap_or("").to_string()).collect())
-}
-
-pub fn has_column(df: &DataFrame, name: &str) -> bool {
-    df.get_column_names().iter().any(|n| n.as_str() == name)
-}
-
-/// The p-quantile (linear interpolation) of sorted values.
-pub fn quantile(sorted: &[f64], p: f64) -> f64 {
-    if sorted.is_empty() {
-        return f64::NAN;
+/// The index of grid point `point` along each of the spec's dimensions, as the sweep numbers
+/// its points (first dimension slowest); `None` for a point the spec does not have.
+pub fn grid_index(spec: &spec::Sweep, point: u64) -> Option<Vec<usize>> {
+    if point >= spec.points.len() as u64 {
+        return None;
     }
-    let h = (sorted.len() - 1) as f64 * p;
-    let (lo, hi) = (h.floor() as usize, h.ceil() as usize);
-    sorted[lo] + (sorted[hi] - sorted[lo]) * (h - lo as f64)
+    let mut rem = point as usize;
+    let mut picks = vec![0; spec.dims.len()];
+    for (d, dim) in spec.dims.iter().enumerate().rev() {
+        picks[d] = rem % dim.len();
+        rem /= dim.len();
+    }
+    Some(picks)
+}
+
+/// How an axis' spacing reads in REPORT.md and axis labels.
+pub fn scale_name(s: Scale) -> &'static str {
+    match s {
+        Scale::Linear => "linear",
+        Scale::Log => "log",
+    }
 }
 
 /// The viridis colour map at `t` in [0, 1].
@@ -226,24 +282,6 @@ pub fn de<E: std::fmt::Debug>(path: &Path) -> impl FnOnce(E) -> Error + '_ {
     move |e| Error::file(path, format!("cannot draw: {e:?}"))
 }
 
-/// Compact number format for tick labels and legends.
-pub fn num(v: f64) -> String {
-    if v == 0.0 {
-        return "0".into();
-    }
-    let a = v.abs();
-    let s = if a >= 100.0 {
-        format!("{v:.0}")
-    } else if a >= 10.0 {
-        format!("{v:.1}")
-    } else if a >= 0.1 {
-        format!("{v:.2}")
-    } else {
-        format!("{v:.3}")
-    };
-    if s.contains('.') { s.trim_end_matches('0').trim_end_matches('.').to_string() } else { s }
-}
-
 /// Draws a vertical colour bar for [lo, hi] into `area`, labelled `label`.
 pub fn colour_bar<DB: DrawingBackend>(
     area: &DrawingArea<DB, plotters::coord::Shift>,
@@ -307,26 +345,103 @@ pub struct Figure {
     pub notes: Vec<String>,
 }
 
-/// Draws every figure the sweep's data allows into `dir/figures/`. Figures that lack data are
-/// skipped, with the reason in the second list.
-pub fn draw_all(s: &Sweep) -> Result<(Vec<Figure>, Vec<String>)> {
-    register_font();
-    let out = s.dir.join(FIGURES_DIR);
-    std::fs::create_dir_all(&out).map_err(|e| Error::file(&out, format!("cannot create: {e}")))?;
-    let mut figs = Vec::new();
-    let mut skipped = Vec::new();
-    let mut take = |r: Result<std::result::Result<Figure, String>>| -> Result<()> {
-        match r? {
-            Ok(f) => figs.push(f),
-            Err(why) => skipped.push(why),
+/// What drawing one figure came to.
+#[derive(Debug, Clone)]
+pub enum Drawn {
+    /// The figure is written; the notes give REPORT.md the numbers it shows.
+    Figure(Vec<String>),
+    /// The sweep lacks the figure's data: why, for REPORT.md.
+    Skipped(String),
+}
+
+/// One figure of the report: it draws from a sweep's tables into a file, or says why the sweep
+/// lacks its data. [`Figures`] runs each in turn, as hyperfine's exporters sit behind one
+/// manager.
+pub trait Plot {
+    /// File name inside `figures/`.
+    fn file(&self) -> &'static str;
+    /// Heading in REPORT.md.
+    fn title(&self) -> &'static str;
+    /// Draws into `path`, or returns [`Drawn::Skipped`] without touching it.
+    fn draw(&self, s: &Sweep, path: &Path) -> Result<Drawn>;
+}
+
+/// The figures a report has, in the order REPORT.md shows them.
+pub struct Figures {
+    plots: Vec<Box<dyn Plot>>,
+}
+
+impl Default for Figures {
+    /// Every figure: weights, error curve, binding order, the success and settle maps, rules.
+    fn default() -> Self {
+        Figures {
+            plots: vec![
+                Box::new(weights::Weights),
+                Box::new(curves::ErrorCurve),
+                Box::new(bindings::BindingOrder),
+                Box::new(maps::Map(maps::Kind::Success)),
+                Box::new(maps::Map(maps::Kind::Settle)),
+                Box::new(curves::Rules),
+            ],
         }
-        Ok(())
-    };
-    take(weights::draw(s, &out))?;
-    take(curves::error_curve(s, &out))?;
-    take(bindings::draw(s, &out))?;
-    take(maps::draw(s, &out, maps::Kind::Success))?;
-    take(maps::draw(s, &out, maps::Kind::Settle))?;
-    take(curves::rules(s, &out))?;
-    Ok((figs, skipped))
+    }
+}
+
+/// The figures drawn, and a line for each skipped one ("file: why").
+#[derive(Debug, Clone, Default)]
+pub struct Drawing {
+    pub figures: Vec<Figure>,
+    pub skipped: Vec<String>,
+}
+
+impl Figures {
+    pub fn new(plots: Vec<Box<dyn Plot>>) -> Self {
+        Figures { plots }
+    }
+
+    /// Draws every figure the sweep's data allows into `dir/figures/`.
+    pub fn draw_all(&self, s: &Sweep) -> Result<Drawing> {
+        register_font();
+        let out = s.dir.join(FIGURES_DIR);
+        std::fs::create_dir_all(&out).map_err(|e| Error::file(&out, format!("cannot create: {e}")))?;
+        let mut d = Drawing::default();
+        for p in &self.plots {
+            match p.draw(s, &out.join(p.file()))? {
+                Drawn::Figure(notes) => {
+                    d.figures.push(Figure { file: p.file().into(), title: p.title().into(), notes })
+                }
+                Drawn::Skipped(why) => d.skipped.push(format!("{}: {why}", p.file())),
+            }
+        }
+        Ok(d)
+    }
+}
+
+/// A white canvas of `size` pixels at `path`.
+pub fn canvas(path: &Path, size: (u32, u32)) -> Result<Area<'_>> {
+    let root = BitMapBackend::new(path, size).into_drawing_area();
+    root.fill(&WHITE).map_err(de(path))?;
+    Ok(root)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The grid index of every point picks the values the spec gave that point.
+    #[test]
+    fn grid_index_follows_the_spec() {
+        let text = include_str!("../../sweeps/smoke.toml");
+        let sweep = spec::parse(text, Path::new("smoke.toml"), &[], u64::MAX).unwrap();
+        assert_eq!(grid_index(&sweep, sweep.points.len() as u64), None);
+        for (p, cfg) in sweep.points.iter().enumerate() {
+            let picks = grid_index(&sweep, p as u64).unwrap();
+            for (dim, &k) in sweep.dims.iter().zip(&picks) {
+                for a in dim.axes() {
+                    let v = cfg.values.iter().find(|(path, _)| *path == a.path).map(|(_, v)| v);
+                    assert_eq!(v, Some(&a.values[k]), "point {p}, {}", a.path);
+                }
+            }
+        }
+    }
 }

@@ -36,39 +36,91 @@ pub fn size(panels: usize, nt: usize, no: usize) -> (u32, u32) {
     Layout::new(panels, nt, no).size()
 }
 
-pub fn draw(s: &Sweep, out: &Path) -> Result<std::result::Result<Figure, String>> {
-    let Some(snap) = s.snapshots.as_ref().filter(|d| d.height() > 0) else {
-        return Ok(Err("weights.png: no weight snapshots (run.snapshots is empty)".into()));
-    };
+/// The weights figure.
+pub struct Weights;
+
+impl Plot for Weights {
+    fn file(&self) -> &'static str {
+        "weights.png"
+    }
+
+    fn title(&self) -> &'static str {
+        "Weight evolution"
+    }
+
+    fn draw(&self, s: &Sweep, path: &Path) -> Result<Drawn> {
+        let Some(snap) = s.snapshots.as_ref().filter(|d| d.height() > 0) else {
+            return Ok(Drawn::Skipped("no weight snapshots (run.snapshots is empty)".into()));
+        };
+        let cells = snapshot_cells(snap)?;
+        let mut trials: Vec<u64> = cells.iter().map(|c| c.0).collect();
+        trials.sort_unstable();
+        trials.dedup();
+        if trials.is_empty() {
+            return Ok(Drawn::Skipped("no snapshots of replicate 0 of point 0".into()));
+        }
+        let (nt0, no0) = s.nodes(0);
+        let nt = cells.iter().map(|c| c.1 + 1).max().unwrap_or(0).max(nt0);
+        let no = cells.iter().map(|c| c.2 + 1).max().unwrap_or(0).max(no0);
+        let truth = true_pairs(s)?;
+        let lay = Layout::new(trials.len(), nt, no);
+        let root = canvas(path, lay.size())?;
+        let title = s.title("Weight evolution W(i, j), point 0, replicate 0");
+        let body = root.titled(&title, font(TITLE_PX)).map_err(de(path))?;
+        let (bw, _) = body.dim_in_pixel();
+        let (panels, bar) = body.split_horizontally(bw - BAR_W);
+        let panel = Panel { cells: &cells, truth: &truth, nt, no, cell: lay.cell };
+        let mut x0 = 0u32;
+        for (k, &t) in trials.iter().enumerate() {
+            x0 = panel.draw(&panels, k, t, x0, path)?;
+        }
+        let (bar_area, legend) = bar.split_vertically(CAP + lay.cell * nt as u32 + 8);
+        colour_bar_at(&bar_area, 0.0, 1.0, "weight W", (CAP, 8), path)?;
+        if !truth.is_empty() {
+            legend.draw(&Rectangle::new([(90, 12), (108, 30)], TRUE_PAIR.stroke_width(2))).map_err(de(path))?;
+            legend.draw(&Text::new("true", (114, 8), font(LEGEND_PX))).map_err(de(path))?;
+            legend.draw(&Text::new("pair", (114, 30), font(LEGEND_PX))).map_err(de(path))?;
+        }
+        root.present().map_err(de(path))?;
+        Ok(Drawn::Figure(vec![format!(
+            "Rows: double-touching nodes i (0..{}), columns: self-occlusion nodes j (0..{}); snapshots at trials {}; outlined cells are the {} true pairs.",
+            nt - 1,
+            no - 1,
+            trials.iter().map(|t| t.to_string()).collect::<Vec<_>>().join(", "),
+            truth.len()
+        )]))
+    }
+}
+
+/// The snapshot weights of replicate 0 of point 0: (trial, i, j, w).
+fn snapshot_cells(snap: &Table) -> Result<Vec<(u64, usize, usize, f64)>> {
     let (point, rep, trial, i, j, w) = (
-        u64s(snap, "point")?,
-        u64s(snap, "replicate")?,
-        u64s(snap, "trial")?,
-        u64s(snap, "i")?,
-        u64s(snap, "j")?,
-        f64s(snap, "w")?,
+        snap.u64s(col::POINT)?,
+        snap.u64s(col::REPLICATE)?,
+        snap.u64s(col::TRIAL)?,
+        snap.u64s(col::I)?,
+        snap.u64s(col::J)?,
+        snap.f64s(col::W)?,
     );
-    let mut cells: Vec<(u64, usize, usize, f64)> = Vec::new();
+    let mut cells = Vec::new();
     for k in 0..snap.height() {
         if point[k] == Some(0)
             && rep[k] == Some(0)
             && let (Some(t), Some(i), Some(j)) = (trial[k], i[k], j[k])
+            && i < crate::body::MAX_NODES as u64
+            && j < crate::body::MAX_NODES as u64
         {
             cells.push((t, i as usize, j as usize, w[k].unwrap_or(f64::NAN)));
         }
     }
-    let mut trials: Vec<u64> = cells.iter().map(|c| c.0).collect();
-    trials.sort_unstable();
-    trials.dedup();
-    if trials.is_empty() {
-        return Ok(Err("weights.png: no snapshots of replicate 0 of point 0".into()));
-    }
-    let (nt0, no0) = s.nodes();
-    let nt = cells.iter().map(|c| c.1 + 1).max().unwrap_or(0).max(nt0);
-    let no = cells.iter().map(|c| c.2 + 1).max().unwrap_or(0).max(no0);
-    let mut truth: Vec<(usize, usize)> = Vec::new();
+    Ok(cells)
+}
+
+/// The true pairs (i, j) of replicate 0 of point 0, from `bindings.parquet` when there.
+fn true_pairs(s: &Sweep) -> Result<Vec<(usize, usize)>> {
+    let mut truth = Vec::new();
     if let Some(b) = &s.bindings {
-        let (bp, br, bi, bj) = (u64s(b, "point")?, u64s(b, "replicate")?, u64s(b, "i")?, u64s(b, "j")?);
+        let (bp, br, bi, bj) = (b.u64s(col::POINT)?, b.u64s(col::REPLICATE)?, b.u64s(col::I)?, b.u64s(col::J)?);
         for k in 0..b.height() {
             if bp[k] == Some(0)
                 && br[k] == Some(0)
@@ -78,37 +130,63 @@ pub fn draw(s: &Sweep, out: &Path) -> Result<std::result::Result<Figure, String>
             }
         }
     }
+    Ok(truth)
+}
 
-    let file = "weights.png";
-    let path = out.join(file);
-    let lay = Layout::new(trials.len(), nt, no);
-    let root = BitMapBackend::new(&path, lay.size()).into_drawing_area();
-    root.fill(&WHITE).map_err(de(&path))?;
-    let title = s.title("Weight evolution W(i, j), point 0, replicate 0");
-    let body = root.titled(&title, font(TITLE_PX)).map_err(de(&path))?;
-    let (bw, bh) = body.dim_in_pixel();
-    let (panels, bar) = body.split_horizontally(bw - BAR_W);
-    let v = |x: f64| {
-        if x.is_finite() { x.clamp(0.0, 1.0) } else { 0.0 }
-    };
-    let step = |n: usize| {
+/// What every panel of the figure shares: the weights, the true pairs, the matrix shape.
+struct Panel<'a> {
+    cells: &'a [(u64, usize, usize, f64)],
+    truth: &'a [(usize, usize)],
+    nt: usize,
+    no: usize,
+    cell: u32,
+}
+
+impl Panel<'_> {
+    /// Every how many nodes an axis of `n` nodes gets a label, so that labels do not overlap.
+    fn label_step(&self, n: usize) -> usize {
         let digits = format!("{}", n.saturating_sub(1)).len() as u32;
-        (digits * 13 + 6).div_ceil(lay.cell).max(1) as usize
-    };
-    let (ex, ey) = (step(no), step(nt));
-    let mut x0 = 0u32;
-    for (k, &t) in trials.iter().enumerate() {
+        (digits * 13 + 6).div_ceil(self.cell).max(1) as usize
+    }
+
+    /// Draws the `k`-th panel (trial `t`) at `x0` pixels into `panels`; returns the next
+    /// panel's `x0`.
+    fn draw(&self, panels: &Area, k: usize, t: u64, x0: u32, path: &Path) -> Result<u32> {
+        let (nt, no) = (self.nt, self.no);
         let ylab = if k == 0 { YLAB_FIRST } else { YLAB };
-        let (pw, ph) = (ylab + lay.cell * no as u32 + 4, CAP + lay.cell * nt as u32 + XLAB);
+        let (pw, ph) = (ylab + self.cell * no as u32 + 4, CAP + self.cell * nt as u32 + XLAB);
         let area = panels.clone().shrink((x0 as i32, 0), (pw, ph));
-        x0 += pw + GAP;
         let mut chart = ChartBuilder::on(&area)
             .caption(format!("trial {t}"), font(LABEL_PX))
             .x_label_area_size(XLAB)
             .y_label_area_size(ylab)
             .margin_right(4)
             .build_cartesian_2d(-0.5f64..no as f64 - 0.5, -0.5f64..nt as f64 - 0.5)
-            .map_err(de(&path))?;
+            .map_err(de(path))?;
+        self.draw_mesh(&mut chart, k == 0, path)?;
+        let yy = |i: usize| (nt - 1 - i) as f64;
+        let v = |x: f64| {
+            if x.is_finite() { x.clamp(0.0, 1.0) } else { 0.0 }
+        };
+        chart
+            .draw_series(self.cells.iter().filter(|c| c.0 == t && c.1 < nt && c.2 < no).map(|&(_, i, j, w)| {
+                Rectangle::new([(j as f64 - 0.5, yy(i) - 0.5), (j as f64 + 0.5, yy(i) + 0.5)], viridis(v(w)).filled())
+            }))
+            .map_err(de(path))?;
+        // Small cells get a thin outline just outside the cell, so the weight stays visible.
+        let (d, stroke) = if self.cell >= 14 { (0.40, 2) } else { (0.5, 1) };
+        chart
+            .draw_series(self.truth.iter().filter(|&&(i, _)| i < nt).map(|&(i, j)| {
+                Rectangle::new([(j as f64 - d, yy(i) - d), (j as f64 + d, yy(i) + d)], TRUE_PAIR.stroke_width(stroke))
+            }))
+            .map_err(de(path))?;
+        Ok(x0 + pw + GAP)
+    }
+
+    /// Node-index labels: o-nodes on every panel, t-nodes (top row = 0) on the first.
+    fn draw_mesh(&self, chart: &mut Chart, first: bool, path: &Path) -> Result<()> {
+        let (nt, no) = (self.nt, self.no);
+        let (ex, ey) = (self.label_step(no), self.label_step(nt));
         let xfmt = move |x: &f64| {
             let r = x.round();
             if (x - r).abs() < 1e-6 && r >= 0.0 && (r as usize) < no && (r as usize).is_multiple_of(ex) {
@@ -120,7 +198,7 @@ pub fn draw(s: &Sweep, out: &Path) -> Result<std::result::Result<Figure, String>
         let yfmt = move |y: &f64| {
             let r = y.round();
             let i = nt as f64 - 1.0 - r;
-            if k == 0 && (y - r).abs() < 1e-6 && i >= 0.0 && (i as usize) < nt && (i as usize).is_multiple_of(ey) {
+            if first && (y - r).abs() < 1e-6 && i >= 0.0 && (i as usize) < nt && (i as usize).is_multiple_of(ey) {
                 format!("{}", i as usize)
             } else {
                 String::new()
@@ -136,40 +214,9 @@ pub fn draw(s: &Sweep, out: &Path) -> Result<std::result::Result<Figure, String>
             .y_label_style(font(TICK_PX))
             .axis_desc_style(font(LABEL_PX))
             .x_desc("o-node j");
-        if k == 0 {
+        if first {
             mesh.y_desc("t-node i");
         }
-        mesh.draw().map_err(de(&path))?;
-        let yy = |i: usize| (nt - 1 - i) as f64;
-        chart
-            .draw_series(cells.iter().filter(|c| c.0 == t).map(|&(_, i, j, w)| {
-                Rectangle::new([(j as f64 - 0.5, yy(i) - 0.5), (j as f64 + 0.5, yy(i) + 0.5)], viridis(v(w)).filled())
-            }))
-            .map_err(de(&path))?;
-        // Small cells get a thin outline just outside the cell, so the weight stays visible.
-        let (d, stroke) = if lay.cell >= 14 { (0.40, 2) } else { (0.5, 1) };
-        chart
-            .draw_series(truth.iter().map(|&(i, j)| {
-                Rectangle::new([(j as f64 - d, yy(i) - d), (j as f64 + d, yy(i) + d)], TRUE_PAIR.stroke_width(stroke))
-            }))
-            .map_err(de(&path))?;
+        mesh.draw().map_err(de(path))
     }
-    let plot_h = lay.cell * nt as u32;
-    let (bar_area, legend) = bar.split_vertically(CAP + plot_h + 8);
-    colour_bar_at(&bar_area, 0.0, 1.0, "weight W", (CAP, 8), &path)?;
-    if !truth.is_empty() {
-        let _ = bh;
-        legend.draw(&Rectangle::new([(90, 12), (108, 30)], TRUE_PAIR.stroke_width(2))).map_err(de(&path))?;
-        legend.draw(&Text::new("true", (114, 8), font(LEGEND_PX))).map_err(de(&path))?;
-        legend.draw(&Text::new("pair", (114, 30), font(LEGEND_PX))).map_err(de(&path))?;
-    }
-    root.present().map_err(de(&path))?;
-    let notes = vec![format!(
-        "Rows: double-touching nodes i (0..{}), columns: self-occlusion nodes j (0..{}); snapshots at trials {}; outlined cells are the {} true pairs.",
-        nt - 1,
-        no - 1,
-        trials.iter().map(|t| t.to_string()).collect::<Vec<_>>().join(", "),
-        truth.len()
-    )];
-    Ok(Ok(Figure { file: file.into(), title: "Weight evolution".into(), notes }))
 }

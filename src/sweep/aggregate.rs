@@ -66,21 +66,9 @@ impl Histogram {
         unreachable!("k < n")
     }
 
-    /// The `q` quantile with linear interpolation: at the fractional rank (n - 1) q, between
-    /// the order statistics below and above it.
+    /// The `q` quantile with linear interpolation ([`crate::stats::quantile`]).
     pub fn quantile(&self, q: f64) -> Option<f64> {
-        if self.n == 0 {
-            return None;
-        }
-        let idx = (self.n - 1) as f64 * q;
-        let lo = (idx as u64).min(self.n - 1);
-        let hi = idx.ceil() as u64;
-        let lower = self.order_stat(lo);
-        if hi == lo {
-            return Some(lower);
-        }
-        let upper = self.order_stat(hi.min(self.n - 1));
-        Some(if lower == upper { lower } else { (idx - lo as f64) * (upper - lower) + lower })
+        crate::stats::quantile(self.n, q, |k| self.order_stat(k))
     }
 }
 
