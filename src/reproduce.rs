@@ -21,10 +21,6 @@ pub const SWEEPS: [(&str, &str); 7] = [
     ("rules-2d", include_str!("../sweeps/rules-2d.toml")),
 ];
 
-fn read(dir: &Path, table: &str) -> Result<Table> {
-    Table::read(dir, table)
-}
-
 fn pct(x: Option<f64>) -> String {
     Style::Percent.or_dash(x)
 }
@@ -57,7 +53,7 @@ fn point_line(points: &Table, row: usize) -> Result<String> {
 
 /// Trial, mean and sd of point 0's last curve trial in `curve_summary`.
 fn final_error(dir: &Path) -> Result<(Option<f64>, Option<f64>, Option<f64>)> {
-    let cs = read(dir, schema::CURVE_SUMMARY)?;
+    let cs = Table::read(dir, schema::CURVE_SUMMARY)?;
     let (p, t, m, sd) = (cs.u64s(col::POINT)?, cs.f64s(col::TRIAL)?, cs.f64s(col::MEAN)?, cs.f64s(col::SD)?);
     let last = (0..cs.height()).filter(|&k| p[k] == Some(0)).max_by(|&a, &b| rank(t[a]).total_cmp(&rank(t[b])));
     let k = last.ok_or_else(|| Error::file(&cs.path, "holds no curve of point 0; run the sweep again"))?;
@@ -67,7 +63,7 @@ fn final_error(dir: &Path) -> Result<(Option<f64>, Option<f64>, Option<f64>)> {
 /// Median binding trial of the true pairs of point 0, per t-node, or per grid column of t-nodes
 /// when `cols` is given. The median is the upper middle order statistic.
 fn propagation(dir: &Path, cols: Option<usize>) -> Result<String> {
-    let b = read(dir, schema::BINDINGS)?;
+    let b = Table::read(dir, schema::BINDINGS)?;
     let (p, i, t) = (b.u64s(col::POINT)?, b.u64s(col::I)?, b.f64s(col::BINDING_TRIAL)?);
     let top = i.iter().flatten().copied().max().unwrap_or(0);
     if top >= crate::body::MAX_NODES as u64 {
@@ -101,7 +97,7 @@ fn nearest(points: &Table, sigma: f64, eta: f64) -> Result<Option<usize>> {
 }
 
 fn success_summary(dir: &Path, paper: (f64, f64)) -> Result<String> {
-    let p = read(dir, schema::POINTS)?;
+    let p = Table::read(dir, schema::POINTS)?;
     let (sr, s, e) = (p.f64s(col::SUCCESS_RATE)?, p.f64s("learner.sigma")?, p.f64s("learner.eta")?);
     let good = sr.iter().filter(|v| v.unwrap_or(0.0) >= 0.5).count();
     let best = (0..p.height()).max_by(|&a, &b| rank(sr[a]).total_cmp(&rank(sr[b])));
@@ -128,7 +124,7 @@ fn success_summary(dir: &Path, paper: (f64, f64)) -> Result<String> {
 }
 
 fn rules_summary(dir: &Path) -> Result<String> {
-    let p = read(dir, schema::POINTS)?;
+    let p = Table::read(dir, schema::POINTS)?;
     let rules = p.strs("learner.rule")?;
     let (div, runs) = (p.f64s(col::DIVERGED)?, p.f64s(col::RUNS)?);
     let mut parts = Vec::new();
@@ -169,9 +165,9 @@ pub fn reproduce(out: &Path, progress: bool) -> Result<String> {
 fn summary(out: &Path) -> Result<String> {
     let mut s = String::new();
     let d = |n: &str| out.join(n);
-    let p1 = read(&d("paper-1d"), schema::POINTS)?;
-    let p2 = read(&d("paper-1d-12x6"), schema::POINTS)?;
-    let p3 = read(&d("paper-2d"), schema::POINTS)?;
+    let p1 = Table::read(&d("paper-1d"), schema::POINTS)?;
+    let p2 = Table::read(&d("paper-1d-12x6"), schema::POINTS)?;
+    let p3 = Table::read(&d("paper-2d"), schema::POINTS)?;
     let (t3, m3, sd3) = final_error(&d("paper-2d"))?;
     let _ = writeln!(s, "| paper claim | what we measured |\n|---|---|");
     let _ = writeln!(s, "| Fig. 7a: one-to-one binding of slide1d 10x10 at 4,000 trials | {} |", point_line(&p1, 0)?);

@@ -4,6 +4,7 @@
 
 use assert_cmd::cargo::cargo_bin_cmd;
 use crossanchor::commands::report::fmt_rate;
+use crossanchor::schema::col;
 use polars::prelude::*;
 use std::path::Path;
 
@@ -21,12 +22,18 @@ fn column_f64(df: &DataFrame, name: &str) -> Vec<Option<f64>> {
     df.column(name).unwrap().cast(&DataType::Float64).unwrap().f64().unwrap().iter().collect()
 }
 
+/// Runs the smoke sweep into `tmp/smoke`.
+fn smoke_sweep(tmp: &Path) -> std::path::PathBuf {
+    let dir = tmp.join("smoke");
+    let spec = Path::new(env!("CARGO_MANIFEST_DIR")).join("sweeps/smoke.toml");
+    cargo_bin_cmd!("crossanchor").arg("sweep").arg(&spec).arg("--out").arg(&dir).arg("--quiet").assert().success();
+    dir
+}
+
 #[test]
 fn report_on_the_smoke_sweep() {
     let tmp = tempfile::tempdir().unwrap();
-    let dir = tmp.path().join("smoke");
-    let spec = Path::new(env!("CARGO_MANIFEST_DIR")).join("sweeps/smoke.toml");
-    cargo_bin_cmd!("crossanchor").arg("sweep").arg(&spec).arg("--out").arg(&dir).arg("--quiet").assert().success();
+    let dir = smoke_sweep(tmp.path());
     cargo_bin_cmd!("crossanchor").arg("report").arg(&dir).assert().success();
 
     let figures = dir.join("figures");
@@ -51,8 +58,11 @@ fn report_on_the_smoke_sweep() {
     assert!(md.contains(&format!("- runs: **{}**", runs.height())), "run count missing:\n{md}");
     let points = ParquetReader::new(std::fs::File::open(dir.join("points.parquet")).unwrap()).finish().unwrap();
     assert_eq!(points.height(), 4);
-    let (rate, lo, hi) =
-        (column_f64(&points, "success_rate"), column_f64(&points, "success_lo"), column_f64(&points, "success_hi"));
+    let (rate, lo, hi) = (
+        column_f64(&points, col::SUCCESS_RATE),
+        column_f64(&points, col::SUCCESS_LO),
+        column_f64(&points, col::SUCCESS_HI),
+    );
     for k in 0..points.height() {
         let s = fmt_rate(rate[k], lo[k], hi[k]);
         assert!(s.starts_with(&format!("{:.3} [", rate[k].unwrap())));
@@ -98,9 +108,7 @@ fn fails_with_one_line(dir: &Path, words: &[&str]) {
 #[test]
 fn report_on_hostile_files() {
     let tmp = tempfile::tempdir().unwrap();
-    let good = tmp.path().join("smoke");
-    let spec = Path::new(env!("CARGO_MANIFEST_DIR")).join("sweeps/smoke.toml");
-    cargo_bin_cmd!("crossanchor").arg("sweep").arg(&spec).arg("--out").arg(&good).arg("--quiet").assert().success();
+    let good = smoke_sweep(tmp.path());
 
     // A short spec hash in the manifest.
     let dir = copy_sweep(&good, &tmp.path().join("short-hash"));
@@ -119,8 +127,8 @@ fn report_on_hostile_files() {
     let dir = copy_sweep(&good, &tmp.path().join("nan"));
     let mut points = read_parquet(&dir.join("points.parquet"));
     let h = points.height();
-    for c in ["success_rate", "success_lo", "settle_trial_p50"] {
-        points.with_column(Column::new(c.into(), vec![f64::NAN; h])).unwrap();
+    for c in [col::SUCCESS_RATE.to_string(), col::SUCCESS_LO.to_string(), col::summary(col::SETTLE_TRIAL, col::P50)] {
+        points.with_column(Column::new(c.as_str().into(), vec![f64::NAN; h])).unwrap();
     }
     write_parquet(&dir.join("points.parquet"), points);
     cargo_bin_cmd!("crossanchor").arg("report").arg(&dir).assert().success();
@@ -131,7 +139,7 @@ fn report_on_hostile_files() {
 
     // A missing column, a file that is not Parquet, a manifest whose spec does not parse.
     let dir = copy_sweep(&good, &tmp.path().join("no-status"));
-    let runs = read_parquet(&dir.join("runs.parquet")).drop("status").unwrap();
+    let runs = read_parquet(&dir.join("runs.parquet")).drop(col::STATUS).unwrap();
     write_parquet(&dir.join("runs.parquet"), runs);
     fails_with_one_line(&dir, &["runs.parquet", "`status`"]);
 

@@ -225,21 +225,7 @@ fn grid_cells(
 }
 
 /// `binding_order.png`.
-pub struct BindingOrder;
-
-impl Plot for BindingOrder {
-    fn file(&self) -> &'static str {
-        "binding_order.png"
-    }
-
-    fn title(&self) -> &'static str {
-        "Binding order"
-    }
-
-    fn draw(&self, s: &Sweep, path: &Path) -> Result<Drawn> {
-        draw(s, path)
-    }
-}
+pub const BINDING_ORDER: FnPlot = FnPlot { file: "binding_order.png", title: "Binding order", draw };
 
 fn draw(s: &Sweep, path: &Path) -> Result<Drawn> {
     let point = super::curves::best_worst(s)?.0;

@@ -235,38 +235,10 @@ fn draw_lines<DB: DrawingBackend>(
 }
 
 /// `error_curve.png`.
-pub struct ErrorCurve;
-
-impl Plot for ErrorCurve {
-    fn file(&self) -> &'static str {
-        "error_curve.png"
-    }
-
-    fn title(&self) -> &'static str {
-        "Matching error curve"
-    }
-
-    fn draw(&self, s: &Sweep, path: &Path) -> Result<Drawn> {
-        error_curve(s, path)
-    }
-}
+pub const ERROR_CURVE: FnPlot = FnPlot { file: "error_curve.png", title: "Matching error curve", draw: error_curve };
 
 /// `rules.png`.
-pub struct Rules;
-
-impl Plot for Rules {
-    fn file(&self) -> &'static str {
-        "rules.png"
-    }
-
-    fn title(&self) -> &'static str {
-        "Learning rules"
-    }
-
-    fn draw(&self, s: &Sweep, path: &Path) -> Result<Drawn> {
-        rules(s, path)
-    }
-}
+pub const RULES: FnPlot = FnPlot { file: "rules.png", title: "Learning rules", draw: rules };
 
 fn error_curve(s: &Sweep, path: &Path) -> Result<Drawn> {
     let curves = summary_curves(s)?;
@@ -327,8 +299,8 @@ fn rules(s: &Sweep, path: &Path) -> Result<Drawn> {
         point_labels(s, &s.axes.iter().map(String::as_str).filter(|a| !a.starts_with("body.")).collect::<Vec<_>>())?;
     let rule = if s.points.has(col::RULE) { s.points.strs(col::RULE)? } else { s.points.strs("learner.rule")? };
     let mut panels: BTreeMap<String, Vec<usize>> = BTreeMap::new();
-    for k in 0..s.points.height() {
-        panels.entry(body_labels[k].clone()).or_default().push(k);
+    for (k, label) in body_labels.iter().enumerate() {
+        panels.entry(label.clone()).or_default().push(k);
     }
     let panels: Vec<(String, Vec<usize>)> = panels.into_iter().take(4).collect();
     let root = canvas(path, WIDE)?;

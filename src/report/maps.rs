@@ -12,65 +12,63 @@ pub enum Kind {
     Settle,
 }
 
-/// The success map or the settle map.
-pub struct Map(pub Kind);
-
-impl Plot for Map {
-    fn file(&self) -> &'static str {
-        match self.0 {
-            Kind::Success => "success_map.png",
-            Kind::Settle => "settle_map.png",
-        }
-    }
-
-    fn title(&self) -> &'static str {
-        match self.0 {
+impl Kind {
+    const fn title(self) -> &'static str {
+        match self {
             Kind::Success => "Success rate",
             Kind::Settle => "Median settle trial",
         }
     }
+}
 
-    fn draw(&self, s: &Sweep, path: &Path) -> Result<Drawn> {
-        let (ax, ay) = match map_axes(s) {
-            Ok(axes) => axes,
-            Err(why) => return Ok(Drawn::Skipped(why)),
-        };
-        let cells = Cells::of(s, self.0, &ax, &ay)?;
-        let root = canvas(path, MAP)?;
-        let area = root.titled(&s.title(self.title()), font(TITLE_PX)).map_err(de(path))?;
-        let (w, h) = area.dim_in_pixel();
-        let (main, strip) = area.split_vertically(h - 40);
-        let (plot, bar) = main.split_horizontally(w - 160);
-        let mut chart = ChartBuilder::on(&plot)
-            .margin(14)
-            .margin_right(20)
-            .x_label_area_size(76)
-            .y_label_area_size(100)
-            .build_cartesian_2d(-0.5f64..ax.len() as f64 - 0.5, -0.5f64..ay.len() as f64 - 0.5)
-            .map_err(de(path))?;
-        draw_mesh(&mut chart, &ax, &ay, path)?;
-        let (lo, hi, bar_label) = cells.colour_range();
-        cells.draw(&mut chart, lo, hi, path)?;
-        let mut notes = Vec::new();
-        let mut legend = Legend { strip: &strip, x: 110, path };
-        if cells.draw_boundary(&mut chart, path)? {
-            legend.boundary()?;
-        }
-        if let Some(p) = paper_point(s, &ax, &ay) {
-            let red = RGBColor(228, 26, 28);
-            let label = format!("paper: {}={}, {}={}", axis_short(&ax.path), num(p.0), axis_short(&ay.path), num(p.1));
-            chart.draw_series(std::iter::once(Circle::new(p.2, 13, WHITE.stroke_width(6)))).map_err(de(path))?;
-            chart.draw_series(std::iter::once(Circle::new(p.2, 13, red.stroke_width(3)))).map_err(de(path))?;
-            legend.paper(&label, red)?;
-            notes.push(format!("The circle marks the paper's values ({label})."));
-        }
-        colour_bar(&bar, lo, hi, bar_label, path)?;
-        root.present().map_err(de(path))?;
-        if self.0 == Kind::Settle && cells.value.iter().flatten().any(|v| v.is_none()) {
-            notes.push("Grey cells: no run converged, so no settle trial.".into());
-        }
-        Ok(Drawn::Figure(notes))
+/// `success_map.png`.
+pub const SUCCESS_MAP: FnPlot =
+    FnPlot { file: "success_map.png", title: Kind::Success.title(), draw: |s, path| draw(s, path, Kind::Success) };
+
+/// `settle_map.png`.
+pub const SETTLE_MAP: FnPlot =
+    FnPlot { file: "settle_map.png", title: Kind::Settle.title(), draw: |s, path| draw(s, path, Kind::Settle) };
+
+fn draw(s: &Sweep, path: &Path, kind: Kind) -> Result<Drawn> {
+    let (ax, ay) = match map_axes(s) {
+        Ok(axes) => axes,
+        Err(why) => return Ok(Drawn::Skipped(why)),
+    };
+    let cells = Cells::of(s, kind, &ax, &ay)?;
+    let root = canvas(path, MAP)?;
+    let area = root.titled(&s.title(kind.title()), font(TITLE_PX)).map_err(de(path))?;
+    let (w, h) = area.dim_in_pixel();
+    let (main, strip) = area.split_vertically(h - 40);
+    let (plot, bar) = main.split_horizontally(w - 160);
+    let mut chart = ChartBuilder::on(&plot)
+        .margin(14)
+        .margin_right(20)
+        .x_label_area_size(76)
+        .y_label_area_size(100)
+        .build_cartesian_2d(-0.5f64..ax.len() as f64 - 0.5, -0.5f64..ay.len() as f64 - 0.5)
+        .map_err(de(path))?;
+    draw_mesh(&mut chart, &ax, &ay, path)?;
+    let (lo, hi, bar_label) = cells.colour_range();
+    cells.draw(&mut chart, lo, hi, path)?;
+    let mut notes = Vec::new();
+    let mut legend = Legend { strip: &strip, x: 110, path };
+    if cells.draw_boundary(&mut chart, path)? {
+        legend.boundary()?;
     }
+    if let Some(p) = paper_point(s, &ax, &ay) {
+        let red = RGBColor(228, 26, 28);
+        let label = format!("paper: {}={}, {}={}", axis_short(&ax.path), num(p.0), axis_short(&ay.path), num(p.1));
+        chart.draw_series(std::iter::once(Circle::new(p.2, 13, WHITE.stroke_width(6)))).map_err(de(path))?;
+        chart.draw_series(std::iter::once(Circle::new(p.2, 13, red.stroke_width(3)))).map_err(de(path))?;
+        legend.paper(&label, red)?;
+        notes.push(format!("The circle marks the paper's values ({label})."));
+    }
+    colour_bar(&bar, lo, hi, bar_label, path)?;
+    root.present().map_err(de(path))?;
+    if kind == Kind::Settle && cells.value.iter().flatten().any(|v| v.is_none()) {
+        notes.push("Grey cells: no run converged, so no settle trial.".into());
+    }
+    Ok(Drawn::Figure(notes))
 }
 
 /// One axis of a map: a swept numeric axis of the spec, its values in ascending order.

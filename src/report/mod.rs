@@ -366,6 +366,29 @@ pub trait Plot {
     fn draw(&self, s: &Sweep, path: &Path) -> Result<Drawn>;
 }
 
+/// A figure drawn by one function: how the built-in figures implement [`Plot`].
+#[derive(Debug, Clone, Copy)]
+pub struct FnPlot {
+    pub file: &'static str,
+    pub title: &'static str,
+    /// Draws into the path, or says why the sweep lacks the data.
+    pub draw: fn(&Sweep, &Path) -> Result<Drawn>,
+}
+
+impl Plot for FnPlot {
+    fn file(&self) -> &'static str {
+        self.file
+    }
+
+    fn title(&self) -> &'static str {
+        self.title
+    }
+
+    fn draw(&self, s: &Sweep, path: &Path) -> Result<Drawn> {
+        (self.draw)(s, path)
+    }
+}
+
 /// The figures a report has, in the order REPORT.md shows them.
 pub struct Figures {
     plots: Vec<Box<dyn Plot>>,
@@ -376,12 +399,12 @@ impl Default for Figures {
     fn default() -> Self {
         Figures {
             plots: vec![
-                Box::new(weights::Weights),
-                Box::new(curves::ErrorCurve),
-                Box::new(bindings::BindingOrder),
-                Box::new(maps::Map(maps::Kind::Success)),
-                Box::new(maps::Map(maps::Kind::Settle)),
-                Box::new(curves::Rules),
+                Box::new(weights::WEIGHTS),
+                Box::new(curves::ERROR_CURVE),
+                Box::new(bindings::BINDING_ORDER),
+                Box::new(maps::SUCCESS_MAP),
+                Box::new(maps::SETTLE_MAP),
+                Box::new(curves::RULES),
             ],
         }
     }

@@ -36,60 +36,50 @@ pub fn size(panels: usize, nt: usize, no: usize) -> (u32, u32) {
     Layout::new(panels, nt, no).size()
 }
 
-/// The weights figure.
-pub struct Weights;
+/// `weights.png`.
+pub const WEIGHTS: FnPlot = FnPlot { file: "weights.png", title: "Weight evolution", draw };
 
-impl Plot for Weights {
-    fn file(&self) -> &'static str {
-        "weights.png"
+fn draw(s: &Sweep, path: &Path) -> Result<Drawn> {
+    let Some(snap) = s.snapshots.as_ref().filter(|d| d.height() > 0) else {
+        return Ok(Drawn::Skipped("no weight snapshots (run.snapshots is empty)".into()));
+    };
+    let cells = snapshot_cells(snap)?;
+    let mut trials: Vec<u64> = cells.iter().map(|c| c.0).collect();
+    trials.sort_unstable();
+    trials.dedup();
+    if trials.is_empty() {
+        return Ok(Drawn::Skipped("no snapshots of replicate 0 of point 0".into()));
     }
-
-    fn title(&self) -> &'static str {
-        "Weight evolution"
+    let (nt0, no0) = s.nodes(0);
+    let nt = cells.iter().map(|c| c.1 + 1).max().unwrap_or(0).max(nt0);
+    let no = cells.iter().map(|c| c.2 + 1).max().unwrap_or(0).max(no0);
+    let truth = true_pairs(s)?;
+    let lay = Layout::new(trials.len(), nt, no);
+    let root = canvas(path, lay.size())?;
+    let title = s.title("Weight evolution W(i, j), point 0, replicate 0");
+    let body = root.titled(&title, font(TITLE_PX)).map_err(de(path))?;
+    let (bw, _) = body.dim_in_pixel();
+    let (panels, bar) = body.split_horizontally(bw - BAR_W);
+    let panel = Panel { cells: &cells, truth: &truth, nt, no, cell: lay.cell };
+    let mut x0 = 0u32;
+    for (k, &t) in trials.iter().enumerate() {
+        x0 = panel.draw(&panels, k, t, x0, path)?;
     }
-
-    fn draw(&self, s: &Sweep, path: &Path) -> Result<Drawn> {
-        let Some(snap) = s.snapshots.as_ref().filter(|d| d.height() > 0) else {
-            return Ok(Drawn::Skipped("no weight snapshots (run.snapshots is empty)".into()));
-        };
-        let cells = snapshot_cells(snap)?;
-        let mut trials: Vec<u64> = cells.iter().map(|c| c.0).collect();
-        trials.sort_unstable();
-        trials.dedup();
-        if trials.is_empty() {
-            return Ok(Drawn::Skipped("no snapshots of replicate 0 of point 0".into()));
-        }
-        let (nt0, no0) = s.nodes(0);
-        let nt = cells.iter().map(|c| c.1 + 1).max().unwrap_or(0).max(nt0);
-        let no = cells.iter().map(|c| c.2 + 1).max().unwrap_or(0).max(no0);
-        let truth = true_pairs(s)?;
-        let lay = Layout::new(trials.len(), nt, no);
-        let root = canvas(path, lay.size())?;
-        let title = s.title("Weight evolution W(i, j), point 0, replicate 0");
-        let body = root.titled(&title, font(TITLE_PX)).map_err(de(path))?;
-        let (bw, _) = body.dim_in_pixel();
-        let (panels, bar) = body.split_horizontally(bw - BAR_W);
-        let panel = Panel { cells: &cells, truth: &truth, nt, no, cell: lay.cell };
-        let mut x0 = 0u32;
-        for (k, &t) in trials.iter().enumerate() {
-            x0 = panel.draw(&panels, k, t, x0, path)?;
-        }
-        let (bar_area, legend) = bar.split_vertically(CAP + lay.cell * nt as u32 + 8);
-        colour_bar_at(&bar_area, 0.0, 1.0, "weight W", (CAP, 8), path)?;
-        if !truth.is_empty() {
-            legend.draw(&Rectangle::new([(90, 12), (108, 30)], TRUE_PAIR.stroke_width(2))).map_err(de(path))?;
-            legend.draw(&Text::new("true", (114, 8), font(LEGEND_PX))).map_err(de(path))?;
-            legend.draw(&Text::new("pair", (114, 30), font(LEGEND_PX))).map_err(de(path))?;
-        }
-        root.present().map_err(de(path))?;
-        Ok(Drawn::Figure(vec![format!(
-            "Rows: double-touching nodes i (0..{}), columns: self-occlusion nodes j (0..{}); snapshots at trials {}; outlined cells are the {} true pairs.",
-            nt - 1,
-            no - 1,
-            trials.iter().map(|t| t.to_string()).collect::<Vec<_>>().join(", "),
-            truth.len()
-        )]))
+    let (bar_area, legend) = bar.split_vertically(CAP + lay.cell * nt as u32 + 8);
+    colour_bar_at(&bar_area, 0.0, 1.0, "weight W", (CAP, 8), path)?;
+    if !truth.is_empty() {
+        legend.draw(&Rectangle::new([(90, 12), (108, 30)], TRUE_PAIR.stroke_width(2))).map_err(de(path))?;
+        legend.draw(&Text::new("true", (114, 8), font(LEGEND_PX))).map_err(de(path))?;
+        legend.draw(&Text::new("pair", (114, 30), font(LEGEND_PX))).map_err(de(path))?;
     }
+    root.present().map_err(de(path))?;
+    Ok(Drawn::Figure(vec![format!(
+        "Rows: double-touching nodes i (0..{}), columns: self-occlusion nodes j (0..{}); snapshots at trials {}; outlined cells are the {} true pairs.",
+        nt - 1,
+        no - 1,
+        trials.iter().map(|t| t.to_string()).collect::<Vec<_>>().join(", "),
+        truth.len()
+    )]))
 }
 
 /// The snapshot weights of replicate 0 of point 0: (trial, i, j, w).
