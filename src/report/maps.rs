@@ -250,7 +250,8 @@ impl Cells {
                 let lo = vals.iter().copied().fold(f64::INFINITY, f64::min);
                 let hi = vals.iter().copied().fold(f64::NEG_INFINITY, f64::max);
                 let label = "median settle trial (trials)";
-                if vals.is_empty() { (0.0, 1.0, label) } else { (lo.min(hi), hi.max(lo + 1.0), label) }
+                // At least 10 trials wide, so that the colour bar's whole-trial labels differ.
+                if vals.is_empty() { (0.0, 1.0, label) } else { (lo.min(hi), hi.max(lo + 10.0), label) }
             }
         }
     }
