@@ -1,0 +1,158 @@
+"""Shared parts of the Python peers of the crossanchor engine: the event table and truth CSVs,
+each run's event sequence (only the trials with an event, as the engine draws them), the
+matching error of final weights, the command line and the one-line JSON result.
+
+The peers learn what the engine learns statistically, not bit for bit: each run has its own
+NumPy generator (seeded by the run's seed and index), the number of events in `trials` trials
+is binomial in the per-trial event probability (the sum of the geometric gaps the engine draws),
+and each event is drawn from the table's normalised event probabilities.
+"""
+
+import argparse
+import json
+import platform
+import sys
+import time
+
+import numpy as np
+
+# Thresholds of a mismatched connection (src/metrics.rs, Thresholds::default, Fig. 10).
+WRONG = 0.1
+MATCHED = 0.8
+
+# Steps between exact re-summations of the row and column sums (src/learner.rs, RESUM_INTERVAL).
+RESUM_INTERVAL = 1024
+
+RULES = ("self-decay", "winner-delta", "hebbian")
+
+
+class Table:
+    """An event table (`crossanchor body table`): CSV `i,j,p`, j = -1 for a touch without
+    occlusion. Under `no_occlusion = "skip"` only the events (j >= 0) update the weights."""
+
+    def __init__(self, path):
+        data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+        if data.shape[1] != 3:
+            raise SystemExit(f"{path}: expected 3 columns i,j,p; write it with `crossanchor body table`")
+        i, j, p = data[:, 0].astype(np.int64), data[:, 1].astype(np.int64), data[:, 2]
+        if np.any(p < 0) or not np.all(np.isfinite(p)):
+            raise SystemExit(f"{path}: probabilities must be finite and >= 0")
+        self.nt = int(i.max()) + 1
+        self.no = int(j.max()) + 1
+        ev = (j >= 0) & (p > 0)
+        self.ev_i = i[ev].astype(np.int32)
+        self.ev_j = j[ev].astype(np.int32)
+        self.ev_p = p[ev]
+        # The per-trial probability of an event, and of each event given one.
+        self.p_event = float(self.ev_p.sum())
+        if not self.p_event > 0:
+            raise SystemExit(f"{path}: the table has no events (no row with j >= 0 and p > 0)")
+        self.cdf = np.cumsum(self.ev_p / self.p_event)
+        self.cdf[-1] = 1.0
+        # Every trial's outcome, for the peers that draw each trial: the events first, then the
+        # touches without occlusion and (if the table's mass is below 1) the trials with nothing.
+        none = p[j < 0]
+        rest = max(0.0, 1.0 - float(p.sum()))
+        trial_p = np.concatenate([self.ev_p, none, [rest]])
+        self.trial_cdf = np.cumsum(trial_p / trial_p.sum())
+        self.trial_cdf[-1] = 1.0
+        self.events = len(self.ev_p)
+
+
+def load_truth(path, nt, no):
+    """The ground truth (CSV `t_node,o_node`) as an nt x no boolean matrix."""
+    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2).astype(np.int64)
+    if data.size and (data[:, 0].max() >= nt or data[:, 1].max() >= no):
+        raise SystemExit(f"{path}: a pair lies outside the table's {nt} x {no} network")
+    truth = np.zeros((nt, no), dtype=bool)
+    truth[data[:, 0], data[:, 1]] = True
+    return truth
+
+
+def run_seed(seed, run):
+    """The generator of run `run` of a batch seeded `seed`."""
+    return np.random.default_rng(np.random.SeedSequence([seed, run]))
+
+
+def sample_events(table, trials, runs, seed):
+    """Each run's events in `trials` trials: an (runs, L) int16 array of event indices into
+    table.ev_i / ev_j (padded with 0 past each run's count), and the counts (runs,)."""
+    counts = np.empty(runs, dtype=np.int64)
+    seqs = []
+    for r in range(runs):
+        rng = run_seed(seed, r)
+        n = rng.binomial(trials, table.p_event)
+        counts[r] = n
+        seqs.append(np.searchsorted(table.cdf, rng.random(n), side="right").astype(np.int16))
+    length = int(counts.max()) if runs else 0
+    out = np.zeros((runs, length), dtype=np.int16)
+    for r, s in enumerate(seqs):
+        out[r, : len(s)] = s
+    np.minimum(out, table.events - 1, out=out)  # (a draw of exactly 1.0 cannot happen; safe anyway)
+    return out, counts
+
+
+def matching_errors(w, truth):
+    """Mismatched connections of weights w (..., nt, no): a true pair below MATCHED, another
+    above WRONG (comparisons as in src/metrics.rs, so NaN counts as mismatched)."""
+    mism = np.where(truth, ~(w >= MATCHED), ~(w <= WRONG))
+    return mism.reshape(mism.shape[:-2] + (-1,)).sum(axis=-1)
+
+
+def mean_se(x):
+    x = np.asarray(x, dtype=float)
+    if len(x) < 2:
+        return float(x.mean()) if len(x) else float("nan"), float("nan")
+    return float(x.mean()), float(x.std(ddof=1) / np.sqrt(len(x)))
+
+
+def parser(description):
+    p = argparse.ArgumentParser(description=description)
+    p.add_argument("--table", required=True, help="event table CSV i,j,p (crossanchor body table ... --out)")
+    p.add_argument("--truth", required=True, help="ground truth CSV t_node,o_node (crossanchor body table ... --truth)")
+    p.add_argument("--runs", type=int, default=100)
+    p.add_argument("--trials", type=int, default=100_000)
+    p.add_argument("--rule", choices=RULES, default="self-decay")
+    p.add_argument("--eta", type=float, default=0.1)
+    p.add_argument("--eta-t", type=float, default=2.0)
+    p.add_argument("--eta-o", type=float, default=2.0)
+    p.add_argument("--sigma", type=float, default=0.5, help="sigma_t = sigma_o unless given apart")
+    p.add_argument("--sigma-t", type=float, default=None)
+    p.add_argument("--sigma-o", type=float, default=None)
+    p.add_argument("--seed", type=int, default=1)
+    return p
+
+
+def params(args):
+    """The learner parameters of the command line, as the step functions take them."""
+    st = args.sigma if args.sigma_t is None else args.sigma_t
+    so = args.sigma if args.sigma_o is None else args.sigma_o
+    for key, v in [("--eta", args.eta), ("--sigma-t", st), ("--sigma-o", so)]:
+        if not (np.isfinite(v) and v > 0):
+            raise SystemExit(f"{key} must be a finite number > 0 (got {v})")
+    if args.eta > 1:
+        raise SystemExit(f"--eta must be <= 1 (got {args.eta})")
+    if args.runs < 1 or args.trials < 0:
+        raise SystemExit("--runs must be >= 1 and --trials >= 0")
+    return dict(rule=args.rule, eta=args.eta, eta_t=args.eta_t, eta_o=args.eta_o, sigma_t=st, sigma_o=so)
+
+
+def report(peer, args, t_start, counts, errors, seconds_runs_only, seconds_compile, versions, **extra):
+    """Prints the one JSON line of a peer's result."""
+    mean, se = mean_se(errors)
+    out = {
+        "peer": peer,
+        "runs": args.runs,
+        "trials": args.trials,
+        "events_mean": float(np.mean(counts)),
+        "seconds_end_to_end": time.perf_counter() - t_start,
+        "seconds_runs_only": seconds_runs_only,
+        "seconds_compile": seconds_compile,
+        "final_errors_mean": mean,
+        "final_errors_se": se,
+        "versions": dict(python=platform.python_version(), numpy=np.__version__, **versions),
+    }
+    out.update(extra)
+    json.dump(out, sys.stdout)
+    sys.stdout.write("\n")
+    sys.stdout.flush()
