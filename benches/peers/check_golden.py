@@ -35,18 +35,25 @@ def read_trace(path):
     return out
 
 
-def numpy_trace(rule, ev):
+def lanes_of(rule, ev, lines):
+    return common.Lanes.for_rule(NT, NO, ev[:, 0], ev[:, 1], dict(PARAMS, rule=rule), lines)
+
+
+def numpy_trace(rule, ev, lines):
+    """The weights after each event, stepped by the NumPy peer (a batch of one run)."""
     import numpy_peer
 
-    b = numpy_peer.Batch(1, NT, NO, dict(PARAMS, rule=rule))
+    lanes = lanes_of(rule, ev, lines)
+    b = numpy_peer.Batch(1, lanes, dict(PARAMS, rule=rule))
     ws = []
-    for i, j in ev:
-        b.step(np.array([i]), np.array([j]))
-        ws.append(b.w[0].copy())
+    for e in range(len(ev)):
+        b.step(np.array([e]))
+        ws.append(b.weights()[0].copy())
     return np.array(ws)
 
 
-def jax_trace(rule, ev):
+def jax_trace(rule, ev, lines):
+    """The weights after each event, stepped by the JAX peer's step in a jit-compiled scan."""
     import jax
 
     jax.config.update("jax_enable_x64", True)
@@ -55,20 +62,66 @@ def jax_trace(rule, ev):
 
     import jax_peer
 
+    p = dict(PARAMS, rule=rule)
+    step = jax_peer.make_step(p, common.Windows.for_rule(NT, NO, ev[:, 0], ev[:, 1], p, lines))
+
+    def body(state, x):
+        state, _ = step(state, x)
+        return state, state[0]
+
+    @jax.jit
+    def run(e, live):
+        init = (jnp.zeros((NT, NO)), jnp.zeros(NT), jnp.zeros(NO))
+        return lax.scan(body, init, (e, live))[1]
+
+    return np.asarray(run(jnp.arange(len(ev), dtype=jnp.int32), jnp.ones(len(ev), dtype=bool)))
+
+
+class _Table:
+    """A banded table-like network for the batch check: column j holds events at rows j and
+    j + 1, so that the support lines leave lanes out and the windows start past 0."""
+
+    nt, no = NT, NO
+    ev_i = np.array([0, 1, 1, 2, 2, 3])
+    ev_j = np.array([0, 0, 1, 1, 2, 2])
+    events = 6
+
+
+def batch_check(peers):
+    """The batched programs (runs of different lengths, padded and masked, sums re-summed every
+    common.RESUM_INTERVAL steps) give each run the weights of its events applied one by one.
+    Returns {peer: max |difference|}."""
+    rng = np.random.default_rng(7)
+    counts = np.array([0, 1, 700, 1024, 1500, 2600])
+    events = np.zeros((len(counts), counts.max()), dtype=np.int16)
+    for r, n in enumerate(counts):
+        events[r, :n] = rng.integers(0, _Table.events, n)
+    p = dict(PARAMS, rule="self-decay")
+    want = []
+    for r, n in enumerate(counts):
+        ev = np.stack([_Table.ev_i[events[r, :n]], _Table.ev_j[events[r, :n]]], axis=1)
+        want.append(numpy_trace("self-decay", ev, "full")[-1] if n else np.zeros((NT, NO)))
+    want = np.array(want)
     out = {}
-    for kernel in ("gather", "onehot"):
-        step = jax_peer.make_step(dict(PARAMS, rule=rule), ev[:, 0], ev[:, 1], kernel)
+    for lines in ("support", "full"):
+        lanes = common.Lanes.for_rule(NT, NO, _Table.ev_i, _Table.ev_j, p, lines)
+        if "numpy" in peers:
+            import numpy_peer
 
-        def body(state, x):
-            state, _ = step(state, x)
-            return state, state[0]
+            out[f"numpy-{lines}"] = float(np.abs(numpy_peer.learn(lanes, events, counts, p) - want).max())
+        if "jax" in peers:
+            import jax
+            import jax.numpy as jnp
 
-        @jax.jit
-        def run(e, live):
-            init = (jnp.zeros((NT, NO)), jnp.zeros(NT), jnp.zeros(NO))
-            return lax.scan(body, init, (e, live))[1]
+            jax.config.update("jax_enable_x64", True)
+            import jax_peer
 
-        out[kernel] = np.asarray(run(jnp.arange(len(ev), dtype=jnp.int32), jnp.ones(len(ev), dtype=bool)))
+            length = -(-events.shape[1] // jax_peer.CHUNK) * jax_peer.CHUNK
+            padded = np.zeros((len(counts), length), dtype=np.int16)
+            padded[:, : events.shape[1]] = events
+            win = common.Windows.for_rule(NT, NO, _Table.ev_i, _Table.ev_j, p, lines)
+            w = jax_peer.events_program(p, win)(jnp.asarray(padded), jnp.asarray(counts))
+            out[f"jax-{lines}"] = float(np.abs(np.asarray(w) - want).max())
     return out
 
 
@@ -85,19 +138,27 @@ def main():
         if rule not in common.RULES:
             raise SystemExit(f"{args.trace}: unknown rule {rule!r}")
         got = {}
-        if args.peer in ("numpy", "all"):
-            got["numpy"] = numpy_trace(rule, ev)
-        if args.peer in ("jax", "all"):
-            got.update({f"jax-{k}": v for k, v in jax_trace(rule, ev).items()})
+        for lines in ("support", "full"):
+            if args.peer in ("numpy", "all"):
+                got[f"numpy-{lines}"] = numpy_trace(rule, ev, lines)
+            if args.peer in ("jax", "all"):
+                got[f"jax-{lines}"] = jax_trace(rule, ev, lines)
         for peer, w in got.items():
             err = np.abs(w - want)
             worst = float(err.max())
             step = int(err.reshape(len(ev), -1).max(axis=1).argmax()) + 1
             ok = worst <= TOL
-            print(f"{rule:13s} {peer:11s} {len(ev)} steps  max |w - trace| = {worst:.3e} (step {step})  "
+            print(f"{rule:13s} {peer:12s} {len(ev)} steps  max |w - trace| = {worst:.3e} (step {step})  "
                   f"{'ok' if ok else 'FAIL'}")
             if not ok:
                 failed.append((rule, peer))
+    peers = ["numpy", "jax"] if args.peer == "all" else [args.peer]
+    for peer, worst in batch_check(peers).items():
+        ok = worst <= TOL
+        print(f"batch: runs of 0 to 2,600 events, padded  {peer:17s} max |w - one by one| = {worst:.3e}  "
+              f"{'ok' if ok else 'FAIL'}")
+        if not ok:
+            failed.append(("self-decay", peer))
     if failed:
         raise SystemExit(f"golden trace mismatch beyond {TOL}: {failed}")
     print(f"all peers match {args.trace} to {TOL}")

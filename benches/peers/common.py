@@ -59,6 +59,109 @@ class Table:
         self.events = len(self.ev_p)
 
 
+class Lanes:
+    """What a step at each event reads and writes, as flat indices: the lanes of column j (one
+    per k) then those of row i (one per l), in W flattened row-major with one more, always-zero,
+    sink entry at nt * no, and in the sums S = [R (nt), C (no), sink] (a column lane reads R_k,
+    a row lane C_l). The winner (i, j) has a lane in both parts (`pos_i`, `pos_j`).
+
+    With `support`, a line keeps only the entries that can be non-zero: from zero weights only
+    winners become non-zero, and self-decay and Hebbian losers are multiplied, so an entry that is
+    never an event stays exactly 0 and adds nothing (the engine skips them too). Lines are padded
+    to the widest with sink lanes (weight 0, which stays 0). Without it, every lane is kept."""
+
+    def __init__(self, nt, no, ev_i, ev_j, p, support):
+        ev_i, ev_j = np.asarray(ev_i, dtype=np.int64), np.asarray(ev_j, dtype=np.int64)
+        self.nt, self.no = nt, no
+        self.sink_w, self.sink_s = nt * no, nt + no
+        if support:
+            possible = np.zeros((nt, no), dtype=bool)
+            possible[ev_i, ev_j] = True
+        else:
+            possible = np.ones((nt, no), dtype=bool)
+        col_of = [np.flatnonzero(possible[:, j]) for j in range(no)]  # the k of column j
+        row_of = [np.flatnonzero(possible[i, :]) for i in range(nt)]  # the l of row i
+        self.kc = max(len(c) for c in col_of)
+        self.kr = max(len(r) for r in row_of)
+        n = len(ev_i)
+        k = self.kc + self.kr
+        self.widx = np.full((n, k), self.sink_w, dtype=np.int64)
+        self.sidx = np.full((n, k), self.sink_s, dtype=np.int64)
+        self.pos_i = np.empty(n, dtype=np.int64)
+        self.pos_j = np.empty(n, dtype=np.int64)
+        for e, (i, j) in enumerate(zip(ev_i, ev_j)):
+            ks, ls = col_of[j], row_of[i]
+            self.widx[e, : len(ks)] = ks * no + j
+            self.sidx[e, : len(ks)] = ks
+            self.widx[e, self.kc : self.kc + len(ls)] = i * no + ls
+            self.sidx[e, self.kc : self.kc + len(ls)] = nt + ls
+            self.pos_i[e] = np.flatnonzero(ks == i)[0]
+            self.pos_j[e] = self.kc + np.flatnonzero(ls == j)[0]
+        self.ev_i, self.ev_j = ev_i, ev_j
+        # Per lane: 1 / sigma^2, the loser coefficient (eta eta_x for self-decay, eta_x for
+        # winner-delta), of its layer.
+        lane_t = np.arange(k) < self.kc
+        self.scale = np.where(lane_t, 1.0 / (p["sigma_t"] * p["sigma_t"]), 1.0 / (p["sigma_o"] * p["sigma_o"]))
+        if p["rule"] == "winner-delta":
+            self.coef = np.where(lane_t, p["eta_t"], p["eta_o"])
+        else:
+            self.coef = np.where(lane_t, p["eta"] * p["eta_t"], p["eta"] * p["eta_o"])
+
+    @staticmethod
+    def for_rule(nt, no, ev_i, ev_j, p, lines):
+        """`lines`: "support" (where the rule keeps zeros zero: not winner-delta) or "full"."""
+        support = lines == "support" and p["rule"] != "winner-delta"
+        return Lanes(nt, no, ev_i, ev_j, p, support)
+
+    @property
+    def width(self):
+        return self.kc + self.kr
+
+    @property
+    def support(self):
+        return self.width < self.nt + self.no
+
+
+class Windows:
+    """Each line's window, for the JAX peer's slices: column j's lanes are rows
+    col_start[j] .. col_start[j] + kc, row i's are columns row_start[i] .. row_start[i] + kr, every
+    window of one width a layer, and holding every entry of its line that can be non-zero (see
+    Lanes). Entries inside a window that cannot be non-zero are 0 and stay 0. Full lines: one
+    window of the whole line."""
+
+    def __init__(self, nt, no, ev_i, ev_j, support):
+        self.nt, self.no = nt, no
+        self.ev_i, self.ev_j = np.asarray(ev_i, dtype=np.int32), np.asarray(ev_j, dtype=np.int32)
+        if not support:
+            self.kc, self.kr = nt, no
+            self.col_start, self.row_start = np.zeros(no, np.int32), np.zeros(nt, np.int32)
+            return
+        possible = np.zeros((nt, no), dtype=bool)
+        possible[self.ev_i, self.ev_j] = True
+
+        def spans(m):
+            lo = np.array([np.flatnonzero(r)[0] if r.any() else 0 for r in m])
+            hi = np.array([np.flatnonzero(r)[-1] if r.any() else 0 for r in m])
+            return lo, int((hi - lo).max()) + 1
+
+        lo_c, self.kc = spans(possible.T)
+        lo_r, self.kr = spans(possible)
+        self.col_start = np.minimum(lo_c, nt - self.kc).astype(np.int32)
+        self.row_start = np.minimum(lo_r, no - self.kr).astype(np.int32)
+
+    @staticmethod
+    def for_rule(nt, no, ev_i, ev_j, p, lines):
+        return Windows(nt, no, ev_i, ev_j, lines == "support" and p["rule"] != "winner-delta")
+
+    @property
+    def width(self):
+        return self.kc + self.kr
+
+    @property
+    def support(self):
+        return self.width < self.nt + self.no
+
+
 def load_truth(path, nt, no):
     """The ground truth (CSV `t_node,o_node`) as an nt x no boolean matrix."""
     data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2).astype(np.int64)
@@ -120,6 +223,13 @@ def parser(description):
     p.add_argument("--sigma-t", type=float, default=None)
     p.add_argument("--sigma-o", type=float, default=None)
     p.add_argument("--seed", type=int, default=1)
+    p.add_argument(
+        "--lines",
+        choices=["support", "full"],
+        default="support",
+        help="step only the entries of row i and column j that can be non-zero (default; not for "
+        "winner-delta, which always takes full lines), or every entry",
+    )
     return p
 
 

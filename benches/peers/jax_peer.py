@@ -29,66 +29,67 @@ import common  # noqa: E402
 CHUNK = common.RESUM_INTERVAL
 
 
-def make_step(p, ev_i, ev_j, kernel="gather"):
-    """The step of one run, (W, R, C), (event index, live) -> (W, R, C): a dead (padding) step
-    changes nothing. `kernel`: "gather" reads and writes column j and row i by index (O(Nt + No)
-    a step), "onehot" by one-hot products over the whole matrix (O(Nt No), no scatter)."""
+def make_step(p, win):
+    """The step of one run, (W, R, C), (event index, live) -> (W, R, C), on the windows of
+    common.Windows: it slices the event's window of column j and of row i (and of their sums),
+    and writes them back, O(kc + kr) a step; a dead (padding) step changes nothing."""
     rule, eta = p["rule"], p["eta"]
     ist = 1.0 / (p["sigma_t"] * p["sigma_t"])
     iso = 1.0 / (p["sigma_o"] * p["sigma_o"])
-    ct, co = eta * p["eta_t"], eta * p["eta_o"]
-    ev_i, ev_j = jnp.asarray(ev_i), jnp.asarray(ev_j)
-
-    def lines(col, row, rs, cs, i, j):
-        wij = col[i]
-        if rule == "hebbian":
-            delta = eta * (1.0 - wij)
-            return col, row, delta
-        td = jnp.exp((col - rs) * ist)
-        od = jnp.exp((row - cs) * iso)
-        delta = eta * (td[i] * od[j] - wij)
-        if rule == "self-decay":
-            return col * (1.0 - ct * (1.0 - td)), row * (1.0 - co * (1.0 - od)), delta
-        return col - p["eta_t"] * (1.0 - td) * delta, row - p["eta_o"] * (1.0 - od) * delta, delta
+    if rule == "winner-delta":
+        ct, co = p["eta_t"], p["eta_o"]
+    else:
+        ct, co = eta * p["eta_t"], eta * p["eta_o"]
+    ev_i, ev_j = jnp.asarray(win.ev_i), jnp.asarray(win.ev_j)
+    col_start, row_start = jnp.asarray(win.col_start), jnp.asarray(win.row_start)
+    kc, kr = win.kc, win.kr
+    lane_c, lane_r = jnp.arange(kc), jnp.arange(kr)
 
     def step(state, x):
         w, rs, cs = state
         e, live = x
         i, j = ev_i[e], ev_j[e]
-        nt, no = w.shape
-        if kernel == "onehot":
-            oi = (jnp.arange(nt) == i).astype(w.dtype)
-            oj = (jnp.arange(no) == j).astype(w.dtype)
-            col, row = w @ oj, oi @ w
+        c0, r0 = col_start[j], row_start[i]
+        col = lax.dynamic_slice(w, (c0, j), (kc, 1))[:, 0]  # W[c0 .. c0 + kc, j]
+        row = lax.dynamic_slice(w, (i, r0), (1, kr))[0]  # W[i, r0 .. r0 + kr]
+        rsw = lax.dynamic_slice(rs, (c0,), (kc,))
+        csw = lax.dynamic_slice(cs, (r0,), (kr,))
+        pi, pj = i - c0, j - r0
+        wij = col[pi]
+        if rule == "hebbian":
+            delta = eta * (1.0 - wij)
+            newcol, newrow = col, row
         else:
-            col, row = w[:, j], w[i, :]
-        wij = col[i]
-        newcol, newrow, delta = lines(col, row, rs, cs, i, j)
+            # Anchoring rates (eq. 4): td_k = exp(-(R_k - W[k,j]) / sigma_t^2) on the column,
+            # od_l = exp(-(C_l - W[i,l]) / sigma_o^2) on the row; the winner's own from the same.
+            td = jnp.exp((col - rsw) * ist)
+            od = jnp.exp((row - csw) * iso)
+            delta = eta * (td[pi] * od[pj] - wij)
+            if rule == "self-decay":
+                newcol, newrow = col * (1.0 - ct * (1.0 - td)), row * (1.0 - co * (1.0 - od))
+            else:  # winner-delta: the literal eq. 5 with the winner's delta
+                newcol, newrow = col - ct * (1.0 - td) * delta, row - co * (1.0 - od) * delta
+        wc, wr = lane_c == pi, lane_r == pj
         # Loser changes only: the winner's lane moves by delta, once.
-        dc = jnp.where(jnp.arange(nt) == i, 0.0, newcol - col)
-        dr = jnp.where(jnp.arange(no) == j, 0.0, newrow - row)
-        dc, dr, delta = jnp.where(live, dc, 0.0), jnp.where(live, dr, 0.0), jnp.where(live, delta, 0.0)
-        rs = (rs + dc).at[i].add(dr.sum() + delta)
-        cs = (cs + dr).at[j].add(dc.sum() + delta)
-        if kernel == "onehot":
-            w = w + jnp.outer(dc, oj) + jnp.outer(oi, dr) + delta * jnp.outer(oi, oj)
-        else:
-            w = w.at[:, j].set(jnp.where(live, jnp.where(jnp.arange(nt) == i, wij + delta, newcol), col))
-            w = w.at[i, :].set(jnp.where(live, jnp.where(jnp.arange(no) == j, wij + delta, newrow), row))
+        dc = jnp.where(wc | ~live, 0.0, newcol - col)
+        dr = jnp.where(wr | ~live, 0.0, newrow - row)
+        delta = jnp.where(live, delta, 0.0)
+        newcol = jnp.where(live, jnp.where(wc, wij + delta, newcol), col)
+        newrow = jnp.where(live, jnp.where(wr, wij + delta, newrow), row)
+        w = lax.dynamic_update_slice(w, newcol[:, None], (c0, j))
+        w = lax.dynamic_update_slice(w, newrow[None, :], (i, r0))
+        rs = lax.dynamic_update_slice(rs, rsw + dc, (c0,)).at[i].add(dr.sum() + delta)
+        cs = lax.dynamic_update_slice(cs, csw + dr, (r0,)).at[j].add(dc.sum() + delta)
         return (w, rs, cs), None
 
     return step
 
 
-def resum(w):
-    return w.sum(axis=1), w.sum(axis=0)
-
-
-def events_program(p, table, kernel):
-    """One run over its padded events (L,) with its count: the final W. Scans chunks of CHUNK
-    events and re-sums R and C exactly after each, as the engine does."""
-    step = make_step(p, table.ev_i, table.ev_j, kernel)
-    nt, no = table.nt, table.no
+def events_program(p, win):
+    """Runs (R, L) of padded events with their counts (R,) -> final W (R, Nt, No): `vmap` over
+    runs of a scan over chunks of CHUNK events, each a scan over its events, with R and C
+    re-summed exactly before each chunk, as the engine does every CHUNK steps."""
+    step = make_step(p, win)
 
     def run(events, count):
         chunks = events.reshape(-1, CHUNK)
@@ -96,21 +97,21 @@ def events_program(p, table, kernel):
 
         def chunk(w, xs):
             e, tt = xs
-            rs, cs = resum(w)
-            (w, _, _), _ = lax.scan(step, (w, rs, cs), (e.astype(jnp.int32), tt < count))
+            (w, _, _), _ = lax.scan(step, (w, w.sum(axis=1), w.sum(axis=0)), (e.astype(jnp.int32), tt < count))
             return w, None
 
-        w, _ = lax.scan(chunk, jnp.zeros((nt, no)), (chunks, t))
+        w, _ = lax.scan(chunk, jnp.zeros((win.nt, win.no)), (chunks, t))
         return w
 
     return jax.jit(jax.vmap(run))
 
 
-def all_trials_program(p, table, trials, kernel):
-    """One run scanning every trial, its outcome drawn inside the scan from the whole table
-    (events, touches without occlusion, nothing); only the events update the weights."""
-    step = make_step(p, table.ev_i, table.ev_j, kernel)
-    nt, no, events = table.nt, table.no, table.events
+def all_trials_program(p, table, win, trials):
+    """Runs (R keys) -> (final W (R, Nt, No), events (R,)): every trial scanned, its outcome
+    drawn inside the scan from the whole table (events, touches without occlusion, nothing);
+    only the events update the weights."""
+    step = make_step(p, win)
+    events = table.events
     cdf = jnp.asarray(table.trial_cdf)
     n_chunks = -(-trials // CHUNK)
 
@@ -120,12 +121,12 @@ def all_trials_program(p, table, trials, kernel):
             u = jax.random.uniform(k, (CHUNK,), dtype=jnp.float64)
             o = jnp.searchsorted(cdf, u, side="right")
             live = (o < events) & (c * CHUNK + jnp.arange(CHUNK) < trials)
-            rs, cs = resum(w)
-            (w, _, _), _ = lax.scan(step, (w, rs, cs), (jnp.minimum(o, events - 1).astype(jnp.int32), live))
+            xs = (jnp.minimum(o, events - 1).astype(jnp.int32), live)
+            (w, _, _), _ = lax.scan(step, (w, w.sum(axis=1), w.sum(axis=0)), xs)
             return w, live.sum()
 
         keys = jax.random.split(key, n_chunks)
-        w, n = lax.scan(chunk, jnp.zeros((nt, no)), (jnp.arange(n_chunks), keys))
+        w, n = lax.scan(chunk, jnp.zeros((win.nt, win.no)), (jnp.arange(n_chunks), keys))
         return w, n.sum()
 
     return jax.jit(jax.vmap(run))
@@ -134,22 +135,18 @@ def all_trials_program(p, table, trials, kernel):
 def main():
     ap = common.parser(__doc__.splitlines()[0])
     ap.add_argument("--all-trials", action="store_true", help="scan every trial, not only the events")
-    ap.add_argument("--kernel", choices=["gather", "onehot"], default="gather")
     args = ap.parse_args()
     p = common.params(args)
     table = common.Table(args.table)
     truth = common.load_truth(args.truth, table.nt, table.no)
-    versions = {"jax": jax.__version__, "jaxlib": jax.lib.__version__ if hasattr(jax.lib, "__version__") else ""}
-    try:
-        import jaxlib
+    win = common.Windows.for_rule(table.nt, table.no, table.ev_i, table.ev_j, p, args.lines)
+    import jaxlib
 
-        versions["jaxlib"] = jaxlib.__version__
-    except (ImportError, AttributeError):
-        pass
-    extra = {"kernel": args.kernel, "device": str(jax.devices()[0]),
+    versions = {"jax": jax.__version__, "jaxlib": jaxlib.__version__}
+    extra = {"lines": "support" if win.support else "full", "lanes": win.width, "device": str(jax.devices()[0]),
              "end_to_end_from": "first line of the script (imports and compile included, interpreter start not)"}
     if args.all_trials:
-        prog = all_trials_program(p, table, args.trials, args.kernel)
+        prog = all_trials_program(p, table, win, args.trials)
         keys = jax.random.split(jax.random.key(args.seed), args.runs)
         t0 = time.perf_counter()
         compiled = prog.lower(keys).compile()
@@ -167,7 +164,7 @@ def main():
         padded = np.zeros((args.runs, length), dtype=np.int16)
         padded[:, : events.shape[1]] = events
         t_sampled = time.perf_counter()
-        prog = events_program(p, table, args.kernel)
+        prog = events_program(p, win)
         t0 = time.perf_counter()
         compiled = prog.lower(
             jax.ShapeDtypeStruct(padded.shape, jnp.int16), jax.ShapeDtypeStruct(counts.shape, jnp.int64)

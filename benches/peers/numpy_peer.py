@@ -21,64 +21,68 @@ import common  # noqa: E402
 
 
 class Batch:
-    """The state of R runs: weights W (R, Nt, No) and their row and column sums."""
+    """The state of R runs: weights W (R, Nt No + 1: row-major, then the sink of
+    common.Lanes) and sums S (R, Nt + No + 1: row sums, column sums, sink)."""
 
-    def __init__(self, runs, nt, no, p):
-        self.w = np.zeros((runs, nt, no))
-        self.rs = np.zeros((runs, nt))
-        self.cs = np.zeros((runs, no))
-        self.p = p
-        self.ist = 1.0 / (p["sigma_t"] * p["sigma_t"])
-        self.iso = 1.0 / (p["sigma_o"] * p["sigma_o"])
-        self.ct = p["eta"] * p["eta_t"]
-        self.co = p["eta"] * p["eta_o"]
+    def __init__(self, runs, lanes, p):
+        self.lanes, self.p = lanes, p
+        nt, no = lanes.nt, lanes.no
+        self.w = np.zeros((runs, nt * no + 1))
+        self.s = np.zeros((runs, nt + no + 1))
+        self.wbase = (np.arange(runs) * self.w.shape[1])[:, None]
+        self.sbase = (np.arange(runs) * self.s.shape[1])[:, None]
         self.ar = np.arange(runs)
 
+    def weights(self):
+        """W as (R, Nt, No)."""
+        return self.w[:, :-1].reshape(-1, self.lanes.nt, self.lanes.no)
+
     def resum(self):
-        self.rs = self.w.sum(axis=2)
-        self.cs = self.w.sum(axis=1)
+        w = self.weights()
+        nt = self.lanes.nt
+        self.s[:, :nt] = w.sum(axis=2)
+        self.s[:, nt : nt + self.lanes.no] = w.sum(axis=1)
 
-    def step(self, ii, jj):
-        """One step of the runs 0..m (m = len(ii)), run r at the event (ii[r], jj[r]). Every
-        quantity comes from W as it stands at the start of the step."""
-        m = len(ii)
+    def step(self, e):
+        """One step of the runs 0..m (m = len(e)), run r at event e[r] (an index into the
+        lanes' events). Every quantity comes from W as it stands at the start of the step."""
+        m, ln, rule, eta = len(e), self.lanes, self.p["rule"], self.p["eta"]
         ar = self.ar[:m]
-        w, rs, cs = self.w[:m], self.rs[:m], self.cs[:m]
-        col = w[ar, :, jj]  # (m, Nt): column j of each run
-        row = w[ar, ii, :]  # (m, No): row i of each run
-        wij = col[ar, ii]
-        rule = self.p["rule"]
+        wf, sf = self.w.reshape(-1), self.s.reshape(-1)
+        wi = ln.widx[e] + self.wbase[:m]  # (m, K) lanes of column j, then of row i
+        si = ln.sidx[e] + self.sbase[:m]
+        pi, pj = ln.pos_i[e], ln.pos_j[e]
+        x = wf[wi]
+        wij = x[ar, pi]
         if rule == "hebbian":
-            delta = self.p["eta"] * (1.0 - wij)
-            newcol, newrow = col, row
+            delta = eta * (1.0 - wij)
+            new = x.copy()
         else:
-            # Anchoring rates (eq. 4): td_k = exp(-(R_k - W[k,j]) / sigma_t^2),
-            # od_l = exp(-(C_l - W[i,l]) / sigma_o^2); the winner's own from the same formula.
-            td = np.exp((col - rs) * self.ist)
-            od = np.exp((row - cs) * self.iso)
-            delta = self.p["eta"] * (td[ar, ii] * od[ar, jj] - wij)
+            # Anchoring rates (eq. 4): td_k = exp(-(R_k - W[k,j]) / sigma_t^2) on the column's
+            # lanes, od_l = exp(-(C_l - W[i,l]) / sigma_o^2) on the row's; the winner's own from
+            # the same formula.
+            d = np.exp((x - sf[si]) * ln.scale)
+            delta = eta * (d[ar, pi] * d[ar, pj] - wij)
             if rule == "self-decay":
-                newcol = col * (1.0 - self.ct * (1.0 - td))
-                newrow = row * (1.0 - self.co * (1.0 - od))
+                new = x * (1.0 - ln.coef * (1.0 - d))
             else:  # winner-delta: the literal eq. 5 with the winner's delta
-                newcol = col - self.p["eta_t"] * (1.0 - td) * delta[:, None]
-                newrow = row - self.p["eta_o"] * (1.0 - od) * delta[:, None]
-        dc = newcol - col
-        dr = newrow - row
-        dc[ar, ii] = 0.0
-        dr[ar, jj] = 0.0
+                new = x - ln.coef * (1.0 - d) * delta[:, None]
+        dx = new - x
+        dx[ar, pi] = 0.0
+        dx[ar, pj] = 0.0
         neww = wij + delta
-        newcol[ar, ii] = neww
-        newrow[ar, jj] = neww
-        w[ar, :, jj] = newcol
-        w[ar, ii, :] = newrow
-        rs += dc
-        cs += dr
-        rs[ar, ii] += dr.sum(axis=1) + delta
-        cs[ar, jj] += dc.sum(axis=1) + delta
+        new[ar, pi] = neww
+        new[ar, pj] = neww
+        wf[wi] = new
+        # The sums: each loser's change to its own line's sum, and the winner's row and column
+        # by their other losers' changes and delta.
+        sf[si] += dx
+        base = self.sbase[:m, 0]
+        sf[base + ln.ev_i[e]] += dx[:, ln.kc :].sum(axis=1) + delta
+        sf[base + ln.nt + ln.ev_j[e]] += dx[:, : ln.kc].sum(axis=1) + delta
 
 
-def learn(table, events, counts, p):
+def learn(lanes, events, counts, p):
     """Final weights (R, Nt, No) of runs with these events (see common.sample_events)."""
     runs = len(counts)
     order = np.argsort(-counts, kind="stable")
@@ -86,16 +90,13 @@ def learn(table, events, counts, p):
     ev_t = np.ascontiguousarray(events[order].T)  # (L, R): step t of every run, contiguous
     # Runs still learning at step t: those with count > t, a prefix of the sorted batch.
     active = np.searchsorted(-sorted_counts, -np.arange(ev_t.shape[0]), side="left")
-    b = Batch(runs, table.nt, table.no, p)
-    ev_i, ev_j = table.ev_i.astype(np.intp), table.ev_j.astype(np.intp)
+    b = Batch(runs, lanes, p)
     for t in range(ev_t.shape[0]):
-        m = active[t]
-        e = ev_t[t, :m]
-        b.step(ev_i[e], ev_j[e])
+        b.step(ev_t[t, : active[t]])
         if (t + 1) % common.RESUM_INTERVAL == 0:
             b.resum()
-    w = np.empty_like(b.w)
-    w[order] = b.w
+    w = np.empty((runs, lanes.nt, lanes.no))
+    w[order] = b.weights()
     return w
 
 
@@ -107,7 +108,8 @@ def main():
     t0 = time.perf_counter()
     events, counts = common.sample_events(table, args.trials, args.runs, args.seed)
     t1 = time.perf_counter()
-    w = learn(table, events, counts, p)
+    lanes = common.Lanes.for_rule(table.nt, table.no, table.ev_i, table.ev_j, p, args.lines)
+    w = learn(lanes, events, counts, p)
     t2 = time.perf_counter()
     errors = common.matching_errors(w, truth)
     common.report(
@@ -119,6 +121,8 @@ def main():
         seconds_runs_only=t2 - t0,
         seconds_compile=0.0,
         versions={},
+        lines="support" if lanes.support else "full",
+        lanes=lanes.width,
         seconds_sampling=t1 - t0,
         seconds_learning=t2 - t1,
         end_to_end_from="first line of the script (imports included, interpreter start not)",
