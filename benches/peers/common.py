@@ -26,6 +26,34 @@ RESUM_INTERVAL = 1024
 RULES = ("self-decay", "winner-delta", "hebbian")
 
 
+def alias_table(weights):
+    """Walker's alias table of `weights` by Vose's method: bucket k keeps itself with
+    probability keep[k], else gives alias[k] (see `draw`)."""
+    n = len(weights)
+    keep = np.asarray(weights, dtype=float) * n / float(np.sum(weights))
+    alias = np.arange(n)
+    small = [k for k in range(n) if keep[k] < 1.0]
+    large = [k for k in range(n) if keep[k] >= 1.0]
+    while small and large:
+        s, big = small.pop(), large[-1]
+        alias[s] = big
+        keep[big] -= 1.0 - keep[s]
+        if keep[big] < 1.0:
+            large.pop()
+            small.append(big)
+    for k in small + large:  # full, up to rounding
+        keep[k], alias[k] = 1.0, k
+    return keep, alias
+
+
+def draw(rng, keep, alias, n):
+    """n indices drawn from an alias table, one uniform each: its integer part times the
+    table's size picks the bucket, the fraction decides between the bucket and its alias."""
+    u = rng.random(n) * len(keep)
+    k = np.minimum(u.astype(np.intp), len(keep) - 1)
+    return np.where(u - k < keep[k], k, alias[k])
+
+
 class Table:
     """An event table (`crossanchor body table`): CSV `i,j,p`, j = -1 for a touch without
     occlusion. Under `no_occlusion = "skip"` only the events (j >= 0) update the weights."""
@@ -47,8 +75,7 @@ class Table:
         self.p_event = float(self.ev_p.sum())
         if not self.p_event > 0:
             raise SystemExit(f"{path}: the table has no events (no row with j >= 0 and p > 0)")
-        self.cdf = np.cumsum(self.ev_p / self.p_event)
-        self.cdf[-1] = 1.0
+        self.alias_keep, self.alias = alias_table(self.ev_p)
         # Every trial's outcome, for the peers that draw each trial: the events first, then the
         # touches without occlusion and (if the table's mass is below 1) the trials with nothing.
         none = p[j < 0]
@@ -178,20 +205,22 @@ def run_seed(seed, run):
 
 
 def sample_events(table, trials, runs, seed):
-    """Each run's events in `trials` trials: an (runs, L) int16 array of event indices into
-    table.ev_i / ev_j (padded with 0 past each run's count), and the counts (runs,)."""
+    """Each run's events in `trials` trials: an (runs, L) int16 (int32 past 32,767 events) array of event indices into
+    table.ev_i / ev_j (padded with 0 past each run's count), and the counts (runs,). The count
+    is binomial(trials, p_event), as the sum of the engine's geometric gaps up to `trials`; the
+    events are independent draws from the table's normalised event probabilities."""
     counts = np.empty(runs, dtype=np.int64)
+    dtype = np.int16 if table.events <= np.iinfo(np.int16).max else np.int32
     seqs = []
     for r in range(runs):
         rng = run_seed(seed, r)
         n = rng.binomial(trials, table.p_event)
         counts[r] = n
-        seqs.append(np.searchsorted(table.cdf, rng.random(n), side="right").astype(np.int16))
+        seqs.append(draw(rng, table.alias_keep, table.alias, n).astype(dtype))
     length = int(counts.max()) if runs else 0
-    out = np.zeros((runs, length), dtype=np.int16)
+    out = np.zeros((runs, length), dtype=dtype)
     for r, s in enumerate(seqs):
         out[r, : len(s)] = s
-    np.minimum(out, table.events - 1, out=out)  # (a draw of exactly 1.0 cannot happen; safe anyway)
     return out, counts
 
 

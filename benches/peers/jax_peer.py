@@ -17,6 +17,22 @@ import sys  # noqa: E402
 
 import numpy as np  # noqa: E402
 
+
+def _devices(argv):
+    """The --devices N of the command line, read before jax is imported (XLA takes its host
+    device count from XLA_FLAGS at import)."""
+    for k, a in enumerate(argv):
+        if a == "--devices" and k + 1 < len(argv):
+            return argv[k + 1]
+        if a.startswith("--devices="):
+            return a.split("=", 1)[1]
+    return "1"
+
+
+if _devices(sys.argv) != "1":
+    os.environ["XLA_FLAGS"] = (
+        os.environ.get("XLA_FLAGS", "") + f" --xla_force_host_platform_device_count={_devices(sys.argv)}"
+    )
 import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
@@ -135,7 +151,24 @@ def all_trials_program(p, table, win, trials):
 def main():
     ap = common.parser(__doc__.splitlines()[0])
     ap.add_argument("--all-trials", action="store_true", help="scan every trial, not only the events")
+    ap.add_argument(
+        "--devices",
+        type=int,
+        default=1,
+        help="split the runs over this many XLA host devices (one thread each; default 1)",
+    )
     args = ap.parse_args()
+    if args.devices < 1 or args.devices > len(jax.devices()):
+        raise SystemExit(f"--devices must be between 1 and {len(jax.devices())} (got {args.devices})")
+    # The runs, padded to whole devices (the extra runs have no events and are dropped), and
+    # where each array lives: split along the runs over the devices.
+    runs = -(-args.runs // args.devices) * args.devices
+    mesh = jax.sharding.Mesh(np.array(jax.devices()[: args.devices]), ("runs",))
+    split = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("runs"))
+
+    def spec(shape, dtype):
+        return jax.ShapeDtypeStruct(shape, dtype, sharding=split)
+
     p = common.params(args)
     table = common.Table(args.table)
     truth = common.load_truth(args.truth, table.nt, table.no)
@@ -143,17 +176,17 @@ def main():
     import jaxlib
 
     versions = {"jax": jax.__version__, "jaxlib": jaxlib.__version__}
-    extra = {"lines": "support" if win.support else "full", "lanes": win.width, "device": str(jax.devices()[0]),
+    extra = {"lines": "support" if win.support else "full", "lanes": win.width, "devices": args.devices,
              "end_to_end_from": "first line of the script (imports and compile included, interpreter start not)"}
     if args.all_trials:
         prog = all_trials_program(p, table, win, args.trials)
-        keys = jax.random.split(jax.random.key(args.seed), args.runs)
+        keys = jax.device_put(jax.random.split(jax.random.key(args.seed), runs), split)
         t0 = time.perf_counter()
         compiled = prog.lower(keys).compile()
         t1 = time.perf_counter()
         w, counts = compiled(keys)
-        w = np.asarray(jax.block_until_ready(w))
-        counts = np.asarray(counts)
+        w = np.asarray(jax.block_until_ready(w))[: args.runs]
+        counts = np.asarray(counts)[: args.runs]
         t2 = time.perf_counter()
         peer, runs_only, compile_s = "jax-all-trials", t2 - t1, t1 - t0
         extra["seconds_learning"] = t2 - t1
@@ -161,16 +194,17 @@ def main():
         ts = time.perf_counter()
         events, counts = common.sample_events(table, args.trials, args.runs, args.seed)
         length = max(CHUNK, -(-events.shape[1] // CHUNK) * CHUNK)
-        padded = np.zeros((args.runs, length), dtype=np.int16)
-        padded[:, : events.shape[1]] = events
+        padded = np.zeros((runs, length), dtype=events.dtype)
+        padded[: args.runs, : events.shape[1]] = events
+        padded_counts = np.zeros(runs, dtype=np.int64)
+        padded_counts[: args.runs] = counts
         t_sampled = time.perf_counter()
         prog = events_program(p, win)
         t0 = time.perf_counter()
-        compiled = prog.lower(
-            jax.ShapeDtypeStruct(padded.shape, jnp.int16), jax.ShapeDtypeStruct(counts.shape, jnp.int64)
-        ).compile()
+        compiled = prog.lower(spec(padded.shape, padded.dtype), spec(padded_counts.shape, np.int64)).compile()
         t1 = time.perf_counter()
-        w = np.asarray(jax.block_until_ready(compiled(jnp.asarray(padded), jnp.asarray(counts))))
+        inputs = jax.device_put(padded, split), jax.device_put(padded_counts, split)
+        w = np.asarray(jax.block_until_ready(compiled(*inputs)))[: args.runs]
         t2 = time.perf_counter()
         peer, compile_s = "jax-events", t1 - t0
         runs_only = (t_sampled - ts) + (t2 - t1)
