@@ -7,14 +7,17 @@ and the peers run on that table with the spec's learner parameters.
         --spec sweeps/paper-2d.toml --runs 100 --out /tmp/peer-compare [--trials 20000] \
         [--peers numpy,jax,jax-all-trials] [--jax-devices 2]
 
-It prints one JSON line per side (the engine's: wall time, mean and se of final_errors) and a
-Markdown table; a peer's mean more than 4 combined standard errors from the engine's fails.
+It prints one JSON line per side (the engine's: wall time of the sweep command, the runs' time
+from its summary line, mean and se of final_errors) and a Markdown table (wall: the process's
+wall time, measured here); a peer's mean more than 4 combined standard errors from the engine's fails.
 """
 
 import argparse
 import json
 import math
 import os
+import re
+import shlex
 import subprocess
 import sys
 import time
@@ -29,13 +32,14 @@ PEERS = {
 
 
 def run(cmd, **kw):
-    """Runs cmd, returning (stdout, wall seconds); a failure names the command and its stderr."""
+    """Runs cmd, returning (stdout, stderr, wall seconds); a failure names the command and its
+    stderr."""
     t0 = time.perf_counter()
     res = subprocess.run(cmd, capture_output=True, text=True, **kw)
     wall = time.perf_counter() - t0
     if res.returncode != 0:
         raise SystemExit(f"{' '.join(cmd)} failed ({res.returncode}):\n{res.stderr.strip()}")
-    return res.stdout, wall
+    return res.stdout, res.stderr, wall
 
 
 def engine_runs(path):
@@ -65,6 +69,7 @@ def main():
     ap.add_argument("--peers", default="numpy,jax", help=f"comma-separated, of {', '.join(PEERS)}")
     ap.add_argument("--jax-devices", type=int, default=1, help="--devices of the JAX peers")
     ap.add_argument("--seed", type=int, default=1, help="seed of the peers' runs")
+    ap.add_argument("--peer-args", default="", help="more flags for every peer, e.g. '--lines full'")
     ap.add_argument("--threads", type=int, help="--threads of the engine's sweep [default: all cores]")
     args = ap.parse_args()
     with open(args.spec, "rb") as f:
@@ -87,13 +92,16 @@ def main():
     run(cmd)
 
     sweep_dir = os.path.join(args.out, "engine")
-    cmd = [args.engine, "sweep", args.spec, "--out", sweep_dir, "--quiet", "--set", f"replicates={runs}"]
+    cmd = [args.engine, "sweep", args.spec, "--out", sweep_dir, "--set", f"replicates={runs}"]
     if args.trials:
         # Observers past the shorter run would be refused: keep the curve's end and trial 0.
         cmd += ["--set", f"run.trials={trials}", "--set", f"run.curve_every={trials}", "--set", "run.snapshots=[0]"]
     if args.threads:
         cmd += ["--threads", str(args.threads)]
-    _, wall = run(cmd)
+    out, err, wall = run(cmd)
+    # The sweep's summary line: "100 runs, 10000000 trials in 0.14 s (...)", the runs alone.
+    found = re.search(r"runs, \d+ trials in ([0-9.]+) s", out + err)
+    runs_only = float(found.group(1)) if found else float("nan")
     errors, events = engine_runs(os.path.join(sweep_dir, "runs.parquet"))
     m, se = mean_se(errors)
     rows = [
@@ -103,6 +111,7 @@ def main():
             "trials": trials,
             "events_mean": sum(events) / len(events),
             "seconds_end_to_end": wall,
+            "seconds_runs_only": runs_only,
             "final_errors_mean": m,
             "final_errors_se": se,
             "command": " ".join(cmd),
@@ -122,10 +131,10 @@ def main():
         if name not in PEERS:
             raise SystemExit(f"--peers: unknown peer {name!r}; expected some of {', '.join(PEERS)}")
         script, *flags = PEERS[name]
-        cmd = [sys.executable, os.path.join(HERE, script), *params, *flags]
+        cmd = [sys.executable, os.path.join(HERE, script), *params, *flags, *shlex.split(args.peer_args)]
         if script == "jax_peer.py" and args.jax_devices != 1:
             cmd += ["--devices", str(args.jax_devices)]
-        out, wall = run(cmd)
+        out, _, wall = run(cmd)
         row = json.loads(out.strip().splitlines()[-1])
         row["seconds_wall"] = wall
         row["command"] = " ".join(cmd)
