@@ -116,12 +116,13 @@ def batch_check(peers):
             jax.config.update("jax_enable_x64", True)
             import jax_peer
 
-            length = -(-events.shape[1] // jax_peer.CHUNK) * jax_peer.CHUNK
-            padded = np.zeros((len(counts), length), dtype=np.int16)
-            padded[:, : events.shape[1]] = events
             win = common.Windows.for_rule(NT, NO, _Table.ev_i, _Table.ev_j, p, lines)
-            w = jax_peer.events_program(p, win)(jnp.asarray(padded), jnp.asarray(counts))
-            out[f"jax-{lines}"] = float(np.abs(np.asarray(w) - want).max())
+            # Chunks of the engine's 1,024 steps, and the shorter ones jax_peer takes.
+            for chunk, length in [(jax_peer.CHUNK, 3 * jax_peer.CHUNK), jax_peer.chunking(events.shape[1])]:
+                padded = np.zeros((len(counts), length), dtype=np.int16)
+                padded[:, : events.shape[1]] = events
+                w = jax_peer.events_program(p, win, chunk)(jnp.asarray(padded), jnp.asarray(counts))
+                out[f"jax-{lines}-chunk{chunk}"] = float(np.abs(np.asarray(w) - want).max())
     return out
 
 

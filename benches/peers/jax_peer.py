@@ -101,22 +101,32 @@ def make_step(p, win):
     return step
 
 
-def events_program(p, win):
+def chunking(longest):
+    """(chunk, padded length) for runs of at most `longest` events: the fewest chunks of at most
+    CHUNK events, of one length (a multiple of 8) that wastes least padding. The sums are
+    re-summed before each chunk: as often as the engine's every CHUNK steps, or more often,
+    which only makes them more exact."""
+    n = max(1, -(-longest // CHUNK))
+    chunk = -(-max(1, -(-longest // n)) // 8) * 8
+    return chunk, n * chunk
+
+
+def events_program(p, win, chunk=CHUNK):
     """Runs (R, L) of padded events with their counts (R,) -> final W (R, Nt, No): `vmap` over
-    runs of a scan over chunks of CHUNK events, each a scan over its events, with R and C
-    re-summed exactly before each chunk, as the engine does every CHUNK steps."""
+    runs of a scan over chunks of `chunk` events (L a multiple of it), each a scan over its
+    events, with R and C re-summed exactly before each chunk."""
     step = make_step(p, win)
 
     def run(events, count):
-        chunks = events.reshape(-1, CHUNK)
-        t = jnp.arange(events.shape[0]).reshape(-1, CHUNK)
+        chunks = events.reshape(-1, chunk)
+        t = jnp.arange(events.shape[0]).reshape(-1, chunk)
 
-        def chunk(w, xs):
+        def part(w, xs):
             e, tt = xs
             (w, _, _), _ = lax.scan(step, (w, w.sum(axis=1), w.sum(axis=0)), (e.astype(jnp.int32), tt < count))
             return w, None
 
-        w, _ = lax.scan(chunk, jnp.zeros((win.nt, win.no)), (chunks, t))
+        w, _ = lax.scan(part, jnp.zeros((win.nt, win.no)), (chunks, t))
         return w
 
     return jax.jit(jax.vmap(run))
@@ -193,13 +203,13 @@ def main():
     else:
         ts = time.perf_counter()
         events, counts = common.sample_events(table, args.trials, args.runs, args.seed)
-        length = max(CHUNK, -(-events.shape[1] // CHUNK) * CHUNK)
+        chunk, length = chunking(events.shape[1])
         padded = np.zeros((runs, length), dtype=events.dtype)
         padded[: args.runs, : events.shape[1]] = events
         padded_counts = np.zeros(runs, dtype=np.int64)
         padded_counts[: args.runs] = counts
         t_sampled = time.perf_counter()
-        prog = events_program(p, win)
+        prog = events_program(p, win, chunk)
         t0 = time.perf_counter()
         compiled = prog.lower(spec(padded.shape, padded.dtype), spec(padded_counts.shape, np.int64)).compile()
         t1 = time.perf_counter()
@@ -208,7 +218,7 @@ def main():
         t2 = time.perf_counter()
         peer, compile_s = "jax-events", t1 - t0
         runs_only = (t_sampled - ts) + (t2 - t1)
-        extra.update(seconds_sampling=t_sampled - ts, seconds_learning=t2 - t1, padded_events=length)
+        extra.update(seconds_sampling=t_sampled - ts, seconds_learning=t2 - t1, padded_events=length, chunk=chunk)
     errors = common.matching_errors(w, truth)
     common.report(peer, args, T_START, counts, errors, runs_only, compile_s, versions, **extra)
 
