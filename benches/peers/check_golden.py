@@ -149,15 +149,19 @@ def main():
             worst = float(err.max())
             step = int(err.reshape(len(ev), -1).max(axis=1).argmax()) + 1
             ok = worst <= TOL
-            print(f"{rule:13s} {peer:12s} {len(ev)} steps  max |w - trace| = {worst:.3e} (step {step})  "
-                  f"{'ok' if ok else 'FAIL'}")
+            print(
+                f"{rule:13s} {peer:12s} {len(ev)} steps  max |w - trace| = {worst:.3e} (step {step})  "
+                f"{'ok' if ok else 'FAIL'}"
+            )
             if not ok:
                 failed.append((rule, peer))
     peers = ["numpy", "jax"] if args.peer == "all" else [args.peer]
     for peer, worst in batch_check(peers).items():
         ok = worst <= TOL
-        print(f"batch: runs of 0 to 2,600 events, padded  {peer:17s} max |w - one by one| = {worst:.3e}  "
-              f"{'ok' if ok else 'FAIL'}")
+        print(
+            f"batch: runs of 0 to 2,600 events, padded  {peer:17s} max |w - one by one| = {worst:.3e}  "
+            f"{'ok' if ok else 'FAIL'}"
+        )
         if not ok:
             failed.append(("self-decay", peer))
     if failed:

@@ -116,7 +116,7 @@ class Lanes:
         self.sidx = np.full((n, k), self.sink_s, dtype=np.int64)
         self.pos_i = np.empty(n, dtype=np.int64)
         self.pos_j = np.empty(n, dtype=np.int64)
-        for e, (i, j) in enumerate(zip(ev_i, ev_j)):
+        for e, (i, j) in enumerate(zip(ev_i, ev_j, strict=True)):
             ks, ls = col_of[j], row_of[i]
             self.widx[e, : len(ks)] = ks * no + j
             self.sidx[e, : len(ks)] = ks

@@ -80,7 +80,7 @@ def main():
     runs = args.runs or spec.get("replicates", 1)
     trials = args.trials or plan["trials"]
     if learner.get("no_occlusion", "skip") != "skip" or learner.get("init", "zero") != "zero":
-        raise SystemExit(f"{args.spec}: the peers take no_occlusion = \"skip\" and init = \"zero\" only")
+        raise SystemExit(f'{args.spec}: the peers take no_occlusion = "skip" and init = "zero" only')
     os.makedirs(args.out, exist_ok=False)
     table, truth = os.path.join(args.out, "table.csv"), os.path.join(args.out, "truth.csv")
     cmd = [args.engine, "body", "table", body["kind"], "--out", table, "--truth", truth]
@@ -138,7 +138,11 @@ def main():
         row = json.loads(out.strip().splitlines()[-1])
         row["seconds_wall"] = wall
         row["command"] = " ".join(cmd)
-        z = (row["final_errors_mean"] - m) / math.hypot(row["final_errors_se"], se) if (se or row["final_errors_se"]) else 0.0
+        z = (
+            (row["final_errors_mean"] - m) / math.hypot(row["final_errors_se"], se)
+            if (se or row["final_errors_se"])
+            else 0.0
+        )
         row["z_vs_engine"] = z
         if abs(z) > 4:
             failed.append(name)
@@ -148,7 +152,7 @@ def main():
             f.write(json.dumps(r) + "\n")
             print(json.dumps(r))
     print()
-    print(f"| side | runs | trials | events/run | final errors (mean ± se) | z | wall s | runs-only s | compile s |")
+    print("| side | runs | trials | events/run | final errors (mean ± se) | z | wall s | runs-only s | compile s |")
     print("|---|---:|---:|---:|---|---:|---:|---:|---:|")
     for r in rows:
         wall = r.get("seconds_wall", r["seconds_end_to_end"])

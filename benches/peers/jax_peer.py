@@ -186,8 +186,12 @@ def main():
     import jaxlib
 
     versions = {"jax": jax.__version__, "jaxlib": jaxlib.__version__}
-    extra = {"lines": "support" if win.support else "full", "lanes": win.width, "devices": args.devices,
-             "end_to_end_from": "first line of the script (imports and compile included, interpreter start not)"}
+    extra = {
+        "lines": "support" if win.support else "full",
+        "lanes": win.width,
+        "devices": args.devices,
+        "end_to_end_from": "first line of the script (imports and compile included, interpreter start not)",
+    }
     if args.all_trials:
         prog = all_trials_program(p, table, win, args.trials)
         keys = jax.device_put(jax.random.split(jax.random.key(args.seed), runs), split)
