@@ -7,6 +7,7 @@ use crossanchor::learner::{Learner, LearnerParams};
 use crossanchor::metrics::Thresholds;
 use crossanchor::run::{Job, RunPlan, event_rng, run, run_pair};
 use crossanchor::sampler::{EventSource, TableSampler};
+use crossanchor::schema::col;
 use divan::Bencher;
 use rand::RngExt;
 
@@ -98,9 +99,9 @@ fn parquet_write(b: Bencher) {
     let df = DataFrame::new(
         n,
         vec![
-            Column::new("point".into(), (0..n as u32).collect::<Vec<u32>>()),
-            Column::new("trial".into(), (0..n as u64).collect::<Vec<u64>>()),
-            Column::new("errors".into(), (0..n as u32).map(|x| x % 7).collect::<Vec<u32>>()),
+            Column::new(col::POINT.into(), (0..n as u32).collect::<Vec<u32>>()),
+            Column::new(col::TRIAL.into(), (0..n as u64).collect::<Vec<u64>>()),
+            Column::new(col::ERRORS.into(), (0..n as u32).map(|x| x % 7).collect::<Vec<u32>>()),
         ],
     )
     .unwrap();

@@ -3,6 +3,8 @@
 //! own process, on 1 and on 2 cores), the speed-up from 1 to 2 threads, and peak memory against
 //! sweep size. Every timing is the best of 5 (3 with `--quick`). Numbers are printed, never asserted.
 
+#![warn(clippy::undocumented_unsafe_blocks, clippy::missing_safety_doc)]
+
 use crate::body::{BodyKind, BodySpec, Truth};
 use crate::error::{Error, Result};
 use crate::fastexp::Isa;
@@ -10,6 +12,7 @@ use crate::learner::{Learner, LearnerParams};
 use crate::metrics::Thresholds;
 use crate::run::{Job, RunPlan, event_rng, run_job, run_pair, run_seed};
 use crate::sampler::{EventSource, TableSampler};
+use crate::schema::col;
 use crate::support::Support;
 use rand::RngExt;
 use rayon::prelude::*;
@@ -201,7 +204,10 @@ fn child(args: &[&std::ffi::OsStr], cores: Option<usize>) -> Result<ChildRun> {
     }
     let t = Instant::now();
     let c = cmd.spawn().map_err(|e| Error::file(&exe, e))?;
-    let (mut status, mut usage): (libc::c_int, libc::rusage) = (0, unsafe { std::mem::zeroed() });
+    let mut status: libc::c_int = 0;
+    // SAFETY: `rusage` is a C struct of integers (and `timeval`s of integers), for which all-zero
+    // bytes are a valid value.
+    let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
     // SAFETY: waits for our own child; `usage` is that child's alone.
     let pid = unsafe { libc::wait4(c.id() as libc::pid_t, &mut status, 0, &mut usage) };
     let seconds = t.elapsed().as_secs_f64();
@@ -231,15 +237,12 @@ fn child(args: &[&std::ffi::OsStr], _cores: Option<usize>) -> Result<ChildRun> {
 
 /// Runs, trials and events of a merged sweep folder.
 fn read_totals(dir: &std::path::Path) -> Result<(u64, u64, u64)> {
-    use polars::prelude::*;
-    let p = dir.join("runs.parquet");
-    let f = std::fs::File::open(&p).map_err(|e| Error::file(&p, e))?;
-    let df = ParquetReader::new(f).finish().map_err(|e| Error::polars("bench", e))?;
+    let df = crate::tableio::read(&dir.join(crate::schema::table_file(crate::schema::RUNS)))?;
     let sum = |c: &str| -> Result<u64> {
         let s = df.column(c).map_err(|e| Error::polars("bench", e))?.as_materialized_series().sum::<u64>();
         s.map_err(|e| Error::polars("bench", e))
     };
-    Ok((df.height() as u64, sum("trials")?, sum("events")?))
+    Ok((df.height() as u64, sum(col::TRIALS)?, sum(col::EVENTS)?))
 }
 
 /// A shipped sweep end to end (runs, Parquet parts, merge) as its own process on `cores` CPUs,

@@ -76,19 +76,10 @@ impl Isa {
         }
     }
 
-    /// Whether this processor can run the kernels of this instruction set.
+    /// Whether this processor can run the kernels of this instruction set (the run-time check
+    /// of [`crate::simd`]'s tokens).
     pub fn available(self) -> bool {
-        match self {
-            Isa::Baseline => true,
-            #[cfg(target_arch = "x86_64")]
-            Isa::Avx2 => std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("popcnt"),
-            #[cfg(target_arch = "x86_64")]
-            Isa::Avx512 => {
-                std::arch::is_x86_feature_detected!("avx512f") && std::arch::is_x86_feature_detected!("popcnt")
-            }
-            #[cfg(not(target_arch = "x86_64"))]
-            _ => false,
-        }
+        crate::simd::Arch::new(self).is_some()
     }
 }
 

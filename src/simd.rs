@@ -2,9 +2,17 @@
 //! plain array (baseline x86-64 and every other target). Every operation is a single IEEE
 //! operation per lane (no FMA, no reassociation), so a kernel written once over [`F64x8`] gives
 //! the same bits on all three; [`exp`] is the learner's exponential in that form.
+//!
+//! Everything here is crate-private. The vector types' safe methods run AVX-512 or AVX2
+//! instructions, so the crate keeps one rule: an [`Avx512`] or [`Avx2`] value is only made and
+//! used inside a function compiled with that instruction set (`#[target_feature]`), and such a
+//! function is only called with the matching token of an [`Arch`] in hand, which only a run-time
+//! check makes (pulp's `Arch` / `V3::try_new`). A safe caller outside the crate reaches none of it.
+
+#![warn(clippy::undocumented_unsafe_blocks, clippy::missing_safety_doc)]
 
 /// Eight f64 lanes. Loads and stores are unaligned and touch exactly 8 values.
-pub trait F64x8: Copy {
+pub(crate) trait F64x8: Copy {
     /// One bit (or lane) per lane.
     type Mask: Copy;
     /// # Safety
@@ -51,7 +59,7 @@ pub trait F64x8: Copy {
     fn tree(self) -> f64;
 }
 
-use crate::fastexp::{EXP_CLAMP, LN2_HI, LN2_LO, LOG2E, MAGIC};
+use crate::fastexp::{EXP_CLAMP, Isa, LN2_HI, LN2_LO, LOG2E, MAGIC};
 
 /// The Taylor coefficients of exp from 1/2! on, in pairs (1/k!, 1/(k+1)!): Estrin's scheme's
 /// first level is c_k + r c_(k+1).
@@ -68,7 +76,7 @@ const EXP_PAIRS: [(f64, f64); 6] = [
 /// same bits): clamp, Cody-Waite reduction, the degree-13 polynomial in Estrin's form, scaling.
 /// It is the first half of [`exp2`] (the compiler drops the second, the same computation).
 #[inline(always)]
-pub fn exp<V: F64x8>(x: V) -> V {
+pub(crate) fn exp<V: F64x8>(x: V) -> V {
     exp2(x, x).0
 }
 
@@ -77,7 +85,7 @@ pub fn exp<V: F64x8>(x: V) -> V {
 /// (one exp's chain is about 60 cycles; the processor can run two at once). The same bits as
 /// two calls of [`exp`].
 #[inline(always)]
-pub fn exp2<V: F64x8>(x: V, y: V) -> (V, V) {
+pub(crate) fn exp2<V: F64x8>(x: V, y: V) -> (V, V) {
     let s = V::splat;
     // f64::clamp, NaN kept: min(hi, x) is x for NaN, and so is max(lo, .).
     let (lo, hi) = (s(EXP_CLAMP.0), s(EXP_CLAMP.1));
@@ -148,7 +156,7 @@ macro_rules! u8_mask_ops {
 
 /// The plain-array lanes: baseline code, and the reference for the others.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Scalar(pub [f64; 8]);
+pub(crate) struct Scalar(pub(crate) [f64; 8]);
 
 impl Scalar {
     #[inline(always)]
@@ -230,72 +238,140 @@ impl F64x8 for Scalar {
 }
 
 #[cfg(target_arch = "x86_64")]
-pub use x86::{Avx2, Avx512};
+pub(crate) use x86::{Avx2, Avx2Token, Avx512, Avx512Token};
+
+/// The kernels' instruction set with its proof: a token of [`Avx512Token`] or [`Avx2Token`] exists
+/// only where the processor has been checked to run it, so a kernel compiled for it may be called
+/// with the token in hand.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Arch {
+    Scalar,
+    #[cfg(target_arch = "x86_64")]
+    Avx2(Avx2Token),
+    #[cfg(target_arch = "x86_64")]
+    Avx512(Avx512Token),
+}
+
+impl Arch {
+    /// The kernels of `isa`, if this processor runs them.
+    pub(crate) fn new(isa: Isa) -> Option<Arch> {
+        match isa {
+            Isa::Baseline => Some(Arch::Scalar),
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx2 => Avx2Token::try_new().map(Arch::Avx2),
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx512 => Avx512Token::try_new().map(Arch::Avx512),
+            #[cfg(not(target_arch = "x86_64"))]
+            _ => None,
+        }
+    }
+
+    /// The kernels of [`crate::fastexp::isa`] (the plain lanes should it name one this processor
+    /// lacks, which it never does).
+    pub(crate) fn detect() -> Arch {
+        Arch::new(crate::fastexp::isa()).unwrap_or(Arch::Scalar)
+    }
+
+    pub(crate) fn isa(self) -> Isa {
+        match self {
+            Arch::Scalar => Isa::Baseline,
+            #[cfg(target_arch = "x86_64")]
+            Arch::Avx2(_) => Isa::Avx2,
+            #[cfg(target_arch = "x86_64")]
+            Arch::Avx512(_) => Isa::Avx512,
+        }
+    }
+}
 
 #[cfg(target_arch = "x86_64")]
 mod x86 {
-    //! The intrinsics are only reached through functions compiled with the matching
-    //! `#[target_feature]` after a run-time check (see [`crate::fastexp::isa`]).
+    //! The AVX-512 and AVX2 lanes, and their tokens. The vector types' methods are safe to call
+    //! only where their instruction set is enabled (see the module docs of [`super`]): every
+    //! `unsafe` block below relies on that and on nothing else, unless its comment says more.
     use super::F64x8;
     use crate::fastexp::SCALE_OFFSET;
     use std::arch::x86_64::*;
 
-    /// One AVX-512 register.
+    /// Proof that this processor runs AVX-512F and POPCNT: made only by [`Avx512Token::try_new`].
+    #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+    pub(crate) struct Avx512Token {
+        _checked: (),
+    }
+
+    impl Avx512Token {
+        /// The token, if the processor has AVX-512F and POPCNT.
+        pub(crate) fn try_new() -> Option<Self> {
+            (is_x86_feature_detected!("avx512f") && is_x86_feature_detected!("popcnt")).then_some(Self { _checked: () })
+        }
+    }
+
+    /// Proof that this processor runs AVX2 and POPCNT: made only by [`Avx2Token::try_new`].
+    #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+    pub(crate) struct Avx2Token {
+        _checked: (),
+    }
+
+    impl Avx2Token {
+        /// The token, if the processor has AVX2 and POPCNT.
+        pub(crate) fn try_new() -> Option<Self> {
+            (is_x86_feature_detected!("avx2") && is_x86_feature_detected!("popcnt")).then_some(Self { _checked: () })
+        }
+    }
+
+    /// One AVX-512 register. Only made and used in code compiled with AVX-512F, which is only
+    /// called with an [`Avx512Token`].
     #[derive(Debug, Clone, Copy)]
-    pub struct Avx512(__m512d);
+    pub(crate) struct Avx512(__m512d);
+
+    /// Methods that apply one AVX-512 intrinsic to the lanes of `self` and `o`.
+    macro_rules! avx512_lanewise {
+        ($($name:ident => $f:ident),+) => {$(
+            #[inline(always)]
+            fn $name(self, o: Self) -> Self {
+                // SAFETY: AVX-512F is enabled wherever an Avx512 is used (see `Avx512`).
+                Avx512(unsafe { $f(self.0, o.0) })
+            }
+        )+};
+    }
 
     impl F64x8 for Avx512 {
         type Mask = __mmask8;
         #[inline(always)]
         unsafe fn load(p: *const f64) -> Self {
-            // SAFETY: the caller guarantees 8 readable values and AVX-512F.
+            // SAFETY: the caller guarantees 8 readable values; AVX-512F is enabled (see `Avx512`).
             Avx512(unsafe { _mm512_loadu_pd(p) })
         }
         #[inline(always)]
         unsafe fn store(self, p: *mut f64) {
-            // SAFETY: as for load.
+            // SAFETY: the caller guarantees 8 writable values; AVX-512F is enabled (see `Avx512`).
             unsafe { _mm512_storeu_pd(p, self.0) }
         }
         #[inline(always)]
         fn splat(x: f64) -> Self {
-            // SAFETY (for every method of this impl): only called from AVX-512F code.
+            // SAFETY: AVX-512F is enabled wherever an Avx512 is made (see `Avx512`).
             Avx512(unsafe { _mm512_set1_pd(x) })
         }
-        #[inline(always)]
-        fn add(self, o: Self) -> Self {
-            Avx512(unsafe { _mm512_add_pd(self.0, o.0) })
-        }
-        #[inline(always)]
-        fn sub(self, o: Self) -> Self {
-            Avx512(unsafe { _mm512_sub_pd(self.0, o.0) })
-        }
-        #[inline(always)]
-        fn mul(self, o: Self) -> Self {
-            Avx512(unsafe { _mm512_mul_pd(self.0, o.0) })
-        }
-        #[inline(always)]
-        fn min(self, o: Self) -> Self {
-            Avx512(unsafe { _mm512_min_pd(self.0, o.0) })
-        }
-        #[inline(always)]
-        fn max(self, o: Self) -> Self {
-            Avx512(unsafe { _mm512_max_pd(self.0, o.0) })
-        }
+        avx512_lanewise!(add => _mm512_add_pd, sub => _mm512_sub_pd, mul => _mm512_mul_pd,
+            min => _mm512_min_pd, max => _mm512_max_pd);
         #[inline(always)]
         fn abs(self) -> Self {
+            // SAFETY: AVX-512F is enabled wherever an Avx512 is used (see `Avx512`).
             Avx512(unsafe { _mm512_abs_pd(self.0) })
         }
         #[inline(always)]
         fn le(self, o: Self) -> __mmask8 {
+            // SAFETY: AVX-512F is enabled wherever an Avx512 is used (see `Avx512`).
             unsafe { _mm512_cmp_pd_mask::<_CMP_LE_OQ>(self.0, o.0) }
         }
         u8_mask_ops!();
         #[inline(always)]
         fn select(m: __mmask8, a: Self, b: Self) -> Self {
+            // SAFETY: AVX-512F is enabled wherever an Avx512 is used (see `Avx512`).
             Avx512(unsafe { _mm512_mask_blend_pd(m, b.0, a.0) })
         }
         #[inline(always)]
         fn exp_scale(t: Self) -> Self {
+            // SAFETY: AVX-512F is enabled wherever an Avx512 is used (see `Avx512`).
             unsafe {
                 let k = _mm512_sub_epi64(_mm512_castpd_si512(t.0), _mm512_set1_epi64(SCALE_OFFSET as i64));
                 Avx512(_mm512_castsi512_pd(_mm512_slli_epi64::<52>(k)))
@@ -304,16 +380,19 @@ mod x86 {
         #[inline(always)]
         fn to_array(self) -> [f64; 8] {
             let mut a = [0.0; 8];
+            // SAFETY: `a` holds 8 writable values; AVX-512F is enabled (see `Avx512`).
             unsafe { _mm512_storeu_pd(a.as_mut_ptr(), self.0) };
             a
         }
         #[inline(always)]
         fn lane(self, k: usize) -> f64 {
+            // SAFETY: AVX-512F is enabled wherever an Avx512 is used (see `Avx512`).
             unsafe { _mm512_cvtsd_f64(_mm512_permutexvar_pd(_mm512_set1_epi64(k as i64), self.0)) }
         }
         #[inline(always)]
         fn rotate(self, r: usize) -> Self {
             // vpermpd reads the low 3 bits of each index: lane k takes lane (k + 8 - r) % 8.
+            // SAFETY: AVX-512F is enabled wherever an Avx512 is used (see `Avx512`).
             unsafe {
                 let i = _mm512_add_epi64(_mm512_set_epi64(7, 6, 5, 4, 3, 2, 1, 0), _mm512_set1_epi64((8 - r) as i64));
                 Avx512(_mm512_permutexvar_pd(i, self.0))
@@ -321,6 +400,7 @@ mod x86 {
         }
         #[inline(always)]
         fn tree(self) -> f64 {
+            // SAFETY: AVX-512F is enabled wherever an Avx512 is used (see `Avx512`).
             unsafe {
                 // Lanes 0, 2, 4, 6: a0 + a1, ...; then lanes 0 and 4: (a0 + a1) + (a2 + a3), ...
                 let s1 = _mm512_add_pd(self.0, _mm512_permute_pd::<0x55>(self.0));
@@ -330,17 +410,29 @@ mod x86 {
         }
     }
 
-    /// Two AVX2 registers: lanes 0-3 and 4-7.
+    /// Two AVX2 registers: lanes 0-3 and 4-7. Only made and used in code compiled with AVX2,
+    /// which is only called with an [`Avx2Token`].
     #[derive(Debug, Clone, Copy)]
-    pub struct Avx2(__m256d, __m256d);
+    pub(crate) struct Avx2(__m256d, __m256d);
 
-    /// Both halves through one intrinsic (a macro, not a closure: a closure would not inherit
-    /// the caller's target features, and its intrinsic would not be inlined).
-    macro_rules! halves {
-        ($f:ident, $a:expr, $b:expr) => {{
-            let (a, b) = ($a, $b);
-            unsafe { Avx2($f(a.0, b.0), $f(a.1, b.1)) }
-        }};
+    /// Methods that apply one AVX2 intrinsic to both halves of two values (of `Self`, or of
+    /// masks with `mask`). A macro, not a closure: a closure would not inherit the caller's
+    /// target features, and its intrinsic would not be inlined.
+    macro_rules! avx2_halves {
+        ($($name:ident => $f:ident),+) => {$(
+            #[inline(always)]
+            fn $name(self, o: Self) -> Self {
+                // SAFETY: AVX2 is enabled wherever an Avx2 is used (see `Avx2`).
+                unsafe { Avx2($f(self.0, o.0), $f(self.1, o.1)) }
+            }
+        )+};
+        (mask $($name:ident($a:ident, $b:ident) => $f:ident($x:ident, $y:ident)),+) => {$(
+            #[inline(always)]
+            fn $name($a: Self::Mask, $b: Self::Mask) -> Self::Mask {
+                // SAFETY: AVX2 is enabled wherever an Avx2 mask is used (see `Avx2`).
+                unsafe { ($f($x.0, $y.0), $f($x.1, $y.1)) }
+            }
+        )+};
     }
 
     impl F64x8 for Avx2 {
@@ -348,12 +440,12 @@ mod x86 {
         type Mask = (__m256d, __m256d);
         #[inline(always)]
         unsafe fn load(p: *const f64) -> Self {
-            // SAFETY: the caller guarantees 8 readable values and AVX2.
+            // SAFETY: the caller guarantees 8 readable values; AVX2 is enabled (see `Avx2`).
             unsafe { Avx2(_mm256_loadu_pd(p), _mm256_loadu_pd(p.add(4))) }
         }
         #[inline(always)]
         unsafe fn store(self, p: *mut f64) {
-            // SAFETY: as for load.
+            // SAFETY: the caller guarantees 8 writable values; AVX2 is enabled (see `Avx2`).
             unsafe {
                 _mm256_storeu_pd(p, self.0);
                 _mm256_storeu_pd(p.add(4), self.1);
@@ -361,41 +453,26 @@ mod x86 {
         }
         #[inline(always)]
         fn splat(x: f64) -> Self {
-            // SAFETY (for every method of this impl): only called from AVX2 code.
+            // SAFETY: AVX2 is enabled wherever an Avx2 is made (see `Avx2`).
             let v = unsafe { _mm256_set1_pd(x) };
             Avx2(v, v)
         }
-        #[inline(always)]
-        fn add(self, o: Self) -> Self {
-            halves!(_mm256_add_pd, self, o)
-        }
-        #[inline(always)]
-        fn sub(self, o: Self) -> Self {
-            halves!(_mm256_sub_pd, self, o)
-        }
-        #[inline(always)]
-        fn mul(self, o: Self) -> Self {
-            halves!(_mm256_mul_pd, self, o)
-        }
-        #[inline(always)]
-        fn min(self, o: Self) -> Self {
-            halves!(_mm256_min_pd, self, o)
-        }
-        #[inline(always)]
-        fn max(self, o: Self) -> Self {
-            halves!(_mm256_max_pd, self, o)
-        }
+        avx2_halves!(add => _mm256_add_pd, sub => _mm256_sub_pd, mul => _mm256_mul_pd,
+            min => _mm256_min_pd, max => _mm256_max_pd);
         #[inline(always)]
         fn abs(self) -> Self {
+            // SAFETY: AVX2 is enabled wherever an Avx2 is used (see `Avx2`).
             let m = unsafe { _mm256_castsi256_pd(_mm256_set1_epi64x(i64::MAX)) };
-            halves!(_mm256_and_pd, self, Avx2(m, m))
+            Avx2::and_bits(self, Avx2(m, m))
         }
         #[inline(always)]
         fn le(self, o: Self) -> Self::Mask {
+            // SAFETY: AVX2 is enabled wherever an Avx2 is used (see `Avx2`).
             unsafe { (_mm256_cmp_pd::<_CMP_LE_OQ>(self.0, o.0), _mm256_cmp_pd::<_CMP_LE_OQ>(self.1, o.1)) }
         }
         #[inline(always)]
         fn first(n: usize) -> Self::Mask {
+            // SAFETY: AVX2 is enabled wherever an Avx2 mask is made (see `Avx2`).
             unsafe {
                 let n = _mm256_set1_pd(n as f64);
                 let lo = _mm256_set_pd(3.0, 2.0, 1.0, 0.0);
@@ -403,28 +480,22 @@ mod x86 {
                 (_mm256_cmp_pd::<_CMP_LT_OQ>(lo, n), _mm256_cmp_pd::<_CMP_LT_OQ>(hi, n))
             }
         }
-        #[inline(always)]
-        fn and_not(m: Self::Mask, not: Self::Mask) -> Self::Mask {
-            unsafe { (_mm256_andnot_pd(not.0, m.0), _mm256_andnot_pd(not.1, m.1)) }
-        }
-        #[inline(always)]
-        fn or(a: Self::Mask, b: Self::Mask) -> Self::Mask {
-            unsafe { (_mm256_or_pd(a.0, b.0), _mm256_or_pd(a.1, b.1)) }
-        }
+        // `m & !not` is ANDNPD(not, m).
+        avx2_halves!(mask and_not(m, not) => _mm256_andnot_pd(not, m), or(a, b) => _mm256_or_pd(a, b),
+            and(a, b) => _mm256_and_pd(a, b));
         #[inline(always)]
         fn count(m: Self::Mask) -> u32 {
+            // SAFETY: AVX2 is enabled wherever an Avx2 mask is used (see `Avx2`).
             unsafe { (_mm256_movemask_pd(m.0) as u32).count_ones() + (_mm256_movemask_pd(m.1) as u32).count_ones() }
         }
         #[inline(always)]
         fn any(m: Self::Mask) -> bool {
+            // SAFETY: AVX2 is enabled wherever an Avx2 mask is used (see `Avx2`).
             unsafe { _mm256_movemask_pd(_mm256_or_pd(m.0, m.1)) != 0 }
         }
         #[inline(always)]
-        fn and(a: Self::Mask, b: Self::Mask) -> Self::Mask {
-            unsafe { (_mm256_and_pd(a.0, b.0), _mm256_and_pd(a.1, b.1)) }
-        }
-        #[inline(always)]
         fn from_bits(bits: u8) -> Self::Mask {
+            // SAFETY: AVX2 is enabled wherever an Avx2 mask is made (see `Avx2`).
             unsafe {
                 let b = _mm256_set1_epi64x(bits as i64);
                 let lo = _mm256_set_epi64x(8, 4, 2, 1);
@@ -439,12 +510,14 @@ mod x86 {
         }
         #[inline(always)]
         fn select(m: Self::Mask, a: Self, b: Self) -> Self {
+            // SAFETY: AVX2 is enabled wherever an Avx2 is used (see `Avx2`).
             unsafe { Avx2(_mm256_blendv_pd(b.0, a.0, m.0), _mm256_blendv_pd(b.1, a.1, m.1)) }
         }
         #[inline(always)]
         fn exp_scale(t: Self) -> Self {
             macro_rules! half {
                 ($t:expr) => {
+                    // SAFETY: AVX2 is enabled wherever an Avx2 is used (see `Avx2`).
                     unsafe {
                         let k = _mm256_sub_epi64(_mm256_castpd_si256($t), _mm256_set1_epi64x(SCALE_OFFSET as i64));
                         _mm256_castsi256_pd(_mm256_slli_epi64::<52>(k))
@@ -456,10 +529,8 @@ mod x86 {
         #[inline(always)]
         fn to_array(self) -> [f64; 8] {
             let mut a = [0.0; 8];
-            unsafe {
-                _mm256_storeu_pd(a.as_mut_ptr(), self.0);
-                _mm256_storeu_pd(a.as_mut_ptr().add(4), self.1);
-            }
+            // SAFETY: `a` holds 8 writable values.
+            unsafe { self.store(a.as_mut_ptr()) };
             a
         }
         #[inline(always)]
@@ -470,20 +541,25 @@ mod x86 {
         fn rotate(self, r: usize) -> Self {
             let a = self.to_array();
             let v: [f64; 8] = std::array::from_fn(|k| a[(k + 8 - r) % 8]);
-            // SAFETY: 8 readable values.
+            // SAFETY: `v` holds 8 readable values.
             unsafe { Avx2::load(v.as_ptr()) }
         }
         #[inline(always)]
         fn tree(self) -> f64 {
-            // Per half, lanes 0 and 2: a0 + a1 and a2 + a3 (a macro: see `halves`).
+            // Per half, lanes 0 and 2: a0 + a1 and a2 + a3 (a macro: see `avx2_halves`).
             macro_rules! half {
                 ($h:expr) => {{
                     let s = _mm256_add_pd($h, _mm256_permute_pd::<0b0101>($h));
                     _mm256_cvtsd_f64(s) + _mm_cvtsd_f64(_mm256_extractf128_pd::<1>(s))
                 }};
             }
+            // SAFETY: AVX2 is enabled wherever an Avx2 is used (see `Avx2`).
             unsafe { half!(self.0) + half!(self.1) }
         }
+    }
+
+    impl Avx2 {
+        avx2_halves!(and_bits => _mm256_and_pd);
     }
 }
 
@@ -524,23 +600,38 @@ mod tests {
                 assert_eq!(want.map(f64::to_bits), f(c).map(f64::to_bits), "exp of {c:?}");
             }
         }
-        if std::arch::is_x86_feature_detected!("avx2") {
+        if Avx2Token::try_new().is_some() {
             #[target_feature(enable = "avx2")]
             fn e(c: &[f64]) -> [f64; 8] {
                 // SAFETY: a chunk of 8.
                 exp(unsafe { Avx2::load(c.as_ptr()) }).to_array()
             }
-            // SAFETY: AVX2 was detected.
+            // SAFETY: the token says this processor runs AVX2.
             check(|c| unsafe { e(c) });
         }
-        if std::arch::is_x86_feature_detected!("avx512f") {
+        if Avx512Token::try_new().is_some() {
             #[target_feature(enable = "avx512f")]
             fn e(c: &[f64]) -> [f64; 8] {
                 // SAFETY: a chunk of 8.
                 exp(unsafe { Avx512::load(c.as_ptr()) }).to_array()
             }
-            // SAFETY: AVX-512F was detected.
+            // SAFETY: the token says this processor runs AVX-512F.
             check(|c| unsafe { e(c) });
+        }
+    }
+
+    /// The learner's default kernels are the process's choice of instruction set, and every
+    /// instruction set's token exists exactly where its kernels may run.
+    #[test]
+    fn arch_tokens_follow_the_run_time_check() {
+        assert_eq!(Arch::detect().isa(), crate::fastexp::isa());
+        assert_eq!(Arch::new(Isa::Baseline), Some(Arch::Scalar));
+        #[cfg(target_arch = "x86_64")]
+        {
+            let has = |f: &[bool]| f.iter().all(|&x| x);
+            use std::arch::is_x86_feature_detected as d;
+            assert_eq!(Arch::new(Isa::Avx2).is_some(), has(&[d!("avx2"), d!("popcnt")]));
+            assert_eq!(Arch::new(Isa::Avx512).is_some(), has(&[d!("avx512f"), d!("popcnt")]));
         }
     }
 
@@ -578,20 +669,20 @@ mod tests {
         let a = c.clone();
         assert_eq!(f64::from_bits(want[8 + 8 * 3 + 3]), a[0], "rotate(3) puts lane 0 at lane 3");
         assert_eq!(want[72], (((a[0] + a[1]) + (a[2] + a[3])) + ((a[4] + a[5]) + (a[6] + a[7]))).to_bits());
-        if std::arch::is_x86_feature_detected!("avx2") {
+        if Avx2Token::try_new().is_some() {
             #[target_feature(enable = "avx2")]
             fn f(c: &[f64]) -> Vec<u64> {
                 lanes::<Avx2>(c)
             }
-            // SAFETY: AVX2 was detected.
+            // SAFETY: the token says this processor runs AVX2.
             assert_eq!(want, unsafe { f(&c) }, "AVX2");
         }
-        if std::arch::is_x86_feature_detected!("avx512f") {
+        if Avx512Token::try_new().is_some() {
             #[target_feature(enable = "avx512f")]
             fn f(c: &[f64]) -> Vec<u64> {
                 lanes::<Avx512>(c)
             }
-            // SAFETY: AVX-512F was detected.
+            // SAFETY: the token says this processor runs AVX-512F.
             assert_eq!(want, unsafe { f(&c) }, "AVX-512");
         }
     }

@@ -4,11 +4,12 @@
 //! stopping keeps each run's status and settle trial.
 
 use assert_cmd::Command;
+use crossanchor::schema::{self, col};
 use polars::prelude::*;
 use std::path::Path;
 
 fn read(dir: &Path, table: &str) -> DataFrame {
-    let f = std::fs::File::open(dir.join(format!("{table}.parquet"))).expect("table exists");
+    let f = std::fs::File::open(dir.join(schema::table_file(table))).expect("table exists");
     ParquetReader::new(f).finish().expect("readable parquet")
 }
 
@@ -41,9 +42,16 @@ fn every_instruction_set_gives_identical_tables() {
             let b = tmp.path().join(isa);
             let _ = std::fs::remove_dir_all(&b);
             sweep(spec, &b, Some(("CROSSANCHOR_SIMD", isa)), &sets);
-            for t in ["runs", "points", "curves", "curve_summary", "snapshots", "bindings"] {
+            for t in [
+                schema::RUNS,
+                schema::POINTS,
+                schema::CURVES,
+                schema::CURVE_SUMMARY,
+                schema::SNAPSHOTS,
+                schema::BINDINGS,
+            ] {
                 let (x, y) = (read(&a, t), read(&b, t));
-                assert!(x.height() > 0 || t == "snapshots", "{spec} {t} is empty");
+                assert!(x.height() > 0 || t == schema::SNAPSHOTS, "{spec} {t} is empty");
                 assert!(
                     x.equals_missing(&y),
                     "{spec}: {t}.parquet differs between the dispatched and the {isa} kernels"
@@ -62,17 +70,14 @@ fn early_stop_keeps_status_and_settle_trial() {
     let mut with_stop = sets.to_vec();
     with_stop.push("run.early_stop=500");
     sweep("sweeps/paper-1d.toml", &early, None, &with_stop);
-    let (a, b) = (read(&full, "runs"), read(&early, "runs"));
-    for col in ["status", "settle_trial", "first_zero_trial", "final_errors"] {
+    let (a, b) = (read(&full, schema::RUNS), read(&early, schema::RUNS));
+    for c in [col::STATUS, col::SETTLE_TRIAL, col::FIRST_ZERO_TRIAL, col::FINAL_ERRORS] {
         assert!(
-            a.column(col)
-                .unwrap()
-                .as_materialized_series()
-                .equals_missing(b.column(col).unwrap().as_materialized_series()),
-            "{col} differs with early stop"
+            a.column(c).unwrap().as_materialized_series().equals_missing(b.column(c).unwrap().as_materialized_series()),
+            "{c} differs with early stop"
         );
     }
     // Early stop must actually shorten converged runs.
-    let trials = |df: &DataFrame| df.column("trials").unwrap().as_materialized_series().sum::<u64>().unwrap();
+    let trials = |df: &DataFrame| df.column(col::TRIALS).unwrap().as_materialized_series().sum::<u64>().unwrap();
     assert!(trials(&b) < trials(&a), "early stop simulated {} trials, the full sweep {}", trials(&b), trials(&a));
 }

@@ -3,7 +3,7 @@
 //! capsule, reaches the plane at the contact point. Occlusion is a line of sight from the camera
 //! to the focus that passes through the capsule.
 
-use super::params::{ParamDef, ParamValues};
+use super::params::{ParamDef, ParamValues, param as p};
 use super::table::{EventTable, Truth, bin, grid_dims};
 use crate::error::{Error, Result};
 use rand::{Rng, RngExt};
@@ -29,17 +29,6 @@ pub const PARAMS: &[ParamDef] = &[
     p("link_radius", 0.03, "m", "radius of the capsule link; its end cap rests on the patch", 0.0, false),
     p("resolution", 8.0, "points", "quadrature points per node and axis for the event table", 2.0, true),
 ];
-
-const fn p(
-    name: &'static str,
-    default: f64,
-    unit: &'static str,
-    doc: &'static str,
-    min: f64,
-    min_inclusive: bool,
-) -> ParamDef {
-    ParamDef { name, default, unit, doc, min, min_inclusive }
-}
 
 type V3 = [f64; 3];
 
@@ -255,14 +244,9 @@ impl Arm2d {
         EventTable { nt, no, p, p_none }
     }
 
-    pub fn table(&self) -> EventTable {
-        self.table_at(self.resolution)
-    }
-
-    /// Estimated absolute error of [`Arm2d::table`]: its difference from the table at half the
-    /// resolution.
-    pub fn table_tolerance(&self) -> f64 {
-        self.table().max_abs_diff(&self.table_at((self.resolution / 2).max(1)))
+    /// Quadrature points per node and axis for [`Arm2d::table_at`] (see [`Body::table`](super::Body::table)).
+    pub fn resolution(&self) -> usize {
+        self.resolution
     }
 
     /// Ground truth: the o-cell containing the centre of each t-cell.

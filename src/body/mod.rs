@@ -133,19 +133,30 @@ impl Body {
         }
     }
 
-    /// The event table by deterministic numerical integration.
+    /// The event table by deterministic numerical integration, at the body's `resolution`.
     pub fn table(&self) -> EventTable {
+        self.table_at(self.resolution())
+    }
+
+    /// Estimated absolute integration error of [`Body::table`]: its difference from the table at
+    /// half the resolution (midpoint quadrature of a continuous, piecewise smooth integrand).
+    pub fn table_tolerance(&self) -> f64 {
+        self.table().max_abs_diff(&self.table_at((self.resolution() / 2).max(1)))
+    }
+
+    /// The event table with `points` quadrature points (per node, and per axis for a grid).
+    pub fn table_at(&self, points: usize) -> EventTable {
         match self {
-            Body::Slide1d(b) => b.table(),
-            Body::Arm2d(b) => b.table(),
+            Body::Slide1d(b) => b.table_at(points),
+            Body::Arm2d(b) => b.table_at(points),
         }
     }
 
-    /// Estimated absolute integration error of [`Body::table`].
-    pub fn table_tolerance(&self) -> f64 {
+    /// The quadrature points of [`Body::table`].
+    pub fn resolution(&self) -> usize {
         match self {
-            Body::Slide1d(b) => b.table_tolerance(),
-            Body::Arm2d(b) => b.table_tolerance(),
+            Body::Slide1d(b) => b.resolution(),
+            Body::Arm2d(b) => b.resolution(),
         }
     }
 

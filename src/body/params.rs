@@ -15,6 +15,18 @@ pub struct ParamDef {
     pub min_inclusive: bool,
 }
 
+/// A [`ParamDef`], for the bodies' parameter lists.
+pub(crate) const fn param(
+    name: &'static str,
+    default: f64,
+    unit: &'static str,
+    doc: &'static str,
+    min: f64,
+    min_inclusive: bool,
+) -> ParamDef {
+    ParamDef { name, default, unit, doc, min, min_inclusive }
+}
+
 /// A concrete set of values for a body's parameter list.
 #[derive(Debug, Clone)]
 pub struct ParamValues {

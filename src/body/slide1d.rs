@@ -3,7 +3,7 @@
 //! round end-effector touches the trunk and whose link runs at `link_depth` to a shoulder beyond
 //! the left end of the trunk, between camera and trunk.
 
-use super::params::{ParamDef, ParamValues};
+use super::params::{ParamDef, ParamValues, param as p};
 use super::table::{EventTable, Truth, bin};
 use crate::error::{Error, Result};
 use rand::{Rng, RngExt};
@@ -33,17 +33,6 @@ pub const PARAMS: &[ParamDef] = &[
     ),
     p("resolution", 512.0, "points", "quadrature points per double-touching node for the event table", 2.0, true),
 ];
-
-const fn p(
-    name: &'static str,
-    default: f64,
-    unit: &'static str,
-    doc: &'static str,
-    min: f64,
-    min_inclusive: bool,
-) -> ParamDef {
-    ParamDef { name, default, unit, doc, min, min_inclusive }
-}
 
 /// A validated slide1d geometry with its quantisation.
 #[derive(Debug, Clone)]
@@ -204,14 +193,9 @@ impl Slide1d {
         EventTable { nt, no, p, p_none }
     }
 
-    pub fn table(&self) -> EventTable {
-        self.table_at(self.resolution)
-    }
-
-    /// Estimated absolute error of [`Slide1d::table`]: its difference from the table at half the
-    /// resolution (midpoint quadrature of a continuous, piecewise smooth integrand).
-    pub fn table_tolerance(&self) -> f64 {
-        self.table().max_abs_diff(&self.table_at((self.resolution / 2).max(1)))
+    /// Quadrature points per double-touching node for [`Slide1d::table_at`] (see [`Body::table`](super::Body::table)).
+    pub fn resolution(&self) -> usize {
+        self.resolution
     }
 
     /// Ground truth: the o-node whose focus region contains the centre of the t-node's touches.
@@ -232,11 +216,5 @@ impl Slide1d {
         let i = bin(s, 0.0, self.len, self.nt);
         let j = self.occluded(s, f).then(|| bin(f, 0.0, self.len, self.no));
         (i, j)
-    }
-
-    /// Node layout for figures: the centre of each t-node and o-node along the trunk (m).
-    pub fn positions(&self) -> (Vec<f64>, Vec<f64>) {
-        let c = |n: usize| (0..n).map(|k| self.len * (k as f64 + 0.5) / n as f64).collect();
-        (c(self.nt), c(self.no))
     }
 }

@@ -1,0 +1,839 @@
+//! The learner's step in 8-lane kernels over [`crate::simd`]: a row's and a column's blocks
+//! (whole lines, the blocks the masks mark, or each line's window of a support), the winner's
+//! update, the mirrors into the other matrix, and the dispatch to one instruction set.
+
+use super::{Consts, DIVERGENCE_BOUND, Learner, Rule, StepCounts};
+use crate::simd::{Arch, F64x8, Scalar};
+#[cfg(target_arch = "x86_64")]
+use crate::simd::{Avx2, Avx2Token, Avx512, Avx512Token};
+use crate::support::{LineWindows, Support};
+
+/// What a step saw of one row or column.
+#[derive(Debug, Clone, Copy, Default)]
+struct LineUpdate {
+    /// The total change (accumulated per lane k mod 8 in ascending order, then summed as a
+    /// fixed tree, so the same on every instruction set and in both kernels).
+    change: f64,
+    /// Whether a weight left the sane bound.
+    bad: bool,
+    /// Mismatched weights (see [`Learner::set_watch`]) before and after, the winner not counted.
+    before: u32,
+    after: u32,
+    /// Whether a true pair reached `matched`.
+    crossed: bool,
+    /// The rate the winner's lane computed (td_i or od_j).
+    winner_rate: f64,
+}
+
+/// The loser rules of [`update_lines`], as const parameters.
+const DECAY: u8 = 0;
+const HEBBIAN: u8 = 1;
+const DELTA: u8 = 2;
+
+/// The watch levels of a block: a lane is fine when `lo <= w <= hi`; a true pair has
+/// `lo = matched`, any other `hi = wrong`.
+#[inline(always)]
+fn levels<V: F64x8>(truth: V::Mask, wrong: V, matched: V) -> (V, V) {
+    (V::select(truth, matched, V::splat(f64::NEG_INFINITY)), V::select(truth, V::splat(f64::INFINITY), wrong))
+}
+
+/// What a block of lanes adds to the counts of a [`LineUpdate`]: mismatched lanes of `count`
+/// before and after, and whether a true lane reached its lower level.
+#[inline(always)]
+fn tally<V: F64x8>(out: &mut LineUpdate, count: V::Mask, truth: V::Mask, lo: V, hi: V, old: V, new: V) {
+    let (lo_old, lo_new) = (lo.le(old), lo.le(new));
+    out.before += V::count(V::and_not(count, V::and(lo_old, old.le(hi))));
+    out.after += V::count(V::and_not(count, V::and(lo_new, new.le(hi))));
+    out.crossed |= V::count(V::and(truth, V::and_not(lo_new, lo_old))) > 0;
+}
+
+/// [`tally`] for the zero-skip regime, where losers only move down (their factor lies in
+/// [0, 1]): a lane's status can change only if it drops below its level (`wrong`, or `matched`
+/// for a true pair), which is rare, so the exact tally runs only for the blocks where some lane
+/// has its level between its new and its old weight (the others add as much before as after,
+/// which does not change the difference the counts are for). Two comparisons a block.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)] // the block's state, as for `tally`
+fn tally_falling<V: F64x8>(out: &mut LineUpdate, count: V::Mask, bits: u8, wrong: V, matched: V, old: V, new: V) {
+    let truth = V::from_bits(bits);
+    let level = V::select(truth, matched, wrong);
+    if V::any(V::and(count, V::and(new.le(level), level.le(old)))) {
+        let (lo, hi) = levels(truth, wrong, matched);
+        tally(out, count, truth, lo, hi, old, new);
+    }
+}
+
+/// The kernels of a step, chosen before it (see [`Learner::step`]): each line's window of this
+/// many blocks, the blocks the masks mark, or the whole lines (any rule).
+#[derive(Debug, Clone, Copy)]
+pub(super) enum Kernel {
+    Windowed(usize),
+    Marked(u64, u64),
+    Lines,
+}
+
+/// [`Kernel`] as const parameters, one copy of the step each; windows of B blocks are
+/// `WINDOWED + B - 1`.
+const MARKED: u8 = 1;
+const LINES: u8 = 2;
+const WINDOWED: u8 = 3;
+const _: () = assert!(crate::support::MAX_WINDOW_BLOCKS == 4, "one copy of the step per window width");
+
+/// The lane `k` alone.
+#[inline(always)]
+fn lane<V: F64x8>(k: usize) -> V::Mask {
+    V::and_not(V::first(k + 1), V::first(k))
+}
+
+/// The loser update of eq. 5 (self-decay and Hebbian): w (1 - c (1 - d)).
+#[inline(always)]
+fn decayed<V: F64x8>(old: V, c: V, d: V) -> V {
+    let one = V::splat(1.0);
+    old.mul(one.sub(c.mul(one.sub(d))))
+}
+
+/// One row or column in [`update_lines`]: where it is, how its losers move, and what its blocks
+/// have added up so far.
+struct Line<V: F64x8> {
+    v: *mut f64,
+    sums: *mut f64,
+    /// One byte of truth bits per block.
+    truth: *const u8,
+    n: usize,
+    winner: usize,
+    scale: V,
+    c: V,
+    delta: V,
+    wrong: V,
+    matched: V,
+    acc: V,
+    bad: V::Mask,
+    /// The winner's rate, in its lane (windowed blocks).
+    rate: V,
+    out: LineUpdate,
+}
+
+/// A line's place and rule for [`Line::new`].
+#[derive(Clone, Copy)]
+pub(super) struct LineAt {
+    v: *mut f64,
+    sums: *mut f64,
+    truth: *const u8,
+    n: usize,
+    winner: usize,
+}
+
+impl<V: F64x8> Line<V> {
+    /// A line at `at.v` with its sums at `at.sums`; [`Line::block`] needs both to be valid for
+    /// `n.next_multiple_of(8)` values and not to overlap, and `at.truth` for `n.div_ceil(8)`.
+    #[inline(always)]
+    fn new(at: LineAt, scale: f64, c: f64, delta: f64, (wrong, matched): (f64, f64)) -> Self {
+        let s = V::splat;
+        Line {
+            v: at.v,
+            sums: at.sums,
+            truth: at.truth,
+            n: at.n,
+            winner: at.winner,
+            scale: s(scale),
+            c: s(c),
+            delta: s(delta),
+            wrong: s(wrong),
+            matched: s(matched),
+            acc: s(0.0),
+            bad: V::first(0),
+            rate: s(0.0),
+            out: LineUpdate::default(),
+        }
+    }
+
+    /// The block of lanes `b..b + 8`.
+    ///
+    /// # Safety
+    /// As for [`Line::new`], and `b < n`.
+    #[inline(always)]
+    unsafe fn block<const RULE: u8, const FALLING: bool>(&mut self, b: usize) {
+        let one = V::splat(1.0);
+        let live = V::first(self.n - b);
+        // SAFETY: the block is within the n.next_multiple_of(8) values the caller guarantees.
+        let (old, s, bits) = unsafe { (V::load(self.v.add(b)), V::load(self.sums.add(b)), *self.truth.add(b / 8)) };
+        let has_winner = (b..b + 8).contains(&self.winner);
+        let mut d = if RULE == HEBBIAN { one } else { crate::simd::exp(old.sub(s).mul(self.scale)) };
+        let mut count = live;
+        if has_winner {
+            // The winner's own rate, for its update (eq. 3); 1 for the loop.
+            self.out.winner_rate = d.lane(self.winner - b);
+            let w = lane::<V>(self.winner - b);
+            d = V::select(w, one, d);
+            count = V::and_not(live, w);
+        }
+        let new = if RULE == DELTA { old.sub(self.c.mul(one.sub(d)).mul(self.delta)) } else { decayed(old, self.c, d) };
+        // SAFETY: as above.
+        unsafe { self.commit::<FALLING>(b, (old, s, new), live, count, bits) };
+    }
+
+    /// Stores a block's new weights and sums, adds its changes, checks the bound for the `live`
+    /// lanes and counts the mismatched lanes of `count` (`bits`: the true ones), exactly
+    /// (`FALLING` false) or with [`tally_falling`]'s quick check.
+    ///
+    /// # Safety
+    /// As for the block that calls it.
+    #[inline(always)]
+    unsafe fn commit<const FALLING: bool>(
+        &mut self,
+        b: usize,
+        (old, s, new): (V, V, V),
+        live: V::Mask,
+        count: V::Mask,
+        bits: u8,
+    ) {
+        let change = new.sub(old);
+        // SAFETY: as the caller guarantees.
+        unsafe {
+            new.store(self.v.add(b));
+            s.add(change).store(self.sums.add(b));
+        }
+        self.acc = self.acc.add(change);
+        self.bad = V::or(self.bad, V::and_not(live, new.abs().le(V::splat(DIVERGENCE_BOUND))));
+        if FALLING {
+            tally_falling(&mut self.out, count, bits, self.wrong, self.matched, old, new);
+        } else {
+            let truth = V::from_bits(bits);
+            let (lo, hi) = levels(truth, self.wrong, self.matched);
+            tally(&mut self.out, count, truth, lo, hi, old, new);
+        }
+    }
+
+    /// The self-decay block of lanes `b..b + 8` of a window, which need not start at a multiple
+    /// of 8 (see [`update_windowed`]), with the block's bits of the window's lanes: the
+    /// support's but the winner (`count`), the true pairs, and the winner. Lanes outside the
+    /// support (padding included) are zero and stay zero, so they need no mask.
+    ///
+    /// # Safety
+    /// As for [`Line::block`], with `b + 8` within the padded line.
+    #[inline(always)]
+    unsafe fn window_block(&mut self, b: usize, count: u8, truth: u8, winner: u8) {
+        // SAFETY: as the caller guarantees.
+        let (old, s, x) = unsafe { self.window_inputs(b) };
+        // SAFETY: as above.
+        unsafe { self.window_apply(b, (old, s, crate::simd::exp(x)), count, truth, winner) };
+    }
+
+    /// A window block's weights, sums and rate arguments (w - sum) / sigma^2.
+    ///
+    /// # Safety
+    /// As for [`Line::window_block`].
+    #[inline(always)]
+    unsafe fn window_inputs(&self, b: usize) -> (V, V, V) {
+        // SAFETY: the block is within the padded line.
+        let (old, s) = unsafe { (V::load(self.v.add(b)), V::load(self.sums.add(b))) };
+        (old, s, old.sub(s).mul(self.scale))
+    }
+
+    /// [`Line::window_block`] with the block's rates `d` computed.
+    ///
+    /// # Safety
+    /// As for [`Line::window_block`].
+    #[inline(always)]
+    unsafe fn window_apply(&mut self, b: usize, (old, s, d): (V, V, V), count: u8, truth: u8, winner: u8) {
+        let w = V::from_bits(winner);
+        self.rate = V::select(w, d, self.rate);
+        let new = decayed(old, self.c, V::select(w, V::splat(1.0), d));
+        // SAFETY: as the caller guarantees.
+        unsafe { self.commit::<true>(b, (old, s, new), V::first(8), V::from_bits(count), truth) };
+    }
+
+    /// [`Line::finish`] of a window starting at `start`: lane k of the accumulator holds the
+    /// indices congruent to `start + k` mod 8, so it is put back in index order before the sum.
+    #[inline(always)]
+    fn finish_window(mut self, start: usize) -> LineUpdate {
+        self.out.winner_rate = self.rate.lane(self.winner.wrapping_sub(start) % 8);
+        self.acc = self.acc.rotate(start % 8);
+        self.finish()
+    }
+
+    #[inline(always)]
+    fn finish(mut self) -> LineUpdate {
+        self.out.bad = V::count(self.bad) > 0;
+        self.out.change = self.acc.tree();
+        self.out
+    }
+}
+
+/// Moves the losers of a column and a row (in each, the lane `winner` keeps its weight: its rate
+/// is taken as 1) and adds each change to the matching sum, 8 lanes at a time, the two lines'
+/// blocks interleaved so that their independent work overlaps. `RULE`: DECAY
+/// w (1 - c (1 - d)), HEBBIAN the same with d = 1, DELTA w - c (1 - d) delta, with the rates
+/// d = exp((w - sum) * scale) computed in registers. The lanes past `n` of the last block are
+/// padding: zero weights with zero sums, which move by exactly +0 (so they stay zero and add
+/// nothing), and they are counted for nothing.
+///
+/// # Safety
+/// As for [`Line::new`], for both lines, which must not overlap each other.
+#[inline(always)]
+unsafe fn update_lines<V: F64x8, const RULE: u8>(mut a: Line<V>, mut b: Line<V>) -> (LineUpdate, LineUpdate) {
+    for k in (0..a.n.max(b.n)).step_by(8) {
+        // SAFETY: k < n for each line it is applied to.
+        unsafe {
+            if k < a.n {
+                a.block::<RULE, false>(k);
+            }
+            if k < b.n {
+                b.block::<RULE, false>(k);
+            }
+        }
+    }
+    (a.finish(), b.finish())
+}
+
+/// [`update_lines`] over only the blocks that `a_blocks` and `b_blocks` mark (bit k: lanes
+/// 8k..8k + 8), which must include every block holding a non-zero weight and the winner's: the
+/// others are zero losers, which stay exactly zero (see [`Learner::set_support`]).
+///
+/// # Safety
+/// As for [`update_lines`].
+#[inline(always)]
+unsafe fn update_marked<V: F64x8>(
+    mut a: Line<V>,
+    a_blocks: u64,
+    mut b: Line<V>,
+    b_blocks: u64,
+) -> (LineUpdate, LineUpdate) {
+    // Two plain loops (not one over both lines), so that each line's state stays in registers.
+    let (mut ma, mut mb) = (a_blocks, b_blocks);
+    while ma != 0 {
+        let k = ma.trailing_zeros() as usize * 8;
+        ma &= ma - 1;
+        // SAFETY: a marked block lies below n.
+        unsafe { a.block::<DECAY, true>(k) };
+    }
+    while mb != 0 {
+        let k = mb.trailing_zeros() as usize * 8;
+        mb &= mb - 1;
+        // SAFETY: as above.
+        unsafe { b.block::<DECAY, true>(k) };
+    }
+    (a.finish(), b.finish())
+}
+
+/// A line's window for [`update_windowed`]: where it starts, and the bits of its lanes (see
+/// [`Line::window_block`]).
+#[derive(Debug, Clone, Copy)]
+struct WindowAt {
+    start: usize,
+    /// Blocks of the window (1 to the kernel's B).
+    blocks: usize,
+    count: u32,
+    truth: u32,
+    winner: u32,
+}
+
+/// The self-decay step of [`update_lines`] over only the `B` blocks of each line's window
+/// (see [`crate::support::LineWindows`]), which hold every non-zero weight of the line: the
+/// others are zero losers, which stay exactly zero. Each lane's changes are summed in ascending
+/// index order as in [`update_lines`] (a skipped zero adds +0, which changes no sum), so both
+/// give the same bits.
+///
+/// # Safety
+/// As for [`update_lines`], and the windows inside the padded lines.
+#[inline(always)]
+unsafe fn update_windowed<V: F64x8, const B: usize>(
+    mut a: Line<V>,
+    aw: WindowAt,
+    mut b: Line<V>,
+    bw: WindowAt,
+) -> (LineUpdate, LineUpdate) {
+    for m in 0..B {
+        // SAFETY: as the caller guarantees.
+        unsafe { window_blocks(&mut a, &aw, &mut b, &bw, m) };
+    }
+    (a.finish_window(aw.start), b.finish_window(bw.start))
+}
+
+/// Block `m` of two lines' windows (see [`update_windowed`]). Every window has a first block;
+/// the others only where the line needs them. Where both lines have the block, their exps run
+/// in lockstep (`exp2`).
+///
+/// # Safety
+/// As for [`update_windowed`].
+#[inline(always)]
+unsafe fn window_blocks<V: F64x8>(a: &mut Line<V>, aw: &WindowAt, b: &mut Line<V>, bw: &WindowAt, m: usize) {
+    let byte = |x: u32| (x >> (8 * m)) as u8;
+    let (pa, pb) = (aw.start + 8 * m, bw.start + 8 * m);
+    let (ha, hb) = (m == 0 || m < aw.blocks, m == 0 || m < bw.blocks);
+    // SAFETY: as the caller guarantees.
+    unsafe {
+        if ha && hb {
+            let ((oa, sa, xa), (ob, sb, xb)) = (a.window_inputs(pa), b.window_inputs(pb));
+            let (da, db) = crate::simd::exp2(xa, xb);
+            a.window_apply(pa, (oa, sa, da), byte(aw.count), byte(aw.truth), byte(aw.winner));
+            b.window_apply(pb, (ob, sb, db), byte(bw.count), byte(bw.truth), byte(bw.winner));
+        } else if ha {
+            a.window_block(pa, byte(aw.count), byte(aw.truth), byte(aw.winner));
+        } else if hb {
+            b.window_block(pb, byte(bw.count), byte(bw.truth), byte(bw.winner));
+        }
+    }
+}
+
+/// Where a step at (i, j) reads and writes: its two lines (column j of W and row i, column i of
+/// Wt), both matrices with their column strides, and the winner's weight before the step.
+#[derive(Clone, Copy)]
+struct StepAt {
+    i: usize,
+    j: usize,
+    col_at: LineAt,
+    row_at: LineAt,
+    wp: *mut f64,
+    tp: *mut f64,
+    cs_w: usize,
+    cs_t: usize,
+    wij: f64,
+}
+
+/// What a step's mirrors copy into the other matrix: each line's window's support lanes, or the
+/// blocks the masks mark (the whole lines with `None`).
+#[derive(Clone, Copy)]
+enum Mirror {
+    Windows(crate::support::Window, crate::support::Window),
+    Blocks(Option<(u64, u64)>),
+}
+
+/// [`update_windowed`] for two steps' columns and rows at once, block by block, so that the two
+/// steps' blocks follow each other closely: each line's result is the same as alone.
+///
+/// # Safety
+/// As for [`update_windowed`], for each pair of lines.
+#[inline(always)]
+unsafe fn update_windowed_four<V: F64x8, const B: usize>(lines: [(Line<V>, WindowAt); 4]) -> [LineUpdate; 4] {
+    let [(mut a, aw), (mut b, bw), (mut c, cw), (mut d, dw)] = lines;
+    for m in 0..B {
+        let has = |w: &WindowAt| m == 0 || m < w.blocks;
+        // SAFETY: as the caller guarantees.
+        unsafe {
+            if has(&aw) && has(&bw) && has(&cw) && has(&dw) {
+                // All four inputs, then all four exps, then the updates: the two steps' chains
+                // as close together as they go. (No closure touches a vector here: out of line, a
+                // closure would lack the kernel's target features.)
+                let (pa, pb, pc, pd) = (aw.start + 8 * m, bw.start + 8 * m, cw.start + 8 * m, dw.start + 8 * m);
+                let (ia, ib) = (a.window_inputs(pa), b.window_inputs(pb));
+                let (ic, id) = (c.window_inputs(pc), d.window_inputs(pd));
+                let (ea, eb) = crate::simd::exp2(ia.2, ib.2);
+                let (ec, ed) = crate::simd::exp2(ic.2, id.2);
+                let byte = |bits: u32| (bits >> (8 * m)) as u8;
+                a.window_apply(pa, (ia.0, ia.1, ea), byte(aw.count), byte(aw.truth), byte(aw.winner));
+                b.window_apply(pb, (ib.0, ib.1, eb), byte(bw.count), byte(bw.truth), byte(bw.winner));
+                c.window_apply(pc, (ic.0, ic.1, ec), byte(cw.count), byte(cw.truth), byte(cw.winner));
+                d.window_apply(pd, (id.0, id.1, ed), byte(dw.count), byte(dw.truth), byte(dw.winner));
+            } else {
+                window_blocks(&mut a, &aw, &mut b, &bw, m);
+                window_blocks(&mut c, &cw, &mut d, &dw, m);
+            }
+        }
+    }
+    [a.finish_window(aw.start), b.finish_window(bw.start), c.finish_window(cw.start), d.finish_window(dw.start)]
+}
+
+/// Copies lanes `0..n` of `src` to `dst + k * stride`, only within the blocks of 8 that
+/// `blocks` marks (all of them when `None`).
+///
+/// # Safety
+/// `src` valid for reading `n` values, `dst + k * stride` for writing for every `k < n`.
+#[inline(always)]
+unsafe fn copy_strided(src: *const f64, n: usize, blocks: Option<u64>, dst: *mut f64, stride: usize) {
+    match blocks {
+        // SAFETY: the lanes 0..n, as the caller guarantees.
+        None => unsafe { copy_range(src, 0..n, dst, stride) },
+        Some(mut m) => {
+            while m != 0 {
+                let b = m.trailing_zeros() as usize * 8;
+                m &= m - 1;
+                // SAFETY: lanes of 0..n, as the caller guarantees.
+                unsafe { copy_range(src, b..n.min(b + 8), dst, stride) };
+            }
+        }
+    }
+}
+
+/// Copies lane `k` of `src` to `dst + k * stride` for every `k` of `lanes`.
+///
+/// # Safety
+/// As for [`copy_strided`], at every `k` of `lanes`.
+#[inline(always)]
+unsafe fn copy_range(src: *const f64, lanes: std::ops::Range<usize>, dst: *mut f64, stride: usize) {
+    for k in lanes {
+        // SAFETY: as the caller guarantees.
+        unsafe { *dst.add(k * stride) = *src.add(k) };
+    }
+}
+
+/// Copies lane `e` of `src` to `dst + e * stride` for each set bit `e` of `bits`.
+///
+/// # Safety
+/// `src` valid for reading, and `dst + e * stride` for writing, at every such `e`.
+#[inline(always)]
+unsafe fn copy_lanes(src: *const f64, mut bits: u32, dst: *mut f64, stride: usize) {
+    while bits != 0 {
+        let e = bits.trailing_zeros() as usize;
+        bits &= bits - 1;
+        // SAFETY: as the caller guarantees.
+        unsafe { *dst.add(e * stride) = *src.add(e) };
+    }
+}
+
+/// The kernels' entry points on one instruction set, a step's and a pair's: compiled with its
+/// target features, and callable only with its token (the proof that the processor runs them).
+#[cfg(target_arch = "x86_64")]
+macro_rules! entry_points {
+    ($step:ident, $pair:ident, $v:ty, $token:ty, $features:literal) => {
+        #[target_feature(enable = $features)]
+        #[inline(never)]
+        fn $step<const K: u8>(&mut self, _: $token, i: usize, j: usize, kernel: Kernel) {
+            self.step_lanes::<$v, K>(i, j, kernel)
+        }
+
+        #[target_feature(enable = $features)]
+        #[inline(never)]
+        fn $pair<const B: usize>(_: $token, a: &mut Learner, ea: (usize, usize), b: &mut Learner, eb: (usize, usize)) {
+            Self::pair_lanes::<$v, B>(a, ea, b, eb)
+        }
+    };
+}
+
+impl Learner {
+    /// [`Learner::step`] with its kernel chosen.
+    #[inline(always)]
+    pub(super) fn step_with(&mut self, i: usize, j: usize, kernel: Kernel) {
+        // Each kernel on each instruction set is its own function: one function holding them all
+        // spilled most of its registers.
+        macro_rules! on {
+            ($f:ident $(, $t:ident)?) => {
+                match kernel {
+                    Kernel::Windowed(1) => self.$f::<WINDOWED>($($t,)? i, j, kernel),
+                    Kernel::Windowed(2) => self.$f::<{ WINDOWED + 1 }>($($t,)? i, j, kernel),
+                    Kernel::Windowed(3) => self.$f::<{ WINDOWED + 2 }>($($t,)? i, j, kernel),
+                    Kernel::Windowed(_) => self.$f::<{ WINDOWED + 3 }>($($t,)? i, j, kernel),
+                    Kernel::Marked(..) => self.$f::<MARKED>($($t,)? i, j, kernel),
+                    Kernel::Lines => self.$f::<LINES>($($t,)? i, j, kernel),
+                }
+            };
+        }
+        match self.arch {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: the token `t` exists only where this processor runs AVX-512F and POPCNT.
+            Arch::Avx512(t) => unsafe { on!(step_avx512, t) },
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: the token `t` exists only where this processor runs AVX2 and POPCNT.
+            Arch::Avx2(t) => unsafe { on!(step_avx2, t) },
+            Arch::Scalar => on!(step_generic),
+        }
+    }
+
+    /// [`Learner::step_pair`] with both kernels chosen.
+    pub(super) fn pair_with(
+        a: &mut Learner,
+        ea: (usize, usize),
+        ka: Kernel,
+        b: &mut Learner,
+        eb: (usize, usize),
+        kb: Kernel,
+    ) {
+        let blocks = match (ka, kb) {
+            (Kernel::Windowed(x), Kernel::Windowed(y)) if x == y && a.arch == b.arch => x,
+            _ => {
+                a.step_with(ea.0, ea.1, ka);
+                b.step_with(eb.0, eb.1, kb);
+                return;
+            }
+        };
+        macro_rules! on {
+            ($f:ident $(, $t:ident)?) => {
+                match blocks {
+                    1 => Self::$f::<1>($($t,)? a, ea, b, eb),
+                    2 => Self::$f::<2>($($t,)? a, ea, b, eb),
+                    3 => Self::$f::<3>($($t,)? a, ea, b, eb),
+                    _ => Self::$f::<4>($($t,)? a, ea, b, eb),
+                }
+            };
+        }
+        match a.arch {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: the token `t` exists only where this processor runs AVX-512F and POPCNT.
+            Arch::Avx512(t) => unsafe { on!(pair_avx512, t) },
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: the token `t` exists only where this processor runs AVX2 and POPCNT.
+            Arch::Avx2(t) => unsafe { on!(pair_avx2, t) },
+            Arch::Scalar => on!(pair_generic),
+        }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    entry_points!(step_avx512, pair_avx512, Avx512, Avx512Token, "avx512f,popcnt");
+    #[cfg(target_arch = "x86_64")]
+    entry_points!(step_avx2, pair_avx2, Avx2, Avx2Token, "avx2,popcnt");
+
+    #[inline(never)]
+    fn pair_generic<const B: usize>(a: &mut Learner, ea: (usize, usize), b: &mut Learner, eb: (usize, usize)) {
+        Self::pair_lanes::<Scalar, B>(a, ea, b, eb)
+    }
+
+    /// [`Learner::step_pair`] where both steps take windows of `B` blocks (checked by the caller).
+    #[inline(always)]
+    fn pair_lanes<V: F64x8, const B: usize>(
+        a: &mut Learner,
+        (i, j): (usize, usize),
+        b: &mut Learner,
+        (k, l): (usize, usize),
+    ) {
+        let (ata, atb) = (a.step_at(i, j), b.step_at(k, l));
+        fn windows(x: &Learner) -> &LineWindows {
+            x.support.as_deref().and_then(Support::windows).expect("windowed kernel")
+        }
+        let (wa, wb) = (windows(a), windows(b));
+        let (ma, mb) = (Mirror::Windows(wa.col[j], wa.row[i]), Mirror::Windows(wb.col[l], wb.row[k]));
+        let (ca, ra) = a.window_lines::<V>(&ata, wa);
+        let (cb, rb) = b.window_lines::<V>(&atb, wb);
+        // SAFETY: as for the windowed kernel of `step_lanes`, for each learner.
+        let [ca, ra, cb, rb] = unsafe { update_windowed_four::<V, B>([ca, ra, cb, rb]) };
+        let da = a.p.eta * (ca.winner_rate * ra.winner_rate - ata.wij);
+        let db = b.p.eta * (cb.winner_rate * rb.winner_rate - atb.wij);
+        a.finish_step(ata, (ca, ra), da, ma);
+        b.finish_step(atb, (cb, rb), db, mb);
+    }
+
+    /// Which kernel the step at (i, j) takes (see [`Kernel`]).
+    #[inline(always)]
+    pub(super) fn kernel(&mut self, i: usize, j: usize) -> Kernel {
+        if self.windowed != 0 {
+            if let Some(s) = &self.support
+                && s.contains(i, j)
+            {
+                return Kernel::Windowed(self.windowed as usize);
+            }
+            self.within_support = false;
+            self.refresh_windowed();
+        }
+        if !self.skips_zeros() {
+            return Kernel::Lines;
+        }
+        // (A support without windows only needs its `within_support` kept.)
+        if self.uses_support() && !self.support.as_deref().expect("uses_support").contains(i, j) {
+            self.within_support = false;
+        }
+        // The blocks that may hold a non-zero weight, the winner's included.
+        Kernel::Marked(self.col_blocks[j] | 1 << (i / 8), self.row_blocks[i] | 1 << (j / 8))
+    }
+
+    #[inline(never)]
+    fn step_generic<const K: u8>(&mut self, i: usize, j: usize, kernel: Kernel) {
+        self.step_lanes::<Scalar, K>(i, j, kernel)
+    }
+
+    /// Where a step at (i, j) reads and writes (see [`StepAt`]).
+    #[inline(always)]
+    fn step_at(&mut self, i: usize, j: usize) -> StepAt {
+        let (nt, no) = (self.nt(), self.no());
+        // Checked in `step` and `step_pair`; again here, as the unsafe code below relies on it.
+        assert!(i < nt && j < no);
+        let (cs_w, cs_t) = (self.w.col_stride() as usize, self.wt.col_stride() as usize);
+        let (ntb, nob) = (nt.div_ceil(8), no.div_ceil(8));
+        // Fixed at construction (`padded_zeros`, `new`, `Watch`); checked in debug builds.
+        debug_assert!(cs_w >= 8 * ntb && cs_t >= 8 * nob, "faer columns padded to whole 8-lane blocks");
+        debug_assert!(self.rows.len() >= 8 * ntb && self.cols.len() >= 8 * nob, "sums padded to whole blocks");
+        debug_assert!(self.watch.col.len() >= no * ntb && self.watch.row.len() >= nt * nob, "a truth byte per block");
+        let (wp, tp) = (self.w.as_ptr_mut(), self.wt.as_ptr_mut());
+        // SAFETY: column j of W and column i of Wt hold whole blocks (i < nt, j < no, and the
+        // padding above); they are in two distinct allocations, apart from the sums.
+        let (col, row) = unsafe { (wp.add(j * cs_w), tp.add(i * cs_t)) };
+        let (rows, cols) = (self.rows.as_mut_ptr(), self.cols.as_mut_ptr());
+        let (ct, rt) = (self.watch.col.as_ptr(), self.watch.row.as_ptr());
+        // SAFETY: j < no and i < nt (asserted above), and the truth holds ntb bytes a column and
+        // nob a row (`Watch`), so both offsets lie within their arrays.
+        let (col_truth, row_truth) = unsafe { (ct.add(j * ntb), rt.add(i * nob)) };
+        StepAt {
+            i,
+            j,
+            col_at: LineAt { v: col, sums: rows, truth: col_truth, n: nt, winner: i },
+            row_at: LineAt { v: row, sums: cols, truth: row_truth, n: no, winner: j },
+            wp,
+            tp,
+            cs_w,
+            cs_t,
+            // SAFETY: i < nt.
+            wij: unsafe { *col.add(i) },
+        }
+    }
+
+    /// The self-decay lines of a windowed step at `at`, with their windows (see
+    /// [`update_windowed`]): a line's window, its lanes' bits, and its winner (inside the window).
+    #[inline(always)]
+    fn window_lines<V: F64x8>(&self, at: &StepAt, w: &LineWindows) -> ((Line<V>, WindowAt), (Line<V>, WindowAt)) {
+        let on = self.watch.set as u32;
+        let window = |w: &crate::support::Window, winner: usize| {
+            let (start, blocks) = (w.start as usize, w.blocks as usize);
+            let bit = 1u32 << (winner - start);
+            WindowAt { start, blocks, count: w.bits & !bit, truth: w.truth * on, winner: bit }
+        };
+        let Consts { ist, iso, ct, co, .. } = self.k;
+        let levels = (self.watch.wrong, self.watch.matched);
+        (
+            (Line::new(at.col_at, ist, ct, 0.0, levels), window(&w.col[at.j], at.i)),
+            (Line::new(at.row_at, iso, co, 0.0, levels), window(&w.row[at.i], at.j)),
+        )
+    }
+
+    /// The step, written once over 8-lane vectors: the same IEEE operations in the same order on
+    /// every instruction set. Whole blocks of 8 are read past the end of a row or column: faer
+    /// pads every column to a multiple of 8, and the sums are padded too.
+    #[inline(always)]
+    fn step_lanes<V: F64x8, const K: u8>(&mut self, i: usize, j: usize, kernel: Kernel) {
+        let at = self.step_at(i, j);
+        // K says which kernel this copy of the step holds; `kernel` carries its data.
+        let marked = match (K, kernel) {
+            (MARKED, Kernel::Marked(cb, rb)) => Some((cb, rb)),
+            (LINES, Kernel::Lines) => None,
+            (WINDOWED.., Kernel::Windowed(b)) if b == (K - WINDOWED + 1) as usize => None,
+            _ => unreachable!("the kernel of step_lanes::<K> is K"),
+        };
+        let windows = if K >= WINDOWED { self.support.as_deref().and_then(Support::windows) } else { None };
+        // Losers (eq. 5) of column j (k != i) and of row i (l != j), their rates computed block by
+        // block in registers. Self-decay and Hebbian losers do not depend on the winner's delta,
+        // so the winner's own rates come out of the same pass; winner-delta needs them first.
+        // Only the whole-lines copy (K = LINES) serves other rules than self-decay.
+        let rule = if K == LINES { self.p.rule } else { Rule::SelfDecay };
+        let (c, r, delta) = match rule {
+            Rule::SelfDecay | Rule::Hebbian => {
+                let (c, r) = self.decay_lines::<V, K>(&at, rule, marked, windows);
+                (c, r, self.p.eta * (c.winner_rate * r.winner_rate - at.wij))
+            }
+            Rule::WinnerDelta => self.winner_delta_lines::<V>(&at),
+        };
+        let mirror = match windows {
+            Some(w) => Mirror::Windows(w.col[j], w.row[i]),
+            None => Mirror::Blocks(marked),
+        };
+        self.finish_step(at, (c, r), delta, mirror);
+    }
+
+    /// The column and the row of the step at `at` as [`Line`]s whose losers move by `delta` (0
+    /// but under winner-delta) with the rates' scales 1 / sigma^2 (eq. 4:
+    /// td_k = exp(-(R_k - W[k,j]) / sigma_t^2), od_l = exp(-(C_l - W[i,l]) / sigma_o^2)) and the
+    /// losers' factors `(ct, co)`.
+    #[inline(always)]
+    fn lines<V: F64x8>(&self, at: &StepAt, (ct, co): (f64, f64), delta: f64) -> (Line<V>, Line<V>) {
+        let levels = (self.watch.wrong, self.watch.matched);
+        (Line::new(at.col_at, self.k.ist, ct, delta, levels), Line::new(at.row_at, self.k.iso, co, delta, levels))
+    }
+
+    /// The losers of a self-decay or Hebbian step at `at`, on the kernel of this copy of the
+    /// step (`K`): Hebbian lines, the support's windows, the marked blocks, or whole lines.
+    #[inline(always)]
+    fn decay_lines<V: F64x8, const K: u8>(
+        &self,
+        at: &StepAt,
+        rule: Rule,
+        marked: Option<(u64, u64)>,
+        windows: Option<&LineWindows>,
+    ) -> (LineUpdate, LineUpdate) {
+        let factors = (self.k.ct, self.k.co);
+        // (Only one of these arms is reachable in each copy of the step.)
+        match (rule, windows) {
+            (Rule::Hebbian, _) => {
+                let (cl, rl) = self.lines::<V>(at, factors, 0.0);
+                // SAFETY: column j of W and rows hold ntp values, row i of Wt and cols nop values
+                // (`step_at`); the column is not the row (different matrices), and neither
+                // overlaps the sums; the truth bytes were checked in `step_at`.
+                unsafe { update_lines::<V, HEBBIAN>(cl, rl) }
+            }
+            (_, Some(w)) => {
+                let ((cl, ca), (rl, ra)) = self.window_lines::<V>(at, w);
+                // SAFETY: as for the Hebbian lines; the windows lie inside the padded lines and
+                // hold every non-zero weight of theirs (`Support`, and `uses_support`).
+                unsafe {
+                    match K - WINDOWED {
+                        0 => update_windowed::<V, 1>(cl, ca, rl, ra),
+                        1 => update_windowed::<V, 2>(cl, ca, rl, ra),
+                        2 => update_windowed::<V, 3>(cl, ca, rl, ra),
+                        _ => update_windowed::<V, 4>(cl, ca, rl, ra),
+                    }
+                }
+            }
+            (_, None) if let Some((cb, rb)) = marked => {
+                let (cl, rl) = self.lines::<V>(at, factors, 0.0);
+                // SAFETY: as for the Hebbian lines; the marked blocks hold every non-zero weight
+                // (`Learner::kernel` chose them from the block marks).
+                unsafe { update_marked::<V>(cl, cb, rl, rb) }
+            }
+            (_, None) => {
+                let (cl, rl) = self.lines::<V>(at, factors, 0.0);
+                // SAFETY: as for the Hebbian lines.
+                unsafe { update_lines::<V, DECAY>(cl, rl) }
+            }
+        }
+    }
+
+    /// The losers of a winner-delta step at `at` and the winner's delta, which they need first.
+    #[inline(always)]
+    fn winner_delta_lines<V: F64x8>(&self, at: &StepAt) -> (LineUpdate, LineUpdate, f64) {
+        let (p, wij) = (self.p, at.wij);
+        let tdi = crate::fastexp::exp((wij - self.rows[at.i]) * self.k.ist);
+        let odj = crate::fastexp::exp((wij - self.cols[at.j]) * self.k.iso);
+        let delta = p.eta * (tdi * odj - wij);
+        let (cl, rl) = self.lines::<V>(at, (p.eta_t, p.eta_o), delta);
+        // SAFETY: as for the Hebbian lines of `decay_lines`.
+        let (c, r) = unsafe { update_lines::<V, DELTA>(cl, rl) };
+        (c, r, delta)
+    }
+
+    /// The rest of a step after its lines: the winner's own update by `delta`, the step's counts
+    /// (the lines did not count the winner), the mirrors of what changed, the sums, the block
+    /// marks and the divergence check.
+    #[inline(always)]
+    fn finish_step(&mut self, at: StepAt, (c, r): (LineUpdate, LineUpdate), delta: f64, mirror: Mirror) {
+        let StepAt { i, j, wij, wp, tp, cs_w, cs_t, .. } = at;
+        let (col, row, nt, no) = (at.col_at.v, at.row_at.v, at.col_at.n, at.row_at.n);
+        let new = wij + delta;
+        let bad = c.bad | r.bad | !(new.abs() <= DIVERGENCE_BOUND);
+        // The lines did not count the winner; it is counted here, at its own update.
+        let is_true = self.watch.is_true(i, j);
+        let mism = |w: f64| self.watch.mismatched(is_true, w) as u32;
+        self.last = Some(StepCounts {
+            i,
+            j,
+            before: c.before + r.before + mism(wij),
+            after: c.after + r.after + mism(new),
+            crossed: c.crossed | r.crossed | (is_true && new >= self.watch.matched && !(wij >= self.watch.matched)),
+        });
+        // SAFETY: i < nt, j < no; then the mirrors stay within W (nt x no) and Wt (no x nt).
+        unsafe {
+            *col.add(i) = new;
+            *row.add(j) = new;
+            // The mirrors of what the step may have changed: column j into row j of Wt, and row
+            // i into row i of W.
+            match mirror {
+                // Only the support's lanes of the two windows can have changed; the winner's
+                // two copies are stored above.
+                Mirror::Windows(cw, rw) => {
+                    let (cs, rs) = (cw.start as usize, rw.start as usize);
+                    copy_lanes(col.add(cs), cw.bits & !(1 << (i - cs)), tp.add(cs * cs_t + j), cs_t);
+                    copy_lanes(row.add(rs), rw.bits & !(1 << (j - rs)), wp.add(rs * cs_w + i), cs_w);
+                }
+                Mirror::Blocks(marked) => {
+                    copy_strided(col, nt, marked.map(|m| m.0), tp.add(j), cs_t);
+                    copy_strided(row, no, marked.map(|m| m.1), wp.add(i), cs_w);
+                }
+            }
+        }
+        self.cols[j] += c.change + delta;
+        self.rows[i] += r.change + delta;
+        if self.col_blocks.len() == no {
+            // The winner may have become non-zero.
+            self.col_blocks[j] |= 1 << (i / 8);
+            self.row_blocks[i] |= 1 << (j / 8);
+        }
+        if bad {
+            self.sane = false;
+        }
+        self.after_update();
+    }
+}

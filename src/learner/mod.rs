@@ -1,0 +1,644 @@
+//! The cross-anchoring Hebbian learner (§4, eq. 1-5): dense weights on faer matrices and one
+//! learning step per event. The step only touches row `i` and column `j`, so it costs
+//! O(N_t + N_o); row and column sums are kept incrementally and re-summed exactly at a fixed
+//! interval. The step runs 8 lanes at a time on [`crate::simd`], the same bits on every
+//! instruction set, skips zero losers where that is exact (marked blocks, or each line's window
+//! of a [`Support`]), and counts the matching error's mismatched weights as it updates them.
+//! [`Learner::step_pair`] steps two learners at once, so that their independent steps overlap.
+//! This file holds the rule and the learner's state; the step's kernels are in `kernel.rs`.
+
+#![warn(clippy::undocumented_unsafe_blocks, clippy::missing_safety_doc)]
+
+mod kernel;
+
+use crate::body::Truth;
+use crate::error::{Error, Result};
+use crate::simd::Arch;
+use crate::support::Support;
+use faer::Mat;
+use rand::{Rng, RngExt};
+use std::sync::Arc;
+
+/// Which reading of eq. 5 updates the losers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Rule {
+    /// Losers decay by their own Hebbian term: w <- w (1 - eta eta_t (1 - td)).
+    SelfDecay,
+    /// The literal reading: w <- w - eta_t (1 - td) delta, with the winner's delta. Can diverge.
+    WinnerDelta,
+    /// Anchoring rates fixed at 1 (sigma -> infinity): plain Hebbian learning, the baseline.
+    Hebbian,
+}
+
+impl Rule {
+    pub const ALL: [Rule; 3] = [Rule::SelfDecay, Rule::WinnerDelta, Rule::Hebbian];
+    pub fn name(self) -> &'static str {
+        match self {
+            Rule::SelfDecay => "self-decay",
+            Rule::WinnerDelta => "winner-delta",
+            Rule::Hebbian => "hebbian",
+        }
+    }
+}
+
+/// What a trial with a touch but no detected occlusion does.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum NoOcclusion {
+    /// No update.
+    Skip,
+    /// Every weight of the touch's row moves by -eta w.
+    Decay,
+}
+
+impl NoOcclusion {
+    pub fn name(self) -> &'static str {
+        match self {
+            NoOcclusion::Skip => "skip",
+            NoOcclusion::Decay => "decay",
+        }
+    }
+}
+
+/// The initial weights.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Init {
+    Zero,
+    /// Independent uniform weights in [0, scale), from the run's own init stream.
+    Uniform(f64),
+}
+
+impl Init {
+    pub fn label(self) -> String {
+        match self {
+            Init::Zero => "zero".into(),
+            Init::Uniform(s) => format!("uniform:{s}"),
+        }
+    }
+}
+
+macro_rules! parse_enum {
+    ($ty:ty, $key:literal, $($name:literal => $v:expr),+) => {
+        impl std::str::FromStr for $ty {
+            type Err = Error;
+            fn from_str(s: &str) -> Result<Self> {
+                match s {
+                    $($name => Ok($v),)+
+                    _ => Err(Error::config($key, format!(
+                        "unknown value {s:?}; expected one of: {}", [$($name),+].join(", ")))),
+                }
+            }
+        }
+    };
+}
+parse_enum!(Rule, "learner.rule", "self-decay" => Rule::SelfDecay, "winner-delta" => Rule::WinnerDelta, "hebbian" => Rule::Hebbian);
+parse_enum!(NoOcclusion, "learner.no_occlusion", "skip" => NoOcclusion::Skip, "decay" => NoOcclusion::Decay);
+
+impl std::str::FromStr for Init {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        let bad = || {
+            Error::config(
+                "learner.init",
+                format!("expected \"zero\" or \"uniform:SCALE\" with 0 < SCALE <= 1, got {s:?}"),
+            )
+        };
+        if s == "zero" {
+            return Ok(Init::Zero);
+        }
+        let scale: f64 = s.strip_prefix("uniform:").ok_or_else(bad)?.parse().map_err(|_| bad())?;
+        if !(scale > 0.0 && scale <= 1.0) {
+            return Err(bad());
+        }
+        Ok(Init::Uniform(scale))
+    }
+}
+
+/// Validated learner parameters.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LearnerParams {
+    pub rule: Rule,
+    pub eta: f64,
+    pub eta_t: f64,
+    pub eta_o: f64,
+    pub sigma_t: f64,
+    pub sigma_o: f64,
+    pub no_occlusion: NoOcclusion,
+    pub init: Init,
+}
+
+impl Default for LearnerParams {
+    /// The paper's §5.1 values: eta = 0.1, eta_t = eta_o = 0.5, sigma = 1.0.
+    fn default() -> Self {
+        Self {
+            rule: Rule::SelfDecay,
+            eta: 0.1,
+            eta_t: 0.5,
+            eta_o: 0.5,
+            sigma_t: 1.0,
+            sigma_o: 1.0,
+            no_occlusion: NoOcclusion::Skip,
+            init: Init::Zero,
+        }
+    }
+}
+
+impl LearnerParams {
+    /// Checks every value's range; the error names the key.
+    pub fn validate(self) -> Result<Self> {
+        let positive = |key: &str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(Error::config(key, format!("must be a finite number > 0 (got {v})")))
+            }
+        };
+        let nonneg = |key: &str, v: f64| {
+            if v.is_finite() && v >= 0.0 {
+                Ok(())
+            } else {
+                Err(Error::config(key, format!("must be a finite number >= 0 (got {v})")))
+            }
+        };
+        positive("learner.eta", self.eta)?;
+        if self.eta > 1.0 {
+            return Err(Error::config(
+                "learner.eta",
+                format!("must be <= 1 (got {}); eq. 3 overshoots beyond", self.eta),
+            ));
+        }
+        nonneg("learner.eta_t", self.eta_t)?;
+        nonneg("learner.eta_o", self.eta_o)?;
+        positive("learner.sigma_t", self.sigma_t)?;
+        positive("learner.sigma_o", self.sigma_o)?;
+        Ok(self)
+    }
+}
+
+/// Weights outside [-BOUND, BOUND] (or non-finite) mean the run diverged.
+pub const DIVERGENCE_BOUND: f64 = 1e6;
+
+/// Steps between exact re-summations of the row and column sums.
+pub const RESUM_INTERVAL: u32 = 1024;
+
+/// How many weights of the last step's row and column (each weight once) were mismatched in
+/// the sense of [`Learner::set_watch`] before and after the step, among those it visited (the
+/// others did not change), and whether a true pair reached `matched`: a metric such as the
+/// matching error is kept from these without reading the weights again.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct StepCounts {
+    pub i: usize,
+    pub j: usize,
+    pub before: u32,
+    pub after: u32,
+    pub crossed: bool,
+}
+
+impl StepCounts {
+    /// The change of the mismatched count.
+    pub fn change(&self) -> i64 {
+        self.after as i64 - self.before as i64
+    }
+}
+
+impl Clone for Learner {
+    fn clone(&self) -> Self {
+        let copy = |m: &Mat<f64>| {
+            let mut c = padded_zeros(m.nrows(), m.ncols());
+            c.copy_from(m);
+            c
+        };
+        Self {
+            w: copy(&self.w),
+            wt: copy(&self.wt),
+            rows: self.rows.clone(),
+            cols: self.cols.clone(),
+            watch: self.watch.clone(),
+            support: self.support.clone(),
+            col_blocks: self.col_blocks.clone(),
+            row_blocks: self.row_blocks.clone(),
+            ..*self
+        }
+    }
+}
+
+/// A zero matrix whose column padding (faer pads columns to whole 64-byte lines) is zero too:
+/// the step reads whole 8-lane blocks, and zeros keep the padding lanes' exp arguments at 0.
+fn padded_zeros(nrows: usize, ncols: usize) -> Mat<f64> {
+    let mut m = Mat::<f64>::zeros(nrows, ncols);
+    let stride = m.col_stride() as usize;
+    assert!(stride >= nrows.next_multiple_of(8), "faer pads columns to whole 8-lane blocks");
+    let p = m.as_ptr_mut();
+    for c in 0..ncols {
+        for k in nrows..nrows.next_multiple_of(8) {
+            // SAFETY: within column c's padded storage (stride >= the padded length).
+            unsafe { *p.add(c * stride + k) = 0.0 };
+        }
+    }
+    m
+}
+
+/// The levels of [`Learner::set_watch`] and the truth bits of every line, one byte per block of
+/// 8: column j's at `col[j * nt.div_ceil(8)..]`, row i's at `row[i * no.div_ceil(8)..]`.
+#[derive(Debug, Clone)]
+struct Watch {
+    wrong: f64,
+    matched: f64,
+    /// Whether levels were set (else only non-finite weights count).
+    set: bool,
+    /// Blocks of a column.
+    ntb: usize,
+    /// The truth's bits (see [`Truth`]): shared, so a run's watch costs no copy.
+    col: Arc<[u8]>,
+    row: Arc<[u8]>,
+}
+
+impl Watch {
+    /// No levels: only non-finite weights count.
+    fn none(nt: usize, no: usize) -> Self {
+        let (ntb, nob) = (nt.div_ceil(8), no.div_ceil(8));
+        Watch {
+            wrong: f64::INFINITY,
+            matched: f64::INFINITY,
+            set: false,
+            ntb,
+            col: vec![0; no * ntb].into(),
+            row: vec![0; nt * nob].into(),
+        }
+    }
+
+    fn new(wrong: f64, matched: f64, truth: &Truth) -> Self {
+        let (col, row) = truth.line_bits();
+        Watch { wrong, matched, set: true, ntb: truth.nt.div_ceil(8), col, row }
+    }
+
+    fn is_true(&self, i: usize, j: usize) -> bool {
+        self.col[j * self.ntb + i / 8] >> (i % 8) & 1 == 1
+    }
+
+    /// Whether `w` is mismatched at a pair of this truth.
+    fn mismatched(&self, is_true: bool, w: f64) -> bool {
+        if is_true { !(w >= self.matched) } else { !(w <= self.wrong) }
+    }
+}
+
+/// Whether a network has per-line block masks: at most 64 blocks of 8 a line.
+fn masks_fit(nt: usize, no: usize) -> bool {
+    nt <= 512 && no <= 512
+}
+
+/// What every step uses of the parameters, computed once (the same operations as in the step,
+/// so the same bits).
+#[derive(Debug, Clone, Copy)]
+struct Consts {
+    /// 1 / sigma_t^2 and 1 / sigma_o^2.
+    ist: f64,
+    iso: f64,
+    /// eta eta_t and eta eta_o.
+    ct: f64,
+    co: f64,
+    /// Whether zero losers stay exactly zero (see [`Learner::skips_zeros`]).
+    zeros_stay: bool,
+}
+
+impl Consts {
+    fn new(p: &LearnerParams, nt: usize, no: usize) -> Self {
+        let (ct, co) = (p.eta * p.eta_t, p.eta * p.eta_o);
+        Consts {
+            ist: 1.0 / (p.sigma_t * p.sigma_t),
+            iso: 1.0 / (p.sigma_o * p.sigma_o),
+            ct,
+            co,
+            zeros_stay: masks_fit(nt, no) && p.rule == Rule::SelfDecay && ct <= 1.0 && co <= 1.0,
+        }
+    }
+}
+
+/// The learner's state: W (N_t x N_o, column-major, so column j is contiguous) and its transpose
+/// Wt (so row i is contiguous), and the row and column sums (padded to whole 8-lane blocks).
+///
+/// The padding of W's and Wt's columns and of the sums is zero, and every step keeps it so
+/// (a padding lane has weight 0 and rate exp(0) = 1, so it moves by exactly +0); `Clone` is
+/// written out because faer's need not copy the padding.
+#[derive(Debug)]
+pub struct Learner {
+    p: LearnerParams,
+    k: Consts,
+    w: Mat<f64>,
+    wt: Mat<f64>,
+    rows: Vec<f64>,
+    cols: Vec<f64>,
+    since_resum: u32,
+    steps: u64,
+    sane: bool,
+    watch: Watch,
+    last: Option<StepCounts>,
+    /// See [`Learner::set_support`].
+    support: Option<Arc<Support>>,
+    /// Whether every non-zero weight lies in the support: true from zero weights until a step
+    /// at a pair outside it.
+    within_support: bool,
+    /// See [`Learner::skips_zeros`].
+    zero_skip: bool,
+    /// The blocks of the support's windows while the steps use them, else 0 (see
+    /// [`Learner::uses_support`]): the step's kernel choice in one byte.
+    windowed: u8,
+    /// The instruction set of the kernels, with its proof (see [`crate::fastexp::isa`]).
+    arch: Arch,
+    /// Bit b of `col_blocks[j]` (`row_blocks[i]`): block b of column j (row i) may hold a
+    /// non-zero weight. A zero weight only becomes non-zero as a winner, so every step marks
+    /// its winner; networks of more than 512 nodes a side have none (see [`Learner::skips_zeros`]).
+    col_blocks: Vec<u64>,
+    row_blocks: Vec<u64>,
+}
+
+impl Learner {
+    /// A learner with all weights 0.
+    pub fn new(nt: usize, no: usize, p: LearnerParams) -> Self {
+        Self {
+            p,
+            k: Consts::new(&p, nt, no),
+            w: padded_zeros(nt, no),
+            wt: padded_zeros(no, nt),
+            rows: vec![0.0; nt.next_multiple_of(8)],
+            cols: vec![0.0; no.next_multiple_of(8)],
+            since_resum: 0,
+            steps: 0,
+            sane: true,
+            watch: Watch::none(nt, no),
+            last: None,
+            support: None,
+            within_support: true,
+            zero_skip: true,
+            windowed: 0,
+            arch: Arch::detect(),
+            col_blocks: if masks_fit(nt, no) { vec![0; no] } else { Vec::new() },
+            row_blocks: if masks_fit(nt, no) { vec![0; nt] } else { Vec::new() },
+        }
+    }
+
+    /// Makes this learner what [`Learner::new`] of its size with `p` gives, keeping its storage
+    /// (the runner reuses learners between runs: zeroing W and Wt costs less than allocating them).
+    pub fn reset(&mut self, p: LearnerParams) {
+        self.clear(p);
+        if self.watch.set {
+            self.watch = Watch::none(self.nt(), self.no());
+        }
+        self.support = None;
+        self.windowed = 0;
+    }
+
+    /// [`Learner::reset`] that keeps the support and the watch: what `reset(p)` followed by
+    /// [`Learner::set_support`] and [`Learner::set_watch`] of the same gives, with no reference
+    /// count touched (the runner's runs share one support and truth, across threads).
+    pub fn restart(&mut self, p: LearnerParams) {
+        self.clear(p);
+        self.refresh_windowed();
+    }
+
+    /// Whether the steps use `support` (the same one, not only an equal one).
+    pub fn has_support(&self, support: Option<&Arc<Support>>) -> bool {
+        match (&self.support, support) {
+            (Some(a), Some(b)) => Arc::ptr_eq(a, b),
+            (a, b) => a.is_none() && b.is_none(),
+        }
+    }
+
+    /// All weights, sums and marks 0, parameters `p`, no steps; the support and watch as they are.
+    fn clear(&mut self, p: LearnerParams) {
+        let (nt, no) = (self.nt(), self.no());
+        // The whole padded storage, padding included (a diverged run may have left NaN there).
+        for m in [&mut self.w, &mut self.wt] {
+            let (stride, padded) = (m.col_stride() as usize, m.nrows().next_multiple_of(8));
+            for c in 0..m.ncols() {
+                // SAFETY: column c's padded values, within its storage (as in `padded_zeros`).
+                unsafe { std::ptr::write_bytes(m.as_ptr_mut().add(c * stride), 0, padded) };
+            }
+        }
+        self.rows.fill(0.0);
+        self.cols.fill(0.0);
+        self.col_blocks.fill(0);
+        self.row_blocks.fill(0);
+        self.p = p;
+        self.k = Consts::new(&p, nt, no);
+        self.since_resum = 0;
+        self.steps = 0;
+        self.sane = true;
+        self.last = None;
+        self.within_support = true;
+        self.zero_skip = true;
+        self.arch = Arch::detect();
+    }
+
+    /// A learner with the initial weights of `p.init`, drawn from `rng` when random.
+    pub fn with_init<R: Rng + ?Sized>(nt: usize, no: usize, p: LearnerParams, rng: &mut R) -> Self {
+        let mut l = Self::new(nt, no, p);
+        if let Init::Uniform(scale) = p.init {
+            for j in 0..no {
+                for i in 0..nt {
+                    let v = rng.random::<f64>() * scale;
+                    l.w[(i, j)] = v;
+                    l.wt[(j, i)] = v;
+                }
+            }
+            l.within_support = false;
+            l.refresh_windowed();
+            l.col_blocks.fill(u64::MAX >> (64 - nt.div_ceil(8).clamp(1, 64)));
+            l.row_blocks.fill(u64::MAX >> (64 - no.div_ceil(8).clamp(1, 64)));
+            l.resum();
+        }
+        l
+    }
+
+    pub fn params(&self) -> &LearnerParams {
+        &self.p
+    }
+
+    pub fn nt(&self) -> usize {
+        self.w.nrows()
+    }
+
+    pub fn no(&self) -> usize {
+        self.w.ncols()
+    }
+
+    #[inline]
+    pub fn weight(&self, i: usize, j: usize) -> f64 {
+        self.w[(i, j)]
+    }
+
+    /// The weight matrix.
+    pub fn weights(&self) -> &Mat<f64> {
+        &self.w
+    }
+
+    /// Column `j` of W, contiguous.
+    #[inline]
+    pub fn col(&self, j: usize) -> &[f64] {
+        self.w.col_as_slice(j)
+    }
+
+    /// Row `i` of W, contiguous.
+    #[inline]
+    pub fn row(&self, i: usize) -> &[f64] {
+        self.wt.col_as_slice(i)
+    }
+
+    /// The instruction set of the kernels: [`crate::fastexp::isa`] unless set.
+    pub fn isa(&self) -> crate::fastexp::Isa {
+        self.arch.isa()
+    }
+
+    /// Runs the kernels on `isa` (every instruction set gives the same bits; this is for
+    /// comparing their speed and their results within one process).
+    ///
+    /// # Panics
+    /// If this processor lacks `isa`.
+    pub fn set_isa(&mut self, isa: crate::fastexp::Isa) {
+        self.arch = Arch::new(isa).unwrap_or_else(|| panic!("this processor cannot run the {} kernels", isa.name()));
+    }
+
+    /// Whether a step may skip zero losers. Under self-decay with eta eta_t <= 1 and
+    /// eta eta_o <= 1 (and initial weights >= 0, as every `init` gives) all weights stay >= 0,
+    /// so every rate lies in [0, 1], every loser's factor 1 - eta eta_x (1 - rate) is >= 0, and
+    /// a zero loser stays exactly zero, adding nothing to its sum or the counts: skipping it
+    /// changes no bit. The step then visits only the blocks its per-line masks mark (a zero
+    /// weight becomes non-zero only as a winner), or, with a [`Support`], each line's window
+    /// of the entries that can be non-zero at all. Most weights are zero (pairs that never co-occur
+    /// keep weight 0), so this halves the work and more.
+    pub fn skips_zeros(&self) -> bool {
+        self.zero_skip && self.k.zeros_stay
+    }
+
+    /// Turns every zero skip off (for testing that it changes nothing).
+    pub fn set_zero_skip(&mut self, on: bool) {
+        self.zero_skip = on;
+        self.refresh_windowed();
+    }
+
+    /// Lets the steps visit only each line's window of `support`'s entries (see [`Support`])
+    /// where [`Learner::skips_zeros`]: from zero weights only winners become
+    /// non-zero, so as long as every event lies in the support, every other weight is zero. A
+    /// step outside it (or random initial weights) turns this off for good. Call before the
+    /// first step and before [`Learner::set_watch`], which checks that both have the same truth.
+    pub fn set_support(&mut self, support: Arc<Support>) {
+        assert_eq!(support.nodes(), (self.nt(), self.no()), "support of another network size");
+        assert_eq!(self.steps, 0, "set_support before the first step");
+        assert!(!self.watch.set, "set_support before set_watch");
+        self.support = Some(support);
+        self.refresh_windowed();
+    }
+
+    /// Sets [`Learner::windowed`](Self) from the support, its windows and the zero skip.
+    fn refresh_windowed(&mut self) {
+        let windows = self.support.as_deref().and_then(Support::windows);
+        self.windowed = match windows {
+            Some(w) if self.uses_support() => w.blocks as u8,
+            _ => 0,
+        };
+    }
+
+    /// Whether the next step may use the support's windows (see [`Learner::set_support`]).
+    pub fn uses_support(&self) -> bool {
+        self.support.is_some() && self.within_support && self.skips_zeros()
+    }
+
+    /// Makes each step count, among the weights it visits, the mismatched ones of the matching
+    /// error (Fig. 10): a true pair's weight below `matched`, another's above `wrong` (see
+    /// [`StepCounts`]).
+    pub fn set_watch(&mut self, wrong: f64, matched: f64, truth: &Truth) {
+        assert_eq!((truth.nt, truth.no), (self.nt(), self.no()), "truth of another network size");
+        if let Some(s) = &self.support {
+            assert!(s.truth() == truth, "support and watch of different truths");
+        }
+        self.watch = Watch::new(wrong, matched, truth);
+    }
+
+    /// The levels `(wrong, matched)` the steps count against, if set.
+    #[inline]
+    pub fn watch(&self) -> Option<(f64, f64)> {
+        self.watch.set.then_some((self.watch.wrong, self.watch.matched))
+    }
+
+    /// The counts of the last [`Learner::step`] (`None` after a decay).
+    #[inline]
+    pub fn last_step(&self) -> Option<StepCounts> {
+        self.last
+    }
+
+    /// Whether all weights stayed finite and within [`DIVERGENCE_BOUND`].
+    #[inline]
+    pub fn is_sane(&self) -> bool {
+        self.sane
+    }
+
+    /// Row sums R_k.
+    pub fn row_sums(&self) -> &[f64] {
+        &self.rows[..self.nt()]
+    }
+
+    /// Column sums C_l.
+    pub fn col_sums(&self) -> &[f64] {
+        &self.cols[..self.no()]
+    }
+
+    fn resum(&mut self) {
+        let (nt, no) = (self.nt(), self.no());
+        for (j, c) in self.cols[..no].iter_mut().enumerate() {
+            *c = self.w.col_as_slice(j).iter().sum();
+        }
+        for (i, r) in self.rows[..nt].iter_mut().enumerate() {
+            *r = self.wt.col_as_slice(i).iter().sum();
+        }
+        self.since_resum = 0;
+    }
+
+    fn after_update(&mut self) {
+        self.steps += 1;
+        self.since_resum += 1;
+        if self.since_resum >= RESUM_INTERVAL {
+            self.resum();
+        }
+    }
+
+    /// One learning step for the event (double-touch at `i`, occlusion at `j`). Every quantity
+    /// is computed from W as it stands at the start of the step. Column `j` of W and row `i`
+    /// (column `i` of Wt) are contiguous; the other copy of each is mirrored afterwards.
+    #[inline]
+    pub fn step(&mut self, i: usize, j: usize) {
+        let (nt, no) = (self.nt(), self.no());
+        assert!(i < nt && j < no, "event ({i}, {j}) outside a {nt} x {no} network");
+        let kernel = self.kernel(i, j);
+        self.step_with(i, j, kernel);
+    }
+
+    /// Steps two learners, `a` at (i, j) and then `b` at (k, l): the same bits as `a.step(i, j)`
+    /// followed by `b.step(k, l)`. Where both steps take windows of the same width on the same
+    /// instruction set, the four lines' blocks run side by side, so that the two steps' chains of
+    /// dependent operations overlap in the processor.
+    pub fn step_pair(a: &mut Learner, (i, j): (usize, usize), b: &mut Learner, (k, l): (usize, usize)) {
+        assert!(i < a.nt() && j < a.no(), "event ({i}, {j}) outside a {} x {} network", a.nt(), a.no());
+        assert!(k < b.nt() && l < b.no(), "event ({k}, {l}) outside a {} x {} network", b.nt(), b.no());
+        let (ka, kb) = (a.kernel(i, j), b.kernel(k, l));
+        Learner::pair_with(a, (i, j), ka, b, (k, l), kb);
+    }
+
+    /// A touch at `i` with no detected occlusion under `no_occlusion = "decay"`: every weight of
+    /// row `i` moves by -eta w.
+    pub fn decay(&mut self, i: usize) {
+        let eta = self.p.eta;
+        let row = self.wt.col_as_slice_mut(i);
+        let mut change = 0.0;
+        for (l, w) in row.iter_mut().enumerate() {
+            let d = -eta * *w;
+            *w += d;
+            self.cols[l] += d;
+            change += d;
+        }
+        for l in 0..self.w.ncols() {
+            self.w[(i, l)] = self.wt[(l, i)];
+        }
+        self.rows[i] += change;
+        self.last = None;
+        self.after_update();
+    }
+}
