@@ -442,28 +442,20 @@ unsafe fn update_windowed_four<V: F64x8, const B: usize>(lines: [(Line<V>, Windo
 #[inline(always)]
 unsafe fn copy_strided(src: *const f64, n: usize, blocks: Option<u64>, dst: *mut f64, stride: usize) {
     match blocks {
-        // SAFETY: the lanes 0..n, as the caller guarantees.
-        None => unsafe { copy_range(src, 0..n, dst, stride) },
+        None => (0..n).for_each(|k| {
+            // SAFETY: k < n, as the caller guarantees.
+            unsafe { *dst.add(k * stride) = *src.add(k) }
+        }),
         Some(mut m) => {
             while m != 0 {
                 let b = m.trailing_zeros() as usize * 8;
                 m &= m - 1;
-                // SAFETY: lanes of 0..n, as the caller guarantees.
-                unsafe { copy_range(src, b..n.min(b + 8), dst, stride) };
+                (b..n.min(b + 8)).for_each(|k| {
+                    // SAFETY: k < n, as the caller guarantees.
+                    unsafe { *dst.add(k * stride) = *src.add(k) }
+                });
             }
         }
-    }
-}
-
-/// Copies lane `k` of `src` to `dst + k * stride` for every `k` of `lanes`.
-///
-/// # Safety
-/// As for [`copy_strided`], at every `k` of `lanes`.
-#[inline(always)]
-unsafe fn copy_range(src: *const f64, lanes: std::ops::Range<usize>, dst: *mut f64, stride: usize) {
-    for k in lanes {
-        // SAFETY: as the caller guarantees.
-        unsafe { *dst.add(k * stride) = *src.add(k) };
     }
 }
 
@@ -687,7 +679,13 @@ impl Learner {
     /// pads every column to a multiple of 8, and the sums are padded too.
     #[inline(always)]
     fn step_lanes<V: F64x8, const K: u8>(&mut self, i: usize, j: usize, kernel: Kernel) {
+        let p = self.p;
         let at = self.step_at(i, j);
+        let (col_at, row_at, wij) = (at.col_at, at.row_at, at.wij);
+        // Anchoring rates (eq. 4): td_k = exp(-(R_k - W[k,j]) / sigma_t^2) and
+        // od_l = exp(-(C_l - W[i,l]) / sigma_o^2); 1 under the Hebbian baseline.
+        let Consts { ist, iso, ct, co, .. } = self.k;
+        let levels = (self.watch.wrong, self.watch.matched);
         // K says which kernel this copy of the step holds; `kernel` carries its data.
         let marked = match (K, kernel) {
             (MARKED, Kernel::Marked(cb, rb)) => Some((cb, rb)),
@@ -700,11 +698,45 @@ impl Learner {
         // block in registers. Self-decay and Hebbian losers do not depend on the winner's delta,
         // so the winner's own rates come out of the same pass; winner-delta needs them first.
         // Only the whole-lines copy (K = LINES) serves other rules than self-decay.
-        let rule = if K == LINES { self.p.rule } else { Rule::SelfDecay };
+        let rule = if K == LINES { p.rule } else { Rule::SelfDecay };
         let (c, r, delta) = match rule {
             Rule::SelfDecay | Rule::Hebbian => {
-                let (c, r) = self.decay_lines::<V, K>(&at, rule, marked, windows);
-                (c, r, self.p.eta * (c.winner_rate * r.winner_rate - at.wij))
+                let lines = move || (Line::new(col_at, ist, ct, 0.0, levels), Line::new(row_at, iso, co, 0.0, levels));
+                let (c, r) = match (rule, windows) {
+                    // (Only one of these arms is reachable in each copy of the step.)
+                    // SAFETY: column j of W and rows hold ntp values, row i of Wt and cols nop values
+                    // (`step_at`); the column is not the row (different matrices), and neither overlaps
+                    // the sums; the truth bytes were checked in `step_at`.
+                    (Rule::Hebbian, _) => unsafe {
+                        let (cl, rl) = lines();
+                        update_lines::<V, HEBBIAN>(cl, rl)
+                    },
+                    (_, Some(w)) => {
+                        let ((cl, ca), (rl, ra)) = self.window_lines::<V>(&at, w);
+                        // SAFETY: as for the Hebbian lines; the windows lie inside the padded lines and
+                        // hold every non-zero weight of theirs (`Support`, and `uses_support`).
+                        unsafe {
+                            match K - WINDOWED {
+                                0 => update_windowed::<V, 1>(cl, ca, rl, ra),
+                                1 => update_windowed::<V, 2>(cl, ca, rl, ra),
+                                2 => update_windowed::<V, 3>(cl, ca, rl, ra),
+                                _ => update_windowed::<V, 4>(cl, ca, rl, ra),
+                            }
+                        }
+                    }
+                    (_, None) if let Some((cb, rb)) = marked => {
+                        let (cl, rl) = lines();
+                        // SAFETY: as for the Hebbian lines; the marked blocks hold every non-zero weight
+                        // (`Learner::kernel` chose them from the block marks).
+                        unsafe { update_marked::<V>(cl, cb, rl, rb) }
+                    }
+                    (_, None) => {
+                        let (cl, rl) = lines();
+                        // SAFETY: as for the Hebbian lines.
+                        unsafe { update_lines::<V, DECAY>(cl, rl) }
+                    }
+                };
+                (c, r, p.eta * (c.winner_rate * r.winner_rate - wij))
             }
             Rule::WinnerDelta => self.winner_delta_lines::<V>(&at),
         };
@@ -715,72 +747,18 @@ impl Learner {
         self.finish_step(at, (c, r), delta, mirror);
     }
 
-    /// The column and the row of the step at `at` as [`Line`]s whose losers move by `delta` (0
-    /// but under winner-delta) with the rates' scales 1 / sigma^2 (eq. 4:
-    /// td_k = exp(-(R_k - W[k,j]) / sigma_t^2), od_l = exp(-(C_l - W[i,l]) / sigma_o^2)) and the
-    /// losers' factors `(ct, co)`.
-    #[inline(always)]
-    fn lines<V: F64x8>(&self, at: &StepAt, (ct, co): (f64, f64), delta: f64) -> (Line<V>, Line<V>) {
-        let levels = (self.watch.wrong, self.watch.matched);
-        (Line::new(at.col_at, self.k.ist, ct, delta, levels), Line::new(at.row_at, self.k.iso, co, delta, levels))
-    }
-
-    /// The losers of a self-decay or Hebbian step at `at`, on the kernel of this copy of the
-    /// step (`K`): Hebbian lines, the support's windows, the marked blocks, or whole lines.
-    #[inline(always)]
-    fn decay_lines<V: F64x8, const K: u8>(
-        &self,
-        at: &StepAt,
-        rule: Rule,
-        marked: Option<(u64, u64)>,
-        windows: Option<&LineWindows>,
-    ) -> (LineUpdate, LineUpdate) {
-        let factors = (self.k.ct, self.k.co);
-        // (Only one of these arms is reachable in each copy of the step.)
-        match (rule, windows) {
-            (Rule::Hebbian, _) => {
-                let (cl, rl) = self.lines::<V>(at, factors, 0.0);
-                // SAFETY: column j of W and rows hold ntp values, row i of Wt and cols nop values
-                // (`step_at`); the column is not the row (different matrices), and neither
-                // overlaps the sums; the truth bytes were checked in `step_at`.
-                unsafe { update_lines::<V, HEBBIAN>(cl, rl) }
-            }
-            (_, Some(w)) => {
-                let ((cl, ca), (rl, ra)) = self.window_lines::<V>(at, w);
-                // SAFETY: as for the Hebbian lines; the windows lie inside the padded lines and
-                // hold every non-zero weight of theirs (`Support`, and `uses_support`).
-                unsafe {
-                    match K - WINDOWED {
-                        0 => update_windowed::<V, 1>(cl, ca, rl, ra),
-                        1 => update_windowed::<V, 2>(cl, ca, rl, ra),
-                        2 => update_windowed::<V, 3>(cl, ca, rl, ra),
-                        _ => update_windowed::<V, 4>(cl, ca, rl, ra),
-                    }
-                }
-            }
-            (_, None) if let Some((cb, rb)) = marked => {
-                let (cl, rl) = self.lines::<V>(at, factors, 0.0);
-                // SAFETY: as for the Hebbian lines; the marked blocks hold every non-zero weight
-                // (`Learner::kernel` chose them from the block marks).
-                unsafe { update_marked::<V>(cl, cb, rl, rb) }
-            }
-            (_, None) => {
-                let (cl, rl) = self.lines::<V>(at, factors, 0.0);
-                // SAFETY: as for the Hebbian lines.
-                unsafe { update_lines::<V, DECAY>(cl, rl) }
-            }
-        }
-    }
-
-    /// The losers of a winner-delta step at `at` and the winner's delta, which they need first.
+    /// The losers of a winner-delta step at `at` (whole lines), and the winner's delta, which
+    /// they need first.
     #[inline(always)]
     fn winner_delta_lines<V: F64x8>(&self, at: &StepAt) -> (LineUpdate, LineUpdate, f64) {
-        let (p, wij) = (self.p, at.wij);
-        let tdi = crate::fastexp::exp((wij - self.rows[at.i]) * self.k.ist);
-        let odj = crate::fastexp::exp((wij - self.cols[at.j]) * self.k.iso);
+        let (p, wij, Consts { ist, iso, .. }) = (self.p, at.wij, self.k);
+        let tdi = crate::fastexp::exp((wij - self.rows[at.i]) * ist);
+        let odj = crate::fastexp::exp((wij - self.cols[at.j]) * iso);
         let delta = p.eta * (tdi * odj - wij);
-        let (cl, rl) = self.lines::<V>(at, (p.eta_t, p.eta_o), delta);
-        // SAFETY: as for the Hebbian lines of `decay_lines`.
+        let levels = (self.watch.wrong, self.watch.matched);
+        let (cl, rl) =
+            (Line::new(at.col_at, ist, p.eta_t, delta, levels), Line::new(at.row_at, iso, p.eta_o, delta, levels));
+        // SAFETY: as for the lines of `step_lanes`.
         let (c, r) = unsafe { update_lines::<V, DELTA>(cl, rl) };
         (c, r, delta)
     }
