@@ -517,7 +517,7 @@ impl Learner {
             #[cfg(target_arch = "x86_64")]
             // SAFETY: the token `t` exists only where this processor runs AVX2 and POPCNT.
             Arch::Avx2(t) => unsafe { on!(step_avx2, t) },
-            Arch::Scalar => on!(step_generic),
+            _ => on!(step_generic),
         }
     }
 
@@ -555,7 +555,7 @@ impl Learner {
             #[cfg(target_arch = "x86_64")]
             // SAFETY: the token `t` exists only where this processor runs AVX2 and POPCNT.
             Arch::Avx2(t) => unsafe { on!(pair_avx2, t) },
-            Arch::Scalar => on!(pair_generic),
+            _ => on!(pair_generic),
         }
     }
 
