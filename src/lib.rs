@@ -6,7 +6,7 @@
 // of bounds.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
-pub mod bench;
+pub(crate) mod bench;
 pub mod body;
 pub mod cli;
 pub mod commands;
@@ -14,7 +14,7 @@ pub mod config;
 pub mod error;
 pub mod eventlog;
 pub mod fastexp;
-pub mod fsutil;
+pub(crate) mod fsutil;
 pub mod learner;
 pub mod metrics;
 pub mod report;
@@ -22,7 +22,7 @@ pub mod reproduce;
 pub mod run;
 pub mod sampler;
 pub mod schema;
-pub mod simd;
+pub(crate) mod simd;
 pub mod slurm;
 pub mod spec;
 pub(crate) mod stats;
