@@ -196,14 +196,54 @@ impl Arm2d {
 
     /// Whether the line of sight from the camera to the focus `(fx, fy)` passes through the arm
     /// touching at `(px, py)`.
-    pub fn occluded(&self, (px, py): (f64, f64), (fx, fy): (f64, f64)) -> bool {
+    pub fn occluded(&self, contact: (f64, f64), focus: (f64, f64)) -> bool {
+        self.occludes(self.link(contact), focus)
+    }
+
+    /// The axis `(end, tip)` of the capsule in view for a touch at `(px, py)`.
+    fn link(&self, (px, py): (f64, f64)) -> (V3, V3) {
         let tip = [px, py, self.radius];
         let back = sub(self.shoulder, tip);
         let len = dot(back, back).sqrt();
         let k = if len > 0.0 { (self.reach / len).min(1.0) } else { 0.0 };
-        let end = [tip[0] + k * back[0], tip[1] + k * back[1], tip[2] + k * back[2]];
+        ([tip[0] + k * back[0], tip[1] + k * back[1], tip[2] + k * back[2]], tip)
+    }
+
+    /// Whether the line of sight to `(fx, fy)` passes through the capsule of axis `(end, tip)`.
+    fn occludes(&self, (end, tip): (V3, V3), (fx, fy): (f64, f64)) -> bool {
         let d2 = seg_seg_dist2(self.camera, [fx, fy, 0.0], end, tip);
         d2 <= self.radius * self.radius
+    }
+
+    /// A box `(x0, x1, y0, y1)` on the patch plane that holds the capsule's shadow cast from the
+    /// camera (with a margin far above rounding): the capsule lies in its axis-aligned bounding
+    /// box, which lies below the camera, so its shadow lies in the hull of the box's 8 corners'
+    /// projections. No focus outside it is occluded, so the quadrature skips those.
+    fn shadow_box(&self, (end, tip): (V3, V3)) -> (f64, f64, f64, f64) {
+        let pad = self.radius * (1.0 + 1e-6) + 1e-12;
+        let lo = |k: usize| end[k].min(tip[k]) - pad;
+        let hi = |k: usize| end[k].max(tip[k]) + pad;
+        let c = self.camera;
+        let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+        for m in 0..8 {
+            let x = if m & 1 == 0 { lo(0) } else { hi(0) };
+            let y = if m & 2 == 0 { lo(1) } else { hi(1) };
+            let z = if m & 4 == 0 { lo(2) } else { hi(2) };
+            let s = c[2] / (c[2] - z);
+            let (u, v) = (c[0] + (x - c[0]) * s, c[1] + (y - c[1]) * s);
+            (x0, x1, y0, y1) = (x0.min(u), x1.max(u), y0.min(v), y1.max(v));
+        }
+        let m = 1e-9 * (self.w + self.h);
+        (x0 - m, x1 + m, y0 - m, y1 + m)
+    }
+
+    /// The o-cells `[first, last]` along one axis of `cells` cells of `size` that meet `[a, b]`
+    /// (empty when `last < first`).
+    fn cell_span(a: f64, b: f64, size: f64, cells: usize) -> (usize, usize) {
+        let top = cells as f64 - 1.0;
+        let first = (a / size).floor().clamp(0.0, top) as usize;
+        let last = (b / size).floor().clamp(-1.0, top);
+        if b < 0.0 || a > cells as f64 * size || last < 0.0 { (1, 0) } else { (first, last as usize) }
     }
 
     /// The event table by midpoint quadrature, `points x points` per cell in both layers,
@@ -215,6 +255,7 @@ impl Arm2d {
             .map(|(j, x, y)| (j, x, y, self.cam.density(x, y)))
             .collect();
         let z_cam: f64 = foci.iter().map(|f| f.3).sum();
+        let per_cell = points * points;
         let rows: Vec<(Vec<f64>, f64)> = (0..nt)
             .into_par_iter()
             .map(|i| {
@@ -223,9 +264,18 @@ impl Arm2d {
                 for (px, py) in self.cell_points(self.t_grid, i, points) {
                     let wa = self.arm.density(px, py);
                     mass += wa;
-                    for &(j, fx, fy, wc) in &foci {
-                        if self.occluded((px, py), (fx, fy)) {
-                            row[j] += wa * wc;
+                    let link = self.link((px, py));
+                    let (x0, x1, y0, y1) = self.shadow_box(link);
+                    let (cols, rows) = self.o_grid;
+                    let (c0, c1) = Self::cell_span(x0, x1, self.w / cols as f64, cols);
+                    let (r0, r1) = Self::cell_span(y0, y1, self.h / rows as f64, rows);
+                    // The cells in the box in increasing j, as the full loop visits them: each
+                    // entry's sum keeps its order.
+                    for r in (r0..=r1).filter(|_| c0 <= c1) {
+                        for &(j, fx, fy, wc) in &foci[(r * cols + c0) * per_cell..(r * cols + c1 + 1) * per_cell] {
+                            if (x0..=x1).contains(&fx) && (y0..=y1).contains(&fy) && self.occludes(link, (fx, fy)) {
+                                row[j] += wa * wc;
+                            }
                         }
                     }
                 }
@@ -278,5 +328,56 @@ impl Arm2d {
         let i = self.cell(self.t_grid, contact.0, contact.1);
         let j = self.occluded(contact, focus).then(|| self.cell(self.o_grid, focus.0, focus.1));
         (i, j)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The quadrature without the shadow box (every focus of every cell, one row at a time),
+    /// normalised as [`Arm2d::table_at`] does.
+    fn brute_table(a: &Arm2d, points: usize) -> EventTable {
+        let foci: Vec<(usize, f64, f64, f64)> = (0..a.no)
+            .flat_map(|j| a.cell_points(a.o_grid, j, points).map(move |(x, y)| (j, x, y)))
+            .map(|(j, x, y)| (j, x, y, a.cam.density(x, y)))
+            .collect();
+        let z_cam: f64 = foci.iter().map(|f| f.3).sum();
+        let (mut sums, mut masses) = (vec![0.0; a.nt * a.no], vec![0.0; a.nt]);
+        for i in 0..a.nt {
+            for (px, py) in a.cell_points(a.t_grid, i, points) {
+                let wa = a.arm.density(px, py);
+                masses[i] += wa;
+                for &(j, fx, fy, wc) in &foci {
+                    if a.occluded((px, py), (fx, fy)) {
+                        sums[i * a.no + j] += wa * wc;
+                    }
+                }
+            }
+        }
+        let z_arm: f64 = masses.iter().sum();
+        let p: Vec<f64> = sums.iter().map(|s| s / (z_arm * z_cam)).collect();
+        let p_none = (0..a.nt).map(|i| masses[i] / z_arm - p[i * a.no..(i + 1) * a.no].iter().sum::<f64>()).collect();
+        EventTable { nt: a.nt, no: a.no, p, p_none }
+    }
+
+    #[test]
+    fn the_shadow_box_skips_only_foci_that_are_not_occluded() {
+        let sets: [&[(&str, f64)]; 3] = [
+            &[],
+            &[("camera_x", 0.05), ("shoulder_y", -0.1), ("link_reach", 0.2)],
+            &[("camera_distance", 0.2), ("link_radius", 0.05), ("shoulder_z", 0.1), ("camera_y", 0.5)],
+        ];
+        for (set, (nt, no)) in sets.iter().zip([(25, 25), (12, 30), (9, 4)]) {
+            let mut v = ParamValues::defaults(PARAMS);
+            for &(k, x) in *set {
+                v.set("arm2d", k, x).unwrap();
+            }
+            let a = Arm2d::new(nt, no, &v).unwrap();
+            let (fast, brute) = (a.table_at(4), brute_table(&a, 4));
+            let bits = |t: &EventTable| t.p.iter().chain(&t.p_none).map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert!(fast.event_probability() > 0.0, "{set:?}: no events to compare");
+            assert_eq!(bits(&fast), bits(&brute), "{set:?}: the culled quadrature differs");
+        }
     }
 }

@@ -2,6 +2,7 @@
 //! event table, the ground truth and the cue nodes follow. Nothing here hand-writes a table.
 
 pub mod arm2d;
+pub mod cache;
 pub mod params;
 pub mod slide1d;
 pub mod table;

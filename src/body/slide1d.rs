@@ -7,6 +7,7 @@ use super::params::{ParamDef, ParamValues, param as p};
 use super::table::{EventTable, Truth, bin};
 use crate::error::{Error, Result};
 use rand::{Rng, RngExt};
+use rayon::prelude::*;
 
 pub const PARAMS: &[ParamDef] = &[
     p("trunk_length", 0.5, "m", "length of the trunk segment, x in [0, trunk_length]", 0.0, false),
@@ -165,8 +166,8 @@ impl Slide1d {
         let mut p = vec![0.0; nt * no];
         let mut p_none = vec![0.0; nt];
         let w = 1.0 / (nt as f64 * points as f64 * total);
-        for i in 0..nt {
-            let row = &mut p[i * no..(i + 1) * no];
+        // Each t-node's row on its own (a row's sums keep their order).
+        p.par_chunks_mut(no).zip(p_none.par_iter_mut()).enumerate().for_each(|(i, (row, none))| {
             for m in 0..points {
                 let s = len * (i as f64 + (m as f64 + 0.5) / points as f64) / nt as f64;
                 let [a, b] = self.shadows(s);
@@ -188,8 +189,8 @@ impl Slide1d {
                     }
                 }
             }
-            p_none[i] = 1.0 / nt as f64 - row.iter().sum::<f64>();
-        }
+            *none = 1.0 / nt as f64 - row.iter().sum::<f64>();
+        });
         EventTable { nt, no, p, p_none }
     }
 

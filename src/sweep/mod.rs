@@ -150,8 +150,14 @@ type Sources<'k> = HashMap<&'k BodyKey, (Arc<EventSource>, crate::body::Truth)>;
 type SourceOf<'s> = dyn Fn(u64) -> &'s (Arc<EventSource>, crate::body::Truth) + Sync + 's;
 
 /// Compiles the event tables and truths of the bodies that `todo`'s chunks need, once per
-/// distinct body; `keys` are the points' bodies.
-fn event_sources<'k>(sweep: &Sweep, plan: &ChunkPlan, todo: &[u64], keys: &'k [BodyKey]) -> Result<Sources<'k>> {
+/// distinct body, through the table cache (`dir`'s and the user's); `keys` are the points' bodies.
+fn event_sources<'k>(
+    sweep: &Sweep,
+    dir: &Path,
+    plan: &ChunkPlan,
+    todo: &[u64],
+    keys: &'k [BodyKey],
+) -> Result<Sources<'k>> {
     let mut sources: Sources = HashMap::new();
     let points = todo.iter().flat_map(|&c| {
         let r = plan.range(c);
@@ -159,9 +165,11 @@ fn event_sources<'k>(sweep: &Sweep, plan: &ChunkPlan, todo: &[u64], keys: &'k [B
     });
     for p in points {
         if let std::collections::hash_map::Entry::Vacant(e) = sources.entry(&keys[p as usize]) {
-            let body = sweep.points[p as usize].body.build()?;
+            let spec = &sweep.points[p as usize].body;
+            let body = spec.build()?;
+            let table = crate::body::cache::table(spec, &body, Some(dir));
             let truth = body.truth();
-            e.insert((Arc::new(EventSource::Table(TableSampler::new(&body.table(), &truth))), truth));
+            e.insert((Arc::new(EventSource::Table(TableSampler::new(&table, &truth))), truth));
         }
     }
     Ok(sources)
@@ -190,7 +198,7 @@ pub fn run_sweep(sweep: &Sweep, dir: &Path, opts: Options) -> Result<Summary> {
     let done: std::collections::HashSet<u64> = merge::finished_chunks(dir).into_iter().collect();
     let todo: Vec<u64> = (0..plan.chunks).filter(|&c| opts.shard.owns(c) && !done.contains(&c)).collect();
     let keys: Vec<BodyKey> = sweep.points.iter().map(|p| BodyKey::of(&p.body)).collect();
-    let sources = event_sources(sweep, &plan, &todo, &keys)?;
+    let sources = event_sources(sweep, dir, &plan, &todo, &keys)?;
     let total_runs: u64 = todo.iter().map(|&c| plan.range(c).count() as u64).sum();
     let bar = progress::Progress::new(total_runs, opts.progress);
     let start = std::time::Instant::now();

@@ -1,0 +1,211 @@
+//! A body's event table compiled once: cached by a SHA-256 of its kind, node counts, parameter
+//! values (resolution included), the engine version and the file format, in a sweep folder's
+//! `tables/` and in the user's cache folder. Each entry carries a SHA-256 of its payload; an entry
+//! that fails it (or any other check) is rebuilt, and every write is atomic.
+
+use super::{Body, BodySpec, EventTable};
+use sha2::{Digest, Sha256};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+
+/// The version of the entry layout and of the quadrature's results: bump it when either changes.
+pub const FORMAT: u32 = 1;
+
+/// A sweep folder's table cache, beside its manifest.
+pub const SWEEP_TABLES_DIR: &str = "tables";
+
+/// The environment variable naming the user cache folder (`off` disables it).
+pub const CACHE_ENV: &str = "CROSSANCHOR_CACHE";
+
+const MAGIC: &[u8; 8] = b"CATABLE\n";
+
+static USER_CACHE: AtomicBool = AtomicBool::new(false);
+
+/// Lets [`table`] use the user cache folder (the command line turns it on; the library alone,
+/// and so its callers' tests, leave the user's folders alone unless asked).
+pub fn enable_user_cache(on: bool) {
+    USER_CACHE.store(on, Ordering::Relaxed);
+}
+
+/// The user cache folder: `$CROSSANCHOR_CACHE` (`off`: none), else
+/// `$XDG_CACHE_HOME/crossanchor/tables`, else `~/.cache/crossanchor/tables`.
+pub fn user_dir() -> Option<PathBuf> {
+    match std::env::var_os(CACHE_ENV) {
+        Some(v) if v == "off" => return None,
+        Some(v) if !v.is_empty() => return Some(PathBuf::from(v)),
+        _ => {}
+    }
+    let xdg = std::env::var_os("XDG_CACHE_HOME").filter(|v| !v.is_empty()).map(PathBuf::from);
+    let base = xdg.or_else(|| std::env::var_os("HOME").filter(|v| !v.is_empty()).map(|h| Path::new(&h).join(".cache")));
+    base.map(|b| b.join("crossanchor").join("tables"))
+}
+
+/// The cache key of a body's table: a hex SHA-256 of everything the table depends on.
+pub fn key(spec: &BodySpec) -> String {
+    let mut h = Sha256::new();
+    h.update(format!("crossanchor event table, format {FORMAT}, engine {}\n", env!("CARGO_PKG_VERSION")));
+    h.update(format!("kind={}\nnt={}\nno={}\n", spec.kind.name(), spec.nt, spec.no));
+    for (name, v) in spec.params.iter() {
+        h.update(format!("{name}={:016x}\n", v.to_bits()));
+    }
+    hex(&h.finalize())
+}
+
+fn hex(bytes: &[u8]) -> String {
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+/// The entry file of `key` in `dir`.
+pub fn entry_path(dir: &Path, key: &str) -> PathBuf {
+    dir.join(format!("{key}.table"))
+}
+
+/// An entry: magic, SHA-256 of the payload, payload (key, nt, no, p, p_none; little-endian).
+fn encode(key: &str, t: &EventTable) -> Vec<u8> {
+    let mut payload = Vec::with_capacity(64 + 16 + 8 * (t.p.len() + t.p_none.len()));
+    payload.extend_from_slice(key.as_bytes());
+    payload.extend_from_slice(&(t.nt as u64).to_le_bytes());
+    payload.extend_from_slice(&(t.no as u64).to_le_bytes());
+    for v in t.p.iter().chain(&t.p_none) {
+        payload.extend_from_slice(&v.to_le_bytes());
+    }
+    let mut out = Vec::with_capacity(MAGIC.len() + 32 + payload.len());
+    out.extend_from_slice(MAGIC);
+    out.extend_from_slice(&Sha256::digest(&payload));
+    out.extend_from_slice(&payload);
+    out
+}
+
+/// The table of an entry, when it is whole, of this key and of this shape.
+fn decode(bytes: &[u8], key: &str, nt: usize, no: usize) -> Option<EventTable> {
+    let body = bytes.strip_prefix(MAGIC.as_slice())?;
+    let (sum, payload) = body.split_at_checked(32)?;
+    if Sha256::digest(payload).as_slice() != sum {
+        return None;
+    }
+    let rest = payload.strip_prefix(key.as_bytes())?;
+    let (shape, values) = rest.split_at_checked(16)?;
+    let word = |k: usize| u64::from_le_bytes(shape[8 * k..8 * k + 8].try_into().expect("8 bytes"));
+    if (word(0), word(1)) != (nt as u64, no as u64) || values.len() != 8 * (nt * no + nt) {
+        return None;
+    }
+    let mut v = values.chunks_exact(8).map(|c| f64::from_le_bytes(c.try_into().expect("8 bytes")));
+    let p: Vec<f64> = v.by_ref().take(nt * no).collect();
+    let p_none: Vec<f64> = v.collect();
+    Some(EventTable { nt, no, p, p_none })
+}
+
+/// Reads the entry of `key` in `dir`: `None` when it is missing or fails its checks.
+pub fn load(dir: &Path, key: &str, nt: usize, no: usize) -> Option<EventTable> {
+    decode(&std::fs::read(entry_path(dir, key)).ok()?, key, nt, no)
+}
+
+/// Writes the entry of `key` into `dir` atomically (creating `dir`): a temporary file renamed
+/// into place. Not fsynced: an entry a crash leaves torn fails its checksum and is rebuilt.
+pub fn store(dir: &Path, key: &str, t: &EventTable) -> std::io::Result<()> {
+    std::fs::create_dir_all(dir)?;
+    let path = entry_path(dir, key);
+    let tmp = dir.join(format!(".{key}.tmp{}", std::process::id()));
+    let res = std::fs::write(&tmp, encode(key, t)).and_then(|()| std::fs::rename(&tmp, &path));
+    if res.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    res
+}
+
+/// The event table of `spec` (built as `body`): from the first of `dirs` that holds a good
+/// entry, else by quadrature; then stored into every folder that lacked a good one. The cache
+/// only saves time, so a folder that cannot be written is passed over.
+pub fn table_in(spec: &BodySpec, body: &Body, dirs: &[PathBuf]) -> EventTable {
+    let key = key(spec);
+    let (nt, no) = body.nodes();
+    let mut missing = Vec::new();
+    let mut found = None;
+    for d in dirs {
+        match load(d, &key, nt, no) {
+            Some(t) => {
+                found = Some(t);
+                break;
+            }
+            None => missing.push(d),
+        }
+    }
+    let t = found.unwrap_or_else(|| body.table());
+    for d in missing {
+        let _ = store(d, &key, &t);
+    }
+    t
+}
+
+/// [`table_in`] the sweep folder's `tables/` (where given) and the user cache folder (when
+/// enabled and not `off`).
+pub fn table(spec: &BodySpec, body: &Body, sweep_dir: Option<&Path>) -> EventTable {
+    let mut dirs: Vec<PathBuf> = sweep_dir.map(|d| d.join(SWEEP_TABLES_DIR)).into_iter().collect();
+    if USER_CACHE.load(Ordering::Relaxed) {
+        dirs.extend(user_dir());
+    }
+    table_in(spec, body, &dirs)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::body::BodyKind;
+
+    fn spec() -> BodySpec {
+        let mut s = BodySpec::new(BodyKind::Arm2d);
+        s.set("nt", 9.0).unwrap();
+        s.set("no", 16.0).unwrap();
+        s.set("resolution", 4.0).unwrap();
+        s
+    }
+
+    #[test]
+    fn a_cached_table_is_the_fresh_one_bit_for_bit() {
+        let tmp = tempfile::tempdir().unwrap();
+        let (s, dirs) = (spec(), vec![tmp.path().join("a"), tmp.path().join("b")]);
+        let body = s.build().unwrap();
+        let fresh = body.table();
+        let first = table_in(&s, &body, &dirs);
+        for d in &dirs {
+            assert!(entry_path(d, &key(&s)).exists(), "no entry in {}", d.display());
+        }
+        let again = load(&dirs[0], &key(&s), 9, 16).expect("a good entry");
+        for t in [&first, &again] {
+            assert_eq!((t.nt, t.no), (fresh.nt, fresh.no));
+            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&t.p), bits(&fresh.p));
+            assert_eq!(bits(&t.p_none), bits(&fresh.p_none));
+        }
+    }
+
+    #[test]
+    fn a_corrupted_entry_is_detected_and_rebuilt() {
+        let tmp = tempfile::tempdir().unwrap();
+        let (s, dirs) = (spec(), vec![tmp.path().to_path_buf()]);
+        let body = s.build().unwrap();
+        let fresh = table_in(&s, &body, &dirs);
+        let path = entry_path(&dirs[0], &key(&s));
+        let good = std::fs::read(&path).unwrap();
+        let mut bad = good.clone();
+        let last = bad.len() - 3;
+        bad[last] ^= 0x40;
+        std::fs::write(&path, &bad).unwrap();
+        assert!(load(&dirs[0], &key(&s), 9, 16).is_none(), "a flipped bit passed the check");
+        assert_eq!(table_in(&s, &body, &dirs), fresh);
+        assert_eq!(std::fs::read(&path).unwrap(), good, "the bad entry was not rebuilt");
+        std::fs::write(&path, &good[..good.len() / 2]).unwrap();
+        assert!(load(&dirs[0], &key(&s), 9, 16).is_none(), "a truncated entry passed the check");
+    }
+
+    #[test]
+    fn the_key_follows_every_parameter() {
+        let mut other = spec();
+        other.set("resolution", 6.0).unwrap();
+        assert_ne!(key(&spec()), key(&other));
+        let mut other = spec();
+        other.set("link_radius", 0.031).unwrap();
+        assert_ne!(key(&spec()), key(&other));
+        assert_ne!(key(&BodySpec::new(BodyKind::Slide1d)), key(&BodySpec::new(BodyKind::Arm2d)));
+    }
+}
