@@ -20,6 +20,8 @@ use std::fmt::Write as _;
 use std::sync::Arc;
 use std::time::Instant;
 
+pub mod peers;
+
 /// One measured workload.
 #[derive(Debug, Clone)]
 pub struct Row {
@@ -32,6 +34,13 @@ pub struct Row {
     pub threads: usize,
     /// Time with 1 thread over time with 2 threads, where measured.
     pub speedup: Option<f64>,
+    /// Events/s per core over those of the plain scalar reference step at this size, measured
+    /// in the same run (kernel and run rows).
+    pub vs_scalar: Option<f64>,
+    /// Events/s per core over the exp roofline: the exp kernel's lanes/s alone (same run, same
+    /// instruction set, 2N lanes) divided by the exp lanes one step computes (kernel and run
+    /// rows).
+    pub roofline: Option<f64>,
 }
 
 impl Row {
@@ -118,6 +127,201 @@ fn timed_steps(
         seconds,
         threads: 1,
         speedup: None,
+        vs_scalar: None,
+        roofline: None,
+    }
+}
+
+/// The plain scalar reference step: the rule as a straightforward loop over a dense `nt x no`
+/// matrix, row and column sums kept incrementally, `f64::exp` (what a careful researcher writes
+/// first; tests/learner_prop.rs checks the engine against the same rule).
+struct ScalarStep {
+    p: LearnerParams,
+    no: usize,
+    w: Vec<f64>,
+    r: Vec<f64>,
+    c: Vec<f64>,
+    td: Vec<f64>,
+    od: Vec<f64>,
+}
+
+impl ScalarStep {
+    fn new(nt: usize, no: usize, p: LearnerParams) -> Self {
+        let z = |n| vec![0.0; n];
+        Self { p, no, w: z(nt * no), r: z(nt), c: z(no), td: z(nt), od: z(no) }
+    }
+
+    fn step(&mut self, i: usize, j: usize) {
+        let (nt, no, p) = (self.r.len(), self.no, self.p);
+        let (st2, so2) = (p.sigma_t * p.sigma_t, p.sigma_o * p.sigma_o);
+        for k in 0..nt {
+            self.td[k] = (-(self.r[k] - self.w[k * no + j]) / st2).exp();
+        }
+        for l in 0..no {
+            self.od[l] = (-(self.c[l] - self.w[i * no + l]) / so2).exp();
+        }
+        let delta = p.eta * (self.td[i] * self.od[j] - self.w[i * no + j]);
+        for k in (0..nt).filter(|&k| k != i) {
+            let old = self.w[k * no + j];
+            let new = old * (1.0 - p.eta * p.eta_t * (1.0 - self.td[k]));
+            self.w[k * no + j] = new;
+            self.r[k] += new - old;
+            self.c[j] += new - old;
+        }
+        for l in (0..no).filter(|&l| l != j) {
+            let old = self.w[i * no + l];
+            let new = old * (1.0 - p.eta * p.eta_o * (1.0 - self.od[l]));
+            self.w[i * no + l] = new;
+            self.r[i] += new - old;
+            self.c[l] += new - old;
+        }
+        self.w[i * no + j] += delta;
+        self.r[i] += delta;
+        self.c[j] += delta;
+    }
+}
+
+/// Events/s of the scalar reference step at `n x n` on random events, one thread.
+fn scalar_rate(n: usize, count: u64) -> f64 {
+    let mut rng = event_rng(n as u64);
+    let ev: Vec<(usize, usize)> = (0..4096).map(|_| (rng.random_range(0..n), rng.random_range(0..n))).collect();
+    let mut s = ScalarStep::new(n, n, params());
+    let t = Instant::now();
+    for k in 0..count as usize {
+        let (i, j) = ev[k % ev.len()];
+        s.step(i, j);
+    }
+    let seconds = t.elapsed().as_secs_f64();
+    std::hint::black_box(&s.w);
+    count as f64 / seconds
+}
+
+/// `reps` sweeps of exp over `x` (its length a multiple of 16), two vectors at a time as the
+/// learner's kernels run them; returns a checksum so that nothing is left out.
+#[inline(always)]
+fn exp_sweeps<V: crate::simd::F64x8>(x: &mut [f64], reps: usize) -> f64 {
+    let mut acc = V::splat(0.0);
+    for _ in 0..reps {
+        let x = std::hint::black_box(&mut *x);
+        for c in x.chunks_exact(16) {
+            // SAFETY: each half of a chunk of 16 holds 8 values.
+            let (a, b) = unsafe { (V::load(c.as_ptr()), V::load(c.as_ptr().add(8))) };
+            let (ea, eb) = crate::simd::exp2(a, b);
+            acc = acc.add(ea).add(eb);
+        }
+    }
+    acc.tree()
+}
+
+/// Exp lanes/s of the learner's exp kernel alone on `lanes` lanes (padded to 16), one thread,
+/// on the kernels of `isa`: the roofline a step's exps set.
+fn exp_rate(isa: Isa, lanes: usize, count: u64) -> f64 {
+    use crate::simd::Arch;
+    let n = lanes.div_ceil(16) * 16;
+    let mut x: Vec<f64> = (0..n).map(|k| -4.0 * k as f64 / n as f64).collect();
+    let reps = (count as usize / n).max(1);
+    let t = Instant::now();
+    let sum = match Arch::new(isa).unwrap_or(Arch::Scalar) {
+        Arch::Scalar => exp_sweeps::<crate::simd::Scalar>(&mut x, reps),
+        #[cfg(target_arch = "x86_64")]
+        Arch::Avx2(_) => {
+            #[target_feature(enable = "avx2")]
+            fn f(x: &mut [f64], reps: usize) -> f64 {
+                exp_sweeps::<crate::simd::Avx2>(x, reps)
+            }
+            // SAFETY: the token says this processor runs AVX2.
+            unsafe { f(&mut x, reps) }
+        }
+        #[cfg(target_arch = "x86_64")]
+        Arch::Avx512(_) => {
+            #[target_feature(enable = "avx512f")]
+            fn f(x: &mut [f64], reps: usize) -> f64 {
+                exp_sweeps::<crate::simd::Avx512>(x, reps)
+            }
+            // SAFETY: the token says this processor runs AVX-512F.
+            unsafe { f(&mut x, reps) }
+        }
+    };
+    let seconds = t.elapsed().as_secs_f64();
+    std::hint::black_box(sum);
+    (reps * n) as f64 / seconds
+}
+
+/// The exp lanes a step at event (i, j) computes, on average over `ev`: the support's entries
+/// of column j and row i (every lane of both without a support).
+fn lanes_per_event(n: usize, support: Option<&Support>, ev: &[(usize, usize)]) -> f64 {
+    let Some(s) = support else { return 2.0 * n as f64 };
+    let line = |i: usize, j: usize| {
+        (0..n).filter(|&k| s.contains(k, j)).count() + (0..n).filter(|&l| s.contains(i, l)).count()
+    };
+    ev.iter().map(|&(i, j)| line(i, j)).sum::<usize>() as f64 / ev.len() as f64
+}
+
+/// The exp lanes per event of `kind`'s own events at `n x n`.
+fn body_lanes(kind: BodyKind, n: usize) -> Result<f64> {
+    let mut spec = BodySpec::new(kind);
+    spec.set("nt", n as f64)?;
+    spec.set("no", n as f64)?;
+    let body = spec.build()?;
+    let s = TableSampler::new(&body.table(), &body.truth());
+    let mut rng = event_rng(n as u64);
+    let ev: Vec<(usize, usize)> = (0..4096).map(|_| s.event(&mut rng)).collect();
+    Ok(lanes_per_event(n, Some(s.support()), &ev))
+}
+
+/// The same run's references: the scalar step's events/s and the exp kernel's lanes/s, by size
+/// (and instruction set), each the best of `reps`.
+struct References {
+    reps: usize,
+    k: u64,
+    scalar: std::collections::HashMap<usize, f64>,
+    exp: std::collections::HashMap<(&'static str, usize), f64>,
+}
+
+impl References {
+    fn scalar(&mut self, n: usize) -> f64 {
+        let (reps, count) = (self.reps, 200_000 * self.k / (n as u64 / 10).max(1));
+        *self.scalar.entry(n).or_insert_with(|| (0..reps).map(|_| scalar_rate(n, count)).fold(0.0, f64::max))
+    }
+
+    fn exp(&mut self, isa: Isa, n: usize) -> f64 {
+        let (reps, count) = (self.reps, 20_000_000 * self.k);
+        *self
+            .exp
+            .entry((isa.name(), n))
+            .or_insert_with(|| (0..reps).map(|_| exp_rate(isa, 2 * n, count)).fold(0.0, f64::max))
+    }
+
+    /// The references as a Markdown table.
+    fn table(&self) -> String {
+        let mut s = String::from(
+            "| reference (one thread, this run) | N_t x N_o | per second | ns each |\n|---|---|---:|---:|\n",
+        );
+        let mut scalar: Vec<_> = self.scalar.iter().collect();
+        scalar.sort_by_key(|e| *e.0);
+        for (n, r) in scalar {
+            let _ = writeln!(s, "| scalar reference step, events | {n}x{n} | {r:.3e} | {:.0} |", 1e9 / r);
+        }
+        let mut exp: Vec<_> = self.exp.iter().collect();
+        exp.sort_by_key(|e| (e.0.0, e.0.1));
+        for ((isa, n), r) in exp {
+            let _ = writeln!(
+                s,
+                "| exp kernel alone ({isa}), lanes on {} lanes | {n}x{n} | {r:.3e} | {:.2} |",
+                2 * n,
+                1e9 / r
+            );
+        }
+        s
+    }
+
+    /// Fills a kernel or run row's figures: at `n x n`, on `isa`'s kernels, `lanes` exp lanes
+    /// per event.
+    fn normalise(&mut self, mut row: Row, n: usize, isa: Isa, lanes: f64) -> Row {
+        let rate = row.events_per_s_core();
+        row.vs_scalar = Some(rate / self.scalar(n));
+        row.roofline = Some(rate / (self.exp(isa, n) / lanes));
+        row
     }
 }
 
@@ -162,6 +366,8 @@ fn runs(kind: BodyKind, n: usize, trials: u64, count: u64, threads: usize) -> Re
         seconds: t.elapsed().as_secs_f64(),
         threads,
         speedup: None,
+        vs_scalar: None,
+        roofline: None,
     })
 }
 
@@ -278,6 +484,8 @@ fn sweep_on(name: &str, cores: usize, sets: &[&str]) -> Result<(Row, f64)> {
             seconds: run.seconds,
             threads: cores,
             speedup: None,
+            vs_scalar: None,
+            roofline: None,
         },
         run.peak_mb,
     ))
@@ -330,29 +538,46 @@ fn scaled(reps: usize, f: impl Fn(usize) -> Result<Row>) -> Result<[Row; 2]> {
 
 /// Runs the benchmark; `quick` keeps it well under a minute on 2 cores. Every timing is the best
 /// of 3 (of 5 in the full run: on a shared host, other tenants only ever add time).
-pub fn bench(quick: bool) -> Result<(Vec<Row>, Vec<MemoryRow>)> {
+pub fn bench(quick: bool) -> Result<(Vec<Row>, Vec<MemoryRow>, String)> {
     let k = if quick { 1 } else { 10 };
     let reps = if quick { 3 } else { 5 };
+    let mut refs = References { reps, k, scalar: Default::default(), exp: Default::default() };
+    let native = crate::fastexp::isa();
+    let lanes = |kind, n| body_lanes(kind, n);
     let mut rows = Vec::new();
     for n in [10, 25, 50, 100] {
-        rows.push(best_of(reps, || Ok(steps(n, 2_000_000 * k / (n as u64 / 10).max(1))), |r| r.seconds)?);
+        let row = best_of(reps, || Ok(steps(n, 2_000_000 * k / (n as u64 / 10).max(1))), |r| r.seconds)?;
+        rows.push(refs.normalise(row, n, native, 2.0 * n as f64));
     }
-    rows.push(best_of(reps, || table_steps(BodyKind::Slide1d, 10, 1_000_000 * k, None), |r| r.seconds)?);
-    rows.push(best_of(reps, || table_steps(BodyKind::Arm2d, 25, 1_000_000 * k, None), |r| r.seconds)?);
+    for (kind, n) in [(BodyKind::Slide1d, 10), (BodyKind::Arm2d, 25)] {
+        let row = best_of(reps, || table_steps(kind, n, 1_000_000 * k, None), |r| r.seconds)?;
+        rows.push(refs.normalise(row, n, native, lanes(kind, n)?));
+    }
     // The narrower kernels this processor also runs (a cluster's nodes may have only those).
-    for isa in [Isa::Avx2, Isa::Baseline].into_iter().filter(|&i| i.available() && i != crate::fastexp::isa()) {
+    for isa in [Isa::Avx2, Isa::Baseline].into_iter().filter(|&i| i.available() && i != native) {
         for (kind, n) in [(BodyKind::Slide1d, 10), (BodyKind::Arm2d, 25)] {
-            rows.push(best_of(reps, || table_steps(kind, n, 300_000 * k, Some(isa)), |r| r.seconds)?);
+            let row = best_of(reps, || table_steps(kind, n, 300_000 * k, Some(isa)), |r| r.seconds)?;
+            rows.push(refs.normalise(row, n, isa, lanes(kind, n)?));
         }
     }
-    rows.extend(scaled(reps, |t| runs(BodyKind::Slide1d, 10, 4_000, 2_000 * k, t))?);
-    rows.extend(scaled(reps, |t| runs(BodyKind::Arm2d, 25, 100_000, 400 * k, t))?);
+    for two in [
+        scaled(reps, |t| runs(BodyKind::Slide1d, 10, 4_000, 2_000 * k, t))?,
+        scaled(reps, |t| runs(BodyKind::Arm2d, 25, 100_000, 400 * k, t))?,
+    ] {
+        for row in two {
+            let (kind, n) =
+                if row.workload.contains("slide1d") { (BodyKind::Slide1d, 10) } else { (BodyKind::Arm2d, 25) };
+            rows.push(refs.normalise(row, n, native, lanes(kind, n)?));
+        }
+    }
     // Cost per event against the network size, and total time against runs x trials.
     for n in [10, 25, 50, 100] {
-        rows.push(best_of(reps, || runs(BodyKind::Arm2d, n, 100_000, 80 * k, 2), |r| r.seconds)?);
+        let row = best_of(reps, || runs(BodyKind::Arm2d, n, 100_000, 80 * k, 2), |r| r.seconds)?;
+        rows.push(refs.normalise(row, n, native, lanes(BodyKind::Arm2d, n)?));
     }
     for r in [100, 200, 400] {
-        rows.push(best_of(reps, || runs(BodyKind::Arm2d, 25, 100_000 * k, r, 2), |r| r.seconds)?);
+        let row = best_of(reps, || runs(BodyKind::Arm2d, 25, 100_000 * k, r, 2), |r| r.seconds)?;
+        rows.push(refs.normalise(row, 25, native, lanes(BodyKind::Arm2d, 25)?));
     }
     rows.push(sweep_scaled("paper-2d", reps)?);
     rows.push(sweep_scaled("paper-1d", reps)?);
@@ -362,7 +587,7 @@ pub fn bench(quick: bool) -> Result<(Vec<Row>, Vec<MemoryRow>)> {
     }
     let sizes: &[u64] = if quick { &[10_000, 100_000] } else { &[10_000, 100_000, 1_000_000] };
     let memory = sizes.iter().map(|&n| memory(n)).collect::<Result<Vec<_>>>()?;
-    Ok((rows, memory))
+    Ok((rows, memory, refs.table()))
 }
 
 /// The machine the numbers come from.
@@ -382,12 +607,12 @@ pub fn machine() -> String {
 /// The rows as a Markdown table.
 pub fn table(rows: &[Row]) -> String {
     let mut s = String::from(
-        "| workload | N_t x N_o | runs | trials | events | seconds | threads | run-trials/s | events/s per core | ns per event | speed-up 1 -> 2 threads |\n|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
+        "| workload | N_t x N_o | runs | trials | events | seconds | threads | run-trials/s | events/s per core | ns per event | speed-up 1 -> 2 threads | x scalar step | of exp roofline |\n|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
     );
     for r in rows {
         let _ = writeln!(
             s,
-            "| {} | {} | {} | {} | {} | {:.3} | {} | {} | {:.3e} | {:.0} | {} |",
+            "| {} | {} | {} | {} | {} | {:.3} | {} | {} | {:.3e} | {:.0} | {} | {} | {} |",
             r.workload,
             r.size,
             if r.runs > 0 { r.runs.to_string() } else { "-".into() },
@@ -399,6 +624,8 @@ pub fn table(rows: &[Row]) -> String {
             r.events_per_s_core(),
             1e9 / r.events_per_s_core(),
             r.speedup.map_or("-".into(), |x| format!("{x:.2}x")),
+            r.vs_scalar.map_or("-".into(), |x| format!("{x:.2}x")),
+            r.roofline.map_or("-".into(), |x| format!("{:.0}%", 100.0 * x)),
         );
     }
     s
@@ -418,4 +645,203 @@ pub fn memory_table(rows: &[MemoryRow]) -> String {
         );
     }
     s
+}
+
+/// Each row's key for `--compare`: workload, size and threads, numbered among equal ones (the
+/// quick and the full run measure the same rows in the same order, at other counts).
+fn keys(rows: &[Row]) -> Vec<String> {
+    let mut seen: std::collections::HashMap<String, usize> = Default::default();
+    rows.iter()
+        .map(|r| {
+            let base = format!("{} {} t{}", r.workload, r.size, r.threads).replace('"', "'");
+            let k = seen.entry(base.clone()).or_insert(0);
+            *k += 1;
+            format!("{base} #{k}")
+        })
+        .collect()
+}
+
+fn json_num(x: Option<f64>) -> String {
+    match x {
+        Some(v) if v.is_finite() => format!("{v:.6}"),
+        _ => "null".into(),
+    }
+}
+
+/// The rows as JSON: the machine, then one row a line with its normalised figures.
+pub fn json(rows: &[Row], machine: &str, command: &str) -> String {
+    let esc = |s: &str| s.replace('\\', "\\\\").replace('"', "'");
+    let mut s =
+        format!("{{\n  \"machine\": \"{}\",\n  \"command\": \"{}\",\n  \"rows\": [\n", esc(machine), esc(command));
+    let keys = keys(rows);
+    for (n, (r, key)) in rows.iter().zip(&keys).enumerate() {
+        let _ = writeln!(
+            s,
+            "    {{\"key\": \"{key}\", \"workload\": \"{}\", \"size\": \"{}\", \"threads\": {}, \"runs\": {}, \"events\": {}, \"seconds\": {:.6}, \"ns_per_event\": {:.3}, \"vs_scalar\": {}, \"roofline\": {}}}{}",
+            esc(&r.workload),
+            r.size,
+            r.threads,
+            r.runs,
+            r.events,
+            r.seconds,
+            1e9 / r.events_per_s_core(),
+            json_num(r.vs_scalar),
+            json_num(r.roofline),
+            if n + 1 < rows.len() { "," } else { "" }
+        );
+    }
+    s + "  ]\n}\n"
+}
+
+/// The value of `"name": ...` in a one-line JSON object (a string without escapes, or a
+/// number), as the bench's and compare.py's files write them.
+pub fn read_field(line: &str, name: &str) -> Option<String> {
+    let at = line.find(&format!("\"{name}\": "))? + name.len() + 4;
+    let rest = &line[at..];
+    Some(match rest.strip_prefix('"') {
+        Some(q) => q[..q.find('"')?].to_string(),
+        None => rest[..rest.find([',', '}']).unwrap_or(rest.len())].trim().to_string(),
+    })
+}
+
+/// `(key, vs_scalar, roofline)` of each row of a file [`json`] wrote (one row a line).
+pub fn read_baseline(text: &str) -> Vec<(String, Option<f64>, Option<f64>)> {
+    let field = read_field;
+    text.lines()
+        .filter_map(|l| {
+            let num = |n| field(l, n).and_then(|v| v.parse::<f64>().ok());
+            Some((field(l, "key")?, num("vs_scalar"), num("roofline")))
+        })
+        .collect()
+}
+
+/// Each normalised row against the baseline's: the lines `--compare` prints, rows more than
+/// 25% worse flagged.
+pub fn compare(rows: &[Row], baseline: &[(String, Option<f64>, Option<f64>)]) -> String {
+    let mut s = String::from(
+        "| row | x scalar step: baseline -> now | of exp roofline: baseline -> now | |\n|---|---:|---:|---|\n",
+    );
+    let (mut worse, mut compared) = (0, 0);
+    for (r, key) in rows.iter().zip(keys(rows)) {
+        let Some(now) = r.vs_scalar else { continue };
+        let Some((_, base, base_roof)) = baseline.iter().find(|b| b.0 == key) else {
+            let _ = writeln!(s, "| {key} | (not in the baseline) -> {now:.2}x | | |");
+            continue;
+        };
+        compared += 1;
+        let flag = match base {
+            Some(b) if now < 0.75 * b => {
+                worse += 1;
+                "**more than 25% worse**"
+            }
+            _ => "",
+        };
+        let pct = |x: Option<f64>| x.map_or("-".into(), |v| format!("{:.0}%", 100.0 * v));
+        let _ = writeln!(
+            s,
+            "| {key} | {} -> {now:.2}x | {} -> {} | {flag} |",
+            base.map_or("-".into(), |b| format!("{b:.2}x")),
+            pct(*base_roof),
+            pct(r.roofline)
+        );
+    }
+    let _ = writeln!(s, "\n{compared} rows compared, {worse} more than 25% worse than the baseline (never a failure).");
+    s
+}
+
+/// `crossanchor bench`: runs it, prints it, and writes `out` (Markdown) with `out`'s `.json`
+/// beside it; `compare` prints the normalised rows against a baseline JSON; `peers` runs the
+/// Python peers of benches/peers side by side.
+pub fn command(
+    quick: bool,
+    out: Option<&std::path::Path>,
+    compare_to: Option<&std::path::Path>,
+    peers: bool,
+) -> Result<()> {
+    let t = Instant::now();
+    let baseline = match compare_to {
+        Some(p) => Some(read_baseline(
+            &std::fs::read_to_string(p).map_err(|e| Error::file(p, format!("cannot read the baseline: {e}")))?,
+        )),
+        None => None,
+    };
+    let (rows, memory, refs) = bench(quick)?;
+    let name = if quick { "crossanchor bench --quick" } else { "crossanchor bench" };
+    let mut text = format!(
+        "Machine: {}\n\n{}\nThe same run's references (`x scalar step`: events/s per core over the scalar step's at that size; `of exp roofline`: over the exp kernel's lanes/s divided by the exp lanes a step computes, the support's entries of its row and column):\n\n{}\nPeak memory against sweep size (each sweep its own process, 2 cores):\n\n{}\n",
+        machine(),
+        table(&rows),
+        refs,
+        memory_table(&memory),
+    );
+    if peers {
+        text += &peers::section()?;
+    }
+    text += &format!("Total benchmark time {:.1} s ({name}).\n", t.elapsed().as_secs_f64());
+    crate::commands::emit(&text)?;
+    if let Some(b) = &baseline {
+        crate::commands::emit(&format!(
+            "\nAgainst the baseline {}:\n\n{}",
+            compare_to.expect("given").display(),
+            compare(&rows, b)
+        ))?;
+    }
+    if let Some(p) = out {
+        crate::fsutil::write_atomic(p, |w| w.write_all(text.as_bytes()))?;
+        let j = p.with_extension("json");
+        let body = json(&rows, &machine(), name);
+        crate::fsutil::write_atomic(&j, |w| w.write_all(body.as_bytes()))?;
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn row(workload: &str, threads: usize, seconds: f64, vs: f64) -> Row {
+        Row {
+            workload: workload.into(),
+            size: "25x25".into(),
+            runs: 1,
+            trials: 10,
+            events: 1000,
+            seconds,
+            threads,
+            speedup: None,
+            vs_scalar: Some(vs),
+            roofline: Some(vs / 10.0),
+        }
+    }
+
+    #[test]
+    fn the_json_baseline_round_trips_and_flags_rows_more_than_25_percent_worse() {
+        let base = vec![row("run arm2d", 2, 1.0, 4.0), row("run arm2d", 2, 1.0, 2.0), row("learner step", 1, 1.0, 3.0)];
+        let parsed = read_baseline(&json(&base, "test \"machine\"", "crossanchor bench"));
+        assert_eq!(parsed.len(), 3);
+        assert_eq!(parsed[1], ("run arm2d 25x25 t2 #2".to_string(), Some(2.0), Some(0.2)));
+        let now = vec![row("run arm2d", 2, 1.0, 2.9), row("run arm2d", 2, 1.0, 1.6), row("learner step", 1, 1.0, 3.3)];
+        let text = compare(&now, &parsed);
+        assert_eq!(text.matches("more than 25% worse**").count(), 1, "{text}");
+        assert!(text.contains("| run arm2d 25x25 t2 #1 | 4.00x -> 2.90x"), "{text}");
+        assert!(text.contains("3 rows compared, 1 more than 25% worse"), "{text}");
+    }
+
+    #[test]
+    fn the_scalar_reference_step_is_the_engines_rule() {
+        let p = params();
+        let (mut l, mut s) = (Learner::new(5, 4, p), ScalarStep::new(5, 4, p));
+        let mut rng = event_rng(3);
+        for _ in 0..500 {
+            let (i, j) = (rng.random_range(0..5), rng.random_range(0..4));
+            l.step(i, j);
+            s.step(i, j);
+        }
+        for i in 0..5 {
+            for j in 0..4 {
+                let (a, b) = (l.weight(i, j), s.w[i * 4 + j]);
+                assert!((a - b).abs() <= 1e-9 * a.abs().max(1.0), "W[{i},{j}]: engine {a}, scalar {b}");
+            }
+        }
+    }
 }

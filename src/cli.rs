@@ -77,6 +77,13 @@ pub enum Command {
         /// Also write the table, with the machine it ran on, to this Markdown file.
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Print each row's normalised figures against a baseline (e.g. results/bench.json),
+        /// flagging rows more than 25% worse; never fails.
+        #[arg(long)]
+        compare: Option<PathBuf>,
+        /// Also run the Python peers of benches/peers side by side (needs numpy, jax, pyarrow).
+        #[arg(long)]
+        peers: bool,
     },
     /// Build the final tables of a sweep folder from its chunk parts.
     Merge {

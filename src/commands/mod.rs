@@ -10,24 +10,6 @@ pub mod sweep;
 use crate::cli::{BodyCommand, Cli, Command};
 use crate::error::Result;
 
-fn bench(quick: bool, out: Option<&std::path::Path>) -> Result<()> {
-    let t = std::time::Instant::now();
-    let (rows, memory) = crate::bench::bench(quick)?;
-    let text = format!(
-        "Machine: {}\n\n{}\nPeak memory against sweep size (each sweep its own process, 2 cores):\n\n{}\nTotal benchmark time {:.1} s ({}).\n",
-        crate::bench::machine(),
-        crate::bench::table(&rows),
-        crate::bench::memory_table(&memory),
-        t.elapsed().as_secs_f64(),
-        if quick { "crossanchor bench --quick" } else { "crossanchor bench" }
-    );
-    emit(&text)?;
-    if let Some(p) = out {
-        crate::fsutil::write_atomic(p, |w| w.write_all(text.as_bytes()))?;
-    }
-    Ok(())
-}
-
 /// Writes command output to stdout; a closed pipe (`crossanchor run | head`) is not an error.
 pub fn emit(s: &str) -> Result<()> {
     use std::io::Write;
@@ -49,7 +31,9 @@ pub fn dispatch(cli: Cli) -> Result<()> {
         Command::Sweep(a) => sweep::sweep(&a),
         Command::Slurm(a) => slurm::slurm(&a),
         Command::Merge { dir } => sweep::merge(&dir),
-        Command::Bench { quick, out } => bench(quick, out.as_deref()),
+        Command::Bench { quick, out, compare, peers } => {
+            crate::bench::command(quick, out.as_deref(), compare.as_deref(), peers)
+        }
         Command::Reproduce { out, quiet } => crate::reproduce::reproduce(&out, !quiet).and_then(|s| emit(&s)),
         Command::Report { dir } => report::report_command(&dir),
     }
