@@ -745,7 +745,12 @@ pub fn compare(rows: &[Row], baseline: &[(String, Option<f64>, Option<f64>)]) ->
             pct(r.roofline)
         );
     }
-    let _ = writeln!(s, "\n{compared} rows compared, {worse} more than 25% worse than the baseline (never a failure).");
+    let _ = writeln!(
+        s,
+        "\n{compared} rows compared, {worse} more than 25% worse than the baseline (never a failure). The 2-thread rows \
+         divide a per-core rate by a 1-thread reference: on a shared host, or in the short runs of --quick, they drop \
+         with the other core's load."
+    );
     s
 }
 
