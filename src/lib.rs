@@ -6,7 +6,7 @@
 // of bounds.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
-pub(crate) mod bench;
+pub mod bench;
 pub mod body;
 pub mod cli;
 pub mod commands;
