@@ -108,15 +108,70 @@ pub struct SweepArgs {
     /// SLURM_ARRAY_TASK_ID and SLURM_ARRAY_TASK_COUNT.
     #[arg(long)]
     pub shard: Option<ShardChoice>,
-    /// Worker threads [default: all cores; SLURM_CPUS_PER_TASK with --shard auto].
-    #[arg(long)]
+    /// Worker threads, at most the CPUs [default: all cores; SLURM_CPUS_PER_TASK with --shard
+    /// auto].
+    #[arg(long, allow_negative_numbers = true, value_parser = positive_arg::<usize>)]
     pub threads: Option<usize>,
+    /// Allow more --threads than this machine has CPUs.
+    #[arg(long)]
+    pub force_threads: bool,
     /// Refuse grids with more runs (points x replicates) than this.
-    #[arg(long, default_value_t = crate::spec::DEFAULT_MAX_RUNS)]
+    #[arg(long, default_value_t = crate::spec::DEFAULT_MAX_RUNS, allow_negative_numbers = true, value_parser = positive_arg::<u64>)]
     pub max_runs: u64,
+    #[command(flatten)]
+    pub limits: LimitArgs,
     /// No progress bar or summary line.
     #[arg(long)]
     pub quiet: bool,
+}
+
+/// Caps on a sweep's size beyond its runs, checked before anything is allocated or written.
+#[derive(Debug, Args, Clone)]
+pub struct LimitArgs {
+    /// Refuse runs of more trials than this.
+    #[arg(long, default_value_t = crate::spec::DEFAULT_MAX_TRIALS, allow_negative_numbers = true, value_parser = positive_arg::<u64>)]
+    pub max_trials: u64,
+    /// Refuse sweeps whose snapshot or curve table would take more bytes than this (estimated).
+    #[arg(long, default_value_t = crate::spec::DEFAULT_MAX_TABLE_BYTES, allow_negative_numbers = true, value_parser = positive_arg::<u64>)]
+    pub max_table_bytes: u64,
+    /// Refuse bodies whose event table needs more quadrature evaluations than this (see the
+    /// body's `resolution`).
+    #[arg(long, default_value_t = crate::spec::DEFAULT_MAX_QUADRATURE, allow_negative_numbers = true, value_parser = positive_arg::<u64>)]
+    pub max_quadrature: u64,
+}
+
+impl LimitArgs {
+    /// These caps with the run cap `max_runs`.
+    pub fn limits(&self, max_runs: u64) -> crate::spec::Limits {
+        crate::spec::Limits {
+            max_runs,
+            max_trials: self.max_trials,
+            max_table_bytes: self.max_table_bytes,
+            max_quadrature: self.max_quadrature,
+        }
+    }
+}
+
+/// A whole number >= 1 (negative ones and 0 get this message, not clap's "unexpected
+/// argument").
+fn positive_arg<T: std::str::FromStr + TryFrom<u64>>(s: &str) -> std::result::Result<T, String> {
+    match s.trim().parse::<u64>() {
+        Ok(n) if n >= 1 => T::try_from(n).map_err(|_| format!("{s} is too large")),
+        _ => Err(format!("must be a whole number >= 1 (got {s})")),
+    }
+}
+
+/// A whole number >= 0 (negative ones get this message, not clap's "unexpected argument").
+fn whole_arg(s: &str) -> std::result::Result<u64, String> {
+    s.trim().parse::<u64>().map_err(|_| format!("must be a whole number from 0 to {} (got {s})", u64::MAX))
+}
+
+/// A share: a finite number above 0 and at most 1.
+fn share_arg(s: &str) -> std::result::Result<f64, String> {
+    match s.trim().parse::<f64>() {
+        Ok(x) if x > 0.0 && x <= 1.0 => Ok(x),
+        _ => Err(format!("must be a number above 0 and at most 1 (got {s})")),
+    }
 }
 
 #[derive(Debug, Args)]
@@ -188,7 +243,7 @@ pub struct BodyArgs {
     pub geometry: GeometryArgs,
     /// Candidate threshold of the cue analysis: a co-occurrence counts as a candidate when at
     /// least this share of the node's strongest one.
-    #[arg(long, default_value_t = crate::body::CUE_THRESHOLD)]
+    #[arg(long, default_value_t = crate::body::CUE_THRESHOLD, allow_negative_numbers = true, value_parser = share_arg)]
     pub cue_threshold: f64,
 }
 
@@ -199,7 +254,7 @@ impl BodyArgs {
 }
 
 /// A body's node counts and geometry parameters, shared by `body` and `run`.
-#[derive(Debug, Args, Clone, Default)]
+#[derive(Debug, Args, Clone)]
 pub struct GeometryArgs {
     /// Double-touching nodes N_t [default: the body's paper size, 10 for slide1d, 25 for arm2d].
     #[arg(long, allow_negative_numbers = true, value_parser = node_count_arg)]
@@ -210,6 +265,10 @@ pub struct GeometryArgs {
     /// Set a geometry parameter, KEY=VALUE (repeatable); `crossanchor body show BODY` lists them.
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
+    /// Refuse bodies whose event table needs more quadrature evaluations than this (see the
+    /// body's `resolution`).
+    #[arg(long, default_value_t = crate::spec::DEFAULT_MAX_QUADRATURE, allow_negative_numbers = true, value_parser = positive_arg::<u64>)]
+    pub max_quadrature: u64,
 }
 
 impl GeometryArgs {
@@ -228,6 +287,8 @@ impl GeometryArgs {
                 v.parse().map_err(|_| Error::config(format!("body.{k}"), format!("expected a number, got {v:?}")))?;
             spec.set(&k, x)?;
         }
+        let limits = crate::spec::Limits { max_quadrature: self.max_quadrature, ..crate::spec::Limits::DEFAULT };
+        crate::spec::check_quadrature("body.resolution", &spec, &limits)?;
         Ok(spec)
     }
 }
@@ -318,10 +379,13 @@ pub struct RunArgs {
     #[command(flatten)]
     pub geometry: GeometryArgs,
     /// Double-touching trials [default: 4000].
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true, value_parser = positive_arg::<u64>)]
     pub trials: Option<u64>,
+    /// Refuse runs of more trials than this.
+    #[arg(long, default_value_t = crate::spec::DEFAULT_MAX_TRIALS, allow_negative_numbers = true, value_parser = positive_arg::<u64>)]
+    pub max_trials: u64,
     /// Seed of the run [default: 1].
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true, value_parser = whole_arg)]
     pub seed: Option<u64>,
     #[command(flatten)]
     pub learner: LearnerArgs,
@@ -333,9 +397,9 @@ pub struct RunArgs {
     #[arg(long, conflicts_with_all = ["body", "nt", "no", "set", "trials"])]
     pub spec: Option<PathBuf>,
     /// Grid point of `--spec` to run.
-    #[arg(long, default_value_t = 0, requires = "spec")]
+    #[arg(long, default_value_t = 0, requires = "spec", allow_negative_numbers = true, value_parser = whole_arg)]
     pub point: u64,
     /// Replicate of `--spec` to run.
-    #[arg(long, default_value_t = 0, requires = "spec")]
+    #[arg(long, default_value_t = 0, requires = "spec", allow_negative_numbers = true, value_parser = whole_arg)]
     pub replicate: u64,
 }

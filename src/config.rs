@@ -62,8 +62,22 @@ impl LearnerOptions {
 
     /// Lays the set options over `base` and validates the result.
     pub fn apply(&self, base: LearnerParams) -> Result<LearnerParams> {
-        self.overlay(base)?.validate()
+        check_widths(self.overlay(base)?.validate()?)
     }
+}
+
+/// Fails unless each anchoring width's square is a normal number: below about 1e-154 it
+/// underflows to zero (and above about 1e154 it overflows), and every run would diverge.
+pub fn check_widths(p: LearnerParams) -> Result<LearnerParams> {
+    for (key, s) in [("learner.sigma_t", p.sigma_t), ("learner.sigma_o", p.sigma_o)] {
+        if !(s * s).is_normal() {
+            return Err(Error::config(
+                key,
+                format!("{s} is too extreme: its square is not a normal float; use a width from 1e-150 to 1e150"),
+            ));
+        }
+    }
+    Ok(p)
 }
 
 #[cfg(test)]
@@ -84,6 +98,8 @@ mod tests {
             let e = LearnerOptions { sigma: Some(bad), ..Default::default() }.apply(base).unwrap_err();
             assert!(e.to_string().starts_with("learner.sigma: "), "{e}");
         }
+        let e = LearnerOptions { sigma_o: Some(1e-160), ..Default::default() }.apply(base).unwrap_err();
+        assert!(e.to_string().starts_with("learner.sigma_o: "), "{e}");
         let e = LearnerOptions { eta: Some(1.5), ..Default::default() }.apply(base).unwrap_err();
         assert!(e.to_string().starts_with("learner.eta: "), "{e}");
         // overlay alone does not validate.

@@ -16,6 +16,9 @@ pub enum Error {
     /// A line of an input file is malformed.
     #[error("{}:{line}: {msg}", path.display())]
     Line { path: PathBuf, line: usize, msg: String },
+    /// A sweep stopped on a signal after sealing its chunks in flight; `resume` continues it.
+    #[error("stopped by {}: every finished chunk is kept; continue with `{resume}`", crate::sweep::stop::describe(*signal).0)]
+    Stopped { signal: i32, resume: String },
     /// A table operation failed.
     #[error("{context}: {source}")]
     Polars {
@@ -32,6 +35,15 @@ impl Error {
 
     pub fn file(path: impl Into<PathBuf>, msg: impl std::fmt::Display) -> Self {
         Error::File { path: path.into(), msg: msg.to_string() }
+    }
+
+    /// The process's exit status for this error: 128 + the signal for [`Error::Stopped`] (130
+    /// for SIGINT, 143 for SIGTERM), 1 otherwise.
+    pub fn exit_status(&self) -> u8 {
+        match self {
+            Error::Stopped { signal, .. } => crate::sweep::stop::describe(*signal).1,
+            _ => 1,
+        }
     }
 
     pub fn polars(context: impl Into<String>, source: polars::error::PolarsError) -> Self {

@@ -31,14 +31,23 @@ fn rows(path: &Path, header: &[&str]) -> Result<impl Iterator<Item = Result<(usi
     }
     let (path, n) = (path.to_path_buf(), header.len());
     Ok(r.into_records().enumerate().map(move |(k, rec)| {
-        let line = k + 2;
+        // The row's own line in the file (blank lines are skipped, so not k + 2).
+        let at = |p: Option<&csv::Position>| p.map_or(k + 2, |p| p.line() as usize);
+        let line = match &rec {
+            Ok(r) => at(r.position()),
+            Err(e) => at(e.position()),
+        };
         let bad = |msg: String| Error::Line { path: path.clone(), line, msg };
-        let rec = rec.map_err(|e| bad(format!("malformed row: {e}")))?;
+        let rec = rec.map_err(|e| bad(format!("malformed row: {}", one_line(&e.to_string()))))?;
         if rec.len() != n {
             return Err(bad(format!("expected {n} fields, found {}", rec.len())));
         }
         Ok((line, rec))
     }))
+}
+
+fn one_line(s: &str) -> String {
+    s.split_whitespace().collect::<Vec<_>>().join(" ")
 }
 
 fn field<T>(path: &Path, line: usize, name: &str, s: &str, limit: Option<usize>) -> Result<T>

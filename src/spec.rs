@@ -15,6 +15,75 @@ use std::path::Path;
 
 /// Default cap on the number of runs (points x replicates) of one sweep.
 pub const DEFAULT_MAX_RUNS: u64 = 10_000_000;
+/// Default cap on the trials of one run.
+pub const DEFAULT_MAX_TRIALS: u64 = 1_000_000_000;
+/// Default cap on the estimated bytes of a sweep's snapshot and curve tables (in memory).
+pub const DEFAULT_MAX_TABLE_BYTES: u64 = 1 << 30;
+/// Default cap on the quadrature evaluations that build one body's event table.
+pub const DEFAULT_MAX_QUADRATURE: u64 = 100_000_000_000;
+
+/// Caps checked before anything is allocated or written; each names the flag that raises it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Limits {
+    /// Runs (points x replicates) of a sweep: `--max-runs`.
+    pub max_runs: u64,
+    /// Trials of one run: `--max-trials`.
+    pub max_trials: u64,
+    /// Estimated bytes of the snapshot and curve tables: `--max-table-bytes`.
+    pub max_table_bytes: u64,
+    /// Quadrature evaluations of one body's event table (its `resolution`): `--max-quadrature`.
+    pub max_quadrature: u64,
+}
+
+impl Limits {
+    /// The defaults.
+    pub const DEFAULT: Limits = Limits {
+        max_runs: DEFAULT_MAX_RUNS,
+        max_trials: DEFAULT_MAX_TRIALS,
+        max_table_bytes: DEFAULT_MAX_TABLE_BYTES,
+        max_quadrature: DEFAULT_MAX_QUADRATURE,
+    };
+    /// No caps (for a spec already run, read back from its manifest).
+    pub const NONE: Limits =
+        Limits { max_runs: u64::MAX, max_trials: u64::MAX, max_table_bytes: u64::MAX, max_quadrature: u64::MAX };
+
+    /// The defaults with another run cap.
+    pub fn with_runs(max_runs: u64) -> Limits {
+        Limits { max_runs, ..Limits::DEFAULT }
+    }
+}
+
+/// Fails unless a run of `trials` trials is within `--max-trials`.
+pub fn check_trials(key: &str, trials: u64, limits: &Limits) -> Result<()> {
+    if trials > limits.max_trials {
+        return Err(Error::config(
+            key,
+            format!("{trials} trials per run exceeds the cap of {}; lower it or raise --max-trials", limits.max_trials),
+        ));
+    }
+    Ok(())
+}
+
+/// Fails unless building `body`'s event table is within `--max-quadrature` evaluations (its
+/// `resolution` quadrature points per node, per axis for arm2d, against every o-node).
+pub fn check_quadrature(key: &str, body: &BodySpec, limits: &Limits) -> Result<()> {
+    let res = body.params.get("resolution").max(1.0);
+    let (nt, no) = (body.nt as f64, body.no as f64);
+    let evals = match body.kind {
+        BodyKind::Slide1d => nt * res * no,
+        BodyKind::Arm2d => nt * res * res * no * res * res,
+    };
+    if !(evals <= limits.max_quadrature as f64) {
+        return Err(Error::config(
+            key,
+            format!(
+                "resolution {res} needs about {evals:.1e} quadrature evaluations for a {}x{} event table, beyond the cap of {:.1e}; lower it or raise --max-quadrature",
+                body.nt, body.no, limits.max_quadrature as f64
+            ),
+        ));
+    }
+    Ok(())
+}
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -293,14 +362,25 @@ fn apply_overrides(table: &mut toml::Table, sets: &[String]) -> Result<()> {
     Ok(())
 }
 
-/// Reads, overrides and validates a sweep spec file.
+/// Reads, overrides and validates a sweep spec file, with the default caps but `max_runs`.
 pub fn load(path: &Path, sets: &[String], max_runs: u64) -> Result<Sweep> {
-    let src = std::fs::read_to_string(path).map_err(|e| Error::file(path, format!("cannot read spec: {e}")))?;
-    parse(&src, path, sets, max_runs)
+    load_with(path, sets, &Limits::with_runs(max_runs))
 }
 
-/// Parses and validates a sweep spec given as text (`file` names it in errors).
+/// Reads, overrides and validates a sweep spec file within `limits`.
+pub fn load_with(path: &Path, sets: &[String], limits: &Limits) -> Result<Sweep> {
+    let src = std::fs::read_to_string(path).map_err(|e| Error::file(path, format!("cannot read spec: {e}")))?;
+    parse_with(&src, path, sets, limits)
+}
+
+/// Parses and validates a sweep spec given as text (`file` names it in errors), with the
+/// default caps but `max_runs`.
 pub fn parse(src: &str, file: &Path, sets: &[String], max_runs: u64) -> Result<Sweep> {
+    parse_with(src, file, sets, &Limits::with_runs(max_runs))
+}
+
+/// [`parse`] within `limits`.
+pub fn parse_with(src: &str, file: &Path, sets: &[String], limits: &Limits) -> Result<Sweep> {
     let mut table: toml::Table = toml::from_str(src).map_err(|e| toml_error(file, src, e))?;
     apply_overrides(&mut table, sets)?;
     let canonical = toml::to_string(&table).map_err(|e| Error::file(file, format!("cannot serialise spec: {e}")))?;
@@ -312,7 +392,7 @@ pub fn parse(src: &str, file: &Path, sets: &[String], max_runs: u64) -> Result<S
         }
     })?;
     let hash: String = Sha256::digest(canonical.as_bytes()).iter().map(|b| format!("{b:02x}")).collect();
-    validate(raw, canonical, hash, max_runs).map_err(|e| at(src, file, e))
+    validate(raw, canonical, hash, limits).map_err(|e| at(src, file, e))
 }
 
 fn one_line(s: &str) -> String {
@@ -341,13 +421,23 @@ fn value_of(path: &str, v: &toml::Value) -> Result<Value> {
     }
 }
 
-fn axis(path: &str, raw: &RawAxis) -> Result<Axis> {
+fn axis(path: &str, raw: &RawAxis, max_runs: u64) -> Result<Axis> {
     let key = format!("grid.{path}");
     let (values, scale) = match raw {
         RawAxis::List(vs) => (vs.iter().map(|v| value_of(&key, v)).collect::<Result<Vec<_>>>()?, Scale::Linear),
         RawAxis::Range(r) => {
             if r.steps == 0 {
                 return Err(Error::config(key, "steps must be >= 1"));
+            }
+            // Checked before the values are generated: each step is at least one run.
+            if r.steps > max_runs {
+                return Err(Error::config(
+                    key,
+                    format!(
+                        "steps = {} exceeds the cap of {max_runs} runs; shrink the axis or raise --max-runs",
+                        r.steps
+                    ),
+                ));
             }
             if !(r.from.is_finite() && r.to.is_finite()) {
                 return Err(Error::config(key, "from and to must be finite"));
@@ -446,7 +536,7 @@ fn assign(cfg: &mut PointConfig, run: &mut RunSection, path: &str, v: &Value) ->
     }
 }
 
-fn validate(raw: RawSpec, canonical: String, hash: String, max_runs: u64) -> Result<Sweep> {
+fn validate(raw: RawSpec, canonical: String, hash: String, limits: &Limits) -> Result<Sweep> {
     if raw.name.trim().is_empty() {
         return Err(Error::config("name", "must not be empty"));
     }
@@ -457,13 +547,14 @@ fn validate(raw: RawSpec, canonical: String, hash: String, max_runs: u64) -> Res
     // The same options as the command line's, laid over the defaults the same way.
     let learner = raw.learner.options()?.apply(LearnerParams::default())?;
     let run = run_section(raw.run)?;
+    check_trials("run.trials", run.trials, limits)?;
     let thresholds = Thresholds {
         wrong: raw.metrics.wrong_threshold.unwrap_or(Thresholds::default().wrong),
         matched: raw.metrics.matched_threshold.unwrap_or(Thresholds::default().matched),
     }
     .validate()?;
-    let dims = grid_dims(&raw.grid)?;
-    let n_points = check_size(&dims, raw.replicates, max_runs)?;
+    let dims = grid_dims(&raw.grid, limits.max_runs)?;
+    let n_points = check_size(&dims, raw.replicates, limits.max_runs)?;
     let base = PointConfig {
         body,
         learner,
@@ -471,11 +562,12 @@ fn validate(raw: RawSpec, canonical: String, hash: String, max_runs: u64) -> Res
         values: Vec::new(),
     };
     // Expand and validate every point (first axis slowest).
-    let points = (0..n_points).map(|idx| grid_point(&dims, &base, &run, idx)).collect::<Result<Vec<_>>>()?;
+    let points = (0..n_points).map(|idx| grid_point(&dims, &base, &run, idx, limits)).collect::<Result<Vec<_>>>()?;
     let max_trials = points.iter().map(|p| p.plan.trials).max().unwrap_or(run.trials);
     if let Some(&t) = run.snapshots.iter().find(|&&t| t > max_trials) {
         return Err(Error::config("run.snapshots", format!("trial {t} is beyond run.trials = {max_trials}")));
     }
+    check_table_bytes(&points, raw.replicates, &run, limits)?;
     Ok(Sweep {
         name: raw.name,
         description: raw.description,
@@ -553,13 +645,13 @@ fn run_section(rr: RawRun) -> Result<RunSection> {
 }
 
 /// The `[grid]` section's dimensions: its single axes, then its zipped groups; no path twice.
-fn grid_dims(grid: &RawGrid) -> Result<Vec<Dim>> {
+fn grid_dims(grid: &RawGrid, max_runs: u64) -> Result<Vec<Dim>> {
     let mut dims = Vec::new();
     for (path, a) in &grid.axes {
-        dims.push(Dim::Single(axis(path, a)?));
+        dims.push(Dim::Single(axis(path, a, max_runs)?));
     }
     for (z, group) in grid.zip.iter().enumerate() {
-        let axes: Vec<Axis> = group.iter().map(|(p, a)| axis(p, a)).collect::<Result<_>>()?;
+        let axes: Vec<Axis> = group.iter().map(|(p, a)| axis(p, a, max_runs)).collect::<Result<_>>()?;
         if axes.is_empty() {
             return Err(Error::config(format!("grid.zip[{z}]"), "an empty [[grid.zip]] group: list at least one axis"));
         }
@@ -602,8 +694,36 @@ fn check_size(dims: &[Dim], replicates: u64, max_runs: u64) -> Result<u64> {
     Ok(n_points)
 }
 
+/// Fails unless the estimated in-memory bytes of the snapshot tables (32 bytes a weight) and the
+/// curve tables (24 bytes a curve point) are within `--max-table-bytes`.
+fn check_table_bytes(points: &[PointConfig], replicates: u64, run: &RunSection, limits: &Limits) -> Result<()> {
+    let mut snaps = run.snapshots.clone();
+    snaps.sort_unstable();
+    snaps.dedup();
+    let (mut snap_bytes, mut curve_bytes) = (0f64, 0f64);
+    for p in points {
+        let cells = p.body.nt as f64 * p.body.no as f64;
+        snap_bytes += run.snapshot_replicates.min(replicates) as f64 * snaps.len() as f64 * cells * 32.0;
+        curve_bytes += replicates as f64 * ((p.plan.trials / run.curve_every) as f64 + 2.0) * 24.0;
+    }
+    for (key, bytes) in [("run.snapshots", snap_bytes), ("run.curve_every", curve_bytes)] {
+        if bytes > limits.max_table_bytes as f64 {
+            return Err(Error::config(
+                key,
+                format!(
+                    "the {} table would take about {:.2} GB, beyond the cap of {:.2} GB; record less or raise --max-table-bytes",
+                    if key == "run.snapshots" { "snapshots" } else { "curves" },
+                    bytes / 1e9,
+                    limits.max_table_bytes as f64 / 1e9
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
 /// Grid point `idx` (first axis slowest): the fixed config with its swept values, validated.
-fn grid_point(dims: &[Dim], base: &PointConfig, run: &RunSection, idx: u64) -> Result<PointConfig> {
+fn grid_point(dims: &[Dim], base: &PointConfig, run: &RunSection, idx: u64, limits: &Limits) -> Result<PointConfig> {
     let mut rem = idx;
     let mut picks = vec![0usize; dims.len()];
     for (d, dim) in dims.iter().enumerate().rev() {
@@ -628,6 +748,12 @@ fn grid_point(dims: &[Dim], base: &PointConfig, run: &RunSection, idx: u64) -> R
     if cfg.plan.trials == 0 {
         return Err(Error::config("run.trials", "must be >= 1"));
     }
+    let swept_key = |k: &str| {
+        let p = format!("{}.{k}", if k == "trials" { "run" } else { "body" });
+        if cfg.values.iter().any(|(v, _)| *v == p) { format!("grid.{p}") } else { p }
+    };
+    check_trials(&swept_key("trials"), cfg.plan.trials, limits)?;
+    check_quadrature(&swept_key("resolution"), &cfg.body, limits)?;
     // A key that only fails at this point got its value from the grid: name the axis, not
     // the fixed key (whose line the error would otherwise point at).
     let swept = |e: Error| match e {
@@ -636,7 +762,7 @@ fn grid_point(dims: &[Dim], base: &PointConfig, run: &RunSection, idx: u64) -> R
         }
         e => e,
     };
-    cfg.learner = cfg.learner.validate().map_err(swept)?;
+    cfg.learner = crate::config::check_widths(cfg.learner.validate().map_err(swept)?).map_err(swept)?;
     cfg.body.build().map_err(swept)?;
     Ok(cfg)
 }

@@ -265,7 +265,7 @@ fn bad_flags_give_one_line_errors() {
     // Typed flags: the value's own error, as one line.
     one_line_error(ca().args(["run", "--no-occlusion", "maybe"]), &["learner.no_occlusion", "skip, decay"]);
     one_line_error(ca().args(["run", "--init", "uniform:2"]), &["learner.init", "uniform:SCALE"]);
-    one_line_error(ca().args(["run", "--trials", "many"]), &["--trials", "invalid digit"]);
+    one_line_error(ca().args(["run", "--trials", "many"]), &["--trials", "whole number"]);
     one_line_error(ca().args(["sweep", "x.toml", "--out", "o", "--shard", "4/2"]), &["--shard", "K/N"]);
     one_line_error(ca().args(["sweep", "x.toml", "--out", "o", "--shard", "autox"]), &["--shard", "auto"]);
 }

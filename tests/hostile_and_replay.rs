@@ -100,8 +100,8 @@ fn write_parquet(path: &Path, mut df: DataFrame) {
     ParquetWriter::new(std::fs::File::create(path).unwrap()).finish(&mut df).unwrap();
 }
 
-/// A runs part without its `seed` column, first or later in the merge, and a part that is not
-/// Parquet at all: each error names the part's file.
+/// A runs part rewritten without its `seed` column, first or later in the merge, and a part that
+/// is not Parquet at all: each error names the part's file.
 #[test]
 fn a_damaged_part_is_named_in_a_one_line_error() {
     let tmp = tempfile::tempdir().unwrap();
@@ -112,9 +112,8 @@ fn a_damaged_part_is_named_in_a_one_line_error() {
         let original = std::fs::read(&path).unwrap();
         write_parquet(&path, read_parquet(&path).drop("seed").unwrap());
         let line = one_line_error(merge(&dir), &[&format!("c{c:06}"), "runs.parquet"]);
-        if c == 0 {
-            assert!(line.contains("\"seed\""), "the first part's error names the missing column: {line}");
-        }
+        // The seal's checksum finds the change before the missing column is read.
+        assert!(line.contains("checksum mismatch"), "{line}");
         std::fs::write(&path, original).unwrap();
     }
     // Not Parquet: a truncated curves part, and one of garbage.

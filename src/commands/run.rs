@@ -13,7 +13,9 @@ use std::fmt::Write as _;
 pub fn run(a: &RunArgs) -> Result<()> {
     let (spec, params, plan, seed) = match &a.spec {
         Some(path) => {
-            let sweep = crate::spec::load(path, &[], u64::MAX)?;
+            let limits =
+                crate::spec::Limits { max_runs: u64::MAX, max_trials: a.max_trials, ..crate::spec::Limits::DEFAULT };
+            let sweep = crate::spec::load_with(path, &[], &limits)?;
             let cfg = sweep.points.get(a.point as usize).ok_or_else(|| {
                 crate::Error::config(
                     "--point",
@@ -30,9 +32,11 @@ pub fn run(a: &RunArgs) -> Result<()> {
             (cfg.body.clone(), a.learner.apply(cfg.learner)?, cfg.plan.clone(), seed)
         }
         None => {
+            let trials = a.trials.unwrap_or(4000);
+            let limits = crate::spec::Limits { max_trials: a.max_trials, ..crate::spec::Limits::DEFAULT };
+            crate::spec::check_trials("--trials", trials, &limits)?;
             let spec = a.geometry.spec(a.body.unwrap_or(BodyKind::Slide1d))?;
-            let plan =
-                RunPlan { trials: a.trials.unwrap_or(4000), early_stop: None, thresholds: Thresholds::default() };
+            let plan = RunPlan { trials, early_stop: None, thresholds: Thresholds::default() };
             (spec, a.learner.apply(LearnerParams::default())?, plan, a.seed.unwrap_or(1))
         }
     };

@@ -3,7 +3,8 @@
 use crate::cli::SweepArgs;
 use crate::error::{Error, Result};
 use crate::sweep::plan::{Shard, ShardChoice};
-use crate::sweep::{Options, merge::merge_with, run_sweep};
+use crate::sweep::stop::StopFlag;
+use crate::sweep::{Options, merge_locked, run_sweep_until};
 use std::path::Path;
 
 /// The shard and thread count of `--shard auto`, from Slurm's environment.
@@ -29,11 +30,19 @@ pub fn slurm_shard(env: impl Fn(&str) -> Option<String>) -> Result<(Shard, Optio
     Ok((Shard { index, count }, threads))
 }
 
-/// Sets the size of rayon's global pool (once per process).
-pub fn set_threads(n: Option<usize>) -> Result<()> {
+/// Sets the size of rayon's global pool (once per process): at most this machine's CPUs
+/// unless `force`.
+pub fn set_threads(n: Option<usize>, force: bool) -> Result<()> {
     if let Some(n) = n {
         if n == 0 {
             return Err(Error::config("--threads", "must be >= 1"));
+        }
+        let cpus = std::thread::available_parallelism().map_or(1, |c| c.get());
+        if n > cpus && !force {
+            return Err(Error::config(
+                "--threads",
+                format!("{n} is more than the {cpus} CPUs this process may use; pass --force-threads to run that many"),
+            ));
         }
         rayon::ThreadPoolBuilder::new()
             .num_threads(n)
@@ -44,14 +53,23 @@ pub fn set_threads(n: Option<usize>) -> Result<()> {
 }
 
 pub fn sweep(a: &SweepArgs) -> Result<()> {
-    let sweep = crate::spec::load(&a.spec, &a.set, a.max_runs)?;
+    let sweep = crate::spec::load_with(&a.spec, &a.set, &a.limits.limits(a.max_runs))?;
     let (shard, slurm_threads) = match a.shard {
         None => (Shard::ALL, None),
         Some(ShardChoice::Auto) => slurm_shard(|k| std::env::var(k).ok())?,
         Some(ShardChoice::Only(s)) => (s, None),
     };
-    set_threads(a.threads.or(slurm_threads))?;
-    let s = run_sweep(&sweep, &a.out, Options { shard, resume: a.resume, progress: !a.quiet })?;
+    // Slurm's CPUs per task are the task's own: only an explicit --threads is checked.
+    set_threads(a.threads.or(slurm_threads), a.force_threads || a.threads.is_none())?;
+    let stop = StopFlag::on_signals()?;
+    let opts = Options { shard, resume: a.resume, progress: !a.quiet };
+    let s = run_sweep_until(&sweep, &a.out, opts, &stop).map_err(|e| match e {
+        Error::Stopped { signal, .. } => Error::Stopped {
+            signal,
+            resume: format!("crossanchor sweep {} --out {} --resume", a.spec.display(), a.out.display()),
+        },
+        e => e,
+    })?;
     if a.quiet {
         return Ok(());
     }
@@ -87,7 +105,7 @@ pub fn sweep(a: &SweepArgs) -> Result<()> {
 pub fn merge(dir: &Path) -> Result<()> {
     // The missing-chunks error also names the Slurm array tasks to resubmit, where the folder
     // was prepared by `crossanchor slurm`.
-    let m = merge_with(dir, &crate::slurm::rerun_hint)?;
+    let m = merge_locked(dir, &crate::slurm::rerun_hint)?;
     eprintln!("merged {} runs ({} converged, {} diverged) into {}", m.runs, m.converged, m.diverged, dir.display());
     Ok(())
 }

@@ -61,6 +61,12 @@ impl std::fmt::Display for Holder {
     }
 }
 
+/// Whether no process with this PID runs on this host (a temporary file named by it is then a
+/// leftover of a killed process).
+pub fn pid_is_dead(pid: u32) -> bool {
+    Holder { pid, host: hostname(), start: None }.is_dead()
+}
+
 fn hostname() -> String {
     std::fs::read_to_string("/proc/sys/kernel/hostname")
         .or_else(|_| std::fs::read_to_string("/etc/hostname"))

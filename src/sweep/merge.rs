@@ -3,15 +3,15 @@
 //! `curve_summary` (see [`super::aggregate`]) in the same pass.
 
 use super::aggregate::{CurvesAgg, PointsAgg};
+use super::integrity::{TABLE_SUMS, write_table_sums};
+use super::keys::Expect;
 use super::manifest::Manifest;
-use super::parts::{chunk_dir, chunk_hash, parse_chunk_name};
+use super::parts::{chunk_dir, parse_chunk_name, verify_chunk};
 use super::plan::Shard;
 use crate::error::{Error, Result};
 use crate::schema::{
-    self, BINDINGS, CHUNK_STAMP, CURVE_SUMMARY, CURVES, PART_TABLES, PARTS_DIR, POINTS, RUNS, SHARDS_DIR, SNAPSHOTS,
-    col,
+    self, BINDINGS, CURVE_SUMMARY, CURVES, PART_TABLES, PARTS_DIR, POINTS, RUNS, SHARDS_DIR, SNAPSHOTS, col,
 };
-use crate::tableio::short_hash;
 use polars::prelude::*;
 use std::path::{Path, PathBuf};
 
@@ -34,7 +34,12 @@ pub fn shard_counts(dir: &Path) -> Vec<u64> {
     v
 }
 
-/// The chunks already finished in `dir`.
+/// The file names of a sweep's six final tables.
+pub fn final_tables() -> Vec<String> {
+    PART_TABLES.iter().chain(&[POINTS, CURVE_SUMMARY]).map(|t| schema::table_file(t)).collect()
+}
+
+/// The chunks already finished in `dir` (folders named as chunks; see [`verify_chunk`]).
 pub fn finished_chunks(dir: &Path) -> Vec<u64> {
     let mut v: Vec<u64> = std::fs::read_dir(dir.join(PARTS_DIR))
         .into_iter()
@@ -65,30 +70,8 @@ pub fn check_parts(dir: &Path, m: &Manifest, hint: RerunHint) -> Result<()> {
                 "unexpected entry in parts/: not a chunk of this sweep's plan; remove it",
             ));
         };
-        match chunk_hash(&e.path()) {
-            Some(h) if h == m.spec_hash => {}
-            Some(h) => {
-                return Err(Error::file(
-                    e.path(),
-                    format!(
-                        "belongs to another spec (hash {}), not {}; remove it and rerun its chunk",
-                        short_hash(&h, 12),
-                        short_hash(&m.spec_hash, 12)
-                    ),
-                ));
-            }
-            None => {
-                return Err(Error::file(
-                    e.path(),
-                    format!("incomplete chunk folder (no {CHUNK_STAMP}); remove it and rerun with --resume"),
-                ));
-            }
-        }
-        for t in PART_TABLES {
-            let f = e.path().join(schema::table_file(t));
-            if !f.exists() {
-                return Err(Error::file(f, format!("missing part file; {RERUN_CHUNK}")));
-            }
+        if let Err((f, why)) = verify_chunk(&e.path(), &m.spec_hash, c) {
+            return Err(Error::file(f, format!("{why}; {RERUN_CHUNK}")));
         }
         present[c as usize] = true;
     }
@@ -213,42 +196,28 @@ impl Drop for TableOut {
     }
 }
 
-/// Fails unless the runs part of chunk `c` holds exactly the chunk's runs, in order.
-fn check_run_keys(dir: &Path, m: &Manifest, c: u64, runs: &DataFrame) -> Result<()> {
-    let bad = || {
-        Error::file(
-            chunk_dir(dir, c),
-            "holds runs that are not this chunk's (a duplicated or foreign part); remove it and rerun with --resume",
-        )
-    };
-    let range = m.plan.range(c);
-    if runs.height() as u64 != range.end - range.start {
-        return Err(bad());
-    }
-    let ctx = "checking run keys";
-    let points = runs.column(col::POINT).map_err(pl(ctx))?.u32().map_err(pl(ctx))?;
-    let reps = runs.column(col::REPLICATE).map_err(pl(ctx))?.u32().map_err(pl(ctx))?;
-    for ((p, r), run) in points.iter().zip(reps.iter()).zip(range) {
-        let want = (run / m.replicates, run % m.replicates);
-        if p.map(u64::from) != Some(want.0) || r.map(u64::from) != Some(want.1) {
-            return Err(bad());
-        }
-    }
-    Ok(())
-}
-
 /// What to do about a damaged part.
-const RERUN_CHUNK: &str = "remove the chunk folder and rerun with --resume";
+const RERUN_CHUNK: &str = "rerun with --resume, which moves the chunk aside and computes it again";
 
 /// The part file of table `t` of chunk `c`.
 fn part(dir: &Path, c: u64, t: &str) -> PathBuf {
     chunk_dir(dir, c).join(schema::table_file(t))
 }
 
-/// Reads a part, and names it in the errors of `then`'s work on it.
-fn with_part<T>(dir: &Path, c: u64, t: &str, then: impl FnOnce(DataFrame) -> Result<T>) -> Result<T> {
+/// Reads a part, checks its rows against the chunk's runs (see [`Expect`]), and names it in the
+/// errors of `then`'s work on it.
+fn with_part<T>(
+    dir: &Path,
+    m: &Manifest,
+    x: &Expect,
+    c: u64,
+    t: &str,
+    then: impl FnOnce(DataFrame) -> Result<T>,
+) -> Result<T> {
     let path = part(dir, c, t);
-    then(crate::tableio::read(&path)?).map_err(|e| match e {
+    let df = crate::tableio::read(&path)?;
+    x.check(t, m.plan.range(c), &df).map_err(|why| Error::file(&path, format!("{why}; {RERUN_CHUNK}")))?;
+    then(df).map_err(|e| match e {
         Error::Polars { context, source } => {
             Error::file(&path, format!("{context}: {}; {RERUN_CHUNK}", crate::tableio::one_line(&source)))
         }
@@ -258,14 +227,13 @@ fn with_part<T>(dir: &Path, c: u64, t: &str, then: impl FnOnce(DataFrame) -> Res
 
 /// Merges the runs parts into `runs`, aggregating `points` as they pass; returns both tables
 /// and the converged and diverged counts.
-fn merge_runs(dir: &Path, m: &Manifest) -> Result<(TableOut, TableOut, u64, u64)> {
+fn merge_runs(dir: &Path, m: &Manifest, x: &Expect) -> Result<(TableOut, TableOut, u64, u64)> {
     let (mut out, mut points_out) =
         (TableOut::new(dir, RUNS, &m.spec_hash)?, TableOut::new(dir, POINTS, &m.spec_hash)?);
     let mut points: Option<PointsAgg> = None;
     for c in 0..m.plan.chunks {
-        with_part(dir, c, RUNS, |df| {
+        with_part(dir, m, x, c, RUNS, |df| {
             out.write(&df)?;
-            check_run_keys(dir, m, c, &df)?;
             let agg = match points {
                 Some(ref mut agg) => agg,
                 None => {
@@ -288,12 +256,12 @@ fn merge_runs(dir: &Path, m: &Manifest) -> Result<(TableOut, TableOut, u64, u64)
 }
 
 /// Merges the curves parts into `curves`, aggregating `curve_summary` as they pass.
-fn merge_curves(dir: &Path, m: &Manifest) -> Result<(TableOut, TableOut)> {
+fn merge_curves(dir: &Path, m: &Manifest, x: &Expect) -> Result<(TableOut, TableOut)> {
     let (mut out, mut summary_out) =
         (TableOut::new(dir, CURVES, &m.spec_hash)?, TableOut::new(dir, CURVE_SUMMARY, &m.spec_hash)?);
     let mut agg = CurvesAgg::default();
     for c in 0..m.plan.chunks {
-        with_part(dir, c, CURVES, |df| {
+        with_part(dir, m, x, c, CURVES, |df| {
             out.write(&df)?;
             agg.push(&df)
         })?;
@@ -306,10 +274,10 @@ fn merge_curves(dir: &Path, m: &Manifest) -> Result<(TableOut, TableOut)> {
 }
 
 /// Concatenates the parts of table `t`.
-fn merge_plain(dir: &Path, m: &Manifest, t: &str) -> Result<TableOut> {
+fn merge_plain(dir: &Path, m: &Manifest, x: &Expect, t: &str) -> Result<TableOut> {
     let mut out = TableOut::new(dir, t, &m.spec_hash)?;
     for c in 0..m.plan.chunks {
-        with_part(dir, c, t, |df| out.write(&df))?;
+        with_part(dir, m, x, c, t, |df| out.write(&df))?;
     }
     Ok(out)
 }
@@ -353,6 +321,7 @@ pub fn merge_with(dir: &Path, hint: RerunHint) -> Result<MergeSummary> {
         Error::file(dir, "not a sweep folder (no manifest.toml); run `crossanchor sweep SPEC --out DIR` first")
     })?;
     check_parts(dir, &m, hint)?;
+    let x = &Expect::of(&m)?;
     let m = &m;
     // The runs with `points`, the curves with `curve_summary`, and the other two tables each go
     // through the chunks in their own thread; nothing is renamed into place unless all succeed.
@@ -360,9 +329,9 @@ pub fn merge_with(dir: &Path, hint: RerunHint) -> Result<MergeSummary> {
         h.join().unwrap_or_else(|p| std::panic::resume_unwind(p))
     }
     let (runs, curves, snapshots, bindings) = std::thread::scope(|s| {
-        let (r, c) = (s.spawn(|| merge_runs(dir, m)), s.spawn(|| merge_curves(dir, m)));
-        let sn = s.spawn(|| merge_plain(dir, m, SNAPSHOTS));
-        let b = merge_plain(dir, m, BINDINGS);
+        let (r, c) = (s.spawn(|| merge_runs(dir, m, x)), s.spawn(|| merge_curves(dir, m, x)));
+        let sn = s.spawn(|| merge_plain(dir, m, x, SNAPSHOTS));
+        let b = merge_plain(dir, m, x, BINDINGS);
         (join(r), join(c), join(sn), b)
     });
     let (runs_out, points_out, converged, diverged) = runs?;
@@ -375,8 +344,15 @@ pub fn merge_with(dir: &Path, hint: RerunHint) -> Result<MergeSummary> {
         let sealing: Vec<_> = outs.iter_mut().map(|o| s.spawn(move || o.seal())).collect();
         sealing.into_iter().try_for_each(join)
     })?;
+    // Stale sums must never vouch for new tables: removed first, written again once all six are
+    // in place (a crash in between leaves an unsealed folder, whose tables are decoded instead).
+    let sums = dir.join(TABLE_SUMS);
+    std::fs::remove_file(&sums)
+        .or_else(|e| if sums.exists() { Err(e) } else { Ok(()) })
+        .map_err(|e| Error::file(&sums, e))?;
     for out in outs {
         out.place()?;
     }
+    write_table_sums(dir, &final_tables())?;
     Ok(MergeSummary { runs: m.plan.runs, converged, diverged })
 }

@@ -5,12 +5,14 @@
 pub mod aggregate;
 pub mod columns;
 pub mod integrity;
+pub mod keys;
 pub mod lock;
 pub mod manifest;
 pub mod merge;
 pub mod parts;
 pub mod plan;
 pub mod progress;
+pub mod repair;
 pub mod stop;
 
 use crate::body::BodySpec;
@@ -70,19 +72,55 @@ pub fn manifest_for(sweep: &Sweep) -> Manifest {
     }
 }
 
-/// Whether `dir` holds the merged tables of exactly this sweep.
+/// The state of `dir`'s final tables: intact against `tables.sha256`; or, in a folder merged
+/// before checksums (no `tables.sha256`), every table decodes and `runs` has every run;
+/// otherwise the first file that is missing or damaged, and why.
+pub fn final_tables_state(dir: &Path, m: &Manifest) -> std::result::Result<(), (std::path::PathBuf, String)> {
+    let names = merge::final_tables();
+    match integrity::verify_tables(dir, &names) {
+        integrity::Tables::Intact => Ok(()),
+        integrity::Tables::Damaged(p, why) => Err((p, why)),
+        integrity::Tables::Unsealed => {
+            for n in &names {
+                let p = dir.join(n);
+                if !p.exists() {
+                    return Err((p, "missing".into()));
+                }
+                let df = crate::tableio::read(&p).map_err(|e| (p.clone(), e.to_string()))?;
+                if n == &crate::schema::table_file(crate::schema::RUNS) && df.height() as u64 != m.plan.runs {
+                    return Err((p, format!("has {} runs, not {}", df.height(), m.plan.runs)));
+                }
+            }
+            Ok(())
+        }
+    }
+}
+
+/// Whether `dir` holds the merged tables of exactly this sweep, intact (see
+/// [`final_tables_state`]).
 pub fn is_complete(dir: &Path, sweep: &Sweep) -> bool {
     let want = manifest_for(sweep);
     match Manifest::read(dir) {
-        Ok(Some(m)) if m.same_sweep(&want) => crate::schema::PART_TABLES
-            .iter()
-            .chain(&[crate::schema::POINTS, crate::schema::CURVE_SUMMARY])
-            .all(|t| dir.join(crate::schema::table_file(t)).exists()),
+        Ok(Some(m)) if m.same_sweep(&want) => final_tables_state(dir, &m).is_ok(),
         _ => false,
     }
 }
 
-/// Whether `dir` holds the sweep `want` describes; fails unless it is new, empty, or holds it.
+/// Whether an entry of a sweep folder without a manifest is only a leftover of a start that was
+/// killed (or of a lock): the lock files, temporaries, and a `parts/` with nothing finished.
+fn is_leftover(e: &std::fs::DirEntry) -> bool {
+    let name = e.file_name().to_string_lossy().into_owned();
+    if name == lock::FOLDER_LOCK || name == lock::SHARD_LOCKS || repair::temp_pid(&name).is_some() {
+        return true;
+    }
+    name == crate::schema::PARTS_DIR
+        && std::fs::read_dir(e.path())
+            .map(|rd| rd.flatten().all(|p| p.file_name().to_string_lossy().starts_with(".tmp-")))
+            .unwrap_or(false)
+}
+
+/// Whether `dir` holds the sweep `want` describes; fails unless it is new, empty (but for the
+/// leftovers of a killed start, see [`is_leftover`]), or holds it.
 pub fn holds_sweep(dir: &Path, want: &Manifest) -> Result<bool> {
     if !dir.exists() {
         return Ok(false);
@@ -101,27 +139,71 @@ pub fn holds_sweep(dir: &Path, want: &Manifest) -> Result<bool> {
             Err(Error::file(dir, format!("{why}; choose another --out folder")))
         }
         None => {
-            if std::fs::read_dir(dir).map_err(|e| Error::file(dir, e))?.next().is_some() {
-                return Err(Error::file(dir, "is not empty and holds no sweep; choose a new or empty --out folder"));
+            let rd = std::fs::read_dir(dir).map_err(|e| Error::file(dir, e))?;
+            if let Some(e) = rd.flatten().find(|e| !is_leftover(e)) {
+                return Err(Error::file(
+                    dir,
+                    format!(
+                        "is not empty and holds no sweep (it has {:?}); choose a new or empty --out folder",
+                        e.file_name()
+                    ),
+                ));
             }
             Ok(false)
         }
     }
 }
 
-/// Checks the output folder before any work (see [`holds_sweep`]) and starts it if new: an
-/// unfinished run of this sweep needs `--resume` (unless sharded, where other shards fill it).
+/// Checks the output folder before any work (see [`holds_sweep`]) and starts it if new: the
+/// manifest first, written atomically, then `parts/`, so that a kill at any moment leaves a
+/// folder that is either empty of work or holds the manifest. An unfinished run of this sweep
+/// needs `--resume` (unless sharded, where other shards fill it).
 fn prepare(dir: &Path, want: &Manifest, opts: &Options) -> Result<()> {
+    if !check_folder(dir, want, opts)? {
+        want.write(dir)?;
+    }
+    let parts = dir.join(crate::schema::PARTS_DIR);
+    std::fs::create_dir_all(&parts).map_err(|e| Error::file(&parts, format!("cannot create: {e}")))
+}
+
+/// The read-only part of [`prepare`]: whether `dir` already holds this sweep, or why it cannot
+/// take it. Checked once before the lock is taken (a refused command changes nothing) and
+/// again under it.
+fn check_folder(dir: &Path, want: &Manifest, opts: &Options) -> Result<bool> {
     if holds_sweep(dir, want)? {
         let sharded = opts.shard.count > 1;
         if !opts.resume && !sharded && !merge::finished_chunks(dir).is_empty() {
-            return Err(Error::file(dir, "holds an unfinished run of this sweep; pass --resume to continue it"));
+            let why = match final_tables_state(dir, want) {
+                Err((p, why)) if finished(dir, &want.plan) == want.plan.chunks => {
+                    format!("holds this sweep with a damaged final table ({}: {why})", p.display())
+                }
+                _ => "holds an unfinished run of this sweep".to_string(),
+            };
+            return Err(Error::file(dir, format!("{why}; pass --resume to continue it")));
         }
-        return Ok(());
+        return Ok(true);
     }
-    std::fs::create_dir_all(dir.join(crate::schema::PARTS_DIR))
-        .map_err(|e| Error::file(dir, format!("cannot create: {e}")))?;
-    want.write(dir)
+    Ok(false)
+}
+
+/// The finished chunks of `dir` that belong to `plan`.
+fn finished(dir: &Path, plan: &ChunkPlan) -> u64 {
+    merge::finished_chunks(dir).into_iter().filter(|&c| c < plan.chunks).count() as u64
+}
+
+/// Takes the lock a run of `shard` needs in `dir` (created if missing): the folder's, or when
+/// sharded the shard's own.
+fn lock_for(dir: &Path, shard: Shard) -> Result<lock::Lock> {
+    if dir.exists() && !dir.is_dir() {
+        return Err(Error::file(dir, "exists and is not a folder; choose another --out"));
+    }
+    std::fs::create_dir_all(dir).map_err(|e| Error::file(dir, format!("cannot create: {e}")))?;
+    let scope = if shard.count > 1 {
+        lock::Scope::Shard { index: shard.index, count: shard.count }
+    } else {
+        lock::Scope::Folder
+    };
+    lock::acquire(dir, scope)
 }
 
 /// What a body's event table and truth depend on: its kind, node counts and parameter values
@@ -170,6 +252,15 @@ fn event_sources<'k>(sweep: &Sweep, plan: &ChunkPlan, todo: &[u64], keys: &'k [B
 /// Runs the missing chunks of `opts.shard` into `dir`, then merges when the sweep is complete
 /// and not sharded.
 pub fn run_sweep(sweep: &Sweep, dir: &Path, opts: Options) -> Result<Summary> {
+    run_sweep_until(sweep, dir, opts, &stop::StopFlag::never())
+}
+
+/// [`run_sweep`], which stops taking chunks once `stop` is set: the chunks in flight are
+/// finished and sealed, and it fails with [`Error::Stopped`].
+///
+/// It holds the folder's lock (a shard: its own) throughout, removes the temporaries of dead
+/// processes, and moves damaged or stray chunk folders aside to compute them again.
+pub fn run_sweep_until(sweep: &Sweep, dir: &Path, opts: Options, stop: &stop::StopFlag) -> Result<Summary> {
     let want = manifest_for(sweep);
     if is_complete(dir, sweep) && !opts.resume {
         return Ok(Summary {
@@ -182,7 +273,14 @@ pub fn run_sweep(sweep: &Sweep, dir: &Path, opts: Options) -> Result<Summary> {
             already_complete: true,
         });
     }
+    check_folder(dir, &want, &opts)?;
+    let _lock = lock_for(dir, opts.shard)?;
+    let whole = opts.shard.count == 1;
+    if whole {
+        repair::remove_dead_temporaries(dir);
+    }
     prepare(dir, &want, &opts)?;
+    repair::set_aside_damaged(dir, &want, opts.shard, whole)?;
     let plan = want.plan;
     if opts.shard.count > 1 {
         merge::record_split(dir, opts.shard.count)?;
@@ -194,11 +292,17 @@ pub fn run_sweep(sweep: &Sweep, dir: &Path, opts: Options) -> Result<Summary> {
     let total_runs: u64 = todo.iter().map(|&c| plan.range(c).count() as u64).sum();
     let bar = progress::Progress::new(total_runs, opts.progress);
     let start = std::time::Instant::now();
-    let trials = run_chunks(sweep, dir, &plan, &todo, &|point| &sources[&keys[point as usize]], &bar)?;
+    let trials = run_chunks(sweep, dir, &plan, &todo, &|point| &sources[&keys[point as usize]], &bar, stop)?;
     let seconds = start.elapsed().as_secs_f64();
     bar.finish(seconds);
-    let complete = merge::finished_chunks(dir).len() as u64 == plan.chunks;
-    let merged = if complete && opts.shard.count == 1 { Some(merge::merge(dir)?) } else { None };
+    if let Some(signal) = stop.signal() {
+        return Err(Error::Stopped {
+            signal,
+            resume: format!("crossanchor sweep SPEC --out {} --resume", dir.display()),
+        });
+    }
+    let complete = finished(dir, &plan) == plan.chunks;
+    let merged = if complete && whole { Some(merge::merge(dir)?) } else { None };
     Ok(Summary {
         chunks_run: todo.len() as u64,
         chunks_total: plan.chunks,
@@ -210,6 +314,21 @@ pub fn run_sweep(sweep: &Sweep, dir: &Path, opts: Options) -> Result<Summary> {
     })
 }
 
+/// `crossanchor merge`: [`merge::merge_with`] under the folder's lock, after removing the
+/// temporaries of dead processes.
+pub fn merge_locked(dir: &Path, hint: merge::RerunHint) -> Result<merge::MergeSummary> {
+    if !Manifest::path(dir).exists() {
+        return merge::merge_with(dir, hint); // its error: not a sweep folder
+    }
+    // Missing or damaged chunks are refused before the lock is taken, changing nothing.
+    if let Some(m) = Manifest::read(dir)? {
+        merge::check_parts(dir, &m, hint)?;
+    }
+    let _lock = lock::acquire(dir, lock::Scope::Folder)?;
+    repair::remove_dead_temporaries(dir);
+    merge::merge_with(dir, hint)
+}
+
 /// Runs the chunks `todo` and writes each as its parts; returns the trials simulated. `source`
 /// gives a point's event source and truth.
 ///
@@ -218,7 +337,8 @@ pub fn run_sweep(sweep: &Sweep, dir: &Path, opts: Options) -> Result<Summary> {
 /// from a rayon worker, which would nest chunk jobs on that worker's stack). The bounded channel
 /// keeps at most a few finished chunks in memory. A third thread makes each written chunk
 /// durable and moves it into place (fsync takes most of a chunk's writing time, and would hold
-/// up the writer and so the runs).
+/// up the writer and so the runs). Once `stop` is set no chunk is started; those in flight are
+/// written and sealed.
 fn run_chunks<'s>(
     sweep: &Sweep,
     dir: &Path,
@@ -226,10 +346,12 @@ fn run_chunks<'s>(
     todo: &[u64],
     source: &SourceOf<'s>,
     bar: &progress::Progress,
+    stop: &stop::StopFlag,
 ) -> Result<u64> {
     let params = columns::param_columns(sweep);
     let (tx, rx) = std::sync::mpsc::sync_channel::<(u64, Vec<RunRecord>)>(2);
-    let (sync_tx, sync_rx) = std::sync::mpsc::channel::<parts::WrittenChunk>();
+    // Bounded too: at most a few written chunks wait for their fsync (a kill loses only those).
+    let (sync_tx, sync_rx) = std::sync::mpsc::sync_channel::<parts::WrittenChunk>(2);
     std::thread::scope(|scope| -> Result<u64> {
         let syncer =
             scope.spawn(move || -> Result<()> { sync_rx.into_iter().try_for_each(parts::WrittenChunk::commit) });
@@ -248,6 +370,9 @@ fn run_chunks<'s>(
             Ok(trials)
         });
         let computed = todo.par_iter().try_for_each_with(tx, |tx, &c| -> Result<()> {
+            if stop.signal().is_some() {
+                return Ok(()); // asked to stop: take no more chunks
+            }
             let records = run_chunk(sweep, plan, c, source, bar);
             // A closed channel means the writer stopped on an error, which it reports.
             tx.send((c, records)).map_err(|_| Error::file(dir, "the part writer stopped"))

@@ -3,6 +3,7 @@
 //! finished chunk and never leaves a half-written one.
 
 use super::columns::{ParamCol, build};
+use super::integrity::ChunkStamp;
 use crate::error::{Error, Result};
 use crate::run::Outcome;
 use crate::schema::{self, BINDINGS, CHUNK_STAMP, CURVES, PARTS_DIR, RUNS, SNAPSHOTS, col};
@@ -200,9 +201,10 @@ pub fn write_chunk_files(
         write_parquet(&path, &mut df, spec_hash)?;
         files.push(path);
     }
+    // The seal: every part's SHA-256, so that a changed byte is found before it is merged.
     let stamp = tmp.join(CHUNK_STAMP);
-    std::fs::write(&stamp, format!("spec_hash = \"{spec_hash}\"\nchunk = {chunk}\n"))
-        .map_err(|e| Error::file(&stamp, format!("cannot write: {e}")))?;
+    let sealed = ChunkStamp::seal(spec_hash, chunk, &files)?.render();
+    std::fs::write(&stamp, sealed).map_err(|e| Error::file(&stamp, format!("cannot write: {e}")))?;
     files.push(stamp);
     Ok(WrittenChunk { tmp, final_dir, files })
 }
@@ -234,7 +236,30 @@ impl WrittenChunk {
 
 /// The spec hash recorded in a chunk folder.
 pub fn chunk_hash(path: &Path) -> Option<String> {
-    let s = std::fs::read_to_string(path.join(CHUNK_STAMP)).ok()?;
-    let t: toml::Table = toml::from_str(&s).ok()?;
-    t.get("spec_hash")?.as_str().map(str::to_string)
+    ChunkStamp::read(path).ok().map(|s| s.spec_hash)
+}
+
+/// Why chunk folder `path` (chunk `chunk` of the sweep of `spec_hash`) cannot be merged: its
+/// seal is missing or damaged, belongs to another spec or chunk, or a part is missing or changed.
+/// `Err` names the file. Chunks sealed before checksums (no `sha256` table) are checked for
+/// their parts' presence only.
+pub fn verify_chunk(path: &Path, spec_hash: &str, chunk: u64) -> std::result::Result<(), (PathBuf, String)> {
+    let stamp_path = path.join(CHUNK_STAMP);
+    let stamp =
+        ChunkStamp::read(path).map_err(|why| (stamp_path.clone(), format!("incomplete chunk folder: {why}")))?;
+    if stamp.spec_hash != spec_hash {
+        let (got, want) = (crate::tableio::short_hash(&stamp.spec_hash, 12), crate::tableio::short_hash(spec_hash, 12));
+        return Err((stamp_path, format!("belongs to another spec (hash {got}), not {want}")));
+    }
+    if stamp.chunk != chunk {
+        return Err((stamp_path, format!("is sealed as chunk {}, not {chunk} (a copied chunk folder)", stamp.chunk)));
+    }
+    let names: Vec<String> = schema::PART_TABLES.iter().map(|t| schema::table_file(t)).collect();
+    if stamp.sha256.is_empty() {
+        return match names.iter().map(|n| path.join(n)).find(|f| !f.exists()) {
+            Some(f) => Err((f, "missing part file".into())),
+            None => Ok(()),
+        };
+    }
+    stamp.verify(path, &names)
 }

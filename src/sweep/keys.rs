@@ -1,0 +1,169 @@
+//! What each part of a chunk must hold: rows of exactly the chunk's runs, in run order, at the
+//! trials the spec schedules (curves every `curve_every`, snapshots at `run.snapshots` for the
+//! snapshot replicates, weights and bindings inside the layers). Merge checks every part against
+//! it, so a part copied from another chunk, or changed in place, is refused instead of merged.
+
+use super::manifest::Manifest;
+use crate::error::Result;
+use crate::schema::{BINDINGS, CURVES, RUNS, SNAPSHOTS, col};
+use polars::prelude::*;
+use std::ops::Range;
+
+/// Per point: its planned trials and its layers' node counts.
+#[derive(Debug, Clone, Copy)]
+struct PointShape {
+    trials: u64,
+    nt: u64,
+    no: u64,
+}
+
+/// The rows a sweep's parts must hold.
+#[derive(Debug, Clone)]
+pub struct Expect {
+    replicates: u64,
+    curve_every: u64,
+    snapshots: Vec<u64>,
+    snapshot_replicates: u64,
+    points: Vec<PointShape>,
+}
+
+impl Expect {
+    /// The expectations of the sweep `m` records (its spec, parsed again).
+    pub fn of(m: &Manifest) -> Result<Expect> {
+        let file = std::path::Path::new(crate::schema::MANIFEST);
+        let sweep = crate::spec::parse_with(&m.spec, file, &[], &crate::spec::Limits::NONE)?;
+        let mut snapshots = sweep.run.snapshots.clone();
+        snapshots.sort_unstable();
+        snapshots.dedup();
+        Ok(Expect {
+            replicates: sweep.replicates.max(1),
+            curve_every: sweep.run.curve_every.max(1),
+            snapshots,
+            snapshot_replicates: sweep.run.snapshot_replicates,
+            points: sweep
+                .points
+                .iter()
+                .map(|p| PointShape { trials: p.plan.trials, nt: p.body.nt as u64, no: p.body.no as u64 })
+                .collect(),
+        })
+    }
+
+    /// Checks the part of table `t` of the chunk of runs `range`; `Err` says what is wrong.
+    pub fn check(&self, t: &str, range: Range<u64>, df: &DataFrame) -> std::result::Result<(), String> {
+        let runs = self.run_ids(df, &range)?;
+        match t {
+            RUNS => {
+                if runs.len() as u64 != range.end - range.start || runs.iter().zip(range.clone()).any(|(a, b)| *a != b)
+                {
+                    return Err(foreign("runs that are not this chunk's"));
+                }
+                Ok(())
+            }
+            CURVES => self.check_curves(&runs, range, &u64s(df, col::TRIAL)?),
+            SNAPSHOTS => self.check_snapshots(&runs, &u64s(df, col::TRIAL)?, &u32s(df, col::I)?, &u32s(df, col::J)?),
+            BINDINGS => {
+                let (i, j) = (u32s(df, col::I)?, u32s(df, col::J)?);
+                for (k, &run) in runs.iter().enumerate() {
+                    let s = self.shape(run);
+                    if u64::from(i[k]) >= s.nt || u64::from(j[k]) >= s.no {
+                        return Err(foreign(&format!(
+                            "a binding ({}, {}) outside the {}x{} layers",
+                            i[k], j[k], s.nt, s.no
+                        )));
+                    }
+                }
+                Ok(())
+            }
+            _ => Ok(()),
+        }
+    }
+
+    fn shape(&self, run: u64) -> PointShape {
+        self.points[(run / self.replicates) as usize]
+    }
+
+    /// The run of each row (from its point and replicate): inside `range`, never decreasing.
+    fn run_ids(&self, df: &DataFrame, range: &Range<u64>) -> std::result::Result<Vec<u64>, String> {
+        let (p, r) = (u32s(df, col::POINT)?, u32s(df, col::REPLICATE)?);
+        let mut out = Vec::with_capacity(p.len());
+        let mut last = range.start;
+        for (k, (&p, &r)) in p.iter().zip(&r).enumerate() {
+            let run = u64::from(p) * self.replicates + u64::from(r);
+            if u64::from(r) >= self.replicates || !range.contains(&run) || run < last {
+                return Err(foreign(&format!(
+                    "row {k} (point {p}, replicate {r}) is not a run of this chunk in order"
+                )));
+            }
+            last = run;
+            out.push(run);
+        }
+        Ok(out)
+    }
+
+    /// Every run of the chunk has a prefix of its curve schedule `0, every, 2 every, ..., trials`
+    /// (a diverged run's curve ends early).
+    fn check_curves(&self, runs: &[u64], range: Range<u64>, trial: &[u64]) -> std::result::Result<(), String> {
+        let mut k = 0;
+        for run in range {
+            let last = self.shape(run).trials;
+            let mut n = 0u64;
+            while k < runs.len() && runs[k] == run {
+                let prev_done = n > 0 && n.saturating_sub(1).saturating_mul(self.curve_every) >= last;
+                let want = n.saturating_mul(self.curve_every).min(last);
+                if prev_done || trial[k] != want {
+                    return Err(foreign(&format!("row {k}: curve trial {} where the schedule has {want}", trial[k])));
+                }
+                n += 1;
+                k += 1;
+            }
+            if n == 0 {
+                return Err(foreign(&format!("no curve of run {run}")));
+            }
+        }
+        Ok(())
+    }
+
+    /// Each snapshot replicate's runs hold whole snapshots (`nt x no` weights, row-major) at a
+    /// prefix of `run.snapshots`; other runs hold none.
+    fn check_snapshots(&self, runs: &[u64], trial: &[u64], i: &[u32], j: &[u32]) -> std::result::Result<(), String> {
+        let mut k = 0;
+        while k < runs.len() {
+            let run = runs[k];
+            let s = self.shape(run);
+            if run % self.replicates >= self.snapshot_replicates {
+                return Err(foreign(&format!("row {k}: a snapshot of replicate {}", run % self.replicates)));
+            }
+            let cells = s.nt * s.no;
+            let mut n = 0u64;
+            while k < runs.len() && runs[k] == run {
+                let (block, cell) = (n / cells, n % cells);
+                let want = self.snapshots.get(block as usize);
+                if want != Some(&trial[k]) || u64::from(i[k]) != cell / s.no || u64::from(j[k]) != cell % s.no {
+                    return Err(foreign(&format!("row {k}: snapshot trial {} weight ({}, {})", trial[k], i[k], j[k])));
+                }
+                n += 1;
+                k += 1;
+            }
+            if n % cells != 0 {
+                return Err(foreign(&format!("a partial snapshot of run {run}")));
+            }
+        }
+        Ok(())
+    }
+}
+
+fn foreign(what: &str) -> String {
+    format!("holds {what} (a part from another chunk, or damaged)")
+}
+
+fn u32s(df: &DataFrame, name: &str) -> std::result::Result<Vec<u32>, String> {
+    let c = df.column(name).map_err(|_| format!("has no {name:?} column"))?;
+    let ca = c.u32().map_err(|_| format!("has a {name:?} column of type {}, not u32", c.dtype()))?;
+    ca.iter().map(|v| v.ok_or_else(|| format!("has a null in its {name:?} column"))).collect()
+}
+
+fn u64s(df: &DataFrame, name: &str) -> std::result::Result<Vec<u64>, String> {
+    let c = df.column(name).map_err(|_| format!("has no {name:?} column"))?;
+    let ca = c.u64().map_err(|_| format!("has a {name:?} column of type {}, not u64", c.dtype()))?;
+    ca.iter().map(|v| v.ok_or_else(|| format!("has a null in its {name:?} column"))).collect()
+}

@@ -1,0 +1,102 @@
+//! Putting a sweep folder right before work on it: temporaries of dead processes are removed,
+//! and chunk folders that fail their seal (damaged, unsealed, copied from another chunk) or are
+//! not chunks of the plan are moved aside into `DIR/damaged/` (never deleted), so that a resume
+//! recomputes them.
+
+use super::manifest::Manifest;
+use super::parts::{parse_chunk_name, verify_chunk};
+use super::plan::Shard;
+use crate::error::{Error, Result};
+use crate::schema::{PARTS_DIR, SHARDS_DIR};
+use std::path::{Path, PathBuf};
+
+/// Where damaged chunk folders go.
+pub const DAMAGED_DIR: &str = "damaged";
+
+/// The PID a temporary's name carries: `.tmp-cNNNNNN-PID` (a chunk in flight) or
+/// `.NAME.tmpPID` (a file written atomically).
+pub fn temp_pid(name: &str) -> Option<u32> {
+    if let Some(rest) = name.strip_prefix(".tmp-c") {
+        return rest.rsplit_once('-')?.1.parse().ok();
+    }
+    if name.starts_with('.') {
+        return name.rsplit_once(".tmp")?.1.parse().ok();
+    }
+    None
+}
+
+/// Removes the temporaries of processes that are no longer running on this host from `dir` and
+/// its `parts/`, `shards/` and `locks/`. Call it only while holding the folder lock (a
+/// temporary of a live writer on another host may carry a PID that is dead here).
+pub fn remove_dead_temporaries(dir: &Path) {
+    let mine = std::process::id();
+    for d in [dir.to_path_buf(), dir.join(PARTS_DIR), dir.join(SHARDS_DIR), dir.join(super::lock::SHARD_LOCKS)] {
+        for e in std::fs::read_dir(&d).into_iter().flatten().flatten() {
+            let name = e.file_name().to_string_lossy().into_owned();
+            if !temp_pid(&name).is_some_and(|p| p != mine && super::lock::pid_is_dead(p)) {
+                continue;
+            }
+            let p = e.path();
+            let _ = if p.is_dir() { std::fs::remove_dir_all(&p) } else { std::fs::remove_file(&p) };
+        }
+    }
+}
+
+/// Moves `path` into `DIR/damaged/` under its own name (with `.1`, `.2`, ... if taken).
+fn move_aside(dir: &Path, path: &Path) -> Result<PathBuf> {
+    let to = dir.join(DAMAGED_DIR);
+    std::fs::create_dir_all(&to).map_err(|e| Error::file(&to, format!("cannot create: {e}")))?;
+    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let mut k = 0;
+    loop {
+        let aside = if k == 0 { to.join(&name) } else { to.join(format!("{name}.{k}")) };
+        if !aside.exists() {
+            std::fs::rename(path, &aside)
+                .map_err(|e| Error::file(path, format!("cannot move aside into {}: {e}", to.display())))?;
+            return Ok(aside);
+        }
+        k += 1;
+    }
+}
+
+/// Verifies every finished chunk of `shard` in `dir` against its seal and moves each that fails
+/// aside, with a note naming the file and the reason; with `strays`, also every entry of `parts/`
+/// that is not a chunk of the plan (only while holding the folder lock). Returns the chunks
+/// moved aside.
+pub fn set_aside_damaged(dir: &Path, m: &Manifest, shard: Shard, strays: bool) -> Result<Vec<PathBuf>> {
+    let mut moved = Vec::new();
+    for e in std::fs::read_dir(dir.join(PARTS_DIR)).into_iter().flatten().flatten() {
+        let name = e.file_name().to_string_lossy().into_owned();
+        if name.starts_with(".tmp-") {
+            continue;
+        }
+        let why = match parse_chunk_name(&name).filter(|&c| c < m.plan.chunks) {
+            Some(c) if !shard.owns(c) => continue,
+            Some(c) => match verify_chunk(&e.path(), &m.spec_hash, c) {
+                Ok(()) => continue,
+                Err((f, why)) => format!("{}: {why}", f.display()),
+            },
+            None if strays => format!("{}: not a chunk of this sweep's plan", e.path().display()),
+            None => continue,
+        };
+        let aside = move_aside(dir, &e.path())?;
+        eprintln!("note: {why}; moved it aside to {} and will compute the chunk again", aside.display());
+        moved.push(aside);
+    }
+    Ok(moved)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn temporaries_name_their_pid() {
+        assert_eq!(temp_pid(".tmp-c000012-4242"), Some(4242));
+        assert_eq!(temp_pid(".runs.parquet.tmp77"), Some(77));
+        assert_eq!(temp_pid(".manifest.toml.tmp9"), Some(9));
+        assert_eq!(temp_pid("c000012"), None);
+        assert_eq!(temp_pid("runs.parquet"), None);
+        assert_eq!(temp_pid(".stale-12"), None);
+    }
+}
