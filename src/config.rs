@@ -73,7 +73,7 @@ pub fn check_widths(p: LearnerParams) -> Result<LearnerParams> {
         if !(s * s).is_normal() {
             return Err(Error::config(
                 key,
-                format!("{s} is too extreme: its square is not a normal float; use a width from 1e-150 to 1e150"),
+                format!("{s:e} is too extreme: its square is not a normal float; use a width from 1e-150 to 1e150"),
             ));
         }
     }

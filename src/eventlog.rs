@@ -16,10 +16,16 @@ pub struct LoggedTrial {
 /// The rows of the CSV file at `path`, each with its line number, once the header is `header`
 /// and each row has as many fields.
 fn rows(path: &Path, header: &[&str]) -> Result<impl Iterator<Item = Result<(usize, csv::StringRecord)>>> {
-    let mut r = csv::ReaderBuilder::new()
-        .trim(csv::Trim::All)
-        .from_path(path)
-        .map_err(|e| Error::file(path, format!("cannot open: {e}")))?;
+    let bytes = std::fs::read(path).map_err(|e| Error::file(path, format!("cannot open: {e}")))?;
+    // The newlines before each record's first byte give its line (the reader skips blank lines).
+    let newlines: Vec<usize> = bytes.iter().enumerate().filter(|(_, b)| **b == b'\n').map(|(i, _)| i).collect();
+    // (A record's position is where the reader started looking for it, before the blank lines it
+    // skipped: those are skipped here too.)
+    let first_byte = {
+        let b = bytes.clone();
+        move |at: u64| (at as usize..b.len()).find(|&i| b[i] != b'\n' && b[i] != b'\r').unwrap_or(b.len())
+    };
+    let mut r = csv::ReaderBuilder::new().trim(csv::Trim::All).from_reader(std::io::Cursor::new(bytes));
     let h = r.headers().map_err(|e| Error::file(path, e))?;
     let got: Vec<&str> = h.iter().collect();
     if got != header {
@@ -32,7 +38,9 @@ fn rows(path: &Path, header: &[&str]) -> Result<impl Iterator<Item = Result<(usi
     let (path, n) = (path.to_path_buf(), header.len());
     Ok(r.into_records().enumerate().map(move |(k, rec)| {
         // The row's own line in the file (blank lines are skipped, so not k + 2).
-        let at = |p: Option<&csv::Position>| p.map_or(k + 2, |p| p.line() as usize);
+        let at = |p: Option<&csv::Position>| {
+            p.map_or(k + 2, |p| newlines.partition_point(|&i| i < first_byte(p.byte())) + 1)
+        };
         let line = match &rec {
             Ok(r) => at(r.position()),
             Err(e) => at(e.position()),

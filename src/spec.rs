@@ -406,6 +406,12 @@ fn toml_error(file: &Path, src: &str, e: toml::de::Error) -> Error {
             let before = &src[..span.start.min(src.len())];
             let line = before.matches('\n').count() + 1;
             let col = span.start - before.rfind('\n').map_or(0, |p| p + 1) + 1;
+            // The key of that line, when it has one (`trials = 1e15`: "trials: invalid type ...").
+            let key = src.lines().nth(line - 1).and_then(|l| l.split_once('=')).map(|(k, _)| k.trim());
+            let msg = match key {
+                Some(k) if !k.is_empty() && !k.starts_with('[') && !msg.contains(k) => format!("{k}: {msg}"),
+                _ => msg,
+            };
             Error::file(format!("{}:{line}:{col}", file.display()), msg)
         }
         None => Error::file(file, msg),
@@ -762,7 +768,15 @@ fn grid_point(dims: &[Dim], base: &PointConfig, run: &RunSection, idx: u64, limi
         }
         e => e,
     };
-    cfg.learner = crate::config::check_widths(cfg.learner.validate().map_err(swept)?).map_err(swept)?;
+    // A width refused for its square names the swept `learner.sigma` when it set it.
+    let width = |e: Error| match e {
+        Error::Config { key, msg } if key.starts_with("learner.sigma") => {
+            let from = [key.as_str(), "learner.sigma"].into_iter().find(|k| cfg.values.iter().any(|(p, _)| p == k));
+            Error::config(from.map_or(key.clone(), |k| format!("grid.{k}")), msg)
+        }
+        e => e,
+    };
+    cfg.learner = crate::config::check_widths(cfg.learner.validate().map_err(swept)?).map_err(width)?;
     cfg.body.build().map_err(swept)?;
     Ok(cfg)
 }

@@ -80,7 +80,7 @@ pub fn set_aside_damaged(dir: &Path, m: &Manifest, shard: Shard, strays: bool) -
             None => continue,
         };
         let aside = move_aside(dir, &e.path())?;
-        eprintln!("note: {why}; moved it aside to {} and will compute the chunk again", aside.display());
+        eprintln!("note: {why}; moved it aside to {}", aside.display());
         moved.push(aside);
     }
     Ok(moved)
