@@ -115,7 +115,7 @@ impl Harness {
     fn sweep(&self, out: &Path, extra: &[&str]) -> Proc {
         let mut args: Vec<&std::ffi::OsStr> =
             vec!["sweep".as_ref(), self.spec.as_os_str(), "--out".as_ref(), out.as_os_str(), "--quiet".as_ref()];
-        args.extend(extra.iter().map(|s| std::ffi::OsStr::new(s)));
+        args.extend(extra.iter().map(std::ffi::OsStr::new));
         Proc::spawn(&args, self.stderr())
     }
 

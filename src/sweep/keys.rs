@@ -144,7 +144,7 @@ impl Expect {
                 n += 1;
                 k += 1;
             }
-            if n % cells != 0 {
+            if !n.is_multiple_of(cells) {
                 return Err(foreign(&format!("a partial snapshot of run {run}")));
             }
         }

@@ -83,10 +83,9 @@ pub fn final_tables_state(dir: &Path, m: &Manifest) -> std::result::Result<(), (
         integrity::Tables::Unsealed => {
             for n in &names {
                 let p = dir.join(n);
-                if !p.exists() {
+                let Some(df) = crate::tableio::read_if_exists(&p).map_err(|e| (p.clone(), e.to_string()))? else {
                     return Err((p, "missing".into()));
-                }
-                let df = crate::tableio::read(&p).map_err(|e| (p.clone(), e.to_string()))?;
+                };
                 if n == &crate::schema::table_file(crate::schema::RUNS) && df.height() as u64 != m.plan.runs {
                     return Err((p, format!("has {} runs, not {}", df.height(), m.plan.runs)));
                 }
