@@ -179,7 +179,7 @@ pub struct SlurmArgs {
     /// The sweep spec (TOML), for example sweeps/paper-1d.toml.
     pub spec: PathBuf,
     /// Shards of the sweep, one array task each (several per task beyond --max-array-size).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true, value_parser = whole_arg)]
     pub tasks: u64,
     /// Sweep folder, on a filesystem every node sees: new, empty, or holding this same sweep.
     #[arg(long)]
@@ -192,14 +192,14 @@ pub struct SlurmArgs {
     #[arg(long)]
     pub time: Option<String>,
     /// CPUs of each task, which is also its number of worker threads [default: 1].
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true, value_parser = whole_arg)]
     pub cpus_per_task: Option<u64>,
     /// Run at most K array tasks at once (`--array=0-(N-1)%K`) [default: no limit].
-    #[arg(long, value_name = "K")]
+    #[arg(long, value_name = "K", allow_negative_numbers = true, value_parser = whole_arg)]
     pub max_parallel: Option<u64>,
     /// The site's MaxArraySize (`scontrol show config | grep MaxArraySize`): array indices stay
     /// below it, and with more tasks each array task runs several shards.
-    #[arg(long, value_name = "M", default_value_t = crate::slurm::DEFAULT_MAX_ARRAY_SIZE)]
+    #[arg(long, value_name = "M", default_value_t = crate::slurm::DEFAULT_MAX_ARRAY_SIZE, allow_negative_numbers = true, value_parser = whole_arg)]
     pub max_array_size: u64,
     /// The crossanchor binary the jobs run [default: this one].
     #[arg(long)]
@@ -209,7 +209,7 @@ pub struct SlurmArgs {
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
     /// Refuse grids with more runs (points x replicates) than this.
-    #[arg(long, default_value_t = crate::spec::DEFAULT_MAX_RUNS)]
+    #[arg(long, default_value_t = crate::spec::DEFAULT_MAX_RUNS, allow_negative_numbers = true, value_parser = positive_arg::<u64>)]
     pub max_runs: u64,
 }
 

@@ -135,6 +135,8 @@ fn cases() -> Vec<Case> {
         cli_case("sweep {spec} --out {out} --max-trials 100", &["run.trials", "--max-trials"]),
         cli_case("sweep missing.toml --out {out}", &["missing.toml"]),
         cli_case("merge {out}", &["manifest"]),
+        cli_case("slurm {spec} --out {out} --tasks -4", &["--tasks", "whole number"]),
+        cli_case("slurm {spec} --out {out} --tasks 4 --cpus-per-task -1", &["--cpus-per-task"]),
         // Event logs (line numbers count blank lines).
         log_case("trial,t,o\n1,0,0\n", &["log.csv:1", "header"]),
         log_case("trial,t_node,o_node\n\n1,0,0\n\n2,7,0\n", &["log.csv:5", "t_node"]),
