@@ -338,6 +338,43 @@ fn damage_is_repaired_or_named_never_merged() {
     assert!(h.resume_recovers(&dir, "truncated final table"));
 }
 
+/// Seals `file` of its chunk folder again, as if the copy had been made with its checksum.
+fn reseal(file: &Path) {
+    use sha2::Digest;
+    let stamp = file.parent().unwrap().join("chunk.toml");
+    let mut t: toml::Table = toml::from_str(&std::fs::read_to_string(&stamp).unwrap()).unwrap();
+    let sum: String = sha2::Sha256::digest(std::fs::read(file).unwrap()).iter().map(|b| format!("{b:02x}")).collect();
+    let name = file.file_name().unwrap().to_string_lossy().into_owned();
+    t["sha256"].as_table_mut().unwrap().insert(name, toml::Value::String(sum));
+    std::fs::write(&stamp, toml::to_string(&t).unwrap()).unwrap();
+}
+
+/// A part copied from another chunk with its checksum sealed again passes the seal, and is
+/// refused by its rows: the runs, curves, snapshots and bindings of other runs than the chunk's,
+/// or snapshots missing.
+#[test]
+fn a_resealed_foreign_part_is_refused_by_its_rows() {
+    let h = Harness::new();
+    // Chunk 0 holds replicates 0 and 1 of point 0 (with snapshots), chunk 1 replicates 2 and 3
+    // (none), chunk 2 replicates 0 and 1 of point 1.
+    for (from, to, p) in [
+        (1, 2, "runs.parquet"),
+        (1, 2, "curves.parquet"),
+        (1, 2, "snapshots.parquet"),
+        (0, 2, "snapshots.parquet"),
+        (1, 2, "bindings.parquet"),
+    ] {
+        let dir = h.copy(&format!("reseal-{from}-{p}"));
+        let f = chunk(&dir, to).join(p);
+        std::fs::copy(chunk(&dir, from).join(p), &f).unwrap();
+        reseal(&f);
+        let (code, err) = h.merge(&dir).wait();
+        assert_ne!(code, Some(0), "chunk {from}'s {p} was merged as chunk {to}'s");
+        assert_one_line_error(&err, &[&f.display().to_string(), "another chunk"], "resealed part");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
+
 /// A PID that no process has: above the kernel's maximum.
 fn dead_pid() -> u32 {
     let max: u32 =

@@ -49,7 +49,17 @@ impl Expect {
     }
 
     /// Checks the part of table `t` of the chunk of runs `range`; `Err` says what is wrong.
-    pub fn check(&self, t: &str, range: Range<u64>, df: &DataFrame) -> std::result::Result<(), String> {
+    /// `diverged` tells, per run of the chunk, whether it diverged (its curve and snapshots end
+    /// early); the others must hold their whole curve and every snapshot. `None` for the runs
+    /// part, whose `status` column it is.
+    pub fn check(
+        &self,
+        t: &str,
+        range: Range<u64>,
+        df: &DataFrame,
+        diverged: Option<&[bool]>,
+    ) -> std::result::Result<(), String> {
+        let whole = |k: usize| !diverged.is_some_and(|d| d.get(k).copied().unwrap_or(true));
         let runs = self.run_ids(df, &range)?;
         match t {
             RUNS => {
@@ -59,8 +69,11 @@ impl Expect {
                 }
                 Ok(())
             }
-            CURVES => self.check_curves(&runs, range, &u64s(df, col::TRIAL)?),
-            SNAPSHOTS => self.check_snapshots(&runs, &u64s(df, col::TRIAL)?, &u32s(df, col::I)?, &u32s(df, col::J)?),
+            CURVES => self.check_curves(&runs, range, &u64s(df, col::TRIAL)?, &whole),
+            SNAPSHOTS => {
+                let (trial, i, j) = (u64s(df, col::TRIAL)?, u32s(df, col::I)?, u32s(df, col::J)?);
+                self.check_snapshots(&runs, range, (&trial, &i, &j), &whole)
+            }
             BINDINGS => {
                 let (i, j) = (u32s(df, col::I)?, u32s(df, col::J)?);
                 for (k, &run) in runs.iter().enumerate() {
@@ -102,9 +115,15 @@ impl Expect {
 
     /// Every run of the chunk has a prefix of its curve schedule `0, every, 2 every, ..., trials`
     /// (a diverged run's curve ends early).
-    fn check_curves(&self, runs: &[u64], range: Range<u64>, trial: &[u64]) -> std::result::Result<(), String> {
+    fn check_curves(
+        &self,
+        runs: &[u64],
+        range: Range<u64>,
+        trial: &[u64],
+        whole: &dyn Fn(usize) -> bool,
+    ) -> std::result::Result<(), String> {
         let mut k = 0;
-        for run in range {
+        for (r, run) in range.enumerate() {
             let last = self.shape(run).trials;
             let mut n = 0u64;
             while k < runs.len() && runs[k] == run {
@@ -116,36 +135,45 @@ impl Expect {
                 n += 1;
                 k += 1;
             }
-            if n == 0 {
-                return Err(foreign(&format!("no curve of run {run}")));
+            let full = last.div_ceil(self.curve_every) + 1;
+            if n == 0 || (whole(r) && n != full) {
+                return Err(foreign(&format!("{n} curve points of run {run}, not {full}")));
             }
         }
         Ok(())
     }
 
     /// Each snapshot replicate's runs hold whole snapshots (`nt x no` weights, row-major) at a
-    /// prefix of `run.snapshots`; other runs hold none.
-    fn check_snapshots(&self, runs: &[u64], trial: &[u64], i: &[u32], j: &[u32]) -> std::result::Result<(), String> {
+    /// prefix of `run.snapshots` (all of those within its trials unless it diverged); other runs
+    /// hold none.
+    fn check_snapshots(
+        &self,
+        runs: &[u64],
+        range: Range<u64>,
+        (trial, i, j): (&[u64], &[u32], &[u32]),
+        whole: &dyn Fn(usize) -> bool,
+    ) -> std::result::Result<(), String> {
         let mut k = 0;
-        while k < runs.len() {
-            let run = runs[k];
+        for (r, run) in range.enumerate() {
             let s = self.shape(run);
-            if run % self.replicates >= self.snapshot_replicates {
-                return Err(foreign(&format!("row {k}: a snapshot of replicate {}", run % self.replicates)));
-            }
             let cells = s.nt * s.no;
+            let due = if run % self.replicates < self.snapshot_replicates {
+                self.snapshots.iter().filter(|&&t| t <= s.trials).count() as u64
+            } else {
+                0
+            };
             let mut n = 0u64;
             while k < runs.len() && runs[k] == run {
                 let (block, cell) = (n / cells, n % cells);
-                let want = self.snapshots.get(block as usize);
+                let want = self.snapshots.get(block as usize).filter(|_| block < due);
                 if want != Some(&trial[k]) || u64::from(i[k]) != cell / s.no || u64::from(j[k]) != cell % s.no {
                     return Err(foreign(&format!("row {k}: snapshot trial {} weight ({}, {})", trial[k], i[k], j[k])));
                 }
                 n += 1;
                 k += 1;
             }
-            if !n.is_multiple_of(cells) {
-                return Err(foreign(&format!("a partial snapshot of run {run}")));
+            if !n.is_multiple_of(cells) || (whole(r) && n != due * cells) {
+                return Err(foreign(&format!("{} snapshot weights of run {run}, not {}", n, due * cells)));
             }
         }
         Ok(())

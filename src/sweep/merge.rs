@@ -204,6 +204,17 @@ fn part(dir: &Path, c: u64, t: &str) -> PathBuf {
     chunk_dir(dir, c).join(schema::table_file(t))
 }
 
+/// Whether each run of chunk `c` diverged, from its runs part.
+fn diverged_runs(dir: &Path, c: u64) -> Result<Vec<bool>> {
+    let path = part(dir, c, RUNS);
+    let df = crate::tableio::read(&path)?;
+    let bad = |e: PolarsError| {
+        Error::file(&path, format!("its {:?} column: {}; {RERUN_CHUNK}", col::STATUS, crate::tableio::one_line(&e)))
+    };
+    let status = df.column(col::STATUS).map_err(bad)?.str().map_err(bad)?;
+    Ok(status.iter().map(|s| s == Some(crate::run::Status::Diverged.name())).collect())
+}
+
 /// Reads a part, checks its rows against the chunk's runs (see [`Expect`]), and names it in the
 /// errors of `then`'s work on it.
 fn with_part<T>(
@@ -216,7 +227,13 @@ fn with_part<T>(
 ) -> Result<T> {
     let path = part(dir, c, t);
     let df = crate::tableio::read(&path)?;
-    x.check(t, m.plan.range(c), &df).map_err(|why| Error::file(&path, format!("{why}; {RERUN_CHUNK}")))?;
+    // Curves and snapshots are complete unless their run diverged, which its runs part says.
+    let diverged = match t {
+        CURVES | SNAPSHOTS => Some(diverged_runs(dir, c)?),
+        _ => None,
+    };
+    x.check(t, m.plan.range(c), &df, diverged.as_deref())
+        .map_err(|why| Error::file(&path, format!("{why}; {RERUN_CHUNK}")))?;
     then(df).map_err(|e| match e {
         Error::Polars { context, source } => {
             Error::file(&path, format!("{context}: {}; {RERUN_CHUNK}", crate::tableio::one_line(&source)))
