@@ -1,6 +1,8 @@
-//! `merge`: checks that every chunk of the plan is present exactly once and belongs to this
-//! spec, concatenates the parts into the final per-run tables, and aggregates `points` and
-//! `curve_summary` (see [`super::aggregate`]) in the same pass.
+//! `merge`: checks that every chunk of the plan is present exactly once, belongs to this spec
+//! and matches its seal (every part's SHA-256), checks every part's rows against the chunk's
+//! runs (see [`super::keys`]), concatenates the parts into the final per-run tables, aggregates
+//! `points` and `curve_summary` (see [`super::aggregate`]) in the same pass, and seals the six
+//! final tables in `tables.sha256`.
 
 use super::aggregate::{CurvesAgg, PointsAgg};
 use super::integrity::{TABLE_SUMS, write_table_sums};
