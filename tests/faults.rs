@@ -224,13 +224,14 @@ fn kill_at_any_moment_then_resume_gives_the_same_tables() {
     }
 }
 
-/// SIGINT and SIGTERM: exit 130 and 143 with one line saying how to resume; the resume then
-/// gives the reference tables.
+/// SIGINT and SIGTERM: exit 130 and 143 with one line saying how to resume, and a second
+/// SIGINT exits at once with 130; the resume then gives the reference tables.
 #[test]
 fn sigint_and_sigterm_stop_cleanly_and_resume() {
     let h = Harness::new();
-    for (sig, status) in [(libc::SIGINT, 130), (libc::SIGTERM, 143)] {
-        let dir = h.tmp.path().join(format!("sig-{sig}"));
+    // (The last: SIGINT twice, the second of which exits at once.)
+    for (k, (sig, status)) in [(libc::SIGINT, 130), (libc::SIGTERM, 143), (libc::SIGINT, 130)].into_iter().enumerate() {
+        let dir = h.tmp.path().join(format!("sig-{k}"));
         let p = h.sweep(&dir, &["--threads", "1"]);
         let start = Instant::now();
         while std::fs::read_dir(dir.join("parts"))
@@ -241,12 +242,18 @@ fn sigint_and_sigterm_stop_cleanly_and_resume() {
             std::thread::sleep(Duration::from_millis(2));
         }
         p.signal(sig);
+        if k == 2 {
+            std::thread::sleep(Duration::from_millis(1));
+            p.signal(sig);
+        }
         let (code, err) = p.wait();
         if code == Some(0) {
             eprintln!("the sweep finished before signal {sig} reached it");
         } else {
             assert_eq!(code, Some(status), "{err}");
-            assert_one_line_error(&err, &["--resume", &dir.display().to_string()], "signal");
+            if k < 2 {
+                assert_one_line_error(&err, &["--resume", &dir.display().to_string()], "signal");
+            }
         }
         assert!(h.resume_recovers(&dir, &format!("signal {sig}")));
     }
