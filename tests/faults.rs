@@ -69,6 +69,8 @@ impl Proc {
     }
 
     fn signal(&self, sig: i32) {
+        // SAFETY: kill(2) takes plain integers and touches no memory of ours; the child leads its
+        // own process group (process_group(0)), so -pid signals that group and nothing else.
         unsafe { libc::kill(-(self.child.id() as i32), sig) };
     }
 
@@ -423,6 +425,7 @@ fn one_writer_per_folder_and_stale_locks_are_taken_over() {
 /// chunks kept, and the reference tables after a resume elsewhere.
 #[test]
 fn a_full_disk_gives_a_one_line_error_and_resumes() {
+    // SAFETY: geteuid(2) has no arguments and cannot fail.
     if unsafe { libc::geteuid() } != 0 {
         eprintln!("SKIPPED: the disk-full test mounts a tmpfs, which needs root");
         return;
