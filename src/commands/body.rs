@@ -10,7 +10,7 @@ use std::path::Path;
 pub fn show(args: &BodyArgs) -> Result<()> {
     let spec = args.spec()?;
     let body = spec.build()?;
-    let table = body.table();
+    let table = crate::body::cache::table(&spec, &body, None);
     let tol = body.table_tolerance();
     super::emit(&describe(&spec, &body, &table, tol, args.cue_threshold))
 }
@@ -93,7 +93,8 @@ pub fn write_table(path: &Path, table: &EventTable) -> Result<()> {
 }
 
 pub fn table(args: &BodyArgs, out: &Path, truth: Option<&Path>, force: bool) -> Result<()> {
-    let body = args.spec()?.build()?;
+    let spec = args.spec()?;
+    let body = spec.build()?;
     refuse_overwrite(out, force)?;
     if let Some(t) = truth {
         refuse_overwrite(t, force)?;
@@ -101,7 +102,7 @@ pub fn table(args: &BodyArgs, out: &Path, truth: Option<&Path>, force: bool) -> 
             return Err(Error::file(t, "--truth must differ from --out"));
         }
     }
-    let table = body.table();
+    let table = crate::body::cache::table(&spec, &body, None);
     write_table(out, &table)?;
     if let Some(t) = truth {
         crate::eventlog::write_truth(t, &body.truth())?;

@@ -45,7 +45,7 @@ pub fn run(a: &RunArgs) -> Result<()> {
     let source = if a.direct {
         EventSource::Direct(body.clone())
     } else {
-        EventSource::Table(TableSampler::new(&body.table(), &truth))
+        EventSource::Table(TableSampler::new(&crate::body::cache::table(&spec, &body, None), &truth))
     };
     let (res, learner) =
         run_with_learner(Job { source: &source, truth: &truth, params, plan: &plan, seed, observers: &mut [] });
