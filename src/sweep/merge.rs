@@ -244,17 +244,26 @@ fn with_part<T>(
     })
 }
 
-/// Merges the runs parts into `runs`, aggregating `points` as they pass; returns both tables
-/// and the converged and diverged counts.
-fn merge_runs(dir: &Path, m: &Manifest, x: &Expect) -> Result<(TableOut, TableOut, u64, u64)> {
-    let (mut out, mut points_out) =
-        (TableOut::new(dir, RUNS, &m.spec_hash)?, TableOut::new(dir, POINTS, &m.spec_hash)?);
-    let mut points: Option<PointsAgg> = None;
-    for c in 0..m.plan.chunks {
+/// The runs parts merged so far into `runs`, with `points` aggregated as they pass.
+struct RunsMerge {
+    out: TableOut,
+    points_out: TableOut,
+    points: Option<PointsAgg>,
+}
+
+impl RunsMerge {
+    fn new(dir: &Path, m: &Manifest) -> Result<Self> {
+        let (out, points_out) = (TableOut::new(dir, RUNS, &m.spec_hash)?, TableOut::new(dir, POINTS, &m.spec_hash)?);
+        Ok(Self { out, points_out, points: None })
+    }
+
+    /// Appends chunk `c`'s runs part and aggregates its runs.
+    fn push(&mut self, dir: &Path, m: &Manifest, x: &Expect, c: u64) -> Result<()> {
+        let (out, points) = (&mut self.out, &mut self.points);
         with_part(dir, m, x, c, RUNS, |df| {
             out.write(&df)?;
             let agg = match points {
-                Some(ref mut agg) => agg,
+                Some(agg) => agg,
                 None => {
                     let params = param_columns(&df).map_err(|msg| Error::file(part(dir, c, RUNS), msg))?;
                     points.insert(PointsAgg::new(params))
@@ -262,43 +271,153 @@ fn merge_runs(dir: &Path, m: &Manifest, x: &Expect) -> Result<(TableOut, TableOu
             };
             agg.push(&df)
         })?;
-        let agg = points.as_mut().ok_or_else(|| Error::file(dir, "no runs part was read"))?;
+        let agg = self.points.as_mut().ok_or_else(|| Error::file(dir, "no runs part was read"))?;
         let last = c + 1 == m.plan.chunks;
         if (last || agg.pending() >= BLOCK_POINTS)
             && let Some(df) = agg.take(last)?
         {
-            points_out.write(&df)?;
+            self.points_out.write(&df)?;
         }
+        Ok(())
     }
-    let agg = points.ok_or_else(|| Error::file(dir, "the sweep has no grid points"))?;
-    Ok((out, points_out, agg.converged, agg.diverged))
+
+    /// Both tables, and the converged and diverged counts.
+    fn finish(self, dir: &Path) -> Result<(TableOut, TableOut, u64, u64)> {
+        let agg = self.points.ok_or_else(|| Error::file(dir, "the sweep has no grid points"))?;
+        Ok((self.out, self.points_out, agg.converged, agg.diverged))
+    }
 }
 
-/// Merges the curves parts into `curves`, aggregating `curve_summary` as they pass.
-fn merge_curves(dir: &Path, m: &Manifest, x: &Expect) -> Result<(TableOut, TableOut)> {
-    let (mut out, mut summary_out) =
-        (TableOut::new(dir, CURVES, &m.spec_hash)?, TableOut::new(dir, CURVE_SUMMARY, &m.spec_hash)?);
-    let mut agg = CurvesAgg::default();
-    for c in 0..m.plan.chunks {
+/// The curves parts merged so far into `curves`, with `curve_summary` aggregated as they pass.
+struct CurvesMerge {
+    out: TableOut,
+    summary_out: TableOut,
+    agg: CurvesAgg,
+}
+
+impl CurvesMerge {
+    fn new(dir: &Path, m: &Manifest) -> Result<Self> {
+        let (out, summary_out) =
+            (TableOut::new(dir, CURVES, &m.spec_hash)?, TableOut::new(dir, CURVE_SUMMARY, &m.spec_hash)?);
+        Ok(Self { out, summary_out, agg: CurvesAgg::default() })
+    }
+
+    /// Appends chunk `c`'s curves part and aggregates its curves.
+    fn push(&mut self, dir: &Path, m: &Manifest, x: &Expect, c: u64) -> Result<()> {
+        let (out, agg) = (&mut self.out, &mut self.agg);
         with_part(dir, m, x, c, CURVES, |df| {
             out.write(&df)?;
             agg.push(&df)
         })?;
         let last = c + 1 == m.plan.chunks;
-        if last || agg.pending() >= BLOCK_POINTS {
-            summary_out.write(&agg.take(last)?)?;
+        if last || self.agg.pending() >= BLOCK_POINTS {
+            self.summary_out.write(&self.agg.take(last)?)?;
         }
+        Ok(())
     }
-    Ok((out, summary_out))
 }
 
-/// Concatenates the parts of table `t`.
-fn merge_plain(dir: &Path, m: &Manifest, x: &Expect, t: &str) -> Result<TableOut> {
-    let mut out = TableOut::new(dir, t, &m.spec_hash)?;
-    for c in 0..m.plan.chunks {
-        with_part(dir, m, x, c, t, |df| out.write(&df))?;
+/// An incremental merge of a sweep's parts into its six final tables: chunks are pushed in
+/// chunk order ([`Merger::push`]), each appended to its merged tables and streamed through the
+/// per-point aggregates; [`Merger::finish`] seals the tables and puts them in place. Dropped
+/// unfinished (an error, a stop), it removes its temporary files and places nothing.
+pub struct Merger {
+    dir: PathBuf,
+    m: Manifest,
+    x: Expect,
+    next: u64,
+    runs: RunsMerge,
+    curves: CurvesMerge,
+    snapshots: TableOut,
+    bindings: TableOut,
+}
+
+fn join<T>(h: std::thread::ScopedJoinHandle<'_, T>) -> T {
+    h.join().unwrap_or_else(|p| std::panic::resume_unwind(p))
+}
+
+impl Merger {
+    /// Starts the merge of sweep folder `dir` (its manifest is read here).
+    pub fn new(dir: &Path) -> Result<Self> {
+        Self::of(dir, read_manifest(dir)?)
     }
-    Ok(out)
+
+    fn of(dir: &Path, m: Manifest) -> Result<Self> {
+        Ok(Self {
+            dir: dir.to_path_buf(),
+            x: Expect::of(&m)?,
+            next: 0,
+            runs: RunsMerge::new(dir, &m)?,
+            curves: CurvesMerge::new(dir, &m)?,
+            snapshots: TableOut::new(dir, SNAPSHOTS, &m.spec_hash)?,
+            bindings: TableOut::new(dir, BINDINGS, &m.spec_hash)?,
+            m,
+        })
+    }
+
+    /// The next chunk [`Merger::push`] takes.
+    pub fn next(&self) -> u64 {
+        self.next
+    }
+
+    /// Merges chunk `c`, which must be [`Merger::next`]: checks its seal (see [`verify_chunk`])
+    /// and its parts' rows, appends them and aggregates them.
+    pub fn push(&mut self, c: u64) -> Result<()> {
+        if let Err((f, why)) = verify_chunk(&chunk_dir(&self.dir, c), &self.m.spec_hash, c) {
+            return Err(Error::file(f, format!("{why}; {RERUN_CHUNK}")));
+        }
+        self.push_verified(c)
+    }
+
+    /// [`Merger::push`] of a chunk whose seal was already checked. The four tables go through
+    /// the chunk side by side.
+    fn push_verified(&mut self, c: u64) -> Result<()> {
+        if c != self.next || c >= self.m.plan.chunks {
+            return Err(Error::file(chunk_dir(&self.dir, c), format!("merged out of order (next: {})", self.next)));
+        }
+        let (dir, m, x) = (self.dir.as_path(), &self.m, &self.x);
+        let (runs, curves, snapshots, bindings) =
+            (&mut self.runs, &mut self.curves, &mut self.snapshots, &mut self.bindings);
+        std::thread::scope(|s| {
+            let r = s.spawn(|| runs.push(dir, m, x, c));
+            let cu = s.spawn(|| curves.push(dir, m, x, c));
+            let sn = s.spawn(|| with_part(dir, m, x, c, SNAPSHOTS, |df| snapshots.write(&df)));
+            let b = with_part(dir, m, x, c, BINDINGS, |df| bindings.write(&df));
+            let (r, cu, sn) = (join(r), join(cu), join(sn));
+            r.and(cu).and(sn).and(b)
+        })?;
+        self.next += 1;
+        Ok(())
+    }
+
+    /// Seals the six tables once every chunk is merged, puts them in place and writes
+    /// `tables.sha256`.
+    pub fn finish(self) -> Result<MergeSummary> {
+        let Merger { dir, m, next, runs, curves, snapshots, bindings, .. } = self;
+        if next != m.plan.chunks {
+            return Err(Error::file(&dir, format!("merge unfinished: {next} of {} chunks merged", m.plan.chunks)));
+        }
+        let (runs_out, points_out, converged, diverged) = runs.finish(&dir)?;
+        // All six sealed side by side (each ends with an fsync), then, only if all succeeded,
+        // put in place.
+        let mut outs = [runs_out, curves.out, snapshots, bindings, points_out, curves.summary_out];
+        std::thread::scope(|s| {
+            let sealing: Vec<_> = outs.iter_mut().map(|o| s.spawn(move || o.seal())).collect();
+            sealing.into_iter().try_for_each(join)
+        })?;
+        // Stale sums must never vouch for new tables: removed first, written again once all six
+        // are in place (a crash in between leaves an unsealed folder, whose tables are decoded
+        // instead).
+        let sums = dir.join(TABLE_SUMS);
+        std::fs::remove_file(&sums)
+            .or_else(|e| if sums.exists() { Err(e) } else { Ok(()) })
+            .map_err(|e| Error::file(&sums, e))?;
+        for out in outs {
+            out.place()?;
+        }
+        write_table_sums(&dir, &final_tables())?;
+        Ok(MergeSummary { runs: m.plan.runs, converged, diverged })
+    }
 }
 
 /// The columns `points` copies from each point's first run: the parameter columns, which are
@@ -336,42 +455,18 @@ pub fn merge(dir: &Path) -> Result<MergeSummary> {
 
 /// [`merge`], whose error for missing chunks also offers `hint`'s way to rerun them.
 pub fn merge_with(dir: &Path, hint: RerunHint) -> Result<MergeSummary> {
-    let m = Manifest::read(dir)?.ok_or_else(|| {
-        Error::file(dir, "not a sweep folder (no manifest.toml); run `crossanchor sweep SPEC --out DIR` first")
-    })?;
+    let m = read_manifest(dir)?;
     check_parts(dir, &m, hint)?;
-    let x = &Expect::of(&m)?;
-    let m = &m;
-    // The runs with `points`, the curves with `curve_summary`, and the other two tables each go
-    // through the chunks in their own thread; nothing is renamed into place unless all succeed.
-    fn join<T>(h: std::thread::ScopedJoinHandle<'_, T>) -> T {
-        h.join().unwrap_or_else(|p| std::panic::resume_unwind(p))
+    let mut merger = Merger::of(dir, m)?;
+    for c in 0..merger.m.plan.chunks {
+        merger.push_verified(c)?;
     }
-    let (runs, curves, snapshots, bindings) = std::thread::scope(|s| {
-        let (r, c) = (s.spawn(|| merge_runs(dir, m, x)), s.spawn(|| merge_curves(dir, m, x)));
-        let sn = s.spawn(|| merge_plain(dir, m, x, SNAPSHOTS));
-        let b = merge_plain(dir, m, x, BINDINGS);
-        (join(r), join(c), join(sn), b)
-    });
-    let (runs_out, points_out, converged, diverged) = runs?;
-    let (curves_out, summary_out) = curves?;
-    let (snapshots, bindings) = (snapshots?, bindings?);
-    // All six sealed side by side (each ends with an fsync), then, only if all succeeded, put in
-    // place.
-    let mut outs = [runs_out, curves_out, snapshots, bindings, points_out, summary_out];
-    std::thread::scope(|s| {
-        let sealing: Vec<_> = outs.iter_mut().map(|o| s.spawn(move || o.seal())).collect();
-        sealing.into_iter().try_for_each(join)
-    })?;
-    // Stale sums must never vouch for new tables: removed first, written again once all six are
-    // in place (a crash in between leaves an unsealed folder, whose tables are decoded instead).
-    let sums = dir.join(TABLE_SUMS);
-    std::fs::remove_file(&sums)
-        .or_else(|e| if sums.exists() { Err(e) } else { Ok(()) })
-        .map_err(|e| Error::file(&sums, e))?;
-    for out in outs {
-        out.place()?;
-    }
-    write_table_sums(dir, &final_tables())?;
-    Ok(MergeSummary { runs: m.plan.runs, converged, diverged })
+    merger.finish()
+}
+
+/// The manifest of sweep folder `dir`.
+fn read_manifest(dir: &Path) -> Result<Manifest> {
+    Manifest::read(dir)?.ok_or_else(|| {
+        Error::file(dir, "not a sweep folder (no manifest.toml); run `crossanchor sweep SPEC --out DIR` first")
+    })
 }

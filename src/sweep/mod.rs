@@ -299,7 +299,10 @@ pub fn run_sweep_until(sweep: &Sweep, dir: &Path, opts: Options, stop: &stop::St
     let total_runs: u64 = todo.iter().map(|&c| plan.range(c).count() as u64).sum();
     let bar = progress::Progress::new(total_runs, opts.progress);
     let start = std::time::Instant::now();
-    let trials = run_chunks(sweep, dir, &plan, &todo, &|point| &sources[&keys[point as usize]], &bar, stop)?;
+    // An unsharded sweep merges its chunks while the runs go on: those already on disk first.
+    let merger = if whole { Some(Merging::new(dir, done.iter().copied())?) } else { None };
+    let (trials, merger) =
+        run_chunks(sweep, dir, &plan, &todo, &|point| &sources[&keys[point as usize]], &bar, stop, merger)?;
     let seconds = start.elapsed().as_secs_f64();
     bar.finish(seconds);
     if let Some(signal) = stop.signal() {
@@ -309,7 +312,10 @@ pub fn run_sweep_until(sweep: &Sweep, dir: &Path, opts: Options, stop: &stop::St
         });
     }
     let complete = finished(dir, &plan) == plan.chunks;
-    let merged = if complete && whole { Some(merge::merge(dir)?) } else { None };
+    let merged = match merger {
+        Some(m) if complete => Some(m.finish(dir)?),
+        _ => None, // a dropped merger removes its temporary files
+    };
     Ok(Summary {
         chunks_run: todo.len() as u64,
         chunks_total: plan.chunks,
@@ -336,8 +342,42 @@ pub fn merge_locked(dir: &Path, hint: merge::RerunHint) -> Result<merge::MergeSu
     merge::merge_with(dir, hint)
 }
 
-/// Runs the chunks `todo` and writes each as its parts; returns the trials simulated. `source`
-/// gives a point's event source and truth.
+/// The merge of an unsharded sweep while its chunks are committed: [`merge::Merger`] takes
+/// chunks strictly in chunk order, so the indices of committed chunks wait here until every
+/// earlier chunk is merged.
+struct Merging {
+    merger: merge::Merger,
+    waiting: std::collections::BTreeSet<u64>,
+}
+
+impl Merging {
+    /// Starts the merge of `dir`, whose chunks `present` are already on disk.
+    fn new(dir: &Path, present: impl IntoIterator<Item = u64>) -> Result<Self> {
+        Ok(Merging { merger: merge::Merger::new(dir)?, waiting: present.into_iter().collect() })
+    }
+
+    /// Takes committed chunk `c` (if any) and merges every chunk now next in order.
+    fn take(&mut self, c: Option<u64>) -> Result<()> {
+        self.waiting.extend(c);
+        while self.waiting.remove(&self.merger.next()) {
+            self.merger.push(self.merger.next())?;
+        }
+        Ok(())
+    }
+
+    /// Merges what still waits, then seals and places the final tables.
+    fn finish(mut self, dir: &Path) -> Result<merge::MergeSummary> {
+        self.take(None)?;
+        if let Some(c) = self.waiting.first() {
+            return Err(Error::file(dir, format!("chunk {c} committed but not merged; rerun with --resume")));
+        }
+        self.merger.finish()
+    }
+}
+
+/// Runs the chunks `todo` and writes each as its parts; returns the trials simulated and
+/// `merging`, which has merged every chunk committed in order. `source` gives a point's event
+/// source and truth.
 ///
 /// Rayon computes the chunks; one writer thread, outside rayon's pool, turns each finished
 /// chunk into Parquet parts as soon as it arrives (polars' own thread pool must not be entered
@@ -345,7 +385,9 @@ pub fn merge_locked(dir: &Path, hint: merge::RerunHint) -> Result<merge::MergeSu
 /// keeps at most a few finished chunks in memory. A third thread makes each written chunk
 /// durable and moves it into place (fsync takes most of a chunk's writing time, and would hold
 /// up the writer and so the runs). Once `stop` is set no chunk is started; those in flight are
-/// written and sealed.
+/// written and sealed. With `merging`, a fourth thread merges each committed chunk as soon as
+/// all earlier chunks are merged, so that after the last one only the sealing remains.
+#[allow(clippy::too_many_arguments)]
 fn run_chunks<'s>(
     sweep: &Sweep,
     dir: &Path,
@@ -354,14 +396,32 @@ fn run_chunks<'s>(
     source: &SourceOf<'s>,
     bar: &progress::Progress,
     stop: &stop::StopFlag,
-) -> Result<u64> {
+    merging: Option<Merging>,
+) -> Result<(u64, Option<Merging>)> {
     let params = columns::param_columns(sweep);
+    // Unbounded: only chunk indices, and the syncer must never wait for the merger.
+    let (merge_tx, merge_rx) = std::sync::mpsc::channel::<u64>();
     let (tx, rx) = std::sync::mpsc::sync_channel::<(u64, Vec<RunRecord>)>(2);
     // Bounded too: at most a few written chunks wait for their fsync (a kill loses only those).
-    let (sync_tx, sync_rx) = std::sync::mpsc::sync_channel::<parts::WrittenChunk>(2);
-    std::thread::scope(|scope| -> Result<u64> {
-        let syncer =
-            scope.spawn(move || -> Result<()> { sync_rx.into_iter().try_for_each(parts::WrittenChunk::commit) });
+    let (sync_tx, sync_rx) = std::sync::mpsc::sync_channel::<(u64, parts::WrittenChunk)>(2);
+    std::thread::scope(|scope| -> Result<(u64, Option<Merging>)> {
+        let merger = scope.spawn(move || -> Result<Option<Merging>> {
+            let Some(mut merging) = merging else { return Ok(None) };
+            merging.take(None)?;
+            for c in merge_rx {
+                merging.take(Some(c))?;
+            }
+            Ok(Some(merging))
+        });
+        let syncer = scope.spawn(move || -> Result<()> {
+            for (c, written) in sync_rx {
+                written.commit()?;
+                // A closed channel means the merger stopped on an error, which it reports; the
+                // chunks stay committed for a resume.
+                let _ = merge_tx.send(c);
+            }
+            Ok(())
+        });
         let writer = scope.spawn(move || -> Result<u64> {
             let mut trials = 0;
             for (c, records) in rx {
@@ -370,7 +430,7 @@ fn run_chunks<'s>(
                     .map_err(|e| Error::polars("building chunk tables", e))?;
                 let written = parts::write_chunk_files(dir, c, &sweep.hash, frames)?;
                 // A closed channel means the syncer stopped on an error, which it reports.
-                if sync_tx.send(written).is_err() {
+                if sync_tx.send((c, written)).is_err() {
                     break;
                 }
             }
@@ -386,10 +446,12 @@ fn run_chunks<'s>(
         });
         let written = writer.join().unwrap_or_else(|p| std::panic::resume_unwind(p));
         let synced = syncer.join().unwrap_or_else(|p| std::panic::resume_unwind(p));
+        let merged = merger.join().unwrap_or_else(|p| std::panic::resume_unwind(p));
         // The writer's and the syncer's own errors explain a stop better than a closed channel.
         synced?;
         let trials = written?;
-        computed.map(|()| trials)
+        computed?;
+        Ok((trials, merged?))
     })
 }
 
