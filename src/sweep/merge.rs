@@ -326,6 +326,9 @@ pub struct Merger {
     m: Manifest,
     x: Expect,
     next: u64,
+    /// Whether a chunk's four tables are merged on four threads (`crossanchor merge`), or on
+    /// the caller's alone (beside a sweep's runs, which keep the cores).
+    side_by_side: bool,
     runs: RunsMerge,
     curves: CurvesMerge,
     snapshots: TableOut,
@@ -337,9 +340,10 @@ fn join<T>(h: std::thread::ScopedJoinHandle<'_, T>) -> T {
 }
 
 impl Merger {
-    /// Starts the merge of sweep folder `dir` (its manifest is read here).
+    /// Starts the merge of sweep folder `dir` (its manifest is read here), on the caller's
+    /// thread alone.
     pub fn new(dir: &Path) -> Result<Self> {
-        Self::of(dir, read_manifest(dir)?)
+        Ok(Self { side_by_side: false, ..Self::of(dir, read_manifest(dir)?)? })
     }
 
     fn of(dir: &Path, m: Manifest) -> Result<Self> {
@@ -347,6 +351,7 @@ impl Merger {
             dir: dir.to_path_buf(),
             x: Expect::of(&m)?,
             next: 0,
+            side_by_side: true,
             runs: RunsMerge::new(dir, &m)?,
             curves: CurvesMerge::new(dir, &m)?,
             snapshots: TableOut::new(dir, SNAPSHOTS, &m.spec_hash)?,
@@ -369,8 +374,7 @@ impl Merger {
         self.push_verified(c)
     }
 
-    /// [`Merger::push`] of a chunk whose seal was already checked. The four tables go through
-    /// the chunk side by side.
+    /// [`Merger::push`] of a chunk whose seal was already checked.
     fn push_verified(&mut self, c: u64) -> Result<()> {
         if c != self.next || c >= self.m.plan.chunks {
             return Err(Error::file(chunk_dir(&self.dir, c), format!("merged out of order (next: {})", self.next)));
@@ -378,11 +382,20 @@ impl Merger {
         let (dir, m, x) = (self.dir.as_path(), &self.m, &self.x);
         let (runs, curves, snapshots, bindings) =
             (&mut self.runs, &mut self.curves, &mut self.snapshots, &mut self.bindings);
+        let plain = |t, out: &mut TableOut| with_part(dir, m, x, c, t, |df| out.write(&df));
+        if !self.side_by_side {
+            runs.push(dir, m, x, c)?;
+            curves.push(dir, m, x, c)?;
+            plain(SNAPSHOTS, snapshots)?;
+            plain(BINDINGS, bindings)?;
+            self.next += 1;
+            return Ok(());
+        }
         std::thread::scope(|s| {
             let r = s.spawn(|| runs.push(dir, m, x, c));
             let cu = s.spawn(|| curves.push(dir, m, x, c));
-            let sn = s.spawn(|| with_part(dir, m, x, c, SNAPSHOTS, |df| snapshots.write(&df)));
-            let b = with_part(dir, m, x, c, BINDINGS, |df| bindings.write(&df));
+            let sn = s.spawn(|| plain(SNAPSHOTS, snapshots));
+            let b = plain(BINDINGS, bindings);
             let (r, cu, sn) = (join(r), join(cu), join(sn));
             r.and(cu).and(sn).and(b)
         })?;

@@ -375,6 +375,16 @@ impl Merging {
     }
 }
 
+/// Lowers the calling thread's scheduling priority, so that the merger yields the cores to the
+/// runs and takes what they leave (best effort: a refusal changes nothing else).
+fn lower_priority() {
+    // SAFETY: plain system calls on the calling thread's own id; no memory is shared.
+    unsafe {
+        let tid = libc::syscall(libc::SYS_gettid) as libc::id_t;
+        let _ = libc::setpriority(libc::PRIO_PROCESS, tid, 10);
+    }
+}
+
 /// Runs the chunks `todo` and writes each as its parts; returns the trials simulated and
 /// `merging`, which has merged every chunk committed in order. `source` gives a point's event
 /// source and truth.
@@ -407,6 +417,7 @@ fn run_chunks<'s>(
     std::thread::scope(|scope| -> Result<(u64, Option<Merging>)> {
         let merger = scope.spawn(move || -> Result<Option<Merging>> {
             let Some(mut merging) = merging else { return Ok(None) };
+            lower_priority();
             merging.take(None)?;
             for c in merge_rx {
                 merging.take(Some(c))?;
