@@ -545,3 +545,95 @@ impl Pending {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// slide1d 10x10, 2 grid points x 3 replicates, one run a chunk.
+    const SPEC: &str = r#"name = "overlap"
+seed = 11
+replicates = 3
+
+[body]
+kind = "slide1d"
+nt = 10
+no = 10
+
+[learner]
+rule = "self-decay"
+eta = 0.1
+eta_t = 2.0
+eta_o = 2.0
+sigma = 0.5
+
+[run]
+trials = 1000
+curve_every = 100
+snapshots = [0, 500]
+snapshot_replicates = 1
+chunk_runs = 1
+
+[grid]
+"learner.sigma" = [0.5, 1.0]
+"#;
+
+    fn tables(dir: &Path) -> Vec<Vec<u8>> {
+        merge::final_tables().iter().map(|t| std::fs::read(dir.join(t)).unwrap()).collect()
+    }
+
+    /// The merger takes chunks committed in any order, merges them in chunk order, and gives the
+    /// same bytes as the sweep's own overlapped merge and as `crossanchor merge`.
+    #[test]
+    fn chunks_committed_out_of_order_merge_to_the_same_tables() {
+        let sweep = crate::spec::parse_with(SPEC, Path::new("overlap.toml"), &[], &crate::spec::Limits::NONE).unwrap();
+        let d = tempfile::tempdir().unwrap();
+        let opts = Options { shard: Shard { index: 0, count: 1 }, resume: false, progress: false };
+        let s = run_sweep(&sweep, d.path(), opts).unwrap();
+        assert_eq!(s.merged.unwrap().runs, 6);
+        let chunks = manifest_for(&sweep).plan.chunks;
+        assert!(chunks >= 3, "the test needs several chunks, not {chunks}");
+        let swept = tables(d.path());
+
+        let mut m = Merging::new(d.path(), []).unwrap();
+        for c in (1..chunks).rev() {
+            m.take(Some(c)).unwrap();
+            assert_eq!(m.merger.next(), 0, "chunk {c} merged before chunk 0");
+        }
+        m.take(Some(0)).unwrap();
+        assert_eq!(m.merger.next(), chunks);
+        m.finish(d.path()).unwrap();
+        assert!(swept == tables(d.path()), "out-of-order commits changed the merged tables");
+
+        merge::merge(d.path()).unwrap();
+        assert!(swept == tables(d.path()), "`crossanchor merge` differs from the overlapped merge");
+        let left: Vec<_> = std::fs::read_dir(d.path())
+            .unwrap()
+            .flatten()
+            .filter(|e| e.file_name().to_string_lossy().contains(".tmp"))
+            .collect();
+        assert!(left.is_empty(), "temporaries left: {left:?}");
+    }
+
+    /// A merger dropped unfinished (a stop, an error) places nothing and leaves no temporary.
+    #[test]
+    fn an_unfinished_merge_places_nothing() {
+        let sweep = crate::spec::parse_with(SPEC, Path::new("overlap.toml"), &[], &crate::spec::Limits::NONE).unwrap();
+        let d = tempfile::tempdir().unwrap();
+        let opts = Options { shard: Shard { index: 0, count: 1 }, resume: false, progress: false };
+        run_sweep(&sweep, d.path(), opts).unwrap();
+        for t in merge::final_tables() {
+            std::fs::remove_file(d.path().join(t)).unwrap();
+        }
+        let mut m = Merging::new(d.path(), [0, 1]).unwrap();
+        m.take(None).unwrap();
+        assert_eq!(m.merger.next(), 2);
+        drop(m);
+        let names: Vec<String> = std::fs::read_dir(d.path())
+            .unwrap()
+            .flatten()
+            .map(|e| e.file_name().to_string_lossy().into_owned())
+            .collect();
+        assert!(!names.iter().any(|n| n.ends_with(".parquet") || n.contains(".tmp")), "left: {names:?}");
+    }
+}
