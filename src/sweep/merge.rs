@@ -2,7 +2,8 @@
 //! and matches its seal (every part's SHA-256), checks every part's rows against the chunk's
 //! runs (see [`super::keys`]), concatenates the parts into the final per-run tables, aggregates
 //! `points` and `curve_summary` (see [`super::aggregate`]) in the same pass, and seals the six
-//! final tables in `tables.sha256`.
+//! final tables in `tables.sha256`. The per-chunk work is [`Merger::push`], which an unsharded
+//! sweep calls as each chunk is committed, and `crossanchor merge` over all chunks at once.
 
 use super::aggregate::{CurvesAgg, PointsAgg};
 use super::integrity::{TABLE_SUMS, write_table_sums};

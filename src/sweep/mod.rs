@@ -1,6 +1,7 @@
 //! The sweep engine: every (grid point x replicate) of a validated spec, run in parallel with
 //! rayon in chunks; each finished chunk is written at once as Parquet parts, and the final
-//! tables are merged from the parts. Results depend only on the spec and each run's seed.
+//! tables are merged from the parts (as each chunk is committed, when the sweep is not sharded).
+//! Results depend only on the spec and each run's seed.
 
 pub mod aggregate;
 pub mod columns;
