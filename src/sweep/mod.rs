@@ -1,6 +1,7 @@
 //! The sweep engine: every (grid point x replicate) of a validated spec, run in parallel with
 //! rayon in chunks; each finished chunk is written at once as Parquet parts, and the final
-//! tables are merged from the parts. Results depend only on the spec and each run's seed.
+//! tables are merged from the parts (as each chunk is committed, when the sweep is not sharded).
+//! Results depend only on the spec and each run's seed.
 
 pub mod aggregate;
 pub mod columns;
@@ -299,7 +300,10 @@ pub fn run_sweep_until(sweep: &Sweep, dir: &Path, opts: Options, stop: &stop::St
     let total_runs: u64 = todo.iter().map(|&c| plan.range(c).count() as u64).sum();
     let bar = progress::Progress::new(total_runs, opts.progress);
     let start = std::time::Instant::now();
-    let trials = run_chunks(sweep, dir, &plan, &todo, &|point| &sources[&keys[point as usize]], &bar, stop)?;
+    // An unsharded sweep merges its chunks while the runs go on: those already on disk first.
+    let merger = if whole { Some(Merging::new(dir, done.iter().copied())?) } else { None };
+    let (trials, merger) =
+        run_chunks(sweep, dir, &plan, &todo, &|point| &sources[&keys[point as usize]], &bar, stop, merger)?;
     let seconds = start.elapsed().as_secs_f64();
     bar.finish(seconds);
     if let Some(signal) = stop.signal() {
@@ -309,7 +313,10 @@ pub fn run_sweep_until(sweep: &Sweep, dir: &Path, opts: Options, stop: &stop::St
         });
     }
     let complete = finished(dir, &plan) == plan.chunks;
-    let merged = if complete && whole { Some(merge::merge(dir)?) } else { None };
+    let merged = match merger {
+        Some(m) if complete => Some(m.finish(dir)?),
+        _ => None, // a dropped merger removes its temporary files
+    };
     Ok(Summary {
         chunks_run: todo.len() as u64,
         chunks_total: plan.chunks,
@@ -336,8 +343,52 @@ pub fn merge_locked(dir: &Path, hint: merge::RerunHint) -> Result<merge::MergeSu
     merge::merge_with(dir, hint)
 }
 
-/// Runs the chunks `todo` and writes each as its parts; returns the trials simulated. `source`
-/// gives a point's event source and truth.
+/// The merge of an unsharded sweep while its chunks are committed: [`merge::Merger`] takes
+/// chunks strictly in chunk order, so the indices of committed chunks wait here until every
+/// earlier chunk is merged.
+struct Merging {
+    merger: merge::Merger,
+    waiting: std::collections::BTreeSet<u64>,
+}
+
+impl Merging {
+    /// Starts the merge of `dir`, whose chunks `present` are already on disk.
+    fn new(dir: &Path, present: impl IntoIterator<Item = u64>) -> Result<Self> {
+        Ok(Merging { merger: merge::Merger::new(dir)?, waiting: present.into_iter().collect() })
+    }
+
+    /// Takes committed chunk `c` (if any) and merges every chunk now next in order.
+    fn take(&mut self, c: Option<u64>) -> Result<()> {
+        self.waiting.extend(c);
+        while self.waiting.remove(&self.merger.next()) {
+            self.merger.push(self.merger.next())?;
+        }
+        Ok(())
+    }
+
+    /// Merges what still waits, then seals and places the final tables.
+    fn finish(mut self, dir: &Path) -> Result<merge::MergeSummary> {
+        self.take(None)?;
+        if let Some(c) = self.waiting.first() {
+            return Err(Error::file(dir, format!("chunk {c} committed but not merged; rerun with --resume")));
+        }
+        self.merger.finish()
+    }
+}
+
+/// Lowers the calling thread's scheduling priority, so that the merger yields the cores to the
+/// runs and takes what they leave (best effort: a refusal changes nothing else).
+fn lower_priority() {
+    // SAFETY: plain system calls on the calling thread's own id; no memory is shared.
+    unsafe {
+        let tid = libc::syscall(libc::SYS_gettid) as libc::id_t;
+        let _ = libc::setpriority(libc::PRIO_PROCESS, tid, 10);
+    }
+}
+
+/// Runs the chunks `todo` and writes each as its parts; returns the trials simulated and
+/// `merging`, which has merged every chunk committed in order. `source` gives a point's event
+/// source and truth.
 ///
 /// Rayon computes the chunks; one writer thread, outside rayon's pool, turns each finished
 /// chunk into Parquet parts as soon as it arrives (polars' own thread pool must not be entered
@@ -345,7 +396,9 @@ pub fn merge_locked(dir: &Path, hint: merge::RerunHint) -> Result<merge::MergeSu
 /// keeps at most a few finished chunks in memory. A third thread makes each written chunk
 /// durable and moves it into place (fsync takes most of a chunk's writing time, and would hold
 /// up the writer and so the runs). Once `stop` is set no chunk is started; those in flight are
-/// written and sealed.
+/// written and sealed. With `merging`, a fourth thread merges each committed chunk as soon as
+/// all earlier chunks are merged, so that after the last one only the sealing remains.
+#[allow(clippy::too_many_arguments)]
 fn run_chunks<'s>(
     sweep: &Sweep,
     dir: &Path,
@@ -354,14 +407,33 @@ fn run_chunks<'s>(
     source: &SourceOf<'s>,
     bar: &progress::Progress,
     stop: &stop::StopFlag,
-) -> Result<u64> {
+    merging: Option<Merging>,
+) -> Result<(u64, Option<Merging>)> {
     let params = columns::param_columns(sweep);
+    // Unbounded: only chunk indices, and the syncer must never wait for the merger.
+    let (merge_tx, merge_rx) = std::sync::mpsc::channel::<u64>();
     let (tx, rx) = std::sync::mpsc::sync_channel::<(u64, Vec<RunRecord>)>(2);
     // Bounded too: at most a few written chunks wait for their fsync (a kill loses only those).
-    let (sync_tx, sync_rx) = std::sync::mpsc::sync_channel::<parts::WrittenChunk>(2);
-    std::thread::scope(|scope| -> Result<u64> {
-        let syncer =
-            scope.spawn(move || -> Result<()> { sync_rx.into_iter().try_for_each(parts::WrittenChunk::commit) });
+    let (sync_tx, sync_rx) = std::sync::mpsc::sync_channel::<(u64, parts::WrittenChunk)>(2);
+    std::thread::scope(|scope| -> Result<(u64, Option<Merging>)> {
+        let merger = scope.spawn(move || -> Result<Option<Merging>> {
+            let Some(mut merging) = merging else { return Ok(None) };
+            lower_priority();
+            merging.take(None)?;
+            for c in merge_rx {
+                merging.take(Some(c))?;
+            }
+            Ok(Some(merging))
+        });
+        let syncer = scope.spawn(move || -> Result<()> {
+            for (c, written) in sync_rx {
+                written.commit()?;
+                // A closed channel means the merger stopped on an error, which it reports; the
+                // chunks stay committed for a resume.
+                let _ = merge_tx.send(c);
+            }
+            Ok(())
+        });
         let writer = scope.spawn(move || -> Result<u64> {
             let mut trials = 0;
             for (c, records) in rx {
@@ -370,7 +442,7 @@ fn run_chunks<'s>(
                     .map_err(|e| Error::polars("building chunk tables", e))?;
                 let written = parts::write_chunk_files(dir, c, &sweep.hash, frames)?;
                 // A closed channel means the syncer stopped on an error, which it reports.
-                if sync_tx.send(written).is_err() {
+                if sync_tx.send((c, written)).is_err() {
                     break;
                 }
             }
@@ -386,10 +458,12 @@ fn run_chunks<'s>(
         });
         let written = writer.join().unwrap_or_else(|p| std::panic::resume_unwind(p));
         let synced = syncer.join().unwrap_or_else(|p| std::panic::resume_unwind(p));
+        let merged = merger.join().unwrap_or_else(|p| std::panic::resume_unwind(p));
         // The writer's and the syncer's own errors explain a stop better than a closed channel.
         synced?;
         let trials = written?;
-        computed.map(|()| trials)
+        computed?;
+        Ok((trials, merged?))
     })
 }
 
@@ -470,5 +544,97 @@ impl Pending {
             curve: self.curve.points,
             snapshots: self.snap.snapshots,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// slide1d 10x10, 2 grid points x 3 replicates, one run a chunk.
+    const SPEC: &str = r#"name = "overlap"
+seed = 11
+replicates = 3
+
+[body]
+kind = "slide1d"
+nt = 10
+no = 10
+
+[learner]
+rule = "self-decay"
+eta = 0.1
+eta_t = 2.0
+eta_o = 2.0
+sigma = 0.5
+
+[run]
+trials = 1000
+curve_every = 100
+snapshots = [0, 500]
+snapshot_replicates = 1
+chunk_runs = 1
+
+[grid]
+"learner.sigma" = [0.5, 1.0]
+"#;
+
+    fn tables(dir: &Path) -> Vec<Vec<u8>> {
+        merge::final_tables().iter().map(|t| std::fs::read(dir.join(t)).unwrap()).collect()
+    }
+
+    /// The merger takes chunks committed in any order, merges them in chunk order, and gives the
+    /// same bytes as the sweep's own overlapped merge and as `crossanchor merge`.
+    #[test]
+    fn chunks_committed_out_of_order_merge_to_the_same_tables() {
+        let sweep = crate::spec::parse_with(SPEC, Path::new("overlap.toml"), &[], &crate::spec::Limits::NONE).unwrap();
+        let d = tempfile::tempdir().unwrap();
+        let opts = Options { shard: Shard { index: 0, count: 1 }, resume: false, progress: false };
+        let s = run_sweep(&sweep, d.path(), opts).unwrap();
+        assert_eq!(s.merged.unwrap().runs, 6);
+        let chunks = manifest_for(&sweep).plan.chunks;
+        assert!(chunks >= 3, "the test needs several chunks, not {chunks}");
+        let swept = tables(d.path());
+
+        let mut m = Merging::new(d.path(), []).unwrap();
+        for c in (1..chunks).rev() {
+            m.take(Some(c)).unwrap();
+            assert_eq!(m.merger.next(), 0, "chunk {c} merged before chunk 0");
+        }
+        m.take(Some(0)).unwrap();
+        assert_eq!(m.merger.next(), chunks);
+        m.finish(d.path()).unwrap();
+        assert!(swept == tables(d.path()), "out-of-order commits changed the merged tables");
+
+        merge::merge(d.path()).unwrap();
+        assert!(swept == tables(d.path()), "`crossanchor merge` differs from the overlapped merge");
+        let left: Vec<_> = std::fs::read_dir(d.path())
+            .unwrap()
+            .flatten()
+            .filter(|e| e.file_name().to_string_lossy().contains(".tmp"))
+            .collect();
+        assert!(left.is_empty(), "temporaries left: {left:?}");
+    }
+
+    /// A merger dropped unfinished (a stop, an error) places nothing and leaves no temporary.
+    #[test]
+    fn an_unfinished_merge_places_nothing() {
+        let sweep = crate::spec::parse_with(SPEC, Path::new("overlap.toml"), &[], &crate::spec::Limits::NONE).unwrap();
+        let d = tempfile::tempdir().unwrap();
+        let opts = Options { shard: Shard { index: 0, count: 1 }, resume: false, progress: false };
+        run_sweep(&sweep, d.path(), opts).unwrap();
+        for t in merge::final_tables() {
+            std::fs::remove_file(d.path().join(t)).unwrap();
+        }
+        let mut m = Merging::new(d.path(), [0, 1]).unwrap();
+        m.take(None).unwrap();
+        assert_eq!(m.merger.next(), 2);
+        drop(m);
+        let names: Vec<String> = std::fs::read_dir(d.path())
+            .unwrap()
+            .flatten()
+            .map(|e| e.file_name().to_string_lossy().into_owned())
+            .collect();
+        assert!(!names.iter().any(|n| n.ends_with(".parquet") || n.contains(".tmp")), "left: {names:?}");
     }
 }
