@@ -1,5 +1,5 @@
 """Checks that the peers implement the engine's rule: applies the golden trace's 60 events
-(/work/shared/golden/rule-trace.csv, N_t = 4, N_o = 3, eta = 0.1, eta_t = 0.5, eta_o = 0.25,
+(tests/data/rule-trace.csv, the repo's copy of the golden trace, N_t = 4, N_o = 3, eta = 0.1, eta_t = 0.5, eta_o = 0.25,
 sigma_t = 0.7, sigma_o = 1.3, zero initial weights) with the step of each peer, and asserts
 that the weights after every step match the trace to 1e-9, under each rule it holds.
 
@@ -19,7 +19,7 @@ import common  # noqa: E402
 NT, NO = 4, 3
 PARAMS = dict(eta=0.1, eta_t=0.5, eta_o=0.25, sigma_t=0.7, sigma_o=1.3)
 TOL = 1e-9
-DEFAULT_TRACE = "/work/shared/golden/rule-trace.csv"
+DEFAULT_TRACE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "tests", "data", "rule-trace.csv")
 
 
 def read_trace(path):
