@@ -86,7 +86,19 @@ class Table:
         self.events = len(self.ev_p)
 
 
-class Lanes:
+class _Spans:
+    """What Lanes and Windows share: the lanes of a column (kc) and of a row (kr) a step touches."""
+
+    @property
+    def width(self):
+        return self.kc + self.kr
+
+    @property
+    def support(self):
+        return self.width < self.nt + self.no
+
+
+class Lanes(_Spans):
     """What a step at each event reads and writes, as flat indices: the lanes of column j (one
     per k) then those of row i (one per l), in W flattened row-major with one more, always-zero,
     sink entry at nt * no, and in the sums S = [R (nt), C (no), sink] (a column lane reads R_k,
@@ -140,16 +152,8 @@ class Lanes:
         support = lines == "support" and p["rule"] != "winner-delta"
         return Lanes(nt, no, ev_i, ev_j, p, support)
 
-    @property
-    def width(self):
-        return self.kc + self.kr
 
-    @property
-    def support(self):
-        return self.width < self.nt + self.no
-
-
-class Windows:
+class Windows(_Spans):
     """Each line's window, for the JAX peer's slices: column j's lanes are rows
     col_start[j] .. col_start[j] + kc, row i's are columns row_start[i] .. row_start[i] + kr, every
     window of one width a layer, and holding every entry of its line that can be non-zero (see
@@ -179,14 +183,6 @@ class Windows:
     @staticmethod
     def for_rule(nt, no, ev_i, ev_j, p, lines):
         return Windows(nt, no, ev_i, ev_j, lines == "support" and p["rule"] != "winner-delta")
-
-    @property
-    def width(self):
-        return self.kc + self.kr
-
-    @property
-    def support(self):
-        return self.width < self.nt + self.no
 
 
 def load_truth(path, nt, no):

@@ -143,7 +143,9 @@ impl Sweep {
             Error::file(dir, "not a sweep folder (no manifest.toml); run `crossanchor sweep SPEC --out DIR` first")
         })?;
         let mpath = Manifest::path(dir);
-        let spec = spec::parse(&manifest.spec, &mpath, &[], u64::MAX).map_err(|e| {
+        // A recorded sweep ran within the caps it was given then: read it with none (as the
+        // merge's row checks do), so a sweep run with a raised `--max-trials` still reports.
+        let spec = spec::parse_with(&manifest.spec, &mpath, &[], &spec::Limits::NONE).map_err(|e| {
             Error::file(&mpath, format!("its spec does not parse ({e}); run the sweep again into a fresh folder"))
         })?;
         let body = spec
