@@ -3,6 +3,7 @@
 
 use crate::error::Result;
 use crate::report::curves::{axis_short, best_worst, summary_curves};
+use crate::report::lines::{self, Fit};
 use crate::report::{self, Drawing, Figures, Style, Sweep, num, scale_name};
 use crate::run::Status;
 use crate::schema::col;
@@ -149,10 +150,57 @@ fn points_section(s: &Sweep) -> Result<String> {
     Ok(r)
 }
 
+/// The success rate a "still binds" value must reach in REPORT.md's rate tables.
+pub const BINDS: f64 = 0.9;
+
+/// REPORT.md's section for a sweep of success against one swept value (see
+/// [`lines::panels`]): per panel and string value, the largest value at which at least 90% of the
+/// runs converged. Empty for sweeps of other shapes.
+fn rate_section(s: &Sweep) -> Result<String> {
+    let Fit::Lines { group, panels } = lines::panels(s)? else { return Ok(String::new()) };
+    let head = group.as_deref().map_or_else(|| "series".to_string(), |g| format!("{} (`{g}`)", axis_short(g)));
+    let mut r = format!(
+        "## Largest value with at least {} success\n\nFor each value of {head}: the largest swept value at which at \
+         least {} of the runs converged, with its success rate and Wilson 95% interval (\"none\" when no value reaches \
+         it), and the success rate at the largest value swept.\n\n",
+        Style::Percent.of(BINDS),
+        Style::Percent.of(BINDS)
+    );
+    for p in &panels {
+        let _ = writeln!(r, "### {} (`{}`)\n", axis_short(&p.path), p.path);
+        let _ = writeln!(
+            r,
+            "| {} | largest value with >= {} success | its success rate [95% Wilson] | success rate at the largest value swept |\n|---|---:|---|---|",
+            group.as_deref().map_or("series".to_string(), axis_short),
+            Style::Percent.of(BINDS)
+        );
+        for series in &p.series {
+            let name = if series.value.is_empty() { "all runs" } else { series.value.as_str() };
+            let (at, rate) = match series.largest_at_least(BINDS) {
+                Some(q) => (num(q.x), fmt_rate(q.rate, q.lo, q.hi)),
+                None => ("none".to_string(), "-".to_string()),
+            };
+            let last = series
+                .pts
+                .last()
+                .map_or("-".to_string(), |q| format!("{} at {}", fmt_rate(q.rate, q.lo, q.hi), num(q.x)));
+            let _ = writeln!(r, "| {name} | {at} | {rate} | {last} |");
+        }
+        r += "\n";
+    }
+    Ok(r)
+}
+
 pub fn build_report(s: &Sweep, drawing: &Drawing) -> Result<String> {
     let mut r = overview(s)?;
     r += "Success rate: share of runs that converged, with its Wilson 95% interval. Settle trial: the trial after which the matching error stayed 0. Final mean error: mean number of mismatched connections over the replicates at the last curve trial (`curve_summary.parquet`).\n\n";
     r += &points_section(s)?;
+    let rates = rate_section(s)?;
+    if !rates.is_empty() {
+        r += "\n";
+        r += rates.trim_end();
+        r += "\n";
+    }
     r += "\n## Figures\n\n";
     for f in &drawing.figures {
         let _ = writeln!(r, "### {}\n\n![{}]({}/{})\n", f.title, f.title, report::FIGURES_DIR, f.file);

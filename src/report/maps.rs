@@ -1,6 +1,7 @@
 //! `success_map.png` and `settle_map.png`: heatmaps over the two swept numeric axes. Cells are
 //! laid out by grid index, which on a log-spaced axis is a log axis; the 50% success boundary is
 //! outlined along cell edges, and the paper's parameter values are marked when inside the grid.
+//! A swept string axis facets the map: one panel per value, side by side, on one colour scale.
 
 use super::curves::axis_short;
 use super::*;
@@ -34,41 +35,170 @@ fn draw(s: &Sweep, path: &Path, kind: Kind) -> Result<Drawn> {
         Ok(axes) => axes,
         Err(why) => return Ok(Drawn::Skipped(why)),
     };
-    let cells = Cells::of(s, kind, &ax, &ay)?;
-    let root = canvas(path, MAP)?;
+    let facet = match facet_axis(s) {
+        Ok(f) => f,
+        Err(why) => return Ok(Drawn::Skipped(why)),
+    };
+    let panels = Panel::all(s, kind, (&ax, &ay), facet.as_ref())?;
+    let root = canvas(path, if facet.is_some() { facet_size(panels.len()) } else { MAP })?;
     let area = root.titled(&s.title(kind.title()), font(TITLE_PX)).map_err(de(path))?;
     let (w, h) = area.dim_in_pixel();
     let (main, strip) = area.split_vertically(h - 40);
     let (plot, bar) = main.split_horizontally(w - 160);
-    let mut chart = ChartBuilder::on(&plot)
-        .margin(14)
-        .margin_right(20)
-        .x_label_area_size(76)
-        .y_label_area_size(100)
-        .build_cartesian_2d(-0.5f64..ax.len() as f64 - 0.5, -0.5f64..ay.len() as f64 - 0.5)
-        .map_err(de(path))?;
-    draw_mesh(&mut chart, &ax, &ay, path)?;
-    let (lo, hi, bar_label) = cells.colour_range();
-    cells.draw(&mut chart, lo, hi, path)?;
+    let (lo, hi, bar_label) = colour_range(kind, &panels);
+    let (cols, rows) = facet_grid(panels.len());
+    let (mut boundary, mut paper) = (false, None);
+    for (p, a) in panels.iter().zip(plot.split_evenly((rows, cols)).iter()) {
+        let (b, label) = draw_panel(a, p, s, (&ax, &ay), (lo, hi), path)?;
+        boundary |= b;
+        paper = paper.or(label);
+    }
     let mut notes = Vec::new();
     let mut legend = Legend { strip: &strip, x: 110, path };
-    if cells.draw_boundary(&mut chart, path)? {
+    if boundary {
         legend.boundary()?;
     }
-    if let Some(p) = paper_point(s, &ax, &ay) {
-        let red = RGBColor(228, 26, 28);
-        let label = format!("paper: {}={}, {}={}", axis_short(&ax.path), num(p.0), axis_short(&ay.path), num(p.1));
-        chart.draw_series(std::iter::once(Circle::new(p.2, 13, WHITE.stroke_width(6)))).map_err(de(path))?;
-        chart.draw_series(std::iter::once(Circle::new(p.2, 13, red.stroke_width(3)))).map_err(de(path))?;
-        legend.paper(&label, red)?;
+    if let Some(label) = paper {
+        legend.paper(&label, PAPER_RED)?;
         notes.push(format!("The circle marks the paper's values ({label})."));
     }
     colour_bar(&bar, lo, hi, bar_label, path)?;
     root.present().map_err(de(path))?;
-    if kind == Kind::Settle && cells.value.iter().flatten().any(|v| v.is_none()) {
+    if kind == Kind::Success && facet.is_some() {
+        notes.extend(panels.iter().map(Panel::note));
+    }
+    if kind == Kind::Settle && panels.iter().any(|p| p.cells.value.iter().flatten().any(|v| v.is_none())) {
         notes.push("Grey cells: no run converged, so no settle trial.".into());
     }
     Ok(Drawn::Figure(notes))
+}
+
+const PAPER_RED: RGBColor = RGBColor(228, 26, 28);
+
+/// The size of one panel of a faceted map (the colour bar and title come on top).
+const PANEL: (u32, u32) = (600, 620);
+
+/// Columns and rows of a map of `n` panels: rows of up to 3, as even as they go.
+fn facet_grid(n: usize) -> (usize, usize) {
+    let rows = n.div_ceil(3).max(1);
+    (n.div_ceil(rows).max(1), rows)
+}
+
+/// The size of a map faceted into `n` panels.
+pub fn facet_size(n: usize) -> (u32, u32) {
+    let (cols, rows) = facet_grid(n);
+    (cols as u32 * PANEL.0 + 160, rows as u32 * PANEL.1 + 100)
+}
+
+/// The swept string axis a map is faceted by: one panel per value, in the spec's order.
+pub struct Facet {
+    pub path: String,
+    /// The grid dimension the axis is.
+    dim: usize,
+    pub values: Vec<String>,
+}
+
+/// The swept string axis the maps are faceted by (`None` when there is none, or it takes one
+/// value), or why the sweep has no map.
+pub fn facet_axis(s: &Sweep) -> std::result::Result<Option<Facet>, String> {
+    let is_str = |a: &spec::Axis| a.values.iter().any(|v| matches!(v, spec::Value::Str(_)));
+    let dims: Vec<(usize, &spec::Dim)> =
+        s.spec.dims.iter().enumerate().filter(|(_, d)| d.axes().iter().any(is_str)).collect();
+    match dims.as_slice() {
+        [] => Ok(None),
+        [(_, spec::Dim::Single(a))] if a.values.len() < 2 => Ok(None),
+        [(d, spec::Dim::Single(a))] => Ok(Some(Facet {
+            path: a.path.clone(),
+            dim: *d,
+            values: a.values.iter().map(ToString::to_string).collect(),
+        })),
+        [(_, spec::Dim::Zip(_))] => {
+            Err("its string axis is zipped with others; a map is faceted by a string axis of its own".into())
+        }
+        _ => Err(format!("a map is faceted by at most one swept string axis (this sweep has {})", dims.len())),
+    }
+}
+
+/// One panel of a map: its cells, and its title when the map is faceted.
+struct Panel {
+    caption: Option<String>,
+    cells: Cells,
+}
+
+impl Panel {
+    /// The map's panels: one of every cell, or one per value of the facet axis.
+    fn all(s: &Sweep, kind: Kind, (ax, ay): (&MapAxis, &MapAxis), facet: Option<&Facet>) -> Result<Vec<Panel>> {
+        let Some(f) = facet else {
+            return Ok(vec![Panel { caption: None, cells: Cells::of(s, kind, ax, ay, None)? }]);
+        };
+        let short = axis_short(&f.path);
+        f.values
+            .iter()
+            .enumerate()
+            .map(|(k, v)| {
+                Ok(Panel {
+                    caption: Some(format!("{short} = {v}")),
+                    cells: Cells::of(s, kind, ax, ay, Some((f.dim, k)))?,
+                })
+            })
+            .collect()
+    }
+
+    /// REPORT.md's line for the panel: how many cells bind in at least half the runs.
+    fn note(&self) -> String {
+        let rates: Vec<f64> = self.cells.rate.iter().flatten().flatten().copied().collect();
+        let good = rates.iter().filter(|&&r| r >= 0.5).count();
+        let best = rates.iter().copied().fold(None, |m: Option<f64>, r| Some(m.map_or(r, |m| m.max(r))));
+        format!(
+            "{}: {good} of {} cells bind in at least half the runs; best cell {}.",
+            self.caption.as_deref().unwrap_or("map"),
+            self.cells.rate.iter().flatten().count(),
+            Style::Percent.or_dash(best)
+        )
+    }
+}
+
+/// The colour bar's range and label, shared by every panel.
+fn colour_range(kind: Kind, panels: &[Panel]) -> (f64, f64, &'static str) {
+    match kind {
+        Kind::Success => (0.0, 1.0, "success rate"),
+        Kind::Settle => {
+            let vals: Vec<f64> =
+                panels.iter().flat_map(|p| p.cells.value.iter().flatten().flatten().copied()).collect();
+            let lo = vals.iter().copied().fold(f64::INFINITY, f64::min);
+            let hi = vals.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            let label = "median settle trial (trials)";
+            // At least 10 trials wide, so that the colour bar's whole-trial labels differ.
+            if vals.is_empty() { (0.0, 1.0, label) } else { (lo.min(hi), hi.max(lo + 10.0), label) }
+        }
+    }
+}
+
+/// Draws one panel into `area`: its cells, the 50% boundary and the paper's point. Returns
+/// whether it drew a boundary edge, and the paper point's label when it marked one.
+fn draw_panel(
+    area: &Area,
+    panel: &Panel,
+    s: &Sweep,
+    (ax, ay): (&MapAxis, &MapAxis),
+    (lo, hi): (f64, f64),
+    path: &Path,
+) -> Result<(bool, Option<String>)> {
+    let mut b = ChartBuilder::on(area);
+    b.margin(14).margin_right(20).x_label_area_size(76).y_label_area_size(100);
+    if let Some(c) = &panel.caption {
+        b.caption(c, font(LABEL_PX));
+    }
+    let mut chart =
+        b.build_cartesian_2d(-0.5f64..ax.len() as f64 - 0.5, -0.5f64..ay.len() as f64 - 0.5).map_err(de(path))?;
+    draw_mesh(&mut chart, ax, ay, path)?;
+    panel.cells.draw(&mut chart, lo, hi, path)?;
+    let boundary = panel.cells.draw_boundary(&mut chart, path)?;
+    let Some(p) = paper_point(s, ax, ay) else { return Ok((boundary, None)) };
+    let label = format!("paper: {}={}, {}={}", axis_short(&ax.path), num(p.0), axis_short(&ay.path), num(p.1));
+    chart.draw_series(std::iter::once(Circle::new(p.2, 13, WHITE.stroke_width(6)))).map_err(de(path))?;
+    chart.draw_series(std::iter::once(Circle::new(p.2, 13, PAPER_RED.stroke_width(3)))).map_err(de(path))?;
+    Ok((boundary, Some(label)))
 }
 
 /// One axis of a map: a swept numeric axis of the spec, its values in ascending order.
@@ -222,8 +352,9 @@ struct Cells {
 }
 
 impl Cells {
-    /// Places each row of `points` in its cell by the point's grid index.
-    fn of(s: &Sweep, kind: Kind, ax: &MapAxis, ay: &MapAxis) -> Result<Cells> {
+    /// Places each row of `points` in its cell by the point's grid index; with `facet` =
+    /// (dimension, index), only the rows at that index of that dimension.
+    fn of(s: &Sweep, kind: Kind, ax: &MapAxis, ay: &MapAxis, facet: Option<(usize, usize)>) -> Result<Cells> {
         let ids = s.points.u64s(col::POINT)?;
         let rate = s.points.f64s(col::SUCCESS_RATE)?;
         let value = match kind {
@@ -234,26 +365,14 @@ impl Cells {
             Cells { kind, value: vec![vec![None; ay.len()]; ax.len()], rate: vec![vec![None; ay.len()]; ax.len()] };
         for (k, id) in ids.iter().enumerate() {
             let Some(picks) = id.and_then(|id| grid_index(&s.spec, id)) else { continue };
+            if facet.is_some_and(|(d, k)| picks[d] != k) {
+                continue;
+            }
             let (i, j) = (ax.column[picks[ax.dim]], ay.column[picks[ay.dim]]);
             c.value[i][j] = value[k].filter(|v| v.is_finite());
             c.rate[i][j] = rate[k].filter(|v| v.is_finite());
         }
         Ok(c)
-    }
-
-    /// The colour bar's range and label.
-    fn colour_range(&self) -> (f64, f64, &'static str) {
-        match self.kind {
-            Kind::Success => (0.0, 1.0, "success rate"),
-            Kind::Settle => {
-                let vals: Vec<f64> = self.value.iter().flatten().flatten().copied().collect();
-                let lo = vals.iter().copied().fold(f64::INFINITY, f64::min);
-                let hi = vals.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-                let label = "median settle trial (trials)";
-                // At least 10 trials wide, so that the colour bar's whole-trial labels differ.
-                if vals.is_empty() { (0.0, 1.0, label) } else { (lo.min(hi), hi.max(lo + 10.0), label) }
-            }
-        }
     }
 
     /// The coloured cells, with their values written in when the cells are large enough.

@@ -6,6 +6,7 @@
 pub mod bindings;
 pub mod curves;
 pub mod format;
+pub mod lines;
 pub mod maps;
 pub mod weights;
 
@@ -354,6 +355,9 @@ pub enum Drawn {
     Figure(Vec<String>),
     /// The sweep lacks the figure's data: why, for REPORT.md.
     Skipped(String),
+    /// The figure is for another shape of sweep, and REPORT.md does not mention it: so a new
+    /// figure leaves the reports of the sweeps it does not fit as they were.
+    NotApplicable,
 }
 
 /// One figure of the report: it draws from a sweep's tables into a file, or says why the sweep
@@ -397,7 +401,8 @@ pub struct Figures {
 }
 
 impl Default for Figures {
-    /// Every figure: weights, error curve, binding order, the success and settle maps, rules.
+    /// Every figure: weights, error curve, binding order, the success and settle maps, rules,
+    /// success against a swept value.
     fn default() -> Self {
         Figures {
             plots: vec![
@@ -407,6 +412,7 @@ impl Default for Figures {
                 Box::new(maps::SUCCESS_MAP),
                 Box::new(maps::SETTLE_MAP),
                 Box::new(curves::RULES),
+                Box::new(lines::SUCCESS_LINES),
             ],
         }
     }
@@ -436,6 +442,7 @@ impl Figures {
                     d.figures.push(Figure { file: p.file().into(), title: p.title().into(), notes })
                 }
                 Drawn::Skipped(why) => d.skipped.push(format!("{}: {why}", p.file())),
+                Drawn::NotApplicable => {}
             }
         }
         Ok(d)

@@ -1,0 +1,376 @@
+//! `success_lines.png`: the success rate against one swept numeric axis, a line per value of a
+//! swept string axis, with the Wilson 95% band. A zipped group of numeric axes that moves one
+//! axis at a time (every row has at most one non-zero value) gets a panel per axis, each starting
+//! from the all-zero row at x = 0: how the interference sweeps are shown. [`panels`] also feeds
+//! REPORT.md's table of the largest value at which 90% of the runs still bind.
+
+use super::curves::axis_short;
+use super::*;
+
+/// `success_lines.png`.
+pub const SUCCESS_LINES: FnPlot =
+    FnPlot { file: "success_lines.png", title: "Success rate against a swept value", draw };
+
+/// One grid point on a line: the swept value and the point's success rate with its interval.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Pt {
+    pub point: u64,
+    pub x: f64,
+    pub rate: Option<f64>,
+    pub lo: Option<f64>,
+    pub hi: Option<f64>,
+}
+
+/// One line: the points of one value of the string axis, ascending in x.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Series {
+    /// The string axis' value ("" when the sweep has no string axis).
+    pub value: String,
+    pub pts: Vec<Pt>,
+}
+
+impl Series {
+    /// The point of largest x whose success rate is at least `level`.
+    pub fn largest_at_least(&self, level: f64) -> Option<&Pt> {
+        self.pts.iter().filter(|p| p.rate.is_some_and(|r| r >= level)).max_by(|a, b| a.x.total_cmp(&b.x))
+    }
+}
+
+/// One panel: the numeric axis on x and a line per value of the string axis.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Panel {
+    /// The numeric axis' path.
+    pub path: String,
+    pub log: bool,
+    pub series: Vec<Series>,
+}
+
+/// What a sweep's grid gives the figure.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Fit {
+    /// The panels of a sweep of the figure's shape, and the string axis' path if it has one.
+    Lines { group: Option<String>, panels: Vec<Panel> },
+    /// The sweep has the figure's shape but not its data: why.
+    Skipped(String),
+    /// The sweep is of another shape.
+    NotApplicable,
+}
+
+/// Which grid rows of the numeric dimension make up a panel, and their x values.
+struct Rows {
+    path: String,
+    log: bool,
+    /// (index along the numeric dimension, x), ascending in x.
+    rows: Vec<(usize, f64)>,
+}
+
+/// The sweep's grid as the figure reads it: the numeric dimension's panels and the string axis.
+struct Shape {
+    num_dim: usize,
+    panels: Vec<Rows>,
+    group: Option<(usize, String, Vec<String>)>,
+}
+
+fn nums(a: &spec::Axis) -> Option<Vec<f64>> {
+    a.values
+        .iter()
+        .map(|v| match v {
+            spec::Value::Num(x) => Some(*x),
+            spec::Value::Str(_) => None,
+        })
+        .collect()
+}
+
+/// The panels of a zipped group: one per axis, over the rows where it alone is non-zero and the
+/// first all-zero row (x = 0).
+fn zip_panels(axes: &[spec::Axis]) -> std::result::Result<Vec<Rows>, String> {
+    let vals: Vec<Vec<f64>> = axes.iter().map(|a| nums(a).unwrap_or_default()).collect();
+    let n = axes[0].values.len();
+    let nonzero = |k: usize| (0..axes.len()).filter(|&a| vals[a][k] != 0.0).collect::<Vec<_>>();
+    if let Some(k) = (0..n).find(|&k| nonzero(k).len() > 1) {
+        return Err(format!(
+            "row {k} of its zipped axes sets more than one of them non-zero; a panel per axis needs at most one a row"
+        ));
+    }
+    let zero = (0..n).find(|&k| nonzero(k).is_empty());
+    let mut panels = Vec::new();
+    for (a, axis) in axes.iter().enumerate() {
+        let mut rows: Vec<(usize, f64)> = zero.iter().map(|&k| (k, 0.0)).collect();
+        rows.extend((0..n).filter(|&k| vals[a][k] != 0.0).map(|k| (k, vals[a][k])));
+        if rows.len() >= 2 {
+            rows.sort_by(|p, q| p.1.total_cmp(&q.1));
+            panels.push(Rows { path: axis.path.clone(), log: axis.scale == Scale::Log && zero.is_none(), rows });
+        }
+    }
+    if panels.is_empty() {
+        return Err("none of its zipped axes takes two values".into());
+    }
+    Ok(panels)
+}
+
+/// The figure's shape: exactly one numeric dimension (an axis, or a zipped group of numeric
+/// axes) of two or more values, crossed with at most one string axis and nothing else.
+fn shape(spec: &spec::Sweep) -> std::result::Result<Option<Shape>, String> {
+    let (mut numeric, mut strings) = (Vec::new(), Vec::new());
+    for (d, dim) in spec.dims.iter().enumerate() {
+        match dim {
+            spec::Dim::Single(a) if nums(a).is_some() => numeric.push(d),
+            spec::Dim::Single(a) => {
+                strings.push((d, a.path.clone(), a.values.iter().map(ToString::to_string).collect()))
+            }
+            spec::Dim::Zip(axes) if axes.iter().all(|a| nums(a).is_some()) => numeric.push(d),
+            spec::Dim::Zip(_) => return Ok(None),
+        }
+    }
+    let ([num_dim], true) = (numeric.as_slice(), strings.len() <= 1) else { return Ok(None) };
+    let panels = match &spec.dims[*num_dim] {
+        _ if spec.dims[*num_dim].len() < 2 => return Ok(None),
+        spec::Dim::Single(a) => {
+            let mut rows: Vec<(usize, f64)> = nums(a).unwrap_or_default().into_iter().enumerate().collect();
+            rows.sort_by(|p, q| p.1.total_cmp(&q.1));
+            vec![Rows { path: a.path.clone(), log: a.scale == Scale::Log, rows }]
+        }
+        spec::Dim::Zip(axes) => zip_panels(axes)?,
+    };
+    Ok(Some(Shape { num_dim: *num_dim, panels, group: strings.pop() }))
+}
+
+/// The panels of a sweep of the figure's shape, read from `points.parquet`.
+pub fn panels(s: &Sweep) -> Result<Fit> {
+    let shape = match shape(&s.spec) {
+        Ok(Some(shape)) => shape,
+        Ok(None) => return Ok(Fit::NotApplicable),
+        Err(why) => return Ok(Fit::Skipped(why)),
+    };
+    let p = &s.points;
+    let ids = p.u64s(col::POINT)?;
+    let (rate, lo, hi) = (p.f64s(col::SUCCESS_RATE)?, p.f64s(col::SUCCESS_LO)?, p.f64s(col::SUCCESS_HI)?);
+    let finite = |v: Option<f64>| v.filter(|v| v.is_finite());
+    let values = shape.group.as_ref().map_or_else(|| vec![String::new()], |g| g.2.clone());
+    let mut panels: Vec<Panel> = shape
+        .panels
+        .iter()
+        .map(|r| Panel {
+            path: r.path.clone(),
+            log: r.log,
+            series: values.iter().map(|v| Series { value: v.clone(), pts: Vec::new() }).collect(),
+        })
+        .collect();
+    for (k, id) in ids.iter().enumerate() {
+        let Some((id, picks)) = id.and_then(|id| Some((id, grid_index(&s.spec, id)?))) else { continue };
+        let line = shape.group.as_ref().map_or(0, |g| picks[g.0]);
+        for (panel, rows) in panels.iter_mut().zip(&shape.panels) {
+            for &(_, x) in rows.rows.iter().filter(|r| r.0 == picks[shape.num_dim]) {
+                let pt = Pt { point: id, x, rate: finite(rate[k]), lo: finite(lo[k]), hi: finite(hi[k]) };
+                panel.series[line].pts.push(pt);
+            }
+        }
+    }
+    for series in panels.iter_mut().flat_map(|p| p.series.iter_mut()) {
+        series.pts.sort_by(|a, b| a.x.total_cmp(&b.x).then(a.point.cmp(&b.point)));
+    }
+    Ok(Fit::Lines { group: shape.group.map(|g| g.1), panels })
+}
+
+/// The height of the legend strip under the panels, for `entries` entries.
+fn strip_height(entries: usize) -> u32 {
+    44 * entries.div_ceil(LEGEND_ROW) as u32
+}
+
+/// Legend entries a row of the strip holds.
+const LEGEND_ROW: usize = 4;
+
+/// Columns and rows of `n` panels: rows of up to 3, as even as they go.
+fn grid(n: usize) -> (usize, usize) {
+    let rows = n.div_ceil(3).max(1);
+    (n.div_ceil(rows).max(1), rows)
+}
+
+/// The size of the figure with `panels` panels and `lines` lines in each.
+pub fn size(panels: usize, lines: usize) -> (u32, u32) {
+    let (cols, rows) = grid(panels);
+    let strip = strip_height(lines + 2);
+    if panels <= 1 { (WIDE.0, WIDE.1 + strip) } else { (cols as u32 * 640, rows as u32 * 480 + 60 + strip) }
+}
+
+fn draw(s: &Sweep, path: &Path) -> Result<Drawn> {
+    let (group, panels) = match panels(s)? {
+        Fit::Lines { group, panels } => (group, panels),
+        Fit::Skipped(why) => return Ok(Drawn::Skipped(why)),
+        Fit::NotApplicable => return Ok(Drawn::NotApplicable),
+    };
+    let lines = panels[0].series.len();
+    let root = canvas(path, size(panels.len(), lines))?;
+    let what = group.as_deref().map_or(String::new(), |g| format!(", per {}", axis_short(g)));
+    let area = root.titled(&s.title(&format!("Success rate{what}")), font(TITLE_PX)).map_err(de(path))?;
+    let (_, h) = area.dim_in_pixel();
+    let (main, strip) = area.split_vertically(h - strip_height(lines + 2));
+    let label = |v: &str| match &group {
+        Some(g) => format!("{} = {v}", axis_short(g)),
+        None => "success rate".into(),
+    };
+    let (cols, rows) = grid(panels.len());
+    for (p, a) in panels.iter().zip(main.split_evenly((rows, cols)).iter()) {
+        draw_panel(a, p, panels.len() > 1, path)?;
+    }
+    let mut entries: Vec<(String, Entry)> =
+        (0..lines).map(|k| (label(&panels[0].series[k].value), Entry::Line(palette(k)))).collect();
+    entries.push(("Wilson 95% band".into(), Entry::Band));
+    entries.push(("90% success".into(), Entry::Level));
+    legend_strip(&strip, &entries, path)?;
+    root.present().map_err(de(path))?;
+    let mut notes = vec![
+        "Each line joins a value's grid points; the shaded band is the Wilson 95% interval of the success rate."
+            .to_string(),
+    ];
+    if panels.len() > 1 {
+        notes.push("One panel per zipped axis: the rows where that axis alone is non-zero, and x = 0 from the row where all of them are 0.".into());
+    }
+    Ok(Drawn::Figure(notes))
+}
+
+/// The x coordinate of `v` on a panel (log axes are drawn in ln space).
+fn xc(p: &Panel, v: f64) -> f64 {
+    if p.log { v.ln() } else { v }
+}
+
+/// The panel's x range in drawing coordinates, padded by 4% each side.
+fn x_range(p: &Panel) -> (f64, f64) {
+    let xs = p.series.iter().flat_map(|s| s.pts.iter().map(|q| xc(p, q.x))).filter(|x| x.is_finite());
+    let (lo, hi) = xs.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| (a.min(x), b.max(x)));
+    if !(lo.is_finite() && hi > lo) {
+        let c = if lo.is_finite() { lo } else { 0.0 };
+        return (c - 1.0, c + 1.0);
+    }
+    let pad = 0.04 * (hi - lo);
+    (lo - pad, hi + pad)
+}
+
+/// The x axis' title: short name, path, and the spacing when logarithmic.
+fn x_name(p: &Panel) -> String {
+    let short = axis_short(&p.path);
+    let base = if short != p.path { format!("{short} ({})", p.path) } else { p.path.clone() };
+    if p.log { format!("{base}, log scale") } else { base }
+}
+
+fn draw_panel(area: &Area, p: &Panel, caption: bool, path: &Path) -> Result<()> {
+    let (x0, x1) = x_range(p);
+    let mut b = ChartBuilder::on(area);
+    b.margin(14).margin_right(28).x_label_area_size(70).y_label_area_size(90);
+    if caption {
+        b.caption(axis_short(&p.path), font(LABEL_PX));
+    }
+    let mut chart = b.build_cartesian_2d(x0..x1, -0.02f64..1.02).map_err(de(path))?;
+    let log = p.log;
+    chart
+        .configure_mesh()
+        .light_line_style(WHITE)
+        .bold_line_style(RGBColor(225, 225, 225))
+        .x_labels(7)
+        .y_labels(6)
+        .x_desc(x_name(p))
+        .y_desc("success rate")
+        .x_label_style(font(TICK_PX))
+        .y_label_style(font(TICK_PX))
+        .axis_desc_style(font(LABEL_PX))
+        .x_label_formatter(&|v| num(if log { v.exp() } else { *v }))
+        .y_label_formatter(&|v| Style::Percent.of(*v))
+        .draw()
+        .map_err(de(path))?;
+    let level = PathElement::new(vec![(x0, 0.9), (x1, 0.9)], RGBColor(120, 120, 120).stroke_width(2));
+    chart.draw_series(std::iter::once(level)).map_err(de(path))?;
+    for (k, series) in p.series.iter().enumerate() {
+        let c = palette(k);
+        let pts: Vec<(f64, f64, f64, f64)> =
+            series.pts.iter().filter_map(|q| Some((xc(p, q.x), q.rate?, q.lo.or(q.rate)?, q.hi.or(q.rate)?))).collect();
+        let mut band: Vec<(f64, f64)> = pts.iter().map(|q| (q.0, q.3)).collect();
+        band.extend(pts.iter().rev().map(|q| (q.0, q.2)));
+        chart.draw_series(std::iter::once(Polygon::new(band, c.mix(0.16).filled()))).map_err(de(path))?;
+        chart.draw_series(LineSeries::new(pts.iter().map(|q| (q.0, q.1)), c.stroke_width(3))).map_err(de(path))?;
+        chart.draw_series(pts.iter().map(|q| Circle::new((q.0, q.1), 5, c.filled()))).map_err(de(path))?;
+    }
+    Ok(())
+}
+
+/// A legend entry's symbol.
+enum Entry {
+    Line(RGBColor),
+    Band,
+    Level,
+}
+
+/// The legend under the panels, so it never hides a line: [`LEGEND_ROW`] entries a row.
+fn legend_strip(strip: &Area, entries: &[(String, Entry)], path: &Path) -> Result<()> {
+    let (w, _) = strip.dim_in_pixel();
+    let slot = (w as i32 - 120) / LEGEND_ROW as i32;
+    for (k, (text, e)) in entries.iter().enumerate() {
+        let (x, y) = (60 + slot * (k % LEGEND_ROW) as i32, 20 + 44 * (k / LEGEND_ROW) as i32);
+        let grey = RGBColor(90, 90, 90);
+        match e {
+            Entry::Line(c) => {
+                strip.draw(&PathElement::new(vec![(x, y), (x + 30, y)], c.stroke_width(3))).map_err(de(path))?;
+                strip.draw(&Circle::new((x + 15, y), 5, c.filled())).map_err(de(path))?;
+            }
+            Entry::Band => {
+                strip.draw(&Rectangle::new([(x, y - 8), (x + 30, y + 8)], grey.mix(0.3).filled())).map_err(de(path))?
+            }
+            Entry::Level => strip
+                .draw(&PathElement::new(vec![(x, y), (x + 30, y)], RGBColor(120, 120, 120).stroke_width(2)))
+                .map_err(de(path))?,
+        }
+        strip.draw(&Text::new(text.clone(), (x + 40, y - 10), font(LEGEND_PX))).map_err(de(path))?;
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sweep(grid: &str) -> spec::Sweep {
+        let text = format!(
+            "name = \"t\"\nseed = 1\nreplicates = 1\n[body]\nkind = \"slide1d\"\nnt = 10\nno = 10\n[run]\ntrials = 100\n{grid}"
+        );
+        spec::parse(&text, Path::new("t.toml"), &[], u64::MAX).unwrap()
+    }
+
+    /// A zip that moves one axis at a time gives a panel per axis, each from the all-zero row.
+    #[test]
+    fn zip_panels_start_at_the_all_zero_row() {
+        let s = sweep(
+            "[grid]\n\"learner.rule\" = [\"self-decay\", \"hebbian\"]\n[[grid.zip]]\n\"learner.eta_t\" = [0, 1, 2, 0]\n\"learner.eta_o\" = [0, 0, 0, 0.5]\n",
+        );
+        let sh = shape(&s).unwrap().unwrap();
+        assert_eq!(sh.group.as_ref().map(|g| g.2.len()), Some(2));
+        let rows: Vec<(String, Vec<(usize, f64)>)> =
+            sh.panels.iter().map(|r| (r.path.clone(), r.rows.clone())).collect();
+        assert_eq!(
+            rows,
+            vec![
+                ("learner.eta_o".to_string(), vec![(0, 0.0), (3, 0.5)]),
+                ("learner.eta_t".to_string(), vec![(0, 0.0), (1, 1.0), (2, 2.0)]),
+            ]
+        );
+    }
+
+    /// Rows that set two zipped axes at once are refused; other shapes are not this figure's.
+    #[test]
+    fn other_shapes() {
+        let both = sweep("[[grid.zip]]\n\"learner.eta_t\" = [0, 1]\n\"learner.eta_o\" = [0, 1]\n");
+        assert!(shape(&both).unwrap_err().contains("row 1"));
+        let two = sweep("[grid]\n\"learner.eta\" = [0.1, 0.2]\n\"learner.sigma\" = [0.4, 0.8]\n");
+        assert!(shape(&two).unwrap().is_none());
+        let none = sweep("[grid]\n\"learner.rule\" = [\"self-decay\", \"hebbian\"]\n");
+        assert!(shape(&none).unwrap().is_none());
+        let one = sweep("[grid]\n\"learner.eta\" = [0.1, 0.2, 0.3]\n");
+        assert_eq!(shape(&one).unwrap().unwrap().panels[0].rows.len(), 3);
+    }
+
+    #[test]
+    fn largest_at_least() {
+        let pt = |x: f64, r: f64| Pt { point: 0, x, rate: Some(r), lo: None, hi: None };
+        let s = Series { value: String::new(), pts: vec![pt(0.0, 1.0), pt(0.1, 0.95), pt(0.2, 0.5), pt(0.3, 0.9)] };
+        assert_eq!(s.largest_at_least(0.9).map(|p| p.x), Some(0.3));
+        assert_eq!(s.largest_at_least(1.01), None);
+    }
+}
