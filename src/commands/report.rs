@@ -158,9 +158,10 @@ pub const BINDS: f64 = 0.9;
 /// runs converged. Empty for sweeps of other shapes.
 fn rate_section(s: &Sweep) -> Result<String> {
     let Fit::Lines { group, panels } = lines::panels(s)? else { return Ok(String::new()) };
-    let head = group.as_deref().map_or_else(|| "series".to_string(), |g| format!("{} (`{g}`)", axis_short(g)));
+    let head =
+        group.as_deref().map_or_else(|| "T".to_string(), |g| format!("For each value of {} (`{g}`): t", axis_short(g)));
     let mut r = format!(
-        "## Largest value with at least {} success\n\nFor each value of {head}: the largest swept value at which at \
+        "## Largest value with at least {} success\n\n{head}he largest swept value at which at \
          least {} of the runs converged, with its success rate and Wilson 95% interval (\"none\" when no value reaches \
          it), and the success rate at the largest value swept.\n\n",
         Style::Percent.of(BINDS),

@@ -6,6 +6,7 @@
 
 use super::curves::axis_short;
 use super::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 /// `success_lines.png`.
 pub const SUCCESS_LINES: FnPlot =
@@ -266,7 +267,7 @@ fn draw_panel(area: &Area, p: &Panel, caption: bool, path: &Path) -> Result<()> 
         .configure_mesh()
         .light_line_style(WHITE)
         .bold_line_style(RGBColor(225, 225, 225))
-        .x_labels(7)
+        .x_labels(if log { 0 } else { 7 })
         .y_labels(6)
         .x_desc(x_name(p))
         .y_desc("success rate")
@@ -277,6 +278,9 @@ fn draw_panel(area: &Area, p: &Panel, caption: bool, path: &Path) -> Result<()> 
         .y_label_formatter(&|v| Style::Percent.of(*v))
         .draw()
         .map_err(de(path))?;
+    if log {
+        log_ticks(&mut chart, area, p, path)?;
+    }
     let level = PathElement::new(vec![(x0, 0.9), (x1, 0.9)], RGBColor(120, 120, 120).stroke_width(2));
     chart.draw_series(std::iter::once(level)).map_err(de(path))?;
     for (k, series) in p.series.iter().enumerate() {
@@ -285,9 +289,29 @@ fn draw_panel(area: &Area, p: &Panel, caption: bool, path: &Path) -> Result<()> 
             series.pts.iter().filter_map(|q| Some((xc(p, q.x), q.rate?, q.lo.or(q.rate)?, q.hi.or(q.rate)?))).collect();
         let mut band: Vec<(f64, f64)> = pts.iter().map(|q| (q.0, q.3)).collect();
         band.extend(pts.iter().rev().map(|q| (q.0, q.2)));
-        chart.draw_series(std::iter::once(Polygon::new(band, c.mix(0.16).filled()))).map_err(de(path))?;
+        chart.draw_series(std::iter::once(Polygon::new(band, c.mix(0.12).filled()))).map_err(de(path))?;
         chart.draw_series(LineSeries::new(pts.iter().map(|q| (q.0, q.1)), c.stroke_width(3))).map_err(de(path))?;
         chart.draw_series(pts.iter().map(|q| Circle::new((q.0, q.1), 5, c.filled()))).map_err(de(path))?;
+    }
+    Ok(())
+}
+
+/// The ticks of a log axis, at the swept values (about 8 labels at most), with their grid lines.
+fn log_ticks(chart: &mut Chart, area: &Area, p: &Panel, path: &Path) -> Result<()> {
+    let mut xs: Vec<f64> = p.series.iter().flat_map(|s| s.pts.iter().map(|q| q.x)).collect();
+    xs.sort_by(f64::total_cmp);
+    xs.dedup();
+    let every = xs.len().div_ceil(8).max(1);
+    let grid = RGBColor(225, 225, 225);
+    let lines = xs.iter().map(|&x| PathElement::new(vec![(x.ln(), -0.02), (x.ln(), 1.02)], grid.stroke_width(1)));
+    chart.draw_series(lines).map_err(de(path))?;
+    let (bx, by) = area.get_base_pixel();
+    let style = font(TICK_PX).pos(Pos::new(HPos::Center, VPos::Top));
+    for &x in xs.iter().step_by(every) {
+        let (px, py) = chart.backend_coord(&(x.ln(), -0.02));
+        let (tx, ty) = (px - bx, py - by);
+        area.draw(&PathElement::new(vec![(tx, ty), (tx, ty + 5)], BLACK.stroke_width(1))).map_err(de(path))?;
+        area.draw(&Text::new(num(x), (tx, ty + 8), style.clone())).map_err(de(path))?;
     }
     Ok(())
 }
