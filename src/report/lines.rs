@@ -58,6 +58,7 @@ pub enum Fit {
 }
 
 /// Which grid rows of the numeric dimension make up a panel, and their x values.
+#[derive(Debug)]
 struct Rows {
     path: String,
     log: bool,
@@ -66,6 +67,7 @@ struct Rows {
 }
 
 /// The sweep's grid as the figure reads it: the numeric dimension's panels and the string axis.
+#[derive(Debug)]
 struct Shape {
     num_dim: usize,
     panels: Vec<Rows>,
