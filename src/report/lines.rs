@@ -5,6 +5,7 @@
 //! REPORT.md's table of the largest value at which 90% of the runs still bind.
 
 use super::curves::axis_short;
+use super::maps::{axis_title, facet_grid};
 use super::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
@@ -74,7 +75,8 @@ struct Shape {
     group: Option<(usize, String, Vec<String>)>,
 }
 
-fn nums(a: &spec::Axis) -> Option<Vec<f64>> {
+/// The axis' values when they are all numbers.
+pub fn nums(a: &spec::Axis) -> Option<Vec<f64>> {
     a.values
         .iter()
         .map(|v| match v {
@@ -183,15 +185,9 @@ fn strip_height(entries: usize) -> u32 {
 /// Legend entries a row of the strip holds.
 const LEGEND_ROW: usize = 4;
 
-/// Columns and rows of `n` panels: rows of up to 3, as even as they go.
-fn grid(n: usize) -> (usize, usize) {
-    let rows = n.div_ceil(3).max(1);
-    (n.div_ceil(rows).max(1), rows)
-}
-
 /// The size of the figure with `panels` panels and `lines` lines in each.
 pub fn size(panels: usize, lines: usize) -> (u32, u32) {
-    let (cols, rows) = grid(panels);
+    let (cols, rows) = facet_grid(panels);
     let strip = strip_height(lines + 2);
     if panels <= 1 { (WIDE.0, WIDE.1 + strip) } else { (cols as u32 * 640, rows as u32 * 480 + 60 + strip) }
 }
@@ -212,7 +208,7 @@ fn draw(s: &Sweep, path: &Path) -> Result<Drawn> {
         Some(g) => format!("{} = {v}", axis_short(g)),
         None => "success rate".into(),
     };
-    let (cols, rows) = grid(panels.len());
+    let (cols, rows) = facet_grid(panels.len());
     for (p, a) in panels.iter().zip(main.split_evenly((rows, cols)).iter()) {
         draw_panel(a, p, panels.len() > 1, path)?;
     }
@@ -249,13 +245,6 @@ fn x_range(p: &Panel) -> (f64, f64) {
     (lo - pad, hi + pad)
 }
 
-/// The x axis' title: short name, path, and the spacing when logarithmic.
-fn x_name(p: &Panel) -> String {
-    let short = axis_short(&p.path);
-    let base = if short != p.path { format!("{short} ({})", p.path) } else { p.path.clone() };
-    if p.log { format!("{base}, log scale") } else { base }
-}
-
 fn draw_panel(area: &Area, p: &Panel, caption: bool, path: &Path) -> Result<()> {
     let (x0, x1) = x_range(p);
     let mut b = ChartBuilder::on(area);
@@ -271,7 +260,7 @@ fn draw_panel(area: &Area, p: &Panel, caption: bool, path: &Path) -> Result<()> 
         .bold_line_style(RGBColor(225, 225, 225))
         .x_labels(if log { 0 } else { 7 })
         .y_labels(6)
-        .x_desc(x_name(p))
+        .x_desc(axis_title(&p.path, p.log))
         .y_desc("success rate")
         .x_label_style(font(TICK_PX))
         .y_label_style(font(TICK_PX))

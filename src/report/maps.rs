@@ -78,8 +78,8 @@ const PAPER_RED: RGBColor = RGBColor(228, 26, 28);
 /// The size of one panel of a faceted map (the colour bar and title come on top).
 const PANEL: (u32, u32) = (600, 620);
 
-/// Columns and rows of a map of `n` panels: rows of up to 3, as even as they go.
-fn facet_grid(n: usize) -> (usize, usize) {
+/// Columns and rows of a figure of `n` panels: rows of up to 3, as even as they go.
+pub fn facet_grid(n: usize) -> (usize, usize) {
     let rows = n.div_ceil(3).max(1);
     (n.div_ceil(rows).max(1), rows)
 }
@@ -215,14 +215,7 @@ pub struct MapAxis {
 
 impl MapAxis {
     fn new(dim: usize, a: &spec::Axis) -> Option<MapAxis> {
-        let vals: Vec<f64> = a
-            .values
-            .iter()
-            .map(|v| match v {
-                spec::Value::Num(x) => Some(*x),
-                spec::Value::Str(_) => None,
-            })
-            .collect::<Option<_>>()?;
+        let vals = super::lines::nums(a)?;
         let mut order: Vec<usize> = (0..vals.len()).collect();
         order.sort_by(|&p, &q| vals[p].total_cmp(&vals[q]));
         let mut column = vec![0; vals.len()];
@@ -241,11 +234,8 @@ impl MapAxis {
         self.values.is_empty()
     }
 
-    /// The axis title: short name, path, and the spacing when logarithmic.
     fn name(&self) -> String {
-        let short = axis_short(&self.path);
-        let base = if short != self.path { format!("{short} ({})", self.path) } else { self.path.clone() };
-        if self.log { format!("{base}, log scale") } else { base }
+        axis_title(&self.path, self.log)
     }
 
     /// The tick label at the cell centre `x`, every `every`-th cell.
@@ -277,6 +267,13 @@ impl MapAxis {
         let f = k as f64 + (t(v) - t(vals[k])) / (t(vals[k + 1]) - t(vals[k]));
         (f.is_finite() && f > -0.5 && f < n as f64 - 0.5).then_some(f)
     }
+}
+
+/// An axis title: short name, path, and the spacing when logarithmic.
+pub fn axis_title(path: &str, log: bool) -> String {
+    let short = axis_short(path);
+    let base = if short != path { format!("{short} ({path})") } else { path.to_string() };
+    if log { format!("{base}, log scale") } else { base }
 }
 
 /// The two swept numeric axes (σ on x when it is one of them), or why the sweep has no map.
