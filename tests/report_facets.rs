@@ -4,8 +4,9 @@
 //! checked against `points.parquet`. The committed maps of today's sweeps redraw byte for byte.
 
 use assert_cmd::cargo::cargo_bin_cmd;
-use crossanchor::commands::report::{BINDS, fmt_rate};
-use crossanchor::report::{lines, maps, num};
+use crossanchor::commands::report::fmt_rate;
+use crossanchor::report::lines::{self, BINDS};
+use crossanchor::report::{maps, num};
 use crossanchor::schema::col;
 use polars::prelude::*;
 use std::path::{Path, PathBuf};
@@ -156,6 +157,22 @@ fn a_one_at_a_time_zip_draws_a_panel_per_axis() {
         }
     }
     assert!(found_any, "no rule binds in 90% of runs anywhere: the test checks only \"none\"");
+
+    // Success rates that are not numbers: the figure still draws, and no value binds.
+    let mut points = points;
+    let h = points.height();
+    for c in [col::SUCCESS_RATE, col::SUCCESS_LO, col::SUCCESS_HI] {
+        points.with_column(Column::new(c.into(), vec![f64::NAN; h])).unwrap();
+    }
+    ParquetWriter::new(std::fs::File::create(dir.join("points.parquet")).unwrap()).finish(&mut points).unwrap();
+    std::fs::remove_file(dir.join("figures/success_lines.png")).unwrap();
+    cargo_bin_cmd!("crossanchor").arg("report").arg(&dir).assert().success();
+    assert_eq!(png_size(&dir.join("figures/success_lines.png")), lines::size(2, 2));
+    let md = std::fs::read_to_string(dir.join("REPORT.md")).unwrap();
+    assert!(
+        table_row(&md, "camera_x (`body.camera_x`)", "self-decay").starts_with("| self-decay | none | - |"),
+        "{md}"
+    );
 }
 
 #[test]

@@ -3,7 +3,7 @@
 
 use crate::error::Result;
 use crate::report::curves::{axis_short, best_worst, summary_curves};
-use crate::report::lines::{self, Fit};
+use crate::report::lines::{self, BINDS, Fit};
 use crate::report::{self, Drawing, Figures, Style, Sweep, num, scale_name};
 use crate::run::Status;
 use crate::schema::col;
@@ -149,9 +149,6 @@ fn points_section(s: &Sweep) -> Result<String> {
     r += "\nEvery point is in `points.parquet`.\n";
     Ok(r)
 }
-
-/// The success rate a "still binds" value must reach in REPORT.md's rate tables.
-pub const BINDS: f64 = 0.9;
 
 /// REPORT.md's section for a sweep of success against one swept value (see
 /// [`lines::panels`]): per panel and string value, the largest value at which at least 90% of the

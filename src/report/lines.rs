@@ -13,6 +13,10 @@ use plotters::style::text_anchor::{HPos, Pos, VPos};
 pub const SUCCESS_LINES: FnPlot =
     FnPlot { file: "success_lines.png", title: "Success rate against a swept value", draw };
 
+/// The success rate at which a value "still binds": the dashed level of the figure and the
+/// threshold of REPORT.md's table.
+pub const BINDS: f64 = 0.9;
+
 /// One grid point on a line: the swept value and the point's success rate with its interval.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Pt {
@@ -215,7 +219,7 @@ fn draw(s: &Sweep, path: &Path) -> Result<Drawn> {
     let mut entries: Vec<(String, Entry)> =
         (0..lines).map(|k| (label(&panels[0].series[k].value), Entry::Line(palette(k)))).collect();
     entries.push(("Wilson 95% band".into(), Entry::Band));
-    entries.push(("90% success".into(), Entry::Level));
+    entries.push((format!("{} success", Style::Percent.of(BINDS)), Entry::Level));
     legend_strip(&strip, &entries, path)?;
     root.present().map_err(de(path))?;
     let mut notes = vec![
@@ -272,12 +276,15 @@ fn draw_panel(area: &Area, p: &Panel, caption: bool, path: &Path) -> Result<()> 
     if log {
         log_ticks(&mut chart, area, p, path)?;
     }
-    let level = PathElement::new(vec![(x0, 0.9), (x1, 0.9)], RGBColor(120, 120, 120).stroke_width(2));
+    let level = PathElement::new(vec![(x0, BINDS), (x1, BINDS)], RGBColor(120, 120, 120).stroke_width(2));
     chart.draw_series(std::iter::once(level)).map_err(de(path))?;
     for (k, series) in p.series.iter().enumerate() {
         let c = palette(k);
         let pts: Vec<(f64, f64, f64, f64)> =
             series.pts.iter().filter_map(|q| Some((xc(p, q.x), q.rate?, q.lo.or(q.rate)?, q.hi.or(q.rate)?))).collect();
+        if pts.is_empty() {
+            continue;
+        }
         let mut band: Vec<(f64, f64)> = pts.iter().map(|q| (q.0, q.3)).collect();
         band.extend(pts.iter().rev().map(|q| (q.0, q.2)));
         chart.draw_series(std::iter::once(Polygon::new(band, c.mix(0.12).filled()))).map_err(de(path))?;
