@@ -253,8 +253,10 @@ fn draw_panel(area: &Area, p: &Panel, caption: bool, path: &Path) -> Result<()> 
     let (x0, x1) = x_range(p);
     let mut b = ChartBuilder::on(area);
     b.margin(14).margin_right(28).x_label_area_size(70).y_label_area_size(90);
+    // Side by side, the panel's title names the parameter and the x axis its short name, so
+    // that a long path fits the panel's width.
     if caption {
-        b.caption(axis_short(&p.path), font(LABEL_PX));
+        b.caption(&p.path, font(LABEL_PX));
     }
     let mut chart = b.build_cartesian_2d(x0..x1, -0.02f64..1.02).map_err(de(path))?;
     let log = p.log;
@@ -264,7 +266,7 @@ fn draw_panel(area: &Area, p: &Panel, caption: bool, path: &Path) -> Result<()> 
         .bold_line_style(RGBColor(225, 225, 225))
         .x_labels(if log { 0 } else { 7 })
         .y_labels(6)
-        .x_desc(axis_title(&p.path, p.log))
+        .x_desc(if caption { axis_title(&axis_short(&p.path), p.log) } else { axis_title(&p.path, p.log) })
         .y_desc("success rate")
         .x_label_style(font(TICK_PX))
         .y_label_style(font(TICK_PX))
