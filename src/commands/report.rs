@@ -1,5 +1,6 @@
 //! `crossanchor report DIR`: PNG figures in `DIR/figures/` and `DIR/REPORT.md`, which embeds
-//! them and gives the key numbers of the sweep's tables.
+//! them and gives the key numbers of the sweep's tables (for a sweep of success against one
+//! swept value, the largest value at which 90% of the runs still bind).
 
 use crate::error::Result;
 use crate::report::curves::{axis_short, best_worst, summary_curves};
