@@ -1,8 +1,7 @@
 //! Figures of a sweep folder, drawn with plotters into PNGs: weight evolution, error curves,
 //! binding order, success and settle maps (faceted by a string axis), rule comparisons, and
 //! success against one swept value. Each figure is drawn only when the folder's tables hold the
-//! data it needs. Text uses the embedded DejaVu Sans, so no system
-//! font library is needed.
+//! data it needs. Text uses the embedded DejaVu Sans, so no system font library is needed.
 
 pub mod bindings;
 pub mod curves;
