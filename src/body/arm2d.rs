@@ -3,6 +3,7 @@
 //! capsule, reaches the plane at the contact point. Occlusion is a line of sight from the camera
 //! to the focus that passes through the capsule.
 
+use super::interference::{self as interf, Interference, Parts};
 use super::params::{ParamDef, ParamValues, param as p};
 use super::table::{EventTable, Truth, bin, grid_dims};
 use crate::error::{Error, Result};
@@ -28,6 +29,14 @@ pub const PARAMS: &[ParamDef] = &[
     ),
     p("link_radius", 0.03, "m", "radius of the capsule link; its end cap rests on the patch", 0.0, false),
     p("resolution", 8.0, "points", "quadrature points per node and axis for the event table", 2.0, true),
+    interf::EXTERNAL_OCCLUDER_RATE,
+    interf::occluder_radius(
+        0.03,
+        "radius of the other agent's hand on the patch (a disc centred uniformly on it), as the link's radius",
+    ),
+    interf::FALSE_TOUCH_RATE,
+    interf::MISSED_OCCLUSION_RATE,
+    interf::FALSE_OCCLUSION_RATE,
 ];
 
 type V3 = [f64; 3];
@@ -128,6 +137,7 @@ pub struct Arm2d {
     resolution: usize,
     cam: PanTilt,
     arm: PanTilt,
+    interference: Interference,
 }
 
 impl Arm2d {
@@ -168,6 +178,7 @@ impl Arm2d {
             resolution: v.get("resolution").round() as usize,
             cam: PanTilt::new(camera, 0.0),
             arm: PanTilt::new(shoulder, radius),
+            interference: Interference::from_params(v),
         })
     }
 
@@ -247,51 +258,97 @@ impl Arm2d {
     }
 
     /// The event table by midpoint quadrature, `points x points` per cell in both layers,
-    /// weighted by the posture densities of arm and camera.
+    /// weighted by the posture densities of arm and camera; with interference, composed from
+    /// [`Arm2d::parts_at`] (see [`interference`](super::interference)).
     pub fn table_at(&self, points: usize) -> EventTable {
+        if self.interference.is_off() {
+            self.parts_at(points, false).clean
+        } else {
+            self.parts_at(points, true).compose(&self.interference)
+        }
+    }
+
+    /// The quadrature of [`Arm2d::table_at`] in the terms of the interference model, the hand
+    /// terms (the same quadrature weighted by the closed-form cover probability) only when `hand`.
+    pub fn parts_at(&self, points: usize, hand: bool) -> Parts {
         let (nt, no) = (self.nt, self.no);
         let foci: Vec<(usize, f64, f64, f64)> = (0..no)
             .flat_map(|j| self.cell_points(self.o_grid, j, points).map(move |(x, y)| (j, x, y)))
             .map(|(j, x, y)| (j, x, y, self.cam.density(x, y)))
             .collect();
+        let r = self.interference.radius;
+        let cover: Vec<f64> = if hand {
+            foci.iter().map(|&(_, x, y, _)| interf::disc_cover(x, y, r, self.w, self.h)).collect()
+        } else {
+            Vec::new()
+        };
         let z_cam: f64 = foci.iter().map(|f| f.3).sum();
-        let per_cell = points * points;
-        let rows: Vec<(Vec<f64>, f64)> = (0..nt)
-            .into_par_iter()
-            .map(|i| {
-                let mut row = vec![0.0; no];
-                let mut mass = 0.0;
-                for (px, py) in self.cell_points(self.t_grid, i, points) {
-                    let wa = self.arm.density(px, py);
-                    mass += wa;
-                    let link = self.link((px, py));
-                    let (x0, x1, y0, y1) = self.shadow_box(link);
-                    let (cols, rows) = self.o_grid;
-                    let (c0, c1) = Self::cell_span(x0, x1, self.w / cols as f64, cols);
-                    let (r0, r1) = Self::cell_span(y0, y1, self.h / rows as f64, rows);
-                    // The cells in the box in increasing j, as the full loop visits them: each
-                    // entry's sum keeps its order.
-                    for r in (r0..=r1).filter(|_| c0 <= c1) {
-                        for &(j, fx, fy, wc) in &foci[(r * cols + c0) * per_cell..(r * cols + c1 + 1) * per_cell] {
-                            if (x0..=x1).contains(&fx) && (y0..=y1).contains(&fy) && self.occludes(link, (fx, fy)) {
-                                row[j] += wa * wc;
-                            }
-                        }
-                    }
-                }
-                (row, mass)
-            })
-            .collect();
+        let rows: Vec<(Vec<f64>, f64, Vec<f64>)> =
+            (0..nt).into_par_iter().map(|i| self.row(i, points, &foci, &cover)).collect();
         let z_arm: f64 = rows.iter().map(|r| r.1).sum();
         let mut p = vec![0.0; nt * no];
         let mut p_none = vec![0.0; nt];
-        for (i, (row, mass)) in rows.iter().enumerate() {
+        for (i, (row, mass, _)) in rows.iter().enumerate() {
             for j in 0..no {
                 p[i * no + j] = row[j] / (z_arm * z_cam);
             }
             p_none[i] = mass / z_arm - p[i * no..(i + 1) * no].iter().sum::<f64>();
         }
-        EventTable { nt, no, p, p_none }
+        let (mut g, mut h) = (vec![0.0; no], vec![0.0; if hand { no } else { 0 }]);
+        for (k, &(j, _, _, wc)) in foci.iter().enumerate() {
+            g[j] += wc / z_cam;
+            if hand {
+                h[j] += wc * cover[k] / z_cam;
+            }
+        }
+        Parts {
+            clean: EventTable { nt, no, p, p_none },
+            m: rows.iter().map(|r| r.1 / z_arm).collect(),
+            g,
+            h,
+            b: rows.iter().flat_map(|r| r.2.iter().map(|b| b / (z_arm * z_cam))).collect(),
+        }
+    }
+
+    /// T-cell `i`'s unnormalised row of [`Arm2d::parts_at`]: the occluded mass per o-cell, the
+    /// cell's arm mass and (when `cover` is given, one per focus) the occluded mass weighted by
+    /// the cover probability.
+    fn row(
+        &self,
+        i: usize,
+        points: usize,
+        foci: &[(usize, f64, f64, f64)],
+        cover: &[f64],
+    ) -> (Vec<f64>, f64, Vec<f64>) {
+        let no = self.no;
+        let hand = !cover.is_empty();
+        let per_cell = points * points;
+        let mut row = vec![0.0; no];
+        let mut b_row = if hand { vec![0.0; no] } else { Vec::new() };
+        let mut mass = 0.0;
+        for (px, py) in self.cell_points(self.t_grid, i, points) {
+            let wa = self.arm.density(px, py);
+            mass += wa;
+            let link = self.link((px, py));
+            let (x0, x1, y0, y1) = self.shadow_box(link);
+            let (cols, rows) = self.o_grid;
+            let (c0, c1) = Self::cell_span(x0, x1, self.w / cols as f64, cols);
+            let (r0, r1) = Self::cell_span(y0, y1, self.h / rows as f64, rows);
+            // The cells in the box in increasing j, as the full loop visits them: each
+            // entry's sum keeps its order.
+            for r in (r0..=r1).filter(|_| c0 <= c1) {
+                let start = (r * cols + c0) * per_cell;
+                for (k, &(j, fx, fy, wc)) in foci[start..(r * cols + c1 + 1) * per_cell].iter().enumerate() {
+                    if (x0..=x1).contains(&fx) && (y0..=y1).contains(&fy) && self.occludes(link, (fx, fy)) {
+                        row[j] += wa * wc;
+                        if hand {
+                            b_row[j] += wa * wc * cover[start + k];
+                        }
+                    }
+                }
+            }
+        }
+        (row, mass, b_row)
     }
 
     /// Quadrature points per node and axis for [`Arm2d::table_at`] (see [`Body::table`](super::Body::table)).
@@ -321,13 +378,27 @@ impl Arm2d {
     }
 
     /// One trial in direct mode: uniformly random (pan, tilt) postures of arm and camera
-    /// (restricted to those that reach the patch), evaluated on the geometry.
+    /// (restricted to those that reach the patch), evaluated on the geometry, then the
+    /// interference of [`interference`](super::interference).
     pub fn sample_trial<R: Rng + ?Sized>(&self, rng: &mut R) -> (usize, Option<usize>) {
         let contact = self.sample_point(&self.arm, rng);
         let focus = self.sample_point(&self.cam, rng);
         let i = self.cell(self.t_grid, contact.0, contact.1);
-        let j = self.occluded(contact, focus).then(|| self.cell(self.o_grid, focus.0, focus.1));
-        (i, j)
+        if self.interference.is_off() {
+            let j = self.occluded(contact, focus).then(|| self.cell(self.o_grid, focus.0, focus.1));
+            return (i, j);
+        }
+        let clean = (i, self.cell(self.o_grid, focus.0, focus.1), self.occluded(contact, focus));
+        let r = self.interference.radius;
+        let covers = |rng: &mut R| {
+            let (x, y) = (rng.random_range(0.0..self.w), rng.random_range(0.0..self.h));
+            (x - focus.0).powi(2) + (y - focus.1).powi(2) <= r * r
+        };
+        let posture = |rng: &mut R| {
+            let (x, y) = self.sample_point(&self.arm, rng);
+            self.cell(self.t_grid, x, y)
+        };
+        self.interference.trial(rng, clean, covers, posture)
     }
 }
 

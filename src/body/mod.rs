@@ -3,6 +3,7 @@
 
 pub mod arm2d;
 pub mod cache;
+pub mod interference;
 pub mod params;
 pub mod slide1d;
 pub mod table;

@@ -13,6 +13,8 @@ pub struct ParamDef {
     /// Smallest allowed value (inclusive when `min_inclusive`).
     pub min: f64,
     pub min_inclusive: bool,
+    /// Largest allowed value, inclusive (`f64::INFINITY`: none).
+    pub max: f64,
 }
 
 /// A [`ParamDef`], for the bodies' parameter lists.
@@ -24,7 +26,12 @@ pub(crate) const fn param(
     min: f64,
     min_inclusive: bool,
 ) -> ParamDef {
-    ParamDef { name, default, unit, doc, min, min_inclusive }
+    ParamDef { name, default, unit, doc, min, min_inclusive, max: f64::INFINITY }
+}
+
+/// A probability parameter: default 0, allowed in `[0, 1]`.
+pub(crate) const fn rate(name: &'static str, doc: &'static str) -> ParamDef {
+    ParamDef { name, default: 0.0, unit: "prob", doc, min: 0.0, min_inclusive: true, max: 1.0 }
 }
 
 /// A concrete set of values for a body's parameter list.
@@ -68,6 +75,12 @@ impl ParamValues {
             ));
         };
         let d = &self.defs[k];
+        if d.max.is_finite() && !(value >= d.min && value <= d.max) {
+            return Err(Error::config(
+                format!("body.{name}"),
+                format!("must be a number in [{}, {}] (got {value})", d.min, d.max),
+            ));
+        }
         let ok = value.is_finite() && if d.min_inclusive { value >= d.min } else { value > d.min };
         if !ok {
             let op = if d.min_inclusive { ">=" } else { ">" };

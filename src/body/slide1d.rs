@@ -3,6 +3,7 @@
 //! round end-effector touches the trunk and whose link runs at `link_depth` to a shoulder beyond
 //! the left end of the trunk, between camera and trunk.
 
+use super::interference::{self as interf, Interference, Parts};
 use super::params::{ParamDef, ParamValues, param as p};
 use super::table::{EventTable, Truth, bin};
 use crate::error::{Error, Result};
@@ -33,6 +34,14 @@ pub const PARAMS: &[ParamDef] = &[
         true,
     ),
     p("resolution", 512.0, "points", "quadrature points per double-touching node for the event table", 2.0, true),
+    interf::EXTERNAL_OCCLUDER_RATE,
+    interf::occluder_radius(
+        0.015,
+        "half-width of the other agent's hand on the trunk (an interval centred uniformly on it), as the end-effector's radius",
+    ),
+    interf::FALSE_TOUCH_RATE,
+    interf::MISSED_OCCLUSION_RATE,
+    interf::FALSE_OCCLUSION_RATE,
 ];
 
 /// A validated slide1d geometry with its quantisation.
@@ -49,6 +58,7 @@ pub struct Slide1d {
     shoulder: f64,
     reach: f64,
     resolution: usize,
+    interference: Interference,
 }
 
 impl Slide1d {
@@ -65,6 +75,7 @@ impl Slide1d {
             shoulder: v.get("shoulder_x"),
             reach: v.get("link_reach"),
             resolution: v.get("resolution").round() as usize,
+            interference: Interference::from_params(v),
         };
         if s.link_lo < 0.0 {
             return Err(Error::config(
@@ -158,40 +169,96 @@ impl Slide1d {
     }
 
     /// The event table by midpoint quadrature over the arm posture (`points` per t-node) and
-    /// the exact camera-angle measure of each shadow interval.
+    /// the exact camera-angle measure of each shadow interval; with interference, composed from
+    /// [`Slide1d::parts_at`] (see [`interference`](super::interference)).
     pub fn table_at(&self, points: usize) -> EventTable {
+        if self.interference.is_off() {
+            self.parts_at(points, false).clean
+        } else {
+            self.parts_at(points, true).compose(&self.interference)
+        }
+    }
+
+    /// The quadrature of [`Slide1d::table_at`] in the terms of the interference model, the hand
+    /// terms (exact camera-angle integrals of the cover probability) only when `hand`.
+    pub fn parts_at(&self, points: usize, hand: bool) -> Parts {
         let (nt, no, len) = (self.nt, self.no, self.len);
         let total = self.angle_of(len) - self.angle_of(0.0);
         let edges: Vec<f64> = (0..=no).map(|j| self.angle_of(len * j as f64 / no as f64)).collect();
+        let foci = |j: usize| (len * j as f64 / no as f64, len * (j + 1) as f64 / no as f64);
         let mut p = vec![0.0; nt * no];
         let mut p_none = vec![0.0; nt];
         let w = 1.0 / (nt as f64 * points as f64 * total);
         // Each t-node's row on its own (a row's sums keep their order).
-        p.par_chunks_mut(no).zip(p_none.par_iter_mut()).enumerate().for_each(|(i, (row, none))| {
-            for m in 0..points {
-                let s = len * (i as f64 + (m as f64 + 0.5) / points as f64) / nt as f64;
-                let [a, b] = self.shadows(s);
-                // Union of the two intervals, clipped to the trunk.
-                let mut ivs = vec![a, b];
-                ivs.sort_by(|x, y| x.0.total_cmp(&y.0));
-                let merged = if ivs[1].0 <= ivs[0].1 { vec![(ivs[0].0, ivs[0].1.max(ivs[1].1))] } else { ivs };
-                for (lo, hi) in merged {
-                    let (lo, hi) = (lo.max(0.0), hi.min(len));
-                    if hi <= lo {
-                        continue;
-                    }
-                    let (alo, ahi) = (self.angle_of(lo), self.angle_of(hi));
-                    for j in bin(lo, 0.0, len, no)..=bin(hi, 0.0, len, no) {
-                        let overlap = ahi.min(edges[j + 1]) - alo.max(edges[j]);
-                        if overlap > 0.0 {
-                            row[j] += overlap * w;
+        let b_rows: Vec<Vec<f64>> = p
+            .par_chunks_mut(no)
+            .zip(p_none.par_iter_mut())
+            .enumerate()
+            .map(|(i, (row, none))| {
+                let mut b_row = if hand { vec![0.0; no] } else { Vec::new() };
+                for m in 0..points {
+                    let s = len * (i as f64 + (m as f64 + 0.5) / points as f64) / nt as f64;
+                    let [a, b] = self.shadows(s);
+                    // Union of the two intervals, clipped to the trunk.
+                    let mut ivs = vec![a, b];
+                    ivs.sort_by(|x, y| x.0.total_cmp(&y.0));
+                    let merged = if ivs[1].0 <= ivs[0].1 { vec![(ivs[0].0, ivs[0].1.max(ivs[1].1))] } else { ivs };
+                    for (lo, hi) in merged {
+                        let (lo, hi) = (lo.max(0.0), hi.min(len));
+                        if hi <= lo {
+                            continue;
+                        }
+                        let (alo, ahi) = (self.angle_of(lo), self.angle_of(hi));
+                        for j in bin(lo, 0.0, len, no)..=bin(hi, 0.0, len, no) {
+                            let overlap = ahi.min(edges[j + 1]) - alo.max(edges[j]);
+                            if overlap > 0.0 {
+                                row[j] += overlap * w;
+                                if hand {
+                                    let (f0, f1) = foci(j);
+                                    b_row[j] += self.cover_angle(lo.max(f0), hi.min(f1)) * w;
+                                }
+                            }
                         }
                     }
                 }
+                *none = 1.0 / nt as f64 - row.iter().sum::<f64>();
+                b_row
+            })
+            .collect();
+        let h = if hand { (0..no).map(|j| self.cover_angle(foci(j).0, foci(j).1) / total).collect() } else { vec![] };
+        Parts {
+            clean: EventTable { nt, no, p, p_none },
+            m: vec![1.0 / nt as f64; nt],
+            g: (0..no).map(|j| (edges[j + 1] - edges[j]) / total).collect(),
+            h,
+            b: b_rows.concat(),
+        }
+    }
+
+    /// The integral over the camera angle of the probability that the other agent's hand covers
+    /// the focus, for foci in `[a, b]`: exact, the cover probability being linear in the focus
+    /// between its kinks at `R` and `len - R` and the angle's density `d / (d^2 + (f - x_c)^2)`.
+    fn cover_angle(&self, a: f64, b: f64) -> f64 {
+        let (len, r, d, cx) = (self.len, self.interference.radius, self.cam_d, self.cam_x);
+        let mut cuts = vec![a, b];
+        cuts.extend([r, len - r].into_iter().filter(|&k| k > a && k < b));
+        cuts.sort_by(f64::total_cmp);
+        // The primitive of (alpha + beta f) d / (d^2 + (f - cx)^2).
+        let prim = |alpha: f64, beta: f64, f: f64| {
+            let u = f - cx;
+            (alpha + beta * cx) * (u / d).atan() + beta * d / 2.0 * (d * d + u * u).ln()
+        };
+        let mut sum = 0.0;
+        for k in cuts.windows(2).filter(|k| k[1] > k[0]) {
+            let mid = (k[0] + k[1]) / 2.0;
+            // Cover length min(f + r, len) - max(f - r, 0) = alpha + beta f on this piece.
+            let (mut alpha, mut beta) = if mid + r < len { (r, 1.0) } else { (len, 0.0) };
+            if mid - r > 0.0 {
+                (alpha, beta) = (alpha + r, beta - 1.0);
             }
-            *none = 1.0 / nt as f64 - row.iter().sum::<f64>();
-        });
-        EventTable { nt, no, p, p_none }
+            sum += prim(alpha, beta, k[1]) - prim(alpha, beta, k[0]);
+        }
+        sum / len
     }
 
     /// Quadrature points per double-touching node for [`Slide1d::table_at`] (see [`Body::table`](super::Body::table)).
@@ -209,13 +276,20 @@ impl Slide1d {
     }
 
     /// One trial in direct mode: a uniformly random arm posture and camera posture, evaluated on
-    /// the geometry.
+    /// the geometry, then the interference of [`interference`](super::interference).
     pub fn sample_trial<R: Rng + ?Sized>(&self, rng: &mut R) -> (usize, Option<usize>) {
         let s = rng.random_range(0.0..self.len);
         let phi = rng.random_range(self.angle_of(0.0)..self.angle_of(self.len));
         let f = self.focus_of(phi).clamp(0.0, self.len);
         let i = bin(s, 0.0, self.len, self.nt);
-        let j = self.occluded(s, f).then(|| bin(f, 0.0, self.len, self.no));
-        (i, j)
+        if self.interference.is_off() {
+            let j = self.occluded(s, f).then(|| bin(f, 0.0, self.len, self.no));
+            return (i, j);
+        }
+        let (len, r) = (self.len, self.interference.radius);
+        let clean = (i, bin(f, 0.0, len, self.no), self.occluded(s, f));
+        let covers = |rng: &mut R| (rng.random_range(0.0..len) - f).abs() <= r;
+        let posture = |rng: &mut R| bin(rng.random_range(0.0..len), 0.0, len, self.nt);
+        self.interference.trial(rng, clean, covers, posture)
     }
 }
