@@ -139,8 +139,13 @@ fn chi2_tail_matches_known_values() {
 /// stay (almost) empty, and a chi-square over all cells (the rare ones pooled) must have p > 1e-4.
 /// Returns a summary line, or what disagreed.
 fn direct_vs_table(name: &str, b: &Body, t: &EventTable, n: u64, seed: u64) -> Result<String, String> {
+    compare_counts(name, &direct_counts(name, b, n, seed), t, n)
+}
+
+/// The outcome counts of `n` direct-mode trials: `(i, j)` at `i * (no + 1) + j`, `(i, none)` at
+/// `i * (no + 1) + no`.
+fn direct_counts(name: &str, b: &Body, n: u64, seed: u64) -> Vec<u64> {
     let (nt, no) = b.nodes();
-    // Cells: (i, j) at i * (no + 1) + j, (i, none) at i * (no + 1) + no.
     let w = no + 1;
     let mut counts = vec![0u64; nt * w];
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
@@ -149,6 +154,13 @@ fn direct_vs_table(name: &str, b: &Body, t: &EventTable, n: u64, seed: u64) -> R
         assert!(i < nt && j.is_none_or(|j| j < no), "{name}: trial outcome ({i}, {j:?}) out of range");
         counts[i * w + j.unwrap_or(no)] += 1;
     }
+    counts
+}
+
+/// The comparison of [`direct_vs_table`] on counts of [`direct_counts`].
+fn compare_counts(name: &str, counts: &[u64], t: &EventTable, n: u64) -> Result<String, String> {
+    let no = t.no;
+    let w = no + 1;
     let p = |c: usize| if c % w == no { t.p_none[c / w] } else { t.get(c / w, c % w) };
     let label = |c: usize| {
         if c % w == no { format!("({}, none)", c / w) } else { format!("({}, {})", c / w, c % w) }
@@ -217,6 +229,99 @@ fn arm2d_direct_mode_matches_table() {
     let t = b.table();
     let summary = direct_vs_table("arm2d 25x25", &b, &t, 400_000, 3).unwrap();
     eprintln!("{summary}");
+}
+
+/// The interference cases of the table-against-direct test: each kind alone, and all together.
+const INTERFERENCE: [&[(&str, f64)]; 5] = [
+    &[("external_occluder_rate", 0.5), ("external_occluder_radius", 0.04)],
+    &[("false_touch_rate", 0.3)],
+    &[("missed_occlusion_rate", 0.3)],
+    &[("false_occlusion_rate", 0.05)],
+    &[
+        ("external_occluder_rate", 0.3),
+        ("false_touch_rate", 0.2),
+        ("missed_occlusion_rate", 0.2),
+        ("false_occlusion_rate", 0.02),
+    ],
+];
+
+fn interfered(kind: BodyKind, n: usize, sets: &[(&str, f64)]) -> Body {
+    let mut s = BodySpec::new(kind);
+    s.set("nt", n as f64).unwrap();
+    s.set("no", n as f64).unwrap();
+    for &(k, v) in sets {
+        s.set(k, v).unwrap();
+    }
+    s.build().unwrap()
+}
+
+/// With each kind of interference, and all together, on both bodies: the table is a probability
+/// distribution, direct mode samples it, and the clean table (the one that ignores the rates) is
+/// rejected by the same comparison.
+#[test]
+fn direct_mode_matches_the_table_with_interference() {
+    for (kind, n, seed) in [(BodyKind::Slide1d, 10, 11), (BodyKind::Arm2d, 25, 12)] {
+        let clean = body(kind, n, n).table();
+        for (k, sets) in INTERFERENCE.iter().enumerate() {
+            let name = format!("{kind} {n}x{n} {sets:?}");
+            let b = interfered(kind, n, sets);
+            let t = b.table();
+            let total: f64 = t.p.iter().chain(&t.p_none).sum();
+            assert!((total - 1.0).abs() <= 1e-9, "{name}: the table sums to {total}");
+            assert!(t.p.iter().chain(&t.p_none).all(|p| p.is_finite() && *p >= 0.0), "{name}: a negative entry");
+            let trials = 400_000;
+            let counts = direct_counts(&name, &b, trials, seed + 100 * k as u64);
+            eprintln!("{}", compare_counts(&name, &counts, &t, trials).unwrap());
+            let ignored = compare_counts(&format!("{name} against the clean table"), &counts, &clean, trials);
+            assert!(
+                ignored.is_err(),
+                "{name}: direct trials with interference passed against the clean table: {ignored:?}"
+            );
+        }
+    }
+}
+
+/// Rates of 0 set explicitly are the clean body: the same table, bit for bit, and the same
+/// direct trials.
+#[test]
+fn zero_rates_are_the_clean_body() {
+    for kind in BodyKind::ALL {
+        let (n, _) = kind.default_nodes();
+        let zero = interfered(kind, n, &INTERFERENCE[4].iter().map(|&(k, _)| (k, 0.0)).collect::<Vec<_>>());
+        let clean = body(kind, n, n);
+        let bits = |t: &EventTable| t.p.iter().chain(&t.p_none).map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&zero.table_at(4)), bits(&clean.table_at(4)), "{kind}");
+        assert_eq!(direct_counts("zero", &zero, 2000, 5), direct_counts("clean", &clean, 2000, 5), "{kind}");
+    }
+}
+
+/// The interference terms in numbers that follow from the model alone: a false touch keeps each
+/// o-node's column and each t-node's touch mass, moves a `false_touch_rate` share of every row
+/// to the column average; a missed occlusion scales every event down; a false occlusion adds its
+/// rate times the no-occlusion mass.
+#[test]
+fn interference_terms_follow_the_model() {
+    for kind in BodyKind::ALL {
+        let n = kind.default_nodes().0;
+        let clean = body(kind, n, n).table_at(4);
+        let pe = clean.event_probability();
+        let missed = interfered(kind, n, &[("missed_occlusion_rate", 0.25)]).table_at(4);
+        assert!((missed.event_probability() - 0.75 * pe).abs() < 1e-12, "{kind}: missed");
+        let false_occ = interfered(kind, n, &[("false_occlusion_rate", 0.1)]).table_at(4);
+        assert!((false_occ.event_probability() - (pe + 0.1 * (1.0 - pe))).abs() < 1e-12, "{kind}: false occlusion");
+        let ft = interfered(kind, n, &[("false_touch_rate", 0.4)]).table_at(4);
+        assert!((ft.event_probability() - pe).abs() < 1e-12, "{kind}: a false touch changes the event probability");
+        for j in 0..n {
+            let col = |t: &EventTable| (0..n).map(|i| t.get(i, j)).sum::<f64>();
+            assert!((col(&ft) - col(&clean)).abs() < 1e-12, "{kind}: o-node {j}'s column moved");
+        }
+        for i in 0..n {
+            let mass = |t: &EventTable| t.p_none[i] + (0..n).map(|j| t.get(i, j)).sum::<f64>();
+            assert!((mass(&ft) - mass(&clean)).abs() < 1e-12, "{kind}: t-node {i}'s touch mass moved");
+        }
+        let hand = interfered(kind, n, &[("external_occluder_rate", 0.5)]).table_at(4);
+        assert!(hand.event_probability() > pe, "{kind}: another agent's hand adds no occlusion");
+    }
 }
 
 /// The chi-square comparison has power: a table of another geometry is rejected.

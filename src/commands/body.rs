@@ -1,5 +1,6 @@
 //! `crossanchor body show|table`: the body's co-occurrence structure and its event table.
 
+use crate::body::interference::Interference;
 use crate::body::{Body, BodySpec, EventTable};
 use crate::cli::BodyArgs;
 use crate::error::{Error, Result};
@@ -26,14 +27,16 @@ pub fn describe(spec: &BodySpec, body: &Body, table: &EventTable, tol: f64, thre
         );
     }
     s += "parameters:\n";
+    let width = spec.params.defs().iter().map(|d| d.name.len()).max().unwrap_or(0);
     for (d, (_, v)) in spec.params.defs().iter().zip(spec.params.iter()) {
-        s += &format!("  {:<16} = {:<10} {:<7} {}\n", d.name, v, d.unit, d.doc);
+        s += &format!("  {:<width$} = {:<10} {:<7} {}\n", d.name, v, d.unit, d.doc);
     }
     s += &format!(
         "event probability per trial: {:.6}  (integration tolerance ~ {:.1e}, the change from half resolution)\n",
         table.event_probability(),
         tol
     );
+    s += &interference_shares(spec, body, table);
     let max = table.p.iter().copied().fold(0.0, f64::max);
     let truth = body.truth();
     s += "co-occurrence P(t-node i, o-node j), per mille of the largest entry ('*' = true pair, '.' = 0):\n";
@@ -74,6 +77,38 @@ pub fn describe(spec: &BodySpec, body: &Body, table: &EventTable, tol: f64, thre
     }
     for j in 0..no {
         s += &format!("  o{j}: {:?}\n", table.o_candidates(j, threshold));
+    }
+    s
+}
+
+/// What `body show` prints of the interference, when a rate is non-zero: the event probability's
+/// clean and interference parts, and each node's interference share (see
+/// [`crate::body::interference`]).
+fn interference_shares(spec: &BodySpec, body: &Body, table: &EventTable) -> String {
+    let q = Interference::from_params(&spec.params);
+    if q.is_off() {
+        return String::new();
+    }
+    let parts = match body {
+        Body::Slide1d(b) => b.parts_at(b.resolution(), true),
+        Body::Arm2d(b) => b.parts_at(b.resolution(), true),
+    };
+    let clean = (1.0 - q.false_touch) * (1.0 - q.missed) * parts.clean.event_probability();
+    let total = table.event_probability();
+    let mut s = format!(
+        "interference: {:.6} of the {total:.6} events per trial ({:.1}%); without interference the table has {:.6}\n",
+        total - clean,
+        100.0 * (total - clean) / total,
+        parts.clean.event_probability()
+    );
+    s += "interference share of each node's event probability (events other than a detected arm occlusion at a true self-touch):\n";
+    let (t, o) = parts.shares(table, &q);
+    for (layer, shares) in [("t", t), ("o", o)] {
+        for (k, chunk) in shares.chunks(10).enumerate() {
+            let cells: Vec<String> =
+                chunk.iter().enumerate().map(|(m, v)| format!("{layer}{}={:.3}", 10 * k + m, v)).collect();
+            s += &format!("  {}\n", cells.join(" "));
+        }
     }
     s
 }
