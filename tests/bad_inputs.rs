@@ -103,6 +103,11 @@ fn cases() -> Vec<Case> {
         spec_case(edit("nt = 6", "nt = 5000"), &["body.nt"]),
         spec_case("this is [not toml".into(), &["spec.toml:"]),
         spec_case(edit("sigma = 0.5", "sigma = 0.5\n[metrics]\nwrong_threshold = -1.0"), &["metrics.wrong_threshold"]),
+        // Interference rates outside [0, 1], a hand radius <= 0.
+        spec_case(edit("no = 6\n", "no = 6\nfalse_touch_rate = -0.1\n"), &["body.false_touch_rate", "[0, 1]"]),
+        spec_case(edit("no = 6\n", "no = 6\nmissed_occlusion_rate = 1.5\n"), &["body.missed_occlusion_rate", "[0, 1]"]),
+        spec_case(axis("\"body.false_occlusion_rate\" = [0.1, 2]"), &["body.false_occlusion_rate", "[0, 1]"]),
+        spec_case(edit("no = 6\n", "no = 6\nexternal_occluder_radius = 0\n"), &["body.external_occluder_radius"]),
         // --set overrides.
         set_case("sweep {spec} --out {out} --set replicates=0", &["replicates"]),
         set_case("sweep {spec} --out {out} --set run.trials=-5", &["--set"]),
@@ -126,6 +131,9 @@ fn cases() -> Vec<Case> {
         cli_case("body show slide1d --cue-threshold nan", &["--cue-threshold"]),
         cli_case("body show slide1d --cue-threshold -1", &["--cue-threshold"]),
         cli_case("body show slide1d --nt -1", &["--nt"]),
+        cli_case("body show slide1d --set external_occluder_rate=-0.2", &["body.external_occluder_rate", "[0, 1]"]),
+        cli_case("body show arm2d --set false_touch_rate=1.01", &["body.false_touch_rate", "[0, 1]"]),
+        cli_case("body show arm2d --set external_occluder_radius=-0.01", &["body.external_occluder_radius"]),
         cli_case("sweep {spec} --out {out} --threads 100000", &["--threads", "--force-threads"]),
         cli_case("sweep {spec} --out {out} --threads 0", &["--threads"]),
         cli_case("sweep {spec} --out {out} --threads -2", &["--threads"]),

@@ -207,5 +207,16 @@ mod tests {
         other.set("link_radius", 0.031).unwrap();
         assert_ne!(key(&spec()), key(&other));
         assert_ne!(key(&BodySpec::new(BodyKind::Slide1d)), key(&BodySpec::new(BodyKind::Arm2d)));
+        for name in [
+            "external_occluder_rate",
+            "external_occluder_radius",
+            "false_touch_rate",
+            "missed_occlusion_rate",
+            "false_occlusion_rate",
+        ] {
+            let mut other = spec();
+            other.set(name, 0.25).unwrap();
+            assert_ne!(key(&spec()), key(&other), "{name}");
+        }
     }
 }
