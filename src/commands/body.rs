@@ -95,10 +95,10 @@ fn interference_shares(spec: &BodySpec, body: &Body, table: &EventTable) -> Stri
     };
     let clean = (1.0 - q.false_touch) * (1.0 - q.missed) * parts.clean.event_probability();
     let total = table.event_probability();
+    let extra = (total - clean).max(0.0);
     let mut s = format!(
-        "interference: {:.6} of the {total:.6} events per trial ({:.1}%); without interference the table has {:.6}\n",
-        total - clean,
-        100.0 * (total - clean) / total,
+        "interference: {extra:.6} of the {total:.6} events per trial ({:.1}%); the rest is (1 - false_touch_rate)(1 - missed_occlusion_rate) x the clean table's {:.6}\n",
+        100.0 * extra / total,
         parts.clean.event_probability()
     );
     s += "interference share of each node's event probability (events other than a detected arm occlusion at a true self-touch):\n";
