@@ -261,11 +261,7 @@ impl Arm2d {
     /// weighted by the posture densities of arm and camera; with interference, composed from
     /// [`Arm2d::parts_at`] (see [`interference`](super::interference)).
     pub fn table_at(&self, points: usize) -> EventTable {
-        if self.interference.is_off() {
-            self.parts_at(points, false).clean
-        } else {
-            self.parts_at(points, true).compose(&self.interference)
-        }
+        self.interference.table(|hand| self.parts_at(points, hand))
     }
 
     /// The quadrature of [`Arm2d::table_at`] in the terms of the interference model, the hand

@@ -84,6 +84,12 @@ impl Interference {
         self.occluder == 0.0 && self.false_touch == 0.0 && self.missed == 0.0 && self.false_occlusion == 0.0
     }
 
+    /// The event table from a body's quadrature `parts` (called with whether the hand terms are
+    /// needed): the clean table itself when every rate is 0, else the composition.
+    pub fn table(&self, parts: impl FnOnce(bool) -> Parts) -> EventTable {
+        if self.is_off() { parts(false).clean } else { parts(true).compose(self) }
+    }
+
     /// One direct-mode trial's outcome from its clean parts: the arm's t-node `i`, the focus'
     /// o-node `j`, whether the arm occludes, `covers` (given the generator, whether a hand placed
     /// uniformly covers the focus) and `posture` (a t-node drawn from the arm's posture

@@ -172,11 +172,7 @@ impl Slide1d {
     /// the exact camera-angle measure of each shadow interval; with interference, composed from
     /// [`Slide1d::parts_at`] (see [`interference`](super::interference)).
     pub fn table_at(&self, points: usize) -> EventTable {
-        if self.interference.is_off() {
-            self.parts_at(points, false).clean
-        } else {
-            self.parts_at(points, true).compose(&self.interference)
-        }
+        self.interference.table(|hand| self.parts_at(points, hand))
     }
 
     /// The quadrature of [`Slide1d::table_at`] in the terms of the interference model, the hand
