@@ -268,7 +268,8 @@ impl TableSampler {
 #[derive(Debug, Clone)]
 pub enum EventSource {
     Table(TableSampler),
-    /// Continuous postures sampled and evaluated on the geometry on every trial.
+    /// Continuous postures sampled and evaluated on the geometry on every trial, with the
+    /// body's interference drawn on top (see [`crate::body::interference`]).
     Direct(Body),
     /// Recorded trials (a robot's event log), one per trial of the run: its trial `k` is the
     /// log's `k`-th entry. A run longer than the log has no events after it.
