@@ -8,7 +8,7 @@
 use crate::body::{BodyKind, BodySpec, Truth};
 use crate::error::{Error, Result};
 use crate::fastexp::Isa;
-use crate::learner::{Learner, LearnerParams};
+use crate::learner::{Adapt, Learner, LearnerParams};
 use crate::metrics::Thresholds;
 use crate::run::{Job, RunPlan, event_rng, run_job, run_pair, run_seed};
 use crate::sampler::{EventSource, TableSampler};
@@ -325,8 +325,9 @@ impl References {
     }
 }
 
-/// Whole runs of `body` (paper parameters of our sweeps), timed with `threads` threads.
-fn runs(kind: BodyKind, n: usize, trials: u64, count: u64, threads: usize) -> Result<Row> {
+/// Whole runs of `body` (paper parameters of our sweeps), timed with `threads` threads, their
+/// widths adapted by `adapt`.
+fn runs(kind: BodyKind, n: usize, trials: u64, count: u64, threads: usize, adapt: Adapt) -> Result<Row> {
     let mut spec = BodySpec::new(kind);
     spec.set("nt", n as f64)?;
     spec.set("no", n as f64)?;
@@ -334,7 +335,7 @@ fn runs(kind: BodyKind, n: usize, trials: u64, count: u64, threads: usize) -> Re
     let truth = body.truth();
     let src = EventSource::Table(TableSampler::new(&body.table(), &truth));
     let plan = RunPlan { trials, early_stop: None, thresholds: Thresholds::default() };
-    let p = LearnerParams { eta: if kind == BodyKind::Slide1d { 0.2 } else { 0.1 }, ..params() };
+    let p = LearnerParams { eta: if kind == BodyKind::Slide1d { 0.2 } else { 0.1 }, adapt, layers: kind, ..params() };
     let t = Instant::now();
     // In pairs, as a sweep runs them (see `run_pair`).
     let job = |r: u64| Job {
@@ -358,7 +359,10 @@ fn runs(kind: BodyKind, n: usize, trials: u64, count: u64, threads: usize) -> Re
             .sum()
     });
     Ok(Row {
-        workload: format!("run {kind}"),
+        workload: match adapt {
+            Adapt::None => format!("run {kind}"),
+            _ => format!("run {kind} {}", adapt.name()),
+        },
         size: format!("{n}x{n}"),
         runs: count,
         trials: count * trials,
@@ -561,8 +565,8 @@ pub fn bench(quick: bool) -> Result<(Vec<Row>, Vec<MemoryRow>, String)> {
         }
     }
     for two in [
-        scaled(reps, |t| runs(BodyKind::Slide1d, 10, 4_000, 2_000 * k, t))?,
-        scaled(reps, |t| runs(BodyKind::Arm2d, 25, 100_000, 400 * k, t))?,
+        scaled(reps, |t| runs(BodyKind::Slide1d, 10, 4_000, 2_000 * k, t, Adapt::None))?,
+        scaled(reps, |t| runs(BodyKind::Arm2d, 25, 100_000, 400 * k, t, Adapt::None))?,
     ] {
         for row in two {
             let (kind, n) =
@@ -570,13 +574,16 @@ pub fn bench(quick: bool) -> Result<(Vec<Row>, Vec<MemoryRow>, String)> {
             rows.push(refs.normalise(row, n, native, lanes(kind, n)?));
         }
     }
+    // Adaptation's own cost: the same slide1d runs with `topographic` on (2 threads).
+    let row = best_of(reps, || runs(BodyKind::Slide1d, 10, 4_000, 2_000 * k, 2, Adapt::Topographic), |r| r.seconds)?;
+    rows.push(refs.normalise(row, 10, native, lanes(BodyKind::Slide1d, 10)?));
     // Cost per event against the network size, and total time against runs x trials.
     for n in [10, 25, 50, 100] {
-        let row = best_of(reps, || runs(BodyKind::Arm2d, n, 100_000, 80 * k, 2), |r| r.seconds)?;
+        let row = best_of(reps, || runs(BodyKind::Arm2d, n, 100_000, 80 * k, 2, Adapt::None), |r| r.seconds)?;
         rows.push(refs.normalise(row, n, native, lanes(BodyKind::Arm2d, n)?));
     }
     for r in [100, 200, 400] {
-        let row = best_of(reps, || runs(BodyKind::Arm2d, 25, 100_000 * k, r, 2), |r| r.seconds)?;
+        let row = best_of(reps, || runs(BodyKind::Arm2d, 25, 100_000 * k, r, 2, Adapt::None), |r| r.seconds)?;
         rows.push(refs.normalise(row, 25, native, lanes(BodyKind::Arm2d, 25)?));
     }
     rows.push(sweep_scaled("paper-2d", reps)?);

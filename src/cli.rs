@@ -4,7 +4,7 @@
 use crate::body::{BodyKind, BodySpec, MAX_NODES, params::parse_assignment};
 use crate::config::LearnerOptions;
 use crate::error::{Error, Result};
-use crate::learner::{Init, LearnerParams, NoOcclusion, Rule};
+use crate::learner::{Adapt, Init, LearnerParams, NoOcclusion, Rule};
 use crate::sweep::plan::ShardChoice;
 use clap::error::{ContextKind, ContextValue, ErrorKind};
 use clap::{Args, Parser, Subcommand};
@@ -341,13 +341,17 @@ pub struct LearnerArgs {
     /// run's own init stream [default: zero].
     #[arg(long)]
     pub init: Option<Init>,
+    /// Adaptive anchoring: none, anneal (sigma shrinks on a fixed schedule) or topographic
+    /// (sigma steered by the weights' ambiguity and continuity) [default: none].
+    #[arg(long)]
+    pub adapt: Option<Adapt>,
 }
 
 impl LearnerArgs {
     /// The options these flags set.
     pub fn options(&self) -> LearnerOptions {
-        let Self { rule, eta, eta_t, eta_o, sigma, sigma_t, sigma_o, no_occlusion, init } = self.clone();
-        LearnerOptions { rule, eta, eta_t, eta_o, sigma, sigma_t, sigma_o, no_occlusion, init }
+        let Self { rule, eta, eta_t, eta_o, sigma, sigma_t, sigma_o, no_occlusion, init, adapt } = self.clone();
+        LearnerOptions { rule, eta, eta_t, eta_o, sigma, sigma_t, sigma_o, no_occlusion, init, adapt }
     }
 
     /// Applies the set options onto `base` and validates the result.
@@ -369,11 +373,15 @@ pub struct LearnArgs {
     pub no: usize,
     #[command(flatten)]
     pub learner: LearnerArgs,
+    /// Body whose posture quantisation gives each layer's neighbours (for --adapt topographic);
+    /// the events still come from the log [default: slide1d].
+    #[arg(long)]
+    pub body: Option<BodyKind>,
     /// Ground truth, CSV t_node,o_node; needed for the error curve.
     #[arg(long)]
     pub truth: Option<PathBuf>,
-    /// Write weights.csv (and curve.csv with --truth) into this new or empty folder instead of
-    /// printing the weights.
+    /// Write weights.csv (and curve.csv with --truth, sigma.csv with --adapt) into this new or
+    /// empty folder instead of printing the weights.
     #[arg(long)]
     pub out: Option<PathBuf>,
 }

@@ -4,7 +4,7 @@
 //! options over [`LearnerParams`] and validates the result.
 
 use crate::error::{Error, Result};
-use crate::learner::{Init, LearnerParams, NoOcclusion, Rule};
+use crate::learner::{Adapt, Init, LearnerParams, NoOcclusion, Rule};
 
 /// Learner options, each optional and already typed; unset ones keep the base's value.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -19,6 +19,7 @@ pub struct LearnerOptions {
     pub sigma_o: Option<f64>,
     pub no_occlusion: Option<NoOcclusion>,
     pub init: Option<Init>,
+    pub adapt: Option<Adapt>,
 }
 
 impl LearnerOptions {
@@ -56,6 +57,9 @@ impl LearnerOptions {
         }
         if let Some(v) = self.init {
             p.init = v;
+        }
+        if let Some(v) = self.adapt {
+            p.adapt = v;
         }
         Ok(p)
     }

@@ -6,6 +6,7 @@
 // of bounds.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
+pub mod adapt;
 pub mod bench;
 pub mod body;
 pub mod cli;

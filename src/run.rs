@@ -4,6 +4,7 @@
 //! its geometry, or a recorded log. [`run_pair`] runs two seeded runs side by side, each with the
 //! same result as alone.
 
+use crate::adapt::Adapter;
 use crate::body::Truth;
 use crate::learner::{Learner, LearnerParams, NoOcclusion};
 use crate::metrics::{Matching, Thresholds, mapping_accuracy};
@@ -87,6 +88,9 @@ pub struct Outcome {
     pub mapping_accuracy: Option<f64>,
     /// Binding trial of each true pair `(i, j, trial)`.
     pub bindings: Vec<(usize, usize, Option<u64>)>,
+    /// The anchoring widths at the end (the set ones unless `adapt` moved them).
+    pub sigma_t: f64,
+    pub sigma_o: f64,
 }
 
 /// The run's state as observers see it.
@@ -102,13 +106,23 @@ pub trait Observer {
     fn observe(&mut self, trial: u64, state: &State);
 }
 
-/// Records the matching error every `every` trials (trial 0 included) and at the last trial.
+/// A point of a run's curve: the matching error and the anchoring widths after `trial`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CurvePoint {
+    pub trial: u64,
+    pub errors: u64,
+    pub sigma_t: f64,
+    pub sigma_o: f64,
+}
+
+/// Records the matching error (and the widths) every `every` trials (trial 0 included) and at
+/// the last trial.
 #[derive(Debug, Clone)]
 pub struct CurveObserver {
     every: u64,
     last: u64,
     next: Option<u64>,
-    pub points: Vec<(u64, u64)>,
+    pub points: Vec<CurvePoint>,
 }
 
 impl CurveObserver {
@@ -124,7 +138,8 @@ impl Observer for CurveObserver {
         self.next
     }
     fn observe(&mut self, trial: u64, state: &State) {
-        self.points.push((trial, state.matching.errors()));
+        let p = state.learner.params();
+        self.points.push(CurvePoint { trial, errors: state.matching.errors(), sigma_t: p.sigma_t, sigma_o: p.sigma_o });
         let n = trial + self.every - trial % self.every;
         self.next = if trial >= self.last { None } else { Some(n.min(self.last)) };
     }
@@ -222,6 +237,8 @@ struct RunLoop<'a, 'o> {
     observers: &'a mut [&'o mut dyn Observer],
     learner: Learner,
     matching: Matching,
+    /// Moves the widths (`adapt`); `None` leaves the loop as it is.
+    adapter: Option<Box<Adapter>>,
     rng: Xoshiro256PlusPlus,
     zero: ZeroTracker,
     events: u64,
@@ -243,6 +260,7 @@ impl<'a, 'o> RunLoop<'a, 'o> {
         // The learner counts the matching error as it steps (see `start`), so `after` takes a
         // step's counts from it.
         debug_assert!(matching.fused(&learner));
+        let adapter = Adapter::new(&params, truth.nt, truth.no, plan.trials, plan.thresholds.wrong).map(Box::new);
         RunLoop {
             source,
             truth,
@@ -251,6 +269,7 @@ impl<'a, 'o> RunLoop<'a, 'o> {
             observers,
             learner,
             matching,
+            adapter,
             rng: event_rng(seed),
             zero,
             events: 0,
@@ -318,13 +337,20 @@ impl<'a, 'o> RunLoop<'a, 'o> {
     fn after(&mut self, n: Next) -> Option<Termination> {
         let t = self.t;
         match n {
-            Next::Step(..) => {
+            Next::Step(i, j) => {
                 if !self.learner.is_sane() {
                     return Some(Termination::Diverged(t));
                 }
                 let s = self.learner.last_step().expect("a step leaves its counts");
                 self.matching.after_step(&self.learner, s, t);
                 self.events += 1;
+                if let Some(a) = &mut self.adapter
+                    && a.event(i, j)
+                {
+                    // The adapter sees the learner only: never the truth or the metric.
+                    let (st, so) = a.update(t, &self.learner);
+                    self.learner.set_widths(st, so);
+                }
             }
             Next::Decay(i) => {
                 self.matching.after(&self.learner, i, None, t);
@@ -353,6 +379,7 @@ impl<'a, 'o> RunLoop<'a, 'o> {
     fn outcome(self, termination: Termination) -> Outcome {
         let RunLoop { truth, plan, observers, learner: l, matching: m, zero, events, .. } = self;
         let (learner, matching) = (&l, &m);
+        let (sigma_t, sigma_o) = (l.params().sigma_t, l.params().sigma_o);
         let bindings =
             |m: &Matching| truth.pairs().iter().zip(m.binding_trials()).map(|(&(i, j), b)| (i, j, *b)).collect();
         let outcome = match termination {
@@ -366,6 +393,8 @@ impl<'a, 'o> RunLoop<'a, 'o> {
                 settle_trial: None,
                 mapping_accuracy: None,
                 bindings: bindings(matching),
+                sigma_t,
+                sigma_o,
             },
             _ => {
                 // An early-stopped run is taken to stay converged: observers see its final state
@@ -386,6 +415,8 @@ impl<'a, 'o> RunLoop<'a, 'o> {
                     settle_trial: if errors == 0 { zero.since } else { None },
                     mapping_accuracy: Some(mapping_accuracy(learner, truth)),
                     bindings: bindings(matching),
+                    sigma_t,
+                    sigma_o,
                 }
             }
         };
@@ -553,9 +584,9 @@ mod tests {
         for (i, j) in (0..3).flat_map(|i| (0..3).map(move |j| (i, j))) {
             assert_eq!(l.weight(i, j), want.weight(i, j), "w[{i},{j}]");
         }
-        assert_eq!(curve.points.iter().map(|p| p.0).collect::<Vec<_>>(), (0..=10).collect::<Vec<_>>());
+        assert_eq!(curve.points.iter().map(|p| p.trial).collect::<Vec<_>>(), (0..=10).collect::<Vec<_>>());
         assert!(
-            curve.points[6..].iter().all(|p| p.1 == curve.points[6].1),
+            curve.points[6..].iter().all(|p| p.errors == curve.points[6].errors),
             "no events after the log: {:?}",
             curve.points
         );

@@ -17,6 +17,13 @@
 //! | `snapshots.parquet` | weight | `point`, `replicate`, `trial`, `i` u32, `j` u32, `w` f64 |
 //! | `bindings.parquet` | true pair | `point`, `replicate`, `i` u32, `j` u32, `binding_trial` u64? |
 //!
+//! A sweep where some point adapts its widths (`learner.adapt` other than `none`, in
+//! `[learner]` or as an axis) records them too: `runs` gains the parameter column `learner.adapt`
+//! str (when not already an axis) and `final_sigma_t`, `final_sigma_o` f64 after `events`;
+//! `curves` gains `sigma_t`, `sigma_o` f64 (each layer's width after that trial), and
+//! `curve_summary` gains `sigma_t_{mean,p10,p50,p90}`, `sigma_o_{...}` (f64). Other sweeps' tables
+//! have none of these columns, exactly as before adaptation existed.
+//!
 //! Parameter columns are Float64, except `body.nt`, `body.no`, `run.trials` and `run.early_stop` (Int64) and
 //! `body.kind`, `learner.rule`, `learner.no_occlusion`, `learner.init` (String). Every file
 //! carries key-value metadata: `crossanchor.spec_hash`, `crossanchor.engine_version`,
@@ -82,6 +89,10 @@ pub mod col {
     pub const J: &str = "j";
     pub const W: &str = "w";
     pub const BINDING_TRIAL: &str = "binding_trial";
+    pub const SIGMA_T: &str = "sigma_t";
+    pub const SIGMA_O: &str = "sigma_o";
+    pub const FINAL_SIGMA_T: &str = "final_sigma_t";
+    pub const FINAL_SIGMA_O: &str = "final_sigma_o";
 
     // Parameter columns, named by their spec path; a swept path is a column too.
     pub const BODY_KIND: &str = "body.kind";
@@ -96,6 +107,7 @@ pub mod col {
     pub const LEARNER_SIGMA_O: &str = "learner.sigma_o";
     pub const LEARNER_NO_OCCLUSION: &str = "learner.no_occlusion";
     pub const LEARNER_INIT: &str = "learner.init";
+    pub const LEARNER_ADAPT: &str = "learner.adapt";
     pub const RUN_TRIALS: &str = "run.trials";
     pub const RUN_EARLY_STOP: &str = "run.early_stop";
 

@@ -115,6 +115,7 @@ struct RawLearner {
     sigma_o: Option<f64>,
     no_occlusion: Option<String>,
     init: Option<String>,
+    adapt: Option<String>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -471,8 +472,8 @@ fn axis(path: &str, raw: &RawAxis, max_runs: u64) -> Result<Axis> {
 }
 
 /// Keys a grid axis may sweep, besides the body's geometry parameters.
-const LEARNER_KEYS: [&str; 9] =
-    ["rule", "eta", "eta_t", "eta_o", "sigma", "sigma_t", "sigma_o", "no_occlusion", "init"];
+const LEARNER_KEYS: [&str; 10] =
+    ["rule", "eta", "eta_t", "eta_o", "sigma", "sigma_t", "sigma_o", "no_occlusion", "init", "adapt"];
 
 fn num(path: &str, v: &Value) -> Result<f64> {
     match v {
@@ -502,6 +503,7 @@ fn learner_option(key: &str, k: &str, v: &Value) -> Result<LearnerOptions> {
         "rule" => o.rule = Some(text(key, v)?.parse()?),
         "no_occlusion" => o.no_occlusion = Some(text(key, v)?.parse()?),
         "init" => o.init = Some(text(key, v)?.parse()?),
+        "adapt" => o.adapt = Some(text(key, v)?.parse()?),
         "eta" => o.eta = Some(num(key, v)?),
         "eta_t" => o.eta_t = Some(num(key, v)?),
         "eta_o" => o.eta_o = Some(num(key, v)?),
@@ -551,7 +553,9 @@ fn validate(raw: RawSpec, canonical: String, hash: String, limits: &Limits) -> R
     }
     let body = body_section(&raw.body)?;
     // The same options as the command line's, laid over the defaults the same way.
-    let learner = raw.learner.options()?.apply(LearnerParams::default())?;
+    let mut learner = raw.learner.options()?.apply(LearnerParams::default())?;
+    // The robot's layers are its body's (the kind is not sweepable).
+    learner.layers = body.kind;
     let run = run_section(raw.run)?;
     check_trials("run.trials", run.trials, limits)?;
     let thresholds = Thresholds {
@@ -621,6 +625,7 @@ impl RawLearner {
             sigma_o: self.sigma_o,
             no_occlusion: self.no_occlusion.as_deref().map(str::parse).transpose()?,
             init: self.init.as_deref().map(str::parse).transpose()?,
+            adapt: self.adapt.as_deref().map(str::parse).transpose()?,
         })
     }
 }

@@ -64,6 +64,16 @@ impl std::fmt::Display for BodyKind {
     }
 }
 
+/// Grid shapes `(cols, rows)` of a `kind` body's double-touching and self-occlusion layers of
+/// `nt` and `no` nodes: which nodes are neighbours (slide1d: a line; arm2d: [`table::grid_dims`],
+/// as [`arm2d::Arm2d::grids`] quantises them).
+pub fn layer_grids(kind: BodyKind, nt: usize, no: usize) -> ((usize, usize), (usize, usize)) {
+    match kind {
+        BodyKind::Slide1d => ((nt, 1), (no, 1)),
+        BodyKind::Arm2d => (table::grid_dims(nt), table::grid_dims(no)),
+    }
+}
+
 /// A body's unvalidated description: its kind, node counts and parameter values.
 #[derive(Debug, Clone, PartialEq)]
 pub struct BodySpec {

@@ -8,7 +8,7 @@ use crate::eventlog::{LoggedTrial, read_events, read_truth};
 use crate::fsutil::write_atomic;
 use crate::learner::{Init, Learner, LearnerParams};
 use crate::metrics::Thresholds;
-use crate::run::{CurveObserver, Job, RunPlan, Termination, run_with_learner};
+use crate::run::{CurveObserver, CurvePoint, Job, RunPlan, Termination, run_with_learner};
 use crate::sampler::{EventSource, Trial};
 use std::io::Write;
 use std::path::Path;
@@ -36,11 +36,12 @@ fn write_weights(w: &mut dyn Write, l: &Learner) -> std::io::Result<()> {
     Ok(())
 }
 
-/// A log's replay: the final weights and, with a truth, the matching error after each logged
-/// row, with the row's logged trial.
+/// A log's replay: the final weights, the widths after each logged row (with the row's logged
+/// trial), and, with a truth, the matching error after each row.
 pub struct Replay {
     pub learner: Learner,
     pub curve: Option<Vec<(u64, u64)>>,
+    pub sigmas: Vec<(u64, f64, f64)>,
 }
 
 /// Runs a `nt x no` learner from zero weights through the logged events, one trial of the run
@@ -70,13 +71,16 @@ pub fn replay(
             format!("weights diverged at trial {} (winner-delta can diverge; try self-decay)", logged(k)),
         ));
     }
-    let curve = truth.map(|_| curve.points.iter().skip(1).map(|&(k, e)| (logged(k), e)).collect());
-    Ok(Replay { learner, curve })
+    let rows = || curve.points.iter().skip(1);
+    let sigmas = rows().map(|c: &CurvePoint| (logged(c.trial), c.sigma_t, c.sigma_o)).collect();
+    let errors = truth.map(|_| rows().map(|c| (logged(c.trial), c.errors)).collect());
+    Ok(Replay { learner, curve: errors, sigmas })
 }
 
 pub fn learn(a: &LearnArgs) -> Result<()> {
     let (nt, no) = (a.nt, a.no);
-    let params = a.learner.apply(LearnerParams::default())?;
+    let base = LearnerParams { layers: a.body.unwrap_or(crate::body::BodyKind::Slide1d), ..LearnerParams::default() };
+    let params = a.learner.apply(base)?;
     if !matches!(params.init, Init::Zero) {
         return Err(Error::config("--init", "learn starts from zero weights; random init is for simulated runs"));
     }
@@ -85,7 +89,7 @@ pub fn learn(a: &LearnArgs) -> Result<()> {
     if let Some(out) = &a.out {
         prepare_empty_dir(out)?;
     }
-    let Replay { learner: l, curve } = replay(&events, truth.as_ref(), nt, no, params)?;
+    let Replay { learner: l, curve, sigmas } = replay(&events, truth.as_ref(), nt, no, params)?;
     match &a.out {
         None => {
             let stdout = std::io::stdout();
@@ -99,6 +103,15 @@ pub fn learn(a: &LearnArgs) -> Result<()> {
                     writeln!(w, "trial,errors")?;
                     for (t, e) in curve {
                         writeln!(w, "{t},{e}")?;
+                    }
+                    Ok(())
+                })?;
+            }
+            if params.adapt != crate::learner::Adapt::None {
+                write_atomic(&out.join("sigma.csv"), |w| {
+                    writeln!(w, "trial,sigma_t,sigma_o")?;
+                    for (t, st, so) in &sigmas {
+                        writeln!(w, "{t},{st},{so}")?;
                     }
                     Ok(())
                 })?;

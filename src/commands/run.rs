@@ -37,7 +37,8 @@ pub fn run(a: &RunArgs) -> Result<()> {
             crate::spec::check_trials("--trials", trials, &limits)?;
             let spec = a.geometry.spec(a.body.unwrap_or(BodyKind::Slide1d))?;
             let plan = RunPlan { trials, early_stop: None, thresholds: Thresholds::default() };
-            (spec, a.learner.apply(LearnerParams::default())?, plan, a.seed.unwrap_or(1))
+            let base = LearnerParams { layers: spec.kind, ..LearnerParams::default() };
+            (spec, a.learner.apply(base)?, plan, a.seed.unwrap_or(1))
         }
     };
     let body = spec.build()?;
@@ -76,6 +77,10 @@ pub fn run(a: &RunArgs) -> Result<()> {
     let _ = writeln!(out, "first zero trial: {}", opt(res.first_zero_trial));
     let _ = writeln!(out, "settle trial: {}", opt(res.settle_trial));
     let _ = writeln!(out, "events: {}", res.events);
+    if params.adapt != crate::learner::Adapt::None {
+        let _ =
+            writeln!(out, "adapt {}: final sigma_t {:.4} sigma_o {:.4}", params.adapt.name(), res.sigma_t, res.sigma_o);
+    }
     let _ = write!(out, "{}", heatmap(&learner, &truth));
     super::emit(&out)
 }

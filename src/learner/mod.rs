@@ -11,7 +11,7 @@
 
 mod kernel;
 
-use crate::body::Truth;
+use crate::body::{BodyKind, Truth};
 use crate::error::{Error, Result};
 use crate::simd::Arch;
 use crate::support::Support;
@@ -92,6 +92,28 @@ macro_rules! parse_enum {
 }
 parse_enum!(Rule, "learner.rule", "self-decay" => Rule::SelfDecay, "winner-delta" => Rule::WinnerDelta, "hebbian" => Rule::Hebbian);
 parse_enum!(NoOcclusion, "learner.no_occlusion", "skip" => NoOcclusion::Skip, "decay" => NoOcclusion::Decay);
+parse_enum!(Adapt, "learner.adapt", "none" => Adapt::None, "anneal" => Adapt::Anneal, "topographic" => Adapt::Topographic);
+
+/// How the anchoring widths move during a run (see [`crate::adapt`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Adapt {
+    /// Fixed widths: the rule as it is.
+    None,
+    /// A blind schedule: sigma shrinks geometrically over a fixed part of the run.
+    Anneal,
+    /// Widths steered by the weights' ambiguity and topographic continuity.
+    Topographic,
+}
+
+impl Adapt {
+    pub fn name(self) -> &'static str {
+        match self {
+            Adapt::None => "none",
+            Adapt::Anneal => "anneal",
+            Adapt::Topographic => "topographic",
+        }
+    }
+}
 
 impl std::str::FromStr for Init {
     type Err = Error;
@@ -124,6 +146,11 @@ pub struct LearnerParams {
     pub sigma_o: f64,
     pub no_occlusion: NoOcclusion,
     pub init: Init,
+    /// How sigma_t and sigma_o move during a run (`none`: they stay as set).
+    pub adapt: Adapt,
+    /// The body whose posture quantisation gives each layer's neighbours (what `adapt =
+    /// "topographic"` reads of the robot's own layers; the rule itself never reads it).
+    pub layers: BodyKind,
 }
 
 impl Default for LearnerParams {
@@ -138,6 +165,8 @@ impl Default for LearnerParams {
             sigma_o: 1.0,
             no_occlusion: NoOcclusion::Skip,
             init: Init::Zero,
+            adapt: Adapt::None,
+            layers: BodyKind::Slide1d,
         }
     }
 }
@@ -451,6 +480,15 @@ impl Learner {
 
     pub fn params(&self) -> &LearnerParams {
         &self.p
+    }
+
+    /// Sets the anchoring widths for the next steps (as a learner made with them would step;
+    /// the rates' other constants do not depend on them). For [`crate::adapt`].
+    pub fn set_widths(&mut self, sigma_t: f64, sigma_o: f64) {
+        self.p.sigma_t = sigma_t;
+        self.p.sigma_o = sigma_o;
+        let k = Consts::new(&self.p, self.nt(), self.no());
+        (self.k.ist, self.k.iso) = (k.ist, k.iso);
     }
 
     pub fn nt(&self) -> usize {

@@ -225,11 +225,36 @@ impl PointsAgg {
     }
 }
 
+/// One curve trial of a point: its errors' histogram and, in an adapting sweep, its widths.
+#[derive(Debug, Clone, Default)]
+struct TrialAcc {
+    errors: Histogram,
+    sigma_t: Vec<f64>,
+    sigma_o: Vec<f64>,
+}
+
+/// The mean of `v` and its `q`-quantile (linear interpolation, as the histograms').
+fn float_stat(v: &[f64], q: Option<f64>) -> Option<f64> {
+    if v.is_empty() {
+        return None;
+    }
+    match q {
+        None => Some(v.iter().sum::<f64>() / v.len() as f64),
+        Some(q) => {
+            let mut s = v.to_vec();
+            s.sort_by(f64::total_cmp);
+            Some(crate::stats::quantile_sorted(&s, q))
+        }
+    }
+}
+
 /// Builds `curve_summary.parquet` from the curves, a part at a time.
 #[derive(Default)]
 pub struct CurvesAgg {
-    current: Option<(u32, BTreeMap<u64, Histogram>)>,
-    done: Vec<(u32, BTreeMap<u64, Histogram>)>,
+    current: Option<(u32, BTreeMap<u64, TrialAcc>)>,
+    done: Vec<(u32, BTreeMap<u64, TrialAcc>)>,
+    /// Whether the curves carry widths (an adapting sweep's): the summary then does too.
+    widths: bool,
 }
 
 impl CurvesAgg {
@@ -239,7 +264,13 @@ impl CurvesAgg {
         let point = curves.column(col::POINT).map_err(pl(C))?.u32().map_err(pl(C))?.clone();
         let trial = curves.column(col::TRIAL).map_err(pl(C))?.u64().map_err(pl(C))?.clone();
         let errors = curves.column(col::ERRORS).map_err(pl(C))?.u32().map_err(pl(C))?.clone();
-        for ((p, t), e) in point.iter().zip(trial.iter()).zip(errors.iter()) {
+        let width = |name: &str| -> Result<Option<Vec<Option<f64>>>> {
+            let Ok(c) = curves.column(name) else { return Ok(None) };
+            Ok(Some(c.f64().map_err(pl(C))?.iter().collect()))
+        };
+        let (st, so) = (width(col::SIGMA_T)?, width(col::SIGMA_O)?);
+        self.widths |= st.is_some();
+        for (row, ((p, t), e)) in point.iter().zip(trial.iter()).zip(errors.iter()).enumerate() {
             let (Some(p), Some(t), Some(e)) = (p, t, e) else { continue };
             if self.current.as_ref().is_none_or(|c| c.0 != p) {
                 if let Some(c) = self.current.take() {
@@ -247,7 +278,12 @@ impl CurvesAgg {
                 }
                 self.current = Some((p, BTreeMap::new()));
             }
-            self.current.as_mut().expect("current point").1.entry(t).or_default().add(e as u64);
+            let acc = self.current.as_mut().expect("current point").1.entry(t).or_default();
+            acc.errors.add(e as u64);
+            if let (Some(st), Some(so)) = (&st, &so) {
+                acc.sigma_t.extend(st[row]);
+                acc.sigma_o.extend(so[row]);
+            }
         }
         Ok(())
     }
@@ -258,15 +294,15 @@ impl CurvesAgg {
             self.done.push(c);
         }
         let done = std::mem::take(&mut self.done);
-        let rows: Vec<(u32, u64, &Histogram)> =
+        let rows: Vec<(u32, u64, &TrialAcc)> =
             done.iter().flat_map(|(p, m)| m.iter().map(move |(t, h)| (*p, *t, h))).collect();
         let f = |name: &str, g: &dyn Fn(&Histogram) -> Option<f64>| {
-            Column::new(name.into(), rows.iter().map(|r| g(r.2)).collect::<Vec<Option<f64>>>())
+            Column::new(name.into(), rows.iter().map(|r| g(&r.2.errors)).collect::<Vec<Option<f64>>>())
         };
-        let cols = vec![
+        let mut cols = vec![
             Column::new(col::POINT.into(), rows.iter().map(|r| r.0).collect::<Vec<u32>>()),
             Column::new(col::TRIAL.into(), rows.iter().map(|r| r.1).collect::<Vec<u64>>()),
-            Column::new(col::RUNS.into(), rows.iter().map(|r| r.2.len() as u32).collect::<Vec<u32>>()),
+            Column::new(col::RUNS.into(), rows.iter().map(|r| r.2.errors.len() as u32).collect::<Vec<u32>>()),
             f(col::MEAN, &Histogram::mean),
             f(col::SD, &Histogram::sd),
             f(col::MIN, &Histogram::min),
@@ -275,6 +311,19 @@ impl CurvesAgg {
             f(col::P90, &|h| h.quantile(0.9)),
             f(col::MAX, &Histogram::max),
         ];
+        if self.widths {
+            for (name, of) in [
+                (col::SIGMA_T, (|a: &TrialAcc| &a.sigma_t) as fn(&TrialAcc) -> &Vec<f64>),
+                (col::SIGMA_O, |a| &a.sigma_o),
+            ] {
+                for (stat, q) in
+                    [(col::MEAN, None), (col::P10, Some(0.1)), (col::P50, Some(0.5)), (col::P90, Some(0.9))]
+                {
+                    let v: Vec<Option<f64>> = rows.iter().map(|r| float_stat(of(r.2), q)).collect();
+                    cols.push(Column::new(col::summary(name, stat).into(), v));
+                }
+            }
+        }
         DataFrame::new(rows.len(), cols).map_err(pl("aggregating curves"))
     }
 

@@ -38,7 +38,7 @@ pub fn param_columns(sweep: &Sweep) -> Vec<ParamCol> {
     let mut cols: Vec<ParamCol> = Vec::new();
     for path in sweep.axis_paths() {
         let kind = FIXED.iter().find(|f| f.0 == path).map(|f| f.1).unwrap_or(match path.as_str() {
-            col::LEARNER_RULE | col::LEARNER_NO_OCCLUSION | col::LEARNER_INIT => Kind::Str,
+            col::LEARNER_RULE | col::LEARNER_NO_OCCLUSION | col::LEARNER_INIT | col::LEARNER_ADAPT => Kind::Str,
             col::RUN_EARLY_STOP => Kind::Int,
             _ => Kind::Float,
         });
@@ -49,7 +49,15 @@ pub fn param_columns(sweep: &Sweep) -> Vec<ParamCol> {
             cols.push(ParamCol { name: name.to_string(), kind });
         }
     }
+    if adapting(&sweep.points) && !cols.iter().any(|c| c.name == col::LEARNER_ADAPT) {
+        cols.push(ParamCol { name: col::LEARNER_ADAPT.to_string(), kind: Kind::Str });
+    }
     cols
+}
+
+/// Whether some point adapts its widths: then the tables carry the widths (see `schema`).
+pub fn adapting(configs: &[PointConfig]) -> bool {
+    configs.iter().any(|c| c.learner.adapt != crate::learner::Adapt::None)
 }
 
 fn value(cfg: &PointConfig, name: &str) -> Value {
@@ -68,6 +76,7 @@ fn value(cfg: &PointConfig, name: &str) -> Value {
         col::LEARNER_SIGMA_O => Value::Num(l.sigma_o),
         col::LEARNER_NO_OCCLUSION => Value::Str(l.no_occlusion.name().into()),
         col::LEARNER_INIT => Value::Str(l.init.label()),
+        col::LEARNER_ADAPT => Value::Str(l.adapt.name().into()),
         col::RUN_TRIALS => Value::Num(cfg.plan.trials as f64),
         _ => Value::Str(String::new()),
     }

@@ -2,10 +2,10 @@
 //! folder that is fsynced and renamed into `parts/cNNNNNN` when complete, so a crash keeps every
 //! finished chunk and never leaves a half-written one.
 
-use super::columns::{ParamCol, build};
+use super::columns::{ParamCol, adapting, build};
 use super::integrity::ChunkStamp;
 use crate::error::{Error, Result};
-use crate::run::Outcome;
+use crate::run::{CurvePoint, Outcome};
 use crate::schema::{self, BINDINGS, CHUNK_STAMP, CURVES, PARTS_DIR, RUNS, SNAPSHOTS, col};
 use crate::spec::PointConfig;
 use polars::prelude::*;
@@ -19,7 +19,7 @@ pub struct RunRecord {
     pub seed: u64,
     pub rule: &'static str,
     pub outcome: Outcome,
-    pub curve: Vec<(u64, u64)>,
+    pub curve: Vec<CurvePoint>,
     pub snapshots: Vec<(u64, faer::Mat<f64>)>,
 }
 
@@ -69,16 +69,22 @@ pub fn chunk_frames(
     params: &[ParamCol],
     configs: &[PointConfig],
 ) -> PolarsResult<Vec<(&'static str, DataFrame)>> {
+    let widths = adapting(configs);
     Ok(vec![
-        (RUNS, runs_frame(records, params, configs)?),
-        (CURVES, curves_frame(records)?),
+        (RUNS, runs_frame(records, params, configs, widths)?),
+        (CURVES, curves_frame(records, widths)?),
         (SNAPSHOTS, snapshots_frame(records)?),
         (BINDINGS, bindings_frame(records)?),
     ])
 }
 
-/// One row per run: its keys, parameters and outcome.
-fn runs_frame(records: &[RunRecord], params: &[ParamCol], configs: &[PointConfig]) -> PolarsResult<DataFrame> {
+/// One row per run: its keys, parameters and outcome (and its final widths with `widths`).
+fn runs_frame(
+    records: &[RunRecord],
+    params: &[ParamCol],
+    configs: &[PointConfig],
+    widths: bool,
+) -> PolarsResult<DataFrame> {
     let points: Vec<u32> = records.iter().map(|r| r.point).collect();
     let mut cols = vec![
         Column::new(col::POINT.into(), &points),
@@ -103,26 +109,41 @@ fn runs_frame(records: &[RunRecord], params: &[ParamCol], configs: &[PointConfig
         Column::new(col::TRIALS.into(), records.iter().map(|r| r.outcome.trials).collect::<Vec<u64>>()),
         Column::new(col::EVENTS.into(), records.iter().map(|r| r.outcome.events).collect::<Vec<u64>>()),
     ]);
+    if widths {
+        let f = |f: fn(&Outcome) -> f64| records.iter().map(|r| f(&r.outcome)).collect::<Vec<f64>>();
+        cols.push(Column::new(col::FINAL_SIGMA_T.into(), f(|o| o.sigma_t)));
+        cols.push(Column::new(col::FINAL_SIGMA_O.into(), f(|o| o.sigma_o)));
+    }
     frame(cols)
 }
 
-/// One row per curve point of each run.
-fn curves_frame(records: &[RunRecord]) -> PolarsResult<DataFrame> {
+/// One row per curve point of each run (with its widths with `widths`).
+fn curves_frame(records: &[RunRecord], widths: bool) -> PolarsResult<DataFrame> {
     let (mut cp, mut cr, mut ct, mut ce) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let (mut st, mut so) = (Vec::new(), Vec::new());
     for r in records {
-        for &(t, e) in &r.curve {
+        for c in &r.curve {
             cp.push(r.point);
             cr.push(r.replicate);
-            ct.push(t);
-            ce.push(e as u32);
+            ct.push(c.trial);
+            ce.push(c.errors as u32);
+            if widths {
+                st.push(c.sigma_t);
+                so.push(c.sigma_o);
+            }
         }
     }
-    frame(vec![
+    let mut cols = vec![
         Column::new(col::POINT.into(), cp),
         Column::new(col::REPLICATE.into(), cr),
         Column::new(col::TRIAL.into(), ct),
         Column::new(col::ERRORS.into(), ce),
-    ])
+    ];
+    if widths {
+        cols.push(Column::new(col::SIGMA_T.into(), st));
+        cols.push(Column::new(col::SIGMA_O.into(), so));
+    }
+    frame(cols)
 }
 
 /// One row per weight of each snapshot.

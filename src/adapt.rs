@@ -1,0 +1,312 @@
+//! Adaptive anchoring (`learner.adapt`, the paper's §6 future work): the anchoring widths
+//! sigma_t and sigma_o move during a run, one value per layer, set on the learner every
+//! [`Adapter::every`] learning steps. What an adapter reads is only what the robot knows: its
+//! weights, how many events each of its own nodes has had, its trial count and plan, and the
+//! topology of its own layers (which postures are neighbours, [`crate::body::layer_grids`]).
+//! It never receives the ground truth (no `Truth`, no `Matching`): the runner hands it the
+//! learner alone.
+//!
+//! **Why sigma needs steering.** The rates are exp(-(competing weight sum)/sigma^2) with weights
+//! in [0, 1], so sigma sets how strongly a node's existing bonds push a new one away. Too large
+//! (sigma = 1 on slide1d, 3 on arm2d) and the competition is too weak: a wrong pair next to two
+//! bound ones hovers at exp(-2) = 0.14, and lines keep several strong weights (*ambiguity*).
+//! Too small and the first bonds lock in: a wrong early pair pushes the right partner's weight to
+//! ~0 for good, so some lines never get a strong weight although they have their share of events
+//! (*starvation*), and the mapping of neighbours stops being continuous (*breaks*).
+//!
+//! **`topographic`** measures the three signs from W, at the level `metrics.wrong_threshold` (a
+//! weight above it is "strong": the constant of the definition of a unique association, not the
+//! truth), and moves each width by
+//!
+//! ```text
+//! ln sigma_x += GAIN * (breaks + (starved_t + starved_o) / 2 - ambiguous_x),   x = t, o
+//! ```
+//!
+//! clamped to [[`SIGMA_MIN`], [`SIGMA_MAX`]]. `ambiguous_t` is the fraction of t-lines (rows of W)
+//! with more strong weights than their expected multiplicity (a t-node expects max(1, N_o/N_t)
+//! partners, an o-node max(1, N_t/N_o)), `ambiguous_o` the same of o-lines (columns): a row's
+//! extra bonds are what sigma_t's rate suppresses, a column's what sigma_o's does. `starved_x`
+//! is the fraction of a layer's nodes with at least [`STARVED_EVENTS`] events and no strong
+//! weight. `breaks` is the fraction of neighbour pairs, in both layers' grids, whose partners
+//! (the strongest weight of a line that is not ambiguous) are neither equal nor neighbours in the
+//! other layer (neighbours within the size ratio: a t-step may move ceil(o_cols / t_cols)
+//! o-columns). All three are 0 once the mapping is one-to-one (to its multiplicity) and
+//! continuous, so sigma then stays where it is. An evaluation reads all N_t x N_o weights once,
+//! every max(N_t, N_o) steps, so a step's amortised cost stays O(N_t + N_o).
+//!
+//! **`anneal`** is the blind baseline: ln sigma falls linearly in the trial from its start value
+//! to start / [`ANNEAL_FACTOR`] at [`ANNEAL_FRACTION`] of the planned trials, then stays (as a
+//! self-organising map's neighbourhood radius shrinks on a fixed schedule). It reads nothing but
+//! its trial count and the plan.
+
+use crate::body::layer_grids;
+use crate::learner::{Adapt, Learner, LearnerParams};
+
+/// The adapted widths stay within [SIGMA_MIN, SIGMA_MAX] (their squares are normal floats).
+pub const SIGMA_MIN: f64 = 1e-3;
+pub const SIGMA_MAX: f64 = 1e3;
+/// `topographic`: the step of ln sigma per unit of signal, at each evaluation.
+pub const GAIN: f64 = 0.4;
+/// `topographic`: a node with at least this many events and no strong weight is starved.
+pub const STARVED_EVENTS: u32 = 8;
+/// `anneal`: sigma ends at its start value divided by this ...
+pub const ANNEAL_FACTOR: f64 = 2.0;
+/// ... at this fraction of the planned trials (slide1d: 1,500 of 4,000, the issue's probe).
+pub const ANNEAL_FRACTION: f64 = 0.375;
+
+/// A layer's grid shape `(cols, rows)`.
+type Grid = (usize, usize);
+
+/// What `topographic` reads from W (each a fraction in [0, 1]; see the module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Signals {
+    pub ambiguous_t: f64,
+    pub ambiguous_o: f64,
+    pub starved_t: f64,
+    pub starved_o: f64,
+    pub breaks: f64,
+}
+
+impl Signals {
+    /// The change of (ln sigma_t, ln sigma_o) these signals ask for.
+    pub fn steps(&self) -> (f64, f64) {
+        let grow = self.breaks + 0.5 * (self.starved_t + self.starved_o);
+        (GAIN * (grow - self.ambiguous_t), GAIN * (grow - self.ambiguous_o))
+    }
+}
+
+/// No partner (a line with no strong weight, or an ambiguous one).
+const NONE: u32 = u32::MAX;
+
+/// One layer's lines (rows or columns of W) as `topographic` reads them.
+struct Lines {
+    /// Each line's partner, or [`NONE`].
+    partner: Vec<u32>,
+    ambiguous: usize,
+    starved: usize,
+}
+
+/// Reads each of `n` lines (`line(k)`, of the other layer's length): its count of weights above
+/// `strong`, and its strongest weight's node if that count is 1..=`multiplicity`.
+fn read_lines<'a>(
+    n: usize,
+    line: impl Fn(usize) -> &'a [f64],
+    strong: f64,
+    multiplicity: usize,
+    events: &[u32],
+) -> Lines {
+    let mut out = Lines { partner: vec![NONE; n], ambiguous: 0, starved: 0 };
+    for (k, p) in out.partner.iter_mut().enumerate() {
+        let (mut count, mut best, mut at) = (0usize, f64::NEG_INFINITY, 0usize);
+        for (m, &w) in line(k).iter().enumerate() {
+            count += (w > strong) as usize;
+            if w > best {
+                (best, at) = (w, m);
+            }
+        }
+        if count == 0 {
+            out.starved += (events[k] >= STARVED_EVENTS) as usize;
+        } else if count > multiplicity {
+            out.ambiguous += 1;
+        } else {
+            *p = at as u32;
+        }
+    }
+    out
+}
+
+/// Neighbour pairs of `grid` (right and down), and how many of them have partners that are
+/// neither equal nor neighbours in `other` (within `tol` columns and rows).
+fn breaks_in(grid: Grid, partner: &[u32], other: Grid, tol: (usize, usize)) -> (usize, usize) {
+    let (cols, rows) = grid;
+    let apart = |a: u32, b: u32| {
+        if a == NONE || b == NONE {
+            return false;
+        }
+        let (a, b) = (a as usize, b as usize);
+        let (ax, ay, bx, by) = (a % other.0, a / other.0, b % other.0, b / other.0);
+        ax.abs_diff(bx) > tol.0 || ay.abs_diff(by) > tol.1
+    };
+    let (mut pairs, mut broken) = (0, 0);
+    for y in 0..rows {
+        for x in 0..cols {
+            let k = y * cols + x;
+            if x + 1 < cols {
+                pairs += 1;
+                broken += apart(partner[k], partner[k + 1]) as usize;
+            }
+            if y + 1 < rows {
+                pairs += 1;
+                broken += apart(partner[k], partner[k + cols]) as usize;
+            }
+        }
+    }
+    (pairs, broken)
+}
+
+/// How far `a`'s neighbours' partners may lie apart in `b`: at least 1, or the size ratio.
+fn tolerance(a: Grid, b: Grid) -> (usize, usize) {
+    (b.0.div_ceil(a.0).max(1), b.1.div_ceil(a.1).max(1))
+}
+
+/// The signals of `learner`'s weights (see the module docs): `strong` is the level of a strong
+/// weight, `t_events`/`o_events` each node's event count, `grids` the layers' shapes.
+pub fn signals(learner: &Learner, strong: f64, t_events: &[u32], o_events: &[u32], grids: (Grid, Grid)) -> Signals {
+    let (nt, no) = (learner.nt(), learner.no());
+    let (tg, og) = grids;
+    let rows = read_lines(nt, |i| learner.row(i), strong, (no / nt).max(1), t_events);
+    let cols = read_lines(no, |j| learner.col(j), strong, (nt / no).max(1), o_events);
+    let (pt, bt) = breaks_in(tg, &rows.partner, og, tolerance(tg, og));
+    let (po, bo) = breaks_in(og, &cols.partner, tg, tolerance(og, tg));
+    let frac = |a: usize, n: usize| if n == 0 { 0.0 } else { a as f64 / n as f64 };
+    Signals {
+        ambiguous_t: frac(rows.ambiguous, nt),
+        ambiguous_o: frac(cols.ambiguous, no),
+        starved_t: frac(rows.starved, nt),
+        starved_o: frac(cols.starved, no),
+        breaks: frac(bt + bo, pt + po),
+    }
+}
+
+/// A run's adapter: counts the robot's own events and, every [`Adapter::every`] steps, sets
+/// new widths from what it may know (see the module docs).
+#[derive(Debug, Clone)]
+pub struct Adapter {
+    mode: Adapt,
+    every: u32,
+    since: u32,
+    t_events: Vec<u32>,
+    o_events: Vec<u32>,
+    start: (f64, f64),
+    anneal_until: f64,
+    strong: f64,
+    grids: (Grid, Grid),
+}
+
+impl Adapter {
+    /// The adapter of a run of `p` on an `nt x no` learner and `trials` planned trials, whose
+    /// strong weights lie above `strong`; `None` for `adapt = "none"`.
+    pub fn new(p: &LearnerParams, nt: usize, no: usize, trials: u64, strong: f64) -> Option<Self> {
+        if p.adapt == Adapt::None {
+            return None;
+        }
+        Some(Adapter {
+            mode: p.adapt,
+            every: nt.max(no) as u32,
+            since: 0,
+            t_events: vec![0; nt],
+            o_events: vec![0; no],
+            start: (p.sigma_t, p.sigma_o),
+            anneal_until: (ANNEAL_FRACTION * trials as f64).max(1.0),
+            strong,
+            grids: layer_grids(p.layers, nt, no),
+        })
+    }
+
+    /// Learning steps between evaluations: max(N_t, N_o).
+    pub fn every(&self) -> u32 {
+        self.every
+    }
+
+    /// Counts a learning step at (i, j); true when an evaluation is due.
+    #[inline]
+    pub fn event(&mut self, i: usize, j: usize) -> bool {
+        self.t_events[i] += 1;
+        self.o_events[j] += 1;
+        self.since += 1;
+        self.since >= self.every
+    }
+
+    /// The widths for the steps after `trial`, from `learner` as it stands (and the counts).
+    pub fn update(&mut self, trial: u64, learner: &Learner) -> (f64, f64) {
+        self.since = 0;
+        let p = learner.params();
+        let (st, so) = match self.mode {
+            Adapt::None => (p.sigma_t, p.sigma_o),
+            Adapt::Anneal => {
+                let f = ANNEAL_FACTOR.powf(-(trial as f64 / self.anneal_until).min(1.0));
+                (self.start.0 * f, self.start.1 * f)
+            }
+            Adapt::Topographic => {
+                let (dt, d_o) = signals(learner, self.strong, &self.t_events, &self.o_events, self.grids).steps();
+                (p.sigma_t * dt.exp(), p.sigma_o * d_o.exp())
+            }
+        };
+        (st.clamp(SIGMA_MIN, SIGMA_MAX), so.clamp(SIGMA_MIN, SIGMA_MAX))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::body::{BodyKind, BodySpec};
+
+    /// A learner whose weights are 1 at `pairs` and 0 elsewhere (by direct steps of eta = 1 from
+    /// zero under the hebbian rule: each winner moves to 1, nothing else moves).
+    fn with_pairs(nt: usize, no: usize, pairs: &[(usize, usize)]) -> Learner {
+        let p = LearnerParams { rule: crate::learner::Rule::Hebbian, eta: 1.0, ..Default::default() };
+        let mut l = Learner::new(nt, no, p);
+        for &(i, j) in pairs {
+            l.step(i, j);
+        }
+        l
+    }
+
+    /// The true mapping of both bodies (and of a one-to-many slide1d) reads as one-to-one and
+    /// continuous: no signal, so sigma stays.
+    #[test]
+    fn the_true_mapping_gives_no_signal() {
+        for (kind, nt, no) in [(BodyKind::Slide1d, 10, 10), (BodyKind::Slide1d, 12, 6), (BodyKind::Arm2d, 25, 25)] {
+            let mut spec = BodySpec::new(kind);
+            spec.set("nt", nt as f64).unwrap();
+            spec.set("no", no as f64).unwrap();
+            let truth = spec.build().unwrap().truth();
+            let l = with_pairs(nt, no, truth.pairs());
+            let ev = (vec![100; nt], vec![100; no]);
+            let s = signals(&l, 0.1, &ev.0, &ev.1, layer_grids(kind, nt, no));
+            assert_eq!(s, Signals::default(), "{kind} {nt}x{no}");
+        }
+    }
+
+    /// Extra bonds read as ambiguity of their layer, a swapped pair as breaks, a line with
+    /// events and no bond as starved; lines without events are not starved.
+    #[test]
+    fn each_failure_has_its_signal() {
+        let grids = layer_grids(BodyKind::Slide1d, 10, 10);
+        let id: Vec<(usize, usize)> = (0..10).map(|i| (i, i)).collect();
+        let ev = vec![100u32; 10];
+        // Row 3 bonds to o-nodes 3 and 4: a t-line ambiguous, column 4 too (rows 3 and 4).
+        let mut pairs = id.clone();
+        pairs.push((3, 4));
+        let s = signals(&with_pairs(10, 10, &pairs), 0.1, &ev, &ev, grids);
+        assert_eq!((s.ambiguous_t, s.ambiguous_o, s.breaks), (0.1, 0.1, 0.0));
+        assert!(s.steps().0 < 0.0 && s.steps().1 < 0.0, "{s:?}: shrink");
+        // t-nodes 2 and 7 swapped: their neighbours' partners lie apart.
+        let mut pairs = id.clone();
+        (pairs[2].1, pairs[7].1) = (7, 2);
+        let s = signals(&with_pairs(10, 10, &pairs), 0.1, &ev, &ev, grids);
+        assert!(s.breaks > 0.0 && s.ambiguous_t == 0.0 && s.starved_t == 0.0, "{s:?}");
+        assert!(s.steps().0 > 0.0, "{s:?}: grow");
+        // t-node 5 has no bond: starved with its events, not without.
+        let pairs: Vec<_> = id.iter().copied().filter(|&(i, _)| i != 5).collect();
+        let s = signals(&with_pairs(10, 10, &pairs), 0.1, &ev, &ev, grids);
+        assert_eq!((s.starved_t, s.starved_o), (0.1, 0.1));
+        let s = signals(&with_pairs(10, 10, &pairs), 0.1, &[0; 10], &[0; 10], grids);
+        assert_eq!(s, Signals::default());
+    }
+
+    /// The anneal schedule: the start value at trial 0, start / ANNEAL_FACTOR from
+    /// ANNEAL_FRACTION of the plan on, geometric in between.
+    #[test]
+    fn anneal_follows_its_schedule() {
+        let p = LearnerParams { adapt: Adapt::Anneal, sigma_t: 1.0, sigma_o: 2.0, ..Default::default() };
+        let l = Learner::new(10, 10, p);
+        let mut a = Adapter::new(&p, 10, 10, 4000, 0.1).unwrap();
+        assert_eq!(a.update(0, &l), (1.0, 2.0));
+        let (st, so) = a.update(750, &l);
+        assert!((st - 0.5f64.sqrt()).abs() < 1e-12 && (so - 2.0 * 0.5f64.sqrt()).abs() < 1e-12);
+        assert_eq!(a.update(1500, &l), (0.5, 1.0));
+        assert_eq!(a.update(4000, &l), (0.5, 1.0));
+        assert!(Adapter::new(&LearnerParams::default(), 10, 10, 4000, 0.1).is_none());
+    }
+}
