@@ -14,25 +14,32 @@
 //! ~0 for good, so some lines never get a strong weight although they have their share of events
 //! (*starvation*), and the mapping of neighbours stops being continuous (*breaks*).
 //!
-//! **`topographic`** measures the three signs from W, at the level `metrics.wrong_threshold` (a
+//! **`topographic`** counts the three signs in W, at the level `metrics.wrong_threshold` (a
 //! weight above it is "strong": the constant of the definition of a unique association, not the
-//! truth), and moves each width by
+//! truth): `ambiguous_t`, the t-lines (rows of W) with more strong weights than their expected
+//! multiplicity (a t-node expects max(1, N_o/N_t) partners, an o-node max(1, N_t/N_o)), and
+//! `ambiguous_o` the same of o-lines (columns); `starved`, the nodes of either layer with at
+//! least [`STARVED_EVENTS`] events and no strong weight; `breaks`, the neighbour pairs, in both
+//! layers' grids, whose partners (the strongest weight of a line that is not ambiguous) are
+//! neither equal nor neighbours in the other layer (within the size ratio: a t-step may move
+//! ceil(o_cols / t_cols) o-columns). A row's extra bonds are what sigma_t's rate suppresses, a
+//! column's what sigma_o's does; breaks and starvation ask both widths to grow. Each width moves
+//! by a vote of the counts:
 //!
 //! ```text
-//! ln sigma_x += GAIN * (breaks + (starved_t + starved_o) / 2 - ambiguous_x),   x = t, o
+//! grow = breaks + starved_t + starved_o
+//! ln sigma_x += GAIN_PER_ETA * eta * (grow - ambiguous_x) / (grow + ambiguous_x),   x = t, o
 //! ```
 //!
-//! clamped to [[`SIGMA_MIN`], [`SIGMA_MAX`]]. `ambiguous_t` is the fraction of t-lines (rows of W)
-//! with more strong weights than their expected multiplicity (a t-node expects max(1, N_o/N_t)
-//! partners, an o-node max(1, N_t/N_o)), `ambiguous_o` the same of o-lines (columns): a row's
-//! extra bonds are what sigma_t's rate suppresses, a column's what sigma_o's does. `starved_x`
-//! is the fraction of a layer's nodes with at least [`STARVED_EVENTS`] events and no strong
-//! weight. `breaks` is the fraction of neighbour pairs, in both layers' grids, whose partners
-//! (the strongest weight of a line that is not ambiguous) are neither equal nor neighbours in the
-//! other layer (neighbours within the size ratio: a t-step may move ceil(o_cols / t_cols)
-//! o-columns). All three are 0 once the mapping is one-to-one (to its multiplicity) and
-//! continuous, so sigma then stays where it is. An evaluation reads all N_t x N_o weights once,
-//! every max(N_t, N_o) steps, so a step's amortised cost stays O(N_t + N_o).
+//! (0 when both are 0), clamped to [[`SIGMA_MIN`], [`SIGMA_MAX`]]. The vote, not the counts'
+//! size, sets the step: one break left should move sigma as surely as ten. The step is
+//! proportional to eta because an evaluation comes every max(N_t, N_o) steps, about one event a
+//! node, in which a weight moves by about eta: the width moves on the weights' own time scale
+//! (measured: 0.4 a step suits slide1d at eta = 0.2, 0.15-0.2 arm2d at eta = 0.1, and larger steps
+//! overshoot into lock-in on arm2d). All counts are 0 once the mapping is one-to-one (to its
+//! multiplicity) and continuous, so sigma then stays where it is. An evaluation reads the
+//! N_t x N_o weights once every max(N_t, N_o) steps, so a step's amortised cost stays
+//! O(N_t + N_o).
 //!
 //! **`anneal`** is the blind baseline: ln sigma falls linearly in the trial from its start value
 //! to start / [`ANNEAL_FACTOR`] at [`ANNEAL_FRACTION`] of the planned trials, then stays (as a
@@ -41,12 +48,13 @@
 
 use crate::body::layer_grids;
 use crate::learner::{Adapt, Learner, LearnerParams};
+use crate::metrics::Thresholds;
 
 /// The adapted widths stay within [SIGMA_MIN, SIGMA_MAX] (their squares are normal floats).
 pub const SIGMA_MIN: f64 = 1e-3;
 pub const SIGMA_MAX: f64 = 1e3;
-/// `topographic`: the step of ln sigma per unit of signal, at each evaluation.
-pub const GAIN: f64 = 0.4;
+/// `topographic`: the largest step of ln sigma at an evaluation, per unit of eta.
+pub const GAIN_PER_ETA: f64 = 2.0;
 /// `topographic`: a node with at least this many events and no strong weight is starved.
 pub const STARVED_EVENTS: u32 = 8;
 /// `anneal`: sigma ends at its start value divided by this ...
@@ -57,21 +65,26 @@ pub const ANNEAL_FRACTION: f64 = 0.375;
 /// A layer's grid shape `(cols, rows)`.
 type Grid = (usize, usize);
 
-/// What `topographic` reads from W (each a fraction in [0, 1]; see the module docs).
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+/// What `topographic` reads from W: counts of lines and neighbour pairs (see the module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct Signals {
-    pub ambiguous_t: f64,
-    pub ambiguous_o: f64,
-    pub starved_t: f64,
-    pub starved_o: f64,
-    pub breaks: f64,
+    pub ambiguous_t: usize,
+    pub ambiguous_o: usize,
+    pub starved_t: usize,
+    pub starved_o: usize,
+    pub breaks: usize,
 }
 
 impl Signals {
-    /// The change of (ln sigma_t, ln sigma_o) these signals ask for.
-    pub fn steps(&self) -> (f64, f64) {
-        let grow = self.breaks + 0.5 * (self.starved_t + self.starved_o);
-        (GAIN * (grow - self.ambiguous_t), GAIN * (grow - self.ambiguous_o))
+    /// The change of (ln sigma_t, ln sigma_o) these signals ask for: `gain` times the vote of
+    /// the signs of a too small width against those of a too large one, in [-1, 1].
+    pub fn steps(&self, gain: f64) -> (f64, f64) {
+        let grow = (self.breaks + self.starved_t + self.starved_o) as f64;
+        let vote = |shrink: usize| {
+            let shrink = shrink as f64;
+            if grow + shrink == 0.0 { 0.0 } else { gain * (grow - shrink) / (grow + shrink) }
+        };
+        (vote(self.ambiguous_t), vote(self.ambiguous_o))
     }
 }
 
@@ -115,9 +128,9 @@ fn read_lines<'a>(
     out
 }
 
-/// Neighbour pairs of `grid` (right and down), and how many of them have partners that are
-/// neither equal nor neighbours in `other` (within `tol` columns and rows).
-fn breaks_in(grid: Grid, partner: &[u32], other: Grid, tol: (usize, usize)) -> (usize, usize) {
+/// How many neighbour pairs of `grid` (right and down) have partners that are neither equal nor
+/// neighbours in `other` (within `tol` columns and rows).
+fn breaks_in(grid: Grid, partner: &[u32], other: Grid, tol: (usize, usize)) -> usize {
     let (cols, rows) = grid;
     let apart = |a: u32, b: u32| {
         if a == NONE || b == NONE {
@@ -127,21 +140,19 @@ fn breaks_in(grid: Grid, partner: &[u32], other: Grid, tol: (usize, usize)) -> (
         let (ax, ay, bx, by) = (a % other.0, a / other.0, b % other.0, b / other.0);
         ax.abs_diff(bx) > tol.0 || ay.abs_diff(by) > tol.1
     };
-    let (mut pairs, mut broken) = (0, 0);
+    let mut broken = 0;
     for y in 0..rows {
         for x in 0..cols {
             let k = y * cols + x;
             if x + 1 < cols {
-                pairs += 1;
                 broken += apart(partner[k], partner[k + 1]) as usize;
             }
             if y + 1 < rows {
-                pairs += 1;
                 broken += apart(partner[k], partner[k + cols]) as usize;
             }
         }
     }
-    (pairs, broken)
+    broken
 }
 
 /// How far `a`'s neighbours' partners may lie apart in `b`: at least 1, or the size ratio.
@@ -156,15 +167,14 @@ pub fn signals(learner: &Learner, strong: f64, t_events: &[u32], o_events: &[u32
     let (tg, og) = grids;
     let rows = read_lines(nt, |i| learner.row(i), strong, (no / nt).max(1), t_events);
     let cols = read_lines(no, |j| learner.col(j), strong, (nt / no).max(1), o_events);
-    let (pt, bt) = breaks_in(tg, &rows.partner, og, tolerance(tg, og));
-    let (po, bo) = breaks_in(og, &cols.partner, tg, tolerance(og, tg));
-    let frac = |a: usize, n: usize| if n == 0 { 0.0 } else { a as f64 / n as f64 };
+    let bt = breaks_in(tg, &rows.partner, og, tolerance(tg, og));
+    let bo = breaks_in(og, &cols.partner, tg, tolerance(og, tg));
     Signals {
-        ambiguous_t: frac(rows.ambiguous, nt),
-        ambiguous_o: frac(cols.ambiguous, no),
-        starved_t: frac(rows.starved, nt),
-        starved_o: frac(cols.starved, no),
-        breaks: frac(bt + bo, pt + po),
+        ambiguous_t: rows.ambiguous,
+        ambiguous_o: cols.ambiguous,
+        starved_t: rows.starved,
+        starved_o: cols.starved,
+        breaks: bt + bo,
     }
 }
 
@@ -179,14 +189,14 @@ pub struct Adapter {
     o_events: Vec<u32>,
     start: (f64, f64),
     anneal_until: f64,
-    strong: f64,
+    th: Thresholds,
     grids: (Grid, Grid),
 }
 
 impl Adapter {
     /// The adapter of a run of `p` on an `nt x no` learner and `trials` planned trials, whose
     /// strong weights lie above `strong`; `None` for `adapt = "none"`.
-    pub fn new(p: &LearnerParams, nt: usize, no: usize, trials: u64, strong: f64) -> Option<Self> {
+    pub fn new(p: &LearnerParams, nt: usize, no: usize, trials: u64, th: Thresholds) -> Option<Self> {
         if p.adapt == Adapt::None {
             return None;
         }
@@ -198,7 +208,7 @@ impl Adapter {
             o_events: vec![0; no],
             start: (p.sigma_t, p.sigma_o),
             anneal_until: (ANNEAL_FRACTION * trials as f64).max(1.0),
-            strong,
+            th,
             grids: layer_grids(p.layers, nt, no),
         })
     }
@@ -228,7 +238,8 @@ impl Adapter {
                 (self.start.0 * f, self.start.1 * f)
             }
             Adapt::Topographic => {
-                let (dt, d_o) = signals(learner, self.strong, &self.t_events, &self.o_events, self.grids).steps();
+                let sg = signals(learner, self.th.wrong, &self.t_events, &self.o_events, self.grids);
+                let (dt, d_o) = sg.steps(GAIN_PER_ETA * p.eta);
                 (p.sigma_t * dt.exp(), p.sigma_o * d_o.exp())
             }
         };
@@ -279,18 +290,18 @@ mod tests {
         let mut pairs = id.clone();
         pairs.push((3, 4));
         let s = signals(&with_pairs(10, 10, &pairs), 0.1, &ev, &ev, grids);
-        assert_eq!((s.ambiguous_t, s.ambiguous_o, s.breaks), (0.1, 0.1, 0.0));
-        assert!(s.steps().0 < 0.0 && s.steps().1 < 0.0, "{s:?}: shrink");
+        assert_eq!((s.ambiguous_t, s.ambiguous_o, s.breaks), (1, 1, 0));
+        assert!(s.steps(0.4).0 < 0.0 && s.steps(0.4).1 < 0.0, "{s:?}: shrink");
         // t-nodes 2 and 7 swapped: their neighbours' partners lie apart.
         let mut pairs = id.clone();
         (pairs[2].1, pairs[7].1) = (7, 2);
         let s = signals(&with_pairs(10, 10, &pairs), 0.1, &ev, &ev, grids);
-        assert!(s.breaks > 0.0 && s.ambiguous_t == 0.0 && s.starved_t == 0.0, "{s:?}");
-        assert!(s.steps().0 > 0.0, "{s:?}: grow");
+        assert!(s.breaks > 0 && s.ambiguous_t == 0 && s.starved_t == 0, "{s:?}");
+        assert!(s.steps(0.4).0 > 0.0, "{s:?}: grow");
         // t-node 5 has no bond: starved with its events, not without.
         let pairs: Vec<_> = id.iter().copied().filter(|&(i, _)| i != 5).collect();
         let s = signals(&with_pairs(10, 10, &pairs), 0.1, &ev, &ev, grids);
-        assert_eq!((s.starved_t, s.starved_o), (0.1, 0.1));
+        assert_eq!((s.starved_t, s.starved_o), (1, 1));
         let s = signals(&with_pairs(10, 10, &pairs), 0.1, &[0; 10], &[0; 10], grids);
         assert_eq!(s, Signals::default());
     }
@@ -301,12 +312,12 @@ mod tests {
     fn anneal_follows_its_schedule() {
         let p = LearnerParams { adapt: Adapt::Anneal, sigma_t: 1.0, sigma_o: 2.0, ..Default::default() };
         let l = Learner::new(10, 10, p);
-        let mut a = Adapter::new(&p, 10, 10, 4000, 0.1).unwrap();
+        let mut a = Adapter::new(&p, 10, 10, 4000, Thresholds::default()).unwrap();
         assert_eq!(a.update(0, &l), (1.0, 2.0));
         let (st, so) = a.update(750, &l);
         assert!((st - 0.5f64.sqrt()).abs() < 1e-12 && (so - 2.0 * 0.5f64.sqrt()).abs() < 1e-12);
         assert_eq!(a.update(1500, &l), (0.5, 1.0));
         assert_eq!(a.update(4000, &l), (0.5, 1.0));
-        assert!(Adapter::new(&LearnerParams::default(), 10, 10, 4000, 0.1).is_none());
+        assert!(Adapter::new(&LearnerParams::default(), 10, 10, 4000, Thresholds::default()).is_none());
     }
 }

@@ -260,7 +260,7 @@ impl<'a, 'o> RunLoop<'a, 'o> {
         // The learner counts the matching error as it steps (see `start`), so `after` takes a
         // step's counts from it.
         debug_assert!(matching.fused(&learner));
-        let adapter = Adapter::new(&params, truth.nt, truth.no, plan.trials, plan.thresholds.wrong).map(Box::new);
+        let adapter = Adapter::new(&params, truth.nt, truth.no, plan.trials, plan.thresholds).map(Box::new);
         RunLoop {
             source,
             truth,
