@@ -557,7 +557,38 @@ pub fn run_with_learner(job: Job) -> (Outcome, Learner) {
 mod tests {
     use super::*;
     use crate::body::{BodyKind, BodySpec};
+    use crate::learner::Adapt;
     use crate::sampler::{TableSampler, Trial};
+
+    /// With `adapt = "none"` a run is the rule alone: the same weights and event count as a
+    /// learner stepped by hand through the same table draws, and its widths stay as set.
+    #[test]
+    fn adapt_none_is_the_rule_alone() {
+        let body = BodySpec::new(BodyKind::Slide1d).build().unwrap();
+        let truth = body.truth();
+        let src = EventSource::Table(TableSampler::new(&body.table(), &truth));
+        let EventSource::Table(s) = &src else { unreachable!() };
+        let p = LearnerParams { eta: 0.2, eta_t: 2.0, eta_o: 2.0, sigma_t: 0.7, sigma_o: 0.6, ..Default::default() };
+        assert_eq!(p.adapt, Adapt::None, "the default");
+        let plan = RunPlan { trials: 4000, early_stop: None, thresholds: Thresholds::default() };
+        for seed in [1, 2, 3] {
+            let (mut rng, mut want, mut t, mut n) = (event_rng(seed), Learner::new(10, 10, p), 0u64, 0u64);
+            while let Some((g, (i, j))) = s.next_event(&mut rng) {
+                t = t.saturating_add(g);
+                if t > plan.trials {
+                    break;
+                }
+                want.step(i, j);
+                n += 1;
+            }
+            let job = Job { source: &src, truth: &truth, params: p, plan: &plan, seed, observers: &mut [] };
+            let (out, l) = run_with_learner(job);
+            assert_eq!((out.events, out.sigma_t, out.sigma_o), (n, 0.7, 0.6), "seed {seed}");
+            for (i, j) in (0..10).flat_map(|i| (0..10).map(move |j| (i, j))) {
+                assert_eq!(l.weight(i, j).to_bits(), want.weight(i, j).to_bits(), "seed {seed}: w[{i},{j}]");
+            }
+        }
+    }
 
     /// A log as the source: its trials in order, one per trial of the run, decayed or stepped
     /// as a plain replay would; a plan longer than the log has no events after it.
@@ -604,8 +635,13 @@ mod tests {
             let body = BodySpec::new(kind).build().unwrap();
             let truth = body.truth();
             let src = EventSource::Table(TableSampler::new(&body.table(), &truth));
+            // An adapting run beside a fixed one, and two adapting ones.
+            let topo = LearnerParams { adapt: Adapt::Topographic, sigma_t: 3.0, sigma_o: 3.0, layers: kind, ..p };
+            let anneal = LearnerParams { adapt: Adapt::Anneal, sigma_t: 1.0, sigma_o: 1.0, ..p };
             let cases = [
                 ((p, plan(4000, None)), (p, plan(4000, None))),
+                ((topo, plan(4000, None)), (p, plan(5000, None))),
+                ((anneal, plan(3000, None)), (topo, plan(3000, Some(300)))),
                 ((p, plan(2500, None)), (p, plan(6000, None))),
                 ((p, plan(8000, Some(300))), (p, plan(3000, None))),
                 ((decay, plan(3000, None)), (p, plan(3000, None))),
