@@ -50,7 +50,7 @@ pub struct Curve {
 }
 
 impl Curve {
-    fn push(&mut self, t: f64, runs: u64, mean: f64, sd: f64, p10: f64, p90: f64) {
+    pub fn push(&mut self, t: f64, runs: u64, mean: f64, sd: f64, p10: f64, p90: f64) {
         if !(t.is_finite() && mean.is_finite()) {
             return;
         }
@@ -151,13 +151,16 @@ pub fn best_worst(s: &Sweep) -> Result<(u64, u64)> {
     Ok((ids[best].unwrap_or(0), ids[worst].unwrap_or(0)))
 }
 
-struct Line {
-    label: String,
-    curve: Curve,
-    colour: RGBColor,
+/// A labelled curve of a figure.
+pub(super) struct Line {
+    pub label: String,
+    pub curve: Curve,
+    pub colour: RGBColor,
 }
 
-fn draw_lines<DB: DrawingBackend>(
+/// Draws `lines` (mean, and with `bands` the ±1 sd and p10–p90 bands) of mismatched connections
+/// against the trial into `area`.
+pub(super) fn draw_lines<DB: DrawingBackend>(
     area: &DrawingArea<DB, plotters::coord::Shift>,
     caption: Option<&str>,
     lines: &[Line],

@@ -7,6 +7,7 @@ pub mod bindings;
 pub mod curves;
 pub mod format;
 pub mod maps;
+pub mod sigma;
 pub mod weights;
 
 pub use format::{Style, num};
@@ -407,6 +408,7 @@ impl Default for Figures {
                 Box::new(maps::SUCCESS_MAP),
                 Box::new(maps::SETTLE_MAP),
                 Box::new(curves::RULES),
+                Box::new(sigma::SIGMA),
             ],
         }
     }
