@@ -91,25 +91,25 @@ impl Signals {
 /// No partner (a line with no strong weight, or an ambiguous one).
 const NONE: u32 = u32::MAX;
 
-/// One layer's lines (rows or columns of W) as `topographic` reads them.
+/// One layer's lines (rows or columns of W) as `topographic` reads them (their partners aside).
 struct Lines {
-    /// Each line's partner, or [`NONE`].
-    partner: Vec<u32>,
     ambiguous: usize,
     starved: usize,
 }
 
-/// Reads each of `n` lines (`line(k)`, of the other layer's length): its count of weights above
-/// `strong`, and its strongest weight's node if that count is 1..=`multiplicity`.
+/// Reads each line `line(k)` (of the other layer's length) for `k` in `partner`'s range: its
+/// count of weights above `strong`, and into `partner[k]` its strongest weight's node if that
+/// count is 1..=`multiplicity` (else [`NONE`]).
 fn read_lines<'a>(
-    n: usize,
+    partner: &mut [u32],
     line: impl Fn(usize) -> &'a [f64],
     strong: f64,
     multiplicity: usize,
     events: &[u32],
 ) -> Lines {
-    let mut out = Lines { partner: vec![NONE; n], ambiguous: 0, starved: 0 };
-    for (k, p) in out.partner.iter_mut().enumerate() {
+    let mut out = Lines { ambiguous: 0, starved: 0 };
+    for (k, p) in partner.iter_mut().enumerate() {
+        *p = NONE;
         let (mut count, mut best, mut at) = (0usize, f64::NEG_INFINITY, 0usize);
         for (m, &w) in line(k).iter().enumerate() {
             count += (w > strong) as usize;
@@ -163,12 +163,26 @@ fn tolerance(a: Grid, b: Grid) -> (usize, usize) {
 /// The signals of `learner`'s weights (see the module docs): `strong` is the level of a strong
 /// weight, `t_events`/`o_events` each node's event count, `grids` the layers' shapes.
 pub fn signals(learner: &Learner, strong: f64, t_events: &[u32], o_events: &[u32], grids: (Grid, Grid)) -> Signals {
+    let mut partners = (vec![NONE; learner.nt()], vec![NONE; learner.no()]);
+    signals_in(learner, strong, (t_events, o_events), grids, &mut partners)
+}
+
+/// [`signals`], with each line's partner written into `partners` (N_t and N_o long), so that an
+/// evaluation allocates nothing.
+fn signals_in(
+    learner: &Learner,
+    strong: f64,
+    (t_events, o_events): (&[u32], &[u32]),
+    grids: (Grid, Grid),
+    partners: &mut (Vec<u32>, Vec<u32>),
+) -> Signals {
     let (nt, no) = (learner.nt(), learner.no());
     let (tg, og) = grids;
-    let rows = read_lines(nt, |i| learner.row(i), strong, (no / nt).max(1), t_events);
-    let cols = read_lines(no, |j| learner.col(j), strong, (nt / no).max(1), o_events);
-    let bt = breaks_in(tg, &rows.partner, og, tolerance(tg, og));
-    let bo = breaks_in(og, &cols.partner, tg, tolerance(og, tg));
+    let (pt, po) = partners;
+    let rows = read_lines(pt, |i| learner.row(i), strong, (no / nt).max(1), t_events);
+    let cols = read_lines(po, |j| learner.col(j), strong, (nt / no).max(1), o_events);
+    let bt = breaks_in(tg, pt, og, tolerance(tg, og));
+    let bo = breaks_in(og, po, tg, tolerance(og, tg));
     Signals {
         ambiguous_t: rows.ambiguous,
         ambiguous_o: cols.ambiguous,
@@ -191,6 +205,8 @@ pub struct Adapter {
     anneal_until: f64,
     th: Thresholds,
     grids: (Grid, Grid),
+    /// Each line's partner at the last evaluation (scratch, N_t and N_o long).
+    partners: (Vec<u32>, Vec<u32>),
 }
 
 impl Adapter {
@@ -210,6 +226,7 @@ impl Adapter {
             anneal_until: (ANNEAL_FRACTION * trials as f64).max(1.0),
             th,
             grids: layer_grids(p.layers, nt, no),
+            partners: (vec![NONE; nt], vec![NONE; no]),
         })
     }
 
@@ -238,7 +255,8 @@ impl Adapter {
                 (self.start.0 * f, self.start.1 * f)
             }
             Adapt::Topographic => {
-                let sg = signals(learner, self.th.wrong, &self.t_events, &self.o_events, self.grids);
+                let events = (&self.t_events[..], &self.o_events[..]);
+                let sg = signals_in(learner, self.th.wrong, events, self.grids, &mut self.partners);
                 let (dt, d_o) = sg.steps(GAIN_PER_ETA * p.eta);
                 (p.sigma_t * dt.exp(), p.sigma_o * d_o.exp())
             }

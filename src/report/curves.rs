@@ -151,6 +151,31 @@ pub fn best_worst(s: &Sweep) -> Result<(u64, u64)> {
     Ok((ids[best].unwrap_or(0), ids[worst].unwrap_or(0)))
 }
 
+/// The mesh of a chart against the trial: a light grid, `y_desc` on its y axis.
+pub(super) fn trial_mesh<'a, DB, Y>(
+    chart: &mut ChartContext<'a, DB, Cartesian2d<RangedCoordf64, Y>>,
+    y_desc: &str,
+    path: &Path,
+) -> Result<()>
+where
+    DB: DrawingBackend + 'a,
+    Y: Ranged<ValueType = f64> + plotters::coord::ranged1d::ValueFormatter<f64>,
+{
+    chart
+        .configure_mesh()
+        .light_line_style(WHITE)
+        .bold_line_style(RGBColor(225, 225, 225))
+        .x_desc("trial (double-touching trials)")
+        .y_desc(y_desc)
+        .x_label_style(font(TICK_PX))
+        .y_label_style(font(TICK_PX))
+        .axis_desc_style(font(LABEL_PX))
+        .x_label_formatter(&|v| num(*v))
+        .y_label_formatter(&|v| num(*v))
+        .draw()
+        .map_err(de(path))
+}
+
 /// A labelled curve of a figure.
 pub(super) struct Line {
     pub label: String,
@@ -180,19 +205,7 @@ pub(super) fn draw_lines<DB: DrawingBackend>(
         b.caption(c, font(LABEL_PX));
     }
     let mut chart = b.build_cartesian_2d(0f64..xmax, 0f64..ymax).map_err(de(path))?;
-    chart
-        .configure_mesh()
-        .light_line_style(WHITE)
-        .bold_line_style(RGBColor(225, 225, 225))
-        .x_desc("trial (double-touching trials)")
-        .y_desc("mismatched connections")
-        .x_label_style(font(TICK_PX))
-        .y_label_style(font(TICK_PX))
-        .axis_desc_style(font(LABEL_PX))
-        .x_label_formatter(&|v| num(*v))
-        .y_label_formatter(&|v| num(*v))
-        .draw()
-        .map_err(de(path))?;
+    trial_mesh(&mut chart, "mismatched connections", path)?;
     for l in lines {
         let c = &l.curve;
         if bands && c.trial.len() > 1 {

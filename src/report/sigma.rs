@@ -2,7 +2,7 @@
 //! mean and p10–p90 band over the replicates of each point, beside the same points' error
 //! curves. Drawn only when `curve_summary.parquet` carries the widths (see `schema`).
 
-use super::curves::{Curve, Line, draw_lines, point_labels, summary_curves};
+use super::curves::{Curve, Line, draw_lines, point_labels, summary_curves, trial_mesh};
 use super::*;
 use std::collections::BTreeMap;
 
@@ -84,19 +84,7 @@ fn draw_widths(area: &Area, lines: &[(Line, Curve)], path: &Path) -> Result<()> 
         .caption("σ_t (line and p10–p90 band), σ_o (thin)", font(LABEL_PX))
         .build_cartesian_2d(0f64..xmax, (lo..hi).log_scale())
         .map_err(de(path))?;
-    chart
-        .configure_mesh()
-        .light_line_style(WHITE)
-        .bold_line_style(RGBColor(225, 225, 225))
-        .x_desc("trial (double-touching trials)")
-        .y_desc("anchoring width σ")
-        .x_label_style(font(TICK_PX))
-        .y_label_style(font(TICK_PX))
-        .axis_desc_style(font(LABEL_PX))
-        .x_label_formatter(&|v| num(*v))
-        .y_label_formatter(&|v| num(*v))
-        .draw()
-        .map_err(de(path))?;
+    trial_mesh(&mut chart, "anchoring width σ", path)?;
     for (l, o) in lines {
         let c = &l.curve;
         let mut band: Vec<(f64, f64)> = c.trial.iter().copied().zip(c.p90.iter().copied()).collect();
