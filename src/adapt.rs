@@ -31,7 +31,11 @@
 //! ln sigma_x += GAIN_PER_ETA * eta * (grow - ambiguous_x) / (grow + ambiguous_x),   x = t, o
 //! ```
 //!
-//! (0 when both are 0), clamped to [[`SIGMA_MIN`], [`SIGMA_MAX`]]. The vote, not the counts'
+//! (0 when both are 0), clamped to [floor, [`SIGMA_MAX`]]. The floor is [`SIGMA_MIN`] for a
+//! layer whose nodes expect one partner; where they expect m > 1 (the o-layer of 12 x 6) it is
+//! [`width_floor`]: a node's m - 1 other bound partners must not hold its rate below the binding
+//! level `metrics.matched_threshold`, or the m partners could never all bind (sigma_o >= 1.89 for
+//! m = 2 at 0.8). The vote, not the counts'
 //! size, sets the step: one break left should move sigma as surely as ten. The step is
 //! proportional to eta because an evaluation comes every max(N_t, N_o) steps, about one event a
 //! node, in which a weight moves by about eta: the width moves on the weights' own time scale
@@ -57,6 +61,16 @@ pub const SIGMA_MAX: f64 = 1e3;
 pub const GAIN_PER_ETA: f64 = 2.0;
 /// `topographic`: a node with at least this many events and no strong weight is starved.
 pub const STARVED_EVENTS: u32 = 8;
+/// The least width of a layer whose nodes expect `m` partners each, for binding at `matched`:
+/// a node's `m - 1` other bound partners (weights `matched`) must leave its rate at least
+/// `matched`, exp(-(m - 1) matched / sigma^2) >= matched. [`SIGMA_MIN`] for one partner.
+pub fn width_floor(m: usize, matched: f64) -> f64 {
+    if m <= 1 || !(matched > 0.0 && matched < 1.0) {
+        return SIGMA_MIN;
+    }
+    ((m - 1) as f64 * matched / -matched.ln()).sqrt().clamp(SIGMA_MIN, SIGMA_MAX)
+}
+
 /// `anneal`: sigma ends at its start value divided by this ...
 pub const ANNEAL_FACTOR: f64 = 2.0;
 /// ... at this fraction of the planned trials (slide1d: 1,500 of 4,000, the issue's probe).
@@ -207,6 +221,8 @@ pub struct Adapter {
     grids: (Grid, Grid),
     /// Each line's partner at the last evaluation (scratch, N_t and N_o long).
     partners: (Vec<u32>, Vec<u32>),
+    /// `topographic`: each layer's [`width_floor`].
+    floor: (f64, f64),
 }
 
 impl Adapter {
@@ -227,6 +243,7 @@ impl Adapter {
             th,
             grids: layer_grids(p.layers, nt, no),
             partners: (vec![NONE; nt], vec![NONE; no]),
+            floor: (width_floor((no / nt).max(1), th.matched), width_floor((nt / no).max(1), th.matched)),
         })
     }
 
@@ -258,7 +275,8 @@ impl Adapter {
                 let events = (&self.t_events[..], &self.o_events[..]);
                 let sg = signals_in(learner, self.th.wrong, events, self.grids, &mut self.partners);
                 let (dt, d_o) = sg.steps(GAIN_PER_ETA * p.eta);
-                (p.sigma_t * dt.exp(), p.sigma_o * d_o.exp())
+                let (ft, fo) = self.floor;
+                return ((p.sigma_t * dt.exp()).clamp(ft, SIGMA_MAX), (p.sigma_o * d_o.exp()).clamp(fo, SIGMA_MAX));
             }
         };
         (st.clamp(SIGMA_MIN, SIGMA_MAX), so.clamp(SIGMA_MIN, SIGMA_MAX))
@@ -322,6 +340,16 @@ mod tests {
         assert_eq!((s.starved_t, s.starved_o), (1, 1));
         let s = signals(&with_pairs(10, 10, &pairs), 0.1, &[0; 10], &[0; 10], grids);
         assert_eq!(s, Signals::default());
+    }
+
+    /// The floor of a one-to-many layer: its m - 1 other partners at `matched` leave the rate
+    /// at exactly `matched`.
+    #[test]
+    fn the_floor_lets_every_partner_bind() {
+        assert_eq!(width_floor(1, 0.8), SIGMA_MIN);
+        let f = width_floor(2, 0.8);
+        assert!(((-0.8 / (f * f)).exp() - 0.8).abs() < 1e-12, "{f}");
+        assert!(width_floor(3, 0.8) > f);
     }
 
     /// The anneal schedule: the start value at trial 0, start / ANNEAL_FACTOR from
