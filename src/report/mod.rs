@@ -355,6 +355,9 @@ pub enum Drawn {
     Figure(Vec<String>),
     /// The sweep lacks the figure's data: why, for REPORT.md.
     Skipped(String),
+    /// The figure is for another shape of sweep, and REPORT.md does not mention it: so a new
+    /// figure leaves the reports of the sweeps it does not fit as they were.
+    NotApplicable,
 }
 
 /// One figure of the report: it draws from a sweep's tables into a file, or says why the sweep
@@ -438,6 +441,7 @@ impl Figures {
                     d.figures.push(Figure { file: p.file().into(), title: p.title().into(), notes })
                 }
                 Drawn::Skipped(why) => d.skipped.push(format!("{}: {why}", p.file())),
+                Drawn::NotApplicable => {}
             }
         }
         Ok(d)

@@ -1,6 +1,7 @@
 //! `sigma.png`: the anchoring widths of an adapting sweep (`learner.adapt`) against the trial,
 //! mean and p10–p90 band over the replicates of each point, beside the same points' error
-//! curves. Drawn only when `curve_summary.parquet` carries the widths (see `schema`).
+//! curves. Drawn only when `curve_summary.parquet` carries the widths (see `schema`); other
+//! sweeps' reports do not mention it.
 
 use super::curves::{Curve, Line, draw_lines, point_labels, summary_curves, trial_mesh};
 use super::*;
@@ -41,7 +42,8 @@ fn chosen(s: &Sweep) -> Result<Vec<usize>> {
 
 fn sigma(s: &Sweep, path: &Path) -> Result<Drawn> {
     if !s.curve_summary.has(&col::summary(col::SIGMA_T, col::MEAN)) {
-        return Ok(Drawn::Skipped("no adapting points (learner.adapt is \"none\" everywhere)".into()));
+        // A sweep that does not adapt: its report stays as it was.
+        return Ok(Drawn::NotApplicable);
     }
     let (ids, labels) = (s.points.u64s(col::POINT)?, point_labels(s, &[])?);
     let (errors, st, so) = (summary_curves(s)?, width_curves(s, col::SIGMA_T)?, width_curves(s, col::SIGMA_O)?);
