@@ -8,6 +8,7 @@ pub mod curves;
 pub mod format;
 pub mod lines;
 pub mod maps;
+pub mod sigma;
 pub mod weights;
 
 pub use format::{Style, num};
@@ -413,6 +414,7 @@ impl Default for Figures {
                 Box::new(maps::SETTLE_MAP),
                 Box::new(curves::RULES),
                 Box::new(lines::SUCCESS_LINES),
+                Box::new(sigma::SIGMA),
             ],
         }
     }

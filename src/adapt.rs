@@ -1,0 +1,369 @@
+//! Adaptive anchoring (`learner.adapt`, the paper's §6 future work): the anchoring widths
+//! sigma_t and sigma_o move during a run, one value per layer, set on the learner every
+//! [`Adapter::every`] learning steps. What an adapter reads is only what the robot knows: its
+//! weights, how many events each of its own nodes has had, its trial count and plan, and the
+//! topology of its own layers (which postures are neighbours, [`crate::body::layer_grids`]).
+//! It never receives the ground truth (no `Truth`, no `Matching`): the runner hands it the
+//! learner alone.
+//!
+//! **Why sigma needs steering.** The rates are exp(-(competing weight sum)/sigma^2) with weights
+//! in [0, 1], so sigma sets how strongly a node's existing bonds push a new one away. Too large
+//! (sigma = 1 on slide1d, 3 on arm2d) and the competition is too weak: a wrong pair next to two
+//! bound ones hovers at exp(-2) = 0.14, and lines keep several strong weights (*ambiguity*).
+//! Too small and the first bonds lock in: a wrong early pair pushes the right partner's weight to
+//! ~0 for good, so some lines never get a strong weight although they have their share of events
+//! (*starvation*), and the mapping of neighbours stops being continuous (*breaks*).
+//!
+//! **`topographic`** counts the three signs in W, at the level `metrics.wrong_threshold` (a
+//! weight above it is "strong": the constant of the definition of a unique association, not the
+//! truth): `ambiguous_t`, the t-lines (rows of W) with more strong weights than their expected
+//! multiplicity (a t-node expects max(1, N_o/N_t) partners, an o-node max(1, N_t/N_o)), and
+//! `ambiguous_o` the same of o-lines (columns); `starved`, the nodes of either layer with at
+//! least [`STARVED_EVENTS`] events and no strong weight; `breaks`, the neighbour pairs, in both
+//! layers' grids, whose partners (the strongest weight of a line that is not ambiguous) are
+//! neither equal nor neighbours in the other layer (within the size ratio: a t-step may move
+//! ceil(o_cols / t_cols) o-columns). A row's extra bonds are what sigma_t's rate suppresses, a
+//! column's what sigma_o's does; breaks and starvation ask both widths to grow. Each width moves
+//! by a vote of the counts:
+//!
+//! ```text
+//! grow = breaks + starved_t + starved_o
+//! ln sigma_x += GAIN_PER_ETA * eta * (grow - ambiguous_x) / (grow + ambiguous_x),   x = t, o
+//! ```
+//!
+//! (0 when both are 0), clamped to [floor, [`SIGMA_MAX`]]. The floor is [`SIGMA_MIN`] for a
+//! layer whose nodes expect one partner; where they expect m > 1 (the o-layer of 12 x 6) it is
+//! [`width_floor`]: a node's m - 1 other bound partners must not hold its rate below the binding
+//! level `metrics.matched_threshold`, or the m partners could never all bind (sigma_o >= 1.89 for
+//! m = 2 at 0.8). The vote, not the counts'
+//! size, sets the step: one break left should move sigma as surely as ten. The step is
+//! proportional to eta because an evaluation comes every max(N_t, N_o) steps, about one event a
+//! node, in which a weight moves by about eta: the width moves on the weights' own time scale
+//! (measured: 0.4 a step suits slide1d at eta = 0.2, 0.15-0.2 arm2d at eta = 0.1, and larger steps
+//! overshoot into lock-in on arm2d). All counts are 0 once the mapping is one-to-one (to its
+//! multiplicity) and continuous, so sigma then stays where it is. An evaluation reads the
+//! N_t x N_o weights once every max(N_t, N_o) steps, so a step's amortised cost stays
+//! O(N_t + N_o).
+//!
+//! **`anneal`** is the blind baseline: ln sigma falls linearly in the trial from its start value
+//! to start / [`ANNEAL_FACTOR`] at [`ANNEAL_FRACTION`] of the planned trials, then stays (as a
+//! self-organising map's neighbourhood radius shrinks on a fixed schedule). It reads nothing but
+//! its trial count and the plan.
+
+use crate::body::layer_grids;
+use crate::learner::{Adapt, Learner, LearnerParams};
+use crate::metrics::Thresholds;
+
+/// The adapted widths stay within [SIGMA_MIN, SIGMA_MAX] (their squares are normal floats).
+pub const SIGMA_MIN: f64 = 1e-3;
+pub const SIGMA_MAX: f64 = 1e3;
+/// `topographic`: the largest step of ln sigma at an evaluation, per unit of eta.
+pub const GAIN_PER_ETA: f64 = 2.0;
+/// `topographic`: a node with at least this many events and no strong weight is starved.
+pub const STARVED_EVENTS: u32 = 8;
+/// The least width of a layer whose nodes expect `m` partners each, for binding at `matched`:
+/// a node's `m - 1` other bound partners (weights `matched`) must leave its rate at least
+/// `matched`, exp(-(m - 1) matched / sigma^2) >= matched. [`SIGMA_MIN`] for one partner.
+pub fn width_floor(m: usize, matched: f64) -> f64 {
+    if m <= 1 || !(matched > 0.0 && matched < 1.0) {
+        return SIGMA_MIN;
+    }
+    ((m - 1) as f64 * matched / -matched.ln()).sqrt().clamp(SIGMA_MIN, SIGMA_MAX)
+}
+
+/// `anneal`: sigma ends at its start value divided by this ...
+pub const ANNEAL_FACTOR: f64 = 2.0;
+/// ... at this fraction of the planned trials (slide1d: 1,500 of 4,000, the issue's probe).
+pub const ANNEAL_FRACTION: f64 = 0.375;
+
+/// A layer's grid shape `(cols, rows)`.
+type Grid = (usize, usize);
+
+/// What `topographic` reads from W: counts of lines and neighbour pairs (see the module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Signals {
+    pub ambiguous_t: usize,
+    pub ambiguous_o: usize,
+    pub starved_t: usize,
+    pub starved_o: usize,
+    pub breaks: usize,
+}
+
+impl Signals {
+    /// The change of (ln sigma_t, ln sigma_o) these signals ask for: `gain` times the vote of
+    /// the signs of a too small width against those of a too large one, in [-1, 1].
+    pub fn steps(&self, gain: f64) -> (f64, f64) {
+        let grow = (self.breaks + self.starved_t + self.starved_o) as f64;
+        let vote = |shrink: usize| {
+            let shrink = shrink as f64;
+            if grow + shrink == 0.0 { 0.0 } else { gain * (grow - shrink) / (grow + shrink) }
+        };
+        (vote(self.ambiguous_t), vote(self.ambiguous_o))
+    }
+}
+
+/// No partner (a line with no strong weight, or an ambiguous one).
+const NONE: u32 = u32::MAX;
+
+/// One layer's lines (rows or columns of W) as `topographic` reads them (their partners aside).
+struct Lines {
+    ambiguous: usize,
+    starved: usize,
+}
+
+/// Reads each line `line(k)` (of the other layer's length) for `k` in `partner`'s range: its
+/// count of weights above `strong`, and into `partner[k]` its strongest weight's node if that
+/// count is 1..=`multiplicity` (else [`NONE`]).
+fn read_lines<'a>(
+    partner: &mut [u32],
+    line: impl Fn(usize) -> &'a [f64],
+    strong: f64,
+    multiplicity: usize,
+    events: &[u32],
+) -> Lines {
+    let mut out = Lines { ambiguous: 0, starved: 0 };
+    for (k, p) in partner.iter_mut().enumerate() {
+        *p = NONE;
+        let (mut count, mut best, mut at) = (0usize, f64::NEG_INFINITY, 0usize);
+        for (m, &w) in line(k).iter().enumerate() {
+            count += (w > strong) as usize;
+            if w > best {
+                (best, at) = (w, m);
+            }
+        }
+        if count == 0 {
+            out.starved += (events[k] >= STARVED_EVENTS) as usize;
+        } else if count > multiplicity {
+            out.ambiguous += 1;
+        } else {
+            *p = at as u32;
+        }
+    }
+    out
+}
+
+/// How many neighbour pairs of `grid` (right and down) have partners that are neither equal nor
+/// neighbours in `other` (within `tol` columns and rows).
+fn breaks_in(grid: Grid, partner: &[u32], other: Grid, tol: (usize, usize)) -> usize {
+    let (cols, rows) = grid;
+    let apart = |a: u32, b: u32| {
+        if a == NONE || b == NONE {
+            return false;
+        }
+        let (a, b) = (a as usize, b as usize);
+        let (ax, ay, bx, by) = (a % other.0, a / other.0, b % other.0, b / other.0);
+        ax.abs_diff(bx) > tol.0 || ay.abs_diff(by) > tol.1
+    };
+    let mut broken = 0;
+    for y in 0..rows {
+        for x in 0..cols {
+            let k = y * cols + x;
+            if x + 1 < cols {
+                broken += apart(partner[k], partner[k + 1]) as usize;
+            }
+            if y + 1 < rows {
+                broken += apart(partner[k], partner[k + cols]) as usize;
+            }
+        }
+    }
+    broken
+}
+
+/// How far `a`'s neighbours' partners may lie apart in `b`: at least 1, or the size ratio.
+fn tolerance(a: Grid, b: Grid) -> (usize, usize) {
+    (b.0.div_ceil(a.0).max(1), b.1.div_ceil(a.1).max(1))
+}
+
+/// The signals of `learner`'s weights (see the module docs): `strong` is the level of a strong
+/// weight, `t_events`/`o_events` each node's event count, `grids` the layers' shapes.
+pub fn signals(learner: &Learner, strong: f64, t_events: &[u32], o_events: &[u32], grids: (Grid, Grid)) -> Signals {
+    let mut partners = (vec![NONE; learner.nt()], vec![NONE; learner.no()]);
+    signals_in(learner, strong, (t_events, o_events), grids, &mut partners)
+}
+
+/// [`signals`], with each line's partner written into `partners` (N_t and N_o long), so that an
+/// evaluation allocates nothing.
+fn signals_in(
+    learner: &Learner,
+    strong: f64,
+    (t_events, o_events): (&[u32], &[u32]),
+    grids: (Grid, Grid),
+    partners: &mut (Vec<u32>, Vec<u32>),
+) -> Signals {
+    let (nt, no) = (learner.nt(), learner.no());
+    let (tg, og) = grids;
+    let (pt, po) = partners;
+    let rows = read_lines(pt, |i| learner.row(i), strong, (no / nt).max(1), t_events);
+    let cols = read_lines(po, |j| learner.col(j), strong, (nt / no).max(1), o_events);
+    let bt = breaks_in(tg, pt, og, tolerance(tg, og));
+    let bo = breaks_in(og, po, tg, tolerance(og, tg));
+    Signals {
+        ambiguous_t: rows.ambiguous,
+        ambiguous_o: cols.ambiguous,
+        starved_t: rows.starved,
+        starved_o: cols.starved,
+        breaks: bt + bo,
+    }
+}
+
+/// A run's adapter: counts the robot's own events and, every [`Adapter::every`] steps, sets
+/// new widths from what it may know (see the module docs).
+#[derive(Debug, Clone)]
+pub struct Adapter {
+    mode: Adapt,
+    every: u32,
+    since: u32,
+    t_events: Vec<u32>,
+    o_events: Vec<u32>,
+    start: (f64, f64),
+    anneal_until: f64,
+    th: Thresholds,
+    grids: (Grid, Grid),
+    /// Each line's partner at the last evaluation (scratch, N_t and N_o long).
+    partners: (Vec<u32>, Vec<u32>),
+    /// `topographic`: each layer's [`width_floor`].
+    floor: (f64, f64),
+}
+
+impl Adapter {
+    /// The adapter of a run of `p` on an `nt x no` learner and `trials` planned trials, whose
+    /// strong weights lie above `strong`; `None` for `adapt = "none"`.
+    pub fn new(p: &LearnerParams, nt: usize, no: usize, trials: u64, th: Thresholds) -> Option<Self> {
+        if p.adapt == Adapt::None {
+            return None;
+        }
+        Some(Adapter {
+            mode: p.adapt,
+            every: nt.max(no) as u32,
+            since: 0,
+            t_events: vec![0; nt],
+            o_events: vec![0; no],
+            start: (p.sigma_t, p.sigma_o),
+            anneal_until: (ANNEAL_FRACTION * trials as f64).max(1.0),
+            th,
+            grids: layer_grids(p.layers, nt, no),
+            partners: (vec![NONE; nt], vec![NONE; no]),
+            floor: (width_floor((no / nt).max(1), th.matched), width_floor((nt / no).max(1), th.matched)),
+        })
+    }
+
+    /// Learning steps between evaluations: max(N_t, N_o).
+    pub fn every(&self) -> u32 {
+        self.every
+    }
+
+    /// Counts a learning step at (i, j); true when an evaluation is due.
+    #[inline]
+    pub fn event(&mut self, i: usize, j: usize) -> bool {
+        self.t_events[i] += 1;
+        self.o_events[j] += 1;
+        self.since += 1;
+        self.since >= self.every
+    }
+
+    /// The widths for the steps after `trial`, from `learner` as it stands (and the counts).
+    pub fn update(&mut self, trial: u64, learner: &Learner) -> (f64, f64) {
+        self.since = 0;
+        let p = learner.params();
+        let (st, so) = match self.mode {
+            Adapt::None => (p.sigma_t, p.sigma_o),
+            Adapt::Anneal => {
+                let f = ANNEAL_FACTOR.powf(-(trial as f64 / self.anneal_until).min(1.0));
+                (self.start.0 * f, self.start.1 * f)
+            }
+            Adapt::Topographic => {
+                let events = (&self.t_events[..], &self.o_events[..]);
+                let sg = signals_in(learner, self.th.wrong, events, self.grids, &mut self.partners);
+                let (dt, d_o) = sg.steps(GAIN_PER_ETA * p.eta);
+                let (ft, fo) = self.floor;
+                return ((p.sigma_t * dt.exp()).clamp(ft, SIGMA_MAX), (p.sigma_o * d_o.exp()).clamp(fo, SIGMA_MAX));
+            }
+        };
+        (st.clamp(SIGMA_MIN, SIGMA_MAX), so.clamp(SIGMA_MIN, SIGMA_MAX))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::body::{BodyKind, BodySpec};
+
+    /// A learner whose weights are 1 at `pairs` and 0 elsewhere (by direct steps of eta = 1 from
+    /// zero under the hebbian rule: each winner moves to 1, nothing else moves).
+    fn with_pairs(nt: usize, no: usize, pairs: &[(usize, usize)]) -> Learner {
+        let p = LearnerParams { rule: crate::learner::Rule::Hebbian, eta: 1.0, ..Default::default() };
+        let mut l = Learner::new(nt, no, p);
+        for &(i, j) in pairs {
+            l.step(i, j);
+        }
+        l
+    }
+
+    /// The true mapping of both bodies (and of a one-to-many slide1d) reads as one-to-one and
+    /// continuous: no signal, so sigma stays.
+    #[test]
+    fn the_true_mapping_gives_no_signal() {
+        for (kind, nt, no) in [(BodyKind::Slide1d, 10, 10), (BodyKind::Slide1d, 12, 6), (BodyKind::Arm2d, 25, 25)] {
+            let mut spec = BodySpec::new(kind);
+            spec.set("nt", nt as f64).unwrap();
+            spec.set("no", no as f64).unwrap();
+            let truth = spec.build().unwrap().truth();
+            let l = with_pairs(nt, no, truth.pairs());
+            let ev = (vec![100; nt], vec![100; no]);
+            let s = signals(&l, 0.1, &ev.0, &ev.1, layer_grids(kind, nt, no));
+            assert_eq!(s, Signals::default(), "{kind} {nt}x{no}");
+        }
+    }
+
+    /// Extra bonds read as ambiguity of their layer, a swapped pair as breaks, a line with
+    /// events and no bond as starved; lines without events are not starved.
+    #[test]
+    fn each_failure_has_its_signal() {
+        let grids = layer_grids(BodyKind::Slide1d, 10, 10);
+        let id: Vec<(usize, usize)> = (0..10).map(|i| (i, i)).collect();
+        let ev = vec![100u32; 10];
+        // Row 3 bonds to o-nodes 3 and 4: a t-line ambiguous, column 4 too (rows 3 and 4).
+        let mut pairs = id.clone();
+        pairs.push((3, 4));
+        let s = signals(&with_pairs(10, 10, &pairs), 0.1, &ev, &ev, grids);
+        assert_eq!((s.ambiguous_t, s.ambiguous_o, s.breaks), (1, 1, 0));
+        assert!(s.steps(0.4).0 < 0.0 && s.steps(0.4).1 < 0.0, "{s:?}: shrink");
+        // t-nodes 2 and 7 swapped: their neighbours' partners lie apart.
+        let mut pairs = id.clone();
+        (pairs[2].1, pairs[7].1) = (7, 2);
+        let s = signals(&with_pairs(10, 10, &pairs), 0.1, &ev, &ev, grids);
+        assert!(s.breaks > 0 && s.ambiguous_t == 0 && s.starved_t == 0, "{s:?}");
+        assert!(s.steps(0.4).0 > 0.0, "{s:?}: grow");
+        // t-node 5 has no bond: starved with its events, not without.
+        let pairs: Vec<_> = id.iter().copied().filter(|&(i, _)| i != 5).collect();
+        let s = signals(&with_pairs(10, 10, &pairs), 0.1, &ev, &ev, grids);
+        assert_eq!((s.starved_t, s.starved_o), (1, 1));
+        let s = signals(&with_pairs(10, 10, &pairs), 0.1, &[0; 10], &[0; 10], grids);
+        assert_eq!(s, Signals::default());
+    }
+
+    /// The floor of a one-to-many layer: its m - 1 other partners at `matched` leave the rate
+    /// at exactly `matched`.
+    #[test]
+    fn the_floor_lets_every_partner_bind() {
+        assert_eq!(width_floor(1, 0.8), SIGMA_MIN);
+        let f = width_floor(2, 0.8);
+        assert!(((-0.8 / (f * f)).exp() - 0.8).abs() < 1e-12, "{f}");
+        assert!(width_floor(3, 0.8) > f);
+    }
+
+    /// The anneal schedule: the start value at trial 0, start / ANNEAL_FACTOR from
+    /// ANNEAL_FRACTION of the plan on, geometric in between.
+    #[test]
+    fn anneal_follows_its_schedule() {
+        let p = LearnerParams { adapt: Adapt::Anneal, sigma_t: 1.0, sigma_o: 2.0, ..Default::default() };
+        let l = Learner::new(10, 10, p);
+        let mut a = Adapter::new(&p, 10, 10, 4000, Thresholds::default()).unwrap();
+        assert_eq!(a.update(0, &l), (1.0, 2.0));
+        let (st, so) = a.update(750, &l);
+        assert!((st - 0.5f64.sqrt()).abs() < 1e-12 && (so - 2.0 * 0.5f64.sqrt()).abs() < 1e-12);
+        assert_eq!(a.update(1500, &l), (0.5, 1.0));
+        assert_eq!(a.update(4000, &l), (0.5, 1.0));
+        assert!(Adapter::new(&LearnerParams::default(), 10, 10, 4000, Thresholds::default()).is_none());
+    }
+}
