@@ -10,15 +10,24 @@ use crate::sweep::{Options, is_complete, plan::Shard, run_sweep};
 use std::fmt::Write as _;
 use std::path::Path;
 
+mod future;
+
 /// The sweeps `reproduce` runs, in order, as shipped in `sweeps/`.
-pub const SWEEPS: [(&str, &str); 7] = [
-    ("paper-1d", include_str!("../sweeps/paper-1d.toml")),
-    ("paper-1d-12x6", include_str!("../sweeps/paper-1d-12x6.toml")),
-    ("paper-2d", include_str!("../sweeps/paper-2d.toml")),
-    ("success-1d", include_str!("../sweeps/success-1d.toml")),
-    ("success-2d", include_str!("../sweeps/success-2d.toml")),
-    ("rules", include_str!("../sweeps/rules.toml")),
-    ("rules-2d", include_str!("../sweeps/rules-2d.toml")),
+pub const SWEEPS: [(&str, &str); 14] = [
+    ("paper-1d", include_str!("../../sweeps/paper-1d.toml")),
+    ("paper-1d-12x6", include_str!("../../sweeps/paper-1d-12x6.toml")),
+    ("paper-2d", include_str!("../../sweeps/paper-2d.toml")),
+    ("success-1d", include_str!("../../sweeps/success-1d.toml")),
+    ("success-2d", include_str!("../../sweeps/success-2d.toml")),
+    ("rules", include_str!("../../sweeps/rules.toml")),
+    ("rules-2d", include_str!("../../sweeps/rules-2d.toml")),
+    ("paper-exact-1d", include_str!("../../sweeps/paper-exact-1d.toml")),
+    ("paper-exact-12x6", include_str!("../../sweeps/paper-exact-12x6.toml")),
+    ("paper-exact-2d", include_str!("../../sweeps/paper-exact-2d.toml")),
+    ("adaptive-1d", include_str!("../../sweeps/adaptive-1d.toml")),
+    ("adaptive-2d", include_str!("../../sweeps/adaptive-2d.toml")),
+    ("interference-1d", include_str!("../../sweeps/interference-1d.toml")),
+    ("interference-2d", include_str!("../../sweeps/interference-2d.toml")),
 ];
 
 fn pct(x: Option<f64>) -> String {
@@ -198,6 +207,27 @@ fn summary(out: &Path) -> Result<String> {
     );
     let _ = writeln!(s, "| (not in the paper) rules on slide1d | {} |", rules_summary(&d("rules"))?);
     let _ = writeln!(s, "| (not in the paper) rules on arm2d | {} |", rules_summary(&d("rules-2d"))?);
+    for (name, what) in [
+        ("paper-exact-1d", "slide1d 10x10 at the paper's exact parameters"),
+        ("paper-exact-12x6", "slide1d 12x6 at the paper's exact parameters"),
+        ("paper-exact-2d", "arm2d 25x25 at the paper's exact parameters"),
+    ] {
+        let _ = writeln!(s, "| §6 future work: adaptive anchoring, {what} | {} |", future::exact_line(&d(name))?);
+    }
+    for (name, what) in [("adaptive-1d", "slide1d"), ("adaptive-2d", "arm2d")] {
+        let _ = writeln!(
+            s,
+            "| §6 future work: band of starting sigma (0.1 to 10) where half the runs bind, {what} | {} |",
+            future::band_line(&d(name))?
+        );
+    }
+    for (name, what) in [("interference-1d", "slide1d"), ("interference-2d", "arm2d")] {
+        let _ = writeln!(
+            s,
+            "| §6 future work: largest interference rate with >= 90% binding, {what} | {} |",
+            future::interference_line(&d(name))?
+        );
+    }
     Ok(s)
 }
 

@@ -1,0 +1,159 @@
+//! SUMMARY.md's rows for the paper's future work (§6): the paper's exact parameters under each
+//! way of adapting the anchoring, the band of starting σ in which binding succeeds, and the
+//! largest interference rate at which 90% of the runs still bind. Each row is read from the
+//! sweep's own `points.parquet`; nothing here knows what the numbers should be.
+
+use super::{fixed, pct};
+use crate::error::{Error, Result};
+use crate::report::curves::axis_short;
+use crate::report::lines::{self, BINDS, Fit};
+use crate::report::{Sweep, Table};
+use crate::schema::{self, col};
+use crate::spec::Value;
+use crate::sweep::manifest::Manifest;
+use std::collections::BTreeMap;
+use std::path::Path;
+
+const ADAPT: &str = "learner.adapt";
+const SIGMA: &str = "learner.sigma";
+const ETA: &str = "learner.eta";
+const TRIALS: &str = "run.trials";
+
+/// "adapt at T trials: rate (lo to hi)" for every point of a `paper-exact-*` sweep.
+pub fn exact_line(dir: &Path) -> Result<String> {
+    let p = Table::read(dir, schema::POINTS)?;
+    let adapt = p.strs(ADAPT)?;
+    let trials = if p.has(TRIALS) { p.u64s(TRIALS)? } else { vec![None; p.height()] };
+    let (r, lo, hi) = (p.f64s(col::SUCCESS_RATE)?, p.f64s(col::SUCCESS_LO)?, p.f64s(col::SUCCESS_HI)?);
+    let ids = p.u64s(col::POINT)?;
+    let t90 = trials_to_bind(dir)?;
+    let parts: Vec<String> = (0..p.height())
+        .map(|k| {
+            let at = trials[k].map_or(String::new(), |t| format!(" at {} trials", fixed(0, Some(t as f64))));
+            let by = match ids[k].and_then(|id| t90.get(&id)) {
+                Some(Some(t)) => format!(", 90% by trial {}", fixed(0, Some(*t as f64))),
+                Some(None) => ", 90% not reached".to_string(),
+                None => String::new(),
+            };
+            format!("{}{at}: {} ({} to {}){by}", adapt[k], pct(r[k]), pct(lo[k]), pct(hi[k]))
+        })
+        .collect();
+    Ok(parts.join("; "))
+}
+
+/// Per point, the first curve trial at which at least 90% of its runs have no mismatched
+/// connection (`None`: never within the run), from `curves.parquet`.
+fn trials_to_bind(dir: &Path) -> Result<BTreeMap<u64, Option<u64>>> {
+    let c = Table::read(dir, schema::CURVES)?;
+    let (point, trial, errors) = (c.u64s(col::POINT)?, c.u64s(col::TRIAL)?, c.u64s(col::ERRORS)?);
+    // point -> trial -> (runs, runs with no error)
+    let mut at: BTreeMap<u64, BTreeMap<u64, (u32, u32)>> = BTreeMap::new();
+    for k in 0..c.height() {
+        let (Some(p), Some(t)) = (point[k], trial[k]) else { continue };
+        let e = at.entry(p).or_default().entry(t).or_default();
+        e.0 += 1;
+        e.1 += u32::from(errors[k] == Some(0));
+    }
+    Ok(at
+        .into_iter()
+        .map(|(p, per)| {
+            let first =
+                per.into_iter().find(|(_, (n, z))| *n > 0 && f64::from(*z) >= BINDS * f64::from(*n)).map(|(t, _)| t);
+            (p, first)
+        })
+        .collect())
+}
+
+/// The band of starting σ where at least half the runs bind, per `adapt` value: its width in
+/// decades (the share of the grid's starting σs that bind, times the grid's span in decades) at
+/// the η where it is widest,
+/// and how many points that bind in >= 90% of runs without adaptation an adaptive mode does
+/// worse at (Wilson intervals that do not overlap).
+pub fn band_line(dir: &Path) -> Result<String> {
+    let s = Sweep::load(dir)?;
+    let p = &s.points;
+    let no_axis = || Error::file(Manifest::path(&s.dir), format!("the sweep does not sweep {SIGMA} on a log axis"));
+    let (_, ax) = s.axis(SIGMA).ok_or_else(no_axis)?;
+    let vals: Vec<f64> = ax.values.iter().filter_map(|v| if let Value::Num(x) = v { Some(*x) } else { None }).collect();
+    if vals.len() < 2 || vals[0] <= 0.0 {
+        return Err(no_axis());
+    }
+    let step = (vals[vals.len() - 1] / vals[0]).log10() / (vals.len() - 1) as f64;
+    let (adapt, eta, sigma) = (p.strs(ADAPT)?, p.f64s(ETA)?, p.f64s(SIGMA)?);
+    let (r, lo, hi) = (p.f64s(col::SUCCESS_RATE)?, p.f64s(col::SUCCESS_LO)?, p.f64s(col::SUCCESS_HI)?);
+    // (adapt, eta) -> binding points; (eta, sigma) -> the fixed width's (rate, lo, hi).
+    let mut bands: BTreeMap<(String, u64), u32> = BTreeMap::new();
+    let mut fixed_at: BTreeMap<(u64, u64), (f64, f64)> = BTreeMap::new();
+    let key = |v: Option<f64>| v.unwrap_or(f64::NAN).to_bits();
+    for k in 0..p.height() {
+        let e = bands.entry((adapt[k].clone(), key(eta[k]))).or_default();
+        if r[k].is_some_and(|r| r >= 0.5) {
+            *e += 1;
+        }
+        if adapt[k] == "none" && r[k].is_some_and(|r| r >= BINDS) {
+            fixed_at.insert((key(eta[k]), key(sigma[k])), (lo[k].unwrap_or(0.0), hi[k].unwrap_or(1.0)));
+        }
+    }
+    let mut worse: BTreeMap<String, u32> = BTreeMap::new();
+    for k in 0..p.height() {
+        if let Some(&(flo, _)) = fixed_at.get(&(key(eta[k]), key(sigma[k]))) {
+            let w = worse.entry(adapt[k].clone()).or_default();
+            if hi[k].is_some_and(|h| h < flo) {
+                *w += 1;
+            }
+        }
+    }
+    let mut widest: BTreeMap<String, (u32, u64)> = BTreeMap::new();
+    for ((a, e), n) in bands {
+        let best = widest.entry(a).or_insert((0, e));
+        if n > best.0 {
+            *best = (n, e);
+        }
+    }
+    let mut parts = Vec::new();
+    for (a, (n, e)) in &widest {
+        let span = step * (vals.len() - 1) as f64;
+        let width = span * f64::from(*n) / vals.len() as f64;
+        let mut line = format!(
+            "{a}: {n} of {} starting sigmas, about {} decades (eta = {})",
+            vals.len(),
+            fixed(2, Some(width)),
+            fixed(3, Some(f64::from_bits(*e)))
+        );
+        if a != "none" {
+            line += &format!(
+                ", worse than fixed sigma at {} of its {} points with >= 90%",
+                worse.get(a).copied().unwrap_or(0),
+                fixed_at.len()
+            );
+        }
+        parts.push(line);
+    }
+    Ok(parts.join("; "))
+}
+
+/// Per interference kind, the largest rate at which at least 90% of the runs bind, per `adapt`.
+pub fn interference_line(dir: &Path) -> Result<String> {
+    let s = Sweep::load(dir)?;
+    let Fit::Lines { panels, .. } = lines::panels(&s)? else {
+        return Err(Error::file(
+            Manifest::path(&s.dir),
+            "its grid is not one rate at a time; run the shipped spec again",
+        ));
+    };
+    let parts: Vec<String> = panels
+        .iter()
+        .map(|panel| {
+            let per: Vec<String> = panel
+                .series
+                .iter()
+                .map(|series| {
+                    let at = series.largest_at_least(BINDS).map_or("none".to_string(), |q| crate::report::num(q.x));
+                    format!("{} {at}", series.value)
+                })
+                .collect();
+            format!("{}: {}", axis_short(&panel.path), per.join(", "))
+        })
+        .collect();
+    Ok(parts.join("; "))
+}
