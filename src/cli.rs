@@ -90,9 +90,59 @@ pub enum Command {
         /// The sweep folder.
         dir: PathBuf,
     },
+    /// Adaptive success maps (a spec with [map]): plan, run and finish a map folder's rounds.
+    #[command(subcommand)]
+    Map(MapCommand),
     /// Write PNG figures and REPORT.md for a sweep folder.
     Report {
         /// The sweep folder.
+        dir: PathBuf,
+    },
+}
+
+/// `crossanchor map ...`: the steps `crossanchor sweep` takes for a map, one at a time (for a
+/// job scheduler).
+#[derive(Debug, Subcommand)]
+pub enum MapCommand {
+    /// Merge the last round if its chunks are all there, then plan the next round and print
+    /// `round N: P points, R runs`, or write the final tables and print `done: ...`.
+    /// Idempotent.
+    Plan {
+        /// The map folder.
+        dir: PathBuf,
+        /// Start the map folder from this spec (needed once, for a new folder).
+        #[arg(long)]
+        spec: Option<PathBuf>,
+        /// Override a spec value of --spec, KEY=VALUE (repeatable), as for `sweep`.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// Refuse rounds of more runs than this.
+        #[arg(long, default_value_t = crate::spec::DEFAULT_MAX_RUNS, allow_negative_numbers = true, value_parser = positive_arg::<u64>)]
+        max_runs: u64,
+    },
+    /// Run round N of a map folder, or one shard of it.
+    Run {
+        /// The map folder.
+        dir: PathBuf,
+        /// The round (as `map plan` printed it).
+        #[arg(long, allow_negative_numbers = true, value_parser = whole_arg)]
+        round: u64,
+        /// Run only shard K of N, or `auto` (Slurm's array task), as for `sweep`.
+        #[arg(long)]
+        shard: Option<ShardChoice>,
+        /// Worker threads, at most the CPUs [default: all cores].
+        #[arg(long, allow_negative_numbers = true, value_parser = positive_arg::<usize>)]
+        threads: Option<usize>,
+        /// Continue an interrupted run of the round.
+        #[arg(long)]
+        resume: bool,
+        /// No progress bar or summary line.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Write the map's final tables from its merged rounds (`plan` does it when the map is done).
+    Finish {
+        /// The map folder.
         dir: PathBuf,
     },
 }

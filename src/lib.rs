@@ -16,6 +16,7 @@ pub mod eventlog;
 pub mod fastexp;
 pub(crate) mod fsutil;
 pub mod learner;
+pub mod map;
 pub mod metrics;
 pub mod report;
 pub mod reproduce;

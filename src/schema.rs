@@ -17,6 +17,17 @@
 //! | `snapshots.parquet` | weight | `point`, `replicate`, `trial`, `i` u32, `j` u32, `w` f64 |
 //! | `bindings.parquet` | true pair | `point`, `replicate`, `i` u32, `j` u32, `binding_trial` u64? |
 //!
+//!
+//! A map folder (see `crate::map`) holds `manifest.toml` (`kind = "map"`), `rounds/NNN/` (one
+//! sweep folder per round, its `point` the round's own index) and these tables:
+//!
+//! | file | one row per | columns |
+//! |---|---|---|
+//! | `runs.parquet` | run | as a sweep's, `point` the finest-grid index and `replicate` over all rounds, then `round` u32 |
+//! | `points.parquet` | measured point | as a sweep's (interval at the map's confidence), then `round` u32 (first measured), `decided` bool |
+//! | `map.parquet` | finest-grid point | `point`, axis columns, `measured` bool, `runs` u32, `success_rate` (measured, or interpolated in its cell), `class` str (`above`/`below`/`undecided`) |
+//! | `boundary.parquet` | finest cell on the contour | `cell` u32, `<axis>_lo`, `<axis>_hi` per axis, `crossing` bool, `above_lo`, `above_hi`, `below_lo`, `below_hi` f64? |
+//!
 //! Parameter columns are Float64, except `body.nt`, `body.no`, `run.trials` and `run.early_stop` (Int64) and
 //! `body.kind`, `learner.rule`, `learner.no_occlusion`, `learner.init` (String). Every file
 //! carries key-value metadata: `crossanchor.spec_hash`, `crossanchor.engine_version`,
@@ -37,6 +48,9 @@ pub const CURVES: &str = "curves";
 pub const CURVE_SUMMARY: &str = "curve_summary";
 pub const SNAPSHOTS: &str = "snapshots";
 pub const BINDINGS: &str = "bindings";
+/// A map's tables (see `crate::map::tables`).
+pub const MAP: &str = "map";
+pub const BOUNDARY: &str = "boundary";
 
 /// The per-run tables written as chunk parts; `points` and `curve_summary` are aggregated from
 /// them at merge.
@@ -82,6 +96,24 @@ pub mod col {
     pub const J: &str = "j";
     pub const W: &str = "w";
     pub const BINDING_TRIAL: &str = "binding_trial";
+    // A map's columns.
+    pub const ROUND: &str = "round";
+    pub const DECIDED: &str = "decided";
+    pub const MEASURED: &str = "measured";
+    pub const CLASS: &str = "class";
+    pub const CELL: &str = "cell";
+    pub const CROSSING: &str = "crossing";
+    pub const LO: &str = "lo";
+    pub const HI: &str = "hi";
+    pub const ABOVE_LO: &str = "above_lo";
+    pub const ABOVE_HI: &str = "above_hi";
+    pub const BELOW_LO: &str = "below_lo";
+    pub const BELOW_HI: &str = "below_hi";
+
+    /// A boundary cell's end on an axis: `learner.sigma_lo`, `learner.eta_hi`.
+    pub fn bound(axis: &str, end: &str) -> String {
+        format!("{axis}_{end}")
+    }
 
     // Parameter columns, named by their spec path; a swept path is a column too.
     pub const BODY_KIND: &str = "body.kind";

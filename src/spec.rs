@@ -92,7 +92,8 @@ struct RawSpec {
     #[serde(default)]
     description: String,
     seed: u64,
-    replicates: u64,
+    /// Required unless a `[map]` section sets the replicates (see [`crate::map::spec`]).
+    replicates: Option<u64>,
     body: BTreeMap<String, toml::Value>,
     #[serde(default)]
     learner: RawLearner,
@@ -101,6 +102,8 @@ struct RawSpec {
     metrics: RawMetrics,
     #[serde(default)]
     grid: RawGrid,
+    /// An adaptive success map instead of the full grid (see [`crate::map`]).
+    map: Option<crate::map::spec::RawMap>,
 }
 
 #[derive(Debug, Default, Deserialize)]
@@ -277,9 +280,18 @@ pub struct Sweep {
     pub canonical: String,
     /// SHA-256 of `canonical`, hex.
     pub hash: String,
+    /// The `[map]` section of an adaptive map, whose `points` are then some of its finest grid's.
+    pub map: Option<crate::map::spec::MapSpec>,
 }
 
 impl Sweep {
+    /// The seed of `replicate` of point `point` (of `points`): `run_seed(seed, point,
+    /// replicate)`, or for a map's points, of its finest index and first replicate.
+    pub fn seed_of(&self, point: u64, replicate: u64) -> u64 {
+        let (f, first) = self.map.as_ref().map_or((point, 0), |m| m.origin(point as usize));
+        crate::run::run_seed(self.seed, f, first + replicate)
+    }
+
     pub fn runs(&self) -> u64 {
         self.points.len() as u64 * self.replicates
     }
@@ -546,7 +558,20 @@ fn validate(raw: RawSpec, canonical: String, hash: String, limits: &Limits) -> R
     if raw.name.trim().is_empty() {
         return Err(Error::config("name", "must not be empty"));
     }
-    if raw.replicates == 0 {
+    let (replicates, map) = match &raw.map {
+        None => (raw.replicates.ok_or_else(|| Error::config("replicates", "missing: set replicates = N"))?, None),
+        Some(m) => {
+            if raw.replicates.is_some() {
+                return Err(Error::config(
+                    "replicates",
+                    "a [map] spec sets map.min_replicates and map.max_replicates instead: remove replicates",
+                ));
+            }
+            let m = crate::map::spec::check(m, &map_axes(&raw.grid))?;
+            (m.replicates(), Some(m))
+        }
+    };
+    if replicates == 0 {
         return Err(Error::config("replicates", "must be >= 1"));
     }
     let body = body_section(&raw.body)?;
@@ -559,8 +584,14 @@ fn validate(raw: RawSpec, canonical: String, hash: String, limits: &Limits) -> R
         matched: raw.metrics.matched_threshold.unwrap_or(Thresholds::default().matched),
     }
     .validate()?;
-    let dims = grid_dims(&raw.grid, limits.max_runs)?;
-    let n_points = check_size(&dims, raw.replicates, limits.max_runs)?;
+    let dims = match &map {
+        None => grid_dims(&raw.grid, limits.max_runs)?,
+        Some(m) => finest_dims(&raw.grid, m.resolution, limits.max_runs)?,
+    };
+    let ids: Vec<u64> = match &map {
+        None => (0..check_size(&dims, replicates, limits.max_runs)?).collect(),
+        Some(m) => m.check_runs(limits.max_runs)?,
+    };
     let base = PointConfig {
         body,
         learner,
@@ -568,24 +599,52 @@ fn validate(raw: RawSpec, canonical: String, hash: String, limits: &Limits) -> R
         values: Vec::new(),
     };
     // Expand and validate every point (first axis slowest).
-    let points = (0..n_points).map(|idx| grid_point(&dims, &base, &run, idx, limits)).collect::<Result<Vec<_>>>()?;
+    let points = ids.iter().map(|&idx| grid_point(&dims, &base, &run, idx, limits)).collect::<Result<Vec<_>>>()?;
     let max_trials = points.iter().map(|p| p.plan.trials).max().unwrap_or(run.trials);
     if let Some(&t) = run.snapshots.iter().find(|&&t| t > max_trials) {
         return Err(Error::config("run.snapshots", format!("trial {t} is beyond run.trials = {max_trials}")));
     }
-    check_table_bytes(&points, raw.replicates, &run, limits)?;
+    check_table_bytes(&points, replicates, &run, limits)?;
     Ok(Sweep {
         name: raw.name,
         description: raw.description,
         seed: raw.seed,
-        replicates: raw.replicates,
+        replicates,
         body: base.body.kind,
         run,
         dims,
         points,
         canonical,
         hash,
+        map,
     })
+}
+
+/// What a `[map]` section needs of each grid axis: its path and, for a range, its steps.
+fn map_axes(grid: &RawGrid) -> crate::map::spec::GridShape {
+    crate::map::spec::GridShape {
+        axes: grid
+            .axes
+            .iter()
+            .map(|(p, a)| (p.clone(), if let RawAxis::Range(r) = a { Some(r.steps) } else { None }))
+            .collect(),
+        zipped: grid.zip.iter().flat_map(|g| g.keys().cloned()).collect(),
+    }
+}
+
+/// The finest grid of a map: each range axis of `[grid]` with `resolution` steps, the same
+/// ends and scale (the coarse values are among them: `resolution - 1` is a multiple of
+/// `steps - 1`, checked by [`crate::map::spec::check`]).
+fn finest_dims(grid: &RawGrid, resolution: u64, max_runs: u64) -> Result<Vec<Dim>> {
+    let mut dims = Vec::new();
+    for (path, a) in &grid.axes {
+        let RawAxis::Range(r) = a else {
+            return Err(Error::config(format!("grid.{path}"), "a map axis must be a range"));
+        };
+        let fine = RawRange { from: r.from, to: r.to, steps: resolution, scale: r.scale };
+        dims.push(Dim::Single(axis(path, &RawAxis::Range(fine), max_runs)?));
+    }
+    Ok(dims)
 }
 
 /// The `[body]` section: its kind, then its node counts and geometry parameters.

@@ -2,6 +2,7 @@
 
 pub mod body;
 pub mod learn;
+pub mod map;
 pub mod report;
 pub mod run;
 pub mod slurm;
@@ -35,6 +36,7 @@ pub fn dispatch(cli: Cli) -> Result<()> {
             crate::bench::command(quick, out.as_deref(), compare.as_deref(), peers)
         }
         Command::Reproduce { out, quiet } => crate::reproduce::reproduce(&out, !quiet).and_then(|s| emit(&s)),
+        Command::Map(c) => map::command(c),
         Command::Report { dir } => report::report_command(&dir),
     }
 }

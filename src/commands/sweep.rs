@@ -54,6 +54,9 @@ pub fn set_threads(n: Option<usize>, force: bool) -> Result<()> {
 
 pub fn sweep(a: &SweepArgs) -> Result<()> {
     let sweep = crate::spec::load_with(&a.spec, &a.set, &a.limits.limits(a.max_runs))?;
+    if sweep.map.is_some() {
+        return crate::commands::map::sweep_map(&sweep, a);
+    }
     let (shard, slurm_threads) = match a.shard {
         None => (Shard::ALL, None),
         Some(ShardChoice::Auto) => slurm_shard(|k| std::env::var(k).ok())?,

@@ -80,13 +80,65 @@ const Z95: f64 = 1.959963984540054;
 /// The Wilson 95% interval of `converged` successes in `n` runs, kept within [0, p] and [p, 1]
 /// (at p = 0 or 1 the bound equals p exactly, but the formula rounds a few ulp past it).
 pub fn wilson(converged: u32, n: u32) -> (f64, f64, f64) {
+    wilson_z(converged, n, Z95)
+}
+
+/// [`wilson`] at the normal quantile `z` (see [`z_for`]).
+pub fn wilson_z(converged: u32, n: u32, z: f64) -> (f64, f64, f64) {
     let n = n as f64;
     let p = converged as f64 / n;
-    let z2 = Z95 * Z95;
+    let z2 = z * z;
     let denom = 1.0 + z2 / n;
     let centre = (p + z2 / 2.0 / n) / denom;
-    let half = Z95 * (p * (1.0 - p) / n + z2 / 4.0 / (n * n)).sqrt() / denom;
+    let half = z * (p * (1.0 - p) / n + z2 / 4.0 / (n * n)).sqrt() / denom;
     (p, (centre - half).clamp(0.0, p), (centre + half).clamp(p, 1.0))
+}
+
+/// The z of a two-sided interval at `confidence` (in (0, 1)): the standard normal quantile at
+/// (1 + confidence) / 2. At 0.95 it is the 95% constant the sweeps use, exactly; elsewhere
+/// Acklam's rational approximation (relative error below 1.2e-9; no crate needed).
+pub fn z_for(confidence: f64) -> f64 {
+    if confidence == 0.95 {
+        return Z95;
+    }
+    acklam((1.0 + confidence) / 2.0)
+}
+
+/// Acklam's approximation of the standard normal quantile at `p` in (0, 1).
+fn acklam(p: f64) -> f64 {
+    const A: [f64; 6] = [
+        -39.69683028665376,
+        220.9460984245205,
+        -275.9285104469687,
+        138.3577518672690,
+        -30.66479806614716,
+        2.506628277459239,
+    ];
+    const B: [f64; 5] =
+        [-54.47609879822406, 161.5858368580409, -155.6989798598866, 66.80131188771972, -13.28068155288572];
+    const C: [f64; 6] = [
+        -0.007784894002430293,
+        -0.3223964580411365,
+        -2.400758277161838,
+        -2.549732539343734,
+        4.374664141464968,
+        2.938163982698783,
+    ];
+    const D: [f64; 4] = [0.007784695709041462, 0.3224671290700398, 2.445134137142996, 3.754408661907416];
+    let tail = |q: f64| {
+        (((((C[0] * q + C[1]) * q + C[2]) * q + C[3]) * q + C[4]) * q + C[5])
+            / ((((D[0] * q + D[1]) * q + D[2]) * q + D[3]) * q + 1.0)
+    };
+    if p < 0.02425 {
+        tail((-2.0 * p.ln()).sqrt())
+    } else if p > 1.0 - 0.02425 {
+        -tail((-2.0 * (1.0 - p).ln()).sqrt())
+    } else {
+        let q = p - 0.5;
+        let r = q * q;
+        (((((A[0] * r + A[1]) * r + A[2]) * r + A[3]) * r + A[4]) * r + A[5]) * q
+            / (((((B[0] * r + B[1]) * r + B[2]) * r + B[3]) * r + B[4]) * r + 1.0)
+    }
 }
 
 /// One grid point's runs, as read so far.
@@ -111,6 +163,8 @@ impl PointAcc {
 /// Builds `points.parquet` from the runs, a part at a time.
 pub struct PointsAgg {
     params: Vec<String>,
+    /// The Wilson interval's z (95% unless [`PointsAgg::with_z`]).
+    z: f64,
     current: Option<(u32, PointAcc)>,
     /// The finished points not yet written, and the parameter columns of their first runs.
     done: Vec<(u32, PointAcc)>,
@@ -128,7 +182,12 @@ const CTX: &str = "aggregating points";
 impl PointsAgg {
     /// `params`: the parameter columns (and `rule`), copied from each point's first run.
     pub fn new(params: Vec<String>) -> Self {
-        Self { params, current: None, done: Vec::new(), first_rows: None, converged: 0, diverged: 0 }
+        Self { params, z: Z95, current: None, done: Vec::new(), first_rows: None, converged: 0, diverged: 0 }
+    }
+
+    /// The same with Wilson intervals at `z` (a map's confidence, see [`z_for`]).
+    pub fn with_z(self, z: f64) -> Self {
+        Self { z, ..self }
     }
 
     /// Adds a part of the runs table (rows in point-major order, following the previous part).
@@ -210,7 +269,7 @@ impl PointsAgg {
             col::MEAN_MAPPING_ACCURACY,
             done.iter().map(|d| (d.1.mapping_n > 0).then(|| d.1.mapping_sum / d.1.mapping_n as f64)).collect(),
         ));
-        let w: Vec<(f64, f64, f64)> = done.iter().map(|d| wilson(d.1.converged, d.1.runs)).collect();
+        let w: Vec<(f64, f64, f64)> = done.iter().map(|d| wilson_z(d.1.converged, d.1.runs, self.z)).collect();
         cols.push(Column::new(col::SUCCESS_RATE.into(), w.iter().map(|x| x.0).collect::<Vec<f64>>()));
         cols.push(Column::new(col::SUCCESS_LO.into(), w.iter().map(|x| x.1).collect::<Vec<f64>>()));
         cols.push(Column::new(col::SUCCESS_HI.into(), w.iter().map(|x| x.2).collect::<Vec<f64>>()));
@@ -320,5 +379,19 @@ mod tests {
         }
         let (_, lo, hi) = wilson(5, 10);
         assert!((lo - 0.2366).abs() < 1e-4 && (hi - 0.7634).abs() < 1e-4);
+    }
+
+    /// The normal quantiles of common confidences, to 1e-8.
+    #[test]
+    fn z_of_confidence_matches_the_normal_quantile() {
+        assert_eq!(z_for(0.95), Z95);
+        for (c, z) in [
+            (0.9, 1.6448536269514722),
+            (0.99, 2.5758293035489004),
+            (0.5, 0.6744897501960817),
+            (0.999, 3.2905267314918945),
+        ] {
+            assert!((z_for(c) - z).abs() < 1e-8 * z, "{c}: {} vs {z}", z_for(c));
+        }
     }
 }

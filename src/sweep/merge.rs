@@ -436,7 +436,7 @@ impl Merger {
 
 /// The columns `points` copies from each point's first run: the parameter columns, which are
 /// every runs column between `seed` and `rule`, and `rule`.
-fn param_columns(runs: &DataFrame) -> std::result::Result<Vec<String>, String> {
+pub(crate) fn param_columns(runs: &DataFrame) -> std::result::Result<Vec<String>, String> {
     let names: Vec<String> = runs.get_column_names().iter().map(|n| n.to_string()).collect();
     let at = |c: &str| {
         names.iter().position(|n| n == c).ok_or_else(|| format!("a runs part without its {c:?} column; {RERUN_CHUNK}"))

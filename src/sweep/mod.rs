@@ -18,7 +18,7 @@ pub mod stop;
 
 use crate::body::BodySpec;
 use crate::error::{Error, Result};
-use crate::run::{CurveObserver, Job, Observer, SnapshotObserver, run_job, run_pair, run_seed};
+use crate::run::{CurveObserver, Job, Observer, SnapshotObserver, run_job, run_pair};
 use crate::sampler::{EventSource, TableSampler};
 use crate::spec::Sweep;
 use crate::tableio::short_hash;
@@ -524,7 +524,7 @@ impl Pending {
         Pending {
             point,
             replicate,
-            seed: run_seed(sweep.seed, point, replicate),
+            seed: sweep.seed_of(point, replicate),
             curve: CurveObserver::new(sweep.run.curve_every, cfg.plan.trials),
             snap: SnapshotObserver::new(snaps),
         }

@@ -1,0 +1,102 @@
+//! A map folder's manifest (`DIR/manifest.toml`): the map's effective spec and hash, its
+//! `[map]` values, whether it is done, and one `[[rounds]]` entry per planned round (its number,
+//! points, runs and status).
+
+use crate::error::{Error, Result};
+use crate::fsutil::write_atomic;
+use crate::schema::MANIFEST;
+use crate::spec::Sweep;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// What marks a manifest as a map's (`kind = "map"`).
+pub const KIND: &str = "map";
+
+/// A round planned (its folder's manifest written), or merged (its tables counted in the map).
+pub const PLANNED: &str = "planned";
+pub const MERGED: &str = "merged";
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RoundEntry {
+    pub number: u64,
+    pub points: u64,
+    pub runs: u64,
+    pub status: String,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MapManifest {
+    pub kind: String,
+    pub name: String,
+    pub description: String,
+    pub spec_hash: String,
+    pub engine_version: String,
+    pub git_commit: String,
+    pub axes: Vec<String>,
+    pub level: f64,
+    pub resolution: u64,
+    pub min_replicates: u64,
+    pub max_replicates: u64,
+    pub confidence: f64,
+    pub max_runs: u64,
+    /// No round is left to plan, and the final tables are written.
+    pub done: bool,
+    pub spec: String,
+    pub rounds: Vec<RoundEntry>,
+}
+
+impl MapManifest {
+    /// The manifest of a new map folder for `sweep` (a spec with `[map]`).
+    pub fn new(sweep: &Sweep) -> MapManifest {
+        let m = sweep.map.as_ref().expect("a map spec");
+        MapManifest {
+            kind: KIND.into(),
+            name: sweep.name.clone(),
+            description: sweep.description.clone(),
+            spec_hash: sweep.hash.clone(),
+            engine_version: crate::sweep::manifest::ENGINE_VERSION.into(),
+            git_commit: crate::sweep::manifest::git_commit().into(),
+            axes: sweep.axis_paths(),
+            level: m.level,
+            resolution: m.resolution,
+            min_replicates: m.min_replicates,
+            max_replicates: m.max_replicates,
+            confidence: m.confidence,
+            max_runs: m.max_runs,
+            done: false,
+            spec: sweep.canonical.clone(),
+            rounds: Vec::new(),
+        }
+    }
+
+    /// The map manifest of `dir`, `None` when it has none or holds a plain sweep.
+    pub fn read(dir: &Path) -> Result<Option<MapManifest>> {
+        let p = dir.join(MANIFEST);
+        let Ok(s) = std::fs::read_to_string(&p) else { return Ok(None) };
+        let is_map = toml::from_str::<toml::Table>(&s)
+            .ok()
+            .is_some_and(|t| t.get("kind").and_then(|k| k.as_str()) == Some(KIND));
+        if !is_map {
+            return Ok(None);
+        }
+        toml::from_str(&s).map(Some).map_err(|e| Error::file(&p, format!("not a map manifest: {}", e.message())))
+    }
+
+    pub fn write(&self, dir: &Path) -> Result<()> {
+        let p = dir.join(MANIFEST);
+        let s = toml::to_string(self).map_err(|e| Error::file(&p, e))?;
+        write_atomic(&p, |w| w.write_all(s.as_bytes()))
+    }
+
+    /// The map's spec, parsed again (no caps: it was checked when the map started).
+    pub fn sweep(&self, dir: &Path) -> Result<Sweep> {
+        crate::spec::parse_with(&self.spec, &dir.join(MANIFEST), &[], &crate::spec::Limits::NONE)
+    }
+
+    /// Runs spent over the rounds planned.
+    pub fn runs(&self) -> u64 {
+        self.rounds.iter().map(|r| r.runs).sum()
+    }
+}

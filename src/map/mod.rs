@@ -1,0 +1,327 @@
+//! Adaptive success maps (issue 17): a sweep with a `[map]` section runs in rounds, each an
+//! ordinary sweep folder `DIR/rounds/NNN/`, planned only from the merged tables of the rounds
+//! before it, so that runs go where the success rate is near the level.
+//!
+//! Method. A point's identity is its index on the finest grid (`resolution` points per axis,
+//! first axis slowest) and its runs' seeds are `run_seed(spec seed, finest index, replicate)`,
+//! whichever round runs them. Round 0 is the coarse grid (each axis's `steps`, nested in the
+//! finest grid) at `min_replicates`; its cells are the boxes between neighbouring coarse points.
+//! A measured point is `above` (`below`) when its Wilson interval at `confidence` lies above
+//! (below) `level`, else `undecided`. Each later round, computed by [`plan::next_round`] from
+//! the cells and counts so far, gives every undecided point below `max_replicates`
+//! `min_replicates` more runs, and splits at its integer midpoints every cell wider than one
+//! finest step whose corners are not all of one decided class (python-adaptive's local
+//! refinement with an isoline criterion); the new points get `min_replicates`. When the round
+//! would pass `max_runs`, its candidates are taken nearest-to-the-level first while they fit.
+//! The map is done when nothing is left. The cells are not stored: they are replayed from the
+//! rounds' tables (each round is checked to be what its predecessors plan), so the same spec
+//! always gives the same rounds and tables, on any threads, shards or resumes.
+//!
+//! Folder: `manifest.toml` (a [`manifest::MapManifest`]: `kind = "map"`, the spec, the `[map]`
+//! values, `[[rounds]]`), `rounds/NNN/` (sweep folders whose spec adds `[map.round]`), and once
+//! done the tables of [`tables`]: `runs`, `points`, `map`, `boundary` (no curve summary: each
+//! round folder keeps its own curves, snapshots and bindings).
+
+pub mod manifest;
+pub mod plan;
+pub mod spec;
+pub mod tables;
+
+use crate::error::{Error, Result};
+use crate::spec::Sweep;
+use crate::sweep::manifest::Manifest;
+use manifest::{MERGED, MapManifest, PLANNED, RoundEntry};
+use plan::{Count, Planned, Rule, State};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// The rounds' folder of a map folder.
+pub const ROUNDS_DIR: &str = "rounds";
+
+/// The folder of round `n`.
+pub fn round_dir(dir: &Path, n: u64) -> PathBuf {
+    dir.join(ROUNDS_DIR).join(format!("{n:03}"))
+}
+
+/// The decision rule of a map spec.
+pub fn rule(m: &spec::MapSpec) -> Rule {
+    Rule {
+        level: m.level,
+        z: crate::sweep::aggregate::z_for(m.confidence),
+        min_replicates: m.min_replicates,
+        max_replicates: m.max_replicates,
+    }
+}
+
+fn map_of(sweep: &Sweep) -> Result<&spec::MapSpec> {
+    sweep.map.as_ref().ok_or_else(|| Error::config("map", "the spec has no [map] section"))
+}
+
+/// The sweep of round `number` of the map `sweep`: its spec with `[map.round]` listing each
+/// point's finest index and first replicate.
+pub fn round_sweep(sweep: &Sweep, number: u64, points: &[(u64, u64)]) -> Result<Sweep> {
+    let ctx = |e: String| Error::file("map round spec", e);
+    let mut table: toml::Table = toml::from_str(&sweep.canonical).map_err(|e| ctx(e.to_string()))?;
+    let map = table.get_mut("map").and_then(|m| m.as_table_mut()).ok_or_else(|| ctx("no [map] table".into()))?;
+    let list = |f: &dyn Fn(&(u64, u64)) -> u64| {
+        toml::Value::Array(points.iter().map(|p| toml::Value::Integer(f(p) as i64)).collect())
+    };
+    let mut round = toml::Table::new();
+    round.insert("number".into(), toml::Value::Integer(number as i64));
+    round.insert("points".into(), list(&|p| p.0));
+    round.insert("first".into(), list(&|p| p.1));
+    map.insert("round".into(), toml::Value::Table(round));
+    let text = toml::to_string(&table).map_err(|e| ctx(e.to_string()))?;
+    crate::spec::parse_with(&text, Path::new("map round spec"), &[], &crate::spec::Limits::NONE)
+}
+
+/// The sweep of the round folder `rd`, read from its manifest.
+pub fn load_round(rd: &Path) -> Result<Sweep> {
+    let m = Manifest::read(rd)?.ok_or_else(|| {
+        Error::file(rd, "is not a planned round (no manifest.toml); run `crossanchor map plan` first")
+    })?;
+    crate::spec::parse_with(&m.spec, &Manifest::path(rd), &[], &crate::spec::Limits::NONE)
+}
+
+/// Checks `dir` for the map `sweep` and starts it if new; returns its manifest. A map with
+/// rounds that is not done needs `resume`.
+pub fn init(dir: &Path, sweep: &Sweep, resume: bool) -> Result<MapManifest> {
+    map_of(sweep)?;
+    match MapManifest::read(dir)? {
+        Some(m) if m.spec_hash == sweep.hash => {
+            if !m.done && !m.rounds.is_empty() && !resume {
+                return Err(Error::file(dir, "holds an unfinished run of this map; pass --resume to continue it"));
+            }
+            Ok(m)
+        }
+        Some(m) => Err(Error::file(
+            dir,
+            format!(
+                "holds another map ({:?}, spec hash {}); choose another --out folder",
+                m.name,
+                crate::tableio::short_hash(&m.spec_hash, 12)
+            ),
+        )),
+        None => {
+            if dir.exists() {
+                let rd = std::fs::read_dir(dir).map_err(|e| Error::file(dir, e))?;
+                if let Some(e) = rd.flatten().next() {
+                    return Err(Error::file(
+                        dir,
+                        format!(
+                            "is not empty and holds no map (it has {:?}); choose a new or empty --out folder",
+                            e.file_name()
+                        ),
+                    ));
+                }
+            }
+            std::fs::create_dir_all(dir).map_err(|e| Error::file(dir, format!("cannot create: {e}")))?;
+            let m = MapManifest::new(sweep);
+            m.write(dir)?;
+            Ok(m)
+        }
+    }
+}
+
+/// The map manifest of `dir`, or an error saying how to start one.
+pub fn open(dir: &Path) -> Result<MapManifest> {
+    MapManifest::read(dir)?.ok_or_else(|| {
+        Error::file(dir, "is not a map folder; start one with `crossanchor sweep SPEC --out DIR` (a spec with [map]) or `crossanchor map plan DIR --spec SPEC`")
+    })
+}
+
+/// What [`plan`] found or did.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Step {
+    /// Round `number` is planned and waits for its runs (`started`: some chunks are done).
+    Round { number: u64, points: u64, runs: u64, started: bool },
+    /// The map is done: its rounds and runs.
+    Done { rounds: u64, runs: u64 },
+}
+
+impl std::fmt::Display for Step {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Step::Round { number, points, runs, .. } => write!(f, "round {number}: {points} points, {runs} runs"),
+            Step::Done { rounds, runs } => write!(f, "done: {rounds} rounds, {runs} runs"),
+        }
+    }
+}
+
+/// Merges the last round if all its chunks are there, then plans the next round (writing its
+/// folder's manifest), or when nothing is left writes the final tables. Idempotent: a planned
+/// round that is not finished is returned again. Holds the map folder's lock.
+pub fn plan(dir: &Path) -> Result<Step> {
+    let mut mm = open(dir)?;
+    let _lock = crate::sweep::lock::acquire(dir, crate::sweep::lock::Scope::Folder)?;
+    let sweep = mm.sweep(dir)?;
+    let m = map_of(&sweep)?;
+    if mm.done {
+        return Ok(Step::Done { rounds: mm.rounds.len() as u64, runs: mm.runs() });
+    }
+    if let Some(last) = mm.rounds.last().filter(|r| r.status == PLANNED).cloned() {
+        let rd = round_dir(dir, last.number);
+        let rs = load_round(&rd)?;
+        if !crate::sweep::is_complete(&rd, &rs) {
+            let want = crate::sweep::manifest_for(&rs);
+            let done = crate::sweep::merge::finished_chunks(&rd).into_iter().filter(|&c| c < want.plan.chunks).count();
+            if (done as u64) < want.plan.chunks {
+                return Ok(Step::Round {
+                    number: last.number,
+                    points: last.points,
+                    runs: last.runs,
+                    started: done > 0,
+                });
+            }
+            crate::sweep::merge_locked(&rd, &crate::sweep::merge::no_hint)?;
+        }
+        mm.rounds.last_mut().expect("a last round").status = MERGED.into();
+        mm.write(dir)?;
+    }
+    let (state, _) = replay(dir, &mm, &sweep)?;
+    let next = if mm.rounds.is_empty() {
+        let grid = m.grid();
+        Some(Planned { points: grid.coarse_points().into_iter().map(|f| (f, 0)).collect(), cells: grid.coarse_cells() })
+    } else {
+        plan::next_round(&m.grid(), &rule(m), &state.cells, &state.counts, m.max_runs.saturating_sub(state.spent))
+    };
+    let Some(next) = next else {
+        tables::write_all(dir, &mm, &sweep)?;
+        mm.done = true;
+        mm.write(dir)?;
+        return Ok(Step::Done { rounds: mm.rounds.len() as u64, runs: mm.runs() });
+    };
+    let number = mm.rounds.len() as u64;
+    let rs = round_sweep(&sweep, number, &next.points)?;
+    let rd = round_dir(dir, number);
+    std::fs::create_dir_all(&rd).map_err(|e| Error::file(&rd, format!("cannot create: {e}")))?;
+    crate::sweep::manifest_for(&rs).write(&rd)?;
+    let (points, runs) = (rs.points.len() as u64, rs.runs());
+    mm.rounds.push(RoundEntry { number, points, runs, status: PLANNED.into() });
+    mm.write(dir)?;
+    Ok(Step::Round { number, points, runs, started: false })
+}
+
+/// One merged round: per finest index, its counts; and its runs table's rows mapped to finest
+/// indices and replicates (see [`tables`]).
+pub struct RoundData {
+    pub number: u64,
+    pub counts: BTreeMap<u64, Count>,
+    pub origins: Vec<(u64, u64)>,
+}
+
+/// Reads round `number`'s merged runs into counts per finest index.
+pub fn round_data(dir: &Path, number: u64) -> Result<RoundData> {
+    let rd = round_dir(dir, number);
+    let rs = load_round(&rd)?;
+    let origins: Vec<(u64, u64)> =
+        (0..rs.points.len()).map(|k| map_of(&rs).map(|m| m.origin(k))).collect::<Result<_>>()?;
+    let path = rd.join(crate::schema::table_file(crate::schema::RUNS));
+    let df = crate::tableio::read(&path)?;
+    let bad = |e: polars::prelude::PolarsError| Error::file(&path, crate::tableio::one_line(&e));
+    let point = df.column(crate::schema::col::POINT).map_err(bad)?.u32().map_err(bad)?.clone();
+    let status = df.column(crate::schema::col::STATUS).map_err(bad)?.str().map_err(bad)?.clone();
+    let mut counts: BTreeMap<u64, Count> = BTreeMap::new();
+    for (p, s) in point.iter().zip(status.iter()) {
+        let f = p
+            .and_then(|p| origins.get(p as usize))
+            .ok_or_else(|| Error::file(&path, "a run of no point of the round"))?
+            .0;
+        let c = counts.entry(f).or_default();
+        c.runs += 1;
+        c.converged += u64::from(s == Some(crate::run::Status::Converged.name()));
+    }
+    Ok(RoundData { number, counts, origins })
+}
+
+/// Replays the merged rounds of `mm`: the state after them, and each round's data. Fails when a
+/// round is not what the rounds before it plan (a changed folder or engine).
+pub fn replay(dir: &Path, mm: &MapManifest, sweep: &Sweep) -> Result<(State, Vec<RoundData>)> {
+    let m = map_of(sweep)?;
+    let (grid, rule) = (m.grid(), rule(m));
+    let mut state = State::start(&grid);
+    let mut rounds = Vec::new();
+    for e in mm.rounds.iter().filter(|r| r.status == MERGED) {
+        let data = round_data(dir, e.number)?;
+        let want: Vec<(u64, u64)> = if e.number == 0 {
+            grid.coarse_points().into_iter().map(|f| (f, 0)).collect()
+        } else {
+            let next =
+                plan::next_round(&grid, &rule, &state.cells, &state.counts, m.max_runs.saturating_sub(state.spent));
+            let next = next.unwrap_or(Planned { points: Vec::new(), cells: state.cells.clone() });
+            state.cells = next.cells;
+            next.points
+        };
+        if want != data.origins {
+            return Err(Error::file(
+                round_dir(dir, e.number),
+                "is not the round its earlier rounds plan (the folder or the engine changed); start the map in a new folder",
+            ));
+        }
+        state.add(&data.counts);
+        rounds.push(data);
+    }
+    Ok((state, rounds))
+}
+
+/// The state of a map folder's merged rounds (for the tables and the report).
+pub fn state(dir: &Path) -> Result<(MapManifest, Sweep, State, Vec<RoundData>)> {
+    let mm = open(dir)?;
+    let sweep = mm.sweep(dir)?;
+    let (st, rounds) = replay(dir, &mm, &sweep)?;
+    Ok((mm, sweep, st, rounds))
+}
+
+/// Runs (its shard of) round `number` of the map in `dir` into its folder, as a sweep; an
+/// unsharded run merges it. Fails unless the round is planned and not yet merged.
+pub fn run_round(
+    dir: &Path,
+    number: u64,
+    opts: crate::sweep::Options,
+    stop: &crate::sweep::stop::StopFlag,
+) -> Result<crate::sweep::Summary> {
+    let mm = open(dir)?;
+    match mm.rounds.iter().find(|r| r.number == number) {
+        None => {
+            return Err(Error::config(
+                "--round",
+                format!(
+                    "round {number} is not planned (the map has {} rounds); run `crossanchor map plan` first",
+                    mm.rounds.len()
+                ),
+            ));
+        }
+        Some(r) if r.status == MERGED => {
+            return Err(Error::config(
+                "--round",
+                format!("round {number} is already merged; run `crossanchor map plan`"),
+            ));
+        }
+        Some(_) => {}
+    }
+    let rd = round_dir(dir, number);
+    crate::sweep::run_sweep_until(&load_round(&rd)?, &rd, opts, stop)
+}
+
+/// Runs every round of the map in `dir` here (planning, running, merging) until it is done.
+/// `stop` stops it between chunks; it then resumes where it stopped.
+pub fn run_local(dir: &Path, progress: bool, stop: &crate::sweep::stop::StopFlag) -> Result<Step> {
+    loop {
+        match plan(dir)? {
+            done @ Step::Done { .. } => return Ok(done),
+            Step::Round { number, .. } => {
+                let opts = crate::sweep::Options { shard: crate::sweep::plan::Shard::ALL, resume: true, progress };
+                run_round(dir, number, opts, stop)?;
+            }
+        }
+    }
+}
+
+/// Writes the final tables of the merged rounds of `dir` (under its lock); whether the map is
+/// done.
+pub fn finish(dir: &Path) -> Result<bool> {
+    let mm = open(dir)?;
+    let _lock = crate::sweep::lock::acquire(dir, crate::sweep::lock::Scope::Folder)?;
+    tables::write_all(dir, &mm, &mm.sweep(dir)?)?;
+    Ok(mm.done)
+}

@@ -1,0 +1,364 @@
+//! The planner of a map's rounds, pure and deterministic: the finest grid and its cells, the
+//! class of a measured point (its Wilson interval above, below or around the level), and the
+//! next round computed from the cells and the points' counts so far.
+
+use std::collections::{BTreeMap, BTreeSet};
+
+/// The finest grid: `res` points per axis, whose coarse grid has `steps[d]` points on axis `d`.
+/// Points are indexed first axis slowest, as a sweep's grid.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Grid {
+    pub res: u64,
+    pub steps: Vec<u64>,
+}
+
+impl Grid {
+    pub fn dims(&self) -> usize {
+        self.steps.len()
+    }
+
+    /// Points of the finest grid.
+    pub fn len(&self) -> u64 {
+        self.res.pow(self.dims() as u32)
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// The finest index of coordinates `c`.
+    pub fn index(&self, c: &[u64]) -> u64 {
+        c.iter().fold(0, |acc, &x| acc * self.res + x)
+    }
+
+    /// The coordinates of finest index `f`.
+    pub fn coords(&self, mut f: u64) -> Vec<u64> {
+        let mut c = vec![0; self.dims()];
+        for d in (0..self.dims()).rev() {
+            c[d] = f % self.res;
+            f /= self.res;
+        }
+        c
+    }
+
+    /// The finest-grid spacing of the coarse grid on axis `d`.
+    fn stride(&self, d: usize) -> u64 {
+        (self.res - 1) / (self.steps[d] - 1)
+    }
+
+    /// The coarse grid's points (round 0), as finest indices in increasing order.
+    pub fn coarse_points(&self) -> Vec<u64> {
+        let boxes: Vec<Vec<u64>> =
+            (0..self.dims()).map(|d| (0..self.steps[d]).map(|k| k * self.stride(d)).collect()).collect();
+        let mut v: Vec<u64> = product(&boxes).iter().map(|c| self.index(c)).collect();
+        v.sort_unstable();
+        v
+    }
+
+    /// The coarse grid's cells (the map's cells before any refinement).
+    pub fn coarse_cells(&self) -> Vec<Cell> {
+        let lows: Vec<Vec<u64>> =
+            (0..self.dims()).map(|d| (0..self.steps[d] - 1).map(|k| k * self.stride(d)).collect()).collect();
+        let mut cells: Vec<Cell> = product(&lows)
+            .into_iter()
+            .map(|lo| {
+                let hi = lo.iter().enumerate().map(|(d, &l)| l + self.stride(d)).collect();
+                Cell { lo, hi }
+            })
+            .collect();
+        cells.sort();
+        cells
+    }
+}
+
+/// Every combination of one value per axis, first axis slowest.
+pub fn product(axes: &[Vec<u64>]) -> Vec<Vec<u64>> {
+    axes.iter().fold(vec![Vec::new()], |acc, vals| {
+        acc.iter()
+            .flat_map(|p| {
+                vals.iter().map(move |&v| {
+                    let mut q = p.clone();
+                    q.push(v);
+                    q
+                })
+            })
+            .collect()
+    })
+}
+
+/// A box of the finest grid between measured corners `lo` and `hi` (coordinates per axis).
+#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord)]
+pub struct Cell {
+    pub lo: Vec<u64>,
+    pub hi: Vec<u64>,
+}
+
+impl Cell {
+    /// The 2^d corners.
+    pub fn corners(&self) -> Vec<Vec<u64>> {
+        product(&self.lo.iter().zip(&self.hi).map(|(&l, &h)| vec![l, h]).collect::<Vec<_>>())
+    }
+
+    /// Whether any axis spans more than one finest step.
+    pub fn splittable(&self) -> bool {
+        self.lo.iter().zip(&self.hi).any(|(&l, &h)| h - l > 1)
+    }
+
+    /// Each axis's cuts after a split: `lo, mid, hi` where it spans more than one step.
+    fn cuts(&self) -> Vec<Vec<u64>> {
+        self.lo
+            .iter()
+            .zip(&self.hi)
+            .map(|(&l, &h)| if h - l > 1 { vec![l, (l + h) / 2, h] } else { vec![l, h] })
+            .collect()
+    }
+
+    /// The lattice points of the split (corners included).
+    pub fn split_points(&self) -> Vec<Vec<u64>> {
+        product(&self.cuts())
+    }
+
+    /// The sub-cells of the split.
+    pub fn children(&self) -> Vec<Cell> {
+        let cuts = self.cuts();
+        let lows: Vec<Vec<u64>> = cuts.iter().map(|c| (0..c.len() as u64 - 1).collect()).collect();
+        product(&lows)
+            .into_iter()
+            .map(|k| Cell {
+                lo: k.iter().zip(&cuts).map(|(&i, c)| c[i as usize]).collect(),
+                hi: k.iter().zip(&cuts).map(|(&i, c)| c[i as usize + 1]).collect(),
+            })
+            .collect()
+    }
+
+    /// Whether finest coordinates `c` lie in the closed box.
+    pub fn contains(&self, c: &[u64]) -> bool {
+        c.iter().zip(self.lo.iter().zip(&self.hi)).all(|(&x, (&l, &h))| l <= x && x <= h)
+    }
+}
+
+/// A point's runs and converged runs so far.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Count {
+    pub runs: u64,
+    pub converged: u64,
+}
+
+/// Where a point's success rate lies against the level.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Class {
+    Above,
+    Below,
+    Undecided,
+}
+
+impl Class {
+    pub fn name(self) -> &'static str {
+        match self {
+            Class::Above => "above",
+            Class::Below => "below",
+            Class::Undecided => "undecided",
+        }
+    }
+}
+
+/// The decision rule of a map: the level, the interval's z, and the replicates per round / cap.
+#[derive(Debug, Clone, Copy)]
+pub struct Rule {
+    pub level: f64,
+    pub z: f64,
+    pub min_replicates: u64,
+    pub max_replicates: u64,
+}
+
+impl Rule {
+    /// The rate and Wilson interval of a count.
+    pub fn interval(&self, c: Count) -> (f64, f64, f64) {
+        crate::sweep::aggregate::wilson_z(c.converged as u32, c.runs as u32, self.z)
+    }
+
+    /// Above when the interval lies above the level, below when below, else undecided.
+    pub fn class(&self, c: Count) -> Class {
+        let (_, lo, hi) = self.interval(c);
+        if lo > self.level {
+            Class::Above
+        } else if hi < self.level {
+            Class::Below
+        } else {
+            Class::Undecided
+        }
+    }
+
+    /// How far the rate is from the level (the trimming priority: nearest first).
+    fn distance(&self, c: Count) -> f64 {
+        (self.interval(c).0 - self.level).abs()
+    }
+}
+
+/// What a round runs (per point: finest index and first replicate) and the cells after it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Planned {
+    pub points: Vec<(u64, u64)>,
+    pub cells: Vec<Cell>,
+}
+
+/// One candidate of the next round.
+enum Item {
+    /// More replicates for a measured, undecided point.
+    More(u64),
+    /// A split of cell `k`.
+    Split(usize),
+}
+
+/// The next round from the current cells and counts, within `budget` runs; `None` when nothing
+/// is left to do (or nothing fits).
+///
+/// Candidates: (a) every undecided point below `max_replicates` gets `min_replicates` more runs;
+/// (b) every splittable cell whose corners are not all of one decided class is split at its
+/// midpoints, its new points measured at `min_replicates`. When they exceed the budget, they
+/// are taken nearest-to-the-level first (a split by its nearest corner; ties: replicates
+/// first, then by index), skipping those that no longer fit.
+pub fn next_round(
+    grid: &Grid,
+    rule: &Rule,
+    cells: &[Cell],
+    counts: &BTreeMap<u64, Count>,
+    budget: u64,
+) -> Option<Planned> {
+    let mut items: Vec<(f64, u8, u64, Item)> = Vec::new();
+    for (&f, &c) in counts {
+        if rule.class(c) == Class::Undecided && c.runs < rule.max_replicates {
+            items.push((rule.distance(c), 0, f, Item::More(f)));
+        }
+    }
+    for (k, cell) in cells.iter().enumerate() {
+        if !cell.splittable() {
+            continue;
+        }
+        let corners: Vec<Count> =
+            cell.corners().iter().map(|c| counts.get(&grid.index(c)).copied().unwrap_or_default()).collect();
+        let classes: BTreeSet<Class> = corners.iter().map(|&c| rule.class(c)).collect();
+        if classes.len() == 1 && !classes.contains(&Class::Undecided) {
+            continue;
+        }
+        let near = corners.iter().map(|&c| rule.distance(c)).fold(f64::INFINITY, f64::min);
+        items.push((near, 1, k as u64, Item::Split(k)));
+    }
+    items.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)).then(a.2.cmp(&b.2)));
+    take_within(grid, rule, cells, counts, items, budget)
+}
+
+/// Takes the sorted candidates that fit the budget into a round.
+fn take_within(
+    grid: &Grid,
+    rule: &Rule,
+    cells: &[Cell],
+    counts: &BTreeMap<u64, Count>,
+    items: Vec<(f64, u8, u64, Item)>,
+    budget: u64,
+) -> Option<Planned> {
+    let mut points: BTreeMap<u64, u64> = BTreeMap::new();
+    let mut split = vec![false; cells.len()];
+    let mut spent = 0u64;
+    for (_, _, _, item) in items {
+        let new: Vec<(u64, u64)> = match item {
+            Item::More(f) => vec![(f, counts[&f].runs)],
+            Item::Split(k) => cells[k]
+                .split_points()
+                .iter()
+                .map(|c| grid.index(c))
+                .filter(|f| !counts.contains_key(f) && !points.contains_key(f))
+                .map(|f| (f, 0))
+                .collect(),
+        };
+        let cost = new.len() as u64 * rule.min_replicates;
+        if spent + cost > budget {
+            continue;
+        }
+        spent += cost;
+        points.extend(new);
+        if let Item::Split(k) = item {
+            split[k] = true;
+        }
+    }
+    if points.is_empty() {
+        return None;
+    }
+    let mut next: Vec<Cell> = Vec::new();
+    for (cell, s) in cells.iter().zip(&split) {
+        if *s {
+            next.extend(cell.children());
+        } else {
+            next.push(cell.clone());
+        }
+    }
+    next.sort();
+    Some(Planned { points: points.into_iter().collect(), cells: next })
+}
+
+/// The state of a map after its rounds: the cells, the counts, the runs spent, and what each
+/// round should have run.
+#[derive(Debug, Clone)]
+pub struct State {
+    pub cells: Vec<Cell>,
+    pub counts: BTreeMap<u64, Count>,
+    pub spent: u64,
+}
+
+impl State {
+    /// The state before any round: the coarse cells, nothing measured.
+    pub fn start(grid: &Grid) -> State {
+        State { cells: grid.coarse_cells(), counts: BTreeMap::new(), spent: 0 }
+    }
+
+    /// Adds a round's counts per finest index.
+    pub fn add(&mut self, round: &BTreeMap<u64, Count>) {
+        for (&f, &c) in round {
+            let e = self.counts.entry(f).or_default();
+            e.runs += c.runs;
+            e.converged += c.converged;
+            self.spent += c.runs;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn coarse_grid_nests_and_splits_cover_the_cell() {
+        let g = Grid { res: 9, steps: vec![3, 5] };
+        assert_eq!(g.coarse_points().len(), 15);
+        assert_eq!(g.coarse_cells().len(), 8);
+        let c = &g.coarse_cells()[0];
+        assert_eq!((c.lo.clone(), c.hi.clone()), (vec![0, 0], vec![4, 2]));
+        assert_eq!(c.split_points().len(), 9);
+        let kids = c.children();
+        assert_eq!(kids.len(), 4);
+        for x in 0..=4 {
+            for y in 0..=2 {
+                assert!(kids.iter().any(|k| k.contains(&[x, y])));
+            }
+        }
+        assert_eq!(g.coords(g.index(&[7, 3])), vec![7, 3]);
+    }
+
+    #[test]
+    fn decided_agreeing_cells_are_left_and_disagreeing_ones_split() {
+        let g = Grid { res: 5, steps: vec![2, 2] };
+        let rule = Rule { level: 0.5, z: 1.96, min_replicates: 10, max_replicates: 20 };
+        let mut s = State::start(&g);
+        let mut r = BTreeMap::new();
+        for (k, f) in g.coarse_points().into_iter().enumerate() {
+            r.insert(f, Count { runs: 10, converged: if k == 0 { 0 } else { 10 } });
+        }
+        s.add(&r);
+        let p = next_round(&g, &rule, &s.cells, &s.counts, 1000).unwrap();
+        assert_eq!(p.points.len(), 5, "the four edge midpoints and the centre");
+        assert_eq!(p.cells.len(), 4);
+        assert!(next_round(&g, &rule, &s.cells, &s.counts, 40).is_none(), "no split fits in 40 runs");
+        let all = BTreeMap::from_iter(g.coarse_points().into_iter().map(|f| (f, Count { runs: 10, converged: 10 })));
+        assert!(next_round(&g, &rule, &g.coarse_cells(), &all, 1000).is_none());
+    }
+}

@@ -1,0 +1,225 @@
+//! The `[map]` section of a sweep spec: its raw TOML form, its checks (each error names
+//! `map.<key>`), and the validated [`MapSpec`] a sweep carries. A round's spec (written by the
+//! engine into `rounds/NNN/manifest.toml`) adds `[map.round]`: the finest indices of its points
+//! and the first replicate each point runs.
+
+use crate::error::{Error, Result};
+use serde::Deserialize;
+
+/// The `[map]` table as written.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawMap {
+    level: Option<f64>,
+    resolution: u64,
+    min_replicates: u64,
+    max_replicates: u64,
+    confidence: Option<f64>,
+    max_runs: Option<u64>,
+    round: Option<RawRound>,
+}
+
+/// `[map.round]`: what one round runs (written by the engine, not by hand).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawRound {
+    number: u64,
+    points: Vec<u64>,
+    first: Vec<u64>,
+}
+
+/// What the map checks need of the `[grid]` section: each single axis's path and its steps
+/// (`None` for a list axis), and the paths of zipped axes.
+#[derive(Debug, Clone)]
+pub struct GridShape {
+    pub axes: Vec<(String, Option<u64>)>,
+    pub zipped: Vec<String>,
+}
+
+/// One round of a map: its number, and per point its finest index and first replicate.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Round {
+    pub number: u64,
+    pub points: Vec<u64>,
+    pub first: Vec<u64>,
+}
+
+/// A validated `[map]` section.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MapSpec {
+    pub level: f64,
+    pub resolution: u64,
+    pub min_replicates: u64,
+    pub max_replicates: u64,
+    pub confidence: f64,
+    pub max_runs: u64,
+    /// Each axis's coarse `steps` (the grid's axes in column order).
+    pub steps: Vec<u64>,
+    /// The round this spec runs; `None` for the map itself, whose points are round 0's.
+    pub round: Option<Round>,
+    /// The finest index and first replicate of each of the sweep's points.
+    origins: Vec<(u64, u64)>,
+}
+
+impl MapSpec {
+    /// The replicates each point of the sweep runs: a round adds `min_replicates`.
+    pub fn replicates(&self) -> u64 {
+        self.min_replicates
+    }
+
+    /// The finest grid's shape.
+    pub fn grid(&self) -> super::plan::Grid {
+        super::plan::Grid { res: self.resolution, steps: self.steps.clone() }
+    }
+
+    /// The finest indices of the sweep's points: its round's, or the coarse grid's (round 0).
+    pub fn point_ids(&self) -> Vec<u64> {
+        self.origins.iter().map(|o| o.0).collect()
+    }
+
+    /// The finest index and first replicate of the sweep's point `k`.
+    pub fn origin(&self, k: usize) -> (u64, u64) {
+        self.origins[k]
+    }
+
+    /// The sweep's points, unless they exceed the budget or the `--max-runs` cap.
+    pub fn check_runs(&self, cap: u64) -> Result<Vec<u64>> {
+        let ids = self.point_ids();
+        let runs = ids.len() as u64 * self.min_replicates;
+        if self.round.is_none() && runs > self.max_runs {
+            return Err(Error::config(
+                "map.max_runs",
+                format!("{} is below the {runs} runs of round 0 (the coarse grid); raise it", self.max_runs),
+            ));
+        }
+        if runs > cap {
+            return Err(Error::config("grid", format!("{runs} runs exceed the cap of {cap}; raise --max-runs")));
+        }
+        Ok(ids)
+    }
+
+    /// The full grid at the same resolution and `max_replicates`: its runs.
+    pub fn dense_runs(&self) -> u64 {
+        self.resolution.saturating_pow(self.steps.len() as u32).saturating_mul(self.max_replicates)
+    }
+}
+
+fn unit_interval(key: &str, v: f64) -> Result<f64> {
+    if !(v > 0.0 && v < 1.0) {
+        return Err(Error::config(key, format!("must be strictly between 0 and 1 (got {v})")));
+    }
+    Ok(v)
+}
+
+/// The map's axes: 2 or 3 range axes of `[grid]`, none zipped; their coarse steps.
+fn axis_steps(grid: &GridShape) -> Result<Vec<u64>> {
+    if let Some(z) = grid.zipped.first() {
+        return Err(Error::config(format!("grid.{z}"), "a map cannot have zipped axes: make each a range axis"));
+    }
+    let n = grid.axes.len();
+    if !(2..=3).contains(&n) {
+        return Err(Error::config("map", format!("a map needs 2 or 3 grid axes, the spec has {n}")));
+    }
+    let mut steps = Vec::new();
+    for (path, s) in &grid.axes {
+        match s {
+            None => {
+                return Err(Error::config(
+                    format!("grid.{path}"),
+                    "a map axis must be a range { from, to, steps }, not a list",
+                ));
+            }
+            Some(s) if *s < 2 => return Err(Error::config(format!("grid.{path}"), "a map axis needs steps >= 2")),
+            Some(s) => steps.push(*s),
+        }
+    }
+    Ok(steps)
+}
+
+/// Fails unless the finest grid nests every axis's coarse grid.
+fn check_resolution(resolution: u64, grid: &GridShape, steps: &[u64]) -> Result<()> {
+    for ((path, _), &s) in grid.axes.iter().zip(steps) {
+        if resolution < s {
+            return Err(Error::config(
+                "map.resolution",
+                format!("{resolution} is below the {s} steps of grid.{path}; use at least {s}"),
+            ));
+        }
+        if (resolution - 1) % (s - 1) != 0 {
+            let up = (resolution - 1).div_ceil(s - 1) * (s - 1) + 1;
+            return Err(Error::config(
+                "map.resolution",
+                format!(
+                    "resolution - 1 = {} is not a multiple of steps - 1 = {} of grid.{path}, so its coarse grid does not nest; use {up}",
+                    resolution - 1,
+                    s - 1
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Validates the `[map]` section against the grid.
+pub fn check(raw: &RawMap, grid: &GridShape) -> Result<MapSpec> {
+    let level = unit_interval("map.level", raw.level.unwrap_or(0.5))?;
+    let confidence = unit_interval("map.confidence", raw.confidence.unwrap_or(0.95))?;
+    let steps = axis_steps(grid)?;
+    check_resolution(raw.resolution, grid, &steps)?;
+    if raw.min_replicates == 0 {
+        return Err(Error::config("map.min_replicates", "must be >= 1"));
+    }
+    if raw.min_replicates > raw.max_replicates {
+        return Err(Error::config(
+            "map.min_replicates",
+            format!("{} is above map.max_replicates = {}", raw.min_replicates, raw.max_replicates),
+        ));
+    }
+    if raw.max_replicates % raw.min_replicates != 0 {
+        let up = raw.max_replicates.div_ceil(raw.min_replicates) * raw.min_replicates;
+        return Err(Error::config(
+            "map.max_replicates",
+            format!(
+                "must be a multiple of map.min_replicates = {} (a round adds that many); use {up}",
+                raw.min_replicates
+            ),
+        ));
+    }
+    let mut m = MapSpec {
+        level,
+        resolution: raw.resolution,
+        min_replicates: raw.min_replicates,
+        max_replicates: raw.max_replicates,
+        confidence,
+        max_runs: 0,
+        steps,
+        round: None,
+        origins: Vec::new(),
+    };
+    m.max_runs = raw.max_runs.unwrap_or_else(|| m.dense_runs());
+    m.origins = match &raw.round {
+        Some(r) => {
+            let r = check_round(r, &m)?;
+            let o = r.points.iter().copied().zip(r.first.iter().copied()).collect();
+            m.round = Some(r);
+            o
+        }
+        None => m.grid().coarse_points().into_iter().map(|f| (f, 0)).collect(),
+    };
+    Ok(m)
+}
+
+fn check_round(r: &RawRound, m: &MapSpec) -> Result<Round> {
+    let n = m.grid().len();
+    let bad = |msg: String| Error::config("map.round", msg);
+    if r.points.len() != r.first.len() || r.points.is_empty() {
+        return Err(bad("points and first must be non-empty lists of equal length".into()));
+    }
+    if r.points.windows(2).any(|w| w[0] >= w[1]) || r.points.last().is_some_and(|&p| p >= n) {
+        return Err(bad(format!("points must be increasing finest indices below {n}")));
+    }
+    if r.first.iter().any(|&f| f % m.min_replicates != 0 || f + m.min_replicates > m.max_replicates) {
+        return Err(bad("a first replicate is not a round's start below map.max_replicates".into()));
+    }
+    Ok(Round { number: r.number, points: r.points.clone(), first: r.first.clone() })
+}
