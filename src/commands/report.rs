@@ -173,6 +173,9 @@ pub fn build_report(s: &Sweep, drawing: &Drawing) -> Result<String> {
 }
 
 pub fn report_command(dir: &Path) -> Result<()> {
+    if crate::map::manifest::MapManifest::read(dir)?.is_some() {
+        return map_report(dir);
+    }
     let s = Sweep::load(dir)?;
     let drawing = Figures::default().draw_all(&s)?;
     let md = build_report(&s, &drawing)?;
@@ -185,4 +188,50 @@ pub fn report_command(dir: &Path) -> Result<()> {
         dir.join(report::FIGURES_DIR).display()
     );
     Ok(())
+}
+
+/// `report DIR` of a map folder: REPORT.md with the runs and run-trials the map spent against
+/// the full grid at the same resolution and `max_replicates`, and its points by class; printed
+/// too. (The map figure will be added to the figures list here.)
+fn map_report(dir: &Path) -> Result<()> {
+    let spent = crate::map::spent(dir)?;
+    let mut md = format!("# Map report: {}\n\n", spent.name);
+    let pct = |a: f64, b: f64| if b > 0.0 { format!("{:.1}%", 100.0 * a / b) } else { "-".into() };
+    let _ = writeln!(md, "- rounds: **{}** ({})", spent.rounds, if spent.done { "done" } else { "not done" });
+    let _ = writeln!(
+        md,
+        "- runs: **{}** of the full grid's {} at max_replicates ({})",
+        spent.runs,
+        spent.dense_runs,
+        pct(spent.runs as f64, spent.dense_runs as f64)
+    );
+    let _ = writeln!(
+        md,
+        "- run-trials: **{}** simulated; planned {} against the full grid's {} ({}; planned = runs x run.trials, early stops simulate fewer)",
+        spent.trials,
+        spent.runs as f64 * spent.trials_per_run as f64,
+        spent.dense_runs as f64 * spent.trials_per_run as f64,
+        pct(spent.runs as f64, spent.dense_runs as f64)
+    );
+    let _ = writeln!(
+        md,
+        "- finest-grid points ({} in all): above **{}**, below **{}**, undecided **{}**; measured {}",
+        spent.above + spent.below + spent.undecided,
+        spent.above,
+        spent.below,
+        spent.undecided,
+        spent.measured
+    );
+    let _ = writeln!(
+        md,
+        "- contour cells (finest cells whose corners are not all above nor all below): **{}**",
+        spent.boundary
+    );
+    let figures: Vec<String> = Vec::new(); // the map figure's hook
+    for f in &figures {
+        let _ = writeln!(md, "\n![{f}]({}/{f})", report::FIGURES_DIR);
+    }
+    let out = dir.join("REPORT.md");
+    crate::fsutil::write_atomic(&out, |w| w.write_all(md.as_bytes()))?;
+    crate::commands::emit(&md)
 }

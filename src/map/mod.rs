@@ -152,8 +152,10 @@ impl std::fmt::Display for Step {
 /// folder's manifest), or when nothing is left writes the final tables. Idempotent: a planned
 /// round that is not finished is returned again. Holds the map folder's lock.
 pub fn plan(dir: &Path) -> Result<Step> {
-    let mut mm = open(dir)?;
+    open(dir)?;
     let _lock = crate::sweep::lock::acquire(dir, crate::sweep::lock::Scope::Folder)?;
+    let mut mm = open(dir)?;
+    crate::sweep::repair::remove_dead_temporaries(dir);
     let sweep = mm.sweep(dir)?;
     let m = map_of(&sweep)?;
     if mm.done {
@@ -320,8 +322,59 @@ pub fn run_local(dir: &Path, progress: bool, stop: &crate::sweep::stop::StopFlag
 /// Writes the final tables of the merged rounds of `dir` (under its lock); whether the map is
 /// done.
 pub fn finish(dir: &Path) -> Result<bool> {
-    let mm = open(dir)?;
+    open(dir)?;
     let _lock = crate::sweep::lock::acquire(dir, crate::sweep::lock::Scope::Folder)?;
+    let mm = open(dir)?;
     tables::write_all(dir, &mm, &mm.sweep(dir)?)?;
     Ok(mm.done)
+}
+
+/// What a map has spent and found, for `report`.
+#[derive(Debug, Clone)]
+pub struct Spent {
+    pub name: String,
+    pub rounds: u64,
+    pub done: bool,
+    pub runs: u64,
+    /// Trials simulated over the merged rounds' runs.
+    pub trials: u64,
+    /// `run.trials` of the spec (the planned trials of a run).
+    pub trials_per_run: u64,
+    /// Runs of the full grid at `max_replicates`.
+    pub dense_runs: u64,
+    pub measured: u64,
+    pub above: u64,
+    pub below: u64,
+    pub undecided: u64,
+    pub boundary: u64,
+}
+
+/// The runs and trials of the merged rounds of `dir`, and the finest points by class.
+pub fn spent(dir: &Path) -> Result<Spent> {
+    let (mm, sweep, state, rounds) = state(dir)?;
+    let m = map_of(&sweep)?;
+    let mut trials = 0;
+    for r in &rounds {
+        let path = round_dir(dir, r.number).join(crate::schema::table_file(crate::schema::RUNS));
+        let df = crate::tableio::read(&path)?;
+        let col = df.column(crate::schema::col::TRIALS).map_err(|e| Error::polars("reading trials", e))?;
+        trials += col.u64().map_err(|e| Error::polars("reading trials", e))?.iter().flatten().sum::<u64>();
+    }
+    let (grid, rule) = (m.grid(), rule(m));
+    let view = tables::MapView::new(&grid, &rule, &state);
+    let count = |c: plan::Class| view.class.iter().filter(|&&k| k == c).count() as u64;
+    Ok(Spent {
+        name: mm.name.clone(),
+        rounds: rounds.len() as u64,
+        done: mm.done,
+        runs: state.spent,
+        trials,
+        trials_per_run: sweep.run.trials,
+        dense_runs: m.dense_runs(),
+        measured: state.counts.len() as u64,
+        above: count(plan::Class::Above),
+        below: count(plan::Class::Below),
+        undecided: count(plan::Class::Undecided),
+        boundary: view.boundary_cells().len() as u64,
+    })
 }
