@@ -29,6 +29,17 @@ snapshots = [0, 250]
 "learner.eta" = [0.1, 0.2]
 "#;
 
+/// A map spec: [`SPEC`] without `replicates`, a 5 x 5 range grid and a `[map]` section (9 points
+/// an axis, 5 to 20 replicates) ending with `extra`.
+fn map_spec(extra: &str) -> String {
+    edit("replicates = 2\n", "").replace(
+        "\"learner.eta\" = [0.1, 0.2]\n",
+        &format!(
+            "\"learner.eta\" = {{ from = 0.05, to = 0.2, steps = 5 }}\n\"learner.sigma\" = {{ from = 0.3, to = 1.0, steps = 5 }}\n[map]\nresolution = 9\nmin_replicates = 5\nmax_replicates = 20\n{extra}"
+        ),
+    )
+}
+
 /// The spec with `from` replaced by `to` (which must be there).
 fn edit(from: &str, to: &str) -> String {
     assert!(SPEC.contains(from), "{from:?}");
@@ -103,6 +114,27 @@ fn cases() -> Vec<Case> {
         spec_case(edit("nt = 6", "nt = 5000"), &["body.nt"]),
         spec_case("this is [not toml".into(), &["spec.toml:"]),
         spec_case(edit("sigma = 0.5", "sigma = 0.5\n[metrics]\nwrong_threshold = -1.0"), &["metrics.wrong_threshold"]),
+        // [map] sections (a two-axis range grid with replicates removed; see `map_spec`).
+        spec_case(map_spec("level = 1.5\n"), &["map.level"]),
+        spec_case(map_spec("level = 0.0\n"), &["map.level"]),
+        spec_case(map_spec("confidence = 1.0\n"), &["map.confidence"]),
+        spec_case(map_spec("").replace("resolution = 9", "resolution = 3"), &["map.resolution", "steps"]),
+        spec_case(map_spec("").replace("resolution = 9", "resolution = 8"), &["map.resolution", "multiple", "use 9"]),
+        spec_case(map_spec("").replace("min_replicates = 5", "min_replicates = 30"), &["map.min_replicates"]),
+        spec_case(map_spec("").replace("max_replicates = 20", "max_replicates = 12"), &["map.max_replicates"]),
+        spec_case(map_spec("").replace("\"learner.sigma\" = { from = 0.3, to = 1.0, steps = 5 }\n", ""), &["map", "2 or 3"]),
+        spec_case(
+            map_spec("").replace("[map]", "\"learner.eta_t\" = { from = 1.0, to = 2.0, steps = 5 }\n\"learner.eta_o\" = { from = 1.0, to = 2.0, steps = 5 }\n[map]"),
+            &["map", "2 or 3"],
+        ),
+        spec_case(map_spec("").replace("{ from = 0.3, to = 1.0, steps = 5 }", "[0.3, 0.6, 1.0]"), &["grid.learner.sigma", "range"]),
+        spec_case(
+            map_spec("").replace("\"learner.sigma\" = { from = 0.3, to = 1.0, steps = 5 }\n", "").replace("[map]", "[[grid.zip]]\n\"learner.sigma\" = { from = 0.3, to = 1.0, steps = 5 }\n\"learner.eta_t\" = { from = 1.0, to = 2.0, steps = 5 }\n[map]"),
+            &["grid.", "zipped"],
+        ),
+        spec_case(map_spec("").replace("seed = 3", "seed = 3\nreplicates = 2"), &["replicates", "map.min_replicates"]),
+        spec_case(map_spec("max_runs = 10\n"), &["map.max_runs", "round 0"]),
+        spec_case(map_spec("colour = 1\n"), &["spec.toml:", "colour"]),
         // --set overrides.
         set_case("sweep {spec} --out {out} --set replicates=0", &["replicates"]),
         set_case("sweep {spec} --out {out} --set run.trials=-5", &["--set"]),

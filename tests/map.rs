@@ -16,6 +16,8 @@ const TIMEOUT: Duration = Duration::from_secs(120);
 /// slide1d 10x10, log-spaced sigma x eta (the axes of sweeps/success-1d.toml), `steps` coarse
 /// points per axis; with `map` a `[map]` section, else `replicates` and the grid as given.
 fn spec(steps: u64, trials: u64, tail: &str) -> String {
+    // Small chunks for the small maps, so that rounds have several chunks to share and kill.
+    let chunks = if steps <= 5 { "chunk_runs = 16" } else { "" };
     format!(
         r#"name = "map-test"
 seed = 11
@@ -33,7 +35,7 @@ eta_o = 2.0
 [run]
 trials = {trials}
 curve_every = {trials}
-chunk_runs = 16
+{chunks}
 
 [grid]
 "learner.sigma" = {{ from = 0.1, to = 3.0, steps = {steps}, scale = "log" }}

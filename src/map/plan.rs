@@ -189,6 +189,23 @@ impl Rule {
         }
     }
 
+    /// The side of the level a cell corner is on, for the split decision: its class when
+    /// decided; for an undecided point that will get more replicates, the side of its rate
+    /// (the cell waits for those replicates unless another corner disagrees); `Undecided` only
+    /// at `max_replicates`, where the point lies on the contour.
+    pub fn side(&self, c: Count) -> Class {
+        match self.class(c) {
+            Class::Undecided if c.runs < self.max_replicates => {
+                if self.interval(c).0 >= self.level {
+                    Class::Above
+                } else {
+                    Class::Below
+                }
+            }
+            k => k,
+        }
+    }
+
     /// How far the rate is from the level (the trimming priority: nearest first).
     fn distance(&self, c: Count) -> f64 {
         (self.interval(c).0 - self.level).abs()
@@ -214,8 +231,10 @@ enum Item {
 /// is left to do (or nothing fits).
 ///
 /// Candidates: (a) every undecided point below `max_replicates` gets `min_replicates` more runs;
-/// (b) every splittable cell whose corners are not all of one decided class is split at its
-/// midpoints, its new points measured at `min_replicates`. When they exceed the budget, they
+/// (b) every splittable cell whose corners are not all on one side of the level is split at its
+/// midpoints, its new points measured at `min_replicates` (see [`Rule::side`]: a corner still
+/// getting replicates counts on the side of its rate, one undecided at `max_replicates` on
+/// neither). When they exceed the budget, they
 /// are taken nearest-to-the-level first (a split by its nearest corner; ties: replicates
 /// first, then by index), skipping those that no longer fit.
 pub fn next_round(
@@ -237,8 +256,8 @@ pub fn next_round(
         }
         let corners: Vec<Count> =
             cell.corners().iter().map(|c| counts.get(&grid.index(c)).copied().unwrap_or_default()).collect();
-        let classes: BTreeSet<Class> = corners.iter().map(|&c| rule.class(c)).collect();
-        if classes.len() == 1 && !classes.contains(&Class::Undecided) {
+        let sides: BTreeSet<Class> = corners.iter().map(|&c| rule.side(c)).collect();
+        if sides.len() == 1 && !sides.contains(&Class::Undecided) {
             continue;
         }
         let near = corners.iter().map(|&c| rule.distance(c)).fold(f64::INFINITY, f64::min);
