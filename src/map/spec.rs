@@ -145,7 +145,7 @@ fn check_resolution(resolution: u64, grid: &GridShape, steps: &[u64]) -> Result<
                 format!("{resolution} is below the {s} steps of grid.{path}; use at least {s}"),
             ));
         }
-        if (resolution - 1) % (s - 1) != 0 {
+        if !(resolution - 1).is_multiple_of(s - 1) {
             let up = (resolution - 1).div_ceil(s - 1) * (s - 1) + 1;
             return Err(Error::config(
                 "map.resolution",
@@ -175,7 +175,7 @@ pub fn check(raw: &RawMap, grid: &GridShape) -> Result<MapSpec> {
             format!("{} is above map.max_replicates = {}", raw.min_replicates, raw.max_replicates),
         ));
     }
-    if raw.max_replicates % raw.min_replicates != 0 {
+    if !raw.max_replicates.is_multiple_of(raw.min_replicates) {
         let up = raw.max_replicates.div_ceil(raw.min_replicates) * raw.min_replicates;
         return Err(Error::config(
             "map.max_replicates",
@@ -218,7 +218,7 @@ fn check_round(r: &RawRound, m: &MapSpec) -> Result<Round> {
     if r.points.windows(2).any(|w| w[0] >= w[1]) || r.points.last().is_some_and(|&p| p >= n) {
         return Err(bad(format!("points must be increasing finest indices below {n}")));
     }
-    if r.first.iter().any(|&f| f % m.min_replicates != 0 || f + m.min_replicates > m.max_replicates) {
+    if r.first.iter().any(|&f| !f.is_multiple_of(m.min_replicates) || f + m.min_replicates > m.max_replicates) {
         return Err(bad("a first replicate is not a round's start below map.max_replicates".into()));
     }
     Ok(Round { number: r.number, points: r.points.clone(), first: r.first.clone() })
