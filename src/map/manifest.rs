@@ -35,15 +35,11 @@ pub struct MapManifest {
     pub engine_version: String,
     pub git_commit: String,
     pub axes: Vec<String>,
-    pub level: f64,
-    pub resolution: u64,
-    pub min_replicates: u64,
-    pub max_replicates: u64,
-    pub confidence: f64,
-    pub max_runs: u64,
     /// No round is left to plan, and the final tables are written.
     pub done: bool,
     pub spec: String,
+    /// The `[map]` values, defaults filled in.
+    pub map: crate::map::spec::Settings,
     pub rounds: Vec<RoundEntry>,
 }
 
@@ -59,14 +55,9 @@ impl MapManifest {
             engine_version: crate::sweep::manifest::ENGINE_VERSION.into(),
             git_commit: crate::sweep::manifest::git_commit().into(),
             axes: sweep.axis_paths(),
-            level: m.level,
-            resolution: m.resolution,
-            min_replicates: m.min_replicates,
-            max_replicates: m.max_replicates,
-            confidence: m.confidence,
-            max_runs: m.max_runs,
             done: false,
             spec: sweep.canonical.clone(),
+            map: m.settings.clone(),
             rounds: Vec::new(),
         }
     }

@@ -4,7 +4,7 @@
 //! and the first replicate each point runs.
 
 use crate::error::{Error, Result};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 /// The `[map]` table as written.
 #[derive(Debug, Clone, Deserialize)]
@@ -44,21 +44,36 @@ pub struct Round {
     pub first: Vec<u64>,
 }
 
-/// A validated `[map]` section.
-#[derive(Debug, Clone, PartialEq)]
-pub struct MapSpec {
+/// The values of a `[map]` section, defaults filled in (as the map's manifest records them).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Settings {
     pub level: f64,
     pub resolution: u64,
     pub min_replicates: u64,
     pub max_replicates: u64,
     pub confidence: f64,
     pub max_runs: u64,
+}
+
+/// A validated `[map]` section: its [`Settings`] (reached through `Deref`), the coarse steps,
+/// and the points the sweep runs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MapSpec {
+    pub settings: Settings,
     /// Each axis's coarse `steps` (the grid's axes in column order).
     pub steps: Vec<u64>,
     /// The round this spec runs; `None` for the map itself, whose points are round 0's.
     pub round: Option<Round>,
     /// The finest index and first replicate of each of the sweep's points.
     origins: Vec<(u64, u64)>,
+}
+
+impl std::ops::Deref for MapSpec {
+    type Target = Settings;
+    fn deref(&self) -> &Settings {
+        &self.settings
+    }
 }
 
 impl MapSpec {
@@ -186,17 +201,19 @@ pub fn check(raw: &RawMap, grid: &GridShape) -> Result<MapSpec> {
         ));
     }
     let mut m = MapSpec {
-        level,
-        resolution: raw.resolution,
-        min_replicates: raw.min_replicates,
-        max_replicates: raw.max_replicates,
-        confidence,
-        max_runs: 0,
+        settings: Settings {
+            level,
+            resolution: raw.resolution,
+            min_replicates: raw.min_replicates,
+            max_replicates: raw.max_replicates,
+            confidence,
+            max_runs: 0,
+        },
         steps,
         round: None,
         origins: Vec::new(),
     };
-    m.max_runs = raw.max_runs.unwrap_or_else(|| m.dense_runs());
+    m.settings.max_runs = raw.max_runs.unwrap_or_else(|| m.dense_runs());
     m.origins = match &raw.round {
         Some(r) => {
             let r = check_round(r, &m)?;
