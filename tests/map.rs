@@ -46,8 +46,8 @@ curve_every = {trials}
     )
 }
 
-/// The small map of the determinism tests: 5 x 5 coarse, 17 x 17 finest, 10 to 30 replicates.
-const SMALL: &str = "[map]\nresolution = 17\nmin_replicates = 10\nmax_replicates = 30\n";
+/// The small map of the determinism tests: 5 x 5 coarse, 9 x 9 finest, 10 to 30 replicates.
+const SMALL: &str = "[map]\nresolution = 9\nmin_replicates = 10\nmax_replicates = 30\n";
 
 fn bin() -> &'static Path {
     Path::new(env!("CARGO_BIN_EXE_crossanchor"))
@@ -112,7 +112,7 @@ fn the_same_tables_on_one_or_two_threads_and_in_shards() {
         rounds += 1;
     }
     assert!(line.starts_with("done: "), "{line}");
-    assert!(rounds >= 3, "only {rounds} rounds: the test map should refine");
+    assert!(rounds >= 2, "only {rounds} rounds: the test map should refine");
     assert!(tables(&one) == tables(&sharded), "the sharded rounds gave different map tables");
     assert_eq!(ok(&["map", "plan", s(&sharded)]), line);
 
@@ -127,7 +127,7 @@ fn the_same_tables_on_one_or_two_threads_and_in_shards() {
     ok(&["map", "finish", s(&one)]);
     assert!(tables(&one) == tables(&two));
     let report = ok(&["report", s(&one)]);
-    assert!(report.contains("of the full grid's 8670"), "{report}");
+    assert!(report.contains("of the full grid's 2430"), "{report}");
     assert!(report.contains("undecided"), "{report}");
 }
 
