@@ -13,7 +13,7 @@ use std::path::Path;
 mod future;
 
 /// The sweeps `reproduce` runs, in order, as shipped in `sweeps/`.
-pub const SWEEPS: [(&str, &str); 14] = [
+pub const SWEEPS: [(&str, &str); 15] = [
     ("paper-1d", include_str!("../../sweeps/paper-1d.toml")),
     ("paper-1d-12x6", include_str!("../../sweeps/paper-1d-12x6.toml")),
     ("paper-2d", include_str!("../../sweeps/paper-2d.toml")),
@@ -21,6 +21,7 @@ pub const SWEEPS: [(&str, &str); 14] = [
     ("success-2d", include_str!("../../sweeps/success-2d.toml")),
     ("rules", include_str!("../../sweeps/rules.toml")),
     ("rules-2d", include_str!("../../sweeps/rules-2d.toml")),
+    ("paper-sigma-1d", include_str!("../../sweeps/paper-sigma-1d.toml")),
     ("paper-exact-1d", include_str!("../../sweeps/paper-exact-1d.toml")),
     ("paper-exact-12x6", include_str!("../../sweeps/paper-exact-12x6.toml")),
     ("paper-exact-2d", include_str!("../../sweeps/paper-exact-2d.toml")),
@@ -208,6 +209,7 @@ fn summary(out: &Path) -> Result<String> {
     let _ = writeln!(s, "| (not in the paper) rules on slide1d | {} |", rules_summary(&d("rules"))?);
     let _ = writeln!(s, "| (not in the paper) rules on arm2d | {} |", rules_summary(&d("rules-2d"))?);
     for (name, what) in [
+        ("paper-sigma-1d", "slide1d 10x10 from the paper's sigma = 1.0 (eta = 0.2, eta_t = eta_o = 2)"),
         ("paper-exact-1d", "slide1d 10x10 at the paper's exact parameters"),
         ("paper-exact-12x6", "slide1d 12x6 at the paper's exact parameters"),
         ("paper-exact-2d", "arm2d 25x25 at the paper's exact parameters"),
