@@ -5,6 +5,12 @@
 //! array limit (`MaxArraySize`: indices must stay below it). Array task `i` runs the shards
 //! `i, i + A, i + 2A, ...` below `N`. The shard count is written into the script, so a single
 //! task resubmitted alone (`sbatch --array=7 DIR/sweep.sbatch`) still runs shard 7 of `N`.
+//!
+//! A map (a spec with `[map]`) runs as a job chain instead: `round.sbatch ROUND` is the same
+//! array over one round's shards (`crossanchor map run`), and `plan.sbatch` the merge-and-plan
+//! job that merges the round, plans the next and submits its array and itself after it
+//! (`--dependency=afterany`, so a failed round is written down, not left pending), until the
+//! map is done; see [`Job::plan_script`].
 
 use crate::error::{Error, Result};
 use std::fmt::Write as _;
@@ -20,6 +26,19 @@ pub const SUBMIT_SCRIPT: &str = "submit.sh";
 pub const SPEC_COPY: &str = "spec.toml";
 /// Slurm's output files: `%A_%a.out` for array tasks, `merge_%j.out` for the merge job.
 pub const LOGS_DIR: &str = "logs";
+/// A map's round array script; its one argument is the round number.
+pub const ROUND_SCRIPT: &str = "round.sbatch";
+/// A map's merge-and-plan job script; its optional argument is the round it follows.
+pub const PLAN_SCRIPT: &str = "plan.sbatch";
+/// Written by the last plan job of a map's chain: the `done: ...` line of `map plan`.
+pub const CHAIN_DONE: &str = "chain.done";
+/// Written by a plan job that stopped the chain: what failed and how to continue.
+pub const CHAIN_FAILED: &str = "chain.failed";
+/// One line per submission of a map's chain; the last word of the last line is the newest
+/// plan job.
+pub const CHAIN_JOBS: &str = "chain.jobs";
+/// `submit.sh`'s sbatch arguments, one a line, for every later submission of the chain.
+pub const CHAIN_ARGS: &str = "sbatch.args";
 /// Slurm's default `MaxArraySize`: array indices run from 0 to 1000.
 pub const DEFAULT_MAX_ARRAY_SIZE: u64 = 1001;
 
@@ -147,6 +166,14 @@ impl Job {
         self.dir.join(SUBMIT_SCRIPT)
     }
 
+    pub fn round_script_path(&self) -> PathBuf {
+        self.dir.join(ROUND_SCRIPT)
+    }
+
+    pub fn plan_script_path(&self) -> PathBuf {
+        self.dir.join(PLAN_SCRIPT)
+    }
+
     pub fn spec_path(&self) -> PathBuf {
         self.dir.join(SPEC_COPY)
     }
@@ -172,21 +199,37 @@ impl Job {
 
     /// The array job script.
     pub fn sweep_script(&self) -> String {
+        let resubmit = format!("sbatch --array=0 {}", self.sweep_script_path().display());
+        let intro = format!("for the sweep in {}", self.dir.display());
+        self.array_script(&self.name, &intro, &resubmit, "", &self.sweep_command())
+    }
+
+    /// `BIN map run DIR --round "$round" --resume`: one round of a map's shards.
+    fn round_command(&self) -> String {
+        format!("{} map run {} --round \"$round\" --resume", sh(&self.bin), sh(&self.dir))
+    }
+
+    /// A map's round array script: `sbatch --array=0-(A-1) DIR/round.sbatch ROUND` runs round
+    /// ROUND's shards as [`Job::sweep_script`] runs a sweep's.
+    pub fn round_script(&self) -> String {
+        let resubmit = format!("sbatch --array=0 {} ROUND", self.round_script_path().display());
+        let intro = format!("for the rounds of the map in {}", self.dir.display());
+        let prelude = "round=${1:?give the round number: sbatch --array=... round.sbatch ROUND}\n";
+        self.array_script(&format!("{}-round", self.name), &intro, &resubmit, prelude, &self.round_command())
+    }
+
+    /// An array script that runs `command` (which takes `--shard`) over this job's shards.
+    fn array_script(&self, name: &str, intro: &str, resubmit: &str, prelude: &str, command: &str) -> String {
         let (n, a) = (self.shards, self.array);
         let mut s = String::from("#!/bin/bash\n");
         let _ = writeln!(s, "{MARKER} shards={n} array={a}");
-        let _ = writeln!(s, "#SBATCH --job-name=crossanchor-{}", self.name);
+        let _ = writeln!(s, "#SBATCH --job-name=crossanchor-{name}");
         let throttle = self.max_parallel.map(|k| format!("%{k}")).unwrap_or_default();
         let _ = writeln!(s, "#SBATCH --array=0-{}{throttle}", a - 1);
         let _ = writeln!(s, "#SBATCH --output={}/{LOGS_DIR}/%A_%a.out", self.dir.display());
         self.common_lines(&mut s);
         let _ = writeln!(s, "#");
-        let _ = writeln!(
-            s,
-            "# Written by `crossanchor slurm` (crossanchor {}) for the sweep in {}.",
-            env!("CARGO_PKG_VERSION"),
-            self.dir.display()
-        );
+        let _ = writeln!(s, "# Written by `crossanchor slurm` (crossanchor {}) {intro}.", env!("CARGO_PKG_VERSION"));
         if a == n {
             let _ = writeln!(s, "# Array task K runs shard K of {n}.");
         } else {
@@ -197,26 +240,26 @@ impl Job {
             );
         }
         let _ = writeln!(s, "# A failed task can be resubmitted alone, for example task 0:");
-        let _ = writeln!(s, "#   sbatch --array=0 {}", self.sweep_script_path().display());
+        let _ = writeln!(s, "#   {resubmit}");
         let _ = writeln!(s, "# It runs only the chunks of its own shards that are still missing.");
         s.push_str("set -euo pipefail\n");
+        s.push_str(prelude);
         let _ = writeln!(s, "task=${{SLURM_ARRAY_TASK_ID:?submit this script with sbatch, it is an array job}}");
         let _ = writeln!(s, "if (( task >= {a} )); then");
-        let _ = writeln!(s, "  echo \"array task $task is outside this sweep's array (0-{})\" >&2", a - 1);
+        let _ = writeln!(s, "  echo \"array task $task is outside this array (0-{})\" >&2", a - 1);
         let _ = writeln!(s, "  exit 2");
         let _ = writeln!(s, "fi");
         if a == n {
-            // `sbatch --array=7` alone runs with SLURM_ARRAY_TASK_COUNT=1: pin the sweep's count
+            // `sbatch --array=7` alone runs with SLURM_ARRAY_TASK_COUNT=1: pin the shard count
             // so that `--shard auto` still means shard 7 of N.
             let _ = writeln!(s, "export SLURM_ARRAY_TASK_COUNT={n}");
-            let _ = writeln!(s, "exec {} --shard auto", self.sweep_command());
+            let _ = writeln!(s, "exec {command} --shard auto");
         } else {
             let _ = writeln!(s, "status=0");
             let _ = writeln!(s, "for ((k = task; k < {n}; k += {a})); do");
             let _ = writeln!(
                 s,
-                "  {} --shard \"$k/{n}\" --threads \"${{SLURM_CPUS_PER_TASK:-{}}}\" || status=$?",
-                self.sweep_command(),
+                "  {command} --shard \"$k/{n}\" --threads \"${{SLURM_CPUS_PER_TASK:-{}}}\" || status=$?",
                 self.cpus_per_task
             );
             let _ = writeln!(s, "done");
@@ -266,6 +309,34 @@ impl Job {
         s
     }
 
+    /// A map's merge-and-plan job: runs `crossanchor map plan DIR`; on `round N: ...` it
+    /// submits round N's array (`round.sbatch N`, at most one task per chunk) and itself after
+    /// it with `--dependency=afterany` and argument N; on `done: ...` it runs `map finish` and
+    /// writes [`CHAIN_DONE`]. It writes [`CHAIN_FAILED`] and stops the chain when `map plan`
+    /// fails (a round with missing chunks) or when the round it follows finished no chunk.
+    pub fn plan_script(&self) -> String {
+        let mut head = String::from("#!/bin/bash\n");
+        let _ = writeln!(head, "#SBATCH --job-name=crossanchor-{}-plan", self.name);
+        let _ = writeln!(head, "#SBATCH --output={}/{LOGS_DIR}/plan_%j.out", self.dir.display());
+        self.common_lines(&mut head);
+        let throttle = self.max_parallel.map(|k| format!("%{k}")).unwrap_or_default();
+        let fill = |t: &str| {
+            t.replace("@VERSION@", env!("CARGO_PKG_VERSION"))
+                .replace("@BIN@", &sh(&self.bin))
+                .replace("@DIR@", &sh(&self.dir))
+                .replace("@NAME@", &self.name)
+                .replace("@ARRAY@", &self.array.to_string())
+                .replace("@THROTTLE@", &throttle)
+        };
+        head + &fill(PLAN_BODY)
+    }
+
+    /// A map's `submit.sh`: submits the first plan job (which plans round 0 and goes on from
+    /// there); `--wait` waits until the chain ends. Running it again continues a stopped chain.
+    pub fn chain_submit_script(&self) -> String {
+        CHAIN_SUBMIT.replace("@DIR@", &sh(&self.dir))
+    }
+
     /// The one-line submission a user can paste.
     pub fn submit_command(&self) -> String {
         format!(
@@ -275,6 +346,118 @@ impl Job {
         )
     }
 }
+
+/// The body of [`Job::plan_script`], after its `#SBATCH` lines.
+const PLAN_BODY: &str = r#"#
+# Written by `crossanchor slurm` (crossanchor @VERSION@): the merge-and-plan job of the map in
+# @DIR@. It merges the round it follows (its argument; none for the first job), plans
+# the next round and submits that round's array (round.sbatch N) and then itself again, until
+# the map is done; then it writes the final tables and chain.done. When it cannot go on it
+# writes why to chain.failed (and `submit.sh` continues the chain once that is fixed).
+set -euo pipefail
+bin=@BIN@
+dir=@DIR@
+after=${1:-}
+args=()
+if [ -s "$dir/sbatch.args" ]; then mapfile -t args <"$dir/sbatch.args"; fi
+mark() { # FILE LINES...: writes the lines to FILE atomically, and to the log
+  local f=$1
+  shift
+  printf '%s\n' "$@" >"$dir/$f.tmp"
+  mv -f "$dir/$f.tmp" "$dir/$f"
+  printf '%s\n' "$@"
+}
+err=$(mktemp)
+trap 'rm -f "$err"' EXIT
+if ! step=$("$bin" map plan "$dir" 2>"$err"); then
+  cat "$err" >&2
+  mark chain.failed "the chain stopped: crossanchor map plan failed: $(tail -n 1 "$err")" \
+    "rerun the round's failed array tasks (sbatch --array=K $dir/round.sbatch ROUND: they run only the missing chunks), then $dir/submit.sh"
+  exit 1
+fi
+echo "$step"
+case $step in
+  done:*)
+    "$bin" map finish "$dir"
+    mark chain.done "$step"
+    exit 0
+    ;;
+  "round "*) ;;
+  *)
+    mark chain.failed "the chain stopped: unexpected output of crossanchor map plan: $step"
+    exit 1
+    ;;
+esac
+round=${step#round }
+round=${round%%:*}
+tag=$(printf 'round-%03d' "$round")
+if [ "$round" = "$after" ]; then
+  mark chain.failed "the chain stopped: round $round's array finished no chunk (see $dir/logs/${tag}_*.out)" \
+    "fix the cause, then $dir/submit.sh"
+  exit 1
+fi
+# At most one array task per chunk of the round.
+chunks=$(sed -n 's/^chunks = \([0-9][0-9]*\)$/\1/p' "$dir/rounds/${tag#round-}/manifest.toml" | head -n 1)
+tasks=@ARRAY@
+if [ -n "$chunks" ] && ((chunks >= 1 && chunks < tasks)); then tasks=$chunks; fi
+jid=$(sbatch --parsable "${args[@]}" --array="0-$((tasks - 1))@THROTTLE@" --job-name="crossanchor-@NAME@-$tag" \
+  --output="$dir/logs/${tag}_%A_%a.out" "$dir/round.sbatch" "$round")
+jid=${jid%%;*}
+pid=$(sbatch --parsable "${args[@]}" --dependency="afterany:$jid" "$dir/plan.sbatch" "$round")
+pid=${pid%%;*}
+echo "round $round: array $jid ($tasks tasks), plan $pid" >>"$dir/chain.jobs"
+echo "submitted round $round: array job $jid ($tasks tasks), then plan job $pid"
+"#;
+
+/// [`Job::chain_submit_script`].
+const CHAIN_SUBMIT: &str = r#"#!/bin/bash
+# Starts (or continues) the job chain of the map in @DIR@: the first merge-and-plan job
+# (plan.sbatch), which plans round 0, submits its array and the next plan job, and so on until
+# the map is done. Arguments go to every sbatch call of the chain, e.g. `submit.sh
+# --account=ACCOUNT`; `--wait` (kept here) waits until the chain ends, and fails if it stopped.
+# The chain's jobs are listed in chain.jobs; its end is chain.done or chain.failed.
+set -euo pipefail
+dir=@DIR@
+wait=0
+args=()
+for a in "$@"; do
+  if [ "$a" = --wait ]; then wait=1; else args+=("$a"); fi
+done
+if [ -f "$dir/chain.done" ]; then
+  echo "the map in $dir is done: $(cat "$dir/chain.done")"
+  exit 0
+fi
+rm -f "$dir/chain.failed"
+: >"$dir/sbatch.args"
+for a in "${args[@]}"; do printf '%s\n' "$a" >>"$dir/sbatch.args"; done
+pid=$(sbatch --parsable "${args[@]}" "$dir/plan.sbatch")
+pid=${pid%%;*}
+echo "start: plan $pid" >>"$dir/chain.jobs"
+echo "map chain: plan job $pid (each plan job submits a round's array and the next plan job; see $dir/chain.jobs)"
+if ((wait == 0)); then exit 0; fi
+newest() { tail -n 1 "$dir/chain.jobs" | awk '{ print $NF }'; }
+while :; do
+  if [ -f "$dir/chain.done" ]; then
+    echo "map chain done: $(cat "$dir/chain.done")"
+    exit 0
+  fi
+  if [ -f "$dir/chain.failed" ]; then
+    cat "$dir/chain.failed" >&2
+    exit 1
+  fi
+  last=$(newest)
+  state=$(squeue -h -j "$last" -o %T 2>/dev/null || true)
+  if ! grep -qE '^(PENDING|CONFIGURING|RUNNING|COMPLETING|SUSPENDED|REQUEUE|RESIZING)' <<<"$state"; then
+    # The newest plan job has ended: it must have submitted the next one or ended the chain.
+    sleep 2
+    if [ ! -f "$dir/chain.done" ] && [ ! -f "$dir/chain.failed" ] && [ "$(newest)" = "$last" ]; then
+      echo "the chain stopped: plan job $last left the queue without a successor (see $dir/logs/plan_$last.out); $dir/submit.sh continues it" >&2
+      exit 1
+    fi
+  fi
+  sleep 1
+done
+"#;
 
 /// Quotes a path for bash when it needs it.
 fn sh(p: &Path) -> String {

@@ -1,4 +1,5 @@
-//! `crossanchor slurm`: prepares a sweep folder for a Slurm job array and writes its scripts.
+//! `crossanchor slurm`: prepares a sweep folder for a Slurm job array and writes its scripts;
+//! for a map (a spec with `[map]`), a map folder and the scripts of its job chain.
 
 use crate::cli::SlurmArgs;
 use crate::error::{Error, Result};
@@ -70,6 +71,9 @@ pub fn slurm(a: &SlurmArgs) -> Result<()> {
             "the effective spec does not read back as the same sweep (a bug); please report it",
         ));
     }
+    if sweep.map.is_some() {
+        return slurm_map(&sweep, &job);
+    }
     // The folder must be new, empty, or hold this same sweep (as `crossanchor sweep --out`).
     let has_manifest = crate::sweep::holds_sweep(&dir, &want)?;
     for d in [dir.join(crate::schema::PARTS_DIR), dir.join(LOGS_DIR)] {
@@ -119,4 +123,41 @@ fn report(sweep: &Sweep, job: &Job, chunks: u64) {
         job.submit_script_path().display()
     );
     eprintln!("submit the array and the merge job after it with `{}` or:", job.submit_script_path().display());
+}
+
+/// `slurm` of a map spec: starts (or checks) the map folder and writes the chain's scripts.
+fn slurm_map(sweep: &Sweep, job: &Job) -> Result<()> {
+    // The folder must be new, empty, or hold this same map (as `crossanchor sweep --out`).
+    let mm = crate::map::init(&job.dir, sweep, true)?;
+    mkdir(&job.dir.join(LOGS_DIR))?;
+    write_file(&job.spec_path(), &sweep.canonical, 0o644)?;
+    write_file(&job.round_script_path(), &job.round_script(), 0o755)?;
+    write_file(&job.plan_script_path(), &job.plan_script(), 0o755)?;
+    write_file(&job.submit_script_path(), &job.chain_submit_script(), 0o755)?;
+    let m = sweep.map.as_ref().expect("a map spec");
+    let state = if mm.done {
+        "done".to_string()
+    } else if mm.rounds.is_empty() {
+        format!("round 0: {}", count(sweep.points.len() as u64, "point"))
+    } else {
+        format!("{} planned so far", count(mm.rounds.len() as u64, "round"))
+    };
+    eprintln!(
+        "{}: a map of {} finest points ({state}; the full grid at max_replicates is {} runs); each round runs as an array of up to {} ({} shards), {} each, then a merge-and-plan job",
+        sweep.name,
+        m.grid().len(),
+        m.dense_runs(),
+        count(job.array, "task"),
+        job.shards,
+        count(job.cpus_per_task, "CPU")
+    );
+    eprintln!(
+        "wrote {}, {} and {}",
+        job.round_script_path().display(),
+        job.plan_script_path().display(),
+        job.submit_script_path().display()
+    );
+    eprintln!("start the chain with (add --wait to wait for the map):");
+    println!("{}", job.submit_script_path().display());
+    Ok(())
 }

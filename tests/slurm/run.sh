@@ -10,7 +10,10 @@
 #      resubmits only that task (`sbatch --wait --array=2 DIR/sweep.sbatch`), merges and
 #      compares again;
 #   3. does the same with 6 shards in a 4-task array (--max-array-size 4), where array task 1
-#      runs shards 1 and 5.
+#      runs shards 1 and 5;
+#   4. runs the map sweeps/smoke-map.toml as a job chain (each round a 2-task array, then a
+#      merge-and-plan job that submits the next round; `submit.sh --wait`), and checks its
+#      tables equal those of one local `crossanchor sweep` of the same map.
 # The daemons it started are stopped by PID on exit, also on failure. It builds nothing: the
 # binary is $CROSSANCHOR_BIN, or $CARGO_TARGET_DIR/release/crossanchor (default target/).
 # If the packages cannot be installed it says so loudly and fails when $CI is set (and exits 0
@@ -242,5 +245,28 @@ compare "$T/local" "$C6"
 recover "$C6" 5 6 1
 compare "$T/local" "$C6"
 
+# --- 4. a map as a job chain ------------------------------------------------------------------
+MAP_TABLES=(runs points map boundary)
+t0=$(now)
+"$BIN" sweep sweeps/smoke-map.toml --out "$T/map-local" --quiet
+say "local map took $(since "$t0") s"
+CM=$T/cluster-map
+"$BIN" slurm sweeps/smoke-map.toml --tasks 2 --out "$CM" --time 10 >/dev/null
+for f in round.sbatch plan.sbatch submit.sh spec.toml manifest.toml; do [ -f "$CM/$f" ] || fail "$CM/$f was not written"; done
+t0=$(now)
+timeout 300 "$CM/submit.sh" --wait >&2 || fail "the map chain failed: $(cat "$CM/chain.failed" 2>/dev/null)"
+say "map chain (submit.sh --wait) took $(since "$t0") s"
+[ -f "$CM/chain.done" ] || fail "the map chain ended without $CM/chain.done"
+rounds=$(grep -c '^round ' "$CM/chain.jobs")
+want=$(grep -c '^number = ' "$T/map-local/manifest.toml")
+[ "$rounds" = "$want" ] || fail "the chain ran $rounds rounds, the local map $want"
+[ "$rounds" -ge 2 ] || fail "the smoke map should take several rounds, it took $rounds"
+ls "$CM"/logs/round-000_*_1.out >/dev/null || fail "missing round 0's array task logs in $CM/logs"
+for t in "${MAP_TABLES[@]}"; do
+  [ -f "$CM/$t.parquet" ] || fail "$CM/$t.parquet is missing"
+  cmp -s "$T/map-local/$t.parquet" "$CM/$t.parquet" || fail "$t.parquet differs between the local map and the chain"
+done
+say "map tables equal over $rounds rounds: ${MAP_TABLES[*]}"
+
 ok=1
-echo "slurm: 3 passed, 0 failed"
+echo "slurm: 4 passed, 0 failed"
