@@ -145,6 +145,14 @@ pub enum MapCommand {
         /// The map folder.
         dir: PathBuf,
     },
+    /// Compare a finished map with a dense sweep of its finest grid: the points classified
+    /// differently (where the dense interval excludes the level), and the runs and run-trials.
+    Compare {
+        /// The map folder.
+        map: PathBuf,
+        /// The dense sweep's folder (the map's axes at `resolution` steps, `max_replicates`).
+        dense: PathBuf,
+    },
 }
 
 #[derive(Debug, Args)]

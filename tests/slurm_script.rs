@@ -275,3 +275,215 @@ fn merge_lists_missing_shards_with_the_array_task() {
         "{err}"
     );
 }
+
+// --- the job chain of a map -------------------------------------------------------------------
+
+fn chmod_x(p: &Path) {
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::set_permissions(p, std::fs::Permissions::from_mode(0o755)).unwrap();
+}
+
+/// A map job in `dir` whose binary is a stand-in at `dir/bin/crossanchor`.
+fn map_job(dir: &Path, tasks: u64) -> Job {
+    let o = JobOptions { tasks, max_parallel: Some(3), ..Default::default() };
+    Job::new("smoke-map", &dir.join("bin/crossanchor"), dir, &o).unwrap()
+}
+
+/// Stand-ins for crossanchor (`map plan` prints `$PLAN_OUT` and exits `$PLAN_RC`; every call is
+/// logged), sbatch (logs its arguments, prints job ids 100, 101, ..., and writes `$MARK_TEXT` into
+/// the file `$MARK` when set, as the chain's last job would) and squeue (prints
+/// `$SQUEUE_STATE`), in `dir/bin`.
+fn stand_ins(dir: &Path) {
+    let bin = dir.join("bin");
+    std::fs::create_dir_all(&bin).unwrap();
+    let log = dir.join("calls.log");
+    let scripts = [
+        (
+            "crossanchor",
+            format!(
+                "#!/bin/bash\necho \"crossanchor $*\" >> {l}\nif [ \"$1 $2\" = \"map plan\" ]; then echo \"$PLAN_OUT\"; [ -z \"${{PLAN_ERR:-}}\" ] || echo \"$PLAN_ERR\" >&2; exit \"${{PLAN_RC:-0}}\"; fi\n",
+                l = log.display()
+            ),
+        ),
+        (
+            "sbatch",
+            format!(
+                "#!/bin/bash\necho \"sbatch $*\" >> {l}\nn=$(grep -c '^sbatch' {l})\n[ -z \"${{MARK:-}}\" ] || echo \"$MARK_TEXT\" > \"$MARK\"\necho $((99 + n))\n",
+                l = log.display()
+            ),
+        ),
+        ("squeue", "#!/bin/bash\necho \"${SQUEUE_STATE:-}\"\n".to_string()),
+    ];
+    for (name, text) in scripts {
+        std::fs::write(bin.join(name), text).unwrap();
+        chmod_x(&bin.join(name));
+    }
+}
+
+/// Runs a generated script with the stand-ins first on PATH; its success, stderr and the calls.
+fn run_chain(script: &Path, args: &[&str], env: &[(&str, &str)], dir: &Path) -> (bool, String, String) {
+    let _ = std::fs::remove_file(dir.join("calls.log"));
+    // A wait that never ends fails the test instead of hanging it.
+    let mut c = Command::new("timeout");
+    c.args(["30", "bash"]).arg(script).args(args);
+    for (k, _) in std::env::vars().filter(|(k, _)| k.starts_with("SLURM_")) {
+        c.env_remove(k);
+    }
+    let path = format!("{}:{}", dir.join("bin").display(), std::env::var("PATH").unwrap_or_default());
+    c.env("PATH", path).envs(env.iter().copied());
+    let out = c.output().unwrap();
+    let calls = std::fs::read_to_string(dir.join("calls.log")).unwrap_or_default();
+    (out.status.success(), String::from_utf8_lossy(&out.stderr).into_owned(), calls)
+}
+
+fn write_script(path: PathBuf, text: &str) -> PathBuf {
+    std::fs::write(&path, text).unwrap();
+    chmod_x(&path);
+    path
+}
+
+#[test]
+fn round_script_runs_the_rounds_shards() {
+    let tmp = tempfile::tempdir().unwrap();
+    let j = map_job(Path::new("/scratch/map"), 4);
+    let s = j.round_script();
+    assert!(s.contains("#SBATCH --array=0-3%3\n") && s.contains("export SLURM_ARRAY_TASK_COUNT=4\n"), "{s}");
+    assert!(
+        s.contains("exec /scratch/map/bin/crossanchor map run /scratch/map --round \"$round\" --resume --shard auto\n"),
+        "{s}"
+    );
+    let s = s.replace("/scratch/map/bin/crossanchor", "/opt/crossanchor");
+    let (ok, log) = run_task(
+        &s.replace("set -euo pipefail\n", "set -euo pipefail\nset -- 3\n"),
+        &[("SLURM_ARRAY_TASK_ID", "1"), ("SLURM_ARRAY_TASK_COUNT", "2")],
+        tmp.path(),
+    );
+    assert!(ok);
+    assert!(log.contains("map run /scratch/map --round 3 --resume --shard auto threads= count=4"), "{log}");
+    // Without its round argument it refuses to run.
+    let (ok, log) = run_task(&s, &[("SLURM_ARRAY_TASK_ID", "1"), ("SLURM_ARRAY_TASK_COUNT", "2")], tmp.path());
+    assert!(!ok && log.is_empty());
+    // More shards than array tasks: explicit K/N per shard, as a sweep's.
+    let o = JobOptions { tasks: 5, max_array_size: Some(2), ..Default::default() };
+    let j = Job::new("m", Path::new("/opt/crossanchor"), Path::new("/scratch/map"), &o).unwrap();
+    let s = j.round_script().replace("set -euo pipefail\n", "set -euo pipefail\nset -- 0\n");
+    let (ok, log) = run_task(&s, &[("SLURM_ARRAY_TASK_ID", "0"), ("SLURM_ARRAY_TASK_COUNT", "2")], tmp.path());
+    assert!(ok);
+    let shards: Vec<&str> =
+        log.lines().map(|l| l.split("--shard ").nth(1).unwrap().split(' ').next().unwrap()).collect();
+    assert_eq!(shards, ["0/5", "2/5", "4/5"], "{log}");
+}
+
+#[test]
+fn plan_job_submits_the_next_round_or_ends_the_chain() {
+    let tmp = tempfile::tempdir().unwrap();
+    let d = tmp.path();
+    stand_ins(d);
+    let j = map_job(d, 4);
+    let plan = write_script(j.plan_script_path(), &j.plan_script());
+    std::fs::create_dir_all(d.join("rounds/002")).unwrap();
+    std::fs::write(d.join("rounds/002/manifest.toml"), "[plan]\nruns = 20\nchunk_runs = 8\nchunks = 3\n").unwrap();
+    std::fs::write(d.join("sbatch.args"), "--account=lab\n").unwrap();
+    // After round 1: round 2 has 3 chunks, so a 3-task array, and this job again after it.
+    let (ok, err, calls) = run_chain(&plan, &["1"], &[("PLAN_OUT", "round 2: 5 points, 20 runs")], d);
+    assert!(ok, "{err}");
+    let dir = d.display();
+    let lines: Vec<&str> = calls.lines().collect();
+    assert_eq!(lines[0], format!("crossanchor map plan {dir}"));
+    assert_eq!(
+        lines[1],
+        format!(
+            "sbatch --parsable --account=lab --array=0-2%3 --job-name=crossanchor-smoke-map-round-002 --output={dir}/logs/round-002_%A_%a.out {dir}/round.sbatch 2"
+        )
+    );
+    assert_eq!(lines[2], format!("sbatch --parsable --account=lab --dependency=afterany:100 {dir}/plan.sbatch 2"));
+    let jobs = std::fs::read_to_string(d.join(slurm::CHAIN_JOBS)).unwrap();
+    assert_eq!(jobs, "round 2: array 100 (3 tasks), plan 101\n");
+    // The same round again after its array: it finished no chunk, so the chain stops.
+    let (ok, _, calls) = run_chain(&plan, &["2"], &[("PLAN_OUT", "round 2: 5 points, 20 runs")], d);
+    assert!(!ok && !calls.contains("sbatch"));
+    assert!(
+        std::fs::read_to_string(d.join(slurm::CHAIN_FAILED)).unwrap().contains("round 2's array finished no chunk")
+    );
+    // `map plan` fails (a round with missing chunks): the chain stops and says how to go on.
+    let env = [("PLAN_OUT", ""), ("PLAN_RC", "1"), ("PLAN_ERR", "error: round 2 is not finished")];
+    let (ok, _, calls) = run_chain(&plan, &["2"], &env, d);
+    assert!(!ok && !calls.contains("sbatch"));
+    let failed = std::fs::read_to_string(d.join(slurm::CHAIN_FAILED)).unwrap();
+    assert!(failed.contains("error: round 2 is not finished") && failed.contains("submit.sh"), "{failed}");
+    // Done: the final tables, and the marker the waiting submit.sh looks for.
+    let (ok, err, calls) = run_chain(&plan, &["3"], &[("PLAN_OUT", "done: 4 rounds, 144 runs")], d);
+    assert!(ok, "{err}");
+    assert!(calls.contains(&format!("crossanchor map finish {dir}")) && !calls.contains("sbatch"), "{calls}");
+    assert_eq!(std::fs::read_to_string(d.join(slurm::CHAIN_DONE)).unwrap(), "done: 4 rounds, 144 runs\n");
+}
+
+#[test]
+fn submit_starts_the_chain_and_waits_for_its_end() {
+    let tmp = tempfile::tempdir().unwrap();
+    let d = tmp.path();
+    stand_ins(d);
+    let j = map_job(d, 2);
+    let submit = write_script(j.submit_script_path(), &j.chain_submit_script());
+    let dir = d.display();
+    // Without --wait: the first plan job, with the arguments kept for the chain's later jobs.
+    let (ok, err, calls) = run_chain(&submit, &["--account=lab"], &[], d);
+    assert!(ok, "{err}");
+    assert_eq!(calls, format!("sbatch --parsable --account=lab {dir}/plan.sbatch\n"));
+    assert_eq!(std::fs::read_to_string(d.join(slurm::CHAIN_ARGS)).unwrap(), "--account=lab\n");
+    // --wait: the chain's failure marker ends the wait with an error...
+    let failed = d.join(slurm::CHAIN_FAILED);
+    let env =
+        [("SQUEUE_STATE", "RUNNING"), ("MARK", failed.to_str().unwrap()), ("MARK_TEXT", "the chain stopped: test")];
+    let (ok, err, _) = run_chain(&submit, &["--wait"], &env, d);
+    assert!(!ok && err.contains("the chain stopped: test"), "{err}");
+    // ... and the next submit clears it; its done marker ends the wait with success.
+    let done = d.join(slurm::CHAIN_DONE);
+    let env = [("SQUEUE_STATE", "RUNNING"), ("MARK", done.to_str().unwrap()), ("MARK_TEXT", "done: 2 rounds, 40 runs")];
+    let (ok, err, _) = run_chain(&submit, &["--wait"], &env, d);
+    assert!(ok && !failed.exists(), "{err}");
+    std::fs::remove_file(&done).unwrap();
+    // The newest plan job ended without a successor nor a marker: the wait ends with an error.
+    let (ok, err, _) = run_chain(&submit, &["--wait"], &[("SQUEUE_STATE", "")], d);
+    assert!(!ok && err.contains("left the queue without a successor"), "{err}");
+    assert_eq!(std::fs::read_to_string(d.join(slurm::CHAIN_ARGS)).unwrap(), "", "--wait is not passed on");
+    // A done map: nothing is submitted.
+    std::fs::write(d.join(slurm::CHAIN_DONE), "done: 2 rounds, 40 runs\n").unwrap();
+    let (ok, _, calls) = run_chain(&submit, &["--wait"], &[], d);
+    assert!(ok && calls.is_empty());
+}
+
+#[test]
+fn slurm_command_prepares_a_map_folder() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("map");
+    let o = out.to_str().unwrap();
+    let spec = Path::new(env!("CARGO_MANIFEST_DIR")).join("sweeps/smoke-map.toml");
+    let spec = spec.to_str().unwrap();
+    let r = crossanchor(&["slurm", spec, "--tasks", "2", "--out", o, "--time", "10"]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    assert_eq!(String::from_utf8(r.stdout).unwrap().trim(), format!("{o}/submit.sh"));
+    for f in ["round.sbatch", "plan.sbatch", "submit.sh", "spec.toml", "manifest.toml"] {
+        assert!(out.join(f).exists(), "{f}");
+    }
+    assert!(!out.join("sweep.sbatch").exists() && out.join("logs").is_dir());
+    let manifest = std::fs::read_to_string(out.join("manifest.toml")).unwrap();
+    assert!(manifest.contains("kind = \"map\""), "{manifest}");
+    let plan = std::fs::read_to_string(out.join("plan.sbatch")).unwrap();
+    assert!(plan.contains("#SBATCH --time=10\n") && plan.contains(" map plan \"$dir\""), "{plan}");
+    // Again for the same map is fine; a plain sweep's folder is refused.
+    assert!(crossanchor(&["slurm", spec, "--tasks", "3", "--out", o]).status.success());
+    let sweep = tmp.path().join("sweep");
+    let smoke = self::spec();
+    assert!(
+        crossanchor(&["slurm", smoke.to_str().unwrap(), "--tasks", "2", "--out", sweep.to_str().unwrap()])
+            .status
+            .success()
+    );
+    let r = crossanchor(&["slurm", spec, "--tasks", "2", "--out", sweep.to_str().unwrap()]);
+    assert!(
+        !r.status.success() && String::from_utf8_lossy(&r.stderr).contains("holds no map"),
+        "{}",
+        String::from_utf8_lossy(&r.stderr)
+    );
+}

@@ -74,6 +74,9 @@ pub fn command(c: MapCommand) -> Result<()> {
             }
             Ok(())
         }
+        MapCommand::Compare { map, dense } => {
+            crate::commands::emit(&map::compare::render(&map::compare::compare(&map, &dense)?))
+        }
         MapCommand::Finish { dir } => {
             let done = map::finish(&dir)?;
             let note = if done { "" } else { " (the map is not done: the tables hold its merged rounds so far)" };

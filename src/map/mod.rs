@@ -22,6 +22,7 @@
 //! done the tables of [`tables`]: `runs`, `points`, `map`, `boundary` (no curve summary: each
 //! round folder keeps its own curves, snapshots and bindings).
 
+pub mod compare;
 pub mod manifest;
 pub mod plan;
 pub mod spec;

@@ -3,6 +3,7 @@
 //! the folder's tables hold the data it needs. Text uses the embedded DejaVu Sans, so no system
 //! font library is needed.
 
+pub mod adaptive_map;
 pub mod bindings;
 pub mod curves;
 pub mod format;

@@ -1,0 +1,144 @@
+//! `crossanchor map compare MAPDIR DENSEDIR`: a finished map's classes against a dense sweep of
+//! the same finest grid (every point at `max_replicates`), on the points where the dense
+//! interval excludes the level, and the runs and run-trials each spent.
+
+use crate::error::{Error, Result};
+use crate::map::plan::{Class, Count, Rule};
+use crate::report::Table;
+use crate::schema::{self, col};
+use std::collections::HashMap;
+use std::path::Path;
+
+/// What [`compare`] found.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Comparison {
+    pub level: f64,
+    pub confidence: f64,
+    /// Points of the finest grid (each must be in the dense sweep).
+    pub points: u64,
+    /// Points where the dense interval contains the level (left out).
+    pub left_out: u64,
+    /// Points where the map's class differs from the dense one (an undecided map point counts).
+    pub differ: u64,
+    /// Of [`Comparison::differ`], the map's undecided points.
+    pub undecided: u64,
+    /// Points whose map rate (measured or interpolated) is on the other side of the level.
+    pub differ_by_rate: u64,
+    pub map_runs: u64,
+    pub map_trials: u64,
+    pub dense_runs: u64,
+    pub dense_trials: u64,
+}
+
+impl Comparison {
+    /// Points compared: the grid's less those left out.
+    pub fn compared(&self) -> u64 {
+        self.points - self.left_out
+    }
+}
+
+/// The axis values of a row as a key (bit patterns: both tables hold the values the spec's
+/// ranges give, computed the same way).
+fn keys(t: &Table, axes: &[String]) -> Result<Vec<Vec<u64>>> {
+    let cols: Vec<Vec<Option<f64>>> = axes.iter().map(|a| t.f64s(a)).collect::<Result<_>>()?;
+    Ok((0..t.height()).map(|r| cols.iter().map(|c| c[r].unwrap_or(f64::NAN).to_bits()).collect()).collect())
+}
+
+/// Runs and trials of a folder's `runs` table.
+fn spent(dir: &Path) -> Result<(u64, u64)> {
+    let runs = Table::read(dir, schema::RUNS)?;
+    let trials: u64 = runs.u64s(col::TRIALS)?.into_iter().flatten().sum();
+    Ok((runs.height() as u64, trials))
+}
+
+/// Compares the finished map in `map_dir` with the dense sweep in `dense_dir`; the dense
+/// classes use the map's level and confidence.
+pub fn compare(map_dir: &Path, dense_dir: &Path) -> Result<Comparison> {
+    let mm = super::open(map_dir)?;
+    if !mm.done {
+        return Err(Error::file(
+            map_dir,
+            "the map is not done; finish it (`crossanchor sweep SPEC --out DIR --resume`)",
+        ));
+    }
+    let rule = Rule {
+        level: mm.level,
+        z: crate::sweep::aggregate::z_for(mm.confidence),
+        min_replicates: mm.min_replicates,
+        max_replicates: mm.max_replicates,
+    };
+    let map = Table::read(map_dir, schema::MAP)?;
+    let dense = Table::read(dense_dir, schema::POINTS)?;
+    let dense_class: HashMap<Vec<u64>, Class> = {
+        let (runs, conv) = (dense.u64s(col::RUNS)?, dense.u64s(col::CONVERGED)?);
+        let count = |r: usize| Count { runs: runs[r].unwrap_or(0), converged: conv[r].unwrap_or(0) };
+        keys(&dense, &mm.axes)?.into_iter().enumerate().map(|(r, k)| (k, rule.class(count(r)))).collect()
+    };
+    let (class, rate) = (map.strs(col::CLASS)?, map.f64s(col::SUCCESS_RATE)?);
+    let mut c = Comparison {
+        level: mm.level,
+        confidence: mm.confidence,
+        points: map.height() as u64,
+        left_out: 0,
+        differ: 0,
+        undecided: 0,
+        differ_by_rate: 0,
+        map_runs: 0,
+        map_trials: 0,
+        dense_runs: 0,
+        dense_trials: 0,
+    };
+    for (r, k) in keys(&map, &mm.axes)?.into_iter().enumerate() {
+        let want = *dense_class.get(&k).ok_or_else(|| {
+            Error::file(
+                dense_dir,
+                format!("has no point at the map's row {r}: run the dense sweep of the map's finest grid (its axes at resolution steps)"),
+            )
+        })?;
+        if want == Class::Undecided {
+            c.left_out += 1;
+            continue;
+        }
+        if class[r] != want.name() {
+            c.differ += 1;
+            c.undecided += u64::from(class[r] == Class::Undecided.name());
+        }
+        let side = if rate[r].unwrap_or(f64::NAN) >= mm.level { Class::Above } else { Class::Below };
+        c.differ_by_rate += u64::from(side != want);
+    }
+    (c.map_runs, c.map_trials) = spent(map_dir)?;
+    (c.dense_runs, c.dense_trials) = spent(dense_dir)?;
+    Ok(c)
+}
+
+fn pct(a: u64, b: u64) -> String {
+    if b == 0 { "-".into() } else { format!("{:.2}%", 100.0 * a as f64 / b as f64) }
+}
+
+/// The comparison as the lines `map compare` prints.
+pub fn render(c: &Comparison) -> String {
+    format!(
+        "points: {} of the finest grid; left out {} where the dense interval ({}%) contains the level {}\n\
+         classified differently: {} of {} ({}), of them {} undecided by the map\n\
+         by the map's rate (measured or interpolated) against the level: {} of {} ({})\n\
+         runs: map {} / dense {} ({})\n\
+         run-trials: map {} / dense {} ({})\n",
+        c.points,
+        c.left_out,
+        100.0 * c.confidence,
+        c.level,
+        c.differ,
+        c.compared(),
+        pct(c.differ, c.compared()),
+        c.undecided,
+        c.differ_by_rate,
+        c.compared(),
+        pct(c.differ_by_rate, c.compared()),
+        c.map_runs,
+        c.dense_runs,
+        pct(c.map_runs, c.dense_runs),
+        c.map_trials,
+        c.dense_trials,
+        pct(c.map_trials, c.dense_trials),
+    )
+}

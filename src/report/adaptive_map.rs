@@ -1,0 +1,250 @@
+//! `adaptive_map.png`, the figure of a map folder (a spec with `[map]`): the finest grid, each
+//! cell coloured by the estimated success rate of `map.parquet` (a measured point's own rate,
+//! else the multilinear interpolation of its leaf cell's corners), the measured points marked
+//! by the round that first measured them, and the contour: the finest cells of
+//! `boundary.parquet` outlined. A 3-axis map is drawn as slices of its last axis.
+
+use super::*;
+use crate::map::manifest::MapManifest;
+use crate::map::plan::Grid;
+
+/// The figure's file, inside the map folder's `figures/`.
+pub const FILE: &str = "adaptive_map.png";
+
+/// Slices of a 3-axis map drawn at most.
+const MAX_SLICES: usize = 6;
+
+/// What the figure draws, read from a map folder's tables.
+struct MapData {
+    grid: Grid,
+    axes: Vec<String>,
+    /// Each axis's finest values.
+    values: Vec<Vec<f64>>,
+    /// Per finest point: the estimated rate.
+    rate: Vec<f64>,
+    /// Per measured point: its finest coordinates and first round.
+    measured: Vec<(Vec<u64>, u64)>,
+    /// Low corners (finest coordinates) of the contour's cells.
+    boundary: Vec<Vec<u64>>,
+    level: f64,
+    rounds: u64,
+}
+
+impl MapData {
+    fn read(dir: &Path, mm: &MapManifest) -> Result<MapData> {
+        let grid = Grid { res: mm.resolution, steps: vec![2; mm.axes.len()] };
+        let map = Table::read(dir, schema::MAP)?;
+        let ids = map.u64s(col::POINT)?;
+        let mut values = vec![vec![f64::NAN; mm.resolution as usize]; mm.axes.len()];
+        let mut rate = vec![f64::NAN; grid.len() as usize];
+        let cols: Vec<Vec<Option<f64>>> = mm.axes.iter().map(|a| map.f64s(a)).collect::<Result<_>>()?;
+        for (r, (id, v)) in ids.iter().zip(map.f64s(col::SUCCESS_RATE)?).enumerate() {
+            let Some(f) = id.filter(|&f| f < grid.len()) else { continue };
+            rate[f as usize] = v.unwrap_or(f64::NAN);
+            for (d, c) in grid.coords(f).into_iter().enumerate() {
+                values[d][c as usize] = cols[d][r].unwrap_or(f64::NAN);
+            }
+        }
+        let points = Table::read(dir, schema::POINTS)?;
+        let measured: Vec<(Vec<u64>, u64)> = points
+            .u64s(col::POINT)?
+            .into_iter()
+            .zip(points.u64s(col::ROUND)?)
+            .filter_map(|(p, r)| Some((grid.coords(p.filter(|&p| p < grid.len())?), r.unwrap_or(0))))
+            .collect();
+        let boundary = Self::boundary(dir, mm, &values)?;
+        let rounds = mm.rounds.len() as u64;
+        Ok(MapData { grid, axes: mm.axes.clone(), values, rate, measured, boundary, level: mm.level, rounds })
+    }
+
+    /// The low corners of `boundary.parquet`'s cells, found by their low values on each axis.
+    fn boundary(dir: &Path, mm: &MapManifest, values: &[Vec<f64>]) -> Result<Vec<Vec<u64>>> {
+        let t = Table::read(dir, schema::BOUNDARY)?;
+        let lows: Vec<Vec<Option<f64>>> =
+            mm.axes.iter().map(|a| t.f64s(&col::bound(a, col::LO))).collect::<Result<_>>()?;
+        let index = |d: usize, v: Option<f64>| {
+            let v = v?;
+            values[d].iter().position(|&x| x.to_bits() == v.to_bits()).map(|k| k as u64)
+        };
+        Ok((0..t.height()).filter_map(|r| (0..mm.axes.len()).map(|d| index(d, lows[d][r])).collect()).collect())
+    }
+}
+
+/// The plot axes: x, y, and for a 3-axis map the sliced axis (σ-like axes on x first).
+fn layout(axes: &[String]) -> (usize, usize, Option<usize>) {
+    let sigma = axes.iter().position(|a| a.starts_with("learner.sigma"));
+    match axes.len() {
+        2 => match sigma {
+            Some(1) => (1, 0, None),
+            _ => (0, 1, None),
+        },
+        _ => {
+            let x = sigma.unwrap_or(0);
+            let y = (0..axes.len()).find(|&d| d != x && axes[d].starts_with("learner.sigma")).unwrap_or(if x == 0 {
+                1
+            } else {
+                0
+            });
+            let z = (0..axes.len()).find(|&d| d != x && d != y).unwrap_or(2);
+            (x, y, Some(z))
+        }
+    }
+}
+
+/// The finest indices of the slices drawn of axis `z`: up to [`MAX_SLICES`], evenly spread.
+fn slices(res: u64, z: Option<usize>) -> Vec<Option<u64>> {
+    match z {
+        None => vec![None],
+        Some(_) => {
+            let n = (MAX_SLICES as u64).min(res);
+            (0..n).map(|k| Some(k * (res - 1) / (n - 1).max(1))).collect()
+        }
+    }
+}
+
+/// Draws the figure of the map folder `dir` into `path`; the notes for the report.
+pub fn draw(dir: &Path, path: &Path) -> Result<Drawn> {
+    let Some(mm) = MapManifest::read(dir)? else {
+        return Ok(Drawn::Skipped("not a map folder".into()));
+    };
+    if !dir.join(schema::table_file(schema::MAP)).exists() {
+        return Ok(Drawn::Skipped("the map has no tables yet (`crossanchor map finish DIR`)".into()));
+    }
+    register_font();
+    let data = MapData::read(dir, &mm)?;
+    let (x, y, z) = layout(&data.axes);
+    let cuts = slices(data.grid.res, z);
+    let cols = cuts.len().min(3);
+    let rows = cuts.len().div_ceil(cols);
+    let (pw, ph) = if z.is_some() { (620, 600) } else { (1100, 1000) };
+    let root = canvas(path, (pw * cols as u32 + 170, ph * rows as u32 + 140))?;
+    let title = format!(
+        "Adaptive success map — {} ({} rounds, {} points measured of {})",
+        mm.name,
+        data.rounds,
+        data.measured.len(),
+        data.grid.len()
+    );
+    let area = root.titled(&title, font(TITLE_PX)).map_err(de(path))?;
+    let (w, h) = area.dim_in_pixel();
+    let (main, strip) = area.split_vertically(h - 60);
+    let (panels, bar) = main.split_horizontally(w - 170);
+    for (k, panel) in panels.split_evenly((rows, cols)).iter().enumerate().take(cuts.len()) {
+        draw_panel(panel, &data, (x, y, z, cuts[k]), path)?;
+    }
+    colour_bar(&bar, 0.0, 1.0, "estimated success rate", path)?;
+    legend(&strip, &data, path)?;
+    root.present().map_err(de(path))?;
+    Ok(Drawn::Figure(vec![format!(
+        "Cells: the estimated success rate on the {}-point finest grid (measured points' own rates, the others interpolated from their cell's corners); markers: the points measured, by the round that first measured them; white outlines: the finest cells the {}% contour crosses (boundary.parquet).",
+        data.grid.len(),
+        100.0 * data.level
+    )]))
+}
+
+/// Whether finest coordinates `c` lie in the slice `at` of axis `z`.
+fn in_slice(c: &[u64], z: Option<usize>, at: Option<u64>) -> bool {
+    match (z, at) {
+        (Some(z), Some(at)) => c[z] == at,
+        _ => true,
+    }
+}
+
+/// One panel: the cells, the contour cells and the measured points of one slice.
+fn draw_panel(
+    area: &Area<'_>,
+    data: &MapData,
+    view: (usize, usize, Option<usize>, Option<u64>),
+    path: &Path,
+) -> Result<()> {
+    let (x, y, z, at) = view;
+    let n = data.grid.res as f64;
+    let caption = match (z, at) {
+        (Some(z), Some(at)) => format!("{} = {}", data.axes[z], num(data.values[z][at as usize])),
+        _ => String::new(),
+    };
+    let small = z.is_some();
+    let mut chart = ChartBuilder::on(area)
+        .caption(caption, font(LABEL_PX))
+        .margin(10)
+        .x_label_area_size(if small { 50 } else { 70 })
+        .y_label_area_size(if small { 70 } else { 100 })
+        .build_cartesian_2d(-0.5f64..n - 0.5, -0.5f64..n - 0.5)
+        .map_err(de(path))?;
+    let tick = |d: usize, v: f64| {
+        let r = v.round();
+        let every = (data.grid.res as usize - 1).div_ceil(if small { 4 } else { 8 }).max(1);
+        let ok = (v - r).abs() < 1e-6 && r >= 0.0 && r < n && (r as usize).is_multiple_of(every);
+        if ok { num(data.values[d][r as usize]) } else { String::new() }
+    };
+    chart
+        .configure_mesh()
+        .disable_mesh()
+        .x_labels(data.grid.res as usize + 1)
+        .y_labels(data.grid.res as usize + 1)
+        .x_label_formatter(&|v| tick(x, *v))
+        .y_label_formatter(&|v| tick(y, *v))
+        .x_desc(data.axes[x].as_str())
+        .y_desc(data.axes[y].as_str())
+        .x_label_style(font(TICK_PX))
+        .y_label_style(font(TICK_PX))
+        .axis_desc_style(font(LABEL_PX))
+        .draw()
+        .map_err(de(path))?;
+    let grey = RGBColor(200, 200, 200);
+    let cells = (0..data.grid.len()).filter_map(|f| {
+        let c = data.grid.coords(f);
+        in_slice(&c, z, at).then(|| {
+            let (cx, cy) = (c[x] as f64, c[y] as f64);
+            let r = data.rate[f as usize];
+            let colour = if r.is_finite() { viridis(r) } else { grey };
+            Rectangle::new([(cx - 0.5, cy - 0.5), (cx + 0.5, cy + 0.5)], colour.filled())
+        })
+    });
+    chart.draw_series(cells).map_err(de(path))?;
+    let outline = data.boundary.iter().filter(|lo| in_slice(lo, z, at)).map(|lo| {
+        let (cx, cy) = (lo[x] as f64, lo[y] as f64);
+        Rectangle::new([(cx, cy), (cx + 1.0, cy + 1.0)], WHITE.mix(0.9).stroke_width(2))
+    });
+    chart.draw_series(outline).map_err(de(path))?;
+    let px = chart.plotting_area().dim_in_pixel().0 as f64 / n;
+    let size = (px * 0.32).clamp(2.0, 7.0) as i32;
+    for (c, round) in data.measured.iter().filter(|(c, _)| in_slice(c, z, at)) {
+        let pos = (c[x] as f64, c[y] as f64);
+        chart.plotting_area().draw(&marker(*round, pos, size)).map_err(de(path))?;
+    }
+    Ok(())
+}
+
+/// The marker of round `round` at `at`: a shape and colour per round.
+fn marker<'a, DB: DrawingBackend + 'a, C: Clone + 'a>(round: u64, at: C, size: i32) -> DynElement<'a, DB, C> {
+    let colour = palette(round as usize).stroke_width(2);
+    let fill = palette(round as usize).filled();
+    match round % 4 {
+        0 => (EmptyElement::at(at) + Circle::new((0, 0), size, fill) + Circle::new((0, 0), size, BLACK)).into_dyn(),
+        1 => (EmptyElement::at(at) + Rectangle::new([(-size, -size), (size, size)], fill)).into_dyn(),
+        2 => (EmptyElement::at(at) + TriangleMarker::new((0, 0), size + 1, fill)).into_dyn(),
+        _ => (EmptyElement::at(at) + Cross::new((0, 0), size, colour)).into_dyn(),
+    }
+}
+
+/// The legend strip: one marker per round, and the contour cells.
+fn legend(strip: &Area<'_>, data: &MapData, path: &Path) -> Result<()> {
+    let (mut lx, ly) = (100, 30);
+    let mut per_round = vec![0u64; data.rounds.max(1) as usize];
+    for (_, r) in &data.measured {
+        if let Some(n) = per_round.get_mut(*r as usize) {
+            *n += 1;
+        }
+    }
+    for (r, n) in per_round.iter().enumerate() {
+        let text = format!("round {r} ({n})");
+        strip.draw(&marker(r as u64, (lx, ly), 7)).map_err(de(path))?;
+        strip.draw(&Text::new(text.clone(), (lx + 14, ly - 10), font(LEGEND_PX))).map_err(de(path))?;
+        lx += 14 + strip.estimate_text_size(&text, &font(LEGEND_PX)).map(|s| s.0 as i32).unwrap_or(120) + 30;
+    }
+    strip.draw(&Rectangle::new([(lx, ly - 9), (lx + 18, ly + 9)], RGBColor(80, 80, 80).filled())).map_err(de(path))?;
+    strip.draw(&Rectangle::new([(lx, ly - 9), (lx + 18, ly + 9)], WHITE.stroke_width(2))).map_err(de(path))?;
+    let t = format!("contour cells ({}%)", 100.0 * data.level);
+    strip.draw(&Text::new(t, (lx + 26, ly - 10), font(LEGEND_PX))).map_err(de(path))
+}
