@@ -1,5 +1,6 @@
 //! `crossanchor map compare`: a finished map against the dense sweep of its finest grid (the
-//! smoke map, 9 x 9 at 8 replicates), with the counts it prints checked against the tables.
+//! smoke map, 9 x 9 at 8 replicates), with the counts it prints checked against the tables;
+//! and the map figure drawn from the map folder.
 
 use std::path::Path;
 use std::process::Command;
@@ -54,6 +55,15 @@ fn compare_counts_the_map_against_its_dense_grid() {
     let (left_out, differ) = (after(&out, "left out"), after(&out, "differently:"));
     assert_eq!(after(&out, &format!("differently: {differ} of")), 81 - left_out, "{out}");
     assert!(left_out < 81 && differ <= 81 - left_out, "{out}");
+    // The map figure of the map folder: a PNG, with the notes the report shows.
+    let png = t.join("adaptive_map.png");
+    match crossanchor::report::adaptive_map::draw(&m, &png).unwrap() {
+        crossanchor::report::Drawn::Figure(notes) => assert!(notes[0].contains("81-point finest grid"), "{notes:?}"),
+        other => panic!("no figure: {other:?}"),
+    }
+    assert!(std::fs::read(&png).unwrap().starts_with(b"\x89PNG"));
+    let skipped = crossanchor::report::adaptive_map::draw(&d, &t.join("none.png")).unwrap();
+    assert!(matches!(skipped, crossanchor::report::Drawn::Skipped(_)) && !t.join("none.png").exists());
     // Against itself as the dense grid (a sweep folder is needed): refused: it lacks the unmeasured points.
     let (ok, _, err) = crossanchor(&["map", "compare", &s(&m), &s(&m)]);
     assert!(!ok && err.contains("has no point"), "{err}");

@@ -1,8 +1,8 @@
 //! `adaptive_map.png`, the figure of a map folder (a spec with `[map]`): the finest grid, each
 //! cell coloured by the estimated success rate of `map.parquet` (a measured point's own rate,
 //! else the multilinear interpolation of its leaf cell's corners), the measured points marked
-//! by the round that first measured them, and the contour: the finest cells of
-//! `boundary.parquet` outlined. A 3-axis map is drawn as slices of its last axis.
+//! by the round that first measured them, and the contour: the line where the estimated rate
+//! crosses the level, through the cells of `boundary.parquet`. A 3-axis map is drawn as slices of its last axis.
 
 use super::*;
 use crate::map::manifest::MapManifest;
@@ -118,8 +118,9 @@ pub fn draw(dir: &Path, path: &Path) -> Result<Drawn> {
     let rows = cuts.len().div_ceil(cols);
     let (pw, ph) = if z.is_some() { (620, 600) } else { (1100, 1000) };
     let root = canvas(path, (pw * cols as u32 + 170, ph * rows as u32 + 140))?;
+    let refining = data.measured.iter().map(|m| m.1).collect::<std::collections::BTreeSet<u64>>().len();
     let title = format!(
-        "Adaptive success map — {} ({} rounds, {} points measured of {})",
+        "Adaptive success map — {} ({} rounds, {refining} adding points; {} of {} points measured)",
         mm.name,
         data.rounds,
         data.measured.len(),
@@ -136,9 +137,10 @@ pub fn draw(dir: &Path, path: &Path) -> Result<Drawn> {
     legend(&strip, &data, path)?;
     root.present().map_err(de(path))?;
     Ok(Drawn::Figure(vec![format!(
-        "Cells: the estimated success rate on the {}-point finest grid (measured points' own rates, the others interpolated from their cell's corners); markers: the points measured, by the round that first measured them; white outlines: the finest cells the {}% contour crosses (boundary.parquet).",
+        "Cells: the estimated success rate on the {}-point finest grid (measured points' own rates, the others interpolated from their cell's corners); markers: the points measured, by the round that first measured them; the line: the {}% contour of the estimated rate, through the {} finest cells of boundary.parquet.",
         data.grid.len(),
-        100.0 * data.level
+        100.0 * data.level,
+        data.boundary.len()
     )]))
 }
 
@@ -202,18 +204,50 @@ fn draw_panel(
         })
     });
     chart.draw_series(cells).map_err(de(path))?;
-    let outline = data.boundary.iter().filter(|lo| in_slice(lo, z, at)).map(|lo| {
-        let (cx, cy) = (lo[x] as f64, lo[y] as f64);
-        Rectangle::new([(cx, cy), (cx + 1.0, cy + 1.0)], WHITE.mix(0.9).stroke_width(2))
-    });
-    chart.draw_series(outline).map_err(de(path))?;
+    for e in contour(data, (x, y, z, at)) {
+        for (colour, width) in [(BLACK, 5), (WHITE, 2)] {
+            chart
+                .draw_series(std::iter::once(PathElement::new(e.to_vec(), colour.stroke_width(width))))
+                .map_err(de(path))?;
+        }
+    }
     let px = chart.plotting_area().dim_in_pixel().0 as f64 / n;
-    let size = (px * 0.32).clamp(2.0, 7.0) as i32;
+    let size = (px * 0.22).clamp(2.0, 6.0) as i32;
     for (c, round) in data.measured.iter().filter(|(c, _)| in_slice(c, z, at)) {
         let pos = (c[x] as f64, c[y] as f64);
         chart.plotting_area().draw(&marker(*round, pos, size)).map_err(de(path))?;
     }
     Ok(())
+}
+
+/// The contour in a slice: the edges between neighbouring finest cells on either side of the
+/// level by the estimated rate (the line through the cells of `boundary.parquet`).
+fn contour(data: &MapData, view: (usize, usize, Option<usize>, Option<u64>)) -> Vec<[(f64, f64); 2]> {
+    let (x, y, z, at) = view;
+    let res = data.grid.res;
+    let mut base = vec![0; data.grid.dims()];
+    if let (Some(z), Some(at)) = (z, at) {
+        base[z] = at;
+    }
+    let above = |i: u64, j: u64| {
+        let mut p = base.clone();
+        (p[x], p[y]) = (i, j);
+        data.rate[data.grid.index(&p) as usize] >= data.level
+    };
+    let mut edges = Vec::new();
+    for i in 0..res {
+        for j in 0..res {
+            if i + 1 < res && above(i, j) != above(i + 1, j) {
+                let e = i as f64 + 0.5;
+                edges.push([(e, j as f64 - 0.5), (e, j as f64 + 0.5)]);
+            }
+            if j + 1 < res && above(i, j) != above(i, j + 1) {
+                let e = j as f64 + 0.5;
+                edges.push([(i as f64 - 0.5, e), (i as f64 + 0.5, e)]);
+            }
+        }
+    }
+    edges
 }
 
 /// The marker of round `round` at `at`: a shape and colour per round.
@@ -237,14 +271,15 @@ fn legend(strip: &Area<'_>, data: &MapData, path: &Path) -> Result<()> {
             *n += 1;
         }
     }
-    for (r, n) in per_round.iter().enumerate() {
-        let text = format!("round {r} ({n})");
+    for (r, n) in per_round.iter().enumerate().filter(|(_, n)| **n > 0) {
+        let text = format!("round {r}: {n} new");
         strip.draw(&marker(r as u64, (lx, ly), 7)).map_err(de(path))?;
         strip.draw(&Text::new(text.clone(), (lx + 14, ly - 10), font(LEGEND_PX))).map_err(de(path))?;
         lx += 14 + strip.estimate_text_size(&text, &font(LEGEND_PX)).map(|s| s.0 as i32).unwrap_or(120) + 30;
     }
-    strip.draw(&Rectangle::new([(lx, ly - 9), (lx + 18, ly + 9)], RGBColor(80, 80, 80).filled())).map_err(de(path))?;
-    strip.draw(&Rectangle::new([(lx, ly - 9), (lx + 18, ly + 9)], WHITE.stroke_width(2))).map_err(de(path))?;
-    let t = format!("contour cells ({}%)", 100.0 * data.level);
-    strip.draw(&Text::new(t, (lx + 26, ly - 10), font(LEGEND_PX))).map_err(de(path))
+    for (colour, width) in [(BLACK, 5), (WHITE, 2)] {
+        strip.draw(&PathElement::new(vec![(lx, ly), (lx + 30, ly)], colour.stroke_width(width))).map_err(de(path))?;
+    }
+    let t = format!("{}% contour", 100.0 * data.level);
+    strip.draw(&Text::new(t, (lx + 40, ly - 10), font(LEGEND_PX))).map_err(de(path))
 }
