@@ -4,7 +4,7 @@
 //! and the first replicate each point runs.
 
 use crate::error::{Error, Result};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 /// The `[map]` table as written.
 #[derive(Debug, Clone, Deserialize)]
@@ -44,21 +44,36 @@ pub struct Round {
     pub first: Vec<u64>,
 }
 
-/// A validated `[map]` section.
-#[derive(Debug, Clone, PartialEq)]
-pub struct MapSpec {
+/// The values of a `[map]` section, defaults filled in (as the map's manifest records them).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Settings {
     pub level: f64,
     pub resolution: u64,
     pub min_replicates: u64,
     pub max_replicates: u64,
     pub confidence: f64,
     pub max_runs: u64,
+}
+
+/// A validated `[map]` section: its [`Settings`] (reached through `Deref`), the coarse steps,
+/// and the points the sweep runs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MapSpec {
+    pub settings: Settings,
     /// Each axis's coarse `steps` (the grid's axes in column order).
     pub steps: Vec<u64>,
     /// The round this spec runs; `None` for the map itself, whose points are round 0's.
     pub round: Option<Round>,
     /// The finest index and first replicate of each of the sweep's points.
     origins: Vec<(u64, u64)>,
+}
+
+impl std::ops::Deref for MapSpec {
+    type Target = Settings;
+    fn deref(&self) -> &Settings {
+        &self.settings
+    }
 }
 
 impl MapSpec {
@@ -145,7 +160,7 @@ fn check_resolution(resolution: u64, grid: &GridShape, steps: &[u64]) -> Result<
                 format!("{resolution} is below the {s} steps of grid.{path}; use at least {s}"),
             ));
         }
-        if (resolution - 1) % (s - 1) != 0 {
+        if !(resolution - 1).is_multiple_of(s - 1) {
             let up = (resolution - 1).div_ceil(s - 1) * (s - 1) + 1;
             return Err(Error::config(
                 "map.resolution",
@@ -175,7 +190,7 @@ pub fn check(raw: &RawMap, grid: &GridShape) -> Result<MapSpec> {
             format!("{} is above map.max_replicates = {}", raw.min_replicates, raw.max_replicates),
         ));
     }
-    if raw.max_replicates % raw.min_replicates != 0 {
+    if !raw.max_replicates.is_multiple_of(raw.min_replicates) {
         let up = raw.max_replicates.div_ceil(raw.min_replicates) * raw.min_replicates;
         return Err(Error::config(
             "map.max_replicates",
@@ -186,17 +201,19 @@ pub fn check(raw: &RawMap, grid: &GridShape) -> Result<MapSpec> {
         ));
     }
     let mut m = MapSpec {
-        level,
-        resolution: raw.resolution,
-        min_replicates: raw.min_replicates,
-        max_replicates: raw.max_replicates,
-        confidence,
-        max_runs: 0,
+        settings: Settings {
+            level,
+            resolution: raw.resolution,
+            min_replicates: raw.min_replicates,
+            max_replicates: raw.max_replicates,
+            confidence,
+            max_runs: 0,
+        },
         steps,
         round: None,
         origins: Vec::new(),
     };
-    m.max_runs = raw.max_runs.unwrap_or_else(|| m.dense_runs());
+    m.settings.max_runs = raw.max_runs.unwrap_or_else(|| m.dense_runs());
     m.origins = match &raw.round {
         Some(r) => {
             let r = check_round(r, &m)?;
@@ -218,7 +235,7 @@ fn check_round(r: &RawRound, m: &MapSpec) -> Result<Round> {
     if r.points.windows(2).any(|w| w[0] >= w[1]) || r.points.last().is_some_and(|&p| p >= n) {
         return Err(bad(format!("points must be increasing finest indices below {n}")));
     }
-    if r.first.iter().any(|&f| f % m.min_replicates != 0 || f + m.min_replicates > m.max_replicates) {
+    if r.first.iter().any(|&f| !f.is_multiple_of(m.min_replicates) || f + m.min_replicates > m.max_replicates) {
         return Err(bad("a first replicate is not a round's start below map.max_replicates".into()));
     }
     Ok(Round { number: r.number, points: r.points.clone(), first: r.first.clone() })
