@@ -62,10 +62,10 @@ pub fn compare(map_dir: &Path, dense_dir: &Path) -> Result<Comparison> {
         ));
     }
     let rule = Rule {
-        level: mm.level,
-        z: crate::sweep::aggregate::z_for(mm.confidence),
-        min_replicates: mm.min_replicates,
-        max_replicates: mm.max_replicates,
+        level: mm.map.level,
+        z: crate::sweep::aggregate::z_for(mm.map.confidence),
+        min_replicates: mm.map.min_replicates,
+        max_replicates: mm.map.max_replicates,
     };
     let map = Table::read(map_dir, schema::MAP)?;
     let dense = Table::read(dense_dir, schema::POINTS)?;
@@ -76,8 +76,8 @@ pub fn compare(map_dir: &Path, dense_dir: &Path) -> Result<Comparison> {
     };
     let (class, rate) = (map.strs(col::CLASS)?, map.f64s(col::SUCCESS_RATE)?);
     let mut c = Comparison {
-        level: mm.level,
-        confidence: mm.confidence,
+        level: mm.map.level,
+        confidence: mm.map.confidence,
         points: map.height() as u64,
         left_out: 0,
         differ: 0,
@@ -103,7 +103,7 @@ pub fn compare(map_dir: &Path, dense_dir: &Path) -> Result<Comparison> {
             c.differ += 1;
             c.undecided += u64::from(class[r] == Class::Undecided.name());
         }
-        let side = if rate[r].unwrap_or(f64::NAN) >= mm.level { Class::Above } else { Class::Below };
+        let side = if rate[r].unwrap_or(f64::NAN) >= mm.map.level { Class::Above } else { Class::Below };
         c.differ_by_rate += u64::from(side != want);
     }
     (c.map_runs, c.map_trials) = spent(map_dir)?;

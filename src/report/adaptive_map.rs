@@ -32,10 +32,10 @@ struct MapData {
 
 impl MapData {
     fn read(dir: &Path, mm: &MapManifest) -> Result<MapData> {
-        let grid = Grid { res: mm.resolution, steps: vec![2; mm.axes.len()] };
+        let grid = Grid { res: mm.map.resolution, steps: vec![2; mm.axes.len()] };
         let map = Table::read(dir, schema::MAP)?;
         let ids = map.u64s(col::POINT)?;
-        let mut values = vec![vec![f64::NAN; mm.resolution as usize]; mm.axes.len()];
+        let mut values = vec![vec![f64::NAN; mm.map.resolution as usize]; mm.axes.len()];
         let mut rate = vec![f64::NAN; grid.len() as usize];
         let cols: Vec<Vec<Option<f64>>> = mm.axes.iter().map(|a| map.f64s(a)).collect::<Result<_>>()?;
         for (r, (id, v)) in ids.iter().zip(map.f64s(col::SUCCESS_RATE)?).enumerate() {
@@ -54,7 +54,7 @@ impl MapData {
             .collect();
         let boundary = Self::boundary(dir, mm, &values)?;
         let rounds = mm.rounds.len() as u64;
-        Ok(MapData { grid, axes: mm.axes.clone(), values, rate, measured, boundary, level: mm.level, rounds })
+        Ok(MapData { grid, axes: mm.axes.clone(), values, rate, measured, boundary, level: mm.map.level, rounds })
     }
 
     /// The low corners of `boundary.parquet`'s cells, found by their low values on each axis.
