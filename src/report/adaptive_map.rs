@@ -235,15 +235,13 @@ fn contour(data: &MapData, view: (usize, usize, Option<usize>, Option<u64>)) -> 
         data.rate[data.grid.index(&p) as usize] >= data.level
     };
     let mut edges = Vec::new();
-    for i in 0..res {
-        for j in 0..res {
-            if i + 1 < res && above(i, j) != above(i + 1, j) {
-                let e = i as f64 + 0.5;
-                edges.push([(e, j as f64 - 0.5), (e, j as f64 + 0.5)]);
-            }
-            if j + 1 < res && above(i, j) != above(i, j + 1) {
-                let e = j as f64 + 0.5;
-                edges.push([(i as f64 - 0.5, e), (i as f64 + 0.5, e)]);
+    for (i, j) in (0..res).flat_map(|i| (0..res).map(move |j| (i, j))) {
+        // The neighbour one step up each axis, and the edge they share (centre, half-length).
+        for (di, dj) in [(1u64, 0u64), (0, 1)] {
+            if i + di < res && j + dj < res && above(i, j) != above(i + di, j + dj) {
+                let (cx, cy) = (i as f64 + di as f64 / 2.0, j as f64 + dj as f64 / 2.0);
+                let (hx, hy) = (dj as f64 / 2.0, di as f64 / 2.0);
+                edges.push([(cx - hx, cy - hy), (cx + hx, cy + hy)]);
             }
         }
     }
