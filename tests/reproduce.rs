@@ -21,10 +21,21 @@ fn reproduce_regenerates_the_committed_results() {
     Command::cargo_bin("crossanchor").unwrap().args(["reproduce", "--quiet", "--out"]).arg(&out).assert().success();
     for (name, _) in crossanchor::reproduce::SWEEPS {
         assert!(out.join(name).join("REPORT.md").exists(), "{name} has no REPORT.md");
-        for t in
-            [schema::RUNS, schema::POINTS, schema::CURVES, schema::CURVE_SUMMARY, schema::SNAPSHOTS, schema::BINDINGS]
-        {
-            let file = schema::table_file(t);
+        // A sweep's six tables, a map's four (runs, points, map, boundary): whatever is committed.
+        let committed = root.join("results").join(name);
+        let tables = |dir: &Path| -> Vec<String> {
+            let mut v: Vec<String> = std::fs::read_dir(dir)
+                .unwrap_or_else(|e| panic!("{}: {e}", dir.display()))
+                .filter_map(|e| e.ok()?.file_name().into_string().ok())
+                .filter(|f| f.ends_with(".parquet"))
+                .collect();
+            v.sort();
+            v
+        };
+        let files = tables(&committed);
+        assert_eq!(tables(&out.join(name)), files, "results/{name} holds other tables than a fresh reproduce");
+        assert!(files.contains(&schema::table_file(schema::RUNS)), "results/{name} has no runs table");
+        for file in files {
             let (fresh, committed) =
                 (read(&out.join(name).join(&file)), read(&root.join("results").join(name).join(&file)));
             assert!(

@@ -239,7 +239,7 @@ pub fn report_command(dir: &Path) -> Result<()> {
 
 /// `report DIR` of a map folder: REPORT.md with the runs and run-trials the map spent against
 /// the full grid at the same resolution and `max_replicates`, and its points by class; printed
-/// too. (The map figure will be added to the figures list here.)
+/// too, and the map figure (`figures/adaptive_map.png`).
 fn map_report(dir: &Path) -> Result<()> {
     let spent = crate::map::spent(dir)?;
     let mut md = format!("# Map report: {}\n\n", spent.name);
@@ -274,9 +274,20 @@ fn map_report(dir: &Path) -> Result<()> {
         "- contour cells (finest cells whose corners are not all above nor all below): **{}**",
         spent.boundary
     );
-    let figures: Vec<String> = Vec::new(); // the map figure's hook
-    for f in &figures {
-        let _ = writeln!(md, "\n![{f}]({}/{f})", report::FIGURES_DIR);
+    let figs = dir.join(report::FIGURES_DIR);
+    std::fs::create_dir_all(&figs).map_err(|e| crate::error::Error::file(&figs, e))?;
+    let file = report::adaptive_map::FILE;
+    match report::adaptive_map::draw(dir, &figs.join(file))? {
+        report::Drawn::Figure(notes) => {
+            let _ = writeln!(md, "\n![The adaptive map]({}/{file})\n", report::FIGURES_DIR);
+            for n in notes {
+                let _ = writeln!(md, "- {n}");
+            }
+        }
+        report::Drawn::Skipped(why) => {
+            let _ = writeln!(md, "\nNot drawn: {file}: {why}");
+        }
+        report::Drawn::NotApplicable => {}
     }
     let out = dir.join("REPORT.md");
     crate::fsutil::write_atomic(&out, |w| w.write_all(md.as_bytes()))?;

@@ -13,7 +13,7 @@ use std::path::Path;
 mod future;
 
 /// The sweeps `reproduce` runs, in order, as shipped in `sweeps/`.
-pub const SWEEPS: [(&str, &str); 15] = [
+pub const SWEEPS: [(&str, &str); 18] = [
     ("paper-1d", include_str!("../../sweeps/paper-1d.toml")),
     ("paper-1d-12x6", include_str!("../../sweeps/paper-1d-12x6.toml")),
     ("paper-2d", include_str!("../../sweeps/paper-2d.toml")),
@@ -29,6 +29,9 @@ pub const SWEEPS: [(&str, &str); 15] = [
     ("adaptive-2d", include_str!("../../sweeps/adaptive-2d.toml")),
     ("interference-1d", include_str!("../../sweeps/interference-1d.toml")),
     ("interference-2d", include_str!("../../sweeps/interference-2d.toml")),
+    ("map-1d", include_str!("../../sweeps/map-1d.toml")),
+    ("map-2d", include_str!("../../sweeps/map-2d.toml")),
+    ("map-12x6", include_str!("../../sweeps/map-12x6.toml")),
 ];
 
 fn pct(x: Option<f64>) -> String {
@@ -133,6 +136,27 @@ fn success_summary(dir: &Path, paper: (f64, f64)) -> Result<String> {
     Ok(out)
 }
 
+/// A map's rounds and runs against the full grid at its resolution and `max_replicates` (a map
+/// of fixed-length runs spends run-trials in the same share), and its finest points by class.
+fn map_line(dir: &Path) -> Result<String> {
+    let s = crate::map::spent(dir)?;
+    let share = |a: f64, b: f64| pct((b > 0.0).then(|| a / b));
+    let (runs, dense) = (s.runs as f64, s.dense_runs as f64);
+    Ok(format!(
+        "{} rounds, {} runs of {} trials ({} of the full grid's {} at max_replicates); of its finest points {} measured, {} above the level, {} below, {} undecided, {} on the contour",
+        s.rounds,
+        s.runs,
+        s.trials_per_run,
+        share(runs, dense),
+        s.dense_runs,
+        s.measured,
+        s.above,
+        s.below,
+        s.undecided,
+        s.boundary
+    ))
+}
+
 fn rules_summary(dir: &Path) -> Result<String> {
     let p = Table::read(dir, schema::POINTS)?;
     let rules = p.strs("learner.rule")?;
@@ -153,7 +177,9 @@ pub fn reproduce(out: &Path, progress: bool) -> Result<String> {
         let path = Path::new("sweeps").join(format!("{name}.toml"));
         let sweep = crate::spec::parse(text, &path, &[], crate::spec::DEFAULT_MAX_RUNS)?;
         let dir = out.join(name);
-        if is_complete(&dir, &sweep) {
+        if sweep.map.is_some() {
+            run_map(&sweep, &dir, progress)?;
+        } else if is_complete(&dir, &sweep) {
             eprintln!("{name}: complete in {}, skipped", dir.display());
         } else {
             eprintln!("{name}: {} runs", sweep.runs());
@@ -169,6 +195,18 @@ pub fn reproduce(out: &Path, progress: bool) -> Result<String> {
     );
     crate::fsutil::write_atomic(&out.join("SUMMARY.md"), |w| w.write_all(doc.as_bytes()))?;
     Ok(format!("{table}\nAll sweeps ran (or were found complete) in {secs:.1} s.\n"))
+}
+
+/// Runs (or resumes) the adaptive map of `sweep` in `dir`; a finished map is left as it is.
+fn run_map(sweep: &crate::spec::Sweep, dir: &Path, progress: bool) -> Result<()> {
+    let mm = crate::map::init(dir, sweep, true)?;
+    if mm.done {
+        eprintln!("{}: map complete in {}, skipped", sweep.name, dir.display());
+        return Ok(());
+    }
+    eprintln!("{}: adaptive map", sweep.name);
+    crate::map::run_local(dir, progress, &crate::sweep::stop::StopFlag::never())?;
+    Ok(())
 }
 
 /// The markdown table of SUMMARY.md: each claim of the paper and what the sweeps in `out` show.
@@ -222,6 +260,13 @@ fn summary(out: &Path) -> Result<String> {
             "| §6 future work: band of starting sigma (0.1 to 10) where half the runs bind, {what} | {} |",
             future::band_line(&d(name))?
         );
+    }
+    for (name, what) in [
+        ("map-1d", "slide1d sigma x eta"),
+        ("map-2d", "arm2d sigma x eta"),
+        ("map-12x6", "slide1d 12x6 sigma_t x sigma_o x eta"),
+    ] {
+        let _ = writeln!(s, "| (not in the paper) adaptive success map, {what} | {} |", map_line(&d(name))?);
     }
     for (name, what) in [("interference-1d", "slide1d"), ("interference-2d", "arm2d")] {
         let _ = writeln!(
