@@ -84,13 +84,21 @@ mod body_name {
 mod tests {
     use super::*;
 
-    /// Every committed manifest parses into its typed fields and writes back as the same text.
+    /// Every committed sweep manifest (a map's rounds' too) parses into its typed fields and
+    /// writes back as the same text.
     #[test]
     fn committed_manifests_round_trip_unchanged() {
         let results = Path::new(env!("CARGO_MANIFEST_DIR")).join("results");
         let mut seen = 0;
-        for e in std::fs::read_dir(&results).unwrap() {
-            let dir = e.unwrap().path();
+        let mut dirs: Vec<std::path::PathBuf> =
+            std::fs::read_dir(&results).unwrap().map(|e| e.unwrap().path()).collect();
+        // A map folder's own manifest is a map's; its rounds are sweep folders.
+        let maps: Vec<_> = dirs.iter().filter(|d| d.join("rounds").is_dir()).cloned().collect();
+        dirs.retain(|d| !d.join("rounds").is_dir());
+        for m in maps {
+            dirs.extend(std::fs::read_dir(m.join("rounds")).unwrap().map(|e| e.unwrap().path()));
+        }
+        for dir in dirs {
             let Some(m) = Manifest::read(&dir).unwrap() else { continue };
             let text = std::fs::read_to_string(Manifest::path(&dir)).unwrap();
             assert_eq!(toml::to_string(&m).unwrap(), text, "{}", dir.display());
