@@ -8,8 +8,10 @@
 //! finest grid) at `min_replicates`; its cells are the boxes between neighbouring coarse points.
 //! A measured point is `above` (`below`) when its Wilson interval at `confidence` lies above
 //! (below) `level`, else `undecided`. Each later round, computed by [`plan::next_round`] from
-//! the cells and counts so far, gives every undecided point below `max_replicates`
-//! `min_replicates` more runs, and splits at its integer midpoints every cell wider than one
+//! the cells and counts so far, gives every undecided point `min_replicates` more runs until it
+//! reaches `max_replicates` or, from half of them on, until more runs could not decide it (its
+//! interval at `max_replicates` with its present rate would still hold the level: the
+//! curtailment of a sequential test, [`plan::Rule::settled`]), and splits at its integer midpoints every cell wider than one
 //! finest step whose corners are not all of one decided class (python-adaptive's local
 //! refinement with an isoline criterion); the new points get `min_replicates`. When the round
 //! would pass `max_runs`, its candidates are taken nearest-to-the-level first while they fit.

@@ -189,13 +189,29 @@ impl Rule {
         }
     }
 
+    /// Whether an undecided point gets no more replicates: at `max_replicates`, or, from half
+    /// of them on, when its interval at `max_replicates` with the rate it has now would still
+    /// hold the level (futility: the point lies on the contour, and more runs would not decide
+    /// it; a sequential test's curtailment).
+    pub fn settled(&self, c: Count) -> bool {
+        if c.runs >= self.max_replicates {
+            return true;
+        }
+        if c.runs == 0 || 2 * c.runs < self.max_replicates {
+            return false;
+        }
+        let (p, _, _) = self.interval(c);
+        let at_max = Count { runs: self.max_replicates, converged: (p * self.max_replicates as f64).round() as u64 };
+        self.class(at_max) == Class::Undecided
+    }
+
     /// The side of the level a cell corner is on, for the split decision: its class when
     /// decided; for an undecided point that will get more replicates, the side of its rate
-    /// (the cell waits for those replicates unless another corner disagrees); `Undecided` only
-    /// at `max_replicates`, where the point lies on the contour.
+    /// (the cell waits for those replicates unless another corner disagrees); `Undecided` once
+    /// it is [`Rule::settled`], where the point lies on the contour.
     pub fn side(&self, c: Count) -> Class {
         match self.class(c) {
-            Class::Undecided if c.runs < self.max_replicates => {
+            Class::Undecided if !self.settled(c) => {
                 if self.interval(c).0 >= self.level {
                     Class::Above
                 } else {
@@ -230,11 +246,10 @@ enum Item {
 /// The next round from the current cells and counts, within `budget` runs; `None` when nothing
 /// is left to do (or nothing fits).
 ///
-/// Candidates: (a) every undecided point below `max_replicates` gets `min_replicates` more runs;
+/// Candidates: (a) every undecided point not yet [`Rule::settled`] gets `min_replicates` more runs;
 /// (b) every splittable cell whose corners are not all on one side of the level is split at its
 /// midpoints, its new points measured at `min_replicates` (see [`Rule::side`]: a corner still
-/// getting replicates counts on the side of its rate, one undecided at `max_replicates` on
-/// neither). When they exceed the budget, they
+/// getting replicates counts on the side of its rate, a settled undecided one on neither). When they exceed the budget, they
 /// are taken nearest-to-the-level first (a split by its nearest corner; ties: replicates
 /// first, then by index), skipping those that no longer fit.
 pub fn next_round(
@@ -246,7 +261,7 @@ pub fn next_round(
 ) -> Option<Planned> {
     let mut items: Vec<(f64, u8, u64, Item)> = Vec::new();
     for (&f, &c) in counts {
-        if rule.class(c) == Class::Undecided && c.runs < rule.max_replicates {
+        if rule.class(c) == Class::Undecided && !rule.settled(c) {
             items.push((rule.distance(c), 0, f, Item::More(f)));
         }
     }
@@ -361,6 +376,22 @@ mod tests {
             }
         }
         assert_eq!(g.coords(g.index(&[7, 3])), vec![7, 3]);
+    }
+
+    /// An undecided point stops getting replicates at max_replicates, or from half of them on
+    /// when its present rate could not be decided at max_replicates; never before half.
+    #[test]
+    fn futile_points_settle_from_half_the_replicates_on() {
+        let rule = Rule { level: 0.5, z: 1.96, min_replicates: 5, max_replicates: 50 };
+        let c = |runs, converged| Count { runs, converged };
+        assert!(rule.settled(c(50, 25)), "at max_replicates");
+        assert!(rule.settled(c(25, 12)), "rate 0.48: undecided at 50 runs too");
+        assert!(!rule.settled(c(20, 10)), "below half of max_replicates");
+        assert!(!rule.settled(c(25, 8)), "rate 0.32: decided below at 50 runs");
+        assert!(!rule.settled(c(0, 0)));
+        // A settled undecided corner is on neither side, so its cell is split.
+        assert_eq!(rule.side(c(25, 12)), Class::Undecided);
+        assert_eq!(rule.side(c(20, 9)), Class::Below);
     }
 
     #[test]
