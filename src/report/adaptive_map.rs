@@ -117,7 +117,10 @@ pub fn draw(dir: &Path, path: &Path) -> Result<Drawn> {
     let cols = cuts.len().min(3);
     let rows = cuts.len().div_ceil(cols);
     let (pw, ph) = if z.is_some() { (620, 600) } else { (1100, 1000) };
-    let root = canvas(path, (pw * cols as u32 + 170, ph * rows as u32 + 140))?;
+    let width = pw * cols as u32 + 170;
+    let items = legend_items(&data);
+    let strip_h = legend_height(&items, width);
+    let root = canvas(path, (width, ph * rows as u32 + 80 + strip_h))?;
     let refining = data.measured.iter().map(|m| m.1).collect::<std::collections::BTreeSet<u64>>().len();
     let title = format!(
         "Adaptive success map — {} ({} rounds, {refining} adding points; {} of {} points measured)",
@@ -128,13 +131,13 @@ pub fn draw(dir: &Path, path: &Path) -> Result<Drawn> {
     );
     let area = root.titled(&title, font(TITLE_PX)).map_err(de(path))?;
     let (w, h) = area.dim_in_pixel();
-    let (main, strip) = area.split_vertically(h - 60);
+    let (main, strip) = area.split_vertically(h - strip_h);
     let (panels, bar) = main.split_horizontally(w - 170);
     for (k, panel) in panels.split_evenly((rows, cols)).iter().enumerate().take(cuts.len()) {
         draw_panel(panel, &data, (x, y, z, cuts[k]), path)?;
     }
     colour_bar(&bar, 0.0, 1.0, "estimated success rate", path)?;
-    legend(&strip, &data, path)?;
+    legend(&strip, &items, data.level, path)?;
     root.present().map_err(de(path))?;
     Ok(Drawn::Figure(vec![format!(
         "Cells: the estimated success rate on the {}-point finest grid (measured points' own rates, the others interpolated from their cell's corners); markers: the points measured, by the round that first measured them; the line: the {}% contour of the estimated rate, through the {} finest cells of boundary.parquet.",
@@ -260,24 +263,58 @@ fn marker<'a, DB: DrawingBackend + 'a, C: Clone + 'a>(round: u64, at: C, size: i
     }
 }
 
-/// The legend strip: one marker per round, and the contour cells.
-fn legend(strip: &Area<'_>, data: &MapData, path: &Path) -> Result<()> {
-    let (mut lx, ly) = (100, 30);
+/// The legend's entries: each round that added points, with how many.
+fn legend_items(data: &MapData) -> Vec<(u64, String)> {
     let mut per_round = vec![0u64; data.rounds.max(1) as usize];
     for (_, r) in &data.measured {
         if let Some(n) = per_round.get_mut(*r as usize) {
             *n += 1;
         }
     }
-    for (r, n) in per_round.iter().enumerate().filter(|(_, n)| **n > 0) {
-        let text = format!("round {r}: {n} new");
-        strip.draw(&marker(r as u64, (lx, ly), 7)).map_err(de(path))?;
+    per_round
+        .iter()
+        .enumerate()
+        .filter(|(_, n)| **n > 0)
+        .map(|(r, n)| (r as u64, format!("round {r}: {n} new")))
+        .collect()
+}
+
+/// Pixels a legend entry takes: its marker, its text (at about 11 px a character of the legend
+/// font) and the gap after it.
+const LEGEND_SLOT_PAD: u32 = 14 + 30;
+const LEGEND_CHAR_PX: u32 = 11;
+const LEGEND_ROW_PX: u32 = 34;
+const LEGEND_LEFT: u32 = 100;
+
+/// Entries per legend row on a figure `width` pixels wide (every entry gets the widest one's slot).
+fn legend_columns(items: &[(u64, String)], width: u32) -> (u32, u32) {
+    let chars = items.iter().map(|(_, t)| t.chars().count() as u32).max().unwrap_or(12).max(12);
+    let slot = LEGEND_SLOT_PAD + LEGEND_CHAR_PX * chars;
+    (((width.saturating_sub(LEGEND_LEFT + 20)) / slot).max(1), slot)
+}
+
+/// The height of the legend strip: its rows of entries, the contour's entry last.
+fn legend_height(items: &[(u64, String)], width: u32) -> u32 {
+    let (per_row, _) = legend_columns(items, width);
+    26 + LEGEND_ROW_PX * (items.len() as u32 + 1).div_ceil(per_row)
+}
+
+/// The legend strip: one marker per round that added points, and the contour, in rows.
+fn legend(strip: &Area<'_>, items: &[(u64, String)], level: f64, path: &Path) -> Result<()> {
+    let (per_row, slot) = legend_columns(items, strip.dim_in_pixel().0);
+    let at = |k: usize| {
+        let (row, col) = (k as u32 / per_row, k as u32 % per_row);
+        ((LEGEND_LEFT + col * slot) as i32, (22 + row * LEGEND_ROW_PX) as i32)
+    };
+    for (k, (r, text)) in items.iter().enumerate() {
+        let (lx, ly) = at(k);
+        strip.draw(&marker(*r, (lx, ly), 7)).map_err(de(path))?;
         strip.draw(&Text::new(text.clone(), (lx + 14, ly - 10), font(LEGEND_PX))).map_err(de(path))?;
-        lx += 14 + strip.estimate_text_size(&text, &font(LEGEND_PX)).map(|s| s.0 as i32).unwrap_or(120) + 30;
     }
+    let (lx, ly) = at(items.len());
     for (colour, width) in [(BLACK, 5), (WHITE, 2)] {
         strip.draw(&PathElement::new(vec![(lx, ly), (lx + 30, ly)], colour.stroke_width(width))).map_err(de(path))?;
     }
-    let t = format!("{}% contour", 100.0 * data.level);
+    let t = format!("{}% contour", 100.0 * level);
     strip.draw(&Text::new(t, (lx + 40, ly - 10), font(LEGEND_PX))).map_err(de(path))
 }
