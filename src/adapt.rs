@@ -1,6 +1,6 @@
 //! Adaptive anchoring (`learner.adapt`, the paper's §6 future work): the anchoring widths
 //! sigma_t and sigma_o move during a run, one value per layer, set on the learner every
-//! [`Adapter::every`] learning steps. What an adapter reads is only what the robot knows: its
+//! max(N_t, N_o) learning steps. What an adapter reads is only what the robot knows: its
 //! weights, how many events each of its own nodes has had, its trial count and plan, and the
 //! topology of its own layers (which postures are neighbours, [`crate::body::layer_grids`]).
 //! It never receives the ground truth (no `Truth`, no `Matching`): the runner hands it the
@@ -206,7 +206,7 @@ fn signals_in(
     }
 }
 
-/// A run's adapter: counts the robot's own events and, every [`Adapter::every`] steps, sets
+/// A run's adapter: counts the robot's own events and, every max(N_t, N_o) steps, sets
 /// new widths from what it may know (see the module docs).
 #[derive(Debug, Clone)]
 pub struct Adapter {
@@ -247,11 +247,6 @@ impl Adapter {
         })
     }
 
-    /// Learning steps between evaluations: max(N_t, N_o).
-    pub fn every(&self) -> u32 {
-        self.every
-    }
-
     /// Counts a learning step at (i, j); true when an evaluation is due.
     #[inline]
     pub fn event(&mut self, i: usize, j: usize) -> bool {
@@ -261,25 +256,26 @@ impl Adapter {
         self.since >= self.every
     }
 
-    /// The widths for the steps after `trial`, from `learner` as it stands (and the counts).
+    /// The widths for the steps after `trial`, from `learner` as it stands (and the counts),
+    /// within [`SIGMA_MAX`] and the mode's floor.
     pub fn update(&mut self, trial: u64, learner: &Learner) -> (f64, f64) {
         self.since = 0;
         let p = learner.params();
-        let (st, so) = match self.mode {
-            Adapt::None => (p.sigma_t, p.sigma_o),
+        let ((st, so), (ft, fo)) = match self.mode {
+            // (No adapter is made for `none`.)
+            Adapt::None => return (p.sigma_t, p.sigma_o),
             Adapt::Anneal => {
                 let f = ANNEAL_FACTOR.powf(-(trial as f64 / self.anneal_until).min(1.0));
-                (self.start.0 * f, self.start.1 * f)
+                ((self.start.0 * f, self.start.1 * f), (SIGMA_MIN, SIGMA_MIN))
             }
             Adapt::Topographic => {
                 let events = (&self.t_events[..], &self.o_events[..]);
                 let sg = signals_in(learner, self.th.wrong, events, self.grids, &mut self.partners);
                 let (dt, d_o) = sg.steps(GAIN_PER_ETA * p.eta);
-                let (ft, fo) = self.floor;
-                return ((p.sigma_t * dt.exp()).clamp(ft, SIGMA_MAX), (p.sigma_o * d_o.exp()).clamp(fo, SIGMA_MAX));
+                ((p.sigma_t * dt.exp(), p.sigma_o * d_o.exp()), self.floor)
             }
         };
-        (st.clamp(SIGMA_MIN, SIGMA_MAX), so.clamp(SIGMA_MIN, SIGMA_MAX))
+        (st.clamp(ft, SIGMA_MAX), so.clamp(fo, SIGMA_MAX))
     }
 }
 

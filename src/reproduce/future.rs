@@ -9,7 +9,6 @@ use crate::report::curves::axis_short;
 use crate::report::lines::{self, BINDS, Fit};
 use crate::report::{Sweep, Table};
 use crate::schema::{self, col};
-use crate::spec::Value;
 use crate::sweep::manifest::Manifest;
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -74,7 +73,8 @@ pub fn band_line(dir: &Path) -> Result<String> {
     let p = &s.points;
     let no_axis = || Error::file(Manifest::path(&s.dir), format!("the sweep does not sweep {SIGMA} on a log axis"));
     let (_, ax) = s.axis(SIGMA).ok_or_else(no_axis)?;
-    let vals: Vec<f64> = ax.values.iter().filter_map(|v| if let Value::Num(x) = v { Some(*x) } else { None }).collect();
+    let vals = lines::nums(ax).unwrap_or_default();
+
     if vals.len() < 2 || vals[0] <= 0.0 {
         return Err(no_axis());
     }
