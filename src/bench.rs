@@ -10,7 +10,7 @@ use crate::error::{Error, Result};
 use crate::fastexp::Isa;
 use crate::learner::{Adapt, Learner, LearnerParams};
 use crate::metrics::Thresholds;
-use crate::run::{Job, RunPlan, event_rng, run_job, run_pair, run_seed};
+use crate::run::{Job, RunPlan, event_rng, run_job, run_pair, run_seed, runs_side_by_side};
 use crate::sampler::{EventSource, TableSampler};
 use crate::schema::col;
 use crate::support::Support;
@@ -337,7 +337,7 @@ fn runs(kind: BodyKind, n: usize, trials: u64, count: u64, threads: usize, adapt
     let plan = RunPlan { trials, early_stop: None, thresholds: Thresholds::default() };
     let p = LearnerParams { eta: if kind == BodyKind::Slide1d { 0.2 } else { 0.1 }, adapt, layers: kind, ..params() };
     let t = Instant::now();
-    // In pairs, as a sweep runs them (see `run_pair`).
+    // One by one or in pairs, as a sweep runs them on this processor (see `runs_side_by_side`).
     let job = |r: u64| Job {
         source: &src,
         truth: &truth,
@@ -348,7 +348,7 @@ fn runs(kind: BodyKind, n: usize, trials: u64, count: u64, threads: usize, adapt
     };
     let ids: Vec<u64> = (0..count).collect();
     let events: u64 = pool(threads)?.install(|| {
-        ids.par_chunks(2)
+        ids.par_chunks(runs_side_by_side())
             .map(|pair| match *pair {
                 [a, b] => {
                     let (x, y) = run_pair(job(a), job(b));

@@ -512,6 +512,15 @@ pub fn run_job(job: Job) -> Outcome {
     RunLoop::new(job).finish(None)
 }
 
+/// How many runs a sweep drives side by side on this processor: 2 ([`run_pair`]) where the
+/// kernels are AVX-512's, whose 32 vector registers hold the four lines of two steps, else 1.
+/// On AVX2 (16 registers) a pair's step spills, and pairs were slower in whole runs: slide1d
+/// 10x10 99 against 81 ns per event alone, arm2d 25x25 167 against 139 (results/bench.md). Either
+/// way every run's result is the same bits.
+pub fn runs_side_by_side() -> usize {
+    if crate::fastexp::isa() == crate::fastexp::Isa::Avx512 { 2 } else { 1 }
+}
+
 /// Runs two seeded explorations side by side: the same outcomes (and observations) as [`run`]
 /// of each, but while both have a learning step to do, their learners step together
 /// ([`Learner::step_pair`]), so that the two steps overlap in the processor.

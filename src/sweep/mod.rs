@@ -18,7 +18,7 @@ pub mod stop;
 
 use crate::body::BodySpec;
 use crate::error::{Error, Result};
-use crate::run::{CurveObserver, Job, Observer, SnapshotObserver, run_job, run_pair};
+use crate::run::{CurveObserver, Job, Observer, SnapshotObserver, run_job, run_pair, runs_side_by_side};
 use crate::sampler::{EventSource, TableSampler};
 use crate::spec::Sweep;
 use crate::tableio::short_hash;
@@ -467,8 +467,8 @@ fn run_chunks<'s>(
     })
 }
 
-/// The runs of chunk `c`, in pairs (`run_pair`: two runs' steps overlap in the processor); each
-/// run's result is the same as alone.
+/// The runs of chunk `c`, in pairs where they pay (`run_pair`: two runs' steps overlap in the
+/// processor; see [`runs_side_by_side`]), else one by one; each run's result is the same as alone.
 fn run_chunk<'s>(
     sweep: &Sweep,
     plan: &ChunkPlan,
@@ -477,7 +477,7 @@ fn run_chunk<'s>(
     bar: &progress::Progress,
 ) -> Vec<RunRecord> {
     let ids: Vec<u64> = plan.range(c).collect();
-    ids.par_chunks(2)
+    ids.par_chunks(runs_side_by_side())
         .flat_map_iter(|pair| {
             let mut runs: Vec<Pending> = pair.iter().map(|&r| Pending::new(sweep, r)).collect();
             let job = |(point, seed): (u64, u64), observers| {
@@ -497,7 +497,7 @@ fn run_chunk<'s>(
                     let mut oa = a.observers();
                     vec![run_job(job(ka, &mut oa[..]))]
                 }
-                _ => unreachable!("chunks of two"),
+                _ => unreachable!("chunks of one or two"),
             };
             runs.into_iter().zip(outcomes).map(|(p, outcome)| {
                 bar.run_done(outcome.trials);
