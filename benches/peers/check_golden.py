@@ -109,6 +109,14 @@ def batch_check(peers):
             import numpy_peer
 
             out[f"numpy-{lines}"] = float(np.abs(numpy_peer.learn(lanes, events, counts, p) - want).max())
+            # The all-trials program's steps: any subset of the runs (here, unsorted), by index.
+            b = numpy_peer.Batch(len(counts), lanes, p)
+            for t in range(counts.max()):
+                act = np.flatnonzero(counts > t)[::-1]
+                b.step(events[act, t], act)
+                if (t + 1) % common.RESUM_INTERVAL == 0:
+                    b.resum()
+            out[f"numpy-{lines}-by-index"] = float(np.abs(b.weights() - want).max())
         if "jax" in peers:
             import jax
             import jax.numpy as jnp

@@ -26,6 +26,7 @@ import tomllib
 HERE = os.path.dirname(os.path.abspath(__file__))
 PEERS = {
     "numpy": ["numpy_peer.py"],
+    "numpy-all-trials": ["numpy_peer.py", "--all-trials"],
     "jax": ["jax_peer.py"],
     "jax-all-trials": ["jax_peer.py", "--all-trials"],
 }

@@ -94,7 +94,7 @@ pub fn section() -> Result<String> {
     let mut s = String::from(
         "Peers (benches/peers, through compare.py; paper-2d: arm2d 25 x 25, 100,000 trials; end to end: each side's whole process, the engine's with its table cache; runs only: drawing the events and learning, no imports, compile or table):\n\n",
     );
-    for (runs, peers) in [(100, "numpy,jax,jax-all-trials"), (2000, "numpy,jax")] {
+    for (runs, peers) in [(100, "numpy,numpy-all-trials,jax,jax-all-trials"), (2000, "numpy,jax")] {
         let sides = compare(runs, None, peers)?;
         let Some(engine) = sides.first().cloned() else { continue };
         let _ = writeln!(
