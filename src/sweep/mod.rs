@@ -269,6 +269,7 @@ pub fn run_sweep(sweep: &Sweep, dir: &Path, opts: Options) -> Result<Summary> {
 /// It holds the folder's lock (a shard: its own) throughout, removes the temporaries of dead
 /// processes, and moves damaged or stray chunk folders aside to compute them again.
 pub fn run_sweep_until(sweep: &Sweep, dir: &Path, opts: Options, stop: &stop::StopFlag) -> Result<Summary> {
+    parts::warm_up_in_background();
     let want = manifest_for(sweep);
     if is_complete(dir, sweep) && !opts.resume {
         return Ok(Summary {

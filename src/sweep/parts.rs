@@ -58,6 +58,23 @@ pub fn write_parquet(path: &Path, df: &mut DataFrame, spec_hash: &str) -> Result
     res.map_err(|e| Error::polars(format!("writing {}", path.display()), e))
 }
 
+/// Writes and reads back a tiny Parquet table in memory, once a process, on a thread of its own:
+/// Polars' first write sets up its thread pool and codecs (about 6.5 ms here: 8 of the 10 ms of
+/// a 100-run chunk's first write), which would otherwise hold up the first chunk after its
+/// runs. Started before the sweep's own set-up, it runs beside it. It touches no file.
+pub fn warm_up_in_background() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        std::thread::spawn(|| {
+            let Ok(mut df) = frame(vec![Column::new(col::SEED.into(), &[0u64, 1])]) else { return };
+            let mut buf = Vec::new();
+            if ParquetWriter::new(&mut buf).with_compression(ParquetCompression::Lz4Raw).finish(&mut df).is_ok() {
+                let _ = ParquetReader::new(std::io::Cursor::new(buf)).finish();
+            }
+        });
+    });
+}
+
 fn frame(columns: Vec<Column>) -> PolarsResult<DataFrame> {
     let height = columns.first().map_or(0, |c| c.len());
     DataFrame::new(height, columns)
