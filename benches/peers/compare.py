@@ -100,7 +100,7 @@ def main():
     if args.threads:
         cmd += ["--threads", str(args.threads)]
     out, err, wall = run(cmd)
-    # The sweep's summary line: "100 runs, 10000000 trials in 0.14 s (...)", the runs alone.
+    # The sweep's summary line: "100 runs, 10000000 trials in 0.142 s (...)", the runs alone.
     found = re.search(r"runs, \d+ trials in ([0-9.]+) s", out + err)
     runs_only = float(found.group(1)) if found else float("nan")
     errors, events = engine_runs(os.path.join(sweep_dir, "runs.parquet"))

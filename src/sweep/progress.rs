@@ -47,7 +47,7 @@ impl Progress {
             let (n, t) = (self.runs.load(Ordering::Relaxed), self.trials.load(Ordering::Relaxed));
             let s = seconds.max(1e-9);
             eprintln!(
-                "{n} runs, {t} trials in {seconds:.2} s ({:.1} runs/s, {:.3e} trials/s)",
+                "{n} runs, {t} trials in {seconds:.3} s ({:.1} runs/s, {:.3e} trials/s)",
                 n as f64 / s,
                 t as f64 / s
             );
