@@ -142,13 +142,14 @@ fn busy(dir: &Path, lock: &Path, holder: &Holder) -> Error {
 }
 
 /// Creates `path` holding `me`, atomically: written to a temporary file and hard-linked into
-/// place, so the lock never exists half-written. `Ok(false)` when it already exists.
+/// place, so the lock never exists half-written. `Ok(false)` when it already exists. It is not
+/// fsynced (an fsync of a fresh folder costs milliseconds here): after a crash its holder is gone
+/// anyway, and a lock that came back empty or garbled is taken over as unreadable.
 fn create(path: &Path, me: &Holder) -> Result<bool> {
     let tmp = path.with_file_name(format!(".{}.tmp{}", path.file_name().unwrap_or_default().to_string_lossy(), me.pid));
     let written = (|| -> std::io::Result<()> {
         let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(me.render().as_bytes())?;
-        f.sync_all()
+        f.write_all(me.render().as_bytes())
     })();
     if let Err(e) = written {
         let _ = std::fs::remove_file(&tmp);
@@ -260,6 +261,11 @@ mod tests {
             let l = acquire(d.path(), Scope::Folder).unwrap();
             assert_eq!(Holder::parse(&std::fs::read_to_string(d.path().join(FOLDER_LOCK)).unwrap()), Some(me.clone()));
             drop(l);
+        }
+        // A lock that a crash left empty or garbled (it is not fsynced) is taken over.
+        for garbled in ["", "pid = \u{0}\u{0}", "\u{0}\u{0}\u{0}"] {
+            std::fs::write(d.path().join(FOLDER_LOCK), garbled).unwrap();
+            drop(acquire(d.path(), Scope::Folder).unwrap());
         }
         // A holder on another host is never taken for dead.
         write_holder(&d.path().join(FOLDER_LOCK), &Holder { pid: dead_pid(), host: "elsewhere".into(), start: None });
