@@ -466,7 +466,8 @@ pub struct RunArgs {
     #[arg(long)]
     pub direct: bool,
     /// Take body, learner and run length from a sweep spec (TOML) instead of flags: grid point
-    /// `--point` and replicate `--replicate` of that sweep, with the sweep's own seed for it.
+    /// `--point` and replicate `--replicate` of that sweep, with the sweep's own seed for it (of
+    /// an adaptive map, a point of its coarse grid, run as the map's round 0 ran it).
     #[arg(long, conflicts_with_all = ["body", "nt", "no", "set", "trials"])]
     pub spec: Option<PathBuf>,
     /// Grid point of `--spec` to run.

@@ -258,3 +258,41 @@ fn the_map_matches_a_dense_reference_at_a_fraction_of_its_trials() {
     assert!(wrong as f64 <= 0.02 * decided as f64, "{wrong} of {decided} decided points misclassified");
     assert!((tm as f64) < 0.5 * td as f64, "the map spent {tm} run-trials against the dense grid's {td}");
 }
+
+/// `crossanchor run --spec MAPSPEC --point P --replicate R` is run R of the map's coarse point P,
+/// as the map ran it: the seed of P's finest index, so the same outcome as its row of runs.parquet.
+#[test]
+fn run_of_a_map_point_is_the_maps_run() {
+    let d = tempfile::tempdir().unwrap();
+    let text = spec(3, 1000, "[map]\nresolution = 9\nmin_replicates = 4\nmax_replicates = 8\n");
+    let path = write_spec(d.path(), "map.toml", &text);
+    let out = d.path().join("map");
+    ok(&["sweep", s(&path), "--out", s(&out), "--quiet"]);
+    let runs = read(&out.join("runs.parquet"));
+    let col = |name: &str| runs.column(name).unwrap().as_materialized_series().clone();
+    let (round, seed, events) = (col("round"), col("seed"), col("events"));
+    let (sigma, eta, replicate) = (col("learner.sigma"), col("learner.eta"), col("replicate"));
+    let (round, seed, events, replicate) =
+        (round.u32().unwrap(), seed.u64().unwrap(), events.u64().unwrap(), replicate.u32().unwrap());
+    let (sigma, eta) = (sigma.f64().unwrap(), eta.f64().unwrap());
+    // Coarse point 4 of round 0 (the middle of 3 x 3), whose finest index is not 4.
+    for (point, rep) in [(4u64, 2u32), (1, 0)] {
+        let printed = ok(&["run", "--spec", s(&path), "--point", &point.to_string(), "--replicate", &rep.to_string()]);
+        let head = printed.lines().next().unwrap();
+        let got: u64 = head.split("seed ").nth(1).unwrap().trim().parse().unwrap();
+        let ev: u64 = printed.lines().find_map(|l| l.strip_prefix("events: ")).unwrap().trim().parse().unwrap();
+        let num = |key: &str| -> f64 {
+            head.split(&format!(" {key} ")).nth(1).unwrap().split_whitespace().next().unwrap().parse().unwrap()
+        };
+        let (sg, et) = (num("sigma_t"), num("eta"));
+        let row = (0..runs.height())
+            .find(|&k| {
+                round.get(k) == Some(0)
+                    && replicate.get(k) == Some(rep)
+                    && sigma.get(k) == Some(sg)
+                    && eta.get(k) == Some(et)
+            })
+            .unwrap_or_else(|| panic!("no round-0 run at sigma {sg}, eta {et}, replicate {rep}"));
+        assert_eq!((got, ev), (seed.get(row).unwrap(), events.get(row).unwrap()), "point {point} replicate {rep}");
+    }
+}

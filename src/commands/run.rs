@@ -28,7 +28,8 @@ pub fn run(a: &RunArgs) -> Result<()> {
                     format!("the sweep has {} replicates", sweep.replicates),
                 ));
             }
-            let seed = a.seed.unwrap_or_else(|| crate::run::run_seed(sweep.seed, a.point, a.replicate));
+            // The sweep's own seed of that run (for a map, of the point's finest index).
+            let seed = a.seed.unwrap_or_else(|| sweep.seed_of(a.point, a.replicate));
             (cfg.body.clone(), a.learner.apply(cfg.learner)?, cfg.plan.clone(), seed)
         }
         None => {
