@@ -328,7 +328,8 @@ pub struct Merger {
     x: Expect,
     next: u64,
     /// Whether a chunk's four tables are merged on four threads (`crossanchor merge`), or on
-    /// the caller's alone (beside a sweep's runs, which keep the cores).
+    /// the caller's alone (beside a sweep's runs, which keep the cores; its last chunk, after
+    /// them, on four again).
     side_by_side: bool,
     runs: RunsMerge,
     curves: CurvesMerge,
@@ -384,7 +385,8 @@ impl Merger {
         let (runs, curves, snapshots, bindings) =
             (&mut self.runs, &mut self.curves, &mut self.snapshots, &mut self.bindings);
         let plain = |t, out: &mut TableOut| with_part(dir, m, x, c, t, |df| out.write(&df));
-        if !self.side_by_side {
+        // The last chunk comes after every run (chunks merge in order): the cores are free.
+        if !self.side_by_side && c + 1 < self.m.plan.chunks {
             runs.push(dir, m, x, c)?;
             curves.push(dir, m, x, c)?;
             plain(SNAPSHOTS, snapshots)?;
