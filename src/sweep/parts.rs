@@ -65,7 +65,8 @@ pub fn write_parquet(path: &Path, df: &mut DataFrame, spec_hash: &str) -> Result
 pub fn warm_up_in_background() {
     static ONCE: std::sync::Once = std::sync::Once::new();
     ONCE.call_once(|| {
-        std::thread::spawn(|| {
+        // Best effort: where no thread can be started, the first chunk pays for it as before.
+        let _ = std::thread::Builder::new().name("parquet-warm-up".into()).spawn(|| {
             let Ok(mut df) = frame(vec![Column::new(col::SEED.into(), &[0u64, 1])]) else { return };
             let mut buf = Vec::new();
             if ParquetWriter::new(&mut buf).with_compression(ParquetCompression::Lz4Raw).finish(&mut df).is_ok() {
