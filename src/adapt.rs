@@ -174,15 +174,22 @@ fn tolerance(a: Grid, b: Grid) -> (usize, usize) {
     (b.0.div_ceil(a.0).max(1), b.1.div_ceil(a.1).max(1))
 }
 
+/// How many partners a node of each layer expects: (t-node, o-node), at least 1 each.
+fn multiplicity(nt: usize, no: usize) -> (usize, usize) {
+    ((no / nt).max(1), (nt / no).max(1))
+}
+
 /// The signals of `learner`'s weights (see the module docs): `strong` is the level of a strong
 /// weight, `t_events`/`o_events` each node's event count, `grids` the layers' shapes.
-pub fn signals(learner: &Learner, strong: f64, t_events: &[u32], o_events: &[u32], grids: (Grid, Grid)) -> Signals {
+#[cfg(test)]
+fn signals(learner: &Learner, strong: f64, t_events: &[u32], o_events: &[u32], grids: (Grid, Grid)) -> Signals {
     let mut partners = (vec![NONE; learner.nt()], vec![NONE; learner.no()]);
     signals_in(learner, strong, (t_events, o_events), grids, &mut partners)
 }
 
-/// [`signals`], with each line's partner written into `partners` (N_t and N_o long), so that an
-/// evaluation allocates nothing.
+/// The signals of `learner`'s weights (see the module docs; `strong`, the events and `grids` as
+/// for the tests' `signals`), with each line's partner written into `partners` (N_t and N_o
+/// long), so that an evaluation allocates nothing.
 fn signals_in(
     learner: &Learner,
     strong: f64,
@@ -193,8 +200,9 @@ fn signals_in(
     let (nt, no) = (learner.nt(), learner.no());
     let (tg, og) = grids;
     let (pt, po) = partners;
-    let rows = read_lines(pt, |i| learner.row(i), strong, (no / nt).max(1), t_events);
-    let cols = read_lines(po, |j| learner.col(j), strong, (nt / no).max(1), o_events);
+    let (mt, mo) = multiplicity(nt, no);
+    let rows = read_lines(pt, |i| learner.row(i), strong, mt, t_events);
+    let cols = read_lines(po, |j| learner.col(j), strong, mo, o_events);
     let bt = breaks_in(tg, pt, og, tolerance(tg, og));
     let bo = breaks_in(og, po, tg, tolerance(og, tg));
     Signals {
@@ -217,7 +225,8 @@ pub struct Adapter {
     o_events: Vec<u32>,
     start: (f64, f64),
     anneal_until: f64,
-    th: Thresholds,
+    /// The level of a strong weight (the thresholds' `wrong`).
+    strong: f64,
     grids: (Grid, Grid),
     /// Each line's partner at the last evaluation (scratch, N_t and N_o long).
     partners: (Vec<u32>, Vec<u32>),
@@ -227,11 +236,12 @@ pub struct Adapter {
 
 impl Adapter {
     /// The adapter of a run of `p` on an `nt x no` learner and `trials` planned trials, whose
-    /// strong weights lie above `strong`; `None` for `adapt = "none"`.
+    /// strong weights lie above `th.wrong` (and bind at `th.matched`); `None` for `adapt = "none"`.
     pub fn new(p: &LearnerParams, nt: usize, no: usize, trials: u64, th: Thresholds) -> Option<Self> {
         if p.adapt == Adapt::None {
             return None;
         }
+        let (mt, mo) = multiplicity(nt, no);
         Some(Adapter {
             mode: p.adapt,
             every: nt.max(no) as u32,
@@ -240,10 +250,10 @@ impl Adapter {
             o_events: vec![0; no],
             start: (p.sigma_t, p.sigma_o),
             anneal_until: (ANNEAL_FRACTION * trials as f64).max(1.0),
-            th,
+            strong: th.wrong,
             grids: layer_grids(p.layers, nt, no),
             partners: (vec![NONE; nt], vec![NONE; no]),
-            floor: (width_floor((no / nt).max(1), th.matched), width_floor((nt / no).max(1), th.matched)),
+            floor: (width_floor(mt, th.matched), width_floor(mo, th.matched)),
         })
     }
 
@@ -270,7 +280,7 @@ impl Adapter {
             }
             Adapt::Topographic => {
                 let events = (&self.t_events[..], &self.o_events[..]);
-                let sg = signals_in(learner, self.th.wrong, events, self.grids, &mut self.partners);
+                let sg = signals_in(learner, self.strong, events, self.grids, &mut self.partners);
                 let (dt, d_o) = sg.steps(GAIN_PER_ETA * p.eta);
                 ((p.sigma_t * dt.exp(), p.sigma_o * d_o.exp()), self.floor)
             }

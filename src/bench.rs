@@ -10,7 +10,7 @@ use crate::error::{Error, Result};
 use crate::fastexp::Isa;
 use crate::learner::{Adapt, Learner, LearnerParams};
 use crate::metrics::Thresholds;
-use crate::run::{Job, RunPlan, event_rng, run_job, run_pair, run_seed, runs_side_by_side};
+use crate::run::{Job, RunPlan, event_rng, run_group, run_seed, runs_side_by_side};
 use crate::sampler::{EventSource, TableSampler};
 use crate::schema::col;
 use crate::support::Support;
@@ -349,13 +349,7 @@ fn runs(kind: BodyKind, n: usize, trials: u64, count: u64, threads: usize, adapt
     let ids: Vec<u64> = (0..count).collect();
     let events: u64 = pool(threads)?.install(|| {
         ids.par_chunks(runs_side_by_side())
-            .map(|pair| match *pair {
-                [a, b] => {
-                    let (x, y) = run_pair(job(a), job(b));
-                    x.events + y.events
-                }
-                _ => pair.iter().map(|&r| run_job(job(r)).events).sum(),
-            })
+            .map(|group| run_group(group.iter().map(|&r| job(r)).collect()).iter().map(|o| o.events).sum::<u64>())
             .sum()
     });
     Ok(Row {

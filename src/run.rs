@@ -521,6 +521,20 @@ pub fn runs_side_by_side() -> usize {
     if crate::fastexp::isa() == crate::fastexp::Isa::Avx512 { 2 } else { 1 }
 }
 
+/// Runs a group of [`runs_side_by_side`] jobs (one, or two side by side with [`run_pair`]), their
+/// outcomes in the jobs' order.
+pub fn run_group(jobs: Vec<Job>) -> Vec<Outcome> {
+    let mut jobs = jobs.into_iter();
+    match (jobs.next(), jobs.next(), jobs.next()) {
+        (Some(a), None, _) => vec![run_job(a)],
+        (Some(a), Some(b), None) => {
+            let (x, y) = run_pair(a, b);
+            vec![x, y]
+        }
+        _ => panic!("a group of one or two runs"),
+    }
+}
+
 /// Runs two seeded explorations side by side: the same outcomes (and observations) as [`run`]
 /// of each, but while both have a learning step to do, their learners step together
 /// ([`Learner::step_pair`]), so that the two steps overlap in the processor.

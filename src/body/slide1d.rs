@@ -236,8 +236,13 @@ impl Slide1d {
     /// between its kinks at `R` and `len - R` and the angle's density `d / (d^2 + (f - x_c)^2)`.
     fn cover_angle(&self, a: f64, b: f64) -> f64 {
         let (len, r, d, cx) = (self.len, self.interference.radius, self.cam_d, self.cam_x);
-        let mut cuts = vec![a, b];
-        cuts.extend([r, len - r].into_iter().filter(|&k| k > a && k < b));
+        // [a, b] and the kinks inside it, on the stack (this runs for every shadow piece).
+        let (mut buf, mut n) = ([a, b, 0.0, 0.0], 2);
+        for k in [r, len - r].into_iter().filter(|&k| k > a && k < b) {
+            buf[n] = k;
+            n += 1;
+        }
+        let cuts = &mut buf[..n];
         cuts.sort_by(f64::total_cmp);
         // The primitive of (alpha + beta f) d / (d^2 + (f - cx)^2).
         let prim = |alpha: f64, beta: f64, f: f64| {

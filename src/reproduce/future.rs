@@ -79,11 +79,12 @@ pub fn band_line(dir: &Path) -> Result<String> {
         return Err(no_axis());
     }
     let step = (vals[vals.len() - 1] / vals[0]).log10() / (vals.len() - 1) as f64;
+    let span = step * (vals.len() - 1) as f64;
     let (adapt, eta, sigma) = (p.strs(ADAPT)?, p.f64s(ETA)?, p.f64s(SIGMA)?);
     let (r, lo, hi) = (p.f64s(col::SUCCESS_RATE)?, p.f64s(col::SUCCESS_LO)?, p.f64s(col::SUCCESS_HI)?);
-    // (adapt, eta) -> binding points; (eta, sigma) -> the fixed width's (rate, lo, hi).
+    // (adapt, eta) -> binding points; (eta, sigma) -> the lower bound of the fixed width's rate.
     let mut bands: BTreeMap<(String, u64), u32> = BTreeMap::new();
-    let mut fixed_at: BTreeMap<(u64, u64), (f64, f64)> = BTreeMap::new();
+    let mut fixed_at: BTreeMap<(u64, u64), f64> = BTreeMap::new();
     let key = |v: Option<f64>| v.unwrap_or(f64::NAN).to_bits();
     for k in 0..p.height() {
         let e = bands.entry((adapt[k].clone(), key(eta[k]))).or_default();
@@ -91,12 +92,12 @@ pub fn band_line(dir: &Path) -> Result<String> {
             *e += 1;
         }
         if adapt[k] == "none" && r[k].is_some_and(|r| r >= BINDS) {
-            fixed_at.insert((key(eta[k]), key(sigma[k])), (lo[k].unwrap_or(0.0), hi[k].unwrap_or(1.0)));
+            fixed_at.insert((key(eta[k]), key(sigma[k])), lo[k].unwrap_or(0.0));
         }
     }
     let mut worse: BTreeMap<String, u32> = BTreeMap::new();
     for k in 0..p.height() {
-        if let Some(&(flo, _)) = fixed_at.get(&(key(eta[k]), key(sigma[k]))) {
+        if let Some(&flo) = fixed_at.get(&(key(eta[k]), key(sigma[k]))) {
             let w = worse.entry(adapt[k].clone()).or_default();
             if hi[k].is_some_and(|h| h < flo) {
                 *w += 1;
@@ -112,7 +113,6 @@ pub fn band_line(dir: &Path) -> Result<String> {
     }
     let mut parts = Vec::new();
     for (a, (n, e)) in &widest {
-        let span = step * (vals.len() - 1) as f64;
         let width = span * f64::from(*n) / vals.len() as f64;
         let mut line = format!(
             "{a}: {n} of {} starting sigmas, about {} decades (eta = {})",

@@ -18,7 +18,7 @@ pub mod stop;
 
 use crate::body::BodySpec;
 use crate::error::{Error, Result};
-use crate::run::{CurveObserver, Job, Observer, SnapshotObserver, run_job, run_pair, runs_side_by_side};
+use crate::run::{CurveObserver, Job, Observer, SnapshotObserver, run_group, runs_side_by_side};
 use crate::sampler::{EventSource, TableSampler};
 use crate::spec::Sweep;
 use crate::tableio::short_hash;
@@ -479,27 +479,17 @@ fn run_chunk<'s>(
 ) -> Vec<RunRecord> {
     let ids: Vec<u64> = plan.range(c).collect();
     ids.par_chunks(runs_side_by_side())
-        .flat_map_iter(|pair| {
-            let mut runs: Vec<Pending> = pair.iter().map(|&r| Pending::new(sweep, r)).collect();
-            let job = |(point, seed): (u64, u64), observers| {
+        .flat_map_iter(|group| {
+            let mut runs: Vec<Pending> = group.iter().map(|&r| Pending::new(sweep, r)).collect();
+            let keys: Vec<(u64, u64)> = runs.iter().map(|p| (p.point, p.seed)).collect();
+            let mut observers: Vec<[&mut dyn Observer; 2]> = runs.iter_mut().map(Pending::observers).collect();
+            let jobs = keys.into_iter().zip(&mut observers).map(|((point, seed), o)| {
                 let cfg = &sweep.points[point as usize];
                 let (source, truth) = source(point);
-                Job { source, truth, params: cfg.learner, plan: &cfg.plan, seed, observers }
-            };
-            let outcomes = match runs.as_mut_slice() {
-                [a, b] => {
-                    let (ka, kb) = ((a.point, a.seed), (b.point, b.seed));
-                    let (mut oa, mut ob) = (a.observers(), b.observers());
-                    let (x, y) = run_pair(job(ka, &mut oa[..]), job(kb, &mut ob[..]));
-                    vec![x, y]
-                }
-                [a] => {
-                    let ka = (a.point, a.seed);
-                    let mut oa = a.observers();
-                    vec![run_job(job(ka, &mut oa[..]))]
-                }
-                _ => unreachable!("chunks of one or two"),
-            };
+                Job { source, truth, params: cfg.learner, plan: &cfg.plan, seed, observers: &mut o[..] }
+            });
+            let outcomes = run_group(jobs.collect());
+            drop(observers);
             runs.into_iter().zip(outcomes).map(|(p, outcome)| {
                 bar.run_done(outcome.trials);
                 p.record(sweep, outcome)
