@@ -46,6 +46,15 @@ impl Error {
         }
     }
 
+    /// A [`Error::Stopped`] with `resume` as the command that continues it; any other error
+    /// unchanged.
+    pub fn with_resume(self, resume: String) -> Self {
+        match self {
+            Error::Stopped { signal, .. } => Error::Stopped { signal, resume },
+            e => e,
+        }
+    }
+
     pub fn polars(context: impl Into<String>, source: polars::error::PolarsError) -> Self {
         Error::Polars { context: context.into(), source }
     }

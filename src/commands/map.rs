@@ -27,12 +27,8 @@ pub fn sweep_map(sweep: &Sweep, a: &SweepArgs) -> Result<()> {
     if mm.done {
         return Ok(());
     }
-    let step = map::run_local(&a.out, !a.quiet, &stop).map_err(|e| match e {
-        Error::Stopped { signal, .. } => Error::Stopped {
-            signal,
-            resume: format!("crossanchor sweep {} --out {} --resume", a.spec.display(), a.out.display()),
-        },
-        e => e,
+    let step = map::run_local(&a.out, !a.quiet, &stop).map_err(|e| {
+        e.with_resume(format!("crossanchor sweep {} --out {} --resume", a.spec.display(), a.out.display()))
     })?;
     if !a.quiet {
         let dense = sweep.map.as_ref().map_or(0, |m| m.dense_runs());
@@ -57,12 +53,8 @@ pub fn command(c: MapCommand) -> Result<()> {
             set_threads(threads.or(slurm_threads), threads.is_none())?;
             let stop = StopFlag::on_signals()?;
             let opts = crate::sweep::Options { shard, resume, progress: !quiet };
-            let s = map::run_round(&dir, round, opts, &stop).map_err(|e| match e {
-                Error::Stopped { signal, .. } => Error::Stopped {
-                    signal,
-                    resume: format!("crossanchor map run {} --round {round} --resume", dir.display()),
-                },
-                e => e,
+            let s = map::run_round(&dir, round, opts, &stop).map_err(|e| {
+                e.with_resume(format!("crossanchor map run {} --round {round} --resume", dir.display()))
             })?;
             if !quiet {
                 let what = if s.merged.is_some() {

@@ -66,12 +66,8 @@ pub fn sweep(a: &SweepArgs) -> Result<()> {
     set_threads(a.threads.or(slurm_threads), a.force_threads || a.threads.is_none())?;
     let stop = StopFlag::on_signals()?;
     let opts = Options { shard, resume: a.resume, progress: !a.quiet };
-    let s = run_sweep_until(&sweep, &a.out, opts, &stop).map_err(|e| match e {
-        Error::Stopped { signal, .. } => Error::Stopped {
-            signal,
-            resume: format!("crossanchor sweep {} --out {} --resume", a.spec.display(), a.out.display()),
-        },
-        e => e,
+    let s = run_sweep_until(&sweep, &a.out, opts, &stop).map_err(|e| {
+        e.with_resume(format!("crossanchor sweep {} --out {} --resume", a.spec.display(), a.out.display()))
     })?;
     if a.quiet {
         return Ok(());

@@ -3,7 +3,7 @@
 //! interval excludes the level, and the runs and run-trials each spent.
 
 use crate::error::{Error, Result};
-use crate::map::plan::{Class, Count, Rule};
+use crate::map::plan::{Class, Count};
 use crate::report::Table;
 use crate::schema::{self, col};
 use std::collections::HashMap;
@@ -61,12 +61,7 @@ pub fn compare(map_dir: &Path, dense_dir: &Path) -> Result<Comparison> {
             "the map is not done; finish it (`crossanchor sweep SPEC --out DIR --resume`)",
         ));
     }
-    let rule = Rule {
-        level: mm.map.level,
-        z: crate::sweep::aggregate::z_for(mm.map.confidence),
-        min_replicates: mm.map.min_replicates,
-        max_replicates: mm.map.max_replicates,
-    };
+    let rule = super::rule(&mm.map);
     let map = Table::read(map_dir, schema::MAP)?;
     let dense = Table::read(dense_dir, schema::POINTS)?;
     let dense_class: HashMap<Vec<u64>, Class> = {

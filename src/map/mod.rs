@@ -47,7 +47,7 @@ pub fn round_dir(dir: &Path, n: u64) -> PathBuf {
 }
 
 /// The decision rule of a map spec.
-pub fn rule(m: &spec::MapSpec) -> Rule {
+pub fn rule(m: &spec::Settings) -> Rule {
     Rule {
         level: m.level,
         z: crate::sweep::aggregate::z_for(m.confidence),
@@ -169,8 +169,8 @@ pub fn plan(dir: &Path) -> Result<Step> {
         let rs = load_round(&rd)?;
         if !crate::sweep::is_complete(&rd, &rs) {
             let want = crate::sweep::manifest_for(&rs);
-            let done = crate::sweep::merge::finished_chunks(&rd).into_iter().filter(|&c| c < want.plan.chunks).count();
-            if (done as u64) < want.plan.chunks {
+            let done = crate::sweep::finished(&rd, &want.plan);
+            if done < want.plan.chunks {
                 return Ok(Step::Round {
                     number: last.number,
                     points: last.points,
@@ -183,7 +183,7 @@ pub fn plan(dir: &Path) -> Result<Step> {
         mm.rounds.last_mut().expect("a last round").status = MERGED.into();
         mm.write(dir)?;
     }
-    let (state, _) = replay(dir, &mm, &sweep)?;
+    let (state, rounds) = replay(dir, &mm, &sweep)?;
     let next = if mm.rounds.is_empty() {
         let grid = m.grid();
         Some(Planned { points: grid.coarse_points().into_iter().map(|f| (f, 0)).collect(), cells: grid.coarse_cells() })
@@ -191,7 +191,7 @@ pub fn plan(dir: &Path) -> Result<Step> {
         plan::next_round(&m.grid(), &rule(m), &state.cells, &state.counts, m.max_runs.saturating_sub(state.spent))
     };
     let Some(next) = next else {
-        tables::write_all(dir, &mm, &sweep)?;
+        tables::write_all(dir, &mm, &sweep, &state, &rounds)?;
         mm.done = true;
         mm.write(dir)?;
         return Ok(Step::Done { rounds: mm.rounds.len() as u64, runs: mm.runs() });
@@ -207,12 +207,13 @@ pub fn plan(dir: &Path) -> Result<Step> {
     Ok(Step::Round { number, points, runs, started: false })
 }
 
-/// One merged round: per finest index, its counts; and its runs table's rows mapped to finest
-/// indices and replicates (see [`tables`]).
+/// One merged round: per finest index, its counts; its runs table's rows mapped to finest
+/// indices and replicates (see [`tables`]); and its runs table as read.
 pub struct RoundData {
     pub number: u64,
     pub counts: BTreeMap<u64, Count>,
     pub origins: Vec<(u64, u64)>,
+    pub runs: polars::prelude::DataFrame,
 }
 
 /// Reads round `number`'s merged runs into counts per finest index.
@@ -236,7 +237,7 @@ pub fn round_data(dir: &Path, number: u64) -> Result<RoundData> {
         c.runs += 1;
         c.converged += u64::from(s == Some(crate::run::Status::Converged.name()));
     }
-    Ok(RoundData { number, counts, origins })
+    Ok(RoundData { number, counts, origins, runs: df })
 }
 
 /// Replays the merged rounds of `mm`: the state after them, and each round's data. Fails when a
@@ -328,7 +329,9 @@ pub fn finish(dir: &Path) -> Result<bool> {
     open(dir)?;
     let _lock = crate::sweep::lock::acquire(dir, crate::sweep::lock::Scope::Folder)?;
     let mm = open(dir)?;
-    tables::write_all(dir, &mm, &mm.sweep(dir)?)?;
+    let sweep = mm.sweep(dir)?;
+    let (state, rounds) = replay(dir, &mm, &sweep)?;
+    tables::write_all(dir, &mm, &sweep, &state, &rounds)?;
     Ok(mm.done)
 }
 
@@ -358,9 +361,7 @@ pub fn spent(dir: &Path) -> Result<Spent> {
     let m = map_of(&sweep)?;
     let mut trials = 0;
     for r in &rounds {
-        let path = round_dir(dir, r.number).join(crate::schema::table_file(crate::schema::RUNS));
-        let df = crate::tableio::read(&path)?;
-        let col = df.column(crate::schema::col::TRIALS).map_err(|e| Error::polars("reading trials", e))?;
+        let col = r.runs.column(crate::schema::col::TRIALS).map_err(|e| Error::polars("reading trials", e))?;
         trials += col.u64().map_err(|e| Error::polars("reading trials", e))?.iter().flatten().sum::<u64>();
     }
     let (grid, rule) = (m.grid(), rule(m));

@@ -36,14 +36,6 @@ pub struct GridShape {
     pub zipped: Vec<String>,
 }
 
-/// One round of a map: its number, and per point its finest index and first replicate.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Round {
-    pub number: u64,
-    pub points: Vec<u64>,
-    pub first: Vec<u64>,
-}
-
 /// The values of a `[map]` section, defaults filled in (as the map's manifest records them).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -63,8 +55,9 @@ pub struct MapSpec {
     pub settings: Settings,
     /// Each axis's coarse `steps` (the grid's axes in column order).
     pub steps: Vec<u64>,
-    /// The round this spec runs; `None` for the map itself, whose points are round 0's.
-    pub round: Option<Round>,
+    /// The number of the round this spec runs; `None` for the map itself, whose points are
+    /// round 0's.
+    pub round: Option<u64>,
     /// The finest index and first replicate of each of the sweep's points.
     origins: Vec<(u64, u64)>,
 }
@@ -216,17 +209,16 @@ pub fn check(raw: &RawMap, grid: &GridShape) -> Result<MapSpec> {
     m.settings.max_runs = raw.max_runs.unwrap_or_else(|| m.dense_runs());
     m.origins = match &raw.round {
         Some(r) => {
-            let r = check_round(r, &m)?;
-            let o = r.points.iter().copied().zip(r.first.iter().copied()).collect();
-            m.round = Some(r);
-            o
+            check_round(r, &m)?;
+            m.round = Some(r.number);
+            r.points.iter().copied().zip(r.first.iter().copied()).collect()
         }
         None => m.grid().coarse_points().into_iter().map(|f| (f, 0)).collect(),
     };
     Ok(m)
 }
 
-fn check_round(r: &RawRound, m: &MapSpec) -> Result<Round> {
+fn check_round(r: &RawRound, m: &MapSpec) -> Result<()> {
     let n = m.grid().len();
     let bad = |msg: String| Error::config("map.round", msg);
     if r.points.len() != r.first.len() || r.points.is_empty() {
@@ -238,5 +230,5 @@ fn check_round(r: &RawRound, m: &MapSpec) -> Result<Round> {
     if r.first.iter().any(|&f| !f.is_multiple_of(m.min_replicates) || f + m.min_replicates > m.max_replicates) {
         return Err(bad("a first replicate is not a round's start below map.max_replicates".into()));
     }
-    Ok(Round { number: r.number, points: r.points.clone(), first: r.first.clone() })
+    Ok(())
 }

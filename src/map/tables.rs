@@ -22,14 +22,20 @@ pub fn map_tables() -> Vec<String> {
     [RUNS, POINTS, MAP, BOUNDARY].iter().map(|t| schema::table_file(t)).collect()
 }
 
-/// Writes the four tables of the map in `dir` from its merged rounds, and seals them.
-pub fn write_all(dir: &Path, mm: &MapManifest, sweep: &Sweep) -> Result<()> {
-    let (state, rounds) = super::replay(dir, mm, sweep)?;
-    let m = sweep.map.as_ref().ok_or_else(|| Error::config("map", "the spec has no [map] section"))?;
+/// Writes the four tables of the map in `dir` from its merged rounds (`state` and `rounds` as
+/// [`super::replay`] gives them), and seals them.
+pub fn write_all(
+    dir: &Path,
+    mm: &MapManifest,
+    sweep: &Sweep,
+    state: &State,
+    rounds: &[super::RoundData],
+) -> Result<()> {
+    let m = super::map_of(sweep)?;
     let (grid, rule) = (m.grid(), super::rule(m));
-    let mut runs = merged_runs(dir, &rounds)?;
-    let mut points = points_frame(&runs, &rule, &rounds)?;
-    let view = MapView::new(&grid, &rule, &state);
+    let mut runs = merged_runs(dir, rounds)?;
+    let mut points = points_frame(&runs, &rule, rounds, &state.counts)?;
+    let view = MapView::new(&grid, &rule, state);
     let values = axis_values(sweep);
     let mut map = view.map_frame(&values, &sweep.axis_paths())?;
     let mut boundary = view.boundary_frame(&values, &sweep.axis_paths())?;
@@ -58,7 +64,7 @@ fn merged_runs(dir: &Path, rounds: &[super::RoundData]) -> Result<DataFrame> {
     let mut all: Option<DataFrame> = None;
     for r in rounds {
         let path = super::round_dir(dir, r.number).join(schema::table_file(RUNS));
-        let mut df = crate::tableio::read(&path)?;
+        let mut df = r.runs.clone();
         let bad = |e: PolarsError| Error::file(&path, crate::tableio::one_line(&e));
         let local = df.column(col::POINT).map_err(bad)?.u32().map_err(bad)?.clone();
         let rep = df.column(col::REPLICATE).map_err(bad)?.u32().map_err(bad)?.clone();
@@ -81,20 +87,22 @@ fn merged_runs(dir: &Path, rounds: &[super::RoundData]) -> Result<DataFrame> {
 }
 
 /// The sweep's `points` columns over the merged runs (intervals at the map's confidence), with
-/// the round each point was first measured in and whether it is decided.
-fn points_frame(runs: &DataFrame, rule: &Rule, rounds: &[super::RoundData]) -> Result<DataFrame> {
+/// the round each point was first measured in and whether it is decided (from `counts`, the
+/// points' counts over the rounds).
+fn points_frame(
+    runs: &DataFrame,
+    rule: &Rule,
+    rounds: &[super::RoundData],
+    counts: &BTreeMap<u64, Count>,
+) -> Result<DataFrame> {
     let params = crate::sweep::merge::param_columns(runs).map_err(|e| Error::file("runs", e))?;
     let mut agg = crate::sweep::aggregate::PointsAgg::new(params).with_z(rule.z);
     agg.push(runs)?;
     let mut df = agg.take(true)?.ok_or_else(|| Error::file("runs", "no runs"))?;
     let mut first: BTreeMap<u64, u32> = BTreeMap::new();
-    let mut counts: BTreeMap<u64, Count> = BTreeMap::new();
     for r in rounds {
-        for (&f, &c) in &r.counts {
+        for &f in r.counts.keys() {
             first.entry(f).or_insert(r.number as u32);
-            let e = counts.entry(f).or_default();
-            e.runs += c.runs;
-            e.converged += c.converged;
         }
     }
     let ids: Vec<u64> =

@@ -24,8 +24,8 @@ struct MapData {
     rate: Vec<f64>,
     /// Per measured point: its finest coordinates and first round.
     measured: Vec<(Vec<u64>, u64)>,
-    /// Low corners (finest coordinates) of the contour's cells.
-    boundary: Vec<Vec<u64>>,
+    /// The contour's cells: the rows of `boundary.parquet`.
+    boundary: usize,
     level: f64,
     rounds: u64,
 }
@@ -52,21 +52,9 @@ impl MapData {
             .zip(points.u64s(col::ROUND)?)
             .filter_map(|(p, r)| Some((grid.coords(p.filter(|&p| p < grid.len())?), r.unwrap_or(0))))
             .collect();
-        let boundary = Self::boundary(dir, mm, &values)?;
+        let boundary = Table::read(dir, schema::BOUNDARY)?.height();
         let rounds = mm.rounds.len() as u64;
         Ok(MapData { grid, axes: mm.axes.clone(), values, rate, measured, boundary, level: mm.map.level, rounds })
-    }
-
-    /// The low corners of `boundary.parquet`'s cells, found by their low values on each axis.
-    fn boundary(dir: &Path, mm: &MapManifest, values: &[Vec<f64>]) -> Result<Vec<Vec<u64>>> {
-        let t = Table::read(dir, schema::BOUNDARY)?;
-        let lows: Vec<Vec<Option<f64>>> =
-            mm.axes.iter().map(|a| t.f64s(&col::bound(a, col::LO))).collect::<Result<_>>()?;
-        let index = |d: usize, v: Option<f64>| {
-            let v = v?;
-            values[d].iter().position(|&x| x.to_bits() == v.to_bits()).map(|k| k as u64)
-        };
-        Ok((0..t.height()).filter_map(|r| (0..mm.axes.len()).map(|d| index(d, lows[d][r])).collect()).collect())
     }
 }
 
@@ -143,7 +131,7 @@ pub fn draw(dir: &Path, path: &Path) -> Result<Drawn> {
         "Cells: the estimated success rate on the {}-point finest grid (measured points' own rates, the others interpolated from their cell's corners); markers: the points measured, by the round that first measured them; the line: the {}% contour of the estimated rate, through the {} finest cells of boundary.parquet.",
         data.grid.len(),
         100.0 * data.level,
-        data.boundary.len()
+        data.boundary
     )]))
 }
 

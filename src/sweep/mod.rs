@@ -187,7 +187,7 @@ fn check_folder(dir: &Path, want: &Manifest, opts: &Options) -> Result<bool> {
 }
 
 /// The finished chunks of `dir` that belong to `plan`.
-fn finished(dir: &Path, plan: &ChunkPlan) -> u64 {
+pub(crate) fn finished(dir: &Path, plan: &ChunkPlan) -> u64 {
     merge::finished_chunks(dir).into_iter().filter(|&c| c < plan.chunks).count() as u64
 }
 
