@@ -507,7 +507,9 @@ pub fn run(
     run_job(Job { source, truth, params, plan, seed, observers })
 }
 
-/// [`run`] of a [`Job`].
+/// [`run`] of a [`Job`]. Never inlined: inlined into [`run_group`] beside [`run_pair`], its run
+/// loop was compiled worse (a sweep on one pinned core took 25% longer: 608 against 485 ms).
+#[inline(never)]
 pub fn run_job(job: Job) -> Outcome {
     RunLoop::new(job).finish(None)
 }
