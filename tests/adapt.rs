@@ -3,12 +3,13 @@
 //! failure asks, adapting sweeps do not depend on the thread count, and they record the widths
 //! where other sweeps' tables stay as they were.
 
+mod common;
+use common::read_parquet as read;
 use crossanchor::body::{BodyKind, BodySpec};
 use crossanchor::learner::{Adapt, LearnerParams};
 use crossanchor::metrics::Thresholds;
 use crossanchor::run::{RunPlan, event_rng, run, run_seed};
 use crossanchor::sampler::{EventSource, TableSampler};
-use polars::prelude::*;
 use std::path::Path;
 
 fn bin() -> &'static Path {
@@ -144,11 +145,6 @@ chunk_runs = 2
 "learner.adapt" = ["none", "anneal", "topographic"]
 "learner.sigma" = [0.3, 3.0]
 "#;
-
-fn read(path: &Path) -> DataFrame {
-    let f = std::fs::File::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    ParquetReader::new(f).finish().unwrap_or_else(|e| panic!("{}: {e}", path.display()))
-}
 
 /// An adapting sweep gives the same tables on 1 and 2 threads, and records the widths: the
 /// final ones per run, the trajectory per curve point and its summary. A sweep that does not

@@ -1,6 +1,7 @@
 //! The command line as a user meets it: `body show`, `body table`, `run` and `learn`, their
 //! outputs, and one-line errors for bad input. (`sweep` and `merge` are in tests/sweep.rs.)
 
+mod common;
 use assert_cmd::cargo::cargo_bin_cmd;
 use std::path::Path;
 
@@ -15,22 +16,9 @@ fn ok(cmd: &mut assert_cmd::Command) -> String {
     String::from_utf8(out.stdout).unwrap()
 }
 
-/// Runs the command, which must fail with exactly one line on stderr that starts with "error:"
-/// and contains each of `needles`, and print nothing on stdout. Returns that line.
+/// Runs the command, which must fail as [`common::one_line_error`] says.
 fn one_line_error(cmd: &mut assert_cmd::Command, needles: &[&str]) -> String {
-    let out = cmd.output().unwrap();
-    let stderr = String::from_utf8(out.stderr).unwrap();
-    assert!(!out.status.success(), "expected a failure, got success; stderr: {stderr}");
-    assert_ne!(out.status.code(), Some(0));
-    let lines: Vec<&str> = stderr.lines().collect();
-    assert_eq!(lines.len(), 1, "stderr must be one line, got:\n{stderr}");
-    let line = lines[0];
-    assert!(line.starts_with("error: "), "stderr must start with 'error: ': {line:?}");
-    for n in needles {
-        assert!(line.contains(n), "error {line:?} should mention {n:?}");
-    }
-    assert!(out.stdout.is_empty(), "nothing on stdout on error, got {:?}", String::from_utf8_lossy(&out.stdout));
-    line.to_string()
+    common::one_line_error(cmd.output().unwrap(), needles)
 }
 
 /// The list printed after `label` on the line that starts with it, e.g. "  double-touching layer: [0, 3]".

@@ -4,6 +4,8 @@
 //! plain replay of the log: its weights and its curve are those of stepping a learner through
 //! the logged events one by one.
 
+mod common;
+use common::{one_line_error, read_parquet};
 use crossanchor::body::Truth;
 use crossanchor::learner::{Learner, LearnerParams, NoOcclusion};
 use crossanchor::metrics::{Matching, Thresholds};
@@ -22,20 +24,6 @@ where
 fn ok(out: Output) -> Output {
     assert!(out.status.success(), "crossanchor failed ({}):\n{}", out.status, String::from_utf8_lossy(&out.stderr));
     out
-}
-
-/// A failure with exactly one stderr line "error: ..." containing each needle (and no panic).
-fn one_line_error(out: Output, needles: &[&str]) -> String {
-    let stderr = String::from_utf8(out.stderr).unwrap();
-    assert!(!out.status.success(), "expected a failure; stderr:\n{stderr}");
-    assert_eq!(out.status.code(), Some(1), "an error exits with 1 (101 is a panic); stderr:\n{stderr}");
-    let lines: Vec<&str> = stderr.lines().collect();
-    assert_eq!(lines.len(), 1, "stderr must be one line, got:\n{stderr}");
-    assert!(lines[0].starts_with("error: "), "{:?}", lines[0]);
-    for n in needles {
-        assert!(lines[0].contains(n), "error {:?} should mention {n:?}", lines[0]);
-    }
-    lines[0].to_string()
 }
 
 const SPEC: &str = r#"name = "hostile"
@@ -90,10 +78,6 @@ fn a_short_or_odd_manifest_hash_is_an_error_not_a_panic() {
             crossanchor(["sweep".as_ref(), spec.as_os_str(), "--out".as_ref(), dir.as_os_str(), "--quiet".as_ref()]);
         one_line_error(out, &["s:", "holds another sweep", &hash[..3]]);
     }
-}
-
-fn read_parquet(path: &Path) -> DataFrame {
-    ParquetReader::new(std::fs::File::open(path).unwrap()).finish().unwrap()
 }
 
 fn write_parquet(path: &Path, mut df: DataFrame) {

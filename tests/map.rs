@@ -3,7 +3,8 @@
 //! SIGKILL and `--resume`; a point's runs are the dense grid's runs of the same finest index;
 //! and the map's classes against a dense reference, at a fraction of its run-trials.
 
-use polars::prelude::*;
+mod common;
+use common::read_parquet as read;
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -84,10 +85,6 @@ fn tables(dir: &Path) -> Vec<Vec<u8>> {
         .iter()
         .map(|t| std::fs::read(dir.join(t)).unwrap_or_else(|e| panic!("{}: {e}", dir.join(t).display())))
         .collect()
-}
-
-fn read(path: &Path) -> DataFrame {
-    ParquetReader::new(std::fs::File::open(path).unwrap()).finish().unwrap()
 }
 
 #[test]

@@ -2,7 +2,9 @@
 //! numbers in REPORT.md against the tables; damaged copies of the folder give a sane report or a
 //! one-line error, never a panic.
 
+mod common;
 use assert_cmd::cargo::cargo_bin_cmd;
+use common::read_parquet;
 use crossanchor::commands::report::fmt_rate;
 use crossanchor::schema::col;
 use polars::prelude::*;
@@ -72,10 +74,6 @@ fn report_on_the_smoke_sweep() {
             .unwrap_or_else(|| panic!("no row for point {k}:\n{md}"));
         assert!(row.contains(&s), "point {k}: {s} not in {row}");
     }
-}
-
-fn read_parquet(p: &Path) -> DataFrame {
-    ParquetReader::new(std::fs::File::open(p).unwrap()).finish().unwrap()
 }
 
 fn write_parquet(p: &Path, mut df: DataFrame) {

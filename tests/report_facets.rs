@@ -3,7 +3,9 @@
 //! value or a one-at-a-time zip, and REPORT.md's table of the largest value with 90% success,
 //! checked against `points.parquet`. The committed maps of today's sweeps redraw byte for byte.
 
+mod common;
 use assert_cmd::cargo::cargo_bin_cmd;
+use common::read_parquet;
 use crossanchor::commands::report::fmt_rate;
 use crossanchor::report::lines::{self, BINDS};
 use crossanchor::report::{maps, num};
@@ -18,10 +20,6 @@ fn png_size(p: &Path) -> (u32, u32) {
     assert_eq!(&b[..8], b"\x89PNG\r\n\x1a\n", "{} is not a PNG", p.display());
     let be = |s: &[u8]| u32::from_be_bytes([s[0], s[1], s[2], s[3]]);
     (be(&b[16..20]), be(&b[20..24]))
-}
-
-fn read_parquet(p: &Path) -> DataFrame {
-    ParquetReader::new(std::fs::File::open(p).unwrap()).finish().unwrap()
 }
 
 fn f64s(df: &DataFrame, name: &str) -> Vec<f64> {

@@ -3,15 +3,11 @@
 //! `SUMMARY.md` (which holds no timing, so a rerun leaves the checkout clean), and reports every
 //! sweep.
 
+mod common;
 use assert_cmd::Command;
+use common::read_parquet as read;
 use crossanchor::schema;
-use polars::prelude::*;
 use std::path::Path;
-
-fn read(path: &Path) -> DataFrame {
-    let f = std::fs::File::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    ParquetReader::new(f).finish().expect("readable parquet")
-}
 
 #[test]
 fn reproduce_regenerates_the_committed_results() {

@@ -3,14 +3,15 @@
 //! gives the same tables as the dispatched path (AVX-512 where the processor has it). And early
 //! stopping keeps each run's status and settle trial.
 
+mod common;
 use assert_cmd::Command;
 use crossanchor::schema::{self, col};
 use polars::prelude::*;
 use std::path::Path;
 
+/// A final table of the sweep folder `dir`.
 fn read(dir: &Path, table: &str) -> DataFrame {
-    let f = std::fs::File::open(dir.join(schema::table_file(table))).expect("table exists");
-    ParquetReader::new(f).finish().expect("readable parquet")
+    common::read_parquet(&dir.join(schema::table_file(table)))
 }
 
 fn sweep(spec: &str, out: &Path, env: Option<(&str, &str)>, sets: &[&str]) {

@@ -3,6 +3,8 @@
 //! bad input refused with one-line errors that leave the output folder as it was; and the
 //! documented table schema.
 
+mod common;
+use common::{one_line_error, read_parquet};
 use crossanchor::run::run_seed;
 use crossanchor::sweep::manifest::Manifest;
 use polars::prelude::*;
@@ -71,19 +73,6 @@ fn ok(out: Output) -> Output {
     out
 }
 
-/// A failure with exactly one stderr line "error: ..." that contains each needle.
-fn one_line_error(out: Output, needles: &[&str]) -> String {
-    let stderr = String::from_utf8(out.stderr).unwrap();
-    assert!(!out.status.success(), "expected a failure; stderr:\n{stderr}");
-    let lines: Vec<&str> = stderr.lines().collect();
-    assert_eq!(lines.len(), 1, "stderr must be one line, got:\n{stderr}");
-    assert!(lines[0].starts_with("error: "), "{:?}", lines[0]);
-    for n in needles {
-        assert!(lines[0].contains(n), "error {:?} should mention {n:?}", lines[0]);
-    }
-    lines[0].to_string()
-}
-
 fn write_spec(dir: &Path, name: &str, text: &str) -> PathBuf {
     let p = dir.join(name);
     std::fs::write(&p, text).unwrap();
@@ -95,11 +84,6 @@ fn sweep(spec: &Path, out: &Path, extra: &[&str]) -> Output {
         vec!["sweep".into(), spec.into(), "--out".into(), out.into(), "--quiet".into()];
     args.extend(extra.iter().map(|s| s.into()));
     crossanchor(args)
-}
-
-fn read_parquet(path: &Path) -> DataFrame {
-    let f = std::fs::File::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    ParquetReader::new(f).finish().unwrap_or_else(|e| panic!("{}: {e}", path.display()))
 }
 
 fn tables(dir: &Path) -> Vec<(&'static str, DataFrame)> {

@@ -5,7 +5,7 @@
 //! REPORT.md's table of the largest value at which 90% of the runs still bind.
 
 use super::curves::axis_short;
-use super::maps::{axis_title, facet_grid};
+use super::maps::{axis_title, facet_grid, nums};
 use super::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
@@ -77,17 +77,6 @@ struct Shape {
     num_dim: usize,
     panels: Vec<Rows>,
     group: Option<(usize, String, Vec<String>)>,
-}
-
-/// The axis' values when they are all numbers.
-pub fn nums(a: &spec::Axis) -> Option<Vec<f64>> {
-    a.values
-        .iter()
-        .map(|v| match v {
-            spec::Value::Num(x) => Some(*x),
-            spec::Value::Str(_) => None,
-        })
-        .collect()
 }
 
 /// The panels of a zipped group: one per axis, over the rows where it alone is non-zero and the

@@ -215,7 +215,7 @@ pub struct MapAxis {
 
 impl MapAxis {
     fn new(dim: usize, a: &spec::Axis) -> Option<MapAxis> {
-        let vals = super::lines::nums(a)?;
+        let vals = nums(a)?;
         let mut order: Vec<usize> = (0..vals.len()).collect();
         order.sort_by(|&p, &q| vals[p].total_cmp(&vals[q]));
         let mut column = vec![0; vals.len()];
@@ -267,6 +267,17 @@ impl MapAxis {
         let f = k as f64 + (t(v) - t(vals[k])) / (t(vals[k + 1]) - t(vals[k]));
         (f.is_finite() && f > -0.5 && f < n as f64 - 0.5).then_some(f)
     }
+}
+
+/// The axis' values when they are all numbers.
+pub fn nums(a: &spec::Axis) -> Option<Vec<f64>> {
+    a.values
+        .iter()
+        .map(|v| match v {
+            spec::Value::Num(x) => Some(*x),
+            spec::Value::Str(_) => None,
+        })
+        .collect()
 }
 
 /// An axis title: short name, path, and the spacing when logarithmic.

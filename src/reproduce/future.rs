@@ -73,7 +73,7 @@ pub fn band_line(dir: &Path) -> Result<String> {
     let p = &s.points;
     let no_axis = || Error::file(Manifest::path(&s.dir), format!("the sweep does not sweep {SIGMA} on a log axis"));
     let (_, ax) = s.axis(SIGMA).ok_or_else(no_axis)?;
-    let vals = lines::nums(ax).unwrap_or_default();
+    let vals = crate::report::maps::nums(ax).unwrap_or_default();
 
     if vals.len() < 2 || vals[0] <= 0.0 {
         return Err(no_axis());
