@@ -87,7 +87,7 @@ fn sweep_chunk(b: Bencher) {
     b.bench_local(|| {
         let dir = tempfile::tempdir().unwrap();
         let opts =
-            crossanchor::sweep::Options { shard: crossanchor::sweep::plan::Shard::ALL, resume: false, progress: false };
+            crossanchor::sweep::Options { shard: crossanchor::store::plan::Shard::ALL, resume: false, progress: false };
         crossanchor::sweep::run_sweep(&sweep, &dir.path().join("s"), opts).unwrap()
     });
 }
@@ -108,6 +108,6 @@ fn parquet_write(b: Bencher) {
     b.bench_local(|| {
         let dir = tempfile::tempdir().unwrap();
         let mut d = df.clone();
-        crossanchor::sweep::parts::write_parquet(&dir.path().join("t.parquet"), &mut d, "bench").unwrap()
+        crossanchor::store::parquet::write_part(&dir.path().join("t.parquet"), &mut d, "bench").unwrap()
     });
 }

@@ -441,7 +441,7 @@ fn child(args: &[&std::ffi::OsStr], _cores: Option<usize>) -> Result<ChildRun> {
 
 /// Runs, trials and events of a merged sweep folder.
 fn read_totals(dir: &std::path::Path) -> Result<(u64, u64, u64)> {
-    let df = crate::tableio::read(&dir.join(crate::schema::table_file(crate::schema::RUNS)))?;
+    let df = crate::store::parquet::read(&dir.join(crate::schema::table_file(crate::schema::RUNS)))?;
     let sum = |c: &str| -> Result<u64> {
         let s = df.column(c).map_err(|e| Error::polars("bench", e))?.as_materialized_series().sum::<u64>();
         s.map_err(|e| Error::polars("bench", e))
@@ -784,9 +784,9 @@ pub fn command(
         text += &peers::section()?;
     }
     text += &format!("Total benchmark time {:.1} s ({name}).\n", t.elapsed().as_secs_f64());
-    crate::commands::emit(&text)?;
+    crate::commands::output::emit(&text)?;
     if let Some(b) = &baseline {
-        crate::commands::emit(&format!(
+        crate::commands::output::emit(&format!(
             "\nAgainst the baseline {}:\n\n{}",
             compare_to.expect("given").display(),
             compare(&rows, b)

@@ -5,7 +5,7 @@ use crate::body::{BodyKind, BodySpec, MAX_NODES, params::parse_assignment};
 use crate::config::LearnerOptions;
 use crate::error::{Error, Result};
 use crate::learner::{Adapt, Init, LearnerParams, NoOcclusion, Rule};
-use crate::sweep::plan::ShardChoice;
+use crate::store::plan::ShardChoice;
 use clap::error::{ContextKind, ContextValue, ErrorKind};
 use clap::{Args, Parser, Subcommand};
 use std::path::PathBuf;

@@ -17,7 +17,7 @@ pub enum Error {
     #[error("{}:{line}: {msg}", path.display())]
     Line { path: PathBuf, line: usize, msg: String },
     /// A sweep stopped on a signal after sealing its chunks in flight; `resume` continues it.
-    #[error("stopped by {}: every finished chunk is kept; continue with `{resume}`", crate::sweep::stop::describe(*signal).0)]
+    #[error("stopped by {}: every finished chunk is kept; continue with `{resume}`", describe(*signal).0)]
     Stopped { signal: i32, resume: String },
     /// A table operation failed.
     #[error("{context}: {source}")]
@@ -41,7 +41,7 @@ impl Error {
     /// for SIGINT, 143 for SIGTERM), 1 otherwise.
     pub fn exit_status(&self) -> u8 {
         match self {
-            Error::Stopped { signal, .. } => crate::sweep::stop::describe(*signal).1,
+            Error::Stopped { signal, .. } => describe(*signal).1,
             _ => 1,
         }
     }
@@ -57,5 +57,15 @@ impl Error {
 
     pub fn polars(context: impl Into<String>, source: polars::error::PolarsError) -> Self {
         Error::Polars { context: context.into(), source }
+    }
+}
+
+/// The signal's name and the exit status it gets.
+fn describe(signal: i32) -> (&'static str, u8) {
+    use signal_hook::consts::{SIGINT, SIGTERM};
+    match signal {
+        SIGINT => ("SIGINT", 130),
+        SIGTERM => ("SIGTERM", 143),
+        _ => ("a signal", 128u8.wrapping_add(signal as u8)),
     }
 }

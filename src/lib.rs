@@ -28,8 +28,8 @@ pub(crate) mod simd;
 pub mod slurm;
 pub mod spec;
 pub(crate) mod stats;
+pub mod store;
 pub mod support;
 pub mod sweep;
-pub(crate) mod tableio;
 
 pub use error::{Error, Result};

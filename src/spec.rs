@@ -8,10 +8,13 @@ use crate::error::{Error, Result};
 use crate::learner::LearnerParams;
 use crate::metrics::Thresholds;
 use crate::run::RunPlan;
-use serde::{Deserialize, Serialize};
+use serde::Deserialize;
 use sha2::{Digest, Sha256};
 use std::collections::BTreeMap;
 use std::path::Path;
+
+/// Spacing of a range axis (stored by name in the manifest, which defines it).
+pub use crate::store::manifest::Scale;
 
 /// Default cap on the number of runs (points x replicates) of one sweep.
 pub const DEFAULT_MAX_RUNS: u64 = 10_000_000;
@@ -168,30 +171,6 @@ struct RawRange {
     steps: u64,
     #[serde(default)]
     scale: Scale,
-}
-
-/// Spacing of a range axis (a list axis is `linear`); stored by name in the manifest.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Scale {
-    #[default]
-    Linear,
-    Log,
-}
-
-impl Scale {
-    pub fn name(self) -> &'static str {
-        match self {
-            Scale::Linear => "linear",
-            Scale::Log => "log",
-        }
-    }
-}
-
-impl std::fmt::Display for Scale {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.name())
-    }
 }
 
 /// One grid value.

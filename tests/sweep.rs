@@ -4,7 +4,7 @@
 //! documented table schema.
 
 use crossanchor::run::run_seed;
-use crossanchor::sweep::manifest::Manifest;
+use crossanchor::store::manifest::Manifest;
 use polars::prelude::*;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};

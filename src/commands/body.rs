@@ -13,7 +13,7 @@ pub fn show(args: &BodyArgs) -> Result<()> {
     let body = spec.build()?;
     let table = crate::body::cache::table(&spec, &body, None);
     let tol = body.table_tolerance();
-    super::emit(&describe(&spec, &body, &table, tol, args.cue_threshold))
+    super::output::emit(&describe(&spec, &body, &table, tol, args.cue_threshold))
 }
 
 /// The text `body show` prints.

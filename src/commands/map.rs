@@ -2,11 +2,11 @@
 //! runs every round here with the same functions.
 
 use crate::cli::{MapCommand, SweepArgs};
-use crate::commands::sweep::{set_threads, slurm_shard};
+use crate::commands::resources::{set_threads, slurm_shard};
 use crate::error::{Error, Result};
 use crate::map::{self, Step};
 use crate::spec::Sweep;
-use crate::sweep::plan::{Shard, ShardChoice};
+use crate::store::plan::{Shard, ShardChoice};
 use crate::sweep::stop::StopFlag;
 use std::path::Path;
 
@@ -67,7 +67,7 @@ pub fn command(c: MapCommand) -> Result<()> {
             Ok(())
         }
         MapCommand::Compare { map, dense } => {
-            crate::commands::emit(&map::compare::render(&map::compare::compare(&map, &dense)?))
+            crate::commands::output::emit(&map::compare::render(&map::compare::compare(&map, &dense)?))
         }
         MapCommand::Finish { dir } => {
             let done = map::finish(&dir)?;
@@ -87,12 +87,12 @@ fn plan(dir: &Path, spec: Option<&Path>, set: &[String], max_runs: u64) -> Resul
     let step = map::plan(dir)?;
     if let Step::Round { number, started: true, .. } = step {
         return Err(Error::file(
-            map::round_dir(dir, number),
+            map::rounds::round_dir(dir, number),
             format!(
                 "round {number} is not finished: run its missing shards with `crossanchor map run {} --round {number} --shard K/N`, then plan again",
                 dir.display()
             ),
         ));
     }
-    crate::commands::emit(&format!("{step}\n"))
+    crate::commands::output::emit(&format!("{step}\n"))
 }

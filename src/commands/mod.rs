@@ -3,22 +3,16 @@
 pub mod body;
 pub mod learn;
 pub mod map;
+pub mod output;
 pub mod report;
+pub mod resources;
 pub mod run;
 pub mod slurm;
 pub mod sweep;
 
 use crate::cli::{BodyCommand, Cli, Command};
 use crate::error::Result;
-
-/// Writes command output to stdout; a closed pipe (`crossanchor run | head`) is not an error.
-pub fn emit(s: &str) -> Result<()> {
-    use std::io::Write;
-    match std::io::stdout().lock().write_all(s.as_bytes()) {
-        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
-        r => r.map_err(|e| crate::Error::file("stdout", e)),
-    }
-}
+use output::emit;
 
 /// Runs a parsed command line.
 pub fn dispatch(cli: Cli) -> Result<()> {

@@ -126,7 +126,7 @@ fn overview(s: &Sweep) -> Result<String> {
             num(quantile_sorted(&settle, 0.9))
         );
     }
-    let hash = crate::tableio::short_hash(&m.spec_hash, 16);
+    let hash = crate::store::seal::short_hash(&m.spec_hash, 16);
     let _ = writeln!(r, "- engine {}, git commit `{}`, spec hash `{hash}`\n", m.engine_version, m.git_commit);
     Ok(r)
 }
@@ -291,5 +291,5 @@ fn map_report(dir: &Path) -> Result<()> {
     }
     let out = dir.join("REPORT.md");
     crate::fsutil::write_atomic(&out, |w| w.write_all(md.as_bytes()))?;
-    crate::commands::emit(&md)
+    crate::commands::output::emit(&md)
 }

@@ -71,7 +71,7 @@ pub fn run(a: &RunArgs) -> Result<()> {
     let _ = writeln!(out, "status: {}", res.status.name());
     if let Termination::Diverged(t) = res.termination {
         let _ = writeln!(out, "diverged at trial {t}: weights left [-1e6, 1e6]");
-        return super::emit(&out);
+        return super::output::emit(&out);
     }
     let _ = writeln!(out, "final error: {}", opt(res.final_errors));
     let _ = writeln!(out, "mapping accuracy: {:.3}", res.mapping_accuracy.unwrap_or(0.0));
@@ -83,7 +83,7 @@ pub fn run(a: &RunArgs) -> Result<()> {
             writeln!(out, "adapt {}: final sigma_t {:.4} sigma_o {:.4}", params.adapt.name(), res.sigma_t, res.sigma_o);
     }
     let _ = write!(out, "{}", heatmap(&learner, &truth));
-    super::emit(&out)
+    super::output::emit(&out)
 }
 
 /// W as a terminal heatmap: rows are t-nodes, columns o-nodes; shades from 0 to 1, with the

@@ -76,14 +76,14 @@ pub fn slurm(a: &SlurmArgs) -> Result<()> {
     }
     // The folder must be new, empty, or hold this same sweep (as `crossanchor sweep --out`).
     let has_manifest = crate::sweep::holds_sweep(&dir, &want)?;
-    for d in [dir.join(crate::schema::PARTS_DIR), dir.join(LOGS_DIR)] {
+    for d in [dir.join(crate::store::layout::PARTS_DIR), dir.join(LOGS_DIR)] {
         mkdir(&d)?;
     }
     if !has_manifest {
         want.write(&dir)?;
     }
     // Record the split now, so that `merge` names missing shards even if no task ever started.
-    crate::sweep::merge::record_split(&dir, job.shards)?;
+    crate::store::layout::record_split(&dir, job.shards)?;
     write_file(&job.spec_path(), &sweep.canonical, 0o644)?;
     write_file(&job.sweep_script_path(), &job.sweep_script(), 0o755)?;
     write_file(&job.merge_script_path(), &job.merge_script(), 0o755)?;

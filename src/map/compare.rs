@@ -4,8 +4,8 @@
 
 use crate::error::{Error, Result};
 use crate::map::plan::{Class, Count};
-use crate::report::Table;
 use crate::schema::{self, col};
+use crate::store::parquet::Table;
 use std::collections::HashMap;
 use std::path::Path;
 
@@ -61,7 +61,7 @@ pub fn compare(map_dir: &Path, dense_dir: &Path) -> Result<Comparison> {
             "the map is not done; finish it (`crossanchor sweep SPEC --out DIR --resume`)",
         ));
     }
-    let rule = super::rule(&mm.map);
+    let rule = super::rounds::rule(&mm.map);
     let map = Table::read(map_dir, schema::MAP)?;
     let dense = Table::read(dense_dir, schema::POINTS)?;
     let dense_class: HashMap<Vec<u64>, Class> = {

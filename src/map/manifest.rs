@@ -4,8 +4,8 @@
 
 use crate::error::{Error, Result};
 use crate::fsutil::write_atomic;
-use crate::schema::MANIFEST;
 use crate::spec::Sweep;
+use crate::store::layout::MANIFEST;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -52,8 +52,8 @@ impl MapManifest {
             name: sweep.name.clone(),
             description: sweep.description.clone(),
             spec_hash: sweep.hash.clone(),
-            engine_version: crate::sweep::manifest::ENGINE_VERSION.into(),
-            git_commit: crate::sweep::manifest::git_commit().into(),
+            engine_version: crate::store::manifest::ENGINE_VERSION.into(),
+            git_commit: crate::store::manifest::git_commit().into(),
             axes: sweep.axis_paths(),
             done: false,
             spec: sweep.canonical.clone(),

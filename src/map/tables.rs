@@ -23,16 +23,16 @@ pub fn map_tables() -> Vec<String> {
 }
 
 /// Writes the four tables of the map in `dir` from its merged rounds (`state` and `rounds` as
-/// [`super::replay`] gives them), and seals them.
+/// [`super::rounds::replay`] gives them), and seals them.
 pub fn write_all(
     dir: &Path,
     mm: &MapManifest,
     sweep: &Sweep,
     state: &State,
-    rounds: &[super::RoundData],
+    rounds: &[super::rounds::RoundData],
 ) -> Result<()> {
-    let m = super::map_of(sweep)?;
-    let (grid, rule) = (m.grid(), super::rule(m));
+    let m = super::rounds::map_of(sweep)?;
+    let (grid, rule) = (m.grid(), super::rounds::rule(m));
     let mut runs = merged_runs(dir, rounds)?;
     let mut points = points_frame(&runs, &rule, rounds, &state.counts)?;
     let view = MapView::new(&grid, &rule, state);
@@ -40,32 +40,19 @@ pub fn write_all(
     let mut map = view.map_frame(&values, &sweep.axis_paths())?;
     let mut boundary = view.boundary_frame(&values, &sweep.axis_paths())?;
     for (t, df) in [(RUNS, &mut runs), (POINTS, &mut points), (MAP, &mut map), (BOUNDARY, &mut boundary)] {
-        write_table(dir, t, df, &mm.spec_hash)?;
+        crate::store::parquet::write_final(&dir.join(schema::table_file(t)), df, &mm.spec_hash)?;
     }
-    crate::sweep::integrity::write_table_sums(dir, &map_tables())
-}
-
-fn write_table(dir: &Path, table: &str, df: &mut DataFrame, hash: &str) -> Result<()> {
-    df.rechunk_mut();
-    let path = dir.join(schema::table_file(table));
-    crate::fsutil::write_atomic(&path, |w| {
-        ParquetWriter::new(w)
-            .with_compression(ParquetCompression::Zstd(None))
-            .with_key_value_metadata(Some(crate::sweep::parts::metadata(hash)))
-            .finish(df)
-            .map(|_| ())
-            .map_err(|e| std::io::Error::other(crate::tableio::one_line(&e)))
-    })
+    crate::store::seal::write_table_sums(dir, &map_tables())
 }
 
 /// Every round's runs, with `point` its finest index, `replicate` counted over rounds, and
 /// `round`; sorted by point and replicate.
-fn merged_runs(dir: &Path, rounds: &[super::RoundData]) -> Result<DataFrame> {
+fn merged_runs(dir: &Path, rounds: &[super::rounds::RoundData]) -> Result<DataFrame> {
     let mut all: Option<DataFrame> = None;
     for r in rounds {
-        let path = super::round_dir(dir, r.number).join(schema::table_file(RUNS));
+        let path = super::rounds::round_dir(dir, r.number).join(schema::table_file(RUNS));
         let mut df = r.runs.clone();
-        let bad = |e: PolarsError| Error::file(&path, crate::tableio::one_line(&e));
+        let bad = |e: PolarsError| Error::file(&path, crate::store::parquet::one_line(&e));
         let local = df.column(col::POINT).map_err(bad)?.u32().map_err(bad)?.clone();
         let rep = df.column(col::REPLICATE).map_err(bad)?.u32().map_err(bad)?.clone();
         let origin = |p: Option<u32>| p.and_then(|p| r.origins.get(p as usize)).copied().unwrap_or_default();
@@ -92,7 +79,7 @@ fn merged_runs(dir: &Path, rounds: &[super::RoundData]) -> Result<DataFrame> {
 fn points_frame(
     runs: &DataFrame,
     rule: &Rule,
-    rounds: &[super::RoundData],
+    rounds: &[super::rounds::RoundData],
     counts: &BTreeMap<u64, Count>,
 ) -> Result<DataFrame> {
     let params = crate::sweep::merge::param_columns(runs).map_err(|e| Error::file("runs", e))?;

@@ -12,17 +12,17 @@ pub mod maps;
 pub mod sigma;
 pub mod weights;
 
+pub use crate::store::parquet::Table;
 pub use format::{Style, num};
 
 use crate::body::BodyKind;
 use crate::error::{Error, Result};
 use crate::schema::{self, col};
 use crate::spec::{self, Scale};
-use crate::sweep::manifest::Manifest;
+use crate::store::manifest::Manifest;
 use plotters::coord::Shift;
 use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
-use polars::prelude::*;
 use std::path::{Path, PathBuf};
 
 /// Size of the wide figures (weights, error curves, binding order, rules).
@@ -54,73 +54,6 @@ pub fn register_font() {
             panic!("the embedded DejaVuSans.ttf is not a valid font");
         }
     });
-}
-
-/// A table of a sweep folder and the file it came from, which every error about it names.
-pub struct Table {
-    pub path: PathBuf,
-    pub df: DataFrame,
-}
-
-impl std::ops::Deref for Table {
-    type Target = DataFrame;
-    fn deref(&self) -> &DataFrame {
-        &self.df
-    }
-}
-
-impl Table {
-    /// Reads the table `name` of the sweep folder `dir`, if it is there.
-    pub fn read_if_exists(dir: &Path, name: &str) -> Result<Option<Table>> {
-        let path = dir.join(schema::table_file(name));
-        Ok(crate::tableio::read_if_exists(&path)?.map(|df| Table { path, df }))
-    }
-
-    /// Reads the table `name` of the sweep folder `dir`, which must be there.
-    pub fn read(dir: &Path, name: &str) -> Result<Table> {
-        Self::read_if_exists(dir, name)?.ok_or_else(|| {
-            Error::file(
-                dir.join(schema::table_file(name)),
-                "missing; run `crossanchor merge DIR` (or finish the sweep) first",
-            )
-        })
-    }
-
-    /// The column `name` cast to `to`; an error naming the file and the column otherwise.
-    fn cast(&self, name: &str, to: &DataType) -> Result<Column> {
-        let bad = |why: String| {
-            Error::file(
-                &self.path,
-                format!(
-                    "column `{name}` {why}; the table is damaged or from another engine version: run its sweep again into a fresh folder"
-                ),
-            )
-        };
-        let c = self.df.column(name).map_err(|_| bad("is missing".into()))?;
-        c.cast(to).map_err(|_| bad(format!("is not readable as {to}")))
-    }
-
-    /// A column as f64 values (nulls as None).
-    pub fn f64s(&self, name: &str) -> Result<Vec<Option<f64>>> {
-        let c = self.cast(name, &DataType::Float64)?;
-        Ok(c.f64().map_err(|e| Error::polars(name, e))?.iter().collect())
-    }
-
-    /// A column as u64 values (nulls, and values that are no u64, as None).
-    pub fn u64s(&self, name: &str) -> Result<Vec<Option<u64>>> {
-        let c = self.cast(name, &DataType::UInt64)?;
-        Ok(c.u64().map_err(|e| Error::polars(name, e))?.iter().collect())
-    }
-
-    /// A column as strings (nulls as "").
-    pub fn strs(&self, name: &str) -> Result<Vec<String>> {
-        let c = self.cast(name, &DataType::String)?;
-        Ok(c.str().map_err(|e| Error::polars(name, e))?.iter().map(|s| s.unwrap_or("").to_string()).collect())
-    }
-
-    pub fn has(&self, name: &str) -> bool {
-        self.df.get_column_names().iter().any(|n| n.as_str() == name)
-    }
 }
 
 /// The tables and manifest of a sweep folder, and the manifest's spec parsed into its sweep:

@@ -9,7 +9,7 @@ use crate::report::curves::axis_short;
 use crate::report::lines::{self, BINDS, Fit};
 use crate::report::{Sweep, Table};
 use crate::schema::{self, col};
-use crate::sweep::manifest::Manifest;
+use crate::store::manifest::Manifest;
 use std::collections::BTreeMap;
 use std::path::Path;
 

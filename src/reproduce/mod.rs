@@ -6,7 +6,8 @@
 use crate::error::{Error, Result};
 use crate::report::{self, Style, Table};
 use crate::schema::{self, col};
-use crate::sweep::{Options, is_complete, plan::Shard, run_sweep};
+use crate::store::plan::Shard;
+use crate::sweep::{Options, is_complete, run_sweep};
 use std::fmt::Write as _;
 use std::path::Path;
 

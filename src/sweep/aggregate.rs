@@ -29,10 +29,6 @@ impl Histogram {
         self.n
     }
 
-    pub fn is_empty(&self) -> bool {
-        self.n == 0
-    }
-
     /// The mean, `None` without values.
     pub fn mean(&self) -> Option<f64> {
         (self.n > 0).then(|| self.sum as f64 / self.n as f64)
@@ -79,6 +75,7 @@ const Z95: f64 = 1.959963984540054;
 
 /// The Wilson 95% interval of `converged` successes in `n` runs, kept within [0, p] and [p, 1]
 /// (at p = 0 or 1 the bound equals p exactly, but the formula rounds a few ulp past it).
+#[cfg(test)]
 pub fn wilson(converged: u32, n: u32) -> (f64, f64, f64) {
     wilson_z(converged, n, Z95)
 }

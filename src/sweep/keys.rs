@@ -3,9 +3,9 @@
 //! snapshot replicates, weights and bindings inside the layers). Merge checks every part against
 //! it, so a part copied from another chunk, or changed in place, is refused instead of merged.
 
-use super::manifest::Manifest;
 use crate::error::Result;
 use crate::schema::{BINDINGS, CURVES, RUNS, SNAPSHOTS, col};
+use crate::store::manifest::Manifest;
 use polars::prelude::*;
 use std::ops::Range;
 
@@ -30,7 +30,7 @@ pub struct Expect {
 impl Expect {
     /// The expectations of the sweep `m` records (its spec, parsed again).
     pub fn of(m: &Manifest) -> Result<Expect> {
-        let file = std::path::Path::new(crate::schema::MANIFEST);
+        let file = std::path::Path::new(crate::store::layout::MANIFEST);
         let sweep = crate::spec::parse_with(&m.spec, file, &[], &crate::spec::Limits::NONE)?;
         let mut snapshots = sweep.run.snapshots.clone();
         snapshots.sort_unstable();

@@ -6,57 +6,21 @@
 //! sweep calls as each chunk is committed, and `crossanchor merge` over all chunks at once.
 
 use super::aggregate::{CurvesAgg, PointsAgg};
-use super::integrity::{TABLE_SUMS, write_table_sums};
 use super::keys::Expect;
-use super::manifest::Manifest;
-use super::parts::{chunk_dir, parse_chunk_name, verify_chunk};
-use super::plan::Shard;
 use crate::error::{Error, Result};
-use crate::schema::{
-    self, BINDINGS, CURVE_SUMMARY, CURVES, PART_TABLES, PARTS_DIR, POINTS, RUNS, SHARDS_DIR, SNAPSHOTS, col,
-};
+use crate::schema::{BINDINGS, CURVE_SUMMARY, CURVES, POINTS, RUNS, SNAPSHOTS, col};
+use crate::store::layout::{PARTS_DIR, TABLE_SUMS, chunk_dir, final_tables, parse_chunk_name, part_file, shard_counts};
+use crate::store::manifest::Manifest;
+use crate::store::parquet::{self, TableWriter};
+use crate::store::parts::verify_chunk;
+use crate::store::plan::Shard;
+use crate::store::seal::write_table_sums;
 use polars::prelude::*;
 use std::path::{Path, PathBuf};
 
-/// Records that the sweep in `dir` is split into `count` shards (see [`shard_counts`]).
-pub fn record_split(dir: &Path, count: u64) -> Result<()> {
-    let d = dir.join(SHARDS_DIR);
-    std::fs::create_dir_all(&d).map_err(|e| Error::file(&d, format!("cannot create: {e}")))?;
-    crate::fsutil::write_atomic(&d.join(format!("of-{count}")), |_| Ok(()))
-}
-
-/// Shard counts this folder has been split into (recorded by `sweep --shard` and `slurm`).
-pub fn shard_counts(dir: &Path) -> Vec<u64> {
-    let mut v: Vec<u64> = std::fs::read_dir(dir.join(SHARDS_DIR))
-        .into_iter()
-        .flatten()
-        .flatten()
-        .filter_map(|e| e.file_name().to_str()?.strip_prefix("of-")?.parse().ok())
-        .collect();
-    v.sort_unstable();
-    v
-}
-
-/// The file names of a sweep's six final tables.
-pub fn final_tables() -> Vec<String> {
-    PART_TABLES.iter().chain(&[POINTS, CURVE_SUMMARY]).map(|t| schema::table_file(t)).collect()
-}
-
-/// The chunks already finished in `dir` (folders named as chunks; see [`verify_chunk`]).
-pub fn finished_chunks(dir: &Path) -> Vec<u64> {
-    let mut v: Vec<u64> = std::fs::read_dir(dir.join(PARTS_DIR))
-        .into_iter()
-        .flatten()
-        .flatten()
-        .filter_map(|e| parse_chunk_name(e.file_name().to_str()?))
-        .collect();
-    v.sort_unstable();
-    v
-}
-
 /// Fails unless every chunk of the plan is present, belongs to this spec, and nothing else is in
 /// `parts/`.
-pub fn check_parts(dir: &Path, m: &Manifest, hint: RerunHint) -> Result<()> {
+pub(crate) fn check_parts(dir: &Path, m: &Manifest, hint: RerunHint) -> Result<()> {
     let parts = dir.join(PARTS_DIR);
     let mut present = vec![false; m.plan.chunks as usize];
     for e in std::fs::read_dir(&parts)
@@ -116,103 +80,15 @@ fn missing_error(dir: &Path, m: &Manifest, missing: &[u64], hint: RerunHint) -> 
     Error::file(dir, msg)
 }
 
-fn pl(ctx: &str) -> impl FnOnce(PolarsError) -> Error + '_ {
-    move |e| Error::polars(ctx.to_string(), e)
-}
-
-/// One merged table being written: batches go to a temporary file that is fsynced and renamed
-/// into place only when the whole merge succeeded.
-struct TableOut {
-    tmp: PathBuf,
-    out: PathBuf,
-    file: std::fs::File,
-    writer: Option<polars::io::parquet::write::BatchedWriter<std::io::BufWriter<std::fs::File>>>,
-    /// Rows waiting for their row group: parts are small, and the writer keeps metadata per
-    /// row group until the footer, so one row group per part would grow with the sweep.
-    queued: Option<DataFrame>,
-    hash: String,
-}
-
-/// The size of a merged table's row groups in memory (about 8 MB).
-const ROW_GROUP_BYTES: usize = 8 << 20;
-
-impl TableOut {
-    fn new(dir: &Path, table: &str, hash: &str) -> Result<Self> {
-        let out = dir.join(schema::table_file(table));
-        let tmp = dir.join(format!(".{}.tmp{}", schema::table_file(table), std::process::id()));
-        let file = std::fs::File::create(&tmp).map_err(|e| Error::file(&tmp, e))?;
-        Ok(Self { tmp, out, file, writer: None, queued: None, hash: hash.to_string() })
-    }
-
-    /// Queues `df`; a row group is written once the queue holds [`ROW_GROUP_BYTES`].
-    fn write(&mut self, df: &DataFrame) -> Result<()> {
-        match self.queued.as_mut() {
-            None => self.queued = Some(df.clone()),
-            Some(q) => {
-                q.vstack_mut(df).map_err(pl("queueing a row group"))?;
-            }
-        }
-        if self.queued.as_ref().is_some_and(|q| q.estimated_size() >= ROW_GROUP_BYTES) {
-            self.flush()?;
-        }
-        Ok(())
-    }
-
-    /// Writes the queued rows as one row group (starting the file with their schema).
-    fn flush(&mut self) -> Result<()> {
-        let Some(mut q) = self.queued.take() else { return Ok(()) };
-        if self.writer.is_none() {
-            let f = self.file.try_clone().map_err(|e| Error::file(&self.tmp, e))?;
-            self.writer = Some(
-                ParquetWriter::new(std::io::BufWriter::with_capacity(1 << 20, f))
-                    .with_compression(ParquetCompression::Zstd(None))
-                    .with_key_value_metadata(Some(super::parts::metadata(&self.hash)))
-                    .batched(q.schema())
-                    .map_err(pl("starting a merged table"))?,
-            );
-        }
-        if q.height() > 0 {
-            q.rechunk_mut();
-            self.writer.as_mut().expect("writer").write_batch(&q).map_err(pl("writing a merged table"))?;
-        }
-        Ok(())
-    }
-
-    /// Writes the footer and makes the temporary file durable.
-    fn seal(&mut self) -> Result<()> {
-        self.flush()?;
-        let w = self.writer.take().ok_or_else(|| Error::file(&self.out, "nothing to write"))?;
-        w.finish().map_err(pl("finishing a merged table"))?;
-        self.file.sync_all().map_err(|e| Error::file(&self.tmp, e))
-    }
-
-    /// Moves the sealed file into place.
-    fn place(self) -> Result<()> {
-        std::fs::rename(&self.tmp, &self.out).map_err(|e| Error::file(&self.out, e))
-    }
-}
-
-impl Drop for TableOut {
-    fn drop(&mut self) {
-        // Gone after a successful rename; removes the temporary file of a failed merge.
-        let _ = std::fs::remove_file(&self.tmp);
-    }
-}
-
 /// What to do about a damaged part.
 const RERUN_CHUNK: &str = "rerun with --resume, which moves the chunk aside and computes it again";
 
-/// The part file of table `t` of chunk `c`.
-fn part(dir: &Path, c: u64, t: &str) -> PathBuf {
-    chunk_dir(dir, c).join(schema::table_file(t))
-}
-
 /// Whether each run of chunk `c` diverged, from its runs part.
 fn diverged_runs(dir: &Path, c: u64) -> Result<Vec<bool>> {
-    let path = part(dir, c, RUNS);
-    let df = crate::tableio::read(&path)?;
+    let path = part_file(dir, c, RUNS);
+    let df = parquet::read(&path)?;
     let bad = |e: PolarsError| {
-        Error::file(&path, format!("its {:?} column: {}; {RERUN_CHUNK}", col::STATUS, crate::tableio::one_line(&e)))
+        Error::file(&path, format!("its {:?} column: {}; {RERUN_CHUNK}", col::STATUS, parquet::one_line(&e)))
     };
     let status = df.column(col::STATUS).map_err(bad)?.str().map_err(bad)?;
     Ok(status.iter().map(|s| s == Some(crate::run::Status::Diverged.name())).collect())
@@ -228,8 +104,8 @@ fn with_part<T>(
     t: &str,
     then: impl FnOnce(DataFrame) -> Result<T>,
 ) -> Result<T> {
-    let path = part(dir, c, t);
-    let df = crate::tableio::read(&path)?;
+    let path = part_file(dir, c, t);
+    let df = parquet::read(&path)?;
     // Curves and snapshots are complete unless their run diverged, which its runs part says.
     let diverged = match t {
         CURVES | SNAPSHOTS => Some(diverged_runs(dir, c)?),
@@ -239,7 +115,7 @@ fn with_part<T>(
         .map_err(|why| Error::file(&path, format!("{why}; {RERUN_CHUNK}")))?;
     then(df).map_err(|e| match e {
         Error::Polars { context, source } => {
-            Error::file(&path, format!("{context}: {}; {RERUN_CHUNK}", crate::tableio::one_line(&source)))
+            Error::file(&path, format!("{context}: {}; {RERUN_CHUNK}", parquet::one_line(&source)))
         }
         e => e,
     })
@@ -247,14 +123,15 @@ fn with_part<T>(
 
 /// The runs parts merged so far into `runs`, with `points` aggregated as they pass.
 struct RunsMerge {
-    out: TableOut,
-    points_out: TableOut,
+    out: TableWriter,
+    points_out: TableWriter,
     points: Option<PointsAgg>,
 }
 
 impl RunsMerge {
     fn new(dir: &Path, m: &Manifest) -> Result<Self> {
-        let (out, points_out) = (TableOut::new(dir, RUNS, &m.spec_hash)?, TableOut::new(dir, POINTS, &m.spec_hash)?);
+        let (out, points_out) =
+            (TableWriter::new(dir, RUNS, &m.spec_hash)?, TableWriter::new(dir, POINTS, &m.spec_hash)?);
         Ok(Self { out, points_out, points: None })
     }
 
@@ -266,7 +143,7 @@ impl RunsMerge {
             let agg = match points {
                 Some(agg) => agg,
                 None => {
-                    let params = param_columns(&df).map_err(|msg| Error::file(part(dir, c, RUNS), msg))?;
+                    let params = param_columns(&df).map_err(|msg| Error::file(part_file(dir, c, RUNS), msg))?;
                     points.insert(PointsAgg::new(params))
                 }
             };
@@ -283,7 +160,7 @@ impl RunsMerge {
     }
 
     /// Both tables, and the converged and diverged counts.
-    fn finish(self, dir: &Path) -> Result<(TableOut, TableOut, u64, u64)> {
+    fn finish(self, dir: &Path) -> Result<(TableWriter, TableWriter, u64, u64)> {
         let agg = self.points.ok_or_else(|| Error::file(dir, "the sweep has no grid points"))?;
         Ok((self.out, self.points_out, agg.converged, agg.diverged))
     }
@@ -291,15 +168,15 @@ impl RunsMerge {
 
 /// The curves parts merged so far into `curves`, with `curve_summary` aggregated as they pass.
 struct CurvesMerge {
-    out: TableOut,
-    summary_out: TableOut,
+    out: TableWriter,
+    summary_out: TableWriter,
     agg: CurvesAgg,
 }
 
 impl CurvesMerge {
     fn new(dir: &Path, m: &Manifest) -> Result<Self> {
         let (out, summary_out) =
-            (TableOut::new(dir, CURVES, &m.spec_hash)?, TableOut::new(dir, CURVE_SUMMARY, &m.spec_hash)?);
+            (TableWriter::new(dir, CURVES, &m.spec_hash)?, TableWriter::new(dir, CURVE_SUMMARY, &m.spec_hash)?);
         Ok(Self { out, summary_out, agg: CurvesAgg::default() })
     }
 
@@ -322,7 +199,7 @@ impl CurvesMerge {
 /// chunk order ([`Merger::push`]), each appended to its merged tables and streamed through the
 /// per-point aggregates; [`Merger::finish`] seals the tables and puts them in place. Dropped
 /// unfinished (an error, a stop), it removes its temporary files and places nothing.
-pub struct Merger {
+pub(crate) struct Merger {
     dir: PathBuf,
     m: Manifest,
     x: Expect,
@@ -333,8 +210,8 @@ pub struct Merger {
     side_by_side: bool,
     runs: RunsMerge,
     curves: CurvesMerge,
-    snapshots: TableOut,
-    bindings: TableOut,
+    snapshots: TableWriter,
+    bindings: TableWriter,
 }
 
 fn join<T>(h: std::thread::ScopedJoinHandle<'_, T>) -> T {
@@ -356,8 +233,8 @@ impl Merger {
             side_by_side: true,
             runs: RunsMerge::new(dir, &m)?,
             curves: CurvesMerge::new(dir, &m)?,
-            snapshots: TableOut::new(dir, SNAPSHOTS, &m.spec_hash)?,
-            bindings: TableOut::new(dir, BINDINGS, &m.spec_hash)?,
+            snapshots: TableWriter::new(dir, SNAPSHOTS, &m.spec_hash)?,
+            bindings: TableWriter::new(dir, BINDINGS, &m.spec_hash)?,
             m,
         })
     }
@@ -384,7 +261,7 @@ impl Merger {
         let (dir, m, x) = (self.dir.as_path(), &self.m, &self.x);
         let (runs, curves, snapshots, bindings) =
             (&mut self.runs, &mut self.curves, &mut self.snapshots, &mut self.bindings);
-        let plain = |t, out: &mut TableOut| with_part(dir, m, x, c, t, |df| out.write(&df));
+        let plain = |t, out: &mut TableWriter| with_part(dir, m, x, c, t, |df| out.write(&df));
         // The last chunk comes after every run (chunks merge in order): the cores are free.
         if !self.side_by_side && c + 1 < self.m.plan.chunks {
             runs.push(dir, m, x, c)?;
@@ -470,7 +347,7 @@ pub fn merge(dir: &Path) -> Result<MergeSummary> {
 }
 
 /// [`merge`], whose error for missing chunks also offers `hint`'s way to rerun them.
-pub fn merge_with(dir: &Path, hint: RerunHint) -> Result<MergeSummary> {
+pub(crate) fn merge_with(dir: &Path, hint: RerunHint) -> Result<MergeSummary> {
     let m = read_manifest(dir)?;
     check_parts(dir, &m, hint)?;
     let mut merger = Merger::of(dir, m)?;

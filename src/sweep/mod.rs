@@ -3,17 +3,12 @@
 //! tables are merged from the parts (as each chunk is committed, when the sweep is not sharded).
 //! Results depend only on the spec and each run's seed.
 
-pub mod aggregate;
-pub mod columns;
-pub mod integrity;
-pub mod keys;
-pub mod lock;
-pub mod manifest;
+pub(crate) mod aggregate;
+pub(crate) mod columns;
+pub(crate) mod frames;
+pub(crate) mod keys;
 pub mod merge;
-pub mod parts;
-pub mod plan;
-pub mod progress;
-pub mod repair;
+pub(crate) mod progress;
 pub mod stop;
 
 use crate::body::BodySpec;
@@ -21,10 +16,12 @@ use crate::error::{Error, Result};
 use crate::run::{CurveObserver, Job, Observer, SnapshotObserver, run_group, runs_side_by_side};
 use crate::sampler::{EventSource, TableSampler};
 use crate::spec::Sweep;
-use crate::tableio::short_hash;
-use manifest::Manifest;
-use parts::RunRecord;
-use plan::{ChunkPlan, Shard};
+use crate::store::layout::{self, FOLDER_LOCK, PARTS_DIR, SHARD_LOCKS};
+use crate::store::manifest::{self, Manifest};
+use crate::store::plan::{ChunkPlan, Shard};
+use crate::store::seal::{final_tables_state, short_hash};
+use crate::store::{lock, parquet, parts, repair};
+use frames::RunRecord;
 use rayon::prelude::*;
 use std::collections::HashMap;
 use std::path::Path;
@@ -73,29 +70,6 @@ pub fn manifest_for(sweep: &Sweep) -> Manifest {
     }
 }
 
-/// The state of `dir`'s final tables: intact against `tables.sha256`; or, in a folder merged
-/// before checksums (no `tables.sha256`), every table decodes and `runs` has every run;
-/// otherwise the first file that is missing or damaged, and why.
-pub fn final_tables_state(dir: &Path, m: &Manifest) -> std::result::Result<(), (std::path::PathBuf, String)> {
-    let names = merge::final_tables();
-    match integrity::verify_tables(dir, &names) {
-        integrity::Tables::Intact => Ok(()),
-        integrity::Tables::Damaged(p, why) => Err((p, why)),
-        integrity::Tables::Unsealed => {
-            for n in &names {
-                let p = dir.join(n);
-                let Some(df) = crate::tableio::read_if_exists(&p).map_err(|e| (p.clone(), e.to_string()))? else {
-                    return Err((p, "missing".into()));
-                };
-                if n == &crate::schema::table_file(crate::schema::RUNS) && df.height() as u64 != m.plan.runs {
-                    return Err((p, format!("has {} runs, not {}", df.height(), m.plan.runs)));
-                }
-            }
-            Ok(())
-        }
-    }
-}
-
 /// Whether `dir` holds the merged tables of exactly this sweep, intact (see
 /// [`final_tables_state`]).
 pub fn is_complete(dir: &Path, sweep: &Sweep) -> bool {
@@ -110,10 +84,10 @@ pub fn is_complete(dir: &Path, sweep: &Sweep) -> bool {
 /// killed (or of a lock): the lock files, temporaries, and a `parts/` with nothing finished.
 fn is_leftover(e: &std::fs::DirEntry) -> bool {
     let name = e.file_name().to_string_lossy().into_owned();
-    if name == lock::FOLDER_LOCK || name == lock::SHARD_LOCKS || repair::temp_pid(&name).is_some() {
+    if name == FOLDER_LOCK || name == SHARD_LOCKS || layout::temp_pid(&name).is_some() {
         return true;
     }
-    name == crate::schema::PARTS_DIR
+    name == PARTS_DIR
         && std::fs::read_dir(e.path())
             .map(|rd| rd.flatten().all(|p| p.file_name().to_string_lossy().starts_with(".tmp-")))
             .unwrap_or(false)
@@ -162,7 +136,7 @@ fn prepare(dir: &Path, want: &Manifest, opts: &Options) -> Result<()> {
     if !check_folder(dir, want, opts)? {
         want.write(dir)?;
     }
-    let parts = dir.join(crate::schema::PARTS_DIR);
+    let parts = dir.join(PARTS_DIR);
     std::fs::create_dir_all(&parts).map_err(|e| Error::file(&parts, format!("cannot create: {e}")))
 }
 
@@ -172,7 +146,7 @@ fn prepare(dir: &Path, want: &Manifest, opts: &Options) -> Result<()> {
 fn check_folder(dir: &Path, want: &Manifest, opts: &Options) -> Result<bool> {
     if holds_sweep(dir, want)? {
         let sharded = opts.shard.count > 1;
-        if !opts.resume && !sharded && !merge::finished_chunks(dir).is_empty() {
+        if !opts.resume && !sharded && !layout::finished_chunks(dir).is_empty() {
             let why = match final_tables_state(dir, want) {
                 Err((p, why)) if finished(dir, &want.plan) == want.plan.chunks => {
                     format!("holds this sweep with a damaged final table ({}: {why})", p.display())
@@ -188,7 +162,7 @@ fn check_folder(dir: &Path, want: &Manifest, opts: &Options) -> Result<bool> {
 
 /// The finished chunks of `dir` that belong to `plan`.
 pub(crate) fn finished(dir: &Path, plan: &ChunkPlan) -> u64 {
-    merge::finished_chunks(dir).into_iter().filter(|&c| c < plan.chunks).count() as u64
+    layout::finished_chunks(dir).into_iter().filter(|&c| c < plan.chunks).count() as u64
 }
 
 /// Takes the lock a run of `shard` needs in `dir` (created if missing): the folder's, or when
@@ -269,7 +243,7 @@ pub fn run_sweep(sweep: &Sweep, dir: &Path, opts: Options) -> Result<Summary> {
 /// It holds the folder's lock (a shard: its own) throughout, removes the temporaries of dead
 /// processes, and moves damaged or stray chunk folders aside to compute them again.
 pub fn run_sweep_until(sweep: &Sweep, dir: &Path, opts: Options, stop: &stop::StopFlag) -> Result<Summary> {
-    parts::warm_up_in_background();
+    parquet::warm_up_in_background();
     let want = manifest_for(sweep);
     if is_complete(dir, sweep) && !opts.resume {
         return Ok(Summary {
@@ -292,9 +266,9 @@ pub fn run_sweep_until(sweep: &Sweep, dir: &Path, opts: Options, stop: &stop::St
     repair::set_aside_damaged(dir, &want, opts.shard, whole)?;
     let plan = want.plan;
     if opts.shard.count > 1 {
-        merge::record_split(dir, opts.shard.count)?;
+        layout::record_split(dir, opts.shard.count)?;
     }
-    let done: std::collections::HashSet<u64> = merge::finished_chunks(dir).into_iter().collect();
+    let done: std::collections::HashSet<u64> = layout::finished_chunks(dir).into_iter().collect();
     let todo: Vec<u64> = (0..plan.chunks).filter(|&c| opts.shard.owns(c) && !done.contains(&c)).collect();
     let keys: Vec<BodyKey> = sweep.points.iter().map(|p| BodyKey::of(&p.body)).collect();
     let sources = event_sources(sweep, dir, &plan, &todo, &keys)?;
@@ -439,7 +413,7 @@ fn run_chunks<'s>(
             let mut trials = 0;
             for (c, records) in rx {
                 trials += records.iter().map(|r| r.outcome.trials).sum::<u64>();
-                let frames = parts::chunk_frames(&records, &params, &sweep.points)
+                let frames = frames::chunk_frames(&records, &params, &sweep.points)
                     .map_err(|e| Error::polars("building chunk tables", e))?;
                 let written = parts::write_chunk_files(dir, c, &sweep.hash, frames)?;
                 // A closed channel means the syncer stopped on an error, which it reports.
@@ -571,7 +545,7 @@ chunk_runs = 1
 "#;
 
     fn tables(dir: &Path) -> Vec<Vec<u8>> {
-        merge::final_tables().iter().map(|t| std::fs::read(dir.join(t)).unwrap()).collect()
+        layout::final_tables().iter().map(|t| std::fs::read(dir.join(t)).unwrap()).collect()
     }
 
     /// The merger takes chunks committed in any order, merges them in chunk order, and gives the
@@ -614,7 +588,7 @@ chunk_runs = 1
         let d = tempfile::tempdir().unwrap();
         let opts = Options { shard: Shard { index: 0, count: 1 }, resume: false, progress: false };
         run_sweep(&sweep, d.path(), opts).unwrap();
-        for t in merge::final_tables() {
+        for t in layout::final_tables() {
             std::fs::remove_file(d.path().join(t)).unwrap();
         }
         let mut m = Merging::new(d.path(), [0, 1]).unwrap();

@@ -45,12 +45,3 @@ impl StopFlag {
         self.0.store(signal as usize, Ordering::Relaxed);
     }
 }
-
-/// The signal's name and the exit status it gets.
-pub fn describe(signal: i32) -> (&'static str, u8) {
-    match signal {
-        SIGINT => ("SIGINT", 130),
-        SIGTERM => ("SIGTERM", 143),
-        _ => ("a signal", 128u8.wrapping_add(signal as u8)),
-    }
-}

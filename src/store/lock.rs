@@ -4,14 +4,10 @@
 //! (`create_new`) that name their holder (PID, host, process start); a lock whose holder is dead
 //! on this host is taken over with a note. Dropping the guard removes the file.
 
+use super::layout::{FOLDER_LOCK, SHARD_LOCKS};
 use crate::error::{Error, Result};
 use std::io::Write;
 use std::path::{Path, PathBuf};
-
-/// The folder lock's file name.
-pub const FOLDER_LOCK: &str = "lock";
-/// The folder of the shard locks.
-pub const SHARD_LOCKS: &str = "locks";
 
 /// Who holds a lock.
 #[derive(Debug, Clone, PartialEq, Eq)]

@@ -3,17 +3,15 @@
 //! `sha256sum`, so `sha256sum -c tables.sha256` checks it too) beside the final tables. Merge
 //! and resume verify both, so a changed byte is found and named instead of merged.
 
+use super::layout::{CHUNK_STAMP, TABLE_SUMS, final_tables};
+use super::manifest::Manifest;
+use super::parquet::read_if_exists;
 use crate::error::{Error, Result};
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 use std::collections::BTreeMap;
 use std::io::Read;
 use std::path::{Path, PathBuf};
-
-/// The file that seals a chunk folder.
-pub const CHUNK_STAMP: &str = "chunk.toml";
-/// The checksums of a sweep folder's final tables.
-pub const TABLE_SUMS: &str = "tables.sha256";
 
 /// The SHA-256 of a file, hex.
 pub fn digest(path: &Path) -> Result<String> {
@@ -89,7 +87,16 @@ impl ChunkStamp {
 }
 
 fn short(h: &str) -> &str {
-    crate::tableio::short_hash(h, 12)
+    short_hash(h, 12)
+}
+
+/// The first `n` characters of a hash read from disk (all of it when it is shorter), for
+/// messages: a short or non-ASCII hash in a damaged manifest must not panic a slice.
+pub fn short_hash(hash: &str, n: usize) -> &str {
+    match hash.char_indices().nth(n) {
+        Some((at, _)) => &hash[..at],
+        None => hash,
+    }
 }
 
 /// Writes `tables.sha256` for the given final table files of `dir`, atomically.
@@ -131,6 +138,29 @@ pub fn verify_tables(dir: &Path, files: &[String]) -> Tables {
         }
     }
     Tables::Intact
+}
+
+/// The state of `dir`'s final tables: intact against `tables.sha256`; or, in a folder merged
+/// before checksums (no `tables.sha256`), every table decodes and `runs` has every run;
+/// otherwise the first file that is missing or damaged, and why.
+pub fn final_tables_state(dir: &Path, m: &Manifest) -> std::result::Result<(), (std::path::PathBuf, String)> {
+    let names = final_tables();
+    match verify_tables(dir, &names) {
+        Tables::Intact => Ok(()),
+        Tables::Damaged(p, why) => Err((p, why)),
+        Tables::Unsealed => {
+            for n in &names {
+                let p = dir.join(n);
+                let Some(df) = read_if_exists(&p).map_err(|e| (p.clone(), e.to_string()))? else {
+                    return Err((p, "missing".into()));
+                };
+                if n == &crate::schema::table_file(crate::schema::RUNS) && df.height() as u64 != m.plan.runs {
+                    return Err((p, format!("has {} runs, not {}", df.height(), m.plan.runs)));
+                }
+            }
+            Ok(())
+        }
+    }
 }
 
 #[cfg(test)]

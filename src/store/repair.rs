@@ -3,34 +3,19 @@
 //! not chunks of the plan are moved aside into `DIR/damaged/` (never deleted), so that a resume
 //! recomputes them.
 
+use super::layout::{DAMAGED_DIR, PARTS_DIR, SHARD_LOCKS, SHARDS_DIR, parse_chunk_name, temp_pid};
 use super::manifest::Manifest;
-use super::parts::{parse_chunk_name, verify_chunk};
+use super::parts::verify_chunk;
 use super::plan::Shard;
 use crate::error::{Error, Result};
-use crate::schema::{PARTS_DIR, SHARDS_DIR};
 use std::path::{Path, PathBuf};
-
-/// Where damaged chunk folders go.
-pub const DAMAGED_DIR: &str = "damaged";
-
-/// The PID a temporary's name carries: `.tmp-cNNNNNN-PID` (a chunk in flight) or
-/// `.NAME.tmpPID` (a file written atomically).
-pub fn temp_pid(name: &str) -> Option<u32> {
-    if let Some(rest) = name.strip_prefix(".tmp-c") {
-        return rest.rsplit_once('-')?.1.parse().ok();
-    }
-    if name.starts_with('.') {
-        return name.rsplit_once(".tmp")?.1.parse().ok();
-    }
-    None
-}
 
 /// Removes the temporaries of processes that are no longer running on this host from `dir` and
 /// its `parts/`, `shards/` and `locks/`. Call it only while holding the folder lock (a
 /// temporary of a live writer on another host may carry a PID that is dead here).
 pub fn remove_dead_temporaries(dir: &Path) {
     let mine = std::process::id();
-    for d in [dir.to_path_buf(), dir.join(PARTS_DIR), dir.join(SHARDS_DIR), dir.join(super::lock::SHARD_LOCKS)] {
+    for d in [dir.to_path_buf(), dir.join(PARTS_DIR), dir.join(SHARDS_DIR), dir.join(SHARD_LOCKS)] {
         for e in std::fs::read_dir(&d).into_iter().flatten().flatten() {
             let name = e.file_name().to_string_lossy().into_owned();
             if !temp_pid(&name).is_some_and(|p| p != mine && super::lock::pid_is_dead(p)) {
@@ -84,19 +69,4 @@ pub fn set_aside_damaged(dir: &Path, m: &Manifest, shard: Shard, strays: bool) -
         moved.push(aside);
     }
     Ok(moved)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn temporaries_name_their_pid() {
-        assert_eq!(temp_pid(".tmp-c000012-4242"), Some(4242));
-        assert_eq!(temp_pid(".runs.parquet.tmp77"), Some(77));
-        assert_eq!(temp_pid(".manifest.toml.tmp9"), Some(9));
-        assert_eq!(temp_pid("c000012"), None);
-        assert_eq!(temp_pid("runs.parquet"), None);
-        assert_eq!(temp_pid(".stale-12"), None);
-    }
 }

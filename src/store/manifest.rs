@@ -1,12 +1,11 @@
 //! The sweep folder's manifest: a copy of the effective spec, its hash, the engine version, the
 //! git commit where known, and the chunk plan. Resume, shards and merge check it.
 
+use super::layout::MANIFEST;
 use super::plan::ChunkPlan;
 use crate::body::BodyKind;
 use crate::error::{Error, Result};
 use crate::fsutil::write_atomic;
-use crate::schema::MANIFEST;
-use crate::spec::Scale;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -15,6 +14,30 @@ pub const ENGINE_VERSION: &str = env!("CARGO_PKG_VERSION");
 /// The git commit the binary was built from, when the build saw a git checkout.
 pub fn git_commit() -> &'static str {
     option_env!("CROSSANCHOR_GIT_COMMIT").unwrap_or("unknown")
+}
+
+/// Spacing of a range axis (a list axis is `linear`); stored by name in the manifest.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Scale {
+    #[default]
+    Linear,
+    Log,
+}
+
+impl Scale {
+    pub fn name(self) -> &'static str {
+        match self {
+            Scale::Linear => "linear",
+            Scale::Log => "log",
+        }
+    }
+}
+
+impl std::fmt::Display for Scale {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -1,0 +1,261 @@
+//! The one Parquet writer and reader of the engine: codecs (LZ4 for chunk parts, zstd for final
+//! tables), row groups, the key-value metadata every file carries, and reading back. Every error
+//! names the file, and a damaged file never panics: polars' decoder can panic on bytes it does
+//! not expect, so decoding runs behind `catch_unwind` and a panic becomes an error that names
+//! the file.
+
+use super::manifest::{ENGINE_VERSION, git_commit};
+use crate::error::{Error, Result};
+use crate::schema::{self, col};
+use polars::prelude::*;
+use std::path::{Path, PathBuf};
+
+/// How a table is compressed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Codec {
+    /// Chunk parts: LZ4, cheap to write and read back.
+    Part,
+    /// Final tables: zstd.
+    Final,
+}
+
+impl Codec {
+    fn compression(self) -> ParquetCompression {
+        match self {
+            Codec::Part => ParquetCompression::Lz4Raw,
+            Codec::Final => ParquetCompression::Zstd(None),
+        }
+    }
+}
+
+/// The buffer between a writer and its file: the writer emits many small pieces (page and
+/// thrift headers), and the footer's flush reports any write error.
+const WRITE_BUFFER: usize = 1 << 20;
+
+/// Metadata every Parquet file carries.
+pub fn metadata(spec_hash: &str) -> KeyValueMetadata {
+    KeyValueMetadata::from_static(vec![
+        (schema::META_SPEC_HASH.into(), spec_hash.into()),
+        (schema::META_ENGINE.into(), ENGINE_VERSION.into()),
+        (schema::META_COMMIT.into(), git_commit().into()),
+        (schema::META_RNG.into(), schema::RNG_NAME.into()),
+    ])
+}
+
+/// A writer with `codec` and the metadata of the sweep of `spec_hash`.
+fn writer<W: std::io::Write>(w: W, codec: Codec, spec_hash: &str) -> ParquetWriter<W> {
+    ParquetWriter::new(w).with_compression(codec.compression()).with_key_value_metadata(Some(metadata(spec_hash)))
+}
+
+fn pl(ctx: &str) -> impl FnOnce(PolarsError) -> Error + '_ {
+    move |e| Error::polars(ctx.to_string(), e)
+}
+
+/// Writes a chunk part at `path` (LZ4, one row group), not yet fsynced (see
+/// [`super::parts::WrittenChunk::commit`]).
+pub fn write_part(path: &Path, df: &mut DataFrame, spec_hash: &str) -> Result<()> {
+    let res = (|| -> PolarsResult<()> {
+        let f = std::fs::File::create(path)?;
+        writer(std::io::BufWriter::with_capacity(WRITE_BUFFER, &f), Codec::Part, spec_hash).finish(df)?;
+        Ok(())
+    })();
+    res.map_err(|e| Error::polars(format!("writing {}", path.display()), e))
+}
+
+/// Writes a final table at `path` in one go (zstd), atomically and durably.
+pub fn write_final(path: &Path, df: &mut DataFrame, spec_hash: &str) -> Result<()> {
+    df.rechunk_mut();
+    crate::fsutil::write_atomic(path, |w| {
+        writer(w, Codec::Final, spec_hash).finish(df).map(|_| ()).map_err(|e| std::io::Error::other(one_line(&e)))
+    })
+}
+
+/// Writes and reads back a tiny Parquet table in memory, once a process, on a thread of its own:
+/// Polars' first write sets up its thread pool and codecs (about 6.5 ms here: 8 of the 10 ms of
+/// a 100-run chunk's first write), which would otherwise hold up the first chunk after its
+/// runs. Started before the sweep's own set-up, it runs beside it. It touches no file.
+pub fn warm_up_in_background() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        // Best effort: where no thread can be started, the first chunk pays for it as before.
+        let _ = std::thread::Builder::new().name("parquet-warm-up".into()).spawn(|| {
+            let Ok(mut df) = DataFrame::new(2, vec![Column::new(col::SEED.into(), &[0u64, 1])]) else { return };
+            let mut buf = Vec::new();
+            if ParquetWriter::new(&mut buf).with_compression(Codec::Part.compression()).finish(&mut df).is_ok() {
+                let _ = ParquetReader::new(std::io::Cursor::new(buf)).finish();
+            }
+        });
+    });
+}
+
+/// A final table written in batches: they go to a temporary file beside it that is fsynced
+/// ([`TableWriter::seal`]) and renamed into place ([`TableWriter::place`]) only when the whole
+/// table is written; dropped before, the temporary file is removed.
+pub struct TableWriter {
+    tmp: PathBuf,
+    out: PathBuf,
+    file: std::fs::File,
+    writer: Option<polars::io::parquet::write::BatchedWriter<std::io::BufWriter<std::fs::File>>>,
+    /// Rows waiting for their row group: parts are small, and the writer keeps metadata per
+    /// row group until the footer, so one row group per part would grow with the sweep.
+    queued: Option<DataFrame>,
+    hash: String,
+}
+
+/// The size of a merged table's row groups in memory (about 8 MB).
+const ROW_GROUP_BYTES: usize = 8 << 20;
+
+impl TableWriter {
+    /// A writer of table `table` of the folder `dir`, for the sweep of `spec_hash`.
+    pub fn new(dir: &Path, table: &str, spec_hash: &str) -> Result<Self> {
+        let out = dir.join(schema::table_file(table));
+        let tmp = dir.join(format!(".{}.tmp{}", schema::table_file(table), std::process::id()));
+        let file = std::fs::File::create(&tmp).map_err(|e| Error::file(&tmp, e))?;
+        Ok(Self { tmp, out, file, writer: None, queued: None, hash: spec_hash.to_string() })
+    }
+
+    /// Queues `df`; a row group is written once the queue holds [`ROW_GROUP_BYTES`].
+    pub fn write(&mut self, df: &DataFrame) -> Result<()> {
+        match self.queued.as_mut() {
+            None => self.queued = Some(df.clone()),
+            Some(q) => {
+                q.vstack_mut(df).map_err(pl("queueing a row group"))?;
+            }
+        }
+        if self.queued.as_ref().is_some_and(|q| q.estimated_size() >= ROW_GROUP_BYTES) {
+            self.flush()?;
+        }
+        Ok(())
+    }
+
+    /// Writes the queued rows as one row group (starting the file with their schema).
+    fn flush(&mut self) -> Result<()> {
+        let Some(mut q) = self.queued.take() else { return Ok(()) };
+        if self.writer.is_none() {
+            let f = self.file.try_clone().map_err(|e| Error::file(&self.tmp, e))?;
+            self.writer = Some(
+                writer(std::io::BufWriter::with_capacity(WRITE_BUFFER, f), Codec::Final, &self.hash)
+                    .batched(q.schema())
+                    .map_err(pl("starting a merged table"))?,
+            );
+        }
+        if q.height() > 0 {
+            q.rechunk_mut();
+            self.writer.as_mut().expect("writer").write_batch(&q).map_err(pl("writing a merged table"))?;
+        }
+        Ok(())
+    }
+
+    /// Writes the footer and makes the temporary file durable.
+    pub fn seal(&mut self) -> Result<()> {
+        self.flush()?;
+        let w = self.writer.take().ok_or_else(|| Error::file(&self.out, "nothing to write"))?;
+        w.finish().map_err(pl("finishing a merged table"))?;
+        self.file.sync_all().map_err(|e| Error::file(&self.tmp, e))
+    }
+
+    /// Moves the sealed file into place.
+    pub fn place(self) -> Result<()> {
+        std::fs::rename(&self.tmp, &self.out).map_err(|e| Error::file(&self.out, e))
+    }
+}
+
+impl Drop for TableWriter {
+    fn drop(&mut self) {
+        // Gone after a successful rename; removes the temporary file of a failed write.
+        let _ = std::fs::remove_file(&self.tmp);
+    }
+}
+
+/// Reads the whole Parquet file at `path`.
+pub fn read(path: &Path) -> Result<DataFrame> {
+    let f = std::fs::File::open(path).map_err(|e| Error::file(path, format!("cannot open: {e}")))?;
+    let decoded = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| ParquetReader::new(f).finish()));
+    match decoded {
+        Ok(Ok(df)) => Ok(df),
+        Ok(Err(e)) => Err(Error::file(path, format!("not a readable Parquet table ({}); {}", one_line(&e), REBUILD))),
+        Err(_) => Err(Error::file(path, format!("damaged Parquet table (the decoder failed on it); {REBUILD}"))),
+    }
+}
+
+/// Reads `path` if it exists.
+pub fn read_if_exists(path: &Path) -> Result<Option<DataFrame>> {
+    if !path.exists() {
+        return Ok(None);
+    }
+    read(path).map(Some)
+}
+
+const REBUILD: &str = "move it aside and rerun the command that wrote it";
+
+/// A polars error on one line, for messages.
+pub fn one_line(e: &PolarsError) -> String {
+    e.to_string().lines().map(str::trim).filter(|l| !l.is_empty()).collect::<Vec<_>>().join(" ")
+}
+
+/// A table of a sweep folder and the file it came from, which every error about it names.
+pub struct Table {
+    pub path: PathBuf,
+    pub df: DataFrame,
+}
+
+impl std::ops::Deref for Table {
+    type Target = DataFrame;
+    fn deref(&self) -> &DataFrame {
+        &self.df
+    }
+}
+
+impl Table {
+    /// Reads the table `name` of the sweep folder `dir`, if it is there.
+    pub fn read_if_exists(dir: &Path, name: &str) -> Result<Option<Table>> {
+        let path = dir.join(schema::table_file(name));
+        Ok(read_if_exists(&path)?.map(|df| Table { path, df }))
+    }
+
+    /// Reads the table `name` of the sweep folder `dir`, which must be there.
+    pub fn read(dir: &Path, name: &str) -> Result<Table> {
+        Self::read_if_exists(dir, name)?.ok_or_else(|| {
+            Error::file(
+                dir.join(schema::table_file(name)),
+                "missing; run `crossanchor merge DIR` (or finish the sweep) first",
+            )
+        })
+    }
+
+    /// The column `name` cast to `to`; an error naming the file and the column otherwise.
+    fn cast(&self, name: &str, to: &DataType) -> Result<Column> {
+        let bad = |why: String| {
+            Error::file(
+                &self.path,
+                format!(
+                    "column `{name}` {why}; the table is damaged or from another engine version: run its sweep again into a fresh folder"
+                ),
+            )
+        };
+        let c = self.df.column(name).map_err(|_| bad("is missing".into()))?;
+        c.cast(to).map_err(|_| bad(format!("is not readable as {to}")))
+    }
+
+    /// A column as f64 values (nulls as None).
+    pub fn f64s(&self, name: &str) -> Result<Vec<Option<f64>>> {
+        let c = self.cast(name, &DataType::Float64)?;
+        Ok(c.f64().map_err(|e| Error::polars(name, e))?.iter().collect())
+    }
+
+    /// A column as u64 values (nulls, and values that are no u64, as None).
+    pub fn u64s(&self, name: &str) -> Result<Vec<Option<u64>>> {
+        let c = self.cast(name, &DataType::UInt64)?;
+        Ok(c.u64().map_err(|e| Error::polars(name, e))?.iter().collect())
+    }
+
+    /// A column as strings (nulls as "").
+    pub fn strs(&self, name: &str) -> Result<Vec<String>> {
+        let c = self.cast(name, &DataType::String)?;
+        Ok(c.str().map_err(|e| Error::polars(name, e))?.iter().map(|s| s.unwrap_or("").to_string()).collect())
+    }
+
+    pub fn has(&self, name: &str) -> bool {
+        self.df.get_column_names().iter().any(|n| n.as_str() == name)
+    }
+}
