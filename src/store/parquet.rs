@@ -259,3 +259,67 @@ impl Table {
         self.df.get_column_names().iter().any(|n| n.as_str() == name)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn frame(seeds: &[u64]) -> DataFrame {
+        DataFrame::new(seeds.len(), vec![Column::new(col::SEED.into(), seeds)]).unwrap()
+    }
+
+    fn spec_hash_of(path: &Path) -> Option<String> {
+        let mut r = ParquetReader::new(std::fs::File::open(path).unwrap());
+        let md = r.get_metadata().unwrap();
+        let kv = md.key_value_metadata().iter().flatten().find(|k| k.key == schema::META_SPEC_HASH)?;
+        kv.value.clone()
+    }
+
+    /// A part, a final table written at once and one written in batches read back as written,
+    /// each with the sweep's spec hash in its metadata.
+    #[test]
+    fn every_writer_reads_back_with_its_metadata() {
+        let d = tempfile::tempdir().unwrap();
+        let part = d.path().join("part.parquet");
+        write_part(&part, &mut frame(&[1, 2, 3]), "h1").unwrap();
+        assert!(read(&part).unwrap().equals(&frame(&[1, 2, 3])));
+        assert_eq!(spec_hash_of(&part).as_deref(), Some("h1"));
+
+        let fin = d.path().join("final.parquet");
+        write_final(&fin, &mut frame(&[4]), "h2").unwrap();
+        assert!(read(&fin).unwrap().equals(&frame(&[4])));
+        assert_eq!(spec_hash_of(&fin).as_deref(), Some("h2"));
+
+        let mut w = TableWriter::new(d.path(), schema::RUNS, "h3").unwrap();
+        w.write(&frame(&[5, 6])).unwrap();
+        w.write(&frame(&[7])).unwrap();
+        w.seal().unwrap();
+        w.place().unwrap();
+        let t = Table::read(d.path(), schema::RUNS).unwrap();
+        assert!(t.equals(&frame(&[5, 6, 7])));
+        assert_eq!(t.u64s(col::SEED).unwrap(), vec![Some(5), Some(6), Some(7)]);
+        assert_eq!(spec_hash_of(&t.path).as_deref(), Some("h3"));
+    }
+
+    /// A batched table dropped before it is placed leaves no file, not even its temporary.
+    #[test]
+    fn an_unplaced_table_leaves_nothing() {
+        let d = tempfile::tempdir().unwrap();
+        let mut w = TableWriter::new(d.path(), schema::POINTS, "h").unwrap();
+        w.write(&frame(&[1])).unwrap();
+        drop(w);
+        assert_eq!(std::fs::read_dir(d.path()).unwrap().count(), 0);
+        let e = Table::read(d.path(), schema::POINTS).err().unwrap().to_string();
+        assert!(e.contains("points.parquet") && e.contains("missing"), "{e}");
+    }
+
+    /// A file that is no Parquet is an error naming it, not a panic.
+    #[test]
+    fn a_damaged_table_is_an_error_naming_the_file() {
+        let d = tempfile::tempdir().unwrap();
+        let p = d.path().join("runs.parquet");
+        std::fs::write(&p, b"PAR1 not really PAR1").unwrap();
+        let e = read(&p).unwrap_err().to_string();
+        assert!(e.starts_with(&p.display().to_string()), "{e}");
+    }
+}
