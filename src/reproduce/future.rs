@@ -3,11 +3,10 @@
 //! largest interference rate at which 90% of the runs still bind. Each row is read from the
 //! sweep's own `points.parquet`; nothing here knows what the numbers should be.
 
-use super::{fixed, pct};
 use crate::error::{Error, Result};
 use crate::report::curves::axis_short;
 use crate::report::lines::{self, BINDS, Fit};
-use crate::report::{Sweep, Table};
+use crate::report::{Style, Sweep, Table};
 use crate::schema::{self, col};
 use crate::store::manifest::Manifest;
 use std::collections::BTreeMap;
@@ -28,13 +27,20 @@ pub fn exact_line(dir: &Path) -> Result<String> {
     let t90 = trials_to_bind(dir)?;
     let parts: Vec<String> = (0..p.height())
         .map(|k| {
-            let at = trials[k].map_or(String::new(), |t| format!(" at {} trials", fixed(0, Some(t as f64))));
+            let at =
+                trials[k].map_or(String::new(), |t| format!(" at {} trials", Style::Fixed(0).or_dash(Some(t as f64))));
             let by = match ids[k].and_then(|id| t90.get(&id)) {
-                Some(Some(t)) => format!(", 90% by trial {}", fixed(0, Some(*t as f64))),
+                Some(Some(t)) => format!(", 90% by trial {}", Style::Fixed(0).or_dash(Some(*t as f64))),
                 Some(None) => ", 90% not reached".to_string(),
                 None => String::new(),
             };
-            format!("{}{at}: {} ({} to {}){by}", adapt[k], pct(r[k]), pct(lo[k]), pct(hi[k]))
+            format!(
+                "{}{at}: {} ({} to {}){by}",
+                adapt[k],
+                Style::Percent.or_dash(r[k]),
+                Style::Percent.or_dash(lo[k]),
+                Style::Percent.or_dash(hi[k])
+            )
         })
         .collect();
     Ok(parts.join("; "))
@@ -117,8 +123,8 @@ pub fn band_line(dir: &Path) -> Result<String> {
         let mut line = format!(
             "{a}: {n} of {} starting sigmas, about {} decades (eta = {})",
             vals.len(),
-            fixed(2, Some(width)),
-            fixed(3, Some(f64::from_bits(*e)))
+            Style::Fixed(2).or_dash(Some(width)),
+            Style::Fixed(3).or_dash(Some(f64::from_bits(*e)))
         );
         if a != "none" {
             line += &format!(
