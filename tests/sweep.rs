@@ -6,7 +6,7 @@
 mod common;
 use common::{one_line_error, read_parquet};
 use crossanchor::run::run_seed;
-use crossanchor::sweep::manifest::Manifest;
+use crossanchor::store::manifest::Manifest;
 use polars::prelude::*;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
