@@ -2,7 +2,7 @@
 //! whole run, a pair of runs side by side, a sweep chunk, and Parquet writing. `cargo bench`
 //! runs them all.
 
-use crossanchor::body::{BodyKind, BodySpec};
+use crossanchor::body::{BodyKind, BodySpec, layer_grids};
 use crossanchor::learner::{Learner, LearnerParams};
 use crossanchor::metrics::Thresholds;
 use crossanchor::run::{Job, RunPlan, event_rng, run, run_pair};
@@ -64,7 +64,7 @@ fn one_run(b: Bencher, body: &str) {
     let mut seed = 0;
     b.bench_local(|| {
         seed += 1;
-        run(&src, &truth, params(), &plan, seed, &mut [])
+        run(&src, &truth, layer_grids(body.parse().unwrap(), truth.nt, truth.no), params(), &plan, seed, &mut [])
     });
 }
 
@@ -73,9 +73,11 @@ fn one_run(b: Bencher, body: &str) {
 fn pair_of_runs(b: Bencher, body: &str) {
     let (src, truth, plan) = whole_run(body);
     let mut seed = 0;
+    let layers = layer_grids(body.parse().unwrap(), truth.nt, truth.no);
     b.bench_local(|| {
         seed += 2;
-        let job = |seed| Job { source: &src, truth: &truth, params: params(), plan: &plan, seed, observers: &mut [] };
+        let job =
+            |seed| Job { source: &src, truth: &truth, layers, params: params(), plan: &plan, seed, observers: &mut [] };
         run_pair(job(seed), job(seed + 1))
     });
 }

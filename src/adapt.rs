@@ -50,7 +50,6 @@
 //! self-organising map's neighbourhood radius shrinks on a fixed schedule). It reads nothing but
 //! its trial count and the plan.
 
-use crate::body::layer_grids;
 use crate::learner::{Adapt, Learner, LearnerParams};
 use crate::metrics::Thresholds;
 
@@ -77,7 +76,11 @@ pub const ANNEAL_FACTOR: f64 = 2.0;
 pub const ANNEAL_FRACTION: f64 = 0.375;
 
 /// A layer's grid shape `(cols, rows)`.
-type Grid = (usize, usize);
+/// A layer's grid of nodes, `(cols, rows)`: which nodes are neighbours.
+pub type Grid = (usize, usize);
+/// The grids of the double-touching and the self-occlusion layer (the run has them from its
+/// body: [`crate::body::layer_grids`]).
+pub type Layers = (Grid, Grid);
 
 /// What `topographic` reads from W: counts of lines and neighbour pairs (see the module docs).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -182,7 +185,7 @@ fn multiplicity(nt: usize, no: usize) -> (usize, usize) {
 /// The signals of `learner`'s weights (see the module docs): `strong` is the level of a strong
 /// weight, `t_events`/`o_events` each node's event count, `grids` the layers' shapes.
 #[cfg(test)]
-fn signals(learner: &Learner, strong: f64, t_events: &[u32], o_events: &[u32], grids: (Grid, Grid)) -> Signals {
+fn signals(learner: &Learner, strong: f64, t_events: &[u32], o_events: &[u32], grids: Layers) -> Signals {
     let mut partners = (vec![NONE; learner.nt()], vec![NONE; learner.no()]);
     signals_in(learner, strong, (t_events, o_events), grids, &mut partners)
 }
@@ -194,7 +197,7 @@ fn signals_in(
     learner: &Learner,
     strong: f64,
     (t_events, o_events): (&[u32], &[u32]),
-    grids: (Grid, Grid),
+    grids: Layers,
     partners: &mut (Vec<u32>, Vec<u32>),
 ) -> Signals {
     let (nt, no) = (learner.nt(), learner.no());
@@ -227,7 +230,7 @@ pub struct Adapter {
     anneal_until: f64,
     /// The level of a strong weight (the thresholds' `wrong`).
     strong: f64,
-    grids: (Grid, Grid),
+    grids: Layers,
     /// Each line's partner at the last evaluation (scratch, N_t and N_o long).
     partners: (Vec<u32>, Vec<u32>),
     /// `topographic`: each layer's [`width_floor`].
@@ -235,12 +238,14 @@ pub struct Adapter {
 }
 
 impl Adapter {
-    /// The adapter of a run of `p` on an `nt x no` learner and `trials` planned trials, whose
-    /// strong weights lie above `th.wrong` (and bind at `th.matched`); `None` for `adapt = "none"`.
-    pub fn new(p: &LearnerParams, nt: usize, no: usize, trials: u64, th: Thresholds) -> Option<Self> {
+    /// The adapter of a run of `p` on a learner of the layers `grids` and `trials` planned
+    /// trials, whose strong weights lie above `th.wrong` (and bind at `th.matched`); `None` for
+    /// `adapt = "none"`.
+    pub fn new(p: &LearnerParams, grids: Layers, trials: u64, th: Thresholds) -> Option<Self> {
         if p.adapt == Adapt::None {
             return None;
         }
+        let (nt, no) = (grids.0.0 * grids.0.1, grids.1.0 * grids.1.1);
         let (mt, mo) = multiplicity(nt, no);
         Some(Adapter {
             mode: p.adapt,
@@ -251,7 +256,7 @@ impl Adapter {
             start: (p.sigma_t, p.sigma_o),
             anneal_until: (ANNEAL_FRACTION * trials as f64).max(1.0),
             strong: th.wrong,
-            grids: layer_grids(p.layers, nt, no),
+            grids,
             partners: (vec![NONE; nt], vec![NONE; no]),
             floor: (width_floor(mt, th.matched), width_floor(mo, th.matched)),
         })
@@ -292,7 +297,7 @@ impl Adapter {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::body::{BodyKind, BodySpec};
+    use crate::body::{BodyKind, BodySpec, layer_grids};
 
     /// A learner whose weights are 1 at `pairs` and 0 elsewhere (by direct steps of eta = 1 from
     /// zero under the hebbian rule: each winner moves to 1, nothing else moves).
@@ -364,12 +369,12 @@ mod tests {
     fn anneal_follows_its_schedule() {
         let p = LearnerParams { adapt: Adapt::Anneal, sigma_t: 1.0, sigma_o: 2.0, ..Default::default() };
         let l = Learner::new(10, 10, p);
-        let mut a = Adapter::new(&p, 10, 10, 4000, Thresholds::default()).unwrap();
+        let mut a = Adapter::new(&p, ((10, 1), (10, 1)), 4000, Thresholds::default()).unwrap();
         assert_eq!(a.update(0, &l), (1.0, 2.0));
         let (st, so) = a.update(750, &l);
         assert!((st - 0.5f64.sqrt()).abs() < 1e-12 && (so - 2.0 * 0.5f64.sqrt()).abs() < 1e-12);
         assert_eq!(a.update(1500, &l), (0.5, 1.0));
         assert_eq!(a.update(4000, &l), (0.5, 1.0));
-        assert!(Adapter::new(&LearnerParams::default(), 10, 10, 4000, Thresholds::default()).is_none());
+        assert!(Adapter::new(&LearnerParams::default(), ((10, 1), (10, 1)), 4000, Thresholds::default()).is_none());
     }
 }

@@ -5,7 +5,7 @@
 
 #![warn(clippy::undocumented_unsafe_blocks, clippy::missing_safety_doc)]
 
-use crate::body::{BodyKind, BodySpec, Truth};
+use crate::body::{BodyKind, BodySpec, Truth, layer_grids};
 use crate::error::{Error, Result};
 use crate::fastexp::Isa;
 use crate::learner::{Adapt, Learner, LearnerParams};
@@ -335,12 +335,13 @@ fn runs(kind: BodyKind, n: usize, trials: u64, count: u64, threads: usize, adapt
     let truth = body.truth();
     let src = EventSource::Table(TableSampler::new(&body.table(), &truth));
     let plan = RunPlan { trials, early_stop: None, thresholds: Thresholds::default() };
-    let p = LearnerParams { eta: if kind == BodyKind::Slide1d { 0.2 } else { 0.1 }, adapt, layers: kind, ..params() };
+    let p = LearnerParams { eta: if kind == BodyKind::Slide1d { 0.2 } else { 0.1 }, adapt, ..params() };
     let t = Instant::now();
     // One by one or in pairs, as a sweep runs them on this processor (see `runs_side_by_side`).
     let job = |r: u64| Job {
         source: &src,
         truth: &truth,
+        layers: layer_grids(kind, n, n),
         params: p,
         plan: &plan,
         seed: run_seed(1, 0, r),

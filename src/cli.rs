@@ -2,9 +2,9 @@
 //! work starts.
 
 use crate::body::{BodyKind, BodySpec, MAX_NODES, params::parse_assignment};
-use crate::config::LearnerOptions;
 use crate::error::{Error, Result};
-use crate::learner::{Adapt, Init, LearnerParams, NoOcclusion, Rule};
+use crate::learner::LearnerParams;
+use crate::learner::params::{LearnerOptions, PARAMS, Param, Value};
 use crate::sweep::plan::ShardChoice;
 use clap::error::{ContextKind, ContextValue, ErrorKind};
 use clap::{Args, Parser, Subcommand};
@@ -367,54 +367,67 @@ fn node_count_arg(s: &str) -> std::result::Result<usize, String> {
     }
 }
 
-/// Learner options; unset options keep the paper's §5.1 defaults.
-#[derive(Debug, Args, Clone, Default)]
+/// Learner options; unset options keep the paper's §5.1 defaults. One flag per parameter of
+/// [`crate::learner::params::PARAMS`], with its help and default from there.
+#[derive(Debug, Clone, Default)]
 pub struct LearnerArgs {
-    /// Learning rule: self-decay, winner-delta or hebbian [default: self-decay].
-    #[arg(long)]
-    pub rule: Option<Rule>,
-    /// Learning rate eta (eq. 3) [default: 0.1].
-    #[arg(long, allow_negative_numbers = true)]
-    pub eta: Option<f64>,
-    /// Competition coefficient eta_t of the double-touching layer (eq. 5) [default: 0.5].
-    #[arg(long, allow_negative_numbers = true)]
-    pub eta_t: Option<f64>,
-    /// Competition coefficient eta_o of the self-occlusion layer (eq. 5) [default: 0.5].
-    #[arg(long, allow_negative_numbers = true)]
-    pub eta_o: Option<f64>,
-    /// Anchoring width sigma, sets both sigma_t and sigma_o (eq. 4) [default: 1.0].
-    #[arg(long, allow_negative_numbers = true)]
-    pub sigma: Option<f64>,
-    /// Anchoring width sigma_t [default: 1.0].
-    #[arg(long, allow_negative_numbers = true)]
-    pub sigma_t: Option<f64>,
-    /// Anchoring width sigma_o [default: 1.0].
-    #[arg(long, allow_negative_numbers = true)]
-    pub sigma_o: Option<f64>,
-    /// Touches without a detected occlusion: skip (no update) or decay (row moves by -eta w)
-    /// [default: skip].
-    #[arg(long)]
-    pub no_occlusion: Option<NoOcclusion>,
-    /// Initial weights: zero, or uniform:SCALE for uniform random weights in [0, SCALE) from the
-    /// run's own init stream [default: zero].
-    #[arg(long)]
-    pub init: Option<Init>,
-    /// Adaptive anchoring: none, anneal (sigma shrinks on a fixed schedule) or topographic
-    /// (sigma steered by the weights' ambiguity and continuity) [default: none].
-    #[arg(long)]
-    pub adapt: Option<Adapt>,
+    options: LearnerOptions,
 }
 
 impl LearnerArgs {
     /// The options these flags set.
     pub fn options(&self) -> LearnerOptions {
-        let Self { rule, eta, eta_t, eta_o, sigma, sigma_t, sigma_o, no_occlusion, init, adapt } = self.clone();
-        LearnerOptions { rule, eta, eta_t, eta_o, sigma, sigma_t, sigma_o, no_occlusion, init, adapt }
+        self.options
     }
 
     /// Applies the set options onto `base` and validates the result.
     pub fn apply(&self, base: LearnerParams) -> Result<LearnerParams> {
-        self.options().apply(base)
+        self.options.apply(base)
+    }
+}
+
+/// A learner flag's value: a number, or a name its parameter parses (else that parameter's
+/// one-line error).
+fn learner_value(p: &'static Param, s: &str) -> std::result::Result<Value, Box<dyn std::error::Error + Send + Sync>> {
+    let v = if p.is_number() { Value::Num(s.trim().parse::<f64>()?) } else { Value::Str(s.to_string()) };
+    p.set(&mut LearnerOptions::default(), p.path, &v)?;
+    Ok(v)
+}
+
+impl clap::Args for LearnerArgs {
+    fn augment_args(cmd: clap::Command) -> clap::Command {
+        PARAMS.iter().fold(cmd, |cmd, p| {
+            cmd.arg(
+                clap::Arg::new(p.key)
+                    .long(p.flag)
+                    .help(p.help_with_default())
+                    .allow_negative_numbers(p.is_number())
+                    .value_parser(move |s: &str| learner_value(p, s)),
+            )
+        })
+    }
+
+    fn augment_args_for_update(cmd: clap::Command) -> clap::Command {
+        Self::augment_args(cmd)
+    }
+}
+
+impl clap::FromArgMatches for LearnerArgs {
+    fn from_arg_matches(m: &clap::ArgMatches) -> std::result::Result<Self, clap::Error> {
+        let mut a = LearnerArgs::default();
+        a.update_from_arg_matches(m)?;
+        Ok(a)
+    }
+
+    fn update_from_arg_matches(&mut self, m: &clap::ArgMatches) -> std::result::Result<(), clap::Error> {
+        for p in &PARAMS {
+            if let Some(v) = m.get_one::<Value>(p.key) {
+                // The value parser took it already, so it sets.
+                p.set(&mut self.options, p.path, v)
+                    .map_err(|e| clap::Error::raw(ErrorKind::ValueValidation, format!("{e}\n")))?;
+            }
+        }
+        Ok(())
     }
 }
 
@@ -451,8 +464,8 @@ pub struct RunArgs {
     pub body: Option<BodyKind>,
     #[command(flatten)]
     pub geometry: GeometryArgs,
-    /// Double-touching trials [default: 4000].
-    #[arg(long, allow_negative_numbers = true, value_parser = positive_arg::<u64>)]
+    #[arg(long, allow_negative_numbers = true, value_parser = positive_arg::<u64>,
+        help = format!("Double-touching trials [default: {}].", crate::plan::DEFAULT_TRIALS))]
     pub trials: Option<u64>,
     /// Refuse runs of more trials than this.
     #[arg(long, default_value_t = crate::spec::DEFAULT_MAX_TRIALS, allow_negative_numbers = true, value_parser = positive_arg::<u64>)]

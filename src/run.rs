@@ -4,27 +4,14 @@
 //! its geometry, or a recorded log. [`run_pair`] runs two seeded runs side by side, each with the
 //! same result as alone.
 
-use crate::adapt::Adapter;
+use crate::adapt::{Adapter, Layers};
 use crate::body::Truth;
 use crate::learner::{Learner, LearnerParams, NoOcclusion};
 use crate::metrics::{Matching, Thresholds, mapping_accuracy};
+pub use crate::plan::{CurveSchedule, RunPlan, mix, run_seed};
 use crate::sampler::EventSource;
 use rand::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
-
-/// The documented seed hash: SplitMix64's finaliser, applied as
-/// `seed = mix(mix(mix(spec_seed) ^ point) ^ replicate)`.
-pub fn mix(mut z: u64) -> u64 {
-    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
-}
-
-/// A run's seed from the spec seed, the grid point index and the replicate.
-pub fn run_seed(spec_seed: u64, point: u64, replicate: u64) -> u64 {
-    mix(mix(mix(spec_seed) ^ point) ^ replicate)
-}
 
 /// The event stream's RNG of a run.
 pub fn event_rng(seed: u64) -> Xoshiro256PlusPlus {
@@ -34,15 +21,6 @@ pub fn event_rng(seed: u64) -> Xoshiro256PlusPlus {
 /// The initial-weight RNG of a run: its own stream, so `init` never shifts the events.
 pub fn init_rng(seed: u64) -> Xoshiro256PlusPlus {
     Xoshiro256PlusPlus::seed_from_u64(mix(seed ^ 0x1417_1A11_5EED_0001))
-}
-
-/// What a run does: its length and its stopping rule.
-#[derive(Debug, Clone, PartialEq)]
-pub struct RunPlan {
-    pub trials: u64,
-    /// Stop once the error has stayed 0 for this many trials.
-    pub early_stop: Option<u64>,
-    pub thresholds: Thresholds,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -119,17 +97,18 @@ pub struct CurvePoint {
 /// the last trial.
 #[derive(Debug, Clone)]
 pub struct CurveObserver {
-    every: u64,
-    last: u64,
+    schedule: CurveSchedule,
     next: Option<u64>,
     pub points: Vec<CurvePoint>,
 }
 
 impl CurveObserver {
+    /// Records the curve every `every` trials of a run of `trials` (see [`CurveSchedule`]).
     pub fn new(every: u64, trials: u64) -> Self {
+        let schedule = CurveSchedule::new(every, trials);
         // Room for every point of a run (up to a bound), so that a run does not regrow it.
-        let points = Vec::with_capacity((trials / every.max(1) + 2).min(4096) as usize);
-        Self { every: every.max(1), last: trials, next: Some(0), points }
+        let points = Vec::with_capacity(schedule.points().min(4096) as usize);
+        Self { schedule, next: schedule.nth(0), points }
     }
 }
 
@@ -140,8 +119,7 @@ impl Observer for CurveObserver {
     fn observe(&mut self, trial: u64, state: &State) {
         let p = state.learner.params();
         self.points.push(CurvePoint { trial, errors: state.matching.errors(), sigma_t: p.sigma_t, sigma_o: p.sigma_o });
-        let n = trial + self.every - trial % self.every;
-        self.next = if trial >= self.last { None } else { Some(n.min(self.last)) };
+        self.next = self.schedule.nth(self.points.len() as u64);
     }
 }
 
@@ -207,6 +185,9 @@ impl ZeroTracker {
 pub struct Job<'a, 'o> {
     pub source: &'a EventSource,
     pub truth: &'a Truth,
+    /// The grids of the body's layers, which `adapt = "topographic"` reads (see
+    /// [`crate::body::layer_grids`]).
+    pub layers: Layers,
     pub params: LearnerParams,
     pub plan: &'a RunPlan,
     pub seed: u64,
@@ -251,7 +232,7 @@ struct RunLoop<'a, 'o> {
 
 impl<'a, 'o> RunLoop<'a, 'o> {
     fn new(job: Job<'a, 'o>) -> Self {
-        let Job { source, truth, params, plan, seed, observers } = job;
+        let Job { source, truth, layers, params, plan, seed, observers } = job;
         let (learner, matching) = start(source, truth, params, plan.thresholds, seed);
         let mut zero = ZeroTracker { first: None, since: None };
         zero.update(matching.errors(), 0);
@@ -260,7 +241,7 @@ impl<'a, 'o> RunLoop<'a, 'o> {
         // The learner counts the matching error as it steps (see `start`), so `after` takes a
         // step's counts from it.
         debug_assert!(matching.fused(&learner));
-        let adapter = Adapter::new(&params, truth.nt, truth.no, plan.trials, plan.thresholds).map(Box::new);
+        let adapter = Adapter::new(&params, layers, plan.trials, plan.thresholds).map(Box::new);
         RunLoop {
             source,
             truth,
@@ -499,12 +480,13 @@ fn keep_spare(learner: Learner, matching: Matching) {
 pub fn run(
     source: &EventSource,
     truth: &Truth,
+    layers: Layers,
     params: LearnerParams,
     plan: &RunPlan,
     seed: u64,
     observers: &mut [&mut dyn Observer],
 ) -> Outcome {
-    run_job(Job { source, truth, params, plan, seed, observers })
+    run_job(Job { source, truth, layers, params, plan, seed, observers })
 }
 
 /// [`run`] of a [`Job`]. Never inlined: inlined into [`run_group`] beside [`run_pair`], its run
@@ -568,11 +550,11 @@ pub fn run_with_learner(job: Job) -> (Outcome, Learner) {
             self.0 = Some(s.learner.clone());
         }
     }
-    let Job { source, truth, params, plan, seed, observers } = job;
+    let Job { source, truth, layers, params, plan, seed, observers } = job;
     let mut last = Last(None, plan.trials);
     let mut all: Vec<&mut dyn Observer> = observers.iter_mut().map(|o| &mut **o as &mut dyn Observer).collect();
     all.push(&mut last);
-    let out = run(source, truth, params, plan, seed, &mut all);
+    let out = run(source, truth, layers, params, plan, seed, &mut all);
     drop(all);
     let learner = last.0.unwrap_or_else(|| Learner::new(truth.nt, truth.no, params));
     (out, learner)
@@ -581,7 +563,7 @@ pub fn run_with_learner(job: Job) -> (Outcome, Learner) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::body::{BodyKind, BodySpec};
+    use crate::body::{BodyKind, BodySpec, layer_grids};
     use crate::learner::Adapt;
     use crate::sampler::{TableSampler, Trial};
 
@@ -606,7 +588,15 @@ mod tests {
                 want.step(i, j);
                 n += 1;
             }
-            let job = Job { source: &src, truth: &truth, params: p, plan: &plan, seed, observers: &mut [] };
+            let job = Job {
+                source: &src,
+                truth: &truth,
+                layers: layer_grids(BodyKind::Slide1d, 10, 10),
+                params: p,
+                plan: &plan,
+                seed,
+                observers: &mut [],
+            };
             let (out, l) = run_with_learner(job);
             assert_eq!((out.events, out.sigma_t, out.sigma_o), (n, 0.7, 0.6), "seed {seed}");
             for (i, j) in (0..10).flat_map(|i| (0..10).map(move |j| (i, j))) {
@@ -627,7 +617,15 @@ mod tests {
         let plan = RunPlan { trials: 10, early_stop: None, thresholds: Thresholds::default() };
         let mut curve = CurveObserver::new(1, plan.trials);
         let source = EventSource::Log(trials);
-        let job = Job { source: &source, truth: &truth, params: p, plan: &plan, seed: 3, observers: &mut [&mut curve] };
+        let job = Job {
+            source: &source,
+            truth: &truth,
+            layers: layer_grids(BodyKind::Slide1d, 3, 3),
+            params: p,
+            plan: &plan,
+            seed: 3,
+            observers: &mut [&mut curve],
+        };
         let (out, l) = run_with_learner(job);
         let mut want = Learner::new(3, 3, p);
         for &(t, o) in &log {
@@ -661,7 +659,8 @@ mod tests {
             let truth = body.truth();
             let src = EventSource::Table(TableSampler::new(&body.table(), &truth));
             // An adapting run beside a fixed one, and two adapting ones.
-            let topo = LearnerParams { adapt: Adapt::Topographic, sigma_t: 3.0, sigma_o: 3.0, layers: kind, ..p };
+            let topo = LearnerParams { adapt: Adapt::Topographic, sigma_t: 3.0, sigma_o: 3.0, ..p };
+            let layers = layer_grids(kind, truth.nt, truth.no);
             let anneal = LearnerParams { adapt: Adapt::Anneal, sigma_t: 1.0, sigma_o: 1.0, ..p };
             let cases = [
                 ((p, plan(4000, None)), (p, plan(4000, None))),
@@ -679,6 +678,7 @@ mod tests {
                     Job {
                         source: &src,
                         truth: &truth,
+                        layers,
                         params: pa,
                         plan: &plan_a,
                         seed: seeds.0,
@@ -687,6 +687,7 @@ mod tests {
                     Job {
                         source: &src,
                         truth: &truth,
+                        layers,
                         params: pb,
                         plan: &plan_b,
                         seed: seeds.1,
@@ -694,8 +695,8 @@ mod tests {
                     },
                 );
                 let (mut ca1, mut cb1) = (curve(&plan_a), curve(&plan_b));
-                let a1 = run(&src, &truth, pa, &plan_a, seeds.0, &mut [&mut ca1]);
-                let b1 = run(&src, &truth, pb, &plan_b, seeds.1, &mut [&mut cb1]);
+                let a1 = run(&src, &truth, layers, pa, &plan_a, seeds.0, &mut [&mut ca1]);
+                let b1 = run(&src, &truth, layers, pb, &plan_b, seeds.1, &mut [&mut cb1]);
                 assert!(a1.events > 0 && b1.events > 0, "{kind} case {n}: runs without events test nothing");
                 assert_eq!((a, ca.points), (a1, ca1.points), "{kind} case {n}: the first run differs");
                 assert_eq!((b, cb.points), (b1, cb1.points), "{kind} case {n}: the second run differs");
@@ -717,10 +718,26 @@ mod tests {
         let plan = plan(4000, None);
         let ((sa, ta), (sb, tb)) = (&bodies[0], &bodies[1]);
         let (a, b) = run_pair(
-            Job { source: sa, truth: ta, params: p, plan: &plan, seed: 11, observers: &mut [] },
-            Job { source: sb, truth: tb, params: p, plan: &plan, seed: 12, observers: &mut [] },
+            Job {
+                source: sa,
+                truth: ta,
+                layers: layer_grids(BodyKind::Slide1d, 10, 10),
+                params: p,
+                plan: &plan,
+                seed: 11,
+                observers: &mut [],
+            },
+            Job {
+                source: sb,
+                truth: tb,
+                layers: layer_grids(BodyKind::Slide1d, 12, 6),
+                params: p,
+                plan: &plan,
+                seed: 12,
+                observers: &mut [],
+            },
         );
-        assert_eq!(a, run(sa, ta, p, &plan, 11, &mut []), "10x10 beside 12x6");
-        assert_eq!(b, run(sb, tb, p, &plan, 12, &mut []), "12x6 beside 10x10");
+        assert_eq!(a, run(sa, ta, layer_grids(BodyKind::Slide1d, 10, 10), p, &plan, 11, &mut []), "10x10 beside 12x6");
+        assert_eq!(b, run(sb, tb, layer_grids(BodyKind::Slide1d, 12, 6), p, &plan, 12, &mut []), "12x6 beside 10x10");
     }
 }

@@ -125,22 +125,24 @@ pub mod col {
         format!("{axis}_{end}")
     }
 
-    // Parameter columns, named by their spec path; a swept path is a column too.
+    // Parameter columns, named by their spec path; a swept path is a column too. The learner's
+    // are its parameters' (`crate::learner::params`).
+    use crate::learner::params as P;
     pub const BODY_KIND: &str = "body.kind";
     pub const BODY_NT: &str = "body.nt";
     pub const BODY_NO: &str = "body.no";
-    pub const LEARNER_RULE: &str = "learner.rule";
-    pub const LEARNER_ETA: &str = "learner.eta";
-    pub const LEARNER_ETA_T: &str = "learner.eta_t";
-    pub const LEARNER_ETA_O: &str = "learner.eta_o";
-    pub const LEARNER_SIGMA: &str = "learner.sigma";
-    pub const LEARNER_SIGMA_T: &str = "learner.sigma_t";
-    pub const LEARNER_SIGMA_O: &str = "learner.sigma_o";
-    pub const LEARNER_NO_OCCLUSION: &str = "learner.no_occlusion";
-    pub const LEARNER_INIT: &str = "learner.init";
-    pub const LEARNER_ADAPT: &str = "learner.adapt";
-    pub const RUN_TRIALS: &str = "run.trials";
-    pub const RUN_EARLY_STOP: &str = "run.early_stop";
+    pub const LEARNER_RULE: &str = P::RULE.path;
+    pub const LEARNER_ETA: &str = P::ETA.path;
+    pub const LEARNER_ETA_T: &str = P::ETA_T.path;
+    pub const LEARNER_ETA_O: &str = P::ETA_O.path;
+    pub const LEARNER_SIGMA: &str = P::SIGMA.path;
+    pub const LEARNER_SIGMA_T: &str = P::SIGMA_T.path;
+    pub const LEARNER_SIGMA_O: &str = P::SIGMA_O.path;
+    pub const LEARNER_NO_OCCLUSION: &str = P::NO_OCCLUSION.path;
+    pub const LEARNER_INIT: &str = P::INIT.path;
+    pub const LEARNER_ADAPT: &str = P::ADAPT.path;
+    pub const RUN_TRIALS: &str = crate::plan::TRIALS;
+    pub const RUN_EARLY_STOP: &str = crate::plan::EARLY_STOP;
 
     /// A summary column of `points`: `settle_trial_p50`, `final_errors_mean`, ...
     pub fn summary(metric: &str, stat: &str) -> String {

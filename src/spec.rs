@@ -3,11 +3,11 @@
 //! starts.
 
 use crate::body::{BodyKind, BodySpec};
-use crate::config::LearnerOptions;
 use crate::error::{Error, Result};
 use crate::learner::LearnerParams;
+use crate::learner::params::{self, LearnerOptions, num};
 use crate::metrics::Thresholds;
-use crate::run::RunPlan;
+use crate::plan::{self, CurveSchedule, RunPlan};
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 use std::collections::BTreeMap;
@@ -67,7 +67,7 @@ pub fn check_trials(key: &str, trials: u64, limits: &Limits) -> Result<()> {
 /// Fails unless building `body`'s event table is within `--max-quadrature` evaluations (its
 /// `resolution` quadrature points per node, per axis for arm2d, against every o-node).
 pub fn check_quadrature(key: &str, body: &BodySpec, limits: &Limits) -> Result<()> {
-    let res = body.params.get("resolution").max(1.0);
+    let res = body.params.get("resolution")?.max(1.0);
     let (nt, no) = (body.nt as f64, body.no as f64);
     let evals = match body.kind {
         BodyKind::Slide1d => nt * res * no,
@@ -95,8 +95,9 @@ struct RawSpec {
     /// Required unless a `[map]` section sets the replicates (see [`crate::map::spec`]).
     replicates: Option<u64>,
     body: BTreeMap<String, toml::Value>,
+    /// Keys of [`params::PARAMS`], checked by them.
     #[serde(default)]
-    learner: RawLearner,
+    learner: BTreeMap<String, toml::Value>,
     run: RawRun,
     #[serde(default)]
     metrics: RawMetrics,
@@ -104,21 +105,6 @@ struct RawSpec {
     grid: RawGrid,
     /// An adaptive success map instead of the full grid (see [`crate::map`]).
     map: Option<crate::map::spec::RawMap>,
-}
-
-#[derive(Debug, Default, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct RawLearner {
-    rule: Option<String>,
-    eta: Option<f64>,
-    eta_t: Option<f64>,
-    eta_o: Option<f64>,
-    sigma: Option<f64>,
-    sigma_t: Option<f64>,
-    sigma_o: Option<f64>,
-    no_occlusion: Option<String>,
-    init: Option<String>,
-    adapt: Option<String>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -195,20 +181,7 @@ impl std::fmt::Display for Scale {
 }
 
 /// One grid value.
-#[derive(Debug, Clone, PartialEq)]
-pub enum Value {
-    Num(f64),
-    Str(String),
-}
-
-impl std::fmt::Display for Value {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            Value::Num(x) => write!(f, "{x}"),
-            Value::Str(s) => f.write_str(s),
-        }
-    }
-}
+pub use crate::learner::params::Value;
 
 /// A swept parameter: its dotted path, values and spacing.
 #[derive(Debug, Clone, PartialEq)]
@@ -290,7 +263,7 @@ impl Sweep {
     /// replicate)`, or for a map's points, of its finest index and first replicate.
     pub fn seed_of(&self, point: u64, replicate: u64) -> u64 {
         let (f, first) = self.map.as_ref().map_or((point, 0), |m| m.origin(point as usize));
-        crate::run::run_seed(self.seed, f, first + replicate)
+        crate::plan::run_seed(self.seed, f, first + replicate)
     }
 
     pub fn runs(&self) -> u64 {
@@ -483,24 +456,6 @@ fn axis(path: &str, raw: &RawAxis, max_runs: u64) -> Result<Axis> {
     Ok(Axis { path: path.to_string(), values, scale })
 }
 
-/// Keys a grid axis may sweep, besides the body's geometry parameters.
-const LEARNER_KEYS: [&str; 10] =
-    ["rule", "eta", "eta_t", "eta_o", "sigma", "sigma_t", "sigma_o", "no_occlusion", "init", "adapt"];
-
-fn num(path: &str, v: &Value) -> Result<f64> {
-    match v {
-        Value::Num(x) => Ok(*x),
-        Value::Str(s) => Err(Error::config(path, format!("expected a number, got {s:?}"))),
-    }
-}
-
-fn text(path: &str, v: &Value) -> Result<String> {
-    match v {
-        Value::Str(s) => Ok(s.clone()),
-        Value::Num(x) => Err(Error::config(path, format!("expected a string, got {x}"))),
-    }
-}
-
 fn whole(path: &str, v: f64) -> Result<u64> {
     if v.fract() != 0.0 || v < 0.0 {
         return Err(Error::config(path, format!("must be a whole number >= 0 (got {v})")));
@@ -508,28 +463,24 @@ fn whole(path: &str, v: f64) -> Result<u64> {
     Ok(v as u64)
 }
 
-/// The learner option a grid value of `learner.<k>` sets.
+/// The learner option a value of `learner.<k>` sets (`key` names it in errors).
 fn learner_option(key: &str, k: &str, v: &Value) -> Result<LearnerOptions> {
     let mut o = LearnerOptions::default();
-    match k {
-        "rule" => o.rule = Some(text(key, v)?.parse()?),
-        "no_occlusion" => o.no_occlusion = Some(text(key, v)?.parse()?),
-        "init" => o.init = Some(text(key, v)?.parse()?),
-        "adapt" => o.adapt = Some(text(key, v)?.parse()?),
-        "eta" => o.eta = Some(num(key, v)?),
-        "eta_t" => o.eta_t = Some(num(key, v)?),
-        "eta_o" => o.eta_o = Some(num(key, v)?),
-        "sigma" => o.sigma = Some(num(key, v)?),
-        "sigma_t" => o.sigma_t = Some(num(key, v)?),
-        "sigma_o" => o.sigma_o = Some(num(key, v)?),
-        _ => return Err(Error::config(key, format!("unknown learner key; known: {}", LEARNER_KEYS.join(", ")))),
-    }
+    params::find(key, k)?.set(&mut o, key, v)?;
     Ok(o)
 }
 
 /// Applies one assignment to a point's config.
 fn assign(cfg: &mut PointConfig, run: &mut RunSection, path: &str, v: &Value) -> Result<()> {
     let key = path;
+    if path == plan::TRIALS {
+        run.trials = whole(key, num(key, v)?)?;
+        return Ok(());
+    }
+    if path == plan::EARLY_STOP {
+        run.early_stop = Some(whole(key, num(key, v)?)?);
+        return Ok(());
+    }
     match path.split_once('.') {
         Some(("body", k)) => {
             if k == "kind" {
@@ -541,17 +492,13 @@ fn assign(cfg: &mut PointConfig, run: &mut RunSection, path: &str, v: &Value) ->
             cfg.learner = learner_option(key, k, v)?.overlay(cfg.learner)?;
             Ok(())
         }
-        Some(("run", "trials")) => {
-            run.trials = whole(key, num(key, v)?)?;
-            Ok(())
-        }
-        Some(("run", "early_stop")) => {
-            run.early_stop = Some(whole(key, num(key, v)?)?);
-            Ok(())
-        }
         _ => Err(Error::config(
             key,
-            "unknown parameter path; sweepable: body.<parameter>, body.nt, body.no, learner.<key>, run.trials, run.early_stop",
+            format!(
+                "unknown parameter path; sweepable: body.<parameter>, body.nt, body.no, learner.<key>, {}, {}",
+                plan::TRIALS,
+                plan::EARLY_STOP
+            ),
         )),
     }
 }
@@ -578,11 +525,9 @@ fn validate(raw: RawSpec, canonical: String, hash: String, limits: &Limits) -> R
     }
     let body = body_section(&raw.body)?;
     // The same options as the command line's, laid over the defaults the same way.
-    let mut learner = raw.learner.options()?.apply(LearnerParams::default())?;
-    // The robot's layers are its body's (the kind is not sweepable).
-    learner.layers = body.kind;
+    let learner = learner_section(&raw.learner)?.apply(LearnerParams::default())?;
     let run = run_section(raw.run)?;
-    check_trials("run.trials", run.trials, limits)?;
+    check_trials(plan::TRIALS, run.trials, limits)?;
     let thresholds = Thresholds {
         wrong: raw.metrics.wrong_threshold.unwrap_or(Thresholds::default().wrong),
         matched: raw.metrics.matched_threshold.unwrap_or(Thresholds::default().matched),
@@ -606,7 +551,7 @@ fn validate(raw: RawSpec, canonical: String, hash: String, limits: &Limits) -> R
     let points = ids.iter().map(|&idx| grid_point(&dims, &base, &run, idx, limits)).collect::<Result<Vec<_>>>()?;
     let max_trials = points.iter().map(|p| p.plan.trials).max().unwrap_or(run.trials);
     if let Some(&t) = run.snapshots.iter().find(|&&t| t > max_trials) {
-        return Err(Error::config("run.snapshots", format!("trial {t} is beyond run.trials = {max_trials}")));
+        return Err(Error::config("run.snapshots", format!("trial {t} is beyond {} = {max_trials}", plan::TRIALS)));
     }
     check_table_bytes(&points, replicates, &run, limits)?;
     Ok(Sweep {
@@ -671,35 +616,27 @@ fn body_section(raw: &BTreeMap<String, toml::Value>) -> Result<BodySpec> {
     Ok(body)
 }
 
-impl RawLearner {
-    /// The options of the `[learner]` section, parsed into their types.
-    fn options(self) -> Result<LearnerOptions> {
-        Ok(LearnerOptions {
-            rule: self.rule.as_deref().map(str::parse).transpose()?,
-            eta: self.eta,
-            eta_t: self.eta_t,
-            eta_o: self.eta_o,
-            sigma: self.sigma,
-            sigma_t: self.sigma_t,
-            sigma_o: self.sigma_o,
-            no_occlusion: self.no_occlusion.as_deref().map(str::parse).transpose()?,
-            init: self.init.as_deref().map(str::parse).transpose()?,
-            adapt: self.adapt.as_deref().map(str::parse).transpose()?,
-        })
+/// The options of the `[learner]` section, each key checked and parsed by its parameter.
+fn learner_section(raw: &BTreeMap<String, toml::Value>) -> Result<LearnerOptions> {
+    let mut o = LearnerOptions::default();
+    for (k, v) in raw {
+        let path = format!("learner.{k}");
+        params::find(&path, k)?.set(&mut o, &path, &value_of(&path, v)?)?;
     }
+    Ok(o)
 }
 
 /// The `[run]` section, checked.
 fn run_section(rr: RawRun) -> Result<RunSection> {
     if rr.trials == 0 {
-        return Err(Error::config("run.trials", "must be >= 1"));
+        return Err(Error::config(plan::TRIALS, "must be >= 1"));
     }
-    let curve_every = rr.curve_every.unwrap_or((rr.trials / 100).max(1));
+    let curve_every = rr.curve_every.unwrap_or(plan::default_curve_every(rr.trials));
     if curve_every == 0 {
         return Err(Error::config("run.curve_every", "must be >= 1"));
     }
     if rr.early_stop == Some(0) {
-        return Err(Error::config("run.early_stop", "must be >= 1 trial (or leave it out)"));
+        return Err(Error::config(plan::EARLY_STOP, "must be >= 1 trial (or leave it out)"));
     }
     if rr.chunk_runs == Some(0) {
         return Err(Error::config("run.chunk_runs", "must be >= 1 (or leave it out)"));
@@ -774,7 +711,7 @@ fn check_table_bytes(points: &[PointConfig], replicates: u64, run: &RunSection, 
     for p in points {
         let cells = p.body.nt as f64 * p.body.no as f64;
         snap_bytes += run.snapshot_replicates.min(replicates) as f64 * snaps.len() as f64 * cells * 32.0;
-        curve_bytes += replicates as f64 * ((p.plan.trials / run.curve_every) as f64 + 2.0) * 24.0;
+        curve_bytes += replicates as f64 * CurveSchedule::new(run.curve_every, p.plan.trials).points() as f64 * 24.0;
     }
     for (key, bytes) in [("run.snapshots", snap_bytes), ("run.curve_every", curve_bytes)] {
         if bytes > limits.max_table_bytes as f64 {
@@ -816,14 +753,11 @@ fn grid_point(dims: &[Dim], base: &PointConfig, run: &RunSection, idx: u64, limi
     cfg.plan.trials = prun.trials;
     cfg.plan.early_stop = prun.early_stop;
     if cfg.plan.trials == 0 {
-        return Err(Error::config("run.trials", "must be >= 1"));
+        return Err(Error::config(plan::TRIALS, "must be >= 1"));
     }
-    let swept_key = |k: &str| {
-        let p = format!("{}.{k}", if k == "trials" { "run" } else { "body" });
-        if cfg.values.iter().any(|(v, _)| *v == p) { format!("grid.{p}") } else { p }
-    };
-    check_trials(&swept_key("trials"), cfg.plan.trials, limits)?;
-    check_quadrature(&swept_key("resolution"), &cfg.body, limits)?;
+    let swept_key = |p: &str| if cfg.values.iter().any(|(v, _)| v == p) { format!("grid.{p}") } else { p.to_string() };
+    check_trials(&swept_key(plan::TRIALS), cfg.plan.trials, limits)?;
+    check_quadrature(&swept_key("body.resolution"), &cfg.body, limits)?;
     // A key that only fails at this point got its value from the grid: name the axis, not
     // the fixed key (whose line the error would otherwise point at).
     let swept = |e: Error| match e {
@@ -834,13 +768,218 @@ fn grid_point(dims: &[Dim], base: &PointConfig, run: &RunSection, idx: u64, limi
     };
     // A width refused for its square names the swept `learner.sigma` when it set it.
     let width = |e: Error| match e {
-        Error::Config { key, msg } if key.starts_with("learner.sigma") => {
-            let from = [key.as_str(), "learner.sigma"].into_iter().find(|k| cfg.values.iter().any(|(p, _)| p == k));
+        Error::Config { key, msg } if key.starts_with(params::SIGMA.path) => {
+            let from = [key.as_str(), params::SIGMA.path].into_iter().find(|k| cfg.values.iter().any(|(p, _)| p == k));
             Error::config(from.map_or(key.clone(), |k| format!("grid.{k}")), msg)
         }
         e => e,
     };
-    cfg.learner = crate::config::check_widths(cfg.learner.validate().map_err(swept)?).map_err(width)?;
+    cfg.learner = params::check_widths(cfg.learner.validate().map_err(swept)?).map_err(width)?;
     cfg.body.build().map_err(swept)?;
     Ok(cfg)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::learner::{Adapt, Rule};
+
+    /// A small valid spec: a 2 x 2 grid over eta and sigma on slide1d.
+    const SPEC: &str = r#"name = "t"
+seed = 7
+replicates = 3
+
+[body]
+kind = "slide1d"
+nt = 6
+no = 6
+
+[learner]
+rule = "hebbian"
+eta = 0.2
+eta_t = 2.0
+
+[run]
+trials = 500
+curve_every = 50
+snapshots = [0, 500]
+
+[grid]
+"learner.eta" = [0.1, 0.3]
+"learner.sigma" = { from = 0.5, to = 2.0, steps = 2, scale = "log" }
+"#;
+
+    fn parse_spec(src: &str, sets: &[&str]) -> Result<Sweep> {
+        let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+        parse(src, Path::new("t.toml"), &sets, DEFAULT_MAX_RUNS)
+    }
+
+    /// The error of `src` with `sets`, which must fail.
+    fn err(src: &str, sets: &[&str]) -> String {
+        match parse_spec(src, sets) {
+            Ok(_) => panic!("accepted:\n{src}\nwith {sets:?}"),
+            Err(e) => e.to_string(),
+        }
+    }
+
+    /// `SPEC` with `from` replaced by `to` (which must be in it).
+    fn edit(from: &str, to: &str) -> String {
+        assert!(SPEC.contains(from), "{from}");
+        SPEC.replace(from, to)
+    }
+
+    /// Asserts that the error names every needle, on one line.
+    fn names(e: &str, needles: &[&str]) {
+        assert!(!e.contains('\n'), "more than one line: {e}");
+        for n in needles {
+            assert!(e.contains(n), "{e:?} does not name {n:?}");
+        }
+    }
+
+    /// A valid spec gives its points in grid order (first axis slowest) with the fixed values
+    /// beneath the swept ones, its run section, its seeds, and a hash of its canonical text that
+    /// is the hash of the same spec parsed again from that text.
+    #[test]
+    fn a_valid_spec_parses_and_round_trips() {
+        let s = parse_spec(SPEC, &[]).unwrap();
+        assert_eq!((s.name.as_str(), s.seed, s.replicates, s.body, s.runs()), ("t", 7, 3, BodyKind::Slide1d, 12));
+        assert_eq!(s.axis_paths(), ["learner.eta", "learner.sigma"]);
+        assert_eq!(
+            s.run,
+            RunSection {
+                trials: 500,
+                curve_every: 50,
+                snapshots: vec![0, 500],
+                snapshot_replicates: 1,
+                early_stop: None,
+                chunk_runs: None
+            }
+        );
+        let got: Vec<(f64, f64, f64)> =
+            s.points.iter().map(|p| (p.learner.eta, p.learner.sigma_t, p.learner.sigma_o)).collect();
+        assert_eq!(got, [(0.1, 0.5, 0.5), (0.1, 2.0, 2.0), (0.3, 0.5, 0.5), (0.3, 2.0, 2.0)]);
+        for p in &s.points {
+            assert_eq!((p.learner.rule, p.learner.eta_t, p.learner.eta_o), (Rule::Hebbian, 2.0, 0.5));
+            assert_eq!((p.body.nt, p.body.no, p.plan.trials), (6, 6, 500));
+        }
+        assert_eq!(
+            s.points[1].values,
+            [("learner.eta".into(), Value::Num(0.1)), ("learner.sigma".into(), Value::Num(2.0))]
+        );
+        assert_eq!(s.seed_of(2, 1), crate::plan::run_seed(7, 2, 1));
+        assert_eq!(s.hash.len(), 64);
+        let again = parse_spec(&s.canonical, &[]).unwrap();
+        assert_eq!((again.canonical, again.hash, again.points), (s.canonical.clone(), s.hash.clone(), s.points));
+        // curve_every defaults to a hundredth of the trials.
+        assert_eq!(parse_spec(&edit("curve_every = 50\n", ""), &[]).unwrap().run.curve_every, 5);
+    }
+
+    /// `--set` overrides change the spec (and so its hash) as if written in it: a fixed value,
+    /// a new learner key, a grid axis by its quoted path.
+    #[test]
+    fn overrides_apply_as_if_written() {
+        let base = parse_spec(SPEC, &[]).unwrap();
+        let s = parse_spec(SPEC, &["replicates=5", "learner.adapt=anneal", "grid.\"learner.eta\"=[0.2]"]).unwrap();
+        assert_eq!((s.replicates, s.points.len()), (5, 2));
+        assert!(s.points.iter().all(|p| p.learner.adapt == Adapt::Anneal && p.learner.eta == 0.2));
+        assert_ne!(s.hash, base.hash);
+        let written = edit("eta_t = 2.0\n", "eta_t = 2.0\nadapt = \"anneal\"\n")
+            .replace("replicates = 3", "replicates = 5")
+            .replace("\"learner.eta\" = [0.1, 0.3]", "\"learner.eta\" = [0.2]");
+        assert_eq!(parse_spec(&written, &[]).unwrap().hash, s.hash);
+        names(&err(SPEC, &["replicates"]), &["--set", "KEY=VALUE"]);
+    }
+
+    /// Each class of bad value is refused with a one-line error naming its key (and, where the
+    /// key is in the file, its line).
+    #[test]
+    fn bad_values_name_their_key() {
+        let cases: Vec<(String, Vec<&str>)> = vec![
+            // Learner bounds, from [learner] and from a grid axis.
+            (edit("eta = 0.2", "eta = 1.5"), vec!["t.toml:12:", "learner.eta", "<= 1"]),
+            (edit("eta_t = 2.0", "eta_t = -1"), vec!["learner.eta_t", ">= 0"]),
+            (edit("eta = 0.2", "eta = 0.2\nsigma = 0"), vec!["learner.sigma", "> 0"]),
+            (edit("eta = 0.2", "eta = 0.2\nsigma_o = 1e-200"), vec!["learner.sigma_o", "square"]),
+            (edit("[0.1, 0.3]", "[0.1, -0.3]"), vec!["t.toml:21:", "grid.learner.eta", "got -0.3"]),
+            (edit("from = 0.5", "from = 1e-170"), vec!["grid.learner.sigma", "square"]),
+            // Types and names.
+            (edit("eta = 0.2", "eta = \"fast\""), vec!["learner.eta", "expected a number"]),
+            (edit("rule = \"hebbian\"", "rule = \"oja\""), vec!["learner.rule", "self-decay"]),
+            (edit("rule = \"hebbian\"", "rule = 3"), vec!["learner.rule", "expected a string"]),
+            (edit("eta_t = 2.0", "eta_t = 2.0\ninit = \"uniform:2\""), vec!["learner.init", "uniform:SCALE"]),
+            (edit("[0.1, 0.3]", "[\"a\"]"), vec!["grid.learner.eta", "expected a number"]),
+            // The body and the run.
+            (edit("kind = \"slide1d\"", "kind = \"slide3d\""), vec!["body.kind", "slide3d"]),
+            (edit("nt = 6", "nt = 0"), vec!["body.nt"]),
+            (edit("trials = 500", "trials = 0"), vec!["run.trials", ">= 1"]),
+            (edit("curve_every = 50", "curve_every = 0"), vec!["run.curve_every"]),
+            (edit("snapshots = [0, 500]", "snapshots = [0, 600]"), vec!["run.snapshots", "600"]),
+            (edit("[run]", "[run]\nearly_stop = 0"), vec!["run.early_stop"]),
+            (edit("replicates = 3", "replicates = 0"), vec!["replicates", ">= 1"]),
+            (edit("name = \"t\"", "name = \" \""), vec!["name", "empty"]),
+            (edit("[body]", "[metrics]\nwrong_threshold = -1.0\n\n[body]"), vec!["metrics.wrong_threshold"]),
+            // Malformed TOML: its line and column.
+            (edit("seed = 7", "seed = = 7"), vec!["t.toml:2:"]),
+        ];
+        for (src, needles) in cases {
+            names(&err(&src, &[]), &needles);
+        }
+        names(&err(SPEC, &["learner.sigma=-1"]), &["learner.sigma", "-1"]);
+    }
+
+    /// Unknown keys are refused, naming the key and (in the file) its line: in `[learner]`, at
+    /// the top level, as a grid path, as an override.
+    #[test]
+    fn unknown_keys_are_refused() {
+        let e = err(&edit("eta_t = 2.0", "eta_t = 2.0\nsigmaa = 1"), &[]);
+        names(&e, &["t.toml:14:", "learner.sigmaa", "unknown learner key", "sigma_t"]);
+        names(&err(&edit("seed = 7", "seed = 7\nsead = 8"), &[]), &["t.toml", "sead"]);
+        names(&err(&edit("\"learner.eta\"", "\"learner.etaa\""), &[]), &["grid.learner.etaa", "unknown learner key"]);
+        names(&err(&edit("\"learner.eta\"", "\"lerner.eta\""), &[]), &["grid.lerner.eta", "sweepable"]);
+        names(&err(&edit("\"learner.eta\"", "\"body.kind\""), &[]), &["body.kind", "cannot be swept"]);
+        names(&err(SPEC, &["learner.sigmaa=1"]), &["sigmaa"]);
+    }
+
+    /// An empty grid axis or zip group is refused, and a grid with no axes is one point.
+    #[test]
+    fn empty_grids() {
+        names(&err(&edit("[0.1, 0.3]", "[]"), &[]), &["grid.learner.eta", "empty"]);
+        names(&err(&edit("steps = 2", "steps = 0"), &[]), &["grid.learner.sigma", "steps"]);
+        let zip = edit("[grid]", "[[grid.zip]]\n\n[grid]");
+        names(&err(&zip, &[]), &["grid.zip[0]", "empty"]);
+        let unequal = edit(
+            "[grid]\n\"learner.eta\" = [0.1, 0.3]\n",
+            "[[grid.zip]]\n\"learner.eta\" = [0.1, 0.3]\n\"learner.eta_o\" = [1.0]\n\n[grid]\n",
+        );
+        names(&err(&unequal, &[]), &["grid.zip[0]", "equal lengths"]);
+        let twice = edit("[grid]\n", "[[grid.zip]]\n\"learner.eta\" = [0.5]\n\n[grid]\n");
+        names(&err(&twice, &[]), &["grid.learner.eta", "twice"]);
+        let none = SPEC[..SPEC.find("[grid]").unwrap()].to_string();
+        let s = parse_spec(&none, &[]).unwrap();
+        assert_eq!((s.points.len(), s.dims.len(), s.points[0].learner.eta), (1, 0, 0.2));
+    }
+
+    /// Grids beyond the caps are refused before any point is built: too many runs (as points x
+    /// replicates, or one axis's steps), too many trials, too large tables or event tables.
+    #[test]
+    fn too_large_grids_are_refused() {
+        let e = parse(SPEC, Path::new("t.toml"), &[], 11).unwrap_err().to_string();
+        names(&e, &["grid", "2 x 2 = 4 points x 3 replicates = 12 runs", "cap of 11", "--max-runs"]);
+        let huge = edit("steps = 2", "steps = 100000000000");
+        names(&err(&huge, &[]), &["grid.learner.sigma", "--max-runs"]);
+        let limits = |f: fn(&mut Limits)| {
+            let mut l = Limits::DEFAULT;
+            f(&mut l);
+            l
+        };
+        let with = |l: Limits| parse_with(SPEC, Path::new("t.toml"), &[], &l).unwrap_err().to_string();
+        names(&with(limits(|l| l.max_trials = 499)), &["run.trials", "--max-trials"]);
+        names(&with(limits(|l| l.max_table_bytes = 100)), &["run.snapshots", "GB", "--max-table-bytes"]);
+        names(&with(limits(|l| l.max_quadrature = 1000)), &["body.resolution", "--max-quadrature"]);
+        let swept = edit("[grid]\n", "[grid]\n\"run.trials\" = [500, 1000]\n");
+        let l = limits(|l| l.max_trials = 700);
+        let e = parse_with(&swept.replace("[0, 500]", "[0]"), Path::new("t.toml"), &[], &l).unwrap_err().to_string();
+        names(&e, &["grid.run.trials", "--max-trials"]);
+        assert!(parse_with(SPEC, Path::new("t.toml"), &[], &Limits::with_runs(12)).is_ok());
+    }
 }

@@ -3,7 +3,7 @@
 //! failure asks, adapting sweeps do not depend on the thread count, and they record the widths
 //! where other sweeps' tables stay as they were.
 
-use crossanchor::body::{BodyKind, BodySpec};
+use crossanchor::body::{BodyKind, BodySpec, layer_grids};
 use crossanchor::learner::{Adapt, LearnerParams};
 use crossanchor::metrics::Thresholds;
 use crossanchor::run::{RunPlan, event_rng, run, run_seed};
@@ -101,7 +101,7 @@ fn final_widths(sigma: f64, seeds: u64) -> Vec<(f64, f64)> {
     let plan = RunPlan { trials: 4000, early_stop: None, thresholds: Thresholds::default() };
     (0..seeds)
         .map(|r| {
-            let o = run(&src, &truth, p, &plan, run_seed(16, 0, r), &mut []);
+            let o = run(&src, &truth, layer_grids(BodyKind::Slide1d, 10, 10), p, &plan, run_seed(16, 0, r), &mut []);
             (o.sigma_t, o.sigma_o)
         })
         .collect()

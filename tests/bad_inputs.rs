@@ -313,7 +313,7 @@ proptest! {
         neither_panics_nor_hangs(format!("the log {text:?}"), move || {
             if let Ok(events) = crossanchor::eventlog::read_events(&path, 3, 3) {
                 let p = crossanchor::learner::LearnerParams::default();
-                let _ = crossanchor::commands::learn::replay(&events, None, 3, 3, p);
+                let _ = crossanchor::commands::learn::replay(&events, None, ((3, 1), (3, 1)), p);
             }
         });
     }

@@ -142,10 +142,10 @@ pub struct Arm2d {
 
 impl Arm2d {
     pub fn new(nt: usize, no: usize, v: &ParamValues) -> Result<Self> {
-        let (w, h) = (v.get("patch_width"), v.get("patch_height"));
-        let camera = [v.get("camera_x"), v.get("camera_y"), v.get("camera_distance")];
-        let shoulder = [v.get("shoulder_x"), v.get("shoulder_y"), v.get("shoulder_z")];
-        let radius = v.get("link_radius");
+        let (w, h) = (v.get("patch_width")?, v.get("patch_height")?);
+        let camera = [v.get("camera_x")?, v.get("camera_y")?, v.get("camera_distance")?];
+        let shoulder = [v.get("shoulder_x")?, v.get("shoulder_y")?, v.get("shoulder_z")?];
+        let radius = v.get("link_radius")?;
         if (0.0..=w).contains(&shoulder[0]) && (0.0..=h).contains(&shoulder[1]) {
             return Err(Error::config(
                 "body.shoulder_x",
@@ -174,11 +174,11 @@ impl Arm2d {
             camera,
             shoulder,
             radius,
-            reach: v.get("link_reach"),
-            resolution: v.get("resolution").round() as usize,
+            reach: v.get("link_reach")?,
+            resolution: v.get("resolution")?.round() as usize,
             cam: PanTilt::new(camera, 0.0),
             arm: PanTilt::new(shoulder, radius),
-            interference: Interference::from_params(v),
+            interference: Interference::from_params(v)?,
         })
     }
 

@@ -36,6 +36,7 @@
 
 use super::params::{ParamDef, ParamValues, param, rate};
 use super::table::EventTable;
+use crate::error::Result;
 use rand::{Rng, RngExt};
 use rayon::prelude::*;
 
@@ -52,10 +53,13 @@ pub const MISSED_OCCLUSION_RATE: ParamDef =
 pub const FALSE_OCCLUSION_RATE: ParamDef =
     rate("false_occlusion_rate", "probability that, with no occlusion, one is reported at the current focus");
 
+/// The name of the other agent's hand's radius (its default and meaning are the body's).
+pub const EXTERNAL_OCCLUDER_RADIUS: &str = "external_occluder_radius";
+
 /// The parameter `external_occluder_radius` with its body's default (a length in the body's
 /// units, metres).
 pub const fn occluder_radius(default: f64, doc: &'static str) -> ParamDef {
-    param("external_occluder_radius", default, "m", doc, 0.0, false)
+    param(EXTERNAL_OCCLUDER_RADIUS, default, "m", doc, 0.0, false)
 }
 
 /// A body's interference rates (see the module docs).
@@ -69,14 +73,14 @@ pub struct Interference {
 }
 
 impl Interference {
-    pub fn from_params(v: &ParamValues) -> Self {
-        Self {
-            occluder: v.get(EXTERNAL_OCCLUDER_RATE.name),
-            radius: v.get("external_occluder_radius"),
-            false_touch: v.get(FALSE_TOUCH_RATE.name),
-            missed: v.get(MISSED_OCCLUSION_RATE.name),
-            false_occlusion: v.get(FALSE_OCCLUSION_RATE.name),
-        }
+    pub fn from_params(v: &ParamValues) -> Result<Self> {
+        Ok(Self {
+            occluder: v.get(EXTERNAL_OCCLUDER_RATE.name)?,
+            radius: v.get(EXTERNAL_OCCLUDER_RADIUS)?,
+            false_touch: v.get(FALSE_TOUCH_RATE.name)?,
+            missed: v.get(MISSED_OCCLUSION_RATE.name)?,
+            false_occlusion: v.get(FALSE_OCCLUSION_RATE.name)?,
+        })
     }
 
     /// Whether every rate is 0 (the clean body: its table and its direct trials are today's).

@@ -56,9 +56,18 @@ impl ParamValues {
         self.defs
     }
 
-    pub fn get(&self, name: &str) -> f64 {
-        let k = self.index(name).unwrap_or_else(|| panic!("unknown body parameter {name}"));
-        self.values[k]
+    /// The value of parameter `name`; an error (naming `body.<name>` and the known ones) if
+    /// this body has none of that name.
+    pub fn get(&self, name: &str) -> Result<f64> {
+        match self.index(name) {
+            Some(k) => Ok(self.values[k]),
+            None => Err(self.unknown(name)),
+        }
+    }
+
+    fn unknown(&self, name: &str) -> Error {
+        let known: Vec<&str> = self.defs.iter().map(|d| d.name).collect();
+        Error::config(format!("body.{name}"), format!("not a parameter of this body; known: {}", known.join(", ")))
     }
 
     fn index(&self, name: &str) -> Option<usize> {

@@ -66,16 +66,16 @@ impl Slide1d {
         let s = Self {
             nt,
             no,
-            len: v.get("trunk_length"),
-            cam_d: v.get("camera_distance"),
-            cam_x: v.get("camera_x"),
-            link_lo: v.get("link_depth") - v.get("link_thickness") / 2.0,
-            link_hi: v.get("link_depth") + v.get("link_thickness") / 2.0,
-            radius: v.get("effector_radius"),
-            shoulder: v.get("shoulder_x"),
-            reach: v.get("link_reach"),
-            resolution: v.get("resolution").round() as usize,
-            interference: Interference::from_params(v),
+            len: v.get("trunk_length")?,
+            cam_d: v.get("camera_distance")?,
+            cam_x: v.get("camera_x")?,
+            link_lo: v.get("link_depth")? - v.get("link_thickness")? / 2.0,
+            link_hi: v.get("link_depth")? + v.get("link_thickness")? / 2.0,
+            radius: v.get("effector_radius")?,
+            shoulder: v.get("shoulder_x")?,
+            reach: v.get("link_reach")?,
+            resolution: v.get("resolution")?.round() as usize,
+            interference: Interference::from_params(v)?,
         };
         if s.link_lo < 0.0 {
             return Err(Error::config(

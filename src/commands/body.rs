@@ -85,7 +85,10 @@ pub fn describe(spec: &BodySpec, body: &Body, table: &EventTable, tol: f64, thre
 /// clean and interference parts, and each node's interference share (see
 /// [`crate::body::interference`]).
 fn interference_shares(spec: &BodySpec, body: &Body, table: &EventTable) -> String {
-    let q = Interference::from_params(&spec.params);
+    let q = match Interference::from_params(&spec.params) {
+        Ok(q) => q,
+        Err(e) => return format!("interference: {e}\n"),
+    };
     if q.is_off() {
         return String::new();
     }

@@ -1,6 +1,7 @@
 //! `crossanchor learn`: the learner on a real robot's event log, run by the same loop as a
 //! simulated run (`run::run`), with the log as its source of events.
 
+use crate::adapt::Layers;
 use crate::body::Truth;
 use crate::cli::LearnArgs;
 use crate::error::{Error, Result};
@@ -44,24 +45,28 @@ pub struct Replay {
     pub sigmas: Vec<(u64, f64, f64)>,
 }
 
-/// Runs a `nt x no` learner from zero weights through the logged events, one trial of the run
-/// per logged row (the rows' own trial numbers label the curve; they may repeat or skip).
+/// Runs a learner of the layers `layers` (grids of N_t and N_o nodes, see
+/// [`crate::body::layer_grids`]) from zero weights through the logged events, one trial of the
+/// run per logged row (the rows' own trial numbers label the curve; they may repeat or skip).
 /// Without a truth the run's matching error follows no pairs and is not reported. Fails if the
 /// weights diverge, naming the logged trial.
-pub fn replay(
-    events: &[LoggedTrial],
-    truth: Option<&Truth>,
-    nt: usize,
-    no: usize,
-    params: LearnerParams,
-) -> Result<Replay> {
-    let none = Truth::from_pairs(nt, no, []);
+pub fn replay(events: &[LoggedTrial], truth: Option<&Truth>, layers: Layers, params: LearnerParams) -> Result<Replay> {
+    let ((tc, tr), (oc, or)) = layers;
+    let none = Truth::from_pairs(tc * tr, oc * or, []);
     let source = EventSource::Log(events.iter().map(|e| Trial { t: e.t as u32, o: e.o.map(|j| j as u32) }).collect());
     let plan = RunPlan { trials: events.len() as u64, early_stop: None, thresholds: Thresholds::default() };
     // Every row (and row 0, before the first).
     let mut curve = CurveObserver::new(1, plan.trials);
     let truth_or_none = truth.unwrap_or(&none);
-    let job = Job { source: &source, truth: truth_or_none, params, plan: &plan, seed: 0, observers: &mut [&mut curve] };
+    let job = Job {
+        source: &source,
+        truth: truth_or_none,
+        layers,
+        params,
+        plan: &plan,
+        seed: 0,
+        observers: &mut [&mut curve],
+    };
     let (outcome, learner) = run_with_learner(job);
     // Run trial k (from 1) is the log's row k - 1.
     let logged = |k: u64| k.checked_sub(1).and_then(|r| events.get(r as usize)).map_or(k, |e| e.trial);
@@ -79,8 +84,8 @@ pub fn replay(
 
 pub fn learn(a: &LearnArgs) -> Result<()> {
     let (nt, no) = (a.nt, a.no);
-    let base = LearnerParams { layers: a.body.unwrap_or(crate::body::BodyKind::Slide1d), ..LearnerParams::default() };
-    let params = a.learner.apply(base)?;
+    let params = a.learner.apply(LearnerParams::default())?;
+    let layers = crate::body::layer_grids(a.body.unwrap_or(crate::body::BodyKind::Slide1d), nt, no);
     if !matches!(params.init, Init::Zero) {
         return Err(Error::config("--init", "learn starts from zero weights; random init is for simulated runs"));
     }
@@ -89,7 +94,7 @@ pub fn learn(a: &LearnArgs) -> Result<()> {
     if let Some(out) = &a.out {
         prepare_empty_dir(out)?;
     }
-    let Replay { learner: l, curve, sigmas } = replay(&events, truth.as_ref(), nt, no, params)?;
+    let Replay { learner: l, curve, sigmas } = replay(&events, truth.as_ref(), layers, params)?;
     match &a.out {
         None => {
             let stdout = std::io::stdout();

@@ -33,13 +33,12 @@ pub fn run(a: &RunArgs) -> Result<()> {
             (cfg.body.clone(), a.learner.apply(cfg.learner)?, cfg.plan.clone(), seed)
         }
         None => {
-            let trials = a.trials.unwrap_or(4000);
+            let trials = a.trials.unwrap_or(crate::plan::DEFAULT_TRIALS);
             let limits = crate::spec::Limits { max_trials: a.max_trials, ..crate::spec::Limits::DEFAULT };
             crate::spec::check_trials("--trials", trials, &limits)?;
             let spec = a.geometry.spec(a.body.unwrap_or(BodyKind::Slide1d))?;
             let plan = RunPlan { trials, early_stop: None, thresholds: Thresholds::default() };
-            let base = LearnerParams { layers: spec.kind, ..LearnerParams::default() };
-            (spec, a.learner.apply(base)?, plan, a.seed.unwrap_or(1))
+            (spec, a.learner.apply(LearnerParams::default())?, plan, a.seed.unwrap_or(1))
         }
     };
     let body = spec.build()?;
@@ -49,8 +48,15 @@ pub fn run(a: &RunArgs) -> Result<()> {
     } else {
         EventSource::Table(TableSampler::new(&crate::body::cache::table(&spec, &body, None), &truth))
     };
-    let (res, learner) =
-        run_with_learner(Job { source: &source, truth: &truth, params, plan: &plan, seed, observers: &mut [] });
+    let (res, learner) = run_with_learner(Job {
+        source: &source,
+        truth: &truth,
+        layers: crate::body::layer_grids(spec.kind, spec.nt, spec.no),
+        params,
+        plan: &plan,
+        seed,
+        observers: &mut [],
+    });
     let mut out = String::new();
     let _ = writeln!(
         out,

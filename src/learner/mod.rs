@@ -10,8 +10,9 @@
 #![warn(clippy::undocumented_unsafe_blocks, clippy::missing_safety_doc)]
 
 mod kernel;
+pub mod params;
 
-use crate::body::{BodyKind, Truth};
+use crate::body::Truth;
 use crate::error::{Error, Result};
 use crate::simd::Arch;
 use crate::support::Support;
@@ -77,7 +78,7 @@ impl Init {
 }
 
 macro_rules! parse_enum {
-    ($ty:ty, $key:literal, $($name:literal => $v:expr),+) => {
+    ($ty:ty, $key:expr, $($name:literal => $v:expr),+) => {
         impl std::str::FromStr for $ty {
             type Err = Error;
             fn from_str(s: &str) -> Result<Self> {
@@ -90,9 +91,9 @@ macro_rules! parse_enum {
         }
     };
 }
-parse_enum!(Rule, "learner.rule", "self-decay" => Rule::SelfDecay, "winner-delta" => Rule::WinnerDelta, "hebbian" => Rule::Hebbian);
-parse_enum!(NoOcclusion, "learner.no_occlusion", "skip" => NoOcclusion::Skip, "decay" => NoOcclusion::Decay);
-parse_enum!(Adapt, "learner.adapt", "none" => Adapt::None, "anneal" => Adapt::Anneal, "topographic" => Adapt::Topographic);
+parse_enum!(Rule, params::RULE.path, "self-decay" => Rule::SelfDecay, "winner-delta" => Rule::WinnerDelta, "hebbian" => Rule::Hebbian);
+parse_enum!(NoOcclusion, params::NO_OCCLUSION.path, "skip" => NoOcclusion::Skip, "decay" => NoOcclusion::Decay);
+parse_enum!(Adapt, params::ADAPT.path, "none" => Adapt::None, "anneal" => Adapt::Anneal, "topographic" => Adapt::Topographic);
 
 /// How the anchoring widths move during a run (see [`crate::adapt`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -120,7 +121,7 @@ impl std::str::FromStr for Init {
     fn from_str(s: &str) -> Result<Self> {
         let bad = || {
             Error::config(
-                "learner.init",
+                params::INIT.path,
                 format!("expected \"zero\" or \"uniform:SCALE\" with 0 < SCALE <= 1, got {s:?}"),
             )
         };
@@ -135,7 +136,7 @@ impl std::str::FromStr for Init {
     }
 }
 
-/// Validated learner parameters.
+/// Validated learner parameters (each one's key, bounds and default: [`params`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LearnerParams {
     pub rule: Rule,
@@ -148,57 +149,19 @@ pub struct LearnerParams {
     pub init: Init,
     /// How sigma_t and sigma_o move during a run (`none`: they stay as set).
     pub adapt: Adapt,
-    /// The body whose posture quantisation gives each layer's neighbours (what `adapt =
-    /// "topographic"` reads of the robot's own layers; the rule itself never reads it).
-    pub layers: BodyKind,
 }
 
 impl Default for LearnerParams {
-    /// The paper's §5.1 values: eta = 0.1, eta_t = eta_o = 0.5, sigma = 1.0.
+    /// [`params::DEFAULT`]: the paper's §5.1 values.
     fn default() -> Self {
-        Self {
-            rule: Rule::SelfDecay,
-            eta: 0.1,
-            eta_t: 0.5,
-            eta_o: 0.5,
-            sigma_t: 1.0,
-            sigma_o: 1.0,
-            no_occlusion: NoOcclusion::Skip,
-            init: Init::Zero,
-            adapt: Adapt::None,
-            layers: BodyKind::Slide1d,
-        }
+        params::DEFAULT
     }
 }
 
 impl LearnerParams {
-    /// Checks every value's range; the error names the key.
+    /// Checks every value's range ([`params::PARAMS`]'s bounds); the error names the key.
     pub fn validate(self) -> Result<Self> {
-        let positive = |key: &str, v: f64| {
-            if v.is_finite() && v > 0.0 {
-                Ok(())
-            } else {
-                Err(Error::config(key, format!("must be a finite number > 0 (got {v})")))
-            }
-        };
-        let nonneg = |key: &str, v: f64| {
-            if v.is_finite() && v >= 0.0 {
-                Ok(())
-            } else {
-                Err(Error::config(key, format!("must be a finite number >= 0 (got {v})")))
-            }
-        };
-        positive("learner.eta", self.eta)?;
-        if self.eta > 1.0 {
-            return Err(Error::config(
-                "learner.eta",
-                format!("must be <= 1 (got {}); eq. 3 overshoots beyond", self.eta),
-            ));
-        }
-        nonneg("learner.eta_t", self.eta_t)?;
-        nonneg("learner.eta_o", self.eta_o)?;
-        positive("learner.sigma_t", self.sigma_t)?;
-        positive("learner.sigma_o", self.sigma_o)?;
+        params::validate(&self)?;
         Ok(self)
     }
 }

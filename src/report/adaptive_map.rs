@@ -60,7 +60,7 @@ impl MapData {
 
 /// The plot axes: x, y, and for a 3-axis map the sliced axis (σ-like axes on x first).
 fn layout(axes: &[String]) -> (usize, usize, Option<usize>) {
-    let sigma = axes.iter().position(|a| a.starts_with("learner.sigma"));
+    let sigma = axes.iter().position(|a| a.starts_with(col::LEARNER_SIGMA));
     match axes.len() {
         2 => match sigma {
             Some(1) => (1, 0, None),
@@ -68,7 +68,7 @@ fn layout(axes: &[String]) -> (usize, usize, Option<usize>) {
         },
         _ => {
             let x = sigma.unwrap_or(0);
-            let y = (0..axes.len()).find(|&d| d != x && axes[d].starts_with("learner.sigma")).unwrap_or(if x == 0 {
+            let y = (0..axes.len()).find(|&d| d != x && axes[d].starts_with(col::LEARNER_SIGMA)).unwrap_or(if x == 0 {
                 1
             } else {
                 0

@@ -5,17 +5,12 @@ use super::*;
 use crate::stats::quantile_sorted;
 use std::collections::{BTreeMap, HashSet};
 
-/// A short name of an axis path for legends: `learner.sigma` → `σ`.
+/// A short name of an axis path for legends: a learner parameter's label (`learner.sigma` →
+/// `σ`), else the path's last part.
 pub fn axis_short(path: &str) -> String {
-    match path {
-        "learner.sigma" => "σ".into(),
-        "learner.sigma_t" => "σ_t".into(),
-        "learner.sigma_o" => "σ_o".into(),
-        "learner.eta" => "η".into(),
-        "learner.eta_t" => "η_t".into(),
-        "learner.eta_o" => "η_o".into(),
-        "learner.rule" => "rule".into(),
-        p => p.rsplit('.').next().unwrap_or(p).to_string(),
+    match crate::learner::params::by_path(path) {
+        Some(p) => p.label.into(),
+        None => path.rsplit('.').next().unwrap_or(path).to_string(),
     }
 }
 
@@ -297,8 +292,8 @@ fn error_curve(s: &Sweep, path: &Path) -> Result<Drawn> {
 }
 
 fn rules(s: &Sweep, path: &Path) -> Result<Drawn> {
-    if !s.axes.iter().any(|a| a == "learner.rule") {
-        return Ok(Drawn::Skipped("learner.rule is not a swept axis".into()));
+    if !s.axes.iter().any(|a| a == col::LEARNER_RULE) {
+        return Ok(Drawn::Skipped(format!("{} is not a swept axis", col::LEARNER_RULE)));
     }
     let curves = match curves_without_diverged(s)? {
         Some(c) => c,
@@ -309,11 +304,11 @@ fn rules(s: &Sweep, path: &Path) -> Result<Drawn> {
     let div = s.points.u64s(col::DIVERGED)?;
     let body_axes: Vec<&str> = s.axes.iter().map(String::as_str).filter(|a| a.starts_with("body.")).collect();
     let mut skip = body_axes.clone();
-    skip.push("learner.rule");
+    skip.push(col::LEARNER_RULE);
     let other = point_labels(s, &skip)?;
     let body_labels =
         point_labels(s, &s.axes.iter().map(String::as_str).filter(|a| !a.starts_with("body.")).collect::<Vec<_>>())?;
-    let rule = if s.points.has(col::RULE) { s.points.strs(col::RULE)? } else { s.points.strs("learner.rule")? };
+    let rule = if s.points.has(col::RULE) { s.points.strs(col::RULE)? } else { s.points.strs(col::LEARNER_RULE)? };
     let mut panels: BTreeMap<String, Vec<usize>> = BTreeMap::new();
     for (k, label) in body_labels.iter().enumerate() {
         panels.entry(label.clone()).or_default().push(k);

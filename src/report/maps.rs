@@ -289,7 +289,7 @@ pub fn map_axes(s: &Sweep) -> std::result::Result<(MapAxis, MapAxis), String> {
         return Err(format!("needs exactly two swept numeric axes (this sweep has {})", s.axes.len()));
     };
     // σ reads best on x when it is one of the two.
-    if ay.path == "learner.sigma" {
+    if ay.path == col::LEARNER_SIGMA {
         std::mem::swap(&mut ax, &mut ay);
     }
     if ax.len() < 2 || ay.len() < 2 {
@@ -314,8 +314,8 @@ fn paper_values(body: BodyKind) -> (f64, f64) {
 fn paper_point(s: &Sweep, ax: &MapAxis, ay: &MapAxis) -> Option<(f64, f64, (f64, f64))> {
     let (sig, eta) = paper_values(s.body);
     let at = |a: &str| match a {
-        "learner.sigma" => Some(sig),
-        "learner.eta" => Some(eta),
+        col::LEARNER_SIGMA => Some(sig),
+        col::LEARNER_ETA => Some(eta),
         _ => None,
     };
     let (vx, vy) = (at(&ax.path)?, at(&ay.path)?);

@@ -13,10 +13,7 @@ use crate::sweep::manifest::Manifest;
 use std::collections::BTreeMap;
 use std::path::Path;
 
-const ADAPT: &str = "learner.adapt";
-const SIGMA: &str = "learner.sigma";
-const ETA: &str = "learner.eta";
-const TRIALS: &str = "run.trials";
+use col::{LEARNER_ADAPT as ADAPT, LEARNER_ETA as ETA, LEARNER_SIGMA as SIGMA, RUN_TRIALS as TRIALS};
 
 /// "adapt at T trials: rate (lo to hi)" for every point of a `paper-exact-*` sweep.
 pub fn exact_line(dir: &Path) -> Result<String> {

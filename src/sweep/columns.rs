@@ -1,6 +1,7 @@
 //! The parameter columns of `runs` and `points`: the swept paths plus the main fixed
 //! parameters, with their Parquet types (see `schema`).
 
+use crate::learner::params::{PARAMS, Param, Recorded, by_path};
 use crate::schema::col;
 use crate::spec::{PointConfig, Sweep, Value};
 use polars::prelude::*;
@@ -19,38 +20,41 @@ pub struct ParamCol {
     kind: Kind,
 }
 
-const FIXED: [(&str, Kind); 11] = [
-    (col::BODY_KIND, Kind::Str),
-    (col::BODY_NT, Kind::Int),
-    (col::BODY_NO, Kind::Int),
-    (col::LEARNER_ETA, Kind::Float),
-    (col::LEARNER_ETA_T, Kind::Float),
-    (col::LEARNER_ETA_O, Kind::Float),
-    (col::LEARNER_SIGMA_T, Kind::Float),
-    (col::LEARNER_SIGMA_O, Kind::Float),
-    (col::LEARNER_NO_OCCLUSION, Kind::Str),
-    (col::LEARNER_INIT, Kind::Str),
-    (col::RUN_TRIALS, Kind::Int),
-];
+/// The fixed parameter columns: the body's, the learner parameters recorded always (see
+/// [`Recorded`]), the run's length.
+fn fixed() -> Vec<(&'static str, Kind)> {
+    let body = [(col::BODY_KIND, Kind::Str), (col::BODY_NT, Kind::Int), (col::BODY_NO, Kind::Int)];
+    let learner = PARAMS.iter().filter(|p| p.recorded == Recorded::Always).map(|p| (p.path, learner_kind(p)));
+    body.into_iter().chain(learner).chain([(col::RUN_TRIALS, Kind::Int)]).collect()
+}
+
+fn learner_kind(p: &Param) -> Kind {
+    if p.is_number() { Kind::Float } else { Kind::Str }
+}
 
 /// The parameter columns of a sweep: swept paths first, then the fixed ones.
 pub fn param_columns(sweep: &Sweep) -> Vec<ParamCol> {
+    let fixed = fixed();
     let mut cols: Vec<ParamCol> = Vec::new();
     for path in sweep.axis_paths() {
-        let kind = FIXED.iter().find(|f| f.0 == path).map(|f| f.1).unwrap_or(match path.as_str() {
-            col::LEARNER_RULE | col::LEARNER_NO_OCCLUSION | col::LEARNER_INIT | col::LEARNER_ADAPT => Kind::Str,
-            col::RUN_EARLY_STOP => Kind::Int,
-            _ => Kind::Float,
+        let kind = fixed.iter().find(|f| f.0 == path).map(|f| f.1).unwrap_or(match by_path(&path) {
+            Some(p) => learner_kind(p),
+            None if path == col::RUN_EARLY_STOP => Kind::Int,
+            None => Kind::Float,
         });
         cols.push(ParamCol { name: path, kind });
     }
-    for (name, kind) in FIXED {
+    for (name, kind) in fixed {
         if !cols.iter().any(|c| c.name == name) {
             cols.push(ParamCol { name: name.to_string(), kind });
         }
     }
-    if adapting(&sweep.points) && !cols.iter().any(|c| c.name == col::LEARNER_ADAPT) {
-        cols.push(ParamCol { name: col::LEARNER_ADAPT.to_string(), kind: Kind::Str });
+    if adapting(&sweep.points) {
+        for p in PARAMS.iter().filter(|p| p.recorded == Recorded::WhenAdapting) {
+            if !cols.iter().any(|c| c.name == p.path) {
+                cols.push(ParamCol { name: p.path.to_string(), kind: learner_kind(p) });
+            }
+        }
     }
     cols
 }
@@ -64,19 +68,13 @@ fn value(cfg: &PointConfig, name: &str) -> Value {
     if let Some((_, v)) = cfg.values.iter().find(|(p, _)| p == name) {
         return v.clone();
     }
-    let l = &cfg.learner;
+    if let Some(v) = by_path(name).and_then(|p| p.get(&cfg.learner)) {
+        return v;
+    }
     match name {
         col::BODY_KIND => Value::Str(cfg.body.kind.name().into()),
         col::BODY_NT => Value::Num(cfg.body.nt as f64),
         col::BODY_NO => Value::Num(cfg.body.no as f64),
-        col::LEARNER_ETA => Value::Num(l.eta),
-        col::LEARNER_ETA_T => Value::Num(l.eta_t),
-        col::LEARNER_ETA_O => Value::Num(l.eta_o),
-        col::LEARNER_SIGMA_T => Value::Num(l.sigma_t),
-        col::LEARNER_SIGMA_O => Value::Num(l.sigma_o),
-        col::LEARNER_NO_OCCLUSION => Value::Str(l.no_occlusion.name().into()),
-        col::LEARNER_INIT => Value::Str(l.init.label()),
-        col::LEARNER_ADAPT => Value::Str(l.adapt.name().into()),
         col::RUN_TRIALS => Value::Num(cfg.plan.trials as f64),
         _ => Value::Str(String::new()),
     }

@@ -5,6 +5,7 @@
 
 use super::manifest::Manifest;
 use crate::error::Result;
+use crate::plan::CurveSchedule;
 use crate::schema::{BINDINGS, CURVES, RUNS, SNAPSHOTS, col};
 use polars::prelude::*;
 use std::ops::Range;
@@ -37,7 +38,7 @@ impl Expect {
         snapshots.dedup();
         Ok(Expect {
             replicates: sweep.replicates.max(1),
-            curve_every: sweep.run.curve_every.max(1),
+            curve_every: sweep.run.curve_every,
             snapshots,
             snapshot_replicates: sweep.run.snapshot_replicates,
             points: sweep
@@ -113,8 +114,8 @@ impl Expect {
         Ok(out)
     }
 
-    /// Every run of the chunk has a prefix of its curve schedule `0, every, 2 every, ..., trials`
-    /// (a diverged run's curve ends early).
+    /// Every run of the chunk has a prefix of its [`CurveSchedule`] (a diverged run's curve ends
+    /// early).
     fn check_curves(
         &self,
         runs: &[u64],
@@ -124,18 +125,25 @@ impl Expect {
     ) -> std::result::Result<(), String> {
         let mut k = 0;
         for (r, run) in range.enumerate() {
-            let last = self.shape(run).trials;
+            let schedule = CurveSchedule::new(self.curve_every, self.shape(run).trials);
             let mut n = 0u64;
             while k < runs.len() && runs[k] == run {
-                let prev_done = n > 0 && n.saturating_sub(1).saturating_mul(self.curve_every) >= last;
-                let want = n.saturating_mul(self.curve_every).min(last);
-                if prev_done || trial[k] != want {
-                    return Err(foreign(&format!("row {k}: curve trial {} where the schedule has {want}", trial[k])));
+                match schedule.nth(n) {
+                    Some(want) if want == trial[k] => {}
+                    Some(want) => {
+                        return Err(foreign(&format!(
+                            "row {k}: curve trial {} where the schedule has {want}",
+                            trial[k]
+                        )));
+                    }
+                    None => {
+                        return Err(foreign(&format!("row {k}: curve trial {} after the schedule's end", trial[k])));
+                    }
                 }
                 n += 1;
                 k += 1;
             }
-            let full = last.div_ceil(self.curve_every) + 1;
+            let full = schedule.points();
             if n == 0 || (whole(r) && n != full) {
                 return Err(foreign(&format!("{n} curve points of run {run}, not {full}")));
             }

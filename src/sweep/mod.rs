@@ -16,7 +16,7 @@ pub mod progress;
 pub mod repair;
 pub mod stop;
 
-use crate::body::BodySpec;
+use crate::body::{BodySpec, layer_grids};
 use crate::error::{Error, Result};
 use crate::run::{CurveObserver, Job, Observer, SnapshotObserver, run_group, runs_side_by_side};
 use crate::sampler::{EventSource, TableSampler};
@@ -486,7 +486,8 @@ fn run_chunk<'s>(
             let jobs = keys.into_iter().zip(&mut observers).map(|((point, seed), o)| {
                 let cfg = &sweep.points[point as usize];
                 let (source, truth) = source(point);
-                Job { source, truth, params: cfg.learner, plan: &cfg.plan, seed, observers: &mut o[..] }
+                let layers = layer_grids(cfg.body.kind, cfg.body.nt, cfg.body.no);
+                Job { source, truth, layers, params: cfg.learner, plan: &cfg.plan, seed, observers: &mut o[..] }
             });
             let outcomes = run_group(jobs.collect());
             drop(observers);

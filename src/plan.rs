@@ -1,0 +1,97 @@
+//! What one run is asked to do, before any run exists: its length, stopping rule and thresholds
+//! ([`RunPlan`]), the trials its curve records ([`CurveSchedule`], the one definition the runner
+//! and the merge's checks share), and its seed from the sweep's ([`run_seed`]).
+
+use crate::metrics::Thresholds;
+
+/// What a run does: its length and its stopping rule.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunPlan {
+    pub trials: u64,
+    /// Stop once the error has stayed 0 for this many trials.
+    pub early_stop: Option<u64>,
+    pub thresholds: Thresholds,
+}
+
+/// The run's sweepable keys, by spec path (also their grid axes and Parquet columns).
+pub const TRIALS: &str = "run.trials";
+pub const EARLY_STOP: &str = "run.early_stop";
+
+/// The trials of `crossanchor run` without a spec.
+pub const DEFAULT_TRIALS: u64 = 4000;
+
+/// The curve spacing of a spec without `run.curve_every`: a hundredth of the run, at least 1.
+pub fn default_curve_every(trials: u64) -> u64 {
+    (trials / 100).max(1)
+}
+
+/// The trials at which a run of `trials` trials records its curve: `0, every, 2 every, ...` and
+/// the last trial, each once. A run that stops early records a prefix.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct CurveSchedule {
+    every: u64,
+    last: u64,
+}
+
+impl CurveSchedule {
+    /// The schedule of a run of `trials` trials with a curve point every `every` (0 counts as 1).
+    pub fn new(every: u64, trials: u64) -> Self {
+        Self { every: every.max(1), last: trials }
+    }
+
+    /// Curve trial `n` (from 0), `None` past the last.
+    pub fn nth(&self, n: u64) -> Option<u64> {
+        match n.checked_sub(1) {
+            None => Some(0),
+            Some(m) if m.saturating_mul(self.every) >= self.last => None,
+            Some(_) => Some(n.saturating_mul(self.every).min(self.last)),
+        }
+    }
+
+    /// How many curve trials the whole run records.
+    pub fn points(&self) -> u64 {
+        self.last.div_ceil(self.every) + 1
+    }
+}
+
+/// The documented seed hash: SplitMix64's finaliser, applied as
+/// `seed = mix(mix(mix(spec_seed) ^ point) ^ replicate)`.
+pub fn mix(mut z: u64) -> u64 {
+    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// A run's seed from the spec seed, the grid point index and the replicate.
+pub fn run_seed(spec_seed: u64, point: u64, replicate: u64) -> u64 {
+    mix(mix(mix(spec_seed) ^ point) ^ replicate)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The schedule is 0, every, 2 every, ..., then the last trial once, and `points` counts them.
+    #[test]
+    fn the_curve_schedule_ends_at_the_last_trial() {
+        let all = |s: CurveSchedule| (0..).map_while(|n| s.nth(n)).collect::<Vec<_>>();
+        assert_eq!(all(CurveSchedule::new(40, 100)), [0, 40, 80, 100]);
+        assert_eq!(all(CurveSchedule::new(50, 100)), [0, 50, 100]);
+        assert_eq!(all(CurveSchedule::new(0, 3)), [0, 1, 2, 3]);
+        assert_eq!(all(CurveSchedule::new(7, 0)), [0]);
+        for (every, trials) in [(40, 100), (50, 100), (1, 3), (7, 0), (1000, 1), (3, u64::MAX / 2)] {
+            let s = CurveSchedule::new(every, trials);
+            let n = s.points();
+            assert_eq!(s.nth(n - 1), Some(trials), "{every} {trials}");
+            assert_eq!(s.nth(n), None, "{every} {trials}");
+        }
+    }
+
+    /// The seed hash is the documented one (results/ depend on it).
+    #[test]
+    fn run_seeds_are_the_documented_hash() {
+        assert_eq!(run_seed(1, 2, 3), mix(mix(mix(1) ^ 2) ^ 3));
+        assert_ne!(run_seed(1, 0, 1), run_seed(1, 1, 0));
+    }
+}
