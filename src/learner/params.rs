@@ -209,7 +209,10 @@ impl Param {
     pub fn help_with_default(&self) -> String {
         let default = match self.get(&DEFAULT) {
             Some(v) => v.to_string(),
-            None => format!("{} and {}'s", SIGMA_T.key, SIGMA_O.key),
+            // `sigma`: the two widths it sets.
+            None => WIDTHS
+                .map(|w| format!("{} = {}", w.key, w.get(&DEFAULT).map_or_else(String::new, |v| v.to_string())))
+                .join(", "),
         };
         format!("{} [default: {default}].", self.help)
     }
@@ -342,7 +345,7 @@ mod tests {
         assert_eq!(e.to_string(), "grid.learner.eta: expected a number, got \"x\"");
         let e = RULE.set(&mut LearnerOptions::default(), "learner.rule", &Value::Num(1.0)).unwrap_err();
         assert_eq!(e.to_string(), "learner.rule: expected a string, got 1");
-        assert_eq!(SIGMA.help_with_default(), format!("{} [default: sigma_t and sigma_o's].", SIGMA.help));
+        assert_eq!(SIGMA.help_with_default(), format!("{} [default: sigma_t = 1, sigma_o = 1].", SIGMA.help));
         assert_eq!(ETA.help_with_default(), "Learning rate eta (eq. 3) [default: 0.1].");
     }
 }
