@@ -2,7 +2,7 @@
 //! sigma_t and sigma_o move during a run, one value per layer, set on the learner every
 //! max(N_t, N_o) learning steps. What an adapter reads is only what the robot knows: its
 //! weights, how many events each of its own nodes has had, its trial count and plan, and the
-//! topology of its own layers (which postures are neighbours, [`crate::body::layer_grids`]).
+//! topology of its own layers (which postures are neighbours, [`crate::body::Layers`]).
 //! It never receives the ground truth (no `Truth`, no `Matching`): the runner hands it the
 //! learner alone.
 //!
@@ -50,7 +50,6 @@
 //! self-organising map's neighbourhood radius shrinks on a fixed schedule). It reads nothing but
 //! its trial count and the plan.
 
-use crate::body::layer_grids;
 use crate::learner::{Adapt, Learner, LearnerParams};
 use crate::metrics::Thresholds;
 
@@ -251,7 +250,7 @@ impl Adapter {
             start: (p.sigma_t, p.sigma_o),
             anneal_until: (ANNEAL_FRACTION * trials as f64).max(1.0),
             strong: th.wrong,
-            grids: layer_grids(p.layers, nt, no),
+            grids: p.layers.grids(nt, no),
             partners: (vec![NONE; nt], vec![NONE; no]),
             floor: (width_floor(mt, th.matched), width_floor(mo, th.matched)),
         })
@@ -292,7 +291,7 @@ impl Adapter {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::body::{BodyKind, BodySpec};
+    use crate::body::{BodyKind, BodySpec, layer_grids};
 
     /// A learner whose weights are 1 at `pairs` and 0 elsewhere (by direct steps of eta = 1 from
     /// zero under the hebbian rule: each winner moves to 1, nothing else moves).

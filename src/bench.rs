@@ -335,7 +335,12 @@ fn runs(kind: BodyKind, n: usize, trials: u64, count: u64, threads: usize, adapt
     let truth = body.truth();
     let src = EventSource::Table(TableSampler::new(&body.table(), &truth));
     let plan = RunPlan { trials, early_stop: None, thresholds: Thresholds::default() };
-    let p = LearnerParams { eta: if kind == BodyKind::Slide1d { 0.2 } else { 0.1 }, adapt, layers: kind, ..params() };
+    let p = LearnerParams {
+        eta: if kind == BodyKind::Slide1d { 0.2 } else { 0.1 },
+        adapt,
+        layers: kind.into(),
+        ..params()
+    };
     let t = Instant::now();
     // One by one or in pairs, as a sweep runs them on this processor (see `runs_side_by_side`).
     let job = |r: u64| Job {
@@ -452,12 +457,19 @@ fn read_totals(dir: &std::path::Path) -> Result<(u64, u64, u64)> {
 /// A shipped sweep end to end (runs, Parquet parts, merge) as its own process on `cores` CPUs,
 /// into a temporary folder, with `sets` overrides. Returns the row and the peak memory.
 fn sweep_on(name: &str, cores: usize, sets: &[&str]) -> Result<(Row, f64)> {
+    sweep_as(name, cores, sets, false)
+}
+
+/// [`sweep_on`], with its body given as a table body (`body table --folder` of the spec's
+/// body, the same runs) when `table`.
+fn sweep_as(name: &str, cores: usize, sets: &[&str], table: bool) -> Result<(Row, f64)> {
     let smoke = [("smoke", include_str!("../sweeps/smoke.toml"))];
     let text = crate::reproduce::SWEEPS.iter().chain(&smoke).find(|s| s.0 == name).expect("shipped sweep").1;
     let tmp = std::env::temp_dir().join(format!("crossanchor-bench-{}-{name}-{cores}", std::process::id()));
     let _ = std::fs::remove_dir_all(&tmp);
     std::fs::create_dir_all(&tmp).map_err(|e| Error::file(&tmp, e))?;
     let (spec, out) = (tmp.join(format!("{name}.toml")), tmp.join("out"));
+    let text = if table { as_table_body(text, &spec, &tmp.join("body"))? } else { text.to_string() };
     std::fs::write(&spec, text).map_err(|e| Error::file(&spec, e))?;
     let threads = cores.to_string();
     let mut args: Vec<&std::ffi::OsStr> =
@@ -472,9 +484,10 @@ fn sweep_on(name: &str, cores: usize, sets: &[&str]) -> Result<(Row, f64)> {
     let run = run?;
     let (runs, trials, events) = totals.expect("measured")?;
     let label = if sets.is_empty() { String::new() } else { format!(", {}", sets.join(" ")) };
+    let body = if table { " as a table body" } else { "" };
     Ok((
         Row {
-            workload: format!("sweep {name} (with Parquet{label})"),
+            workload: format!("sweep {name}{body} (with Parquet{label})"),
             size: String::new(),
             runs,
             trials,
@@ -487,6 +500,17 @@ fn sweep_on(name: &str, cores: usize, sets: &[&str]) -> Result<(Row, f64)> {
         },
         run.peak_mb,
     ))
+}
+
+/// The spec `text` (at `path`) with its body written as a table body folder `dir` and its
+/// `[body]` pointing there.
+fn as_table_body(text: &str, path: &std::path::Path, dir: &std::path::Path) -> Result<String> {
+    let sweep = crate::spec::parse(text, path, &[], u64::MAX)?;
+    crate::commands::body::export(&sweep.points[0].body, dir, false)?;
+    let mut t: toml::Table = toml::from_str(text).map_err(|e| Error::file(path, e))?;
+    let body = [("kind", "table"), ("path", "body")].map(|(k, v)| (k.to_string(), toml::Value::from(v)));
+    t.insert("body".into(), toml::Value::Table(body.into_iter().collect()));
+    toml::to_string(&t).map_err(|e| Error::file(path, e))
 }
 
 /// The best (shortest) of `reps` measurements: the machine's noise only ever adds time.
@@ -581,6 +605,8 @@ pub fn bench(quick: bool) -> Result<(Vec<Row>, Vec<MemoryRow>, String)> {
         rows.push(refs.normalise(row, 25, native, lanes(BodyKind::Arm2d, 25)?));
     }
     rows.push(sweep_scaled("paper-2d", reps)?);
+    // The same sweep with its body given as files: the aim is the same time.
+    rows.push(best_of(reps, || sweep_as("paper-2d", 2, &[], true), |r| r.0.seconds)?.0);
     rows.push(sweep_scaled("paper-1d", reps)?);
     rows.push(sweep_scaled("success-1d", reps)?);
     if !quick {

@@ -282,26 +282,65 @@ pub struct SlurmArgs {
 pub enum BodyCommand {
     /// Print the co-occurrence structure, the ground truth and the cue nodes.
     Show(BodyArgs),
-    /// Write the event table as CSV `i,j,p` (j = -1: a touch without occlusion).
+    /// Write the event table as CSV `i,j,p` (j = -1: a touch without occlusion), or with
+    /// --folder a whole table body (body.toml, events.csv, truth.csv) that runs as this body.
     Table {
         #[command(flatten)]
         body: BodyArgs,
         /// Output CSV file.
-        #[arg(long)]
-        out: PathBuf,
+        #[arg(long, required_unless_present = "folder")]
+        out: Option<PathBuf>,
         /// Also write the ground truth as CSV `t_node,o_node`.
         #[arg(long)]
         truth: Option<PathBuf>,
+        /// Write a table body folder (new or empty) instead: `[body] kind = "table"` with its
+        /// path gives the same runs as this body.
+        #[arg(long, conflicts_with_all = ["out", "truth"])]
+        folder: Option<PathBuf>,
         /// Replace existing output files.
         #[arg(long)]
         force: bool,
     },
+    /// Make a table body from a recorded event log (the `learn` format): p(i, j) = the rows of
+    /// touches at i with an occlusion at j (j = -1: none) over the trials the log covers.
+    Import(ImportArgs),
+}
+
+/// `crossanchor body import`.
+#[derive(Debug, Args)]
+pub struct ImportArgs {
+    /// Event log, CSV with header trial,t_node,o_node (as for `learn`).
+    pub log: PathBuf,
+    /// The double-touching trials the log covers (its rows and the trials without a logged
+    /// touch); the log's trial column numbers only the logged ones, so it cannot tell.
+    #[arg(long, allow_negative_numbers = true, value_parser = positive_arg::<u64>)]
+    pub trials: Option<u64>,
+    /// Double-touching nodes N_t of the log.
+    #[arg(long, allow_negative_numbers = true, value_parser = node_count_arg)]
+    pub nt: usize,
+    /// Self-occlusion nodes N_o of the log.
+    #[arg(long, allow_negative_numbers = true, value_parser = node_count_arg)]
+    pub no: usize,
+    /// Ground truth, CSV t_node,o_node [default: none, an empty truth file: the runs then
+    /// measure no binding].
+    #[arg(long)]
+    pub truth: Option<PathBuf>,
+    /// The built-in body whose layer grids the folder records as its topology [default:
+    /// slide1d, a line of nodes per layer].
+    #[arg(long)]
+    pub layout: Option<BodyKind>,
+    /// The body's name [default: the log's file name].
+    #[arg(long)]
+    pub name: Option<String>,
+    /// Output folder (new or empty).
+    #[arg(long)]
+    pub out: PathBuf,
 }
 
 /// Which body, its node counts and its geometry.
 #[derive(Debug, Args, Clone)]
 pub struct BodyArgs {
-    /// Body: slide1d (§5.1) or arm2d (§5.2).
+    /// Body: slide1d (§5.1), arm2d (§5.2), or table (with --body-path).
     #[arg(value_name = "BODY")]
     pub body: BodyKind,
     #[command(flatten)]
@@ -334,11 +373,33 @@ pub struct GeometryArgs {
     /// body's `resolution`).
     #[arg(long, default_value_t = crate::spec::DEFAULT_MAX_QUADRATURE, allow_negative_numbers = true, value_parser = positive_arg::<u64>)]
     pub max_quadrature: u64,
+    /// A table body's folder or body.toml (with body `table`).
+    #[arg(long, value_name = "PATH")]
+    pub body_path: Option<PathBuf>,
 }
 
 impl GeometryArgs {
-    /// The spec of a `kind` body with these node counts and parameters.
+    /// The spec of a `kind` body with these node counts and parameters (a table body: read
+    /// from --body-path).
     pub fn spec(&self, kind: BodyKind) -> Result<BodySpec> {
+        match (&self.body_path, kind) {
+            (Some(p), BodyKind::Table) => {
+                if let Some(key) = [(self.nt.is_some(), "nt"), (self.no.is_some(), "no")].iter().find(|f| f.0) {
+                    return Err(crate::body::table_key(key.1));
+                }
+                if let Some(s) = self.set.first() {
+                    return Err(crate::body::table_key(&parse_assignment(s)?.0));
+                }
+                return Ok(BodySpec::from_table(crate::body::tablebody::load(p)?));
+            }
+            (None, BodyKind::Table) => {
+                return Err(Error::config("--body-path", "missing: a table body is read from --body-path DIR"));
+            }
+            (Some(_), _) => {
+                return Err(Error::config("--body-path", format!("only a table body is read from files, not {kind}")));
+            }
+            (None, _) => {}
+        }
         let mut spec = BodySpec::new(kind);
         if let Some(n) = self.nt {
             spec.nt = n;
@@ -446,7 +507,7 @@ pub struct LearnArgs {
 
 #[derive(Debug, Args)]
 pub struct RunArgs {
-    /// Body: slide1d or arm2d [default: slide1d].
+    /// Body: slide1d, arm2d, or table (with --body-path) [default: slide1d].
     #[arg(long)]
     pub body: Option<BodyKind>,
     #[command(flatten)]
@@ -468,7 +529,7 @@ pub struct RunArgs {
     /// Take body, learner and run length from a sweep spec (TOML) instead of flags: grid point
     /// `--point` and replicate `--replicate` of that sweep, with the sweep's own seed for it (of
     /// an adaptive map, a point of its coarse grid, run as the map's round 0 ran it).
-    #[arg(long, conflicts_with_all = ["body", "nt", "no", "set", "trials"])]
+    #[arg(long, conflicts_with_all = ["body", "nt", "no", "set", "trials", "body_path"])]
     pub spec: Option<PathBuf>,
     /// Grid point of `--spec` to run.
     #[arg(long, default_value_t = 0, requires = "spec", allow_negative_numbers = true, value_parser = whole_arg)]

@@ -17,6 +17,15 @@ pub struct LoggedTrial {
 /// and each row has as many fields.
 fn rows(path: &Path, header: &[&str]) -> Result<impl Iterator<Item = Result<(usize, csv::StringRecord)>>> {
     let bytes = std::fs::read(path).map_err(|e| Error::file(path, format!("cannot open: {e}")))?;
+    csv_rows(path, bytes, header)
+}
+
+/// [`rows`] of a CSV file's `bytes` already read (`path` names it in errors).
+pub(crate) fn csv_rows(
+    path: &Path,
+    bytes: Vec<u8>,
+    header: &[&str],
+) -> Result<impl Iterator<Item = Result<(usize, csv::StringRecord)>> + use<>> {
     // The newlines before each record's first byte give its line (the reader skips blank lines).
     let newlines: Vec<usize> = bytes.iter().enumerate().filter(|(_, b)| **b == b'\n').map(|(i, _)| i).collect();
     // (A record's position is where the reader started looking for it, before the blank lines it
@@ -99,12 +108,19 @@ pub fn read_events(path: &Path, nt: usize, no: usize) -> Result<Vec<LoggedTrial>
 
 /// Reads a truth file `t_node,o_node`, one row per true pair.
 pub fn read_truth(path: &Path, nt: usize, no: usize) -> Result<Truth> {
+    let bytes = std::fs::read(path).map_err(|e| Error::file(path, format!("cannot open: {e}")))?;
+    let pairs = truth_rows(path, bytes, nt, no)?;
+    Ok(Truth::from_pairs(nt, no, pairs.into_iter().map(|(_, p)| p)))
+}
+
+/// The pairs of a truth file's `bytes` (`path` names it in errors), each with its line.
+pub(crate) fn truth_rows(path: &Path, bytes: Vec<u8>, nt: usize, no: usize) -> Result<Vec<(usize, (usize, usize))>> {
     let mut pairs = Vec::new();
-    for row in rows(path, &["t_node", "o_node"])? {
+    for row in csv_rows(path, bytes, &["t_node", "o_node"])? {
         let (line, rec) = row?;
-        pairs.push((node(path, line, "t_node", &rec[0], nt)?, node(path, line, "o_node", &rec[1], no)?));
+        pairs.push((line, (node(path, line, "t_node", &rec[0], nt)?, node(path, line, "o_node", &rec[1], no)?)));
     }
-    Ok(Truth::from_pairs(nt, no, pairs))
+    Ok(pairs)
 }
 
 /// Writes a truth file.

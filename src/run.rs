@@ -661,7 +661,8 @@ mod tests {
             let truth = body.truth();
             let src = EventSource::Table(TableSampler::new(&body.table(), &truth));
             // An adapting run beside a fixed one, and two adapting ones.
-            let topo = LearnerParams { adapt: Adapt::Topographic, sigma_t: 3.0, sigma_o: 3.0, layers: kind, ..p };
+            let topo =
+                LearnerParams { adapt: Adapt::Topographic, sigma_t: 3.0, sigma_o: 3.0, layers: kind.into(), ..p };
             let anneal = LearnerParams { adapt: Adapt::Anneal, sigma_t: 1.0, sigma_o: 1.0, ..p };
             let cases = [
                 ((p, plan(4000, None)), (p, plan(4000, None))),

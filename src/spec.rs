@@ -67,11 +67,16 @@ pub fn check_trials(key: &str, trials: u64, limits: &Limits) -> Result<()> {
 /// Fails unless building `body`'s event table is within `--max-quadrature` evaluations (its
 /// `resolution` quadrature points per node, per axis for arm2d, against every o-node).
 pub fn check_quadrature(key: &str, body: &BodySpec, limits: &Limits) -> Result<()> {
+    if body.kind == BodyKind::Table {
+        // Its table is read, not integrated.
+        return Ok(());
+    }
     let res = body.params.get("resolution").max(1.0);
     let (nt, no) = (body.nt as f64, body.no as f64);
     let evals = match body.kind {
         BodyKind::Slide1d => nt * res * no,
         BodyKind::Arm2d => nt * res * res * no * res * res,
+        BodyKind::Table => 0.0,
     };
     if !(evals <= limits.max_quadrature as f64) {
         return Err(Error::config(
@@ -396,6 +401,7 @@ pub fn parse(src: &str, file: &Path, sets: &[String], max_runs: u64) -> Result<S
 pub fn parse_with(src: &str, file: &Path, sets: &[String], limits: &Limits) -> Result<Sweep> {
     let mut table: toml::Table = toml::from_str(src).map_err(|e| toml_error(file, src, e))?;
     apply_overrides(&mut table, sets)?;
+    let table_body = resolve_table_body(&mut table, file).map_err(|e| at(src, file, e))?;
     let canonical = toml::to_string(&table).map_err(|e| Error::file(file, format!("cannot serialise spec: {e}")))?;
     let raw: RawSpec = toml::from_str(&canonical).map_err(|e| {
         // Report against the user's own text where possible.
@@ -405,7 +411,44 @@ pub fn parse_with(src: &str, file: &Path, sets: &[String], limits: &Limits) -> R
         }
     })?;
     let hash: String = Sha256::digest(canonical.as_bytes()).iter().map(|b| format!("{b:02x}")).collect();
-    validate(raw, canonical, hash, limits).map_err(|e| at(src, file, e))
+    validate(raw, canonical, hash, limits, table_body).map_err(|e| at(src, file, e))
+}
+
+/// A table body's `[body]` (`kind = "table"`): reads and validates its files, with `path`
+/// relative to the spec `file`, then writes into the spec its absolute `path` and each file's
+/// `sha256`, so that the effective spec (the manifest's copy, its hash) pins the files. A spec
+/// that already records `sha256` (a manifest's) must match the files as they are now.
+fn resolve_table_body(spec: &mut toml::Table, file: &Path) -> Result<Option<crate::body::tablebody::TableBody>> {
+    let Some(body) = spec.get_mut("body").and_then(toml::Value::as_table_mut) else { return Ok(None) };
+    if body.get("kind").and_then(toml::Value::as_str) != Some(BodyKind::Table.name()) {
+        if let Some(k) = ["path", "sha256"].into_iter().find(|k| body.contains_key(*k)) {
+            return Err(Error::config(format!("body.{k}"), "only a table body (kind = \"table\") is given by files"));
+        }
+        return Ok(None);
+    }
+    let rel = match body.get("path") {
+        Some(toml::Value::String(p)) if !p.is_empty() => std::path::PathBuf::from(p),
+        _ => {
+            return Err(Error::config(
+                "body.path",
+                "missing: a table body needs path = \"DIR/body.toml\" (relative to the spec file)",
+            ));
+        }
+    };
+    let path = if rel.is_absolute() { rel } else { file.parent().unwrap_or(Path::new("")).join(rel) };
+    let tb = crate::body::tablebody::load(&path)?;
+    let now: toml::Table = tb.sha256.iter().map(|(k, v)| (k.clone(), toml::Value::String(v.clone()))).collect();
+    if let Some(recorded) = body.get("sha256") {
+        let recorded = recorded.as_table().ok_or_else(|| {
+            Error::config("body.sha256", "must be a table of file name = \"hex SHA-256\" (or leave it out)")
+        })?;
+        if let Some(why) = crate::body::tablebody::changed(&tb.manifest, recorded, &now) {
+            return Err(why);
+        }
+    }
+    body.insert("path".into(), toml::Value::String(tb.manifest.to_string_lossy().into_owned()));
+    body.insert("sha256".into(), toml::Value::Table(now));
+    Ok(Some(tb))
 }
 
 fn one_line(s: &str) -> String {
@@ -556,7 +599,13 @@ fn assign(cfg: &mut PointConfig, run: &mut RunSection, path: &str, v: &Value) ->
     }
 }
 
-fn validate(raw: RawSpec, canonical: String, hash: String, limits: &Limits) -> Result<Sweep> {
+fn validate(
+    raw: RawSpec,
+    canonical: String,
+    hash: String,
+    limits: &Limits,
+    table_body: Option<crate::body::tablebody::TableBody>,
+) -> Result<Sweep> {
     if raw.name.trim().is_empty() {
         return Err(Error::config("name", "must not be empty"));
     }
@@ -576,11 +625,11 @@ fn validate(raw: RawSpec, canonical: String, hash: String, limits: &Limits) -> R
     if replicates == 0 {
         return Err(Error::config("replicates", "must be >= 1"));
     }
-    let body = body_section(&raw.body)?;
+    let body = body_section(&raw.body, table_body)?;
     // The same options as the command line's, laid over the defaults the same way.
     let mut learner = raw.learner.options()?.apply(LearnerParams::default())?;
     // The robot's layers are its body's (the kind is not sweepable).
-    learner.layers = body.kind;
+    learner.layers = body.layers();
     let run = run_section(raw.run)?;
     check_trials("run.trials", run.trials, limits)?;
     let thresholds = Thresholds {
@@ -651,8 +700,12 @@ fn finest_dims(grid: &RawGrid, resolution: u64, max_runs: u64) -> Result<Vec<Dim
     Ok(dims)
 }
 
-/// The `[body]` section: its kind, then its node counts and geometry parameters.
-fn body_section(raw: &BTreeMap<String, toml::Value>) -> Result<BodySpec> {
+/// The `[body]` section: its kind, then its node counts and geometry parameters (a table
+/// body's files are read already, see [`resolve_table_body`]).
+fn body_section(
+    raw: &BTreeMap<String, toml::Value>,
+    table_body: Option<crate::body::tablebody::TableBody>,
+) -> Result<BodySpec> {
     let kind: BodyKind = match raw.get("kind") {
         Some(toml::Value::String(s)) => s.parse().map_err(|e: Error| match e {
             Error::Config { msg, .. } => Error::config("body.kind", msg),
@@ -660,6 +713,12 @@ fn body_section(raw: &BTreeMap<String, toml::Value>) -> Result<BodySpec> {
         })?,
         _ => return Err(Error::config("body.kind", "missing: set kind = \"slide1d\" or \"arm2d\"")),
     };
+    if let Some(tb) = table_body {
+        match raw.keys().find(|k| !["kind", "path", "sha256"].contains(&k.as_str())) {
+            Some(k) => return Err(crate::body::table_key(k)),
+            None => return Ok(BodySpec::from_table(tb)),
+        }
+    }
     let mut body = BodySpec::new(kind);
     for (k, v) in raw {
         if k == "kind" {
@@ -841,6 +900,7 @@ fn grid_point(dims: &[Dim], base: &PointConfig, run: &RunSection, idx: u64, limi
         e => e,
     };
     cfg.learner = crate::config::check_widths(cfg.learner.validate().map_err(swept)?).map_err(width)?;
+    cfg.body.check_learner(&cfg.learner, false).map_err(swept)?;
     cfg.body.build().map_err(swept)?;
     Ok(cfg)
 }

@@ -115,8 +115,12 @@ pub fn store(dir: &Path, key: &str, t: &EventTable) -> std::io::Result<()> {
 
 /// The event table of `spec` (built as `body`): from the first of `dirs` that holds a good
 /// entry, else by quadrature; then stored into every folder that lacked a good one. The cache
-/// only saves time, so a folder that cannot be written is passed over.
+/// only saves time, so a folder that cannot be written is passed over. A table body's table is
+/// its own (read from its files, not cached).
 pub fn table_in(spec: &BodySpec, body: &Body, dirs: &[PathBuf]) -> EventTable {
+    if let Body::Table(b) = body {
+        return b.table.clone();
+    }
     let key = key(spec);
     let (nt, no) = body.nodes();
     let mut missing = Vec::new();

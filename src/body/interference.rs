@@ -52,6 +52,15 @@ pub const MISSED_OCCLUSION_RATE: ParamDef =
 pub const FALSE_OCCLUSION_RATE: ParamDef =
     rate("false_occlusion_rate", "probability that, with no occlusion, one is reported at the current focus");
 
+/// The names of the interference parameters, which every built-in body takes.
+pub const PARAM_NAMES: [&str; 5] = [
+    EXTERNAL_OCCLUDER_RATE.name,
+    "external_occluder_radius",
+    FALSE_TOUCH_RATE.name,
+    MISSED_OCCLUSION_RATE.name,
+    FALSE_OCCLUSION_RATE.name,
+];
+
 /// The parameter `external_occluder_radius` with its body's default (a length in the body's
 /// units, metres).
 pub const fn occluder_radius(default: f64, doc: &'static str) -> ParamDef {

@@ -7,12 +7,15 @@ pub mod interference;
 pub mod params;
 pub mod slide1d;
 pub mod table;
+pub mod tablebody;
 
 pub use params::{ParamDef, ParamValues};
 pub use table::{CUE_THRESHOLD, Cues, EventTable, Truth};
 
 use crate::error::{Error, Result};
+use crate::learner::LearnerParams;
 use rand::Rng;
+use std::sync::Arc;
 
 /// Largest node count per layer that the dense learner accepts.
 pub const MAX_NODES: usize = 4096;
@@ -21,30 +24,38 @@ pub const MAX_NODES: usize = 4096;
 pub enum BodyKind {
     Slide1d,
     Arm2d,
+    /// A body given as files ([`tablebody`]).
+    Table,
 }
 
 impl BodyKind {
+    /// The built-in bodies (those with a geometry).
     pub const ALL: [BodyKind; 2] = [BodyKind::Slide1d, BodyKind::Arm2d];
 
     pub fn name(self) -> &'static str {
         match self {
             BodyKind::Slide1d => "slide1d",
             BodyKind::Arm2d => "arm2d",
+            BodyKind::Table => "table",
         }
     }
 
+    /// The geometry parameters (a table body has none: its table is given).
     pub fn params(self) -> &'static [ParamDef] {
         match self {
             BodyKind::Slide1d => slide1d::PARAMS,
             BodyKind::Arm2d => arm2d::PARAMS,
+            BodyKind::Table => &[],
         }
     }
 
-    /// The paper's network size for this body (§5.1, §5.2).
+    /// The paper's network size for this body (§5.1, §5.2); a table body's are its files', so
+    /// this is only a placeholder (1, 1) for it.
     pub fn default_nodes(self) -> (usize, usize) {
         match self {
             BodyKind::Slide1d => (10, 10),
             BodyKind::Arm2d => (25, 25),
+            BodyKind::Table => (1, 1),
         }
     }
 }
@@ -52,10 +63,9 @@ impl BodyKind {
 impl std::str::FromStr for BodyKind {
     type Err = Error;
     fn from_str(s: &str) -> Result<Self> {
-        BodyKind::ALL
-            .into_iter()
-            .find(|k| k.name() == s)
-            .ok_or_else(|| Error::config("body", format!("unknown body {s:?}; known bodies: slide1d, arm2d")))
+        BodyKind::ALL.into_iter().chain([BodyKind::Table]).find(|k| k.name() == s).ok_or_else(|| {
+            Error::config("body", format!("unknown body {s:?}; known bodies: slide1d, arm2d, table (with a path)"))
+        })
     }
 }
 
@@ -68,30 +78,89 @@ impl std::fmt::Display for BodyKind {
 /// Grid shapes `(cols, rows)` of a `kind` body's double-touching and self-occlusion layers of
 /// `nt` and `no` nodes: which nodes are neighbours (slide1d: a line; arm2d: [`table::grid_dims`],
 /// as [`arm2d::Arm2d::grids`] quantises them).
+/// A table body has no rule for it: its grids are its files' ([`Layers::Grids`]), so it gets
+/// lines here.
 pub fn layer_grids(kind: BodyKind, nt: usize, no: usize) -> ((usize, usize), (usize, usize)) {
     match kind {
-        BodyKind::Slide1d => ((nt, 1), (no, 1)),
+        BodyKind::Slide1d | BodyKind::Table => ((nt, 1), (no, 1)),
         BodyKind::Arm2d => (table::grid_dims(nt), table::grid_dims(no)),
     }
 }
 
-/// A body's unvalidated description: its kind, node counts and parameter values.
+/// Which nodes of a robot's layers are neighbours, as the topographic adapter reads them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Layers {
+    /// A built-in body's posture quantisation ([`layer_grids`]).
+    Of(BodyKind),
+    /// Grid shapes `(cols, rows)` of the double-touching and the self-occlusion layer.
+    Grids((usize, usize), (usize, usize)),
+    /// Neighbour lists (a table body's), which the adapter does not read: a spec refuses
+    /// `adapt = "topographic"` on them ([`tablebody::TableBody::check_learner`]).
+    Neighbours,
+}
+
+impl From<BodyKind> for Layers {
+    fn from(kind: BodyKind) -> Self {
+        Layers::Of(kind)
+    }
+}
+
+impl Layers {
+    /// The grid shapes of `nt` and `no` nodes; lines for [`Layers::Neighbours`] (never read, see
+    /// there).
+    pub fn grids(self, nt: usize, no: usize) -> ((usize, usize), (usize, usize)) {
+        match self {
+            Layers::Of(kind) => layer_grids(kind, nt, no),
+            Layers::Grids(t, o) => (t, o),
+            Layers::Neighbours => ((nt, 1), (no, 1)),
+        }
+    }
+}
+
+/// A body's unvalidated description: its kind, node counts and parameter values; a table
+/// body's files, read and validated.
 #[derive(Debug, Clone, PartialEq)]
 pub struct BodySpec {
     pub kind: BodyKind,
     pub nt: usize,
     pub no: usize,
     pub params: ParamValues,
+    /// The files of a `table` body (`None` for the built-in bodies).
+    pub table: Option<Arc<tablebody::TableBody>>,
 }
 
 impl BodySpec {
+    /// A built-in body with its defaults (a table body needs its files: [`BodySpec::from_table`]).
     pub fn new(kind: BodyKind) -> Self {
         let (nt, no) = kind.default_nodes();
-        Self { kind, nt, no, params: ParamValues::defaults(kind.params()) }
+        Self { kind, nt, no, params: ParamValues::defaults(kind.params()), table: None }
+    }
+
+    /// The spec of a table body.
+    pub fn from_table(body: tablebody::TableBody) -> Self {
+        let (nt, no) = body.nodes();
+        Self { kind: BodyKind::Table, nt, no, params: ParamValues::defaults(&[]), table: Some(Arc::new(body)) }
+    }
+
+    /// The topology the topographic adapter reads.
+    pub fn layers(&self) -> Layers {
+        match &self.table {
+            Some(t) => t.layers(),
+            None => self.kind.into(),
+        }
+    }
+
+    /// Fails when the learner `p` (and `direct` mode) needs what this body cannot give (see
+    /// [`tablebody::TableBody::check_learner`]).
+    pub fn check_learner(&self, p: &LearnerParams, direct: bool) -> Result<()> {
+        self.table.as_ref().map_or(Ok(()), |t| t.check_learner(p, direct))
     }
 
     /// Sets `nt`, `no` or a geometry parameter by name.
     pub fn set(&mut self, key: &str, value: f64) -> Result<()> {
+        if self.kind == BodyKind::Table {
+            return Err(table_key(key));
+        }
         match key {
             "nt" | "no" => {
                 let n = node_count(&format!("body.{key}"), value)?;
@@ -111,8 +180,23 @@ impl BodySpec {
         Ok(match self.kind {
             BodyKind::Slide1d => Body::Slide1d(slide1d::Slide1d::new(self.nt, self.no, &self.params)?),
             BodyKind::Arm2d => Body::Arm2d(arm2d::Arm2d::new(self.nt, self.no, &self.params)?),
+            BodyKind::Table => {
+                Body::Table(self.table.clone().ok_or_else(|| {
+                    Error::config("body.path", "missing: a table body needs path = \"DIR/body.toml\"")
+                })?)
+            }
         })
     }
+}
+
+/// Why `body.<key>` cannot be set on a table body.
+pub fn table_key(key: &str) -> Error {
+    let why = match key {
+        "nt" | "no" => "a table body's node counts are its body.toml's; remove it".to_string(),
+        _ if interference::PARAM_NAMES.contains(&key) => "interference cannot be laid over a table body: it is composed from a geometry's quadrature (the camera's focus distribution, the hand's footprint), which a table does not have; put it into the table when generating it (e.g. `crossanchor body table BODY --set KEY=VALUE --folder DIR`), or remove it".to_string(),
+        _ => "a table body has no parameters besides kind, path and sha256 (its table is given); remove it".to_string(),
+    };
+    Error::config(format!("body.{key}"), why)
 }
 
 /// Checks a node count: a whole number from 1 to [`MAX_NODES`].
@@ -128,6 +212,7 @@ pub fn node_count(key: &str, value: f64) -> Result<usize> {
 pub enum Body {
     Slide1d(slide1d::Slide1d),
     Arm2d(arm2d::Arm2d),
+    Table(Arc<tablebody::TableBody>),
 }
 
 impl Body {
@@ -135,6 +220,7 @@ impl Body {
         match self {
             Body::Slide1d(_) => BodyKind::Slide1d,
             Body::Arm2d(_) => BodyKind::Arm2d,
+            Body::Table(_) => BodyKind::Table,
         }
     }
 
@@ -142,33 +228,45 @@ impl Body {
         match self {
             Body::Slide1d(b) => b.nodes(),
             Body::Arm2d(b) => b.nodes(),
+            Body::Table(b) => b.nodes(),
         }
     }
 
-    /// The event table by deterministic numerical integration, at the body's `resolution`.
+    /// The event table by deterministic numerical integration, at the body's `resolution` (a
+    /// table body's own).
     pub fn table(&self) -> EventTable {
-        self.table_at(self.resolution())
+        match self {
+            Body::Table(b) => b.table.clone(),
+            _ => self.table_at(self.resolution()),
+        }
     }
 
     /// Estimated absolute integration error of [`Body::table`]: its difference from the table at
-    /// half the resolution (midpoint quadrature of a continuous, piecewise smooth integrand).
+    /// half the resolution (midpoint quadrature of a continuous, piecewise smooth integrand); a
+    /// table body's `provenance.tolerance` where it states one, else 0.
     pub fn table_tolerance(&self) -> f64 {
-        self.table().max_abs_diff(&self.table_at((self.resolution() / 2).max(1)))
+        match self {
+            Body::Table(b) => b.provenance.get("tolerance").and_then(|v| v.as_float()).unwrap_or(0.0),
+            _ => self.table().max_abs_diff(&self.table_at((self.resolution() / 2).max(1))),
+        }
     }
 
-    /// The event table with `points` quadrature points (per node, and per axis for a grid).
+    /// The event table with `points` quadrature points (per node, and per axis for a grid); a
+    /// table body's own at any `points`.
     pub fn table_at(&self, points: usize) -> EventTable {
         match self {
             Body::Slide1d(b) => b.table_at(points),
             Body::Arm2d(b) => b.table_at(points),
+            Body::Table(b) => b.table.clone(),
         }
     }
 
-    /// The quadrature points of [`Body::table`].
+    /// The quadrature points of [`Body::table`] (1 for a table body).
     pub fn resolution(&self) -> usize {
         match self {
             Body::Slide1d(b) => b.resolution(),
             Body::Arm2d(b) => b.resolution(),
+            Body::Table(_) => 1,
         }
     }
 
@@ -176,6 +274,7 @@ impl Body {
         match self {
             Body::Slide1d(b) => b.truth(),
             Body::Arm2d(b) => b.truth(),
+            Body::Table(b) => b.truth.clone(),
         }
     }
 
@@ -184,6 +283,7 @@ impl Body {
         match self {
             Body::Slide1d(b) => b.sample_trial(rng),
             Body::Arm2d(b) => b.sample_trial(rng),
+            Body::Table(b) => b.sample_trial(rng),
         }
     }
 
@@ -193,6 +293,11 @@ impl Body {
         match self {
             Body::Slide1d(_) => None,
             Body::Arm2d(b) => Some(b.grids()),
+            // A grid of one row is a line; a neighbour list is drawn as a line.
+            Body::Table(b) => match (b.layouts.0.grid(), b.layouts.1.grid()) {
+                (Some(t), Some(o)) if t.1 > 1 || o.1 > 1 => Some((t, o)),
+                _ => None,
+            },
         }
     }
 }

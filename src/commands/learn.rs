@@ -79,7 +79,14 @@ pub fn replay(
 
 pub fn learn(a: &LearnArgs) -> Result<()> {
     let (nt, no) = (a.nt, a.no);
-    let base = LearnerParams { layers: a.body.unwrap_or(crate::body::BodyKind::Slide1d), ..LearnerParams::default() };
+    let kind = a.body.unwrap_or(crate::body::BodyKind::Slide1d);
+    if kind == crate::body::BodyKind::Table {
+        return Err(Error::config(
+            "--body",
+            "learn takes the layers of a built-in body (slide1d or arm2d); to run a table body, sweep it or `run --body table --body-path DIR`",
+        ));
+    }
+    let base = LearnerParams { layers: kind.into(), ..LearnerParams::default() };
     let params = a.learner.apply(base)?;
     if !matches!(params.init, Init::Zero) {
         return Err(Error::config("--init", "learn starts from zero weights; random init is for simulated runs"));

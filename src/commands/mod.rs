@@ -24,9 +24,12 @@ pub fn emit(s: &str) -> Result<()> {
 pub fn dispatch(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Body(BodyCommand::Show(a)) => body::show(&a),
-        Command::Body(BodyCommand::Table { body: b, out, truth, force }) => {
-            body::table(&b, &out, truth.as_deref(), force)
-        }
+        Command::Body(BodyCommand::Table { body: b, out, truth, folder, force }) => match (folder, out) {
+            (Some(dir), _) => body::folder(&b, &dir, force),
+            (None, Some(out)) => body::table(&b, &out, truth.as_deref(), force),
+            (None, None) => Err(crate::Error::config("--out", "missing: give --out FILE or --folder DIR")),
+        },
+        Command::Body(BodyCommand::Import(a)) => body::import(&a),
         Command::Learn(a) => learn::learn(&a),
         Command::Run(a) => run::run(&a),
         Command::Sweep(a) => sweep::sweep(&a),

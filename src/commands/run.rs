@@ -38,10 +38,11 @@ pub fn run(a: &RunArgs) -> Result<()> {
             crate::spec::check_trials("--trials", trials, &limits)?;
             let spec = a.geometry.spec(a.body.unwrap_or(BodyKind::Slide1d))?;
             let plan = RunPlan { trials, early_stop: None, thresholds: Thresholds::default() };
-            let base = LearnerParams { layers: spec.kind, ..LearnerParams::default() };
+            let base = LearnerParams { layers: spec.layers(), ..LearnerParams::default() };
             (spec, a.learner.apply(base)?, plan, a.seed.unwrap_or(1))
         }
     };
+    spec.check_learner(&params, a.direct)?;
     let body = spec.build()?;
     let truth = body.truth();
     let source = if a.direct {

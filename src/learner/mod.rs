@@ -11,7 +11,7 @@
 
 mod kernel;
 
-use crate::body::{BodyKind, Truth};
+use crate::body::{BodyKind, Layers, Truth};
 use crate::error::{Error, Result};
 use crate::simd::Arch;
 use crate::support::Support;
@@ -148,9 +148,9 @@ pub struct LearnerParams {
     pub init: Init,
     /// How sigma_t and sigma_o move during a run (`none`: they stay as set).
     pub adapt: Adapt,
-    /// The body whose posture quantisation gives each layer's neighbours (what `adapt =
-    /// "topographic"` reads of the robot's own layers; the rule itself never reads it).
-    pub layers: BodyKind,
+    /// Which nodes of each layer are neighbours (what `adapt = "topographic"` reads of the
+    /// robot's own layers; the rule itself never reads it).
+    pub layers: Layers,
 }
 
 impl Default for LearnerParams {
@@ -166,7 +166,7 @@ impl Default for LearnerParams {
             no_occlusion: NoOcclusion::Skip,
             init: Init::Zero,
             adapt: Adapt::None,
-            layers: BodyKind::Slide1d,
+            layers: Layers::Of(BodyKind::Slide1d),
         }
     }
 }

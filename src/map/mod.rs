@@ -97,14 +97,17 @@ pub fn init(dir: &Path, sweep: &Sweep, resume: bool) -> Result<MapManifest> {
             }
             Ok(m)
         }
-        Some(m) => Err(Error::file(
-            dir,
-            format!(
-                "holds another map ({:?}, spec hash {}); choose another --out folder",
-                m.name,
-                crate::tableio::short_hash(&m.spec_hash, 12)
-            ),
-        )),
+        // (A table body's changed file is named.)
+        Some(m) => Err(crate::body::tablebody::changed_between(&m.spec, &sweep.canonical).unwrap_or_else(|| {
+            Error::file(
+                dir,
+                format!(
+                    "holds another map ({:?}, spec hash {}); choose another --out folder",
+                    m.name,
+                    crate::tableio::short_hash(&m.spec_hash, 12)
+                ),
+            )
+        })),
         None => {
             if dir.exists() {
                 let rd = std::fs::read_dir(dir).map_err(|e| Error::file(dir, e))?;

@@ -302,17 +302,19 @@ pub fn map_axes(s: &Sweep) -> std::result::Result<(MapAxis, MapAxis), String> {
 }
 
 /// The paper's (sigma, eta) for this body.
-fn paper_values(body: BodyKind) -> (f64, f64) {
+fn paper_values(body: BodyKind) -> Option<(f64, f64)> {
     match body {
-        BodyKind::Slide1d => (1.0, 0.1),
-        BodyKind::Arm2d => (3.0, 0.1),
+        BodyKind::Slide1d => Some((1.0, 0.1)),
+        BodyKind::Arm2d => Some((3.0, 0.1)),
+        // A body the paper did not have.
+        BodyKind::Table => None,
     }
 }
 
 /// The paper's values of the two axes and their cell position, when both are σ and η and the
 /// point lies inside the grid.
 fn paper_point(s: &Sweep, ax: &MapAxis, ay: &MapAxis) -> Option<(f64, f64, (f64, f64))> {
-    let (sig, eta) = paper_values(s.body);
+    let (sig, eta) = paper_values(s.body)?;
     let at = |a: &str| match a {
         "learner.sigma" => Some(sig),
         "learner.eta" => Some(eta),

@@ -131,6 +131,9 @@ pub fn holds_sweep(dir: &Path, want: &Manifest) -> Result<bool> {
     match Manifest::read(dir)? {
         Some(m) if m.same_sweep(want) => Ok(true),
         Some(m) => {
+            if let Some(e) = crate::body::tablebody::changed_between(&m.spec, &want.spec) {
+                return Err(e);
+            }
             let why = if m.spec_hash != want.spec_hash {
                 format!("holds another sweep ({:?}, spec hash {})", m.name, short_hash(&m.spec_hash, 12))
             } else {
