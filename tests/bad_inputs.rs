@@ -121,6 +121,10 @@ fn cases() -> Vec<Case> {
         spec_case(edit("no = 6\n", "no = 6\nmissed_occlusion_rate = 1.5\n"), &["body.missed_occlusion_rate", "[0, 1]"]),
         spec_case(axis("\"body.false_occlusion_rate\" = [0.1, 2]"), &["body.false_occlusion_rate", "[0, 1]"]),
         spec_case(edit("no = 6\n", "no = 6\nexternal_occluder_radius = 0\n"), &["body.external_occluder_radius"]),
+        // Table bodies (more in tests/table_body.rs): no path, a path to nothing, a geometry key.
+        spec_case(edit("kind = \"slide1d\"\nnt = 6\nno = 6", "kind = \"table\""), &["body.path", "missing"]),
+        spec_case(edit("kind = \"slide1d\"\nnt = 6\nno = 6", "kind = \"table\"\npath = \"nowhere\""), &["nowhere", "cannot read"]),
+        spec_case(edit("nt = 6\nno = 6", "path = \"b\""), &["body.path", "kind = \"table\""]),
         // [map] sections (a two-axis range grid with replicates removed; see `map_spec`).
         spec_case(map_spec("level = 1.5\n"), &["map.level"]),
         spec_case(map_spec("level = 0.0\n"), &["map.level"]),

@@ -77,9 +77,8 @@ impl std::fmt::Display for BodyKind {
 
 /// Grid shapes `(cols, rows)` of a `kind` body's double-touching and self-occlusion layers of
 /// `nt` and `no` nodes: which nodes are neighbours (slide1d: a line; arm2d: [`table::grid_dims`],
-/// as [`arm2d::Arm2d::grids`] quantises them).
-/// A table body has no rule for it: its grids are its files' ([`Layers::Grids`]), so it gets
-/// lines here.
+/// as [`arm2d::Arm2d::grids`] quantises them). A table body's grids are its files'
+/// ([`Layers::Grids`]): it gets lines here.
 pub fn layer_grids(kind: BodyKind, nt: usize, no: usize) -> ((usize, usize), (usize, usize)) {
     match kind {
         BodyKind::Slide1d | BodyKind::Table => ((nt, 1), (no, 1)),
