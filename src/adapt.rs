@@ -2,7 +2,7 @@
 //! sigma_t and sigma_o move during a run, one value per layer, set on the learner every
 //! max(N_t, N_o) learning steps. What an adapter reads is only what the robot knows: its
 //! weights, how many events each of its own nodes has had, its trial count and plan, and the
-//! topology of its own layers (which postures are neighbours, [`crate::body::layer_grids`]).
+//! topology of its own layers (which postures are neighbours, [`crate::body::Layers`]).
 //! It never receives the ground truth (no `Truth`, no `Matching`): the runner hands it the
 //! learner alone.
 //!

@@ -55,6 +55,14 @@ pub const FALSE_OCCLUSION_RATE: ParamDef =
 
 /// The name of the other agent's hand's radius (its default and meaning are the body's).
 pub const EXTERNAL_OCCLUDER_RADIUS: &str = "external_occluder_radius";
+/// The names of the interference parameters, which every built-in body takes.
+pub const PARAM_NAMES: [&str; 5] = [
+    EXTERNAL_OCCLUDER_RATE.name,
+    "external_occluder_radius",
+    FALSE_TOUCH_RATE.name,
+    MISSED_OCCLUSION_RATE.name,
+    FALSE_OCCLUSION_RATE.name,
+];
 
 /// The parameter `external_occluder_radius` with its body's default (a length in the body's
 /// units, metres).

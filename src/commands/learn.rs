@@ -84,8 +84,15 @@ pub fn replay(events: &[LoggedTrial], truth: Option<&Truth>, layers: Layers, par
 
 pub fn learn(a: &LearnArgs) -> Result<()> {
     let (nt, no) = (a.nt, a.no);
+    let kind = a.body.unwrap_or(crate::body::BodyKind::Slide1d);
+    if kind == crate::body::BodyKind::Table {
+        return Err(Error::config(
+            "--body",
+            "learn takes the layers of a built-in body (slide1d or arm2d); to run a table body, sweep it or `run --body table --body-path DIR`",
+        ));
+    }
     let params = a.learner.apply(LearnerParams::default())?;
-    let layers = crate::body::layer_grids(a.body.unwrap_or(crate::body::BodyKind::Slide1d), nt, no);
+    let layers = crate::body::layer_grids(kind, nt, no);
     if !matches!(params.init, Init::Zero) {
         return Err(Error::config("--init", "learn starts from zero weights; random init is for simulated runs"));
     }

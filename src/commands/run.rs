@@ -41,6 +41,7 @@ pub fn run(a: &RunArgs) -> Result<()> {
             (spec, a.learner.apply(LearnerParams::default())?, plan, a.seed.unwrap_or(1))
         }
     };
+    spec.check_learner(&params, a.direct)?;
     let body = spec.build()?;
     let truth = body.truth();
     let source = if a.direct {
@@ -51,7 +52,7 @@ pub fn run(a: &RunArgs) -> Result<()> {
     let (res, learner) = run_with_learner(Job {
         source: &source,
         truth: &truth,
-        layers: crate::body::layer_grids(spec.kind, spec.nt, spec.no),
+        layers: spec.layers().grids(spec.nt, spec.no),
         params,
         plan: &plan,
         seed,

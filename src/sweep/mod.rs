@@ -11,7 +11,7 @@ pub mod merge;
 pub(crate) mod progress;
 pub mod stop;
 
-use crate::body::{BodySpec, layer_grids};
+use crate::body::BodySpec;
 use crate::error::{Error, Result};
 use crate::run::{CurveObserver, Job, Observer, SnapshotObserver, run_group, runs_side_by_side};
 use crate::sampler::{EventSource, TableSampler};
@@ -105,6 +105,9 @@ pub fn holds_sweep(dir: &Path, want: &Manifest) -> Result<bool> {
     match Manifest::read(dir)? {
         Some(m) if m.same_sweep(want) => Ok(true),
         Some(m) => {
+            if let Some(e) = crate::body::tablebody::changed_between(&m.spec, &want.spec) {
+                return Err(e);
+            }
             let why = if m.spec_hash != want.spec_hash {
                 format!("holds another sweep ({:?}, spec hash {})", m.name, short_hash(&m.spec_hash, 12))
             } else {
@@ -460,7 +463,7 @@ fn run_chunk<'s>(
             let jobs = keys.into_iter().zip(&mut observers).map(|((point, seed), o)| {
                 let cfg = &sweep.points[point as usize];
                 let (source, truth) = source(point);
-                let layers = layer_grids(cfg.body.kind, cfg.body.nt, cfg.body.no);
+                let layers = cfg.body.layers().grids(cfg.body.nt, cfg.body.no);
                 Job { source, truth, layers, params: cfg.learner, plan: &cfg.plan, seed, observers: &mut o[..] }
             });
             let outcomes = run_group(jobs.collect());
