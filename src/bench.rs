@@ -7,12 +7,12 @@
 
 use crate::body::{BodyKind, BodySpec, Truth};
 use crate::error::{Error, Result};
-use crate::fastexp::Isa;
 use crate::learner::{Adapt, Learner, LearnerParams};
 use crate::metrics::Thresholds;
 use crate::run::{Job, RunPlan, event_rng, run_group, run_seed, runs_side_by_side};
 use crate::sampler::{EventSource, TableSampler};
 use crate::schema::col;
+use crate::simd::{Arch, Isa};
 use crate::support::Support;
 use rand::RngExt;
 use rayon::prelude::*;
@@ -62,7 +62,7 @@ fn params() -> LearnerParams {
 
 /// Learner steps alone on random events (every weight soon non-zero: the dense worst case), one
 /// thread.
-fn steps(n: usize, count: u64) -> Row {
+fn steps(n: usize, count: u64) -> Result<Row> {
     let mut rng = event_rng(n as u64);
     let ev: Vec<(usize, usize)> = (0..4096).map(|_| (rng.random_range(0..n), rng.random_range(0..n))).collect();
     let diagonal = Truth::from_pairs(n, n, (0..n).map(|k| (k, k)));
@@ -87,7 +87,7 @@ fn table_steps(kind: BodyKind, n: usize, count: u64, isa: Option<Isa>) -> Result
         Some(isa) => format!("learner step ({kind} events, {} kernels)", isa.name()),
         None => format!("learner step ({kind} events)"),
     };
-    Ok(timed_steps(&label, p, &truth, Some(s.support()), &ev, count, isa))
+    timed_steps(&label, p, &truth, Some(s.support()), &ev, count, isa)
 }
 
 /// `count` steps over the events `ev`, counting the matching error of `truth` as runs do, with
@@ -100,11 +100,11 @@ fn timed_steps(
     ev: &[(usize, usize)],
     count: u64,
     isa: Option<Isa>,
-) -> Row {
+) -> Result<Row> {
     let n = truth.nt;
     let mut l = Learner::new(n, truth.no, p);
     if let Some(isa) = isa {
-        l.set_isa(isa);
+        l.set_isa(isa)?;
     }
     if let Some(s) = support {
         l.set_support(s.clone());
@@ -118,7 +118,7 @@ fn timed_steps(
     }
     let seconds = t.elapsed().as_secs_f64();
     std::hint::black_box(l.weight(0, 0));
-    Row {
+    Ok(Row {
         workload: workload.into(),
         size: format!("{n}x{n}"),
         runs: 0,
@@ -129,7 +129,7 @@ fn timed_steps(
         speedup: None,
         vs_scalar: None,
         roofline: None,
-    }
+    })
 }
 
 /// The plain scalar reference step: the rule as a straightforward loop over a dense `nt x no`
@@ -197,51 +197,39 @@ fn scalar_rate(n: usize, count: u64) -> f64 {
 }
 
 /// `reps` sweeps of exp over `x` (its length a multiple of 16), two vectors at a time as the
-/// learner's kernels run them; returns a checksum so that nothing is left out.
-#[inline(always)]
-fn exp_sweeps<V: crate::simd::F64x8>(x: &mut [f64], reps: usize) -> f64 {
-    let mut acc = V::splat(0.0);
-    for _ in 0..reps {
-        let x = std::hint::black_box(&mut *x);
-        for c in x.chunks_exact(16) {
-            // SAFETY: each half of a chunk of 16 holds 8 values.
-            let (a, b) = unsafe { (V::load(c.as_ptr()), V::load(c.as_ptr().add(8))) };
-            let (ea, eb) = crate::simd::exp2(a, b);
-            acc = acc.add(ea).add(eb);
+/// learner's kernels run them, on the instruction set [`crate::simd::Arch::vectorize`] is given;
+/// returns a checksum so that nothing is left out.
+struct ExpSweeps<'a> {
+    x: &'a mut [f64],
+    reps: usize,
+}
+
+impl crate::simd::WithSimd for ExpSweeps<'_> {
+    type Output = f64;
+    #[inline(always)]
+    fn with_simd<S: crate::simd::Simd>(self, s: S) -> f64 {
+        let mut acc = s.splat(0.0);
+        for _ in 0..self.reps {
+            let x = std::hint::black_box(&mut *self.x);
+            for c in x.chunks_exact(16) {
+                // SAFETY: each half of a chunk of 16 holds 8 values.
+                let (a, b) = unsafe { (s.load(c.as_ptr()), s.load(c.as_ptr().add(8))) };
+                let (ea, eb) = s.exp2(a, b);
+                acc = s.add(s.add(acc, ea), eb);
+            }
         }
+        s.tree(acc)
     }
-    acc.tree()
 }
 
 /// Exp lanes/s of the learner's exp kernel alone on `lanes` lanes (padded to 16), one thread,
-/// on the kernels of `isa`: the roofline a step's exps set.
-fn exp_rate(isa: Isa, lanes: usize, count: u64) -> f64 {
-    use crate::simd::Arch;
+/// on the kernels of `arch`: the roofline a step's exps set.
+fn exp_rate(arch: Arch, lanes: usize, count: u64) -> f64 {
     let n = lanes.div_ceil(16) * 16;
     let mut x: Vec<f64> = (0..n).map(|k| -4.0 * k as f64 / n as f64).collect();
     let reps = (count as usize / n).max(1);
     let t = Instant::now();
-    let sum = match Arch::new(isa).unwrap_or(Arch::Scalar) {
-        Arch::Scalar => exp_sweeps::<crate::simd::Scalar>(&mut x, reps),
-        #[cfg(target_arch = "x86_64")]
-        Arch::Avx2(_) => {
-            #[target_feature(enable = "avx2")]
-            fn f(x: &mut [f64], reps: usize) -> f64 {
-                exp_sweeps::<crate::simd::Avx2>(x, reps)
-            }
-            // SAFETY: the token says this processor runs AVX2.
-            unsafe { f(&mut x, reps) }
-        }
-        #[cfg(target_arch = "x86_64")]
-        Arch::Avx512(_) => {
-            #[target_feature(enable = "avx512f")]
-            fn f(x: &mut [f64], reps: usize) -> f64 {
-                exp_sweeps::<crate::simd::Avx512>(x, reps)
-            }
-            // SAFETY: the token says this processor runs AVX-512F.
-            unsafe { f(&mut x, reps) }
-        }
-    };
+    let sum = arch.vectorize(ExpSweeps { x: &mut x, reps });
     let seconds = t.elapsed().as_secs_f64();
     std::hint::black_box(sum);
     (reps * n) as f64 / seconds
@@ -284,12 +272,12 @@ impl References {
         *self.scalar.entry(n).or_insert_with(|| (0..reps).map(|_| scalar_rate(n, count)).fold(0.0, f64::max))
     }
 
-    fn exp(&mut self, isa: Isa, n: usize) -> f64 {
+    fn exp(&mut self, arch: Arch, n: usize) -> f64 {
         let (reps, count) = (self.reps, 20_000_000 * self.k);
         *self
             .exp
-            .entry((isa.name(), n))
-            .or_insert_with(|| (0..reps).map(|_| exp_rate(isa, 2 * n, count)).fold(0.0, f64::max))
+            .entry((arch.isa().name(), n))
+            .or_insert_with(|| (0..reps).map(|_| exp_rate(arch, 2 * n, count)).fold(0.0, f64::max))
     }
 
     /// The references as a Markdown table.
@@ -315,12 +303,12 @@ impl References {
         s
     }
 
-    /// Fills a kernel or run row's figures: at `n x n`, on `isa`'s kernels, `lanes` exp lanes
+    /// Fills a kernel or run row's figures: at `n x n`, on `arch`'s kernels, `lanes` exp lanes
     /// per event.
-    fn normalise(&mut self, mut row: Row, n: usize, isa: Isa, lanes: f64) -> Row {
+    fn normalise(&mut self, mut row: Row, n: usize, arch: Arch, lanes: f64) -> Row {
         let rate = row.events_per_s_core();
         row.vs_scalar = Some(rate / self.scalar(n));
-        row.roofline = Some(rate / (self.exp(isa, n) / lanes));
+        row.roofline = Some(rate / (self.exp(arch, n) / lanes));
         row
     }
 }
@@ -540,11 +528,11 @@ pub fn bench(quick: bool) -> Result<(Vec<Row>, Vec<MemoryRow>, String)> {
     let k = if quick { 1 } else { 10 };
     let reps = if quick { 3 } else { 5 };
     let mut refs = References { reps, k, scalar: Default::default(), exp: Default::default() };
-    let native = crate::fastexp::isa();
+    let native = Arch::detect();
     let lanes = |kind, n| body_lanes(kind, n);
     let mut rows = Vec::new();
     for n in [10, 25, 50, 100] {
-        let row = best_of(reps, || Ok(steps(n, 2_000_000 * k / (n as u64 / 10).max(1))), |r| r.seconds)?;
+        let row = best_of(reps, || steps(n, 2_000_000 * k / (n as u64 / 10).max(1)), |r| r.seconds)?;
         rows.push(refs.normalise(row, n, native, 2.0 * n as f64));
     }
     for (kind, n) in [(BodyKind::Slide1d, 10), (BodyKind::Arm2d, 25)] {
@@ -552,10 +540,10 @@ pub fn bench(quick: bool) -> Result<(Vec<Row>, Vec<MemoryRow>, String)> {
         rows.push(refs.normalise(row, n, native, lanes(kind, n)?));
     }
     // The narrower kernels this processor also runs (a cluster's nodes may have only those).
-    for isa in [Isa::Avx2, Isa::Baseline].into_iter().filter(|&i| i.available() && i != native) {
+    for arch in [Isa::Avx2, Isa::Baseline].into_iter().filter_map(Arch::new).filter(|&a| a != native) {
         for (kind, n) in [(BodyKind::Slide1d, 10), (BodyKind::Arm2d, 25)] {
-            let row = best_of(reps, || table_steps(kind, n, 300_000 * k, Some(isa)), |r| r.seconds)?;
-            rows.push(refs.normalise(row, n, isa, lanes(kind, n)?));
+            let row = best_of(reps, || table_steps(kind, n, 300_000 * k, Some(arch.isa())), |r| r.seconds)?;
+            rows.push(refs.normalise(row, n, arch, lanes(kind, n)?));
         }
     }
     for two in [
@@ -602,7 +590,7 @@ pub fn machine() -> String {
         })
         .unwrap_or_else(|| "unknown CPU".into());
     let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
-    format!("{cpu}, {cores} cores, exp kernel {:?}, crossanchor {}", crate::fastexp::isa(), env!("CARGO_PKG_VERSION"))
+    format!("{cpu}, {cores} cores, exp kernel {:?}, crossanchor {}", crate::simd::isa(), env!("CARGO_PKG_VERSION"))
 }
 
 /// The rows as a Markdown table.

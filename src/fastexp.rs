@@ -1,10 +1,7 @@
-//! A branch-free polynomial exp (the scalar reference of [`crate::simd::exp`]), and the choice
-//! of instruction set at run time. Every instruction set performs the same IEEE operations in the same
-//! order (Rust never contracts `a * b + c` into an FMA), so results are bit-identical on a
-//! baseline x86-64, an AVX2 and an AVX-512 machine. `CROSSANCHOR_SIMD=baseline` (or `avx2`)
-//! forces a narrower path, for testing that claim.
-
-use std::sync::OnceLock;
+//! A branch-free polynomial exp for one value, and its constants: the scalar reference of the
+//! 8-lane exp of the `simd` module, which performs the same IEEE operations in the same order on
+//! every instruction set (Rust never contracts `a * b + c` into an FMA), so results are
+//! bit-identical on a baseline x86-64, an AVX2 and an AVX-512 machine.
 
 pub(crate) const LOG2E: f64 = std::f64::consts::LOG2_E;
 /// ln 2 split so that `k * LN2_HI` is exact for |k| < 2^11.
@@ -58,50 +55,6 @@ pub(crate) const fn scale_bits(t: u64) -> u64 {
 
 /// bits(MAGIC) - 1023, so that bits(t) minus it is k + 1023.
 pub(crate) const SCALE_OFFSET: u64 = MAGIC.to_bits() - 1023;
-
-/// The instruction set the learner's kernels use (see [`crate::simd`]).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Isa {
-    Baseline,
-    Avx2,
-    Avx512,
-}
-
-impl Isa {
-    pub fn name(self) -> &'static str {
-        match self {
-            Isa::Baseline => "baseline",
-            Isa::Avx2 => "AVX2",
-            Isa::Avx512 => "AVX-512",
-        }
-    }
-
-    /// Whether this processor can run the kernels of this instruction set (the run-time check
-    /// of [`crate::simd`]'s tokens).
-    pub fn available(self) -> bool {
-        crate::simd::Arch::new(self).is_some()
-    }
-}
-
-/// The instruction set chosen for this process (once): the widest the processor has, or a
-/// narrower one named by `CROSSANCHOR_SIMD` (`baseline` or `avx2`), for testing that every
-/// instruction set gives the same bits.
-pub fn isa() -> Isa {
-    static ISA: OnceLock<Isa> = OnceLock::new();
-    *ISA.get_or_init(|| {
-        let cap = std::env::var("CROSSANCHOR_SIMD").unwrap_or_default();
-        if cap == "baseline" {
-            return Isa::Baseline;
-        }
-        if cap != "avx2" && Isa::Avx512.available() {
-            return Isa::Avx512;
-        }
-        if Isa::Avx2.available() {
-            return Isa::Avx2;
-        }
-        Isa::Baseline
-    })
-}
 
 #[cfg(test)]
 mod tests {

@@ -24,7 +24,7 @@ pub mod reproduce;
 pub mod run;
 pub mod sampler;
 pub mod schema;
-pub(crate) mod simd;
+pub mod simd;
 pub mod slurm;
 pub mod spec;
 pub(crate) mod stats;

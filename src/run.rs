@@ -520,21 +520,24 @@ pub fn run_job(job: Job) -> Outcome {
 /// 10x10 99 against 81 ns per event alone, arm2d 25x25 167 against 139 (results/bench.md). Either
 /// way every run's result is the same bits.
 pub fn runs_side_by_side() -> usize {
-    if crate::fastexp::isa() == crate::fastexp::Isa::Avx512 { 2 } else { 1 }
+    if crate::simd::isa() == crate::simd::Isa::Avx512 { 2 } else { 1 }
 }
 
-/// Runs a group of [`runs_side_by_side`] jobs (one, or two side by side with [`run_pair`]), their
-/// outcomes in the jobs' order.
+/// Runs `jobs` two by two side by side ([`run_pair`]), an odd last one alone, their outcomes in
+/// the jobs' order (none for none). A sweep hands it groups of [`runs_side_by_side`] jobs.
 pub fn run_group(jobs: Vec<Job>) -> Vec<Outcome> {
+    let mut out = Vec::with_capacity(jobs.len());
     let mut jobs = jobs.into_iter();
-    match (jobs.next(), jobs.next(), jobs.next()) {
-        (Some(a), None, _) => vec![run_job(a)],
-        (Some(a), Some(b), None) => {
-            let (x, y) = run_pair(a, b);
-            vec![x, y]
+    while let Some(a) = jobs.next() {
+        match jobs.next() {
+            Some(b) => {
+                let (x, y) = run_pair(a, b);
+                out.extend([x, y]);
+            }
+            None => out.push(run_job(a)),
         }
-        _ => panic!("a group of one or two runs"),
     }
+    out
 }
 
 /// Runs two seeded explorations side by side: the same outcomes (and observations) as [`run`]
@@ -722,5 +725,27 @@ mod tests {
         );
         assert_eq!(a, run(sa, ta, p, &plan, 11, &mut []), "10x10 beside 12x6");
         assert_eq!(b, run(sb, tb, p, &plan, 12, &mut []), "12x6 beside 10x10");
+    }
+
+    /// A group of any size gives each job's own outcome, in order (none for no jobs).
+    #[test]
+    fn run_group_of_any_size_equals_each_run_alone() {
+        let body = BodySpec::new(BodyKind::Slide1d).build().unwrap();
+        let truth = body.truth();
+        let src = EventSource::Table(TableSampler::new(&body.table(), &truth));
+        let p = LearnerParams { eta: 0.2, eta_t: 2.0, eta_o: 2.0, sigma_t: 0.5, sigma_o: 0.5, ..Default::default() };
+        let plan = RunPlan { trials: 3000, early_stop: None, thresholds: Thresholds::default() };
+        let alone: Vec<Outcome> = (0..3).map(|seed| run(&src, &truth, p, &plan, seed, &mut [])).collect();
+        for n in 0..=3 {
+            let jobs = (0..n).map(|seed| Job {
+                source: &src,
+                truth: &truth,
+                params: p,
+                plan: &plan,
+                seed,
+                observers: &mut [],
+            });
+            assert_eq!(run_group(jobs.collect()), alone[..n as usize], "a group of {n}");
+        }
     }
 }

@@ -4,6 +4,8 @@
 //! full disk. In every case `--resume` either ends with the tables of an undisturbed sweep, bit
 //! for bit, or stops with a one-line error naming the file: never exit 0 with wrong or missing
 //! tables. Every child runs in its own process group, killed whole on a timeout.
+//! Linux only, as its `libc` dependency is.
+#![cfg(target_os = "linux")]
 
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};

@@ -18,9 +18,9 @@
 //!   the per-step comparison is meaningful there.
 
 use crossanchor::body::{EventTable, Truth};
-use crossanchor::fastexp::Isa;
 use crossanchor::learner::{DIVERGENCE_BOUND, Init, Learner, LearnerParams, RESUM_INTERVAL, Rule};
 use crossanchor::metrics::{Matching, Thresholds};
+use crossanchor::simd::Isa;
 use crossanchor::support::Support;
 use proptest::prelude::*;
 use rand::{RngExt, SeedableRng};
@@ -344,8 +344,8 @@ proptest! {
     /// are exact). Half the streams keep to a band (at most three columns a row, so the support's
     /// windows are one block); the support holds the stream's pairs, or all but one (then a step
     /// lands outside it and the learner must fall back to the marked blocks). A third learner,
-    /// the first's twin on a narrower instruction set (baseline or AVX2, where the processor has
-    /// it), stays identical too.
+    /// the first's twin on another instruction set (baseline, AVX2 or AVX-512, where the processor
+    /// has it; `set_isa` fails exactly where it has not), stays identical too.
     #[test]
     fn zero_skip_changes_no_bit(
         (nt, no, p, seed, ops) in case_with(params()),
@@ -353,7 +353,7 @@ proptest! {
         drop_one in any::<bool>(),
         truth_bits in proptest::collection::vec(prop_oneof![2 => Just(false), 1 => Just(true)], 144),
         th in (0.0..0.5f64, 0.5..1.0f64).prop_map(|(wrong, matched)| Thresholds { wrong, matched }),
-        isa in prop_oneof![Just(Isa::Baseline), Just(Isa::Avx2)],
+        isa in prop_oneof![Just(Isa::Baseline), Just(Isa::Avx2), Just(Isa::Avx512)],
     ) {
         let ops: Vec<Op> = ops
             .into_iter()
@@ -370,9 +370,7 @@ proptest! {
         a.set_watch(th.wrong, th.matched, &truth);
         b.set_watch(th.wrong, th.matched, &truth);
         let mut c = a.clone();
-        if isa.available() {
-            c.set_isa(isa);
-        }
+        prop_assert_eq!(c.set_isa(isa).is_ok(), isa.available(), "set_isa({})", isa.name());
         let bits = |l: &Learner| -> Vec<u64> {
             let w = (0..nt).flat_map(|i| l.row(i).to_vec());
             w.chain(l.row_sums().iter().copied()).chain(l.col_sums().iter().copied()).map(f64::to_bits).collect()
@@ -580,4 +578,25 @@ fn underflowing_rate_is_zero() {
         assert!(naive.in_bounds() && l.is_sane());
         check_weights(&l, &naive, &format!("step {} ({i}, {j})", n + 1), |want| 1e-9 * want.abs().max(1.0)).unwrap();
     }
+}
+
+/// Asking for kernels this processor cannot run is an error naming them, and the learner keeps
+/// its own; every instruction set it can run is taken.
+#[test]
+fn set_isa_refuses_what_the_processor_lacks() {
+    let mut l = Learner::new(10, 10, LearnerParams::default());
+    let native = l.isa();
+    for isa in Isa::ALL {
+        match l.set_isa(isa) {
+            Ok(()) => assert!(isa.available() && l.isa() == isa, "{}", isa.name()),
+            Err(e) => {
+                assert!(!isa.available(), "{}: {e}", isa.name());
+                assert_eq!(l.isa(), native, "a refused set_isa keeps the kernels");
+                assert!(e.to_string().contains(&format!("cannot run the {} kernels", isa.name())), "{e}");
+            }
+        }
+        l.set_isa(native).unwrap();
+        assert_eq!(l.isa(), native);
+    }
+    assert!(Isa::Baseline.available(), "every processor runs the baseline kernels");
 }

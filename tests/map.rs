@@ -136,9 +136,16 @@ fn spawn(args: &[&str]) -> std::process::Child {
     Command::new(bin()).args(args).process_group(0).stdout(Stdio::null()).stderr(Stdio::null()).spawn().unwrap()
 }
 
+#[cfg(target_os = "linux")]
 fn kill_group(child: &std::process::Child) {
     // SAFETY: kill(2) takes plain integers; the child leads its own process group.
     unsafe { libc::kill(-(child.id() as i32), libc::SIGKILL) };
+}
+
+/// Elsewhere (no `libc`) through kill(1).
+#[cfg(not(target_os = "linux"))]
+fn kill_group(child: &std::process::Child) {
+    let _ = Command::new("kill").args(["-KILL", "--", &format!("-{}", child.id())]).status();
 }
 
 /// Waits for `child`, killing its group after [`TIMEOUT`]; whether it exited by itself.

@@ -3,9 +3,7 @@
 //! update, the mirrors into the other matrix, and the dispatch to one instruction set.
 
 use super::{Consts, DIVERGENCE_BOUND, Learner, Rule, StepCounts};
-use crate::simd::{Arch, F64x8, Scalar};
-#[cfg(target_arch = "x86_64")]
-use crate::simd::{Avx2, Avx2Token, Avx512, Avx512Token};
+use crate::simd::{Simd, WithSimd};
 use crate::support::{LineWindows, Support};
 
 /// What a step saw of one row or column.
@@ -33,18 +31,18 @@ const DELTA: u8 = 2;
 /// The watch levels of a block: a lane is fine when `lo <= w <= hi`; a true pair has
 /// `lo = matched`, any other `hi = wrong`.
 #[inline(always)]
-fn levels<V: F64x8>(truth: V::Mask, wrong: V, matched: V) -> (V, V) {
-    (V::select(truth, matched, V::splat(f64::NEG_INFINITY)), V::select(truth, V::splat(f64::INFINITY), wrong))
+fn levels<S: Simd>(s: S, truth: S::M, wrong: S::V, matched: S::V) -> (S::V, S::V) {
+    (s.select(truth, matched, s.splat(f64::NEG_INFINITY)), s.select(truth, s.splat(f64::INFINITY), wrong))
 }
 
 /// What a block of lanes adds to the counts of a [`LineUpdate`]: mismatched lanes of `count`
-/// before and after, and whether a true lane reached its lower level.
+/// before and after (a lane is fine at `lo <= w <= hi`), and whether a true lane reached `lo`.
 #[inline(always)]
-fn tally<V: F64x8>(out: &mut LineUpdate, count: V::Mask, truth: V::Mask, lo: V, hi: V, old: V, new: V) {
-    let (lo_old, lo_new) = (lo.le(old), lo.le(new));
-    out.before += V::count(V::and_not(count, V::and(lo_old, old.le(hi))));
-    out.after += V::count(V::and_not(count, V::and(lo_new, new.le(hi))));
-    out.crossed |= V::count(V::and(truth, V::and_not(lo_new, lo_old))) > 0;
+fn tally<S: Simd>(s: S, out: &mut LineUpdate, count: S::M, truth: S::M, (lo, hi): (S::V, S::V), old: S::V, new: S::V) {
+    let (lo_old, lo_new) = (s.le(lo, old), s.le(lo, new));
+    out.before += s.count(s.and_not(count, s.and(lo_old, s.le(old, hi))));
+    out.after += s.count(s.and_not(count, s.and(lo_new, s.le(new, hi))));
+    out.crossed |= s.count(s.and(truth, s.and_not(lo_new, lo_old))) > 0;
 }
 
 /// [`tally`] for the zero-skip regime, where losers only move down (their factor lies in
@@ -53,13 +51,19 @@ fn tally<V: F64x8>(out: &mut LineUpdate, count: V::Mask, truth: V::Mask, lo: V, 
 /// has its level between its new and its old weight (the others add as much before as after,
 /// which does not change the difference the counts are for). Two comparisons a block.
 #[inline(always)]
-#[allow(clippy::too_many_arguments)] // the block's state, as for `tally`
-fn tally_falling<V: F64x8>(out: &mut LineUpdate, count: V::Mask, bits: u8, wrong: V, matched: V, old: V, new: V) {
-    let truth = V::from_bits(bits);
-    let level = V::select(truth, matched, wrong);
-    if V::any(V::and(count, V::and(new.le(level), level.le(old)))) {
-        let (lo, hi) = levels(truth, wrong, matched);
-        tally(out, count, truth, lo, hi, old, new);
+fn tally_falling<S: Simd>(
+    s: S,
+    out: &mut LineUpdate,
+    count: S::M,
+    bits: u8,
+    (wrong, matched): (S::V, S::V),
+    old: S::V,
+    new: S::V,
+) {
+    let truth = s.mask(bits);
+    let level = s.select(truth, matched, wrong);
+    if s.any(s.and(count, s.and(s.le(new, level), s.le(level, old)))) {
+        tally(s, out, count, truth, levels(s, truth, wrong, matched), old, new);
     }
 }
 
@@ -81,35 +85,36 @@ const _: () = assert!(crate::support::MAX_WINDOW_BLOCKS == 4, "one copy of the s
 
 /// The lane `k` alone.
 #[inline(always)]
-fn lane<V: F64x8>(k: usize) -> V::Mask {
-    V::and_not(V::first(k + 1), V::first(k))
+fn lane<S: Simd>(s: S, k: usize) -> S::M {
+    s.and_not(s.first(k + 1), s.first(k))
 }
 
 /// The loser update of eq. 5 (self-decay and Hebbian): w (1 - c (1 - d)).
 #[inline(always)]
-fn decayed<V: F64x8>(old: V, c: V, d: V) -> V {
-    let one = V::splat(1.0);
-    old.mul(one.sub(c.mul(one.sub(d))))
+fn decayed<S: Simd>(s: S, old: S::V, c: S::V, d: S::V) -> S::V {
+    let one = s.splat(1.0);
+    s.mul(old, s.sub(one, s.mul(c, s.sub(one, d))))
 }
 
 /// One row or column in [`update_lines`]: where it is, how its losers move, and what its blocks
-/// have added up so far.
-struct Line<V: F64x8> {
+/// have added up so far, on the instruction set of `s`.
+struct Line<S: Simd> {
+    s: S,
     v: *mut f64,
     sums: *mut f64,
     /// One byte of truth bits per block.
     truth: *const u8,
     n: usize,
     winner: usize,
-    scale: V,
-    c: V,
-    delta: V,
-    wrong: V,
-    matched: V,
-    acc: V,
-    bad: V::Mask,
+    scale: S::V,
+    c: S::V,
+    delta: S::V,
+    wrong: S::V,
+    matched: S::V,
+    acc: S::V,
+    bad: S::M,
     /// The winner's rate, in its lane (windowed blocks).
-    rate: V,
+    rate: S::V,
     out: LineUpdate,
 }
 
@@ -123,26 +128,26 @@ pub(super) struct LineAt {
     winner: usize,
 }
 
-impl<V: F64x8> Line<V> {
+impl<S: Simd> Line<S> {
     /// A line at `at.v` with its sums at `at.sums`; [`Line::block`] needs both to be valid for
     /// `n.next_multiple_of(8)` values and not to overlap, and `at.truth` for `n.div_ceil(8)`.
     #[inline(always)]
-    fn new(at: LineAt, scale: f64, c: f64, delta: f64, (wrong, matched): (f64, f64)) -> Self {
-        let s = V::splat;
+    fn new(s: S, at: LineAt, scale: f64, c: f64, delta: f64, (wrong, matched): (f64, f64)) -> Self {
         Line {
+            s,
             v: at.v,
             sums: at.sums,
             truth: at.truth,
             n: at.n,
             winner: at.winner,
-            scale: s(scale),
-            c: s(c),
-            delta: s(delta),
-            wrong: s(wrong),
-            matched: s(matched),
-            acc: s(0.0),
-            bad: V::first(0),
-            rate: s(0.0),
+            scale: s.splat(scale),
+            c: s.splat(c),
+            delta: s.splat(delta),
+            wrong: s.splat(wrong),
+            matched: s.splat(matched),
+            acc: s.splat(0.0),
+            bad: s.first(0),
+            rate: s.splat(0.0),
             out: LineUpdate::default(),
         }
     }
@@ -153,23 +158,28 @@ impl<V: F64x8> Line<V> {
     /// As for [`Line::new`], and `b < n`.
     #[inline(always)]
     unsafe fn block<const RULE: u8, const FALLING: bool>(&mut self, b: usize) {
-        let one = V::splat(1.0);
-        let live = V::first(self.n - b);
+        let s = self.s;
+        let one = s.splat(1.0);
+        let live = s.first(self.n - b);
         // SAFETY: the block is within the n.next_multiple_of(8) values the caller guarantees.
-        let (old, s, bits) = unsafe { (V::load(self.v.add(b)), V::load(self.sums.add(b)), *self.truth.add(b / 8)) };
+        let (old, sums, bits) = unsafe { (s.load(self.v.add(b)), s.load(self.sums.add(b)), *self.truth.add(b / 8)) };
         let has_winner = (b..b + 8).contains(&self.winner);
-        let mut d = if RULE == HEBBIAN { one } else { crate::simd::exp(old.sub(s).mul(self.scale)) };
+        let mut d = if RULE == HEBBIAN { one } else { s.exp(s.mul(s.sub(old, sums), self.scale)) };
         let mut count = live;
         if has_winner {
             // The winner's own rate, for its update (eq. 3); 1 for the loop.
-            self.out.winner_rate = d.lane(self.winner - b);
-            let w = lane::<V>(self.winner - b);
-            d = V::select(w, one, d);
-            count = V::and_not(live, w);
+            self.out.winner_rate = s.lane(d, self.winner - b);
+            let w = lane(s, self.winner - b);
+            d = s.select(w, one, d);
+            count = s.and_not(live, w);
         }
-        let new = if RULE == DELTA { old.sub(self.c.mul(one.sub(d)).mul(self.delta)) } else { decayed(old, self.c, d) };
+        let new = if RULE == DELTA {
+            s.sub(old, s.mul(s.mul(self.c, s.sub(one, d)), self.delta))
+        } else {
+            decayed(s, old, self.c, d)
+        };
         // SAFETY: as above.
-        unsafe { self.commit::<FALLING>(b, (old, s, new), live, count, bits) };
+        unsafe { self.commit::<FALLING>(b, (old, sums, new), live, count, bits) };
     }
 
     /// Stores a block's new weights and sums, adds its changes, checks the bound for the `live`
@@ -182,25 +192,25 @@ impl<V: F64x8> Line<V> {
     unsafe fn commit<const FALLING: bool>(
         &mut self,
         b: usize,
-        (old, s, new): (V, V, V),
-        live: V::Mask,
-        count: V::Mask,
+        (old, sums, new): (S::V, S::V, S::V),
+        live: S::M,
+        count: S::M,
         bits: u8,
     ) {
-        let change = new.sub(old);
+        let s = self.s;
+        let change = s.sub(new, old);
         // SAFETY: as the caller guarantees.
         unsafe {
-            new.store(self.v.add(b));
-            s.add(change).store(self.sums.add(b));
+            s.store(self.v.add(b), new);
+            s.store(self.sums.add(b), s.add(sums, change));
         }
-        self.acc = self.acc.add(change);
-        self.bad = V::or(self.bad, V::and_not(live, new.abs().le(V::splat(DIVERGENCE_BOUND))));
+        self.acc = s.add(self.acc, change);
+        self.bad = s.or(self.bad, s.and_not(live, s.le(s.abs(new), s.splat(DIVERGENCE_BOUND))));
         if FALLING {
-            tally_falling(&mut self.out, count, bits, self.wrong, self.matched, old, new);
+            tally_falling(s, &mut self.out, count, bits, (self.wrong, self.matched), old, new);
         } else {
-            let truth = V::from_bits(bits);
-            let (lo, hi) = levels(truth, self.wrong, self.matched);
-            tally(&mut self.out, count, truth, lo, hi, old, new);
+            let truth = s.mask(bits);
+            tally(s, &mut self.out, count, truth, levels(s, truth, self.wrong, self.matched), old, new);
         }
     }
 
@@ -214,9 +224,9 @@ impl<V: F64x8> Line<V> {
     #[inline(always)]
     unsafe fn window_block(&mut self, b: usize, count: u8, truth: u8, winner: u8) {
         // SAFETY: as the caller guarantees.
-        let (old, s, x) = unsafe { self.window_inputs(b) };
+        let (old, sums, x) = unsafe { self.window_inputs(b) };
         // SAFETY: as above.
-        unsafe { self.window_apply(b, (old, s, crate::simd::exp(x)), count, truth, winner) };
+        unsafe { self.window_apply(b, (old, sums, self.s.exp(x)), count, truth, winner) };
     }
 
     /// A window block's weights, sums and rate arguments (w - sum) / sigma^2.
@@ -224,10 +234,11 @@ impl<V: F64x8> Line<V> {
     /// # Safety
     /// As for [`Line::window_block`].
     #[inline(always)]
-    unsafe fn window_inputs(&self, b: usize) -> (V, V, V) {
+    unsafe fn window_inputs(&self, b: usize) -> (S::V, S::V, S::V) {
+        let s = self.s;
         // SAFETY: the block is within the padded line.
-        let (old, s) = unsafe { (V::load(self.v.add(b)), V::load(self.sums.add(b))) };
-        (old, s, old.sub(s).mul(self.scale))
+        let (old, sums) = unsafe { (s.load(self.v.add(b)), s.load(self.sums.add(b))) };
+        (old, sums, s.mul(s.sub(old, sums), self.scale))
     }
 
     /// [`Line::window_block`] with the block's rates `d` computed.
@@ -235,27 +246,28 @@ impl<V: F64x8> Line<V> {
     /// # Safety
     /// As for [`Line::window_block`].
     #[inline(always)]
-    unsafe fn window_apply(&mut self, b: usize, (old, s, d): (V, V, V), count: u8, truth: u8, winner: u8) {
-        let w = V::from_bits(winner);
-        self.rate = V::select(w, d, self.rate);
-        let new = decayed(old, self.c, V::select(w, V::splat(1.0), d));
+    unsafe fn window_apply(&mut self, b: usize, (old, sums, d): (S::V, S::V, S::V), count: u8, truth: u8, winner: u8) {
+        let s = self.s;
+        let w = s.mask(winner);
+        self.rate = s.select(w, d, self.rate);
+        let new = decayed(s, old, self.c, s.select(w, s.splat(1.0), d));
         // SAFETY: as the caller guarantees.
-        unsafe { self.commit::<true>(b, (old, s, new), V::first(8), V::from_bits(count), truth) };
+        unsafe { self.commit::<true>(b, (old, sums, new), s.first(8), s.mask(count), truth) };
     }
 
     /// [`Line::finish`] of a window starting at `start`: lane k of the accumulator holds the
     /// indices congruent to `start + k` mod 8, so it is put back in index order before the sum.
     #[inline(always)]
     fn finish_window(mut self, start: usize) -> LineUpdate {
-        self.out.winner_rate = self.rate.lane(self.winner.wrapping_sub(start) % 8);
-        self.acc = self.acc.rotate(start % 8);
+        self.out.winner_rate = self.s.lane(self.rate, self.winner.wrapping_sub(start) % 8);
+        self.acc = self.s.rotate(self.acc, start % 8);
         self.finish()
     }
 
     #[inline(always)]
     fn finish(mut self) -> LineUpdate {
-        self.out.bad = V::count(self.bad) > 0;
-        self.out.change = self.acc.tree();
+        self.out.bad = self.s.count(self.bad) > 0;
+        self.out.change = self.s.tree(self.acc);
         self.out
     }
 }
@@ -271,7 +283,7 @@ impl<V: F64x8> Line<V> {
 /// # Safety
 /// As for [`Line::new`], for both lines, which must not overlap each other.
 #[inline(always)]
-unsafe fn update_lines<V: F64x8, const RULE: u8>(mut a: Line<V>, mut b: Line<V>) -> (LineUpdate, LineUpdate) {
+unsafe fn update_lines<S: Simd, const RULE: u8>(mut a: Line<S>, mut b: Line<S>) -> (LineUpdate, LineUpdate) {
     for k in (0..a.n.max(b.n)).step_by(8) {
         // SAFETY: k < n for each line it is applied to.
         unsafe {
@@ -293,10 +305,10 @@ unsafe fn update_lines<V: F64x8, const RULE: u8>(mut a: Line<V>, mut b: Line<V>)
 /// # Safety
 /// As for [`update_lines`].
 #[inline(always)]
-unsafe fn update_marked<V: F64x8>(
-    mut a: Line<V>,
+unsafe fn update_marked<S: Simd>(
+    mut a: Line<S>,
     a_blocks: u64,
-    mut b: Line<V>,
+    mut b: Line<S>,
     b_blocks: u64,
 ) -> (LineUpdate, LineUpdate) {
     // Two plain loops (not one over both lines), so that each line's state stays in registers.
@@ -337,10 +349,10 @@ struct WindowAt {
 /// # Safety
 /// As for [`update_lines`], and the windows inside the padded lines.
 #[inline(always)]
-unsafe fn update_windowed<V: F64x8, const B: usize>(
-    mut a: Line<V>,
+unsafe fn update_windowed<S: Simd, const B: usize>(
+    mut a: Line<S>,
     aw: WindowAt,
-    mut b: Line<V>,
+    mut b: Line<S>,
     bw: WindowAt,
 ) -> (LineUpdate, LineUpdate) {
     for m in 0..B {
@@ -357,7 +369,7 @@ unsafe fn update_windowed<V: F64x8, const B: usize>(
 /// # Safety
 /// As for [`update_windowed`].
 #[inline(always)]
-unsafe fn window_blocks<V: F64x8>(a: &mut Line<V>, aw: &WindowAt, b: &mut Line<V>, bw: &WindowAt, m: usize) {
+unsafe fn window_blocks<S: Simd>(a: &mut Line<S>, aw: &WindowAt, b: &mut Line<S>, bw: &WindowAt, m: usize) {
     let byte = |x: u32| (x >> (8 * m)) as u8;
     let (pa, pb) = (aw.start + 8 * m, bw.start + 8 * m);
     let (ha, hb) = (m == 0 || m < aw.blocks, m == 0 || m < bw.blocks);
@@ -365,7 +377,7 @@ unsafe fn window_blocks<V: F64x8>(a: &mut Line<V>, aw: &WindowAt, b: &mut Line<V
     unsafe {
         if ha && hb {
             let ((oa, sa, xa), (ob, sb, xb)) = (a.window_inputs(pa), b.window_inputs(pb));
-            let (da, db) = crate::simd::exp2(xa, xb);
+            let (da, db) = a.s.exp2(xa, xb);
             a.window_apply(pa, (oa, sa, da), byte(aw.count), byte(aw.truth), byte(aw.winner));
             b.window_apply(pb, (ob, sb, db), byte(bw.count), byte(bw.truth), byte(bw.winner));
         } else if ha {
@@ -405,7 +417,7 @@ enum Mirror {
 /// # Safety
 /// As for [`update_windowed`], for each pair of lines.
 #[inline(always)]
-unsafe fn update_windowed_four<V: F64x8, const B: usize>(lines: [(Line<V>, WindowAt); 4]) -> [LineUpdate; 4] {
+unsafe fn update_windowed_four<S: Simd, const B: usize>(lines: [(Line<S>, WindowAt); 4]) -> [LineUpdate; 4] {
     let [(mut a, aw), (mut b, bw), (mut c, cw), (mut d, dw)] = lines;
     for m in 0..B {
         let has = |w: &WindowAt| m == 0 || m < w.blocks;
@@ -418,8 +430,8 @@ unsafe fn update_windowed_four<V: F64x8, const B: usize>(lines: [(Line<V>, Windo
                 let (pa, pb, pc, pd) = (aw.start + 8 * m, bw.start + 8 * m, cw.start + 8 * m, dw.start + 8 * m);
                 let (ia, ib) = (a.window_inputs(pa), b.window_inputs(pb));
                 let (ic, id) = (c.window_inputs(pc), d.window_inputs(pd));
-                let (ea, eb) = crate::simd::exp2(ia.2, ib.2);
-                let (ec, ed) = crate::simd::exp2(ic.2, id.2);
+                let (ea, eb) = a.s.exp2(ia.2, ib.2);
+                let (ec, ed) = a.s.exp2(ic.2, id.2);
                 let byte = |bits: u32| (bits >> (8 * m)) as u8;
                 a.window_apply(pa, (ia.0, ia.1, ea), byte(aw.count), byte(aw.truth), byte(aw.winner));
                 b.window_apply(pb, (ib.0, ib.1, eb), byte(bw.count), byte(bw.truth), byte(bw.winner));
@@ -473,55 +485,64 @@ unsafe fn copy_lanes(src: *const f64, mut bits: u32, dst: *mut f64, stride: usiz
     }
 }
 
-/// The kernels' entry points on one instruction set, a step's and a pair's: compiled with its
-/// target features, and callable only with its token (the proof that the processor runs them).
-#[cfg(target_arch = "x86_64")]
-macro_rules! entry_points {
-    ($step:ident, $pair:ident, $v:ty, $token:ty, $features:literal) => {
-        #[target_feature(enable = $features)]
-        #[inline(never)]
-        fn $step<const K: u8>(&mut self, _: $token, i: usize, j: usize, kernel: Kernel) {
-            self.step_lanes::<$v, K>(i, j, kernel)
-        }
+/// A step on the kernel `K` (see [`Learner::step_with`]), for [`crate::simd::Arch::vectorize`]:
+/// one function for each kernel and instruction set, compiled with its target features.
+struct StepOn<'a, const K: u8> {
+    learner: &'a mut Learner,
+    i: usize,
+    j: usize,
+    kernel: Kernel,
+}
 
-        #[target_feature(enable = $features)]
-        #[inline(never)]
-        fn $pair<const B: usize>(_: $token, a: &mut Learner, ea: (usize, usize), b: &mut Learner, eb: (usize, usize)) {
-            Self::pair_lanes::<$v, B>(a, ea, b, eb)
-        }
-    };
+impl<const K: u8> WithSimd for StepOn<'_, K> {
+    type Output = ();
+    #[inline(always)]
+    fn with_simd<S: Simd>(self, s: S) {
+        self.learner.step_lanes::<S, K>(s, self.i, self.j, self.kernel)
+    }
+}
+
+/// Two learners' steps on windows of `B` blocks (see [`Learner::pair_with`]), for
+/// [`crate::simd::Arch::vectorize`].
+struct PairOn<'a, const B: usize> {
+    a: &'a mut Learner,
+    ea: (usize, usize),
+    b: &'a mut Learner,
+    eb: (usize, usize),
+}
+
+impl<const B: usize> WithSimd for PairOn<'_, B> {
+    type Output = ();
+    #[inline(always)]
+    fn with_simd<S: Simd>(self, s: S) {
+        Learner::pair_lanes::<S, B>(s, self.a, self.ea, self.b, self.eb)
+    }
 }
 
 impl Learner {
-    /// [`Learner::step`] with its kernel chosen.
+    /// [`Learner::step`] with its kernel chosen, on the learner's instruction set. Each kernel on
+    /// each instruction set is its own function (one function holding them all spilled most of
+    /// its registers).
     #[inline(always)]
     pub(super) fn step_with(&mut self, i: usize, j: usize, kernel: Kernel) {
-        // Each kernel on each instruction set is its own function: one function holding them all
-        // spilled most of its registers.
+        let arch = self.arch;
         macro_rules! on {
-            ($f:ident $(, $t:ident)?) => {
-                match kernel {
-                    Kernel::Windowed(1) => self.$f::<WINDOWED>($($t,)? i, j, kernel),
-                    Kernel::Windowed(2) => self.$f::<{ WINDOWED + 1 }>($($t,)? i, j, kernel),
-                    Kernel::Windowed(3) => self.$f::<{ WINDOWED + 2 }>($($t,)? i, j, kernel),
-                    Kernel::Windowed(_) => self.$f::<{ WINDOWED + 3 }>($($t,)? i, j, kernel),
-                    Kernel::Marked(..) => self.$f::<MARKED>($($t,)? i, j, kernel),
-                    Kernel::Lines => self.$f::<LINES>($($t,)? i, j, kernel),
-                }
+            ($k:expr) => {
+                arch.vectorize(StepOn::<{ $k }> { learner: self, i, j, kernel })
             };
         }
-        match self.arch {
-            #[cfg(target_arch = "x86_64")]
-            // SAFETY: the token `t` exists only where this processor runs AVX-512F and POPCNT.
-            Arch::Avx512(t) => unsafe { on!(step_avx512, t) },
-            #[cfg(target_arch = "x86_64")]
-            // SAFETY: the token `t` exists only where this processor runs AVX2 and POPCNT.
-            Arch::Avx2(t) => unsafe { on!(step_avx2, t) },
-            _ => on!(step_generic),
+        match kernel {
+            Kernel::Windowed(1) => on!(WINDOWED),
+            Kernel::Windowed(2) => on!(WINDOWED + 1),
+            Kernel::Windowed(3) => on!(WINDOWED + 2),
+            Kernel::Windowed(_) => on!(WINDOWED + 3),
+            Kernel::Marked(..) => on!(MARKED),
+            Kernel::Lines => on!(LINES),
         }
     }
 
-    /// [`Learner::step_pair`] with both kernels chosen.
+    /// [`Learner::step_pair`] with both kernels chosen: side by side where both take windows of
+    /// the same width on the same instruction set, else one after the other.
     pub(super) fn pair_with(
         a: &mut Learner,
         ea: (usize, usize),
@@ -538,40 +559,19 @@ impl Learner {
                 return;
             }
         };
-        macro_rules! on {
-            ($f:ident $(, $t:ident)?) => {
-                match blocks {
-                    1 => Self::$f::<1>($($t,)? a, ea, b, eb),
-                    2 => Self::$f::<2>($($t,)? a, ea, b, eb),
-                    3 => Self::$f::<3>($($t,)? a, ea, b, eb),
-                    _ => Self::$f::<4>($($t,)? a, ea, b, eb),
-                }
-            };
+        let arch = a.arch;
+        match blocks {
+            1 => arch.vectorize(PairOn::<1> { a, ea, b, eb }),
+            2 => arch.vectorize(PairOn::<2> { a, ea, b, eb }),
+            3 => arch.vectorize(PairOn::<3> { a, ea, b, eb }),
+            _ => arch.vectorize(PairOn::<4> { a, ea, b, eb }),
         }
-        match a.arch {
-            #[cfg(target_arch = "x86_64")]
-            // SAFETY: the token `t` exists only where this processor runs AVX-512F and POPCNT.
-            Arch::Avx512(t) => unsafe { on!(pair_avx512, t) },
-            #[cfg(target_arch = "x86_64")]
-            // SAFETY: the token `t` exists only where this processor runs AVX2 and POPCNT.
-            Arch::Avx2(t) => unsafe { on!(pair_avx2, t) },
-            _ => on!(pair_generic),
-        }
-    }
-
-    #[cfg(target_arch = "x86_64")]
-    entry_points!(step_avx512, pair_avx512, Avx512, Avx512Token, "avx512f,popcnt");
-    #[cfg(target_arch = "x86_64")]
-    entry_points!(step_avx2, pair_avx2, Avx2, Avx2Token, "avx2,popcnt");
-
-    #[inline(never)]
-    fn pair_generic<const B: usize>(a: &mut Learner, ea: (usize, usize), b: &mut Learner, eb: (usize, usize)) {
-        Self::pair_lanes::<Scalar, B>(a, ea, b, eb)
     }
 
     /// [`Learner::step_pair`] where both steps take windows of `B` blocks (checked by the caller).
     #[inline(always)]
-    fn pair_lanes<V: F64x8, const B: usize>(
+    fn pair_lanes<S: Simd, const B: usize>(
+        s: S,
         a: &mut Learner,
         (i, j): (usize, usize),
         b: &mut Learner,
@@ -583,10 +583,10 @@ impl Learner {
         }
         let (wa, wb) = (windows(a), windows(b));
         let (ma, mb) = (Mirror::Windows(wa.col[j], wa.row[i]), Mirror::Windows(wb.col[l], wb.row[k]));
-        let (ca, ra) = a.window_lines::<V>(&ata, wa);
-        let (cb, rb) = b.window_lines::<V>(&atb, wb);
+        let (ca, ra) = a.window_lines(s, &ata, wa);
+        let (cb, rb) = b.window_lines(s, &atb, wb);
         // SAFETY: as for the windowed kernel of `step_lanes`, for each learner.
-        let [ca, ra, cb, rb] = unsafe { update_windowed_four::<V, B>([ca, ra, cb, rb]) };
+        let [ca, ra, cb, rb] = unsafe { update_windowed_four::<S, B>([ca, ra, cb, rb]) };
         let da = a.p.eta * (ca.winner_rate * ra.winner_rate - ata.wij);
         let db = b.p.eta * (cb.winner_rate * rb.winner_rate - atb.wij);
         a.finish_step(ata, (ca, ra), da, ma);
@@ -614,11 +614,6 @@ impl Learner {
         }
         // The blocks that may hold a non-zero weight, the winner's included.
         Kernel::Marked(self.col_blocks[j] | 1 << (i / 8), self.row_blocks[i] | 1 << (j / 8))
-    }
-
-    #[inline(never)]
-    fn step_generic<const K: u8>(&mut self, i: usize, j: usize, kernel: Kernel) {
-        self.step_lanes::<Scalar, K>(i, j, kernel)
     }
 
     /// Where a step at (i, j) reads and writes (see [`StepAt`]).
@@ -659,7 +654,7 @@ impl Learner {
     /// The self-decay lines of a windowed step at `at`, with their windows (see
     /// [`update_windowed`]): a line's window, its lanes' bits, and its winner (inside the window).
     #[inline(always)]
-    fn window_lines<V: F64x8>(&self, at: &StepAt, w: &LineWindows) -> ((Line<V>, WindowAt), (Line<V>, WindowAt)) {
+    fn window_lines<S: Simd>(&self, s: S, at: &StepAt, w: &LineWindows) -> ((Line<S>, WindowAt), (Line<S>, WindowAt)) {
         let on = self.watch.set as u32;
         let window = |w: &crate::support::Window, winner: usize| {
             let (start, blocks) = (w.start as usize, w.blocks as usize);
@@ -669,8 +664,8 @@ impl Learner {
         let Consts { ist, iso, ct, co, .. } = self.k;
         let levels = (self.watch.wrong, self.watch.matched);
         (
-            (Line::new(at.col_at, ist, ct, 0.0, levels), window(&w.col[at.j], at.i)),
-            (Line::new(at.row_at, iso, co, 0.0, levels), window(&w.row[at.i], at.j)),
+            (Line::new(s, at.col_at, ist, ct, 0.0, levels), window(&w.col[at.j], at.i)),
+            (Line::new(s, at.row_at, iso, co, 0.0, levels), window(&w.row[at.i], at.j)),
         )
     }
 
@@ -678,7 +673,7 @@ impl Learner {
     /// every instruction set. Whole blocks of 8 are read past the end of a row or column: faer
     /// pads every column to a multiple of 8, and the sums are padded too.
     #[inline(always)]
-    fn step_lanes<V: F64x8, const K: u8>(&mut self, i: usize, j: usize, kernel: Kernel) {
+    fn step_lanes<S: Simd, const K: u8>(&mut self, s: S, i: usize, j: usize, kernel: Kernel) {
         let p = self.p;
         let at = self.step_at(i, j);
         let (col_at, row_at, wij) = (at.col_at, at.row_at, at.wij);
@@ -701,7 +696,8 @@ impl Learner {
         let rule = if K == LINES { p.rule } else { Rule::SelfDecay };
         let (c, r, delta) = match rule {
             Rule::SelfDecay | Rule::Hebbian => {
-                let lines = move || (Line::new(col_at, ist, ct, 0.0, levels), Line::new(row_at, iso, co, 0.0, levels));
+                let lines =
+                    move || (Line::new(s, col_at, ist, ct, 0.0, levels), Line::new(s, row_at, iso, co, 0.0, levels));
                 let (c, r) = match (rule, windows) {
                     // (Only one of these arms is reachable in each copy of the step.)
                     // SAFETY: column j of W and rows hold ntp values, row i of Wt and cols nop values
@@ -709,18 +705,18 @@ impl Learner {
                     // the sums; the truth bytes were checked in `step_at`.
                     (Rule::Hebbian, _) => unsafe {
                         let (cl, rl) = lines();
-                        update_lines::<V, HEBBIAN>(cl, rl)
+                        update_lines::<S, HEBBIAN>(cl, rl)
                     },
                     (_, Some(w)) => {
-                        let ((cl, ca), (rl, ra)) = self.window_lines::<V>(&at, w);
+                        let ((cl, ca), (rl, ra)) = self.window_lines(s, &at, w);
                         // SAFETY: as for the Hebbian lines; the windows lie inside the padded lines and
                         // hold every non-zero weight of theirs (`Support`, and `uses_support`).
                         unsafe {
                             match K - WINDOWED {
-                                0 => update_windowed::<V, 1>(cl, ca, rl, ra),
-                                1 => update_windowed::<V, 2>(cl, ca, rl, ra),
-                                2 => update_windowed::<V, 3>(cl, ca, rl, ra),
-                                _ => update_windowed::<V, 4>(cl, ca, rl, ra),
+                                0 => update_windowed::<S, 1>(cl, ca, rl, ra),
+                                1 => update_windowed::<S, 2>(cl, ca, rl, ra),
+                                2 => update_windowed::<S, 3>(cl, ca, rl, ra),
+                                _ => update_windowed::<S, 4>(cl, ca, rl, ra),
                             }
                         }
                     }
@@ -728,17 +724,17 @@ impl Learner {
                         let (cl, rl) = lines();
                         // SAFETY: as for the Hebbian lines; the marked blocks hold every non-zero weight
                         // (`Learner::kernel` chose them from the block marks).
-                        unsafe { update_marked::<V>(cl, cb, rl, rb) }
+                        unsafe { update_marked::<S>(cl, cb, rl, rb) }
                     }
                     (_, None) => {
                         let (cl, rl) = lines();
                         // SAFETY: as for the Hebbian lines.
-                        unsafe { update_lines::<V, DECAY>(cl, rl) }
+                        unsafe { update_lines::<S, DECAY>(cl, rl) }
                     }
                 };
                 (c, r, p.eta * (c.winner_rate * r.winner_rate - wij))
             }
-            Rule::WinnerDelta => self.winner_delta_lines::<V>(&at),
+            Rule::WinnerDelta => self.winner_delta_lines(s, &at),
         };
         let mirror = match windows {
             Some(w) => Mirror::Windows(w.col[j], w.row[i]),
@@ -750,16 +746,18 @@ impl Learner {
     /// The losers of a winner-delta step at `at` (whole lines), and the winner's delta, which
     /// they need first.
     #[inline(always)]
-    fn winner_delta_lines<V: F64x8>(&self, at: &StepAt) -> (LineUpdate, LineUpdate, f64) {
+    fn winner_delta_lines<S: Simd>(&self, s: S, at: &StepAt) -> (LineUpdate, LineUpdate, f64) {
         let (p, wij, Consts { ist, iso, .. }) = (self.p, at.wij, self.k);
         let tdi = crate::fastexp::exp((wij - self.rows[at.i]) * ist);
         let odj = crate::fastexp::exp((wij - self.cols[at.j]) * iso);
         let delta = p.eta * (tdi * odj - wij);
         let levels = (self.watch.wrong, self.watch.matched);
-        let (cl, rl) =
-            (Line::new(at.col_at, ist, p.eta_t, delta, levels), Line::new(at.row_at, iso, p.eta_o, delta, levels));
+        let (cl, rl) = (
+            Line::new(s, at.col_at, ist, p.eta_t, delta, levels),
+            Line::new(s, at.row_at, iso, p.eta_o, delta, levels),
+        );
         // SAFETY: as for the lines of `step_lanes`.
-        let (c, r) = unsafe { update_lines::<V, DELTA>(cl, rl) };
+        let (c, r) = unsafe { update_lines::<S, DELTA>(cl, rl) };
         (c, r, delta)
     }
 

@@ -13,7 +13,7 @@ mod kernel;
 
 use crate::body::{BodyKind, Truth};
 use crate::error::{Error, Result};
-use crate::simd::Arch;
+use crate::simd::{Arch, Isa};
 use crate::support::Support;
 use faer::Mat;
 use rand::{Rng, RngExt};
@@ -371,7 +371,7 @@ pub struct Learner {
     /// The blocks of the support's windows while the steps use them, else 0 (see
     /// [`Learner::uses_support`]): the step's kernel choice in one byte.
     windowed: u8,
-    /// The instruction set of the kernels, with its proof (see [`crate::fastexp::isa`]).
+    /// The instruction set of the kernels, with its proof (see [`crate::simd::isa`]).
     arch: Arch,
     /// Bit b of `col_blocks[j]` (`row_blocks[i]`): block b of column j (row i) may hold a
     /// non-zero weight. A zero weight only becomes non-zero as a winner, so every step marks
@@ -521,18 +521,23 @@ impl Learner {
         self.wt.col_as_slice(i)
     }
 
-    /// The instruction set of the kernels: [`crate::fastexp::isa`] unless set.
-    pub fn isa(&self) -> crate::fastexp::Isa {
+    /// The instruction set of the kernels: [`crate::simd::isa`] unless set.
+    pub fn isa(&self) -> Isa {
         self.arch.isa()
     }
 
-    /// Runs the kernels on `isa` (every instruction set gives the same bits; this is for
-    /// comparing their speed and their results within one process).
-    ///
-    /// # Panics
-    /// If this processor lacks `isa`.
-    pub fn set_isa(&mut self, isa: crate::fastexp::Isa) {
-        self.arch = Arch::new(isa).unwrap_or_else(|| panic!("this processor cannot run the {} kernels", isa.name()));
+    /// Runs the kernels on `isa` until the next [`Learner::reset`] (every instruction set gives
+    /// the same bits; this is for comparing their speed and their results within one process).
+    /// An error, and the kernels unchanged, if this processor lacks `isa`.
+    pub fn set_isa(&mut self, isa: Isa) -> Result<()> {
+        self.arch = Arch::new(isa).ok_or_else(|| {
+            let runs: Vec<&str> = Isa::ALL.into_iter().filter(|i| i.available()).map(Isa::name).collect();
+            Error::config(
+                "isa",
+                format!("this processor cannot run the {} kernels; it runs {}", isa.name(), runs.join(", ")),
+            )
+        })?;
+        Ok(())
     }
 
     /// Whether a step may skip zero losers. Under self-decay with eta eta_t <= 1 and

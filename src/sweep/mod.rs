@@ -378,7 +378,9 @@ impl Merging {
 }
 
 /// Lowers the calling thread's scheduling priority, so that the merger yields the cores to the
-/// runs and takes what they leave (best effort: a refusal changes nothing else).
+/// runs and takes what they leave (best effort: a refusal changes nothing else). Linux only
+/// (the `libc` dependency is); elsewhere the thread keeps its priority.
+#[cfg(target_os = "linux")]
 fn lower_priority() {
     // SAFETY: plain system calls on the calling thread's own id; no memory is shared.
     unsafe {
@@ -386,6 +388,9 @@ fn lower_priority() {
         let _ = libc::setpriority(libc::PRIO_PROCESS, tid, 10);
     }
 }
+
+#[cfg(not(target_os = "linux"))]
+fn lower_priority() {}
 
 /// Runs the chunks `todo` and writes each as its parts; returns the trials simulated and
 /// `merging`, which has merged every chunk committed in order. `source` gives a point's event
