@@ -37,6 +37,7 @@ COMMON = {
     "ik_damping": (0.02, "", "damping of the least-squares step"),
     "ik_axis_weight": (0.1, "m/rad", "weight of the probe axis' error against the position error"),
     "ik_restarts": (6, "", "seed postures tried per target"),
+    "ik_seed_radius": (0.05, "m", "seeds whose probe is farther from the target are not tried (the target counts as unreachable)"),
     "ik_bank": (40000, "postures", "arm postures uniform over the joint limits: the prior the IK seeds come from"),
     "pen_tol": (0.002, "m", "depth by which the touching arm's surface may enter the touched surface"),
     "tip_exclusion": (0.012, "m", "the probe's own finger within this distance of the probe centre is exempt from the penetration test"),
@@ -45,7 +46,7 @@ COMMON = {
     "unseen": ("drop", "drop", "touches of skin no gaze can see are not in the table (their share is reported)"),
     "truth": ("centre", "centre", "true o-node: the o-cell that contains the t-cell's centre (gaze coordinates)"),
     "occlusion_of": ("surface", "surface", "an occlusion is the touching arm on the line of sight to the surface's focus"),
-    "vis_tol": (0.004, "m", "a touched point is visible if a gaze within the limits sees a surface point this close"),
+    "vis_tol": (0.015, "m", "a touched point can be seen if a gaze within the limits (1-degree grid) sees a point this close and the line of sight to it is free"),
     "visible_share_samples": (0.2, "fraction of --samples", "reaches to uniform skin targets to measure the visible share of touches"),
     "chunk": (100, "postures", "postures per deterministic work unit (own seed)"),
     "processes": (2, "", "worker processes"),
@@ -56,13 +57,13 @@ ROBOT_PARAMS = {
         "icub_model": ("iCubGazeboV2_5", "", "icub-models robot (the v2.5 arms, one hand mesh with fingers)"),
         "index_z": (0.0, "m", "the index finger's band on the hand mesh (hand frame z); the thumb is at low z"),
         "tip_radius": (0.007, "m", "probe sphere radius: the index fingertip's half width (about 14 mm)"),
-        "held_shoulder_pitch": (-95.0, "deg", "held arm posture"),
-        "held_shoulder_roll": (30.0, "deg", "held arm posture"),
+        "held_shoulder_pitch": (-65.0, "deg", "held arm posture"),
+        "held_shoulder_roll": (50.0, "deg", "held arm posture"),
         "held_shoulder_yaw": (25.0, "deg", "held arm posture"),
-        "held_elbow": (45.0, "deg", "held arm posture"),
+        "held_elbow": (70.0, "deg", "held arm posture"),
         "held_wrist_prosup": (50.0, "deg", "held arm posture"),
         "gaze_joints": ("neck", "neck|eyes", "o-nodes over neck yaw x pitch (eyes fixed) or eye version x tilt (neck fixed)"),
-        "eye_version": (0.0, "deg", "eye version when the neck gazes"),
+        "eye_version": (20.0, "deg", "eye version when the neck gazes (positive: left; the held forearm is to the left)"),
         "eye_tilt": (-25.0, "deg", "eye tilt when the neck gazes (negative: down)"),
         "eye_version_limit": (50.0, "deg", "iKin eye version limit"),
         "eye_tilt_min": (-35.0, "deg", "iKin eye tilt limit"),
@@ -156,6 +157,7 @@ class Scene:
         self.limits_gazes = len(ga)
         self.limits_seen = int(seen.sum())
         self.dense_foci = (o + u * ds[:, None])[seen]
+        self.dense_o = o[seen]
         if p["gaze_box"] == "limits" or not seen.any():
             self.box = (lo.copy(), hi.copy())
         else:
@@ -267,9 +269,11 @@ class Scene:
         dist = np.linalg.norm(self.bank_p - target, axis=1)
         if approach is not None and self.bank_a is not None:
             dist[self.bank_a @ approach < cos_tol] = np.inf
-        seeds = np.argsort(dist)[: p["ik_restarts"]]
+        kk = min(p["ik_restarts"], len(dist) - 1)
+        seeds = np.argpartition(dist, kk)[:kk]
+        seeds = seeds[np.argsort(dist[seeds])]
         for s_ in seeds:
-            if not np.isfinite(dist[s_]):
+            if not dist[s_] < p["ik_seed_radius"]:
                 break
             q = self.bank_q[s_].copy()
             for it in range(p["ik_iters"]):
@@ -290,6 +294,8 @@ class Scene:
                     e = np.concatenate([e, w * er])
                 if ok:
                     return q
+                if it == 10 and np.linalg.norm(e[:3]) > 0.02:
+                    break  # a seed that is not converging: the next one
                 dq = J.T @ np.linalg.solve(J @ J.T + lam2 * np.eye(len(e)), e)
                 step = np.abs(dq).max()
                 if step > 0.3:
@@ -317,6 +323,20 @@ class Scene:
             if deep[ix[:, 0], ix[:, 1], ix[:, 2]].any():
                 return False
         return True
+
+    def visible(self, x: np.ndarray) -> bool:
+        """Can a gaze within the limits see skin point x? From the eye point of the gaze whose
+        focus is nearest (within vis_tol), the line of sight to x must reach x unblocked."""
+        if not len(self.dense_foci):
+            return False
+        k = int(np.argmin(np.linalg.norm(self.dense_foci - x, axis=1)))
+        if np.linalg.norm(self.dense_foci[k] - x) > self.p["vis_tol"]:
+            return False
+        o = self.dense_o[k]
+        v = x - o
+        dist = np.linalg.norm(v)
+        ds, _ = self.view(o[None, :], (v / dist)[None, :])
+        return bool(ds[0] > 0 and abs(ds[0] - dist) < 0.002)
 
     def approach(self, n: np.ndarray, rng) -> np.ndarray:
         """A direction into the surface, uniform in the cone of approach_cone about -n."""
@@ -429,8 +449,7 @@ def visible_chunk(args):
         if s.reach(target, nrm.copy(), rng) is None:
             continue
         feas += 1
-        if len(s.dense_foci) and np.min(np.linalg.norm(s.dense_foci - target, axis=1)) < s.p["vis_tol"]:
-            vis += 1
+        vis += s.visible(target)
     return feas, vis
 
 
@@ -525,10 +544,14 @@ def main(argv=None) -> int:
                 f.write(f"{i},{j},{rust_e(pij[i, j])}\n")
             f.write(f"{i},-1,{rust_e(max(pnone[i], 0.0))}\n")
     pairs = truth_pairs(s, p)
-    with open(out / "truth.csv", "w") as f:
-        f.write("t_node,o_node\n")
-        for i, j in pairs:
-            f.write(f"{i},{j}\n")
+    # The engine refuses a true pair whose t- or o-node never co-occurs; truth.csv keeps the
+    # pairs it can use, truth_geometric.csv every pair the geometry gives (bodies/stats.py).
+    usable = [(i, j) for i, j in pairs if pij[i].sum() > 0 and pij[:, j].sum() > 0]
+    for fname, rows in [("truth.csv", usable), ("truth_geometric.csv", pairs)]:
+        with open(out / fname, "w") as f:
+            f.write("t_node,o_node\n")
+            for i, j in rows:
+                f.write(f"{i},{j}\n")
     tr, tc = grid(p["t_grid"])
     orr, oc = grid(p["o_grid"])
     occ_rate = float(pij.sum())
@@ -556,6 +579,10 @@ def main(argv=None) -> int:
         "quadrature_gazes": s.q_total,
         "quadrature_gazes_seeing_surface": s.q_seen,
         "occlusion_rate": occ_rate,
+        "truth_geometric": "truth_geometric.csv",
+        "truth_pairs_geometric": len(pairs),
+        "truth_pairs_usable": len(usable),
+        "t_nodes_touched": int((touches.sum(0) > 0).sum()),
         "visible_share_reaches": vfeas,
         "visible_share": (vvis / vfeas) if vfeas else -1.0,
         "params": {k: v for k, v in sorted(p.items())},
