@@ -27,9 +27,9 @@ COMMON = {
     "t_grid": ("5x5", "rows x cols", "t-node grid over the gaze box (view grid: the gaze posture that looks at the touched point)"),
     "o_grid": ("5x5", "rows x cols", "o-node grid over the gaze box"),
     "gaze_points": (8, "per cell and axis", "midpoint quadrature of the gaze posture per o-cell"),
-    "gaze_box": ("seen", "seen|limits", "o-nodes cover the box of gaze postures that see the surface, or the whole joint limits"),
-    "touching_arm": ("right", "right|left", "the arm that touches"),
-    "surface": ("forearm", "forearm|trunk", "the touched surface: the other forearm held in front, or the trunk"),
+    "gaze_box": ("seen", "seen or limits", "o-nodes cover the box of gaze postures that see the surface, or the whole joint limits"),
+    "touching_arm": ("right", "right or left", "the arm that touches"),
+    "surface": ("forearm", "forearm or trunk", "the touched surface: the other forearm held in front, or the trunk"),
     "approach_cone": (30.0, "deg", "approach direction: uniform in a cone of this half-angle about the surface's inward normal"),
     "approach_tol": (30.0, "deg", "largest accepted angle between the probe's axis and the approach direction"),
     "touch_tol": (0.001, "m", "largest accepted distance of the probe sphere's centre from its touching position"),
@@ -62,7 +62,7 @@ ROBOT_PARAMS = {
         "held_shoulder_yaw": (25.0, "deg", "held arm posture"),
         "held_elbow": (70.0, "deg", "held arm posture"),
         "held_wrist_prosup": (50.0, "deg", "held arm posture"),
-        "gaze_joints": ("neck", "neck|eyes", "o-nodes over neck yaw x pitch (eyes fixed) or eye version x tilt (neck fixed)"),
+        "gaze_joints": ("neck", "neck or eyes", "o-nodes over neck yaw x pitch (eyes fixed) or eye version x tilt (neck fixed)"),
         "eye_version": (20.0, "deg", "eye version when the neck gazes (positive: left; the held forearm is to the left)"),
         "eye_tilt": (-25.0, "deg", "eye tilt when the neck gazes (negative: down)"),
         "eye_version_limit": (50.0, "deg", "iKin eye version limit"),
@@ -498,6 +498,15 @@ def toml_value(v) -> str:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    if argv is None:
+        argv = sys.argv[1:]
+    if argv[:1] == ["--list-params"]:
+        for robot in ("icub", "humanoid"):
+            d = defaults(robot)
+            print(f"\n{robot}:\n\n| parameter | default | unit | what |\n| --- | --- | --- | --- |")
+            for k, (v, unit, why) in {**COMMON, **ROBOT_PARAMS[robot]}.items():
+                print(f"| `{k}` | {d[k]} | {unit} | {why} |")
+        return 0
     ap.add_argument("robot", choices=["icub", "humanoid"])
     ap.add_argument("--out", required=True, type=pathlib.Path)
     ap.add_argument("--param", action="append", default=[], metavar="KEY=VALUE")
