@@ -74,6 +74,35 @@ class Regenerate(unittest.TestCase):
                 s = a_ij.sum() + a_none.sum()
                 self.assertAlmostEqual(s, 1.0, delta=1e-9, msg=f"{case}: committed table does not sum to 1")
 
+    def test_committed_tables_meet_the_contract(self):
+        """What the engine's reader checks: p in [0, 1], a sum of at most 1, every row there,
+        every true pair's nodes co-occurring, the grids matching the node counts."""
+        import numpy as np
+
+        from stats import read_events, read_truth
+
+        folders = sorted(d for d in HERE.iterdir() if (d / "body.toml").is_file())
+        self.assertTrue(folders, "no committed table body under bodies/")
+        for d in folders:
+            with self.subTest(body=d.name):
+                body = tomllib.loads((d / "body.toml").read_text())
+                self.assertEqual(body["format"], "crossanchor-table-body/1")
+                nt, no = body["nt"], body["no"]
+                lines = (d / body["events"]).read_text().splitlines()
+                self.assertEqual(lines[0], "i,j,p")
+                self.assertEqual(len(lines) - 1, nt * (no + 1), f"{d.name}: one row per (i, j) and (i, -1)")
+                pij, pnone = read_events(d / body["events"])
+                self.assertEqual(pij.shape, (nt, no))
+                self.assertTrue(((pij >= 0) & (pij <= 1)).all() and ((pnone >= 0) & (pnone <= 1)).all())
+                self.assertLessEqual(pij.sum() + pnone.sum(), 1 + 1e-9)
+                truth = read_truth(d / body["truth"], nt, no)
+                for i, j in zip(*np.nonzero(truth)):
+                    self.assertGreater(pij[i].sum(), 0, f"{d.name}: t-node {i} is paired but never co-occurs")
+                    self.assertGreater(pij[:, j].sum(), 0, f"{d.name}: o-node {j} is paired but never co-occurs")
+                for layer, n in (("t", nt), ("o", no)):
+                    r, c = body["topology"][layer]["grid"]
+                    self.assertEqual(r * c, n, f"{d.name}: topology.{layer}")
+
     def test_rust_float_format(self):
         from generate import rust_e
 
