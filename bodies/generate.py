@@ -216,7 +216,8 @@ class Scene:
             x = mj.mj_ray(m, d, o[k], u[k], self.m_view, 1, -1, gid, nrm)
             if x >= 0 and gid[0] in self.g_surface:
                 ds[k] = x
-                ns[k] = nrm
+                # Mesh normals follow the triangles' winding: face them towards the eye.
+                ns[k] = -nrm if nrm @ u[k] > 0 else nrm
         return ds, ns
 
     def inside_map(self):
@@ -446,7 +447,8 @@ def visible_chunk(args):
         if x < 0:
             continue
         target = c + 0.3 * w - w * x
-        if s.reach(target, nrm.copy(), rng) is None:
+        n = -nrm if nrm @ w < 0 else nrm.copy()  # outward: towards where the ray came from
+        if s.reach(target, n, rng) is None:
             continue
         feas += 1
         vis += s.visible(target)
@@ -496,6 +498,39 @@ def toml_value(v) -> str:
     return '"' + str(v).replace("\\", "\\\\").replace('"', '\\"') + '"'
 
 
+def check(robot: str, wanted: int = 3) -> int:
+    """Invariants of accepted touches: the probe sphere's centre sits at the touched point plus
+    its radius along the outward normal, and the line of sight to the touched point is occluded
+    by the touching arm (a touch the eye looks at is an occlusion)."""
+    p = defaults(robot)
+    p["ik_bank"] = 10000
+    s = Scene(robot, p)
+    rng = np.random.default_rng(11)
+    gid = np.zeros(1, np.int32)
+    found = 0
+    for _ in range(4000):
+        g = rng.uniform(*s.box)[None, :]
+        o, u = s.r.gaze_rays(g)
+        ds, ns = s.view(o, u)
+        if ds[0] < 0:
+            continue
+        x = o[0] + u[0] * ds[0]
+        if s.reach(x, ns[0], rng) is None:
+            continue
+        c, _ = s.r.tip()
+        off = np.linalg.norm(c - (x + s.r.tip_radius * ns[0]))
+        hit = s.mj.mj_ray(s.m, s.d, o[0], u[0], s.m_occ, 1, -1, gid, None)
+        if off > p["touch_tol"] + 1e-9 or not (0 <= hit < ds[0]):
+            print(f"{robot}: check failed: probe centre off by {off:.4f} m, line of sight hit at {hit:.4f} (surface {ds[0]:.4f})")
+            return 1
+        found += 1
+        if found == wanted:
+            print(f"{robot}: check ok ({wanted} touches)")
+            return 0
+    print(f"{robot}: check failed: fewer than {wanted} feasible touches in 4000 targets")
+    return 1
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     if argv is None:
@@ -507,6 +542,8 @@ def main(argv=None) -> int:
             for k, (v, unit, why) in {**COMMON, **ROBOT_PARAMS[robot]}.items():
                 print(f"| `{k}` | {d[k]} | {unit} | {why} |")
         return 0
+    if argv[:1] == ["--check"] and len(argv) == 2:
+        return check(argv[1])
     ap.add_argument("robot", choices=["icub", "humanoid"])
     ap.add_argument("--out", required=True, type=pathlib.Path)
     ap.add_argument("--param", action="append", default=[], metavar="KEY=VALUE")

@@ -141,11 +141,13 @@ class ICub(Robot):
         hb = spec.body(f"{side}_hand")
         hb.add_geom(
             name="index_tip", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[r, 0, 0], pos=centre,
-            contype=0, conaffinity=0,
+            contype=0, conaffinity=1,  # contype = conaffinity = 0 would be discarded as visual by the URDF compiler
         )
         self.model = spec.compile()
         self.data = mujoco.MjData(self.model)
         m, d = self.model, self.data
+        if self.model.ngeom != m0.ngeom + 1:
+            raise RuntimeError("the index_tip probe sphere was not added to the model")
         self.packages = {
             "mujoco": mujoco.__version__,
             "icub-models": md.version("icub-models"),

@@ -103,6 +103,12 @@ class Regenerate(unittest.TestCase):
                     r, c = body["topology"][layer]["grid"]
                     self.assertEqual(r * c, n, f"{d.name}: topology.{layer}")
 
+    def test_touches_occlude_their_own_line_of_sight(self):
+        for robot in ("humanoid", "icub"):
+            with self.subTest(robot=robot):
+                r = subprocess.run([python(), str(HERE / "generate.py"), "--check", robot], capture_output=True, text=True)
+                self.assertEqual(r.returncode, 0, r.stdout + r.stderr)
+
     def test_rust_float_format(self):
         from generate import rust_e
 
