@@ -752,11 +752,13 @@ mod tests {
         let src = EventSource::Table(TableSampler::new(&body.table(), &truth));
         let p = LearnerParams { eta: 0.2, eta_t: 2.0, eta_o: 2.0, sigma_t: 0.5, sigma_o: 0.5, ..Default::default() };
         let plan = RunPlan { trials: 3000, early_stop: None, thresholds: Thresholds::default() };
-        let alone: Vec<Outcome> = (0..3).map(|seed| run(&src, &truth, p, &plan, seed, &mut [])).collect();
+        let layers = layer_grids(BodyKind::Slide1d, 10, 10);
+        let alone: Vec<Outcome> = (0..3).map(|seed| run(&src, &truth, layers, p, &plan, seed, &mut [])).collect();
         for n in 0..=3 {
             let jobs = (0..n).map(|seed| Job {
                 source: &src,
                 truth: &truth,
+                layers,
                 params: p,
                 plan: &plan,
                 seed,
