@@ -7,7 +7,6 @@
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 pub mod adapt;
-pub mod bench;
 pub mod body;
 pub mod cli;
 pub mod commands;
@@ -20,7 +19,6 @@ pub mod map;
 pub mod metrics;
 pub mod plan;
 pub mod report;
-pub mod reproduce;
 pub mod run;
 pub mod sampler;
 pub mod schema;
@@ -31,5 +29,6 @@ pub(crate) mod stats;
 pub mod store;
 pub mod support;
 pub mod sweep;
+pub mod sweeps;
 
 pub use error::{Error, Result};

@@ -67,6 +67,14 @@ pub fn check_trials(key: &str, trials: u64, limits: &Limits) -> Result<()> {
     Ok(())
 }
 
+/// What the learner `p` (and `direct` mode) asks of its body beyond the event table.
+pub fn body_needs(p: &LearnerParams, direct: bool) -> crate::body::Needs {
+    use crate::learner::{Adapt, NoOcclusion};
+    let per_trial = if direct { Some("--direct") } else { None }
+        .or((p.no_occlusion == NoOcclusion::Decay).then_some("learner.no_occlusion"));
+    crate::body::Needs { grid_layers: p.adapt == Adapt::Topographic, per_trial }
+}
+
 /// Fails unless building `body`'s event table is within `--max-quadrature` evaluations (its
 /// `resolution` quadrature points per node, per axis for arm2d, against every o-node).
 pub fn check_quadrature(key: &str, body: &BodySpec, limits: &Limits) -> Result<()> {
@@ -813,7 +821,7 @@ fn grid_point(dims: &[Dim], base: &PointConfig, run: &RunSection, idx: u64, limi
         e => e,
     };
     cfg.learner = params::check_widths(cfg.learner.validate().map_err(swept)?).map_err(width)?;
-    cfg.body.check_learner(&cfg.learner, false).map_err(swept)?;
+    cfg.body.check_needs(body_needs(&cfg.learner, false)).map_err(swept)?;
     cfg.body.build().map_err(swept)?;
     Ok(cfg)
 }

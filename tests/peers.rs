@@ -4,7 +4,7 @@
 //! is more than 4 combined standard errors from the engine's. Skipped, with the reason printed,
 //! where python3 with numpy, jax and pyarrow is missing (CI need not install them).
 
-use crossanchor::bench::peers;
+use crossanchor::commands::bench::peers;
 
 #[test]
 fn the_peers_agree_with_the_engine_statistically() {

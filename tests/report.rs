@@ -5,7 +5,7 @@
 mod common;
 use assert_cmd::cargo::cargo_bin_cmd;
 use common::read_parquet;
-use crossanchor::commands::report::fmt_rate;
+use crossanchor::report::document::fmt_rate;
 use crossanchor::schema::col;
 use polars::prelude::*;
 use std::path::Path;

@@ -6,7 +6,7 @@
 mod common;
 use assert_cmd::cargo::cargo_bin_cmd;
 use common::read_parquet;
-use crossanchor::commands::report::fmt_rate;
+use crossanchor::report::document::fmt_rate;
 use crossanchor::report::lines::{self, BINDS};
 use crossanchor::report::{maps, num};
 use crossanchor::schema::col;

@@ -15,7 +15,7 @@ fn reproduce_regenerates_the_committed_results() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("results");
     Command::cargo_bin("crossanchor").unwrap().args(["reproduce", "--quiet", "--out"]).arg(&out).assert().success();
-    for (name, _) in crossanchor::reproduce::SWEEPS {
+    for (name, _) in crossanchor::sweeps::SWEEPS {
         assert!(out.join(name).join("REPORT.md").exists(), "{name} has no REPORT.md");
         // A sweep's six tables, a map's four (runs, points, map, boundary): whatever is committed.
         let committed = root.join("results").join(name);

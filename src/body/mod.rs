@@ -13,7 +13,6 @@ pub use params::{ParamDef, ParamValues};
 pub use table::{CUE_THRESHOLD, Cues, EventTable, Truth};
 
 use crate::error::{Error, Result};
-use crate::learner::LearnerParams;
 use rand::Rng;
 use std::sync::Arc;
 
@@ -94,7 +93,7 @@ pub enum Layers {
     /// Grid shapes `(cols, rows)` of the double-touching and the self-occlusion layer.
     Grids((usize, usize), (usize, usize)),
     /// Neighbour lists (a table body's), which the adapter does not read: a spec refuses
-    /// `adapt = "topographic"` on them ([`tablebody::TableBody::check_learner`]).
+    /// `adapt = "topographic"` on them ([`tablebody::TableBody::check_needs`]).
     Neighbours,
 }
 
@@ -114,6 +113,16 @@ impl Layers {
             Layers::Neighbours => ((nt, 1), (no, 1)),
         }
     }
+}
+
+/// What a run asks of its body beyond the event table (a table body may not give it).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Needs {
+    /// Grid layers (what `adapt = "topographic"` reads).
+    pub grid_layers: bool,
+    /// The key of a trial-by-trial path (`--direct`, `learner.no_occlusion = "decay"`), which
+    /// needs a table that sums to 1.
+    pub per_trial: Option<&'static str>,
 }
 
 /// A body's unvalidated description: its kind, node counts and parameter values; a table
@@ -150,9 +159,9 @@ impl BodySpec {
     }
 
     /// Fails when the learner `p` (and `direct` mode) needs what this body cannot give (see
-    /// [`tablebody::TableBody::check_learner`]).
-    pub fn check_learner(&self, p: &LearnerParams, direct: bool) -> Result<()> {
-        self.table.as_ref().map_or(Ok(()), |t| t.check_learner(p, direct))
+    /// [`tablebody::TableBody::check_needs`]).
+    pub fn check_needs(&self, needs: Needs) -> Result<()> {
+        self.table.as_ref().map_or(Ok(()), |t| t.check_needs(needs))
     }
 
     /// Sets `nt`, `no` or a geometry parameter by name.

@@ -6,12 +6,11 @@
 //! to less than 1, the remaining share of trials touch nothing and so produce nothing: the event
 //! table path counts them as trials without an event. The per-trial paths (`no_occlusion =
 //! "decay"`, `run --direct`) draw touches only, so they refuse such a table
-//! ([`TableBody::check_learner`]).
+//! ([`TableBody::check_needs`]).
 
 use super::table::{EventTable, Truth};
-use super::{Layers, MAX_NODES};
+use super::{Layers, MAX_NODES, Needs};
 use crate::error::{Error, Result};
-use crate::learner::{Adapt, LearnerParams, NoOcclusion};
 use rand::{Rng, RngExt};
 use serde::Deserialize;
 use sha2::{Digest, Sha256};
@@ -121,10 +120,11 @@ impl TableBody {
         self.table.p.iter().chain(&self.table.p_none).sum()
     }
 
-    /// Fails when `p` needs what this table does not give: `topographic` adaptation needs grid
-    /// layers, and the per-trial paths (`no_occlusion = "decay"`, `direct`) a table that sums to 1.
-    pub fn check_learner(&self, p: &LearnerParams, direct: bool) -> Result<()> {
-        if p.adapt == Adapt::Topographic && self.layers() == Layers::Neighbours {
+    /// Fails when a run needs what this table does not give: `topographic` adaptation needs
+    /// grid layers, and the per-trial paths (`no_occlusion = "decay"`, `direct`) a table that
+    /// sums to 1.
+    pub fn check_needs(&self, needs: Needs) -> Result<()> {
+        if needs.grid_layers && self.layers() == Layers::Neighbours {
             return Err(Error::config(
                 "learner.adapt",
                 format!(
@@ -134,9 +134,7 @@ impl TableBody {
             ));
         }
         let sum = self.touch_probability();
-        let per_trial = if direct { Some("--direct") } else { None }
-            .or((p.no_occlusion == NoOcclusion::Decay).then_some("learner.no_occlusion"));
-        if let Some(key) = per_trial.filter(|_| sum < 1.0 - SUM_TOLERANCE) {
+        if let Some(key) = needs.per_trial.filter(|_| sum < 1.0 - SUM_TOLERANCE) {
             return Err(Error::config(
                 key,
                 format!(

@@ -1,10 +1,11 @@
 //! The subcommands: each turns validated arguments into work and output.
 
+pub mod bench;
 pub mod body;
 pub mod learn;
 pub mod map;
 pub mod output;
-pub mod report;
+pub mod reproduce;
 pub mod resources;
 pub mod run;
 pub mod slurm;
@@ -30,10 +31,10 @@ pub fn dispatch(cli: Cli) -> Result<()> {
         Command::Slurm(a) => slurm::slurm(&a),
         Command::Merge { dir } => sweep::merge(&dir),
         Command::Bench { quick, out, compare, peers } => {
-            crate::bench::command(quick, out.as_deref(), compare.as_deref(), peers)
+            bench::command(quick, out.as_deref(), compare.as_deref(), peers)
         }
-        Command::Reproduce { out, quiet } => crate::reproduce::reproduce(&out, !quiet).and_then(|s| emit(&s)),
+        Command::Reproduce { out, quiet } => reproduce::reproduce(&out, !quiet).and_then(|s| emit(&s)),
         Command::Map(c) => map::command(c),
-        Command::Report { dir } => report::report_command(&dir),
+        Command::Report { dir } => emit(&crate::report::document::report(&dir)?),
     }
 }

@@ -41,7 +41,7 @@ pub fn run(a: &RunArgs) -> Result<()> {
             (spec, a.learner.apply(LearnerParams::default())?, plan, a.seed.unwrap_or(1))
         }
     };
-    spec.check_learner(&params, a.direct)?;
+    spec.check_needs(crate::spec::body_needs(&params, a.direct))?;
     let body = spec.build()?;
     let truth = body.truth();
     let source = if a.direct {

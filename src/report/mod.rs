@@ -6,6 +6,7 @@
 pub mod adaptive_map;
 pub mod bindings;
 pub mod curves;
+pub mod document;
 pub mod format;
 pub mod lines;
 pub mod maps;

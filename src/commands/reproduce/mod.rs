@@ -13,28 +13,6 @@ use std::path::Path;
 
 mod future;
 
-/// The sweeps `reproduce` runs, in order, as shipped in `sweeps/`.
-pub const SWEEPS: [(&str, &str); 18] = [
-    ("paper-1d", include_str!("../../sweeps/paper-1d.toml")),
-    ("paper-1d-12x6", include_str!("../../sweeps/paper-1d-12x6.toml")),
-    ("paper-2d", include_str!("../../sweeps/paper-2d.toml")),
-    ("success-1d", include_str!("../../sweeps/success-1d.toml")),
-    ("success-2d", include_str!("../../sweeps/success-2d.toml")),
-    ("rules", include_str!("../../sweeps/rules.toml")),
-    ("rules-2d", include_str!("../../sweeps/rules-2d.toml")),
-    ("paper-sigma-1d", include_str!("../../sweeps/paper-sigma-1d.toml")),
-    ("paper-exact-1d", include_str!("../../sweeps/paper-exact-1d.toml")),
-    ("paper-exact-12x6", include_str!("../../sweeps/paper-exact-12x6.toml")),
-    ("paper-exact-2d", include_str!("../../sweeps/paper-exact-2d.toml")),
-    ("adaptive-1d", include_str!("../../sweeps/adaptive-1d.toml")),
-    ("adaptive-2d", include_str!("../../sweeps/adaptive-2d.toml")),
-    ("interference-1d", include_str!("../../sweeps/interference-1d.toml")),
-    ("interference-2d", include_str!("../../sweeps/interference-2d.toml")),
-    ("map-1d", include_str!("../../sweeps/map-1d.toml")),
-    ("map-2d", include_str!("../../sweeps/map-2d.toml")),
-    ("map-12x6", include_str!("../../sweeps/map-12x6.toml")),
-];
-
 fn pct(x: Option<f64>) -> String {
     Style::Percent.or_dash(x)
 }
@@ -174,7 +152,7 @@ fn rules_summary(dir: &Path) -> Result<String> {
 pub fn reproduce(out: &Path, progress: bool) -> Result<String> {
     std::fs::create_dir_all(out).map_err(|e| Error::file(out, e))?;
     let start = std::time::Instant::now();
-    for (name, text) in SWEEPS {
+    for (name, text) in crate::sweeps::SWEEPS {
         let path = Path::new("sweeps").join(format!("{name}.toml"));
         let sweep = crate::spec::parse(text, &path, &[], crate::spec::DEFAULT_MAX_RUNS)?;
         let dir = out.join(name);
@@ -186,7 +164,7 @@ pub fn reproduce(out: &Path, progress: bool) -> Result<String> {
             eprintln!("{name}: {} runs", sweep.runs());
             run_sweep(&sweep, &dir, Options { shard: Shard::ALL, resume: true, progress })?;
         }
-        crate::commands::report::report_command(&dir)?;
+        crate::commands::output::emit(&crate::report::document::report(&dir)?)?;
     }
     let secs = start.elapsed().as_secs_f64();
     let table = summary(out)?;

@@ -54,7 +54,7 @@ pub fn compare_with(exe: &std::path::Path, runs: u64, trials: Option<u64>, peers
     let _ = std::fs::remove_dir_all(&tmp);
     std::fs::create_dir_all(&tmp).map_err(|e| Error::file(&tmp, e))?;
     let spec = tmp.join("paper-2d.toml");
-    let text = crate::reproduce::SWEEPS.iter().find(|s| s.0 == "paper-2d").expect("shipped sweep").1;
+    let text = crate::sweeps::SWEEPS.iter().find(|s| s.0 == "paper-2d").expect("shipped sweep").1;
     std::fs::write(&spec, text).map_err(|e| Error::file(&spec, e))?;
     let out = tmp.join("cmp");
     let mut cmd = std::process::Command::new("python3");

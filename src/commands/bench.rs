@@ -447,8 +447,8 @@ fn sweep_on(name: &str, cores: usize, sets: &[&str]) -> Result<(Row, f64)> {
 /// [`sweep_on`], with its body given as a table body (`body table --folder` of the spec's
 /// body, the same runs) when `table`.
 fn sweep_as(name: &str, cores: usize, sets: &[&str], table: bool) -> Result<(Row, f64)> {
-    let smoke = [("smoke", include_str!("../sweeps/smoke.toml"))];
-    let text = crate::reproduce::SWEEPS.iter().chain(&smoke).find(|s| s.0 == name).expect("shipped sweep").1;
+    let smoke = [("smoke", include_str!("../../sweeps/smoke.toml"))];
+    let text = crate::sweeps::SWEEPS.iter().chain(&smoke).find(|s| s.0 == name).expect("shipped sweep").1;
     let tmp = std::env::temp_dir().join(format!("crossanchor-bench-{}-{name}-{cores}", std::process::id()));
     let _ = std::fs::remove_dir_all(&tmp);
     std::fs::create_dir_all(&tmp).map_err(|e| Error::file(&tmp, e))?;

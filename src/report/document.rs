@@ -1,6 +1,6 @@
-//! `crossanchor report DIR`: PNG figures in `DIR/figures/` and `DIR/REPORT.md`, which embeds
-//! them and gives the key numbers of the sweep's tables (for a sweep of success against one
-//! swept value, the largest value at which 90% of the runs still bind).
+//! What `crossanchor report DIR` writes: PNG figures in `DIR/figures/` and `DIR/REPORT.md`,
+//! which embeds them and gives the key numbers of the sweep's tables (for a sweep of success
+//! against one swept value, the largest value at which 90% of the runs still bind).
 
 use crate::error::Result;
 use crate::report::curves::{axis_short, best_worst, summary_curves};
@@ -219,7 +219,9 @@ pub fn build_report(s: &Sweep, drawing: &Drawing) -> Result<String> {
     Ok(r)
 }
 
-pub fn report_command(dir: &Path) -> Result<()> {
+/// Draws the figures of the sweep or map folder `dir` and writes its REPORT.md; returns what
+/// `crossanchor report` prints.
+pub fn report(dir: &Path) -> Result<String> {
     if crate::map::manifest::MapManifest::read(dir)?.is_some() {
         return map_report(dir);
     }
@@ -228,19 +230,18 @@ pub fn report_command(dir: &Path) -> Result<()> {
     let md = build_report(&s, &drawing)?;
     let out = dir.join("REPORT.md");
     crate::fsutil::write_atomic(&out, |w| w.write_all(md.as_bytes()))?;
-    println!(
-        "wrote {} and {} figures in {}",
+    Ok(format!(
+        "wrote {} and {} figures in {}\n",
         out.display(),
         drawing.figures.len(),
         dir.join(report::FIGURES_DIR).display()
-    );
-    Ok(())
+    ))
 }
 
 /// `report DIR` of a map folder: REPORT.md with the runs and run-trials the map spent against
 /// the full grid at the same resolution and `max_replicates`, and its points by class; printed
 /// too, and the map figure (`figures/adaptive_map.png`).
-fn map_report(dir: &Path) -> Result<()> {
+fn map_report(dir: &Path) -> Result<String> {
     let spent = crate::map::spent(dir)?;
     let mut md = format!("# Map report: {}\n\n", spent.name);
     let pct = |a: f64, b: f64| if b > 0.0 { format!("{:.1}%", 100.0 * a / b) } else { "-".into() };
@@ -291,5 +292,5 @@ fn map_report(dir: &Path) -> Result<()> {
     }
     let out = dir.join("REPORT.md");
     crate::fsutil::write_atomic(&out, |w| w.write_all(md.as_bytes()))?;
-    crate::commands::output::emit(&md)
+    Ok(md)
 }

@@ -1,0 +1,24 @@
+//! The sweep specs shipped in `sweeps/`, embedded in the binary: what `reproduce` runs and
+//! the bench and its peers measure.
+
+/// The sweeps `reproduce` runs, in order, as shipped in `sweeps/`.
+pub const SWEEPS: [(&str, &str); 18] = [
+    ("paper-1d", include_str!("../sweeps/paper-1d.toml")),
+    ("paper-1d-12x6", include_str!("../sweeps/paper-1d-12x6.toml")),
+    ("paper-2d", include_str!("../sweeps/paper-2d.toml")),
+    ("success-1d", include_str!("../sweeps/success-1d.toml")),
+    ("success-2d", include_str!("../sweeps/success-2d.toml")),
+    ("rules", include_str!("../sweeps/rules.toml")),
+    ("rules-2d", include_str!("../sweeps/rules-2d.toml")),
+    ("paper-sigma-1d", include_str!("../sweeps/paper-sigma-1d.toml")),
+    ("paper-exact-1d", include_str!("../sweeps/paper-exact-1d.toml")),
+    ("paper-exact-12x6", include_str!("../sweeps/paper-exact-12x6.toml")),
+    ("paper-exact-2d", include_str!("../sweeps/paper-exact-2d.toml")),
+    ("adaptive-1d", include_str!("../sweeps/adaptive-1d.toml")),
+    ("adaptive-2d", include_str!("../sweeps/adaptive-2d.toml")),
+    ("interference-1d", include_str!("../sweeps/interference-1d.toml")),
+    ("interference-2d", include_str!("../sweeps/interference-2d.toml")),
+    ("map-1d", include_str!("../sweeps/map-1d.toml")),
+    ("map-2d", include_str!("../sweeps/map-2d.toml")),
+    ("map-12x6", include_str!("../sweeps/map-12x6.toml")),
+];
