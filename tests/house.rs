@@ -96,6 +96,10 @@ struct FileVisitor<'a> {
     defines: &'a mut BTreeSet<String>,
     reexports: &'a mut BTreeMap<String, Vec<String>>,
     uses: &'a mut Vec<Vec<String>>,
+    /// Names that `use` binds in this file, and the absolute paths they stand for.
+    bound: BTreeMap<String, Vec<String>>,
+    /// Modules this file declares (`mod x;`), which its paths may name bare (`x::f`).
+    children: BTreeSet<String>,
 }
 
 impl<'ast> Visit<'ast> for FileVisitor<'_> {
@@ -143,11 +147,16 @@ impl<'ast> Visit<'ast> for FileVisitor<'_> {
         flatten(&u.tree, &mut Vec::new(), &mut leaves);
         let public = !matches!(u.vis, syn::Visibility::Inherited);
         for (path, bound) in leaves {
-            let Some(abs) = absolute(&self.here, &path) else { continue };
-            if public && self.depth == 0 {
-                if let Some(b) = bound {
-                    self.reexports.insert(b, abs.clone());
+            let child = |p: &[String]| {
+                let first = p.first().filter(|f| self.children.contains(*f))?;
+                Some(self.here.iter().chain([first]).chain(&p[1..]).cloned().collect())
+            };
+            let Some(abs) = absolute(&self.here, &path).or_else(|| child(&path)) else { continue };
+            if let Some(b) = bound {
+                if public && self.depth == 0 {
+                    self.reexports.insert(b.clone(), abs.clone());
                 }
+                self.bound.insert(b, abs.clone());
             }
             self.uses.push(abs);
         }
@@ -156,7 +165,17 @@ impl<'ast> Visit<'ast> for FileVisitor<'_> {
     fn visit_path(&mut self, p: &'ast syn::Path) {
         let segs: Vec<String> = p.segments.iter().map(|s| s.ident.to_string()).collect();
         if segs.len() > 1 {
-            if let Some(abs) = absolute(&self.here, &segs) {
+            let abs = absolute(&self.here, &segs).or_else(|| {
+                // A path through a name that `use` bound (`report::lines::f` after `use
+                // crate::report`) or through a child module (`peers::f`).
+                let base = self.bound.get(&segs[0]).cloned().or_else(|| {
+                    self.children
+                        .contains(&segs[0])
+                        .then(|| self.here.iter().cloned().chain([segs[0].clone()]).collect())
+                })?;
+                Some(base.into_iter().chain(segs[1..].iter().cloned()).collect())
+            });
+            if let Some(abs) = abs {
                 self.uses.push(abs);
             }
         }
@@ -183,6 +202,14 @@ fn read_crate() -> Crate {
             let text = std::fs::read_to_string(&path).unwrap();
             let file = syn::parse_file(&text).unwrap_or_else(|e| panic!("{}: {e}", rel.display()));
             let here = mod_path(&rel);
+            let children = file
+                .items
+                .iter()
+                .filter_map(|i| match i {
+                    syn::Item::Mod(m) if m.content.is_none() => Some(m.ident.to_string()),
+                    _ => None,
+                })
+                .collect();
             let (mut defines, mut reexports, mut uses) = Default::default();
             FileVisitor {
                 here: here.clone(),
@@ -190,6 +217,8 @@ fn read_crate() -> Crate {
                 defines: &mut defines,
                 reexports: &mut reexports,
                 uses: &mut uses,
+                bound: BTreeMap::new(),
+                children,
             }
             .visit_file(&file);
             krate.defines.insert(here.clone(), defines);

@@ -10,14 +10,12 @@ pub mod table;
 pub mod tablebody;
 
 pub use params::{ParamDef, ParamValues};
-pub use table::{CUE_THRESHOLD, Cues, EventTable, Truth};
+pub use table::{CUE_THRESHOLD, Cues, EventTable, MAX_NODES, Truth};
+pub use tablebody::Needs;
 
 use crate::error::{Error, Result};
 use rand::Rng;
 use std::sync::Arc;
-
-/// Largest node count per layer that the dense learner accepts.
-pub const MAX_NODES: usize = 4096;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum BodyKind {
@@ -115,16 +113,6 @@ impl Layers {
     }
 }
 
-/// What a run asks of its body beyond the event table (a table body may not give it).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Needs {
-    /// Grid layers (what `adapt = "topographic"` reads).
-    pub grid_layers: bool,
-    /// The key of a trial-by-trial path (`--direct`, `learner.no_occlusion = "decay"`), which
-    /// needs a table that sums to 1.
-    pub per_trial: Option<&'static str>,
-}
-
 /// A body's unvalidated description: its kind, node counts and parameter values; a table
 /// body's files, read and validated.
 #[derive(Debug, Clone, PartialEq)]
@@ -153,7 +141,7 @@ impl BodySpec {
     /// The topology the topographic adapter reads.
     pub fn layers(&self) -> Layers {
         match &self.table {
-            Some(t) => t.layers(),
+            Some(t) => t.grids().map_or(Layers::Neighbours, |(g_t, g_o)| Layers::Grids(g_t, g_o)),
             None => self.kind.into(),
         }
     }

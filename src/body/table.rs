@@ -4,6 +4,9 @@
 
 use std::sync::Arc;
 
+/// Largest node count per layer that the dense learner accepts.
+pub const MAX_NODES: usize = 4096;
+
 /// Per-trial event probabilities. `p[i * no + j]` is the probability that a trial touches
 /// t-node `i` and detects an occlusion at o-node `j`; `p_none[i]` that it touches `i` and
 /// detects no occlusion. All entries sum to 1.

@@ -8,8 +8,8 @@
 //! "decay"`, `run --direct`) draw touches only, so they refuse such a table
 //! ([`TableBody::check_needs`]).
 
+use super::table::MAX_NODES;
 use super::table::{EventTable, Truth};
-use super::{Layers, MAX_NODES, Needs};
 use crate::error::{Error, Result};
 use rand::{Rng, RngExt};
 use serde::Deserialize;
@@ -107,12 +107,10 @@ impl TableBody {
         (self.table.nt, self.table.no)
     }
 
-    /// Each layer's grid for the topographic adapter; [`Layers::Neighbours`] unless both are grids.
-    pub fn layers(&self) -> Layers {
-        match (self.layouts.0.grid(), self.layouts.1.grid()) {
-            (Some(t), Some(o)) => Layers::Grids(t, o),
-            _ => Layers::Neighbours,
-        }
+    /// Both layers' grids `(cols, rows)` for the topographic adapter, unless a layer is a
+    /// neighbour list.
+    pub fn grids(&self) -> Option<((usize, usize), (usize, usize))> {
+        Some((self.layouts.0.grid()?, self.layouts.1.grid()?))
     }
 
     /// The share of trials with a touch: the sum of the table.
@@ -124,7 +122,7 @@ impl TableBody {
     /// grid layers, and the per-trial paths (`no_occlusion = "decay"`, `direct`) a table that
     /// sums to 1.
     pub fn check_needs(&self, needs: Needs) -> Result<()> {
-        if needs.grid_layers && self.layers() == Layers::Neighbours {
+        if needs.grid_layers && self.grids().is_none() {
             return Err(Error::config(
                 "learner.adapt",
                 format!(
@@ -154,6 +152,16 @@ impl TableBody {
         let k = self.cdf.partition_point(|&c| c <= u).min(self.outcomes.len() - 1);
         self.outcomes[k]
     }
+}
+
+/// What a run asks of its body beyond the event table (a table body may not give it).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Needs {
+    /// Grid layers (what `adapt = "topographic"` reads).
+    pub grid_layers: bool,
+    /// The key of a trial-by-trial path (`--direct`, `learner.no_occlusion = "decay"`), which
+    /// needs a table that sums to 1.
+    pub per_trial: Option<&'static str>,
 }
 
 /// The hex digits of `bytes`.
@@ -489,7 +497,7 @@ pub fn changed(manifest: &Path, recorded: &toml::Table, now: &toml::Table) -> Op
     let dir = manifest.parent().unwrap_or(Path::new(""));
     let names: std::collections::BTreeSet<&String> = recorded.keys().chain(now.keys()).collect();
     let short = |v: Option<&toml::Value>| match v.and_then(toml::Value::as_str) {
-        Some(s) => crate::store::seal::short_hash(s, 12).to_string(),
+        Some(s) => s.get(..12).unwrap_or(s).to_string(),
         None => "none".to_string(),
     };
     let name = names.into_iter().find(|n| recorded.get(*n) != now.get(*n))?;

@@ -21,6 +21,9 @@ use std::sync::Arc;
 use std::time::Instant;
 
 pub mod peers;
+pub mod record;
+
+pub use record::read_field;
 
 /// One measured workload.
 #[derive(Debug, Clone)]
@@ -702,17 +705,6 @@ pub fn json(rows: &[Row], machine: &str, command: &str) -> String {
         );
     }
     s + "  ]\n}\n"
-}
-
-/// The value of `"name": ...` in a one-line JSON object (a string without escapes, or a
-/// number), as the bench's and compare.py's files write them.
-pub fn read_field(line: &str, name: &str) -> Option<String> {
-    let at = line.find(&format!("\"{name}\": "))? + name.len() + 4;
-    let rest = &line[at..];
-    Some(match rest.strip_prefix('"') {
-        Some(q) => q[..q.find('"')?].to_string(),
-        None => rest[..rest.find([',', '}']).unwrap_or(rest.len())].trim().to_string(),
-    })
 }
 
 /// `(key, vs_scalar, roofline)` of each row of a file [`json`] wrote (one row a line).

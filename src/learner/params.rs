@@ -1,10 +1,153 @@
 //! One definition per learner parameter: its `[learner]` key, spec path (also its grid axis,
 //! error key and Parquet column), CLI flag and help, figure label, bounds and default. The spec,
 //! the command line, the tables, the figures and [`LearnerParams::validate`] all read [`PARAMS`];
-//! [`LearnerOptions`] is what a source sets of them, laid over a base by one function.
+//! [`LearnerOptions`] is what a source sets of them, laid over a base by one function. The
+//! parameters' types ([`LearnerParams`] and its enums) are defined here too.
 
-use super::{Adapt, Init, LearnerParams, NoOcclusion, Rule};
 use crate::error::{Error, Result};
+
+/// Which reading of eq. 5 updates the losers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Rule {
+    /// Losers decay by their own Hebbian term: w <- w (1 - eta eta_t (1 - td)).
+    SelfDecay,
+    /// The literal reading: w <- w - eta_t (1 - td) delta, with the winner's delta. Can diverge.
+    WinnerDelta,
+    /// Anchoring rates fixed at 1 (sigma -> infinity): plain Hebbian learning, the baseline.
+    Hebbian,
+}
+
+impl Rule {
+    pub const ALL: [Rule; 3] = [Rule::SelfDecay, Rule::WinnerDelta, Rule::Hebbian];
+    pub fn name(self) -> &'static str {
+        match self {
+            Rule::SelfDecay => "self-decay",
+            Rule::WinnerDelta => "winner-delta",
+            Rule::Hebbian => "hebbian",
+        }
+    }
+}
+
+/// What a trial with a touch but no detected occlusion does.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum NoOcclusion {
+    /// No update.
+    Skip,
+    /// Every weight of the touch's row moves by -eta w.
+    Decay,
+}
+
+impl NoOcclusion {
+    pub fn name(self) -> &'static str {
+        match self {
+            NoOcclusion::Skip => "skip",
+            NoOcclusion::Decay => "decay",
+        }
+    }
+}
+
+/// The initial weights.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Init {
+    Zero,
+    /// Independent uniform weights in [0, scale), from the run's own init stream.
+    Uniform(f64),
+}
+
+impl Init {
+    pub fn label(self) -> String {
+        match self {
+            Init::Zero => "zero".into(),
+            Init::Uniform(s) => format!("uniform:{s}"),
+        }
+    }
+}
+
+macro_rules! parse_enum {
+    ($ty:ty, $key:expr, $($name:literal => $v:expr),+) => {
+        impl std::str::FromStr for $ty {
+            type Err = Error;
+            fn from_str(s: &str) -> Result<Self> {
+                match s {
+                    $($name => Ok($v),)+
+                    _ => Err(Error::config($key, format!(
+                        "unknown value {s:?}; expected one of: {}", [$($name),+].join(", ")))),
+                }
+            }
+        }
+    };
+}
+parse_enum!(Rule, RULE.path, "self-decay" => Rule::SelfDecay, "winner-delta" => Rule::WinnerDelta, "hebbian" => Rule::Hebbian);
+parse_enum!(NoOcclusion, NO_OCCLUSION.path, "skip" => NoOcclusion::Skip, "decay" => NoOcclusion::Decay);
+parse_enum!(Adapt, ADAPT.path, "none" => Adapt::None, "anneal" => Adapt::Anneal, "topographic" => Adapt::Topographic);
+
+/// How the anchoring widths move during a run (see [`crate::adapt`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Adapt {
+    /// Fixed widths: the rule as it is.
+    None,
+    /// A blind schedule: sigma shrinks geometrically over a fixed part of the run.
+    Anneal,
+    /// Widths steered by the weights' ambiguity and topographic continuity.
+    Topographic,
+}
+
+impl Adapt {
+    pub fn name(self) -> &'static str {
+        match self {
+            Adapt::None => "none",
+            Adapt::Anneal => "anneal",
+            Adapt::Topographic => "topographic",
+        }
+    }
+}
+
+impl std::str::FromStr for Init {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        let bad = || {
+            Error::config(INIT.path, format!("expected \"zero\" or \"uniform:SCALE\" with 0 < SCALE <= 1, got {s:?}"))
+        };
+        if s == "zero" {
+            return Ok(Init::Zero);
+        }
+        let scale: f64 = s.strip_prefix("uniform:").ok_or_else(bad)?.parse().map_err(|_| bad())?;
+        if !(scale > 0.0 && scale <= 1.0) {
+            return Err(bad());
+        }
+        Ok(Init::Uniform(scale))
+    }
+}
+
+/// Validated learner parameters (each one's key, bounds and default: [`params`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LearnerParams {
+    pub rule: Rule,
+    pub eta: f64,
+    pub eta_t: f64,
+    pub eta_o: f64,
+    pub sigma_t: f64,
+    pub sigma_o: f64,
+    pub no_occlusion: NoOcclusion,
+    pub init: Init,
+    /// How sigma_t and sigma_o move during a run (`none`: they stay as set).
+    pub adapt: Adapt,
+}
+
+impl Default for LearnerParams {
+    /// [`DEFAULT`]: the paper's §5.1 values.
+    fn default() -> Self {
+        DEFAULT
+    }
+}
+
+impl LearnerParams {
+    /// Checks every value's range ([`PARAMS`]'s bounds); the error names the key.
+    pub fn validate(self) -> Result<Self> {
+        validate(&self)?;
+        Ok(self)
+    }
+}
 
 /// One value as a spec, a grid axis or a flag gives it.
 #[derive(Debug, Clone, PartialEq)]

@@ -3,7 +3,7 @@
 //! 100 and 2,000 runs of paper-2d, through benches/peers/compare.py; skipped, in one line, when
 //! python3 with numpy, jax and pyarrow is missing.
 
-use super::read_field as field;
+use super::record::read_field as field;
 use crate::error::{Error, Result};
 use std::fmt::Write as _;
 use std::path::PathBuf;
