@@ -13,9 +13,10 @@ pub struct RunPlan {
     pub thresholds: Thresholds,
 }
 
-/// The run's sweepable keys, by spec path (also their grid axes and Parquet columns).
-pub const TRIALS: &str = "run.trials";
-pub const EARLY_STOP: &str = "run.early_stop";
+/// The run's sweepable keys, by spec path (also their grid axes and Parquet columns; the
+/// table schema owns the names).
+pub const TRIALS: &str = crate::schema::col::RUN_TRIALS;
+pub const EARLY_STOP: &str = crate::schema::col::RUN_EARLY_STOP;
 
 /// The trials of `crossanchor run` without a spec.
 pub const DEFAULT_TRIALS: u64 = 4000;

@@ -141,8 +141,8 @@ pub mod col {
     pub const LEARNER_NO_OCCLUSION: &str = P::NO_OCCLUSION.path;
     pub const LEARNER_INIT: &str = P::INIT.path;
     pub const LEARNER_ADAPT: &str = P::ADAPT.path;
-    pub const RUN_TRIALS: &str = crate::plan::TRIALS;
-    pub const RUN_EARLY_STOP: &str = crate::plan::EARLY_STOP;
+    pub const RUN_TRIALS: &str = "run.trials";
+    pub const RUN_EARLY_STOP: &str = "run.early_stop";
 
     /// A summary column of `points`: `settle_trial_p50`, `final_errors_mean`, ...
     pub fn summary(metric: &str, stat: &str) -> String {

@@ -356,3 +356,73 @@ fn checker_finds_a_cycle() {
     edges.entry(m("c")).or_default().insert(m("a"));
     assert_eq!(cycles(&edges), vec![vec!["a".to_string(), "b".into(), "c".into()]]);
 }
+
+/// Whether `file` (a module path such as `sweep::merge`) is in the group `prefix` (`sweep`
+/// holds `sweep` and `sweep::*`).
+fn within(file: &str, prefix: &str) -> bool {
+    file == prefix || file.starts_with(&format!("{prefix}::"))
+}
+
+fn above<'a>(groups: &[&[&'a str]]) -> Vec<&'a str> {
+    groups.concat()
+}
+
+/// The layers point down: `commands`/`cli` on top, then the engine (`sweep`, `map`, `slurm`,
+/// `report`), `spec`, the run (`run`, `plan`, `adapt`, `metrics`, `sampler`), the learner
+/// (`learner`, `support`) and its kernels (`simd`, `fastexp`); `body`, `schema`, `store` and
+/// the leaves below. Each rule: files of the first groups import none of the second.
+#[test]
+fn layers_point_down() {
+    const TOP: &[&str] = &["commands", "cli"];
+    const ENGINE: &[&str] = &["sweep", "map", "slurm", "report"];
+    const RUN: &[&str] = &["run", "plan", "adapt", "metrics", "sampler"];
+    const LEARNER: &[&str] = &["learner", "support"];
+    const BELOW: &[&str] = &["body", "schema", "store", "error", "fsutil", "stats", "eventlog", "sweeps"];
+    let rules: Vec<(&str, Vec<&str>, Vec<&str>)> = vec![
+        (
+            "only commands reach commands and cli",
+            above(&[ENGINE, &["spec"], RUN, LEARNER, BELOW, &["simd", "fastexp"]]),
+            TOP.to_vec(),
+        ),
+        (
+            "the engine's callers, not the engine, reach the report",
+            above(&[&["sweep", "map", "slurm", "spec"], RUN, LEARNER, BELOW]),
+            vec!["report"],
+        ),
+        ("spec is below the engine", vec!["spec"], ENGINE.to_vec()),
+        ("the run is below spec and the engine", RUN.to_vec(), above(&[ENGINE, &["spec"]])),
+        (
+            "the learner is below the run and knows no body kind",
+            LEARNER.to_vec(),
+            above(&[ENGINE, &["spec"], RUN, &["body", "store"]]),
+        ),
+        (
+            "the kernels import nothing of the crate but errors",
+            vec!["simd", "fastexp"],
+            above(&[ENGINE, &["spec"], RUN, LEARNER, BELOW]).into_iter().filter(|g| *g != "error").collect(),
+        ),
+        (
+            "body, schema and store are below the learner and the engine",
+            vec!["body", "schema", "store"],
+            above(&[ENGINE, &["spec"], RUN, &["learner", "support"]]),
+        ),
+    ];
+    let edges = read_crate().edges();
+    let mut wrong = Vec::new();
+    for (from, to) in &edges {
+        let (from, to): (String, Vec<String>) = (name(from), to.iter().map(name).collect());
+        for (why, lower, upper) in &rules {
+            if !lower.iter().any(|g| within(&from, g)) {
+                continue;
+            }
+            for t in &to {
+                // The learner's parameter registry and the body's event table are leaves.
+                let leaf = t == "learner::params" || t == "body::table";
+                if !leaf && upper.iter().any(|g| within(t, g)) {
+                    wrong.push(format!("{from} -> {t} ({why})"));
+                }
+            }
+        }
+    }
+    assert!(wrong.is_empty(), "imports against the layers:\n{}", wrong.join("\n"));
+}

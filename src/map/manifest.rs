@@ -39,7 +39,7 @@ pub struct MapManifest {
     pub done: bool,
     pub spec: String,
     /// The `[map]` values, defaults filled in.
-    pub map: crate::map::spec::Settings,
+    pub map: crate::spec::map::Settings,
     pub rounds: Vec<RoundEntry>,
 }
 

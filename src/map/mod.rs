@@ -28,7 +28,6 @@ pub(crate) mod compare;
 pub mod manifest;
 pub(crate) mod plan;
 pub(crate) mod rounds;
-pub mod spec;
 pub(crate) mod tables;
 
 use crate::error::{Error, Result};

@@ -4,9 +4,9 @@
 
 use super::manifest::{MERGED, MapManifest};
 use super::plan::{self, Count, Planned, Rule, State};
-use super::spec;
 use crate::error::{Error, Result};
 use crate::spec::Sweep;
+use crate::spec::map as spec;
 use crate::store::manifest::Manifest;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};

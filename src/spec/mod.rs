@@ -2,6 +2,8 @@
 //! the validated, typed sweep the engine runs. Every grid point is validated before any work
 //! starts.
 
+pub mod map;
+
 use crate::body::{BodyKind, BodySpec};
 use crate::error::{Error, Result};
 use crate::learner::LearnerParams;
@@ -120,7 +122,7 @@ struct RawSpec {
     #[serde(default)]
     grid: RawGrid,
     /// An adaptive success map instead of the full grid (see [`crate::map`]).
-    map: Option<crate::map::spec::RawMap>,
+    map: Option<crate::spec::map::RawMap>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -247,7 +249,7 @@ pub struct Sweep {
     /// SHA-256 of `canonical`, hex.
     pub hash: String,
     /// The `[map]` section of an adaptive map, whose `points` are then some of its finest grid's.
-    pub map: Option<crate::map::spec::MapSpec>,
+    pub map: Option<crate::spec::map::MapSpec>,
 }
 
 impl Sweep {
@@ -552,7 +554,7 @@ fn validate(
                     "a [map] spec sets map.min_replicates and map.max_replicates instead: remove replicates",
                 ));
             }
-            let m = crate::map::spec::check(m, &map_axes(&raw.grid))?;
+            let m = crate::spec::map::check(m, &map_axes(&raw.grid))?;
             (m.replicates(), Some(m))
         }
     };
@@ -606,8 +608,8 @@ fn validate(
 }
 
 /// What a `[map]` section needs of each grid axis: its path and, for a range, its steps.
-fn map_axes(grid: &RawGrid) -> crate::map::spec::GridShape {
-    crate::map::spec::GridShape {
+fn map_axes(grid: &RawGrid) -> crate::spec::map::GridShape {
+    crate::spec::map::GridShape {
         axes: grid
             .axes
             .iter()
@@ -619,7 +621,7 @@ fn map_axes(grid: &RawGrid) -> crate::map::spec::GridShape {
 
 /// The finest grid of a map: each range axis of `[grid]` with `resolution` steps, the same
 /// ends and scale (the coarse values are among them: `resolution - 1` is a multiple of
-/// `steps - 1`, checked by [`crate::map::spec::check`]).
+/// `steps - 1`, checked by [`crate::spec::map::check`]).
 fn finest_dims(grid: &RawGrid, resolution: u64, max_runs: u64) -> Result<Vec<Dim>> {
     let mut dims = Vec::new();
     for (path, a) in &grid.axes {

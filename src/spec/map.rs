@@ -69,6 +69,73 @@ impl std::ops::Deref for MapSpec {
     }
 }
 
+/// The finest grid: `res` points per axis, whose coarse grid has `steps[d]` points on axis `d`.
+/// Points are indexed first axis slowest, as a sweep's grid.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Grid {
+    pub res: u64,
+    pub steps: Vec<u64>,
+}
+
+impl Grid {
+    pub fn dims(&self) -> usize {
+        self.steps.len()
+    }
+
+    /// Points of the finest grid.
+    pub fn len(&self) -> u64 {
+        self.res.pow(self.dims() as u32)
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// The finest index of coordinates `c`.
+    pub fn index(&self, c: &[u64]) -> u64 {
+        c.iter().fold(0, |acc, &x| acc * self.res + x)
+    }
+
+    /// The coordinates of finest index `f`.
+    pub fn coords(&self, mut f: u64) -> Vec<u64> {
+        let mut c = vec![0; self.dims()];
+        for d in (0..self.dims()).rev() {
+            c[d] = f % self.res;
+            f /= self.res;
+        }
+        c
+    }
+
+    /// The finest-grid spacing of the coarse grid on axis `d`.
+    pub(crate) fn stride(&self, d: usize) -> u64 {
+        (self.res - 1) / (self.steps[d] - 1)
+    }
+
+    /// The coarse grid's points (round 0), as finest indices in increasing order.
+    pub fn coarse_points(&self) -> Vec<u64> {
+        let boxes: Vec<Vec<u64>> =
+            (0..self.dims()).map(|d| (0..self.steps[d]).map(|k| k * self.stride(d)).collect()).collect();
+        let mut v: Vec<u64> = product(&boxes).iter().map(|c| self.index(c)).collect();
+        v.sort_unstable();
+        v
+    }
+}
+
+/// Every combination of one value per axis, first axis slowest.
+pub fn product(axes: &[Vec<u64>]) -> Vec<Vec<u64>> {
+    axes.iter().fold(vec![Vec::new()], |acc, vals| {
+        acc.iter()
+            .flat_map(|p| {
+                vals.iter().map(move |&v| {
+                    let mut q = p.clone();
+                    q.push(v);
+                    q
+                })
+            })
+            .collect()
+    })
+}
+
 impl MapSpec {
     /// The replicates each point of the sweep runs: a round adds `min_replicates`.
     pub fn replicates(&self) -> u64 {
@@ -76,8 +143,8 @@ impl MapSpec {
     }
 
     /// The finest grid's shape.
-    pub fn grid(&self) -> super::plan::Grid {
-        super::plan::Grid { res: self.resolution, steps: self.steps.clone() }
+    pub fn grid(&self) -> Grid {
+        Grid { res: self.resolution, steps: self.steps.clone() }
     }
 
     /// The finest indices of the sweep's points: its round's, or the coarse grid's (round 0).
