@@ -237,12 +237,13 @@ impl Crate {
         let k = (0..=path.len()).rev().find(|&k| self.files.contains_key(&path[..k]))?;
         let module = path[..k].to_vec();
         let Some(name) = path.get(k) else { return Some(module) };
-        if hops < 16 && !self.defines[&module].contains(name) {
-            if let Some(target) = self.reexports[&module].get(name) {
-                let mut full = target.clone();
-                full.extend(path[k + 1..].iter().cloned());
-                return self.resolve(&full, hops + 1);
-            }
+        if hops < 16
+            && !self.defines[&module].contains(name)
+            && let Some(target) = self.reexports[&module].get(name)
+        {
+            let mut full = target.clone();
+            full.extend(path[k + 1..].iter().cloned());
+            return self.resolve(&full, hops + 1);
         }
         Some(module)
     }
@@ -253,10 +254,11 @@ impl Crate {
         for (from, paths) in &self.uses {
             let set = edges.entry(from.clone()).or_default();
             for p in paths {
-                if let Some(to) = self.resolve(p, 0) {
-                    if &to != from && !to.is_empty() {
-                        set.insert(to);
-                    }
+                if let Some(to) = self.resolve(p, 0)
+                    && &to != from
+                    && !to.is_empty()
+                {
+                    set.insert(to);
                 }
             }
         }
