@@ -2,7 +2,7 @@
 //! the bench and its peers measure.
 
 /// The sweeps `reproduce` runs, in order, as shipped in `sweeps/`.
-pub const SWEEPS: [(&str, &str); 18] = [
+pub const SWEEPS: [(&str, &str); 24] = [
     ("paper-1d", include_str!("../sweeps/paper-1d.toml")),
     ("paper-1d-12x6", include_str!("../sweeps/paper-1d-12x6.toml")),
     ("paper-2d", include_str!("../sweeps/paper-2d.toml")),
@@ -21,4 +21,10 @@ pub const SWEEPS: [(&str, &str); 18] = [
     ("map-1d", include_str!("../sweeps/map-1d.toml")),
     ("map-2d", include_str!("../sweeps/map-2d.toml")),
     ("map-12x6", include_str!("../sweeps/map-12x6.toml")),
+    ("paper-icub", include_str!("../sweeps/paper-icub.toml")),
+    ("success-icub", include_str!("../sweeps/success-icub.toml")),
+    ("paper-exact-icub", include_str!("../sweeps/paper-exact-icub.toml")),
+    ("paper-humanoid", include_str!("../sweeps/paper-humanoid.toml")),
+    ("success-humanoid", include_str!("../sweeps/success-humanoid.toml")),
+    ("paper-exact-humanoid", include_str!("../sweeps/paper-exact-humanoid.toml")),
 ];

@@ -17,30 +17,34 @@ use col::{LEARNER_ADAPT as ADAPT, LEARNER_ETA as ETA, LEARNER_SIGMA as SIGMA, RU
 /// "adapt at T trials: rate (lo to hi)" for every point of a `paper-exact-*` sweep.
 pub fn exact_line(dir: &Path) -> Result<String> {
     let p = Table::read(dir, schema::POINTS)?;
-    let adapt = p.strs(ADAPT)?;
-    let trials = if p.has(TRIALS) { p.u64s(TRIALS)? } else { vec![None; p.height()] };
     let (r, lo, hi) = (p.f64s(col::SUCCESS_RATE)?, p.f64s(col::SUCCESS_LO)?, p.f64s(col::SUCCESS_HI)?);
     let ids = p.u64s(col::POINT)?;
     let t90 = trials_to_bind(dir)?;
     let parts: Vec<String> = (0..p.height())
         .map(|k| {
-            let at =
-                trials[k].map_or(String::new(), |t| format!(" at {} trials", Style::Fixed(0).or_dash(Some(t as f64))));
             let by = match ids[k].and_then(|id| t90.get(&id)) {
                 Some(Some(t)) => format!(", 90% by trial {}", Style::Fixed(0).or_dash(Some(*t as f64))),
                 Some(None) => ", 90% not reached".to_string(),
                 None => String::new(),
             };
-            format!(
-                "{}{at}: {} ({} to {}){by}",
-                adapt[k],
+            Ok(format!(
+                "{}: {} ({} to {}){by}",
+                point_label(&p, k)?,
                 Style::Percent.or_dash(r[k]),
                 Style::Percent.or_dash(lo[k]),
                 Style::Percent.or_dash(hi[k])
-            )
+            ))
         })
-        .collect();
+        .collect::<Result<_>>()?;
     Ok(parts.join("; "))
+}
+
+/// "adapt at T trials" for row `k` of a `paper-exact-*` sweep's `points.parquet`.
+pub fn point_label(p: &Table, k: usize) -> Result<String> {
+    let adapt = p.strs(ADAPT)?;
+    let trials = if p.has(TRIALS) { p.u64s(TRIALS)? } else { vec![None; p.height()] };
+    let at = trials[k].map_or(String::new(), |t| format!(" at {} trials", Style::Fixed(0).or_dash(Some(t as f64))));
+    Ok(format!("{}{at}", adapt[k]))
 }
 
 /// Per point, the first curve trial at which at least 90% of its runs have no mismatched

@@ -12,6 +12,7 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 mod future;
+mod readout;
 
 fn pct(x: Option<f64>) -> String {
     Style::Percent.or_dash(x)
@@ -188,56 +189,94 @@ fn run_map(sweep: &crate::spec::Sweep, dir: &Path, progress: bool) -> Result<()>
     Ok(())
 }
 
-/// The markdown table of SUMMARY.md: each claim of the paper and what the sweeps in `out` show.
+/// The markdown table of SUMMARY.md: each claim of the paper and what the sweeps in `out` show,
+/// by Fig. 10's criterion (`converged`: no mismatched connection) and by the robot's readout
+/// (`mapping_accuracy = 1`: the strongest connection of every t-node is a true one).
 fn summary(out: &Path) -> Result<String> {
     let mut s = String::new();
     let d = |n: &str| out.join(n);
+    let mut row = |claim: &str, fig10: String, read: String| {
+        let _ = writeln!(s, "| {claim} | {fig10} | {read} |");
+    };
     let p1 = Table::read(&d("paper-1d"), schema::POINTS)?;
     let p2 = Table::read(&d("paper-1d-12x6"), schema::POINTS)?;
-    let p3 = Table::read(&d("paper-2d"), schema::POINTS)?;
-    let (t3, m3, sd3) = final_error(&d("paper-2d"))?;
-    let _ = writeln!(s, "| paper claim | what we measured |\n|---|---|");
-    let _ = writeln!(s, "| Fig. 7a: one-to-one binding of slide1d 10x10 at 4,000 trials | {} |", point_line(&p1, 0)?);
-    let _ = writeln!(s, "| Fig. 7b: one-to-many binding, 12x6 | {} |", point_line(&p2, 0)?);
-    let _ = writeln!(
-        s,
-        "| Fig. 9, 10: arm2d 25x25, 100-run average error near 0 at 100,000 trials | mean error {} (sd {}) of 625 connections at trial {}; {} |",
-        fixed(2, m3),
-        fixed(2, sd3),
-        fixed(0, t3),
-        point_line(&p3, 0)?
+    row(
+        "paper claim",
+        "what we measured: Fig. 10's criterion (no mismatched connection)".into(),
+        "the readout right (every t-node's strongest connection true)".into(),
     );
-    let _ = writeln!(
-        s,
-        "| §5.1: binding propagates from the cue nodes at the ends | slide1d 10x10, {}; arm2d 25x25, {} |",
-        propagation(&d("paper-1d"), None)?,
-        propagation(&d("paper-2d"), Some(5))?
+    row("---", "---".into(), "---".into());
+    row(
+        "Fig. 7a: one-to-one binding of slide1d 10x10 at 4,000 trials",
+        point_line(&p1, 0)?,
+        readout::point_line(&d("paper-1d"), 0)?,
     );
-    let _ = writeln!(
-        s,
-        "| (not in the paper) success region over sigma x eta, slide1d | {} |",
-        success_summary(&d("success-1d"), (1.0, 0.1))?
+    row("Fig. 7b: one-to-many binding, 12x6", point_line(&p2, 0)?, readout::point_line(&d("paper-1d-12x6"), 0)?);
+    for (name, what) in [
+        ("paper-2d", "Fig. 9, 10: arm2d 25x25, 100-run average error near 0 at 100,000 trials"),
+        ("paper-icub", "(not in the paper) Fig. 9, 10's setting on the iCub (bodies/icub-forearm), 100,000 trials"),
+        (
+            "paper-humanoid",
+            "(not in the paper) Fig. 9, 10's setting on the MuJoCo humanoid (bodies/humanoid-forearm), 100,000 trials",
+        ),
+    ] {
+        let (t, m, sd) = final_error(&d(name))?;
+        let pts = Table::read(&d(name), schema::POINTS)?;
+        row(
+            what,
+            format!(
+                "mean error {} (sd {}) of 625 connections at trial {}; {}",
+                fixed(2, m),
+                fixed(2, sd),
+                fixed(0, t),
+                point_line(&pts, 0)?
+            ),
+            readout::point_line(&d(name), 0)?,
+        );
+    }
+    row(
+        "§5.1: binding propagates from the cue nodes at the ends",
+        format!(
+            "slide1d 10x10, {}; arm2d 25x25, {}",
+            propagation(&d("paper-1d"), None)?,
+            propagation(&d("paper-2d"), Some(5))?
+        ),
+        "(the binding order; see the rows above)".into(),
     );
-    let _ = writeln!(
-        s,
-        "| (not in the paper) success region over sigma x eta, arm2d | {} |",
-        success_summary(&d("success-2d"), (3.0, 0.1))?
-    );
-    let _ = writeln!(s, "| (not in the paper) rules on slide1d | {} |", rules_summary(&d("rules"))?);
-    let _ = writeln!(s, "| (not in the paper) rules on arm2d | {} |", rules_summary(&d("rules-2d"))?);
+    for (name, what, paper) in [
+        ("success-1d", "slide1d", (1.0, 0.1)),
+        ("success-2d", "arm2d", (3.0, 0.1)),
+        ("success-icub", "the iCub", (3.0, 0.1)),
+        ("success-humanoid", "the MuJoCo humanoid", (3.0, 0.1)),
+    ] {
+        row(
+            &format!("(not in the paper) success region over sigma x eta, {what}"),
+            success_summary(&d(name), paper)?,
+            readout::grid_line(&d(name))?,
+        );
+    }
+    let rule = |p: &Table, k: usize| -> Result<String> { Ok(p.strs("learner.rule")?[k].clone()) };
+    row("(not in the paper) rules on slide1d", rules_summary(&d("rules"))?, readout::per_row(&d("rules"), rule)?);
+    row("(not in the paper) rules on arm2d", rules_summary(&d("rules-2d"))?, readout::per_row(&d("rules-2d"), rule)?);
     for (name, what) in [
         ("paper-sigma-1d", "slide1d 10x10 from the paper's sigma = 1.0 (eta = 0.2, eta_t = eta_o = 2)"),
         ("paper-exact-1d", "slide1d 10x10 at the paper's exact parameters"),
         ("paper-exact-12x6", "slide1d 12x6 at the paper's exact parameters"),
         ("paper-exact-2d", "arm2d 25x25 at the paper's exact parameters"),
+        ("paper-exact-icub", "the iCub at arm2d's exact parameters (sigma = 3 at the start)"),
+        ("paper-exact-humanoid", "the MuJoCo humanoid at arm2d's exact parameters (sigma = 3 at the start)"),
     ] {
-        let _ = writeln!(s, "| §6 future work: adaptive anchoring, {what} | {} |", future::exact_line(&d(name))?);
+        row(
+            &format!("§6 future work: adaptive anchoring, {what}"),
+            future::exact_line(&d(name))?,
+            readout::per_row(&d(name), future::point_label)?,
+        );
     }
     for (name, what) in [("adaptive-1d", "slide1d"), ("adaptive-2d", "arm2d")] {
-        let _ = writeln!(
-            s,
-            "| §6 future work: band of starting sigma (0.1 to 10) where half the runs bind, {what} | {} |",
-            future::band_line(&d(name))?
+        row(
+            &format!("§6 future work: band of starting sigma (0.1 to 10) where half the runs bind, {what}"),
+            future::band_line(&d(name))?,
+            readout::band_line(&d(name))?,
         );
     }
     for (name, what) in [
@@ -245,13 +284,17 @@ fn summary(out: &Path) -> Result<String> {
         ("map-2d", "arm2d sigma x eta"),
         ("map-12x6", "slide1d 12x6 sigma_t x sigma_o x eta"),
     ] {
-        let _ = writeln!(s, "| (not in the paper) adaptive success map, {what} | {} |", map_line(&d(name))?);
+        row(
+            &format!("(not in the paper) adaptive success map, {what}"),
+            map_line(&d(name))?,
+            readout::map_line(&d(name))?,
+        );
     }
     for (name, what) in [("interference-1d", "slide1d"), ("interference-2d", "arm2d")] {
-        let _ = writeln!(
-            s,
-            "| §6 future work: largest interference rate with >= 90% binding, {what} | {} |",
-            future::interference_line(&d(name))?
+        row(
+            &format!("§6 future work: largest interference rate with >= 90% binding, {what}"),
+            future::interference_line(&d(name))?,
+            readout::interference_line(&d(name))?,
         );
     }
     Ok(s)
