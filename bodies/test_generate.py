@@ -5,7 +5,7 @@ tolerance, the truth and the topology identical. Exit status non-zero on a misma
 
     python3 bodies/test_generate.py
 
-Needs the packages of bodies/requirements.txt. Without them it fails when CI=true and otherwise
+Needs the packages of bodies/requirements.txt. Without them it fails when CI is set (true, 1) and otherwise
 skips (exit 0) with the reason printed. Uses the interpreter it runs under; set BODIES_PYTHON to
 run the generator under another one (e.g. /work/venv-bodies/bin/python).
 """
@@ -28,6 +28,11 @@ CASES = ["test-humanoid-3x3", "test-icub-3x3"]
 
 def python() -> str:
     return os.environ.get("BODIES_PYTHON", sys.executable)
+
+
+def in_ci() -> bool:
+    """CI sets CI (GitHub and GitLab to "true", .ci/run to "1"); "", "0" and "false" are not CI."""
+    return os.environ.get("CI", "").strip().lower() not in ("", "0", "false", "no")
 
 
 def have_packages() -> str | None:
@@ -120,7 +125,7 @@ class Regenerate(unittest.TestCase):
 if __name__ == "__main__":
     why = have_packages()
     if why is not None:
-        if os.environ.get("CI") == "true":
+        if in_ci():
             print(f"bodies/test_generate.py: FAILED: the generator's packages are missing ({why}); "
                   "install them with pip install -r bodies/requirements.txt", file=sys.stderr)
             sys.exit(1)
