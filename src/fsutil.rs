@@ -5,6 +5,42 @@ use crate::error::{Error, Result};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
+/// `target` as a path relative to the folder `base` (which need not exist yet): both made
+/// absolute, with symlinks resolved where they exist, then `..` up to their common ancestor.
+/// `target` as absolute when it cannot be resolved.
+pub fn relative_to(target: &Path, base: &Path) -> PathBuf {
+    let (Some(t), Some(b)) = (resolved(target), resolved(base)) else { return target.to_path_buf() };
+    let common = t.components().zip(b.components()).take_while(|(x, y)| x == y).count();
+    let mut rel: PathBuf = b.components().skip(common).map(|_| std::path::Component::ParentDir).collect();
+    rel.extend(t.components().skip(common));
+    rel
+}
+
+/// `path` absolute and without `.` or `..`: its longest existing ancestor canonicalised (symlinks
+/// resolved), the rest appended.
+fn resolved(path: &Path) -> Option<PathBuf> {
+    let abs = std::path::absolute(path).ok()?;
+    let mut missing = Vec::new();
+    let mut head = abs.as_path();
+    loop {
+        if let Ok(c) = head.canonicalize() {
+            let mut out = c;
+            for part in missing.iter().rev() {
+                match part {
+                    std::path::Component::ParentDir => {
+                        out.pop();
+                    }
+                    std::path::Component::Normal(n) => out.push(n),
+                    _ => {}
+                }
+            }
+            return Some(out);
+        }
+        missing.push(head.components().next_back()?);
+        head = head.parent()?;
+    }
+}
+
 /// Fails when `path` exists and `force` is not set.
 pub fn refuse_overwrite(path: &Path, force: bool) -> Result<()> {
     if path.exists() && !force {

@@ -242,15 +242,32 @@ pub struct Sweep {
     pub run: RunSection,
     pub dims: Vec<Dim>,
     pub points: Vec<PointConfig>,
-    /// The effective spec (overrides applied), canonical TOML.
+    /// The effective spec (overrides applied), canonical TOML; a table body's `path` absolute
+    /// (a folder records it relative to itself, see [`Sweep::recorded`]).
     pub canonical: String,
-    /// SHA-256 of `canonical`, hex.
+    /// SHA-256 of `canonical`, hex, but for a table body's `path`: its files' SHA-256s identify
+    /// it, so the hash does not depend on where the checkout lives.
     pub hash: String,
     /// The `[map]` section of an adaptive map, whose `points` are then some of its finest grid's.
     pub map: Option<crate::map::spec::MapSpec>,
 }
 
 impl Sweep {
+    /// The effective spec as a file in folder `dir` records it (a sweep's manifest, a Slurm
+    /// job's spec): [`Sweep::canonical`] with a table body's `path` relative to `dir`, so that
+    /// parsing it as a file in `dir` finds the body wherever `dir` and the body move together.
+    pub fn recorded(&self, dir: &Path) -> String {
+        if self.body != BodyKind::Table {
+            return self.canonical.clone();
+        }
+        let mut table: toml::Table = toml::from_str(&self.canonical).expect("the canonical spec is TOML");
+        let body = table.get_mut("body").and_then(toml::Value::as_table_mut).expect("a table body's [body]");
+        let path = body.get("path").and_then(toml::Value::as_str).expect("a table body's path");
+        let rel = crate::fsutil::relative_to(Path::new(path), dir);
+        body.insert("path".into(), toml::Value::String(rel.to_string_lossy().into_owned()));
+        toml::to_string(&table).expect("the canonical spec serialises")
+    }
+
     /// The seed of `replicate` of point `point` (of `points`): `run_seed(seed, point,
     /// replicate)`, or for a map's points, of its finest index and first replicate.
     pub fn seed_of(&self, point: u64, replicate: u64) -> u64 {
@@ -370,8 +387,23 @@ pub fn parse_with(src: &str, file: &Path, sets: &[String], limits: &Limits) -> R
             _ => Error::file(file, format!("after --set overrides: {}", one_line(&e.to_string()))),
         }
     })?;
-    let hash: String = Sha256::digest(canonical.as_bytes()).iter().map(|b| format!("{b:02x}")).collect();
+    let hash = spec_hash(&table, &canonical, table_body.is_some())?;
     validate(raw, canonical, hash, limits, table_body).map_err(|e| at(src, file, e))
+}
+
+/// SHA-256 (hex) of the effective spec `canonical` (the text of `table`); for a table body, of
+/// it without `body.path` (its `body.sha256` pins the files, wherever they are).
+fn spec_hash(table: &toml::Table, canonical: &str, table_body: bool) -> Result<String> {
+    let text = if table_body {
+        let mut t = table.clone();
+        if let Some(b) = t.get_mut("body").and_then(toml::Value::as_table_mut) {
+            b.remove("path");
+        }
+        toml::to_string(&t).map_err(|e| Error::config("body", format!("cannot serialise spec: {e}")))?
+    } else {
+        canonical.to_string()
+    };
+    Ok(Sha256::digest(text.as_bytes()).iter().map(|b| format!("{b:02x}")).collect())
 }
 
 /// A table body's `[body]` (`kind = "table"`): reads and validates its files, with `path`

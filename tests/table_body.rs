@@ -1,7 +1,8 @@
 //! Table bodies (`[body] kind = "table"`, issue 23): a built-in body written as a table body
 //! folder runs bit for bit as the body itself (run and sweep, one-to-one and one-to-many, slide1d
 //! and arm2d); bad folders are refused with one line naming the file; `body import` makes a body
-//! of a log; `--resume` refuses a changed file.
+//! of a log; `--resume` refuses a changed file; a sweep folder moved with its body is the same
+//! sweep there.
 
 use polars::prelude::*;
 use std::path::{Path, PathBuf};
@@ -382,6 +383,42 @@ fn resume_report_and_map_refuse_a_changed_file_naming_it() {
     // Restored, it is the same sweep again.
     std::fs::write(b.join("events.csv"), EVENTS).unwrap();
     ok(sweep(&["--resume"]));
+}
+
+#[test]
+fn a_sweep_folder_moved_with_its_body_is_the_same_sweep_there() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (a, moved) = (tmp.path().join("a"), tmp.path().join("moved"));
+    folder(&a.join("bodies").join("b"), "", EVENTS, TRUTH);
+    std::fs::create_dir_all(a.join("sweeps")).unwrap();
+    std::fs::write(a.join("sweeps").join("s.toml"), table_spec("../bodies/b", "", "")).unwrap();
+    let sweep = |root: &Path, extra: &[&str]| {
+        let (spec, out) = (root.join("sweeps").join("s.toml"), root.join("results").join("out"));
+        let mut args = vec!["sweep", spec.to_str().unwrap(), "--out", out.to_str().unwrap()];
+        args.extend(extra);
+        crossanchor(&args)
+    };
+    ok(sweep(&a, &["--quiet"]));
+    let out = |root: &Path| root.join("results").join("out");
+    let manifest = std::fs::read_to_string(out(&a).join("manifest.toml")).unwrap();
+    // The recorded spec names the body relative to the sweep folder, and nothing of `a`.
+    assert!(manifest.contains("path = \"../../bodies/b/body.toml\""), "{manifest}");
+    assert!(!manifest.contains(a.to_str().unwrap()), "the manifest names the checkout:\n{manifest}");
+    let runs = std::fs::read(out(&a).join("runs.parquet")).unwrap();
+    std::fs::rename(&a, &moved).unwrap();
+    // There, the spec is the same sweep: complete, resumable, mergeable and reported.
+    let again = sweep(&moved, &[]);
+    assert!(String::from_utf8_lossy(&again.stderr).contains("already complete"), "{again:?}");
+    ok(sweep(&moved, &["--resume", "--quiet"]));
+    ok(crossanchor(&["merge", out(&moved).to_str().unwrap()]));
+    ok(crossanchor(&["report", out(&moved).to_str().unwrap()]));
+    assert!(out(&moved).join("REPORT.md").exists());
+    assert_eq!(std::fs::read(out(&moved).join("runs.parquet")).unwrap(), runs, "the runs table changed");
+    assert_eq!(std::fs::read_to_string(out(&moved).join("manifest.toml")).unwrap(), manifest);
+    // A changed file is still named, at its new place.
+    std::fs::write(moved.join("bodies").join("b").join("events.csv"), EVENTS.replace("0,1,0.05", "0,1,0.04")).unwrap();
+    let err = refused(sweep(&moved, &["--resume", "--quiet"]), &["events.csv", "changed since the sweep recorded it"]);
+    assert!(err.contains(moved.to_str().unwrap()), "{err}");
 }
 
 #[test]

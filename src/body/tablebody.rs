@@ -504,14 +504,14 @@ pub fn changed(manifest: &Path, recorded: &toml::Table, now: &toml::Table) -> Op
 }
 
 /// Why a sweep of the effective spec `new` cannot continue the one recorded as `old` (both
-/// canonical TOML): a file of its table body changed. `None` when they are no table body's, or
-/// its files are unchanged.
-pub fn changed_between(old: &str, new: &str) -> Option<Error> {
+/// canonical TOML as folder `dir` records them, a relative `path` relative to `dir`): a file of
+/// its table body changed. `None` when they are no table body's, or its files are unchanged.
+pub fn changed_between(old: &str, new: &str, dir: &Path) -> Option<Error> {
     let body = |s: &str| toml::from_str::<toml::Table>(s).ok()?.get("body")?.as_table().cloned();
     let (old, new) = (body(old)?, body(new)?);
     let path = old.get("path")?.as_str()?;
     if new.get("path")?.as_str()? != path {
         return None;
     }
-    changed(Path::new(path), old.get("sha256")?.as_table()?, new.get("sha256")?.as_table()?)
+    changed(&dir.join(path), old.get("sha256")?.as_table()?, new.get("sha256")?.as_table()?)
 }

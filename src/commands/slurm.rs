@@ -62,9 +62,11 @@ pub fn slurm(a: &SlurmArgs) -> Result<()> {
     let sweep = crate::spec::load(&a.spec, &a.set, a.max_runs)?;
     let dir = absolute(&a.out, "--out")?;
     let job = job(a, &sweep, &dir)?;
-    let want = manifest_for(&sweep);
+    let want = manifest_for(&sweep, &dir);
     // The jobs run the copy of the effective spec; it must be this same sweep.
-    let copy = crate::spec::parse(&sweep.canonical, &job.spec_path(), &[], a.max_runs)?;
+    let spec_dir = job.spec_path().parent().map(Path::to_path_buf).unwrap_or_default();
+    let recorded = sweep.recorded(&spec_dir);
+    let copy = crate::spec::parse(&recorded, &job.spec_path(), &[], a.max_runs)?;
     if copy.hash != sweep.hash {
         return Err(Error::file(
             job.spec_path(),
@@ -72,7 +74,7 @@ pub fn slurm(a: &SlurmArgs) -> Result<()> {
         ));
     }
     if sweep.map.is_some() {
-        return slurm_map(&sweep, &job);
+        return slurm_map(&sweep, &job, &recorded);
     }
     // The folder must be new, empty, or hold this same sweep (as `crossanchor sweep --out`).
     let has_manifest = crate::sweep::holds_sweep(&dir, &want)?;
@@ -84,7 +86,7 @@ pub fn slurm(a: &SlurmArgs) -> Result<()> {
     }
     // Record the split now, so that `merge` names missing shards even if no task ever started.
     crate::store::layout::record_split(&dir, job.shards)?;
-    write_file(&job.spec_path(), &sweep.canonical, 0o644)?;
+    write_file(&job.spec_path(), &recorded, 0o644)?;
     write_file(&job.sweep_script_path(), &job.sweep_script(), 0o755)?;
     write_file(&job.merge_script_path(), &job.merge_script(), 0o755)?;
     write_file(&job.submit_script_path(), &job.submit_script(), 0o755)?;
@@ -126,11 +128,11 @@ fn report(sweep: &Sweep, job: &Job, chunks: u64) {
 }
 
 /// `slurm` of a map spec: starts (or checks) the map folder and writes the chain's scripts.
-fn slurm_map(sweep: &Sweep, job: &Job) -> Result<()> {
+fn slurm_map(sweep: &Sweep, job: &Job, recorded: &str) -> Result<()> {
     // The folder must be new, empty, or hold this same map (as `crossanchor sweep --out`).
     let mm = crate::map::init(&job.dir, sweep, true)?;
     mkdir(&job.dir.join(LOGS_DIR))?;
-    write_file(&job.spec_path(), &sweep.canonical, 0o644)?;
+    write_file(&job.spec_path(), recorded, 0o644)?;
     write_file(&job.round_script_path(), &job.round_script(), 0o755)?;
     write_file(&job.plan_script_path(), &job.plan_script(), 0o755)?;
     write_file(&job.submit_script_path(), &job.chain_submit_script(), 0o755)?;

@@ -44,8 +44,8 @@ pub struct MapManifest {
 }
 
 impl MapManifest {
-    /// The manifest of a new map folder for `sweep` (a spec with `[map]`).
-    pub fn new(sweep: &Sweep) -> MapManifest {
+    /// The manifest of a new map folder `dir` for `sweep` (a spec with `[map]`).
+    pub fn new(sweep: &Sweep, dir: &Path) -> MapManifest {
         let m = sweep.map.as_ref().expect("a map spec");
         MapManifest {
             kind: KIND.into(),
@@ -56,7 +56,7 @@ impl MapManifest {
             git_commit: crate::store::manifest::git_commit().into(),
             axes: sweep.axis_paths(),
             done: false,
-            spec: sweep.canonical.clone(),
+            spec: sweep.recorded(dir),
             map: m.settings.clone(),
             rounds: Vec::new(),
         }

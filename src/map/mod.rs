@@ -50,16 +50,18 @@ pub fn init(dir: &Path, sweep: &Sweep, resume: bool) -> Result<MapManifest> {
             Ok(m)
         }
         // (A table body's changed file is named.)
-        Some(m) => Err(crate::body::tablebody::changed_between(&m.spec, &sweep.canonical).unwrap_or_else(|| {
-            Error::file(
-                dir,
-                format!(
-                    "holds another map ({:?}, spec hash {}); choose another --out folder",
-                    m.name,
-                    crate::store::seal::short_hash(&m.spec_hash, 12)
-                ),
-            )
-        })),
+        Some(m) => {
+            Err(crate::body::tablebody::changed_between(&m.spec, &sweep.recorded(dir), dir).unwrap_or_else(|| {
+                Error::file(
+                    dir,
+                    format!(
+                        "holds another map ({:?}, spec hash {}); choose another --out folder",
+                        m.name,
+                        crate::store::seal::short_hash(&m.spec_hash, 12)
+                    ),
+                )
+            }))
+        }
         None => {
             if dir.exists() {
                 let rd = std::fs::read_dir(dir).map_err(|e| Error::file(dir, e))?;
@@ -74,7 +76,7 @@ pub fn init(dir: &Path, sweep: &Sweep, resume: bool) -> Result<MapManifest> {
                 }
             }
             std::fs::create_dir_all(dir).map_err(|e| Error::file(dir, format!("cannot create: {e}")))?;
-            let m = MapManifest::new(sweep);
+            let m = MapManifest::new(sweep, dir);
             m.write(dir)?;
             Ok(m)
         }
@@ -123,7 +125,7 @@ pub fn plan(dir: &Path) -> Result<Step> {
         let rd = round_dir(dir, last.number);
         let rs = load_round(&rd)?;
         if !crate::sweep::is_complete(&rd, &rs) {
-            let want = crate::sweep::manifest_for(&rs);
+            let want = crate::sweep::manifest_for(&rs, &rd);
             let done = crate::sweep::finished(&rd, &want.plan);
             if done < want.plan.chunks {
                 return Ok(Step::Round {
@@ -155,7 +157,7 @@ pub fn plan(dir: &Path) -> Result<Step> {
     let rs = round_sweep(&sweep, number, &next.points)?;
     let rd = round_dir(dir, number);
     std::fs::create_dir_all(&rd).map_err(|e| Error::file(&rd, format!("cannot create: {e}")))?;
-    crate::sweep::manifest_for(&rs).write(&rd)?;
+    crate::sweep::manifest_for(&rs, &rd).write(&rd)?;
     let (points, runs) = (rs.points.len() as u64, rs.runs());
     mm.rounds.push(RoundEntry { number, points, runs, status: PLANNED.into() });
     mm.write(dir)?;

@@ -29,10 +29,10 @@ pub struct Expect {
 }
 
 impl Expect {
-    /// The expectations of the sweep `m` records (its spec, parsed again).
-    pub fn of(m: &Manifest) -> Result<Expect> {
-        let file = std::path::Path::new(crate::store::layout::MANIFEST);
-        let sweep = crate::spec::parse_with(&m.spec, file, &[], &crate::spec::Limits::NONE)?;
+    /// The expectations of the sweep `m` of folder `dir` records (its spec, parsed again).
+    pub fn of(m: &Manifest, dir: &std::path::Path) -> Result<Expect> {
+        let file = dir.join(crate::store::layout::MANIFEST);
+        let sweep = crate::spec::parse_with(&m.spec, &file, &[], &crate::spec::Limits::NONE)?;
         let mut snapshots = sweep.run.snapshots.clone();
         snapshots.sort_unstable();
         snapshots.dedup();

@@ -228,7 +228,7 @@ impl Merger {
     fn of(dir: &Path, m: Manifest) -> Result<Self> {
         Ok(Self {
             dir: dir.to_path_buf(),
-            x: Expect::of(&m)?,
+            x: Expect::of(&m, dir)?,
             next: 0,
             side_by_side: true,
             runs: RunsMerge::new(dir, &m)?,

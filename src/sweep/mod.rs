@@ -48,8 +48,8 @@ pub struct Summary {
     pub already_complete: bool,
 }
 
-/// The manifest a sweep folder gets.
-pub fn manifest_for(sweep: &Sweep) -> Manifest {
+/// The manifest sweep folder `dir` gets (its spec as `dir` records it, see [`Sweep::recorded`]).
+pub fn manifest_for(sweep: &Sweep, dir: &Path) -> Manifest {
     Manifest {
         name: sweep.name.clone(),
         description: sweep.description.clone(),
@@ -66,14 +66,14 @@ pub fn manifest_for(sweep: &Sweep) -> Manifest {
             sweep.points.iter().map(|p| p.plan.trials).max().unwrap_or(1),
             sweep.run.chunk_runs,
         ),
-        spec: sweep.canonical.clone(),
+        spec: sweep.recorded(dir),
     }
 }
 
 /// Whether `dir` holds the merged tables of exactly this sweep, intact (see
 /// [`final_tables_state`]).
 pub fn is_complete(dir: &Path, sweep: &Sweep) -> bool {
-    let want = manifest_for(sweep);
+    let want = manifest_for(sweep, dir);
     match Manifest::read(dir) {
         Ok(Some(m)) if m.same_sweep(&want) => final_tables_state(dir, &m).is_ok(),
         _ => false,
@@ -105,7 +105,7 @@ pub fn holds_sweep(dir: &Path, want: &Manifest) -> Result<bool> {
     match Manifest::read(dir)? {
         Some(m) if m.same_sweep(want) => Ok(true),
         Some(m) => {
-            if let Some(e) = crate::body::tablebody::changed_between(&m.spec, &want.spec) {
+            if let Some(e) = crate::body::tablebody::changed_between(&m.spec, &want.spec, dir) {
                 return Err(e);
             }
             let why = if m.spec_hash != want.spec_hash {
@@ -247,7 +247,7 @@ pub fn run_sweep(sweep: &Sweep, dir: &Path, opts: Options) -> Result<Summary> {
 /// processes, and moves damaged or stray chunk folders aside to compute them again.
 pub fn run_sweep_until(sweep: &Sweep, dir: &Path, opts: Options, stop: &stop::StopFlag) -> Result<Summary> {
     parquet::warm_up_in_background();
-    let want = manifest_for(sweep);
+    let want = manifest_for(sweep, dir);
     if is_complete(dir, sweep) && !opts.resume {
         return Ok(Summary {
             chunks_run: 0,
@@ -566,7 +566,7 @@ chunk_runs = 1
         let opts = Options { shard: Shard { index: 0, count: 1 }, resume: false, progress: false };
         let s = run_sweep(&sweep, d.path(), opts).unwrap();
         assert_eq!(s.merged.unwrap().runs, 6);
-        let chunks = manifest_for(&sweep).plan.chunks;
+        let chunks = manifest_for(&sweep, Path::new(".")).plan.chunks;
         assert!(chunks >= 3, "the test needs several chunks, not {chunks}");
         let swept = tables(d.path());
 
