@@ -70,3 +70,25 @@ pub fn write_atomic(path: &Path, fill: impl FnOnce(&mut dyn Write) -> std::io::R
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn relative_to_climbs_to_the_common_folder_through_dot_dots_and_symlinks() {
+        let tmp = tempfile::tempdir().unwrap();
+        let root = tmp.path();
+        std::fs::create_dir_all(root.join("bodies/b")).unwrap();
+        std::fs::create_dir_all(root.join("sweeps")).unwrap();
+        let body = root.join("sweeps/../bodies/b/body.toml");
+        // The folder need not exist yet.
+        assert_eq!(relative_to(&body, &root.join("results/out")), Path::new("../../bodies/b/body.toml"));
+        assert_eq!(relative_to(&body, &root.join("bodies")), Path::new("b/body.toml"));
+        std::os::unix::fs::symlink(root.join("bodies"), root.join("link")).unwrap();
+        assert_eq!(
+            relative_to(&root.join("link/b/body.toml"), &root.join("results")),
+            Path::new("../bodies/b/body.toml")
+        );
+    }
+}
