@@ -141,8 +141,13 @@ pub fn band_line(dir: &Path) -> Result<String> {
 
 /// Per interference kind, the largest rate at which at least 90% of the runs bind, per `adapt`.
 pub fn interference_line(dir: &Path) -> Result<String> {
-    let s = Sweep::load(dir)?;
-    let Fit::Lines { panels, .. } = lines::panels(&s)? else {
+    interference_line_by(&Sweep::load(dir)?, |series| series.largest_at_least(BINDS).map(|q| q.x))
+}
+
+/// Per interference kind and `adapt` value, the rate `at` picks of its series ("none" where it
+/// picks none): the line of SUMMARY.md's interference rows, for either criterion.
+pub fn interference_line_by(s: &Sweep, at: impl Fn(&lines::Series) -> Option<f64>) -> Result<String> {
+    let Fit::Lines { panels, .. } = lines::panels(s)? else {
         return Err(Error::file(
             Manifest::path(&s.dir),
             "its grid is not one rate at a time; run the shipped spec again",
@@ -155,8 +160,8 @@ pub fn interference_line(dir: &Path) -> Result<String> {
                 .series
                 .iter()
                 .map(|series| {
-                    let at = series.largest_at_least(BINDS).map_or("none".to_string(), |q| crate::report::num(q.x));
-                    format!("{} {at}", series.value)
+                    let x = at(series).map_or("none".to_string(), crate::report::num);
+                    format!("{} {x}", series.value)
                 })
                 .collect();
             format!("{}: {}", axis_short(&panel.path), per.join(", "))

@@ -3,7 +3,7 @@
 //! read from a sweep's `runs.parquet` beside the table's Fig. 10 criterion (`converged`).
 
 use crate::error::{Error, Result};
-use crate::report::lines::{self, BINDS, Fit};
+use crate::report::lines::BINDS;
 use crate::report::{Style, Sweep, Table};
 use crate::schema::{self, col};
 use std::collections::BTreeMap;
@@ -127,30 +127,11 @@ pub fn map_line(dir: &Path) -> Result<String> {
 
 /// Per interference kind, the largest rate at which at least 90% of the runs read out right.
 pub fn interference_line(dir: &Path) -> Result<String> {
-    let s = Sweep::load(dir)?;
     let r = Readout::read(dir)?;
-    let Fit::Lines { panels, .. } = lines::panels(&s)? else {
-        return Err(Error::file(
-            crate::store::manifest::Manifest::path(&s.dir),
-            "its grid is not one rate at a time; run the shipped spec again",
-        ));
-    };
-    let parts: Vec<String> = panels
-        .iter()
-        .map(|panel| {
-            let per: Vec<String> = panel
-                .series
-                .iter()
-                .map(|series| {
-                    let ok = series.pts.iter().filter(|q| r.share(q.point).is_some_and(|s| s >= BINDS));
-                    let at = ok.map(|q| q.x).max_by(f64::total_cmp).map_or("none".to_string(), crate::report::num);
-                    format!("{} {at}", series.value)
-                })
-                .collect();
-            format!("{}: {}", crate::report::curves::axis_short(&panel.path), per.join(", "))
-        })
-        .collect();
-    Ok(parts.join("; "))
+    super::future::interference_line_by(&Sweep::load(dir)?, |series| {
+        let ok = series.pts.iter().filter(|q| r.share(q.point).is_some_and(|s| s >= BINDS));
+        ok.map(|q| q.x).max_by(f64::total_cmp)
+    })
 }
 
 #[cfg(test)]
