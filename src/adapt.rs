@@ -54,16 +54,16 @@ use crate::learner::{Adapt, Learner, LearnerParams};
 use crate::metrics::Thresholds;
 
 /// The adapted widths stay within [SIGMA_MIN, SIGMA_MAX] (their squares are normal floats).
-pub const SIGMA_MIN: f64 = 1e-3;
-pub const SIGMA_MAX: f64 = 1e3;
+pub(crate) const SIGMA_MIN: f64 = 1e-3;
+pub(crate) const SIGMA_MAX: f64 = 1e3;
 /// `topographic`: the largest step of ln sigma at an evaluation, per unit of eta.
-pub const GAIN_PER_ETA: f64 = 2.0;
+pub(crate) const GAIN_PER_ETA: f64 = 2.0;
 /// `topographic`: a node with at least this many events and no strong weight is starved.
-pub const STARVED_EVENTS: u32 = 8;
+pub(crate) const STARVED_EVENTS: u32 = 8;
 /// The least width of a layer whose nodes expect `m` partners each, for binding at `matched`:
 /// a node's `m - 1` other bound partners (weights `matched`) must leave its rate at least
 /// `matched`, exp(-(m - 1) matched / sigma^2) >= matched. [`SIGMA_MIN`] for one partner.
-pub fn width_floor(m: usize, matched: f64) -> f64 {
+pub(crate) fn width_floor(m: usize, matched: f64) -> f64 {
     if m <= 1 || !(matched > 0.0 && matched < 1.0) {
         return SIGMA_MIN;
     }
@@ -71,31 +71,31 @@ pub fn width_floor(m: usize, matched: f64) -> f64 {
 }
 
 /// `anneal`: sigma ends at its start value divided by this ...
-pub const ANNEAL_FACTOR: f64 = 2.0;
+pub(crate) const ANNEAL_FACTOR: f64 = 2.0;
 /// ... at this fraction of the planned trials (slide1d: 1,500 of 4,000, the probe).
-pub const ANNEAL_FRACTION: f64 = 0.375;
+pub(crate) const ANNEAL_FRACTION: f64 = 0.375;
 
 /// A layer's grid shape `(cols, rows)`.
 /// A layer's grid of nodes, `(cols, rows)`: which nodes are neighbours.
-pub type Grid = (usize, usize);
+pub(crate) type Grid = (usize, usize);
 /// The grids of the double-touching and the self-occlusion layer (the run has them from its
 /// body: [`crate::body::layer_grids`]).
-pub type Layers = (Grid, Grid);
+pub(crate) type Layers = (Grid, Grid);
 
 /// What `topographic` reads from W: counts of lines and neighbour pairs (see the module docs).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub struct Signals {
-    pub ambiguous_t: usize,
-    pub ambiguous_o: usize,
-    pub starved_t: usize,
-    pub starved_o: usize,
-    pub breaks: usize,
+pub(crate) struct Signals {
+    pub(crate) ambiguous_t: usize,
+    pub(crate) ambiguous_o: usize,
+    pub(crate) starved_t: usize,
+    pub(crate) starved_o: usize,
+    pub(crate) breaks: usize,
 }
 
 impl Signals {
     /// The change of (ln sigma_t, ln sigma_o) these signals ask for: `gain` times the vote of
     /// the signs of a too small width against those of a too large one, in [-1, 1].
-    pub fn steps(&self, gain: f64) -> (f64, f64) {
+    pub(crate) fn steps(&self, gain: f64) -> (f64, f64) {
         let grow = (self.breaks + self.starved_t + self.starved_o) as f64;
         let vote = |shrink: usize| {
             let shrink = shrink as f64;
@@ -220,7 +220,7 @@ fn signals_in(
 /// A run's adapter: counts the robot's own events and, every max(N_t, N_o) steps, sets
 /// new widths from what it may know (see the module docs).
 #[derive(Debug, Clone)]
-pub struct Adapter {
+pub(crate) struct Adapter {
     mode: Adapt,
     every: u32,
     since: u32,
@@ -241,7 +241,7 @@ impl Adapter {
     /// The adapter of a run of `p` on a learner of the layers `grids` and `trials` planned
     /// trials, whose strong weights lie above `th.wrong` (and bind at `th.matched`); `None` for
     /// `adapt = "none"`.
-    pub fn new(p: &LearnerParams, grids: Layers, trials: u64, th: Thresholds) -> Option<Self> {
+    pub(crate) fn new(p: &LearnerParams, grids: Layers, trials: u64, th: Thresholds) -> Option<Self> {
         if p.adapt == Adapt::None {
             return None;
         }
@@ -264,7 +264,7 @@ impl Adapter {
 
     /// Counts a learning step at (i, j); true when an evaluation is due.
     #[inline]
-    pub fn event(&mut self, i: usize, j: usize) -> bool {
+    pub(crate) fn event(&mut self, i: usize, j: usize) -> bool {
         self.t_events[i] += 1;
         self.o_events[j] += 1;
         self.since += 1;
@@ -273,7 +273,7 @@ impl Adapter {
 
     /// The widths for the steps after `trial`, from `learner` as it stands (and the counts),
     /// within [`SIGMA_MAX`] and the mode's floor.
-    pub fn update(&mut self, trial: u64, learner: &Learner) -> (f64, f64) {
+    pub(crate) fn update(&mut self, trial: u64, learner: &Learner) -> (f64, f64) {
         self.since = 0;
         let p = learner.params();
         let ((st, so), (ft, fo)) = match self.mode {

@@ -18,7 +18,7 @@ use std::path::PathBuf;
 )]
 pub struct Cli {
     #[command(subcommand)]
-    pub command: Command,
+    pub(crate) command: Command,
 }
 
 impl Cli {
@@ -47,7 +47,7 @@ fn value_error(e: &clap::Error) -> Option<Error> {
 }
 
 #[derive(Debug, Subcommand)]
-pub enum Command {
+pub(crate) enum Command {
     /// Inspect a robot body: its co-occurrence structure, ground truth, cue nodes and event table.
     #[command(subcommand)]
     Body(BodyCommand),
@@ -103,7 +103,7 @@ pub enum Command {
 /// `crossanchor map ...`: the steps `crossanchor sweep` takes for a map, one at a time (for a
 /// job scheduler).
 #[derive(Debug, Subcommand)]
-pub enum MapCommand {
+pub(crate) enum MapCommand {
     /// Merge the last round if its chunks are all there, then plan the next round and print
     /// `round N: P points, R runs`, or write the final tables and print `done: ...`.
     /// Idempotent.
@@ -156,58 +156,58 @@ pub enum MapCommand {
 }
 
 #[derive(Debug, Args)]
-pub struct SweepArgs {
+pub(crate) struct SweepArgs {
     /// The sweep spec (TOML), for example sweeps/paper-1d.toml.
-    pub spec: PathBuf,
+    pub(crate) spec: PathBuf,
     /// Output folder: new, empty, or holding this same sweep.
     #[arg(long)]
-    pub out: PathBuf,
+    pub(crate) out: PathBuf,
     /// Override a spec value, KEY=VALUE with a dotted key (repeatable), e.g. --set replicates=10
     /// or --set 'grid."learner.sigma"=[0.3,0.5]'.
     #[arg(long = "set", value_name = "KEY=VALUE")]
-    pub set: Vec<String>,
+    pub(crate) set: Vec<String>,
     /// Continue an interrupted sweep: run only the missing chunks.
     #[arg(long)]
-    pub resume: bool,
+    pub(crate) resume: bool,
     /// Run only shard K of N (K/N, K from 0 to N-1), or `auto` to read it from Slurm's
     /// SLURM_ARRAY_TASK_ID and SLURM_ARRAY_TASK_COUNT.
     #[arg(long)]
-    pub shard: Option<ShardChoice>,
+    pub(crate) shard: Option<ShardChoice>,
     /// Worker threads, at most the CPUs [default: all cores; SLURM_CPUS_PER_TASK with --shard
     /// auto].
     #[arg(long, allow_negative_numbers = true, value_parser = positive_arg::<usize>)]
-    pub threads: Option<usize>,
+    pub(crate) threads: Option<usize>,
     /// Allow more --threads than this machine has CPUs.
     #[arg(long)]
-    pub force_threads: bool,
+    pub(crate) force_threads: bool,
     /// Refuse grids with more runs (points x replicates) than this.
     #[arg(long, default_value_t = crate::spec::DEFAULT_MAX_RUNS, allow_negative_numbers = true, value_parser = positive_arg::<u64>)]
-    pub max_runs: u64,
+    pub(crate) max_runs: u64,
     #[command(flatten)]
-    pub limits: LimitArgs,
+    pub(crate) limits: LimitArgs,
     /// No progress bar or summary line.
     #[arg(long)]
-    pub quiet: bool,
+    pub(crate) quiet: bool,
 }
 
 /// Caps on a sweep's size beyond its runs, checked before anything is allocated or written.
 #[derive(Debug, Args, Clone)]
-pub struct LimitArgs {
+pub(crate) struct LimitArgs {
     /// Refuse runs of more trials than this.
     #[arg(long, default_value_t = crate::spec::DEFAULT_MAX_TRIALS, allow_negative_numbers = true, value_parser = positive_arg::<u64>)]
-    pub max_trials: u64,
+    pub(crate) max_trials: u64,
     /// Refuse sweeps whose snapshot or curve table would take more bytes than this (estimated).
     #[arg(long, default_value_t = crate::spec::DEFAULT_MAX_TABLE_BYTES, allow_negative_numbers = true, value_parser = positive_arg::<u64>)]
-    pub max_table_bytes: u64,
+    pub(crate) max_table_bytes: u64,
     /// Refuse bodies whose event table needs more quadrature evaluations than this (see the
     /// body's `resolution`).
     #[arg(long, default_value_t = crate::spec::DEFAULT_MAX_QUADRATURE, allow_negative_numbers = true, value_parser = positive_arg::<u64>)]
-    pub max_quadrature: u64,
+    pub(crate) max_quadrature: u64,
 }
 
 impl LimitArgs {
     /// These caps with the run cap `max_runs`.
-    pub fn limits(&self, max_runs: u64) -> crate::spec::Limits {
+    pub(crate) fn limits(&self, max_runs: u64) -> crate::spec::Limits {
         crate::spec::Limits {
             max_runs,
             max_trials: self.max_trials,
@@ -240,46 +240,46 @@ fn share_arg(s: &str) -> std::result::Result<f64, String> {
 }
 
 #[derive(Debug, Args)]
-pub struct SlurmArgs {
+pub(crate) struct SlurmArgs {
     /// The sweep spec (TOML), for example sweeps/paper-1d.toml.
-    pub spec: PathBuf,
+    pub(crate) spec: PathBuf,
     /// Shards of the sweep, one array task each (several per task beyond --max-array-size).
     #[arg(long, allow_negative_numbers = true, value_parser = whole_arg)]
-    pub tasks: u64,
+    pub(crate) tasks: u64,
     /// Sweep folder, on a filesystem every node sees: new, empty, or holding this same sweep.
     #[arg(long)]
-    pub out: PathBuf,
+    pub(crate) out: PathBuf,
     /// Slurm partition of the jobs [default: the site's].
     #[arg(long)]
-    pub partition: Option<String>,
+    pub(crate) partition: Option<String>,
     /// Time limit of each job, in sbatch's format (e.g. 30, 2:00:00, 1-00:00:00) [default: the
     /// partition's].
     #[arg(long)]
-    pub time: Option<String>,
+    pub(crate) time: Option<String>,
     /// CPUs of each task, which is also its number of worker threads [default: 1].
     #[arg(long, allow_negative_numbers = true, value_parser = whole_arg)]
-    pub cpus_per_task: Option<u64>,
+    pub(crate) cpus_per_task: Option<u64>,
     /// Run at most K array tasks at once (`--array=0-(N-1)%K`) [default: no limit].
     #[arg(long, value_name = "K", allow_negative_numbers = true, value_parser = whole_arg)]
-    pub max_parallel: Option<u64>,
+    pub(crate) max_parallel: Option<u64>,
     /// The site's MaxArraySize (`scontrol show config | grep MaxArraySize`): array indices stay
     /// below it, and with more tasks each array task runs several shards.
     #[arg(long, value_name = "M", default_value_t = crate::slurm::DEFAULT_MAX_ARRAY_SIZE, allow_negative_numbers = true, value_parser = whole_arg)]
-    pub max_array_size: u64,
+    pub(crate) max_array_size: u64,
     /// The crossanchor binary the jobs run [default: this one].
     #[arg(long)]
-    pub bin: Option<PathBuf>,
+    pub(crate) bin: Option<PathBuf>,
     /// Override a spec value, KEY=VALUE with a dotted key (repeatable), as for `sweep`; the
     /// jobs run DIR/spec.toml, the spec with the overrides applied.
     #[arg(long = "set", value_name = "KEY=VALUE")]
-    pub set: Vec<String>,
+    pub(crate) set: Vec<String>,
     /// Refuse grids with more runs (points x replicates) than this.
     #[arg(long, default_value_t = crate::spec::DEFAULT_MAX_RUNS, allow_negative_numbers = true, value_parser = positive_arg::<u64>)]
-    pub max_runs: u64,
+    pub(crate) max_runs: u64,
 }
 
 #[derive(Debug, Subcommand)]
-pub enum BodyCommand {
+pub(crate) enum BodyCommand {
     /// Print the co-occurrence structure, the ground truth and the cue nodes.
     Show(BodyArgs),
     /// Write the event table as CSV `i,j,p` (j = -1: a touch without occlusion), or with
@@ -308,80 +308,80 @@ pub enum BodyCommand {
 
 /// `crossanchor body import`.
 #[derive(Debug, Args)]
-pub struct ImportArgs {
+pub(crate) struct ImportArgs {
     /// Event log, CSV with header trial,t_node,o_node (as for `learn`).
-    pub log: PathBuf,
+    pub(crate) log: PathBuf,
     /// The double-touching trials the log covers (its rows and the trials without a logged
     /// touch); the log's trial column numbers only the logged ones, so it cannot tell.
     #[arg(long, allow_negative_numbers = true, value_parser = positive_arg::<u64>)]
-    pub trials: Option<u64>,
+    pub(crate) trials: Option<u64>,
     /// Double-touching nodes N_t of the log.
     #[arg(long, allow_negative_numbers = true, value_parser = node_count_arg)]
-    pub nt: usize,
+    pub(crate) nt: usize,
     /// Self-occlusion nodes N_o of the log.
     #[arg(long, allow_negative_numbers = true, value_parser = node_count_arg)]
-    pub no: usize,
+    pub(crate) no: usize,
     /// Ground truth, CSV t_node,o_node [default: none, an empty truth file: the runs then
     /// measure no binding].
     #[arg(long)]
-    pub truth: Option<PathBuf>,
+    pub(crate) truth: Option<PathBuf>,
     /// The built-in body whose layer grids the folder records as its topology [default:
     /// slide1d, a line of nodes per layer].
     #[arg(long)]
-    pub layout: Option<BodyKind>,
+    pub(crate) layout: Option<BodyKind>,
     /// The body's name [default: the log's file name].
     #[arg(long)]
-    pub name: Option<String>,
+    pub(crate) name: Option<String>,
     /// Output folder (new or empty).
     #[arg(long)]
-    pub out: PathBuf,
+    pub(crate) out: PathBuf,
 }
 
 /// Which body, its node counts and its geometry.
 #[derive(Debug, Args, Clone)]
-pub struct BodyArgs {
+pub(crate) struct BodyArgs {
     /// Body: slide1d (§5.1), arm2d (§5.2), or table (with --body-path).
     #[arg(value_name = "BODY")]
-    pub body: BodyKind,
+    pub(crate) body: BodyKind,
     #[command(flatten)]
-    pub geometry: GeometryArgs,
+    pub(crate) geometry: GeometryArgs,
     /// Candidate threshold of the cue analysis: a co-occurrence counts as a candidate when at
     /// least this share of the node's strongest one.
     #[arg(long, default_value_t = crate::body::CUE_THRESHOLD, allow_negative_numbers = true, value_parser = share_arg)]
-    pub cue_threshold: f64,
+    pub(crate) cue_threshold: f64,
 }
 
 impl BodyArgs {
-    pub fn spec(&self) -> Result<BodySpec> {
+    pub(crate) fn spec(&self) -> Result<BodySpec> {
         self.geometry.spec(self.body)
     }
 }
 
 /// A body's node counts and geometry parameters, shared by `body` and `run`.
 #[derive(Debug, Args, Clone)]
-pub struct GeometryArgs {
+pub(crate) struct GeometryArgs {
     /// Double-touching nodes N_t [default: the body's paper size, 10 for slide1d, 25 for arm2d].
     #[arg(long, allow_negative_numbers = true, value_parser = node_count_arg)]
-    pub nt: Option<usize>,
+    pub(crate) nt: Option<usize>,
     /// Self-occlusion nodes N_o [default: the body's paper size, as N_t's].
     #[arg(long, allow_negative_numbers = true, value_parser = node_count_arg)]
-    pub no: Option<usize>,
+    pub(crate) no: Option<usize>,
     /// Set a geometry parameter, KEY=VALUE (repeatable); `crossanchor body show BODY` lists them.
     #[arg(long = "set", value_name = "KEY=VALUE")]
-    pub set: Vec<String>,
+    pub(crate) set: Vec<String>,
     /// Refuse bodies whose event table needs more quadrature evaluations than this (see the
     /// body's `resolution`).
     #[arg(long, default_value_t = crate::spec::DEFAULT_MAX_QUADRATURE, allow_negative_numbers = true, value_parser = positive_arg::<u64>)]
-    pub max_quadrature: u64,
+    pub(crate) max_quadrature: u64,
     /// A table body's folder or body.toml (with body `table`).
     #[arg(long, value_name = "PATH")]
-    pub body_path: Option<PathBuf>,
+    pub(crate) body_path: Option<PathBuf>,
 }
 
 impl GeometryArgs {
     /// The spec of a `kind` body with these node counts and parameters (a table body: read
     /// from --body-path).
-    pub fn spec(&self, kind: BodyKind) -> Result<BodySpec> {
+    pub(crate) fn spec(&self, kind: BodyKind) -> Result<BodySpec> {
         match (&self.body_path, kind) {
             (Some(p), BodyKind::Table) => {
                 if let Some(key) = [(self.nt.is_some(), "nt"), (self.no.is_some(), "no")].iter().find(|f| f.0) {
@@ -431,18 +431,13 @@ fn node_count_arg(s: &str) -> std::result::Result<usize, String> {
 /// Learner options; unset options keep the paper's §5.1 defaults. One flag per parameter of
 /// [`crate::learner::params::PARAMS`], with its help and default from there.
 #[derive(Debug, Clone, Default)]
-pub struct LearnerArgs {
+pub(crate) struct LearnerArgs {
     options: LearnerOptions,
 }
 
 impl LearnerArgs {
-    /// The options these flags set.
-    pub fn options(&self) -> LearnerOptions {
-        self.options
-    }
-
     /// Applies the set options onto `base` and validates the result.
-    pub fn apply(&self, base: LearnerParams) -> Result<LearnerParams> {
+    pub(crate) fn apply(&self, base: LearnerParams) -> Result<LearnerParams> {
         self.options.apply(base)
     }
 }
@@ -493,61 +488,61 @@ impl clap::FromArgMatches for LearnerArgs {
 }
 
 #[derive(Debug, Args)]
-pub struct LearnArgs {
+pub(crate) struct LearnArgs {
     /// Event log, CSV with header trial,t_node,o_node (o_node empty: no occlusion detected).
     #[arg(long)]
-    pub events: PathBuf,
+    pub(crate) events: PathBuf,
     /// Double-touching nodes N_t of the log.
     #[arg(long, allow_negative_numbers = true, value_parser = node_count_arg)]
-    pub nt: usize,
+    pub(crate) nt: usize,
     /// Self-occlusion nodes N_o of the log.
     #[arg(long, allow_negative_numbers = true, value_parser = node_count_arg)]
-    pub no: usize,
+    pub(crate) no: usize,
     #[command(flatten)]
-    pub learner: LearnerArgs,
+    pub(crate) learner: LearnerArgs,
     /// Body whose posture quantisation gives each layer's neighbours (for --adapt topographic);
     /// the events still come from the log [default: slide1d].
     #[arg(long)]
-    pub body: Option<BodyKind>,
+    pub(crate) body: Option<BodyKind>,
     /// Ground truth, CSV t_node,o_node; needed for the error curve.
     #[arg(long)]
-    pub truth: Option<PathBuf>,
+    pub(crate) truth: Option<PathBuf>,
     /// Write weights.csv (and curve.csv with --truth, sigma.csv with --adapt) into this new or
     /// empty folder instead of printing the weights.
     #[arg(long)]
-    pub out: Option<PathBuf>,
+    pub(crate) out: Option<PathBuf>,
 }
 
 #[derive(Debug, Args)]
-pub struct RunArgs {
+pub(crate) struct RunArgs {
     /// Body: slide1d, arm2d, or table (with --body-path) [default: slide1d].
     #[arg(long)]
-    pub body: Option<BodyKind>,
+    pub(crate) body: Option<BodyKind>,
     #[command(flatten)]
-    pub geometry: GeometryArgs,
+    pub(crate) geometry: GeometryArgs,
     #[arg(long, allow_negative_numbers = true, value_parser = positive_arg::<u64>,
         help = format!("Double-touching trials [default: {}].", crate::plan::DEFAULT_TRIALS))]
-    pub trials: Option<u64>,
+    pub(crate) trials: Option<u64>,
     /// Refuse runs of more trials than this.
     #[arg(long, default_value_t = crate::spec::DEFAULT_MAX_TRIALS, allow_negative_numbers = true, value_parser = positive_arg::<u64>)]
-    pub max_trials: u64,
+    pub(crate) max_trials: u64,
     /// Seed of the run [default: 1].
     #[arg(long, allow_negative_numbers = true, value_parser = whole_arg)]
-    pub seed: Option<u64>,
+    pub(crate) seed: Option<u64>,
     #[command(flatten)]
-    pub learner: LearnerArgs,
+    pub(crate) learner: LearnerArgs,
     /// Evaluate the geometry on every trial (direct mode) instead of sampling the event table.
     #[arg(long)]
-    pub direct: bool,
+    pub(crate) direct: bool,
     /// Take body, learner and run length from a sweep spec (TOML) instead of flags: grid point
     /// `--point` and replicate `--replicate` of that sweep, with the sweep's own seed for it (of
     /// an adaptive map, a point of its coarse grid, run as the map's round 0 ran it).
     #[arg(long, conflicts_with_all = ["body", "nt", "no", "set", "trials", "body_path"])]
-    pub spec: Option<PathBuf>,
+    pub(crate) spec: Option<PathBuf>,
     /// Grid point of `--spec` to run.
     #[arg(long, default_value_t = 0, requires = "spec", allow_negative_numbers = true, value_parser = whole_arg)]
-    pub point: u64,
+    pub(crate) point: u64,
     /// Replicate of `--spec` to run.
     #[arg(long, default_value_t = 0, requires = "spec", allow_negative_numbers = true, value_parser = whole_arg)]
-    pub replicate: u64,
+    pub(crate) replicate: u64,
 }

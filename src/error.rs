@@ -29,11 +29,11 @@ pub enum Error {
 }
 
 impl Error {
-    pub fn config(key: impl Into<String>, msg: impl Into<String>) -> Self {
+    pub(crate) fn config(key: impl Into<String>, msg: impl Into<String>) -> Self {
         Error::Config { key: key.into(), msg: msg.into() }
     }
 
-    pub fn file(path: impl Into<PathBuf>, msg: impl std::fmt::Display) -> Self {
+    pub(crate) fn file(path: impl Into<PathBuf>, msg: impl std::fmt::Display) -> Self {
         Error::File { path: path.into(), msg: msg.to_string() }
     }
 
@@ -48,14 +48,14 @@ impl Error {
 
     /// A [`Error::Stopped`] with `resume` as the command that continues it; any other error
     /// unchanged.
-    pub fn with_resume(self, resume: String) -> Self {
+    pub(crate) fn with_resume(self, resume: String) -> Self {
         match self {
             Error::Stopped { signal, .. } => Error::Stopped { signal, resume },
             e => e,
         }
     }
 
-    pub fn polars(context: impl Into<String>, source: polars::error::PolarsError) -> Self {
+    pub(crate) fn polars(context: impl Into<String>, source: polars::error::PolarsError) -> Self {
         Error::Polars { context: context.into(), source }
     }
 }

@@ -8,9 +8,9 @@ use std::path::Path;
 /// One logged trial.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct LoggedTrial {
-    pub trial: u64,
-    pub t: usize,
-    pub o: Option<usize>,
+    pub(crate) trial: u64,
+    pub(crate) t: usize,
+    pub(crate) o: Option<usize>,
 }
 
 /// The rows of the CSV file at `path`, each with its line number, once the header is `header`
@@ -107,7 +107,7 @@ pub fn read_events(path: &Path, nt: usize, no: usize) -> Result<Vec<LoggedTrial>
 }
 
 /// Reads a truth file `t_node,o_node`, one row per true pair.
-pub fn read_truth(path: &Path, nt: usize, no: usize) -> Result<Truth> {
+pub(crate) fn read_truth(path: &Path, nt: usize, no: usize) -> Result<Truth> {
     let bytes = std::fs::read(path).map_err(|e| Error::file(path, format!("cannot open: {e}")))?;
     let pairs = truth_rows(path, bytes, nt, no)?;
     Ok(Truth::from_pairs(nt, no, pairs.into_iter().map(|(_, p)| p)))
@@ -124,7 +124,7 @@ pub(crate) fn truth_rows(path: &Path, bytes: Vec<u8>, nt: usize, no: usize) -> R
 }
 
 /// Writes a truth file.
-pub fn write_truth(path: &Path, truth: &Truth) -> Result<()> {
+pub(crate) fn write_truth(path: &Path, truth: &Truth) -> Result<()> {
     let mut w = csv::Writer::from_path(path).map_err(|e| Error::file(path, e))?;
     let res: std::result::Result<(), csv::Error> = (|| {
         w.write_record(["t_node", "o_node"])?;

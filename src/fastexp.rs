@@ -20,7 +20,7 @@ pub(crate) const MAGIC: f64 = 6_755_399_441_055_744.0;
 /// x ≈ -708.74, where libm's result would be subnormal), and k = 1024 gives +inf (from
 /// x ≈ 709.44, where libm's overflows from 709.78). NaN stays NaN.
 #[inline(always)]
-pub fn exp(x: f64) -> f64 {
+pub(crate) fn exp(x: f64) -> f64 {
     let x = x.clamp(EXP_CLAMP.0, EXP_CLAMP.1);
     let t = x * LOG2E + MAGIC;
     let k = t - MAGIC;

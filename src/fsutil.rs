@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 /// `target` as a path relative to the folder `base` (which need not exist yet): both made
 /// absolute, with symlinks resolved where they exist, then `..` up to their common ancestor.
 /// `target` as absolute when it cannot be resolved.
-pub fn relative_to(target: &Path, base: &Path) -> PathBuf {
+pub(crate) fn relative_to(target: &Path, base: &Path) -> PathBuf {
     let (Some(t), Some(b)) = (resolved(target), resolved(base)) else { return target.to_path_buf() };
     let common = t.components().zip(b.components()).take_while(|(x, y)| x == y).count();
     let mut rel: PathBuf = b.components().skip(common).map(|_| std::path::Component::ParentDir).collect();
@@ -42,7 +42,7 @@ fn resolved(path: &Path) -> Option<PathBuf> {
 }
 
 /// Fails when `path` exists and `force` is not set.
-pub fn refuse_overwrite(path: &Path, force: bool) -> Result<()> {
+pub(crate) fn refuse_overwrite(path: &Path, force: bool) -> Result<()> {
     if path.exists() && !force {
         return Err(Error::file(path, "already exists; choose another path or pass --force to replace it"));
     }
@@ -55,7 +55,7 @@ fn temp_path(path: &Path) -> PathBuf {
 }
 
 /// Writes `path` atomically with the bytes `fill` produces.
-pub fn write_atomic(path: &Path, fill: impl FnOnce(&mut dyn Write) -> std::io::Result<()>) -> Result<()> {
+pub(crate) fn write_atomic(path: &Path, fill: impl FnOnce(&mut dyn Write) -> std::io::Result<()>) -> Result<()> {
     let tmp = temp_path(path);
     let res = (|| -> std::io::Result<()> {
         let mut f = std::io::BufWriter::new(std::fs::File::create(&tmp)?);

@@ -21,7 +21,7 @@ impl Default for Thresholds {
 }
 
 impl Thresholds {
-    pub fn validate(self) -> Result<Self> {
+    pub(crate) fn validate(self) -> Result<Self> {
         if !(self.wrong.is_finite() && self.matched.is_finite() && self.wrong >= 0.0 && self.wrong < self.matched) {
             return Err(Error::config(
                 "metrics.wrong_threshold",
@@ -32,7 +32,7 @@ impl Thresholds {
     }
 
     #[inline]
-    pub fn mismatched(&self, is_true: bool, w: f64) -> bool {
+    pub(crate) fn mismatched(&self, is_true: bool, w: f64) -> bool {
         if is_true { !(w >= self.matched) } else { !(w <= self.wrong) }
     }
 }
@@ -58,7 +58,7 @@ impl Matching {
 
     /// Starts over on `learner` (as [`Matching::new`] with this truth and these thresholds, and
     /// still attached if it was).
-    pub fn restart(&mut self, learner: &Learner) {
+    pub(crate) fn restart(&mut self, learner: &Learner) {
         self.errors = self.count_all(learner);
         let Self { truth, binding, th, .. } = self;
         for (b, &(i, j)) in binding.iter_mut().zip(truth.pairs()) {
@@ -66,11 +66,11 @@ impl Matching {
         }
     }
 
-    pub fn truth(&self) -> &Truth {
+    pub(crate) fn truth(&self) -> &Truth {
         &self.truth
     }
 
-    pub fn thresholds(&self) -> Thresholds {
+    pub(crate) fn thresholds(&self) -> Thresholds {
         self.th
     }
 
@@ -124,14 +124,14 @@ impl Matching {
     /// Whether `l` counts this metric's mismatched connections as it steps (see
     /// [`Matching::attach`]), so that [`Matching::after_step`] may follow its steps.
     #[inline]
-    pub fn fused(&self, l: &Learner) -> bool {
+    pub(crate) fn fused(&self, l: &Learner) -> bool {
         self.attached && l.watch() == Some((self.th.wrong, self.th.matched))
     }
 
     /// [`Matching::after`] of a step of a [`Matching::fused`] learner, from the counts it kept
     /// (`s`, its [`Learner::last_step`]), at trial `trial`.
     #[inline]
-    pub fn after_step(&mut self, l: &Learner, s: crate::learner::StepCounts, trial: u64) {
+    pub(crate) fn after_step(&mut self, l: &Learner, s: crate::learner::StepCounts, trial: u64) {
         self.errors = (self.errors as i64 + s.change()) as u64;
         if s.crossed {
             self.mark_lines(l, s.i, Some(s.j), trial);
@@ -185,7 +185,7 @@ impl Matching {
 
 /// Share of t-nodes (with a true partner) whose strongest connection goes to a true o-node: can
 /// the robot look at the part it touches?
-pub fn mapping_accuracy(l: &Learner, truth: &Truth) -> f64 {
+pub(crate) fn mapping_accuracy(l: &Learner, truth: &Truth) -> f64 {
     let mut hits = 0usize;
     let mut nodes = 0usize;
     for i in 0..l.nt() {

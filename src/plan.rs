@@ -15,14 +15,14 @@ pub struct RunPlan {
 
 /// The run's sweepable keys, by spec path (also their grid axes and Parquet columns; the
 /// table schema owns the names).
-pub const TRIALS: &str = crate::schema::col::RUN_TRIALS;
-pub const EARLY_STOP: &str = crate::schema::col::RUN_EARLY_STOP;
+pub(crate) const TRIALS: &str = crate::schema::col::RUN_TRIALS;
+pub(crate) const EARLY_STOP: &str = crate::schema::col::RUN_EARLY_STOP;
 
 /// The trials of `crossanchor run` without a spec.
-pub const DEFAULT_TRIALS: u64 = 4000;
+pub(crate) const DEFAULT_TRIALS: u64 = 4000;
 
 /// The curve spacing of a spec without `run.curve_every`: a hundredth of the run, at least 1.
-pub fn default_curve_every(trials: u64) -> u64 {
+pub(crate) fn default_curve_every(trials: u64) -> u64 {
     (trials / 100).max(1)
 }
 
@@ -36,12 +36,12 @@ pub struct CurveSchedule {
 
 impl CurveSchedule {
     /// The schedule of a run of `trials` trials with a curve point every `every` (0 counts as 1).
-    pub fn new(every: u64, trials: u64) -> Self {
+    pub(crate) fn new(every: u64, trials: u64) -> Self {
         Self { every: every.max(1), last: trials }
     }
 
     /// Curve trial `n` (from 0), `None` past the last.
-    pub fn nth(&self, n: u64) -> Option<u64> {
+    pub(crate) fn nth(&self, n: u64) -> Option<u64> {
         match n.checked_sub(1) {
             None => Some(0),
             Some(m) if m.saturating_mul(self.every) >= self.last => None,
@@ -50,7 +50,7 @@ impl CurveSchedule {
     }
 
     /// How many curve trials the whole run records.
-    pub fn points(&self) -> u64 {
+    pub(crate) fn points(&self) -> u64 {
         self.last.div_ceil(self.every) + 1
     }
 }

@@ -19,19 +19,19 @@ pub fn event_rng(seed: u64) -> Xoshiro256PlusPlus {
 }
 
 /// The initial-weight RNG of a run: its own stream, so `init` never shifts the events.
-pub fn init_rng(seed: u64) -> Xoshiro256PlusPlus {
+pub(crate) fn init_rng(seed: u64) -> Xoshiro256PlusPlus {
     Xoshiro256PlusPlus::seed_from_u64(mix(seed ^ 0x1417_1A11_5EED_0001))
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Status {
+pub(crate) enum Status {
     Converged,
     NotConverged,
     Diverged,
 }
 
 impl Status {
-    pub fn name(self) -> &'static str {
+    pub(crate) fn name(self) -> &'static str {
         match self {
             Status::Converged => "converged",
             Status::NotConverged => "not_converged",
@@ -42,7 +42,7 @@ impl Status {
 
 /// Why the loop ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Termination {
+pub(crate) enum Termination {
     /// All planned trials ran.
     TrialsDone,
     /// The error stayed 0 for `early_stop` trials; the run stopped at this trial.
@@ -54,18 +54,18 @@ pub enum Termination {
 /// A run's result.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Outcome {
-    pub status: Status,
-    pub termination: Termination,
+    pub(crate) status: Status,
+    pub(crate) termination: Termination,
     /// Trials simulated.
-    pub trials: u64,
+    pub(crate) trials: u64,
     /// Learning steps applied (events, plus decays under `no_occlusion = "decay"`).
-    pub events: u64,
-    pub final_errors: Option<u64>,
-    pub first_zero_trial: Option<u64>,
-    pub settle_trial: Option<u64>,
-    pub mapping_accuracy: Option<f64>,
+    pub(crate) events: u64,
+    pub(crate) final_errors: Option<u64>,
+    pub(crate) first_zero_trial: Option<u64>,
+    pub(crate) settle_trial: Option<u64>,
+    pub(crate) mapping_accuracy: Option<f64>,
     /// Binding trial of each true pair `(i, j, trial)`.
-    pub bindings: Vec<(usize, usize, Option<u64>)>,
+    pub(crate) bindings: Vec<(usize, usize, Option<u64>)>,
     /// The anchoring widths at the end (the set ones unless `adapt` moved them).
     pub sigma_t: f64,
     pub sigma_o: f64,
@@ -73,8 +73,8 @@ pub struct Outcome {
 
 /// The run's state as observers see it.
 pub struct State<'a> {
-    pub learner: &'a Learner,
-    pub matching: &'a Matching,
+    pub(crate) learner: &'a Learner,
+    pub(crate) matching: &'a Matching,
 }
 
 /// A side effect of a run with its own schedule (a curve, snapshots, ...). The runner calls
@@ -86,25 +86,25 @@ pub trait Observer {
 
 /// A point of a run's curve: the matching error and the anchoring widths after `trial`.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct CurvePoint {
-    pub trial: u64,
-    pub errors: u64,
-    pub sigma_t: f64,
-    pub sigma_o: f64,
+pub(crate) struct CurvePoint {
+    pub(crate) trial: u64,
+    pub(crate) errors: u64,
+    pub(crate) sigma_t: f64,
+    pub(crate) sigma_o: f64,
 }
 
 /// Records the matching error (and the widths) every `every` trials (trial 0 included) and at
 /// the last trial.
 #[derive(Debug, Clone)]
-pub struct CurveObserver {
+pub(crate) struct CurveObserver {
     schedule: CurveSchedule,
     next: Option<u64>,
-    pub points: Vec<CurvePoint>,
+    pub(crate) points: Vec<CurvePoint>,
 }
 
 impl CurveObserver {
     /// Records the curve every `every` trials of a run of `trials` (see [`CurveSchedule`]).
-    pub fn new(every: u64, trials: u64) -> Self {
+    pub(crate) fn new(every: u64, trials: u64) -> Self {
         let schedule = CurveSchedule::new(every, trials);
         // Room for every point of a run (up to a bound), so that a run does not regrow it.
         let points = Vec::with_capacity(schedule.points().min(4096) as usize);
@@ -125,14 +125,14 @@ impl Observer for CurveObserver {
 
 /// Copies W at a list of trials.
 #[derive(Debug, Clone)]
-pub struct SnapshotObserver {
+pub(crate) struct SnapshotObserver {
     trials: Vec<u64>,
     k: usize,
-    pub snapshots: Vec<(u64, faer::Mat<f64>)>,
+    pub(crate) snapshots: Vec<(u64, faer::Mat<f64>)>,
 }
 
 impl SnapshotObserver {
-    pub fn new(mut trials: Vec<u64>) -> Self {
+    pub(crate) fn new(mut trials: Vec<u64>) -> Self {
         trials.sort_unstable();
         trials.dedup();
         Self { trials, k: 0, snapshots: Vec::new() }
@@ -492,7 +492,7 @@ pub fn run(
 /// [`run`] of a [`Job`]. Never inlined: inlined into [`run_group`] beside [`run_pair`], its run
 /// loop was compiled worse (a sweep on one pinned core took 25% longer: 608 against 485 ms).
 #[inline(never)]
-pub fn run_job(job: Job) -> Outcome {
+pub(crate) fn run_job(job: Job) -> Outcome {
     RunLoop::new(job).finish(None)
 }
 
@@ -501,13 +501,13 @@ pub fn run_job(job: Job) -> Outcome {
 /// On AVX2 (16 registers) a pair's step spills, and pairs were slower in whole runs: slide1d
 /// 10x10 99 against 81 ns per event alone, arm2d 25x25 167 against 139 (results/bench.md). Either
 /// way every run's result is the same bits.
-pub fn runs_side_by_side() -> usize {
+pub(crate) fn runs_side_by_side() -> usize {
     if crate::simd::isa() == crate::simd::Isa::Avx512 { 2 } else { 1 }
 }
 
 /// Runs `jobs` two by two side by side ([`run_pair`]), an odd last one alone, their outcomes in
 /// the jobs' order (none for none). A sweep hands it groups of [`runs_side_by_side`] jobs.
-pub fn run_group(jobs: Vec<Job>) -> Vec<Outcome> {
+pub(crate) fn run_group(jobs: Vec<Job>) -> Vec<Outcome> {
     let mut out = Vec::with_capacity(jobs.len());
     let mut jobs = jobs.into_iter();
     while let Some(a) = jobs.next() {
@@ -543,7 +543,7 @@ pub fn run_pair(a: Job, b: Job) -> (Outcome, Outcome) {
 }
 
 /// [`run_job`], also returning the final learner.
-pub fn run_with_learner(job: Job) -> (Outcome, Learner) {
+pub(crate) fn run_with_learner(job: Job) -> (Outcome, Learner) {
     struct Last(Option<Learner>, u64);
     impl Observer for Last {
         fn next_due(&self) -> Option<u64> {

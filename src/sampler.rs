@@ -21,7 +21,7 @@ use std::sync::Arc;
 /// it mispredicts. rand_distr's `WeightedAliasIndex` draws two numbers and branches on the coin.
 /// The probabilities are exact up to n / 2^64.
 #[derive(Debug, Clone)]
-pub struct AliasTable {
+pub(crate) struct AliasTable {
     buckets: Vec<Bucket>,
 }
 
@@ -36,14 +36,14 @@ struct Bucket {
 
 impl AliasTable {
     /// The table of `weights` (finite, >= 0, not all 0) drawing indices, or `None`.
-    pub fn new(weights: &[f64]) -> Option<Self> {
+    pub(crate) fn new(weights: &[f64]) -> Option<Self> {
         let payloads: Vec<u64> = (0..weights.len() as u64).collect();
         Self::with_payloads(weights, &payloads)
     }
 
     /// The table of `weights` drawing `payloads[k]` with weight `weights[k]`, or `None` (see
     /// [`AliasTable::new`]; both of the same length).
-    pub fn with_payloads(weights: &[f64], payloads: &[u64]) -> Option<Self> {
+    pub(crate) fn with_payloads(weights: &[f64], payloads: &[u64]) -> Option<Self> {
         let n = weights.len();
         let total: f64 = weights.iter().sum();
         if n == 0
@@ -83,13 +83,13 @@ impl AliasTable {
 
     /// An index drawn with its weight (a table of [`AliasTable::new`]).
     #[inline(always)]
-    pub fn sample<R: Rng + ?Sized>(&self, rng: &mut R) -> usize {
+    pub(crate) fn sample<R: Rng + ?Sized>(&self, rng: &mut R) -> usize {
         self.draw(rng) as usize
     }
 
     /// A payload drawn with its weight.
     #[inline(always)]
-    pub fn draw<R: Rng + ?Sized>(&self, rng: &mut R) -> u64 {
+    pub(crate) fn draw<R: Rng + ?Sized>(&self, rng: &mut R) -> u64 {
         let m = rng.next_u64() as u128 * self.buckets.len() as u128;
         // k < n: the high part of u * n for u < 2^64.
         let (k, low) = ((m >> 64) as usize, m as u64);
@@ -101,7 +101,7 @@ impl AliasTable {
 }
 
 /// The most outcomes of a [`JointTable`] (24 bytes each, so that it stays in the L1 cache).
-pub const JOINT_MAX_OUTCOMES: usize = 1024;
+pub(crate) const JOINT_MAX_OUTCOMES: usize = 1024;
 
 /// The gap to the next event and the event in one draw: an alias table over the pairs (g, e)
 /// with g = 1..=k, of probability P(gap = g) P(e) = (1 - p)^(g - 1) p_e, and one more outcome,
@@ -164,8 +164,8 @@ impl JointTable {
 /// One trial's outcome: a touch at `t`, and the detected occlusion, if any.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Trial {
-    pub t: u32,
-    pub o: Option<u32>,
+    pub(crate) t: u32,
+    pub(crate) o: Option<u32>,
 }
 
 /// Events drawn from an event table.
@@ -218,7 +218,8 @@ impl TableSampler {
 
     /// Whether [`TableSampler::next_event`] draws the gap and the event together (see
     /// [`JOINT_MAX_OUTCOMES`]).
-    pub fn draws_jointly(&self) -> bool {
+    #[cfg(test)]
+    pub(crate) fn draws_jointly(&self) -> bool {
         self.joint.is_some()
     }
 
@@ -234,14 +235,14 @@ impl TableSampler {
     }
 
     /// The pairs that can be events, laid out for the learner's step.
-    pub fn support(&self) -> &Arc<Support> {
+    pub(crate) fn support(&self) -> &Arc<Support> {
         &self.support
     }
 
     /// The number of trials up to and including the next event (at least 1), or `None` when the
     /// table has no events.
     #[inline(always)]
-    pub fn next_gap<R: Rng + ?Sized>(&self, rng: &mut R) -> Option<u64> {
+    pub(crate) fn next_gap<R: Rng + ?Sized>(&self, rng: &mut R) -> Option<u64> {
         self.gap_scale.map(|s| {
             let e: f64 = Exp1.sample(rng);
             // e * s >= 0, so `as` (truncation) is the floor; it saturates, so a gap beyond u64
@@ -252,14 +253,14 @@ impl TableSampler {
 
     /// An event, given that the trial has one.
     #[inline(always)]
-    pub fn event<R: Rng + ?Sized>(&self, rng: &mut R) -> (usize, usize) {
+    pub(crate) fn event<R: Rng + ?Sized>(&self, rng: &mut R) -> (usize, usize) {
         let (i, j) = self.events[self.alias.as_ref().expect("table has events").sample(rng)];
         (i as usize, j as usize)
     }
 
     /// One whole trial, with or without an occlusion.
     #[inline]
-    pub fn trial<R: Rng + ?Sized>(&self, rng: &mut R) -> Trial {
+    pub(crate) fn trial<R: Rng + ?Sized>(&self, rng: &mut R) -> Trial {
         self.trials[self.trial_alias.sample(rng)]
     }
 }
@@ -280,7 +281,7 @@ impl EventSource {
     /// Trial `index` (0-based) of a run, taken trial by trial (the slow path): drawn, or read
     /// from the log (`None` past its end).
     #[inline]
-    pub fn trial<R: Rng + ?Sized>(&self, index: u64, rng: &mut R) -> Option<Trial> {
+    pub(crate) fn trial<R: Rng + ?Sized>(&self, index: u64, rng: &mut R) -> Option<Trial> {
         match self {
             EventSource::Table(s) => Some(s.trial(rng)),
             EventSource::Direct(b) => {
@@ -293,7 +294,7 @@ impl EventSource {
 
     /// Whether the source gives its trials one at a time (a log, or direct mode), rather than
     /// the gaps between events.
-    pub fn per_trial(&self) -> bool {
+    pub(crate) fn per_trial(&self) -> bool {
         !matches!(self, EventSource::Table(_))
     }
 }

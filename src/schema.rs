@@ -40,13 +40,13 @@
 //! `crossanchor.git_commit`, `crossanchor.rng`.
 
 /// The manifest of a sweep folder (TOML).
-pub const MANIFEST: &str = "manifest.toml";
+pub(crate) const MANIFEST: &str = "manifest.toml";
 /// Chunk parts: `parts/cNNNNNN/<table>.parquet` and `parts/cNNNNNN/chunk.toml`.
-pub const PARTS_DIR: &str = "parts";
+pub(crate) const PARTS_DIR: &str = "parts";
 /// A chunk folder's stamp: its spec hash and chunk number (TOML).
-pub const CHUNK_STAMP: &str = "chunk.toml";
+pub(crate) const CHUNK_STAMP: &str = "chunk.toml";
 /// The shard counts a sweep was split into, as empty files `shards/of-N`.
-pub const SHARDS_DIR: &str = "shards";
+pub(crate) const SHARDS_DIR: &str = "shards";
 
 pub const RUNS: &str = "runs";
 pub const POINTS: &str = "points";
@@ -55,94 +55,88 @@ pub const CURVE_SUMMARY: &str = "curve_summary";
 pub const SNAPSHOTS: &str = "snapshots";
 pub const BINDINGS: &str = "bindings";
 /// A map's tables (see `crate::map::tables`).
-pub const MAP: &str = "map";
-pub const BOUNDARY: &str = "boundary";
+pub(crate) const MAP: &str = "map";
+pub(crate) const BOUNDARY: &str = "boundary";
 
 /// The per-run tables written as chunk parts; `points` and `curve_summary` are aggregated from
 /// them at merge.
-pub const PART_TABLES: [&str; 4] = [RUNS, CURVES, SNAPSHOTS, BINDINGS];
+pub(crate) const PART_TABLES: [&str; 4] = [RUNS, CURVES, SNAPSHOTS, BINDINGS];
 
-pub const META_SPEC_HASH: &str = "crossanchor.spec_hash";
-pub const META_ENGINE: &str = "crossanchor.engine_version";
-pub const META_COMMIT: &str = "crossanchor.git_commit";
-pub const META_RNG: &str = "crossanchor.rng";
-pub const RNG_NAME: &str =
+pub(crate) const META_SPEC_HASH: &str = "crossanchor.spec_hash";
+pub(crate) const META_ENGINE: &str = "crossanchor.engine_version";
+pub(crate) const META_COMMIT: &str = "crossanchor.git_commit";
+pub(crate) const META_RNG: &str = "crossanchor.rng";
+pub(crate) const RNG_NAME: &str =
     "Xoshiro256PlusPlus; run seed = mix(mix(mix(spec_seed) ^ point) ^ replicate), mix = SplitMix64 finaliser";
 
 /// Column names, used by every writer and reader of the tables (never as literals elsewhere).
 pub mod col {
     pub const POINT: &str = "point";
-    pub const REPLICATE: &str = "replicate";
-    pub const SEED: &str = "seed";
-    pub const RULE: &str = "rule";
+    pub(crate) const REPLICATE: &str = "replicate";
+    pub(crate) const SEED: &str = "seed";
+    pub(crate) const RULE: &str = "rule";
     pub const STATUS: &str = "status";
     pub const FINAL_ERRORS: &str = "final_errors";
     pub const FIRST_ZERO_TRIAL: &str = "first_zero_trial";
     pub const SETTLE_TRIAL: &str = "settle_trial";
-    pub const MAPPING_ACCURACY: &str = "mapping_accuracy";
+    pub(crate) const MAPPING_ACCURACY: &str = "mapping_accuracy";
     pub const TRIALS: &str = "trials";
-    pub const EVENTS: &str = "events";
-    pub const RUNS: &str = "runs";
-    pub const CONVERGED: &str = "converged";
-    pub const DIVERGED: &str = "diverged";
+    pub(crate) const EVENTS: &str = "events";
+    pub(crate) const RUNS: &str = "runs";
+    pub(crate) const CONVERGED: &str = "converged";
+    pub(crate) const DIVERGED: &str = "diverged";
     pub const SUCCESS_RATE: &str = "success_rate";
     pub const SUCCESS_LO: &str = "success_lo";
     pub const SUCCESS_HI: &str = "success_hi";
-    pub const MEAN_MAPPING_ACCURACY: &str = "mean_mapping_accuracy";
+    pub(crate) const MEAN_MAPPING_ACCURACY: &str = "mean_mapping_accuracy";
     pub const TRIAL: &str = "trial";
     pub const ERRORS: &str = "errors";
-    pub const MEAN: &str = "mean";
-    pub const SD: &str = "sd";
-    pub const MIN: &str = "min";
-    pub const P10: &str = "p10";
+    pub(crate) const MEAN: &str = "mean";
+    pub(crate) const SD: &str = "sd";
+    pub(crate) const MIN: &str = "min";
+    pub(crate) const P10: &str = "p10";
     pub const P50: &str = "p50";
-    pub const P90: &str = "p90";
-    pub const MAX: &str = "max";
-    pub const I: &str = "i";
-    pub const J: &str = "j";
-    pub const W: &str = "w";
-    pub const BINDING_TRIAL: &str = "binding_trial";
-    pub const SIGMA_T: &str = "sigma_t";
-    pub const SIGMA_O: &str = "sigma_o";
-    pub const FINAL_SIGMA_T: &str = "final_sigma_t";
-    pub const FINAL_SIGMA_O: &str = "final_sigma_o";
+    pub(crate) const P90: &str = "p90";
+    pub(crate) const MAX: &str = "max";
+    pub(crate) const I: &str = "i";
+    pub(crate) const J: &str = "j";
+    pub(crate) const W: &str = "w";
+    pub(crate) const BINDING_TRIAL: &str = "binding_trial";
+    pub(crate) const SIGMA_T: &str = "sigma_t";
+    pub(crate) const SIGMA_O: &str = "sigma_o";
+    pub(crate) const FINAL_SIGMA_T: &str = "final_sigma_t";
+    pub(crate) const FINAL_SIGMA_O: &str = "final_sigma_o";
     // A map's columns.
-    pub const ROUND: &str = "round";
-    pub const DECIDED: &str = "decided";
-    pub const MEASURED: &str = "measured";
-    pub const CLASS: &str = "class";
-    pub const CELL: &str = "cell";
-    pub const CROSSING: &str = "crossing";
-    pub const LO: &str = "lo";
-    pub const HI: &str = "hi";
-    pub const ABOVE_LO: &str = "above_lo";
-    pub const ABOVE_HI: &str = "above_hi";
-    pub const BELOW_LO: &str = "below_lo";
-    pub const BELOW_HI: &str = "below_hi";
+    pub(crate) const ROUND: &str = "round";
+    pub(crate) const DECIDED: &str = "decided";
+    pub(crate) const MEASURED: &str = "measured";
+    pub(crate) const CLASS: &str = "class";
+    pub(crate) const CELL: &str = "cell";
+    pub(crate) const CROSSING: &str = "crossing";
+    pub(crate) const LO: &str = "lo";
+    pub(crate) const HI: &str = "hi";
+    pub(crate) const ABOVE_LO: &str = "above_lo";
+    pub(crate) const ABOVE_HI: &str = "above_hi";
+    pub(crate) const BELOW_LO: &str = "below_lo";
+    pub(crate) const BELOW_HI: &str = "below_hi";
 
     /// A boundary cell's end on an axis: `learner.sigma_lo`, `learner.eta_hi`.
-    pub fn bound(axis: &str, end: &str) -> String {
+    pub(crate) fn bound(axis: &str, end: &str) -> String {
         format!("{axis}_{end}")
     }
 
     // Parameter columns, named by their spec path; a swept path is a column too. The learner's
     // are its parameters' (`crate::learner::params`).
     use crate::learner::params as P;
-    pub const BODY_KIND: &str = "body.kind";
-    pub const BODY_NT: &str = "body.nt";
-    pub const BODY_NO: &str = "body.no";
-    pub const LEARNER_RULE: &str = P::RULE.path;
-    pub const LEARNER_ETA: &str = P::ETA.path;
-    pub const LEARNER_ETA_T: &str = P::ETA_T.path;
-    pub const LEARNER_ETA_O: &str = P::ETA_O.path;
-    pub const LEARNER_SIGMA: &str = P::SIGMA.path;
-    pub const LEARNER_SIGMA_T: &str = P::SIGMA_T.path;
-    pub const LEARNER_SIGMA_O: &str = P::SIGMA_O.path;
-    pub const LEARNER_NO_OCCLUSION: &str = P::NO_OCCLUSION.path;
-    pub const LEARNER_INIT: &str = P::INIT.path;
-    pub const LEARNER_ADAPT: &str = P::ADAPT.path;
-    pub const RUN_TRIALS: &str = "run.trials";
-    pub const RUN_EARLY_STOP: &str = "run.early_stop";
+    pub(crate) const BODY_KIND: &str = "body.kind";
+    pub(crate) const BODY_NT: &str = "body.nt";
+    pub(crate) const BODY_NO: &str = "body.no";
+    pub(crate) const LEARNER_RULE: &str = P::RULE.path;
+    pub(crate) const LEARNER_ETA: &str = P::ETA.path;
+    pub(crate) const LEARNER_SIGMA: &str = P::SIGMA.path;
+    pub(crate) const LEARNER_ADAPT: &str = P::ADAPT.path;
+    pub(crate) const RUN_TRIALS: &str = "run.trials";
+    pub(crate) const RUN_EARLY_STOP: &str = "run.early_stop";
 
     /// A summary column of `points`: `settle_trial_p50`, `final_errors_mean`, ...
     pub fn summary(metric: &str, stat: &str) -> String {

@@ -46,7 +46,7 @@ impl Isa {
 /// The instruction set chosen for this process (once): the widest the processor has, or a
 /// narrower one named by `CROSSANCHOR_SIMD` (`baseline` or `avx2`), for testing that every
 /// instruction set gives the same bits.
-pub fn isa() -> Isa {
+pub(crate) fn isa() -> Isa {
     static ISA: OnceLock<Isa> = OnceLock::new();
     *ISA.get_or_init(|| {
         let cap = std::env::var("CROSSANCHOR_SIMD").unwrap_or_default();

@@ -17,19 +17,19 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 /// The array script, beside the sweep's parts.
-pub const SWEEP_SCRIPT: &str = "sweep.sbatch";
+pub(crate) const SWEEP_SCRIPT: &str = "sweep.sbatch";
 /// The merge job's script.
-pub const MERGE_SCRIPT: &str = "merge.sbatch";
+pub(crate) const MERGE_SCRIPT: &str = "merge.sbatch";
 /// Submits the array, then the merge job with `--dependency=afterok` on it.
-pub const SUBMIT_SCRIPT: &str = "submit.sh";
+pub(crate) const SUBMIT_SCRIPT: &str = "submit.sh";
 /// The copy of the effective spec (overrides applied) that the jobs run.
-pub const SPEC_COPY: &str = "spec.toml";
+pub(crate) const SPEC_COPY: &str = "spec.toml";
 /// Slurm's output files: `%A_%a.out` for array tasks, `merge_%j.out` for the merge job.
-pub const LOGS_DIR: &str = "logs";
+pub(crate) const LOGS_DIR: &str = "logs";
 /// A map's round array script; its one argument is the round number.
-pub const ROUND_SCRIPT: &str = "round.sbatch";
+pub(crate) const ROUND_SCRIPT: &str = "round.sbatch";
 /// A map's merge-and-plan job script; its optional argument is the round it follows.
-pub const PLAN_SCRIPT: &str = "plan.sbatch";
+pub(crate) const PLAN_SCRIPT: &str = "plan.sbatch";
 /// Written by the last plan job of a map's chain: the `done: ...` line of `map plan`.
 pub const CHAIN_DONE: &str = "chain.done";
 /// Written by a plan job that stopped the chain: what failed and how to continue.
@@ -40,7 +40,7 @@ pub const CHAIN_JOBS: &str = "chain.jobs";
 /// `submit.sh`'s sbatch arguments, one a line, for every later submission of the chain.
 pub const CHAIN_ARGS: &str = "sbatch.args";
 /// Slurm's default `MaxArraySize`: array indices run from 0 to 1000.
-pub const DEFAULT_MAX_ARRAY_SIZE: u64 = 1001;
+pub(crate) const DEFAULT_MAX_ARRAY_SIZE: u64 = 1001;
 
 /// The first line after the shebang of every generated array script; `merge` reads it to name
 /// the array tasks of missing shards.
@@ -50,22 +50,22 @@ const MARKER: &str = "# crossanchor-slurm:";
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Job {
     /// The sweep's name, for job names.
-    pub name: String,
+    pub(crate) name: String,
     /// The binary the jobs call.
-    pub bin: PathBuf,
+    pub(crate) bin: PathBuf,
     /// The sweep folder.
-    pub dir: PathBuf,
+    pub(crate) dir: PathBuf,
     /// Shards of the sweep (`--tasks`).
     pub shards: u64,
     /// Array tasks: `min(shards, max_array_size)`.
     pub array: u64,
     /// At most this many array tasks at once (`%K`).
-    pub max_parallel: Option<u64>,
-    pub partition: Option<String>,
-    pub time: Option<String>,
-    pub cpus_per_task: u64,
+    pub(crate) max_parallel: Option<u64>,
+    pub(crate) partition: Option<String>,
+    pub(crate) time: Option<String>,
+    pub(crate) cpus_per_task: u64,
     /// Passed on as `--max-runs` when the sweep needed it.
-    pub max_runs: Option<u64>,
+    pub(crate) max_runs: Option<u64>,
 }
 
 /// Options of [`Job::new`] besides the paths.
@@ -158,7 +158,7 @@ impl Job {
         self.dir.join(SWEEP_SCRIPT)
     }
 
-    pub fn merge_script_path(&self) -> PathBuf {
+    pub(crate) fn merge_script_path(&self) -> PathBuf {
         self.dir.join(MERGE_SCRIPT)
     }
 
@@ -166,7 +166,7 @@ impl Job {
         self.dir.join(SUBMIT_SCRIPT)
     }
 
-    pub fn round_script_path(&self) -> PathBuf {
+    pub(crate) fn round_script_path(&self) -> PathBuf {
         self.dir.join(ROUND_SCRIPT)
     }
 
@@ -174,7 +174,7 @@ impl Job {
         self.dir.join(PLAN_SCRIPT)
     }
 
-    pub fn spec_path(&self) -> PathBuf {
+    pub(crate) fn spec_path(&self) -> PathBuf {
         self.dir.join(SPEC_COPY)
     }
 
@@ -269,7 +269,7 @@ impl Job {
     }
 
     /// The merge job script.
-    pub fn merge_script(&self) -> String {
+    pub(crate) fn merge_script(&self) -> String {
         let mut s = String::from("#!/bin/bash\n");
         let _ = writeln!(s, "#SBATCH --job-name=crossanchor-{}-merge", self.name);
         let _ = writeln!(s, "#SBATCH --output={}/{LOGS_DIR}/merge_%j.out", self.dir.display());
@@ -287,7 +287,7 @@ impl Job {
 
     /// The helper that submits the array and the merge job after it; its arguments go to both
     /// `sbatch` calls.
-    pub fn submit_script(&self) -> String {
+    pub(crate) fn submit_script(&self) -> String {
         let mut s = String::from("#!/bin/bash\n");
         let _ =
             writeln!(s, "# Submits the sweep array, then the merge job, which starts once every array task succeeded.");
@@ -338,7 +338,7 @@ impl Job {
     }
 
     /// The one-line submission a user can paste.
-    pub fn submit_command(&self) -> String {
+    pub(crate) fn submit_command(&self) -> String {
         format!(
             "jid=$(sbatch --parsable {}) && sbatch --dependency=afterok:${{jid%%;*}} {}",
             sh(&self.sweep_script_path()),

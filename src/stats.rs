@@ -5,7 +5,7 @@
 /// The `q` quantile of `n` values with linear interpolation (polars' `QuantileMethod::Linear`):
 /// at the fractional rank (n - 1) q, between the order statistics below and above it. `nth(k)`
 /// gives the k-th smallest value (0-based, k < n). `None` without values.
-pub fn quantile(n: u64, q: f64, mut nth: impl FnMut(u64) -> f64) -> Option<f64> {
+pub(crate) fn quantile(n: u64, q: f64, mut nth: impl FnMut(u64) -> f64) -> Option<f64> {
     if n == 0 {
         return None;
     }
@@ -21,7 +21,7 @@ pub fn quantile(n: u64, q: f64, mut nth: impl FnMut(u64) -> f64) -> Option<f64> 
 }
 
 /// [`quantile`] of values sorted ascending; NaN without values.
-pub fn quantile_sorted(sorted: &[f64], q: f64) -> f64 {
+pub(crate) fn quantile_sorted(sorted: &[f64], q: f64) -> f64 {
     quantile(sorted.len() as u64, q, |k| sorted[k as usize]).unwrap_or(f64::NAN)
 }
 

@@ -16,10 +16,10 @@ pub(crate) const MAX_WINDOW_BLOCKS: usize = 4;
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[repr(C)]
 pub(crate) struct Window {
-    pub start: u32,
-    pub blocks: u32,
-    pub bits: u32,
-    pub truth: u32,
+    pub(crate) start: u32,
+    pub(crate) blocks: u32,
+    pub(crate) bits: u32,
+    pub(crate) truth: u32,
 }
 
 /// Every line's support entries within one window of at most `blocks` whole 8-lane blocks:
@@ -28,9 +28,9 @@ pub(crate) struct Window {
 /// mirrors only the line's support lanes (the set bits of its `bits`).
 #[derive(Debug, Clone)]
 pub(crate) struct LineWindows {
-    pub blocks: usize,
-    pub col: Vec<Window>,
-    pub row: Vec<Window>,
+    pub(crate) blocks: usize,
+    pub(crate) col: Vec<Window>,
+    pub(crate) row: Vec<Window>,
 }
 
 const _: () = assert!(8 * MAX_WINDOW_BLOCKS <= 32, "a window's lanes are the bits of a u32");
@@ -100,18 +100,18 @@ impl Support {
         }
     }
 
-    pub fn nodes(&self) -> (usize, usize) {
+    pub(crate) fn nodes(&self) -> (usize, usize) {
         (self.nt, self.no)
     }
 
     /// The truth the windows' truth bits were taken from.
-    pub fn truth(&self) -> &Truth {
+    pub(crate) fn truth(&self) -> &Truth {
         &self.truth
     }
 
     /// Whether (i, j) can be an event.
     #[inline]
-    pub fn contains(&self, i: usize, j: usize) -> bool {
+    pub(crate) fn contains(&self, i: usize, j: usize) -> bool {
         self.inside[i * self.no + j]
     }
 

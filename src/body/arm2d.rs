@@ -10,7 +10,7 @@ use crate::error::{Error, Result};
 use rand::{Rng, RngExt};
 use rayon::prelude::*;
 
-pub const PARAMS: &[ParamDef] = &[
+pub(crate) const PARAMS: &[ParamDef] = &[
     p("patch_width", 0.4, "m", "width of the trunk patch, x in [0, patch_width]", 0.0, false),
     p("patch_height", 0.4, "m", "height of the trunk patch, y in [0, patch_height]", 0.0, false),
     p("camera_x", 0.2, "m", "camera head position, x", f64::NEG_INFINITY, true),
@@ -141,7 +141,7 @@ pub struct Arm2d {
 }
 
 impl Arm2d {
-    pub fn new(nt: usize, no: usize, v: &ParamValues) -> Result<Self> {
+    pub(crate) fn new(nt: usize, no: usize, v: &ParamValues) -> Result<Self> {
         let (w, h) = (v.get("patch_width")?, v.get("patch_height")?);
         let camera = [v.get("camera_x")?, v.get("camera_y")?, v.get("camera_distance")?];
         let shoulder = [v.get("shoulder_x")?, v.get("shoulder_y")?, v.get("shoulder_z")?];
@@ -182,12 +182,12 @@ impl Arm2d {
         })
     }
 
-    pub fn nodes(&self) -> (usize, usize) {
+    pub(crate) fn nodes(&self) -> (usize, usize) {
         (self.nt, self.no)
     }
 
     /// Grid shapes `(cols, rows)` of the double-touching and self-occlusion layers.
-    pub fn grids(&self) -> ((usize, usize), (usize, usize)) {
+    pub(crate) fn grids(&self) -> ((usize, usize), (usize, usize)) {
         (self.t_grid, self.o_grid)
     }
 
@@ -207,7 +207,7 @@ impl Arm2d {
 
     /// Whether the line of sight from the camera to the focus `(fx, fy)` passes through the arm
     /// touching at `(px, py)`.
-    pub fn occluded(&self, contact: (f64, f64), focus: (f64, f64)) -> bool {
+    pub(crate) fn occluded(&self, contact: (f64, f64), focus: (f64, f64)) -> bool {
         self.occludes(self.link(contact), focus)
     }
 
@@ -260,13 +260,13 @@ impl Arm2d {
     /// The event table by midpoint quadrature, `points x points` per cell in both layers,
     /// weighted by the posture densities of arm and camera; with interference, composed from
     /// [`Arm2d::parts_at`] (see [`interference`](super::interference)).
-    pub fn table_at(&self, points: usize) -> EventTable {
+    pub(crate) fn table_at(&self, points: usize) -> EventTable {
         self.interference.table(|hand| self.parts_at(points, hand))
     }
 
     /// The quadrature of [`Arm2d::table_at`] in the terms of the interference model, the hand
     /// terms (the same quadrature weighted by the closed-form cover probability) only when `hand`.
-    pub fn parts_at(&self, points: usize, hand: bool) -> Parts {
+    pub(crate) fn parts_at(&self, points: usize, hand: bool) -> Parts {
         let (nt, no) = (self.nt, self.no);
         let foci: Vec<(usize, f64, f64, f64)> = (0..no)
             .flat_map(|j| self.cell_points(self.o_grid, j, points).map(move |(x, y)| (j, x, y)))
@@ -348,12 +348,12 @@ impl Arm2d {
     }
 
     /// Quadrature points per node and axis for [`Arm2d::table_at`] (see [`Body::table`](super::Body::table)).
-    pub fn resolution(&self) -> usize {
+    pub(crate) fn resolution(&self) -> usize {
         self.resolution
     }
 
     /// Ground truth: the o-cell containing the centre of each t-cell.
-    pub fn truth(&self) -> Truth {
+    pub(crate) fn truth(&self) -> Truth {
         let pairs = (0..self.nt).map(|i| {
             let (cols, rows) = self.t_grid;
             let x = self.w * ((i % cols) as f64 + 0.5) / cols as f64;
@@ -376,7 +376,7 @@ impl Arm2d {
     /// One trial in direct mode: uniformly random (pan, tilt) postures of arm and camera
     /// (restricted to those that reach the patch), evaluated on the geometry, then the
     /// interference of [`interference`](super::interference).
-    pub fn sample_trial<R: Rng + ?Sized>(&self, rng: &mut R) -> (usize, Option<usize>) {
+    pub(crate) fn sample_trial<R: Rng + ?Sized>(&self, rng: &mut R) -> (usize, Option<usize>) {
         let contact = self.sample_point(&self.arm, rng);
         let focus = self.sample_point(&self.cam, rng);
         let i = self.cell(self.t_grid, contact.0, contact.1);

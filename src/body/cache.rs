@@ -9,13 +9,13 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 
 /// The version of the entry layout and of the quadrature's results: bump it when either changes.
-pub const FORMAT: u32 = 1;
+pub(crate) const FORMAT: u32 = 1;
 
 /// A sweep folder's table cache, beside its manifest.
-pub const SWEEP_TABLES_DIR: &str = "tables";
+pub(crate) const SWEEP_TABLES_DIR: &str = "tables";
 
 /// The environment variable naming the user cache folder (`off` disables it).
-pub const CACHE_ENV: &str = "CROSSANCHOR_CACHE";
+pub(crate) const CACHE_ENV: &str = "CROSSANCHOR_CACHE";
 
 const MAGIC: &[u8; 8] = b"CATABLE\n";
 
@@ -29,7 +29,7 @@ pub fn enable_user_cache(on: bool) {
 
 /// The user cache folder: `$CROSSANCHOR_CACHE` (`off`: none), else
 /// `$XDG_CACHE_HOME/crossanchor/tables`, else `~/.cache/crossanchor/tables`.
-pub fn user_dir() -> Option<PathBuf> {
+pub(crate) fn user_dir() -> Option<PathBuf> {
     match std::env::var_os(CACHE_ENV) {
         Some(v) if v == "off" => return None,
         Some(v) if !v.is_empty() => return Some(PathBuf::from(v)),
@@ -41,7 +41,7 @@ pub fn user_dir() -> Option<PathBuf> {
 }
 
 /// The cache key of a body's table: a hex SHA-256 of everything the table depends on.
-pub fn key(spec: &BodySpec) -> String {
+pub(crate) fn key(spec: &BodySpec) -> String {
     let mut h = Sha256::new();
     h.update(format!("crossanchor event table, format {FORMAT}, engine {}\n", env!("CARGO_PKG_VERSION")));
     h.update(format!("kind={}\nnt={}\nno={}\n", spec.kind.name(), spec.nt, spec.no));
@@ -56,7 +56,7 @@ fn hex(bytes: &[u8]) -> String {
 }
 
 /// The entry file of `key` in `dir`.
-pub fn entry_path(dir: &Path, key: &str) -> PathBuf {
+pub(crate) fn entry_path(dir: &Path, key: &str) -> PathBuf {
     dir.join(format!("{key}.table"))
 }
 
@@ -96,13 +96,13 @@ fn decode(bytes: &[u8], key: &str, nt: usize, no: usize) -> Option<EventTable> {
 }
 
 /// Reads the entry of `key` in `dir`: `None` when it is missing or fails its checks.
-pub fn load(dir: &Path, key: &str, nt: usize, no: usize) -> Option<EventTable> {
+pub(crate) fn load(dir: &Path, key: &str, nt: usize, no: usize) -> Option<EventTable> {
     decode(&std::fs::read(entry_path(dir, key)).ok()?, key, nt, no)
 }
 
 /// Writes the entry of `key` into `dir` atomically (creating `dir`): a temporary file renamed
 /// into place. Not fsynced: an entry a crash leaves torn fails its checksum and is rebuilt.
-pub fn store(dir: &Path, key: &str, t: &EventTable) -> std::io::Result<()> {
+pub(crate) fn store(dir: &Path, key: &str, t: &EventTable) -> std::io::Result<()> {
     std::fs::create_dir_all(dir)?;
     let path = entry_path(dir, key);
     let tmp = dir.join(format!(".{key}.tmp{}", std::process::id()));
@@ -143,7 +143,7 @@ pub fn table_in(spec: &BodySpec, body: &Body, dirs: &[PathBuf]) -> EventTable {
 
 /// [`table_in`] the sweep folder's `tables/` (where given) and the user cache folder (when
 /// enabled and not `off`).
-pub fn table(spec: &BodySpec, body: &Body, sweep_dir: Option<&Path>) -> EventTable {
+pub(crate) fn table(spec: &BodySpec, body: &Body, sweep_dir: Option<&Path>) -> EventTable {
     let mut dirs: Vec<PathBuf> = sweep_dir.map(|d| d.join(SWEEP_TABLES_DIR)).into_iter().collect();
     if USER_CACHE.load(Ordering::Relaxed) {
         dirs.extend(user_dir());

@@ -40,23 +40,23 @@ use crate::error::Result;
 use rand::{Rng, RngExt};
 use rayon::prelude::*;
 
-pub const EXTERNAL_OCCLUDER_RATE: ParamDef = rate(
+pub(crate) const EXTERNAL_OCCLUDER_RATE: ParamDef = rate(
     "external_occluder_rate",
     "probability per trial that another agent's hand lies on the trunk at a uniformly random place (covering its footprint)",
 );
-pub const FALSE_TOUCH_RATE: ParamDef = rate(
+pub(crate) const FALSE_TOUCH_RATE: ParamDef = rate(
     "false_touch_rate",
     "probability that a double-touch is the hand touching another agent's hand: its t-node is that of an independent uniform posture",
 );
-pub const MISSED_OCCLUSION_RATE: ParamDef =
+pub(crate) const MISSED_OCCLUSION_RATE: ParamDef =
     rate("missed_occlusion_rate", "probability that an occlusion that is there is reported as none");
-pub const FALSE_OCCLUSION_RATE: ParamDef =
+pub(crate) const FALSE_OCCLUSION_RATE: ParamDef =
     rate("false_occlusion_rate", "probability that, with no occlusion, one is reported at the current focus");
 
 /// The name of the other agent's hand's radius (its default and meaning are the body's).
-pub const EXTERNAL_OCCLUDER_RADIUS: &str = "external_occluder_radius";
+pub(crate) const EXTERNAL_OCCLUDER_RADIUS: &str = "external_occluder_radius";
 /// The names of the interference parameters, which every built-in body takes.
-pub const PARAM_NAMES: [&str; 5] = [
+pub(crate) const PARAM_NAMES: [&str; 5] = [
     EXTERNAL_OCCLUDER_RATE.name,
     "external_occluder_radius",
     FALSE_TOUCH_RATE.name,
@@ -66,22 +66,22 @@ pub const PARAM_NAMES: [&str; 5] = [
 
 /// The parameter `external_occluder_radius` with its body's default (a length in the body's
 /// units, metres).
-pub const fn occluder_radius(default: f64, doc: &'static str) -> ParamDef {
+pub(crate) const fn occluder_radius(default: f64, doc: &'static str) -> ParamDef {
     param(EXTERNAL_OCCLUDER_RADIUS, default, "m", doc, 0.0, false)
 }
 
 /// A body's interference rates (see the module docs).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Interference {
-    pub occluder: f64,
-    pub radius: f64,
-    pub false_touch: f64,
-    pub missed: f64,
-    pub false_occlusion: f64,
+pub(crate) struct Interference {
+    pub(crate) occluder: f64,
+    pub(crate) radius: f64,
+    pub(crate) false_touch: f64,
+    pub(crate) missed: f64,
+    pub(crate) false_occlusion: f64,
 }
 
 impl Interference {
-    pub fn from_params(v: &ParamValues) -> Result<Self> {
+    pub(crate) fn from_params(v: &ParamValues) -> Result<Self> {
         Ok(Self {
             occluder: v.get(EXTERNAL_OCCLUDER_RATE.name)?,
             radius: v.get(EXTERNAL_OCCLUDER_RADIUS)?,
@@ -92,13 +92,13 @@ impl Interference {
     }
 
     /// Whether every rate is 0 (the clean body: its table and its direct trials are today's).
-    pub fn is_off(&self) -> bool {
+    pub(crate) fn is_off(&self) -> bool {
         self.occluder == 0.0 && self.false_touch == 0.0 && self.missed == 0.0 && self.false_occlusion == 0.0
     }
 
     /// The event table from a body's quadrature `parts` (called with whether the hand terms are
     /// needed): the clean table itself when every rate is 0, else the composition.
-    pub fn table(&self, parts: impl FnOnce(bool) -> Parts) -> EventTable {
+    pub(crate) fn table(&self, parts: impl FnOnce(bool) -> Parts) -> EventTable {
         if self.is_off() { parts(false).clean } else { parts(true).compose(self) }
     }
 
@@ -106,7 +106,7 @@ impl Interference {
     /// o-node `j`, whether the arm occludes, `covers` (given the generator, whether a hand placed
     /// uniformly covers the focus) and `posture` (a t-node drawn from the arm's posture
     /// distribution). Each kind draws only when its rate is non-zero.
-    pub fn trial<R: Rng + ?Sized>(
+    pub(crate) fn trial<R: Rng + ?Sized>(
         &self,
         rng: &mut R,
         (i, j, arm): (usize, usize, bool),
@@ -127,17 +127,17 @@ impl Interference {
 /// A body's quadrature in the terms of the module docs: the clean table `A`, the masses `m` and
 /// `g`, and (when computed) the hand terms `H` and `B` (row-major like `A`; empty when not).
 #[derive(Debug, Clone)]
-pub struct Parts {
-    pub clean: EventTable,
-    pub m: Vec<f64>,
-    pub g: Vec<f64>,
-    pub h: Vec<f64>,
-    pub b: Vec<f64>,
+pub(crate) struct Parts {
+    pub(crate) clean: EventTable,
+    pub(crate) m: Vec<f64>,
+    pub(crate) g: Vec<f64>,
+    pub(crate) h: Vec<f64>,
+    pub(crate) b: Vec<f64>,
 }
 
 impl Parts {
     /// The event table with interference `q` (module docs); needs `h` and `b`.
-    pub fn compose(&self, q: &Interference) -> EventTable {
+    pub(crate) fn compose(&self, q: &Interference) -> EventTable {
         let (nt, no) = (self.clean.nt, self.clean.no);
         assert_eq!((self.h.len(), self.b.len()), (no, nt * no), "the hand terms were not computed");
         let mut d = vec![0.0; nt * no];
@@ -168,7 +168,7 @@ impl Parts {
 
     /// The interference share of each t-node's and each o-node's event probability in `full`
     /// (the table of `q`; module docs): `(t shares, o shares)`, 0 for a node without events.
-    pub fn shares(&self, full: &EventTable, q: &Interference) -> (Vec<f64>, Vec<f64>) {
+    pub(crate) fn shares(&self, full: &EventTable, q: &Interference) -> (Vec<f64>, Vec<f64>) {
         let (nt, no) = (full.nt, full.no);
         let keep = (1.0 - q.false_touch) * (1.0 - q.missed);
         let (mut t, mut o) = ((vec![0.0; nt], vec![0.0; nt]), (vec![0.0; no], vec![0.0; no]));
@@ -184,15 +184,10 @@ impl Parts {
     }
 }
 
-/// The probability that an interval of half-width `r` centred uniformly on `[0, len]` covers `f`.
-pub fn interval_cover(f: f64, r: f64, len: f64) -> f64 {
-    ((f + r).min(len) - (f - r).max(0.0)).max(0.0) / len
-}
-
 /// The probability that a disc of radius `r` centred uniformly on `[0, w] x [0, h]` covers
 /// `(x, y)`: the area of the disc of radius `r` around `(x, y)` within the rectangle, over its
 /// area (closed form).
-pub fn disc_cover(x: f64, y: f64, r: f64, w: f64, h: f64) -> f64 {
+pub(crate) fn disc_cover(x: f64, y: f64, r: f64, w: f64, h: f64) -> f64 {
     let g = |a: f64, b: f64| quadrant_area(a - x, b - y, r);
     ((g(w, h) - g(0.0, h) - g(w, 0.0) + g(0.0, 0.0)) / (w * h)).clamp(0.0, 1.0)
 }
@@ -246,12 +241,5 @@ mod tests {
         }
         let grid = inside as f64 / (n * n) as f64;
         assert!((disc_cover(x, y, r, w, h) - grid).abs() < 1e-4, "{} vs {grid}", disc_cover(x, y, r, w, h));
-    }
-
-    #[test]
-    fn interval_cover_clips_at_the_ends() {
-        assert!((interval_cover(0.25, 0.05, 0.5) - 0.2).abs() < 1e-15);
-        assert!((interval_cover(0.0, 0.05, 0.5) - 0.1).abs() < 1e-15);
-        assert_eq!(interval_cover(0.2, 1.0, 0.5), 1.0);
     }
 }

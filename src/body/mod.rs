@@ -1,17 +1,17 @@
 //! Robot bodies: physical geometry with named parameters, from which touch, occlusion, the
 //! event table, the ground truth and the cue nodes follow. Nothing here hand-writes a table.
 
-pub mod arm2d;
+pub(crate) mod arm2d;
 pub mod cache;
-pub mod interference;
-pub mod params;
-pub mod slide1d;
-pub mod table;
-pub mod tablebody;
+pub(crate) mod interference;
+pub(crate) mod params;
+pub(crate) mod slide1d;
+pub(crate) mod table;
+pub(crate) mod tablebody;
 
-pub use params::{ParamDef, ParamValues};
+pub(crate) use params::{ParamDef, ParamValues};
 pub use table::{CUE_THRESHOLD, Cues, EventTable, MAX_NODES, Truth};
-pub use tablebody::Needs;
+pub(crate) use tablebody::Needs;
 
 use crate::error::{Error, Result};
 use rand::Rng;
@@ -38,7 +38,7 @@ impl BodyKind {
     }
 
     /// The geometry parameters (a table body has none: its table is given).
-    pub fn params(self) -> &'static [ParamDef] {
+    pub(crate) fn params(self) -> &'static [ParamDef] {
         match self {
             BodyKind::Slide1d => slide1d::PARAMS,
             BodyKind::Arm2d => arm2d::PARAMS,
@@ -85,7 +85,7 @@ pub fn layer_grids(kind: BodyKind, nt: usize, no: usize) -> ((usize, usize), (us
 
 /// Which nodes of a robot's layers are neighbours, as the topographic adapter reads them.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Layers {
+pub(crate) enum Layers {
     /// A built-in body's posture quantisation ([`layer_grids`]).
     Of(BodyKind),
     /// Grid shapes `(cols, rows)` of the double-touching and the self-occlusion layer.
@@ -104,7 +104,7 @@ impl From<BodyKind> for Layers {
 impl Layers {
     /// The grid shapes of `nt` and `no` nodes; lines for [`Layers::Neighbours`] (never read, see
     /// there).
-    pub fn grids(self, nt: usize, no: usize) -> ((usize, usize), (usize, usize)) {
+    pub(crate) fn grids(self, nt: usize, no: usize) -> ((usize, usize), (usize, usize)) {
         match self {
             Layers::Of(kind) => layer_grids(kind, nt, no),
             Layers::Grids(t, o) => (t, o),
@@ -117,12 +117,12 @@ impl Layers {
 /// body's files, read and validated.
 #[derive(Debug, Clone, PartialEq)]
 pub struct BodySpec {
-    pub kind: BodyKind,
-    pub nt: usize,
-    pub no: usize,
-    pub params: ParamValues,
+    pub(crate) kind: BodyKind,
+    pub(crate) nt: usize,
+    pub(crate) no: usize,
+    pub(crate) params: ParamValues,
     /// The files of a `table` body (`None` for the built-in bodies).
-    pub table: Option<Arc<tablebody::TableBody>>,
+    pub(crate) table: Option<Arc<tablebody::TableBody>>,
 }
 
 impl BodySpec {
@@ -133,13 +133,13 @@ impl BodySpec {
     }
 
     /// The spec of a table body.
-    pub fn from_table(body: tablebody::TableBody) -> Self {
+    pub(crate) fn from_table(body: tablebody::TableBody) -> Self {
         let (nt, no) = body.nodes();
         Self { kind: BodyKind::Table, nt, no, params: ParamValues::defaults(&[]), table: Some(Arc::new(body)) }
     }
 
     /// The topology the topographic adapter reads.
-    pub fn layers(&self) -> Layers {
+    pub(crate) fn layers(&self) -> Layers {
         match &self.table {
             Some(t) => t.grids().map_or(Layers::Neighbours, |(g_t, g_o)| Layers::Grids(g_t, g_o)),
             None => self.kind.into(),
@@ -148,7 +148,7 @@ impl BodySpec {
 
     /// Fails when the learner `p` (and `direct` mode) needs what this body cannot give (see
     /// [`tablebody::TableBody::check_needs`]).
-    pub fn check_needs(&self, needs: Needs) -> Result<()> {
+    pub(crate) fn check_needs(&self, needs: Needs) -> Result<()> {
         self.table.as_ref().map_or(Ok(()), |t| t.check_needs(needs))
     }
 
@@ -186,7 +186,7 @@ impl BodySpec {
 }
 
 /// Why `body.<key>` cannot be set on a table body.
-pub fn table_key(key: &str) -> Error {
+pub(crate) fn table_key(key: &str) -> Error {
     let why = match key {
         "nt" | "no" => "a table body's node counts are its body.toml's; remove it".to_string(),
         _ if interference::PARAM_NAMES.contains(&key) => "interference cannot be laid over a table body: it is composed from a geometry's quadrature (the camera's focus distribution, the hand's footprint), which a table does not have; put it into the table when generating it (e.g. `crossanchor body table BODY --set KEY=VALUE --folder DIR`), or remove it".to_string(),
@@ -196,7 +196,7 @@ pub fn table_key(key: &str) -> Error {
 }
 
 /// Checks a node count: a whole number from 1 to [`MAX_NODES`].
-pub fn node_count(key: &str, value: f64) -> Result<usize> {
+pub(crate) fn node_count(key: &str, value: f64) -> Result<usize> {
     if value.fract() != 0.0 || value < 1.0 || value > MAX_NODES as f64 {
         return Err(Error::config(key, format!("must be a whole number from 1 to {MAX_NODES} (got {value})")));
     }
@@ -240,7 +240,7 @@ impl Body {
     /// Estimated absolute integration error of [`Body::table`]: its difference from the table at
     /// half the resolution (midpoint quadrature of a continuous, piecewise smooth integrand); a
     /// table body's `provenance.tolerance` where it states one, else 0.
-    pub fn table_tolerance(&self) -> f64 {
+    pub(crate) fn table_tolerance(&self) -> f64 {
         match self {
             Body::Table(b) => b.provenance.get("tolerance").and_then(|v| v.as_float()).unwrap_or(0.0),
             _ => self.table().max_abs_diff(&self.table_at((self.resolution() / 2).max(1))),
@@ -258,7 +258,7 @@ impl Body {
     }
 
     /// The quadrature points of [`Body::table`] (1 for a table body).
-    pub fn resolution(&self) -> usize {
+    pub(crate) fn resolution(&self) -> usize {
         match self {
             Body::Slide1d(b) => b.resolution(),
             Body::Arm2d(b) => b.resolution(),

@@ -5,16 +5,16 @@ use crate::error::{Error, Result};
 
 /// One geometry parameter: its name, default value, unit and meaning.
 #[derive(Debug, Clone, Copy)]
-pub struct ParamDef {
-    pub name: &'static str,
-    pub default: f64,
-    pub unit: &'static str,
-    pub doc: &'static str,
+pub(crate) struct ParamDef {
+    pub(crate) name: &'static str,
+    pub(crate) default: f64,
+    pub(crate) unit: &'static str,
+    pub(crate) doc: &'static str,
     /// Smallest allowed value (inclusive when `min_inclusive`).
-    pub min: f64,
-    pub min_inclusive: bool,
+    pub(crate) min: f64,
+    pub(crate) min_inclusive: bool,
     /// Largest allowed value, inclusive (`f64::INFINITY`: none).
-    pub max: f64,
+    pub(crate) max: f64,
 }
 
 /// A [`ParamDef`], for the bodies' parameter lists.
@@ -36,7 +36,7 @@ pub(crate) const fn rate(name: &'static str, doc: &'static str) -> ParamDef {
 
 /// A concrete set of values for a body's parameter list.
 #[derive(Debug, Clone)]
-pub struct ParamValues {
+pub(crate) struct ParamValues {
     defs: &'static [ParamDef],
     values: Vec<f64>,
 }
@@ -48,17 +48,17 @@ impl PartialEq for ParamValues {
 }
 
 impl ParamValues {
-    pub fn defaults(defs: &'static [ParamDef]) -> Self {
+    pub(crate) fn defaults(defs: &'static [ParamDef]) -> Self {
         Self { defs, values: defs.iter().map(|d| d.default).collect() }
     }
 
-    pub fn defs(&self) -> &'static [ParamDef] {
+    pub(crate) fn defs(&self) -> &'static [ParamDef] {
         self.defs
     }
 
     /// The value of parameter `name`; an error (naming `body.<name>` and the known ones) if
     /// this body has none of that name.
-    pub fn get(&self, name: &str) -> Result<f64> {
+    pub(crate) fn get(&self, name: &str) -> Result<f64> {
         match self.index(name) {
             Some(k) => Ok(self.values[k]),
             None => Err(self.unknown(name)),
@@ -75,7 +75,7 @@ impl ParamValues {
     }
 
     /// Sets one parameter, checking the name and the range.
-    pub fn set(&mut self, body: &str, name: &str, value: f64) -> Result<()> {
+    pub(crate) fn set(&mut self, body: &str, name: &str, value: f64) -> Result<()> {
         let Some(k) = self.index(name) else {
             let known: Vec<&str> = self.defs.iter().map(|d| d.name).collect();
             return Err(Error::config(
@@ -103,13 +103,13 @@ impl ParamValues {
     }
 
     /// Iterates `(name, value)` in definition order.
-    pub fn iter(&self) -> impl Iterator<Item = (&'static str, f64)> + '_ {
+    pub(crate) fn iter(&self) -> impl Iterator<Item = (&'static str, f64)> + '_ {
         self.defs.iter().zip(&self.values).map(|(d, v)| (d.name, *v))
     }
 }
 
 /// Parses one `KEY=VALUE` override.
-pub fn parse_assignment(s: &str) -> Result<(String, String)> {
+pub(crate) fn parse_assignment(s: &str) -> Result<(String, String)> {
     match s.split_once('=') {
         Some((k, v)) if !k.trim().is_empty() => Ok((k.trim().to_string(), v.trim().to_string())),
         _ => Err(Error::config(

@@ -10,7 +10,7 @@ use crate::error::{Error, Result};
 use rand::{Rng, RngExt};
 use rayon::prelude::*;
 
-pub const PARAMS: &[ParamDef] = &[
+pub(crate) const PARAMS: &[ParamDef] = &[
     p("trunk_length", 0.5, "m", "length of the trunk segment, x in [0, trunk_length]", 0.0, false),
     p("camera_distance", 0.5, "m", "height of the camera's rotation axis above the trunk", 0.0, false),
     p("camera_x", 0.25, "m", "position of the camera along the trunk", f64::NEG_INFINITY, true),
@@ -62,7 +62,7 @@ pub struct Slide1d {
 }
 
 impl Slide1d {
-    pub fn new(nt: usize, no: usize, v: &ParamValues) -> Result<Self> {
+    pub(crate) fn new(nt: usize, no: usize, v: &ParamValues) -> Result<Self> {
         let s = Self {
             nt,
             no,
@@ -98,7 +98,7 @@ impl Slide1d {
         Ok(s)
     }
 
-    pub fn nodes(&self) -> (usize, usize) {
+    pub(crate) fn nodes(&self) -> (usize, usize) {
         (self.nt, self.no)
     }
 
@@ -113,7 +113,7 @@ impl Slide1d {
 
     /// Whether the line of sight from the camera to the focus `f` hits the arm touching at `s`
     /// before it reaches the trunk (evaluated directly on the segment).
-    pub fn occluded(&self, s: f64, f: f64) -> bool {
+    pub(crate) fn occluded(&self, s: f64, f: f64) -> bool {
         let (cx, cy) = (self.cam_x, self.cam_d);
         let (dx, dy) = (f - cx, -cy);
         // End-effector disc centred at (s, r).
@@ -171,13 +171,13 @@ impl Slide1d {
     /// The event table by midpoint quadrature over the arm posture (`points` per t-node) and
     /// the exact camera-angle measure of each shadow interval; with interference, composed from
     /// [`Slide1d::parts_at`] (see [`interference`](super::interference)).
-    pub fn table_at(&self, points: usize) -> EventTable {
+    pub(crate) fn table_at(&self, points: usize) -> EventTable {
         self.interference.table(|hand| self.parts_at(points, hand))
     }
 
     /// The quadrature of [`Slide1d::table_at`] in the terms of the interference model, the hand
     /// terms (exact camera-angle integrals of the cover probability) only when `hand`.
-    pub fn parts_at(&self, points: usize, hand: bool) -> Parts {
+    pub(crate) fn parts_at(&self, points: usize, hand: bool) -> Parts {
         let (nt, no, len) = (self.nt, self.no, self.len);
         let total = self.angle_of(len) - self.angle_of(0.0);
         let edges: Vec<f64> = (0..=no).map(|j| self.angle_of(len * j as f64 / no as f64)).collect();
@@ -263,12 +263,12 @@ impl Slide1d {
     }
 
     /// Quadrature points per double-touching node for [`Slide1d::table_at`] (see [`Body::table`](super::Body::table)).
-    pub fn resolution(&self) -> usize {
+    pub(crate) fn resolution(&self) -> usize {
         self.resolution
     }
 
     /// Ground truth: the o-node whose focus region contains the centre of the t-node's touches.
-    pub fn truth(&self) -> Truth {
+    pub(crate) fn truth(&self) -> Truth {
         let pairs = (0..self.nt).map(|i| {
             let centre = self.len * (i as f64 + 0.5) / self.nt as f64;
             (i, bin(centre, 0.0, self.len, self.no))
@@ -278,7 +278,7 @@ impl Slide1d {
 
     /// One trial in direct mode: a uniformly random arm posture and camera posture, evaluated on
     /// the geometry, then the interference of [`interference`](super::interference).
-    pub fn sample_trial<R: Rng + ?Sized>(&self, rng: &mut R) -> (usize, Option<usize>) {
+    pub(crate) fn sample_trial<R: Rng + ?Sized>(&self, rng: &mut R) -> (usize, Option<usize>) {
         let s = rng.random_range(0.0..self.len);
         let phi = rng.random_range(self.angle_of(0.0)..self.angle_of(self.len));
         let f = self.focus_of(phi).clamp(0.0, self.len);

@@ -29,7 +29,7 @@ impl EventTable {
     }
 
     /// Largest absolute difference between two tables of the same shape.
-    pub fn max_abs_diff(&self, other: &EventTable) -> f64 {
+    pub(crate) fn max_abs_diff(&self, other: &EventTable) -> f64 {
         assert_eq!((self.nt, self.no), (other.nt, other.no));
         self.p
             .iter()
@@ -75,7 +75,7 @@ fn candidates(values: &[f64], threshold: f64) -> Vec<usize> {
 /// The cue nodes of a table at a given candidate threshold.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Cues {
-    pub threshold: f64,
+    pub(crate) threshold: f64,
     pub t: Vec<usize>,
     pub o: Vec<usize>,
 }
@@ -168,18 +168,18 @@ impl Truth {
 
     /// `(o-node, index in pairs())` of t-node `i`'s true pairs.
     #[inline]
-    pub fn pairs_of_t(&self, i: usize) -> &[(usize, usize)] {
+    pub(crate) fn pairs_of_t(&self, i: usize) -> &[(usize, usize)] {
         &self.data.by_t[self.data.t_start[i]..self.data.t_start[i + 1]]
     }
 
     /// `(t-node, index in pairs())` of o-node `j`'s true pairs.
     #[inline]
-    pub fn pairs_of_o(&self, j: usize) -> &[(usize, usize)] {
+    pub(crate) fn pairs_of_o(&self, j: usize) -> &[(usize, usize)] {
         &self.data.by_o[self.data.o_start[j]..self.data.o_start[j + 1]]
     }
 
     /// Whether `other` is this truth (the same shared data, not only equal).
-    pub fn is(&self, other: &Truth) -> bool {
+    pub(crate) fn is(&self, other: &Truth) -> bool {
         Arc::ptr_eq(&self.data, &other.data)
     }
 
@@ -202,13 +202,13 @@ impl Truth {
 /// Index of the bin of `x` among `n` equal bins of `[lo, hi]` (the upper edge belongs to the
 /// last bin).
 #[inline]
-pub fn bin(x: f64, lo: f64, hi: f64, n: usize) -> usize {
+pub(crate) fn bin(x: f64, lo: f64, hi: f64, n: usize) -> usize {
     let k = ((x - lo) / (hi - lo) * n as f64).floor();
     (k.max(0.0) as usize).min(n - 1)
 }
 
 /// Splits `n` nodes into a `cols x rows` grid, as square as `n` allows (`rows <= cols`).
-pub fn grid_dims(n: usize) -> (usize, usize) {
+pub(crate) fn grid_dims(n: usize) -> (usize, usize) {
     let mut rows = (n as f64).sqrt().floor() as usize;
     while rows > 1 && !n.is_multiple_of(rows) {
         rows -= 1;

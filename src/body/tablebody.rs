@@ -19,13 +19,13 @@ use std::io::Read;
 use std::path::{Path, PathBuf};
 
 /// The `format` of a table body's `body.toml`.
-pub const FORMAT: &str = "crossanchor-table-body/1";
+pub(crate) const FORMAT: &str = "crossanchor-table-body/1";
 /// The manifest's file name in a body folder.
-pub const MANIFEST: &str = "body.toml";
+pub(crate) const MANIFEST: &str = "body.toml";
 /// The largest file a table body may name, in bytes (a 4096 x 4096 table as CSV is about 0.5 GB).
-pub const MAX_FILE_BYTES: u64 = 1 << 30;
+pub(crate) const MAX_FILE_BYTES: u64 = 1 << 30;
 /// A table may sum above 1 by at most this (rounding in the writer).
-pub const SUM_TOLERANCE: f64 = 1e-9;
+pub(crate) const SUM_TOLERANCE: f64 = 1e-9;
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -59,7 +59,7 @@ struct RawLayer {
 
 /// Which nodes of a layer are neighbours.
 #[derive(Debug, Clone, PartialEq, Eq)]
-pub enum Layout {
+pub(crate) enum Layout {
     /// `rows x cols` nodes in row-major order (node = row * cols + col).
     Grid { rows: usize, cols: usize },
     /// Each node's neighbours (symmetric), from a `node,neighbour` file.
@@ -68,7 +68,7 @@ pub enum Layout {
 
 impl Layout {
     /// The grid shape `(cols, rows)`, for a grid.
-    pub fn grid(&self) -> Option<(usize, usize)> {
+    pub(crate) fn grid(&self) -> Option<(usize, usize)> {
         match self {
             Layout::Grid { rows, cols } => Some((*cols, *rows)),
             Layout::Neighbours(_) => None,
@@ -80,16 +80,16 @@ impl Layout {
 #[derive(Debug, Clone)]
 pub struct TableBody {
     /// Its `body.toml`, absolute.
-    pub manifest: PathBuf,
-    pub name: String,
-    pub description: String,
-    pub table: EventTable,
-    pub truth: Truth,
+    pub(crate) manifest: PathBuf,
+    pub(crate) name: String,
+    pub(crate) description: String,
+    pub(crate) table: EventTable,
+    pub(crate) truth: Truth,
     /// The double-touching and self-occlusion layers' topology.
-    pub layouts: (Layout, Layout),
-    pub provenance: toml::Table,
+    pub(crate) layouts: (Layout, Layout),
+    pub(crate) provenance: toml::Table,
     /// Each file's SHA-256 (hex), by its name in `body.toml` (and `body.toml` by its own name).
-    pub sha256: BTreeMap<String, String>,
+    pub(crate) sha256: BTreeMap<String, String>,
     /// The cumulative probabilities of the trial outcomes `outcomes`, for direct-mode draws.
     cdf: Vec<f64>,
     outcomes: Vec<(usize, Option<usize>)>,
@@ -103,25 +103,25 @@ impl PartialEq for TableBody {
 }
 
 impl TableBody {
-    pub fn nodes(&self) -> (usize, usize) {
+    pub(crate) fn nodes(&self) -> (usize, usize) {
         (self.table.nt, self.table.no)
     }
 
     /// Both layers' grids `(cols, rows)` for the topographic adapter, unless a layer is a
     /// neighbour list.
-    pub fn grids(&self) -> Option<((usize, usize), (usize, usize))> {
+    pub(crate) fn grids(&self) -> Option<((usize, usize), (usize, usize))> {
         Some((self.layouts.0.grid()?, self.layouts.1.grid()?))
     }
 
     /// The share of trials with a touch: the sum of the table.
-    pub fn touch_probability(&self) -> f64 {
+    pub(crate) fn touch_probability(&self) -> f64 {
         self.table.p.iter().chain(&self.table.p_none).sum()
     }
 
     /// Fails when a run needs what this table does not give: `topographic` adaptation needs
     /// grid layers, and the per-trial paths (`no_occlusion = "decay"`, `direct`) a table that
     /// sums to 1.
-    pub fn check_needs(&self, needs: Needs) -> Result<()> {
+    pub(crate) fn check_needs(&self, needs: Needs) -> Result<()> {
         if needs.grid_layers && self.grids().is_none() {
             return Err(Error::config(
                 "learner.adapt",
@@ -146,7 +146,7 @@ impl TableBody {
     }
 
     /// One trial drawn from the table (direct mode): `(t-node, Some(o-node))` with an occlusion.
-    pub fn sample_trial<R: Rng + ?Sized>(&self, rng: &mut R) -> (usize, Option<usize>) {
+    pub(crate) fn sample_trial<R: Rng + ?Sized>(&self, rng: &mut R) -> (usize, Option<usize>) {
         let total = *self.cdf.last().expect("a table body has a touch");
         let u = rng.random::<f64>() * total;
         let k = self.cdf.partition_point(|&c| c <= u).min(self.outcomes.len() - 1);
@@ -156,22 +156,22 @@ impl TableBody {
 
 /// What a run asks of its body beyond the event table (a table body may not give it).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Needs {
+pub(crate) struct Needs {
     /// Grid layers (what `adapt = "topographic"` reads).
-    pub grid_layers: bool,
+    pub(crate) grid_layers: bool,
     /// The key of a trial-by-trial path (`--direct`, `learner.no_occlusion = "decay"`), which
     /// needs a table that sums to 1.
-    pub per_trial: Option<&'static str>,
+    pub(crate) per_trial: Option<&'static str>,
 }
 
 /// The hex digits of `bytes`.
-pub fn hex(bytes: &[u8]) -> String {
+pub(crate) fn hex(bytes: &[u8]) -> String {
     bytes.iter().map(|b| format!("{b:02x}")).collect()
 }
 
 /// The bytes of the regular file `path` (symbolic links followed), at most `limit` of them.
 /// A FIFO, a device or a folder is refused before it is opened.
-pub fn read_regular(path: &Path, limit: u64) -> Result<Vec<u8>> {
+pub(crate) fn read_regular(path: &Path, limit: u64) -> Result<Vec<u8>> {
     let not_regular = || Error::file(path, "is not a regular file; a table body names regular files only");
     let meta = std::fs::metadata(path).map_err(|e| Error::file(path, format!("cannot read: {e}")))?;
     if !meta.is_file() {
@@ -196,7 +196,7 @@ pub fn read_regular(path: &Path, limit: u64) -> Result<Vec<u8>> {
 }
 
 /// The `body.toml` of `path`: `path` itself, or `path/body.toml` for a folder.
-pub fn manifest_of(path: &Path) -> PathBuf {
+pub(crate) fn manifest_of(path: &Path) -> PathBuf {
     if path.is_dir() { path.join(MANIFEST) } else { path.to_path_buf() }
 }
 
@@ -377,7 +377,7 @@ impl Reader {
 }
 
 /// Reads and validates the table body of `path` (its `body.toml`, or the folder holding it).
-pub fn load(path: &Path) -> Result<TableBody> {
+pub(crate) fn load(path: &Path) -> Result<TableBody> {
     let manifest =
         std::path::absolute(manifest_of(path)).map_err(|e| Error::file(path, format!("cannot resolve: {e}")))?;
     let name = manifest.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| MANIFEST.into());
@@ -493,7 +493,7 @@ fn check_counts(m: &Path, rows: &[Row], truth: &Truth, (events, truth_file): (&s
 
 /// Why the files of the body at `manifest` do not match the SHA-256s a spec `recorded`
 /// (`now`: as read), naming the first file that differs; `None` when they match.
-pub fn changed(manifest: &Path, recorded: &toml::Table, now: &toml::Table) -> Option<Error> {
+pub(crate) fn changed(manifest: &Path, recorded: &toml::Table, now: &toml::Table) -> Option<Error> {
     let dir = manifest.parent().unwrap_or(Path::new(""));
     let names: std::collections::BTreeSet<&String> = recorded.keys().chain(now.keys()).collect();
     let short = |v: Option<&toml::Value>| match v.and_then(toml::Value::as_str) {
@@ -514,7 +514,7 @@ pub fn changed(manifest: &Path, recorded: &toml::Table, now: &toml::Table) -> Op
 /// Why a sweep of the effective spec `new` cannot continue the one recorded as `old` (both
 /// canonical TOML as folder `dir` records them, a relative `path` relative to `dir`): a file of
 /// its table body changed. `None` when they are no table body's, or its files are unchanged.
-pub fn changed_between(old: &str, new: &str, dir: &Path) -> Option<Error> {
+pub(crate) fn changed_between(old: &str, new: &str, dir: &Path) -> Option<Error> {
     let body = |s: &str| toml::from_str::<toml::Table>(s).ok()?.get("body")?.as_table().cloned();
     let (old, new) = (body(old)?, body(new)?);
     let path = old.get("path")?.as_str()?;

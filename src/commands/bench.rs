@@ -21,29 +21,29 @@ use std::sync::Arc;
 use std::time::Instant;
 
 pub mod peers;
-pub mod record;
+pub(crate) mod record;
 
-pub use record::read_field;
+pub(crate) use record::read_field;
 
 /// One measured workload.
 #[derive(Debug, Clone)]
-pub struct Row {
-    pub workload: String,
-    pub size: String,
-    pub runs: u64,
-    pub trials: u64,
-    pub events: u64,
-    pub seconds: f64,
-    pub threads: usize,
+pub(crate) struct Row {
+    pub(crate) workload: String,
+    pub(crate) size: String,
+    pub(crate) runs: u64,
+    pub(crate) trials: u64,
+    pub(crate) events: u64,
+    pub(crate) seconds: f64,
+    pub(crate) threads: usize,
     /// Time with 1 thread over time with 2 threads, where measured.
-    pub speedup: Option<f64>,
+    pub(crate) speedup: Option<f64>,
     /// Events/s per core over those of the plain scalar reference step at this size, measured
     /// in the same run (kernel and run rows).
-    pub vs_scalar: Option<f64>,
+    pub(crate) vs_scalar: Option<f64>,
     /// Events/s per core over the exp roofline: the exp kernel's lanes/s alone (same run, same
     /// instruction set, 2N lanes) divided by the exp lanes one step computes (kernel and run
     /// rows).
-    pub roofline: Option<f64>,
+    pub(crate) roofline: Option<f64>,
 }
 
 impl Row {
@@ -523,10 +523,10 @@ fn sweep_scaled(name: &str, reps: usize) -> Result<Row> {
 
 /// Peak memory of a sweep against its size.
 #[derive(Debug, Clone)]
-pub struct MemoryRow {
-    pub runs: u64,
-    pub seconds: f64,
-    pub peak_mb: f64,
+pub(crate) struct MemoryRow {
+    pub(crate) runs: u64,
+    pub(crate) seconds: f64,
+    pub(crate) peak_mb: f64,
 }
 
 /// The smoke sweep (slide1d 10x10, 2,000 trials) grown to `runs` runs in chunks of 1,024.
@@ -547,7 +547,7 @@ fn scaled(reps: usize, f: impl Fn(usize) -> Result<Row>) -> Result<[Row; 2]> {
 
 /// Runs the benchmark; `quick` keeps it well under a minute on 2 cores. Every timing is the best
 /// of 3 (of 5 in the full run: on a shared host, other tenants only ever add time).
-pub fn bench(quick: bool) -> Result<(Vec<Row>, Vec<MemoryRow>, String)> {
+pub(crate) fn bench(quick: bool) -> Result<(Vec<Row>, Vec<MemoryRow>, String)> {
     let k = if quick { 1 } else { 10 };
     let reps = if quick { 3 } else { 5 };
     let mut refs = References { reps, k, scalar: Default::default(), exp: Default::default() };
@@ -605,7 +605,7 @@ pub fn bench(quick: bool) -> Result<(Vec<Row>, Vec<MemoryRow>, String)> {
 }
 
 /// The machine the numbers come from.
-pub fn machine() -> String {
+pub(crate) fn machine() -> String {
     let cpu = std::fs::read_to_string("/proc/cpuinfo")
         .ok()
         .and_then(|s| {
@@ -619,7 +619,7 @@ pub fn machine() -> String {
 }
 
 /// The rows as a Markdown table.
-pub fn table(rows: &[Row]) -> String {
+pub(crate) fn table(rows: &[Row]) -> String {
     let mut s = String::from(
         "| workload | N_t x N_o | runs | trials | events | seconds | threads | run-trials/s | events/s per core | ns per event | speed-up 1 -> 2 threads | x scalar step | of exp roofline |\n|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
     );
@@ -646,7 +646,7 @@ pub fn table(rows: &[Row]) -> String {
 }
 
 /// The memory rows as a Markdown table.
-pub fn memory_table(rows: &[MemoryRow]) -> String {
+pub(crate) fn memory_table(rows: &[MemoryRow]) -> String {
     let mut s = String::from("| sweep | runs | seconds | peak memory (MB) |\n|---|---:|---:|---:|\n");
     for r in rows {
         let _ = writeln!(
@@ -683,7 +683,7 @@ fn json_num(x: Option<f64>) -> String {
 }
 
 /// The rows as JSON: the machine, then one row a line with its normalised figures.
-pub fn json(rows: &[Row], machine: &str, command: &str) -> String {
+pub(crate) fn json(rows: &[Row], machine: &str, command: &str) -> String {
     let esc = |s: &str| s.replace('\\', "\\\\").replace('"', "'");
     let mut s =
         format!("{{\n  \"machine\": \"{}\",\n  \"command\": \"{}\",\n  \"rows\": [\n", esc(machine), esc(command));
@@ -708,7 +708,7 @@ pub fn json(rows: &[Row], machine: &str, command: &str) -> String {
 }
 
 /// `(key, vs_scalar, roofline)` of each row of a file [`json`] wrote (one row a line).
-pub fn read_baseline(text: &str) -> Vec<(String, Option<f64>, Option<f64>)> {
+pub(crate) fn read_baseline(text: &str) -> Vec<(String, Option<f64>, Option<f64>)> {
     let field = read_field;
     text.lines()
         .filter_map(|l| {
@@ -720,7 +720,7 @@ pub fn read_baseline(text: &str) -> Vec<(String, Option<f64>, Option<f64>)> {
 
 /// Each normalised row against the baseline's: the lines `--compare` prints, rows more than
 /// 25% worse flagged.
-pub fn compare(rows: &[Row], baseline: &[(String, Option<f64>, Option<f64>)]) -> String {
+pub(crate) fn compare(rows: &[Row], baseline: &[(String, Option<f64>, Option<f64>)]) -> String {
     let mut s = String::from(
         "| row | x scalar step: baseline -> now | of exp roofline: baseline -> now | |\n|---|---:|---:|---|\n",
     );
@@ -760,7 +760,7 @@ pub fn compare(rows: &[Row], baseline: &[(String, Option<f64>, Option<f64>)]) ->
 /// `crossanchor bench`: runs it, prints it, and writes `out` (Markdown) with `out`'s `.json`
 /// beside it; `compare` prints the normalised rows against a baseline JSON; `peers` runs the
 /// Python peers of benches/peers side by side.
-pub fn command(
+pub(crate) fn command(
     quick: bool,
     out: Option<&std::path::Path>,
     compare_to: Option<&std::path::Path>,

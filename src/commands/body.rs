@@ -10,7 +10,7 @@ use crate::fsutil::{refuse_overwrite, write_atomic};
 use std::io::Write;
 use std::path::Path;
 
-pub fn show(args: &BodyArgs) -> Result<()> {
+pub(crate) fn show(args: &BodyArgs) -> Result<()> {
     let spec = args.spec()?;
     let body = spec.build()?;
     let table = crate::body::cache::table(&spec, &body, None);
@@ -19,7 +19,7 @@ pub fn show(args: &BodyArgs) -> Result<()> {
 }
 
 /// The text `body show` prints.
-pub fn describe(spec: &BodySpec, body: &Body, table: &EventTable, tol: f64, threshold: f64) -> String {
+pub(crate) fn describe(spec: &BodySpec, body: &Body, table: &EventTable, tol: f64, threshold: f64) -> String {
     let mut s = String::new();
     let (nt, no) = body.nodes();
     s += &format!("body {}  N_t = {nt}  N_o = {no}\n", spec.kind);
@@ -133,7 +133,7 @@ fn interference_shares(spec: &BodySpec, body: &Body, table: &EventTable) -> Stri
 }
 
 /// Writes the event table as CSV `i,j,p`.
-pub fn write_table(path: &Path, table: &EventTable) -> Result<()> {
+pub(crate) fn write_table(path: &Path, table: &EventTable) -> Result<()> {
     write_atomic(path, |w: &mut dyn Write| {
         writeln!(w, "i,j,p")?;
         for i in 0..table.nt {
@@ -146,7 +146,7 @@ pub fn write_table(path: &Path, table: &EventTable) -> Result<()> {
     })
 }
 
-pub fn table(args: &BodyArgs, out: &Path, truth: Option<&Path>, force: bool) -> Result<()> {
+pub(crate) fn table(args: &BodyArgs, out: &Path, truth: Option<&Path>, force: bool) -> Result<()> {
     let spec = args.spec()?;
     let body = spec.build()?;
     refuse_overwrite(out, force)?;
@@ -238,14 +238,14 @@ fn write_body_folder(
 
 /// `body table BODY --folder DIR`: the body as a table body folder, whose runs are this body's
 /// bit for bit (its provenance records every parameter).
-pub fn folder(args: &BodyArgs, dir: &Path, force: bool) -> Result<()> {
+pub(crate) fn folder(args: &BodyArgs, dir: &Path, force: bool) -> Result<()> {
     let tb = export(&args.spec()?, dir, force)?;
     eprintln!("wrote {} ({}, {} files)", dir.display(), tb.name, tb.sha256.len());
     Ok(())
 }
 
 /// Writes the built-in body `spec` as a table body folder `dir` (see [`folder`]).
-pub fn export(spec: &BodySpec, dir: &Path, force: bool) -> Result<TableBody> {
+pub(crate) fn export(spec: &BodySpec, dir: &Path, force: bool) -> Result<TableBody> {
     if spec.kind == BodyKind::Table {
         return Err(Error::config("BODY", "is a table body already; copy its folder instead"));
     }
@@ -265,7 +265,7 @@ pub fn export(spec: &BodySpec, dir: &Path, force: bool) -> Result<TableBody> {
 }
 
 /// `body import LOG.csv --trials N`: the log's empirical event table, p = rows / N.
-pub fn import(a: &ImportArgs) -> Result<()> {
+pub(crate) fn import(a: &ImportArgs) -> Result<()> {
     let (nt, no) = (a.nt, a.no);
     let events = crate::eventlog::read_events(&a.log, nt, no)?;
     let rows = events.len() as u64;

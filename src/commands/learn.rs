@@ -15,7 +15,7 @@ use std::io::Write;
 use std::path::Path;
 
 /// Fails unless `dir` is missing or an empty folder; creates it.
-pub fn prepare_empty_dir(dir: &Path) -> Result<()> {
+pub(crate) fn prepare_empty_dir(dir: &Path) -> Result<()> {
     if dir.exists() {
         let mut entries = std::fs::read_dir(dir).map_err(|e| Error::file(dir, format!("cannot read folder: {e}")))?;
         if entries.next().is_some() {
@@ -40,9 +40,9 @@ fn write_weights(w: &mut dyn Write, l: &Learner) -> std::io::Result<()> {
 /// A log's replay: the final weights, the widths after each logged row (with the row's logged
 /// trial), and, with a truth, the matching error after each row.
 pub struct Replay {
-    pub learner: Learner,
-    pub curve: Option<Vec<(u64, u64)>>,
-    pub sigmas: Vec<(u64, f64, f64)>,
+    pub(crate) learner: Learner,
+    pub(crate) curve: Option<Vec<(u64, u64)>>,
+    pub(crate) sigmas: Vec<(u64, f64, f64)>,
 }
 
 /// Runs a learner of the layers `layers` (grids of N_t and N_o nodes, see
@@ -82,7 +82,7 @@ pub fn replay(events: &[LoggedTrial], truth: Option<&Truth>, layers: Layers, par
     Ok(Replay { learner, curve: errors, sigmas })
 }
 
-pub fn learn(a: &LearnArgs) -> Result<()> {
+pub(crate) fn learn(a: &LearnArgs) -> Result<()> {
     let (nt, no) = (a.nt, a.no);
     let kind = a.body.unwrap_or(crate::body::BodyKind::Slide1d);
     if kind == crate::body::BodyKind::Table {

@@ -11,7 +11,7 @@ use crate::sweep::stop::StopFlag;
 use std::path::Path;
 
 /// `crossanchor sweep SPEC --out DIR` of a map spec: all rounds, here.
-pub fn sweep_map(sweep: &Sweep, a: &SweepArgs) -> Result<()> {
+pub(crate) fn sweep_map(sweep: &Sweep, a: &SweepArgs) -> Result<()> {
     if a.shard.is_some() {
         return Err(Error::config(
             "--shard",
@@ -41,7 +41,7 @@ pub fn sweep_map(sweep: &Sweep, a: &SweepArgs) -> Result<()> {
     Ok(())
 }
 
-pub fn command(c: MapCommand) -> Result<()> {
+pub(crate) fn command(c: MapCommand) -> Result<()> {
     match c {
         MapCommand::Plan { dir, spec, set, max_runs } => plan(&dir, spec.as_deref(), &set, max_runs),
         MapCommand::Run { dir, round, shard, threads, resume, quiet } => {

@@ -1,15 +1,15 @@
 //! The subcommands: each turns validated arguments into work and output.
 
 pub mod bench;
-pub mod body;
+pub(crate) mod body;
 pub mod learn;
-pub mod map;
-pub mod output;
-pub mod reproduce;
-pub mod resources;
-pub mod run;
-pub mod slurm;
-pub mod sweep;
+pub(crate) mod map;
+pub(crate) mod output;
+pub(crate) mod reproduce;
+pub(crate) mod resources;
+pub(crate) mod run;
+pub(crate) mod slurm;
+pub(crate) mod sweep;
 
 use crate::cli::{BodyCommand, Cli, Command};
 use crate::error::Result;

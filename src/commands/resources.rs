@@ -5,7 +5,7 @@ use crate::error::{Error, Result};
 use crate::store::plan::Shard;
 
 /// The shard and thread count of `--shard auto`, from Slurm's environment.
-pub fn slurm_shard(env: impl Fn(&str) -> Option<String>) -> Result<(Shard, Option<usize>)> {
+pub(crate) fn slurm_shard(env: impl Fn(&str) -> Option<String>) -> Result<(Shard, Option<usize>)> {
     let get = |k: &str| -> Result<u64> {
         let v = env(k).ok_or_else(|| {
             Error::config(
@@ -29,7 +29,7 @@ pub fn slurm_shard(env: impl Fn(&str) -> Option<String>) -> Result<(Shard, Optio
 
 /// Sets the size of rayon's global pool (once per process): at most this machine's CPUs
 /// unless `force`.
-pub fn set_threads(n: Option<usize>, force: bool) -> Result<()> {
+pub(crate) fn set_threads(n: Option<usize>, force: bool) -> Result<()> {
     if let Some(n) = n {
         if n == 0 {
             return Err(Error::config("--threads", "must be >= 1"));

@@ -10,7 +10,7 @@ use crate::run::{Job, RunPlan, Termination, run_with_learner};
 use crate::sampler::{EventSource, TableSampler};
 use std::fmt::Write as _;
 
-pub fn run(a: &RunArgs) -> Result<()> {
+pub(crate) fn run(a: &RunArgs) -> Result<()> {
     let (spec, params, plan, seed) = match &a.spec {
         Some(path) => {
             let limits =
@@ -95,7 +95,7 @@ pub fn run(a: &RunArgs) -> Result<()> {
 
 /// W as a terminal heatmap: rows are t-nodes, columns o-nodes; shades from 0 to 1, with the
 /// true pairs in brackets.
-pub fn heatmap(l: &Learner, truth: &Truth) -> String {
+pub(crate) fn heatmap(l: &Learner, truth: &Truth) -> String {
     const SHADES: [char; 5] = [' ', '░', '▒', '▓', '█'];
     let mut s = String::from(
         "W (rows: double-touching nodes, columns: self-occlusion nodes; [ ] = true pair; shade 0 ' ' .. 1 '█'):\n",

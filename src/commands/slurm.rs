@@ -58,7 +58,7 @@ fn job(a: &SlurmArgs, sweep: &Sweep, dir: &Path) -> Result<Job> {
     Job::new(&sweep.name, &bin, dir, &opts)
 }
 
-pub fn slurm(a: &SlurmArgs) -> Result<()> {
+pub(crate) fn slurm(a: &SlurmArgs) -> Result<()> {
     let sweep = crate::spec::load(&a.spec, &a.set, a.max_runs)?;
     let dir = absolute(&a.out, "--out")?;
     let job = job(a, &sweep, &dir)?;

@@ -8,7 +8,7 @@ use crate::sweep::stop::StopFlag;
 use crate::sweep::{Options, merge_locked, run_sweep_until};
 use std::path::Path;
 
-pub fn sweep(a: &SweepArgs) -> Result<()> {
+pub(crate) fn sweep(a: &SweepArgs) -> Result<()> {
     let sweep = crate::spec::load_with(&a.spec, &a.set, &a.limits.limits(a.max_runs))?;
     if sweep.map.is_some() {
         return crate::commands::map::sweep_map(&sweep, a);
@@ -32,12 +32,15 @@ pub fn sweep(a: &SweepArgs) -> Result<()> {
         eprintln!("{}: already complete in {} (nothing to do)", sweep.name, a.out.display());
     } else if let Some(m) = &s.merged {
         eprintln!(
-            "{}: {} runs, {} converged, {} diverged; tables in {}",
+            "{}: {} runs, {} converged, {} diverged; tables in {} (this call ran {} runs, {} trials, in {:.1} s)",
             sweep.name,
             m.runs,
             m.converged,
             m.diverged,
-            a.out.display()
+            a.out.display(),
+            s.runs_run,
+            s.trials_run,
+            s.seconds
         );
     } else {
         eprintln!(
@@ -57,7 +60,7 @@ pub fn sweep(a: &SweepArgs) -> Result<()> {
     Ok(())
 }
 
-pub fn merge(dir: &Path) -> Result<()> {
+pub(crate) fn merge(dir: &Path) -> Result<()> {
     // The missing-chunks error also names the Slurm array tasks to resubmit, where the folder
     // was prepared by `crossanchor slurm`.
     let m = merge_locked(dir, &crate::slurm::rerun_hint)?;

@@ -10,7 +10,7 @@
 #![warn(clippy::undocumented_unsafe_blocks, clippy::missing_safety_doc)]
 
 mod kernel;
-pub mod params;
+pub(crate) mod params;
 
 pub use params::{Adapt, Init, LearnerParams, NoOcclusion, Rule};
 
@@ -36,8 +36,8 @@ pub const RESUM_INTERVAL: u32 = 1024;
 pub struct StepCounts {
     pub i: usize,
     pub j: usize,
-    pub before: u32,
-    pub after: u32,
+    pub(crate) before: u32,
+    pub(crate) after: u32,
     pub crossed: bool,
 }
 
@@ -303,7 +303,7 @@ impl Learner {
 
     /// Sets the anchoring widths for the next steps (as a learner made with them would step;
     /// the rates' other constants do not depend on them). For [`crate::adapt`].
-    pub fn set_widths(&mut self, sigma_t: f64, sigma_o: f64) {
+    pub(crate) fn set_widths(&mut self, sigma_t: f64, sigma_o: f64) {
         self.p.sigma_t = sigma_t;
         self.p.sigma_o = sigma_o;
         let k = Consts::new(&self.p, self.nt(), self.no());
@@ -324,7 +324,7 @@ impl Learner {
     }
 
     /// The weight matrix.
-    pub fn weights(&self) -> &Mat<f64> {
+    pub(crate) fn weights(&self) -> &Mat<f64> {
         &self.w
     }
 
@@ -367,7 +367,7 @@ impl Learner {
     /// weight becomes non-zero only as a winner), or, with a [`Support`], each line's window
     /// of the entries that can be non-zero at all. Most weights are zero (pairs that never co-occur
     /// keep weight 0), so this halves the work and more.
-    pub fn skips_zeros(&self) -> bool {
+    pub(crate) fn skips_zeros(&self) -> bool {
         self.zero_skip && self.k.zeros_stay
     }
 

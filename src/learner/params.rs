@@ -38,7 +38,7 @@ pub enum NoOcclusion {
 }
 
 impl NoOcclusion {
-    pub fn name(self) -> &'static str {
+    pub(crate) fn name(self) -> &'static str {
         match self {
             NoOcclusion::Skip => "skip",
             NoOcclusion::Decay => "decay",
@@ -55,7 +55,7 @@ pub enum Init {
 }
 
 impl Init {
-    pub fn label(self) -> String {
+    pub(crate) fn label(self) -> String {
         match self {
             Init::Zero => "zero".into(),
             Init::Uniform(s) => format!("uniform:{s}"),
@@ -93,7 +93,7 @@ pub enum Adapt {
 }
 
 impl Adapt {
-    pub fn name(self) -> &'static str {
+    pub(crate) fn name(self) -> &'static str {
         match self {
             Adapt::None => "none",
             Adapt::Anneal => "anneal",
@@ -151,7 +151,7 @@ impl LearnerParams {
 
 /// One value as a spec, a grid axis or a flag gives it.
 #[derive(Debug, Clone, PartialEq)]
-pub enum Value {
+pub(crate) enum Value {
     Num(f64),
     Str(String),
 }
@@ -166,7 +166,7 @@ impl std::fmt::Display for Value {
 }
 
 /// The number in `v`, or an error naming `key`.
-pub fn num(key: &str, v: &Value) -> Result<f64> {
+pub(crate) fn num(key: &str, v: &Value) -> Result<f64> {
     match v {
         Value::Num(x) => Ok(*x),
         Value::Str(s) => Err(Error::config(key, format!("expected a number, got {s:?}"))),
@@ -174,7 +174,7 @@ pub fn num(key: &str, v: &Value) -> Result<f64> {
 }
 
 /// The text in `v`, or an error naming `key`.
-pub fn text<'a>(key: &str, v: &'a Value) -> Result<&'a str> {
+pub(crate) fn text<'a>(key: &str, v: &'a Value) -> Result<&'a str> {
     match v {
         Value::Str(s) => Ok(s),
         Value::Num(x) => Err(Error::config(key, format!("expected a string, got {x}"))),
@@ -183,7 +183,7 @@ pub fn text<'a>(key: &str, v: &'a Value) -> Result<&'a str> {
 
 /// What values a parameter takes.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Domain {
+pub(crate) enum Domain {
     /// A finite number above `min` (or at it, when `closed`), at most `max` where it has one
     /// (with the reason the error gives).
     Number { min: f64, closed: bool, max: Option<(f64, &'static str)> },
@@ -199,7 +199,7 @@ const NONNEG: Domain = Domain::Number { min: 0.0, closed: true, max: None };
 /// Where a parameter appears among the `runs` and `points` tables' parameter columns (a swept
 /// parameter always does, as its axis).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Recorded {
+pub(crate) enum Recorded {
     /// Always, as a fixed parameter column.
     Always,
     /// Where some point adapts its widths (see `schema`).
@@ -210,19 +210,19 @@ pub enum Recorded {
 
 /// One learner parameter.
 #[derive(Clone, Copy)]
-pub struct Param {
+pub(crate) struct Param {
     /// Its key in `[learner]`.
-    pub key: &'static str,
+    pub(crate) key: &'static str,
     /// `learner.<key>`: its grid axis, the key its errors name, its Parquet column.
-    pub path: &'static str,
+    pub(crate) path: &'static str,
     /// Its command-line flag, `--<flag>` (the key with `-` for `_`).
-    pub flag: &'static str,
+    pub(crate) flag: &'static str,
     /// Its short name in figures and reports.
-    pub label: &'static str,
+    pub(crate) label: &'static str,
     /// What it does (the flag's help, before its default).
-    pub help: &'static str,
-    pub domain: Domain,
-    pub recorded: Recorded,
+    pub(crate) help: &'static str,
+    pub(crate) domain: Domain,
+    pub(crate) recorded: Recorded,
     /// Sets it in options from a value (parsing a name into its type), naming `key` on error.
     set: fn(&mut LearnerOptions, &str, &Value) -> Result<()>,
     /// Its value in params (`None` for `sigma`, which sets two).
@@ -255,47 +255,47 @@ macro_rules! param {
     };
 }
 
-pub const RULE: Param = param!("rule", "rule", "rule", Domain::Text, WhenSwept,
+pub(crate) const RULE: Param = param!("rule", "rule", "rule", Domain::Text, WhenSwept,
     "Learning rule: self-decay, winner-delta or hebbian",
     set |o, k, v| o.rule = Some(text(k, v)?.parse()?), get Some(|p| Value::Str(p.rule.name().into())));
-pub const ETA: Param = param!("eta", "eta", "η",
+pub(crate) const ETA: Param = param!("eta", "eta", "η",
     Domain::Number { min: 0.0, closed: false, max: Some((1.0, "eq. 3 overshoots beyond")) }, Always,
     "Learning rate eta (eq. 3)",
     set |o, k, v| o.eta = Some(num(k, v)?), get Some(|p| Value::Num(p.eta)));
-pub const ETA_T: Param = param!("eta_t", "eta-t", "η_t", NONNEG, Always,
+pub(crate) const ETA_T: Param = param!("eta_t", "eta-t", "η_t", NONNEG, Always,
     "Competition coefficient eta_t of the double-touching layer (eq. 5)",
     set |o, k, v| o.eta_t = Some(num(k, v)?), get Some(|p| Value::Num(p.eta_t)));
-pub const ETA_O: Param = param!("eta_o", "eta-o", "η_o", NONNEG, Always,
+pub(crate) const ETA_O: Param = param!("eta_o", "eta-o", "η_o", NONNEG, Always,
     "Competition coefficient eta_o of the self-occlusion layer (eq. 5)",
     set |o, k, v| o.eta_o = Some(num(k, v)?), get Some(|p| Value::Num(p.eta_o)));
-pub const SIGMA: Param = param!("sigma", "sigma", "σ", POSITIVE, WhenSwept,
+pub(crate) const SIGMA: Param = param!("sigma", "sigma", "σ", POSITIVE, WhenSwept,
     "Anchoring width sigma, sets both sigma_t and sigma_o (eq. 4)",
     set |o, k, v| o.sigma = Some(num(k, v)?), get None);
-pub const SIGMA_T: Param = param!("sigma_t", "sigma-t", "σ_t", POSITIVE, Always,
+pub(crate) const SIGMA_T: Param = param!("sigma_t", "sigma-t", "σ_t", POSITIVE, Always,
     "Anchoring width sigma_t of the double-touching layer",
     set |o, k, v| o.sigma_t = Some(num(k, v)?), get Some(|p| Value::Num(p.sigma_t)));
-pub const SIGMA_O: Param = param!("sigma_o", "sigma-o", "σ_o", POSITIVE, Always,
+pub(crate) const SIGMA_O: Param = param!("sigma_o", "sigma-o", "σ_o", POSITIVE, Always,
     "Anchoring width sigma_o of the self-occlusion layer",
     set |o, k, v| o.sigma_o = Some(num(k, v)?), get Some(|p| Value::Num(p.sigma_o)));
-pub const NO_OCCLUSION: Param = param!("no_occlusion", "no-occlusion", "no_occlusion", Domain::Text, Always,
+pub(crate) const NO_OCCLUSION: Param = param!("no_occlusion", "no-occlusion", "no_occlusion", Domain::Text, Always,
     "Touches without a detected occlusion: skip (no update) or decay (row moves by -eta w)",
     set |o, k, v| o.no_occlusion = Some(text(k, v)?.parse()?), get Some(|p| Value::Str(p.no_occlusion.name().into())));
-pub const INIT: Param = param!("init", "init", "init", Domain::Text, Always,
+pub(crate) const INIT: Param = param!("init", "init", "init", Domain::Text, Always,
     "Initial weights: zero, or uniform:SCALE for uniform random weights in [0, SCALE) from the run's own init stream",
     set |o, k, v| o.init = Some(text(k, v)?.parse()?), get Some(|p| Value::Str(p.init.label())));
-pub const ADAPT: Param = param!("adapt", "adapt", "adapt", Domain::Text, WhenAdapting,
+pub(crate) const ADAPT: Param = param!("adapt", "adapt", "adapt", Domain::Text, WhenAdapting,
     "Adaptive anchoring: none, anneal (sigma shrinks on a fixed schedule) or topographic (sigma steered by the weights' ambiguity and continuity)",
     set |o, k, v| o.adapt = Some(text(k, v)?.parse()?), get Some(|p| Value::Str(p.adapt.name().into())));
 
 /// Every learner parameter, in the order the spec, the flags and the checks take them.
-pub static PARAMS: [Param; 10] = [RULE, ETA, ETA_T, ETA_O, SIGMA, SIGMA_T, SIGMA_O, NO_OCCLUSION, INIT, ADAPT];
+pub(crate) static PARAMS: [Param; 10] = [RULE, ETA, ETA_T, ETA_O, SIGMA, SIGMA_T, SIGMA_O, NO_OCCLUSION, INIT, ADAPT];
 
 /// The anchoring widths, whose squares must be normal floats (see [`check_widths`]).
 const WIDTHS: [Param; 2] = [SIGMA_T, SIGMA_O];
 
 /// The paper's §5.1 values: eta = 0.1, eta_t = eta_o = 0.5, sigma = 1.0, self-decay, skipped
 /// touches without occlusion, zero initial weights, fixed widths.
-pub const DEFAULT: LearnerParams = LearnerParams {
+pub(crate) const DEFAULT: LearnerParams = LearnerParams {
     rule: Rule::SelfDecay,
     eta: 0.1,
     eta_t: 0.5,
@@ -308,7 +308,7 @@ pub const DEFAULT: LearnerParams = LearnerParams {
 };
 
 /// The parameter of `[learner]` key `k`; `key` names it in the error.
-pub fn find(key: &str, k: &str) -> Result<&'static Param> {
+pub(crate) fn find(key: &str, k: &str) -> Result<&'static Param> {
     PARAMS.iter().find(|p| p.key == k).ok_or_else(|| {
         let known: Vec<&str> = PARAMS.iter().map(|p| p.key).collect();
         Error::config(key, format!("unknown learner key; known: {}", known.join(", ")))
@@ -316,27 +316,27 @@ pub fn find(key: &str, k: &str) -> Result<&'static Param> {
 }
 
 /// The parameter whose path is `path`, if it is one.
-pub fn by_path(path: &str) -> Option<&'static Param> {
+pub(crate) fn by_path(path: &str) -> Option<&'static Param> {
     PARAMS.iter().find(|p| p.path == path)
 }
 
 impl Param {
     /// Sets this parameter in `o` from `v`, naming `key` (its path, or the grid axis) on error.
-    pub fn set(&self, o: &mut LearnerOptions, key: &str, v: &Value) -> Result<()> {
+    pub(crate) fn set(&self, o: &mut LearnerOptions, key: &str, v: &Value) -> Result<()> {
         (self.set)(o, key, v)
     }
 
     /// Its value in `p` (`None` for `sigma`, which sets two).
-    pub fn get(&self, p: &LearnerParams) -> Option<Value> {
+    pub(crate) fn get(&self, p: &LearnerParams) -> Option<Value> {
         self.get.map(|g| g(p))
     }
 
-    pub fn is_number(&self) -> bool {
+    pub(crate) fn is_number(&self) -> bool {
         matches!(self.domain, Domain::Number { .. })
     }
 
     /// Fails unless `v` is within this parameter's bounds; the error names its path.
-    pub fn check(&self, v: f64) -> Result<()> {
+    pub(crate) fn check(&self, v: f64) -> Result<()> {
         let Domain::Number { min, closed, max } = self.domain else { return Ok(()) };
         if !(v.is_finite() && if closed { v >= min } else { v > min }) {
             let op = if closed { ">=" } else { ">" };
@@ -349,7 +349,7 @@ impl Param {
     }
 
     /// The flag's help: what it does and its default.
-    pub fn help_with_default(&self) -> String {
+    pub(crate) fn help_with_default(&self) -> String {
         let default = match self.get(&DEFAULT) {
             Some(v) => v.to_string(),
             // `sigma`: the two widths it sets.
@@ -364,25 +364,25 @@ impl Param {
 /// Learner options, each optional and already typed; unset ones keep the base's value. The
 /// command line (`cli`) and the sweep spec (`spec`) both fill one from [`PARAMS`].
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
-pub struct LearnerOptions {
-    pub rule: Option<Rule>,
-    pub eta: Option<f64>,
-    pub eta_t: Option<f64>,
-    pub eta_o: Option<f64>,
+pub(crate) struct LearnerOptions {
+    pub(crate) rule: Option<Rule>,
+    pub(crate) eta: Option<f64>,
+    pub(crate) eta_t: Option<f64>,
+    pub(crate) eta_o: Option<f64>,
     /// Sets both `sigma_t` and `sigma_o`; an explicit `sigma_t` or `sigma_o` wins over it.
-    pub sigma: Option<f64>,
-    pub sigma_t: Option<f64>,
-    pub sigma_o: Option<f64>,
-    pub no_occlusion: Option<NoOcclusion>,
-    pub init: Option<Init>,
-    pub adapt: Option<Adapt>,
+    pub(crate) sigma: Option<f64>,
+    pub(crate) sigma_t: Option<f64>,
+    pub(crate) sigma_o: Option<f64>,
+    pub(crate) no_occlusion: Option<NoOcclusion>,
+    pub(crate) init: Option<Init>,
+    pub(crate) adapt: Option<Adapt>,
 }
 
 impl LearnerOptions {
     /// Lays the set options over `base` without validating the result (a grid point sets its
     /// swept values one at a time, and is validated once all are set). `sigma` is checked here,
     /// as it sets two values that [`LearnerParams::validate`] would name instead of it.
-    pub fn overlay(&self, mut p: LearnerParams) -> Result<LearnerParams> {
+    pub(crate) fn overlay(&self, mut p: LearnerParams) -> Result<LearnerParams> {
         fn put<T: Copy>(to: &mut T, v: Option<T>) {
             if let Some(v) = v {
                 *to = v;
@@ -406,7 +406,7 @@ impl LearnerOptions {
     }
 
     /// Lays the set options over `base` and validates the result.
-    pub fn apply(&self, base: LearnerParams) -> Result<LearnerParams> {
+    pub(crate) fn apply(&self, base: LearnerParams) -> Result<LearnerParams> {
         check_widths(self.overlay(base)?.validate()?)
     }
 }
@@ -423,7 +423,7 @@ pub(super) fn validate(p: &LearnerParams) -> Result<()> {
 
 /// Fails unless each anchoring width's square is a normal number: below about 1e-154 it
 /// underflows to zero (and above about 1e154 it overflows), and every run would diverge.
-pub fn check_widths(p: LearnerParams) -> Result<LearnerParams> {
+pub(crate) fn check_widths(p: LearnerParams) -> Result<LearnerParams> {
     for w in &WIDTHS {
         let Some(Value::Num(s)) = w.get(&p) else { continue };
         if !(s * s).is_normal() {

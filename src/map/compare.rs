@@ -11,28 +11,28 @@ use std::path::Path;
 
 /// What [`compare`] found.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Comparison {
-    pub level: f64,
-    pub confidence: f64,
+pub(crate) struct Comparison {
+    pub(crate) level: f64,
+    pub(crate) confidence: f64,
     /// Points of the finest grid (each must be in the dense sweep).
-    pub points: u64,
+    pub(crate) points: u64,
     /// Points where the dense interval contains the level (left out).
-    pub left_out: u64,
+    pub(crate) left_out: u64,
     /// Points where the map's class differs from the dense one (an undecided map point counts).
-    pub differ: u64,
+    pub(crate) differ: u64,
     /// Of [`Comparison::differ`], the map's undecided points.
-    pub undecided: u64,
+    pub(crate) undecided: u64,
     /// Points whose map rate (measured or interpolated) is on the other side of the level.
-    pub differ_by_rate: u64,
-    pub map_runs: u64,
-    pub map_trials: u64,
-    pub dense_runs: u64,
-    pub dense_trials: u64,
+    pub(crate) differ_by_rate: u64,
+    pub(crate) map_runs: u64,
+    pub(crate) map_trials: u64,
+    pub(crate) dense_runs: u64,
+    pub(crate) dense_trials: u64,
 }
 
 impl Comparison {
     /// Points compared: the grid's less those left out.
-    pub fn compared(&self) -> u64 {
+    pub(crate) fn compared(&self) -> u64 {
         self.points - self.left_out
     }
 }
@@ -53,7 +53,7 @@ fn spent(dir: &Path) -> Result<(u64, u64)> {
 
 /// Compares the finished map in `map_dir` with the dense sweep in `dense_dir`; the dense
 /// classes use the map's level and confidence.
-pub fn compare(map_dir: &Path, dense_dir: &Path) -> Result<Comparison> {
+pub(crate) fn compare(map_dir: &Path, dense_dir: &Path) -> Result<Comparison> {
     let mm = super::open(map_dir)?;
     if !mm.done {
         return Err(Error::file(
@@ -111,7 +111,7 @@ fn pct(a: u64, b: u64) -> String {
 }
 
 /// The comparison as the lines `map compare` prints.
-pub fn render(c: &Comparison) -> String {
+pub(crate) fn render(c: &Comparison) -> String {
     format!(
         "points: {} of the finest grid; left out {} where the dense interval ({}%) contains the level {}\n\
          classified differently: {} of {} ({}), of them {} undecided by the map\n\

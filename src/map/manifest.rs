@@ -10,42 +10,42 @@ use serde::{Deserialize, Serialize};
 use std::path::Path;
 
 /// What marks a manifest as a map's (`kind = "map"`).
-pub const KIND: &str = "map";
+pub(crate) const KIND: &str = "map";
 
 /// A round planned (its folder's manifest written), or merged (its tables counted in the map).
-pub const PLANNED: &str = "planned";
-pub const MERGED: &str = "merged";
+pub(crate) const PLANNED: &str = "planned";
+pub(crate) const MERGED: &str = "merged";
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct RoundEntry {
-    pub number: u64,
-    pub points: u64,
-    pub runs: u64,
-    pub status: String,
+pub(crate) struct RoundEntry {
+    pub(crate) number: u64,
+    pub(crate) points: u64,
+    pub(crate) runs: u64,
+    pub(crate) status: String,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct MapManifest {
-    pub kind: String,
-    pub name: String,
-    pub description: String,
-    pub spec_hash: String,
-    pub engine_version: String,
-    pub git_commit: String,
-    pub axes: Vec<String>,
+pub(crate) struct MapManifest {
+    pub(crate) kind: String,
+    pub(crate) name: String,
+    pub(crate) description: String,
+    pub(crate) spec_hash: String,
+    pub(crate) engine_version: String,
+    pub(crate) git_commit: String,
+    pub(crate) axes: Vec<String>,
     /// No round is left to plan, and the final tables are written.
-    pub done: bool,
-    pub spec: String,
+    pub(crate) done: bool,
+    pub(crate) spec: String,
     /// The `[map]` values, defaults filled in.
-    pub map: crate::spec::map::Settings,
-    pub rounds: Vec<RoundEntry>,
+    pub(crate) map: crate::spec::map::Settings,
+    pub(crate) rounds: Vec<RoundEntry>,
 }
 
 impl MapManifest {
     /// The manifest of a new map folder `dir` for `sweep` (a spec with `[map]`).
-    pub fn new(sweep: &Sweep, dir: &Path) -> MapManifest {
+    pub(crate) fn new(sweep: &Sweep, dir: &Path) -> MapManifest {
         let m = sweep.map.as_ref().expect("a map spec");
         MapManifest {
             kind: KIND.into(),
@@ -63,7 +63,7 @@ impl MapManifest {
     }
 
     /// The map manifest of `dir`, `None` when it has none or holds a plain sweep.
-    pub fn read(dir: &Path) -> Result<Option<MapManifest>> {
+    pub(crate) fn read(dir: &Path) -> Result<Option<MapManifest>> {
         let p = dir.join(MANIFEST);
         let Ok(s) = std::fs::read_to_string(&p) else { return Ok(None) };
         let is_map = toml::from_str::<toml::Table>(&s)
@@ -75,19 +75,19 @@ impl MapManifest {
         toml::from_str(&s).map(Some).map_err(|e| Error::file(&p, format!("not a map manifest: {}", e.message())))
     }
 
-    pub fn write(&self, dir: &Path) -> Result<()> {
+    pub(crate) fn write(&self, dir: &Path) -> Result<()> {
         let p = dir.join(MANIFEST);
         let s = toml::to_string(self).map_err(|e| Error::file(&p, e))?;
         write_atomic(&p, |w| w.write_all(s.as_bytes()))
     }
 
     /// The map's spec, parsed again (no caps: it was checked when the map started).
-    pub fn sweep(&self, dir: &Path) -> Result<Sweep> {
+    pub(crate) fn sweep(&self, dir: &Path) -> Result<Sweep> {
         crate::spec::parse_with(&self.spec, &dir.join(MANIFEST), &[], &crate::spec::Limits::NONE)
     }
 
     /// Runs spent over the rounds planned.
-    pub fn runs(&self) -> u64 {
+    pub(crate) fn runs(&self) -> u64 {
         self.rounds.iter().map(|r| r.runs).sum()
     }
 }

@@ -25,7 +25,7 @@
 //! round folder keeps its own curves, snapshots and bindings).
 
 pub(crate) mod compare;
-pub mod manifest;
+pub(crate) mod manifest;
 pub(crate) mod plan;
 pub(crate) mod rounds;
 pub(crate) mod tables;
@@ -39,7 +39,7 @@ use std::path::Path;
 
 /// Checks `dir` for the map `sweep` and starts it if new; returns its manifest. A map with
 /// rounds that is not done needs `resume`.
-pub fn init(dir: &Path, sweep: &Sweep, resume: bool) -> Result<MapManifest> {
+pub(crate) fn init(dir: &Path, sweep: &Sweep, resume: bool) -> Result<MapManifest> {
     map_of(sweep)?;
     match MapManifest::read(dir)? {
         Some(m) if m.spec_hash == sweep.hash => {
@@ -83,7 +83,7 @@ pub fn init(dir: &Path, sweep: &Sweep, resume: bool) -> Result<MapManifest> {
 }
 
 /// The map manifest of `dir`, or an error saying how to start one.
-pub fn open(dir: &Path) -> Result<MapManifest> {
+pub(crate) fn open(dir: &Path) -> Result<MapManifest> {
     MapManifest::read(dir)?.ok_or_else(|| {
         Error::file(dir, "is not a map folder; start one with `crossanchor sweep SPEC --out DIR` (a spec with [map]) or `crossanchor map plan DIR --spec SPEC`")
     })
@@ -91,7 +91,7 @@ pub fn open(dir: &Path) -> Result<MapManifest> {
 
 /// What [`plan`] found or did.
 #[derive(Debug, Clone, PartialEq)]
-pub enum Step {
+pub(crate) enum Step {
     /// Round `number` is planned and waits for its runs (`started`: some chunks are done).
     Round { number: u64, points: u64, runs: u64, started: bool },
     /// The map is done: its rounds and runs.
@@ -110,7 +110,7 @@ impl std::fmt::Display for Step {
 /// Merges the last round if all its chunks are there, then plans the next round (writing its
 /// folder's manifest), or when nothing is left writes the final tables. Idempotent: a planned
 /// round that is not finished is returned again. Holds the map folder's lock.
-pub fn plan(dir: &Path) -> Result<Step> {
+pub(crate) fn plan(dir: &Path) -> Result<Step> {
     open(dir)?;
     let _lock = crate::store::lock::acquire(dir, crate::store::lock::Scope::Folder)?;
     let mut mm = open(dir)?;
@@ -164,7 +164,7 @@ pub fn plan(dir: &Path) -> Result<Step> {
 }
 
 /// The state of a map folder's merged rounds (for the tables and the report).
-pub fn state(dir: &Path) -> Result<(MapManifest, Sweep, State, Vec<RoundData>)> {
+pub(crate) fn state(dir: &Path) -> Result<(MapManifest, Sweep, State, Vec<RoundData>)> {
     let mm = open(dir)?;
     let sweep = mm.sweep(dir)?;
     let (st, rounds) = replay(dir, &mm, &sweep)?;
@@ -173,7 +173,7 @@ pub fn state(dir: &Path) -> Result<(MapManifest, Sweep, State, Vec<RoundData>)> 
 
 /// Runs (its shard of) round `number` of the map in `dir` into its folder, as a sweep; an
 /// unsharded run merges it. Fails unless the round is planned and not yet merged.
-pub fn run_round(
+pub(crate) fn run_round(
     dir: &Path,
     number: u64,
     opts: crate::sweep::Options,
@@ -204,7 +204,7 @@ pub fn run_round(
 
 /// Runs every round of the map in `dir` here (planning, running, merging) until it is done.
 /// `stop` stops it between chunks; it then resumes where it stopped.
-pub fn run_local(dir: &Path, progress: bool, stop: &crate::sweep::stop::StopFlag) -> Result<Step> {
+pub(crate) fn run_local(dir: &Path, progress: bool, stop: &crate::sweep::stop::StopFlag) -> Result<Step> {
     loop {
         match plan(dir)? {
             done @ Step::Done { .. } => return Ok(done),
@@ -218,7 +218,7 @@ pub fn run_local(dir: &Path, progress: bool, stop: &crate::sweep::stop::StopFlag
 
 /// Writes the final tables of the merged rounds of `dir` (under its lock); whether the map is
 /// done.
-pub fn finish(dir: &Path) -> Result<bool> {
+pub(crate) fn finish(dir: &Path) -> Result<bool> {
     open(dir)?;
     let _lock = crate::store::lock::acquire(dir, crate::store::lock::Scope::Folder)?;
     let mm = open(dir)?;
@@ -230,26 +230,26 @@ pub fn finish(dir: &Path) -> Result<bool> {
 
 /// What a map has spent and found, for `report`.
 #[derive(Debug, Clone)]
-pub struct Spent {
-    pub name: String,
-    pub rounds: u64,
-    pub done: bool,
-    pub runs: u64,
+pub(crate) struct Spent {
+    pub(crate) name: String,
+    pub(crate) rounds: u64,
+    pub(crate) done: bool,
+    pub(crate) runs: u64,
     /// Trials simulated over the merged rounds' runs.
-    pub trials: u64,
+    pub(crate) trials: u64,
     /// `run.trials` of the spec (the planned trials of a run).
-    pub trials_per_run: u64,
+    pub(crate) trials_per_run: u64,
     /// Runs of the full grid at `max_replicates`.
-    pub dense_runs: u64,
-    pub measured: u64,
-    pub above: u64,
-    pub below: u64,
-    pub undecided: u64,
-    pub boundary: u64,
+    pub(crate) dense_runs: u64,
+    pub(crate) measured: u64,
+    pub(crate) above: u64,
+    pub(crate) below: u64,
+    pub(crate) undecided: u64,
+    pub(crate) boundary: u64,
 }
 
 /// The runs and trials of the merged rounds of `dir`, and the finest points by class.
-pub fn spent(dir: &Path) -> Result<Spent> {
+pub(crate) fn spent(dir: &Path) -> Result<Spent> {
     let (mm, sweep, state, rounds) = state(dir)?;
     let m = map_of(&sweep)?;
     let mut trials = 0;

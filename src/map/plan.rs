@@ -4,11 +4,11 @@
 
 use std::collections::{BTreeMap, BTreeSet};
 
-pub use crate::spec::map::{Grid, product};
+pub(crate) use crate::spec::map::{Grid, product};
 
 impl Grid {
     /// The coarse grid's cells (the map's cells before any refinement).
-    pub fn coarse_cells(&self) -> Vec<Cell> {
+    pub(crate) fn coarse_cells(&self) -> Vec<Cell> {
         let lows: Vec<Vec<u64>> =
             (0..self.dims()).map(|d| (0..self.steps[d] - 1).map(|k| k * self.stride(d)).collect()).collect();
         let mut cells: Vec<Cell> = product(&lows)
@@ -25,19 +25,25 @@ impl Grid {
 
 /// A box of the finest grid between measured corners `lo` and `hi` (coordinates per axis).
 #[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord)]
-pub struct Cell {
-    pub lo: Vec<u64>,
-    pub hi: Vec<u64>,
+pub(crate) struct Cell {
+    pub(crate) lo: Vec<u64>,
+    pub(crate) hi: Vec<u64>,
 }
 
 impl Cell {
+    /// Whether finest coordinates `c` lie in the closed box.
+    #[cfg(test)]
+    pub(crate) fn contains(&self, c: &[u64]) -> bool {
+        c.iter().zip(self.lo.iter().zip(&self.hi)).all(|(&x, (&l, &h))| l <= x && x <= h)
+    }
+
     /// The 2^d corners.
-    pub fn corners(&self) -> Vec<Vec<u64>> {
+    pub(crate) fn corners(&self) -> Vec<Vec<u64>> {
         product(&self.lo.iter().zip(&self.hi).map(|(&l, &h)| vec![l, h]).collect::<Vec<_>>())
     }
 
     /// Whether any axis spans more than one finest step.
-    pub fn splittable(&self) -> bool {
+    pub(crate) fn splittable(&self) -> bool {
         self.lo.iter().zip(&self.hi).any(|(&l, &h)| h - l > 1)
     }
 
@@ -51,12 +57,12 @@ impl Cell {
     }
 
     /// The lattice points of the split (corners included).
-    pub fn split_points(&self) -> Vec<Vec<u64>> {
+    pub(crate) fn split_points(&self) -> Vec<Vec<u64>> {
         product(&self.cuts())
     }
 
     /// The sub-cells of the split.
-    pub fn children(&self) -> Vec<Cell> {
+    pub(crate) fn children(&self) -> Vec<Cell> {
         let cuts = self.cuts();
         let lows: Vec<Vec<u64>> = cuts.iter().map(|c| (0..c.len() as u64 - 1).collect()).collect();
         product(&lows)
@@ -67,30 +73,25 @@ impl Cell {
             })
             .collect()
     }
-
-    /// Whether finest coordinates `c` lie in the closed box.
-    pub fn contains(&self, c: &[u64]) -> bool {
-        c.iter().zip(self.lo.iter().zip(&self.hi)).all(|(&x, (&l, &h))| l <= x && x <= h)
-    }
 }
 
 /// A point's runs and converged runs so far.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
-pub struct Count {
-    pub runs: u64,
-    pub converged: u64,
+pub(crate) struct Count {
+    pub(crate) runs: u64,
+    pub(crate) converged: u64,
 }
 
 /// Where a point's success rate lies against the level.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
-pub enum Class {
+pub(crate) enum Class {
     Above,
     Below,
     Undecided,
 }
 
 impl Class {
-    pub fn name(self) -> &'static str {
+    pub(crate) fn name(self) -> &'static str {
         match self {
             Class::Above => "above",
             Class::Below => "below",
@@ -101,21 +102,21 @@ impl Class {
 
 /// The decision rule of a map: the level, the interval's z, and the replicates per round / cap.
 #[derive(Debug, Clone, Copy)]
-pub struct Rule {
-    pub level: f64,
-    pub z: f64,
-    pub min_replicates: u64,
-    pub max_replicates: u64,
+pub(crate) struct Rule {
+    pub(crate) level: f64,
+    pub(crate) z: f64,
+    pub(crate) min_replicates: u64,
+    pub(crate) max_replicates: u64,
 }
 
 impl Rule {
     /// The rate and Wilson interval of a count.
-    pub fn interval(&self, c: Count) -> (f64, f64, f64) {
+    pub(crate) fn interval(&self, c: Count) -> (f64, f64, f64) {
         crate::sweep::aggregate::wilson_z(c.converged as u32, c.runs as u32, self.z)
     }
 
     /// Above when the interval lies above the level, below when below, else undecided.
-    pub fn class(&self, c: Count) -> Class {
+    pub(crate) fn class(&self, c: Count) -> Class {
         let (_, lo, hi) = self.interval(c);
         if lo > self.level {
             Class::Above
@@ -130,7 +131,7 @@ impl Rule {
     /// of them on, when its interval at `max_replicates` with the rate it has now would still
     /// hold the level (futility: the point lies on the contour, and more runs would not decide
     /// it; a sequential test's curtailment).
-    pub fn settled(&self, c: Count) -> bool {
+    pub(crate) fn settled(&self, c: Count) -> bool {
         if c.runs >= self.max_replicates {
             return true;
         }
@@ -146,7 +147,7 @@ impl Rule {
     /// decided; for an undecided point that will get more replicates, the side of its rate
     /// (the cell waits for those replicates unless another corner disagrees); `Undecided` once
     /// it is [`Rule::settled`], where the point lies on the contour.
-    pub fn side(&self, c: Count) -> Class {
+    pub(crate) fn side(&self, c: Count) -> Class {
         match self.class(c) {
             Class::Undecided if !self.settled(c) => {
                 if self.interval(c).0 >= self.level {
@@ -167,9 +168,9 @@ impl Rule {
 
 /// What a round runs (per point: finest index and first replicate) and the cells after it.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Planned {
-    pub points: Vec<(u64, u64)>,
-    pub cells: Vec<Cell>,
+pub(crate) struct Planned {
+    pub(crate) points: Vec<(u64, u64)>,
+    pub(crate) cells: Vec<Cell>,
 }
 
 /// One candidate of the next round.
@@ -189,7 +190,7 @@ enum Item {
 /// getting replicates counts on the side of its rate, a settled undecided one on neither). When they exceed the budget, they
 /// are taken nearest-to-the-level first (a split by its nearest corner; ties: replicates
 /// first, then by index), skipping those that no longer fit.
-pub fn next_round(
+pub(crate) fn next_round(
     grid: &Grid,
     rule: &Rule,
     cells: &[Cell],
@@ -270,20 +271,20 @@ fn take_within(
 /// The state of a map after its rounds: the cells, the counts, the runs spent, and what each
 /// round should have run.
 #[derive(Debug, Clone)]
-pub struct State {
-    pub cells: Vec<Cell>,
-    pub counts: BTreeMap<u64, Count>,
-    pub spent: u64,
+pub(crate) struct State {
+    pub(crate) cells: Vec<Cell>,
+    pub(crate) counts: BTreeMap<u64, Count>,
+    pub(crate) spent: u64,
 }
 
 impl State {
     /// The state before any round: the coarse cells, nothing measured.
-    pub fn start(grid: &Grid) -> State {
+    pub(crate) fn start(grid: &Grid) -> State {
         State { cells: grid.coarse_cells(), counts: BTreeMap::new(), spent: 0 }
     }
 
     /// Adds a round's counts per finest index.
-    pub fn add(&mut self, round: &BTreeMap<u64, Count>) {
+    pub(crate) fn add(&mut self, round: &BTreeMap<u64, Count>) {
         for (&f, &c) in round {
             let e = self.counts.entry(f).or_default();
             e.runs += c.runs;

@@ -12,15 +12,15 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 /// The rounds' folder of a map folder.
-pub const ROUNDS_DIR: &str = "rounds";
+pub(crate) const ROUNDS_DIR: &str = "rounds";
 
 /// The folder of round `n`.
-pub fn round_dir(dir: &Path, n: u64) -> PathBuf {
+pub(crate) fn round_dir(dir: &Path, n: u64) -> PathBuf {
     dir.join(ROUNDS_DIR).join(format!("{n:03}"))
 }
 
 /// The decision rule of a map spec.
-pub fn rule(m: &spec::Settings) -> Rule {
+pub(crate) fn rule(m: &spec::Settings) -> Rule {
     Rule {
         level: m.level,
         z: crate::sweep::aggregate::z_for(m.confidence),
@@ -35,7 +35,7 @@ pub(crate) fn map_of(sweep: &Sweep) -> Result<&spec::MapSpec> {
 
 /// The sweep of round `number` of the map `sweep`: its spec with `[map.round]` listing each
 /// point's finest index and first replicate.
-pub fn round_sweep(sweep: &Sweep, number: u64, points: &[(u64, u64)]) -> Result<Sweep> {
+pub(crate) fn round_sweep(sweep: &Sweep, number: u64, points: &[(u64, u64)]) -> Result<Sweep> {
     let ctx = |e: String| Error::file("map round spec", e);
     let mut table: toml::Table = toml::from_str(&sweep.canonical).map_err(|e| ctx(e.to_string()))?;
     let map = table.get_mut("map").and_then(|m| m.as_table_mut()).ok_or_else(|| ctx("no [map] table".into()))?;
@@ -52,7 +52,7 @@ pub fn round_sweep(sweep: &Sweep, number: u64, points: &[(u64, u64)]) -> Result<
 }
 
 /// The sweep of the round folder `rd`, read from its manifest.
-pub fn load_round(rd: &Path) -> Result<Sweep> {
+pub(crate) fn load_round(rd: &Path) -> Result<Sweep> {
     let m = Manifest::read(rd)?.ok_or_else(|| {
         Error::file(rd, "is not a planned round (no manifest.toml); run `crossanchor map plan` first")
     })?;
@@ -61,15 +61,15 @@ pub fn load_round(rd: &Path) -> Result<Sweep> {
 
 /// One merged round: per finest index, its counts; its runs table's rows mapped to finest
 /// indices and replicates (see [`tables`]); and its runs table as read.
-pub struct RoundData {
-    pub number: u64,
-    pub counts: BTreeMap<u64, Count>,
-    pub origins: Vec<(u64, u64)>,
-    pub runs: polars::prelude::DataFrame,
+pub(crate) struct RoundData {
+    pub(crate) number: u64,
+    pub(crate) counts: BTreeMap<u64, Count>,
+    pub(crate) origins: Vec<(u64, u64)>,
+    pub(crate) runs: polars::prelude::DataFrame,
 }
 
 /// Reads round `number`'s merged runs into counts per finest index.
-pub fn round_data(dir: &Path, number: u64) -> Result<RoundData> {
+pub(crate) fn round_data(dir: &Path, number: u64) -> Result<RoundData> {
     let rd = round_dir(dir, number);
     let rs = load_round(&rd)?;
     let origins: Vec<(u64, u64)> =
@@ -94,7 +94,7 @@ pub fn round_data(dir: &Path, number: u64) -> Result<RoundData> {
 
 /// Replays the merged rounds of `mm`: the state after them, and each round's data. Fails when a
 /// round is not what the rounds before it plan (a changed folder or engine).
-pub fn replay(dir: &Path, mm: &MapManifest, sweep: &Sweep) -> Result<(State, Vec<RoundData>)> {
+pub(crate) fn replay(dir: &Path, mm: &MapManifest, sweep: &Sweep) -> Result<(State, Vec<RoundData>)> {
     let m = map_of(sweep)?;
     let (grid, rule) = (m.grid(), rule(m));
     let mut state = State::start(&grid);

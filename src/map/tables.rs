@@ -18,13 +18,13 @@ fn pl(ctx: &'static str) -> impl Fn(PolarsError) -> Error {
 }
 
 /// The files of a map's final tables.
-pub fn map_tables() -> Vec<String> {
+pub(crate) fn map_tables() -> Vec<String> {
     [RUNS, POINTS, MAP, BOUNDARY].iter().map(|t| schema::table_file(t)).collect()
 }
 
 /// Writes the four tables of the map in `dir` from its merged rounds (`state` and `rounds` as
 /// [`super::rounds::replay`] gives them), and seals them.
-pub fn write_all(
+pub(crate) fn write_all(
     dir: &Path,
     mm: &MapManifest,
     sweep: &Sweep,
@@ -113,20 +113,20 @@ fn axis_values(sweep: &Sweep) -> Vec<Vec<f64>> {
 }
 
 /// The finest grid seen through the measured points and the leaf cells.
-pub struct MapView<'a> {
+pub(crate) struct MapView<'a> {
     grid: &'a Grid,
     rule: &'a Rule,
     counts: &'a BTreeMap<u64, Count>,
     /// The rate and class of every finest point (measured, or from its leaf cell).
-    pub rate: Vec<f64>,
-    pub class: Vec<Class>,
+    pub(crate) rate: Vec<f64>,
+    pub(crate) class: Vec<Class>,
 }
 
 impl<'a> MapView<'a> {
     /// Rates and classes: a measured point's own; an unmeasured point's from the first leaf cell
     /// (in cell order) holding it: the multilinear interpolation of the corners' rates, and the
     /// corners' class when they all agree and are decided, else `undecided`.
-    pub fn new(grid: &'a Grid, rule: &'a Rule, state: &'a State) -> MapView<'a> {
+    pub(crate) fn new(grid: &'a Grid, rule: &'a Rule, state: &'a State) -> MapView<'a> {
         let n = grid.len() as usize;
         let (mut rate, mut class) = (vec![f64::NAN; n], vec![Class::Undecided; n]);
         let mut seen = vec![false; n];
@@ -180,7 +180,7 @@ impl<'a> MapView<'a> {
     /// Returns each with its index (first axis slowest over `res - 1` cells an axis), low
     /// corner, whether both classes meet in it, and the pooled counts of its measured corners
     /// above and below.
-    pub fn boundary_cells(&self) -> Vec<(u64, Vec<u64>, bool, Count, Count)> {
+    pub(crate) fn boundary_cells(&self) -> Vec<(u64, Vec<u64>, bool, Count, Count)> {
         let d = self.grid.dims();
         let lows: Vec<Vec<u64>> = (0..d).map(|_| (0..self.grid.res - 1).collect()).collect();
         let mut out = Vec::new();

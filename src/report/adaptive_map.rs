@@ -9,7 +9,7 @@ use crate::map::manifest::MapManifest;
 use crate::map::plan::Grid;
 
 /// The figure's file, inside the map folder's `figures/`.
-pub const FILE: &str = "adaptive_map.png";
+pub(crate) const FILE: &str = "adaptive_map.png";
 
 /// Slices of a 3-axis map drawn at most.
 const MAX_SLICES: usize = 6;

@@ -9,18 +9,18 @@ use plotters::style::text_anchor::{HPos, Pos, VPos};
 use std::collections::BTreeMap;
 
 /// Per true pair (i, j): the binding trials of the replicates that bound it, and how many did not.
-pub struct PairStats {
-    pub i: usize,
-    pub j: usize,
-    pub p10: f64,
-    pub p50: f64,
-    pub p90: f64,
-    pub bound: usize,
-    pub unbound: usize,
+pub(crate) struct PairStats {
+    /// The pair's double-touching node (its self-occlusion node is the truth's partner of `i`).
+    pub(crate) i: usize,
+    pub(crate) p10: f64,
+    pub(crate) p50: f64,
+    pub(crate) p90: f64,
+    pub(crate) bound: usize,
+    pub(crate) unbound: usize,
 }
 
 /// The true pairs' binding trials over the replicates of `point`.
-pub fn pair_stats(s: &Sweep, point: u64) -> Result<Vec<PairStats>> {
+pub(crate) fn pair_stats(s: &Sweep, point: u64) -> Result<Vec<PairStats>> {
     let Some(b) = &s.bindings else {
         return Ok(Vec::new());
     };
@@ -40,11 +40,10 @@ pub fn pair_stats(s: &Sweep, point: u64) -> Result<Vec<PairStats>> {
         }
     }
     Ok(g.into_iter()
-        .map(|((i, j), (mut v, unbound))| {
+        .map(|((i, _), (mut v, unbound))| {
             v.sort_by(f64::total_cmp);
             PairStats {
                 i,
-                j,
                 p10: quantile_sorted(&v, 0.1),
                 p50: quantile_sorted(&v, 0.5),
                 p90: quantile_sorted(&v, 0.9),
@@ -56,7 +55,7 @@ pub fn pair_stats(s: &Sweep, point: u64) -> Result<Vec<PairStats>> {
 }
 
 /// Grid shape `(cols, rows)` of `n` nodes, as the arm2d body lays them out.
-pub fn grid_shape(n: usize) -> (usize, usize) {
+pub(crate) fn grid_shape(n: usize) -> (usize, usize) {
     crate::body::table::grid_dims(n)
 }
 
@@ -225,7 +224,7 @@ fn grid_cells(
 }
 
 /// `binding_order.png`.
-pub const BINDING_ORDER: FnPlot = FnPlot { file: "binding_order.png", title: "Binding order", draw };
+pub(crate) const BINDING_ORDER: FnPlot = FnPlot { file: "binding_order.png", title: "Binding order", draw };
 
 fn draw(s: &Sweep, path: &Path) -> Result<Drawn> {
     let point = super::curves::best_worst(s)?.0;

@@ -7,7 +7,7 @@ use std::collections::{BTreeMap, HashSet};
 
 /// A short name of an axis path for legends: a learner parameter's label (`learner.sigma` →
 /// `σ`), else the path's last part.
-pub fn axis_short(path: &str) -> String {
+pub(crate) fn axis_short(path: &str) -> String {
     match crate::learner::params::by_path(path) {
         Some(p) => p.label.into(),
         None => path.rsplit('.').next().unwrap_or(path).to_string(),
@@ -15,7 +15,7 @@ pub fn axis_short(path: &str) -> String {
 }
 
 /// The per-point values of the swept axes, as "σ=0.4, η=0.1".
-pub fn point_labels(s: &Sweep, skip: &[&str]) -> Result<Vec<String>> {
+pub(crate) fn point_labels(s: &Sweep, skip: &[&str]) -> Result<Vec<String>> {
     let n = s.points.height();
     let mut labels = vec![Vec::<String>::new(); n];
     for a in &s.axes {
@@ -35,17 +35,17 @@ pub fn point_labels(s: &Sweep, skip: &[&str]) -> Result<Vec<String>> {
 
 /// One curve: trial → (runs, mean, sd, p10, p90).
 #[derive(Debug, Clone, Default)]
-pub struct Curve {
-    pub trial: Vec<f64>,
-    pub runs: Vec<u64>,
-    pub mean: Vec<f64>,
-    pub sd: Vec<f64>,
-    pub p10: Vec<f64>,
-    pub p90: Vec<f64>,
+pub(crate) struct Curve {
+    pub(crate) trial: Vec<f64>,
+    pub(crate) runs: Vec<u64>,
+    pub(crate) mean: Vec<f64>,
+    pub(crate) sd: Vec<f64>,
+    pub(crate) p10: Vec<f64>,
+    pub(crate) p90: Vec<f64>,
 }
 
 impl Curve {
-    pub fn push(&mut self, t: f64, runs: u64, mean: f64, sd: f64, p10: f64, p90: f64) {
+    pub(crate) fn push(&mut self, t: f64, runs: u64, mean: f64, sd: f64, p10: f64, p90: f64) {
         if !(t.is_finite() && mean.is_finite()) {
             return;
         }
@@ -56,16 +56,16 @@ impl Curve {
         self.p10.push(if p10.is_finite() { p10 } else { mean });
         self.p90.push(if p90.is_finite() { p90 } else { mean });
     }
-    pub fn max_runs(&self) -> u64 {
+    pub(crate) fn max_runs(&self) -> u64 {
         self.runs.iter().copied().max().unwrap_or(0)
     }
-    pub fn last_mean(&self) -> Option<f64> {
+    pub(crate) fn last_mean(&self) -> Option<f64> {
         self.mean.last().copied()
     }
 }
 
 /// Curves per point from `curve_summary.parquet`.
-pub fn summary_curves(s: &Sweep) -> Result<BTreeMap<u64, Curve>> {
+pub(crate) fn summary_curves(s: &Sweep) -> Result<BTreeMap<u64, Curve>> {
     let d = &s.curve_summary;
     let (p, t, r, m, sd, p10, p90) = (
         d.u64s(col::POINT)?,
@@ -131,7 +131,7 @@ fn curves_without_diverged(s: &Sweep) -> Result<Option<BTreeMap<u64, Curve>>> {
 }
 
 /// The best and worst points by success rate (ties: lower / higher final error).
-pub fn best_worst(s: &Sweep) -> Result<(u64, u64)> {
+pub(crate) fn best_worst(s: &Sweep) -> Result<(u64, u64)> {
     let ids = s.points.u64s(col::POINT)?;
     let rate = s.points.f64s(col::SUCCESS_RATE)?;
     let fe = s.points.f64s(&col::summary(col::FINAL_ERRORS, col::MEAN))?;
@@ -173,9 +173,9 @@ where
 
 /// A labelled curve of a figure.
 pub(super) struct Line {
-    pub label: String,
-    pub curve: Curve,
-    pub colour: RGBColor,
+    pub(crate) label: String,
+    pub(crate) curve: Curve,
+    pub(crate) colour: RGBColor,
 }
 
 /// Draws `lines` (mean, and with `bands` the ±1 sd and p10–p90 bands) of mismatched connections
@@ -246,10 +246,11 @@ pub(super) fn draw_lines<DB: DrawingBackend>(
 }
 
 /// `error_curve.png`.
-pub const ERROR_CURVE: FnPlot = FnPlot { file: "error_curve.png", title: "Matching error curve", draw: error_curve };
+pub(crate) const ERROR_CURVE: FnPlot =
+    FnPlot { file: "error_curve.png", title: "Matching error curve", draw: error_curve };
 
 /// `rules.png`.
-pub const RULES: FnPlot = FnPlot { file: "rules.png", title: "Learning rules", draw: rules };
+pub(crate) const RULES: FnPlot = FnPlot { file: "rules.png", title: "Learning rules", draw: rules };
 
 fn error_curve(s: &Sweep, path: &Path) -> Result<Drawn> {
     let curves = summary_curves(s)?;

@@ -190,7 +190,7 @@ fn rate_section(s: &Sweep) -> Result<String> {
     Ok(r)
 }
 
-pub fn build_report(s: &Sweep, drawing: &Drawing) -> Result<String> {
+pub(crate) fn build_report(s: &Sweep, drawing: &Drawing) -> Result<String> {
     let mut r = overview(s)?;
     r += "Success rate: share of runs that converged, with its Wilson 95% interval. Settle trial: the trial after which the matching error stayed 0. Final mean error: mean number of mismatched connections over the replicates at the last curve trial (`curve_summary.parquet`).\n\n";
     r += &points_section(s)?;
@@ -221,7 +221,7 @@ pub fn build_report(s: &Sweep, drawing: &Drawing) -> Result<String> {
 
 /// Draws the figures of the sweep or map folder `dir` and writes its REPORT.md; returns what
 /// `crossanchor report` prints.
-pub fn report(dir: &Path) -> Result<String> {
+pub(crate) fn report(dir: &Path) -> Result<String> {
     if crate::map::manifest::MapManifest::read(dir)?.is_some() {
         return map_report(dir);
     }

@@ -15,7 +15,7 @@ pub enum Style {
 
 impl Style {
     /// `v` in this style.
-    pub fn of(self, v: f64) -> String {
+    pub(crate) fn of(self, v: f64) -> String {
         match self {
             Style::Compact => compact(v),
             Style::Fixed(d) => format!("{v:.d$}"),
@@ -24,7 +24,7 @@ impl Style {
     }
 
     /// `v` in this style, or "-" when it is missing or not finite.
-    pub fn or_dash(self, v: Option<f64>) -> String {
+    pub(crate) fn or_dash(self, v: Option<f64>) -> String {
         v.filter(|v| v.is_finite()).map_or_else(|| "-".into(), |v| self.of(v))
     }
 }

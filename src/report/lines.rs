@@ -10,7 +10,7 @@ use super::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 /// `success_lines.png`.
-pub const SUCCESS_LINES: FnPlot =
+pub(crate) const SUCCESS_LINES: FnPlot =
     FnPlot { file: "success_lines.png", title: "Success rate against a swept value", draw };
 
 /// The success rate at which a value "still binds": the dashed level of the figure and the
@@ -19,41 +19,41 @@ pub const BINDS: f64 = 0.9;
 
 /// One grid point on a line: the swept value and the point's success rate with its interval.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Pt {
-    pub point: u64,
-    pub x: f64,
-    pub rate: Option<f64>,
-    pub lo: Option<f64>,
-    pub hi: Option<f64>,
+pub(crate) struct Pt {
+    pub(crate) point: u64,
+    pub(crate) x: f64,
+    pub(crate) rate: Option<f64>,
+    pub(crate) lo: Option<f64>,
+    pub(crate) hi: Option<f64>,
 }
 
 /// One line: the points of one value of the string axis, ascending in x.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Series {
+pub(crate) struct Series {
     /// The string axis' value ("" when the sweep has no string axis).
-    pub value: String,
-    pub pts: Vec<Pt>,
+    pub(crate) value: String,
+    pub(crate) pts: Vec<Pt>,
 }
 
 impl Series {
     /// The point of largest x whose success rate is at least `level`.
-    pub fn largest_at_least(&self, level: f64) -> Option<&Pt> {
+    pub(crate) fn largest_at_least(&self, level: f64) -> Option<&Pt> {
         self.pts.iter().filter(|p| p.rate.is_some_and(|r| r >= level)).max_by(|a, b| a.x.total_cmp(&b.x))
     }
 }
 
 /// One panel: the numeric axis on x and a line per value of the string axis.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Panel {
+pub(crate) struct Panel {
     /// The numeric axis' path.
-    pub path: String,
-    pub log: bool,
-    pub series: Vec<Series>,
+    pub(crate) path: String,
+    pub(crate) log: bool,
+    pub(crate) series: Vec<Series>,
 }
 
 /// What a sweep's grid gives the figure.
 #[derive(Debug, Clone, PartialEq)]
-pub enum Fit {
+pub(crate) enum Fit {
     /// The panels of a sweep of the figure's shape, and the string axis' path if it has one.
     Lines { group: Option<String>, panels: Vec<Panel> },
     /// The sweep has the figure's shape but not its data: why.
@@ -134,7 +134,7 @@ fn shape(spec: &spec::Sweep) -> std::result::Result<Option<Shape>, String> {
 }
 
 /// The panels of a sweep of the figure's shape, read from `points.parquet`.
-pub fn panels(s: &Sweep) -> Result<Fit> {
+pub(crate) fn panels(s: &Sweep) -> Result<Fit> {
     let shape = match shape(&s.spec) {
         Ok(Some(shape)) => shape,
         Ok(None) => return Ok(Fit::NotApplicable),

@@ -8,7 +8,7 @@ use super::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Kind {
+pub(crate) enum Kind {
     Success,
     Settle,
 }
@@ -23,11 +23,11 @@ impl Kind {
 }
 
 /// `success_map.png`.
-pub const SUCCESS_MAP: FnPlot =
+pub(crate) const SUCCESS_MAP: FnPlot =
     FnPlot { file: "success_map.png", title: Kind::Success.title(), draw: |s, path| draw(s, path, Kind::Success) };
 
 /// `settle_map.png`.
-pub const SETTLE_MAP: FnPlot =
+pub(crate) const SETTLE_MAP: FnPlot =
     FnPlot { file: "settle_map.png", title: Kind::Settle.title(), draw: |s, path| draw(s, path, Kind::Settle) };
 
 fn draw(s: &Sweep, path: &Path, kind: Kind) -> Result<Drawn> {
@@ -79,7 +79,7 @@ const PAPER_RED: RGBColor = RGBColor(228, 26, 28);
 const PANEL: (u32, u32) = (600, 620);
 
 /// Columns and rows of a figure of `n` panels: rows of up to 3, as even as they go.
-pub fn facet_grid(n: usize) -> (usize, usize) {
+pub(crate) fn facet_grid(n: usize) -> (usize, usize) {
     let rows = n.div_ceil(3).max(1);
     (n.div_ceil(rows).max(1), rows)
 }
@@ -91,16 +91,16 @@ pub fn facet_size(n: usize) -> (u32, u32) {
 }
 
 /// The swept string axis a map is faceted by: one panel per value, in the spec's order.
-pub struct Facet {
-    pub path: String,
+pub(crate) struct Facet {
+    pub(crate) path: String,
     /// The grid dimension the axis is.
     dim: usize,
-    pub values: Vec<String>,
+    pub(crate) values: Vec<String>,
 }
 
 /// The swept string axis the maps are faceted by (`None` when there is none, or it takes one
 /// value), or why the sweep has no map.
-pub fn facet_axis(s: &Sweep) -> std::result::Result<Option<Facet>, String> {
+pub(crate) fn facet_axis(s: &Sweep) -> std::result::Result<Option<Facet>, String> {
     let is_str = |a: &spec::Axis| a.values.iter().any(|v| matches!(v, spec::Value::Str(_)));
     let dims: Vec<(usize, &spec::Dim)> =
         s.spec.dims.iter().enumerate().filter(|(_, d)| d.axes().iter().any(is_str)).collect();
@@ -202,12 +202,12 @@ fn draw_panel(
 }
 
 /// One axis of a map: a swept numeric axis of the spec, its values in ascending order.
-pub struct MapAxis {
-    pub path: String,
+pub(crate) struct MapAxis {
+    pub(crate) path: String,
     /// The grid dimension the axis belongs to.
     dim: usize,
     /// The axis' values, ascending.
-    pub values: Vec<f64>,
+    pub(crate) values: Vec<f64>,
     /// The column of each grid index (the spec's order) in `values`.
     column: Vec<usize>,
     log: bool,
@@ -226,12 +226,8 @@ impl MapAxis {
         Some(MapAxis { path: a.path.clone(), dim, values, column, log: a.scale == Scale::Log })
     }
 
-    pub fn len(&self) -> usize {
+    pub(crate) fn len(&self) -> usize {
         self.values.len()
-    }
-
-    pub fn is_empty(&self) -> bool {
-        self.values.is_empty()
     }
 
     fn name(&self) -> String {
@@ -270,7 +266,7 @@ impl MapAxis {
 }
 
 /// The axis' values when they are all numbers.
-pub fn nums(a: &spec::Axis) -> Option<Vec<f64>> {
+pub(crate) fn nums(a: &spec::Axis) -> Option<Vec<f64>> {
     a.values
         .iter()
         .map(|v| match v {
@@ -281,14 +277,14 @@ pub fn nums(a: &spec::Axis) -> Option<Vec<f64>> {
 }
 
 /// An axis title: short name, path, and the spacing when logarithmic.
-pub fn axis_title(path: &str, log: bool) -> String {
+pub(crate) fn axis_title(path: &str, log: bool) -> String {
     let short = axis_short(path);
     let base = if short != path { format!("{short} ({path})") } else { path.to_string() };
     if log { format!("{base}, log scale") } else { base }
 }
 
 /// The two swept numeric axes (σ on x when it is one of them), or why the sweep has no map.
-pub fn map_axes(s: &Sweep) -> std::result::Result<(MapAxis, MapAxis), String> {
+pub(crate) fn map_axes(s: &Sweep) -> std::result::Result<(MapAxis, MapAxis), String> {
     let num: Vec<MapAxis> = s
         .spec
         .dims

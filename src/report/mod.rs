@@ -4,16 +4,16 @@
 //! data it needs. Text uses the embedded DejaVu Sans, so no system font library is needed.
 
 pub mod adaptive_map;
-pub mod bindings;
-pub mod curves;
+pub(crate) mod bindings;
+pub(crate) mod curves;
 pub mod document;
-pub mod format;
+pub(crate) mod format;
 pub mod lines;
 pub mod maps;
-pub mod sigma;
+pub(crate) mod sigma;
 pub mod weights;
 
-pub use crate::store::parquet::Table;
+pub(crate) use crate::store::parquet::Table;
 pub use format::{Style, num};
 
 use crate::body::BodyKind;
@@ -31,24 +31,24 @@ pub const WIDE: (u32, u32) = (1200, 500);
 /// Size of the two-axis maps (success, settle).
 pub const MAP: (u32, u32) = (1000, 760);
 /// The folder of a sweep folder the figures go into.
-pub const FIGURES_DIR: &str = "figures";
+pub(crate) const FIGURES_DIR: &str = "figures";
 
-pub const FONT: &str = "sans-serif";
+pub(crate) const FONT: &str = "sans-serif";
 // plotters' ab_glyph backend draws a font of size s at s / 1.24 pixels per em.
-pub const TITLE_PX: f64 = 30.0;
-pub const LABEL_PX: f64 = 25.0;
-pub const TICK_PX: f64 = 21.0;
-pub const LEGEND_PX: f64 = 21.0;
+pub(crate) const TITLE_PX: f64 = 30.0;
+pub(crate) const LABEL_PX: f64 = 25.0;
+pub(crate) const TICK_PX: f64 = 21.0;
+pub(crate) const LEGEND_PX: f64 = 21.0;
 
 static FONT_BYTES: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
 
 /// A drawing area of a figure.
-pub type Area<'a> = DrawingArea<BitMapBackend<'a>, Shift>;
+pub(crate) type Area<'a> = DrawingArea<BitMapBackend<'a>, Shift>;
 /// A chart with two numeric axes.
-pub type Chart<'a, 'b> = ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+pub(crate) type Chart<'a, 'b> = ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
 
 /// Registers the embedded font as plotters' `sans-serif` (once per process).
-pub fn register_font() {
+pub(crate) fn register_font() {
     static ONCE: std::sync::Once = std::sync::Once::new();
     ONCE.call_once(|| {
         if plotters::style::register_font(FONT, FontStyle::Normal, FONT_BYTES).is_err() {
@@ -59,23 +59,23 @@ pub fn register_font() {
 
 /// The tables and manifest of a sweep folder, and the manifest's spec parsed into its sweep:
 /// the body, the grid and the node counts come from there.
-pub struct Sweep {
-    pub dir: PathBuf,
-    pub manifest: Manifest,
-    pub spec: spec::Sweep,
-    pub body: BodyKind,
+pub(crate) struct Sweep {
+    pub(crate) dir: PathBuf,
+    pub(crate) manifest: Manifest,
+    pub(crate) spec: spec::Sweep,
+    pub(crate) body: BodyKind,
     /// The swept parameter paths, in column order.
-    pub axes: Vec<String>,
-    pub runs: Table,
-    pub points: Table,
-    pub curve_summary: Table,
-    pub curves: Option<Table>,
-    pub snapshots: Option<Table>,
-    pub bindings: Option<Table>,
+    pub(crate) axes: Vec<String>,
+    pub(crate) runs: Table,
+    pub(crate) points: Table,
+    pub(crate) curve_summary: Table,
+    pub(crate) curves: Option<Table>,
+    pub(crate) snapshots: Option<Table>,
+    pub(crate) bindings: Option<Table>,
 }
 
 impl Sweep {
-    pub fn load(dir: &Path) -> Result<Sweep> {
+    pub(crate) fn load(dir: &Path) -> Result<Sweep> {
         let manifest = Manifest::read(dir)?.ok_or_else(|| {
             Error::file(dir, "not a sweep folder (no manifest.toml); run `crossanchor sweep SPEC --out DIR` first")
         })?;
@@ -106,12 +106,12 @@ impl Sweep {
     }
 
     /// "name (body)" for figure titles.
-    pub fn title(&self, what: &str) -> String {
+    pub(crate) fn title(&self, what: &str) -> String {
         format!("{what} — {} ({})", self.manifest.name, self.body)
     }
 
     /// The swept axis at `path` and the index of its dimension in the grid.
-    pub fn axis(&self, path: &str) -> Option<(usize, &spec::Axis)> {
+    pub(crate) fn axis(&self, path: &str) -> Option<(usize, &spec::Axis)> {
         self.spec
             .dims
             .iter()
@@ -120,12 +120,12 @@ impl Sweep {
     }
 
     /// The spacing of a swept axis (linear when `path` is not swept).
-    pub fn scale(&self, path: &str) -> Scale {
+    pub(crate) fn scale(&self, path: &str) -> Scale {
         self.axis(path).map(|(_, a)| a.scale).unwrap_or_default()
     }
 
     /// The number of double-touching and self-occlusion nodes of grid point `point`.
-    pub fn nodes(&self, point: u64) -> (usize, usize) {
+    pub(crate) fn nodes(&self, point: u64) -> (usize, usize) {
         let p = usize::try_from(point).ok().and_then(|p| self.spec.points.get(p));
         p.map(|p| (p.body.nt, p.body.no)).unwrap_or_else(|| self.body.default_nodes())
     }
@@ -133,7 +133,7 @@ impl Sweep {
 
 /// The index of grid point `point` along each of the spec's dimensions, as the sweep numbers
 /// its points (first dimension slowest); `None` for a point the spec does not have.
-pub fn grid_index(spec: &spec::Sweep, point: u64) -> Option<Vec<usize>> {
+pub(crate) fn grid_index(spec: &spec::Sweep, point: u64) -> Option<Vec<usize>> {
     if point >= spec.points.len() as u64 {
         return None;
     }
@@ -147,7 +147,7 @@ pub fn grid_index(spec: &spec::Sweep, point: u64) -> Option<Vec<usize>> {
 }
 
 /// How an axis' spacing reads in REPORT.md and axis labels.
-pub fn scale_name(s: Scale) -> &'static str {
+pub(crate) fn scale_name(s: Scale) -> &'static str {
     match s {
         Scale::Linear => "linear",
         Scale::Log => "log",
@@ -155,7 +155,7 @@ pub fn scale_name(s: Scale) -> &'static str {
 }
 
 /// The viridis colour map at `t` in [0, 1].
-pub fn viridis(t: f64) -> RGBColor {
+pub(crate) fn viridis(t: f64) -> RGBColor {
     const STOPS: [(u8, u8, u8); 9] = [
         (68, 1, 84),
         (71, 44, 122),
@@ -177,13 +177,13 @@ pub fn viridis(t: f64) -> RGBColor {
 }
 
 /// Black or white, whichever reads better on `c`.
-pub fn text_on(c: RGBColor) -> RGBColor {
+pub(crate) fn text_on(c: RGBColor) -> RGBColor {
     let l = 0.299 * c.0 as f64 + 0.587 * c.1 as f64 + 0.114 * c.2 as f64;
     if l > 140.0 { BLACK } else { WHITE }
 }
 
 /// Distinct line colours.
-pub fn palette(k: usize) -> RGBColor {
+pub(crate) fn palette(k: usize) -> RGBColor {
     const P: [RGBColor; 8] = [
         RGBColor(31, 119, 180),
         RGBColor(214, 39, 40),
@@ -198,7 +198,7 @@ pub fn palette(k: usize) -> RGBColor {
 }
 
 /// The legend box every figure uses: upper right, on a translucent white background.
-pub fn draw_legend<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
+pub(crate) fn draw_legend<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
     chart: &mut ChartContext<'a, DB, CT>,
     path: &Path,
 ) -> Result<()> {
@@ -212,17 +212,17 @@ pub fn draw_legend<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
         .map_err(de(path))
 }
 
-pub fn font(px: f64) -> TextStyle<'static> {
+pub(crate) fn font(px: f64) -> TextStyle<'static> {
     (FONT, px).into_font().into()
 }
 
 /// Turns a plotters error into ours, naming the figure.
-pub fn de<E: std::fmt::Debug>(path: &Path) -> impl FnOnce(E) -> Error + '_ {
+pub(crate) fn de<E: std::fmt::Debug>(path: &Path) -> impl FnOnce(E) -> Error + '_ {
     move |e| Error::file(path, format!("cannot draw: {e:?}"))
 }
 
 /// Draws a vertical colour bar for [lo, hi] into `area`, labelled `label`.
-pub fn colour_bar<DB: DrawingBackend>(
+pub(crate) fn colour_bar<DB: DrawingBackend>(
     area: &DrawingArea<DB, plotters::coord::Shift>,
     lo: f64,
     hi: f64,
@@ -233,7 +233,7 @@ pub fn colour_bar<DB: DrawingBackend>(
 }
 
 /// [`colour_bar`] with the bar's (top, bottom) margins in pixels.
-pub fn colour_bar_at<DB: DrawingBackend>(
+pub(crate) fn colour_bar_at<DB: DrawingBackend>(
     area: &DrawingArea<DB, plotters::coord::Shift>,
     lo: f64,
     hi: f64,
@@ -276,12 +276,12 @@ pub fn colour_bar_at<DB: DrawingBackend>(
 
 /// One figure written into the figures folder.
 #[derive(Debug, Clone)]
-pub struct Figure {
+pub(crate) struct Figure {
     /// File name inside `figures/`.
-    pub file: String,
-    pub title: String,
+    pub(crate) file: String,
+    pub(crate) title: String,
     /// Extra lines for the report (numbers the figure shows).
-    pub notes: Vec<String>,
+    pub(crate) notes: Vec<String>,
 }
 
 /// What drawing one figure came to.
@@ -299,7 +299,7 @@ pub enum Drawn {
 /// One figure of the report: it draws from a sweep's tables into a file, or says why the sweep
 /// lacks its data. [`Figures`] runs each in turn, as hyperfine's exporters sit behind one
 /// manager.
-pub trait Plot {
+pub(crate) trait Plot {
     /// File name inside `figures/`.
     fn file(&self) -> &'static str;
     /// Heading in REPORT.md.
@@ -310,11 +310,11 @@ pub trait Plot {
 
 /// A figure drawn by one function: how the built-in figures implement [`Plot`].
 #[derive(Debug, Clone, Copy)]
-pub struct FnPlot {
-    pub file: &'static str,
-    pub title: &'static str,
+pub(crate) struct FnPlot {
+    pub(crate) file: &'static str,
+    pub(crate) title: &'static str,
     /// Draws into the path, or says why the sweep lacks the data.
-    pub draw: fn(&Sweep, &Path) -> Result<Drawn>,
+    pub(crate) draw: fn(&Sweep, &Path) -> Result<Drawn>,
 }
 
 impl Plot for FnPlot {
@@ -332,7 +332,7 @@ impl Plot for FnPlot {
 }
 
 /// The figures a report has, in the order REPORT.md shows them.
-pub struct Figures {
+pub(crate) struct Figures {
     plots: Vec<Box<dyn Plot>>,
 }
 
@@ -357,18 +357,14 @@ impl Default for Figures {
 
 /// The figures drawn, and a line for each skipped one ("file: why").
 #[derive(Debug, Clone, Default)]
-pub struct Drawing {
-    pub figures: Vec<Figure>,
-    pub skipped: Vec<String>,
+pub(crate) struct Drawing {
+    pub(crate) figures: Vec<Figure>,
+    pub(crate) skipped: Vec<String>,
 }
 
 impl Figures {
-    pub fn new(plots: Vec<Box<dyn Plot>>) -> Self {
-        Figures { plots }
-    }
-
     /// Draws every figure the sweep's data allows into `dir/figures/`.
-    pub fn draw_all(&self, s: &Sweep) -> Result<Drawing> {
+    pub(crate) fn draw_all(&self, s: &Sweep) -> Result<Drawing> {
         register_font();
         let out = s.dir.join(FIGURES_DIR);
         std::fs::create_dir_all(&out).map_err(|e| Error::file(&out, format!("cannot create: {e}")))?;
@@ -387,7 +383,7 @@ impl Figures {
 }
 
 /// A white canvas of `size` pixels at `path`.
-pub fn canvas(path: &Path, size: (u32, u32)) -> Result<Area<'_>> {
+pub(crate) fn canvas(path: &Path, size: (u32, u32)) -> Result<Area<'_>> {
     let root = BitMapBackend::new(path, size).into_drawing_area();
     root.fill(&WHITE).map_err(de(path))?;
     Ok(root)

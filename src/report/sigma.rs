@@ -8,7 +8,7 @@ use super::*;
 use std::collections::BTreeMap;
 
 /// `sigma.png`.
-pub const SIGMA: FnPlot = FnPlot { file: "sigma.png", title: "Anchoring widths", draw: sigma };
+pub(crate) const SIGMA: FnPlot = FnPlot { file: "sigma.png", title: "Anchoring widths", draw: sigma };
 
 /// The most points drawn.
 const MAX_POINTS: usize = 8;

@@ -13,20 +13,20 @@ const XLAB: u32 = 66;
 const TITLE_H: u32 = 50;
 
 /// The panel layout of the weights figure: 1200 px wide, square cells, one row of panels.
-pub struct Layout {
-    pub cell: u32,
-    pub height: u32,
+pub(crate) struct Layout {
+    pub(crate) cell: u32,
+    pub(crate) height: u32,
 }
 
 impl Layout {
-    pub fn new(panels: usize, nt: usize, no: usize) -> Layout {
+    pub(crate) fn new(panels: usize, nt: usize, no: usize) -> Layout {
         let n = panels.max(1) as u32;
         let free = WIDE.0.saturating_sub(BAR_W + YLAB_FIRST + YLAB * (n - 1) + GAP * n + 4 * n);
         let cell = (free / (n * no.max(1) as u32)).clamp(4, 32).min(320 / nt.max(1) as u32).max(4);
         let height = (TITLE_H + CAP + cell * nt as u32 + XLAB + 10).max(300);
         Layout { cell, height }
     }
-    pub fn size(&self) -> (u32, u32) {
+    pub(crate) fn size(&self) -> (u32, u32) {
         (WIDE.0, self.height)
     }
 }
@@ -37,7 +37,7 @@ pub fn size(panels: usize, nt: usize, no: usize) -> (u32, u32) {
 }
 
 /// `weights.png`.
-pub const WEIGHTS: FnPlot = FnPlot { file: "weights.png", title: "Weight evolution", draw };
+pub(crate) const WEIGHTS: FnPlot = FnPlot { file: "weights.png", title: "Weight evolution", draw };
 
 fn draw(s: &Sweep, path: &Path) -> Result<Drawn> {
     let Some(snap) = s.snapshots.as_ref().filter(|d| d.height() > 0) else {

@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 /// The `[map]` table as written.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct RawMap {
+pub(crate) struct RawMap {
     level: Option<f64>,
     resolution: u64,
     min_replicates: u64,
@@ -22,7 +22,7 @@ pub struct RawMap {
 /// `[map.round]`: what one round runs (written by the engine, not by hand).
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct RawRound {
+pub(crate) struct RawRound {
     number: u64,
     points: Vec<u64>,
     first: Vec<u64>,
@@ -31,33 +31,33 @@ pub struct RawRound {
 /// What the map checks need of the `[grid]` section: each single axis's path and its steps
 /// (`None` for a list axis), and the paths of zipped axes.
 #[derive(Debug, Clone)]
-pub struct GridShape {
-    pub axes: Vec<(String, Option<u64>)>,
-    pub zipped: Vec<String>,
+pub(crate) struct GridShape {
+    pub(crate) axes: Vec<(String, Option<u64>)>,
+    pub(crate) zipped: Vec<String>,
 }
 
 /// The values of a `[map]` section, defaults filled in (as the map's manifest records them).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct Settings {
-    pub level: f64,
-    pub resolution: u64,
-    pub min_replicates: u64,
-    pub max_replicates: u64,
-    pub confidence: f64,
-    pub max_runs: u64,
+pub(crate) struct Settings {
+    pub(crate) level: f64,
+    pub(crate) resolution: u64,
+    pub(crate) min_replicates: u64,
+    pub(crate) max_replicates: u64,
+    pub(crate) confidence: f64,
+    pub(crate) max_runs: u64,
 }
 
 /// A validated `[map]` section: its [`Settings`] (reached through `Deref`), the coarse steps,
 /// and the points the sweep runs.
 #[derive(Debug, Clone, PartialEq)]
-pub struct MapSpec {
-    pub settings: Settings,
+pub(crate) struct MapSpec {
+    pub(crate) settings: Settings,
     /// Each axis's coarse `steps` (the grid's axes in column order).
-    pub steps: Vec<u64>,
+    pub(crate) steps: Vec<u64>,
     /// The number of the round this spec runs; `None` for the map itself, whose points are
     /// round 0's.
-    pub round: Option<u64>,
+    pub(crate) round: Option<u64>,
     /// The finest index and first replicate of each of the sweep's points.
     origins: Vec<(u64, u64)>,
 }
@@ -72,32 +72,28 @@ impl std::ops::Deref for MapSpec {
 /// The finest grid: `res` points per axis, whose coarse grid has `steps[d]` points on axis `d`.
 /// Points are indexed first axis slowest, as a sweep's grid.
 #[derive(Debug, Clone, PartialEq, Eq)]
-pub struct Grid {
-    pub res: u64,
-    pub steps: Vec<u64>,
+pub(crate) struct Grid {
+    pub(crate) res: u64,
+    pub(crate) steps: Vec<u64>,
 }
 
 impl Grid {
-    pub fn dims(&self) -> usize {
+    pub(crate) fn dims(&self) -> usize {
         self.steps.len()
     }
 
     /// Points of the finest grid.
-    pub fn len(&self) -> u64 {
+    pub(crate) fn len(&self) -> u64 {
         self.res.pow(self.dims() as u32)
     }
 
-    pub fn is_empty(&self) -> bool {
-        self.len() == 0
-    }
-
     /// The finest index of coordinates `c`.
-    pub fn index(&self, c: &[u64]) -> u64 {
+    pub(crate) fn index(&self, c: &[u64]) -> u64 {
         c.iter().fold(0, |acc, &x| acc * self.res + x)
     }
 
     /// The coordinates of finest index `f`.
-    pub fn coords(&self, mut f: u64) -> Vec<u64> {
+    pub(crate) fn coords(&self, mut f: u64) -> Vec<u64> {
         let mut c = vec![0; self.dims()];
         for d in (0..self.dims()).rev() {
             c[d] = f % self.res;
@@ -112,7 +108,7 @@ impl Grid {
     }
 
     /// The coarse grid's points (round 0), as finest indices in increasing order.
-    pub fn coarse_points(&self) -> Vec<u64> {
+    pub(crate) fn coarse_points(&self) -> Vec<u64> {
         let boxes: Vec<Vec<u64>> =
             (0..self.dims()).map(|d| (0..self.steps[d]).map(|k| k * self.stride(d)).collect()).collect();
         let mut v: Vec<u64> = product(&boxes).iter().map(|c| self.index(c)).collect();
@@ -122,7 +118,7 @@ impl Grid {
 }
 
 /// Every combination of one value per axis, first axis slowest.
-pub fn product(axes: &[Vec<u64>]) -> Vec<Vec<u64>> {
+pub(crate) fn product(axes: &[Vec<u64>]) -> Vec<Vec<u64>> {
     axes.iter().fold(vec![Vec::new()], |acc, vals| {
         acc.iter()
             .flat_map(|p| {
@@ -138,27 +134,27 @@ pub fn product(axes: &[Vec<u64>]) -> Vec<Vec<u64>> {
 
 impl MapSpec {
     /// The replicates each point of the sweep runs: a round adds `min_replicates`.
-    pub fn replicates(&self) -> u64 {
+    pub(crate) fn replicates(&self) -> u64 {
         self.min_replicates
     }
 
     /// The finest grid's shape.
-    pub fn grid(&self) -> Grid {
+    pub(crate) fn grid(&self) -> Grid {
         Grid { res: self.resolution, steps: self.steps.clone() }
     }
 
     /// The finest indices of the sweep's points: its round's, or the coarse grid's (round 0).
-    pub fn point_ids(&self) -> Vec<u64> {
+    pub(crate) fn point_ids(&self) -> Vec<u64> {
         self.origins.iter().map(|o| o.0).collect()
     }
 
     /// The finest index and first replicate of the sweep's point `k`.
-    pub fn origin(&self, k: usize) -> (u64, u64) {
+    pub(crate) fn origin(&self, k: usize) -> (u64, u64) {
         self.origins[k]
     }
 
     /// The sweep's points, unless they exceed the budget or the `--max-runs` cap.
-    pub fn check_runs(&self, cap: u64) -> Result<Vec<u64>> {
+    pub(crate) fn check_runs(&self, cap: u64) -> Result<Vec<u64>> {
         let ids = self.point_ids();
         let runs = ids.len() as u64 * self.min_replicates;
         if self.round.is_none() && runs > self.max_runs {
@@ -174,7 +170,7 @@ impl MapSpec {
     }
 
     /// The full grid at the same resolution and `max_replicates`: its runs.
-    pub fn dense_runs(&self) -> u64 {
+    pub(crate) fn dense_runs(&self) -> u64 {
         self.resolution.saturating_pow(self.steps.len() as u32).saturating_mul(self.max_replicates)
     }
 }
@@ -236,7 +232,7 @@ fn check_resolution(resolution: u64, grid: &GridShape, steps: &[u64]) -> Result<
 }
 
 /// Validates the `[map]` section against the grid.
-pub fn check(raw: &RawMap, grid: &GridShape) -> Result<MapSpec> {
+pub(crate) fn check(raw: &RawMap, grid: &GridShape) -> Result<MapSpec> {
     let level = unit_interval("map.level", raw.level.unwrap_or(0.5))?;
     let confidence = unit_interval("map.confidence", raw.confidence.unwrap_or(0.95))?;
     let steps = axis_steps(grid)?;

@@ -2,7 +2,7 @@
 //! the validated, typed sweep the engine runs. Every grid point is validated before any work
 //! starts.
 
-pub mod map;
+pub(crate) mod map;
 
 use crate::body::{BodyKind, BodySpec};
 use crate::error::{Error, Result};
@@ -16,50 +16,50 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 /// Spacing of a range axis (stored by name in the manifest, which defines it).
-pub use crate::store::manifest::Scale;
+pub(crate) use crate::store::manifest::Scale;
 
 /// Default cap on the number of runs (points x replicates) of one sweep.
 pub const DEFAULT_MAX_RUNS: u64 = 10_000_000;
 /// Default cap on the trials of one run.
-pub const DEFAULT_MAX_TRIALS: u64 = 1_000_000_000;
+pub(crate) const DEFAULT_MAX_TRIALS: u64 = 1_000_000_000;
 /// Default cap on the estimated bytes of a sweep's snapshot and curve tables (in memory).
-pub const DEFAULT_MAX_TABLE_BYTES: u64 = 1 << 30;
+pub(crate) const DEFAULT_MAX_TABLE_BYTES: u64 = 1 << 30;
 /// Default cap on the quadrature evaluations that build one body's event table.
-pub const DEFAULT_MAX_QUADRATURE: u64 = 100_000_000_000;
+pub(crate) const DEFAULT_MAX_QUADRATURE: u64 = 100_000_000_000;
 
 /// Caps checked before anything is allocated or written; each names the flag that raises it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Limits {
+pub(crate) struct Limits {
     /// Runs (points x replicates) of a sweep: `--max-runs`.
-    pub max_runs: u64,
+    pub(crate) max_runs: u64,
     /// Trials of one run: `--max-trials`.
-    pub max_trials: u64,
+    pub(crate) max_trials: u64,
     /// Estimated bytes of the snapshot and curve tables: `--max-table-bytes`.
-    pub max_table_bytes: u64,
+    pub(crate) max_table_bytes: u64,
     /// Quadrature evaluations of one body's event table (its `resolution`): `--max-quadrature`.
-    pub max_quadrature: u64,
+    pub(crate) max_quadrature: u64,
 }
 
 impl Limits {
     /// The defaults.
-    pub const DEFAULT: Limits = Limits {
+    pub(crate) const DEFAULT: Limits = Limits {
         max_runs: DEFAULT_MAX_RUNS,
         max_trials: DEFAULT_MAX_TRIALS,
         max_table_bytes: DEFAULT_MAX_TABLE_BYTES,
         max_quadrature: DEFAULT_MAX_QUADRATURE,
     };
     /// No caps (for a spec already run, read back from its manifest).
-    pub const NONE: Limits =
+    pub(crate) const NONE: Limits =
         Limits { max_runs: u64::MAX, max_trials: u64::MAX, max_table_bytes: u64::MAX, max_quadrature: u64::MAX };
 
     /// The defaults with another run cap.
-    pub fn with_runs(max_runs: u64) -> Limits {
+    pub(crate) fn with_runs(max_runs: u64) -> Limits {
         Limits { max_runs, ..Limits::DEFAULT }
     }
 }
 
 /// Fails unless a run of `trials` trials is within `--max-trials`.
-pub fn check_trials(key: &str, trials: u64, limits: &Limits) -> Result<()> {
+pub(crate) fn check_trials(key: &str, trials: u64, limits: &Limits) -> Result<()> {
     if trials > limits.max_trials {
         return Err(Error::config(
             key,
@@ -70,7 +70,7 @@ pub fn check_trials(key: &str, trials: u64, limits: &Limits) -> Result<()> {
 }
 
 /// What the learner `p` (and `direct` mode) asks of its body beyond the event table.
-pub fn body_needs(p: &LearnerParams, direct: bool) -> crate::body::Needs {
+pub(crate) fn body_needs(p: &LearnerParams, direct: bool) -> crate::body::Needs {
     use crate::learner::{Adapt, NoOcclusion};
     let per_trial = if direct { Some("--direct") } else { None }
         .or((p.no_occlusion == NoOcclusion::Decay).then_some("learner.no_occlusion"));
@@ -79,7 +79,7 @@ pub fn body_needs(p: &LearnerParams, direct: bool) -> crate::body::Needs {
 
 /// Fails unless building `body`'s event table is within `--max-quadrature` evaluations (its
 /// `resolution` quadrature points per node, per axis for arm2d, against every o-node).
-pub fn check_quadrature(key: &str, body: &BodySpec, limits: &Limits) -> Result<()> {
+pub(crate) fn check_quadrature(key: &str, body: &BodySpec, limits: &Limits) -> Result<()> {
     if body.kind == BodyKind::Table {
         // Its table is read, not integrated.
         return Ok(());
@@ -175,34 +175,31 @@ struct RawRange {
 }
 
 /// One grid value.
-pub use crate::learner::params::Value;
+pub(crate) use crate::learner::params::Value;
 
 /// A swept parameter: its dotted path, values and spacing.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Axis {
-    pub path: String,
-    pub values: Vec<Value>,
-    pub scale: Scale,
+pub(crate) struct Axis {
+    pub(crate) path: String,
+    pub(crate) values: Vec<Value>,
+    pub(crate) scale: Scale,
 }
 
 /// The swept dimensions: independent axes, and groups of axes that move together.
 #[derive(Debug, Clone, PartialEq)]
-pub enum Dim {
+pub(crate) enum Dim {
     Single(Axis),
     Zip(Vec<Axis>),
 }
 
 impl Dim {
-    pub fn len(&self) -> usize {
+    pub(crate) fn len(&self) -> usize {
         match self {
             Dim::Single(a) => a.values.len(),
             Dim::Zip(v) => v[0].values.len(),
         }
     }
-    pub fn is_empty(&self) -> bool {
-        self.len() == 0
-    }
-    pub fn axes(&self) -> &[Axis] {
+    pub(crate) fn axes(&self) -> &[Axis] {
         match self {
             Dim::Single(a) => std::slice::from_ref(a),
             Dim::Zip(v) => v,
@@ -212,53 +209,53 @@ impl Dim {
 
 /// The run section of a spec.
 #[derive(Debug, Clone, PartialEq)]
-pub struct RunSection {
-    pub trials: u64,
-    pub curve_every: u64,
-    pub snapshots: Vec<u64>,
-    pub snapshot_replicates: u64,
-    pub early_stop: Option<u64>,
+pub(crate) struct RunSection {
+    pub(crate) trials: u64,
+    pub(crate) curve_every: u64,
+    pub(crate) snapshots: Vec<u64>,
+    pub(crate) snapshot_replicates: u64,
+    pub(crate) early_stop: Option<u64>,
     /// Runs per chunk (a part written at once); `None` picks it from the sweep's size.
-    pub chunk_runs: Option<u64>,
+    pub(crate) chunk_runs: Option<u64>,
 }
 
 /// Everything one grid point runs with.
 #[derive(Debug, Clone, PartialEq)]
-pub struct PointConfig {
-    pub body: BodySpec,
-    pub learner: LearnerParams,
-    pub plan: RunPlan,
+pub(crate) struct PointConfig {
+    pub(crate) body: BodySpec,
+    pub(crate) learner: LearnerParams,
+    pub(crate) plan: RunPlan,
     /// The swept values of this point, by path.
-    pub values: Vec<(String, Value)>,
+    pub(crate) values: Vec<(String, Value)>,
 }
 
 /// A validated sweep.
 #[derive(Debug, Clone)]
 pub struct Sweep {
-    pub name: String,
-    pub description: String,
-    pub seed: u64,
+    pub(crate) name: String,
+    pub(crate) description: String,
+    pub(crate) seed: u64,
     pub replicates: u64,
     /// The body every point runs (its kind cannot be swept).
-    pub body: BodyKind,
-    pub run: RunSection,
-    pub dims: Vec<Dim>,
-    pub points: Vec<PointConfig>,
+    pub(crate) body: BodyKind,
+    pub(crate) run: RunSection,
+    pub(crate) dims: Vec<Dim>,
+    pub(crate) points: Vec<PointConfig>,
     /// The effective spec (overrides applied), canonical TOML; a table body's `path` absolute
     /// (a folder records it relative to itself, see [`Sweep::recorded`]).
-    pub canonical: String,
+    pub(crate) canonical: String,
     /// SHA-256 of `canonical`, hex, but for a table body's `path`: its files' SHA-256s identify
     /// it, so the hash does not depend on where the checkout lives.
     pub hash: String,
     /// The `[map]` section of an adaptive map, whose `points` are then some of its finest grid's.
-    pub map: Option<crate::spec::map::MapSpec>,
+    pub(crate) map: Option<crate::spec::map::MapSpec>,
 }
 
 impl Sweep {
     /// The effective spec as a file in folder `dir` records it (a sweep's manifest, a Slurm
     /// job's spec): [`Sweep::canonical`] with a table body's `path` relative to `dir`, so that
     /// parsing it as a file in `dir` finds the body wherever `dir` and the body move together.
-    pub fn recorded(&self, dir: &Path) -> String {
+    pub(crate) fn recorded(&self, dir: &Path) -> String {
         if self.body != BodyKind::Table {
             return self.canonical.clone();
         }
@@ -272,17 +269,17 @@ impl Sweep {
 
     /// The seed of `replicate` of point `point` (of `points`): `run_seed(seed, point,
     /// replicate)`, or for a map's points, of its finest index and first replicate.
-    pub fn seed_of(&self, point: u64, replicate: u64) -> u64 {
+    pub(crate) fn seed_of(&self, point: u64, replicate: u64) -> u64 {
         let (f, first) = self.map.as_ref().map_or((point, 0), |m| m.origin(point as usize));
         crate::plan::run_seed(self.seed, f, first + replicate)
     }
 
-    pub fn runs(&self) -> u64 {
+    pub(crate) fn runs(&self) -> u64 {
         self.points.len() as u64 * self.replicates
     }
 
     /// The swept parameter paths in column order.
-    pub fn axis_paths(&self) -> Vec<String> {
+    pub(crate) fn axis_paths(&self) -> Vec<String> {
         self.dims.iter().flat_map(|d| d.axes().iter().map(|a| a.path.clone())).collect()
     }
 }
@@ -365,7 +362,7 @@ pub fn load(path: &Path, sets: &[String], max_runs: u64) -> Result<Sweep> {
 }
 
 /// Reads, overrides and validates a sweep spec file within `limits`.
-pub fn load_with(path: &Path, sets: &[String], limits: &Limits) -> Result<Sweep> {
+pub(crate) fn load_with(path: &Path, sets: &[String], limits: &Limits) -> Result<Sweep> {
     let src = std::fs::read_to_string(path).map_err(|e| Error::file(path, format!("cannot read spec: {e}")))?;
     parse_with(&src, path, sets, limits)
 }
@@ -377,7 +374,7 @@ pub fn parse(src: &str, file: &Path, sets: &[String], max_runs: u64) -> Result<S
 }
 
 /// [`parse`] within `limits`.
-pub fn parse_with(src: &str, file: &Path, sets: &[String], limits: &Limits) -> Result<Sweep> {
+pub(crate) fn parse_with(src: &str, file: &Path, sets: &[String], limits: &Limits) -> Result<Sweep> {
     let mut table: toml::Table = toml::from_str(src).map_err(|e| toml_error(file, src, e))?;
     apply_overrides(&mut table, sets)?;
     let table_body = resolve_table_body(&mut table, file).map_err(|e| at(src, file, e))?;

@@ -7,40 +7,40 @@ use crate::error::{Error, Result};
 use crate::schema::{self, CURVE_SUMMARY, PART_TABLES, POINTS};
 use std::path::{Path, PathBuf};
 
-pub use crate::schema::{CHUNK_STAMP, MANIFEST, PARTS_DIR, SHARDS_DIR};
+pub(crate) use crate::schema::{CHUNK_STAMP, MANIFEST, PARTS_DIR, SHARDS_DIR};
 
 /// The checksums of a sweep folder's final tables.
-pub const TABLE_SUMS: &str = "tables.sha256";
+pub(crate) const TABLE_SUMS: &str = "tables.sha256";
 /// Where damaged chunk folders go.
-pub const DAMAGED_DIR: &str = "damaged";
+pub(crate) const DAMAGED_DIR: &str = "damaged";
 /// The folder lock's file name.
-pub const FOLDER_LOCK: &str = "lock";
+pub(crate) const FOLDER_LOCK: &str = "lock";
 /// The folder of the shard locks.
-pub const SHARD_LOCKS: &str = "locks";
+pub(crate) const SHARD_LOCKS: &str = "locks";
 
 /// The folder of finished chunk `chunk`.
-pub fn chunk_dir(dir: &Path, chunk: u64) -> PathBuf {
+pub(crate) fn chunk_dir(dir: &Path, chunk: u64) -> PathBuf {
     dir.join(PARTS_DIR).join(format!("c{chunk:06}"))
 }
 
 /// The folder chunk `chunk` is written into before it is renamed into place.
-pub fn chunk_temp_dir(dir: &Path, chunk: u64) -> PathBuf {
+pub(crate) fn chunk_temp_dir(dir: &Path, chunk: u64) -> PathBuf {
     dir.join(PARTS_DIR).join(format!(".tmp-c{chunk:06}-{}", std::process::id()))
 }
 
 /// The part file of table `table` of chunk `chunk`.
-pub fn part_file(dir: &Path, chunk: u64, table: &str) -> PathBuf {
+pub(crate) fn part_file(dir: &Path, chunk: u64, table: &str) -> PathBuf {
     chunk_dir(dir, chunk).join(schema::table_file(table))
 }
 
 /// The chunk id of a part folder name, if it is one.
-pub fn parse_chunk_name(name: &str) -> Option<u64> {
+pub(crate) fn parse_chunk_name(name: &str) -> Option<u64> {
     name.strip_prefix('c').filter(|s| s.len() == 6).and_then(|s| s.parse().ok())
 }
 
 /// The PID a temporary's name carries: `.tmp-cNNNNNN-PID` (a chunk in flight) or
 /// `.NAME.tmpPID` (a file written atomically).
-pub fn temp_pid(name: &str) -> Option<u32> {
+pub(crate) fn temp_pid(name: &str) -> Option<u32> {
     if let Some(rest) = name.strip_prefix(".tmp-c") {
         return rest.rsplit_once('-')?.1.parse().ok();
     }
@@ -51,13 +51,13 @@ pub fn temp_pid(name: &str) -> Option<u32> {
 }
 
 /// The file names of a sweep's six final tables.
-pub fn final_tables() -> Vec<String> {
+pub(crate) fn final_tables() -> Vec<String> {
     PART_TABLES.iter().chain(&[POINTS, CURVE_SUMMARY]).map(|t| schema::table_file(t)).collect()
 }
 
 /// The chunks already finished in `dir` (folders named as chunks; see
 /// [`super::parts::verify_chunk`]).
-pub fn finished_chunks(dir: &Path) -> Vec<u64> {
+pub(crate) fn finished_chunks(dir: &Path) -> Vec<u64> {
     let mut v: Vec<u64> = std::fs::read_dir(dir.join(PARTS_DIR))
         .into_iter()
         .flatten()
@@ -69,14 +69,14 @@ pub fn finished_chunks(dir: &Path) -> Vec<u64> {
 }
 
 /// Records that the sweep in `dir` is split into `count` shards (see [`shard_counts`]).
-pub fn record_split(dir: &Path, count: u64) -> Result<()> {
+pub(crate) fn record_split(dir: &Path, count: u64) -> Result<()> {
     let d = dir.join(SHARDS_DIR);
     std::fs::create_dir_all(&d).map_err(|e| Error::file(&d, format!("cannot create: {e}")))?;
     crate::fsutil::write_atomic(&d.join(format!("of-{count}")), |_| Ok(()))
 }
 
 /// Shard counts this folder has been split into (recorded by `sweep --shard` and `slurm`).
-pub fn shard_counts(dir: &Path) -> Vec<u64> {
+pub(crate) fn shard_counts(dir: &Path) -> Vec<u64> {
     let mut v: Vec<u64> = std::fs::read_dir(dir.join(SHARDS_DIR))
         .into_iter()
         .flatten()

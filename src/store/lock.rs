@@ -11,16 +11,16 @@ use std::path::{Path, PathBuf};
 
 /// Who holds a lock.
 #[derive(Debug, Clone, PartialEq, Eq)]
-pub struct Holder {
-    pub pid: u32,
-    pub host: String,
+pub(crate) struct Holder {
+    pub(crate) pid: u32,
+    pub(crate) host: String,
     /// The holder's start time in clock ticks since boot (Linux), to tell a reused PID apart.
-    pub start: Option<u64>,
+    pub(crate) start: Option<u64>,
 }
 
 impl Holder {
     /// This process.
-    pub fn me() -> Holder {
+    pub(crate) fn me() -> Holder {
         let pid = std::process::id();
         Holder { pid, host: hostname(), start: process_start(pid) }
     }
@@ -59,7 +59,7 @@ impl std::fmt::Display for Holder {
 
 /// Whether no process with this PID runs on this host (a temporary file named by it is then a
 /// leftover of a killed process).
-pub fn pid_is_dead(pid: u32) -> bool {
+pub(crate) fn pid_is_dead(pid: u32) -> bool {
     Holder { pid, host: hostname(), start: None }.is_dead()
 }
 
@@ -83,7 +83,7 @@ fn process_start(pid: u32) -> Option<u64> {
 
 /// A held lock; dropping it releases the lock.
 #[derive(Debug)]
-pub struct Lock {
+pub(crate) struct Lock {
     path: PathBuf,
 }
 
@@ -95,7 +95,7 @@ impl Drop for Lock {
 
 /// What a lock is for: the whole folder, or one shard of it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Scope {
+pub(crate) enum Scope {
     Folder,
     Shard { index: u64, count: u64 },
 }
@@ -164,7 +164,7 @@ fn create(path: &Path, me: &Holder) -> Result<bool> {
 /// names the holder. A folder lock also waits for no shard: it fails while any shard lock is
 /// live, and a shard lock fails while the folder lock is live. (Each side takes its own lock
 /// before it looks at the others, so two of them racing may both fail, never both proceed.)
-pub fn acquire(dir: &Path, scope: Scope) -> Result<Lock> {
+pub(crate) fn acquire(dir: &Path, scope: Scope) -> Result<Lock> {
     let path = lock_path(dir, scope);
     if let Some(parent) = path.parent() {
         std::fs::create_dir_all(parent).map_err(|e| Error::file(parent, format!("cannot create: {e}")))?;

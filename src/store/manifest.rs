@@ -9,24 +9,24 @@ use crate::fsutil::write_atomic;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
-pub const ENGINE_VERSION: &str = env!("CARGO_PKG_VERSION");
+pub(crate) const ENGINE_VERSION: &str = env!("CARGO_PKG_VERSION");
 
 /// The git commit the binary was built from, when the build saw a git checkout.
-pub fn git_commit() -> &'static str {
+pub(crate) fn git_commit() -> &'static str {
     option_env!("CROSSANCHOR_GIT_COMMIT").unwrap_or("unknown")
 }
 
 /// Spacing of a range axis (a list axis is `linear`); stored by name in the manifest.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
-pub enum Scale {
+pub(crate) enum Scale {
     #[default]
     Linear,
     Log,
 }
 
 impl Scale {
-    pub fn name(self) -> &'static str {
+    pub(crate) fn name(self) -> &'static str {
         match self {
             Scale::Linear => "linear",
             Scale::Log => "log",
@@ -43,25 +43,25 @@ impl std::fmt::Display for Scale {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Manifest {
-    pub name: String,
-    pub description: String,
+    pub(crate) name: String,
+    pub(crate) description: String,
     pub spec_hash: String,
-    pub engine_version: String,
-    pub git_commit: String,
+    pub(crate) engine_version: String,
+    pub(crate) git_commit: String,
     /// Stored by name (`"slide1d"`, `"arm2d"`).
     #[serde(with = "body_name")]
-    pub body: BodyKind,
-    pub points: u64,
-    pub replicates: u64,
-    pub axes: Vec<String>,
+    pub(crate) body: BodyKind,
+    pub(crate) points: u64,
+    pub(crate) replicates: u64,
+    pub(crate) axes: Vec<String>,
     /// The spacing of each of `axes` (`"log"` or `"linear"`).
-    pub scales: Vec<Scale>,
+    pub(crate) scales: Vec<Scale>,
     pub plan: ChunkPlan,
-    pub spec: String,
+    pub(crate) spec: String,
 }
 
 impl Manifest {
-    pub fn path(dir: &Path) -> std::path::PathBuf {
+    pub(crate) fn path(dir: &Path) -> std::path::PathBuf {
         dir.join(MANIFEST)
     }
 
@@ -76,14 +76,14 @@ impl Manifest {
             .map_err(|e| Error::file(&p, format!("not a crossanchor manifest: {}", e.message())))
     }
 
-    pub fn write(&self, dir: &Path) -> Result<()> {
+    pub(crate) fn write(&self, dir: &Path) -> Result<()> {
         let s = toml::to_string(self).map_err(|e| Error::file(Self::path(dir), e))?;
         write_atomic(&Self::path(dir), |w| w.write_all(s.as_bytes()))
     }
 
     /// Whether `other` describes the same sweep (spec, engine and chunk plan; the commit may
     /// differ).
-    pub fn same_sweep(&self, other: &Manifest) -> bool {
+    pub(crate) fn same_sweep(&self, other: &Manifest) -> bool {
         self.spec_hash == other.spec_hash && self.engine_version == other.engine_version && self.plan == other.plan
     }
 }
@@ -93,11 +93,11 @@ mod body_name {
     use crate::body::BodyKind;
     use serde::{Deserialize, Deserializer, Serializer};
 
-    pub fn serialize<S: Serializer>(kind: &BodyKind, s: S) -> Result<S::Ok, S::Error> {
+    pub(crate) fn serialize<S: Serializer>(kind: &BodyKind, s: S) -> Result<S::Ok, S::Error> {
         s.serialize_str(kind.name())
     }
 
-    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<BodyKind, D::Error> {
+    pub(crate) fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<BodyKind, D::Error> {
         let name = String::deserialize(d)?;
         name.parse().map_err(|e: crate::error::Error| serde::de::Error::custom(e.to_string()))
     }

@@ -2,11 +2,11 @@
 //! their seals, the folder and shard locks, repair before work, and the one Parquet writer and
 //! reader that the sweep, the merge, the map and the report use. It knows files, not runs.
 
-pub mod layout;
-pub mod lock;
+pub(crate) mod layout;
+pub(crate) mod lock;
 pub mod manifest;
 pub mod parquet;
-pub mod parts;
+pub(crate) mod parts;
 pub mod plan;
-pub mod repair;
+pub(crate) mod repair;
 pub mod seal;

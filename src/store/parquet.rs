@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 
 /// How a table is compressed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Codec {
+pub(crate) enum Codec {
     /// Chunk parts: LZ4, cheap to write and read back.
     Part,
     /// Final tables: zstd.
@@ -33,7 +33,7 @@ impl Codec {
 const WRITE_BUFFER: usize = 1 << 20;
 
 /// Metadata every Parquet file carries.
-pub fn metadata(spec_hash: &str) -> KeyValueMetadata {
+pub(crate) fn metadata(spec_hash: &str) -> KeyValueMetadata {
     KeyValueMetadata::from_static(vec![
         (schema::META_SPEC_HASH.into(), spec_hash.into()),
         (schema::META_ENGINE.into(), ENGINE_VERSION.into()),
@@ -63,7 +63,7 @@ pub fn write_part(path: &Path, df: &mut DataFrame, spec_hash: &str) -> Result<()
 }
 
 /// Writes a final table at `path` in one go (zstd), atomically and durably.
-pub fn write_final(path: &Path, df: &mut DataFrame, spec_hash: &str) -> Result<()> {
+pub(crate) fn write_final(path: &Path, df: &mut DataFrame, spec_hash: &str) -> Result<()> {
     df.rechunk_mut();
     crate::fsutil::write_atomic(path, |w| {
         writer(w, Codec::Final, spec_hash).finish(df).map(|_| ()).map_err(|e| std::io::Error::other(one_line(&e)))
@@ -74,7 +74,7 @@ pub fn write_final(path: &Path, df: &mut DataFrame, spec_hash: &str) -> Result<(
 /// Polars' first write sets up its thread pool and codecs (about 6.5 ms here: 8 of the 10 ms of
 /// a 100-run chunk's first write), which would otherwise hold up the first chunk after its
 /// runs. Started before the sweep's own set-up, it runs beside it. It touches no file.
-pub fn warm_up_in_background() {
+pub(crate) fn warm_up_in_background() {
     static ONCE: std::sync::Once = std::sync::Once::new();
     ONCE.call_once(|| {
         // Best effort: where no thread can be started, the first chunk pays for it as before.
@@ -91,7 +91,7 @@ pub fn warm_up_in_background() {
 /// A final table written in batches: they go to a temporary file beside it that is fsynced
 /// ([`TableWriter::seal`]) and renamed into place ([`TableWriter::place`]) only when the whole
 /// table is written; dropped before, the temporary file is removed.
-pub struct TableWriter {
+pub(crate) struct TableWriter {
     tmp: PathBuf,
     out: PathBuf,
     file: std::fs::File,
@@ -107,7 +107,7 @@ const ROW_GROUP_BYTES: usize = 8 << 20;
 
 impl TableWriter {
     /// A writer of table `table` of the folder `dir`, for the sweep of `spec_hash`.
-    pub fn new(dir: &Path, table: &str, spec_hash: &str) -> Result<Self> {
+    pub(crate) fn new(dir: &Path, table: &str, spec_hash: &str) -> Result<Self> {
         let out = dir.join(schema::table_file(table));
         let tmp = dir.join(format!(".{}.tmp{}", schema::table_file(table), std::process::id()));
         let file = std::fs::File::create(&tmp).map_err(|e| Error::file(&tmp, e))?;
@@ -115,7 +115,7 @@ impl TableWriter {
     }
 
     /// Queues `df`; a row group is written once the queue holds [`ROW_GROUP_BYTES`].
-    pub fn write(&mut self, df: &DataFrame) -> Result<()> {
+    pub(crate) fn write(&mut self, df: &DataFrame) -> Result<()> {
         match self.queued.as_mut() {
             None => self.queued = Some(df.clone()),
             Some(q) => {
@@ -147,7 +147,7 @@ impl TableWriter {
     }
 
     /// Writes the footer and makes the temporary file durable.
-    pub fn seal(&mut self) -> Result<()> {
+    pub(crate) fn seal(&mut self) -> Result<()> {
         self.flush()?;
         let w = self.writer.take().ok_or_else(|| Error::file(&self.out, "nothing to write"))?;
         w.finish().map_err(pl("finishing a merged table"))?;
@@ -155,7 +155,7 @@ impl TableWriter {
     }
 
     /// Moves the sealed file into place.
-    pub fn place(self) -> Result<()> {
+    pub(crate) fn place(self) -> Result<()> {
         std::fs::rename(&self.tmp, &self.out).map_err(|e| Error::file(&self.out, e))
     }
 }
@@ -168,7 +168,7 @@ impl Drop for TableWriter {
 }
 
 /// Reads the whole Parquet file at `path`.
-pub fn read(path: &Path) -> Result<DataFrame> {
+pub(crate) fn read(path: &Path) -> Result<DataFrame> {
     let f = std::fs::File::open(path).map_err(|e| Error::file(path, format!("cannot open: {e}")))?;
     let decoded = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| ParquetReader::new(f).finish()));
     match decoded {
@@ -179,7 +179,7 @@ pub fn read(path: &Path) -> Result<DataFrame> {
 }
 
 /// Reads `path` if it exists.
-pub fn read_if_exists(path: &Path) -> Result<Option<DataFrame>> {
+pub(crate) fn read_if_exists(path: &Path) -> Result<Option<DataFrame>> {
     if !path.exists() {
         return Ok(None);
     }
@@ -189,14 +189,14 @@ pub fn read_if_exists(path: &Path) -> Result<Option<DataFrame>> {
 const REBUILD: &str = "move it aside and rerun the command that wrote it";
 
 /// A polars error on one line, for messages.
-pub fn one_line(e: &PolarsError) -> String {
+pub(crate) fn one_line(e: &PolarsError) -> String {
     e.to_string().lines().map(str::trim).filter(|l| !l.is_empty()).collect::<Vec<_>>().join(" ")
 }
 
 /// A table of a sweep folder and the file it came from, which every error about it names.
-pub struct Table {
-    pub path: PathBuf,
-    pub df: DataFrame,
+pub(crate) struct Table {
+    pub(crate) path: PathBuf,
+    pub(crate) df: DataFrame,
 }
 
 impl std::ops::Deref for Table {
@@ -208,13 +208,13 @@ impl std::ops::Deref for Table {
 
 impl Table {
     /// Reads the table `name` of the sweep folder `dir`, if it is there.
-    pub fn read_if_exists(dir: &Path, name: &str) -> Result<Option<Table>> {
+    pub(crate) fn read_if_exists(dir: &Path, name: &str) -> Result<Option<Table>> {
         let path = dir.join(schema::table_file(name));
         Ok(read_if_exists(&path)?.map(|df| Table { path, df }))
     }
 
     /// Reads the table `name` of the sweep folder `dir`, which must be there.
-    pub fn read(dir: &Path, name: &str) -> Result<Table> {
+    pub(crate) fn read(dir: &Path, name: &str) -> Result<Table> {
         Self::read_if_exists(dir, name)?.ok_or_else(|| {
             Error::file(
                 dir.join(schema::table_file(name)),
@@ -238,24 +238,24 @@ impl Table {
     }
 
     /// A column as f64 values (nulls as None).
-    pub fn f64s(&self, name: &str) -> Result<Vec<Option<f64>>> {
+    pub(crate) fn f64s(&self, name: &str) -> Result<Vec<Option<f64>>> {
         let c = self.cast(name, &DataType::Float64)?;
         Ok(c.f64().map_err(|e| Error::polars(name, e))?.iter().collect())
     }
 
     /// A column as u64 values (nulls, and values that are no u64, as None).
-    pub fn u64s(&self, name: &str) -> Result<Vec<Option<u64>>> {
+    pub(crate) fn u64s(&self, name: &str) -> Result<Vec<Option<u64>>> {
         let c = self.cast(name, &DataType::UInt64)?;
         Ok(c.u64().map_err(|e| Error::polars(name, e))?.iter().collect())
     }
 
     /// A column as strings (nulls as "").
-    pub fn strs(&self, name: &str) -> Result<Vec<String>> {
+    pub(crate) fn strs(&self, name: &str) -> Result<Vec<String>> {
         let c = self.cast(name, &DataType::String)?;
         Ok(c.str().map_err(|e| Error::polars(name, e))?.iter().map(|s| s.unwrap_or("").to_string()).collect())
     }
 
-    pub fn has(&self, name: &str) -> bool {
+    pub(crate) fn has(&self, name: &str) -> bool {
         self.df.get_column_names().iter().any(|n| n.as_str() == name)
     }
 }

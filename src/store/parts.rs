@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 
 /// A chunk's parts written into their temporary folder, not yet durable nor in place.
 #[derive(Debug)]
-pub struct WrittenChunk {
+pub(crate) struct WrittenChunk {
     tmp: PathBuf,
     final_dir: PathBuf,
     files: Vec<PathBuf>,
@@ -22,7 +22,7 @@ pub struct WrittenChunk {
 /// [`WrittenChunk::commit`] then makes them durable and moves them into place. The two steps
 /// are apart so that the fsyncs, which take most of a chunk's writing time, can wait on another
 /// thread while the next chunk is encoded.
-pub fn write_chunk_files(
+pub(crate) fn write_chunk_files(
     dir: &Path,
     chunk: u64,
     spec_hash: &str,
@@ -49,7 +49,7 @@ pub fn write_chunk_files(
 impl WrittenChunk {
     /// Fsyncs the chunk's files and folder, then renames the folder into place (and fsyncs
     /// `parts/`): a crash at any point leaves either no chunk or a whole one.
-    pub fn commit(self) -> Result<()> {
+    pub(crate) fn commit(self) -> Result<()> {
         for f in &self.files {
             std::fs::File::open(f)
                 .and_then(|f| f.sync_all())
@@ -71,16 +71,11 @@ impl WrittenChunk {
     }
 }
 
-/// The spec hash recorded in a chunk folder.
-pub fn chunk_hash(path: &Path) -> Option<String> {
-    ChunkStamp::read(path).ok().map(|s| s.spec_hash)
-}
-
 /// Why chunk folder `path` (chunk `chunk` of the sweep of `spec_hash`) cannot be merged: its
 /// seal is missing or damaged, belongs to another spec or chunk, or a part is missing or changed.
 /// `Err` names the file. Chunks sealed before checksums (no `sha256` table) are checked for
 /// their parts' presence only.
-pub fn verify_chunk(path: &Path, spec_hash: &str, chunk: u64) -> std::result::Result<(), (PathBuf, String)> {
+pub(crate) fn verify_chunk(path: &Path, spec_hash: &str, chunk: u64) -> std::result::Result<(), (PathBuf, String)> {
     let stamp_path = path.join(CHUNK_STAMP);
     let stamp =
         ChunkStamp::read(path).map_err(|why| (stamp_path.clone(), format!("incomplete chunk folder: {why}")))?;

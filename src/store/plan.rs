@@ -6,8 +6,8 @@ use serde::{Deserialize, Serialize};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub struct ChunkPlan {
-    pub runs: u64,
-    pub chunk_runs: u64,
+    pub(crate) runs: u64,
+    pub(crate) chunk_runs: u64,
     pub chunks: u64,
 }
 
@@ -16,14 +16,14 @@ impl ChunkPlan {
     /// to share among threads and shards) and at least 5 * 10^7 / `trials` runs (so that short
     /// runs are not dominated by writing and merging parts: each chunk costs a few ms), at most
     /// 1024 runs each (memory stays bounded by one chunk per thread). `chunk_runs` overrides it.
-    pub fn new(runs: u64, trials: u64, chunk_runs: Option<u64>) -> Self {
+    pub(crate) fn new(runs: u64, trials: u64, chunk_runs: Option<u64>) -> Self {
         let auto = runs.div_ceil(64).max(50_000_000u64.div_ceil(trials.max(1))).min(1024);
         let chunk_runs = chunk_runs.unwrap_or(auto).clamp(1, runs.max(1));
         Self { runs, chunk_runs, chunks: runs.div_ceil(chunk_runs) }
     }
 
     /// The runs of chunk `c`.
-    pub fn range(&self, c: u64) -> std::ops::Range<u64> {
+    pub(crate) fn range(&self, c: u64) -> std::ops::Range<u64> {
         let lo = c * self.chunk_runs;
         lo..(lo + self.chunk_runs).min(self.runs)
     }
@@ -32,19 +32,19 @@ impl ChunkPlan {
 /// Which chunks a process runs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Shard {
-    pub index: u64,
-    pub count: u64,
+    pub(crate) index: u64,
+    pub(crate) count: u64,
 }
 
 impl Shard {
     pub const ALL: Shard = Shard { index: 0, count: 1 };
 
-    pub fn owns(&self, chunk: u64) -> bool {
+    pub(crate) fn owns(&self, chunk: u64) -> bool {
         chunk % self.count == self.index
     }
 
     /// The shard that owns `chunk` when the sweep is split `count` ways.
-    pub fn of(chunk: u64, count: u64) -> u64 {
+    pub(crate) fn of(chunk: u64, count: u64) -> u64 {
         chunk % count
     }
 }
@@ -65,7 +65,7 @@ impl std::str::FromStr for Shard {
 
 /// What `--shard` asks for: one shard `K/N`, or `auto`, Slurm's array task.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum ShardChoice {
+pub(crate) enum ShardChoice {
     Only(Shard),
     Auto,
 }

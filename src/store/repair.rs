@@ -13,7 +13,7 @@ use std::path::{Path, PathBuf};
 /// Removes the temporaries of processes that are no longer running on this host from `dir` and
 /// its `parts/`, `shards/` and `locks/`. Call it only while holding the folder lock (a
 /// temporary of a live writer on another host may carry a PID that is dead here).
-pub fn remove_dead_temporaries(dir: &Path) {
+pub(crate) fn remove_dead_temporaries(dir: &Path) {
     let mine = std::process::id();
     for d in [dir.to_path_buf(), dir.join(PARTS_DIR), dir.join(SHARDS_DIR), dir.join(SHARD_LOCKS)] {
         for e in std::fs::read_dir(&d).into_iter().flatten().flatten() {
@@ -48,7 +48,7 @@ fn move_aside(dir: &Path, path: &Path) -> Result<PathBuf> {
 /// aside, with a note naming the file and the reason; with `strays`, also every entry of `parts/`
 /// that is not a chunk of the plan (only while holding the folder lock). Returns the chunks
 /// moved aside.
-pub fn set_aside_damaged(dir: &Path, m: &Manifest, shard: Shard, strays: bool) -> Result<Vec<PathBuf>> {
+pub(crate) fn set_aside_damaged(dir: &Path, m: &Manifest, shard: Shard, strays: bool) -> Result<Vec<PathBuf>> {
     let mut moved = Vec::new();
     for e in std::fs::read_dir(dir.join(PARTS_DIR)).into_iter().flatten().flatten() {
         let name = e.file_name().to_string_lossy().into_owned();

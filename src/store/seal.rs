@@ -35,17 +35,17 @@ fn hex(bytes: &[u8]) -> String {
 /// A chunk's seal: its sweep, its number, and the checksum of each part file by name.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct ChunkStamp {
-    pub spec_hash: String,
-    pub chunk: u64,
+pub(crate) struct ChunkStamp {
+    pub(crate) spec_hash: String,
+    pub(crate) chunk: u64,
     /// File name (`runs.parquet`, ...) to SHA-256. Empty in chunks written before checksums.
     #[serde(default)]
-    pub sha256: BTreeMap<String, String>,
+    pub(crate) sha256: BTreeMap<String, String>,
 }
 
 impl ChunkStamp {
     /// The stamp of the chunk folder `dir` holding `files` (hashed now).
-    pub fn seal(spec_hash: &str, chunk: u64, files: &[PathBuf]) -> Result<ChunkStamp> {
+    pub(crate) fn seal(spec_hash: &str, chunk: u64, files: &[PathBuf]) -> Result<ChunkStamp> {
         let mut sha256 = BTreeMap::new();
         for f in files {
             let name = f.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
@@ -54,12 +54,12 @@ impl ChunkStamp {
         Ok(ChunkStamp { spec_hash: spec_hash.to_string(), chunk, sha256 })
     }
 
-    pub fn render(&self) -> String {
+    pub(crate) fn render(&self) -> String {
         toml::to_string(self).unwrap_or_default()
     }
 
     /// The stamp of a chunk folder, or why it has none that can be read.
-    pub fn read(chunk_dir: &Path) -> std::result::Result<ChunkStamp, String> {
+    pub(crate) fn read(chunk_dir: &Path) -> std::result::Result<ChunkStamp, String> {
         let p = chunk_dir.join(CHUNK_STAMP);
         let s = std::fs::read_to_string(&p).map_err(|e| format!("no readable {CHUNK_STAMP} ({e})"))?;
         toml::from_str(&s).map_err(|e| format!("a damaged {CHUNK_STAMP} ({})", e.message()))
@@ -67,7 +67,7 @@ impl ChunkStamp {
 
     /// Checks every part of `chunk_dir` against the stamp: `Err` names the first file that is
     /// missing or whose bytes changed.
-    pub fn verify(&self, chunk_dir: &Path, parts: &[String]) -> std::result::Result<(), (PathBuf, String)> {
+    pub(crate) fn verify(&self, chunk_dir: &Path, parts: &[String]) -> std::result::Result<(), (PathBuf, String)> {
         for name in parts {
             let f = chunk_dir.join(name);
             let Some(want) = self.sha256.get(name) else {
@@ -92,7 +92,7 @@ fn short(h: &str) -> &str {
 
 /// The first `n` characters of a hash read from disk (all of it when it is shorter), for
 /// messages: a short or non-ASCII hash in a damaged manifest must not panic a slice.
-pub fn short_hash(hash: &str, n: usize) -> &str {
+pub(crate) fn short_hash(hash: &str, n: usize) -> &str {
     match hash.char_indices().nth(n) {
         Some((at, _)) => &hash[..at],
         None => hash,
@@ -100,7 +100,7 @@ pub fn short_hash(hash: &str, n: usize) -> &str {
 }
 
 /// Writes `tables.sha256` for the given final table files of `dir`, atomically.
-pub fn write_table_sums(dir: &Path, files: &[String]) -> Result<()> {
+pub(crate) fn write_table_sums(dir: &Path, files: &[String]) -> Result<()> {
     let mut text = String::new();
     for name in files {
         text += &format!("{}  {name}\n", digest(&dir.join(name))?);
@@ -110,7 +110,7 @@ pub fn write_table_sums(dir: &Path, files: &[String]) -> Result<()> {
 
 /// The state of a folder's final tables.
 #[derive(Debug, Clone, PartialEq, Eq)]
-pub enum Tables {
+pub(crate) enum Tables {
     /// Every table is there and matches `tables.sha256`.
     Intact,
     /// No `tables.sha256` (a folder merged before checksums): the tables were not verified.
@@ -120,7 +120,7 @@ pub enum Tables {
 }
 
 /// Verifies the final tables `files` of `dir` against `tables.sha256`.
-pub fn verify_tables(dir: &Path, files: &[String]) -> Tables {
+pub(crate) fn verify_tables(dir: &Path, files: &[String]) -> Tables {
     let Ok(text) = std::fs::read_to_string(dir.join(TABLE_SUMS)) else {
         return Tables::Unsealed;
     };
@@ -143,7 +143,7 @@ pub fn verify_tables(dir: &Path, files: &[String]) -> Tables {
 /// The state of `dir`'s final tables: intact against `tables.sha256`; or, in a folder merged
 /// before checksums (no `tables.sha256`), every table decodes and `runs` has every run;
 /// otherwise the first file that is missing or damaged, and why.
-pub fn final_tables_state(dir: &Path, m: &Manifest) -> std::result::Result<(), (std::path::PathBuf, String)> {
+pub(crate) fn final_tables_state(dir: &Path, m: &Manifest) -> std::result::Result<(), (std::path::PathBuf, String)> {
     let names = final_tables();
     match verify_tables(dir, &names) {
         Tables::Intact => Ok(()),

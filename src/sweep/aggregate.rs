@@ -12,30 +12,30 @@ use std::collections::BTreeMap;
 
 /// Counts of the values of one integer column (nulls left out).
 #[derive(Debug, Clone, Default)]
-pub struct Histogram {
+pub(crate) struct Histogram {
     counts: BTreeMap<u64, u64>,
     n: u64,
     sum: u128,
 }
 
 impl Histogram {
-    pub fn add(&mut self, v: u64) {
+    pub(crate) fn add(&mut self, v: u64) {
         *self.counts.entry(v).or_default() += 1;
         self.n += 1;
         self.sum += v as u128;
     }
 
-    pub fn len(&self) -> u64 {
+    pub(crate) fn len(&self) -> u64 {
         self.n
     }
 
     /// The mean, `None` without values.
-    pub fn mean(&self) -> Option<f64> {
+    pub(crate) fn mean(&self) -> Option<f64> {
         (self.n > 0).then(|| self.sum as f64 / self.n as f64)
     }
 
     /// The sample standard deviation (n - 1 in the denominator), `None` below 2 values.
-    pub fn sd(&self) -> Option<f64> {
+    pub(crate) fn sd(&self) -> Option<f64> {
         let mean = self.mean()?;
         if self.n < 2 {
             return None;
@@ -44,11 +44,11 @@ impl Histogram {
         Some((ss / (self.n - 1) as f64).sqrt())
     }
 
-    pub fn min(&self) -> Option<f64> {
+    pub(crate) fn min(&self) -> Option<f64> {
         self.counts.keys().next().map(|&v| v as f64)
     }
 
-    pub fn max(&self) -> Option<f64> {
+    pub(crate) fn max(&self) -> Option<f64> {
         self.counts.keys().next_back().map(|&v| v as f64)
     }
 
@@ -65,7 +65,7 @@ impl Histogram {
     }
 
     /// The `q` quantile with linear interpolation ([`crate::stats::quantile`]).
-    pub fn quantile(&self, q: f64) -> Option<f64> {
+    pub(crate) fn quantile(&self, q: f64) -> Option<f64> {
         crate::stats::quantile(self.n, q, |k| self.order_stat(k))
     }
 }
@@ -76,12 +76,12 @@ const Z95: f64 = 1.959963984540054;
 /// The Wilson 95% interval of `converged` successes in `n` runs, kept within [0, p] and [p, 1]
 /// (at p = 0 or 1 the bound equals p exactly, but the formula rounds a few ulp past it).
 #[cfg(test)]
-pub fn wilson(converged: u32, n: u32) -> (f64, f64, f64) {
+pub(crate) fn wilson(converged: u32, n: u32) -> (f64, f64, f64) {
     wilson_z(converged, n, Z95)
 }
 
 /// [`wilson`] at the normal quantile `z` (see [`z_for`]).
-pub fn wilson_z(converged: u32, n: u32, z: f64) -> (f64, f64, f64) {
+pub(crate) fn wilson_z(converged: u32, n: u32, z: f64) -> (f64, f64, f64) {
     let n = n as f64;
     let p = converged as f64 / n;
     let z2 = z * z;
@@ -94,7 +94,7 @@ pub fn wilson_z(converged: u32, n: u32, z: f64) -> (f64, f64, f64) {
 /// The z of a two-sided interval at `confidence` (in (0, 1)): the standard normal quantile at
 /// (1 + confidence) / 2. At 0.95 it is the 95% constant the sweeps use, exactly; elsewhere
 /// Acklam's rational approximation (relative error below 1.2e-9; no crate needed).
-pub fn z_for(confidence: f64) -> f64 {
+pub(crate) fn z_for(confidence: f64) -> f64 {
     if confidence == 0.95 {
         return Z95;
     }
@@ -158,7 +158,7 @@ impl PointAcc {
 }
 
 /// Builds `points.parquet` from the runs, a part at a time.
-pub struct PointsAgg {
+pub(crate) struct PointsAgg {
     params: Vec<String>,
     /// The Wilson interval's z (95% unless [`PointsAgg::with_z`]).
     z: f64,
@@ -166,8 +166,8 @@ pub struct PointsAgg {
     /// The finished points not yet written, and the parameter columns of their first runs.
     done: Vec<(u32, PointAcc)>,
     first_rows: Option<DataFrame>,
-    pub converged: u64,
-    pub diverged: u64,
+    pub(crate) converged: u64,
+    pub(crate) diverged: u64,
 }
 
 fn pl(ctx: &'static str) -> impl FnOnce(PolarsError) -> Error {
@@ -178,17 +178,17 @@ const CTX: &str = "aggregating points";
 
 impl PointsAgg {
     /// `params`: the parameter columns (and `rule`), copied from each point's first run.
-    pub fn new(params: Vec<String>) -> Self {
+    pub(crate) fn new(params: Vec<String>) -> Self {
         Self { params, z: Z95, current: None, done: Vec::new(), first_rows: None, converged: 0, diverged: 0 }
     }
 
     /// The same with Wilson intervals at `z` (a map's confidence, see [`z_for`]).
-    pub fn with_z(self, z: f64) -> Self {
+    pub(crate) fn with_z(self, z: f64) -> Self {
         Self { z, ..self }
     }
 
     /// Adds a part of the runs table (rows in point-major order, following the previous part).
-    pub fn push(&mut self, runs: &DataFrame) -> Result<()> {
+    pub(crate) fn push(&mut self, runs: &DataFrame) -> Result<()> {
         let point = runs.column(col::POINT).map_err(pl(CTX))?.u32().map_err(pl(CTX))?.clone();
         let status = runs.column(col::STATUS).map_err(pl(CTX))?.str().map_err(pl(CTX))?.clone();
         let settle = runs.column(col::SETTLE_TRIAL).map_err(pl(CTX))?.u64().map_err(pl(CTX))?.clone();
@@ -234,7 +234,7 @@ impl PointsAgg {
     }
 
     /// The finished points, as a frame in the `points` schema; with `all`, the last point too.
-    pub fn take(&mut self, all: bool) -> Result<Option<DataFrame>> {
+    pub(crate) fn take(&mut self, all: bool) -> Result<Option<DataFrame>> {
         if all && let Some(c) = self.current.take() {
             self.done.push(c);
         }
@@ -276,7 +276,7 @@ impl PointsAgg {
     }
 
     /// Finished points waiting to be written.
-    pub fn pending(&self) -> usize {
+    pub(crate) fn pending(&self) -> usize {
         self.done.len()
     }
 }
@@ -306,7 +306,7 @@ fn float_stat(v: &[f64], q: Option<f64>) -> Option<f64> {
 
 /// Builds `curve_summary.parquet` from the curves, a part at a time.
 #[derive(Default)]
-pub struct CurvesAgg {
+pub(crate) struct CurvesAgg {
     current: Option<(u32, BTreeMap<u64, TrialAcc>)>,
     done: Vec<(u32, BTreeMap<u64, TrialAcc>)>,
     /// Whether the curves carry widths (an adapting sweep's): the summary then does too.
@@ -315,7 +315,7 @@ pub struct CurvesAgg {
 
 impl CurvesAgg {
     /// Adds a part of the curves table (rows in point-major order, following the previous part).
-    pub fn push(&mut self, curves: &DataFrame) -> Result<()> {
+    pub(crate) fn push(&mut self, curves: &DataFrame) -> Result<()> {
         const C: &str = "aggregating curves";
         let point = curves.column(col::POINT).map_err(pl(C))?.u32().map_err(pl(C))?.clone();
         let trial = curves.column(col::TRIAL).map_err(pl(C))?.u64().map_err(pl(C))?.clone();
@@ -345,7 +345,7 @@ impl CurvesAgg {
     }
 
     /// The finished points' rows in the `curve_summary` schema; with `all`, the last point's too.
-    pub fn take(&mut self, all: bool) -> Result<DataFrame> {
+    pub(crate) fn take(&mut self, all: bool) -> Result<DataFrame> {
         if all && let Some(c) = self.current.take() {
             self.done.push(c);
         }
@@ -384,7 +384,7 @@ impl CurvesAgg {
     }
 
     /// Finished points waiting to be written.
-    pub fn pending(&self) -> usize {
+    pub(crate) fn pending(&self) -> usize {
         self.done.len()
     }
 }

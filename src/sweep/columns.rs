@@ -15,8 +15,8 @@ enum Kind {
 
 /// One parameter column.
 #[derive(Debug, Clone)]
-pub struct ParamCol {
-    pub name: String,
+pub(crate) struct ParamCol {
+    pub(crate) name: String,
     kind: Kind,
 }
 
@@ -33,7 +33,7 @@ fn learner_kind(p: &Param) -> Kind {
 }
 
 /// The parameter columns of a sweep: swept paths first, then the fixed ones.
-pub fn param_columns(sweep: &Sweep) -> Vec<ParamCol> {
+pub(crate) fn param_columns(sweep: &Sweep) -> Vec<ParamCol> {
     let fixed = fixed();
     let mut cols: Vec<ParamCol> = Vec::new();
     for path in sweep.axis_paths() {
@@ -60,7 +60,7 @@ pub fn param_columns(sweep: &Sweep) -> Vec<ParamCol> {
 }
 
 /// Whether some point adapts its widths: then the tables carry the widths (see `schema`).
-pub fn adapting(configs: &[PointConfig]) -> bool {
+pub(crate) fn adapting(configs: &[PointConfig]) -> bool {
     configs.iter().any(|c| c.learner.adapt != crate::learner::Adapt::None)
 }
 
@@ -81,7 +81,7 @@ fn value(cfg: &PointConfig, name: &str) -> Value {
 }
 
 /// Builds the parameter columns for rows whose grid points are `points`.
-pub fn build(cols: &[ParamCol], configs: &[PointConfig], points: &[u32]) -> Vec<Column> {
+pub(crate) fn build(cols: &[ParamCol], configs: &[PointConfig], points: &[u32]) -> Vec<Column> {
     cols.iter()
         .map(|c| {
             let vals = points.iter().map(|&p| value(&configs[p as usize], &c.name));

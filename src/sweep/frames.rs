@@ -10,18 +10,18 @@ use polars::prelude::*;
 
 /// One finished run, with what its observers recorded.
 #[derive(Debug, Clone)]
-pub struct RunRecord {
-    pub point: u32,
-    pub replicate: u32,
-    pub seed: u64,
-    pub rule: &'static str,
-    pub outcome: Outcome,
-    pub curve: Vec<CurvePoint>,
-    pub snapshots: Vec<(u64, faer::Mat<f64>)>,
+pub(crate) struct RunRecord {
+    pub(crate) point: u32,
+    pub(crate) replicate: u32,
+    pub(crate) seed: u64,
+    pub(crate) rule: &'static str,
+    pub(crate) outcome: Outcome,
+    pub(crate) curve: Vec<CurvePoint>,
+    pub(crate) snapshots: Vec<(u64, faer::Mat<f64>)>,
 }
 
 /// The four per-run tables of a chunk.
-pub fn chunk_frames(
+pub(crate) fn chunk_frames(
     records: &[RunRecord],
     params: &[ParamCol],
     configs: &[PointConfig],

@@ -20,7 +20,7 @@ struct PointShape {
 
 /// The rows a sweep's parts must hold.
 #[derive(Debug, Clone)]
-pub struct Expect {
+pub(crate) struct Expect {
     replicates: u64,
     curve_every: u64,
     snapshots: Vec<u64>,
@@ -30,7 +30,7 @@ pub struct Expect {
 
 impl Expect {
     /// The expectations of the sweep `m` of folder `dir` records (its spec, parsed again).
-    pub fn of(m: &Manifest, dir: &std::path::Path) -> Result<Expect> {
+    pub(crate) fn of(m: &Manifest, dir: &std::path::Path) -> Result<Expect> {
         let file = dir.join(crate::store::layout::MANIFEST);
         let sweep = crate::spec::parse_with(&m.spec, &file, &[], &crate::spec::Limits::NONE)?;
         let mut snapshots = sweep.run.snapshots.clone();
@@ -53,7 +53,7 @@ impl Expect {
     /// `diverged` tells, per run of the chunk, whether it diverged (its curve and snapshots end
     /// early); the others must hold their whole curve and every snapshot. `None` for the runs
     /// part, whose `status` column it is.
-    pub fn check(
+    pub(crate) fn check(
         &self,
         t: &str,
         range: Range<u64>,

@@ -51,10 +51,10 @@ pub(crate) fn check_parts(dir: &Path, m: &Manifest, hint: RerunHint) -> Result<(
 
 /// Another way to rerun the missing shards of a split, if the folder knows one (a job
 /// scheduler's command, for example): given the folder, the shard count and the missing shards.
-pub type RerunHint<'h> = &'h dyn Fn(&Path, u64, &[u64]) -> Option<String>;
+pub(crate) type RerunHint<'h> = &'h dyn Fn(&Path, u64, &[u64]) -> Option<String>;
 
 /// No other way than `crossanchor sweep` itself.
-pub fn no_hint(_: &Path, _: u64, _: &[u64]) -> Option<String> {
+pub(crate) fn no_hint(_: &Path, _: u64, _: &[u64]) -> Option<String> {
     None
 }
 
@@ -221,7 +221,7 @@ fn join<T>(h: std::thread::ScopedJoinHandle<'_, T>) -> T {
 impl Merger {
     /// Starts the merge of sweep folder `dir` (its manifest is read here), on the caller's
     /// thread alone.
-    pub fn new(dir: &Path) -> Result<Self> {
+    pub(crate) fn new(dir: &Path) -> Result<Self> {
         Ok(Self { side_by_side: false, ..Self::of(dir, read_manifest(dir)?)? })
     }
 
@@ -240,13 +240,13 @@ impl Merger {
     }
 
     /// The next chunk [`Merger::push`] takes.
-    pub fn next(&self) -> u64 {
+    pub(crate) fn next(&self) -> u64 {
         self.next
     }
 
     /// Merges chunk `c`, which must be [`Merger::next`]: checks its seal (see [`verify_chunk`])
     /// and its parts' rows, appends them and aggregates them.
-    pub fn push(&mut self, c: u64) -> Result<()> {
+    pub(crate) fn push(&mut self, c: u64) -> Result<()> {
         if let Err((f, why)) = verify_chunk(&chunk_dir(&self.dir, c), &self.m.spec_hash, c) {
             return Err(Error::file(f, format!("{why}; {RERUN_CHUNK}")));
         }
@@ -285,7 +285,7 @@ impl Merger {
 
     /// Seals the six tables once every chunk is merged, puts them in place and writes
     /// `tables.sha256`.
-    pub fn finish(self) -> Result<MergeSummary> {
+    pub(crate) fn finish(self) -> Result<MergeSummary> {
         let Merger { dir, m, next, runs, curves, snapshots, bindings, .. } = self;
         if next != m.plan.chunks {
             return Err(Error::file(&dir, format!("merge unfinished: {next} of {} chunks merged", m.plan.chunks)));
@@ -329,10 +329,10 @@ pub(crate) fn param_columns(runs: &DataFrame) -> std::result::Result<Vec<String>
 
 /// What a merge produced.
 #[derive(Debug, Clone)]
-pub struct MergeSummary {
-    pub runs: u64,
-    pub converged: u64,
-    pub diverged: u64,
+pub(crate) struct MergeSummary {
+    pub(crate) runs: u64,
+    pub(crate) converged: u64,
+    pub(crate) diverged: u64,
 }
 
 /// Points aggregated before they are written out.
@@ -341,12 +341,7 @@ const BLOCK_POINTS: usize = 4096;
 /// Builds the final tables of `dir` from its parts in one pass over the chunks, in chunk order
 /// (point-major run order): each part is appended to its merged table and streamed through the
 /// per-point aggregates, so memory holds a chunk and a block of finished points, whatever the
-/// size of the sweep.
-pub fn merge(dir: &Path) -> Result<MergeSummary> {
-    merge_with(dir, &no_hint)
-}
-
-/// [`merge`], whose error for missing chunks also offers `hint`'s way to rerun them.
+/// size of the sweep. The error for missing chunks also offers `hint`'s way to rerun them.
 pub(crate) fn merge_with(dir: &Path, hint: RerunHint) -> Result<MergeSummary> {
     let m = read_manifest(dir)?;
     check_parts(dir, &m, hint)?;

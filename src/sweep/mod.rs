@@ -7,9 +7,9 @@ pub(crate) mod aggregate;
 pub(crate) mod columns;
 pub(crate) mod frames;
 pub(crate) mod keys;
-pub mod merge;
+pub(crate) mod merge;
 pub(crate) mod progress;
-pub mod stop;
+pub(crate) mod stop;
 
 use crate::body::BodySpec;
 use crate::error::{Error, Result};
@@ -39,17 +39,17 @@ pub struct Options {
 /// What a call to [`run_sweep`] did.
 #[derive(Debug, Clone)]
 pub struct Summary {
-    pub chunks_run: u64,
-    pub chunks_total: u64,
-    pub runs_run: u64,
-    pub trials_run: u64,
-    pub seconds: f64,
-    pub merged: Option<merge::MergeSummary>,
-    pub already_complete: bool,
+    pub(crate) chunks_run: u64,
+    pub(crate) chunks_total: u64,
+    pub(crate) runs_run: u64,
+    pub(crate) trials_run: u64,
+    pub(crate) seconds: f64,
+    pub(crate) merged: Option<merge::MergeSummary>,
+    pub(crate) already_complete: bool,
 }
 
 /// The manifest sweep folder `dir` gets (its spec as `dir` records it, see [`Sweep::recorded`]).
-pub fn manifest_for(sweep: &Sweep, dir: &Path) -> Manifest {
+pub(crate) fn manifest_for(sweep: &Sweep, dir: &Path) -> Manifest {
     Manifest {
         name: sweep.name.clone(),
         description: sweep.description.clone(),
@@ -72,7 +72,7 @@ pub fn manifest_for(sweep: &Sweep, dir: &Path) -> Manifest {
 
 /// Whether `dir` holds the merged tables of exactly this sweep, intact (see
 /// [`final_tables_state`]).
-pub fn is_complete(dir: &Path, sweep: &Sweep) -> bool {
+pub(crate) fn is_complete(dir: &Path, sweep: &Sweep) -> bool {
     let want = manifest_for(sweep, dir);
     match Manifest::read(dir) {
         Ok(Some(m)) if m.same_sweep(&want) => final_tables_state(dir, &m).is_ok(),
@@ -95,7 +95,7 @@ fn is_leftover(e: &std::fs::DirEntry) -> bool {
 
 /// Whether `dir` holds the sweep `want` describes; fails unless it is new, empty (but for the
 /// leftovers of a killed start, see [`is_leftover`]), or holds it.
-pub fn holds_sweep(dir: &Path, want: &Manifest) -> Result<bool> {
+pub(crate) fn holds_sweep(dir: &Path, want: &Manifest) -> Result<bool> {
     if !dir.exists() {
         return Ok(false);
     }
@@ -245,7 +245,7 @@ pub fn run_sweep(sweep: &Sweep, dir: &Path, opts: Options) -> Result<Summary> {
 ///
 /// It holds the folder's lock (a shard: its own) throughout, removes the temporaries of dead
 /// processes, and moves damaged or stray chunk folders aside to compute them again.
-pub fn run_sweep_until(sweep: &Sweep, dir: &Path, opts: Options, stop: &stop::StopFlag) -> Result<Summary> {
+pub(crate) fn run_sweep_until(sweep: &Sweep, dir: &Path, opts: Options, stop: &stop::StopFlag) -> Result<Summary> {
     parquet::warm_up_in_background();
     let want = manifest_for(sweep, dir);
     if is_complete(dir, sweep) && !opts.resume {
@@ -308,7 +308,7 @@ pub fn run_sweep_until(sweep: &Sweep, dir: &Path, opts: Options, stop: &stop::St
 
 /// `crossanchor merge`: [`merge::merge_with`] under the folder's lock, after removing the
 /// temporaries of dead processes.
-pub fn merge_locked(dir: &Path, hint: merge::RerunHint) -> Result<merge::MergeSummary> {
+pub(crate) fn merge_locked(dir: &Path, hint: merge::RerunHint) -> Result<merge::MergeSummary> {
     if !Manifest::path(dir).exists() {
         return merge::merge_with(dir, hint); // its error: not a sweep folder
     }
@@ -580,7 +580,7 @@ chunk_runs = 1
         m.finish(d.path()).unwrap();
         assert!(swept == tables(d.path()), "out-of-order commits changed the merged tables");
 
-        merge::merge(d.path()).unwrap();
+        merge::merge_with(d.path(), &merge::no_hint).unwrap();
         assert!(swept == tables(d.path()), "`crossanchor merge` differs from the overlapped merge");
         let left: Vec<_> = std::fs::read_dir(d.path())
             .unwrap()

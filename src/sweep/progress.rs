@@ -5,7 +5,7 @@ use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::io::IsTerminal;
 use std::sync::atomic::{AtomicU64, Ordering};
 
-pub struct Progress {
+pub(crate) struct Progress {
     bar: Option<ProgressBar>,
     enabled: bool,
     runs: AtomicU64,
@@ -14,7 +14,7 @@ pub struct Progress {
 }
 
 impl Progress {
-    pub fn new(total_runs: u64, enabled: bool) -> Self {
+    pub(crate) fn new(total_runs: u64, enabled: bool) -> Self {
         let bar = (enabled && std::io::stderr().is_terminal()).then(|| {
             let b = ProgressBar::with_draw_target(Some(total_runs), ProgressDrawTarget::stderr());
             b.set_style(
@@ -27,7 +27,7 @@ impl Progress {
         Self { bar, enabled, runs: AtomicU64::new(0), trials: AtomicU64::new(0), start: std::time::Instant::now() }
     }
 
-    pub fn run_done(&self, trials: u64) {
+    pub(crate) fn run_done(&self, trials: u64) {
         let n = self.runs.fetch_add(1, Ordering::Relaxed) + 1;
         let t = self.trials.fetch_add(trials, Ordering::Relaxed) + trials;
         if let Some(b) = &self.bar {
@@ -39,7 +39,7 @@ impl Progress {
         }
     }
 
-    pub fn finish(&self, seconds: f64) {
+    pub(crate) fn finish(&self, seconds: f64) {
         if let Some(b) = &self.bar {
             b.finish_and_clear();
         }

@@ -10,16 +10,16 @@ use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
 /// The signal that asked to stop (0: none yet).
 #[derive(Debug, Clone)]
-pub struct StopFlag(Arc<AtomicUsize>);
+pub(crate) struct StopFlag(Arc<AtomicUsize>);
 
 impl StopFlag {
     /// A flag no signal sets (for library callers and tests).
-    pub fn never() -> StopFlag {
+    pub(crate) fn never() -> StopFlag {
         StopFlag(Arc::new(AtomicUsize::new(0)))
     }
 
     /// A flag that SIGINT and SIGTERM set, and after which a second signal exits at once.
-    pub fn on_signals() -> Result<StopFlag> {
+    pub(crate) fn on_signals() -> Result<StopFlag> {
         let flag = StopFlag::never();
         let again = Arc::new(AtomicBool::new(false));
         for sig in [SIGINT, SIGTERM] {
@@ -33,15 +33,10 @@ impl StopFlag {
     }
 
     /// The signal that asked to stop, if any.
-    pub fn signal(&self) -> Option<i32> {
+    pub(crate) fn signal(&self) -> Option<i32> {
         match self.0.load(Ordering::Relaxed) {
             0 => None,
             s => Some(s as i32),
         }
-    }
-
-    /// Asks to stop as `signal` would (for tests).
-    pub fn raise(&self, signal: i32) {
-        self.0.store(signal as usize, Ordering::Relaxed);
     }
 }

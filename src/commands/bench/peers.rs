@@ -9,7 +9,7 @@ use std::fmt::Write as _;
 use std::path::PathBuf;
 
 /// The folder of the peers' scripts: `$CROSSANCHOR_PEERS`, else the source tree's.
-pub fn peers_dir() -> PathBuf {
+pub(crate) fn peers_dir() -> PathBuf {
     std::env::var_os("CROSSANCHOR_PEERS")
         .map(PathBuf::from)
         .unwrap_or_else(|| PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/benches/peers")))
@@ -36,14 +36,14 @@ pub struct Side {
     pub mean: f64,
     pub se: f64,
     pub z: f64,
-    pub wall: f64,
-    pub runs_only: f64,
+    pub(crate) wall: f64,
+    pub(crate) runs_only: f64,
 }
 
 /// Runs compare.py on paper-2d with `runs` runs (and `trials` trials where given) against
 /// `peers`; returns the engine's side first, then the peers'. Fails when a peer is more than 4
 /// combined standard errors off the engine's mean (compare.py's check).
-pub fn compare(runs: u64, trials: Option<u64>, peers: &str) -> Result<Vec<Side>> {
+pub(crate) fn compare(runs: u64, trials: Option<u64>, peers: &str) -> Result<Vec<Side>> {
     let exe = std::env::current_exe().map_err(|e| Error::file("crossanchor", e))?;
     compare_with(&exe, runs, trials, peers)
 }
@@ -87,7 +87,7 @@ pub fn compare_with(exe: &std::path::Path, runs: u64, trials: Option<u64>, peers
 }
 
 /// The `--peers` section of `bench`: a table a run count, the ratios peer : engine.
-pub fn section() -> Result<String> {
+pub(crate) fn section() -> Result<String> {
     if let Some(why) = unavailable() {
         return Ok(format!("Peers: skipped: {why}.\n\n"));
     }

@@ -3,7 +3,7 @@
 
 /// The value of `"name": ...` in a one-line JSON object (a string without escapes, or a
 /// number), as the bench's and compare.py's files write them.
-pub fn read_field(line: &str, name: &str) -> Option<String> {
+pub(crate) fn read_field(line: &str, name: &str) -> Option<String> {
     let at = line.find(&format!("\"{name}\": "))? + name.len() + 4;
     let rest = &line[at..];
     Some(match rest.strip_prefix('"') {

@@ -15,7 +15,7 @@ use std::path::Path;
 use col::{LEARNER_ADAPT as ADAPT, LEARNER_ETA as ETA, LEARNER_SIGMA as SIGMA, RUN_TRIALS as TRIALS};
 
 /// "adapt at T trials: rate (lo to hi)" for every point of a `paper-exact-*` sweep.
-pub fn exact_line(dir: &Path) -> Result<String> {
+pub(crate) fn exact_line(dir: &Path) -> Result<String> {
     let p = Table::read(dir, schema::POINTS)?;
     let (r, lo, hi) = (p.f64s(col::SUCCESS_RATE)?, p.f64s(col::SUCCESS_LO)?, p.f64s(col::SUCCESS_HI)?);
     let ids = p.u64s(col::POINT)?;
@@ -40,7 +40,7 @@ pub fn exact_line(dir: &Path) -> Result<String> {
 }
 
 /// "adapt at T trials" for row `k` of a `paper-exact-*` sweep's `points.parquet`.
-pub fn point_label(p: &Table, k: usize) -> Result<String> {
+pub(crate) fn point_label(p: &Table, k: usize) -> Result<String> {
     let adapt = p.strs(ADAPT)?;
     let trials = if p.has(TRIALS) { p.u64s(TRIALS)? } else { vec![None; p.height()] };
     let at = trials[k].map_or(String::new(), |t| format!(" at {} trials", Style::Fixed(0).or_dash(Some(t as f64))));
@@ -75,7 +75,7 @@ fn trials_to_bind(dir: &Path) -> Result<BTreeMap<u64, Option<u64>>> {
 /// the η where it is widest,
 /// and how many points that bind in >= 90% of runs without adaptation an adaptive mode does
 /// worse at (Wilson intervals that do not overlap).
-pub fn band_line(dir: &Path) -> Result<String> {
+pub(crate) fn band_line(dir: &Path) -> Result<String> {
     let s = Sweep::load(dir)?;
     let p = &s.points;
     let no_axis = || Error::file(Manifest::path(&s.dir), format!("the sweep does not sweep {SIGMA} on a log axis"));
@@ -140,13 +140,13 @@ pub fn band_line(dir: &Path) -> Result<String> {
 }
 
 /// Per interference kind, the largest rate at which at least 90% of the runs bind, per `adapt`.
-pub fn interference_line(dir: &Path) -> Result<String> {
+pub(crate) fn interference_line(dir: &Path) -> Result<String> {
     interference_line_by(&Sweep::load(dir)?, |series| series.largest_at_least(BINDS).map(|q| q.x))
 }
 
 /// Per interference kind and `adapt` value, the rate `at` picks of its series ("none" where it
 /// picks none): the line of SUMMARY.md's interference rows, for either criterion.
-pub fn interference_line_by(s: &Sweep, at: impl Fn(&lines::Series) -> Option<f64>) -> Result<String> {
+pub(crate) fn interference_line_by(s: &Sweep, at: impl Fn(&lines::Series) -> Option<f64>) -> Result<String> {
     let Fit::Lines { panels, .. } = lines::panels(s)? else {
         return Err(Error::file(
             Manifest::path(&s.dir),

@@ -150,7 +150,7 @@ fn rules_summary(dir: &Path) -> Result<String> {
 
 /// Runs every paper sweep into `out`, reports each, and writes `out/SUMMARY.md`. Returns the
 /// summary table and how long it all took (which stays out of the committed file).
-pub fn reproduce(out: &Path, progress: bool) -> Result<String> {
+pub(crate) fn reproduce(out: &Path, progress: bool) -> Result<String> {
     std::fs::create_dir_all(out).map_err(|e| Error::file(out, e))?;
     let start = std::time::Instant::now();
     for (name, text) in crate::sweeps::SWEEPS {

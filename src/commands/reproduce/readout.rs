@@ -10,10 +10,10 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 /// Per grid point: (runs whose readout is right, runs, the sum of the runs' `mapping_accuracy`).
-pub struct Readout(BTreeMap<u64, (u32, u32, f64)>);
+pub(crate) struct Readout(BTreeMap<u64, (u32, u32, f64)>);
 
 impl Readout {
-    pub fn read(dir: &Path) -> Result<Readout> {
+    pub(crate) fn read(dir: &Path) -> Result<Readout> {
         let runs = Table::read(dir, schema::RUNS)?;
         let (point, acc) = (runs.u64s(col::POINT)?, runs.f64s(col::MAPPING_ACCURACY)?);
         let mut per: BTreeMap<u64, (u32, u32, f64)> = BTreeMap::new();
@@ -31,12 +31,12 @@ impl Readout {
     }
 
     /// The share of point `p`'s runs whose readout is right (`None`: no runs).
-    pub fn share(&self, p: u64) -> Option<f64> {
+    pub(crate) fn share(&self, p: u64) -> Option<f64> {
         self.0.get(&p).filter(|(_, n, _)| *n > 0).map(|&(ok, n, _)| f64::from(ok) / f64::from(n))
     }
 
     /// "S of N runs (lo to hi, Wilson 95%)" for point `p`.
-    pub fn line(&self, p: u64) -> String {
+    pub(crate) fn line(&self, p: u64) -> String {
         match self.0.get(&p) {
             Some(&(ok, n, _)) if n > 0 => {
                 let (r, lo, hi) = crate::sweep::aggregate::wilson_z(ok, n, crate::sweep::aggregate::z_for(0.95));
@@ -48,26 +48,26 @@ impl Readout {
     }
 
     /// [`Readout::line`] and the mean share of t-nodes whose strongest connection is true.
-    pub fn line_with_mean(&self, p: u64) -> String {
+    pub(crate) fn line_with_mean(&self, p: u64) -> String {
         let mean = self.0.get(&p).filter(|(_, n, _)| *n > 0).map(|&(_, n, sum)| sum / f64::from(n));
         format!("{}; t-nodes read out right: {} on average", self.line(p), Style::Percent.or_dash(mean))
     }
 
     /// How many points have the readout right in at least `level` of their runs, of all points.
-    pub fn points_at_least(&self, level: f64) -> (usize, usize) {
+    pub(crate) fn points_at_least(&self, level: f64) -> (usize, usize) {
         let n = self.0.keys().filter(|&&p| self.share(p).is_some_and(|s| s >= level)).count();
         (n, self.0.len())
     }
 }
 
 /// The point ids of `points.parquet`'s rows, in row order.
-pub fn ids(points: &Table) -> Result<Vec<u64>> {
+pub(crate) fn ids(points: &Table) -> Result<Vec<u64>> {
     let ids = points.u64s(col::POINT)?;
     ids.into_iter().map(|p| p.ok_or_else(|| Error::file(&points.path, "has a row without a point id"))).collect()
 }
 
 /// The readout at the row `row` of `points.parquet` in `dir` (a one-point sweep: row 0).
-pub fn point_line(dir: &Path, row: usize) -> Result<String> {
+pub(crate) fn point_line(dir: &Path, row: usize) -> Result<String> {
     let p = Table::read(dir, schema::POINTS)?;
     let id =
         ids(&p)?.get(row).copied().ok_or_else(|| Error::file(&p.path, "holds no grid point; run the sweep again"))?;
@@ -76,7 +76,7 @@ pub fn point_line(dir: &Path, row: usize) -> Result<String> {
 
 /// A grid's readout: how many points read out right in at least half the runs, and the point
 /// where it is most often right.
-pub fn grid_line(dir: &Path) -> Result<String> {
+pub(crate) fn grid_line(dir: &Path) -> Result<String> {
     let p = Table::read(dir, schema::POINTS)?;
     let r = Readout::read(dir)?;
     let (good, all) = r.points_at_least(0.5);
@@ -95,7 +95,7 @@ pub fn grid_line(dir: &Path) -> Result<String> {
 
 /// Per row of `points.parquet`: the readout at its point
 /// ("label: S of N runs"), labelled by `label` (the words of the left column).
-pub fn per_row(dir: &Path, label: impl Fn(&Table, usize) -> Result<String>) -> Result<String> {
+pub(crate) fn per_row(dir: &Path, label: impl Fn(&Table, usize) -> Result<String>) -> Result<String> {
     let p = Table::read(dir, schema::POINTS)?;
     let r = Readout::read(dir)?;
     let ids = ids(&p)?;
@@ -105,7 +105,7 @@ pub fn per_row(dir: &Path, label: impl Fn(&Table, usize) -> Result<String>) -> R
 }
 
 /// Per `adapt` value, how many grid points read out right in at least half the runs.
-pub fn band_line(dir: &Path) -> Result<String> {
+pub(crate) fn band_line(dir: &Path) -> Result<String> {
     let p = Table::read(dir, schema::POINTS)?;
     let r = Readout::read(dir)?;
     let (ids, adapt) = (ids(&p)?, p.strs(col::LEARNER_ADAPT)?);
@@ -120,13 +120,13 @@ pub fn band_line(dir: &Path) -> Result<String> {
 }
 
 /// A map's readout: its measured points that read out right in at least half the runs.
-pub fn map_line(dir: &Path) -> Result<String> {
+pub(crate) fn map_line(dir: &Path) -> Result<String> {
     let (good, all) = Readout::read(dir)?.points_at_least(0.5);
     Ok(format!("{good} of {all} measured points read out right in at least half the runs"))
 }
 
 /// Per interference kind, the largest rate at which at least 90% of the runs read out right.
-pub fn interference_line(dir: &Path) -> Result<String> {
+pub(crate) fn interference_line(dir: &Path) -> Result<String> {
     let r = Readout::read(dir)?;
     super::future::interference_line_by(&Sweep::load(dir)?, |series| {
         let ok = series.pts.iter().filter(|q| r.share(q.point).is_some_and(|s| s >= BINDS));
