@@ -115,6 +115,17 @@ fn cases() -> Vec<Case> {
         spec_case(edit("nt = 6", "nt = 0"), &["body.nt"]),
         spec_case(edit("nt = 6", "nt = 5000"), &["body.nt"]),
         spec_case("this is [not toml".into(), &["spec.toml:"]),
+        // A missing section or key names itself, not the first line (issue 26).
+        spec_case(edit("[run]\ntrials = 500\ncurve_every = 50\nsnapshots = [0, 250]\n", ""), &["missing section [run]"]),
+        spec_case(edit("trials = 500\n", ""), &["[run]: missing key `trials`"]),
+        spec_case(edit("name = \"bad\"\n", ""), &["missing top-level key `name`"]),
+        // A range axis's wrong scale or key: the values allowed, at the axis's own line.
+        spec_case(
+            axis("\"learner.eta\" = { from = 0.1, to = 0.2, steps = 3, scale = \"lg\" }"),
+            &["spec.toml:20:", "grid.\"learner.eta\"", "`lg`", "`linear` or `log`"],
+        ),
+        spec_case(axis("\"learner.eta\" = { from = 0.1, to = 0.2, step = 3 }"), &["spec.toml:20:", "`step`", "`steps`"]),
+        spec_case(axis("\"learner.eta\" = 0.1"), &["spec.toml:20:", "grid.\"learner.eta\"", "a list of values or a range"]),
         spec_case(edit("sigma = 0.5", "sigma = 0.5\n[metrics]\nwrong_threshold = -1.0"), &["metrics.wrong_threshold"]),
         // Interference rates outside [0, 1], a hand radius <= 0.
         spec_case(edit("no = 6\n", "no = 6\nfalse_touch_rate = -0.1\n"), &["body.false_touch_rate", "[0, 1]"]),
@@ -150,6 +161,9 @@ fn cases() -> Vec<Case> {
         set_case("sweep {spec} --out {out} --set replicates=0", &["replicates"]),
         set_case("sweep {spec} --out {out} --set run.trials=-5", &["--set"]),
         set_case("sweep {spec} --out {out} --set novalue", &["--set", "KEY=VALUE"]),
+        // An unknown key quotes the --set argument that made it, not a rewritten file's lines.
+        set_case("sweep {spec} --out {out} --set run.trials=400 --set foo=1", &["--set foo=1: unknown field `foo`"]),
+        set_case("sweep {spec} --out {out} --set run.trialz=5", &["--set run.trialz=5:", "`trials`"]),
         set_case("sweep {spec} --out {out} --set learner.sigma=1e-300", &["learner.sigma"]),
         set_case("sweep {spec} --out {out} --set run.trials=5000000000", &["run.trials", "--max-trials"]),
         set_case("sweep {spec} --out {out} --set body.resolution=1e12", &["body.resolution", "--max-quadrature"]),

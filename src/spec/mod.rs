@@ -149,19 +149,62 @@ struct RawMetrics {
     matched_threshold: Option<f64>,
 }
 
-#[derive(Debug, Default, Deserialize)]
+#[derive(Debug, Default)]
 struct RawGrid {
-    #[serde(default)]
     zip: Vec<BTreeMap<String, RawAxis>>,
-    #[serde(flatten)]
     axes: BTreeMap<String, RawAxis>,
 }
 
-#[derive(Debug, Deserialize)]
-#[serde(untagged)]
+/// A grid axis: a list of values, or a range table.
+#[derive(Debug)]
 enum RawAxis {
     List(Vec<toml::Value>),
     Range(RawRange),
+}
+
+/// `[grid]` read key by key (not with `#[serde(untagged)]`), so that a wrong range key or scale
+/// is reported with the axis it belongs to.
+impl<'de> Deserialize<'de> for RawGrid {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
+        use serde::de::Error as _;
+        let mut grid = RawGrid::default();
+        for (key, v) in toml::Table::deserialize(d)? {
+            if key != "zip" {
+                grid.axes.insert(key.clone(), raw_axis(&key, v).map_err(D::Error::custom)?);
+                continue;
+            }
+            let toml::Value::Array(groups) = v else {
+                return Err(D::Error::custom("grid.zip: expected a list of tables [[grid.zip]]"));
+            };
+            for g in groups {
+                let toml::Value::Table(g) = g else {
+                    return Err(D::Error::custom("grid.zip: expected a list of tables [[grid.zip]]"));
+                };
+                let axes = g
+                    .into_iter()
+                    .map(|(k, v)| Ok((k.clone(), raw_axis(&k, v)?)))
+                    .collect::<std::result::Result<_, String>>();
+                grid.zip.push(axes.map_err(D::Error::custom)?);
+            }
+        }
+        Ok(grid)
+    }
+}
+
+fn raw_axis(key: &str, v: toml::Value) -> std::result::Result<RawAxis, String> {
+    match v {
+        toml::Value::Array(v) => Ok(RawAxis::List(v)),
+        toml::Value::Table(t) => t.try_into().map(RawAxis::Range).map_err(|e: toml::de::Error| {
+            format!(
+                "grid.\"{key}\": {} (a range is {{ from, to, steps, scale = \"linear\" or \"log\" }})",
+                one_line(e.message())
+            )
+        }),
+        other => Err(format!(
+            "grid.\"{key}\": expected a list of values or a range {{ from, to, steps, scale }}, got {}",
+            other.type_str()
+        )),
+    }
 }
 
 #[derive(Debug, Deserialize)]
@@ -383,7 +426,7 @@ pub(crate) fn parse_with(src: &str, file: &Path, sets: &[String], limits: &Limit
         // Report against the user's own text where possible.
         match toml::from_str::<RawSpec>(src) {
             Err(e2) if sets.is_empty() => toml_error(file, src, e2),
-            _ => Error::file(file, format!("after --set overrides: {}", one_line(&e.to_string()))),
+            _ => set_error(src, file, sets, e),
         }
     })?;
     let hash = spec_hash(&table, &canonical, table_body.is_some())?;
@@ -446,13 +489,52 @@ fn one_line(s: &str) -> String {
     s.lines().map(str::trim).filter(|l| !l.is_empty() && !l.starts_with('|')).collect::<Vec<_>>().join(" ")
 }
 
+/// An error that the `--set` overrides made: names the first `--set` argument after which the
+/// spec no longer reads, and the problem without the positions of the rewritten text.
+fn set_error(src: &str, file: &Path, sets: &[String], e: toml::de::Error) -> Error {
+    let reads = |n: usize| -> bool {
+        let Ok(mut t) = toml::from_str::<toml::Table>(src) else { return false };
+        apply_overrides(&mut t, &sets[..n]).is_ok()
+            && toml::to_string(&t).is_ok_and(|c| toml::from_str::<RawSpec>(&c).is_ok())
+    };
+    let culprit = (1..=sets.len()).find(|&n| !reads(n)).map_or(sets.len(), |n| n) - 1;
+    Error::file(file, format!("--set {}: {}", sets[culprit], one_line(e.message())))
+}
+
+/// `missing field `x`` as the spec's reader means it: a missing section, or a key missing
+/// from the section whose header starts at `at`.
+fn missing_what(src: &str, at: usize, msg: &str) -> Option<String> {
+    let field = msg.strip_prefix("missing field `")?.split('`').next()?;
+    let line = src[at.min(src.len())..].lines().next().unwrap_or("").trim();
+    Some(match line.strip_prefix('[').and_then(|l| l.split(']').next()) {
+        Some(section) if at > 0 => format!("[{section}]: missing key `{field}`"),
+        _ if ["run", "body"].contains(&field) => {
+            format!("missing section [{field}] (every spec needs one; see README, Sweep specs)")
+        }
+        _ => format!("missing top-level key `{field}`"),
+    })
+}
+
 fn toml_error(file: &Path, src: &str, e: toml::de::Error) -> Error {
     let msg = one_line(e.message());
+    if let Some(what) = e.span().and_then(|s| missing_what(src, s.start, &msg)) {
+        return Error::file(file, what);
+    }
     match e.span() {
         Some(span) => {
-            let before = &src[..span.start.min(src.len())];
+            // A grid axis's error points at its table; point at the axis's own line.
+            let axis_line = msg.strip_prefix("grid.\"").and_then(|m| m.split('"').next()).and_then(|key| {
+                let from = span.start.min(src.len());
+                let quoted = format!("\"{key}\"");
+                src[from..].match_indices('\n').map(|(i, _)| from + i + 1).find(|&i| {
+                    let l = src[i..].trim_start();
+                    l.starts_with(&quoted) || l.strip_prefix(key).is_some_and(|r| r.trim_start().starts_with('='))
+                })
+            });
+            let start = axis_line.unwrap_or(span.start);
+            let before = &src[..start.min(src.len())];
             let line = before.matches('\n').count() + 1;
-            let col = span.start - before.rfind('\n').map_or(0, |p| p + 1) + 1;
+            let col = start - before.rfind('\n').map_or(0, |p| p + 1) + 1;
             // The key of that line, when it has one (`trials = 1e15`: "trials: invalid type ...").
             let key = src.lines().nth(line - 1).and_then(|l| l.split_once('=')).map(|(k, _)| k.trim());
             let msg = match key {
