@@ -52,15 +52,28 @@ pub(crate) enum Command {
     #[command(subcommand)]
     Body(BodyCommand),
     /// Run the learner on a logged event CSV (trial,t_node,o_node) from a real robot.
+    #[command(
+        after_help = "Example:\n  crossanchor learn --events log.csv --nt 10 --no 10 --truth truth.csv --out learned/"
+    )]
     Learn(LearnArgs),
     /// One seeded simulated run, configured by flags or by a spec file.
+    #[command(
+        after_help = "Example:\n  crossanchor run --body arm2d --sigma 0.5 --eta-t 2 --eta-o 2 --trials 100000\n  crossanchor run --spec sweeps/paper-1d.toml --point 0 --replicate 3"
+    )]
     Run(RunArgs),
     /// Run a sweep spec (grid points x replicates) in parallel into Parquet tables.
+    #[command(
+        after_help = "Example:\n  crossanchor sweep sweeps/paper-1d.toml --out runs/paper-1d --set replicates=10"
+    )]
     Sweep(SweepArgs),
     /// Write a Slurm job array (sweep.sbatch), its merge job and submit.sh for a sweep.
+    #[command(after_help = "Example:\n  crossanchor slurm sweeps/success-2d.toml --out /scratch/success-2d --tasks 16")]
     Slurm(SlurmArgs),
     /// Reproduce the paper: run every sweep of sweeps/ into DIR (skipping complete ones), report
     /// each, and write DIR/SUMMARY.md with each claim of the paper next to what we measured.
+    #[command(
+        after_help = "Example:\n  crossanchor reproduce                 # into results/, skipping complete sweeps\n  crossanchor reproduce --out /tmp/fresh   # everything from scratch"
+    )]
     Reproduce {
         /// Output folder.
         #[arg(long, default_value = "results")]
@@ -70,6 +83,7 @@ pub(crate) enum Command {
         quiet: bool,
     },
     /// Measure the engine's throughput on this machine and print it as a table.
+    #[command(after_help = "Example:\n  crossanchor bench --quick --compare results/bench.json")]
     Bench {
         /// A short version, well under a minute on 2 cores.
         #[arg(long)]
@@ -86,6 +100,7 @@ pub(crate) enum Command {
         peers: bool,
     },
     /// Build the final tables of a sweep folder from its chunk parts.
+    #[command(after_help = "Example:\n  crossanchor merge /scratch/success-2d")]
     Merge {
         /// The sweep folder.
         dir: PathBuf,
@@ -94,9 +109,18 @@ pub(crate) enum Command {
     #[command(subcommand)]
     Map(MapCommand),
     /// Write PNG figures and REPORT.md for a sweep folder.
+    #[command(after_help = "Example:\n  crossanchor report results/paper-1d")]
     Report {
         /// The sweep folder.
         dir: PathBuf,
+    },
+    /// Print a shell completion script for crossanchor.
+    #[command(
+        after_help = "Example:\n  crossanchor completions bash > ~/.local/share/bash-completion/completions/crossanchor\n  crossanchor completions zsh > ~/.zfunc/_crossanchor\n  crossanchor completions fish > ~/.config/fish/completions/crossanchor.fish"
+    )]
+    Completions {
+        /// The shell: bash, zsh, fish, elvish or powershell.
+        shell: clap_complete::Shell,
     },
 }
 
@@ -107,6 +131,7 @@ pub(crate) enum MapCommand {
     /// Merge the last round if its chunks are all there, then plan the next round and print
     /// `round N: P points, R runs`, or write the final tables and print `done: ...`.
     /// Idempotent.
+    #[command(after_help = "Example:\n  crossanchor map plan /scratch/map-1d --spec sweeps/map-1d.toml")]
     Plan {
         /// The map folder.
         dir: PathBuf,
@@ -121,6 +146,7 @@ pub(crate) enum MapCommand {
         max_runs: u64,
     },
     /// Run round N of a map folder, or one shard of it.
+    #[command(after_help = "Example:\n  crossanchor map run /scratch/map-1d --round 0 --shard 0/4")]
     Run {
         /// The map folder.
         dir: PathBuf,
@@ -141,12 +167,14 @@ pub(crate) enum MapCommand {
         quiet: bool,
     },
     /// Write the map's final tables from its merged rounds (`plan` does it when the map is done).
+    #[command(after_help = "Example:\n  crossanchor map finish /scratch/map-1d")]
     Finish {
         /// The map folder.
         dir: PathBuf,
     },
     /// Compare a finished map with a dense sweep of its finest grid: the points classified
     /// differently (where the dense interval excludes the level), and the runs and run-trials.
+    #[command(after_help = "Example:\n  crossanchor map compare results/map-1d /scratch/dense-1d")]
     Compare {
         /// The map folder.
         map: PathBuf,
@@ -281,9 +309,13 @@ pub(crate) struct SlurmArgs {
 #[derive(Debug, Subcommand)]
 pub(crate) enum BodyCommand {
     /// Print the co-occurrence structure, the ground truth and the cue nodes.
+    #[command(after_help = "Example:\n  crossanchor body show arm2d --set link_radius=0.02")]
     Show(BodyArgs),
     /// Write the event table as CSV `i,j,p` (j = -1: a touch without occlusion), or with
     /// --folder a whole table body (body.toml, events.csv, truth.csv) that runs as this body.
+    #[command(
+        after_help = "Example:\n  crossanchor body table slide1d --out table.csv --truth truth.csv\n  crossanchor body table arm2d --folder bodies/my-arm2d"
+    )]
     Table {
         #[command(flatten)]
         body: BodyArgs,
@@ -303,6 +335,9 @@ pub(crate) enum BodyCommand {
     },
     /// Make a table body from a recorded event log (the `learn` format): p(i, j) = the rows of
     /// touches at i with an occlusion at j (j = -1: none) over the trials the log covers.
+    #[command(
+        after_help = "Example:\n  crossanchor body import log.csv --nt 10 --no 10 --trials 4000 --out bodies/from-log"
+    )]
     Import(ImportArgs),
 }
 
@@ -534,9 +569,11 @@ pub(crate) struct RunArgs {
     /// Evaluate the geometry on every trial (direct mode) instead of sampling the event table.
     #[arg(long)]
     pub(crate) direct: bool,
-    /// Take body, learner and run length from a sweep spec (TOML) instead of flags: grid point
-    /// `--point` and replicate `--replicate` of that sweep, with the sweep's own seed for it (of
-    /// an adaptive map, a point of its coarse grid, run as the map's round 0 ran it).
+    /// Take body, learner and run length from a sweep spec (TOML) instead of the body and trial
+    /// flags: grid point `--point` and replicate `--replicate` of that sweep, with the sweep's
+    /// own seed for it (of an adaptive map, a point of its coarse grid, run as the map's round 0
+    /// ran it). Learner flags (--sigma, --eta, ...) and --seed given with it override the
+    /// point's values; the first line printed shows the values run.
     #[arg(long, conflicts_with_all = ["body", "nt", "no", "set", "trials", "body_path"])]
     pub(crate) spec: Option<PathBuf>,
     /// Grid point of `--spec` to run.

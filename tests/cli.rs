@@ -142,11 +142,11 @@ const RUN: [&str; 17] = [
 fn run_converges_and_is_deterministic() {
     let a = ok(ca().args(RUN));
     assert!(
-        a.lines().any(|l| l == "final error: 0"),
+        a.lines().any(|l| l.starts_with("final error: 0 ")),
         "the paper's 1-D run should end with no mismatched connection:\n{a}"
     );
     assert!(a.lines().any(|l| l == "status: converged"), "{a}");
-    assert!(a.lines().any(|l| l == "mapping accuracy: 1.000"), "{a}");
+    assert!(a.lines().any(|l| l.starts_with("mapping accuracy: 1.000 ")), "{a}");
     let b = ok(ca().args(RUN));
     assert_eq!(a, b, "the same seed printed different output");
     // Another seed explores differently.
@@ -293,4 +293,107 @@ fn bad_event_logs_give_one_line_errors() {
     write(&truth, "t_node,o_node\n0,0\n1,7\n");
     one_line_error(learn(&events).arg("--truth").arg(&truth), &["T.csv:3", "o_node"]);
     one_line_error(ca().args(["learn", "--events"]).arg(&events).args(["--nt", "0", "--no", "3"]), &["--nt"]);
+}
+
+#[test]
+fn learn_with_truth_prints_the_outcome_like_run() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (events, truth) = (tmp.path().join("E.csv"), tmp.path().join("T.csv"));
+    write(&events, EVENTS);
+    write(&truth, "t_node,o_node\n0,0\n1,1\n2,2\n");
+    let out = ca()
+        .args(["learn", "--events"])
+        .arg(&events)
+        .args(["--nt", "3", "--no", "3", "--truth"])
+        .arg(&truth)
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let err = String::from_utf8(out.stderr).unwrap();
+    // Zero weights after five small steps: the three true pairs are not yet bound.
+    for needle in ["status: not_converged", "final error: 3", "mapping accuracy:", "events: "] {
+        assert!(err.contains(needle), "{needle:?} missing from learn's stderr:\n{err}");
+    }
+    assert!(String::from_utf8(out.stdout).unwrap().starts_with("i,j,w\n"), "stdout keeps only the weights' CSV");
+}
+
+/// A reader that closes the pipe after the first line (`crossanchor ... | head -1`) ends the
+/// output quietly with exit 0, as CLIs do.
+#[test]
+fn a_closed_pipe_ends_quietly() {
+    use std::io::{BufRead, BufReader};
+    use std::process::{Command, Stdio};
+    let tmp = tempfile::tempdir().unwrap();
+    let events = tmp.path().join("E.csv");
+    // Enough rows that the weights of 60 x 60 nodes overflow the pipe's buffer.
+    let mut log = String::from("trial,t_node,o_node\n");
+    for k in 1..=200 {
+        log += &format!("{k},{},{}\n", k % 60, k % 60);
+    }
+    write(&events, &log);
+    let bin = assert_cmd::cargo::cargo_bin!("crossanchor");
+    let runs: [Vec<std::ffi::OsString>; 2] = [
+        vec![
+            "learn".into(),
+            "--events".into(),
+            events.clone().into(),
+            "--nt".into(),
+            "60".into(),
+            "--no".into(),
+            "60".into(),
+        ],
+        vec!["completions".into(), "bash".into()],
+    ];
+    for args in runs {
+        let mut child = Command::new(bin).args(&args).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap();
+        let mut first = String::new();
+        BufReader::new(child.stdout.take().unwrap()).read_line(&mut first).unwrap();
+        // The reader is dropped here: the pipe is closed with the output half written.
+        let out = child.wait_with_output().unwrap();
+        assert_eq!(out.status.code(), Some(0), "{args:?} on a closed pipe: {}", String::from_utf8_lossy(&out.stderr));
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!err.contains("error") && !err.contains("panicked"), "{args:?}: no error on a closed pipe, got {err}");
+    }
+}
+
+#[test]
+fn completions_cover_every_subcommand() {
+    for shell in ["bash", "zsh", "fish"] {
+        let script = ok(ca().args(["completions", shell]));
+        for sub in ["body", "learn", "run", "sweep", "slurm", "reproduce", "bench", "merge", "map", "report"] {
+            assert!(script.contains(sub), "{shell} completions lack {sub}");
+        }
+    }
+}
+
+/// Every subcommand's --help ends with an example of it.
+#[test]
+fn every_help_has_an_example() {
+    let subs: &[&[&str]] = &[
+        &["body", "show"],
+        &["body", "table"],
+        &["body", "import"],
+        &["learn"],
+        &["run"],
+        &["sweep"],
+        &["slurm"],
+        &["reproduce"],
+        &["bench"],
+        &["merge"],
+        &["map", "plan"],
+        &["map", "run"],
+        &["map", "finish"],
+        &["map", "compare"],
+        &["report"],
+        &["completions"],
+    ];
+    for s in subs {
+        let help = ok(ca().args(*s).arg("--help"));
+        let example =
+            help.split_once("Example:").map(|(_, e)| e).unwrap_or_else(|| panic!("{s:?} --help has no example"));
+        assert!(
+            example.contains(&format!("crossanchor {}", s.join(" "))),
+            "{s:?}'s example runs another command: {example}"
+        );
+    }
 }

@@ -284,7 +284,15 @@ fn run_of_a_map_point_is_the_maps_run() {
         let printed = ok(&["run", "--spec", s(&path), "--point", &point.to_string(), "--replicate", &rep.to_string()]);
         let head = printed.lines().next().unwrap();
         let got: u64 = head.split("seed ").nth(1).unwrap().trim().parse().unwrap();
-        let ev: u64 = printed.lines().find_map(|l| l.strip_prefix("events: ")).unwrap().trim().parse().unwrap();
+        let ev: u64 = printed
+            .lines()
+            .find_map(|l| l.strip_prefix("events: "))
+            .unwrap()
+            .split_whitespace()
+            .next()
+            .unwrap()
+            .parse()
+            .unwrap();
         let num = |key: &str| -> f64 {
             head.split(&format!(" {key} ")).nth(1).unwrap().split_whitespace().next().unwrap().parse().unwrap()
         };

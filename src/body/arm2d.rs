@@ -32,7 +32,7 @@ pub(crate) const PARAMS: &[ParamDef] = &[
     interf::EXTERNAL_OCCLUDER_RATE,
     interf::occluder_radius(
         0.03,
-        "radius of the other agent's hand on the patch (a disc centred uniformly on it), as the link's radius",
+        "radius of the other agent's hand on the patch (a disc centred uniformly on it); its default is the link's default radius and does not follow link_radius",
     ),
     interf::FALSE_TOUCH_RATE,
     interf::MISSED_OCCLUSION_RATE,

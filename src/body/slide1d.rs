@@ -37,7 +37,7 @@ pub(crate) const PARAMS: &[ParamDef] = &[
     interf::EXTERNAL_OCCLUDER_RATE,
     interf::occluder_radius(
         0.015,
-        "half-width of the other agent's hand on the trunk (an interval centred uniformly on it), as the end-effector's radius",
+        "half-width of the other agent's hand on the trunk (an interval centred uniformly on it); its default is the end-effector's default radius and does not follow it",
     ),
     interf::FALSE_TOUCH_RATE,
     interf::MISSED_OCCLUSION_RATE,

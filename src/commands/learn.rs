@@ -9,7 +9,7 @@ use crate::eventlog::{LoggedTrial, read_events, read_truth};
 use crate::fsutil::write_atomic;
 use crate::learner::{Init, Learner, LearnerParams};
 use crate::metrics::Thresholds;
-use crate::run::{CurveObserver, CurvePoint, Job, RunPlan, Termination, run_with_learner};
+use crate::run::{CurveObserver, CurvePoint, Job, Outcome, RunPlan, Termination, run_with_learner};
 use crate::sampler::{EventSource, Trial};
 use std::io::Write;
 use std::path::Path;
@@ -41,6 +41,8 @@ fn write_weights(w: &mut dyn Write, l: &Learner) -> std::io::Result<()> {
 /// trial), and, with a truth, the matching error after each row.
 pub struct Replay {
     pub(crate) learner: Learner,
+    /// The run's outcome (its matching error and status mean something only with a truth).
+    pub(crate) outcome: Outcome,
     pub(crate) curve: Option<Vec<(u64, u64)>>,
     pub(crate) sigmas: Vec<(u64, f64, f64)>,
 }
@@ -79,7 +81,7 @@ pub fn replay(events: &[LoggedTrial], truth: Option<&Truth>, layers: Layers, par
     let rows = || curve.points.iter().skip(1);
     let sigmas = rows().map(|c: &CurvePoint| (logged(c.trial), c.sigma_t, c.sigma_o)).collect();
     let errors = truth.map(|_| rows().map(|c| (logged(c.trial), c.errors)).collect());
-    Ok(Replay { learner, curve: errors, sigmas })
+    Ok(Replay { learner, outcome, curve: errors, sigmas })
 }
 
 pub(crate) fn learn(a: &LearnArgs) -> Result<()> {
@@ -101,13 +103,12 @@ pub(crate) fn learn(a: &LearnArgs) -> Result<()> {
     if let Some(out) = &a.out {
         prepare_empty_dir(out)?;
     }
-    let Replay { learner: l, curve, sigmas } = replay(&events, truth.as_ref(), layers, params)?;
+    let Replay { learner: l, outcome, curve, sigmas } = replay(&events, truth.as_ref(), layers, params)?;
+    let rows = events.len();
+    let occluded = events.iter().filter(|e| e.o.is_some()).count();
+    let counts = format!("{rows} logged trials, {occluded} with an occlusion (events: the updates of W)");
     match &a.out {
-        None => {
-            let stdout = std::io::stdout();
-            let mut lock = stdout.lock();
-            write_weights(&mut lock, &l).map_err(|e| Error::file("stdout", e))?;
-        }
+        None => super::output::emit_with(|w| write_weights(w, &l))?,
         Some(out) => {
             write_atomic(&out.join("weights.csv"), |w| write_weights(w, &l))?;
             if let Some(curve) = &curve {
@@ -128,8 +129,14 @@ pub(crate) fn learn(a: &LearnArgs) -> Result<()> {
                     Ok(())
                 })?;
             }
-            eprintln!("wrote {} ({} events)", out.display(), events.len());
+            eprintln!("wrote {} ({counts})", out.display());
         }
+    }
+    if truth.is_some() {
+        // On stderr: stdout may hold the weights' CSV.
+        eprint!("{}", super::run::outcome_lines(&outcome, params.adapt));
+    } else if a.out.is_none() {
+        eprintln!("{counts}");
     }
     Ok(())
 }

@@ -36,5 +36,12 @@ pub fn dispatch(cli: Cli) -> Result<()> {
         Command::Reproduce { out, quiet } => reproduce::reproduce(&out, !quiet).and_then(|s| emit(&s)),
         Command::Map(c) => map::command(c),
         Command::Report { dir } => emit(&crate::report::document::report(&dir)?),
+        Command::Completions { shell } => {
+            use clap::CommandFactory;
+            // Into memory first: clap_complete panics on a failed write (a closed pipe).
+            let mut script = Vec::new();
+            clap_complete::generate(shell, &mut Cli::command(), "crossanchor", &mut script);
+            output::emit_with(|w| w.write_all(&script))
+        }
     }
 }

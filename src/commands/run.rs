@@ -4,9 +4,9 @@ use crate::body::BodyKind;
 use crate::body::Truth;
 use crate::cli::RunArgs;
 use crate::error::Result;
-use crate::learner::{Learner, LearnerParams};
+use crate::learner::{Adapt, Learner, LearnerParams};
 use crate::metrics::Thresholds;
-use crate::run::{Job, RunPlan, Termination, run_with_learner};
+use crate::run::{Job, Outcome, RunPlan, Termination, run_with_learner};
 use crate::sampler::{EventSource, TableSampler};
 use std::fmt::Write as _;
 
@@ -74,23 +74,36 @@ pub(crate) fn run(a: &RunArgs) -> Result<()> {
         plan.trials,
         if a.direct { "  (direct mode)" } else { "" }
     );
+    out += &outcome_lines(&res, params.adapt);
+    if !matches!(res.termination, Termination::Diverged(_)) {
+        let _ = write!(out, "{}", heatmap(&learner, &truth));
+    }
+    super::output::emit(&out)
+}
+
+/// A run's outcome as `run` prints it (and `learn --truth`): status, the final matching error,
+/// the mapping accuracy, the first-zero and settle trials, the events, the final widths.
+pub(crate) fn outcome_lines(res: &Outcome, adapt: Adapt) -> String {
+    let mut out = String::new();
     let opt = |v: Option<u64>| v.map_or("-".to_string(), |v| v.to_string());
     let _ = writeln!(out, "status: {}", res.status.name());
     if let Termination::Diverged(t) = res.termination {
         let _ = writeln!(out, "diverged at trial {t}: weights left [-1e6, 1e6]");
-        return super::output::emit(&out);
+        return out;
     }
-    let _ = writeln!(out, "final error: {}", opt(res.final_errors));
-    let _ = writeln!(out, "mapping accuracy: {:.3}", res.mapping_accuracy.unwrap_or(0.0));
+    let _ = writeln!(out, "final error: {} (mismatched connections at the last trial)", opt(res.final_errors));
+    let _ = writeln!(
+        out,
+        "mapping accuracy: {:.3} (share of t-nodes whose strongest connection is the true one)",
+        res.mapping_accuracy.unwrap_or(0.0)
+    );
     let _ = writeln!(out, "first zero trial: {}", opt(res.first_zero_trial));
     let _ = writeln!(out, "settle trial: {}", opt(res.settle_trial));
-    let _ = writeln!(out, "events: {}", res.events);
-    if params.adapt != crate::learner::Adapt::None {
-        let _ =
-            writeln!(out, "adapt {}: final sigma_t {:.4} sigma_o {:.4}", params.adapt.name(), res.sigma_t, res.sigma_o);
+    let _ = writeln!(out, "events: {} (trials with a detected occlusion: the updates of W)", res.events);
+    if adapt != Adapt::None {
+        let _ = writeln!(out, "adapt {}: final sigma_t {:.4} sigma_o {:.4}", adapt.name(), res.sigma_t, res.sigma_o);
     }
-    let _ = write!(out, "{}", heatmap(&learner, &truth));
-    super::output::emit(&out)
+    out
 }
 
 /// W as a terminal heatmap: rows are t-nodes, columns o-nodes; shades from 0 to 1, with the
