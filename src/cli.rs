@@ -69,8 +69,11 @@ pub(crate) enum Command {
     /// Write a Slurm job array (sweep.sbatch), its merge job and submit.sh for a sweep.
     #[command(after_help = "Example:\n  crossanchor slurm sweeps/success-2d.toml --out /scratch/success-2d --tasks 16")]
     Slurm(SlurmArgs),
-    /// Reproduce the paper: run every sweep of sweeps/ into DIR (skipping complete ones), report
-    /// each, and write DIR/SUMMARY.md with each claim of the paper next to what we measured.
+    /// Reproduce the paper: run the sweeps listed in src/sweeps.rs into DIR (skipping complete
+    /// ones), report each, and write DIR/SUMMARY.md with each claim of the paper next to what we
+    /// measured. Inside a checkout the specs are read from its sweeps/ (an edited spec runs, and
+    /// is refused if DIR holds the tables of the spec as it was: give a new --out); elsewhere the
+    /// copies compiled into the binary run.
     #[command(
         after_help = "Example:\n  crossanchor reproduce                 # into results/, skipping complete sweeps\n  crossanchor reproduce --out /tmp/fresh   # everything from scratch"
     )]

@@ -148,15 +148,37 @@ fn rules_summary(dir: &Path) -> Result<String> {
     Ok(parts.join("; "))
 }
 
+/// Where `reproduce` reads its specs: the checkout's `sweeps/` when it runs inside one (so an
+/// edited spec is what runs), the copies compiled into the binary otherwise.
+fn specs_from_checkout() -> bool {
+    Path::new("sweeps").join(format!("{}.toml", crate::sweeps::SWEEPS[0].0)).is_file()
+}
+
 /// Runs every paper sweep into `out`, reports each, and writes `out/SUMMARY.md`. Returns the
 /// summary table and how long it all took (which stays out of the committed file).
 pub(crate) fn reproduce(out: &Path, progress: bool) -> Result<String> {
+    let checkout = specs_from_checkout();
+    eprintln!(
+        "reproduce: the {} sweeps of src/sweeps.rs, specs from {}",
+        crate::sweeps::SWEEPS.len(),
+        if checkout { "this checkout's sweeps/" } else { "the copies in the binary (no sweeps/ here)" }
+    );
     std::fs::create_dir_all(out).map_err(|e| Error::file(out, e))?;
     let start = std::time::Instant::now();
-    for (name, text) in crate::sweeps::SWEEPS {
+    for (name, embedded) in crate::sweeps::SWEEPS {
         let path = Path::new("sweeps").join(format!("{name}.toml"));
-        let sweep = crate::spec::parse(text, &path, &[], crate::spec::DEFAULT_MAX_RUNS)?;
+        let text = if checkout {
+            std::fs::read_to_string(&path).map_err(|e| Error::file(&path, format!("cannot read spec: {e}")))?
+        } else {
+            embedded.to_string()
+        };
+        let sweep = crate::spec::parse(&text, &path, &[], crate::spec::DEFAULT_MAX_RUNS)?;
         let dir = out.join(name);
+        if sweep.map.is_none() {
+            // An edited spec does not overwrite or mix with the tables of the one recorded.
+            crate::sweep::holds_sweep(&dir, &crate::sweep::manifest_for(&sweep, &dir))
+                .map_err(|e| Error::file(&path, format!("{e} (reproduce --out NEW_DIR runs this spec apart)")))?;
+        }
         if sweep.map.is_some() {
             run_map(&sweep, &dir, progress)?;
         } else if is_complete(&dir, &sweep) {
