@@ -556,6 +556,11 @@ fn value_of(path: &str, v: &toml::Value) -> Result<Value> {
     }
 }
 
+/// `x` rounded to 12 significant digits (the nearest double of its 12-digit decimal).
+fn round_sig(x: f64) -> f64 {
+    format!("{x:.11e}").parse().unwrap_or(x)
+}
+
 fn axis(path: &str, raw: &RawAxis, max_runs: u64) -> Result<Axis> {
     let key = format!("grid.{path}");
     let (values, scale) = match raw {
@@ -581,13 +586,19 @@ fn axis(path: &str, raw: &RawAxis, max_runs: u64) -> Result<Axis> {
                 return Err(Error::config(key, "a log-spaced axis needs from > 0 and to > 0"));
             }
             let n = r.steps;
+            // The ends are the numbers the spec gives; inner values are rounded to 12
+            // significant digits, so that `4.0` in a spec is 4.0 in the tables (not
+            // 4.000000000000001) and a value can be selected by the number a reader writes.
             let vals = (0..n)
                 .map(|k| {
-                    let u = if n == 1 { 0.0 } else { k as f64 / (n - 1) as f64 };
-                    Value::Num(match r.scale {
+                    if k == 0 || k == n - 1 {
+                        return Value::Num(if k == 0 { r.from } else { r.to });
+                    }
+                    let u = k as f64 / (n - 1) as f64;
+                    Value::Num(round_sig(match r.scale {
                         Scale::Linear => r.from + u * (r.to - r.from),
                         Scale::Log => (r.from.ln() + u * (r.to.ln() - r.from.ln())).exp(),
-                    })
+                    }))
                 })
                 .collect();
             (vals, r.scale)
@@ -1032,6 +1043,24 @@ snapshots = [0, 500]
         assert_eq!((again.canonical, again.hash, again.points), (s.canonical.clone(), s.hash.clone(), s.points));
         // curve_every defaults to a hundredth of the trials.
         assert_eq!(parse_spec(&edit("curve_every = 50\n", ""), &[]).unwrap().run.curve_every, 5);
+    }
+
+    /// A range axis's ends are the spec's own numbers and its inner values have 12 significant
+    /// digits, on both scales (the log ends were 4.000000000000001 before).
+    #[test]
+    fn range_values_are_the_numbers_a_reader_writes() {
+        let grid = |range: &str| {
+            let s =
+                parse_spec(&edit("\"learner.eta\" = [0.1, 0.3]", &format!("\"learner.eta\" = {range}")), &[]).unwrap();
+            // eta is the first (slowest) of two axes; sigma has two values.
+            s.points.iter().step_by(2).map(|p| p.learner.eta).collect::<Vec<f64>>()
+        };
+        let log = grid("{ from = 0.01, to = 0.4, steps = 7, scale = \"log\" }");
+        assert_eq!((log[0], log[6]), (0.01, 0.4));
+        let sig = |x: f64| format!("{x:.11e}").parse::<f64>().unwrap();
+        assert!(log.iter().all(|&x| x == sig(x)), "{log:?}");
+        assert_eq!(grid("{ from = 0.1, to = 0.7, steps = 7 }"), [0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7]);
+        assert_eq!(grid("{ from = 0.25, to = 0.25, steps = 1 }"), [0.25]);
     }
 
     /// `--set` overrides change the spec (and so its hash) as if written in it: a fixed value,
