@@ -157,18 +157,20 @@ pub(crate) enum MapCommand {
 
 #[derive(Debug, Args)]
 pub(crate) struct SweepArgs {
-    /// The sweep spec (TOML), for example sweeps/paper-1d.toml.
-    pub(crate) spec: PathBuf,
+    /// The sweep spec (TOML), for example sweeps/paper-1d.toml; left out with `--resume DIR`,
+    /// which takes the spec the folder recorded.
+    pub(crate) spec: Option<PathBuf>,
     /// Output folder: new, empty, or holding this same sweep.
     #[arg(long)]
-    pub(crate) out: PathBuf,
+    pub(crate) out: Option<PathBuf>,
     /// Override a spec value, KEY=VALUE with a dotted key (repeatable), e.g. --set replicates=10
     /// or --set 'grid."learner.sigma"=[0.3,0.5]'.
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub(crate) set: Vec<String>,
-    /// Continue an interrupted sweep: run only the missing chunks.
-    #[arg(long)]
-    pub(crate) resume: bool,
+    /// Continue an interrupted sweep: run only the missing chunks. `--resume DIR` alone
+    /// continues the sweep folder DIR with the spec (its --set overrides applied) it recorded.
+    #[arg(long, value_name = "DIR", num_args = 0..=1)]
+    pub(crate) resume: Option<Option<PathBuf>>,
     /// Run only shard K of N (K/N, K from 0 to N-1), or `auto` to read it from Slurm's
     /// SLURM_ARRAY_TASK_ID and SLURM_ARRAY_TASK_COUNT.
     #[arg(long)]
@@ -545,4 +547,9 @@ pub(crate) struct RunArgs {
     /// Replicate of `--spec` to run.
     #[arg(long, default_value_t = 0, requires = "spec", allow_negative_numbers = true, value_parser = whole_arg)]
     pub(crate) replicate: u64,
+    /// Also write the run into this new or empty folder: curve.csv, weights.csv (final W),
+    /// truth.csv, events.csv (every trial it ran, the `learn` format) and replay.sh, the `learn`
+    /// command that replays events.csv into the same weights.
+    #[arg(long)]
+    pub(crate) out: Option<PathBuf>,
 }

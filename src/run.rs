@@ -23,6 +23,53 @@ pub(crate) fn init_rng(seed: u64) -> Xoshiro256PlusPlus {
     Xoshiro256PlusPlus::seed_from_u64(mix(seed ^ 0x1417_1A11_5EED_0001))
 }
 
+/// The stream that fills in a written log's trials without an event (see [`logged_trials`]):
+/// its own, so writing the log never shifts the run's events.
+fn idle_rng(seed: u64) -> Xoshiro256PlusPlus {
+    Xoshiro256PlusPlus::seed_from_u64(mix(seed ^ 0x1D1E_7A11_5EED_0002))
+}
+
+/// Whether a run of `params` on `source` draws its trials one by one, rather than the gaps
+/// between events.
+fn draws_per_trial(params: &LearnerParams, source: &EventSource) -> bool {
+    params.no_occlusion == NoOcclusion::Decay || source.per_trial()
+}
+
+/// Trials 1..=`last` of the run of `params` on `source` with `seed`, as its loop draws them from
+/// its event stream ([`event_rng`]), for a log that `crossanchor learn` replays into the same
+/// weights. A run that draws per trial (direct mode, `no_occlusion = "decay"`) gives each whole;
+/// from the event table, the trials with an event and their trials are the run's own, and the
+/// trials between them, which the run never draws (nothing happens on them), get a touch drawn
+/// given no event from a stream of their own ([`TableSampler::idle_trial`]).
+///
+/// [`TableSampler::idle_trial`]: crate::sampler::TableSampler::idle_trial
+pub(crate) fn logged_trials(
+    source: &EventSource,
+    params: &LearnerParams,
+    seed: u64,
+    last: u64,
+) -> Vec<crate::sampler::Trial> {
+    let mut rng = event_rng(seed);
+    if draws_per_trial(params, source) {
+        return (0..last).map_while(|t| source.trial(t, &mut rng)).collect();
+    }
+    let EventSource::Table(s) = source else { unreachable!("only a table's runs draw gaps") };
+    let mut drawn: Vec<Option<crate::sampler::Trial>> = vec![None; last as usize];
+    let mut t = 0u64;
+    while let Some((g, (i, j))) = s.next_event(&mut rng) {
+        t = t.saturating_add(g);
+        if t > last {
+            break;
+        }
+        drawn[t as usize - 1] = Some(crate::sampler::Trial { t: i as u32, o: Some(j as u32) });
+    }
+    let mut idle = idle_rng(seed);
+    drawn
+        .into_iter()
+        .map(|d| d.unwrap_or_else(|| s.idle_trial(&mut idle).expect("a trial without an event has a touch")))
+        .collect()
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(crate) enum Status {
     Converged,
@@ -236,7 +283,7 @@ impl<'a, 'o> RunLoop<'a, 'o> {
         let (learner, matching) = start(source, truth, params, plan.thresholds, seed);
         let mut zero = ZeroTracker { first: None, since: None };
         zero.update(matching.errors(), 0);
-        let per_trial = params.no_occlusion == NoOcclusion::Decay || source.per_trial();
+        let per_trial = draws_per_trial(&params, source);
         let due = next_due(observers);
         // The learner counts the matching error as it steps (see `start`), so `after` takes a
         // step's counts from it.

@@ -181,6 +181,9 @@ pub struct TableSampler {
     gap_scale: Option<f64>,
     trials: Vec<Trial>,
     trial_alias: AliasTable,
+    /// The touches of trials without an event, by their weights `p_none` (`None`: every trial
+    /// has an event); only a written log of a run draws them (see [`TableSampler::idle_trial`]).
+    idle: Option<(Vec<u32>, AliasTable)>,
     support: Arc<Support>,
 }
 
@@ -212,8 +215,19 @@ impl TableSampler {
         let gap_scale = (p_event > 0.0).then(|| if p_event >= 1.0 { 0.0 } else { -1.0 / (-p_event).ln_1p() });
         let joint = if events.is_empty() { None } else { JointTable::new(&events, &weights) };
         let trial_alias = AliasTable::new(&trial_weights).expect("a table with positive mass");
+        let (idle_nodes, idle_weights): (Vec<u32>, Vec<f64>) =
+            (0..table.nt).filter(|&i| table.p_none[i] > 0.0).map(|i| (i as u32, table.p_none[i])).unzip();
+        let idle = AliasTable::new(&idle_weights).map(|a| (idle_nodes, a));
         let support = Arc::new(Support::new(table, truth));
-        Self { events, alias, joint, gap_scale, trials, trial_alias, support }
+        Self { events, alias, joint, gap_scale, trials, trial_alias, idle, support }
+    }
+
+    /// A trial without an event (a touch, no occlusion detected), its touch drawn given that
+    /// the trial has no event. The gaps between events skip these trials; a written log of a
+    /// run fills them in with this (a learner does nothing on them unless it decays, which
+    /// draws every trial whole). `None` when every trial has an event.
+    pub(crate) fn idle_trial<R: Rng + ?Sized>(&self, rng: &mut R) -> Option<Trial> {
+        self.idle.as_ref().map(|(nodes, alias)| Trial { t: nodes[alias.sample(rng)], o: None })
     }
 
     /// Whether [`TableSampler::next_event`] draws the gap and the event together (see

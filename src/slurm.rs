@@ -460,7 +460,7 @@ done
 "#;
 
 /// Quotes a path for bash when it needs it.
-fn sh(p: &Path) -> String {
+pub(crate) fn sh(p: &Path) -> String {
     let s = p.to_string_lossy();
     if s.chars().all(|c| c.is_ascii_alphanumeric() || "/._-+,=:@".contains(c)) {
         s.into_owned()

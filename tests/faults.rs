@@ -470,3 +470,72 @@ fn walk_size(dir: &Path) -> u64 {
         .map(|e| if e.path().is_dir() { walk_size(&e.path()) } else { e.metadata().unwrap().len() })
         .sum()
 }
+
+/// The command a stop's error line says to continue with (between the backquotes), as argv
+/// with the binary in place of `crossanchor`; the test's paths need no shell quoting.
+fn printed_hint(err: &str) -> Vec<String> {
+    let line = err.lines().find(|l| l.contains("continue with `")).unwrap_or_else(|| panic!("no hint in:\n{err}"));
+    let cmd = line.split('`').nth(1).unwrap();
+    let mut argv: Vec<String> = cmd.split_whitespace().map(str::to_string).collect();
+    assert_eq!(argv[0], "crossanchor", "{line}");
+    argv.remove(0);
+    argv
+}
+
+/// A sweep started with `--set` and stopped by SIGINT prints a hint that, run as printed,
+/// finishes it with the tables of an undisturbed sweep of the same overrides; so does
+/// `--resume DIR` alone; the spec file without the overrides is refused, naming the key.
+#[test]
+fn the_printed_hint_resumes_a_sweep_started_with_overrides() {
+    let h = Harness::new();
+    let set = ["--set", "run.trials=9000", "--set", "replicates=5"];
+    let fresh = h.tmp.path().join("fresh");
+    let (code, err) = h.sweep(&fresh, &set).wait();
+    assert_eq!(code, Some(0), "{err}");
+    let same = |dir: &Path, what: &str| {
+        for t in TABLES {
+            let (a, b) = (std::fs::read(fresh.join(format!("{t}.parquet"))).unwrap(), dir.join(format!("{t}.parquet")));
+            assert!(std::fs::read(&b).is_ok_and(|b| b == a), "{what}: {t}.parquet differs or is missing");
+        }
+    };
+    for k in 0..2 {
+        let dir = h.tmp.path().join(format!("set-{k}"));
+        let mut extra: Vec<&str> = set.to_vec();
+        extra.extend(["--threads", "1"]);
+        let p = h.sweep(&dir, &extra);
+        let start = Instant::now();
+        while std::fs::read_dir(dir.join("parts"))
+            .map_or(0, |r| r.flatten().filter(|e| e.file_name().to_string_lossy().starts_with('c')).count())
+            == 0
+        {
+            assert!(start.elapsed() < TIMEOUT, "no chunk finished");
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        p.signal(libc::SIGINT);
+        let (code, stopped) = p.wait();
+        if code == Some(0) {
+            eprintln!("the sweep finished before SIGINT reached it");
+            continue;
+        }
+        assert_eq!(code, Some(130), "{stopped}");
+        if k == 0 {
+            // The spec file alone (the overrides left out) is another sweep: refused, keys named.
+            let (code, err) = h.sweep(&dir, &["--resume"]).wait();
+            assert_eq!(code, Some(1), "{err}");
+            assert_one_line_error(
+                &err,
+                &["replicates (5 recorded, 4 given)", "run.trials (9000 recorded, 8000 given)"],
+                "refused",
+            );
+            // The hint, exactly as printed.
+            let argv = printed_hint(&stopped);
+            let (code, err) =
+                Proc::spawn(&argv.iter().map(std::ffi::OsStr::new).collect::<Vec<_>>(), h.stderr()).wait();
+            assert_eq!(code, Some(0), "{argv:?}: {err}");
+        } else {
+            let (code, err) = Proc::spawn(&["sweep".as_ref(), "--resume".as_ref(), dir.as_os_str()], h.stderr()).wait();
+            assert_eq!(code, Some(0), "{err}");
+        }
+        same(&dir, &format!("resume {k}"));
+    }
+}

@@ -217,3 +217,47 @@ fn learn_equals_a_plain_replay_of_the_log() {
         assert_eq!(got, curve, "no_occlusion = {occlusion}: learn's curve differs from the replay's errors");
     }
 }
+
+/// `run --out` writes the run's trials as a `learn` log and the command that replays it:
+/// run as written (the binary for `crossanchor`), `learn` gives the run's final weights byte for
+/// byte, with fixed widths, annealed widths, topographic widths on arm2d, decay (drawn trial by
+/// trial), and a run of a sweep spec's point; the run prints the same as without `--out`.
+#[test]
+fn run_out_writes_a_log_that_learn_replays_bit_for_bit() {
+    let tmp = tempfile::tempdir().unwrap();
+    let spec = tmp.path().join("s.toml");
+    std::fs::write(&spec, SPEC).unwrap();
+    let cases: [&[&str]; 5] = [
+        &["--trials", "2500", "--seed", "3"],
+        &["--trials", "2500", "--seed", "4", "--adapt", "anneal", "--sigma", "2.0"],
+        &["--body", "arm2d", "--nt", "16", "--no", "16", "--trials", "3000", "--adapt", "topographic"],
+        &["--trials", "2000", "--no-occlusion", "decay", "--rule", "hebbian"],
+        &["--spec", spec.to_str().unwrap(), "--point", "1", "--replicate", "1"],
+    ];
+    for (k, args) in cases.iter().enumerate() {
+        let dir = tmp.path().join(format!("run-{k}"));
+        let plain = ok(crossanchor(["run"].iter().chain(args.iter())));
+        let with_out =
+            ok(crossanchor(["run"].iter().chain(args.iter()).copied().chain(["--out", dir.to_str().unwrap()])));
+        assert_eq!(plain.stdout, with_out.stdout, "{args:?}: --out changed the run");
+        let script = std::fs::read_to_string(dir.join("replay.sh")).unwrap();
+        let cmd = script.lines().last().unwrap();
+        let mut argv: Vec<&str> = cmd.split_whitespace().collect();
+        assert_eq!((argv[0], argv.pop()), ("crossanchor", Some("\"$@\"")), "{script}");
+        let replay = tmp.path().join(format!("replay-{k}"));
+        ok(crossanchor(argv[1..].iter().copied().chain(["--out", replay.to_str().unwrap()])));
+        let (a, b) = (dir.join("weights.csv"), replay.join("weights.csv"));
+        assert_eq!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap(), "{args:?}: the replay's weights differ");
+        let events = std::fs::read_to_string(dir.join("events.csv")).unwrap();
+        assert!(events.starts_with("trial,t_node,o_node\n1,"), "{args:?}");
+        assert!(
+            std::fs::read_to_string(dir.join("curve.csv")).unwrap().starts_with("trial,errors,sigma_t,sigma_o\n0,")
+        );
+    }
+    // A folder that is not empty is refused before the run, and keeps what it holds.
+    let dir = tmp.path().join("run-0");
+    let before = std::fs::read(dir.join("weights.csv")).unwrap();
+    let out = crossanchor(["run", "--trials", "100", "--out", dir.to_str().unwrap()]);
+    one_line_error(out, &[dir.to_str().unwrap(), "not empty"]);
+    assert_eq!(std::fs::read(dir.join("weights.csv")).unwrap(), before);
+}

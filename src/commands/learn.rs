@@ -27,7 +27,7 @@ pub(crate) fn prepare_empty_dir(dir: &Path) -> Result<()> {
     Ok(())
 }
 
-fn write_weights(w: &mut dyn Write, l: &Learner) -> std::io::Result<()> {
+pub(crate) fn write_weights(w: &mut dyn Write, l: &Learner) -> std::io::Result<()> {
     writeln!(w, "i,j,w")?;
     for i in 0..l.nt() {
         for j in 0..l.no() {

@@ -11,7 +11,8 @@ use crate::sweep::stop::StopFlag;
 use std::path::Path;
 
 /// `crossanchor sweep SPEC --out DIR` of a map spec: all rounds, here.
-pub(crate) fn sweep_map(sweep: &Sweep, a: &SweepArgs) -> Result<()> {
+/// `sweep` into map folder `out` (continuing it with `resume`), with `a`'s other options.
+pub(crate) fn sweep_map(sweep: &Sweep, out: &Path, resume: bool, a: &SweepArgs) -> Result<()> {
     if a.shard.is_some() {
         return Err(Error::config(
             "--shard",
@@ -20,22 +21,21 @@ pub(crate) fn sweep_map(sweep: &Sweep, a: &SweepArgs) -> Result<()> {
     }
     set_threads(a.threads, a.force_threads)?;
     let stop = StopFlag::on_signals()?;
-    let mm = map::init(&a.out, sweep, a.resume)?;
+    let mm = map::init(out, sweep, resume)?;
     if mm.done && !a.quiet {
-        eprintln!("{}: map already complete in {} (nothing to do)", sweep.name, a.out.display());
+        eprintln!("{}: map already complete in {} (nothing to do)", sweep.name, out.display());
     }
     if mm.done {
         return Ok(());
     }
-    let step = map::run_local(&a.out, !a.quiet, &stop).map_err(|e| {
-        e.with_resume(format!("crossanchor sweep {} --out {} --resume", a.spec.display(), a.out.display()))
-    })?;
+    let step = map::run_local(out, !a.quiet, &stop)
+        .map_err(|e| e.with_resume(crate::sweep::resume_command(out, Shard::ALL)))?;
     if !a.quiet {
         let dense = sweep.map.as_ref().map_or(0, |m| m.dense_runs());
         eprintln!(
             "{}: map {step} (the full grid at max_replicates: {dense} runs); tables in {}",
             sweep.name,
-            a.out.display()
+            out.display()
         );
     }
     Ok(())

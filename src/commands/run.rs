@@ -3,15 +3,19 @@
 use crate::body::BodyKind;
 use crate::body::Truth;
 use crate::cli::RunArgs;
-use crate::error::Result;
+use crate::error::{Error, Result};
+use crate::eventlog::write_truth;
+use crate::fsutil::write_atomic;
 use crate::learner::{Learner, LearnerParams};
 use crate::metrics::Thresholds;
-use crate::run::{Job, RunPlan, Termination, run_with_learner};
-use crate::sampler::{EventSource, TableSampler};
+use crate::run::{CurveObserver, Job, RunPlan, Termination, logged_trials, run_with_learner};
+use crate::sampler::{EventSource, TableSampler, Trial};
+use crate::slurm::sh;
 use std::fmt::Write as _;
+use std::path::Path;
 
 pub(crate) fn run(a: &RunArgs) -> Result<()> {
-    let (spec, params, plan, seed) = match &a.spec {
+    let (spec, params, plan, seed, curve_every) = match &a.spec {
         Some(path) => {
             let limits =
                 crate::spec::Limits { max_runs: u64::MAX, max_trials: a.max_trials, ..crate::spec::Limits::DEFAULT };
@@ -30,7 +34,7 @@ pub(crate) fn run(a: &RunArgs) -> Result<()> {
             }
             // The sweep's own seed of that run (for a map, of the point's finest index).
             let seed = a.seed.unwrap_or_else(|| sweep.seed_of(a.point, a.replicate));
-            (cfg.body.clone(), a.learner.apply(cfg.learner)?, cfg.plan.clone(), seed)
+            (cfg.body.clone(), a.learner.apply(cfg.learner)?, cfg.plan.clone(), seed, sweep.run.curve_every)
         }
         None => {
             let trials = a.trials.unwrap_or(crate::plan::DEFAULT_TRIALS);
@@ -38,7 +42,8 @@ pub(crate) fn run(a: &RunArgs) -> Result<()> {
             crate::spec::check_trials("--trials", trials, &limits)?;
             let spec = a.geometry.spec(a.body.unwrap_or(BodyKind::Slide1d))?;
             let plan = RunPlan { trials, early_stop: None, thresholds: Thresholds::default() };
-            (spec, a.learner.apply(LearnerParams::default())?, plan, a.seed.unwrap_or(1))
+            let every = crate::plan::default_curve_every(trials);
+            (spec, a.learner.apply(LearnerParams::default())?, plan, a.seed.unwrap_or(1), every)
         }
     };
     spec.check_needs(crate::spec::body_needs(&params, a.direct))?;
@@ -49,6 +54,11 @@ pub(crate) fn run(a: &RunArgs) -> Result<()> {
     } else {
         EventSource::Table(TableSampler::new(&crate::body::cache::table(&spec, &body, None), &truth))
     };
+    if let Some(out) = &a.out {
+        check_log(&spec, &params, &plan)?;
+        super::learn::prepare_empty_dir(out)?;
+    }
+    let mut curve = CurveObserver::new(curve_every, plan.trials);
     let (res, learner) = run_with_learner(Job {
         source: &source,
         truth: &truth,
@@ -56,8 +66,12 @@ pub(crate) fn run(a: &RunArgs) -> Result<()> {
         params,
         plan: &plan,
         seed,
-        observers: &mut [],
+        observers: &mut [&mut curve],
     });
+    if let Some(out) = &a.out {
+        let trials = logged_trials(&source, &params, seed, res.trials);
+        write_run(out, &spec, &params, &learner, &truth, &curve, &trials)?;
+    }
     let mut out = String::new();
     let _ = writeln!(
         out,
@@ -91,6 +105,91 @@ pub(crate) fn run(a: &RunArgs) -> Result<()> {
     }
     let _ = write!(out, "{}", heatmap(&learner, &truth));
     super::output::emit(&out)
+}
+
+/// The most trials a written log of a run holds (one CSV row each).
+const MAX_LOGGED_TRIALS: u64 = 10_000_000;
+
+/// Fails unless `learn` can replay a run of `params` on `body` from its written log: a built-in
+/// body (learn knows their layers), zero initial weights, and at most [`MAX_LOGGED_TRIALS`].
+fn check_log(body: &crate::body::BodySpec, params: &LearnerParams, plan: &RunPlan) -> Result<()> {
+    if body.kind == BodyKind::Table {
+        return Err(Error::config(
+            "--out",
+            "learn replays the logs of built-in bodies only (slide1d, arm2d); run without --out",
+        ));
+    }
+    if !matches!(params.init, crate::learner::Init::Zero) {
+        return Err(Error::config(
+            "--out",
+            "learn starts from zero weights, so it cannot replay a run of --init uniform; use --init zero",
+        ));
+    }
+    if plan.trials > MAX_LOGGED_TRIALS {
+        return Err(Error::config(
+            "--out",
+            format!(
+                "a log of {} trials is too large to write (at most {MAX_LOGGED_TRIALS}); lower --trials",
+                plan.trials
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// Writes run `learner` (of `params` on `body`, with `truth`) into folder `out`: its curve, final
+/// weights, truth, the trials it ran as an event log, and `replay.sh`, the `learn` command that
+/// replays the log (the learner's parameters as flags, each number written exactly).
+#[allow(clippy::too_many_arguments)]
+fn write_run(
+    out: &Path,
+    body: &crate::body::BodySpec,
+    params: &LearnerParams,
+    learner: &Learner,
+    truth: &Truth,
+    curve: &CurveObserver,
+    trials: &[Trial],
+) -> Result<()> {
+    write_atomic(&out.join("curve.csv"), |w| {
+        writeln!(w, "trial,errors,sigma_t,sigma_o")?;
+        for c in &curve.points {
+            writeln!(w, "{},{},{},{}", c.trial, c.errors, c.sigma_t, c.sigma_o)?;
+        }
+        Ok(())
+    })?;
+    write_atomic(&out.join("weights.csv"), |w| super::learn::write_weights(w, learner))?;
+    write_truth(&out.join("truth.csv"), truth)?;
+    write_atomic(&out.join("events.csv"), |w| {
+        writeln!(w, "trial,t_node,o_node")?;
+        for (k, tr) in trials.iter().enumerate() {
+            match tr.o {
+                Some(j) => writeln!(w, "{},{},{j}", k + 1, tr.t)?,
+                None => writeln!(w, "{},{},", k + 1, tr.t)?,
+            }
+        }
+        Ok(())
+    })?;
+    let mut cmd = format!(
+        "crossanchor learn --events {} --truth {} --nt {} --no {} --body {}",
+        sh(&out.join("events.csv")),
+        sh(&out.join("truth.csv")),
+        body.nt,
+        body.no,
+        body.kind
+    );
+    for p in crate::learner::params::PARAMS.iter() {
+        if let Some(v) = p.get(params) {
+            cmd.push_str(&format!(" --{} {v}", p.flag));
+        }
+    }
+    write_atomic(&out.join("replay.sh"), |w| writeln!(w, "#!/bin/sh\n{cmd} \"$@\""))?;
+    eprintln!(
+        "wrote {} ({} trials); `sh {} --out DIR` replays it into DIR",
+        out.display(),
+        trials.len(),
+        sh(&out.join("replay.sh"))
+    );
+    Ok(())
 }
 
 /// W as a terminal heatmap: rows are t-nodes, columns o-nodes; shades from 0 to 1, with the

@@ -50,11 +50,13 @@ pub(crate) fn init(dir: &Path, sweep: &Sweep, resume: bool) -> Result<MapManifes
         }
         // (A table body's changed file is named.)
         Some(m) => {
-            Err(crate::body::tablebody::changed_between(&m.spec, &sweep.recorded(dir), dir).unwrap_or_else(|| {
+            let given = sweep.recorded(dir);
+            Err(crate::body::tablebody::changed_between(&m.spec, &given, dir).unwrap_or_else(|| {
+                let keys = crate::spec::differences(&m.spec, &given);
                 Error::file(
                     dir,
                     format!(
-                        "holds another map ({:?}, spec hash {}); choose another --out folder",
+                        "holds another map ({:?}, spec hash {}{keys}); choose another --out folder",
                         m.name,
                         crate::store::seal::short_hash(&m.spec_hash, 12)
                     ),

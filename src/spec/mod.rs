@@ -249,6 +249,9 @@ pub struct Sweep {
     pub hash: String,
     /// The `[map]` section of an adaptive map, whose `points` are then some of its finest grid's.
     pub(crate) map: Option<crate::spec::map::MapSpec>,
+    /// The `--set` overrides applied to the spec file (already in `canonical`; a folder records
+    /// them to say how its spec came about).
+    pub(crate) overrides: Vec<String>,
 }
 
 impl Sweep {
@@ -387,7 +390,56 @@ pub(crate) fn parse_with(src: &str, file: &Path, sets: &[String], limits: &Limit
         }
     })?;
     let hash = spec_hash(&table, &canonical, table_body.is_some())?;
-    validate(raw, canonical, hash, limits, table_body).map_err(|e| at(src, file, e))
+    let mut sweep = validate(raw, canonical, hash, limits, table_body).map_err(|e| at(src, file, e))?;
+    sweep.overrides = sets.to_vec();
+    Ok(sweep)
+}
+
+/// `, differing in KEY (OLD recorded, NEW given), ...` for a folder's refusal of another spec
+/// (see [`differing_keys`]), or nothing when no key differs.
+pub(crate) fn differences(recorded: &str, given: &str) -> String {
+    let keys = differing_keys(recorded, given);
+    if keys.is_empty() { String::new() } else { format!(", differing in {}", keys.join(", ")) }
+}
+
+/// The dotted keys whose values differ between two effective specs (canonical TOML, as a folder
+/// records them), each as `key (OLD recorded, NEW given)`, in key order; a key only one side has
+/// shows `none` on the other. Empty when they are the same spec.
+fn differing_keys(recorded: &str, given: &str) -> Vec<String> {
+    fn flatten(prefix: &str, v: &toml::Value, out: &mut BTreeMap<String, String>) {
+        match v.as_table() {
+            // (A grid axis, a range's table too, is one value.)
+            Some(t) if !t.is_empty() && !prefix.starts_with("grid.") => {
+                for (k, v) in t {
+                    let key = match prefix {
+                        "" => k.clone(),
+                        // A grid axis is a quoted dotted key of [grid], as --set spells it.
+                        "grid" => format!("grid.\"{k}\""),
+                        _ => format!("{prefix}.{k}"),
+                    };
+                    flatten(&key, v, out);
+                }
+            }
+            _ => {
+                out.insert(prefix.to_string(), v.to_string());
+            }
+        }
+    }
+    let keys = |s: &str| {
+        let mut out = BTreeMap::new();
+        if let Ok(t) = toml::from_str::<toml::Table>(s) {
+            flatten("", &toml::Value::Table(t), &mut out);
+        }
+        out
+    };
+    let (old, new) = (keys(recorded), keys(given));
+    let names: std::collections::BTreeSet<&String> = old.keys().chain(new.keys()).collect();
+    let none = String::from("none");
+    names
+        .into_iter()
+        .filter(|k| old.get(*k) != new.get(*k))
+        .map(|k| format!("{k} ({} recorded, {} given)", old.get(k).unwrap_or(&none), new.get(k).unwrap_or(&none)))
+        .collect()
 }
 
 /// SHA-256 (hex) of the effective spec `canonical` (the text of `table`); for a table body, of
@@ -633,6 +685,7 @@ fn validate(
         canonical,
         hash,
         map,
+        overrides: Vec::new(),
     })
 }
 
@@ -912,6 +965,21 @@ snapshots = [0, 500]
         for n in needles {
             assert!(e.contains(n), "{e:?} does not name {n:?}");
         }
+    }
+
+    /// Two effective specs differ in exactly the keys whose values differ (a grid axis as --set
+    /// spells it, a key only one side has as `none`); a spec has no differences with itself.
+    #[test]
+    fn differing_keys_name_each_changed_value() {
+        let a = parse_spec(SPEC, &[]).unwrap().canonical;
+        assert!(differing_keys(&a, &a).is_empty());
+        assert_eq!(differences(&a, &a), "");
+        let b = parse_spec(SPEC, &["replicates=9", "run.early_stop=50", r#"grid."learner.sigma"=[0.1]"#]).unwrap();
+        let keys = differing_keys(&a, &b.canonical);
+        assert_eq!(keys.len(), 3, "{keys:?}");
+        assert!(keys.contains(&"replicates (3 recorded, 9 given)".to_string()), "{keys:?}");
+        assert!(keys.iter().any(|k| k.starts_with(r#"grid."learner.sigma" ("#)), "{keys:?}");
+        assert!(keys.contains(&"run.early_stop (none recorded, 50 given)".to_string()), "{keys:?}");
     }
 
     /// A valid spec gives its points in grid order (first axis slowest) with the fixed values

@@ -57,7 +57,12 @@ pub struct Manifest {
     /// The spacing of each of `axes` (`"log"` or `"linear"`).
     pub(crate) scales: Vec<Scale>,
     pub plan: ChunkPlan,
+    /// The effective spec, as run: the spec file with its `--set` overrides applied (`sweep
+    /// --resume DIR` runs it).
     pub(crate) spec: String,
+    /// The `--set` overrides the spec file was run with (already applied in `spec`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub(crate) overrides: Vec<String>,
 }
 
 impl Manifest {

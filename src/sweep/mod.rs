@@ -67,6 +67,7 @@ pub(crate) fn manifest_for(sweep: &Sweep, dir: &Path) -> Manifest {
             sweep.run.chunk_runs,
         ),
         spec: sweep.recorded(dir),
+        overrides: sweep.overrides.clone(),
     }
 }
 
@@ -109,7 +110,8 @@ pub(crate) fn holds_sweep(dir: &Path, want: &Manifest) -> Result<bool> {
                 return Err(e);
             }
             let why = if m.spec_hash != want.spec_hash {
-                format!("holds another sweep ({:?}, spec hash {})", m.name, short_hash(&m.spec_hash, 12))
+                let keys = crate::spec::differences(&m.spec, &want.spec);
+                format!("holds another sweep ({:?}, spec hash {}{keys})", m.name, short_hash(&m.spec_hash, 12))
             } else {
                 format!("holds this sweep from engine {} with another chunk plan", m.engine_version)
             };
@@ -285,10 +287,7 @@ pub(crate) fn run_sweep_until(sweep: &Sweep, dir: &Path, opts: Options, stop: &s
     let seconds = start.elapsed().as_secs_f64();
     bar.finish(seconds);
     if let Some(signal) = stop.signal() {
-        return Err(Error::Stopped {
-            signal,
-            resume: format!("crossanchor sweep SPEC --out {} --resume", dir.display()),
-        });
+        return Err(Error::Stopped { signal, resume: resume_command(dir, opts.shard) });
     }
     let complete = finished(dir, &plan) == plan.chunks;
     let merged = match merger {
@@ -304,6 +303,16 @@ pub(crate) fn run_sweep_until(sweep: &Sweep, dir: &Path, opts: Options, stop: &s
         merged,
         already_complete: false,
     })
+}
+
+/// The command that continues the sweep in `dir` (of `shard`) with the spec the folder recorded,
+/// shell-quoted: `crossanchor sweep --resume DIR [--shard K/N]`.
+pub(crate) fn resume_command(dir: &Path, shard: Shard) -> String {
+    let mut c = format!("crossanchor sweep --resume {}", crate::slurm::sh(dir));
+    if shard.count > 1 {
+        c.push_str(&format!(" --shard {shard}"));
+    }
+    c
 }
 
 /// `crossanchor merge`: [`merge::merge_with`] under the folder's lock, after removing the
