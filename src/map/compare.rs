@@ -58,7 +58,7 @@ pub(crate) fn compare(map_dir: &Path, dense_dir: &Path) -> Result<Comparison> {
     if !mm.done {
         return Err(Error::file(
             map_dir,
-            "the map is not done; finish it (`crossanchor sweep SPEC --out DIR --resume`)",
+            format!("the map is not done; finish it (`crossanchor sweep --resume {}`)", crate::slurm::sh(map_dir)),
         ));
     }
     let rule = super::rounds::rule(&mm.map);

@@ -66,16 +66,16 @@ fn missing_error(dir: &Path, m: &Manifest, missing: &[u64], hint: RerunHint) -> 
         shards.sort_unstable();
         shards.dedup();
         msg += &format!(
-            "; missing shards {} of {n}: rerun each with `crossanchor sweep SPEC --out {} --shard K/{n}`",
+            "; missing shards {} of {n}: rerun each with `crossanchor sweep --resume {} --shard K/{n}`",
             list(&shards),
-            dir.display()
+            crate::slurm::sh(dir)
         );
         if let Some(cmd) = hint(dir, n, &shards) {
             msg += &format!(" or `{cmd}`");
         }
     }
     if shard_counts(dir).is_empty() {
-        msg += &format!("; rerun `crossanchor sweep SPEC --out {} --resume`", dir.display());
+        msg += &format!("; rerun `crossanchor sweep --resume {}`", crate::slurm::sh(dir));
     }
     Error::file(dir, msg)
 }
