@@ -13,10 +13,13 @@ pub struct LoggedTrial {
     pub(crate) o: Option<usize>,
 }
 
+/// The longest event log or truth file read (10^8 events of a few bytes each).
+const LOG_LIMIT: u64 = 4 << 30;
+
 /// The rows of the CSV file at `path`, each with its line number, once the header is `header`
 /// and each row has as many fields.
 fn rows(path: &Path, header: &[&str]) -> Result<impl Iterator<Item = Result<(usize, csv::StringRecord)>>> {
-    let bytes = std::fs::read(path).map_err(|e| Error::file(path, format!("cannot open: {e}")))?;
+    let bytes = crate::fsutil::read_regular(path, LOG_LIMIT)?;
     csv_rows(path, bytes, header)
 }
 
@@ -108,7 +111,7 @@ pub fn read_events(path: &Path, nt: usize, no: usize) -> Result<Vec<LoggedTrial>
 
 /// Reads a truth file `t_node,o_node`, one row per true pair.
 pub(crate) fn read_truth(path: &Path, nt: usize, no: usize) -> Result<Truth> {
-    let bytes = std::fs::read(path).map_err(|e| Error::file(path, format!("cannot open: {e}")))?;
+    let bytes = crate::fsutil::read_regular(path, LOG_LIMIT)?;
     let pairs = truth_rows(path, bytes, nt, no)?;
     Ok(Truth::from_pairs(nt, no, pairs.into_iter().map(|(_, p)| p)))
 }

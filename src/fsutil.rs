@@ -1,5 +1,6 @@
-//! Safe file output: write to a temporary file beside the target, fsync, then rename, and never
-//! replace an existing file unless asked to.
+//! Safe file input and output: read regular files only, with a size limit checked before
+//! reading (a FIFO or a device is refused at once, never waited on); write to a temporary file
+//! beside the target, fsync, then rename, and never replace an existing file unless asked to.
 
 use crate::error::{Error, Result};
 use std::io::Write;
@@ -39,6 +40,85 @@ fn resolved(path: &Path) -> Option<PathBuf> {
         missing.push(head.components().next_back()?);
         head = head.parent()?;
     }
+}
+
+/// Reads the regular file `path` whole, refusing at once anything else (a FIFO, a device such as
+/// `/dev/zero` behind a symlink, a folder) and any file longer than `limit` bytes, before reading
+/// it. The open never blocks (`O_NONBLOCK`: a FIFO without a writer opens at once), and the type
+/// and size are those of the file opened, not of a path checked before. A buffer that cannot be
+/// allocated is an error too.
+pub(crate) fn read_regular(path: &Path, limit: u64) -> Result<Vec<u8>> {
+    use std::io::Read;
+    let (f, len) = open_regular(path, limit)?;
+    let mut buf = Vec::new();
+    buf.try_reserve_exact(len as usize)
+        .map_err(|_| Error::file(path, format!("cannot allocate {len} bytes to read it")))?;
+    f.take(limit + 1).read_to_end(&mut buf).map_err(|e| Error::file(path, format!("cannot read: {e}")))?;
+    if buf.len() as u64 > limit {
+        return Err(Error::file(path, format!("grew beyond the {limit} bytes such a file may have while it was read")));
+    }
+    Ok(buf)
+}
+
+/// The regular file `path` opened for reading, and its length: see [`read_regular`].
+pub(crate) fn open_regular(path: &Path, limit: u64) -> Result<(std::fs::File, u64)> {
+    let mut opts = std::fs::OpenOptions::new();
+    opts.read(true);
+    #[cfg(target_os = "linux")]
+    {
+        use std::os::unix::fs::OpenOptionsExt;
+        opts.custom_flags(libc::O_NONBLOCK);
+    }
+    let f = opts.open(path).map_err(|e| Error::file(path, format!("cannot open: {e}")))?;
+    let meta = f.metadata().map_err(|e| Error::file(path, format!("cannot read: {e}")))?;
+    if !meta.is_file() {
+        return Err(Error::file(path, format!("is not a regular file (it is {})", kind(&meta))));
+    }
+    if meta.len() > limit {
+        return Err(Error::file(path, format!("is {} bytes, more than the {limit} such a file may have", meta.len())));
+    }
+    Ok((f, meta.len()))
+}
+
+/// [`read_regular`] as UTF-8 text.
+pub(crate) fn read_regular_text(path: &Path, limit: u64) -> Result<String> {
+    String::from_utf8(read_regular(path, limit)?).map_err(|e| {
+        Error::file(path, format!("is not UTF-8 text (invalid byte at offset {})", e.utf8_error().valid_up_to()))
+    })
+}
+
+/// What a file that is not a regular one is, for messages.
+fn kind(meta: &std::fs::Metadata) -> &'static str {
+    use std::os::unix::fs::FileTypeExt;
+    let t = meta.file_type();
+    if t.is_dir() {
+        "a folder"
+    } else if t.is_fifo() {
+        "a FIFO"
+    } else if t.is_char_device() || t.is_block_device() {
+        "a device"
+    } else if t.is_socket() {
+        "a socket"
+    } else {
+        "not a file"
+    }
+}
+
+/// Fails unless `path` (which must exist) lies inside the folder `dir` once symlinks are
+/// resolved: a symlink that leaves a sweep folder is never followed into another one.
+pub(crate) fn check_inside(dir: &Path, path: &Path) -> Result<()> {
+    let (Ok(d), Ok(p)) = (dir.canonicalize(), path.canonicalize()) else { return Ok(()) };
+    if p.starts_with(&d) {
+        return Ok(());
+    }
+    Err(Error::file(
+        path,
+        format!(
+            "leads out of {} (to {}); a sweep folder's files must be inside it: replace the symlink",
+            dir.display(),
+            p.display()
+        ),
+    ))
 }
 
 /// Fails when `path` exists and `force` is not set.

@@ -490,7 +490,7 @@ pub fn parse_marker(script: &str) -> Option<(u64, u64)> {
 /// another split. A hand-written script without the marker is taken as one task per shard.
 pub fn rerun_hint(dir: &Path, count: u64, missing_shards: &[u64]) -> Option<String> {
     let path = dir.join(SWEEP_SCRIPT);
-    let script = std::fs::read_to_string(&path).ok()?;
+    let script = crate::fsutil::read_regular_text(&path, 1 << 20).ok()?;
     let mut tasks: Vec<u64> = match parse_marker(&script) {
         Some((n, a)) if n == count => missing_shards.iter().map(|k| k % a).collect(),
         Some(_) => return None,

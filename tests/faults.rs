@@ -127,6 +127,18 @@ impl Harness {
         Proc::spawn(&["merge".as_ref(), dir.as_os_str()], self.stderr())
     }
 
+    fn report(&self, dir: &Path) -> Proc {
+        Proc::spawn(&["report".as_ref(), dir.as_os_str()], self.stderr())
+    }
+
+    /// Whether the final tables of `dir` are the reference's, byte for byte.
+    fn tables_right(&self, dir: &Path) -> bool {
+        TABLES.iter().all(|t| {
+            let name = format!("{t}.parquet");
+            std::fs::read(dir.join(&name)).ok() == std::fs::read(self.reference.join(&name)).ok()
+        })
+    }
+
     /// A fresh copy of the finished reference folder.
     fn copy(&self, name: &str) -> PathBuf {
         let to = self.tmp.path().join(name);
@@ -469,4 +481,363 @@ fn walk_size(dir: &Path) -> u64 {
         .flatten()
         .map(|e| if e.path().is_dir() { walk_size(&e.path()) } else { e.metadata().unwrap().len() })
         .sum()
+}
+
+/// Finding 1: `report` checks the final tables against `tables.sha256` (once, as it reads
+/// them): a flipped byte, or a table copied from a sweep of another seed, is a one-line error
+/// naming the file and the resume that repairs it; the resume repairs it, then `report` works.
+#[test]
+fn report_refuses_a_damaged_or_foreign_table() {
+    let h = Harness::new();
+    let other = h.tmp.path().join("seed-8");
+    let spec8 = h.tmp.path().join("seed8.toml");
+    std::fs::write(&spec8, SPEC.replace("seed = 11", "seed = 8")).unwrap();
+    let (code, err) = Proc::spawn(
+        &["sweep".as_ref(), spec8.as_os_str(), "--out".as_ref(), other.as_os_str(), "--quiet".as_ref()],
+        h.stderr(),
+    )
+    .wait();
+    assert_eq!(code, Some(0), "{err}");
+    for (k, t) in ["points", "runs", "curve_summary", "curves", "snapshots", "bindings"].iter().enumerate() {
+        for foreign in [false, true] {
+            let dir = h.copy(&format!("report-{k}-{foreign}"));
+            let f = dir.join(format!("{t}.parquet"));
+            if foreign {
+                std::fs::copy(other.join(format!("{t}.parquet")), &f).unwrap();
+            } else {
+                let mut bytes = std::fs::read(&f).unwrap();
+                let at = bytes.len() / 2;
+                bytes[at] ^= 0x10;
+                std::fs::write(&f, &bytes).unwrap();
+            }
+            let (code, err) = h.report(&dir).wait();
+            assert_ne!(code, Some(0), "report read a {} {t}.parquet", if foreign { "foreign" } else { "flipped" });
+            assert_one_line_error(&err, &[&f.display().to_string(), "--resume"], "damaged table in report");
+            assert!(!dir.join("REPORT.md").exists(), "report wrote REPORT.md from a damaged table");
+            assert!(h.resume_recovers(&dir, "damaged table"));
+            let (code, err) = h.report(&dir).wait();
+            assert_eq!(code, Some(0), "{err}");
+            std::fs::remove_dir_all(&dir).unwrap();
+        }
+    }
+}
+
+/// Finding 2: a folder written with seals never counts as written before them. (a) A
+/// `tables.sha256` deleted or made non-UTF-8 beside a changed table: neither `sweep` nor `report`
+/// takes the table; `--resume` rebuilds the reference tables. (b) A `chunk.toml` cut before its
+/// `[sha256]` section beside a flipped runs part: `merge` refuses it, `--resume` recomputes it.
+#[test]
+fn a_missing_seal_is_damage_not_an_old_folder() {
+    let h = Harness::new();
+    for (k, how) in ["delete", "non-utf8"].iter().enumerate() {
+        let dir = h.copy(&format!("sums-{k}"));
+        let sums = dir.join("tables.sha256");
+        if *how == "delete" {
+            std::fs::remove_file(&sums).unwrap();
+        } else {
+            let mut bytes = std::fs::read(&sums).unwrap();
+            bytes[3] = 0xff;
+            std::fs::write(&sums, &bytes).unwrap();
+        }
+        let f = dir.join("points.parquet");
+        let mut bytes = std::fs::read(&f).unwrap();
+        let at = bytes.len() / 3;
+        bytes[at] ^= 2;
+        std::fs::write(&f, &bytes).unwrap();
+        let (code, err) = h.sweep(&dir, &[]).wait();
+        assert_ne!(code, Some(0), "{how} tables.sha256: a changed table passed as complete");
+        assert_one_line_error(&err, &["tables.sha256", "--resume"], how);
+        let (code, err) = h.report(&dir).wait();
+        assert_ne!(code, Some(0), "{how} tables.sha256: report read the tables");
+        assert_one_line_error(&err, &["tables.sha256", "--resume"], how);
+        assert!(h.resume_recovers(&dir, how));
+        assert!(h.tables_right(&dir), "{how}: resume did not rebuild the tables");
+    }
+    let dir = h.copy("cut-stamp");
+    let stamp = chunk(&dir, 3).join("chunk.toml");
+    let text = std::fs::read_to_string(&stamp).unwrap();
+    std::fs::write(&stamp, &text[..text.find("[sha256]").unwrap()]).unwrap();
+    let runs = chunk(&dir, 3).join("runs.parquet");
+    let mut bytes = std::fs::read(&runs).unwrap();
+    let at = bytes.len() / 2;
+    bytes[at] ^= 1;
+    std::fs::write(&runs, &bytes).unwrap();
+    let (code, err) = h.merge(&dir).wait();
+    assert_ne!(code, Some(0), "a chunk.toml without [sha256] was merged");
+    assert_one_line_error(&err, &[&stamp.display().to_string(), "[sha256]"], "cut chunk.toml");
+    assert!(h.resume_recovers(&dir, "cut chunk.toml"));
+    assert!(h.tables_right(&dir));
+}
+
+/// Makes a FIFO at `path` (replacing what is there).
+fn fifo(path: &Path) {
+    let _ = std::fs::remove_file(path);
+    let c = std::ffi::CString::new(path.to_str().unwrap()).unwrap();
+    // SAFETY: mkfifo(3) reads the NUL-terminated path only.
+    assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o600) }, 0, "mkfifo {}", path.display());
+}
+
+/// Finding 3: a FIFO or a `/dev/zero` symlink in place of a part, a seal, a table or the
+/// manifest is refused at once (never read, never waited on) by `merge`, `report` and
+/// `--resume`, which repairs the folder; `sweep /dev/zero` and a FIFO spec fail at once.
+#[test]
+fn a_fifo_or_device_is_refused_at_once() {
+    let h = Harness::new();
+    let targets = ["parts/c000002/runs.parquet", "parts/c000004/chunk.toml", "points.parquet", "tables.sha256"];
+    for (k, t) in targets.iter().enumerate() {
+        for dev in [false, true] {
+            let dir = h.copy(&format!("fifo-{k}-{dev}"));
+            let f = dir.join(t);
+            if dev {
+                std::fs::remove_file(&f).unwrap();
+                std::os::unix::fs::symlink("/dev/zero", &f).unwrap();
+            } else {
+                fifo(&f);
+            }
+            let what = format!("{} in place of {t}", if dev { "/dev/zero" } else { "a FIFO" });
+            let started = Instant::now();
+            for p in [h.merge(&dir), h.report(&dir)] {
+                let (code, err) = p.wait();
+                if code != Some(0) {
+                    assert_one_line_error(&err, &[&dir.display().to_string()], &what);
+                }
+            }
+            assert!(h.resume_recovers(&dir, &what));
+            assert!(h.tables_right(&dir), "{what}");
+            assert!(started.elapsed() < Duration::from_secs(60), "{what}: took {:?}", started.elapsed());
+            std::fs::remove_dir_all(&dir).unwrap();
+        }
+    }
+    let spec_fifo = h.tmp.path().join("spec.fifo");
+    fifo(&spec_fifo);
+    for spec in [Path::new("/dev/zero"), spec_fifo.as_path()] {
+        let started = Instant::now();
+        let out = h.tmp.path().join("never");
+        let (code, err) =
+            Proc::spawn(&["sweep".as_ref(), spec.as_os_str(), "--out".as_ref(), out.as_os_str()], h.stderr()).wait();
+        assert_ne!(code, Some(0));
+        assert_one_line_error(&err, &[&spec.display().to_string(), "not a regular file"], "special spec");
+        assert!(started.elapsed() < Duration::from_secs(5), "sweep {} took {:?}", spec.display(), started.elapsed());
+        assert!(!out.exists(), "a refused spec left {}", out.display());
+    }
+}
+
+/// Every file under `dir` with its bytes (symlinks as their targets' names).
+fn snapshot(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
+    let mut v = Vec::new();
+    for e in std::fs::read_dir(dir).unwrap().flatten() {
+        let p = e.path();
+        let t = std::fs::symlink_metadata(&p).unwrap().file_type();
+        if t.is_symlink() {
+            v.push((p.clone(), std::fs::read_link(&p).unwrap().into_os_string().into_encoded_bytes()));
+        } else if t.is_dir() {
+            v.extend(snapshot(&p));
+        } else if t.is_file() {
+            v.push((p.clone(), std::fs::read(&p).unwrap()));
+        }
+    }
+    v.sort();
+    v
+}
+
+/// Finding 4: a `parts/` that is a symlink to another sweep's is refused by `--resume` and
+/// `merge`, and the other sweep is left exactly as it was.
+#[test]
+fn a_resume_never_touches_another_folder() {
+    let h = Harness::new();
+    let victim = h.copy("victim");
+    let spec8 = h.tmp.path().join("seed8.toml");
+    std::fs::write(&spec8, SPEC.replace("seed = 11", "seed = 8")).unwrap();
+    let before = snapshot(&victim);
+    let dir = h.tmp.path().join("linked");
+    let (code, err) = Proc::spawn(
+        &["sweep".as_ref(), spec8.as_os_str(), "--out".as_ref(), dir.as_os_str(), "--quiet".as_ref()],
+        h.stderr(),
+    )
+    .wait();
+    assert_eq!(code, Some(0), "{err}");
+    std::fs::remove_dir_all(dir.join("parts")).unwrap();
+    std::os::unix::fs::symlink(victim.join("parts"), dir.join("parts")).unwrap();
+    for p in [
+        Proc::spawn(
+            &["sweep".as_ref(), spec8.as_os_str(), "--out".as_ref(), dir.as_os_str(), "--resume".as_ref()],
+            h.stderr(),
+        ),
+        h.merge(&dir),
+    ] {
+        let (code, err) = p.wait();
+        assert_ne!(code, Some(0), "a resume through a symlinked parts/ succeeded: {err}");
+        assert_one_line_error(&err, &["parts", "leads out of"], "symlinked parts/");
+    }
+    assert!(snapshot(&victim) == before, "the other sweep's folder changed");
+}
+
+/// Finding 5: any edit of the manifest (here `eta`, which the merge does not check) is found
+/// by `report`, `merge` and `sweep`; `--resume` with the same spec rewrites it (and never says to
+/// rerun itself); `--resume` with another spec is refused and changes nothing.
+#[test]
+fn an_edited_manifest_is_found_and_rewritten() {
+    let h = Harness::new();
+    for (k, (from, to)) in
+        [("eta = 0.1", "eta = 0.2"), ("snapshot_replicates = 2", "snapshot_replicates = 1")].iter().enumerate()
+    {
+        let dir = h.copy(&format!("manifest-{k}"));
+        let m = dir.join("manifest.toml");
+        let text = std::fs::read_to_string(&m).unwrap();
+        assert!(text.contains(from), "{text}");
+        std::fs::write(&m, text.replacen(from, to, 1)).unwrap();
+        for p in [h.report(&dir), h.merge(&dir), h.sweep(&dir, &[])] {
+            let (code, err) = p.wait();
+            assert_ne!(code, Some(0), "an edited manifest ({to}) passed");
+            assert_one_line_error(&err, &[&m.display().to_string(), "--resume"], "edited manifest");
+        }
+        let spec8 = h.tmp.path().join("other.toml");
+        std::fs::write(&spec8, SPEC.replace("seed = 11", "seed = 8")).unwrap();
+        let before = snapshot(&dir);
+        let (code, err) = Proc::spawn(
+            &["sweep".as_ref(), spec8.as_os_str(), "--out".as_ref(), dir.as_os_str(), "--resume".as_ref()],
+            h.stderr(),
+        )
+        .wait();
+        assert_ne!(code, Some(0), "another spec took over a folder with a damaged manifest");
+        assert_one_line_error(&err, &["another sweep"], "resume with another spec");
+        assert!(!err.contains("rerun"), "{err}");
+        assert!(snapshot(&dir) == before, "a refused resume changed the folder");
+        let (code, err) = h.sweep(&dir, &["--resume"]).wait();
+        assert_eq!(code, Some(0), "{err}");
+        assert!(err.contains("rewrote it"), "{err}");
+        assert!(h.tables_right(&dir));
+        assert_eq!(std::fs::read(&m).unwrap(), std::fs::read(h.reference.join("manifest.toml")).unwrap());
+        let (code, err) = h.report(&dir).wait();
+        assert_eq!(code, Some(0), "{err}");
+    }
+}
+
+/// The faults of the property test below.
+const FAULTS: [&str; 5] = ["flip", "cut", "delete", "swap", "fifo"];
+
+/// Every regular file of `dir` (recursively), sorted.
+fn files_of(dir: &Path) -> Vec<PathBuf> {
+    let mut v: Vec<PathBuf> = snapshot(dir).into_iter().map(|(p, _)| p).filter(|p| p.is_file()).collect();
+    v.sort();
+    v
+}
+
+/// Applies fault `kind` to a file of `dir` that `rng` picks; returns what it did.
+fn apply_fault(dir: &Path, kind: &str, rng: &mut Lcg) -> String {
+    let files = files_of(dir);
+    if files.is_empty() {
+        return format!("{kind}: no file left");
+    }
+    let f = &files[rng.below(files.len() as u64) as usize];
+    let rel = f.strip_prefix(dir).unwrap().display().to_string();
+    let mut bytes = std::fs::read(f).unwrap();
+    match kind {
+        "flip" if !bytes.is_empty() => {
+            let at = rng.below(bytes.len() as u64) as usize;
+            let bit = rng.below(8);
+            bytes[at] ^= 1 << bit;
+            std::fs::write(f, &bytes).unwrap();
+            format!("flip bit {bit} of byte {at} of {rel}")
+        }
+        "cut" => {
+            let at = rng.below(bytes.len().max(1) as u64) as usize;
+            std::fs::write(f, &bytes[..at.min(bytes.len())]).unwrap();
+            format!("cut {rel} to {at} bytes")
+        }
+        "delete" => {
+            std::fs::remove_file(f).unwrap();
+            format!("delete {rel}")
+        }
+        "swap" => {
+            // With a file of the same name elsewhere when there is one (a part of another chunk),
+            // else with any other file.
+            let name = f.file_name().unwrap();
+            let same: Vec<&PathBuf> = files.iter().filter(|g| *g != f && g.file_name() == Some(name)).collect();
+            let pool: Vec<&PathBuf> = if same.is_empty() { files.iter().filter(|g| *g != f).collect() } else { same };
+            let Some(g) = pool.get(rng.below(pool.len().max(1) as u64) as usize) else {
+                return format!("swap: no other file than {rel}");
+            };
+            let other = std::fs::read(g).unwrap();
+            std::fs::write(f, &other).unwrap();
+            std::fs::write(g, &bytes).unwrap();
+            format!("swap {rel} with {}", g.strip_prefix(dir).unwrap().display())
+        }
+        "fifo" => {
+            fifo(f);
+            format!("FIFO in place of {rel}")
+        }
+        _ => format!("{kind}: {rel} is empty"),
+    }
+}
+
+/// Item 7 of issue 28: two random faults at once (flip, cut, delete, swap, FIFO; seeded) on a
+/// finished small folder, then `report`, `merge`, `sweep` and `sweep --resume` in turn: each
+/// either gives the reference tables (and, for `report`, reads an intact manifest) or refuses
+/// with one line; none hangs, and nothing outside the folder changes. `FAULT_CASES=N` runs N
+/// cases (24 by default) and prints the counts by fault and outcome.
+#[test]
+fn two_faults_at_once_give_the_right_tables_or_one_line() {
+    let cases: u64 = std::env::var("FAULT_CASES").ok().and_then(|s| s.parse().ok()).unwrap_or(24);
+    let seed: u64 = std::env::var("FAULT_SEED").ok().and_then(|s| s.parse().ok()).unwrap_or(28);
+    let h = Harness::new();
+    let outside = snapshot(&h.reference);
+    let mut rng = Lcg(seed);
+    // By fault kind (each fault of a case counts once): [right, refused] over all commands.
+    let mut by_fault: std::collections::BTreeMap<&str, [u64; 2]> = Default::default();
+    let (mut right, mut refused, mut wrong, mut bad_errors, mut repaired) = (0u64, 0u64, Vec::new(), Vec::new(), 0u64);
+    let started = Instant::now();
+    for k in 0..cases {
+        let dir = h.copy(&format!("two-{k}"));
+        let kinds = [FAULTS[rng.below(5) as usize], FAULTS[rng.below(5) as usize]];
+        let did: Vec<String> = kinds.iter().map(|kind| apply_fault(&dir, kind, &mut rng)).collect();
+        let what = format!("case {k}: {}", did.join("; "));
+        let good_manifest = std::fs::read(h.reference.join("manifest.toml")).unwrap();
+        for (cmd, p) in [("report", 0), ("merge", 1), ("sweep", 2), ("resume", 3)] {
+            let proc = match p {
+                0 => h.report(&dir),
+                1 => h.merge(&dir),
+                2 => h.sweep(&dir, &[]),
+                _ => h.sweep(&dir, &["--resume"]),
+            };
+            let (code, err) = proc.wait();
+            let ok_manifest = std::fs::read(dir.join("manifest.toml")).ok() == Some(good_manifest.clone());
+            if code == Some(0) {
+                if h.tables_right(&dir) && (cmd != "report" || ok_manifest) {
+                    right += 1;
+                    repaired += u64::from(cmd == "resume");
+                    for kind in kinds {
+                        by_fault.entry(kind).or_default()[0] += 1;
+                    }
+                } else {
+                    wrong.push(format!("{what}: `{cmd}` exit 0 with wrong tables\n{err}"));
+                }
+            } else {
+                let errors: Vec<&str> = err.lines().filter(|l| !l.starts_with("note: ")).collect();
+                if errors.len() == 1 && errors[0].starts_with("error: ") {
+                    refused += 1;
+                    for kind in kinds {
+                        by_fault.entry(kind).or_default()[1] += 1;
+                    }
+                } else {
+                    bad_errors.push(format!("{what}: `{cmd}` exit {code:?} without one error line:\n{err}"));
+                }
+            }
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+    let changed_outside = snapshot(&h.reference) != outside;
+    eprintln!(
+        "{cases} cases of two faults (seed {seed}), 4 commands each, {:.0} s: {right} right tables, {refused} refused with one line, {} wrong, {} errors not one line, 0 hangs (a hang fails the test), {} changes outside the folder; --resume repaired {repaired} of {cases}",
+        started.elapsed().as_secs_f64(),
+        wrong.len(),
+        bad_errors.len(),
+        u8::from(changed_outside)
+    );
+    for (kind, [r, f]) in &by_fault {
+        eprintln!("  {kind:>6}: {r} right, {f} refused");
+    }
+    assert!(wrong.is_empty(), "silent wrong answers:\n{}", wrong.join("\n"));
+    assert!(bad_errors.is_empty(), "errors that are not one line:\n{}", bad_errors.join("\n"));
+    assert!(!changed_outside, "a command changed the reference folder beside the damaged one");
 }

@@ -55,11 +55,17 @@ fn merge(dir: &Path) -> Output {
     crossanchor(["merge".as_ref(), dir.as_os_str()])
 }
 
+/// Sets the manifest's spec hash, and seals the manifest again (its first line is the SHA-256
+/// of the rest), as if the engine had written it so.
 fn set_manifest_hash(dir: &Path, hash: &str) {
+    use sha2::Digest;
     let path = dir.join("manifest.toml");
     let text = std::fs::read_to_string(&path).unwrap();
-    let line = text.lines().find(|l| l.starts_with("spec_hash = ")).unwrap().to_string();
-    std::fs::write(&path, text.replace(&line, &format!("spec_hash = \"{hash}\""))).unwrap();
+    let body = text.split_once('\n').unwrap().1;
+    let line = body.lines().find(|l| l.starts_with("spec_hash = ")).unwrap().to_string();
+    let body = body.replace(&line, &format!("spec_hash = \"{hash}\""));
+    let sum: String = sha2::Sha256::digest(body.as_bytes()).iter().map(|b| format!("{b:02x}")).collect();
+    std::fs::write(&path, format!("# sha256 {sum}\n{body}")).unwrap();
 }
 
 /// A manifest whose spec hash is shorter than the 12 characters messages quote, or has a

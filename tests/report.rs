@@ -80,15 +80,20 @@ fn write_parquet(p: &Path, mut df: DataFrame) {
     ParquetWriter::new(std::fs::File::create(p).unwrap()).finish(&mut df).unwrap();
 }
 
-/// A copy of the sweep folder `from` (its top-level files) at `to`.
+/// A copy of the sweep folder `from` (its top-level files) at `to`, as a folder merged before
+/// seals existed (no checksum line in its manifest, no `tables.sha256`), so that hand-made
+/// tables and manifest values reach the report's decoding instead of its seal checks.
 fn copy_sweep(from: &Path, to: &Path) -> std::path::PathBuf {
     std::fs::create_dir_all(to).unwrap();
     for e in std::fs::read_dir(from).unwrap() {
         let e = e.unwrap();
-        if e.file_type().unwrap().is_file() {
+        if e.file_type().unwrap().is_file() && e.file_name() != "tables.sha256" {
             std::fs::copy(e.path(), to.join(e.file_name())).unwrap();
         }
     }
+    let m = std::fs::read_to_string(to.join("manifest.toml")).unwrap();
+    let body = m.strip_prefix("# sha256 ").map(|r| r.split_once('\n').unwrap().1.to_string()).unwrap_or(m);
+    std::fs::write(to.join("manifest.toml"), body).unwrap();
     to.to_path_buf()
 }
 

@@ -97,7 +97,10 @@ fn decode(bytes: &[u8], key: &str, nt: usize, no: usize) -> Option<EventTable> {
 
 /// Reads the entry of `key` in `dir`: `None` when it is missing or fails its checks.
 pub(crate) fn load(dir: &Path, key: &str, nt: usize, no: usize) -> Option<EventTable> {
-    decode(&std::fs::read(entry_path(dir, key)).ok()?, key, nt, no)
+    // An entry of this key and shape has exactly this length: a longer file is not one.
+    let values = (nt as u64).saturating_mul(no as u64 + 1).saturating_mul(8);
+    let limit = values.saturating_add((MAGIC.len() + 32 + key.len() + 16) as u64);
+    decode(&crate::fsutil::read_regular(&entry_path(dir, key), limit).ok()?, key, nt, no)
 }
 
 /// Writes the entry of `key` into `dir` atomically (creating `dir`): a temporary file renamed

@@ -433,7 +433,7 @@ fn child(args: &[&std::ffi::OsStr], _cores: Option<usize>) -> Result<ChildRun> {
 
 /// Runs, trials and events of a merged sweep folder.
 fn read_totals(dir: &std::path::Path) -> Result<(u64, u64, u64)> {
-    let df = crate::store::parquet::read(&dir.join(crate::schema::table_file(crate::schema::RUNS)))?;
+    let df = crate::store::parquet::Table::read(dir, crate::schema::RUNS)?.df;
     let sum = |c: &str| -> Result<u64> {
         let s = df.column(c).map_err(|e| Error::polars("bench", e))?.as_materialized_series().sum::<u64>();
         s.map_err(|e| Error::polars("bench", e))
@@ -768,9 +768,7 @@ pub(crate) fn command(
 ) -> Result<()> {
     let t = Instant::now();
     let baseline = match compare_to {
-        Some(p) => Some(read_baseline(
-            &std::fs::read_to_string(p).map_err(|e| Error::file(p, format!("cannot read the baseline: {e}")))?,
-        )),
+        Some(p) => Some(read_baseline(&crate::fsutil::read_regular_text(p, 16 << 20)?)),
         None => None,
     };
     let (rows, memory, refs) = bench(quick)?;

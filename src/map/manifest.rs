@@ -1,6 +1,6 @@
 //! A map folder's manifest (`DIR/manifest.toml`): the map's effective spec and hash, its
 //! `[map]` values, whether it is done, and one `[[rounds]]` entry per planned round (its number,
-//! points, runs and status).
+//! points, runs and status); its first line is the checksum of the rest, as a sweep's.
 
 use crate::error::{Error, Result};
 use crate::fsutil::write_atomic;
@@ -65,7 +65,7 @@ impl MapManifest {
     /// The map manifest of `dir`, `None` when it has none or holds a plain sweep.
     pub(crate) fn read(dir: &Path) -> Result<Option<MapManifest>> {
         let p = dir.join(MANIFEST);
-        let Ok(s) = std::fs::read_to_string(&p) else { return Ok(None) };
+        let Some((s, _)) = crate::store::manifest::read_checked(&p)? else { return Ok(None) };
         let is_map = toml::from_str::<toml::Table>(&s)
             .ok()
             .is_some_and(|t| t.get("kind").and_then(|k| k.as_str()) == Some(KIND));
@@ -78,7 +78,7 @@ impl MapManifest {
     pub(crate) fn write(&self, dir: &Path) -> Result<()> {
         let p = dir.join(MANIFEST);
         let s = toml::to_string(self).map_err(|e| Error::file(&p, e))?;
-        write_atomic(&p, |w| w.write_all(s.as_bytes()))
+        write_atomic(&p, |w| w.write_all(crate::store::manifest::with_checksum(&s).as_bytes()))
     }
 
     /// The map's spec, parsed again (no caps: it was checked when the map started).

@@ -74,8 +74,7 @@ pub(crate) fn round_data(dir: &Path, number: u64) -> Result<RoundData> {
     let rs = load_round(&rd)?;
     let origins: Vec<(u64, u64)> =
         (0..rs.points.len()).map(|k| map_of(&rs).map(|m| m.origin(k))).collect::<Result<_>>()?;
-    let path = rd.join(crate::schema::table_file(crate::schema::RUNS));
-    let df = crate::store::parquet::read(&path)?;
+    let crate::store::parquet::Table { path, df } = crate::store::parquet::Table::read(&rd, crate::schema::RUNS)?;
     let bad = |e: polars::prelude::PolarsError| Error::file(&path, crate::store::parquet::one_line(&e));
     let point = df.column(crate::schema::col::POINT).map_err(bad)?.u32().map_err(bad)?.clone();
     let status = df.column(crate::schema::col::STATUS).map_err(bad)?.str().map_err(bad)?.clone();

@@ -361,9 +361,12 @@ pub fn load(path: &Path, sets: &[String], max_runs: u64) -> Result<Sweep> {
     load_with(path, sets, &Limits::with_runs(max_runs))
 }
 
+/// The longest spec file read (the specs shipped are a few kB).
+const SPEC_LIMIT: u64 = 1 << 20;
+
 /// Reads, overrides and validates a sweep spec file within `limits`.
 pub(crate) fn load_with(path: &Path, sets: &[String], limits: &Limits) -> Result<Sweep> {
-    let src = std::fs::read_to_string(path).map_err(|e| Error::file(path, format!("cannot read spec: {e}")))?;
+    let src = crate::fsutil::read_regular_text(path, SPEC_LIMIT)?;
     parse_with(&src, path, sets, limits)
 }
 

@@ -117,7 +117,7 @@ fn others(dir: &Path, mine: &Path) -> Vec<(PathBuf, Holder)> {
         .into_iter()
         .filter(|p| p != mine)
         .filter_map(|p| {
-            let h = Holder::parse(&std::fs::read_to_string(&p).ok()?)?;
+            let h = Holder::parse(&crate::fsutil::read_regular_text(&p, 4096).ok()?)?;
             (!h.is_dead()).then_some((p, h))
         })
         .collect()
@@ -175,7 +175,7 @@ pub(crate) fn acquire(dir: &Path, scope: Scope) -> Result<Lock> {
         if create(&path, &me)? {
             break;
         }
-        let text = std::fs::read_to_string(&path).unwrap_or_default();
+        let text = crate::fsutil::read_regular_text(&path, 4096).unwrap_or_default();
         match Holder::parse(&text) {
             Some(h) if !h.is_dead() => return Err(busy(dir, &path, &h)),
             // A dead holder, or a lock file that is not one of ours: only one process may

@@ -1,5 +1,7 @@
 //! The sweep folder's manifest: a copy of the effective spec, its hash, the engine version, the
-//! git commit where known, and the chunk plan. Resume, shards and merge check it.
+//! git commit where known, and the chunk plan, under a first line that holds the SHA-256 of the
+//! rest (any edit is found). Resume, shards and merge check it; readers learn from it whether the
+//! folder was written before seals existed.
 
 use super::layout::MANIFEST;
 use super::plan::ChunkPlan;
@@ -58,7 +60,59 @@ pub struct Manifest {
     pub(crate) scales: Vec<Scale>,
     pub plan: ChunkPlan,
     pub(crate) spec: String,
+    /// Written by an engine that seals its tables (its manifest carries its own checksum): then a
+    /// missing `tables.sha256` or `[sha256]` section of a chunk is damage, never an old folder.
+    #[serde(skip)]
+    pub(crate) sealed: bool,
 }
+
+/// How a manifest's first line starts: then the SHA-256 of the lines below it.
+const SELF_SUM: &str = "# sha256 ";
+
+/// The longest manifest read (a spec is capped far below it).
+pub(crate) const MANIFEST_LIMIT: u64 = 16 << 20;
+
+/// `body` under its checksum line, as a manifest is written.
+pub(crate) fn with_checksum(body: &str) -> String {
+    format!(
+        "{SELF_SUM}{} of the lines below: an edit is damage (`--resume` with the same spec rewrites it)\n{body}",
+        super::seal::digest_bytes(body.as_bytes())
+    )
+}
+
+/// The text of the manifest at `path` below its checksum line, which it must match, and whether
+/// it had one (`false`: written before seals existed, whose first line is a key). `None` when
+/// there is no file. A mismatch, a damaged checksum line or a file that is not a regular one is
+/// an error naming the file.
+pub(crate) fn read_checked(path: &Path) -> Result<Option<(String, bool)>> {
+    if std::fs::symlink_metadata(path).is_err() {
+        return Ok(None);
+    }
+    let text = crate::fsutil::read_regular_text(path, MANIFEST_LIMIT).map_err(|e| match e {
+        Error::File { path, msg } => damaged(&path, msg),
+        e => e,
+    })?;
+    // Written before seals: the first line is its first key's (a sweep's name, a map's kind).
+    if text.starts_with("name = ") || text.starts_with("kind = ") {
+        return Ok(Some((text, false)));
+    }
+    let (first, body) = text.split_once('\n').unwrap_or((&text, ""));
+    let sum = first.strip_prefix(SELF_SUM).and_then(|r| r.get(..64));
+    match sum {
+        Some(sum) if sum == super::seal::digest_bytes(body.as_bytes()) => Ok(Some((body.to_string(), true))),
+        Some(_) => Err(damaged(path, "its checksum does not match its text (it was edited or damaged)")),
+        None => Err(damaged(path, "its first line, the checksum, is damaged or missing")),
+    }
+}
+
+/// A damaged manifest, and what repairs it.
+fn damaged(path: &Path, why: impl std::fmt::Display) -> Error {
+    Error::file(path, format!("{why}; {REWRITE}"))
+}
+
+/// What rewrites a damaged manifest.
+pub(crate) const REWRITE: &str =
+    "`crossanchor sweep SPEC --out DIR --resume` with the spec that made the folder rewrites it";
 
 impl Manifest {
     pub(crate) fn path(dir: &Path) -> std::path::PathBuf {
@@ -67,18 +121,15 @@ impl Manifest {
 
     pub fn read(dir: &Path) -> Result<Option<Manifest>> {
         let p = Self::path(dir);
-        if !p.exists() {
-            return Ok(None);
-        }
-        let s = std::fs::read_to_string(&p).map_err(|e| Error::file(&p, format!("cannot read: {e}")))?;
-        toml::from_str(&s)
-            .map(Some)
-            .map_err(|e| Error::file(&p, format!("not a crossanchor manifest: {}", e.message())))
+        let Some((s, sealed)) = read_checked(&p)? else { return Ok(None) };
+        let m: Manifest =
+            toml::from_str(&s).map_err(|e| damaged(&p, format!("not a crossanchor manifest: {}", e.message())))?;
+        Ok(Some(Manifest { sealed, ..m }))
     }
 
     pub(crate) fn write(&self, dir: &Path) -> Result<()> {
         let s = toml::to_string(self).map_err(|e| Error::file(Self::path(dir), e))?;
-        write_atomic(&Self::path(dir), |w| w.write_all(s.as_bytes()))
+        write_atomic(&Self::path(dir), |w| w.write_all(with_checksum(&s).as_bytes()))
     }
 
     /// Whether `other` describes the same sweep (spec, engine and chunk plan; the commit may
@@ -123,10 +174,36 @@ mod tests {
         }
         for dir in dirs {
             let Some(m) = Manifest::read(&dir).unwrap() else { continue };
-            let text = std::fs::read_to_string(Manifest::path(&dir)).unwrap();
-            assert_eq!(toml::to_string(&m).unwrap(), text, "{}", dir.display());
+            let text =
+                if m.sealed { with_checksum(&toml::to_string(&m).unwrap()) } else { toml::to_string(&m).unwrap() };
+            assert_eq!(text, std::fs::read_to_string(Manifest::path(&dir)).unwrap(), "{}", dir.display());
             seen += 1;
         }
         assert!(seen >= 5, "only {seen} manifests under results/");
+    }
+
+    /// A manifest carries its own checksum: it reads back as written, and any changed byte, a
+    /// cut or a damaged checksum line is an error naming the file and what rewrites it; a
+    /// manifest written before seals (no checksum line) reads as such.
+    #[test]
+    fn an_edited_manifest_is_found() {
+        let d = tempfile::tempdir().unwrap();
+        let p = d.path().join(MANIFEST);
+        std::fs::write(&p, with_checksum("name = \"x\"\neta = 0.1\n")).unwrap();
+        assert_eq!(read_checked(&p).unwrap(), Some(("name = \"x\"\neta = 0.1\n".to_string(), true)));
+        let good = std::fs::read(&p).unwrap();
+        for at in [0, 5, 20, good.len() - 3] {
+            let mut bad = good.clone();
+            bad[at] ^= 1;
+            std::fs::write(&p, &bad).unwrap();
+            let e = read_checked(&p).map(|_| ()).unwrap_err().to_string();
+            assert!(e.starts_with(&p.display().to_string()) && e.contains("--resume"), "{at}: {e}");
+        }
+        std::fs::write(&p, &good[..good.len() - 4]).unwrap();
+        assert!(read_checked(&p).is_err());
+        std::fs::write(&p, "name = \"old\"\n").unwrap();
+        assert_eq!(read_checked(&p).unwrap(), Some(("name = \"old\"\n".to_string(), false)));
+        std::fs::remove_file(&p).unwrap();
+        assert_eq!(read_checked(&p).unwrap(), None);
     }
 }

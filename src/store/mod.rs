@@ -1,6 +1,7 @@
 //! The sweep folder on disk, below the engine: its layout, manifest, chunk plan, chunk parts and
-//! their seals, the folder and shard locks, repair before work, and the one Parquet writer and
-//! reader that the sweep, the merge, the map and the report use. It knows files, not runs.
+//! their seals, the folder and shard locks, repair before work, the one Parquet writer, and the
+//! one verifying reader of final tables that the merge, the map, the report and the benchmark
+//! use. It knows files, not runs.
 
 pub(crate) mod layout;
 pub(crate) mod lock;
@@ -10,3 +11,4 @@ pub(crate) mod parts;
 pub mod plan;
 pub(crate) mod repair;
 pub mod seal;
+pub(crate) mod tables;

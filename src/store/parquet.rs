@@ -167,26 +167,32 @@ impl Drop for TableWriter {
     }
 }
 
-/// Reads the whole Parquet file at `path`.
+/// Reads the whole Parquet file at `path`, a regular file (see [`crate::fsutil::read_regular`]),
+/// unverified: a chunk's part once its seal is checked. A folder's final tables are read through
+/// [`super::tables::Sealed`], which checks them.
 pub(crate) fn read(path: &Path) -> Result<DataFrame> {
-    let f = std::fs::File::open(path).map_err(|e| Error::file(path, format!("cannot open: {e}")))?;
-    let decoded = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| ParquetReader::new(f).finish()));
+    decode(path, crate::fsutil::read_regular(path, super::seal::FILE_LIMIT)?)
+}
+
+/// Decodes the Parquet file `bytes`, read from `path`.
+pub(crate) fn decode(path: &Path, bytes: Vec<u8>) -> Result<DataFrame> {
+    let bytes = std::io::Cursor::new(bytes);
+    let decoded = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| ParquetReader::new(bytes).finish()));
     match decoded {
         Ok(Ok(df)) => Ok(df),
-        Ok(Err(e)) => Err(Error::file(path, format!("not a readable Parquet table ({}); {}", one_line(&e), REBUILD))),
-        Err(_) => Err(Error::file(path, format!("damaged Parquet table (the decoder failed on it); {REBUILD}"))),
+        Ok(Err(e)) => Err(Error::file(path, format!("not a readable Parquet table ({})", one_line(&e)))),
+        Err(_) => Err(Error::file(path, "damaged Parquet table (the decoder failed on it)")),
     }
 }
 
-/// Reads `path` if it exists.
-pub(crate) fn read_if_exists(path: &Path) -> Result<Option<DataFrame>> {
-    if !path.exists() {
-        return Ok(None);
-    }
-    read(path).map(Some)
+/// The spec hash a Parquet file's metadata records, if it is a readable regular file with one.
+pub(crate) fn spec_hash_of(path: &Path) -> Option<String> {
+    let (f, _) = crate::fsutil::open_regular(path, super::seal::FILE_LIMIT).ok()?;
+    let md = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| ParquetReader::new(f).get_metadata().cloned()));
+    let md = md.ok()?.ok()?;
+    let kv = md.key_value_metadata().iter().flatten().find(|k| k.key == schema::META_SPEC_HASH)?;
+    kv.value.clone()
 }
-
-const REBUILD: &str = "move it aside and rerun the command that wrote it";
 
 /// A polars error on one line, for messages.
 pub(crate) fn one_line(e: &PolarsError) -> String {
@@ -207,22 +213,6 @@ impl std::ops::Deref for Table {
 }
 
 impl Table {
-    /// Reads the table `name` of the sweep folder `dir`, if it is there.
-    pub(crate) fn read_if_exists(dir: &Path, name: &str) -> Result<Option<Table>> {
-        let path = dir.join(schema::table_file(name));
-        Ok(read_if_exists(&path)?.map(|df| Table { path, df }))
-    }
-
-    /// Reads the table `name` of the sweep folder `dir`, which must be there.
-    pub(crate) fn read(dir: &Path, name: &str) -> Result<Table> {
-        Self::read_if_exists(dir, name)?.ok_or_else(|| {
-            Error::file(
-                dir.join(schema::table_file(name)),
-                "missing; run `crossanchor merge DIR` (or finish the sweep) first",
-            )
-        })
-    }
-
     /// The column `name` cast to `to`; an error naming the file and the column otherwise.
     fn cast(&self, name: &str, to: &DataType) -> Result<Column> {
         let bad = |why: String| {
@@ -268,13 +258,6 @@ mod tests {
         DataFrame::new(seeds.len(), vec![Column::new(col::SEED.into(), seeds)]).unwrap()
     }
 
-    fn spec_hash_of(path: &Path) -> Option<String> {
-        let mut r = ParquetReader::new(std::fs::File::open(path).unwrap());
-        let md = r.get_metadata().unwrap();
-        let kv = md.key_value_metadata().iter().flatten().find(|k| k.key == schema::META_SPEC_HASH)?;
-        kv.value.clone()
-    }
-
     /// A part, a final table written at once and one written in batches read back as written,
     /// each with the sweep's spec hash in its metadata.
     #[test]
@@ -295,7 +278,8 @@ mod tests {
         w.write(&frame(&[7])).unwrap();
         w.seal().unwrap();
         w.place().unwrap();
-        let t = Table::read(d.path(), schema::RUNS).unwrap();
+        let path = d.path().join(schema::table_file(schema::RUNS));
+        let t = Table { df: read(&path).unwrap(), path };
         assert!(t.equals(&frame(&[5, 6, 7])));
         assert_eq!(t.u64s(col::SEED).unwrap(), vec![Some(5), Some(6), Some(7)]);
         assert_eq!(spec_hash_of(&t.path).as_deref(), Some("h3"));
@@ -309,8 +293,6 @@ mod tests {
         w.write(&frame(&[1])).unwrap();
         drop(w);
         assert_eq!(std::fs::read_dir(d.path()).unwrap().count(), 0);
-        let e = Table::read(d.path(), schema::POINTS).err().unwrap().to_string();
-        assert!(e.contains("points.parquet") && e.contains("missing"), "{e}");
     }
 
     /// A file that is no Parquet is an error naming it, not a panic.

@@ -72,11 +72,24 @@ impl WrittenChunk {
 }
 
 /// Why chunk folder `path` (chunk `chunk` of the sweep of `spec_hash`) cannot be merged: its
-/// seal is missing or damaged, belongs to another spec or chunk, or a part is missing or changed.
-/// `Err` names the file. Chunks sealed before checksums (no `sha256` table) are checked for
-/// their parts' presence only.
-pub(crate) fn verify_chunk(path: &Path, spec_hash: &str, chunk: u64) -> std::result::Result<(), (PathBuf, String)> {
+/// seal is missing or damaged, belongs to another spec or chunk, or a part is missing, changed,
+/// or a symlink. `Err` names the file. Only in a folder written before seals (`sealed` false)
+/// may a chunk be sealed without checksums (no `sha256` table), checked for its parts' presence.
+pub(crate) fn verify_chunk(
+    path: &Path,
+    spec_hash: &str,
+    chunk: u64,
+    sealed: bool,
+) -> std::result::Result<(), (PathBuf, String)> {
     let stamp_path = path.join(CHUNK_STAMP);
+    let names: Vec<String> = schema::PART_TABLES.iter().map(|t| schema::table_file(t)).collect();
+    for f in
+        std::iter::once(path.to_path_buf()).chain(names.iter().chain([&CHUNK_STAMP.to_string()]).map(|n| path.join(n)))
+    {
+        if std::fs::symlink_metadata(&f).is_ok_and(|m| m.file_type().is_symlink()) {
+            return Err((f, "is a symlink; a chunk's files must be in its folder".into()));
+        }
+    }
     let stamp =
         ChunkStamp::read(path).map_err(|why| (stamp_path.clone(), format!("incomplete chunk folder: {why}")))?;
     if stamp.spec_hash != spec_hash {
@@ -86,7 +99,9 @@ pub(crate) fn verify_chunk(path: &Path, spec_hash: &str, chunk: u64) -> std::res
     if stamp.chunk != chunk {
         return Err((stamp_path, format!("is sealed as chunk {}, not {chunk} (a copied chunk folder)", stamp.chunk)));
     }
-    let names: Vec<String> = schema::PART_TABLES.iter().map(|t| schema::table_file(t)).collect();
+    if stamp.sha256.is_empty() && sealed {
+        return Err((stamp_path, format!("incomplete chunk folder: {CHUNK_STAMP} has no [sha256] section")));
+    }
     if stamp.sha256.is_empty() {
         return match names.iter().map(|n| path.join(n)).find(|f| !f.exists()) {
             Some(f) => Err((f, "missing part file".into())),

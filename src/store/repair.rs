@@ -1,7 +1,8 @@
 //! Putting a sweep folder right before work on it: temporaries of dead processes are removed,
 //! and chunk folders that fail their seal (damaged, unsealed, copied from another chunk) or are
 //! not chunks of the plan are moved aside into `DIR/damaged/` (never deleted), so that a resume
-//! recomputes them.
+//! recomputes them. Nothing outside the folder is touched: a `parts/` or `damaged/` that is a
+//! symlink leading out of it is refused.
 
 use super::layout::{DAMAGED_DIR, PARTS_DIR, SHARD_LOCKS, SHARDS_DIR, parse_chunk_name, temp_pid};
 use super::manifest::Manifest;
@@ -16,6 +17,9 @@ use std::path::{Path, PathBuf};
 pub(crate) fn remove_dead_temporaries(dir: &Path) {
     let mine = std::process::id();
     for d in [dir.to_path_buf(), dir.join(PARTS_DIR), dir.join(SHARDS_DIR), dir.join(SHARD_LOCKS)] {
+        if crate::fsutil::check_inside(dir, &d).is_err() {
+            continue; // another folder's: never touched
+        }
         for e in std::fs::read_dir(&d).into_iter().flatten().flatten() {
             let name = e.file_name().to_string_lossy().into_owned();
             if !temp_pid(&name).is_some_and(|p| p != mine && super::lock::pid_is_dead(p)) {
@@ -27,10 +31,30 @@ pub(crate) fn remove_dead_temporaries(dir: &Path) {
     }
 }
 
+/// When the manifest of `dir` is damaged: the first file of the folder that shows it holds
+/// another sweep than the one of `spec_hash` (a chunk sealed for another spec, a final table of
+/// another spec), so that its manifest must not be rewritten for this one; `None` when every
+/// chunk seal and table that can be read is this sweep's.
+pub(crate) fn other_sweep_in(dir: &Path, spec_hash: &str) -> Option<PathBuf> {
+    let chunks = std::fs::read_dir(dir.join(PARTS_DIR)).into_iter().flatten().flatten();
+    for e in chunks.filter(|e| parse_chunk_name(&e.file_name().to_string_lossy()).is_some()) {
+        if let Ok(stamp) = super::seal::ChunkStamp::read(&e.path())
+            && stamp.spec_hash != spec_hash
+        {
+            return Some(e.path().join(super::layout::CHUNK_STAMP));
+        }
+    }
+    super::layout::final_tables()
+        .into_iter()
+        .map(|t| dir.join(t))
+        .find(|t| super::parquet::spec_hash_of(t).is_some_and(|h| h != spec_hash))
+}
+
 /// Moves `path` into `DIR/damaged/` under its own name (with `.1`, `.2`, ... if taken).
 fn move_aside(dir: &Path, path: &Path) -> Result<PathBuf> {
     let to = dir.join(DAMAGED_DIR);
     std::fs::create_dir_all(&to).map_err(|e| Error::file(&to, format!("cannot create: {e}")))?;
+    crate::fsutil::check_inside(dir, &to)?;
     let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
     let mut k = 0;
     loop {
@@ -49,6 +73,7 @@ fn move_aside(dir: &Path, path: &Path) -> Result<PathBuf> {
 /// that is not a chunk of the plan (only while holding the folder lock). Returns the chunks
 /// moved aside.
 pub(crate) fn set_aside_damaged(dir: &Path, m: &Manifest, shard: Shard, strays: bool) -> Result<Vec<PathBuf>> {
+    crate::fsutil::check_inside(dir, &dir.join(PARTS_DIR))?;
     let mut moved = Vec::new();
     for e in std::fs::read_dir(dir.join(PARTS_DIR)).into_iter().flatten().flatten() {
         let name = e.file_name().to_string_lossy().into_owned();
@@ -57,7 +82,7 @@ pub(crate) fn set_aside_damaged(dir: &Path, m: &Manifest, shard: Shard, strays: 
         }
         let why = match parse_chunk_name(&name).filter(|&c| c < m.plan.chunks) {
             Some(c) if !shard.owns(c) => continue,
-            Some(c) => match verify_chunk(&e.path(), &m.spec_hash, c) {
+            Some(c) => match verify_chunk(&e.path(), &m.spec_hash, c, m.sealed) {
                 Ok(()) => continue,
                 Err((f, why)) => format!("{}: {why}", f.display()),
             },

@@ -3,9 +3,7 @@
 //! `sha256sum`, so `sha256sum -c tables.sha256` checks it too) beside the final tables. Merge
 //! and resume verify both, so a changed byte is found and named instead of merged.
 
-use super::layout::{CHUNK_STAMP, TABLE_SUMS, final_tables};
-use super::manifest::Manifest;
-use super::parquet::read_if_exists;
+use super::layout::{CHUNK_STAMP, TABLE_SUMS};
 use crate::error::{Error, Result};
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
@@ -13,9 +11,15 @@ use std::collections::BTreeMap;
 use std::io::Read;
 use std::path::{Path, PathBuf};
 
-/// The SHA-256 of a file, hex.
+/// The longest file a sweep folder may hold (a part, a table): beyond it, damage.
+pub(crate) const FILE_LIMIT: u64 = 1 << 40;
+
+/// The longest seal (`chunk.toml`, `tables.sha256`): a few lines.
+pub(crate) const SEAL_LIMIT: u64 = 64 << 10;
+
+/// The SHA-256 of a regular file (see [`crate::fsutil::open_regular`]), hex.
 pub fn digest(path: &Path) -> Result<String> {
-    let mut f = std::fs::File::open(path).map_err(|e| Error::file(path, format!("cannot open: {e}")))?;
+    let (mut f, _) = crate::fsutil::open_regular(path, FILE_LIMIT)?;
     let mut h = Sha256::new();
     let mut buf = vec![0u8; 1 << 16];
     loop {
@@ -26,6 +30,11 @@ pub fn digest(path: &Path) -> Result<String> {
         h.update(&buf[..n]);
     }
     Ok(hex(&h.finalize()))
+}
+
+/// The SHA-256 of `bytes`, hex.
+pub(crate) fn digest_bytes(bytes: &[u8]) -> String {
+    hex(&Sha256::digest(bytes))
 }
 
 fn hex(bytes: &[u8]) -> String {
@@ -61,7 +70,10 @@ impl ChunkStamp {
     /// The stamp of a chunk folder, or why it has none that can be read.
     pub(crate) fn read(chunk_dir: &Path) -> std::result::Result<ChunkStamp, String> {
         let p = chunk_dir.join(CHUNK_STAMP);
-        let s = std::fs::read_to_string(&p).map_err(|e| format!("no readable {CHUNK_STAMP} ({e})"))?;
+        let s = crate::fsutil::read_regular_text(&p, SEAL_LIMIT).map_err(|e| match e {
+            Error::File { msg, .. } => format!("no readable {CHUNK_STAMP} (it {msg})"),
+            e => format!("no readable {CHUNK_STAMP} ({e})"),
+        })?;
         toml::from_str(&s).map_err(|e| format!("a damaged {CHUNK_STAMP} ({})", e.message()))
     }
 
@@ -108,59 +120,22 @@ pub(crate) fn write_table_sums(dir: &Path, files: &[String]) -> Result<()> {
     crate::fsutil::write_atomic(&dir.join(TABLE_SUMS), |w| w.write_all(text.as_bytes()))
 }
 
-/// The state of a folder's final tables.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub(crate) enum Tables {
-    /// Every table is there and matches `tables.sha256`.
-    Intact,
-    /// No `tables.sha256` (a folder merged before checksums): the tables were not verified.
-    Unsealed,
-    /// The first table that is missing or changed, and how.
-    Damaged(PathBuf, String),
-}
-
-/// Verifies the final tables `files` of `dir` against `tables.sha256`.
-pub(crate) fn verify_tables(dir: &Path, files: &[String]) -> Tables {
-    let Ok(text) = std::fs::read_to_string(dir.join(TABLE_SUMS)) else {
-        return Tables::Unsealed;
-    };
-    let sums: BTreeMap<&str, &str> = text.lines().filter_map(|l| l.split_once("  ").map(|(h, n)| (n, h))).collect();
-    for name in files {
-        let f = dir.join(name);
-        let Some(&want) = sums.get(name.as_str()) else {
-            return Tables::Damaged(dir.join(TABLE_SUMS), format!("lists no checksum for {name}"));
+/// The checksums of a folder's final tables, by file name, as `tables.sha256` lists them.
+pub(crate) fn read_table_sums(dir: &Path) -> std::result::Result<BTreeMap<String, String>, (PathBuf, String)> {
+    let p = dir.join(TABLE_SUMS);
+    let text = crate::fsutil::read_regular_text(&p, SEAL_LIMIT).map_err(|e| match e {
+        Error::File { msg, .. } if !p.exists() => (p.clone(), format!("missing ({msg})")),
+        Error::File { msg, .. } => (p.clone(), msg),
+        e => (p.clone(), e.to_string()),
+    })?;
+    let mut sums = BTreeMap::new();
+    for (k, l) in text.lines().enumerate() {
+        let Some((h, n)) = l.split_once("  ").filter(|(h, _)| h.len() == 64) else {
+            return Err((p.clone(), format!("line {} is not `SHA256  FILE`", k + 1)));
         };
-        match digest(&f) {
-            Err(_) if !f.exists() => return Tables::Damaged(f, "missing".into()),
-            Err(e) => return Tables::Damaged(f, e.to_string()),
-            Ok(got) if got != want => return Tables::Damaged(f, "checksum mismatch with tables.sha256".into()),
-            Ok(_) => {}
-        }
+        sums.insert(n.to_string(), h.to_string());
     }
-    Tables::Intact
-}
-
-/// The state of `dir`'s final tables: intact against `tables.sha256`; or, in a folder merged
-/// before checksums (no `tables.sha256`), every table decodes and `runs` has every run;
-/// otherwise the first file that is missing or damaged, and why.
-pub(crate) fn final_tables_state(dir: &Path, m: &Manifest) -> std::result::Result<(), (std::path::PathBuf, String)> {
-    let names = final_tables();
-    match verify_tables(dir, &names) {
-        Tables::Intact => Ok(()),
-        Tables::Damaged(p, why) => Err((p, why)),
-        Tables::Unsealed => {
-            for n in &names {
-                let p = dir.join(n);
-                let Some(df) = read_if_exists(&p).map_err(|e| (p.clone(), e.to_string()))? else {
-                    return Err((p, "missing".into()));
-                };
-                if n == &crate::schema::table_file(crate::schema::RUNS) && df.height() as u64 != m.plan.runs {
-                    return Err((p, format!("has {} runs, not {}", df.height(), m.plan.runs)));
-                }
-            }
-            Ok(())
-        }
-    }
+    Ok(sums)
 }
 
 #[cfg(test)]
@@ -186,20 +161,21 @@ mod tests {
     }
 
     #[test]
-    fn table_sums_verify_and_detect_truncation() {
+    fn table_sums_read_back_and_a_cut_is_found() {
         let d = tempfile::tempdir().unwrap();
         let names = vec!["runs.parquet".to_string(), "points.parquet".to_string()];
-        assert_eq!(verify_tables(d.path(), &names), Tables::Unsealed);
+        assert!(read_table_sums(d.path()).unwrap_err().1.contains("missing"));
         for n in &names {
             std::fs::write(d.path().join(n), n.repeat(100)).unwrap();
         }
         write_table_sums(d.path(), &names).unwrap();
-        assert_eq!(verify_tables(d.path(), &names), Tables::Intact);
+        let sums = read_table_sums(d.path()).unwrap();
+        assert_eq!(sums["points.parquet"], digest(&d.path().join("points.parquet")).unwrap());
         // The format is sha256sum's.
         let line = std::fs::read_to_string(d.path().join(TABLE_SUMS)).unwrap().lines().next().unwrap().to_string();
         assert_eq!(line, format!("{}  runs.parquet", digest(&d.path().join("runs.parquet")).unwrap()));
-        let f = d.path().join("points.parquet");
+        let f = d.path().join(TABLE_SUMS);
         std::fs::write(&f, &std::fs::read(&f).unwrap()[..10]).unwrap();
-        assert!(matches!(verify_tables(d.path(), &names), Tables::Damaged(p, _) if p == f));
+        assert!(read_table_sums(d.path()).unwrap_err().1.contains("line 1"));
     }
 }

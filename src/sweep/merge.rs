@@ -22,6 +22,7 @@ use std::path::{Path, PathBuf};
 /// `parts/`.
 pub(crate) fn check_parts(dir: &Path, m: &Manifest, hint: RerunHint) -> Result<()> {
     let parts = dir.join(PARTS_DIR);
+    crate::fsutil::check_inside(dir, &parts)?;
     let mut present = vec![false; m.plan.chunks as usize];
     for e in std::fs::read_dir(&parts)
         .map_err(|e| Error::file(&parts, format!("no parts to merge ({e}); run the sweep first")))?
@@ -37,7 +38,7 @@ pub(crate) fn check_parts(dir: &Path, m: &Manifest, hint: RerunHint) -> Result<(
                 "unexpected entry in parts/: not a chunk of this sweep's plan; remove it",
             ));
         };
-        if let Err((f, why)) = verify_chunk(&e.path(), &m.spec_hash, c) {
+        if let Err((f, why)) = verify_chunk(&e.path(), &m.spec_hash, c, m.sealed) {
             return Err(Error::file(f, format!("{why}; {RERUN_CHUNK}")));
         }
         present[c as usize] = true;
@@ -247,7 +248,7 @@ impl Merger {
     /// Merges chunk `c`, which must be [`Merger::next`]: checks its seal (see [`verify_chunk`])
     /// and its parts' rows, appends them and aggregates them.
     pub(crate) fn push(&mut self, c: u64) -> Result<()> {
-        if let Err((f, why)) = verify_chunk(&chunk_dir(&self.dir, c), &self.m.spec_hash, c) {
+        if let Err((f, why)) = verify_chunk(&chunk_dir(&self.dir, c), &self.m.spec_hash, c, self.m.sealed) {
             return Err(Error::file(f, format!("{why}; {RERUN_CHUNK}")));
         }
         self.push_verified(c)

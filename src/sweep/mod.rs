@@ -19,7 +19,8 @@ use crate::spec::Sweep;
 use crate::store::layout::{self, FOLDER_LOCK, PARTS_DIR, SHARD_LOCKS};
 use crate::store::manifest::{self, Manifest};
 use crate::store::plan::{ChunkPlan, Shard};
-use crate::store::seal::{final_tables_state, short_hash};
+use crate::store::seal::short_hash;
+use crate::store::tables::final_tables_state;
 use crate::store::{lock, parquet, parts, repair};
 use frames::RunRecord;
 use rayon::prelude::*;
@@ -67,6 +68,7 @@ pub(crate) fn manifest_for(sweep: &Sweep, dir: &Path) -> Manifest {
             sweep.run.chunk_runs,
         ),
         spec: sweep.recorded(dir),
+        sealed: true,
     }
 }
 
@@ -138,15 +140,37 @@ pub(crate) fn holds_sweep(dir: &Path, want: &Manifest) -> Result<bool> {
 fn prepare(dir: &Path, want: &Manifest, opts: &Options) -> Result<()> {
     if !check_folder(dir, want, opts)? {
         want.write(dir)?;
+    } else if Manifest::read(dir).is_err() {
+        want.write(dir)?;
+        eprintln!("note: {} was damaged; rewrote it from the spec", Manifest::path(dir).display());
     }
     let parts = dir.join(PARTS_DIR);
-    std::fs::create_dir_all(&parts).map_err(|e| Error::file(&parts, format!("cannot create: {e}")))
+    std::fs::create_dir_all(&parts).map_err(|e| Error::file(&parts, format!("cannot create: {e}")))?;
+    crate::fsutil::check_inside(dir, &parts)
 }
 
 /// The read-only part of [`prepare`]: whether `dir` already holds this sweep, or why it cannot
 /// take it. Checked once before the lock is taken (a refused command changes nothing) and
 /// again under it.
 fn check_folder(dir: &Path, want: &Manifest, opts: &Options) -> Result<bool> {
+    if let Err(e) = Manifest::read(dir) {
+        // A damaged manifest: `--resume` with the spec that made the folder rewrites it, unless
+        // the folder shows another sweep's work.
+        if !opts.resume {
+            return Err(e);
+        }
+        if let Some(f) = repair::other_sweep_in(dir, &want.spec_hash) {
+            return Err(Error::file(
+                dir,
+                format!(
+                    "its manifest is damaged and {} belongs to another sweep than spec hash {}; give the spec that made the folder, or choose another --out",
+                    f.display(),
+                    short_hash(&want.spec_hash, 12)
+                ),
+            ));
+        }
+        return Ok(true);
+    }
     if holds_sweep(dir, want)? {
         let sharded = opts.shard.count > 1;
         if !opts.resume && !sharded && !layout::finished_chunks(dir).is_empty() {

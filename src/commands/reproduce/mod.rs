@@ -321,6 +321,8 @@ mod tests {
     #[test]
     fn hostile_tables_do_not_panic() {
         let tmp = tempfile::tempdir().unwrap();
+        // A folder merged before seals: its tables are read unverified.
+        std::fs::write(tmp.path().join(schema::MANIFEST), "name = \"old\"\n").unwrap();
         let dir = tmp.path();
         let nan = f64::NAN;
         let point_cols = |sr: &[f64]| {

@@ -144,6 +144,8 @@ mod tests {
     #[test]
     fn readout_counts_only_fully_right_runs() {
         let tmp = tempfile::tempdir().unwrap();
+        // A folder merged before seals: its tables are read unverified.
+        std::fs::write(tmp.path().join(schema::MANIFEST), "name = \"old\"\n").unwrap();
         let write = |points: Vec<u32>, acc: Vec<Option<f64>>| {
             let n = points.len();
             let cols = vec![Column::new(col::POINT.into(), points), Column::new(col::MAPPING_ACCURACY.into(), acc)];
