@@ -17,7 +17,7 @@ pub enum Error {
     #[error("{}:{line}: {msg}", path.display())]
     Line { path: PathBuf, line: usize, msg: String },
     /// A sweep stopped on a signal after sealing its chunks in flight; `resume` continues it.
-    #[error("stopped by {}: every finished chunk is kept; continue with `{resume}`", describe(*signal).0)]
+    #[error("stopped by {}: every finished chunk is kept; continue with `{resume}`", signal_name(*signal))]
     Stopped { signal: i32, resume: String },
     /// A table operation failed.
     #[error("{context}: {source}")]
@@ -38,10 +38,10 @@ impl Error {
     }
 
     /// The process's exit status for this error: 128 + the signal for [`Error::Stopped`] (130
-    /// for SIGINT, 143 for SIGTERM), 1 otherwise.
+    /// for SIGINT, 143 for SIGTERM, 129 for SIGHUP, 131 for SIGQUIT), 1 otherwise.
     pub fn exit_status(&self) -> u8 {
         match self {
-            Error::Stopped { signal, .. } => describe(*signal).1,
+            Error::Stopped { signal, .. } => 128u8.wrapping_add(*signal as u8),
             _ => 1,
         }
     }
@@ -60,12 +60,14 @@ impl Error {
     }
 }
 
-/// The signal's name and the exit status it gets.
-fn describe(signal: i32) -> (&'static str, u8) {
-    use signal_hook::consts::{SIGINT, SIGTERM};
+/// A signal's name, for messages.
+pub(crate) fn signal_name(signal: i32) -> &'static str {
+    use signal_hook::consts::{SIGHUP, SIGINT, SIGQUIT, SIGTERM};
     match signal {
-        SIGINT => ("SIGINT", 130),
-        SIGTERM => ("SIGTERM", 143),
-        _ => ("a signal", 128u8.wrapping_add(signal as u8)),
+        SIGINT => "SIGINT",
+        SIGTERM => "SIGTERM",
+        SIGHUP => "SIGHUP",
+        SIGQUIT => "SIGQUIT",
+        _ => "a signal",
     }
 }

@@ -1,6 +1,7 @@
 //! Safe file input and output: read regular files only, with a size limit checked before
 //! reading (a FIFO or a device is refused at once, never waited on); write to a temporary file
 //! beside the target, fsync, then rename, and never replace an existing file unless asked to.
+//! Temporaries in flight are tracked, so that a process ended by a signal removes them.
 
 use crate::error::{Error, Result};
 use std::io::Write;
@@ -129,6 +130,30 @@ pub(crate) fn refuse_overwrite(path: &Path, force: bool) -> Result<()> {
     Ok(())
 }
 
+/// The temporaries (files or folders) this process has in flight, and the lock files it holds.
+static TEMPORARIES: std::sync::Mutex<Vec<PathBuf>> = std::sync::Mutex::new(Vec::new());
+
+/// Records that `path` is a temporary in flight (see [`remove_temporaries`]).
+pub(crate) fn track(path: &Path) {
+    TEMPORARIES.lock().unwrap_or_else(|e| e.into_inner()).push(path.to_path_buf());
+}
+
+/// Records that `path` is no longer in flight (renamed into place, or removed).
+pub(crate) fn untrack(path: &Path) {
+    let mut t = TEMPORARIES.lock().unwrap_or_else(|e| e.into_inner());
+    if let Some(k) = t.iter().rposition(|p| p == path) {
+        t.swap_remove(k);
+    }
+}
+
+/// Removes every temporary in flight: the process is about to end on a signal.
+pub(crate) fn remove_temporaries() {
+    let t = TEMPORARIES.lock().unwrap_or_else(|e| e.into_inner());
+    for p in t.iter() {
+        let _ = if p.is_dir() { std::fs::remove_dir_all(p) } else { std::fs::remove_file(p) };
+    }
+}
+
 fn temp_path(path: &Path) -> PathBuf {
     let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
     path.with_file_name(format!(".{name}.tmp{}", std::process::id()))
@@ -137,6 +162,7 @@ fn temp_path(path: &Path) -> PathBuf {
 /// Writes `path` atomically with the bytes `fill` produces.
 pub(crate) fn write_atomic(path: &Path, fill: impl FnOnce(&mut dyn Write) -> std::io::Result<()>) -> Result<()> {
     let tmp = temp_path(path);
+    track(&tmp);
     let res = (|| -> std::io::Result<()> {
         let mut f = std::io::BufWriter::new(std::fs::File::create(&tmp)?);
         fill(&mut f)?;
@@ -144,6 +170,7 @@ pub(crate) fn write_atomic(path: &Path, fill: impl FnOnce(&mut dyn Write) -> std
         f.sync_all()?;
         std::fs::rename(&tmp, path)
     })();
+    untrack(&tmp);
     if let Err(e) = res {
         let _ = std::fs::remove_file(&tmp);
         return Err(Error::file(path, format!("cannot write: {e}")));

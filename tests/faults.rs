@@ -841,3 +841,76 @@ fn two_faults_at_once_give_the_right_tables_or_one_line() {
     assert!(bad_errors.is_empty(), "errors that are not one line:\n{}", bad_errors.join("\n"));
     assert!(!changed_outside, "a command changed the reference folder beside the damaged one");
 }
+
+/// The entries of `dir` and `dir/parts` a process leaves only while it runs: temporaries
+/// (`.NAME.tmpPID`, `.tmp-cNNNNNN-PID`) and the lock.
+fn leftovers(dir: &Path) -> Vec<String> {
+    [dir.to_path_buf(), dir.join("parts")]
+        .iter()
+        .flat_map(|d| std::fs::read_dir(d).into_iter().flatten().flatten())
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with('.') || n == "lock")
+        .collect()
+}
+
+/// Finding 6: SIGHUP and SIGQUIT end a sweep as SIGINT and SIGTERM do (129, 131, one line
+/// saying how to resume); a first SIGINT during the event-table build ends it within a second;
+/// `merge` stopped by SIGINT or SIGTERM exits 130 or 143 with one line. No temporary nor lock is
+/// left, and the resume gives the reference tables.
+#[test]
+fn every_signal_ends_every_command_with_its_code_and_a_line() {
+    let h = Harness::new();
+    for (k, (sig, status)) in [(libc::SIGHUP, 129), (libc::SIGQUIT, 131)].into_iter().enumerate() {
+        let dir = h.tmp.path().join(format!("hup-{k}"));
+        let p = h.sweep(&dir, &["--threads", "1"]);
+        let start = Instant::now();
+        while std::fs::read_dir(dir.join("parts"))
+            .map_or(0, |r| r.flatten().filter(|e| e.file_name().to_string_lossy().starts_with('c')).count())
+            == 0
+        {
+            assert!(start.elapsed() < TIMEOUT, "no chunk finished");
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        p.signal(sig);
+        let (code, err) = p.wait();
+        if code != Some(0) {
+            assert_eq!(code, Some(status), "{err}");
+            assert_one_line_error(&err, &["--resume", &dir.display().to_string()], "SIGHUP/SIGQUIT");
+        }
+        assert!(leftovers(&dir).is_empty(), "left {:?}", leftovers(&dir));
+        assert!(h.resume_recovers(&dir, &format!("signal {sig}")));
+    }
+    // The table build of a body with 10^8 quadrature points a node takes many seconds.
+    let dir = h.tmp.path().join("table-build");
+    let p = h.sweep(&dir, &["--set", "body.resolution=100000000"]);
+    std::thread::sleep(Duration::from_millis(700));
+    let sent = Instant::now();
+    p.signal(libc::SIGINT);
+    let (code, err) = p.wait();
+    let took = sent.elapsed();
+    assert_eq!(code, Some(130), "{err}");
+    assert!(took < Duration::from_secs(1), "the table build went on for {took:?} after SIGINT");
+    assert_one_line_error(&err, &["SIGINT", "--resume"], "table build");
+    assert!(leftovers(&dir).is_empty(), "left {:?}", leftovers(&dir));
+    for (k, (sig, status)) in [(libc::SIGINT, 130), (libc::SIGTERM, 143)].into_iter().enumerate() {
+        let mut stopped = 0;
+        for (j, delay) in [0.02, 0.05, 0.1].into_iter().enumerate() {
+            let dir = h.copy(&format!("merge-sig-{k}-{j}"));
+            for t in TABLES {
+                std::fs::remove_file(dir.join(format!("{t}.parquet"))).unwrap();
+            }
+            let p = h.merge(&dir);
+            std::thread::sleep(Duration::from_secs_f64(delay));
+            p.signal(sig);
+            let (code, err) = p.wait();
+            if code != Some(0) {
+                stopped += 1;
+                assert_eq!(code, Some(status), "{err}");
+                assert_one_line_error(&err, &["stopped by", &dir.display().to_string()], "merge signal");
+            }
+            assert!(leftovers(&dir).is_empty(), "left {:?}", leftovers(&dir));
+            assert!(h.resume_recovers(&dir, "merge stopped"));
+        }
+        eprintln!("signal {sig}: {stopped} of 3 merges stopped before they finished");
+    }
+}

@@ -17,6 +17,9 @@ use output::emit;
 
 /// Runs a parsed command line.
 pub fn dispatch(cli: Cli) -> Result<()> {
+    // One handler for every command: SIGINT, SIGTERM, SIGHUP and SIGQUIT end it with 128 + n
+    // and a message, after its temporaries (or, in a sweep, its chunks in flight) are settled.
+    crate::sweep::stop::StopFlag::on_signals()?;
     match cli.command {
         Command::Body(BodyCommand::Show(a)) => body::show(&a),
         Command::Body(BodyCommand::Table { body: b, out, truth, folder, force }) => match (folder, out) {

@@ -21,6 +21,11 @@ pub(crate) fn sweep(a: &SweepArgs) -> Result<()> {
     // Slurm's CPUs per task are the task's own: only an explicit --threads is checked.
     set_threads(a.threads.or(slurm_threads), a.force_threads || a.threads.is_none())?;
     let stop = StopFlag::on_signals()?;
+    crate::sweep::stop::continue_with(format!(
+        "crossanchor sweep {} --out {} --resume",
+        a.spec.display(),
+        a.out.display()
+    ));
     let opts = Options { shard, resume: a.resume, progress: !a.quiet };
     let s = run_sweep_until(&sweep, &a.out, opts, &stop).map_err(|e| {
         e.with_resume(format!("crossanchor sweep {} --out {} --resume", a.spec.display(), a.out.display()))

@@ -90,6 +90,7 @@ pub(crate) struct Lock {
 impl Drop for Lock {
     fn drop(&mut self) {
         let _ = std::fs::remove_file(&self.path);
+        crate::fsutil::untrack(&self.path);
     }
 }
 
@@ -192,6 +193,7 @@ pub(crate) fn acquire(dir: &Path, scope: Scope) -> Result<Lock> {
             }
         }
     }
+    crate::fsutil::track(&path);
     let lock = Lock { path };
     if let Some((p, h)) = others(dir, &lock.path).into_iter().find(|(p, _)| match scope {
         Scope::Folder => true,

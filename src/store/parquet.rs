@@ -110,6 +110,7 @@ impl TableWriter {
     pub(crate) fn new(dir: &Path, table: &str, spec_hash: &str) -> Result<Self> {
         let out = dir.join(schema::table_file(table));
         let tmp = dir.join(format!(".{}.tmp{}", schema::table_file(table), std::process::id()));
+        crate::fsutil::track(&tmp);
         let file = std::fs::File::create(&tmp).map_err(|e| Error::file(&tmp, e))?;
         Ok(Self { tmp, out, file, writer: None, queued: None, hash: spec_hash.to_string() })
     }
@@ -164,6 +165,7 @@ impl Drop for TableWriter {
     fn drop(&mut self) {
         // Gone after a successful rename; removes the temporary file of a failed write.
         let _ = std::fs::remove_file(&self.tmp);
+        crate::fsutil::untrack(&self.tmp);
     }
 }
 

@@ -31,6 +31,7 @@ pub(crate) fn write_chunk_files(
     let final_dir = chunk_dir(dir, chunk);
     let tmp = chunk_temp_dir(dir, chunk);
     let _ = std::fs::remove_dir_all(&tmp);
+    crate::fsutil::track(&tmp);
     std::fs::create_dir_all(&tmp).map_err(|e| Error::file(&tmp, format!("cannot create: {e}")))?;
     let mut files = Vec::new();
     for (name, mut df) in frames {
@@ -58,10 +59,12 @@ impl WrittenChunk {
         if let Ok(d) = std::fs::File::open(&self.tmp) {
             let _ = d.sync_all();
         }
-        std::fs::rename(&self.tmp, &self.final_dir).map_err(|e| {
+        let moved = std::fs::rename(&self.tmp, &self.final_dir).map_err(|e| {
             let _ = std::fs::remove_dir_all(&self.tmp);
             Error::file(&self.final_dir, format!("cannot move the finished chunk into place: {e}"))
-        })?;
+        });
+        crate::fsutil::untrack(&self.tmp);
+        moved?;
         if let Some(parts) = self.final_dir.parent()
             && let Ok(d) = std::fs::File::open(parts)
         {

@@ -347,9 +347,15 @@ pub(crate) fn merge_with(dir: &Path, hint: RerunHint) -> Result<MergeSummary> {
     let m = read_manifest(dir)?;
     check_parts(dir, &m, hint)?;
     let mut merger = Merger::of(dir, m)?;
+    // A signal stops the merge between chunks (its temporaries dropped); while it seals, the
+    // handler ends the process at once, removing them.
+    let stop = super::stop::StopFlag::handled();
+    let checking = stop.checking();
     for c in 0..merger.m.plan.chunks {
+        stop.check(|| format!("crossanchor merge {}", dir.display()))?;
         merger.push_verified(c)?;
     }
+    drop(checking);
     merger.finish()
 }
 

@@ -304,8 +304,11 @@ pub(crate) fn run_sweep_until(sweep: &Sweep, dir: &Path, opts: Options, stop: &s
     let start = std::time::Instant::now();
     // An unsharded sweep merges its chunks while the runs go on: those already on disk first.
     let merger = if whole { Some(Merging::new(dir, done.iter().copied())?) } else { None };
+    // From here the chunks check `stop` often: a first signal lets those in flight be sealed.
+    let checking = stop.checking();
     let (trials, merger) =
         run_chunks(sweep, dir, &plan, &todo, &|point| &sources[&keys[point as usize]], &bar, stop, merger)?;
+    drop(checking);
     let seconds = start.elapsed().as_secs_f64();
     bar.finish(seconds);
     if let Some(signal) = stop.signal() {
