@@ -30,11 +30,11 @@ pub enum Error {
 
 impl Error {
     pub(crate) fn config(key: impl Into<String>, msg: impl Into<String>) -> Self {
-        Error::Config { key: key.into(), msg: msg.into() }
+        Error::Config { key: cut(key.into(), KEY_CHARS), msg: cut(msg.into(), MSG_CHARS) }
     }
 
     pub(crate) fn file(path: impl Into<PathBuf>, msg: impl std::fmt::Display) -> Self {
-        Error::File { path: path.into(), msg: msg.to_string() }
+        Error::File { path: path.into(), msg: cut(msg.to_string(), MSG_CHARS) }
     }
 
     /// The process's exit status for this error: 128 + the signal for [`Error::Stopped`] (130
@@ -57,6 +57,19 @@ impl Error {
 
     pub(crate) fn polars(context: impl Into<String>, source: polars::error::PolarsError) -> Self {
         Error::Polars { context: context.into(), source }
+    }
+}
+
+/// The longest key an error quotes, in characters (a longer one is cut, saying so).
+const KEY_CHARS: usize = 120;
+/// The longest message an error gives, in characters.
+const MSG_CHARS: usize = 2000;
+
+/// `s` cut to its first `n` characters, with how long it was, when it is longer.
+fn cut(s: String, n: usize) -> String {
+    match s.char_indices().nth(n) {
+        Some((at, _)) => format!("{}... ({} bytes in all)", &s[..at], s.len()),
+        None => s,
     }
 }
 

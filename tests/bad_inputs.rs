@@ -185,6 +185,17 @@ fn cases() -> Vec<Case> {
         cli_case("merge {out}", &["manifest"]),
         cli_case("slurm {spec} --out {out} --tasks -4", &["--tasks", "whole number"]),
         cli_case("slurm {spec} --out {out} --tasks 4 --cpus-per-task -1", &["--cpus-per-task"]),
+        // Caps that hold (issue 28): the default quadrature cap bounds the table build to minutes,
+        // the thread ceiling holds with --force-threads, a huge axis is an error (not an abort),
+        // a description is capped before the manifest records it, and special files are refused.
+        set_case("sweep {spec} --out {out} --set body.resolution=1e9", &["body.resolution", "--max-quadrature"]),
+        cli_case("sweep {spec} --out {out} --threads 100000 --force-threads", &["--threads", "ceiling"]),
+        set_case(
+            "sweep {spec} --out {out} --max-runs 18446744073709551615 --set grid.\"learner.eta\"={from=0.1,to=0.2,steps=1000000000}",
+            &["grid.learner.eta", "GB"],
+        ),
+        spec_case(edit("name = \"bad\"\n", &format!("name = \"bad\"\ndescription = \"{}\"\n", "x".repeat(100_000))), &["description", "shorten"]),
+        cli_case("sweep /dev/zero --out {out}", &["/dev/zero", "not a regular file"]),
         // Event logs (line numbers count blank lines).
         log_case("trial,t,o\n1,0,0\n", &["log.csv:1", "header"]),
         log_case("trial,t_node,o_node\n\n1,0,0\n\n2,7,0\n", &["log.csv:5", "t_node"]),
@@ -259,6 +270,26 @@ fn bad_inputs_are_refused_with_one_line_and_write_nothing() {
     }
     assert!(failures.is_empty(), "{} of {} bad inputs failed:\n{}", failures.len(), cases.len(), failures.join("\n"));
     eprintln!("{} bad inputs refused", cases.len());
+}
+
+/// A 100 kB key (or value) in an error is cut to a readable length: the line stays short and
+/// says how long the key was.
+#[test]
+fn a_long_key_is_cut_in_its_error() {
+    let tmp = tempfile::tempdir().unwrap();
+    let spec = tmp.path().join("spec.toml");
+    std::fs::write(&spec, SPEC).unwrap();
+    let key = "k".repeat(100_000);
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_crossanchor"))
+        .args(["sweep", spec.to_str().unwrap(), "--out", tmp.path().join("out").to_str().unwrap(), "--set"])
+        .arg(format!("learner.{key}=1"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success());
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(err.len() < 3000, "a {} byte error line", err.len());
+    assert!(err.contains("bytes in all"), "{}", &err[..err.len().min(400)]);
 }
 
 /// Runs `f` on its own thread: it must return within the timeout and must not panic.

@@ -135,7 +135,7 @@ impl Harness {
     fn tables_right(&self, dir: &Path) -> bool {
         TABLES.iter().all(|t| {
             let name = format!("{t}.parquet");
-            std::fs::read(dir.join(&name)).ok() == std::fs::read(self.reference.join(&name)).ok()
+            read_plain(&dir.join(&name)) == read_plain(&self.reference.join(&name))
         })
     }
 
@@ -153,7 +153,7 @@ impl Harness {
         if code == Some(0) {
             for t in TABLES {
                 let (a, b) = (self.reference.join(format!("{t}.parquet")), dir.join(format!("{t}.parquet")));
-                let (x, y) = (std::fs::read(&a).unwrap(), std::fs::read(&b));
+                let (x, y) = (std::fs::read(&a).unwrap(), read_plain(&b).ok_or(()));
                 assert!(
                     y.as_ref().is_ok_and(|y| *y == x),
                     "{what}: exit 0 but {t}.parquet differs or is missing\n{err}"
@@ -165,6 +165,13 @@ impl Harness {
             false
         }
     }
+}
+
+/// The bytes of `path` if it is a regular file (a FIFO a fault put there is never opened: that
+/// would block the test itself).
+fn read_plain(path: &Path) -> Option<Vec<u8>> {
+    std::fs::symlink_metadata(path).ok().filter(|m| m.is_file())?;
+    std::fs::read(path).ok()
 }
 
 fn assert_one_line_error(err: &str, needles: &[&str], what: &str) {
@@ -801,7 +808,7 @@ fn two_faults_at_once_give_the_right_tables_or_one_line() {
                 _ => h.sweep(&dir, &["--resume"]),
             };
             let (code, err) = proc.wait();
-            let ok_manifest = std::fs::read(dir.join("manifest.toml")).ok() == Some(good_manifest.clone());
+            let ok_manifest = read_plain(&dir.join("manifest.toml")) == Some(good_manifest.clone());
             if code == Some(0) {
                 if h.tables_right(&dir) && (cmd != "report" || ok_manifest) {
                     right += 1;

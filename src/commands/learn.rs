@@ -58,6 +58,7 @@ pub fn replay(events: &[LoggedTrial], truth: Option<&Truth>, layers: Layers, par
     // Every row (and row 0, before the first).
     let mut curve = CurveObserver::new(1, plan.trials);
     let truth_or_none = truth.unwrap_or(&none);
+    let rule = params.rule;
     let job = Job {
         source: &source,
         truth: truth_or_none,
@@ -71,9 +72,14 @@ pub fn replay(events: &[LoggedTrial], truth: Option<&Truth>, layers: Layers, par
     // Run trial k (from 1) is the log's row k - 1.
     let logged = |k: u64| k.checked_sub(1).and_then(|r| events.get(r as usize)).map_or(k, |e| e.trial);
     if let Termination::Diverged(k) = outcome.termination {
+        // What to try depends on the rule that diverged: another rule, or smaller rates.
+        let advice = match rule {
+            crate::learner::Rule::SelfDecay => "lower --eta, --eta-t or --eta-o",
+            _ => "try --rule self-decay, or lower the learning rates",
+        };
         return Err(Error::config(
             "learner.rule",
-            format!("weights diverged at trial {} (winner-delta can diverge; try self-decay)", logged(k)),
+            format!("weights diverged at trial {} under {}; {advice}", logged(k), rule.name()),
         ));
     }
     let rows = || curve.points.iter().skip(1);

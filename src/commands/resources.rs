@@ -27,8 +27,19 @@ pub(crate) fn slurm_shard(env: impl Fn(&str) -> Option<String>) -> Result<(Shard
     Ok((Shard { index, count }, threads))
 }
 
+/// Threads per CPU that `--force-threads` allows at most.
+const FORCED_PER_CPU: usize = 8;
+/// ... and at least this many, on any machine.
+const FORCED_MIN: usize = 16;
+
+/// The most threads a command runs, even with `--force-threads`: spawning more only costs
+/// memory and time (100,000 were still being spawned after 8 s).
+fn ceiling(cpus: usize) -> usize {
+    (cpus * FORCED_PER_CPU).max(FORCED_MIN)
+}
+
 /// Sets the size of rayon's global pool (once per process): at most this machine's CPUs
-/// unless `force`.
+/// unless `force`, and never beyond [`ceiling`].
 pub(crate) fn set_threads(n: Option<usize>, force: bool) -> Result<()> {
     if let Some(n) = n {
         if n == 0 {
@@ -39,6 +50,15 @@ pub(crate) fn set_threads(n: Option<usize>, force: bool) -> Result<()> {
             return Err(Error::config(
                 "--threads",
                 format!("{n} is more than the {cpus} CPUs this process may use; pass --force-threads to run that many"),
+            ));
+        }
+        let ceiling = ceiling(cpus);
+        if n > ceiling {
+            return Err(Error::config(
+                "--threads",
+                format!(
+                    "{n} is beyond the ceiling of {ceiling} threads ({FORCED_PER_CPU} per CPU, at least {FORCED_MIN}), which --force-threads does not lift"
+                ),
             ));
         }
         rayon::ThreadPoolBuilder::new()

@@ -24,8 +24,9 @@ pub const DEFAULT_MAX_RUNS: u64 = 10_000_000;
 pub(crate) const DEFAULT_MAX_TRIALS: u64 = 1_000_000_000;
 /// Default cap on the estimated bytes of a sweep's snapshot and curve tables (in memory).
 pub(crate) const DEFAULT_MAX_TABLE_BYTES: u64 = 1 << 30;
-/// Default cap on the quadrature evaluations that build one body's event table.
-pub(crate) const DEFAULT_MAX_QUADRATURE: u64 = 100_000_000_000;
+/// Default cap on the quadrature evaluations that build one body's event table: about two
+/// minutes on 2 cores (10^11, the cap before, took 23 minutes).
+pub(crate) const DEFAULT_MAX_QUADRATURE: u64 = 10_000_000_000;
 
 /// Caps checked before anything is allocated or written; each names the flag that raises it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -361,6 +362,9 @@ pub fn load(path: &Path, sets: &[String], max_runs: u64) -> Result<Sweep> {
     load_with(path, sets, &Limits::with_runs(max_runs))
 }
 
+/// The longest description a spec may have (the manifest records it).
+const MAX_DESCRIPTION: usize = 64 << 10;
+
 /// The longest spec file read (the specs shipped are a few kB).
 const SPEC_LIMIT: u64 = 1 << 20;
 
@@ -468,6 +472,32 @@ fn toml_error(file: &Path, src: &str, e: toml::de::Error) -> Error {
     }
 }
 
+/// An empty vector with room for `n` items, or an error naming `key` when they would take more
+/// than half the memory this machine has available, or the allocation fails (never an abort).
+fn reserve<T>(key: &str, n: u64, what: &str) -> Result<Vec<T>> {
+    let bytes = n as f64 * std::mem::size_of::<T>() as f64;
+    let refuse = || {
+        Error::config(
+            key,
+            format!("{n} {what} need {:.1} GB, more than this machine can give; shrink the grid", bytes / 1e9),
+        )
+    };
+    if available_memory().is_some_and(|m| bytes > m as f64 / 2.0) {
+        return Err(refuse());
+    }
+    let mut v = Vec::new();
+    v.try_reserve_exact(usize::try_from(n).unwrap_or(usize::MAX)).map_err(|_| refuse())?;
+    Ok(v)
+}
+
+/// The memory this machine has available (`MemAvailable` of `/proc/meminfo`), where known.
+fn available_memory() -> Option<u64> {
+    let info = crate::fsutil::read_regular_text(Path::new("/proc/meminfo"), 1 << 20).ok()?;
+    let line = info.lines().find(|l| l.starts_with("MemAvailable:"))?;
+    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024)
+}
+
 fn value_of(path: &str, v: &toml::Value) -> Result<Value> {
     match v {
         toml::Value::Integer(i) => Ok(Value::Num(*i as f64)),
@@ -502,15 +532,14 @@ fn axis(path: &str, raw: &RawAxis, max_runs: u64) -> Result<Axis> {
                 return Err(Error::config(key, "a log-spaced axis needs from > 0 and to > 0"));
             }
             let n = r.steps;
-            let vals = (0..n)
-                .map(|k| {
-                    let u = if n == 1 { 0.0 } else { k as f64 / (n - 1) as f64 };
-                    Value::Num(match r.scale {
-                        Scale::Linear => r.from + u * (r.to - r.from),
-                        Scale::Log => (r.from.ln() + u * (r.to.ln() - r.from.ln())).exp(),
-                    })
+            let mut vals = reserve(&key, n, "values")?;
+            vals.extend((0..n).map(|k| {
+                let u = if n == 1 { 0.0 } else { k as f64 / (n - 1) as f64 };
+                Value::Num(match r.scale {
+                    Scale::Linear => r.from + u * (r.to - r.from),
+                    Scale::Log => (r.from.ln() + u * (r.to.ln() - r.from.ln())).exp(),
                 })
-                .collect();
+            }));
             (vals, r.scale)
         }
     };
@@ -608,7 +637,12 @@ fn validate(
         Some(m) => finest_dims(&raw.grid, m.resolution, limits.max_runs)?,
     };
     let ids: Vec<u64> = match &map {
-        None => (0..check_size(&dims, replicates, limits.max_runs)?).collect(),
+        None => {
+            let n = check_size(&dims, replicates, limits.max_runs)?;
+            let mut ids = reserve("grid", n, "grid points")?;
+            ids.extend(0..n);
+            ids
+        }
         Some(m) => m.check_runs(limits.max_runs)?,
     };
     let base = PointConfig {
@@ -618,12 +652,24 @@ fn validate(
         values: Vec::new(),
     };
     // Expand and validate every point (first axis slowest).
-    let points = ids.iter().map(|&idx| grid_point(&dims, &base, &run, idx, limits)).collect::<Result<Vec<_>>>()?;
+    let mut points = reserve("grid", ids.len() as u64, "grid points")?;
+    for &idx in &ids {
+        points.push(grid_point(&dims, &base, &run, idx, limits)?);
+    }
     let max_trials = points.iter().map(|p| p.plan.trials).max().unwrap_or(run.trials);
     if let Some(&t) = run.snapshots.iter().find(|&&t| t > max_trials) {
         return Err(Error::config("run.snapshots", format!("trial {t} is beyond {} = {max_trials}", plan::TRIALS)));
     }
     check_table_bytes(&points, replicates, &run, limits)?;
+    if raw.description.len() > MAX_DESCRIPTION {
+        return Err(Error::config(
+            "description",
+            format!(
+                "is {} bytes, more than the {MAX_DESCRIPTION} a manifest records; shorten it",
+                raw.description.len()
+            ),
+        ));
+    }
     Ok(Sweep {
         name: raw.name,
         description: raw.description,

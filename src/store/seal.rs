@@ -86,7 +86,8 @@ impl ChunkStamp {
                 return Err((f, format!("has no checksum in {CHUNK_STAMP}")));
             };
             match digest(&f) {
-                Err(_) if !f.exists() => return Err((f, "missing part file".into())),
+                Err(_) if std::fs::symlink_metadata(&f).is_err() => return Err((f, "missing part file".into())),
+                Err(Error::File { msg, .. }) => return Err((f, msg)),
                 Err(e) => return Err((f, e.to_string())),
                 Ok(got) if &got != want => {
                     return Err((f, format!("checksum mismatch (SHA-256 {}, sealed as {})", &got[..12], short(want))));
