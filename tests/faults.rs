@@ -718,6 +718,16 @@ fn an_edited_manifest_is_found_and_rewritten() {
         let (code, err) = h.report(&dir).wait();
         assert_eq!(code, Some(0), "{err}");
     }
+    // A deleted manifest: `--resume` with the same spec writes it again.
+    let dir = h.copy("manifest-deleted");
+    std::fs::remove_file(dir.join("manifest.toml")).unwrap();
+    let (code, err) = h.sweep(&dir, &["--resume"]).wait();
+    assert_eq!(code, Some(0), "{err}");
+    assert!(h.tables_right(&dir));
+    assert_eq!(
+        std::fs::read(dir.join("manifest.toml")).unwrap(),
+        std::fs::read(h.reference.join("manifest.toml")).unwrap()
+    );
 }
 
 /// The faults of the property test below.

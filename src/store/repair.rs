@@ -50,6 +50,22 @@ pub(crate) fn other_sweep_in(dir: &Path, spec_hash: &str) -> Option<PathBuf> {
         .find(|t| super::parquet::spec_hash_of(t).is_some_and(|h| h != spec_hash))
 }
 
+/// Whether `dir` shows work of the sweep of `spec_hash` (a chunk sealed for it, or a final table
+/// of it) and none of another: then `--resume` may write its missing manifest again.
+pub(crate) fn only_this_sweep_in(dir: &Path, spec_hash: &str) -> bool {
+    if other_sweep_in(dir, spec_hash).is_some() {
+        return false;
+    }
+    let chunks = std::fs::read_dir(dir.join(PARTS_DIR)).into_iter().flatten().flatten();
+    let sealed = chunks
+        .filter(|e| parse_chunk_name(&e.file_name().to_string_lossy()).is_some())
+        .any(|e| super::seal::ChunkStamp::read(&e.path()).is_ok_and(|s| s.spec_hash == spec_hash));
+    sealed
+        || super::layout::final_tables()
+            .into_iter()
+            .any(|t| super::parquet::spec_hash_of(&dir.join(t)).is_some_and(|h| h == spec_hash))
+}
+
 /// Moves `path` into `DIR/damaged/` under its own name (with `.1`, `.2`, ... if taken).
 fn move_aside(dir: &Path, path: &Path) -> Result<PathBuf> {
     let to = dir.join(DAMAGED_DIR);

@@ -139,6 +139,12 @@ pub(crate) fn holds_sweep(dir: &Path, want: &Manifest) -> Result<bool> {
 /// needs `--resume` (unless sharded, where other shards fill it).
 fn prepare(dir: &Path, want: &Manifest, opts: &Options) -> Result<()> {
     if !check_folder(dir, want, opts)? {
+        let missing = std::fs::symlink_metadata(Manifest::path(dir)).is_err();
+        let work =
+            layout::final_tables().iter().any(|t| dir.join(t).exists()) || !layout::finished_chunks(dir).is_empty();
+        if opts.resume && missing && work {
+            eprintln!("note: {} was missing; wrote it again from the spec", Manifest::path(dir).display());
+        }
         want.write(dir)?;
     } else if Manifest::read(dir).is_err() {
         want.write(dir)?;
@@ -170,6 +176,15 @@ fn check_folder(dir: &Path, want: &Manifest, opts: &Options) -> Result<bool> {
             ));
         }
         return Ok(true);
+    }
+    // A missing manifest: `--resume` writes it again where the folder holds this sweep's work
+    // only (returning `false`, so that `prepare` writes it).
+    if opts.resume
+        && dir.is_dir()
+        && std::fs::symlink_metadata(Manifest::path(dir)).is_err()
+        && repair::only_this_sweep_in(dir, &want.spec_hash)
+    {
+        return Ok(false);
     }
     if holds_sweep(dir, want)? {
         let sharded = opts.shard.count > 1;
