@@ -104,6 +104,21 @@ fn largest(rows: &[(f64, usize)], points: &DataFrame) -> (String, String) {
 }
 
 /// The table row of `value` under REPORT.md's heading `### {heading}`.
+/// Writes the checksum of the final table `name` of `dir` into `tables.sha256` again, as the
+/// merge would have (the report reads only tables that match their seal).
+fn reseal_table(dir: &Path, name: &str) {
+    use sha2::Digest;
+    let sums = dir.join("tables.sha256");
+    let sum: String =
+        sha2::Sha256::digest(std::fs::read(dir.join(name)).unwrap()).iter().map(|b| format!("{b:02x}")).collect();
+    let text: String = std::fs::read_to_string(&sums)
+        .unwrap()
+        .lines()
+        .map(|l| if l.ends_with(&format!("  {name}")) { format!("{sum}  {name}\n") } else { format!("{l}\n") })
+        .collect();
+    std::fs::write(&sums, text).unwrap();
+}
+
 fn table_row<'a>(md: &'a str, heading: &str, value: &str) -> &'a str {
     let at = md.find(&format!("### {heading}")).unwrap_or_else(|| panic!("no heading {heading}:\n{md}"));
     md[at..].lines().find(|l| l.starts_with(&format!("| {value} |"))).unwrap_or_else(|| panic!("no row {value}"))
@@ -163,6 +178,7 @@ fn a_one_at_a_time_zip_draws_a_panel_per_axis() {
         points.with_column(Column::new(c.into(), vec![f64::NAN; h])).unwrap();
     }
     ParquetWriter::new(std::fs::File::create(dir.join("points.parquet")).unwrap()).finish(&mut points).unwrap();
+    reseal_table(&dir, "points.parquet");
     std::fs::remove_file(dir.join("figures/success_lines.png")).unwrap();
     cargo_bin_cmd!("crossanchor").arg("report").arg(&dir).assert().success();
     assert_eq!(png_size(&dir.join("figures/success_lines.png")), lines::size(2, 2));
