@@ -90,6 +90,12 @@ pub(crate) fn sweep(a: &SweepArgs) -> Result<()> {
     // Slurm's CPUs per task are the task's own: only an explicit --threads is checked.
     set_threads(a.threads.or(slurm_threads), a.force_threads || a.threads.is_none())?;
     let stop = StopFlag::on_signals()?;
+    // What a signal that ends the process at once says to continue (the engine's own stop
+    // names the shard the same way).
+    crate::sweep::stop::continue_with(match a.shard {
+        Some(ShardChoice::Auto) => format!("{} --shard auto", resume_command(out, Shard::ALL)),
+        _ => resume_command(out, shard),
+    });
     let opts = Options { shard, resume: t.resume, progress: !a.quiet };
     // The engine's hint names the shard; `--shard auto` stays `auto` (a resubmitted array task
     // reads its own).

@@ -19,7 +19,8 @@ use crate::spec::Sweep;
 use crate::store::layout::{self, FOLDER_LOCK, PARTS_DIR, SHARD_LOCKS};
 use crate::store::manifest::{self, Manifest};
 use crate::store::plan::{ChunkPlan, Shard};
-use crate::store::seal::{final_tables_state, short_hash};
+use crate::store::seal::short_hash;
+use crate::store::tables::final_tables_state;
 use crate::store::{lock, parquet, parts, repair};
 use frames::RunRecord;
 use rayon::prelude::*;
@@ -68,6 +69,7 @@ pub(crate) fn manifest_for(sweep: &Sweep, dir: &Path) -> Manifest {
         ),
         spec: sweep.recorded(dir),
         overrides: sweep.overrides.clone(),
+        sealed: true,
     }
 }
 
@@ -139,16 +141,53 @@ pub(crate) fn holds_sweep(dir: &Path, want: &Manifest) -> Result<bool> {
 /// needs `--resume` (unless sharded, where other shards fill it).
 fn prepare(dir: &Path, want: &Manifest, opts: &Options) -> Result<()> {
     if !check_folder(dir, want, opts)? {
+        let missing = std::fs::symlink_metadata(Manifest::path(dir)).is_err();
+        let work =
+            layout::final_tables().iter().any(|t| dir.join(t).exists()) || !layout::finished_chunks(dir).is_empty();
+        if opts.resume && missing && work {
+            eprintln!("note: {} was missing; wrote it again from the spec", Manifest::path(dir).display());
+        }
         want.write(dir)?;
+    } else if Manifest::read(dir).is_err() {
+        want.write(dir)?;
+        eprintln!("note: {} was damaged; rewrote it from the spec", Manifest::path(dir).display());
     }
     let parts = dir.join(PARTS_DIR);
-    std::fs::create_dir_all(&parts).map_err(|e| Error::file(&parts, format!("cannot create: {e}")))
+    std::fs::create_dir_all(&parts).map_err(|e| Error::file(&parts, format!("cannot create: {e}")))?;
+    crate::fsutil::check_inside(dir, &parts)
 }
 
 /// The read-only part of [`prepare`]: whether `dir` already holds this sweep, or why it cannot
 /// take it. Checked once before the lock is taken (a refused command changes nothing) and
 /// again under it.
 fn check_folder(dir: &Path, want: &Manifest, opts: &Options) -> Result<bool> {
+    if let Err(e) = Manifest::read(dir) {
+        // A damaged manifest: `--resume` with the spec that made the folder rewrites it, unless
+        // the folder shows another sweep's work.
+        if !opts.resume {
+            return Err(e);
+        }
+        if let Some(f) = repair::other_sweep_in(dir, &want.spec_hash) {
+            return Err(Error::file(
+                dir,
+                format!(
+                    "its manifest is damaged and {} belongs to another sweep than spec hash {}; give the spec that made the folder, or choose another --out",
+                    f.display(),
+                    short_hash(&want.spec_hash, 12)
+                ),
+            ));
+        }
+        return Ok(true);
+    }
+    // A missing manifest: `--resume` writes it again where the folder holds this sweep's work
+    // only (returning `false`, so that `prepare` writes it).
+    if opts.resume
+        && dir.is_dir()
+        && std::fs::symlink_metadata(Manifest::path(dir)).is_err()
+        && repair::only_this_sweep_in(dir, &want.spec_hash)
+    {
+        return Ok(false);
+    }
     if holds_sweep(dir, want)? {
         let sharded = opts.shard.count > 1;
         if !opts.resume && !sharded && !layout::finished_chunks(dir).is_empty() {
@@ -282,8 +321,11 @@ pub(crate) fn run_sweep_until(sweep: &Sweep, dir: &Path, opts: Options, stop: &s
     let start = std::time::Instant::now();
     // An unsharded sweep merges its chunks while the runs go on: those already on disk first.
     let merger = if whole { Some(Merging::new(dir, done.iter().copied())?) } else { None };
+    // From here the chunks check `stop` often: a first signal lets those in flight be sealed.
+    let checking = stop.checking();
     let (trials, merger) =
         run_chunks(sweep, dir, &plan, &todo, &|point| &sources[&keys[point as usize]], &bar, stop, merger)?;
+    drop(checking);
     let seconds = start.elapsed().as_secs_f64();
     bar.finish(seconds);
     if let Some(signal) = stop.signal() {
