@@ -58,7 +58,12 @@ pub(crate) fn csv_rows(
             Err(e) => at(e.position()),
         };
         let bad = |msg: String| Error::Line { path: path.clone(), line, msg };
-        let rec = rec.map_err(|e| bad(format!("malformed row: {}", one_line(&e.to_string()))))?;
+        // The csv crate's own message counts lines without the blank ones: say it ourselves.
+        let rec = rec.map_err(|e| match e.kind() {
+            csv::ErrorKind::UnequalLengths { len, .. } => bad(format!("expected {n} fields, found {len}")),
+            csv::ErrorKind::Utf8 { .. } => bad("malformed row: not UTF-8 text".into()),
+            _ => bad(format!("malformed row: {}", one_line(&e.to_string()))),
+        })?;
         if rec.len() != n {
             return Err(bad(format!("expected {n} fields, found {}", rec.len())));
         }

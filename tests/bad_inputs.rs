@@ -216,6 +216,8 @@ fn cases() -> Vec<Case> {
         log_case("trial,t_node,o_node\n5,0,0\n2,0,0\n", &["log.csv:3", "trial order"]),
         log_case("trial,t_node,o_node\n1,zero,0\n", &["log.csv:2", "t_node"]),
         log_case("trial,t_node,o_node\n1,0\n", &["log.csv:2"]),
+        // The line counts the blank lines; no second, different line number from the CSV reader.
+        log_case("trial,t_node,o_node\n\n1,0,0\n\n2,0,0,7\n", &["log.csv:5: expected 3 fields, found 4"]),
         log_case("trial,t_node,o_node\n-1,0,0\n", &["log.csv:2", "trial"]),
         log_case("trial,t_node,o_node\n1,0,3\n", &["log.csv:2", "o_node"]),
     ]
