@@ -247,6 +247,18 @@ fn kill_at_any_moment_then_resume_gives_the_same_tables() {
     }
 }
 
+/// Waits until the sweep running into `dir` has finished a chunk (fails after [`TIMEOUT`]).
+fn wait_for_a_chunk(dir: &Path) {
+    let start = Instant::now();
+    while std::fs::read_dir(dir.join("parts"))
+        .map_or(0, |r| r.flatten().filter(|e| e.file_name().to_string_lossy().starts_with('c')).count())
+        == 0
+    {
+        assert!(start.elapsed() < TIMEOUT, "no chunk finished");
+        std::thread::sleep(Duration::from_millis(2));
+    }
+}
+
 /// SIGINT and SIGTERM: exit 130 and 143 with one line saying how to resume, and a second
 /// SIGINT exits at once with 130; the resume then gives the reference tables.
 #[test]
@@ -256,14 +268,7 @@ fn sigint_and_sigterm_stop_cleanly_and_resume() {
     for (k, (sig, status)) in [(libc::SIGINT, 130), (libc::SIGTERM, 143), (libc::SIGINT, 130)].into_iter().enumerate() {
         let dir = h.tmp.path().join(format!("sig-{k}"));
         let p = h.sweep(&dir, &["--threads", "1"]);
-        let start = Instant::now();
-        while std::fs::read_dir(dir.join("parts"))
-            .map_or(0, |r| r.flatten().filter(|e| e.file_name().to_string_lossy().starts_with('c')).count())
-            == 0
-        {
-            assert!(start.elapsed() < TIMEOUT, "no chunk finished");
-            std::thread::sleep(Duration::from_millis(2));
-        }
+        wait_for_a_chunk(&dir);
         p.signal(sig);
         if k == 2 {
             std::thread::sleep(Duration::from_millis(1));
@@ -522,14 +527,7 @@ fn the_printed_hint_resumes_a_sweep_started_with_overrides() {
         let mut extra: Vec<&str> = set.to_vec();
         extra.extend(["--threads", "1"]);
         let p = h.sweep(&dir, &extra);
-        let start = Instant::now();
-        while std::fs::read_dir(dir.join("parts"))
-            .map_or(0, |r| r.flatten().filter(|e| e.file_name().to_string_lossy().starts_with('c')).count())
-            == 0
-        {
-            assert!(start.elapsed() < TIMEOUT, "no chunk finished");
-            std::thread::sleep(Duration::from_millis(2));
-        }
+        wait_for_a_chunk(&dir);
         p.signal(libc::SIGINT);
         let (code, stopped) = p.wait();
         if code == Some(0) {
@@ -949,14 +947,7 @@ fn every_signal_ends_every_command_with_its_code_and_a_line() {
     for (k, (sig, status)) in [(libc::SIGHUP, 129), (libc::SIGQUIT, 131)].into_iter().enumerate() {
         let dir = h.tmp.path().join(format!("hup-{k}"));
         let p = h.sweep(&dir, &["--threads", "1"]);
-        let start = Instant::now();
-        while std::fs::read_dir(dir.join("parts"))
-            .map_or(0, |r| r.flatten().filter(|e| e.file_name().to_string_lossy().starts_with('c')).count())
-            == 0
-        {
-            assert!(start.elapsed() < TIMEOUT, "no chunk finished");
-            std::thread::sleep(Duration::from_millis(2));
-        }
+        wait_for_a_chunk(&dir);
         p.signal(sig);
         let (code, err) = p.wait();
         if code != Some(0) {
