@@ -236,9 +236,23 @@ pub(crate) struct LimitArgs {
     /// body's `resolution`).
     #[arg(long, default_value_t = crate::spec::DEFAULT_MAX_QUADRATURE, allow_negative_numbers = true, value_parser = positive_arg::<u64>)]
     pub(crate) max_quadrature: u64,
+    /// Refuse sweeps whose estimated peak memory (every buffer: event tables, each thread's
+    /// weights, the curves and snapshots of the chunks in flight, the curve summary) is beyond
+    /// this many bytes [default: 90% of the memory the machine has available].
+    #[arg(long, allow_negative_numbers = true, value_parser = positive_arg::<u64>)]
+    pub(crate) max_memory: Option<u64>,
 }
 
 impl LimitArgs {
+    /// Fails when sweep `s`, run on this process's threads, would hold more memory than the
+    /// cap allows (see [`crate::spec::memory`]).
+    pub(crate) fn check_memory(&self, s: &crate::spec::Sweep) -> crate::error::Result<()> {
+        match crate::spec::memory::cap(self.max_memory) {
+            Some((cap, source)) => crate::spec::memory::estimate(s, rayon::current_num_threads()).check(cap, source),
+            None => Ok(()),
+        }
+    }
+
     /// These caps with the run cap `max_runs`.
     pub(crate) fn limits(&self, max_runs: u64) -> crate::spec::Limits {
         crate::spec::Limits {

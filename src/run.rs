@@ -153,8 +153,12 @@ impl CurveObserver {
     /// Records the curve every `every` trials of a run of `trials` (see [`CurveSchedule`]).
     pub(crate) fn new(every: u64, trials: u64) -> Self {
         let schedule = CurveSchedule::new(every, trials);
-        // Room for every point of a run (up to a bound), so that a run does not regrow it.
-        let points = Vec::with_capacity(schedule.points().min(4096) as usize);
+        // Room for every point of a run, so that a run does not regrow it (the sweep's memory
+        // estimate counts them exactly); a run whose curve does not fit grows it as it goes.
+        let mut points = Vec::new();
+        if points.try_reserve_exact(usize::try_from(schedule.points()).unwrap_or(usize::MAX)).is_err() {
+            points.reserve(4096);
+        }
         Self { schedule, next: schedule.nth(0), points }
     }
 }

@@ -86,6 +86,10 @@ fn cases() -> Vec<Case> {
             edit("nt = 6\nno = 6", "nt = 4096\nno = 4096").replace("[0, 250]", "[0, 100, 250]"),
             &["run.snapshots", "GB", "--max-table-bytes"],
         ),
+        // The estimated peak memory beyond --max-memory (issue 28): refused before any work,
+        // naming the largest buffer's key.
+        cli_case("sweep {spec} --out {out} --quiet --max-memory 1000000", &["run.curve_every", "MB", "--max-memory"]),
+        cli_case("sweep {spec} --out {out} --quiet --max-memory 0", &["--max-memory", ">= 1"]),
         spec_case(axis("\"run.trials\" = [100, 2000000000]"), &["grid.run.trials", "--max-trials"]),
         spec_case(axis("\"body.resolution\" = [8, 1e13]"), &["grid.body.resolution", "--max-quadrature"]),
         // Specs: values out of range.

@@ -495,3 +495,60 @@ fn tables_have_the_documented_schema() {
         }
     }
 }
+
+/// The peak memory a finished sweep reports on its summary line, and its estimate (MB).
+fn peak_and_estimate(stderr: &str) -> (f64, f64) {
+    let num = |after: &str| -> f64 {
+        let rest = &stderr[stderr.find(after).unwrap_or_else(|| panic!("no {after:?} in {stderr}")) + after.len()..];
+        rest.split_whitespace().next().unwrap().parse().unwrap()
+    };
+    (num("peak memory "), num("estimated "))
+}
+
+/// The memory estimate that `--max-memory` checks covers what a sweep really holds at its peak
+/// (curve-heavy, snapshot-heavy and many-chunk sweeps, where the buffers dominate), and is not
+/// so loose that it refuses sweeps that would fit (at most 3x).
+#[test]
+fn memory_estimate_covers_the_measured_peak() {
+    let dir = tempfile::tempdir().unwrap();
+    let base = spec(5, "");
+    let cases = [
+        ("curves", base.replace("trials = 2000", "trials = 300000").replace("curve_every = 100", "curve_every = 1")),
+        (
+            "chunks",
+            base.replace("trials = 2000", "trials = 100000")
+                .replace("curve_every = 100", "curve_every = 1\nchunk_runs = 1"),
+        ),
+        (
+            "snapshots",
+            base.replace("nt = 10\nno = 10", "nt = 60\nno = 60")
+                .replace(
+                    "snapshots = [0, 1000]",
+                    &format!(
+                        "snapshots = [{}]",
+                        (0..=2000).step_by(10).map(|t| t.to_string()).collect::<Vec<_>>().join(", ")
+                    ),
+                )
+                .replace("snapshot_replicates = 1", "snapshot_replicates = 3"),
+        ),
+    ];
+    for (name, text) in cases {
+        let s = write_spec(dir.path(), &format!("{name}.toml"), &text);
+        let out = ok(crossanchor([
+            "sweep".as_ref(),
+            s.as_os_str(),
+            "--out".as_ref(),
+            dir.path().join(name).as_os_str(),
+            "--threads".as_ref(),
+            "2".as_ref(),
+            "--max-table-bytes".as_ref(),
+            "100000000000".as_ref(),
+        ]));
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        let (peak, est) = peak_and_estimate(&stderr);
+        eprintln!("{name}: peak {peak} MB, estimated {est} MB");
+        assert!(peak > 100.0, "{name}: the buffers should dominate ({peak} MB)");
+        assert!(peak <= est, "{name}: peak {peak} MB beyond the estimate {est} MB");
+        assert!(est <= 3.0 * peak, "{name}: estimate {est} MB more than 3x the peak {peak} MB");
+    }
+}

@@ -20,6 +20,7 @@ pub(crate) fn sweep_map(sweep: &Sweep, out: &Path, resume: bool, a: &SweepArgs) 
         ));
     }
     set_threads(a.threads, a.force_threads)?;
+    a.limits.check_memory(sweep)?;
     let stop = StopFlag::on_signals()?;
     let mm = map::init(out, sweep, resume)?;
     if mm.done && !a.quiet {

@@ -89,6 +89,7 @@ pub(crate) fn sweep(a: &SweepArgs) -> Result<()> {
     };
     // Slurm's CPUs per task are the task's own: only an explicit --threads is checked.
     set_threads(a.threads.or(slurm_threads), a.force_threads || a.threads.is_none())?;
+    a.limits.check_memory(sweep)?;
     let stop = StopFlag::on_signals()?;
     // What a signal that ends the process at once says to continue (the engine's own stop
     // names the shard the same way).
@@ -110,7 +111,7 @@ pub(crate) fn sweep(a: &SweepArgs) -> Result<()> {
         eprintln!("{}: already complete in {} (nothing to do)", sweep.name, out.display());
     } else if let Some(m) = &s.merged {
         eprintln!(
-            "{}: {} runs, {} converged, {} diverged; tables in {} (this call ran {} runs, {} trials, in {:.1} s)",
+            "{}: {} runs, {} converged, {} diverged; tables in {} (this call ran {} runs, {} trials, in {:.1} s{})",
             sweep.name,
             m.runs,
             m.converged,
@@ -118,7 +119,8 @@ pub(crate) fn sweep(a: &SweepArgs) -> Result<()> {
             out.display(),
             s.runs_run,
             s.trials_run,
-            s.seconds
+            s.seconds,
+            memory_note(sweep)
         );
     } else {
         eprintln!(
@@ -144,4 +146,11 @@ pub(crate) fn merge(dir: &Path) -> Result<()> {
     let m = merge_locked(dir, &crate::slurm::rerun_hint)?;
     eprintln!("merged {} runs ({} converged, {} diverged) into {}", m.runs, m.converged, m.diverged, dir.display());
     Ok(())
+}
+
+/// ", peak memory X (estimated Y)", where this process's peak is known.
+fn memory_note(sweep: &Sweep) -> String {
+    let Some(peak) = crate::spec::memory::peak_resident() else { return String::new() };
+    let est = crate::spec::memory::estimate(sweep, rayon::current_num_threads()).total();
+    format!(", peak memory {:.0} MB, estimated {:.0} MB", peak as f64 / 1e6, est / 1e6)
 }

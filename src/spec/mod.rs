@@ -3,6 +3,7 @@
 //! starts.
 
 pub(crate) mod map;
+pub(crate) mod memory;
 
 use crate::body::{BodyKind, BodySpec};
 use crate::error::{Error, Result};
@@ -616,20 +617,12 @@ fn reserve<T>(key: &str, n: u64, what: &str) -> Result<Vec<T>> {
             format!("{n} {what} need {:.1} GB, more than this machine can give; shrink the grid", bytes / 1e9),
         )
     };
-    if available_memory().is_some_and(|m| bytes > m as f64 / 2.0) {
+    if memory::available().is_some_and(|m| bytes > m as f64 / 2.0) {
         return Err(refuse());
     }
     let mut v = Vec::new();
     v.try_reserve_exact(usize::try_from(n).unwrap_or(usize::MAX)).map_err(|_| refuse())?;
     Ok(v)
-}
-
-/// The memory this machine has available (`MemAvailable` of `/proc/meminfo`), where known.
-fn available_memory() -> Option<u64> {
-    let info = crate::fsutil::read_regular_text(Path::new("/proc/meminfo"), 1 << 20).ok()?;
-    let line = info.lines().find(|l| l.starts_with("MemAvailable:"))?;
-    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kb * 1024)
 }
 
 fn value_of(path: &str, v: &toml::Value) -> Result<Value> {
