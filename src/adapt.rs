@@ -19,10 +19,12 @@
 //! truth): `ambiguous_t`, the t-lines (rows of W) with more strong weights than their expected
 //! multiplicity (a t-node expects max(1, N_o/N_t) partners, an o-node max(1, N_t/N_o)), and
 //! `ambiguous_o` the same of o-lines (columns); `starved`, the nodes of either layer with at
-//! least [`STARVED_EVENTS`] events and no strong weight; `breaks`, the neighbour pairs, in both
+//! least [`STARVED_EVENTS`] events and fewer strong weights than they expect (none, where they
+//! expect one partner; an o-node of 12 x 6 with one of its two is starved too: its missing
+//! partner's row is held by a wrong bond that only a wider sigma_t lets go); `breaks`, the neighbour pairs, in both
 //! layers' grids, whose partners (the strongest weight of a line that is not ambiguous) are
-//! neither equal nor neighbours in the other layer (within the size ratio: a t-step may move
-//! ceil(o_cols / t_cols) o-columns). A row's extra bonds are what sigma_t's rate suppresses, a
+//! neither equal nor neighbours in the other layer (within the size ratio r = ceil(o_cols /
+//! t_cols): a t-step may move 2r - 1 o-columns, as a t-node's r partners lie side by side). A row's extra bonds are what sigma_t's rate suppresses, a
 //! column's what sigma_o's does; breaks and starvation ask both widths to grow. Each width moves
 //! by a vote of the counts:
 //!
@@ -34,8 +36,8 @@
 //! (0 when both are 0), clamped to [floor, [`SIGMA_MAX`]]. The floor is [`SIGMA_MIN`] for a
 //! layer whose nodes expect one partner; where they expect m > 1 (the o-layer of 12 x 6) it is
 //! [`width_floor`]: a node's m - 1 other bound partners must not hold its rate below the binding
-//! level `metrics.matched_threshold`, or the m partners could never all bind (sigma_o >= 1.89 for
-//! m = 2 at 0.8). The vote, not the counts'
+//! level `metrics.matched_threshold` with a margin (half way to 1), or the m partners could never
+//! all bind (sigma_o >= 2.92 for m = 2 at 0.8). The vote, not the counts'
 //! size, sets the step: one break left should move sigma as surely as ten. The step is
 //! proportional to eta because an evaluation comes every max(N_t, N_o) steps, about one event a
 //! node, in which a weight moves by about eta: the width moves on the weights' own time scale
@@ -58,16 +60,23 @@ pub(crate) const SIGMA_MIN: f64 = 1e-3;
 pub(crate) const SIGMA_MAX: f64 = 1e3;
 /// `topographic`: the largest step of ln sigma at an evaluation, per unit of eta.
 pub(crate) const GAIN_PER_ETA: f64 = 2.0;
-/// `topographic`: a node with at least this many events and no strong weight is starved.
+/// `topographic`: a node with at least this many events and fewer strong weights than it
+/// expects is starved.
 pub(crate) const STARVED_EVENTS: u32 = 8;
 /// The least width of a layer whose nodes expect `m` partners each, for binding at `matched`:
-/// a node's `m - 1` other bound partners (weights `matched`) must leave its rate at least
-/// `matched`, exp(-(m - 1) matched / sigma^2) >= matched. [`SIGMA_MIN`] for one partner.
+/// a node's `m - 1` other bound partners (weights w) must leave its rate at least w for a w half
+/// way from `matched` to 1, exp(-(m - 1) w / sigma^2) >= w, so that the partners' equilibrium
+/// lies clear of the binding level. [`SIGMA_MIN`] for one partner.
 pub(crate) fn width_floor(m: usize, matched: f64) -> f64 {
     if m <= 1 || !(matched > 0.0 && matched < 1.0) {
         return SIGMA_MIN;
     }
-    ((m - 1) as f64 * matched / -matched.ln()).sqrt().clamp(SIGMA_MIN, SIGMA_MAX)
+    // Half way from the binding level to 1: a floor at `matched` itself (before issue 29) left
+    // bound partners at their equilibrium exp(-w / sigma^2) = w = matched, just below it after
+    // any loser decay (12 x 6: 46 of 100 runs with every t-node's strongest weight right ended
+    // unbound at 40,000 trials).
+    let target = (1.0 + matched) / 2.0;
+    ((m - 1) as f64 * target / -target.ln()).sqrt().clamp(SIGMA_MIN, SIGMA_MAX)
 }
 
 /// `anneal`: sigma ends at its start value divided by this ...
@@ -134,11 +143,14 @@ fn read_lines<'a>(
                 (best, at) = (w, m);
             }
         }
-        if count == 0 {
+        // Starved: fewer strong weights than the line expects (none, for one partner), after
+        // events enough to have found them.
+        if count < multiplicity {
             out.starved += (events[k] >= STARVED_EVENTS) as usize;
-        } else if count > multiplicity {
+        }
+        if count > multiplicity {
             out.ambiguous += 1;
-        } else {
+        } else if count > 0 {
             *p = at as u32;
         }
     }
@@ -172,9 +184,14 @@ fn breaks_in(grid: Grid, partner: &[u32], other: Grid, tol: (usize, usize)) -> u
     broken
 }
 
-/// How far `a`'s neighbours' partners may lie apart in `b`: at least 1, or the size ratio.
+/// How far `a`'s neighbours' partners may lie apart in `b`: where `b` is r times finer along an
+/// axis, a node of `a` has r partners side by side and its strongest one is any of them, so
+/// two neighbours' strongest partners lie 1 to 2r - 1 apart in a continuous mapping (r = 1: 1).
+/// (The tolerance was r until issue 29: on 12 x 6 an o-node whose strongest partner flipped
+/// between its two t-nodes read as a break, grew both widths in a bound run and unbound it.)
 fn tolerance(a: Grid, b: Grid) -> (usize, usize) {
-    (b.0.div_ceil(a.0).max(1), b.1.div_ceil(a.1).max(1))
+    let span = |fine: usize, coarse: usize| 2 * fine.div_ceil(coarse).max(1) - 1;
+    (span(b.0, a.0), span(b.1, a.1))
 }
 
 /// How many partners a node of each layer expects: (t-node, o-node), at least 1 each.
@@ -353,13 +370,38 @@ mod tests {
         assert_eq!(s, Signals::default());
     }
 
-    /// The floor of a one-to-many layer: its m - 1 other partners at `matched` leave the rate
-    /// at exactly `matched`.
+    /// On 12 x 6 (an o-node has two t-partners side by side): neighbouring o-nodes whose
+    /// strongest partners lie 3 apart (t-nodes 0 and 3, each strongest of its pair) are no
+    /// break, and an o-node with one of its two partners is starved (issue 29).
+    #[test]
+    fn one_to_many_reads_its_partners_as_a_pair() {
+        let grids = layer_grids(BodyKind::Slide1d, 12, 6);
+        let mut pairs: Vec<(usize, usize)> = (0..12).map(|i| (i, i / 2)).collect();
+        let (ev_t, ev_o) = (vec![100u32; 12], vec![100u32; 6]);
+        assert_eq!(signals(&with_pairs(12, 6, &pairs), 0.1, &ev_t, &ev_o, grids), Signals::default());
+        // Hebbian steps of eta = 0.5 from zero: 0.5 after one, 0.75 after two. o-node 0's
+        // strongest partner t0, o-node 1's t3: 3 apart, still continuous.
+        let p = LearnerParams { rule: crate::learner::Rule::Hebbian, eta: 0.5, ..Default::default() };
+        let mut l = Learner::new(12, 6, p);
+        for &(i, j) in &pairs {
+            l.step(i, j);
+        }
+        l.step(0, 0);
+        l.step(3, 1);
+        assert_eq!(signals(&l, 0.1, &ev_t, &ev_o, grids).breaks, 0);
+        // t2 bound to o0 instead of o1: o0 ambiguous (three partners), o1 starved (one).
+        pairs[2].1 = 0;
+        let s = signals(&with_pairs(12, 6, &pairs), 0.1, &ev_t, &ev_o, grids);
+        assert_eq!((s.ambiguous_o, s.starved_o, s.starved_t), (1, 1, 0), "{s:?}");
+    }
+
+    /// The floor of a one-to-many layer: its m - 1 other partners at w = 0.9 (half way from
+    /// `matched` = 0.8 to 1) leave the rate at exactly w, above the binding level.
     #[test]
     fn the_floor_lets_every_partner_bind() {
         assert_eq!(width_floor(1, 0.8), SIGMA_MIN);
         let f = width_floor(2, 0.8);
-        assert!(((-0.8 / (f * f)).exp() - 0.8).abs() < 1e-12, "{f}");
+        assert!(((-0.9 / (f * f)).exp() - 0.9).abs() < 1e-12, "{f}");
         assert!(width_floor(3, 0.8) > f);
     }
 

@@ -233,8 +233,8 @@ pub(crate) struct LimitArgs {
     #[arg(long, default_value_t = crate::spec::DEFAULT_MAX_TABLE_BYTES, allow_negative_numbers = true, value_parser = positive_arg::<u64>)]
     pub(crate) max_table_bytes: u64,
     /// Refuse bodies whose event table needs more quadrature evaluations than this (see the
-    /// body's `resolution`).
-    #[arg(long, default_value_t = crate::spec::DEFAULT_MAX_QUADRATURE, allow_negative_numbers = true, value_parser = positive_arg::<u64>)]
+    /// body's `resolution`); at most 10^13 (about 1.5 days on 2 cores).
+    #[arg(long, default_value_t = crate::spec::DEFAULT_MAX_QUADRATURE, allow_negative_numbers = true, value_parser = quadrature_arg)]
     pub(crate) max_quadrature: u64,
     /// Refuse sweeps whose estimated peak memory (every buffer: event tables, each thread's
     /// weights, the curves and snapshots of the chunks in flight, the curve summary) is beyond
@@ -261,6 +261,21 @@ impl LimitArgs {
             max_table_bytes: self.max_table_bytes,
             max_quadrature: self.max_quadrature,
         }
+    }
+}
+
+/// The most quadrature evaluations `--max-quadrature` allows: about 1.5 days of table build on
+/// 2 cores (the default, 10^10, is about two minutes); beyond, a build would run for weeks with
+/// nothing to show.
+const QUADRATURE_CEILING: u64 = 10_000_000_000_000;
+
+/// [`positive_arg`] at most [`QUADRATURE_CEILING`].
+fn quadrature_arg(s: &str) -> std::result::Result<u64, String> {
+    match positive_arg::<u64>(s)? {
+        n if n > QUADRATURE_CEILING => {
+            Err(format!("{s} is beyond the ceiling of 1e13 evaluations (about 1.5 days of table build on 2 cores)"))
+        }
+        n => Ok(n),
     }
 }
 
@@ -424,8 +439,8 @@ pub(crate) struct GeometryArgs {
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub(crate) set: Vec<String>,
     /// Refuse bodies whose event table needs more quadrature evaluations than this (see the
-    /// body's `resolution`).
-    #[arg(long, default_value_t = crate::spec::DEFAULT_MAX_QUADRATURE, allow_negative_numbers = true, value_parser = positive_arg::<u64>)]
+    /// body's `resolution`); at most 10^13 (about 1.5 days on 2 cores).
+    #[arg(long, default_value_t = crate::spec::DEFAULT_MAX_QUADRATURE, allow_negative_numbers = true, value_parser = quadrature_arg)]
     pub(crate) max_quadrature: u64,
     /// A table body's folder or body.toml (with body `table`).
     #[arg(long, value_name = "PATH")]
