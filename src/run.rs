@@ -8,7 +8,7 @@ use crate::adapt::{Adapter, Layers};
 use crate::body::Truth;
 use crate::learner::{Learner, LearnerParams, NoOcclusion};
 use crate::metrics::{Matching, Thresholds, mapping_accuracy};
-pub use crate::plan::{CurveSchedule, RunPlan, mix, run_seed};
+pub use crate::plan::{CurveSchedule, RunPlan, Swept, mix, point_key, run_seed};
 use crate::sampler::EventSource;
 use rand::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;

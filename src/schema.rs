@@ -66,8 +66,7 @@ pub(crate) const META_SPEC_HASH: &str = "crossanchor.spec_hash";
 pub(crate) const META_ENGINE: &str = "crossanchor.engine_version";
 pub(crate) const META_COMMIT: &str = "crossanchor.git_commit";
 pub(crate) const META_RNG: &str = "crossanchor.rng";
-pub(crate) const RNG_NAME: &str =
-    "Xoshiro256PlusPlus; run seed = mix(mix(mix(spec_seed) ^ point) ^ replicate), mix = SplitMix64 finaliser";
+pub(crate) const RNG_NAME: &str = "Xoshiro256PlusPlus; run seed = mix(mix(mix(spec_seed) ^ point_key) ^ replicate), mix = SplitMix64 finaliser, point_key = first 8 bytes (LE) of SHA-256 of the point's sorted `path=f64:BITS` / `path=str:TEXT` lines";
 
 /// Column names, used by every writer and reader of the tables (never as literals elsewhere).
 pub mod col {

@@ -450,11 +450,18 @@ fn tables_have_the_documented_schema() {
 
     // Values: seeds follow the documented derivation, grid points the spec (first axis slowest),
     // statuses the final errors.
+    // The point key is SHA-256 of the point's sorted `path=f64:BITS` lines (README, "Run seeds").
+    let key = |eta: f64, sigma: f64| {
+        use sha2::Digest;
+        let text = format!("learner.eta=f64:{:016x}\nlearner.sigma=f64:{:016x}\n", eta.to_bits(), sigma.to_bits());
+        u64::from_le_bytes(sha2::Sha256::digest(text.as_bytes())[..8].try_into().unwrap())
+    };
+    let keys = [key(0.1, 0.5), key(0.1, 1.0), key(0.3, 0.5), key(0.3, 1.0)];
     let (pt, rep, seed) = (u64s(&runs, "point"), u64s(&runs, "replicate"), u64s(&runs, "seed"));
     for k in 0..12 {
         let (p, r) = (pt[k].unwrap(), rep[k].unwrap());
         assert_eq!((p, r), (k as u64 / 3, k as u64 % 3), "runs are in point-major order");
-        assert_eq!(seed[k], Some(run_seed(7, p, r)), "seed of point {p} replicate {r}");
+        assert_eq!(seed[k], Some(run_seed(7, keys[p as usize], r)), "seed of point {p} replicate {r}");
     }
     let eta = f64s(&points, "learner.eta");
     let sigma = f64s(&points, "learner.sigma");

@@ -3,8 +3,8 @@
 //! before it, so that runs go where the success rate is near the level.
 //!
 //! Method. A point's identity is its index on the finest grid (`resolution` points per axis,
-//! first axis slowest) and its runs' seeds are `run_seed(spec seed, finest index, replicate)`,
-//! whichever round runs them. Round 0 is the coarse grid (each axis's `steps`, nested in the
+//! first axis slowest) and its runs' seeds are `run_seed(spec seed, point_key(its values),
+//! replicate)` (see [`crate::plan::point_key`]), whichever round runs them. Round 0 is the coarse grid (each axis's `steps`, nested in the
 //! finest grid) at `min_replicates`; its cells are the boxes between neighbouring coarse points.
 //! A measured point is `above` (`below`) when its Wilson interval at `confidence` lies above
 //! (below) `level`, else `undecided`. Each later round, computed by [`plan::next_round`] from

@@ -273,6 +273,19 @@ pub(crate) struct PointConfig {
     pub(crate) values: Vec<(String, Value)>,
 }
 
+impl PointConfig {
+    /// The point's identity for its seeds: [`crate::plan::point_key`] of its swept values.
+    pub(crate) fn key(&self) -> u64 {
+        crate::plan::point_key(self.values.iter().map(|(p, v)| {
+            let v = match v {
+                Value::Num(x) => crate::plan::Swept::Num(*x),
+                Value::Str(s) => crate::plan::Swept::Str(s),
+            };
+            (p.as_str(), v)
+        }))
+    }
+}
+
 /// A validated sweep.
 #[derive(Debug, Clone)]
 pub struct Sweep {
@@ -314,11 +327,12 @@ impl Sweep {
         toml::to_string(&table).expect("the canonical spec serialises")
     }
 
-    /// The seed of `replicate` of point `point` (of `points`): `run_seed(seed, point,
-    /// replicate)`, or for a map's points, of its finest index and first replicate.
+    /// The seed of `replicate` of point `point` (of `points`): `run_seed(seed, point_key(the
+    /// point's swept values), replicate)`, for a map's point counting from its first replicate.
+    /// It follows the point's values, not its index, so that a grown grid keeps its runs.
     pub(crate) fn seed_of(&self, point: u64, replicate: u64) -> u64 {
-        let (f, first) = self.map.as_ref().map_or((point, 0), |m| m.origin(point as usize));
-        crate::plan::run_seed(self.seed, f, first + replicate)
+        let first = self.map.as_ref().map_or(0, |m| m.origin(point as usize).1);
+        crate::plan::run_seed(self.seed, self.points[point as usize].key(), first + replicate)
     }
 
     pub(crate) fn runs(&self) -> u64 {
@@ -1154,7 +1168,7 @@ snapshots = [0, 500]
             s.points[1].values,
             [("learner.eta".into(), Value::Num(0.1)), ("learner.sigma".into(), Value::Num(2.0))]
         );
-        assert_eq!(s.seed_of(2, 1), crate::plan::run_seed(7, 2, 1));
+        assert_eq!(s.seed_of(2, 1), crate::plan::run_seed(7, s.points[2].key(), 1));
         assert_eq!(s.hash.len(), 64);
         let again = parse_spec(&s.canonical, &[]).unwrap();
         assert_eq!((again.canonical, again.hash, again.points), (s.canonical.clone(), s.hash.clone(), s.points));
