@@ -88,8 +88,12 @@ fn sweep_chunk(b: Bencher) {
     let sweep = crossanchor::spec::parse(text, std::path::Path::new("smoke.toml"), &[], u64::MAX).unwrap();
     b.bench_local(|| {
         let dir = tempfile::tempdir().unwrap();
-        let opts =
-            crossanchor::sweep::Options { shard: crossanchor::store::plan::Shard::ALL, resume: false, progress: false };
+        let opts = crossanchor::sweep::Options {
+            shard: crossanchor::store::plan::Shard::ALL,
+            resume: false,
+            extend: false,
+            progress: false,
+        };
         crossanchor::sweep::run_sweep(&sweep, &dir.path().join("s"), opts).unwrap()
     });
 }

@@ -202,6 +202,10 @@ pub(crate) struct SweepArgs {
     /// continues the sweep folder DIR with the spec (its --set overrides applied) it recorded.
     #[arg(long, value_name = "DIR", num_args = 0..=1)]
     pub(crate) resume: Option<Option<PathBuf>>,
+    /// Grow the sweep in --out into SPEC's, whose grid holds it (more replicates, more values
+    /// on an axis): only the missing runs are computed; any other change is refused.
+    #[arg(long)]
+    pub(crate) extend: bool,
     /// Run only shard K of N (K/N, K from 0 to N-1), or `auto` to read it from Slurm's
     /// SLURM_ARRAY_TASK_ID and SLURM_ARRAY_TASK_COUNT.
     #[arg(long)]

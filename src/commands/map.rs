@@ -52,7 +52,7 @@ pub(crate) fn command(c: MapCommand) -> Result<()> {
             };
             set_threads(threads.or(slurm_threads), threads.is_none())?;
             let stop = StopFlag::on_signals()?;
-            let opts = crate::sweep::Options { shard, resume, progress: !quiet };
+            let opts = crate::sweep::Options { shard, resume, extend: false, progress: !quiet };
             let s = map::run_round(&dir, round, opts, &stop).map_err(|e| {
                 e.with_resume(format!("crossanchor map run {} --round {round} --resume", dir.display()))
             })?;

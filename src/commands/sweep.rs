@@ -36,7 +36,13 @@ pub(crate) fn target(a: &SweepArgs) -> Result<Target> {
             ));
         }
     };
-    let resume = a.resume.is_some();
+    if a.extend && a.spec.is_none() {
+        return Err(Error::config(
+            "--extend",
+            "needs the spec file of the larger sweep: `sweep SPEC --out DIR --extend`",
+        ));
+    }
+    let resume = a.resume.is_some() || a.extend;
     let sweep = match &a.spec {
         Some(spec) => crate::spec::load_with(spec, &a.set, &a.limits.limits(a.max_runs))?,
         None if !resume => {
@@ -80,6 +86,9 @@ pub(crate) fn sweep(a: &SweepArgs) -> Result<()> {
     let t = target(a)?;
     let (sweep, out) = (&t.sweep, &t.out);
     if sweep.map.is_some() {
+        if a.extend {
+            return Err(Error::config("--extend", "an adaptive map cannot be extended; start another --out"));
+        }
         return crate::commands::map::sweep_map(sweep, out, t.resume, a);
     }
     let (shard, slurm_threads) = match a.shard {
@@ -96,7 +105,7 @@ pub(crate) fn sweep(a: &SweepArgs) -> Result<()> {
         Some(ShardChoice::Auto) => format!("{} --shard auto", resume_command(out, Shard::ALL)),
         _ => resume_command(out, shard),
     });
-    let opts = Options { shard, resume: t.resume, progress: !a.quiet };
+    let opts = Options { shard, resume: t.resume, extend: a.extend, progress: !a.quiet };
     // The engine's hint names the shard; `--shard auto` stays `auto` (a resubmitted array task
     // reads its own).
     let s = run_sweep_until(sweep, out, opts, &stop).map_err(|e| match a.shard {

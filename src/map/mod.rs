@@ -211,7 +211,12 @@ pub(crate) fn run_local(dir: &Path, progress: bool, stop: &crate::sweep::stop::S
         match plan(dir)? {
             done @ Step::Done { .. } => return Ok(done),
             Step::Round { number, .. } => {
-                let opts = crate::sweep::Options { shard: crate::store::plan::Shard::ALL, resume: true, progress };
+                let opts = crate::sweep::Options {
+                    shard: crate::store::plan::Shard::ALL,
+                    resume: true,
+                    extend: false,
+                    progress,
+                };
                 run_round(dir, number, opts, stop)?;
             }
         }

@@ -470,6 +470,14 @@ pub(crate) fn differences(recorded: &str, given: &str) -> String {
 /// records them), each as `key (OLD recorded, NEW given)`, in key order; a key only one side has
 /// shows `none` on the other. Empty when they are the same spec.
 fn differing_keys(recorded: &str, given: &str) -> Vec<String> {
+    changed_keys(recorded, given)
+        .into_iter()
+        .map(|(k, old, new)| format!("{k} ({old} recorded, {new} given)"))
+        .collect()
+}
+
+/// [`differing_keys`] as `(key, old value, new value)`; a grid axis is the key `grid."PATH"`.
+pub(crate) fn changed_keys(recorded: &str, given: &str) -> Vec<(String, String, String)> {
     fn flatten(prefix: &str, v: &toml::Value, out: &mut BTreeMap<String, String>) {
         match v.as_table() {
             // (A grid axis, a range's table too, is one value.)
@@ -502,7 +510,7 @@ fn differing_keys(recorded: &str, given: &str) -> Vec<String> {
     names
         .into_iter()
         .filter(|k| old.get(*k) != new.get(*k))
-        .map(|k| format!("{k} ({} recorded, {} given)", old.get(k).unwrap_or(&none), new.get(k).unwrap_or(&none)))
+        .map(|k| (k.clone(), old.get(k).unwrap_or(&none).clone(), new.get(k).unwrap_or(&none).clone()))
         .collect()
 }
 

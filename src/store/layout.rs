@@ -1,6 +1,6 @@
 //! Where things go in a sweep folder: the manifest, the chunk folders `parts/cNNNNNN` and their
 //! temporaries, the final tables and their checksums, the shard records `shards/of-N`, the locks,
-//! and `damaged/`. Every path of the folder is made here (the table files are named by
+//! `damaged/`, and an extension's `extend-from/`. Every path of the folder is made here (the table files are named by
 //! [`crate::schema::table_file`]).
 
 use crate::error::{Error, Result};
@@ -11,6 +11,9 @@ pub(crate) use crate::schema::{CHUNK_STAMP, MANIFEST, PARTS_DIR, SHARDS_DIR};
 
 /// The checksums of a sweep folder's final tables.
 pub(crate) const TABLE_SUMS: &str = "tables.sha256";
+/// Where an extension keeps the folder's earlier sweep (its manifest, chunk parts, final tables
+/// and shard records) until the larger sweep is merged.
+pub(crate) const EXTEND_DIR: &str = "extend-from";
 /// Where damaged chunk folders go.
 pub(crate) const DAMAGED_DIR: &str = "damaged";
 /// The folder lock's file name.

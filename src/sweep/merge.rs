@@ -310,6 +310,8 @@ impl Merger {
             out.place()?;
         }
         write_table_sums(&dir, &final_tables())?;
+        // An extension's earlier sweep is now carried into the sealed tables.
+        super::extend::finished(&dir)?;
         Ok(MergeSummary { runs: m.plan.runs, converged, diverged })
     }
 }

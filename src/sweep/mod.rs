@@ -5,6 +5,7 @@
 
 pub(crate) mod aggregate;
 pub(crate) mod columns;
+pub(crate) mod extend;
 pub(crate) mod frames;
 pub(crate) mod keys;
 pub(crate) mod merge;
@@ -33,6 +34,8 @@ use std::sync::Arc;
 pub struct Options {
     pub shard: Shard,
     pub resume: bool,
+    /// Take over a folder whose sweep the given one grows (see [`extend`]); implies `resume`.
+    pub extend: bool,
     /// Show a progress bar (on a terminal) or print a summary line.
     pub progress: bool,
 }
@@ -289,6 +292,17 @@ pub fn run_sweep(sweep: &Sweep, dir: &Path, opts: Options) -> Result<Summary> {
 pub(crate) fn run_sweep_until(sweep: &Sweep, dir: &Path, opts: Options, stop: &stop::StopFlag) -> Result<Summary> {
     parquet::warm_up_in_background();
     let want = manifest_for(sweep, dir);
+    let mut opts = opts;
+    if opts.extend {
+        // Checked before the lock (a refused extension changes nothing) and again under it.
+        if extend::check(dir, &want)? {
+            let _lock = lock_for(dir, Shard::ALL)?;
+            if extend::check(dir, &want)? {
+                extend::take_over(dir, &want)?;
+            }
+        }
+        opts.resume = true;
+    }
     if is_complete(dir, sweep) && !opts.resume {
         return Ok(Summary {
             chunks_run: 0,
@@ -316,15 +330,18 @@ pub(crate) fn run_sweep_until(sweep: &Sweep, dir: &Path, opts: Options, stop: &s
     let todo: Vec<u64> = (0..plan.chunks).filter(|&c| opts.shard.owns(c) && !done.contains(&c)).collect();
     let keys: Vec<BodyKey> = sweep.points.iter().map(|p| BodyKey::of(&p.body)).collect();
     let sources = event_sources(sweep, dir, &plan, &todo, &keys)?;
-    let total_runs: u64 = todo.iter().map(|&c| plan.range(c).count() as u64).sum();
+    // An extended folder carries the runs it already has into the chunks of the larger plan.
+    let carry = extend::Carry::open(dir, sweep)?;
+    let computed = |r: &u64| !carry.as_ref().is_some_and(|k| k.has(*r, sweep.replicates));
+    let total_runs: u64 = todo.iter().map(|&c| plan.range(c).filter(computed).count() as u64).sum();
     let bar = progress::Progress::new(total_runs, opts.progress);
     let start = std::time::Instant::now();
     // An unsharded sweep merges its chunks while the runs go on: those already on disk first.
     let merger = if whole { Some(Merging::new(dir, done.iter().copied())?) } else { None };
     // From here the chunks check `stop` often: a first signal lets those in flight be sealed.
     let checking = stop.checking();
-    let (trials, merger) =
-        run_chunks(sweep, dir, &plan, &todo, &|point| &sources[&keys[point as usize]], &bar, stop, merger)?;
+    let source = |point| &sources[&keys[point as usize]];
+    let (trials, merger) = run_chunks(sweep, dir, &plan, &todo, &source, carry.as_ref(), &bar, stop, merger)?;
     drop(checking);
     let seconds = start.elapsed().as_secs_f64();
     bar.finish(seconds);
@@ -439,6 +456,7 @@ fn run_chunks<'s>(
     plan: &ChunkPlan,
     todo: &[u64],
     source: &SourceOf<'s>,
+    carry: Option<&extend::Carry>,
     bar: &progress::Progress,
     stop: &stop::StopFlag,
     merging: Option<Merging>,
@@ -474,6 +492,10 @@ fn run_chunks<'s>(
                 trials += records.iter().map(|r| r.outcome.trials).sum::<u64>();
                 let frames = frames::chunk_frames(&records, &params, &sweep.points)
                     .map_err(|e| Error::polars("building chunk tables", e))?;
+                let frames = match carry {
+                    Some(k) => k.complete(plan.range(c), sweep, frames)?,
+                    None => frames,
+                };
                 let written = parts::write_chunk_files(dir, c, &sweep.hash, frames)?;
                 // A closed channel means the syncer stopped on an error, which it reports.
                 if sync_tx.send((c, written)).is_err() {
@@ -486,7 +508,7 @@ fn run_chunks<'s>(
             if stop.signal().is_some() {
                 return Ok(()); // asked to stop: take no more chunks
             }
-            let records = run_chunk(sweep, plan, c, source, bar);
+            let records = run_chunk(sweep, plan, c, carry, source, bar);
             // A closed channel means the writer stopped on an error, which it reports.
             tx.send((c, records)).map_err(|_| Error::file(dir, "the part writer stopped"))
         });
@@ -501,16 +523,17 @@ fn run_chunks<'s>(
     })
 }
 
-/// The runs of chunk `c`, in pairs where they pay (`run_pair`: two runs' steps overlap in the
+/// The runs of chunk `c` (but those `carry` has), in pairs where they pay (`run_pair`: two runs' steps overlap in the
 /// processor; see [`runs_side_by_side`]), else one by one; each run's result is the same as alone.
 fn run_chunk<'s>(
     sweep: &Sweep,
     plan: &ChunkPlan,
     c: u64,
+    carry: Option<&extend::Carry>,
     source: &SourceOf<'s>,
     bar: &progress::Progress,
 ) -> Vec<RunRecord> {
-    let ids: Vec<u64> = plan.range(c).collect();
+    let ids: Vec<u64> = plan.range(c).filter(|&r| !carry.is_some_and(|k| k.has(r, sweep.replicates))).collect();
     ids.par_chunks(runs_side_by_side())
         .flat_map_iter(|group| {
             let mut runs: Vec<Pending> = group.iter().map(|&r| Pending::new(sweep, r)).collect();
@@ -614,7 +637,7 @@ chunk_runs = 1
     fn chunks_committed_out_of_order_merge_to_the_same_tables() {
         let sweep = crate::spec::parse_with(SPEC, Path::new("overlap.toml"), &[], &crate::spec::Limits::NONE).unwrap();
         let d = tempfile::tempdir().unwrap();
-        let opts = Options { shard: Shard { index: 0, count: 1 }, resume: false, progress: false };
+        let opts = Options { shard: Shard { index: 0, count: 1 }, resume: false, extend: false, progress: false };
         let s = run_sweep(&sweep, d.path(), opts).unwrap();
         assert_eq!(s.merged.unwrap().runs, 6);
         let chunks = manifest_for(&sweep, Path::new(".")).plan.chunks;
@@ -646,7 +669,7 @@ chunk_runs = 1
     fn an_unfinished_merge_places_nothing() {
         let sweep = crate::spec::parse_with(SPEC, Path::new("overlap.toml"), &[], &crate::spec::Limits::NONE).unwrap();
         let d = tempfile::tempdir().unwrap();
-        let opts = Options { shard: Shard { index: 0, count: 1 }, resume: false, progress: false };
+        let opts = Options { shard: Shard { index: 0, count: 1 }, resume: false, extend: false, progress: false };
         run_sweep(&sweep, d.path(), opts).unwrap();
         for t in layout::final_tables() {
             std::fs::remove_file(d.path().join(t)).unwrap();

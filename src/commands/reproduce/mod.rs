@@ -185,7 +185,7 @@ pub(crate) fn reproduce(out: &Path, progress: bool) -> Result<String> {
             eprintln!("{name}: complete in {}, skipped", dir.display());
         } else {
             eprintln!("{name}: {} runs", sweep.runs());
-            run_sweep(&sweep, &dir, Options { shard: Shard::ALL, resume: true, progress })?;
+            run_sweep(&sweep, &dir, Options { shard: Shard::ALL, resume: true, extend: false, progress })?;
         }
         crate::commands::output::emit(&crate::report::document::report(&dir)?)?;
     }
