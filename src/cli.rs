@@ -280,6 +280,10 @@ fn share_arg(s: &str) -> std::result::Result<f64, String> {
 pub(crate) struct SlurmArgs {
     /// The sweep spec (TOML), for example sweeps/paper-1d.toml.
     pub(crate) spec: PathBuf,
+    /// Grow the sweep in --out into SPEC's (as `sweep --extend`): the chunks whose runs the
+    /// folder has are written now, and the array runs only the shards with chunks left.
+    #[arg(long)]
+    pub(crate) extend: bool,
     /// Shards of the sweep, one array task each (several per task beyond --max-array-size).
     #[arg(long, allow_negative_numbers = true, value_parser = whole_arg)]
     pub(crate) tasks: u64,

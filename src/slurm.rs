@@ -66,6 +66,9 @@ pub struct Job {
     pub(crate) cpus_per_task: u64,
     /// Passed on as `--max-runs` when the sweep needed it.
     pub(crate) max_runs: Option<u64>,
+    /// The array tasks to submit when only some shards have chunks left (see
+    /// [`Job::only_tasks`]); `None`: all.
+    pub(crate) only: Option<Vec<u64>>,
 }
 
 /// Options of [`Job::new`] besides the paths.
@@ -141,7 +144,25 @@ impl Job {
             time: o.time.clone(),
             cpus_per_task: cpus,
             max_runs: o.max_runs,
+            only: None,
         })
+    }
+
+    /// Submits only the array tasks that run some of `shards` (those with chunks left), unless
+    /// that is all of them.
+    pub(crate) fn only_tasks(&mut self, shards: &[u64]) {
+        let mut tasks: Vec<u64> = shards.iter().map(|&k| self.task_of(k)).collect();
+        tasks.sort_unstable();
+        tasks.dedup();
+        self.only = (tasks.len() < self.array as usize).then_some(tasks);
+    }
+
+    /// `--array=LIST ` of the tasks to submit, or nothing when all are.
+    fn array_arg(&self) -> String {
+        match &self.only {
+            Some(t) => format!("--array={} ", t.iter().map(|t| t.to_string()).collect::<Vec<_>>().join(",")),
+            None => String::new(),
+        }
     }
 
     /// The array task that runs `shard`.
@@ -297,7 +318,7 @@ impl Job {
             self.submit_script_path().display()
         );
         s.push_str("set -euo pipefail\n");
-        let _ = writeln!(s, "jid=$(sbatch --parsable \"$@\" {})", sh(&self.sweep_script_path()));
+        let _ = writeln!(s, "jid=$(sbatch --parsable {}\"$@\" {})", self.array_arg(), sh(&self.sweep_script_path()));
         s.push_str("jid=${jid%%;*}\n");
         s.push_str("echo \"sweep array: job $jid\"\n");
         let _ = writeln!(
@@ -340,7 +361,8 @@ impl Job {
     /// The one-line submission a user can paste.
     pub(crate) fn submit_command(&self) -> String {
         format!(
-            "jid=$(sbatch --parsable {}) && sbatch --dependency=afterok:${{jid%%;*}} {}",
+            "jid=$(sbatch --parsable {}{}) && sbatch --dependency=afterok:${{jid%%;*}} {}",
+            self.array_arg(),
             sh(&self.sweep_script_path()),
             sh(&self.merge_script_path())
         )

@@ -128,6 +128,11 @@ fn an_extended_sweep_equals_a_fresh_sweep_of_the_larger_spec() {
     // 40 wanted, 32 computed.
     let dir = tmp.path().join("grown");
     ok(sweep(&small, &dir, &["--quiet"]));
+    // Without --extend the larger spec is another sweep, and the refusal says how to grow it.
+    one_line_error(
+        sweep(&large, &dir, &["--resume", "--quiet"]),
+        &["replicates (2 recorded, 4 given)", "add --extend"],
+    );
     let out = ok(sweep(&large, &dir, &["--extend"]));
     assert_eq!(runs_ran(&out), 32, "only the missing runs are computed");
     assert_same_tables(&dir, &want);
@@ -198,4 +203,44 @@ fn a_refused_extension_names_the_key_and_changes_nothing() {
         one_line_error(sweep(&s, &dir, &["--extend", "--quiet"]), needles);
         assert!(snapshot(&dir) == before, "a refused extension ({needles:?}) changed the folder");
     }
+}
+
+/// `crossanchor slurm SPEC --extend` writes the chunks the folder already has and submits only
+/// the array tasks with chunks left; those tasks and the merge give the fresh sweep's tables.
+#[test]
+fn slurm_of_an_extension_submits_only_the_missing_chunks() {
+    let tmp = tempfile::tempdir().unwrap();
+    // Two runs a chunk and two replicates more: of each point's four runs, the first chunk is
+    // the recorded runs and the second the new, so shard 0 of 2 has nothing left to compute.
+    let two = |r, sigma| spec(r, sigma, 1500).replace("chunk_runs = 3", "chunk_runs = 2");
+    let small = write(tmp.path(), "small.toml", &two(2, SMALL_SIGMA));
+    let large = write(tmp.path(), "large.toml", &two(4, SMALL_SIGMA));
+    let want = fresh(tmp.path(), &large);
+    let dir = tmp.path().join("cluster");
+    ok(sweep(&small, &dir, &["--quiet"]));
+    let out = ok(crossanchor([
+        "slurm".as_ref(),
+        large.as_os_str(),
+        "--tasks".as_ref(),
+        "2".as_ref(),
+        "--out".as_ref(),
+        dir.as_os_str(),
+        "--extend".as_ref(),
+    ]));
+    let printed = String::from_utf8_lossy(&out.stdout);
+    assert!(printed.contains("sbatch --parsable --array=1 "), "only task 1 is submitted: {printed}");
+    let submit = std::fs::read_to_string(dir.join("submit.sh")).unwrap();
+    assert!(submit.contains("--array=1 "), "submit.sh submits only task 1:\n{submit}");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("4 chunks carried from the earlier sweep, 4 of 8 left to run"), "{err}");
+    // The array task of shard 1 as its script runs it, then the merge job.
+    let spec_copy = std::fs::read_dir(&dir)
+        .unwrap()
+        .flatten()
+        .map(|e| e.path())
+        .find(|p| p.extension().is_some_and(|x| x == "toml") && p.file_name().unwrap() != "manifest.toml")
+        .expect("the job's copy of the spec");
+    ok(sweep(&spec_copy, &dir, &["--resume", "--shard", "1/2", "--quiet"]));
+    ok(crossanchor(["merge".as_ref(), dir.as_os_str()]));
+    assert_same_tables(&dir, &want);
 }

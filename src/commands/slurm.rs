@@ -76,6 +76,9 @@ pub(crate) fn slurm(a: &SlurmArgs) -> Result<()> {
     if sweep.map.is_some() {
         return slurm_map(&sweep, &job, &recorded);
     }
+    if a.extend {
+        crate::sweep::extend_folder(&dir, &want)?;
+    }
     // The folder must be new, empty, or hold this same sweep (as `crossanchor sweep --out`).
     let has_manifest = crate::sweep::holds_sweep(&dir, &want)?;
     for d in [dir.join(crate::store::layout::PARTS_DIR), dir.join(LOGS_DIR)] {
@@ -86,6 +89,21 @@ pub(crate) fn slurm(a: &SlurmArgs) -> Result<()> {
     }
     // Record the split now, so that `merge` names missing shards even if no task ever started.
     crate::store::layout::record_split(&dir, job.shards)?;
+    let mut job = job;
+    if a.extend {
+        // The chunks that only carry runs are written here; the array computes the others.
+        let carried = crate::sweep::carry_whole_chunks(&sweep, &dir)?;
+        let left = crate::sweep::missing_chunks(&dir, &want.plan);
+        let mut shards: Vec<u64> = left.iter().map(|&c| crate::store::plan::Shard::of(c, job.shards)).collect();
+        shards.dedup();
+        job.only_tasks(&shards);
+        eprintln!(
+            "{}: extended; {carried} chunks carried from the earlier sweep, {} of {} left to run",
+            sweep.name,
+            left.len(),
+            want.plan.chunks
+        );
+    }
     write_file(&job.spec_path(), &recorded, 0o644)?;
     write_file(&job.sweep_script_path(), &job.sweep_script(), 0o755)?;
     write_file(&job.merge_script_path(), &job.merge_script(), 0o755)?;

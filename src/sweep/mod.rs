@@ -120,6 +120,12 @@ pub(crate) fn holds_sweep(dir: &Path, want: &Manifest) -> Result<bool> {
             } else {
                 format!("holds this sweep from engine {} with another chunk plan", m.engine_version)
             };
+            if extend::check(dir, want).unwrap_or(false) {
+                return Err(Error::file(
+                    dir,
+                    format!("{why}, which the given spec grows; add --extend to compute only the missing runs"),
+                ));
+            }
             Err(Error::file(dir, format!("{why}; choose another --out folder")))
         }
         None => {
@@ -294,13 +300,7 @@ pub(crate) fn run_sweep_until(sweep: &Sweep, dir: &Path, opts: Options, stop: &s
     let want = manifest_for(sweep, dir);
     let mut opts = opts;
     if opts.extend {
-        // Checked before the lock (a refused extension changes nothing) and again under it.
-        if extend::check(dir, &want)? {
-            let _lock = lock_for(dir, Shard::ALL)?;
-            if extend::check(dir, &want)? {
-                extend::take_over(dir, &want)?;
-            }
-        }
+        extend_folder(dir, &want)?;
         opts.resume = true;
     }
     if is_complete(dir, sweep) && !opts.resume {
@@ -362,6 +362,43 @@ pub(crate) fn run_sweep_until(sweep: &Sweep, dir: &Path, opts: Options, stop: &s
         merged,
         already_complete: false,
     })
+}
+
+/// Takes folder `dir` over for the sweep `want` grows, if it holds a smaller one (see
+/// [`extend::take_over`]): checked before the folder's lock is taken (a refused extension changes
+/// nothing) and again under it.
+pub(crate) fn extend_folder(dir: &Path, want: &Manifest) -> Result<()> {
+    if extend::check(dir, want)? {
+        let _lock = lock_for(dir, Shard::ALL)?;
+        if extend::check(dir, want)? {
+            extend::take_over(dir, want)?;
+        }
+    }
+    Ok(())
+}
+
+/// The chunks of `plan` not yet finished in `dir`.
+pub(crate) fn missing_chunks(dir: &Path, plan: &ChunkPlan) -> Vec<u64> {
+    let done: std::collections::HashSet<u64> = layout::finished_chunks(dir).into_iter().collect();
+    (0..plan.chunks).filter(|c| !done.contains(c)).collect()
+}
+
+/// Writes the chunks of extended folder `dir` whose runs are all carried (none to compute), under
+/// the folder's lock, so that a job scheduler is left only the chunks with runs to compute.
+/// Returns how many it wrote.
+pub(crate) fn carry_whole_chunks(sweep: &Sweep, dir: &Path) -> Result<u64> {
+    let want = manifest_for(sweep, dir);
+    let _lock = lock_for(dir, Shard::ALL)?;
+    let Some(carry) = extend::Carry::open(dir, sweep)? else { return Ok(0) };
+    let plan = want.plan;
+    let todo: Vec<u64> = missing_chunks(dir, &plan)
+        .into_iter()
+        .filter(|&c| plan.range(c).all(|r| carry.has(r, sweep.replicates)))
+        .collect();
+    let none = |_| -> &(Arc<EventSource>, crate::body::Truth) { unreachable!("a carried chunk computes no run") };
+    let bar = progress::Progress::new(0, false);
+    run_chunks(sweep, dir, &plan, &todo, &none, Some(&carry), &bar, &stop::StopFlag::never(), None)?;
+    Ok(todo.len() as u64)
 }
 
 /// The command that continues the sweep in `dir` (of `shard`) with the spec the folder recorded,
