@@ -102,6 +102,27 @@ pub(crate) enum Command {
         #[arg(long)]
         peers: bool,
     },
+    /// Compare two finished sweeps point by point: each side's success rate, the difference
+    /// B - A with its interval, and the differences significant after Holm's correction.
+    #[command(
+        after_help = "Example:\n  crossanchor compare results/adaptive-1d results/adaptive-1d --select-a learner.adapt=none --select-b learner.adapt=topographic --out /tmp/cmp"
+    )]
+    Compare {
+        /// The first sweep folder (A).
+        a: PathBuf,
+        /// The second sweep folder (B); differences are B - A.
+        b: PathBuf,
+        /// Keep only A's points with this parameter value, KEY=VALUE (repeatable).
+        #[arg(long = "select-a", value_name = "KEY=VALUE")]
+        select_a: Vec<String>,
+        /// Keep only B's points with this parameter value, KEY=VALUE (repeatable).
+        #[arg(long = "select-b", value_name = "KEY=VALUE")]
+        select_b: Vec<String>,
+        /// Write COMPARE.md, compare.parquet and difference.png into this new folder (else print
+        /// the summary).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Build the final tables of a sweep folder from its chunk parts.
     #[command(after_help = "Example:\n  crossanchor merge /scratch/success-2d")]
     Merge {

@@ -17,7 +17,7 @@
 //!   load a spec, run a sweep, the shipped specs, the sweep folder's files, the Parquet tables'
 //!   names, Slurm scripts, event logs, and the figures' sizes (integration tests).
 //!
-//! The insides (`adapt`, `map`, `plan`, `fastexp`, `fsutil`, `stats`, and every item not listed
+//! The insides (`adapt`, `compare`, `map`, `plan`, `fastexp`, `fsutil`, `stats`, and every item not listed
 //! in the modules above) are crate-private.
 
 // Negated float comparisons (`!(x <= bound)`) are deliberate throughout: they treat NaN as out
@@ -29,6 +29,7 @@ pub(crate) mod adapt;
 pub mod body;
 pub mod cli;
 pub mod commands;
+pub(crate) mod compare;
 pub(crate) mod error;
 pub mod eventlog;
 pub(crate) mod fastexp;

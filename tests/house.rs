@@ -376,7 +376,7 @@ fn above<'a>(groups: &[&[&'a str]]) -> Vec<&'a str> {
 #[test]
 fn layers_point_down() {
     const TOP: &[&str] = &["commands", "cli"];
-    const ENGINE: &[&str] = &["sweep", "map", "slurm", "report"];
+    const ENGINE: &[&str] = &["sweep", "map", "slurm", "report", "compare"];
     const RUN: &[&str] = &["run", "plan", "adapt", "metrics", "sampler"];
     const LEARNER: &[&str] = &["learner", "support"];
     const BELOW: &[&str] = &["body", "schema", "store", "error", "fsutil", "stats", "eventlog", "sweeps"];

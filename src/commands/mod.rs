@@ -2,6 +2,7 @@
 
 pub mod bench;
 pub(crate) mod body;
+pub(crate) mod compare;
 pub mod learn;
 pub(crate) mod map;
 pub(crate) mod output;
@@ -33,6 +34,9 @@ pub fn dispatch(cli: Cli) -> Result<()> {
         Command::Sweep(a) => sweep::sweep(&a),
         Command::Slurm(a) => slurm::slurm(&a),
         Command::Merge { dir } => sweep::merge(&dir),
+        Command::Compare { a, b, select_a, select_b, out } => {
+            compare::run(&a, &b, &select_a, &select_b, out.as_deref())
+        }
         Command::Bench { quick, out, compare, peers } => {
             bench::command(quick, out.as_deref(), compare.as_deref(), peers)
         }
