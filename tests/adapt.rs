@@ -171,18 +171,22 @@ fn adapting_sweeps_record_widths_and_do_not_depend_on_threads() {
     for c in ["sigma_t_mean", "sigma_t_p10", "sigma_t_p50", "sigma_t_p90", "sigma_o_mean", "sigma_o_p90"] {
         assert!(summary.column(c).is_ok(), "curve_summary has no column {c}");
     }
-    // Fixed runs end where they began; adapting ones move.
+    // Fixed runs end where they began; annealed ones always move (a fixed schedule), and
+    // topographic ones move where their signals ask (a run that binds before any signal keeps
+    // its width, so only some must move).
     let adapt = runs.column("learner.adapt").unwrap().str().unwrap().clone();
     let sigma = runs.column("learner.sigma").unwrap().f64().unwrap().clone();
     let fin = runs.column("final_sigma_t").unwrap().f64().unwrap().clone();
+    let mut topographic_moved = 0;
     for k in 0..runs.height() {
         let (a, s, f) = (adapt.get(k).unwrap(), sigma.get(k).unwrap(), fin.get(k).unwrap());
-        if a == "none" {
-            assert_eq!(f, s, "run {k}: a fixed width moved");
-        } else {
-            assert_ne!(f, s, "run {k} ({a}): the width did not move");
+        match a {
+            "none" => assert_eq!(f, s, "run {k}: a fixed width moved"),
+            "anneal" => assert_ne!(f, s, "run {k} (anneal): the width did not move"),
+            _ => topographic_moved += usize::from(f != s),
         }
     }
+    assert!(topographic_moved > 0, "no topographic run moved its width");
     // Without adaptation: today's columns only.
     let fixed = tmp.path().join("fixed.toml");
     std::fs::write(&fixed, SPEC.replace("\"learner.adapt\" = [\"none\", \"anneal\", \"topographic\"]\n", "")).unwrap();

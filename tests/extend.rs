@@ -244,3 +244,55 @@ fn slurm_of_an_extension_submits_only_the_missing_chunks() {
     ok(crossanchor(["merge".as_ref(), dir.as_os_str()]));
     assert_same_tables(&dir, &want);
 }
+
+/// Kills the process group of `child` (it leads its own group) and reaps it.
+fn kill(child: &mut std::process::Child) {
+    // SAFETY: kill(2) takes plain integers and touches no memory of ours; the child leads its own
+    // process group (process_group(0)), so -pid signals that group and nothing else.
+    unsafe { libc::kill(-(child.id() as i32), libc::SIGKILL) };
+    let _ = child.wait();
+}
+
+/// An extension killed at any moment (while the folder is taken over, or between chunks) leaves a
+/// folder that the same `--extend` command finishes, and, once the larger spec is recorded,
+/// `sweep --resume DIR` alone; either way with the fresh sweep's tables.
+#[test]
+fn a_killed_extension_is_finished_by_resuming() {
+    use std::os::unix::process::CommandExt;
+    let tmp = tempfile::tempdir().unwrap();
+    let small = write(tmp.path(), "small.toml", &spec(2, SMALL_SIGMA, 20000));
+    let large = write(tmp.path(), "large.toml", &spec(4, LARGE_SIGMA, 20000));
+    let want = fresh(tmp.path(), &large);
+    for (k, delay_us) in [0u64, 300, 1000, 3000, 10_000, u64::MAX].into_iter().enumerate() {
+        let dir = tmp.path().join(format!("killed-{k}"));
+        ok(sweep(&small, &dir, &["--quiet"]));
+        let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_crossanchor"))
+            .args(["sweep".as_ref(), large.as_os_str(), "--out".as_ref(), dir.as_os_str()])
+            .args(["--extend", "--quiet", "--threads", "1"])
+            .process_group(0)
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .unwrap();
+        if delay_us == u64::MAX {
+            // Between chunks of the larger sweep: its manifest written and a new chunk in place.
+            let start = std::time::Instant::now();
+            let grown =
+                || std::fs::read_to_string(dir.join("manifest.toml")).is_ok_and(|m| m.contains("replicates = 4"));
+            while !(grown() && dir.join("parts").read_dir().is_ok_and(|mut r| r.next().is_some())) {
+                assert!(start.elapsed() < std::time::Duration::from_secs(60), "no chunk of the extension appeared");
+                std::thread::sleep(std::time::Duration::from_millis(1));
+            }
+        } else {
+            std::thread::sleep(std::time::Duration::from_micros(delay_us));
+        }
+        kill(&mut child);
+        let recorded = std::fs::read_to_string(dir.join("manifest.toml")).unwrap_or_default();
+        if recorded.contains("replicates = 4") {
+            ok(crossanchor(["sweep".as_ref(), "--resume".as_ref(), dir.as_os_str(), "--quiet".as_ref()]));
+        } else {
+            ok(sweep(&large, &dir, &["--extend", "--quiet"]));
+        }
+        assert_same_tables(&dir, &want);
+        assert!(!dir.join("extend-from").exists(), "killed-{k}: extend-from/ left after the merge");
+    }
+}
