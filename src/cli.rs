@@ -102,6 +102,27 @@ pub(crate) enum Command {
         #[arg(long)]
         peers: bool,
     },
+    /// Compare two finished sweeps point by point: each side's success rate, the difference
+    /// B - A with its interval, and the differences significant after Holm's correction.
+    #[command(
+        after_help = "Example:\n  crossanchor compare results/adaptive-1d results/adaptive-1d --select-a learner.adapt=none --select-b learner.adapt=topographic --out /tmp/cmp"
+    )]
+    Compare {
+        /// The first sweep folder (A).
+        a: PathBuf,
+        /// The second sweep folder (B); differences are B - A.
+        b: PathBuf,
+        /// Keep only A's points with this parameter value, KEY=VALUE (repeatable).
+        #[arg(long = "select-a", value_name = "KEY=VALUE")]
+        select_a: Vec<String>,
+        /// Keep only B's points with this parameter value, KEY=VALUE (repeatable).
+        #[arg(long = "select-b", value_name = "KEY=VALUE")]
+        select_b: Vec<String>,
+        /// Write COMPARE.md, compare.parquet and difference.png into this new folder (else print
+        /// the summary).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Build the final tables of a sweep folder from its chunk parts.
     #[command(after_help = "Example:\n  crossanchor merge /scratch/success-2d")]
     Merge {
@@ -202,6 +223,10 @@ pub(crate) struct SweepArgs {
     /// continues the sweep folder DIR with the spec (its --set overrides applied) it recorded.
     #[arg(long, value_name = "DIR", num_args = 0..=1)]
     pub(crate) resume: Option<Option<PathBuf>>,
+    /// Grow the sweep in --out into SPEC's, whose grid holds it (more replicates, more values
+    /// on an axis): only the missing runs are computed; any other change is refused.
+    #[arg(long)]
+    pub(crate) extend: bool,
     /// Run only shard K of N (K/N, K from 0 to N-1), or `auto` to read it from Slurm's
     /// SLURM_ARRAY_TASK_ID and SLURM_ARRAY_TASK_COUNT.
     #[arg(long)]
@@ -305,6 +330,10 @@ fn share_arg(s: &str) -> std::result::Result<f64, String> {
 pub(crate) struct SlurmArgs {
     /// The sweep spec (TOML), for example sweeps/paper-1d.toml.
     pub(crate) spec: PathBuf,
+    /// Grow the sweep in --out into SPEC's (as `sweep --extend`): the chunks whose runs the
+    /// folder has are written now, and the array runs only the shards with chunks left.
+    #[arg(long)]
+    pub(crate) extend: bool,
     /// Shards of the sweep, one array task each (several per task beyond --max-array-size).
     #[arg(long, allow_negative_numbers = true, value_parser = whole_arg)]
     pub(crate) tasks: u64,
