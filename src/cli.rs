@@ -112,10 +112,18 @@ pub(crate) enum Command {
     #[command(subcommand)]
     Map(MapCommand),
     /// Write PNG figures and REPORT.md for a sweep folder.
-    #[command(after_help = "Example:\n  crossanchor report results/paper-1d")]
+    #[command(after_help = "Example:\n  crossanchor report results/paper-1d --point 0 --replicate 3")]
     Report {
         /// The sweep folder.
         dir: PathBuf,
+        /// The grid point the per-point and per-run figures (weights.png, binding_order.png)
+        /// show [default: the best point by success rate].
+        #[arg(long)]
+        point: Option<u64>,
+        /// The replicate weights.png shows [default: the point's median run by settle trial
+        /// among those with weight snapshots].
+        #[arg(long)]
+        replicate: Option<u64>,
     },
     /// Print a shell completion script for crossanchor.
     #[command(

@@ -47,8 +47,12 @@ fn report_on_the_smoke_sweep() {
         ("success_map.png", crossanchor::report::MAP),
         ("settle_map.png", crossanchor::report::MAP),
     ];
+    // Each figure is its body's width, and taller by its title, subtitle and legend.
     for (f, size) in expected {
-        assert_eq!(png_size(&figures.join(f)), size, "{f}");
+        let got = png_size(&figures.join(f));
+        assert!(got.0 == size.0 && got.1 > size.1 && got.1 < size.1 + 300, "{f}: {got:?} for a body of {size:?}");
+        let csv = std::fs::read_to_string(figures.join(f).with_extension("csv")).unwrap();
+        assert!(csv.lines().count() > 1, "{f}: its data is not beside it:\n{csv}");
     }
     assert!(!figures.join("rules.png").exists(), "smoke does not sweep learner.rule");
 
@@ -156,4 +160,68 @@ fn report_on_hostile_files() {
     assert!(m.contains("tentacle"), "the manifest's spec names no body kind:\n{m}");
     std::fs::write(dir.join("manifest.toml"), m).unwrap();
     fails_with_one_line(&dir, &["manifest.toml", "tentacle"]);
+}
+
+/// The (point, replicate) pairs of a figure's CSV (its first two columns).
+fn csv_runs(p: &Path) -> std::collections::BTreeSet<(u64, u64)> {
+    let text = std::fs::read_to_string(p).unwrap();
+    text.lines()
+        .skip(1)
+        .map(|l| {
+            let mut c = l.split(',').map(|v| v.parse::<u64>().unwrap());
+            (c.next().unwrap(), c.next().unwrap())
+        })
+        .collect()
+}
+
+/// `report --point P --replicate R` draws that run's weights; without `--replicate` the point's
+/// median run by settle trial among those with snapshots; a point or replicate the sweep lacks
+/// is a one-line error naming the flag, and nothing is drawn.
+#[test]
+fn report_picks_the_run_of_the_per_run_figures() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("smoke");
+    let spec = Path::new(env!("CARGO_MANIFEST_DIR")).join("sweeps/smoke.toml");
+    cargo_bin_cmd!("crossanchor")
+        .arg("sweep")
+        .arg(&spec)
+        .args(["--set", "run.snapshot_replicates=4", "--out"])
+        .arg(&dir)
+        .arg("--quiet")
+        .assert()
+        .success();
+    let weights = dir.join("figures/weights.csv");
+    let report = |args: &[&str]| cargo_bin_cmd!("crossanchor").arg("report").arg(&dir).args(args).output().unwrap();
+    assert!(report(&["--point", "1", "--replicate", "3"]).status.success());
+    assert_eq!(csv_runs(&weights), [(1, 3)].into());
+    let md = std::fs::read_to_string(dir.join("REPORT.md")).unwrap();
+    assert!(md.contains("replicate 3: as --replicate asked"), "{md}");
+    let order = std::fs::read_to_string(dir.join("figures/binding_order.csv")).unwrap();
+    assert!(order.lines().skip(1).all(|l| l.starts_with("1,")), "{order}");
+
+    // The median run of point 2 by settle trial (never settled counts as last).
+    assert!(report(&["--point", "2"]).status.success());
+    let runs = read_parquet(&dir.join("runs.parquet"));
+    let (p, r) = (column_f64(&runs, col::POINT), column_f64(&runs, "replicate"));
+    let settle = column_f64(&runs, col::SETTLE_TRIAL);
+    let mut mine: Vec<(f64, u64)> = (0..runs.height())
+        .filter(|&k| p[k] == Some(2.0))
+        .map(|k| (settle[k].unwrap_or(f64::INFINITY), r[k].unwrap() as u64))
+        .collect();
+    mine.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    assert_eq!(mine.len(), 4);
+    assert_eq!(csv_runs(&weights), [(2, mine[1].1)].into());
+    let md = std::fs::read_to_string(dir.join("REPORT.md")).unwrap();
+    assert!(md.contains("the median by settle trial of the 4 runs with weight snapshots"), "{md}");
+
+    for (args, flag) in [(&["--point", "9"][..], "--point"), (&["--point", "0", "--replicate", "4"][..], "--replicate")]
+    {
+        std::fs::remove_file(&weights).unwrap_or(());
+        let out = report(args);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{args:?}: {err}");
+        assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+        assert!(err.contains(flag), "{err}");
+        assert!(!weights.exists(), "{args:?} drew weights.png's data");
+    }
 }

@@ -66,7 +66,8 @@ fn a_string_axis_facets_the_maps() {
     let figures = dir.join("figures");
     assert_eq!(maps::facet_size(2).0, 2 * 600 + 160);
     for f in ["success_map.png", "settle_map.png"] {
-        assert_eq!(png_size(&figures.join(f)), maps::facet_size(2), "{f}");
+        let (got, body) = (png_size(&figures.join(f)), maps::facet_size(2));
+        assert!(got.0 == body.0 && got.1 > body.1, "{f}: {got:?} for panels of {body:?}");
     }
     assert!(!figures.join("success_lines.png").exists(), "two numeric axes draw no lines");
     let md = std::fs::read_to_string(dir.join("REPORT.md")).unwrap();
@@ -143,7 +144,7 @@ fn a_one_at_a_time_zip_draws_a_panel_per_axis() {
             list(&zip[1].1)
         ),
     );
-    assert_eq!(png_size(&dir.join("figures/success_lines.png")), lines::size(2, 2));
+    assert_lines_size(&dir, lines::size(2, 2));
     assert!(!dir.join("figures/success_map.png").exists());
     let md = std::fs::read_to_string(dir.join("REPORT.md")).unwrap();
     assert!(md.contains("](figures/success_lines.png)"), "{md}");
@@ -181,12 +182,18 @@ fn a_one_at_a_time_zip_draws_a_panel_per_axis() {
     reseal_table(&dir, "points.parquet");
     std::fs::remove_file(dir.join("figures/success_lines.png")).unwrap();
     cargo_bin_cmd!("crossanchor").arg("report").arg(&dir).assert().success();
-    assert_eq!(png_size(&dir.join("figures/success_lines.png")), lines::size(2, 2));
+    assert_lines_size(&dir, lines::size(2, 2));
     let md = std::fs::read_to_string(dir.join("REPORT.md")).unwrap();
     assert!(
         table_row(&md, "camera_x (`body.camera_x`)", "self-decay").starts_with("| self-decay | none | - |"),
         "{md}"
     );
+}
+
+/// `success_lines.png` is as wide as its panels and legend, and taller by its title.
+fn assert_lines_size(dir: &Path, body: (u32, u32)) {
+    let got = png_size(&dir.join("figures/success_lines.png"));
+    assert!(got.0 == body.0 && got.1 > body.1 && got.1 < body.1 + 200, "{got:?} for panels of {body:?}");
 }
 
 #[test]
@@ -197,7 +204,7 @@ fn one_numeric_axis_draws_one_panel() {
         "eta",
         "[grid]\n\"learner.eta\" = { from = 0.05, to = 0.4, steps = 4, scale = \"log\" }\n",
     );
-    assert_eq!(png_size(&dir.join("figures/success_lines.png")), lines::size(1, 1));
+    assert_lines_size(&dir, lines::size(1, 1));
     let md = std::fs::read_to_string(dir.join("REPORT.md")).unwrap();
     let points = read_parquet(&dir.join("points.parquet"));
     let eta = f64s(&points, "learner.eta");

@@ -38,7 +38,9 @@ pub fn dispatch(cli: Cli) -> Result<()> {
         }
         Command::Reproduce { out, quiet } => reproduce::reproduce(&out, !quiet).and_then(|s| emit(&s)),
         Command::Map(c) => map::command(c),
-        Command::Report { dir } => emit(&crate::report::document::report(&dir)?),
+        Command::Report { dir, point, replicate } => {
+            emit(&crate::report::document::report(&dir, crate::report::Pick { point, replicate })?)
+        }
         Command::Completions { shell } => {
             use clap::CommandFactory;
             // Into memory first: clap_complete panics on a failed write (a closed pipe).

@@ -108,16 +108,16 @@ pub fn draw(dir: &Path, path: &Path) -> Result<Drawn> {
     let width = pw * cols as u32 + 170;
     let items = legend_items(&data);
     let strip_h = legend_height(&items, width);
-    let root = canvas(path, (width, ph * rows as u32 + 80 + strip_h))?;
     let refining = data.measured.iter().map(|m| m.1).collect::<std::collections::BTreeSet<u64>>().len();
-    let title = format!(
-        "Adaptive success map — {} ({} rounds, {refining} adding points; {} of {} points measured)",
-        mm.name,
+    let title = format!("Adaptive success map — {}", mm.name);
+    let sub = format!(
+        "{} rounds, {refining} adding points; {} of {} finest-grid points measured; level {}%",
         data.rounds,
         data.measured.len(),
-        data.grid.len()
+        data.grid.len(),
+        100.0 * data.level
     );
-    let area = root.titled(&title, font(TITLE_PX)).map_err(de(path))?;
+    let (root, area) = frame::framed(path, (width, ph * rows as u32 + 30 + strip_h), &title, &sub)?;
     let (w, h) = area.dim_in_pixel();
     let (main, strip) = area.split_vertically(h - strip_h);
     let (panels, bar) = main.split_horizontally(w - 170);
@@ -127,6 +127,20 @@ pub fn draw(dir: &Path, path: &Path) -> Result<Drawn> {
     colour_bar(&bar, 0.0, 1.0, "estimated success rate", path)?;
     legend(&strip, &items, data.level, path)?;
     root.present().map_err(de(path))?;
+    let mut header: Vec<&str> = vec!["point"];
+    header.extend(data.axes.iter().map(String::as_str));
+    header.extend(["estimated_success_rate", "first_round"]);
+    let mut d = frame::Data::new(&header);
+    let first: std::collections::BTreeMap<Vec<u64>, u64> = data.measured.iter().cloned().collect();
+    for f in 0..data.grid.len() {
+        let c = data.grid.coords(f);
+        let mut row = vec![f.to_string()];
+        row.extend(c.iter().enumerate().map(|(k, &i)| frame::cell(Some(data.values[k][i as usize]))));
+        row.push(frame::cell(Some(data.rate[f as usize])));
+        row.push(first.get(&c).map(u64::to_string).unwrap_or_default());
+        d.row(row);
+    }
+    d.write(path)?;
     Ok(Drawn::Figure(vec![format!(
         "Cells: the estimated success rate on the {}-point finest grid (measured points' own rates, the others interpolated from their cell's corners); markers: the points measured, by the round that first measured them; the line: the {}% contour of the estimated rate, through the {} finest cells of boundary.parquet.",
         data.grid.len(),
@@ -164,9 +178,11 @@ fn draw_panel(
         .y_label_area_size(if small { 70 } else { 100 })
         .build_cartesian_2d(-0.5f64..n - 0.5, -0.5f64..n - 0.5)
         .map_err(de(path))?;
+    let (pw, _) = chart_width(area, small);
+    let every =
+        frame::tick_every(data.grid.res as usize, frame::widest(data.values.iter().flatten().map(|v| num(*v))), pw);
     let tick = |d: usize, v: f64| {
         let r = v.round();
-        let every = (data.grid.res as usize - 1).div_ceil(if small { 4 } else { 8 }).max(1);
         let ok = (v - r).abs() < 1e-6 && r >= 0.0 && r < n && (r as usize).is_multiple_of(every);
         if ok { num(data.values[d][r as usize]) } else { String::new() }
     };
@@ -211,6 +227,13 @@ fn draw_panel(
     Ok(())
 }
 
+/// The plotting width and height of a panel in `area` (its label areas taken off).
+fn chart_width(area: &Area<'_>, small: bool) -> (u32, u32) {
+    let (w, h) = area.dim_in_pixel();
+    let (xl, yl) = if small { (50, 70) } else { (70, 100) };
+    (w.saturating_sub(yl + 20), h.saturating_sub(xl + 40))
+}
+
 /// The contour in a slice: the edges between neighbouring finest cells on either side of the
 /// level by the estimated rate (the line through the cells of `boundary.parquet`).
 fn contour(data: &MapData, view: (usize, usize, Option<usize>, Option<u64>)) -> Vec<[(f64, f64); 2]> {
@@ -239,16 +262,9 @@ fn contour(data: &MapData, view: (usize, usize, Option<usize>, Option<u64>)) -> 
     edges
 }
 
-/// The marker of round `round` at `at`: a shape and colour per round.
+/// The marker of round `round` at `at`: a look per round (70 before one repeats).
 fn marker<'a, DB: DrawingBackend + 'a, C: Clone + 'a>(round: u64, at: C, size: i32) -> DynElement<'a, DB, C> {
-    let colour = palette(round as usize).stroke_width(2);
-    let fill = palette(round as usize).filled();
-    match round % 4 {
-        0 => (EmptyElement::at(at) + Circle::new((0, 0), size, fill) + Circle::new((0, 0), size, BLACK)).into_dyn(),
-        1 => (EmptyElement::at(at) + Rectangle::new([(-size, -size), (size, size)], fill)).into_dyn(),
-        2 => (EmptyElement::at(at) + TriangleMarker::new((0, 0), size + 1, fill)).into_dyn(),
-        _ => (EmptyElement::at(at) + Cross::new((0, 0), size, colour)).into_dyn(),
-    }
+    frame::look(round as usize).marker(at, size)
 }
 
 /// The legend's entries: each round that added points, with how many.

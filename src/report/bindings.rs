@@ -61,15 +61,26 @@ pub(crate) fn grid_shape(n: usize) -> (usize, usize) {
 
 fn index_plot(area: &Area, st: &[PairStats], nt: usize, tmax: f64, path: &Path) -> Result<()> {
     let labels = st.iter().any(|p| p.unbound > 0) && nt <= 16;
-    let mut chart = ChartBuilder::on(area)
+    let c = frame::look(0);
+    let mut entries = vec![
+        (frame::Swatch::Thin(c.colour, 2), "p10–p90 over replicates".to_string()),
+        (frame::Swatch::Marker(c), "median over replicates that bound it".to_string()),
+    ];
+    if labels {
+        entries.push((frame::Swatch::Thin(WHITE, 1), "n/N: replicates that bound the pair".to_string()));
+    }
+    let legend = frame::Legend::new(entries, area.dim_in_pixel().0);
+    let area = legend.below(area, path)?;
+    let mut chart = ChartBuilder::on(&area)
         .margin(12)
-        .margin_right(28)
+        .margin_right(frame::right_margin(frame::widest([format!("{}", nt.saturating_sub(1))])))
         .x_label_area_size(70)
         .y_label_area_size(96)
-        // Headroom for the legend, and above the whiskers for their n/N labels where drawn.
-        .build_cartesian_2d(-0.5f64..nt as f64 - 0.5, 0f64..tmax * if labels { 1.55 } else { 1.32 })
+        // Headroom above the whiskers for their n/N labels where drawn.
+        .build_cartesian_2d(-0.5f64..nt as f64 - 0.5, 0f64..tmax * if labels { 1.15 } else { 1.05 })
         .map_err(de(path))?;
-    let every = if nt <= 12 { 1 } else { nt.div_ceil(8) };
+    let avail = chart.plotting_area().dim_in_pixel().0;
+    let every = frame::tick_every(nt, frame::widest([format!("{}", nt.saturating_sub(1))]), avail);
     chart
         .configure_mesh()
         .light_line_style(WHITE)
@@ -91,8 +102,8 @@ fn index_plot(area: &Area, st: &[PairStats], nt: usize, tmax: f64, path: &Path) 
         .axis_desc_style(font(LABEL_PX))
         .draw()
         .map_err(de(path))?;
-    let c = palette(0);
     let bound: Vec<&PairStats> = st.iter().filter(|p| p.bound > 0).collect();
+    let c = c.colour;
     chart
         .draw_series(bound.iter().flat_map(|p| {
             let (x, d) = (p.i as f64, 0.12);
@@ -102,14 +113,10 @@ fn index_plot(area: &Area, st: &[PairStats], nt: usize, tmax: f64, path: &Path) 
                 PathElement::new(vec![(x - d, p.p90), (x + d, p.p90)], c.stroke_width(2)),
             ]
         }))
-        .map_err(de(path))?
-        .label("p10–p90 over replicates")
-        .legend(move |(x, y)| PathElement::new(vec![(x + 12, y - 8), (x + 12, y + 8)], c.stroke_width(2)));
-    chart
-        .draw_series(bound.iter().map(|p| Circle::new((p.i as f64, p.p50), 6, c.filled())))
-        .map_err(de(path))?
-        .label("median over replicates that bound it")
-        .legend(move |(x, y)| Circle::new((x + 12, y), 6, c.filled()));
+        .map_err(de(path))?;
+    for p in &bound {
+        chart.plotting_area().draw(&frame::look(0).marker((p.i as f64, p.p50), 6)).map_err(de(path))?;
+    }
     // Share of replicates that bound each pair, above its whisker, when some did not.
     if labels {
         let style = font(16.0).color(&RGBColor(90, 90, 90)).pos(Pos::new(HPos::Center, VPos::Bottom));
@@ -118,11 +125,9 @@ fn index_plot(area: &Area, st: &[PairStats], nt: usize, tmax: f64, path: &Path) 
                 let y = if p.bound > 0 { p.p90 } else { 0.0 };
                 Text::new(format!("{}/{}", p.bound, p.bound + p.unbound), (p.i as f64, y + tmax * 0.03), style.clone())
             }))
-            .map_err(de(path))?
-            .label("n/N: replicates that bound the pair")
-            .legend(|(x, y)| Text::new("n/N", (x - 4, y - 8), font(16.0)));
+            .map_err(de(path))?;
     }
-    draw_legend(&mut chart, path)
+    Ok(())
 }
 
 fn grid_plot(area: &Area, st: &[PairStats], nt: usize, tmax: f64, path: &Path) -> Result<()> {
@@ -227,7 +232,7 @@ fn grid_cells(
 pub(crate) const BINDING_ORDER: FnPlot = FnPlot { file: "binding_order.png", title: "Binding order", draw };
 
 fn draw(s: &Sweep, path: &Path) -> Result<Drawn> {
-    let point = super::curves::best_worst(s)?.0;
+    let point = s.shown_point()?;
     let st = pair_stats(s, point)?;
     if st.is_empty() {
         return Ok(Drawn::Skipped(format!("bindings.parquet holds no true pairs of point {point}")));
@@ -236,10 +241,9 @@ fn draw(s: &Sweep, path: &Path) -> Result<Drawn> {
     let nt = st.iter().map(|p| p.i + 1).max().unwrap_or(0).max(nt0);
     let tmax = st.iter().filter(|p| p.bound > 0).map(|p| p.p90).fold(1.0f64, f64::max);
     let reps = st.iter().map(|p| p.bound + p.unbound).max().unwrap_or(0);
-    let root = canvas(path, WIDE)?;
-    let area = root
-        .titled(&s.title(&format!("Binding order of the true pairs, point {point}, {reps} replicates")), font(TITLE_PX))
-        .map_err(de(path))?;
+    let why = if s.pick.point.is_some() { "as --point asked" } else { "the best point by success rate" };
+    let sub = format!("{}, {why}; {reps} replicates\n{}", s.point_name(point), s.params(Some(point)));
+    let (root, area) = frame::framed(path, WIDE, &s.title("Binding order of the true pairs"), &sub)?;
     if s.body == BodyKind::Arm2d {
         let (w, _) = area.dim_in_pixel();
         let (l, r) = area.split_horizontally(w / 2);
@@ -249,6 +253,28 @@ fn draw(s: &Sweep, path: &Path) -> Result<Drawn> {
         index_plot(&area, &st, nt, tmax, path)?;
     }
     root.present().map_err(de(path))?;
+    let mut d = frame::Data::new(&[
+        "point",
+        "i",
+        "replicates_bound",
+        "replicates_unbound",
+        "binding_trial_p10",
+        "binding_trial_p50",
+        "binding_trial_p90",
+    ]);
+    for p in &st {
+        let q = |v: f64| frame::cell((p.bound > 0).then_some(v));
+        d.row(vec![
+            point.to_string(),
+            p.i.to_string(),
+            p.bound.to_string(),
+            p.unbound.to_string(),
+            q(p.p10),
+            q(p.p50),
+            q(p.p90),
+        ]);
+    }
+    d.write(path)?;
     let first = st.iter().filter(|p| p.bound > 0).min_by(|a, b| a.p50.total_cmp(&b.p50));
     let last = st.iter().filter(|p| p.bound > 0).max_by(|a, b| a.p50.total_cmp(&b.p50));
     let mut notes = Vec::new();

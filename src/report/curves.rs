@@ -5,14 +5,7 @@ use super::*;
 use crate::stats::quantile_sorted;
 use std::collections::{BTreeMap, HashSet};
 
-/// A short name of an axis path for legends: a learner parameter's label (`learner.sigma` →
-/// `σ`), else the path's last part.
-pub(crate) fn axis_short(path: &str) -> String {
-    match crate::learner::params::by_path(path) {
-        Some(p) => p.label.into(),
-        None => path.rsplit('.').next().unwrap_or(path).to_string(),
-    }
-}
+pub(crate) use super::{axis_short, best_worst};
 
 /// The per-point values of the swept axes, as "σ=0.4, η=0.1".
 pub(crate) fn point_labels(s: &Sweep, skip: &[&str]) -> Result<Vec<String>> {
@@ -130,37 +123,30 @@ fn curves_without_diverged(s: &Sweep) -> Result<Option<BTreeMap<u64, Curve>>> {
     Ok(Some(out))
 }
 
-/// The best and worst points by success rate (ties: lower / higher final error).
-pub(crate) fn best_worst(s: &Sweep) -> Result<(u64, u64)> {
-    let ids = s.points.u64s(col::POINT)?;
-    let rate = s.points.f64s(col::SUCCESS_RATE)?;
-    let fe = s.points.f64s(&col::summary(col::FINAL_ERRORS, col::MEAN))?;
-    let key = |k: usize| (rate[k].unwrap_or(0.0), -fe[k].unwrap_or(f64::INFINITY));
-    let cmp = |a: &usize, b: &usize| {
-        let (x, y) = (key(*a), key(*b));
-        x.0.total_cmp(&y.0).then(x.1.total_cmp(&y.1))
-    };
-    let idx: Vec<usize> = (0..s.points.height()).collect();
-    let best = idx.iter().copied().max_by(cmp).unwrap_or(0);
-    let worst = idx.iter().copied().min_by(cmp).unwrap_or(0);
-    Ok((ids[best].unwrap_or(0), ids[worst].unwrap_or(0)))
-}
+/// The x axis' title of a chart against the trial.
+pub(super) const TRIAL_DESC: &str = "trial (double-touching trials)";
 
-/// The mesh of a chart against the trial: a light grid, `y_desc` on its y axis.
+/// The mesh of a chart against the trial: a light grid, `y_desc` on its y axis, as many x
+/// ticks as fit the chart's width up to `xmax`.
 pub(super) fn trial_mesh<'a, DB, Y>(
     chart: &mut ChartContext<'a, DB, Cartesian2d<RangedCoordf64, Y>>,
-    y_desc: &str,
+    xmax: f64,
+    (x_desc, y_desc): (&str, &str),
     path: &Path,
 ) -> Result<()>
 where
     DB: DrawingBackend + 'a,
     Y: Ranged<ValueType = f64> + plotters::coord::ranged1d::ValueFormatter<f64>,
 {
+    let avail = chart.plotting_area().dim_in_pixel().0;
+    let xticks = frame::tick_count(avail, frame::widest([num(xmax), num(xmax / 3.0)]));
     chart
         .configure_mesh()
         .light_line_style(WHITE)
         .bold_line_style(RGBColor(225, 225, 225))
-        .x_desc("trial (double-touching trials)")
+        .x_labels(xticks)
+        .y_labels(8)
+        .x_desc(x_desc)
         .y_desc(y_desc)
         .x_label_style(font(TICK_PX))
         .y_label_style(font(TICK_PX))
@@ -172,35 +158,54 @@ where
 }
 
 /// A labelled curve of a figure.
+#[derive(Clone)]
 pub(super) struct Line {
     pub(crate) label: String,
     pub(crate) curve: Curve,
-    pub(crate) colour: RGBColor,
+    pub(crate) look: frame::Look,
+}
+
+/// The chart builder of a chart against the trial up to `xmax` in `area`: margins that keep
+/// the last tick label inside, and the caption fitted to the width.
+pub(super) fn trial_builder<'a, 'b, DB: DrawingBackend>(
+    area: &'a DrawingArea<DB, plotters::coord::Shift>,
+    caption: Option<&str>,
+    xmax: f64,
+) -> ChartBuilder<'a, 'b, DB> {
+    let mut b = ChartBuilder::on(area);
+    let right = frame::right_margin(frame::widest([num(xmax)]));
+    b.margin(12).margin_right(right).x_label_area_size(70).y_label_area_size(90);
+    if let Some(c) = caption {
+        let px = frame::fit_px(c, LABEL_PX, area.dim_in_pixel().0);
+        b.caption(c, font(px));
+    }
+    b
+}
+
+/// The legend of `lines` (and with `bands` their bands) across a figure `width` pixels wide.
+pub(super) fn curve_legend(lines: &[Line], bands: bool, width: u32) -> frame::Legend {
+    let mut entries: Vec<frame::Entry> = lines.iter().map(|l| (frame::Swatch::Line(l.look), l.label.clone())).collect();
+    if bands {
+        let c = lines.first().map_or(RGBColor(90, 90, 90), |l| l.look.colour);
+        let each = if lines.len() > 1 { " (in each line's colour)" } else { "" };
+        entries.push((frame::Swatch::Band(c, 0.32), format!("±1 sd band{each}")));
+        entries.push((frame::Swatch::Band(c, 0.12), format!("p10–p90 band{each}")));
+    }
+    frame::Legend::new(entries, width)
 }
 
 /// Draws `lines` (mean, and with `bands` the ±1 sd and p10–p90 bands) of mismatched connections
-/// against the trial into `area`.
-pub(super) fn draw_lines<DB: DrawingBackend>(
-    area: &DrawingArea<DB, plotters::coord::Shift>,
-    caption: Option<&str>,
-    lines: &[Line],
-    bands: bool,
-    path: &Path,
-) -> Result<()> {
+/// against the trial into `area` (their legend is the caller's: [`curve_legend`]).
+pub(super) fn draw_lines(area: &Area, caption: Option<&str>, lines: &[Line], bands: bool, path: &Path) -> Result<()> {
     let xmax = lines.iter().flat_map(|l| l.curve.trial.iter().copied()).fold(1.0f64, f64::max);
     let ymax = lines
         .iter()
         .flat_map(|l| l.curve.mean.iter().zip(&l.curve.sd).map(|(m, s)| m + s).chain(l.curve.p90.iter().copied()))
         .filter(|v| v.is_finite())
         .fold(1.0f64, f64::max)
-        * (1.05 + 0.085 * (lines.len() + if bands { 2 } else { 0 }) as f64);
-    let mut b = ChartBuilder::on(area);
-    b.margin(12).margin_right(28).x_label_area_size(70).y_label_area_size(90);
-    if let Some(c) = caption {
-        b.caption(c, font(LABEL_PX));
-    }
-    let mut chart = b.build_cartesian_2d(0f64..xmax, 0f64..ymax).map_err(de(path))?;
-    trial_mesh(&mut chart, "mismatched connections", path)?;
+        * 1.05;
+    let mut chart = trial_builder(area, caption, xmax).build_cartesian_2d(0f64..xmax, 0f64..ymax).map_err(de(path))?;
+    trial_mesh(&mut chart, xmax, (TRIAL_DESC, "mismatched connections"), path)?;
     for l in lines {
         let c = &l.curve;
         if bands && c.trial.len() > 1 {
@@ -209,40 +214,65 @@ pub(super) fn draw_lines<DB: DrawingBackend>(
                 pts.extend(c.trial.iter().copied().zip(lo).rev());
                 pts
             };
+            let colour = l.look.colour;
             let outer = band(c.p10.clone(), c.p90.clone());
-            chart.draw_series(std::iter::once(Polygon::new(outer, l.colour.mix(0.10).filled()))).map_err(de(path))?;
+            chart.draw_series(std::iter::once(Polygon::new(outer, colour.mix(0.10).filled()))).map_err(de(path))?;
             let inner = band(
                 c.mean.iter().zip(&c.sd).map(|(m, s)| (m - s).max(0.0)).collect(),
                 c.mean.iter().zip(&c.sd).map(|(m, s)| m + s).collect(),
             );
-            chart.draw_series(std::iter::once(Polygon::new(inner, l.colour.mix(0.22).filled()))).map_err(de(path))?;
+            chart.draw_series(std::iter::once(Polygon::new(inner, colour.mix(0.22).filled()))).map_err(de(path))?;
         }
     }
-    for l in lines {
-        let colour = l.colour;
-        chart
-            .draw_series(LineSeries::new(
-                l.curve.trial.iter().copied().zip(l.curve.mean.iter().copied()),
-                colour.stroke_width(3),
-            ))
-            .map_err(de(path))?
-            .label(l.label.clone())
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], colour.stroke_width(3)));
+    for (k, l) in lines.iter().enumerate() {
+        draw_curve(&mut chart, &l.curve.trial, &l.curve.mean, l.look, k, path)?;
     }
-    if bands {
-        let grey = RGBColor(90, 90, 90);
-        chart
-            .draw_series(std::iter::empty::<Rectangle<(f64, f64)>>())
-            .map_err(de(path))?
-            .label("±1 sd band")
-            .legend(move |(x, y)| Rectangle::new([(x, y - 7), (x + 24, y + 7)], grey.mix(0.40).filled()));
-        chart
-            .draw_series(std::iter::empty::<Rectangle<(f64, f64)>>())
-            .map_err(de(path))?
-            .label("p10–p90 band")
-            .legend(move |(x, y)| Rectangle::new([(x, y - 7), (x + 24, y + 7)], grey.mix(0.15).filled()));
+    Ok(())
+}
+
+/// One series: its line and, at about 8 places (offset by its index `k` so that lines on top of
+/// each other show all their markers), its marker.
+pub(super) fn draw_curve<'a, DB, Y>(
+    chart: &mut ChartContext<'a, DB, Cartesian2d<RangedCoordf64, Y>>,
+    xs: &[f64],
+    ys: &[f64],
+    look: frame::Look,
+    k: usize,
+    path: &Path,
+) -> Result<()>
+where
+    DB: DrawingBackend + 'a,
+    Y: Ranged<ValueType = f64>,
+{
+    let pts: Vec<(f64, f64)> = xs.iter().copied().zip(ys.iter().copied()).collect();
+    chart.draw_series(LineSeries::new(pts.iter().copied(), look.colour.stroke_width(3))).map_err(de(path))?;
+    let at = frame::marker_indices(pts.len(), 8, k * 3);
+    for i in at {
+        chart.plotting_area().draw(&look.marker(pts[i], 6)).map_err(de(path))?;
     }
-    draw_legend(&mut chart, path)
+    Ok(())
+}
+
+/// Writes the curves of `lines` beside the figure at `path`: a row per (line, trial).
+pub(super) fn write_curves(lines: &[(u64, &Line)], path: &Path) -> Result<()> {
+    let mut d =
+        frame::Data::new(&["point", "series", "trial", "runs", "error_mean", "error_sd", "error_p10", "error_p90"]);
+    for (p, l) in lines {
+        let c = &l.curve;
+        for k in 0..c.trial.len() {
+            d.row(vec![
+                p.to_string(),
+                l.label.clone(),
+                frame::cell(Some(c.trial[k])),
+                c.runs[k].to_string(),
+                frame::cell(Some(c.mean[k])),
+                frame::cell(Some(c.sd[k])),
+                frame::cell(Some(c.p10[k])),
+                frame::cell(Some(c.p90[k])),
+            ]);
+        }
+    }
+    d.write(path)
 }
 
 /// `error_curve.png`.
@@ -281,21 +311,31 @@ fn error_curve(s: &Sweep, path: &Path) -> Result<Drawn> {
             c.last_mean().map(num).unwrap_or("-".into()),
             c.trial.last().map(|t| num(*t)).unwrap_or_default()
         ));
-        lines.push(Line { label, curve: c.clone(), colour: palette(k) });
+        lines.push(Line { label, curve: c.clone(), look: frame::look(k) });
     }
-    let root = canvas(path, WIDE)?;
-    let area = root
-        .titled(&s.title(&format!("Mean matching error over replicates{what}")), font(TITLE_PX))
-        .map_err(de(path))?;
+    let title = s.title(&format!("Mean matching error over replicates{what}"));
+    let sub = match chosen.as_slice() {
+        [(p, _)] => s.params(Some(*p)),
+        _ => s.params(None),
+    };
+    let legend = curve_legend(&lines, true, WIDE.0);
+    let (root, area) = frame::framed(path, (WIDE.0, WIDE.1 + legend.height()), &title, &sub)?;
+    let area = legend.below(&area, path)?;
     draw_lines(&area, None, &lines, true, path)?;
     root.present().map_err(de(path))?;
+    let shown: Vec<(u64, &Line)> = chosen.iter().map(|c| c.0).zip(&lines).collect();
+    write_curves(&shown, path)?;
     Ok(Drawn::Figure(notes))
 }
 
+/// The most panels `rules.png` draws (one per combination of the other swept values).
+const MAX_RULE_PANELS: usize = 12;
+
 fn rules(s: &Sweep, path: &Path) -> Result<Drawn> {
-    if !s.axes.iter().any(|a| a == col::LEARNER_RULE) {
+    let Some((_, rule_axis)) = s.axis(col::LEARNER_RULE) else {
         return Ok(Drawn::Skipped(format!("{} is not a swept axis", col::LEARNER_RULE)));
-    }
+    };
+    let rule_names: Vec<String> = rule_axis.values.iter().map(ToString::to_string).collect();
     let curves = match curves_without_diverged(s)? {
         Some(c) => c,
         None => summary_curves(s)?,
@@ -303,37 +343,31 @@ fn rules(s: &Sweep, path: &Path) -> Result<Drawn> {
     let ids = s.points.u64s(col::POINT)?;
     let runs = s.points.u64s(col::RUNS)?;
     let div = s.points.u64s(col::DIVERGED)?;
-    let body_axes: Vec<&str> = s.axes.iter().map(String::as_str).filter(|a| a.starts_with("body.")).collect();
-    let mut skip = body_axes.clone();
-    skip.push(col::LEARNER_RULE);
-    let other = point_labels(s, &skip)?;
-    let body_labels =
-        point_labels(s, &s.axes.iter().map(String::as_str).filter(|a| !a.starts_with("body.")).collect::<Vec<_>>())?;
-    let rule = if s.points.has(col::RULE) { s.points.strs(col::RULE)? } else { s.points.strs(col::LEARNER_RULE)? };
-    let mut panels: BTreeMap<String, Vec<usize>> = BTreeMap::new();
-    for (k, label) in body_labels.iter().enumerate() {
-        panels.entry(label.clone()).or_default().push(k);
+    // A panel per combination of the other swept values, in the grid's order; a line per rule.
+    let other = point_labels(s, &[col::LEARNER_RULE])?;
+    let rule = s.points.strs(col::LEARNER_RULE)?;
+    let mut groups: Vec<(String, Vec<usize>)> = Vec::new();
+    for (k, label) in other.iter().enumerate() {
+        match groups.iter_mut().find(|g| &g.0 == label) {
+            Some(g) => g.1.push(k),
+            None => groups.push((label.clone(), vec![k])),
+        }
     }
-    let panels: Vec<(String, Vec<usize>)> = panels.into_iter().take(4).collect();
-    let root = canvas(path, WIDE)?;
-    let area = root
-        .titled(&s.title("Matching error per learning rule (diverged runs left out)"), font(TITLE_PX))
-        .map_err(de(path))?;
-    let areas = area.split_evenly((1, panels.len()));
-    let mut notes = Vec::new();
-    for ((name, members), a) in panels.iter().zip(&areas) {
-        let mut lines = Vec::new();
-        for (c, &k) in members.iter().enumerate() {
+    let all_groups = groups.len();
+    groups.truncate(MAX_RULE_PANELS);
+    let single = groups.len() <= 1;
+    let (mut notes, mut shown, mut panels) = (Vec::new(), Vec::new(), Vec::new());
+    for (name, members) in &groups {
+        let (mut lines, mut diverged) = (Vec::new(), Vec::new());
+        for &k in members {
             let p = ids[k].unwrap_or(0);
             let (n, d) = (runs[k].unwrap_or(0), div[k].unwrap_or(0));
-            let mut label = rule[k].clone();
-            if !other[k].is_empty() {
-                label += &format!(" ({})", other[k]);
-            }
-            label += &format!(": {d} of {n} diverged");
+            let look = frame::look(rule_names.iter().position(|r| *r == rule[k]).unwrap_or(0));
             let curve = curves.get(&p).cloned().unwrap_or_default();
+            let mut label = format!("{}: {d} of {n} diverged", rule[k]);
             notes.push(format!(
-                "point {p}: {label}{}",
+                "{}: {label}{}",
+                s.point_name(p),
                 curve
                     .last_mean()
                     .map(|m| format!(
@@ -346,11 +380,49 @@ fn rules(s: &Sweep, path: &Path) -> Result<Drawn> {
             if curve.trial.is_empty() {
                 label += " (no curve)";
             }
-            lines.push(Line { label, curve, colour: palette(c) });
+            if d > 0 {
+                diverged.push(format!("{} {d}/{n}", rule[k]));
+            }
+            lines.push((p, Line { label: if single { label } else { rule[k].clone() }, curve, look }));
         }
-        let cap = if panels.len() > 1 { Some(name.as_str()) } else { None };
-        draw_lines(a, cap, &lines, lines.len() <= 3, path)?;
+        let mut caption = name.clone();
+        if !diverged.is_empty() {
+            caption += &format!("; diverged: {}", diverged.join(", "));
+        }
+        panels.push((caption, lines));
+    }
+    let bands = panels.iter().all(|p| p.1.len() <= 3);
+    let legend_lines: Vec<Line> = if single {
+        panels.first().map(|p| p.1.iter().map(|l| l.1.clone()).collect()).unwrap_or_default()
+    } else {
+        rule_names
+            .iter()
+            .enumerate()
+            .map(|(k, r)| Line { label: r.clone(), curve: Curve::default(), look: frame::look(k) })
+            .collect()
+    };
+    let cols = panels.len().clamp(1, 3);
+    let rows = panels.len().div_ceil(cols).max(1);
+    let width = if single { WIDE.0 } else { cols as u32 * 560 };
+    let legend = curve_legend(&legend_lines, bands, width);
+    let body = (width, if single { WIDE.1 } else { rows as u32 * 400 } + legend.height());
+    let title = s.title("Matching error per learning rule (diverged runs left out)");
+    let mut sub = s.params(None);
+    if all_groups > groups.len() {
+        sub += &format!(
+            "\nthe first {} of {all_groups} combinations of the other swept values (rules.csv has those drawn)",
+            groups.len()
+        );
+    }
+    let (root, area) = frame::framed(path, body, &title, &sub)?;
+    let area = legend.below(&area, path)?;
+    for ((caption, lines), a) in panels.iter().zip(area.split_evenly((rows, cols)).iter()) {
+        let cap = if single { None } else { Some(caption.as_str()) };
+        let drawn: Vec<Line> = lines.iter().map(|(_, l)| l.clone()).collect();
+        draw_lines(a, cap, &drawn, bands, path)?;
+        shown.extend(lines.iter().map(|(p, l)| (*p, l.clone())));
     }
     root.present().map_err(de(path))?;
+    write_curves(&shown.iter().map(|(p, l)| (*p, l)).collect::<Vec<_>>(), path)?;
     Ok(Drawn::Figure(notes))
 }

@@ -105,7 +105,14 @@ fn overview(s: &Sweep) -> Result<String> {
     let axes = if s.axes.is_empty() {
         "none".to_string()
     } else {
-        s.axes.iter().map(|a| format!("`{a}` ({})", scale_name(s.scale(a)))).collect::<Vec<_>>().join(", ")
+        s.axes
+            .iter()
+            .map(|a| {
+                let numeric = s.axis(a).is_some_and(|(_, ax)| crate::report::maps::nums(ax).is_some());
+                if numeric { format!("`{a}` ({})", scale_name(s.scale(a))) } else { format!("`{a}` (values)") }
+            })
+            .collect::<Vec<_>>()
+            .join(", ")
     };
     let (points, reps) = (s.spec.points.len(), s.spec.replicates);
     let _ = writeln!(r, "- grid points: **{points}** (swept axes: {axes}), replicates per point: **{reps}**");
@@ -221,11 +228,17 @@ pub(crate) fn build_report(s: &Sweep, drawing: &Drawing) -> Result<String> {
 
 /// Draws the figures of the sweep or map folder `dir` and writes its REPORT.md; returns what
 /// `crossanchor report` prints.
-pub(crate) fn report(dir: &Path) -> Result<String> {
+pub(crate) fn report(dir: &Path, pick: report::Pick) -> Result<String> {
     if crate::map::manifest::MapManifest::read(dir)?.is_some() {
+        if pick != report::Pick::default() {
+            return Err(crate::error::Error::config(
+                "--point",
+                "a map folder has no per-run figures; --point and --replicate are for a sweep folder",
+            ));
+        }
         return map_report(dir);
     }
-    let s = Sweep::load(dir)?;
+    let s = Sweep::load_picking(dir, pick)?;
     let drawing = Figures::default().draw_all(&s)?;
     let md = build_report(&s, &drawing)?;
     let out = dir.join("REPORT.md");

@@ -170,19 +170,29 @@ pub(crate) fn panels(s: &Sweep) -> Result<Fit> {
     Ok(Fit::Lines { group: shape.group.map(|g| g.1), panels })
 }
 
-/// The height of the legend strip under the panels, for `entries` entries.
-fn strip_height(entries: usize) -> u32 {
-    44 * entries.div_ceil(LEGEND_ROW) as u32
-}
-
-/// Legend entries a row of the strip holds.
-const LEGEND_ROW: usize = 4;
-
-/// The size of the figure with `panels` panels and `lines` lines in each.
+/// The size of the figure's panels and legend (under its title) with `panels` panels and
+/// `lines` lines in each.
 pub fn size(panels: usize, lines: usize) -> (u32, u32) {
     let (cols, rows) = facet_grid(panels);
-    let strip = strip_height(lines + 2);
-    if panels <= 1 { (WIDE.0, WIDE.1 + strip) } else { (cols as u32 * 640, rows as u32 * 480 + 60 + strip) }
+    let width = if panels <= 1 { WIDE.0 } else { cols as u32 * 640 };
+    let strip = frame::Legend::new(entries(None, &vec![String::new(); lines]), width).height();
+    if panels <= 1 { (width, WIDE.1 + strip) } else { (width, rows as u32 * 480 + strip) }
+}
+
+/// The legend: a line per value of the string axis `group` (one line without), the band, the level.
+fn entries(group: Option<&str>, values: &[String]) -> Vec<frame::Entry> {
+    let mut e: Vec<frame::Entry> = values
+        .iter()
+        .enumerate()
+        .map(|(k, v)| {
+            let text = group.map_or_else(|| "success rate".to_string(), |g| format!("{} = {v}", axis_short(g)));
+            (frame::Swatch::Line(frame::look(k)), text)
+        })
+        .collect();
+    let band = if values.len() > 1 { "Wilson 95% band (in each line's colour)" } else { "Wilson 95% band" };
+    e.push((frame::Swatch::Band(frame::look(0).colour, 0.25), band.to_string()));
+    e.push((frame::Swatch::Thin(RGBColor(120, 120, 120), 2), format!("{} success", Style::Percent.of(BINDS))));
+    e
 }
 
 fn draw(s: &Sweep, path: &Path) -> Result<Drawn> {
@@ -192,25 +202,30 @@ fn draw(s: &Sweep, path: &Path) -> Result<Drawn> {
         Fit::NotApplicable => return Ok(Drawn::NotApplicable),
     };
     let lines = panels[0].series.len();
-    let root = canvas(path, size(panels.len(), lines))?;
     let what = group.as_deref().map_or(String::new(), |g| format!(", per {}", axis_short(g)));
-    let area = root.titled(&s.title(&format!("Success rate{what}")), font(TITLE_PX)).map_err(de(path))?;
-    let (_, h) = area.dim_in_pixel();
-    let (main, strip) = area.split_vertically(h - strip_height(lines + 2));
-    let label = |v: &str| match &group {
-        Some(g) => format!("{} = {v}", axis_short(g)),
-        None => "success rate".into(),
-    };
+    let title = s.title(&format!("Success rate{what}"));
+    let (root, area) = frame::framed(path, size(panels.len(), lines), &title, &s.params(None))?;
+    let values: Vec<String> = panels[0].series.iter().map(|v| v.value.clone()).collect();
+    let legend = frame::Legend::new(entries(group.as_deref(), &values), area.dim_in_pixel().0);
+    let main = legend.below(&area, path)?;
     let (cols, rows) = facet_grid(panels.len());
     for (p, a) in panels.iter().zip(main.split_evenly((rows, cols)).iter()) {
         draw_panel(a, p, panels.len() > 1, path)?;
     }
-    let mut entries: Vec<(String, Entry)> =
-        (0..lines).map(|k| (label(&panels[0].series[k].value), Entry::Line(palette(k)))).collect();
-    entries.push(("Wilson 95% band".into(), Entry::Band));
-    entries.push((format!("{} success", Style::Percent.of(BINDS)), Entry::Level));
-    legend_strip(&strip, &entries, path)?;
     root.present().map_err(de(path))?;
+    let mut d = frame::Data::new(&["panel", "series", "point", "x", "success_rate", "success_lo", "success_hi"]);
+    for p in &panels {
+        for series in &p.series {
+            for q in &series.pts {
+                let (x, r, lo, hi) = (Some(q.x), q.rate, q.lo, q.hi);
+                let row = [frame::cell(x), frame::cell(r), frame::cell(lo), frame::cell(hi)];
+                let mut cells = vec![p.path.clone(), series.value.clone(), q.point.to_string()];
+                cells.extend(row);
+                d.row(cells);
+            }
+        }
+    }
+    d.write(path)?;
     let mut notes = vec![
         "Each line joins a value's grid points; the shaded band is the Wilson 95% interval of the success rate."
             .to_string(),
@@ -240,8 +255,10 @@ fn x_range(p: &Panel) -> (f64, f64) {
 
 fn draw_panel(area: &Area, p: &Panel, caption: bool, path: &Path) -> Result<()> {
     let (x0, x1) = x_range(p);
+    let labels: Vec<String> = p.series.iter().flat_map(|s| s.pts.iter().map(|q| num(q.x))).collect();
+    let wide = frame::widest(labels);
     let mut b = ChartBuilder::on(area);
-    b.margin(14).margin_right(28).x_label_area_size(70).y_label_area_size(90);
+    b.margin(14).margin_right(frame::right_margin(wide)).x_label_area_size(70).y_label_area_size(90);
     // Side by side, the panel's title names the parameter and the x axis its short name, so
     // that a long path fits the panel's width.
     if caption {
@@ -249,11 +266,12 @@ fn draw_panel(area: &Area, p: &Panel, caption: bool, path: &Path) -> Result<()> 
     }
     let mut chart = b.build_cartesian_2d(x0..x1, -0.02f64..1.02).map_err(de(path))?;
     let log = p.log;
+    let xticks = frame::tick_count(chart.plotting_area().dim_in_pixel().0, wide);
     chart
         .configure_mesh()
         .light_line_style(WHITE)
         .bold_line_style(RGBColor(225, 225, 225))
-        .x_labels(if log { 0 } else { 7 })
+        .x_labels(if log { 0 } else { xticks })
         .y_labels(6)
         .x_desc(if caption { axis_title(&axis_short(&p.path), p.log) } else { axis_title(&p.path, p.log) })
         .y_desc("success rate")
@@ -270,7 +288,8 @@ fn draw_panel(area: &Area, p: &Panel, caption: bool, path: &Path) -> Result<()> 
     let level = PathElement::new(vec![(x0, BINDS), (x1, BINDS)], RGBColor(120, 120, 120).stroke_width(2));
     chart.draw_series(std::iter::once(level)).map_err(de(path))?;
     for (k, series) in p.series.iter().enumerate() {
-        let c = palette(k);
+        let look = frame::look(k);
+        let c = look.colour;
         let pts: Vec<(f64, f64, f64, f64)> =
             series.pts.iter().filter_map(|q| Some((xc(p, q.x), q.rate?, q.lo.or(q.rate)?, q.hi.or(q.rate)?))).collect();
         if pts.is_empty() {
@@ -280,7 +299,9 @@ fn draw_panel(area: &Area, p: &Panel, caption: bool, path: &Path) -> Result<()> 
         band.extend(pts.iter().rev().map(|q| (q.0, q.2)));
         chart.draw_series(std::iter::once(Polygon::new(band, c.mix(0.12).filled()))).map_err(de(path))?;
         chart.draw_series(LineSeries::new(pts.iter().map(|q| (q.0, q.1)), c.stroke_width(3))).map_err(de(path))?;
-        chart.draw_series(pts.iter().map(|q| Circle::new((q.0, q.1), 5, c.filled()))).map_err(de(path))?;
+        for q in &pts {
+            chart.plotting_area().draw(&look.marker((q.0, q.1), 5)).map_err(de(path))?;
+        }
     }
     Ok(())
 }
@@ -290,7 +311,8 @@ fn log_ticks(chart: &mut Chart, area: &Area, p: &Panel, path: &Path) -> Result<(
     let mut xs: Vec<f64> = p.series.iter().flat_map(|s| s.pts.iter().map(|q| q.x)).collect();
     xs.sort_by(f64::total_cmp);
     xs.dedup();
-    let every = xs.len().div_ceil(8).max(1);
+    let avail = chart.plotting_area().dim_in_pixel().0;
+    let every = frame::tick_every(xs.len(), frame::widest(xs.iter().map(|&x| num(x))), avail);
     let grid = RGBColor(225, 225, 225);
     let lines = xs.iter().map(|&x| PathElement::new(vec![(x.ln(), -0.02), (x.ln(), 1.02)], grid.stroke_width(1)));
     chart.draw_series(lines).map_err(de(path))?;
@@ -301,37 +323,6 @@ fn log_ticks(chart: &mut Chart, area: &Area, p: &Panel, path: &Path) -> Result<(
         let (tx, ty) = (px - bx, py - by);
         area.draw(&PathElement::new(vec![(tx, ty), (tx, ty + 5)], BLACK.stroke_width(1))).map_err(de(path))?;
         area.draw(&Text::new(num(x), (tx, ty + 8), style.clone())).map_err(de(path))?;
-    }
-    Ok(())
-}
-
-/// A legend entry's symbol.
-enum Entry {
-    Line(RGBColor),
-    Band,
-    Level,
-}
-
-/// The legend under the panels, so it never hides a line: [`LEGEND_ROW`] entries a row.
-fn legend_strip(strip: &Area, entries: &[(String, Entry)], path: &Path) -> Result<()> {
-    let (w, _) = strip.dim_in_pixel();
-    let slot = (w as i32 - 120) / LEGEND_ROW as i32;
-    for (k, (text, e)) in entries.iter().enumerate() {
-        let (x, y) = (60 + slot * (k % LEGEND_ROW) as i32, 20 + 44 * (k / LEGEND_ROW) as i32);
-        let grey = RGBColor(90, 90, 90);
-        match e {
-            Entry::Line(c) => {
-                strip.draw(&PathElement::new(vec![(x, y), (x + 30, y)], c.stroke_width(3))).map_err(de(path))?;
-                strip.draw(&Circle::new((x + 15, y), 5, c.filled())).map_err(de(path))?;
-            }
-            Entry::Band => {
-                strip.draw(&Rectangle::new([(x, y - 8), (x + 30, y + 8)], grey.mix(0.3).filled())).map_err(de(path))?
-            }
-            Entry::Level => strip
-                .draw(&PathElement::new(vec![(x, y), (x + 30, y)], RGBColor(120, 120, 120).stroke_width(2)))
-                .map_err(de(path))?,
-        }
-        strip.draw(&Text::new(text.clone(), (x + 40, y - 10), font(LEGEND_PX))).map_err(de(path))?;
     }
     Ok(())
 }

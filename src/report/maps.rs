@@ -40,30 +40,53 @@ fn draw(s: &Sweep, path: &Path, kind: Kind) -> Result<Drawn> {
         Err(why) => return Ok(Drawn::Skipped(why)),
     };
     let panels = Panel::all(s, kind, (&ax, &ay), facet.as_ref())?;
-    let root = canvas(path, if facet.is_some() { facet_size(panels.len()) } else { MAP })?;
-    let area = root.titled(&s.title(kind.title()), font(TITLE_PX)).map_err(de(path))?;
-    let (w, h) = area.dim_in_pixel();
-    let (main, strip) = area.split_vertically(h - 40);
+    let body = if facet.is_some() { facet_size(panels.len()) } else { (MAP.0, MAP.1 - 90) };
+    let paper = paper_point(s, &ax, &ay);
+    let boundary = panels.iter().any(|p| !p.cells.boundary().is_empty());
+    let mut entries = Vec::new();
+    if boundary {
+        entries.push((frame::Swatch::Outline, "50% success boundary".to_string()));
+    }
+    let mut notes = Vec::new();
+    match &paper {
+        Paper::At(label, _) => {
+            entries.push((frame::Swatch::Ring(PAPER_RED), label.clone()));
+            notes.push(format!("The circle marks the paper's values ({label})."));
+        }
+        Paper::Differs(why) => {
+            entries.push((frame::Swatch::Thin(WHITE, 1), why.clone()));
+            notes.push(format!("{why}."));
+        }
+        Paper::Outside => {}
+    }
+    let legend = frame::Legend::new(entries, body.0);
+    let body = (body.0, body.1 + legend.height());
+    let (root, area) = frame::framed(path, body, &s.title(kind.title()), &s.params(None))?;
+    let main = legend.below(&area, path)?;
+    let (w, _) = main.dim_in_pixel();
     let (plot, bar) = main.split_horizontally(w - 160);
     let (lo, hi, bar_label) = colour_range(kind, &panels);
     let (cols, rows) = facet_grid(panels.len());
-    let (mut boundary, mut paper) = (false, None);
+    let at = match &paper {
+        Paper::At(_, at) => Some(*at),
+        _ => None,
+    };
     for (p, a) in panels.iter().zip(plot.split_evenly((rows, cols)).iter()) {
-        let (b, label) = draw_panel(a, p, s, (&ax, &ay), (lo, hi), path)?;
-        boundary |= b;
-        paper = paper.or(label);
-    }
-    let mut notes = Vec::new();
-    let mut legend = Legend { strip: &strip, x: 110, path };
-    if boundary {
-        legend.boundary()?;
-    }
-    if let Some(label) = paper {
-        legend.paper(&label, PAPER_RED)?;
-        notes.push(format!("The circle marks the paper's values ({label})."));
+        draw_panel(a, p, (&ax, &ay), (lo, hi), at, path)?;
     }
     colour_bar(&bar, lo, hi, bar_label, path)?;
     root.present().map_err(de(path))?;
+    let mut d = frame::Data::new(&["panel", &ax.path, &ay.path, "value", "success_rate"]);
+    for p in &panels {
+        for (i, col) in p.cells.value.iter().enumerate() {
+            for (j, v) in col.iter().enumerate() {
+                let (x, y) = (Some(ax.values[i]), Some(ay.values[j]));
+                let caption = p.caption.clone().unwrap_or_default();
+                d.row(vec![caption, frame::cell(x), frame::cell(y), frame::cell(*v), frame::cell(p.cells.rate[i][j])]);
+            }
+        }
+    }
+    d.write(path)?;
     if kind == Kind::Success && facet.is_some() {
         notes.extend(panels.iter().map(Panel::note));
     }
@@ -84,10 +107,11 @@ pub(crate) fn facet_grid(n: usize) -> (usize, usize) {
     (n.div_ceil(rows).max(1), rows)
 }
 
-/// The size of a map faceted into `n` panels.
+/// The size of the panels and colour bar of a map faceted into `n` panels (the title and the
+/// legend come on top and under them).
 pub fn facet_size(n: usize) -> (u32, u32) {
     let (cols, rows) = facet_grid(n);
-    (cols as u32 * PANEL.0 + 160, rows as u32 * PANEL.1 + 100)
+    (cols as u32 * PANEL.0 + 160, rows as u32 * PANEL.1 + 10)
 }
 
 /// The swept string axis a map is faceted by: one panel per value, in the spec's order.
@@ -174,31 +198,31 @@ fn colour_range(kind: Kind, panels: &[Panel]) -> (f64, f64, &'static str) {
     }
 }
 
-/// Draws one panel into `area`: its cells, the 50% boundary and the paper's point. Returns
-/// whether it drew a boundary edge, and the paper point's label when it marked one.
+/// Draws one panel into `area`: its cells, the 50% boundary and, at `paper`, the paper's point.
 fn draw_panel(
     area: &Area,
     panel: &Panel,
-    s: &Sweep,
     (ax, ay): (&MapAxis, &MapAxis),
     (lo, hi): (f64, f64),
+    paper: Option<(f64, f64)>,
     path: &Path,
-) -> Result<(bool, Option<String>)> {
+) -> Result<()> {
     let mut b = ChartBuilder::on(area);
-    b.margin(14).margin_right(20).x_label_area_size(76).y_label_area_size(100);
+    let wide = frame::widest(ax.values.iter().map(|v| num(*v)));
+    b.margin(14).margin_right(frame::right_margin(wide).min(40)).x_label_area_size(76).y_label_area_size(100);
     if let Some(c) = &panel.caption {
-        b.caption(c, font(LABEL_PX));
+        b.caption(c, font(frame::fit_px(c, LABEL_PX, area.dim_in_pixel().0)));
     }
     let mut chart =
         b.build_cartesian_2d(-0.5f64..ax.len() as f64 - 0.5, -0.5f64..ay.len() as f64 - 0.5).map_err(de(path))?;
     draw_mesh(&mut chart, ax, ay, path)?;
     panel.cells.draw(&mut chart, lo, hi, path)?;
-    let boundary = panel.cells.draw_boundary(&mut chart, path)?;
-    let Some(p) = paper_point(s, ax, ay) else { return Ok((boundary, None)) };
-    let label = format!("paper: {}={}, {}={}", axis_short(&ax.path), num(p.0), axis_short(&ay.path), num(p.1));
-    chart.draw_series(std::iter::once(Circle::new(p.2, 13, WHITE.stroke_width(6)))).map_err(de(path))?;
-    chart.draw_series(std::iter::once(Circle::new(p.2, 13, PAPER_RED.stroke_width(3)))).map_err(de(path))?;
-    Ok((boundary, Some(label)))
+    panel.cells.draw_boundary(&mut chart, path)?;
+    if let Some(at) = paper {
+        chart.draw_series(std::iter::once(Circle::new(at, 13, WHITE.stroke_width(6)))).map_err(de(path))?;
+        chart.draw_series(std::iter::once(Circle::new(at, 13, PAPER_RED.stroke_width(3)))).map_err(de(path))?;
+    }
+    Ok(())
 }
 
 /// One axis of a map: a swept numeric axis of the spec, its values in ascending order.
@@ -292,8 +316,14 @@ pub(crate) fn map_axes(s: &Sweep) -> std::result::Result<(MapAxis, MapAxis), Str
         .enumerate()
         .flat_map(|(d, dim)| dim.axes().iter().filter_map(move |a| MapAxis::new(d, a)))
         .collect();
+    let count = num.len();
     let Ok([mut ax, mut ay]) = <[MapAxis; 2]>::try_from(num) else {
-        return Err(format!("needs exactly two swept numeric axes (this sweep has {})", s.axes.len()));
+        let strings = s.axes.len() - count;
+        let of = if strings > 0 { format!(" and {strings} string") } else { String::new() };
+        return Err(match (count, strings) {
+            (0, 0) => "needs exactly two swept numeric axes (this sweep sweeps none)".to_string(),
+            _ => format!("needs exactly two swept numeric axes (this sweep has {count} numeric{of})"),
+        });
     };
     // σ reads best on x when it is one of the two.
     if ay.path == col::LEARNER_SIGMA {
@@ -308,32 +338,76 @@ pub(crate) fn map_axes(s: &Sweep) -> std::result::Result<(MapAxis, MapAxis), Str
     Ok((ax, ay))
 }
 
-/// The paper's (sigma, eta) for this body.
-fn paper_values(body: BodyKind) -> Option<(f64, f64)> {
-    match body {
-        BodyKind::Slide1d => Some((1.0, 0.1)),
-        BodyKind::Arm2d => Some((3.0, 0.1)),
+/// The paper's learner values for this body (§5.1: σ, η, η_t, η_o), by parameter path.
+fn paper_values(body: BodyKind) -> Option<[(&'static str, f64); 4]> {
+    use crate::learner::params as P;
+    let (sigma, comp) = match body {
+        BodyKind::Slide1d => (1.0, 0.5),
+        BodyKind::Arm2d => (3.0, 2.0),
         // A body the paper did not have.
-        BodyKind::Table => None,
+        BodyKind::Table => return None,
+    };
+    Some([(P::SIGMA.path, sigma), (P::ETA.path, 0.1), (P::ETA_T.path, comp), (P::ETA_O.path, comp)])
+}
+
+/// Where a map stands to the paper's values.
+enum Paper {
+    /// The map's axes are two of the paper's parameters, its other parameters are the paper's,
+    /// and the paper's point lies inside the grid: its label and cell position.
+    At(String, (f64, f64)),
+    /// The axes are the paper's and its point is inside, but other parameters differ: what.
+    Differs(String),
+    /// The map does not span the paper's point.
+    Outside,
+}
+
+/// The paper's values of the two axes and their cell position, marked only where the map's
+/// other parameters are the paper's too.
+fn paper_point(s: &Sweep, ax: &MapAxis, ay: &MapAxis) -> Paper {
+    use crate::learner::params as P;
+    let Some(vals) = paper_values(s.body) else { return Paper::Outside };
+    let at = |a: &str| vals.iter().find(|v| v.0 == a).map(|v| v.1);
+    let (Some(vx), Some(vy)) = (at(&ax.path), at(&ay.path)) else { return Paper::Outside };
+    let (Some(fx), Some(fy)) = (ax.frac_index(vx), ay.frac_index(vy)) else { return Paper::Outside };
+    let label = format!("paper: {}={}, {}={}", axis_short(&ax.path), num(vx), axis_short(&ay.path), num(vy));
+    let Some(cfg) = s.spec.points.first() else { return Paper::Outside };
+    let l = &cfg.learner;
+    let mut differ = Vec::new();
+    for &(path, v) in vals.iter().filter(|v| v.0 != ax.path && v.0 != ay.path) {
+        let mine: Vec<(&str, f64)> = if path == P::SIGMA.path {
+            vec![(P::SIGMA_T.label, l.sigma_t), (P::SIGMA_O.label, l.sigma_o)]
+        } else {
+            let Some(p) = P::by_path(path) else { continue };
+            match p.get(l) {
+                Some(P::Value::Num(x)) => vec![(p.label, x)],
+                _ => continue,
+            }
+        };
+        for (name, x) in mine {
+            if (x - v).abs() > 1e-12 * v.abs().max(1.0) {
+                differ.push(format!("{name}={} (paper {})", num(x), num(v)));
+            }
+        }
+    }
+    if differ.is_empty() {
+        Paper::At(label, (fx, fy))
+    } else {
+        Paper::Differs(format!(
+            "the paper's {}={}, {}={} is not marked: this map runs at {}",
+            axis_short(&ax.path),
+            num(vx),
+            axis_short(&ay.path),
+            num(vy),
+            differ.join(", ")
+        ))
     }
 }
 
-/// The paper's values of the two axes and their cell position, when both are σ and η and the
-/// point lies inside the grid.
-fn paper_point(s: &Sweep, ax: &MapAxis, ay: &MapAxis) -> Option<(f64, f64, (f64, f64))> {
-    let (sig, eta) = paper_values(s.body)?;
-    let at = |a: &str| match a {
-        col::LEARNER_SIGMA => Some(sig),
-        col::LEARNER_ETA => Some(eta),
-        _ => None,
-    };
-    let (vx, vy) = (at(&ax.path)?, at(&ay.path)?);
-    Some((vx, vy, (ax.frac_index(vx)?, ay.frac_index(vy)?)))
-}
-
-/// Labels both axes at their grid values (at most about 10 labels an axis).
+/// Labels both axes at their grid values, as many as fit without touching.
 fn draw_mesh(chart: &mut Chart, ax: &MapAxis, ay: &MapAxis, path: &Path) -> Result<()> {
-    let (ex, ey) = (ax.len().div_ceil(10), ay.len().div_ceil(10));
+    let (pw, ph) = chart.plotting_area().dim_in_pixel();
+    let ex = frame::tick_every(ax.len(), frame::widest(ax.values.iter().map(|v| num(*v))), pw);
+    let ey = frame::tick_every(ay.len(), frame::text_size("0", TICK_PX).1, ph);
     chart
         .configure_mesh()
         .disable_mesh()
@@ -441,34 +515,5 @@ impl Cells {
             }
         }
         Ok(!edges.is_empty())
-    }
-}
-
-/// The legend strip under the map, so it never hides cells: entries from left to right.
-struct Legend<'s, 'a, 'p> {
-    strip: &'s Area<'a>,
-    x: i32,
-    path: &'p Path,
-}
-
-impl Legend<'_, '_, '_> {
-    const Y: i32 = 18;
-
-    fn boundary(&mut self) -> Result<()> {
-        let (lx, ly, path) = (self.x, Self::Y, self.path);
-        for (colour, width) in [(BLACK, 6), (WHITE, 3)] {
-            let line = PathElement::new(vec![(lx, ly), (lx + 30, ly)], colour.stroke_width(width));
-            self.strip.draw(&line).map_err(de(path))?;
-        }
-        let t = "50% success boundary";
-        self.strip.draw(&Text::new(t, (lx + 40, ly - 10), font(LEGEND_PX))).map_err(de(path))?;
-        self.x += 40 + self.strip.estimate_text_size(t, &font(LEGEND_PX)).map(|s| s.0 as i32).unwrap_or(200) + 40;
-        Ok(())
-    }
-
-    fn paper(&mut self, label: &str, red: RGBColor) -> Result<()> {
-        let (lx, ly, path) = (self.x, Self::Y, self.path);
-        self.strip.draw(&Circle::new((lx + 12, ly), 10, red.stroke_width(3))).map_err(de(path))?;
-        self.strip.draw(&Text::new(label.to_string(), (lx + 32, ly - 10), font(LEGEND_PX))).map_err(de(path))
     }
 }

@@ -8,6 +8,7 @@ pub(crate) mod bindings;
 pub(crate) mod curves;
 pub mod document;
 pub(crate) mod format;
+pub(crate) mod frame;
 pub mod lines;
 pub mod maps;
 pub(crate) mod sigma;
@@ -26,9 +27,10 @@ use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
 
-/// Size of the wide figures (weights, error curves, binding order, rules).
+/// Size of the wide figures (error curves, binding order, rules) under their title.
 pub const WIDE: (u32, u32) = (1200, 500);
-/// Size of the two-axis maps (success, settle).
+/// Size of the two-axis maps (success, settle) before their title's and legend's height are
+/// fitted: the panel and colour bar take the width and the height less 90 pixels.
 pub const MAP: (u32, u32) = (1000, 760);
 /// The folder of a sweep folder the figures go into.
 pub(crate) const FIGURES_DIR: &str = "figures";
@@ -72,10 +74,34 @@ pub(crate) struct Sweep {
     pub(crate) curves: Option<Table>,
     pub(crate) snapshots: Option<Table>,
     pub(crate) bindings: Option<Table>,
+    /// The run the per-run figures show, as `report --point --replicate` asked.
+    pub(crate) pick: Pick,
+}
+
+/// The run `report --point P --replicate R` asks the per-run figures to show; what is not
+/// given is chosen: the best point by success rate, its median run by settle trial.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Pick {
+    pub point: Option<u64>,
+    pub replicate: Option<u64>,
+}
+
+/// The run a per-run figure shows, and why that one (for its subtitle).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub(crate) struct Shown {
+    pub(crate) point: u64,
+    pub(crate) replicate: u64,
+    pub(crate) why: String,
 }
 
 impl Sweep {
     pub(crate) fn load(dir: &Path) -> Result<Sweep> {
+        Sweep::load_picking(dir, Pick::default())
+    }
+
+    /// [`Sweep::load`], the per-run figures showing `pick`; fails naming `--point` or
+    /// `--replicate` when the sweep has no such point or run, before anything is drawn.
+    pub(crate) fn load_picking(dir: &Path, pick: Pick) -> Result<Sweep> {
         let manifest = Manifest::read(dir)?.ok_or_else(|| {
             Error::file(dir, "not a sweep folder (no manifest.toml); run `crossanchor sweep SPEC --out DIR` first")
         })?;
@@ -102,7 +128,146 @@ impl Sweep {
             manifest,
             spec,
             body,
+            pick,
         })
+        .and_then(|s| {
+            s.shown_run()?;
+            Ok(s)
+        })
+    }
+
+    /// The point the per-point figures show: `--point`, else the best by success rate.
+    pub(crate) fn shown_point(&self) -> Result<u64> {
+        let n = self.spec.points.len() as u64;
+        match self.pick.point {
+            Some(p) if p >= n => Err(Error::config(
+                "--point",
+                format!("this sweep has points 0..{} (got {p}); see points.parquet", n.saturating_sub(1)),
+            )),
+            Some(p) => Ok(p),
+            None => Ok(best_worst(self)?.0),
+        }
+    }
+
+    /// The run the per-run figures (`weights.png`) show: `--point` and `--replicate`, else the
+    /// best point's median run by settle trial among its runs with weight snapshots.
+    pub(crate) fn shown_run(&self) -> Result<Shown> {
+        let point = self.shown_point()?;
+        let (rp, rr, settle) =
+            (self.runs.u64s(col::POINT)?, self.runs.u64s(col::REPLICATE)?, self.runs.f64s(col::SETTLE_TRIAL)?);
+        let snapped: Option<std::collections::BTreeSet<u64>> = match &self.snapshots {
+            Some(t) if t.height() > 0 => {
+                let (sp, sr) = (t.u64s(col::POINT)?, t.u64s(col::REPLICATE)?);
+                Some(sp.iter().zip(&sr).filter(|(p, _)| **p == Some(point)).filter_map(|(_, r)| *r).collect())
+            }
+            _ => None,
+        };
+        let mut runs: Vec<(u64, Option<f64>)> = (0..self.runs.height())
+            .filter(|&k| rp[k] == Some(point))
+            .filter_map(|k| Some((rr[k]?, settle[k].filter(|v| v.is_finite()))))
+            .filter(|(r, _)| snapped.as_ref().is_none_or(|s| s.contains(r)))
+            .collect();
+        let reps = self.spec.run.snapshot_replicates.min(self.spec.replicates);
+        if let Some(r) = self.pick.replicate {
+            return match runs.iter().find(|q| q.0 == r) {
+                Some(_) => Ok(Shown { point, replicate: r, why: "as --replicate asked".into() }),
+                None if snapped.is_some() => Err(Error::config(
+                    "--replicate",
+                    format!(
+                        "point {point} has weight snapshots of replicates 0..{} only (run.snapshot_replicates = {reps}; got {r})",
+                        reps.saturating_sub(1)
+                    ),
+                )),
+                None => Err(Error::config("--replicate", format!("point {point} has no run with replicate {r}"))),
+            };
+        }
+        runs.sort_by(|a, b| a.1.unwrap_or(f64::INFINITY).total_cmp(&b.1.unwrap_or(f64::INFINITY)).then(a.0.cmp(&b.0)));
+        let Some(&(replicate, st)) = runs.get(runs.len().saturating_sub(1) / 2) else {
+            return Ok(Shown { point, replicate: 0, why: "no run of this point is in runs.parquet".into() });
+        };
+        let settled = st.map_or("never settled".to_string(), |t| format!("settle trial {}", num(t)));
+        let why = match (runs.len(), snapped.is_some()) {
+            (1, true) => format!("the only run with weight snapshots (run.snapshot_replicates = {reps}); {settled}"),
+            (n, true) => format!("the median by settle trial of the {n} runs with weight snapshots ({settled})"),
+            (n, false) => format!("the median by settle trial of its {n} runs ({settled})"),
+        };
+        Ok(Shown { point, replicate, why })
+    }
+
+    /// The parameters of what a figure shows, for its subtitle: of `point`, every learner
+    /// parameter, its nodes and trials and its swept values; of the whole sweep (`None`), those
+    /// every point shares, then the swept axes and how many values each takes.
+    pub(crate) fn params(&self, point: Option<u64>) -> String {
+        let cfgs: Vec<&spec::PointConfig> = match point {
+            Some(p) => usize::try_from(p).ok().and_then(|p| self.spec.points.get(p)).into_iter().collect(),
+            None => self.spec.points.iter().collect(),
+        };
+        let Some(first) = cfgs.first() else { return String::new() };
+        let same = |f: &dyn Fn(&spec::PointConfig) -> String| cfgs.iter().all(|c| f(c) == f(first));
+        let mut parts = Vec::new();
+        let nodes = |c: &spec::PointConfig| format!("{}×{} nodes", c.body.nt, c.body.no);
+        if same(&nodes) {
+            parts.push(nodes(first));
+        }
+        let trials = |c: &spec::PointConfig| format!("{} trials", c.plan.trials);
+        if same(&trials) {
+            parts.push(trials(first));
+        }
+        let show = |v: &crate::learner::params::Value| match v {
+            crate::learner::params::Value::Num(x) => num(*x),
+            crate::learner::params::Value::Str(s) => s.clone(),
+        };
+        for p in crate::learner::params::PARAMS.iter() {
+            let Some(v) = p.get(&first.learner) else { continue };
+            let of = |c: &spec::PointConfig| p.get(&c.learner).map(|v| show(&v)).unwrap_or_default();
+            if same(&of) {
+                parts.push(format!("{}={}", p.label, show(&v)));
+            }
+        }
+        for (path, v) in first.values.iter().filter(|(path, _)| !path.starts_with("learner.")) {
+            let of = |c: &spec::PointConfig| {
+                c.values.iter().find(|(q, _)| q == path).map(|(_, v)| show(v)).unwrap_or_default()
+            };
+            if same(&of) {
+                parts.push(format!("{}={}", axis_short(path), show(v)));
+            }
+        }
+        let mut text = parts.join(", ");
+        if point.is_none() && !self.axes.is_empty() {
+            let swept: Vec<String> = self
+                .spec
+                .dims
+                .iter()
+                .flat_map(|d| d.axes().iter().map(move |a| (a, d.len())))
+                .map(|(a, n)| format!("{} ({n} values)", axis_short(&a.path)))
+                .collect();
+            text += &format!("; swept: {}", swept.join(", "));
+        }
+        text
+    }
+
+    /// "point P (σ=0.4, η=0.1)": a point and its swept values, for subtitles and legends.
+    pub(crate) fn point_name(&self, point: u64) -> String {
+        let v = self.swept_values(point, true);
+        if v.is_empty() { format!("point {point}") } else { format!("point {point} ({v})") }
+    }
+
+    /// "0.4, 0.1": a point's swept values alone, for the captions of small panels.
+    pub(crate) fn point_values(&self, point: u64) -> String {
+        self.swept_values(point, false)
+    }
+
+    fn swept_values(&self, point: u64, named: bool) -> String {
+        let Some(c) = usize::try_from(point).ok().and_then(|p| self.spec.points.get(p)) else { return String::new() };
+        let show = |path: &str, v: String| if named { format!("{}={v}", axis_short(path)) } else { v };
+        c.values
+            .iter()
+            .map(|(path, v)| match v {
+                crate::learner::params::Value::Num(x) => show(path, num(*x)),
+                crate::learner::params::Value::Str(s) => show(path, s.clone()),
+            })
+            .collect::<Vec<_>>()
+            .join(", ")
     }
 
     /// "name (body)" for figure titles.
@@ -129,6 +294,31 @@ impl Sweep {
         let p = usize::try_from(point).ok().and_then(|p| self.spec.points.get(p));
         p.map(|p| (p.body.nt, p.body.no)).unwrap_or_else(|| self.body.default_nodes())
     }
+}
+
+/// A short name of an axis path for legends: a learner parameter's label (`learner.sigma` →
+/// `σ`), else the path's last part.
+pub(crate) fn axis_short(path: &str) -> String {
+    match crate::learner::params::by_path(path) {
+        Some(p) => p.label.into(),
+        None => path.rsplit('.').next().unwrap_or(path).to_string(),
+    }
+}
+
+/// The best and worst points by success rate (ties: lower / higher final error).
+pub(crate) fn best_worst(s: &Sweep) -> Result<(u64, u64)> {
+    let ids = s.points.u64s(col::POINT)?;
+    let rate = s.points.f64s(col::SUCCESS_RATE)?;
+    let fe = s.points.f64s(&col::summary(col::FINAL_ERRORS, col::MEAN))?;
+    let key = |k: usize| (rate[k].unwrap_or(0.0), -fe[k].unwrap_or(f64::INFINITY));
+    let cmp = |a: &usize, b: &usize| {
+        let (x, y) = (key(*a), key(*b));
+        x.0.total_cmp(&y.0).then(x.1.total_cmp(&y.1))
+    };
+    let idx: Vec<usize> = (0..s.points.height()).collect();
+    let best = idx.iter().copied().max_by(cmp).unwrap_or(0);
+    let worst = idx.iter().copied().min_by(cmp).unwrap_or(0);
+    Ok((ids[best].unwrap_or(0), ids[worst].unwrap_or(0)))
 }
 
 /// The index of grid point `point` along each of the spec's dimensions, as the sweep numbers
@@ -180,36 +370,6 @@ pub(crate) fn viridis(t: f64) -> RGBColor {
 pub(crate) fn text_on(c: RGBColor) -> RGBColor {
     let l = 0.299 * c.0 as f64 + 0.587 * c.1 as f64 + 0.114 * c.2 as f64;
     if l > 140.0 { BLACK } else { WHITE }
-}
-
-/// Distinct line colours.
-pub(crate) fn palette(k: usize) -> RGBColor {
-    const P: [RGBColor; 8] = [
-        RGBColor(31, 119, 180),
-        RGBColor(214, 39, 40),
-        RGBColor(44, 160, 44),
-        RGBColor(255, 127, 14),
-        RGBColor(148, 103, 189),
-        RGBColor(140, 86, 75),
-        RGBColor(227, 119, 194),
-        RGBColor(23, 190, 207),
-    ];
-    P[k % P.len()]
-}
-
-/// The legend box every figure uses: upper right, on a translucent white background.
-pub(crate) fn draw_legend<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
-    chart: &mut ChartContext<'a, DB, CT>,
-    path: &Path,
-) -> Result<()> {
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .label_font(font(LEGEND_PX))
-        .background_style(WHITE.mix(0.85))
-        .border_style(RGBColor(160, 160, 160))
-        .draw()
-        .map_err(de(path))
 }
 
 pub(crate) fn font(px: f64) -> TextStyle<'static> {

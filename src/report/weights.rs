@@ -1,5 +1,6 @@
-//! `weights.png`: the weight matrix W at each snapshot trial of replicate 0 of point 0 (the
-//! paper's Fig. 7 / 9), one row of heatmaps with a shared colour bar, true pairs outlined.
+//! `weights.png`: the weight matrix W at each snapshot trial of one run (the paper's Fig. 7 / 9),
+//! one row of heatmaps with a shared colour bar, true pairs outlined. The run is the one
+//! `report --point --replicate` picks, by default the best point's median run by settle trial.
 
 use super::*;
 
@@ -10,7 +11,6 @@ const YLAB: u32 = 8;
 const GAP: u32 = 18;
 const CAP: u32 = 44;
 const XLAB: u32 = 66;
-const TITLE_H: u32 = 50;
 
 /// The panel layout of the weights figure: 1200 px wide, square cells, one row of panels.
 pub(crate) struct Layout {
@@ -23,7 +23,7 @@ impl Layout {
         let n = panels.max(1) as u32;
         let free = WIDE.0.saturating_sub(BAR_W + YLAB_FIRST + YLAB * (n - 1) + GAP * n + 4 * n);
         let cell = (free / (n * no.max(1) as u32)).clamp(4, 32).min(320 / nt.max(1) as u32).max(4);
-        let height = (TITLE_H + CAP + cell * nt as u32 + XLAB + 10).max(300);
+        let height = (CAP + cell * nt as u32 + XLAB + 10).max(250);
         Layout { cell, height }
     }
     pub(crate) fn size(&self) -> (u32, u32) {
@@ -31,7 +31,8 @@ impl Layout {
     }
 }
 
-/// The size of `weights.png` for `panels` snapshots of an `nt` x `no` weight matrix.
+/// The size of `weights.png`'s panels (under its title) for `panels` snapshots of an `nt` x
+/// `no` weight matrix.
 pub fn size(panels: usize, nt: usize, no: usize) -> (u32, u32) {
     Layout::new(panels, nt, no).size()
 }
@@ -43,21 +44,22 @@ fn draw(s: &Sweep, path: &Path) -> Result<Drawn> {
     let Some(snap) = s.snapshots.as_ref().filter(|d| d.height() > 0) else {
         return Ok(Drawn::Skipped("no weight snapshots (run.snapshots is empty)".into()));
     };
-    let cells = snapshot_cells(snap)?;
+    let run = s.shown_run()?;
+    let cells = snapshot_cells(snap, run.point, run.replicate)?;
     let mut trials: Vec<u64> = cells.iter().map(|c| c.0).collect();
     trials.sort_unstable();
     trials.dedup();
     if trials.is_empty() {
-        return Ok(Drawn::Skipped("no snapshots of replicate 0 of point 0".into()));
+        return Ok(Drawn::Skipped(format!("no snapshots of replicate {} of point {}", run.replicate, run.point)));
     }
-    let (nt0, no0) = s.nodes(0);
+    let (nt0, no0) = s.nodes(run.point);
     let nt = cells.iter().map(|c| c.1 + 1).max().unwrap_or(0).max(nt0);
     let no = cells.iter().map(|c| c.2 + 1).max().unwrap_or(0).max(no0);
-    let truth = true_pairs(s)?;
+    let truth = true_pairs(s, run.point, run.replicate)?;
     let lay = Layout::new(trials.len(), nt, no);
-    let root = canvas(path, lay.size())?;
-    let title = s.title("Weight evolution W(i, j), point 0, replicate 0");
-    let body = root.titled(&title, font(TITLE_PX)).map_err(de(path))?;
+    let shown = format!("{}, replicate {}: {}", s.point_name(run.point), run.replicate, run.why);
+    let sub = format!("{shown}\n{}", s.params(Some(run.point)));
+    let (root, body) = frame::framed(path, lay.size(), &s.title("Weight evolution W(i, j)"), &sub)?;
     let (bw, _) = body.dim_in_pixel();
     let (panels, bar) = body.split_horizontally(bw - BAR_W);
     let panel = Panel { cells: &cells, truth: &truth, nt, no, cell: lay.cell };
@@ -73,8 +75,15 @@ fn draw(s: &Sweep, path: &Path) -> Result<Drawn> {
         legend.draw(&Text::new("pair", (114, 30), font(LEGEND_PX))).map_err(de(path))?;
     }
     root.present().map_err(de(path))?;
+    let mut data = frame::Data::new(&["point", "replicate", "trial", "i", "j", "w", "true_pair"]);
+    for &(t, i, j, w) in &cells {
+        let tp = truth.contains(&(i, j));
+        let (p, r) = (run.point.to_string(), run.replicate.to_string());
+        data.row(vec![p, r, t.to_string(), i.to_string(), j.to_string(), frame::cell(Some(w)), tp.to_string()]);
+    }
+    data.write(path)?;
     Ok(Drawn::Figure(vec![format!(
-        "Rows: double-touching nodes i (0..{}), columns: self-occlusion nodes j (0..{}); snapshots at trials {}; outlined cells are the {} true pairs.",
+        "{shown}. Rows: double-touching nodes i (0..{}), columns: self-occlusion nodes j (0..{}); snapshots at trials {}; outlined cells are the {} true pairs.",
         nt - 1,
         no - 1,
         trials.iter().map(|t| t.to_string()).collect::<Vec<_>>().join(", "),
@@ -82,9 +91,9 @@ fn draw(s: &Sweep, path: &Path) -> Result<Drawn> {
     )]))
 }
 
-/// The snapshot weights of replicate 0 of point 0: (trial, i, j, w).
-fn snapshot_cells(snap: &Table) -> Result<Vec<(u64, usize, usize, f64)>> {
-    let (point, rep, trial, i, j, w) = (
+/// The snapshot weights of replicate `rep` of point `p`: (trial, i, j, w).
+fn snapshot_cells(snap: &Table, p: u64, rep: u64) -> Result<Vec<(u64, usize, usize, f64)>> {
+    let (point, replicate, trial, i, j, w) = (
         snap.u64s(col::POINT)?,
         snap.u64s(col::REPLICATE)?,
         snap.u64s(col::TRIAL)?,
@@ -94,8 +103,8 @@ fn snapshot_cells(snap: &Table) -> Result<Vec<(u64, usize, usize, f64)>> {
     );
     let mut cells = Vec::new();
     for k in 0..snap.height() {
-        if point[k] == Some(0)
-            && rep[k] == Some(0)
+        if point[k] == Some(p)
+            && replicate[k] == Some(rep)
             && let (Some(t), Some(i), Some(j)) = (trial[k], i[k], j[k])
             && i < crate::body::MAX_NODES as u64
             && j < crate::body::MAX_NODES as u64
@@ -106,14 +115,14 @@ fn snapshot_cells(snap: &Table) -> Result<Vec<(u64, usize, usize, f64)>> {
     Ok(cells)
 }
 
-/// The true pairs (i, j) of replicate 0 of point 0, from `bindings.parquet` when there.
-fn true_pairs(s: &Sweep) -> Result<Vec<(usize, usize)>> {
+/// The true pairs (i, j) of replicate `rep` of point `p`, from `bindings.parquet` when there.
+fn true_pairs(s: &Sweep, p: u64, rep: u64) -> Result<Vec<(usize, usize)>> {
     let mut truth = Vec::new();
     if let Some(b) = &s.bindings {
         let (bp, br, bi, bj) = (b.u64s(col::POINT)?, b.u64s(col::REPLICATE)?, b.u64s(col::I)?, b.u64s(col::J)?);
         for k in 0..b.height() {
-            if bp[k] == Some(0)
-                && br[k] == Some(0)
+            if bp[k] == Some(p)
+                && br[k] == Some(rep)
                 && let (Some(i), Some(j)) = (bi[k], bj[k])
             {
                 truth.push((i as usize, j as usize));

@@ -187,7 +187,7 @@ pub(crate) fn reproduce(out: &Path, progress: bool) -> Result<String> {
             eprintln!("{name}: {} runs", sweep.runs());
             run_sweep(&sweep, &dir, Options { shard: Shard::ALL, resume: true, progress })?;
         }
-        crate::commands::output::emit(&crate::report::document::report(&dir)?)?;
+        crate::commands::output::emit(&crate::report::document::report(&dir, crate::report::Pick::default())?)?;
     }
     let secs = start.elapsed().as_secs_f64();
     let table = summary(out)?;
