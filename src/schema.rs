@@ -36,8 +36,11 @@
 //!
 //! Parameter columns are Float64, except `body.nt`, `body.no`, `run.trials` and `run.early_stop` (Int64) and
 //! `body.kind`, `learner.rule`, `learner.no_occlusion`, `learner.init` (String). Every file
-//! carries key-value metadata: `crossanchor.spec_hash`, `crossanchor.engine_version`,
-//! `crossanchor.git_commit`, `crossanchor.rng`.
+//! carries metadata: `crossanchor.spec_hash`, `crossanchor.engine_version`,
+//! `crossanchor.git_commit`, `crossanchor.rng`, and a folder's final tables `crossanchor.spec`
+//! (the spec's text), both in the file's key-value metadata and as the Arrow schema's own (what
+//! `pyarrow.parquet.read_schema(f).metadata` and polars show). No run date: a resumed or
+//! repaired folder must write its tables byte for byte as the first run did.
 
 /// The manifest of a sweep folder (TOML).
 pub(crate) const MANIFEST: &str = "manifest.toml";
@@ -66,6 +69,8 @@ pub(crate) const META_SPEC_HASH: &str = "crossanchor.spec_hash";
 pub(crate) const META_ENGINE: &str = "crossanchor.engine_version";
 pub(crate) const META_COMMIT: &str = "crossanchor.git_commit";
 pub(crate) const META_RNG: &str = "crossanchor.rng";
+/// The spec's text (the recorded, canonical one), in the final tables of a folder.
+pub(crate) const META_SPEC: &str = "crossanchor.spec";
 pub(crate) const RNG_NAME: &str =
     "Xoshiro256PlusPlus; run seed = mix(mix(mix(spec_seed) ^ point) ^ replicate), mix = SplitMix64 finaliser";
 

@@ -40,7 +40,7 @@ pub(crate) fn write_all(
     let mut map = view.map_frame(&values, &sweep.axis_paths())?;
     let mut boundary = view.boundary_frame(&values, &sweep.axis_paths())?;
     for (t, df) in [(RUNS, &mut runs), (POINTS, &mut points), (MAP, &mut map), (BOUNDARY, &mut boundary)] {
-        crate::store::parquet::write_final(&dir.join(schema::table_file(t)), df, &mm.spec_hash)?;
+        crate::store::parquet::write_final(&dir.join(schema::table_file(t)), df, &mm.spec_hash, Some(&mm.spec))?;
     }
     crate::store::seal::write_table_sums(dir, &map_tables())
 }

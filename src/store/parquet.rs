@@ -32,19 +32,56 @@ impl Codec {
 /// thrift headers), and the footer's flush reports any write error.
 const WRITE_BUFFER: usize = 1 << 20;
 
-/// Metadata every Parquet file carries.
-pub(crate) fn metadata(spec_hash: &str) -> KeyValueMetadata {
-    KeyValueMetadata::from_static(vec![
-        (schema::META_SPEC_HASH.into(), spec_hash.into()),
-        (schema::META_ENGINE.into(), ENGINE_VERSION.into()),
-        (schema::META_COMMIT.into(), git_commit().into()),
-        (schema::META_RNG.into(), schema::RNG_NAME.into()),
-    ])
+/// The metadata every Parquet file carries, as (key, value): the spec hash, engine version, git
+/// commit and RNG, and the spec's text where the writer knows it (final tables of a folder).
+fn entries(spec_hash: &str, spec: Option<&str>) -> Vec<(String, String)> {
+    let mut kv = vec![
+        (schema::META_SPEC_HASH.to_string(), spec_hash.to_string()),
+        (schema::META_ENGINE.to_string(), ENGINE_VERSION.to_string()),
+        (schema::META_COMMIT.to_string(), git_commit().to_string()),
+        (schema::META_RNG.to_string(), schema::RNG_NAME.to_string()),
+    ];
+    if let Some(text) = spec {
+        kv.push((schema::META_SPEC.to_string(), text.to_string()));
+    }
+    kv
 }
 
-/// A writer with `codec` and the metadata of the sweep of `spec_hash`.
-fn writer<W: std::io::Write>(w: W, codec: Codec, spec_hash: &str) -> ParquetWriter<W> {
-    ParquetWriter::new(w).with_compression(codec.compression()).with_key_value_metadata(Some(metadata(spec_hash)))
+/// The file's key-value metadata: [`entries`], and the Arrow schema of `df` (`ARROW:schema`,
+/// which polars would write without them) carrying the same entries as the schema's own
+/// metadata, which is what `pyarrow.parquet.read_schema(f).metadata` and polars show.
+pub(crate) fn metadata(df: &DataFrame, spec_hash: &str, spec: Option<&str>) -> KeyValueMetadata {
+    use base64::Engine as _;
+    use polars_arrow::io::ipc::write::{default_ipc_fields, schema_to_bytes};
+    let kv = entries(spec_hash, spec);
+    let arrow = df.schema().to_arrow(CompatLevel::newest());
+    let meta: polars_arrow::datatypes::Metadata =
+        kv.iter().map(|(k, v)| (k.as_str().into(), v.as_str().into())).collect();
+    let bytes = schema_to_bytes(&arrow, &default_ipc_fields(arrow.iter_values()), Some(&meta));
+    // The legacy IPC framing arrow readers expect: a continuation marker and the length.
+    let mut framed = Vec::with_capacity(bytes.len() + 8);
+    framed.extend_from_slice(&[255u8; 4]);
+    framed.extend_from_slice(&(bytes.len() as u32).to_le_bytes());
+    framed.extend_from_slice(&bytes);
+    let mut all = vec![(ARROW_SCHEMA.to_string(), base64::engine::general_purpose::STANDARD.encode(&framed))];
+    all.extend(kv);
+    KeyValueMetadata::from_static(all)
+}
+
+/// The key of the Arrow schema in a Parquet file's key-value metadata.
+const ARROW_SCHEMA: &str = "ARROW:schema";
+
+/// A writer of `df` with `codec` and the metadata of the sweep of `spec_hash` (and `spec`).
+fn writer<W: std::io::Write>(
+    w: W,
+    codec: Codec,
+    df: &DataFrame,
+    spec_hash: &str,
+    spec: Option<&str>,
+) -> ParquetWriter<W> {
+    ParquetWriter::new(w)
+        .with_compression(codec.compression())
+        .with_key_value_metadata(Some(metadata(df, spec_hash, spec)))
 }
 
 fn pl(ctx: &str) -> impl FnOnce(PolarsError) -> Error + '_ {
@@ -56,17 +93,20 @@ fn pl(ctx: &str) -> impl FnOnce(PolarsError) -> Error + '_ {
 pub fn write_part(path: &Path, df: &mut DataFrame, spec_hash: &str) -> Result<()> {
     let res = (|| -> PolarsResult<()> {
         let f = std::fs::File::create(path)?;
-        writer(std::io::BufWriter::with_capacity(WRITE_BUFFER, &f), Codec::Part, spec_hash).finish(df)?;
+        let w = writer(std::io::BufWriter::with_capacity(WRITE_BUFFER, &f), Codec::Part, df, spec_hash, None);
+        w.finish(df)?;
         Ok(())
     })();
     res.map_err(|e| Error::polars(format!("writing {}", path.display()), e))
 }
 
-/// Writes a final table at `path` in one go (zstd), atomically and durably.
-pub(crate) fn write_final(path: &Path, df: &mut DataFrame, spec_hash: &str) -> Result<()> {
+/// Writes a final table at `path` in one go (zstd), atomically and durably; `spec` is the
+/// spec's text its metadata records.
+pub(crate) fn write_final(path: &Path, df: &mut DataFrame, spec_hash: &str, spec: Option<&str>) -> Result<()> {
     df.rechunk_mut();
     crate::fsutil::write_atomic(path, |w| {
-        writer(w, Codec::Final, spec_hash).finish(df).map(|_| ()).map_err(|e| std::io::Error::other(one_line(&e)))
+        let wr = writer(w, Codec::Final, df, spec_hash, spec);
+        wr.finish(df).map(|_| ()).map_err(|e| std::io::Error::other(one_line(&e)))
     })
 }
 
@@ -100,6 +140,8 @@ pub(crate) struct TableWriter {
     /// row group until the footer, so one row group per part would grow with the sweep.
     queued: Option<DataFrame>,
     hash: String,
+    /// The folder's recorded spec text, for the table's metadata.
+    spec: Option<String>,
 }
 
 /// The size of a merged table's row groups in memory (about 8 MB).
@@ -112,7 +154,9 @@ impl TableWriter {
         let tmp = dir.join(format!(".{}.tmp{}", schema::table_file(table), std::process::id()));
         crate::fsutil::track(&tmp);
         let file = std::fs::File::create(&tmp).map_err(|e| Error::file(&tmp, e))?;
-        Ok(Self { tmp, out, file, writer: None, queued: None, hash: spec_hash.to_string() })
+        // The folder's manifest holds the spec as recorded; its checks are the merge's.
+        let spec = super::manifest::Manifest::read(dir).ok().flatten().map(|m| m.spec);
+        Ok(Self { tmp, out, file, writer: None, queued: None, hash: spec_hash.to_string(), spec })
     }
 
     /// Queues `df`; a row group is written once the queue holds [`ROW_GROUP_BYTES`].
@@ -135,7 +179,7 @@ impl TableWriter {
         if self.writer.is_none() {
             let f = self.file.try_clone().map_err(|e| Error::file(&self.tmp, e))?;
             self.writer = Some(
-                writer(std::io::BufWriter::with_capacity(WRITE_BUFFER, f), Codec::Final, &self.hash)
+                writer(std::io::BufWriter::with_capacity(WRITE_BUFFER, f), Codec::Final, &q, &self.hash, self.spec.as_deref())
                     .batched(q.schema())
                     .map_err(pl("starting a merged table"))?,
             );
@@ -271,9 +315,24 @@ mod tests {
         assert_eq!(spec_hash_of(&part).as_deref(), Some("h1"));
 
         let fin = d.path().join("final.parquet");
-        write_final(&fin, &mut frame(&[4]), "h2").unwrap();
+        write_final(&fin, &mut frame(&[4]), "h2", Some("name = \"t\"")).unwrap();
         assert!(read(&fin).unwrap().equals(&frame(&[4])));
         assert_eq!(spec_hash_of(&fin).as_deref(), Some("h2"));
+        // The Arrow schema readers build the table's schema from carries the metadata too.
+        let f = std::fs::File::open(&fin).unwrap();
+        let md = ParquetReader::new(f).get_metadata().cloned().unwrap();
+        let kv = md.key_value_metadata().clone().unwrap_or_default();
+        let arrow = kv.iter().filter(|k| k.key == ARROW_SCHEMA).filter_map(|k| k.value.clone()).collect::<Vec<_>>();
+        assert_eq!(arrow.len(), 1, "one Arrow schema in {:?}", kv.iter().map(|k| &k.key).collect::<Vec<_>>());
+        use base64::Engine as _;
+        let bytes = base64::engine::general_purpose::STANDARD.decode(&arrow[0]).unwrap();
+        let (schema, _, meta) = polars_arrow::io::ipc::read::deserialize_schema(&bytes[8..]).unwrap();
+        assert!(schema.get(col::SEED).is_some());
+        let meta = meta.expect("the Arrow schema's own metadata");
+        let get = |k: &str| meta.get(k).map(|v| v.to_string());
+        assert_eq!(get(schema::META_SPEC_HASH).as_deref(), Some("h2"));
+        assert_eq!(get(schema::META_SPEC).as_deref(), Some("name = \"t\""));
+        assert_eq!(get(schema::META_COMMIT).as_deref(), Some(git_commit()));
 
         let mut w = TableWriter::new(d.path(), schema::RUNS, "h3").unwrap();
         w.write(&frame(&[5, 6])).unwrap();

@@ -159,7 +159,7 @@ mod tests {
         std::fs::write(d.path().join(MANIFEST), if sealed { with_checksum(body) } else { body.to_string() }).unwrap();
         let mut df =
             DataFrame::new(2, vec![polars::prelude::Column::new(schema::col::SEED.into(), &[1u64, 2])]).unwrap();
-        crate::store::parquet::write_final(&d.path().join("runs.parquet"), &mut df, "h").unwrap();
+        crate::store::parquet::write_final(&d.path().join("runs.parquet"), &mut df, "h", None).unwrap();
         d
     }
 
