@@ -125,6 +125,9 @@ pub(crate) enum Command {
         #[arg(long)]
         replicate: Option<u64>,
     },
+    /// List every column of every table of a sweep folder: type, unit and meaning.
+    #[command(after_help = "Example:\n  crossanchor schema | grep points")]
+    Schema,
     /// Print a shell completion script for crossanchor.
     #[command(
         after_help = "Example:\n  crossanchor completions bash > ~/.local/share/bash-completion/completions/crossanchor\n  crossanchor completions zsh > ~/.zfunc/_crossanchor\n  crossanchor completions fish > ~/.config/fish/completions/crossanchor.fish"

@@ -10,16 +10,21 @@
 //!
 //! | file | one row per | columns |
 //! |---|---|---|
-//! | `runs.parquet` | run | `point` u32, `replicate` u32, `seed` u64, parameter columns, `rule` str, `status` str (`converged`/`not_converged`/`diverged`), `final_errors` u32?, `first_zero_trial` u64?, `settle_trial` u64?, `mapping_accuracy` f64?, `trials` u64, `events` u64 |
-//! | `points.parquet` | grid point | `point`, parameter columns, `rule` str, `runs` u32, `converged` u32, `diverged` u32, `success_rate`, `success_lo`, `success_hi` (Wilson 95%), `settle_trial_{mean,p10,p50,p90}` f64?, `final_errors_{mean,p10,p50,p90}` f64?, `mean_mapping_accuracy` f64? |
+//! | `runs.parquet` | run | `point` u32, `replicate` u32, `seed` u64, parameter columns, `status` str (`converged`/`not_converged`/`diverged`), `final_errors` u32?, `first_zero_trial` u64?, `settle_trial` u64?, `mapping_accuracy` f64?, `trials` u64, `events` u64 |
+//! | `points.parquet` | grid point | `point`, parameter columns, `runs` u32, `converged` u32, `diverged` u32, `success_rate`, `success_lo`, `success_hi` (Wilson 95%), `settle_trial_{mean,p10,p50,p90}` f64?, `final_errors_{mean,p10,p50,p90}` f64?, `mapping_accuracy_mean` f64? |
 //! | `curves.parquet` | (run, curve trial) | `point`, `replicate`, `trial` u64, `errors` u32 |
-//! | `curve_summary.parquet` | (point, trial) | `point`, `trial`, `runs` u32, `mean`, `sd`, `min`, `p10`, `p50`, `p90`, `max` (f64) |
+//! | `curve_summary.parquet` | (point, trial) | `point`, `trial`, `runs` u32, `error_{mean,sd,min,p10,p50,p90,max}` (f64) |
 //! | `snapshots.parquet` | weight | `point`, `replicate`, `trial`, `i` u32, `j` u32, `w` f64 |
 //! | `bindings.parquet` | true pair | `point`, `replicate`, `i` u32, `j` u32, `binding_trial` u64? |
 //!
+//! The parameter columns are every parameter of a point, swept or not: the swept paths first,
+//! then `body.kind`, `body.nt`, `body.no`, the body's geometry `body.<name>`, every learner
+//! parameter `learner.<key>` (`learner.sigma` only when swept: it is `learner.sigma_t` and
+//! `learner.sigma_o`), `run.trials`. `crossanchor schema` lists every column with its unit.
+//!
 //! A sweep where some point adapts its widths (`learner.adapt` other than `none`, in
-//! `[learner]` or as an axis) records them too: `runs` gains the parameter column `learner.adapt`
-//! str (when not already an axis) and `final_sigma_t`, `final_sigma_o` f64 after `events`;
+//! `[learner]` or as an axis) records them too: `runs` gains `final_sigma_t`, `final_sigma_o`
+//! f64 after `events`;
 //! `curves` gains `sigma_t`, `sigma_o` f64 (each layer's width after that trial), and
 //! `curve_summary` gains `sigma_t_{mean,p10,p50,p90}`, `sigma_o_{...}` (f64). Other sweeps' tables
 //! have none of these columns, exactly as before adaptation existed.
@@ -79,7 +84,6 @@ pub mod col {
     pub const POINT: &str = "point";
     pub(crate) const REPLICATE: &str = "replicate";
     pub(crate) const SEED: &str = "seed";
-    pub(crate) const RULE: &str = "rule";
     pub const STATUS: &str = "status";
     pub const FINAL_ERRORS: &str = "final_errors";
     pub const FIRST_ZERO_TRIAL: &str = "first_zero_trial";
@@ -93,9 +97,11 @@ pub mod col {
     pub const SUCCESS_RATE: &str = "success_rate";
     pub const SUCCESS_LO: &str = "success_lo";
     pub const SUCCESS_HI: &str = "success_hi";
-    pub(crate) const MEAN_MAPPING_ACCURACY: &str = "mean_mapping_accuracy";
+    pub(crate) const MEAN_MAPPING_ACCURACY: &str = "mapping_accuracy_mean";
     pub const TRIAL: &str = "trial";
     pub const ERRORS: &str = "errors";
+    /// The prefix of `curve_summary`'s statistics of the matching error: `error_mean`, ...
+    pub(crate) const ERROR: &str = "error";
     pub(crate) const MEAN: &str = "mean";
     pub(crate) const SD: &str = "sd";
     pub(crate) const MIN: &str = "min";
@@ -153,3 +159,114 @@ pub mod col {
 pub fn table_file(table: &str) -> String {
     format!("{table}.parquet")
 }
+
+/// One column of a table, for `crossanchor schema`: its table, name, Parquet type, unit and
+/// meaning. The parameter columns (`body.*`, `learner.*`, `run.trials`) are listed by the
+/// command from the parameters' own definitions.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct ColumnDoc {
+    pub(crate) table: &'static str,
+    pub(crate) name: &'static str,
+    pub(crate) ty: &'static str,
+    pub(crate) unit: &'static str,
+    pub(crate) meaning: &'static str,
+}
+
+const fn c(
+    table: &'static str,
+    name: &'static str,
+    ty: &'static str,
+    unit: &'static str,
+    meaning: &'static str,
+) -> ColumnDoc {
+    ColumnDoc { table, name, ty, unit, meaning }
+}
+
+/// Where a table's parameter columns go among its [`COLUMNS`]: after this column.
+pub(crate) const PARAMS_AFTER: [(&str, &str); 2] = [(RUNS, col::SEED), (POINTS, col::POINT)];
+
+/// Every column of every table but the parameter columns, in table order. `[...]` in a name
+/// stands for the statistics that follow the same rule (`<metric>_<stat>`).
+pub(crate) const COLUMNS: &[ColumnDoc] = &[
+    c(RUNS, "point", "u32", "", "grid point, in the spec's order (first axis slowest)"),
+    c(RUNS, "replicate", "u32", "", "replicate of the point, 0.."),
+    c(RUNS, "seed", "u64", "", "the run's RNG seed (see crossanchor.rng in the metadata)"),
+    c(
+        RUNS,
+        "status",
+        "str",
+        "",
+        "converged (bound: no mismatched connection at the last trial), not_converged or diverged",
+    ),
+    c(RUNS, "final_errors", "u32?", "connections", "mismatched connections at the last trial (null when diverged)"),
+    c(RUNS, "first_zero_trial", "u64?", "trials", "first trial with no mismatched connection"),
+    c(
+        RUNS,
+        "settle_trial",
+        "u64?",
+        "trials",
+        "trial after which the error stayed 0 to the end (null unless converged)",
+    ),
+    c(
+        RUNS,
+        "mapping_accuracy",
+        "f64?",
+        "share",
+        "share of t-nodes whose strongest connection is a true one, at the last trial",
+    ),
+    c(RUNS, "trials", "u64", "trials", "trials run (fewer than run.trials after an early stop)"),
+    c(RUNS, "events", "u64", "events", "occlusions the run's trials detected"),
+    c(RUNS, "final_sigma_t", "f64", "", "σ_t at the last trial (adapting sweeps only)"),
+    c(RUNS, "final_sigma_o", "f64", "", "σ_o at the last trial (adapting sweeps only)"),
+    c(POINTS, "point", "u32", "", "grid point"),
+    c(POINTS, "runs", "u32", "runs", "runs of the point"),
+    c(POINTS, "converged", "u32", "runs", "runs that bound (status converged)"),
+    c(POINTS, "diverged", "u32", "runs", "runs whose weights diverged"),
+    c(POINTS, "settle_trial_[mean,p10,p50,p90]", "f64?", "trials", "settle trial over the converged runs"),
+    c(
+        POINTS,
+        "final_errors_[mean,p10,p50,p90]",
+        "f64?",
+        "connections",
+        "final_errors over the runs that did not diverge",
+    ),
+    c(POINTS, "mapping_accuracy_mean", "f64?", "share", "mean mapping_accuracy over the runs"),
+    c(POINTS, "success_rate", "f64", "share", "converged / runs"),
+    c(
+        POINTS,
+        "success_lo",
+        "f64",
+        "share",
+        "Wilson 95% interval of success_rate, lower end (a map: at its confidence)",
+    ),
+    c(POINTS, "success_hi", "f64", "share", "Wilson 95% interval of success_rate, upper end"),
+    c(CURVES, "point", "u32", "", "grid point"),
+    c(CURVES, "replicate", "u32", "", "replicate"),
+    c(CURVES, "trial", "u64", "trials", "curve trial (0, run.curve_every, ..., the last)"),
+    c(CURVES, "errors", "u32", "connections", "mismatched connections after that trial"),
+    c(CURVES, "sigma_t", "f64", "", "σ_t after that trial (adapting sweeps only)"),
+    c(CURVES, "sigma_o", "f64", "", "σ_o after that trial (adapting sweeps only)"),
+    c(CURVE_SUMMARY, "point", "u32", "", "grid point"),
+    c(CURVE_SUMMARY, "trial", "u64", "trials", "curve trial"),
+    c(CURVE_SUMMARY, "runs", "u32", "runs", "runs with a curve value at that trial"),
+    c(
+        CURVE_SUMMARY,
+        "error_[mean,sd,min,p10,p50,p90,max]",
+        "f64",
+        "connections",
+        "mismatched connections over the point's runs at that trial",
+    ),
+    c(CURVE_SUMMARY, "sigma_t_[mean,p10,p50,p90]", "f64", "", "σ_t over the runs (adapting sweeps only)"),
+    c(CURVE_SUMMARY, "sigma_o_[mean,p10,p50,p90]", "f64", "", "σ_o over the runs (adapting sweeps only)"),
+    c(SNAPSHOTS, "point", "u32", "", "grid point"),
+    c(SNAPSHOTS, "replicate", "u32", "", "replicate (0..run.snapshot_replicates)"),
+    c(SNAPSHOTS, "trial", "u64", "trials", "snapshot trial (run.snapshots)"),
+    c(SNAPSHOTS, "i", "u32", "", "double-touching node (t-node)"),
+    c(SNAPSHOTS, "j", "u32", "", "self-occlusion node (o-node)"),
+    c(SNAPSHOTS, "w", "f64", "", "weight W(i, j) after that trial"),
+    c(BINDINGS, "point", "u32", "", "grid point"),
+    c(BINDINGS, "replicate", "u32", "", "replicate"),
+    c(BINDINGS, "i", "u32", "", "t-node of a true pair"),
+    c(BINDINGS, "j", "u32", "", "o-node of the pair"),
+    c(BINDINGS, "binding_trial", "u64?", "trials", "first trial after which the pair stayed matched (null: never)"),
+];

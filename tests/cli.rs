@@ -397,3 +397,41 @@ fn every_help_has_an_example() {
         );
     }
 }
+
+/// `crossanchor schema` lists every column of every table an adapting sweep writes, under its
+/// table (a `name_[a,b]` row stands for `name_a` and `name_b`), and nothing the tables lack.
+#[test]
+fn schema_lists_every_column_of_every_table() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("smoke");
+    let spec = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("sweeps/smoke.toml");
+    cargo_bin_cmd!("crossanchor")
+        .arg("sweep")
+        .arg(&spec)
+        .args(["--set", "learner.adapt=\"anneal\"", "--quiet", "--out"])
+        .arg(&dir)
+        .assert()
+        .success();
+    let out = cargo_bin_cmd!("crossanchor").arg("schema").output().unwrap();
+    assert!(out.status.success());
+    let text = String::from_utf8(out.stdout).unwrap();
+    let mut listed: Vec<(String, String)> = Vec::new();
+    for line in text.lines().filter(|l| l.starts_with("| ") && l.contains('`')) {
+        let cells: Vec<&str> = line.split('|').map(str::trim).collect();
+        let (table, name) = (cells[1].to_string(), cells[2].trim_matches('`').to_string());
+        match name.split_once("_[") {
+            Some((base, stats)) => {
+                for s in stats.trim_end_matches(']').split(',') {
+                    listed.push((table.clone(), format!("{base}_{s}")));
+                }
+            }
+            None => listed.push((table, name)),
+        }
+    }
+    for table in ["runs", "points", "curves", "curve_summary", "snapshots", "bindings"] {
+        let df = common::read_parquet(&dir.join(format!("{table}.parquet")));
+        for c in df.get_column_names() {
+            assert!(listed.contains(&(table.to_string(), c.to_string())), "{table}.{c} is not in `crossanchor schema`");
+        }
+    }
+}

@@ -354,26 +354,43 @@ fn tables_have_the_documented_schema() {
     let dir = tmp.path().join("out");
     ok(sweep(&s, &dir, &[]));
 
-    // Parameter columns: the swept paths (in spec order: grid axes sorted by path), then the
-    // fixed ones.
-    let params = [
-        ("learner.eta", F),
-        ("learner.sigma", F),
-        ("body.kind", S),
-        ("body.nt", I),
-        ("body.no", I),
+    // Parameter columns: the swept paths (in spec order: grid axes sorted by path), then every
+    // other parameter of a point, constants too: the body's (kind, nodes, geometry), the
+    // learner's, the run's length.
+    let geometry = [
+        "trunk_length",
+        "camera_distance",
+        "camera_x",
+        "link_depth",
+        "link_thickness",
+        "effector_radius",
+        "link_reach",
+        "shoulder_x",
+        "resolution",
+        "external_occluder_rate",
+        "external_occluder_radius",
+        "false_touch_rate",
+        "missed_occlusion_rate",
+        "false_occlusion_rate",
+    ]
+    .map(|g| format!("body.{g}"));
+    let mut params: Vec<(&str, DataType)> =
+        vec![("learner.eta", F), ("learner.sigma", F), ("body.kind", S), ("body.nt", I), ("body.no", I)];
+    params.extend(geometry.iter().map(|g| (g.as_str(), F)));
+    params.extend([
+        ("learner.rule", S),
         ("learner.eta_t", F),
         ("learner.eta_o", F),
         ("learner.sigma_t", F),
         ("learner.sigma_o", F),
         ("learner.no_occlusion", S),
         ("learner.init", S),
+        ("learner.adapt", S),
         ("run.trials", I),
-    ];
+    ]);
     let mut runs_cols = vec![("point", U32), ("replicate", U32), ("seed", U64)];
     runs_cols.extend(params.iter().cloned());
     runs_cols.extend([
-        ("rule", S),
         ("status", S),
         ("final_errors", U32),
         ("first_zero_trial", U64),
@@ -404,13 +421,12 @@ fn tables_have_the_documented_schema() {
         ("final_errors_p10", F),
         ("final_errors_p50", F),
         ("final_errors_p90", F),
-        ("mean_mapping_accuracy", F),
+        ("mapping_accuracy_mean", F),
     ]));
     let got = schema_of(&points);
     assert_eq!(got[0], want[0], "points.parquet starts with point");
-    // The documented columns, with their types (in any order after `point`); `rule` is the one
-    // column points.parquet carries beyond the documented list.
-    let mut g: Vec<_> = got.iter().filter(|c| c.0 != "rule").cloned().collect();
+    // The documented columns, with their types (in any order after `point`), and no other.
+    let mut g: Vec<_> = got.clone();
     let mut w = want.clone();
     g.sort_by(|a, b| a.0.cmp(&b.0));
     w.sort_by(|a, b| a.0.cmp(&b.0));
@@ -423,7 +439,7 @@ fn tables_have_the_documented_schema() {
 
     let summary = read_parquet(&dir.join("curve_summary.parquet"));
     let mut want = cols(&[("point", U32), ("trial", U64), ("runs", U32)]);
-    want.extend(["mean", "sd", "min", "p10", "p50", "p90", "max"].iter().map(|n| (n.to_string(), F)));
+    want.extend(["mean", "sd", "min", "p10", "p50", "p90", "max"].iter().map(|n| (format!("error_{n}"), F)));
     assert_eq!(schema_of(&summary), want, "curve_summary.parquet");
     assert_eq!(summary.height(), 4 * 21);
     assert!(u64s(&summary, "runs").iter().all(|&r| r == Some(3)));
@@ -465,7 +481,7 @@ fn tables_have_the_documented_schema() {
     for (st, fe) in status.iter().zip(u64s(&runs, "final_errors")) {
         assert_eq!(st == "converged", fe == Some(0), "status {st} with final errors {fe:?}");
     }
-    assert!(strs(&runs, "rule").iter().all(|r| r == "self-decay"));
+    assert!(strs(&runs, "learner.rule").iter().all(|r| r == "self-decay"));
     assert!(u64s(&runs, "trials").iter().all(|&t| t == Some(2000)));
     // points: counts and the Wilson interval around the success rate.
     let (n, conv) = (u64s(&points, "runs"), u64s(&points, "converged"));

@@ -8,6 +8,7 @@ pub(crate) mod output;
 pub(crate) mod reproduce;
 pub(crate) mod resources;
 pub(crate) mod run;
+pub(crate) mod schema;
 pub(crate) mod slurm;
 pub(crate) mod sweep;
 
@@ -41,6 +42,7 @@ pub fn dispatch(cli: Cli) -> Result<()> {
         Command::Report { dir, point, replicate } => {
             emit(&crate::report::document::report(&dir, crate::report::Pick { point, replicate })?)
         }
+        Command::Schema => emit(&schema::text()),
         Command::Completions { shell } => {
             use clap::CommandFactory;
             // Into memory first: clap_complete panics on a failed write (a closed pipe).

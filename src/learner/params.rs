@@ -202,9 +202,7 @@ const NONNEG: Domain = Domain::Number { min: 0.0, closed: true, max: None };
 pub(crate) enum Recorded {
     /// Always, as a fixed parameter column.
     Always,
-    /// Where some point adapts its widths (see `schema`).
-    WhenAdapting,
-    /// Only when swept (`rule` has its own `rule` column; `sigma` is two columns).
+    /// Only when swept (`sigma` is the two columns `learner.sigma_t` and `learner.sigma_o`).
     WhenSwept,
 }
 
@@ -255,7 +253,7 @@ macro_rules! param {
     };
 }
 
-pub(crate) const RULE: Param = param!("rule", "rule", "rule", Domain::Text, WhenSwept,
+pub(crate) const RULE: Param = param!("rule", "rule", "rule", Domain::Text, Always,
     "Learning rule: self-decay, winner-delta or hebbian",
     set |o, k, v| o.rule = Some(text(k, v)?.parse()?), get Some(|p| Value::Str(p.rule.name().into())));
 pub(crate) const ETA: Param = param!("eta", "eta", "η",
@@ -283,7 +281,7 @@ pub(crate) const NO_OCCLUSION: Param = param!("no_occlusion", "no-occlusion", "n
 pub(crate) const INIT: Param = param!("init", "init", "init", Domain::Text, Always,
     "Initial weights: zero, or uniform:SCALE for uniform random weights in [0, SCALE) from the run's own init stream",
     set |o, k, v| o.init = Some(text(k, v)?.parse()?), get Some(|p| Value::Str(p.init.label())));
-pub(crate) const ADAPT: Param = param!("adapt", "adapt", "adapt", Domain::Text, WhenAdapting,
+pub(crate) const ADAPT: Param = param!("adapt", "adapt", "adapt", Domain::Text, Always,
     "Adaptive anchoring: none, anneal (sigma shrinks on a fixed schedule) or topographic (sigma steered by the weights' ambiguity and continuity)",
     set |o, k, v| o.adapt = Some(text(k, v)?.parse()?), get Some(|p| Value::Str(p.adapt.name().into())));
 

@@ -64,10 +64,10 @@ pub(crate) fn summary_curves(s: &Sweep) -> Result<BTreeMap<u64, Curve>> {
         d.u64s(col::POINT)?,
         d.f64s(col::TRIAL)?,
         d.u64s(col::RUNS)?,
-        d.f64s(col::MEAN)?,
-        d.f64s(col::SD)?,
-        d.f64s(col::P10)?,
-        d.f64s(col::P90)?,
+        d.f64s(&col::summary(col::ERROR, col::MEAN))?,
+        d.f64s(&col::summary(col::ERROR, col::SD))?,
+        d.f64s(&col::summary(col::ERROR, col::P10))?,
+        d.f64s(&col::summary(col::ERROR, col::P90))?,
     );
     let mut out: BTreeMap<u64, Curve> = BTreeMap::new();
     for k in 0..d.height() {

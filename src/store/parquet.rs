@@ -179,9 +179,15 @@ impl TableWriter {
         if self.writer.is_none() {
             let f = self.file.try_clone().map_err(|e| Error::file(&self.tmp, e))?;
             self.writer = Some(
-                writer(std::io::BufWriter::with_capacity(WRITE_BUFFER, f), Codec::Final, &q, &self.hash, self.spec.as_deref())
-                    .batched(q.schema())
-                    .map_err(pl("starting a merged table"))?,
+                writer(
+                    std::io::BufWriter::with_capacity(WRITE_BUFFER, f),
+                    Codec::Final,
+                    &q,
+                    &self.hash,
+                    self.spec.as_deref(),
+                )
+                .batched(q.schema())
+                .map_err(pl("starting a merged table"))?,
             );
         }
         if q.height() > 0 {

@@ -359,13 +359,13 @@ impl CurvesAgg {
             Column::new(col::POINT.into(), rows.iter().map(|r| r.0).collect::<Vec<u32>>()),
             Column::new(col::TRIAL.into(), rows.iter().map(|r| r.1).collect::<Vec<u64>>()),
             Column::new(col::RUNS.into(), rows.iter().map(|r| r.2.errors.len() as u32).collect::<Vec<u32>>()),
-            f(col::MEAN, &Histogram::mean),
-            f(col::SD, &Histogram::sd),
-            f(col::MIN, &Histogram::min),
-            f(col::P10, &|h| h.quantile(0.1)),
-            f(col::P50, &|h| h.quantile(0.5)),
-            f(col::P90, &|h| h.quantile(0.9)),
-            f(col::MAX, &Histogram::max),
+            f(&col::summary(col::ERROR, col::MEAN), &Histogram::mean),
+            f(&col::summary(col::ERROR, col::SD), &Histogram::sd),
+            f(&col::summary(col::ERROR, col::MIN), &Histogram::min),
+            f(&col::summary(col::ERROR, col::P10), &|h| h.quantile(0.1)),
+            f(&col::summary(col::ERROR, col::P50), &|h| h.quantile(0.5)),
+            f(&col::summary(col::ERROR, col::P90), &|h| h.quantile(0.9)),
+            f(&col::summary(col::ERROR, col::MAX), &Histogram::max),
         ];
         if self.widths {
             for (name, of) in [

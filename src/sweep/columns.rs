@@ -1,5 +1,6 @@
-//! The parameter columns of `runs` and `points`: the swept paths plus the main fixed
-//! parameters, with their Parquet types (see `schema`).
+//! The parameter columns of `runs` and `points`: the swept paths, then every other parameter of
+//! a point (the body's kind, nodes and geometry, the learner's, the run's length), constants
+//! too, with their Parquet types (see `schema`).
 
 use crate::learner::params::{PARAMS, Param, Recorded, by_path};
 use crate::schema::col;
@@ -20,13 +21,22 @@ pub(crate) struct ParamCol {
     kind: Kind,
 }
 
-/// The fixed parameter columns: the body's, the learner parameters recorded always (see
-/// [`Recorded`]), the run's length.
-fn fixed() -> Vec<(&'static str, Kind)> {
+/// The fixed parameter columns: the body's kind, nodes and geometry parameters
+/// (`body.<name>`), the learner parameters recorded always (see [`Recorded`]), the run's length.
+fn fixed(sweep: &Sweep) -> Vec<(String, Kind)> {
     let body = [(col::BODY_KIND, Kind::Str), (col::BODY_NT, Kind::Int), (col::BODY_NO, Kind::Int)];
+    let geometry = sweep.points.first().map_or(&[][..], |p| p.body.params.defs());
     let learner = PARAMS.iter().filter(|p| p.recorded == Recorded::Always).map(|p| (p.path, learner_kind(p)));
-    body.into_iter().chain(learner).chain([(col::RUN_TRIALS, Kind::Int)]).collect()
+    body.into_iter()
+        .map(|(n, k)| (n.to_string(), k))
+        .chain(geometry.iter().map(|d| (format!("{BODY_PREFIX}{}", d.name), Kind::Float)))
+        .chain(learner.map(|(n, k)| (n.to_string(), k)))
+        .chain([(col::RUN_TRIALS.to_string(), Kind::Int)])
+        .collect()
 }
+
+/// The prefix of a body parameter's column.
+const BODY_PREFIX: &str = "body.";
 
 fn learner_kind(p: &Param) -> Kind {
     if p.is_number() { Kind::Float } else { Kind::Str }
@@ -34,7 +44,7 @@ fn learner_kind(p: &Param) -> Kind {
 
 /// The parameter columns of a sweep: swept paths first, then the fixed ones.
 pub(crate) fn param_columns(sweep: &Sweep) -> Vec<ParamCol> {
-    let fixed = fixed();
+    let fixed = fixed(sweep);
     let mut cols: Vec<ParamCol> = Vec::new();
     for path in sweep.axis_paths() {
         let kind = fixed.iter().find(|f| f.0 == path).map(|f| f.1).unwrap_or(match by_path(&path) {
@@ -46,14 +56,7 @@ pub(crate) fn param_columns(sweep: &Sweep) -> Vec<ParamCol> {
     }
     for (name, kind) in fixed {
         if !cols.iter().any(|c| c.name == name) {
-            cols.push(ParamCol { name: name.to_string(), kind });
-        }
-    }
-    if adapting(&sweep.points) {
-        for p in PARAMS.iter().filter(|p| p.recorded == Recorded::WhenAdapting) {
-            if !cols.iter().any(|c| c.name == p.path) {
-                cols.push(ParamCol { name: p.path.to_string(), kind: learner_kind(p) });
-            }
+            cols.push(ParamCol { name, kind });
         }
     }
     cols
@@ -76,7 +79,10 @@ fn value(cfg: &PointConfig, name: &str) -> Value {
         col::BODY_NT => Value::Num(cfg.body.nt as f64),
         col::BODY_NO => Value::Num(cfg.body.no as f64),
         col::RUN_TRIALS => Value::Num(cfg.plan.trials as f64),
-        _ => Value::Str(String::new()),
+        _ => match name.strip_prefix(BODY_PREFIX).map(|n| cfg.body.params.get(n)) {
+            Some(Ok(v)) => Value::Num(v),
+            _ => Value::Str(String::new()),
+        },
     }
 }
 

@@ -14,7 +14,6 @@ pub(crate) struct RunRecord {
     pub(crate) point: u32,
     pub(crate) replicate: u32,
     pub(crate) seed: u64,
-    pub(crate) rule: &'static str,
     pub(crate) outcome: Outcome,
     pub(crate) curve: Vec<CurvePoint>,
     pub(crate) snapshots: Vec<(u64, faer::Mat<f64>)>,
@@ -51,7 +50,6 @@ fn runs_frame(
     cols.extend(build(params, configs, &points));
     let o = |f: fn(&Outcome) -> Option<u64>| records.iter().map(|r| f(&r.outcome)).collect::<Vec<Option<u64>>>();
     cols.extend([
-        Column::new(col::RULE.into(), records.iter().map(|r| r.rule).collect::<Vec<&str>>()),
         Column::new(col::STATUS.into(), records.iter().map(|r| r.outcome.status.name()).collect::<Vec<&str>>()),
         Column::new(
             col::FINAL_ERRORS.into(),

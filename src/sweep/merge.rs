@@ -315,17 +315,17 @@ impl Merger {
 }
 
 /// The columns `points` copies from each point's first run: the parameter columns, which are
-/// every runs column between `seed` and `rule`, and `rule`.
+/// every runs column after `seed` and before `status`.
 pub(crate) fn param_columns(runs: &DataFrame) -> std::result::Result<Vec<String>, String> {
     let names: Vec<String> = runs.get_column_names().iter().map(|n| n.to_string()).collect();
     let at = |c: &str| {
         names.iter().position(|n| n == c).ok_or_else(|| format!("a runs part without its {c:?} column; {RERUN_CHUNK}"))
     };
-    let (lo, hi) = (at(col::SEED)? + 1, at(col::RULE)?);
+    let (lo, hi) = (at(col::SEED)? + 1, at(col::STATUS)?);
     if hi < lo {
-        return Err(format!("a runs part with {:?} before {:?}; {RERUN_CHUNK}", col::RULE, col::SEED));
+        return Err(format!("a runs part with {:?} before {:?}; {RERUN_CHUNK}", col::STATUS, col::SEED));
     }
-    Ok(names[lo..=hi].to_vec())
+    Ok(names[lo..hi].to_vec())
 }
 
 /// What a merge produced.

@@ -526,7 +526,7 @@ fn run_chunk<'s>(
             drop(observers);
             runs.into_iter().zip(outcomes).map(|(p, outcome)| {
                 bar.run_done(outcome.trials);
-                p.record(sweep, outcome)
+                p.record(outcome)
             })
         })
         .collect()
@@ -559,12 +559,11 @@ impl Pending {
         [&mut self.curve, &mut self.snap]
     }
 
-    fn record(self, sweep: &Sweep, outcome: crate::run::Outcome) -> RunRecord {
+    fn record(self, outcome: crate::run::Outcome) -> RunRecord {
         RunRecord {
             point: self.point as u32,
             replicate: self.replicate as u32,
             seed: self.seed,
-            rule: sweep.points[self.point as usize].learner.rule.name(),
             outcome,
             curve: self.curve.points,
             snapshots: self.snap.snapshots,

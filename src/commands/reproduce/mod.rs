@@ -47,7 +47,12 @@ fn point_line(points: &Table, row: usize) -> Result<String> {
 /// Trial, mean and sd of point 0's last curve trial in `curve_summary`.
 fn final_error(dir: &Path) -> Result<(Option<f64>, Option<f64>, Option<f64>)> {
     let cs = Table::read(dir, schema::CURVE_SUMMARY)?;
-    let (p, t, m, sd) = (cs.u64s(col::POINT)?, cs.f64s(col::TRIAL)?, cs.f64s(col::MEAN)?, cs.f64s(col::SD)?);
+    let (p, t, m, sd) = (
+        cs.u64s(col::POINT)?,
+        cs.f64s(col::TRIAL)?,
+        cs.f64s(&col::summary(col::ERROR, col::MEAN))?,
+        cs.f64s(&col::summary(col::ERROR, col::SD))?,
+    );
     let last = (0..cs.height()).filter(|&k| p[k] == Some(0)).max_by(|&a, &b| rank(t[a]).total_cmp(&rank(t[b])));
     let k = last.ok_or_else(|| Error::file(&cs.path, "holds no curve of point 0; run the sweep again"))?;
     Ok((t[k], m[k], sd[k]))
@@ -374,10 +379,10 @@ mod tests {
             let mut c = vec![
                 Column::new(col::POINT.into(), vec![1u32, 2]),
                 Column::new(col::TRIAL.into(), vec![10u64, 20]),
-                f64col(col::SD, &[0.0, nan]),
+                f64col(&col::summary(col::ERROR, col::SD), &[0.0, nan]),
             ];
             if with_mean {
-                c.push(f64col(col::MEAN, &[nan, 1.0]));
+                c.push(f64col(&col::summary(col::ERROR, col::MEAN), &[nan, 1.0]));
             }
             c
         };
