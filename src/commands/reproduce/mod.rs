@@ -374,7 +374,7 @@ mod tests {
         let e = success_summary(dir, (1.0, 0.1)).unwrap_err().to_string();
         assert!(e.contains("points.parquet") && e.contains("no grid point") && !e.contains('\n'), "{e}");
 
-        // A curve summary without point 0, and one without its `mean` column.
+        // A curve summary without point 0, and one without its `error_mean` column.
         let cs = |with_mean: bool| {
             let mut c = vec![
                 Column::new(col::POINT.into(), vec![1u32, 2]),
@@ -391,7 +391,7 @@ mod tests {
         assert!(e.contains("curve_summary.parquet") && e.contains("point 0") && !e.contains('\n'), "{e}");
         write(dir, schema::CURVE_SUMMARY, cs(false));
         let e = final_error(dir).unwrap_err().to_string();
-        assert!(e.contains("curve_summary.parquet") && e.contains("`mean`") && !e.contains('\n'), "{e}");
+        assert!(e.contains("curve_summary.parquet") && e.contains("`error_mean`") && !e.contains('\n'), "{e}");
 
         // Bindings with a NaN trial, and with a t-node index no network has.
         let b = |i: u32| {
