@@ -183,7 +183,8 @@ fn adapting_sweeps_record_widths_and_do_not_depend_on_threads() {
             assert_ne!(f, s, "run {k} ({a}): the width did not move");
         }
     }
-    // Without adaptation: today's columns only.
+    // Without adaptation: no width columns; learner.adapt is a parameter column like every
+    // other, constant "none".
     let fixed = tmp.path().join("fixed.toml");
     std::fs::write(&fixed, SPEC.replace("\"learner.adapt\" = [\"none\", \"anneal\", \"topographic\"]\n", "")).unwrap();
     let f = tmp.path().join("f");
@@ -193,6 +194,9 @@ fn adapting_sweeps_record_widths_and_do_not_depend_on_threads() {
     };
     for t in ["runs", "curves", "curve_summary", "points"] {
         assert!(!names(t).iter().any(|n| n.contains("sigma_") && !n.starts_with("learner.")), "{t}: {:?}", names(t));
-        assert!(!names(t).iter().any(|n| n == "learner.adapt"), "{t}: {:?}", names(t));
+        assert_eq!(names(t).iter().any(|n| n == "learner.adapt"), t == "runs" || t == "points", "{t}: {:?}", names(t));
     }
+    let runs = read(&f.join("runs.parquet"));
+    let adapt = runs.column("learner.adapt").unwrap().str().unwrap().clone();
+    assert!(adapt.iter().all(|a| a == Some("none")));
 }

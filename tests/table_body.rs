@@ -60,7 +60,14 @@ fn swept(dir: &Path, name: &str, text: &str) -> DataFrame {
     let out = dir.join(name);
     ok(crossanchor(&["sweep", path.to_str().unwrap(), "--out", out.to_str().unwrap(), "--quiet"]));
     let df = read_parquet(&out.join("runs.parquet"));
-    df.drop("body.kind").unwrap()
+    // A built-in body's geometry parameters are columns; a table body has none: compare the rest.
+    let body: Vec<String> = df
+        .get_column_names()
+        .iter()
+        .map(|n| n.to_string())
+        .filter(|n| n.starts_with("body.") && n != "body.nt" && n != "body.no")
+        .collect();
+    df.drop_many(body)
 }
 
 #[test]
