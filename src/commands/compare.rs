@@ -48,7 +48,12 @@ pub(crate) fn run(a: &Path, b: &Path, select_a: &[String], select_b: &[String], 
     let written = (|| -> Result<()> {
         std::fs::create_dir_all(&tmp).map_err(|e| Error::file(&tmp, format!("cannot create: {e}")))?;
         let mut df = table(&c).map_err(|e| Error::polars("building the comparison table", e))?;
-        crate::store::parquet::write_final(&tmp.join(TABLE), &mut df, &format!("{}+{}", c.a.spec_hash, c.b.spec_hash))?;
+        crate::store::parquet::write_final(
+            &tmp.join(TABLE),
+            &mut df,
+            &format!("{}+{}", c.a.spec_hash, c.b.spec_hash),
+            None,
+        )?;
         figure::draw(&c, &tmp.join(FIGURE))?;
         crate::fsutil::write_atomic(&tmp.join(DOC), |w| w.write_all(doc.as_bytes()))?;
         std::fs::rename(&tmp, out).map_err(|e| Error::file(out, format!("cannot move the comparison into place: {e}")))

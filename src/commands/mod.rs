@@ -9,6 +9,7 @@ pub(crate) mod output;
 pub(crate) mod reproduce;
 pub(crate) mod resources;
 pub(crate) mod run;
+pub(crate) mod schema;
 pub(crate) mod slurm;
 pub(crate) mod sweep;
 
@@ -42,7 +43,10 @@ pub fn dispatch(cli: Cli) -> Result<()> {
         }
         Command::Reproduce { out, quiet } => reproduce::reproduce(&out, !quiet).and_then(|s| emit(&s)),
         Command::Map(c) => map::command(c),
-        Command::Report { dir } => emit(&crate::report::document::report(&dir)?),
+        Command::Report { dir, point, replicate } => {
+            emit(&crate::report::document::report(&dir, crate::report::Pick { point, replicate })?)
+        }
+        Command::Schema => emit(&schema::text()),
         Command::Completions { shell } => {
             use clap::CommandFactory;
             // Into memory first: clap_complete panics on a failed write (a closed pipe).

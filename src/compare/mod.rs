@@ -70,12 +70,12 @@ impl Side {
         })?;
         let t = Table::read(dir, POINTS)?;
         let names: Vec<String> = t.get_column_names().iter().map(|n| n.to_string()).collect();
-        let (lo, hi) = match (names.iter().position(|n| n == col::POINT), names.iter().position(|n| n == col::RULE)) {
-            (Some(lo), Some(hi)) if lo < hi => (lo + 1, hi),
-            _ => return Err(Error::file(&t.path, "has no parameter columns between `point` and `rule`")),
+        let (lo, hi) = match (names.iter().position(|n| n == col::POINT), names.iter().position(|n| n == col::RUNS)) {
+            (Some(lo), Some(hi)) if lo + 1 < hi => (lo + 1, hi),
+            _ => return Err(Error::file(&t.path, "has no parameter columns between `point` and `runs`")),
         };
         let mut params = Vec::new();
-        for n in &names[lo..=hi] {
+        for n in &names[lo..hi] {
             let vals = if t.column(n).map_err(|e| Error::polars(n.as_str(), e))?.dtype().is_string() {
                 t.strs(n)?.into_iter().map(Val::Str).collect()
             } else {

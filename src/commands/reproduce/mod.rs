@@ -47,7 +47,12 @@ fn point_line(points: &Table, row: usize) -> Result<String> {
 /// Trial, mean and sd of point 0's last curve trial in `curve_summary`.
 fn final_error(dir: &Path) -> Result<(Option<f64>, Option<f64>, Option<f64>)> {
     let cs = Table::read(dir, schema::CURVE_SUMMARY)?;
-    let (p, t, m, sd) = (cs.u64s(col::POINT)?, cs.f64s(col::TRIAL)?, cs.f64s(col::MEAN)?, cs.f64s(col::SD)?);
+    let (p, t, m, sd) = (
+        cs.u64s(col::POINT)?,
+        cs.f64s(col::TRIAL)?,
+        cs.f64s(&col::summary(col::ERROR, col::MEAN))?,
+        cs.f64s(&col::summary(col::ERROR, col::SD))?,
+    );
     let last = (0..cs.height()).filter(|&k| p[k] == Some(0)).max_by(|&a, &b| rank(t[a]).total_cmp(&rank(t[b])));
     let k = last.ok_or_else(|| Error::file(&cs.path, "holds no curve of point 0; run the sweep again"))?;
     Ok((t[k], m[k], sd[k]))
@@ -187,7 +192,7 @@ pub(crate) fn reproduce(out: &Path, progress: bool) -> Result<String> {
             eprintln!("{name}: {} runs", sweep.runs());
             run_sweep(&sweep, &dir, Options { shard: Shard::ALL, resume: true, extend: false, progress })?;
         }
-        crate::commands::output::emit(&crate::report::document::report(&dir)?)?;
+        crate::commands::output::emit(&crate::report::document::report(&dir, crate::report::Pick::default())?)?;
     }
     let secs = start.elapsed().as_secs_f64();
     let table = summary(out)?;
@@ -369,15 +374,15 @@ mod tests {
         let e = success_summary(dir, (1.0, 0.1)).unwrap_err().to_string();
         assert!(e.contains("points.parquet") && e.contains("no grid point") && !e.contains('\n'), "{e}");
 
-        // A curve summary without point 0, and one without its `mean` column.
+        // A curve summary without point 0, and one without its `error_mean` column.
         let cs = |with_mean: bool| {
             let mut c = vec![
                 Column::new(col::POINT.into(), vec![1u32, 2]),
                 Column::new(col::TRIAL.into(), vec![10u64, 20]),
-                f64col(col::SD, &[0.0, nan]),
+                f64col(&col::summary(col::ERROR, col::SD), &[0.0, nan]),
             ];
             if with_mean {
-                c.push(f64col(col::MEAN, &[nan, 1.0]));
+                c.push(f64col(&col::summary(col::ERROR, col::MEAN), &[nan, 1.0]));
             }
             c
         };
@@ -386,7 +391,7 @@ mod tests {
         assert!(e.contains("curve_summary.parquet") && e.contains("point 0") && !e.contains('\n'), "{e}");
         write(dir, schema::CURVE_SUMMARY, cs(false));
         let e = final_error(dir).unwrap_err().to_string();
-        assert!(e.contains("curve_summary.parquet") && e.contains("`mean`") && !e.contains('\n'), "{e}");
+        assert!(e.contains("curve_summary.parquet") && e.contains("`error_mean`") && !e.contains('\n'), "{e}");
 
         // Bindings with a NaN trial, and with a t-node index no network has.
         let b = |i: u32| {
