@@ -281,10 +281,10 @@ pub(crate) struct LimitArgs {
 
 impl LimitArgs {
     /// Fails when sweep `s`, run on this process's threads, would hold more memory than the
-    /// cap allows (see [`crate::spec::memory`]).
+    /// cap allows (see [`crate::sweep::memory`]).
     pub(crate) fn check_memory(&self, s: &crate::spec::Sweep) -> crate::error::Result<()> {
-        match crate::spec::memory::cap(self.max_memory) {
-            Some((cap, source)) => crate::spec::memory::estimate(s, rayon::current_num_threads()).check(cap, source),
+        match crate::sweep::memory::cap(self.max_memory) {
+            Some((cap, source)) => crate::sweep::memory::estimate(s, rayon::current_num_threads()).check(cap, source),
             None => Ok(()),
         }
     }

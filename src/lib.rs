@@ -17,7 +17,7 @@
 //!   load a spec, run a sweep, the shipped specs, the sweep folder's files, the Parquet tables'
 //!   names, Slurm scripts, event logs, and the figures' sizes (integration tests).
 //!
-//! The insides (`adapt`, `compare`, `map`, `plan`, `fastexp`, `fsutil`, `stats`, and every item not listed
+//! The insides (`adapt`, `compare`, `map`, `plan`, `fastexp`, `fsutil`, `machine`, `stats`, and every item not listed
 //! in the modules above) are crate-private.
 
 // Negated float comparisons (`!(x <= bound)`) are deliberate throughout: they treat NaN as out
@@ -35,6 +35,7 @@ pub mod eventlog;
 pub(crate) mod fastexp;
 pub(crate) mod fsutil;
 pub mod learner;
+pub(crate) mod machine;
 pub(crate) mod map;
 pub mod metrics;
 pub(crate) mod plan;

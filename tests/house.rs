@@ -379,7 +379,7 @@ fn layers_point_down() {
     const ENGINE: &[&str] = &["sweep", "map", "slurm", "report", "compare"];
     const RUN: &[&str] = &["run", "plan", "adapt", "metrics", "sampler"];
     const LEARNER: &[&str] = &["learner", "support"];
-    const BELOW: &[&str] = &["body", "schema", "store", "error", "fsutil", "stats", "eventlog", "sweeps"];
+    const BELOW: &[&str] = &["body", "schema", "store", "error", "fsutil", "machine", "stats", "eventlog", "sweeps"];
     let rules: Vec<(&str, Vec<&str>, Vec<&str>)> = vec![
         (
             "only commands reach commands and cli",

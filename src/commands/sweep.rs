@@ -159,7 +159,7 @@ pub(crate) fn merge(dir: &Path) -> Result<()> {
 
 /// ", peak memory X (estimated Y)", where this process's peak is known.
 fn memory_note(sweep: &Sweep) -> String {
-    let Some(peak) = crate::spec::memory::peak_resident() else { return String::new() };
-    let est = crate::spec::memory::estimate(sweep, rayon::current_num_threads()).total();
+    let Some(peak) = crate::machine::peak_resident() else { return String::new() };
+    let est = crate::sweep::memory::estimate(sweep, rayon::current_num_threads()).total();
     format!(", peak memory {:.0} MB, estimated {:.0} MB", peak as f64 / 1e6, est / 1e6)
 }

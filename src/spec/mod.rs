@@ -3,7 +3,6 @@
 //! starts.
 
 pub(crate) mod map;
-pub(crate) mod memory;
 
 use crate::body::{BodyKind, BodySpec};
 use crate::error::{Error, Result};
@@ -639,7 +638,7 @@ fn reserve<T>(key: &str, n: u64, what: &str) -> Result<Vec<T>> {
             format!("{n} {what} need {:.1} GB, more than this machine can give; shrink the grid", bytes / 1e9),
         )
     };
-    if memory::available().is_some_and(|m| bytes > m as f64 / 2.0) {
+    if crate::machine::available().is_some_and(|m| bytes > m as f64 / 2.0) {
         return Err(refuse());
     }
     let mut v = Vec::new();

@@ -8,6 +8,7 @@ pub(crate) mod columns;
 pub(crate) mod extend;
 pub(crate) mod frames;
 pub(crate) mod keys;
+pub(crate) mod memory;
 pub(crate) mod merge;
 pub(crate) mod progress;
 pub(crate) mod stop;

@@ -3,9 +3,9 @@
 //! chunks in flight, the curve summary the merge builds), and checked against `--max-memory`.
 //! The per-item sizes are measured (see results/bench.md, "Memory"), not derived.
 
-use super::Sweep;
 use crate::error::{Error, Result};
 use crate::plan::CurveSchedule;
+use crate::spec::{PointConfig, Sweep};
 use crate::store::plan::ChunkPlan;
 
 /// What the process holds before any sweep buffer: the binary, the thread pools, polars.
@@ -83,7 +83,7 @@ fn gb(bytes: f64) -> String {
 /// the chunks in flight at their largest (the computing ones, one a thread, and the queued).
 pub(crate) fn estimate(s: &Sweep, threads: usize) -> Estimate {
     let threads = threads.max(1) as f64;
-    let cells = |p: &super::PointConfig| p.body.nt as f64 * p.body.no as f64;
+    let cells = |p: &PointConfig| p.body.nt as f64 * p.body.no as f64;
     let mut bodies: Vec<&crate::body::BodySpec> = Vec::new();
     for p in &s.points {
         if !bodies.contains(&&p.body) {
@@ -95,7 +95,7 @@ pub(crate) fn estimate(s: &Sweep, threads: usize) -> Estimate {
     let trials = s.points.iter().map(|p| p.plan.trials).max().unwrap_or(1);
     let chunk = ChunkPlan::new(s.runs(), trials, s.run.chunk_runs).chunk_runs.min(s.runs().max(1)) as f64;
     let in_flight = (threads + QUEUED_CHUNKS).min(s.runs().max(1) as f64 / chunk).max(1.0);
-    let run_points = |p: &super::PointConfig| CurveSchedule::new(s.run.curve_every, p.plan.trials).points() as f64;
+    let run_points = |p: &PointConfig| CurveSchedule::new(s.run.curve_every, p.plan.trials).points() as f64;
     let max_points = s.points.iter().map(run_points).fold(0.0, f64::max);
     let mut snaps = s.run.snapshots.clone();
     snaps.sort_unstable();
@@ -128,24 +128,8 @@ pub(crate) fn estimate(s: &Sweep, threads: usize) -> Estimate {
 pub(crate) fn cap(max_memory: Option<u64>) -> Option<(u64, &'static str)> {
     match max_memory {
         Some(b) => Some((b, "--max-memory")),
-        None => available().map(|m| ((m as f64 * 0.9) as u64, "90% of this machine's available memory")),
+        None => {
+            crate::machine::available().map(|m| ((m as f64 * 0.9) as u64, "90% of this machine's available memory"))
+        }
     }
-}
-
-/// The memory this machine has available (`MemAvailable` of `/proc/meminfo`), where known.
-pub(crate) fn available() -> Option<u64> {
-    proc_kilobytes("/proc/meminfo", "MemAvailable:")
-}
-
-/// The peak resident memory of this process so far (`VmHWM` of `/proc/self/status`), where
-/// known.
-pub(crate) fn peak_resident() -> Option<u64> {
-    proc_kilobytes("/proc/self/status", "VmHWM:")
-}
-
-/// The `key: N kB` line of a file of /proc, in bytes.
-fn proc_kilobytes(file: &str, key: &str) -> Option<u64> {
-    let text = crate::fsutil::read_regular_text(std::path::Path::new(file), 1 << 20).ok()?;
-    let kb: u64 = text.lines().find(|l| l.starts_with(key))?.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kb * 1024)
 }
