@@ -3,7 +3,7 @@
 //! says, with the differing parameter named; bad input is refused in one line, writing nothing.
 
 mod common;
-use common::{one_line_error, read_parquet};
+use common::{crossanchor, ok, one_line_error, read_parquet};
 use std::path::{Path, PathBuf};
 use std::process::Output;
 
@@ -34,19 +34,6 @@ curve_every = 100
 "learner.sigma" = [0.5, 1.0]
 "#
     )
-}
-
-fn crossanchor<I, S>(args: I) -> Output
-where
-    I: IntoIterator<Item = S>,
-    S: AsRef<std::ffi::OsStr>,
-{
-    std::process::Command::new(env!("CARGO_BIN_EXE_crossanchor")).args(args).output().unwrap()
-}
-
-fn ok(out: Output) -> Output {
-    assert!(out.status.success(), "crossanchor failed ({}):\n{}", out.status, String::from_utf8_lossy(&out.stderr));
-    out
 }
 
 fn swept(tmp: &Path, trials: u64) -> PathBuf {

@@ -5,7 +5,7 @@
 //! its key, and leaves the folder as it was.
 
 mod common;
-use common::{one_line_error, read_parquet};
+use common::{crossanchor, ok, one_line_error, read_parquet};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::Output;
@@ -49,19 +49,6 @@ chunk_runs = 3
 const SMALL_SIGMA: &str = "[0.5, 1.0]";
 /// Below, between and above the small grid's values.
 const LARGE_SIGMA: &str = "[0.3, 0.5, 0.7, 1.0, 1.5]";
-
-fn crossanchor<I, S>(args: I) -> Output
-where
-    I: IntoIterator<Item = S>,
-    S: AsRef<std::ffi::OsStr>,
-{
-    std::process::Command::new(env!("CARGO_BIN_EXE_crossanchor")).args(args).output().unwrap()
-}
-
-fn ok(out: Output) -> Output {
-    assert!(out.status.success(), "crossanchor failed ({}):\n{}", out.status, String::from_utf8_lossy(&out.stderr));
-    out
-}
 
 fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
     let p = dir.join(name);

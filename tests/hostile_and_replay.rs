@@ -5,26 +5,13 @@
 //! the logged events one by one.
 
 mod common;
-use common::{one_line_error, read_parquet};
+use common::{crossanchor, ok, one_line_error, read_parquet};
 use crossanchor::body::Truth;
 use crossanchor::learner::{Learner, LearnerParams, NoOcclusion};
 use crossanchor::metrics::{Matching, Thresholds};
 use polars::prelude::*;
 use std::path::{Path, PathBuf};
 use std::process::Output;
-
-fn crossanchor<I, S>(args: I) -> Output
-where
-    I: IntoIterator<Item = S>,
-    S: AsRef<std::ffi::OsStr>,
-{
-    std::process::Command::new(env!("CARGO_BIN_EXE_crossanchor")).args(args).output().unwrap()
-}
-
-fn ok(out: Output) -> Output {
-    assert!(out.status.success(), "crossanchor failed ({}):\n{}", out.status, String::from_utf8_lossy(&out.stderr));
-    out
-}
 
 const SPEC: &str = r#"name = "hostile"
 seed = 5

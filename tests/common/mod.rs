@@ -8,6 +8,21 @@ use polars::prelude::{DataFrame, ParquetReader, SerReader};
 use std::path::Path;
 use std::process::Output;
 
+/// Runs the crossanchor binary of this build with `args`, to its end.
+pub fn crossanchor<I, S>(args: I) -> Output
+where
+    I: IntoIterator<Item = S>,
+    S: AsRef<std::ffi::OsStr>,
+{
+    std::process::Command::new(env!("CARGO_BIN_EXE_crossanchor")).args(args).output().unwrap()
+}
+
+/// `out`, after asserting that it succeeded (else the stderr is shown).
+pub fn ok(out: Output) -> Output {
+    assert!(out.status.success(), "crossanchor failed ({}):\n{}", out.status, String::from_utf8_lossy(&out.stderr));
+    out
+}
+
 /// The whole table at `path`; panics with the path on any failure.
 pub fn read_parquet(path: &Path) -> DataFrame {
     let f = std::fs::File::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
