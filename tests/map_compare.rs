@@ -27,12 +27,11 @@ fn compare_counts_the_map_against_its_dense_grid() {
     let map_spec = Path::new(env!("CARGO_MANIFEST_DIR")).join("sweeps/smoke-map.toml");
     let text = std::fs::read_to_string(&map_spec).unwrap();
     // The dense sweep: the finest grid (9 steps an axis) at max_replicates, the same seed.
-    let dense = text
-        .split("[map]")
-        .next()
-        .unwrap()
-        .replace("steps = 3", "steps = 9")
-        .replace("seed = 7", "seed = 7\nreplicates = 8");
+    let dense = text.split("[map]").next().unwrap().replace("steps = 3", "steps = 9").replacen(
+        "\n[body]",
+        "\nreplicates = 8\n\n[body]",
+        1,
+    );
     std::fs::write(t.join("dense.toml"), dense).unwrap();
     let (m, d) = (t.join("map"), t.join("dense"));
     let s = |p: &Path| p.to_str().unwrap().to_string();
