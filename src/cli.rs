@@ -280,13 +280,14 @@ pub(crate) struct LimitArgs {
 }
 
 impl LimitArgs {
-    /// Fails when sweep `s`, run on this process's threads, would hold more memory than the
-    /// cap allows (see [`crate::sweep::memory`]).
-    pub(crate) fn check_memory(&self, s: &crate::spec::Sweep) -> crate::error::Result<()> {
-        match crate::sweep::memory::cap(self.max_memory) {
-            Some((cap, source)) => crate::sweep::memory::estimate(s, rayon::current_num_threads()).check(cap, source),
-            None => Ok(()),
+    /// The bytes sweep `s` would hold at its peak, run on this process's threads; fails when
+    /// that is more than the cap allows (see [`crate::sweep::memory`]).
+    pub(crate) fn check_memory(&self, s: &crate::spec::Sweep) -> crate::error::Result<f64> {
+        let estimate = crate::sweep::memory::estimate(s, rayon::current_num_threads());
+        if let Some((cap, source)) = crate::sweep::memory::cap(self.max_memory) {
+            estimate.check(cap, source)?;
         }
+        Ok(estimate.total())
     }
 
     /// These caps with the run cap `max_runs`.

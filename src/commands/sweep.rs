@@ -98,7 +98,7 @@ pub(crate) fn sweep(a: &SweepArgs) -> Result<()> {
     };
     // Slurm's CPUs per task are the task's own: only an explicit --threads is checked.
     set_threads(a.threads.or(slurm_threads), a.force_threads || a.threads.is_none())?;
-    a.limits.check_memory(sweep)?;
+    let estimated = a.limits.check_memory(sweep)?;
     let stop = StopFlag::on_signals()?;
     // What a signal that ends the process at once says to continue (the engine's own stop
     // names the shard the same way).
@@ -129,7 +129,7 @@ pub(crate) fn sweep(a: &SweepArgs) -> Result<()> {
             s.runs_run,
             s.trials_run,
             s.seconds,
-            memory_note(sweep)
+            memory_note(estimated)
         );
     } else {
         eprintln!(
@@ -157,9 +157,9 @@ pub(crate) fn merge(dir: &Path) -> Result<()> {
     Ok(())
 }
 
-/// ", peak memory X (estimated Y)", where this process's peak is known.
-fn memory_note(sweep: &Sweep) -> String {
+/// ", peak memory X MB, estimated Y MB" (`estimated` in bytes), where this process's peak is
+/// known.
+fn memory_note(estimated: f64) -> String {
     let Some(peak) = crate::machine::peak_resident() else { return String::new() };
-    let est = crate::sweep::memory::estimate(sweep, rayon::current_num_threads()).total();
-    format!(", peak memory {:.0} MB, estimated {:.0} MB", peak as f64 / 1e6, est / 1e6)
+    format!(", peak memory {:.0} MB, estimated {:.0} MB", peak as f64 / 1e6, estimated / 1e6)
 }

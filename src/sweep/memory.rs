@@ -93,7 +93,7 @@ pub(crate) fn estimate(s: &Sweep, threads: usize) -> Estimate {
     let tables: f64 = bodies.iter().map(|b| b.nt as f64 * b.no as f64 * TABLE_PER_CELL).sum();
     let max_cells = s.points.iter().map(cells).fold(0.0, f64::max);
     let trials = s.points.iter().map(|p| p.plan.trials).max().unwrap_or(1);
-    let chunk = ChunkPlan::new(s.runs(), trials, s.run.chunk_runs).chunk_runs.min(s.runs().max(1)) as f64;
+    let chunk = ChunkPlan::new(s.runs(), trials, s.run.chunk_runs).chunk_runs as f64;
     let in_flight = (threads + QUEUED_CHUNKS).min(s.runs().max(1) as f64 / chunk).max(1.0);
     let run_points = |p: &PointConfig| CurveSchedule::new(s.run.curve_every, p.plan.trials).points() as f64;
     let max_points = s.points.iter().map(run_points).fold(0.0, f64::max);
