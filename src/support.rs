@@ -1,8 +1,9 @@
 //! The support of a body's event table: the pairs (i, j) that can ever be an event. Under
 //! self-decay from zero weights only a step's winner can leave 0, so every non-zero weight lies
 //! in the support, and a step at (i, j) need only visit the support's entries of column j and
-//! row i (about 3 of 10 at slide1d 10x10, 7 of 25 at arm2d 25x25). Where each line's entries
-//! lie close together, this lays out one window per line for the learner's step to update.
+//! row i (about 3 of 10 at slide1d 10x10, 7 of 25 at arm2d 25x25, 57 of 1,024 at arm2d 32x32).
+//! Where each line's entries lie close together, this lays out one window per line for the
+//! learner's step to update; for every body, each line's entries as a list of aligned 8-lane blocks.
 
 use crate::body::{EventTable, Truth};
 
@@ -72,7 +73,56 @@ impl LineWindows {
     }
 }
 
-/// The pairs of an event table that can be events, and the lines' windows where they fit.
+/// Every line's support entries as the aligned 8-lane blocks that hold them, in ascending order:
+/// column j's are `col[col_at[j]..col_at[j + 1]]`, row i's likewise. A block is packed in a
+/// `u32`: its first lane's index / 8 above bit 8, the bits of its support lanes (bit e: lane
+/// 8 b + e) below. A 2-D patch of a skin-scale body spans several grid rows (in row-major node
+/// order), so its line holds a few short runs of entries far apart: no single window covers
+/// them, but a step that visits only these blocks costs what the support costs, at any size.
+#[derive(Debug, Clone)]
+pub(crate) struct LineBlocks {
+    col_at: Vec<u32>,
+    col: Vec<u32>,
+    row_at: Vec<u32>,
+    row: Vec<u32>,
+}
+
+impl LineBlocks {
+    fn new(col_lines: &[Vec<usize>], row_lines: &[Vec<usize>]) -> Self {
+        let pack = |lines: &[Vec<usize>]| {
+            let (mut at, mut blocks) = (vec![0u32], Vec::new());
+            for line in lines {
+                let first = blocks.len();
+                for &k in line {
+                    let b = (k / 8) as u32;
+                    match blocks[first..].last_mut() {
+                        Some(last) if *last >> 8 == b => *last |= 1 << (k % 8),
+                        _ => blocks.push(b << 8 | 1 << (k % 8)),
+                    }
+                }
+                at.push(u32::try_from(blocks.len()).expect("fewer than 2^32 support blocks"));
+            }
+            (at, blocks)
+        };
+        let ((col_at, col), (row_at, row)) = (pack(col_lines), pack(row_lines));
+        LineBlocks { col_at, col, row_at, row }
+    }
+
+    /// Column j's blocks.
+    #[inline(always)]
+    pub(crate) fn col(&self, j: usize) -> &[u32] {
+        &self.col[self.col_at[j] as usize..self.col_at[j + 1] as usize]
+    }
+
+    /// Row i's blocks.
+    #[inline(always)]
+    pub(crate) fn row(&self, i: usize) -> &[u32] {
+        &self.row[self.row_at[i] as usize..self.row_at[i + 1] as usize]
+    }
+}
+
+/// The pairs of an event table that can be events, the lines' windows where they fit, and every
+/// line's blocks.
 #[derive(Debug, Clone)]
 pub struct Support {
     nt: usize,
@@ -80,6 +130,10 @@ pub struct Support {
     /// Per (i, j), row-major.
     inside: Vec<bool>,
     windows: Option<LineWindows>,
+    blocks: LineBlocks,
+    /// The support's entries of each column and of each row, ascending.
+    col_lines: Vec<Vec<u32>>,
+    row_lines: Vec<Vec<u32>>,
     truth: Truth,
 }
 
@@ -91,13 +145,33 @@ impl Support {
         let inside = |i: usize, j: usize| table.get(i, j) > 0.0;
         let col: Vec<Vec<usize>> = (0..no).map(|j| (0..nt).filter(|&k| inside(k, j)).collect()).collect();
         let row: Vec<Vec<usize>> = (0..nt).map(|i| (0..no).filter(|&l| inside(i, l)).collect()).collect();
+        let narrow = |lines: &[Vec<usize>]| lines.iter().map(|v| v.iter().map(|&k| k as u32).collect()).collect();
         Support {
             nt,
             no,
             inside: (0..nt * no).map(|k| inside(k / no, k % no)).collect(),
             windows: LineWindows::new(&col, &row, truth),
+            blocks: LineBlocks::new(&col, &row),
+            col_lines: narrow(&col),
+            row_lines: narrow(&row),
             truth: truth.clone(),
         }
+    }
+
+    /// Every line's blocks (see [`LineBlocks`]).
+    #[inline(always)]
+    pub(crate) fn blocks(&self) -> &LineBlocks {
+        &self.blocks
+    }
+
+    /// The support's entries of column j (its rows), ascending.
+    pub(crate) fn col_entries(&self, j: usize) -> &[u32] {
+        &self.col_lines[j]
+    }
+
+    /// The support's entries of row i (its columns), ascending.
+    pub(crate) fn row_entries(&self, i: usize) -> &[u32] {
+        &self.row_lines[i]
     }
 
     pub(crate) fn nodes(&self) -> (usize, usize) {
@@ -111,7 +185,7 @@ impl Support {
 
     /// Whether (i, j) can be an event.
     #[inline]
-    pub(crate) fn contains(&self, i: usize, j: usize) -> bool {
+    pub fn contains(&self, i: usize, j: usize) -> bool {
         self.inside[i * self.no + j]
     }
 

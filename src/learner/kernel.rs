@@ -1,5 +1,6 @@
 //! The learner's step in 8-lane kernels over [`crate::simd`]: a row's and a column's blocks
-//! (whole lines, the blocks the masks mark, or each line's window of a support), the winner's
+//! (whole lines, the blocks the masks mark, each line's window of a support, or each line's
+//! list of a support's blocks), the winner's
 //! update, the mirrors into the other matrix, and the dispatch to one instruction set.
 
 use super::{Consts, DIVERGENCE_BOUND, Learner, Rule, StepCounts};
@@ -72,15 +73,18 @@ fn tally_falling<S: Simd>(
 #[derive(Debug, Clone, Copy)]
 pub(super) enum Kernel {
     Windowed(usize),
+    Listed,
     Marked(u64, u64),
     Lines,
 }
 
 /// [`Kernel`] as const parameters, one copy of the step each; windows of B blocks are
 /// `WINDOWED + B - 1`.
+const LISTED: u8 = 0;
 const MARKED: u8 = 1;
 const LINES: u8 = 2;
 const WINDOWED: u8 = 3;
+const WINDOWED_LAST: u8 = WINDOWED + crate::support::MAX_WINDOW_BLOCKS as u8 - 1;
 const _: () = assert!(crate::support::MAX_WINDOW_BLOCKS == 4, "one copy of the step per window width");
 
 /// The lane `k` alone.
@@ -264,6 +268,21 @@ impl<S: Simd> Line<S> {
         self.finish()
     }
 
+    /// A packed block of a [`crate::support::LineBlocks`] list: its first lane, and the bits of
+    /// its lanes for [`Line::window_block`] (the support's but the winner, the true pairs of the
+    /// line's truth bytes, the winner).
+    ///
+    /// # Safety
+    /// The block lies within the line (its truth byte is read).
+    #[inline(always)]
+    unsafe fn listed(&self, packed: u32) -> (usize, u8, u8, u8) {
+        let b = (packed >> 8) as usize;
+        let winner = if self.winner / 8 == b { 1u8 << (self.winner % 8) } else { 0 };
+        // SAFETY: block b lies within the line, whose truth holds a byte per block.
+        let truth = unsafe { *self.truth.add(b) };
+        (8 * b, packed as u8 & !winner, truth, winner)
+    }
+
     #[inline(always)]
     fn finish(mut self) -> LineUpdate {
         self.out.bad = self.s.count(self.bad) > 0;
@@ -326,6 +345,38 @@ unsafe fn update_marked<S: Simd>(
         unsafe { b.block::<DECAY, true>(k) };
     }
     (a.finish(), b.finish())
+}
+
+/// The self-decay step of [`update_lines`] over only each line's list of support blocks (see
+/// [`crate::support::LineBlocks`]: aligned, ascending, holding every non-zero weight of the
+/// line), the two lines' blocks side by side with their exps in lockstep where both have one.
+/// The blocks are aligned, so each accumulator lane sums its indices in ascending order as in
+/// [`update_lines`] (a skipped zero adds +0), and both give the same bits.
+///
+/// # Safety
+/// As for [`update_lines`], and every block inside its padded line.
+#[inline(always)]
+unsafe fn update_listed<S: Simd>(mut a: Line<S>, ab: &[u32], mut b: Line<S>, bb: &[u32]) -> (LineUpdate, LineUpdate) {
+    let both = ab.len().min(bb.len());
+    // SAFETY: as the caller guarantees, for every block of both lists.
+    unsafe {
+        for m in 0..both {
+            let ((pa, ca, ta, wa), (pb, cb, tb, wb)) = (a.listed(ab[m]), b.listed(bb[m]));
+            let ((oa, sa, xa), (ob, sb, xb)) = (a.window_inputs(pa), b.window_inputs(pb));
+            let (da, db) = a.s.exp2(xa, xb);
+            a.window_apply(pa, (oa, sa, da), ca, ta, wa);
+            b.window_apply(pb, (ob, sb, db), cb, tb, wb);
+        }
+        for &p in &ab[both..] {
+            let (pa, ca, ta, wa) = a.listed(p);
+            a.window_block(pa, ca, ta, wa);
+        }
+        for &p in &bb[both..] {
+            let (pb, cb, tb, wb) = b.listed(p);
+            b.window_block(pb, cb, tb, wb);
+        }
+    }
+    (a.finish_window(0), b.finish_window(0))
 }
 
 /// A line's window for [`update_windowed`]: where it starts, and the bits of its lanes (see
@@ -409,6 +460,8 @@ struct StepAt {
 enum Mirror {
     Windows(crate::support::Window, crate::support::Window),
     Blocks(Option<(u64, u64)>),
+    /// Mirrored by the kernel already.
+    Done,
 }
 
 /// [`update_windowed`] for two steps' columns and rows at once, block by block, so that the two
@@ -536,6 +589,7 @@ impl Learner {
             Kernel::Windowed(2) => on!(WINDOWED + 1),
             Kernel::Windowed(3) => on!(WINDOWED + 2),
             Kernel::Windowed(_) => on!(WINDOWED + 3),
+            Kernel::Listed => on!(LISTED),
             Kernel::Marked(..) => on!(MARKED),
             Kernel::Lines => on!(LINES),
         }
@@ -600,12 +654,16 @@ impl Learner {
             if let Some(s) = &self.support
                 && s.contains(i, j)
             {
-                return Kernel::Windowed(self.windowed as usize);
+                return if self.windowed == super::LISTED {
+                    Kernel::Listed
+                } else {
+                    Kernel::Windowed(self.windowed as usize)
+                };
             }
             self.within_support = false;
             self.refresh_windowed();
         }
-        if !self.skips_zeros() {
+        if !self.skips_zeros() || self.col_blocks.is_empty() {
             return Kernel::Lines;
         }
         // (A support without windows only needs its `within_support` kept.)
@@ -684,10 +742,13 @@ impl Learner {
         // K says which kernel this copy of the step holds; `kernel` carries its data.
         let marked = match (K, kernel) {
             (MARKED, Kernel::Marked(cb, rb)) => Some((cb, rb)),
-            (LINES, Kernel::Lines) => None,
-            (WINDOWED.., Kernel::Windowed(b)) if b == (K - WINDOWED + 1) as usize => None,
+            (LINES, Kernel::Lines) | (LISTED, Kernel::Listed) => None,
+            (WINDOWED..=WINDOWED_LAST, Kernel::Windowed(b)) if b == (K - WINDOWED + 1) as usize => None,
             _ => unreachable!("the kernel of step_lanes::<K> is K"),
         };
+        if K == LISTED {
+            return self.listed_step(s, at);
+        }
         let windows = if K >= WINDOWED { self.support.as_deref().and_then(Support::windows) } else { None };
         // Losers (eq. 5) of column j (k != i) and of row i (l != j), their rates computed block by
         // block in registers. Self-decay and Hebbian losers do not depend on the winner's delta,
@@ -741,6 +802,39 @@ impl Learner {
             None => Mirror::Blocks(marked),
         };
         self.finish_step(at, (c, r), delta, mirror);
+    }
+
+    /// The self-decay step at `at` over each line's list of support blocks (see
+    /// [`update_listed`]), its mirrors included: only the support's lanes of those blocks can
+    /// have changed, and they are copied into the other matrix here, the winner excepted (its two
+    /// copies are stored by [`Learner::finish_step`]).
+    #[inline(always)]
+    fn listed_step<S: Simd>(&mut self, s: S, at: StepAt) {
+        let Consts { ist, iso, ct, co, .. } = self.k;
+        let levels = (self.watch.wrong, self.watch.matched);
+        let (cl, rl) = (Line::new(s, at.col_at, ist, ct, 0.0, levels), Line::new(s, at.row_at, iso, co, 0.0, levels));
+        let (i, j) = (at.i, at.j);
+        let blocks = self.support.as_deref().expect("listed kernel").blocks();
+        let (cb, rb) = (blocks.col(j), blocks.row(i));
+        // SAFETY: as for the lines of `step_lanes`; the blocks of the support's lists lie inside
+        // the lines (`LineBlocks`) and hold every non-zero weight of theirs (`uses_support`).
+        let (c, r) = unsafe { update_listed::<S>(cl, cb, rl, rb) };
+        // SAFETY: a block's lanes lie below nt (column) and no (row), so the mirrors stay within
+        // Wt (no x nt) and W (nt x no); the winner's lanes are left out.
+        unsafe {
+            for &p in cb {
+                let b = (p >> 8) as usize * 8;
+                let bits = (p & 0xff) & !(((i / 8 == b / 8) as u32) << (i % 8));
+                copy_lanes(at.col_at.v.add(b), bits, at.tp.add(b * at.cs_t + j), at.cs_t);
+            }
+            for &p in rb {
+                let b = (p >> 8) as usize * 8;
+                let bits = (p & 0xff) & !(((j / 8 == b / 8) as u32) << (j % 8));
+                copy_lanes(at.row_at.v.add(b), bits, at.wp.add(b * at.cs_w + i), at.cs_w);
+            }
+        }
+        let delta = self.p.eta * (c.winner_rate * r.winner_rate - at.wij);
+        self.finish_step(at, (c, r), delta, Mirror::Done);
     }
 
     /// The losers of a winner-delta step at `at` (whole lines), and the winner's delta, which
@@ -798,6 +892,7 @@ impl Learner {
                     copy_strided(col, nt, marked.map(|m| m.0), tp.add(j), cs_t);
                     copy_strided(row, no, marked.map(|m| m.1), wp.add(i), cs_w);
                 }
+                Mirror::Done => {}
             }
         }
         self.cols[j] += c.change + delta;

@@ -129,6 +129,9 @@ impl Watch {
     }
 }
 
+/// [`Learner::windowed`](Learner) while the steps take the support's block lists.
+const LISTED: u8 = u8::MAX;
+
 /// Whether a network has per-line block masks: at most 64 blocks of 8 a line.
 fn masks_fit(nt: usize, no: usize) -> bool {
     nt <= 512 && no <= 512
@@ -149,14 +152,14 @@ struct Consts {
 }
 
 impl Consts {
-    fn new(p: &LearnerParams, nt: usize, no: usize) -> Self {
+    fn new(p: &LearnerParams) -> Self {
         let (ct, co) = (p.eta * p.eta_t, p.eta * p.eta_o);
         Consts {
             ist: 1.0 / (p.sigma_t * p.sigma_t),
             iso: 1.0 / (p.sigma_o * p.sigma_o),
             ct,
             co,
-            zeros_stay: masks_fit(nt, no) && p.rule == Rule::SelfDecay && ct <= 1.0 && co <= 1.0,
+            zeros_stay: p.rule == Rule::SelfDecay && ct <= 1.0 && co <= 1.0,
         }
     }
 }
@@ -187,8 +190,11 @@ pub struct Learner {
     within_support: bool,
     /// See [`Learner::skips_zeros`].
     zero_skip: bool,
-    /// The blocks of the support's windows while the steps use them, else 0 (see
-    /// [`Learner::uses_support`]): the step's kernel choice in one byte.
+    /// See [`Learner::set_block_lists`].
+    lists: bool,
+    /// The blocks of the support's windows while the steps use them, [`LISTED`] while they use
+    /// the support's block lists (no windows fit), else 0 (see [`Learner::uses_support`]): the
+    /// step's kernel choice in one byte.
     windowed: u8,
     /// The instruction set of the kernels, with its proof (see [`crate::simd::isa`]).
     arch: Arch,
@@ -204,7 +210,7 @@ impl Learner {
     pub fn new(nt: usize, no: usize, p: LearnerParams) -> Self {
         Self {
             p,
-            k: Consts::new(&p, nt, no),
+            k: Consts::new(&p),
             w: padded_zeros(nt, no),
             wt: padded_zeros(no, nt),
             rows: vec![0.0; nt.next_multiple_of(8)],
@@ -217,6 +223,7 @@ impl Learner {
             support: None,
             within_support: true,
             zero_skip: true,
+            lists: true,
             windowed: 0,
             arch: Arch::detect(),
             col_blocks: if masks_fit(nt, no) { vec![0; no] } else { Vec::new() },
@@ -253,7 +260,6 @@ impl Learner {
 
     /// All weights, sums and marks 0, parameters `p`, no steps; the support and watch as they are.
     fn clear(&mut self, p: LearnerParams) {
-        let (nt, no) = (self.nt(), self.no());
         // The whole padded storage, padding included (a diverged run may have left NaN there).
         for m in [&mut self.w, &mut self.wt] {
             let (stride, padded) = (m.col_stride() as usize, m.nrows().next_multiple_of(8));
@@ -267,13 +273,14 @@ impl Learner {
         self.col_blocks.fill(0);
         self.row_blocks.fill(0);
         self.p = p;
-        self.k = Consts::new(&p, nt, no);
+        self.k = Consts::new(&p);
         self.since_resum = 0;
         self.steps = 0;
         self.sane = true;
         self.last = None;
         self.within_support = true;
         self.zero_skip = true;
+        self.lists = true;
         self.arch = Arch::detect();
     }
 
@@ -306,7 +313,7 @@ impl Learner {
     pub(crate) fn set_widths(&mut self, sigma_t: f64, sigma_o: f64) {
         self.p.sigma_t = sigma_t;
         self.p.sigma_o = sigma_o;
-        let k = Consts::new(&self.p, self.nt(), self.no());
+        let k = Consts::new(&self.p);
         (self.k.ist, self.k.iso) = (k.ist, k.iso);
     }
 
@@ -392,11 +399,32 @@ impl Learner {
 
     /// Sets [`Learner::windowed`](Self) from the support, its windows and the zero skip.
     fn refresh_windowed(&mut self) {
-        let windows = self.support.as_deref().and_then(Support::windows);
+        let windows = self.support.as_deref().map(Support::windows);
         self.windowed = match windows {
-            Some(w) if self.uses_support() => w.blocks as u8,
+            Some(Some(w)) if self.uses_support() => w.blocks as u8,
+            Some(None) if self.uses_support() && self.lists => LISTED,
             _ => 0,
         };
+    }
+
+    /// Lets the steps use the support's block lists where no windows fit (on by default; off,
+    /// such steps take the masks' blocks or the whole lines: for comparing their speed, and for
+    /// testing that this changes no bit).
+    pub fn set_block_lists(&mut self, on: bool) {
+        self.lists = on;
+        self.refresh_windowed();
+    }
+
+    /// Which lanes a step inside the support visits: "windows" (each line's window of the
+    /// support), "block lists" (each line's list of support blocks, where no window fits), "masks"
+    /// (the blocks that may hold a non-zero weight) or "lines" (every lane).
+    pub fn lanes_visited(&self) -> &'static str {
+        match self.windowed {
+            LISTED => "block lists",
+            0 if self.skips_zeros() && !self.col_blocks.is_empty() => "masks",
+            0 => "lines",
+            _ => "windows",
+        }
     }
 
     /// Whether the next step may use the support's windows (see [`Learner::set_support`]).
@@ -445,6 +473,22 @@ impl Learner {
 
     fn resum(&mut self) {
         let (nt, no) = (self.nt(), self.no());
+        if self.uses_support() {
+            // Every weight outside the support is +0 (and none is -0: weights stay >= 0 and an
+            // update that reaches 0 gives +0), so summing the support's entries in the same
+            // ascending order from +0 gives the whole line's sum, bit for bit.
+            let s = self.support.as_deref().expect("uses_support");
+            for (j, c) in self.cols[..no].iter_mut().enumerate() {
+                let col = self.w.col_as_slice(j);
+                *c = s.col_entries(j).iter().fold(0.0, |a, &k| a + col[k as usize]);
+            }
+            for (i, r) in self.rows[..nt].iter_mut().enumerate() {
+                let row = self.wt.col_as_slice(i);
+                *r = s.row_entries(i).iter().fold(0.0, |a, &l| a + row[l as usize]);
+            }
+            self.since_resum = 0;
+            return;
+        }
         for (j, c) in self.cols[..no].iter_mut().enumerate() {
             *c = self.w.col_as_slice(j).iter().sum();
         }
