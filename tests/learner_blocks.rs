@@ -54,7 +54,8 @@ fn three(n: usize, p: LearnerParams, support: &Arc<Support>, truth: &Truth, isa:
     a.set_support(support.clone());
     a.set_watch(0.1, 0.8, truth);
     let mut b = a.clone();
-    b.set_block_lists(false);
+    b.set_block_lists(Some(false));
+    a.set_block_lists(Some(true));
     let mut c = a.clone();
     c.set_zero_skip(false);
     if isa.available() {
@@ -104,7 +105,7 @@ proptest! {
 
 /// The streams above do reach the block lists (a patch of radius 2 on an 8 x 8 grid spans
 /// 5 grid rows: 33 lanes, more than one window holds), and leave them for good after a step
-/// outside the support.
+/// outside the support. Where the masks exist, the engine takes them unless told otherwise.
 #[test]
 fn patch_streams_take_the_block_lists() {
     let (ev, truth, table) = patch_stream(8, 2, 400, 7);
@@ -115,10 +116,9 @@ fn patch_streams_take_the_block_lists() {
         LearnerParams { eta_t: 2.0, eta_o: 2.0, sigma_t: 0.5, sigma_o: 0.5, ..Default::default() },
     );
     l.set_support(support.clone());
+    assert_eq!(l.lanes_visited(), "masks");
+    l.set_block_lists(Some(true));
     assert_eq!(l.lanes_visited(), "block lists");
-    let mut masks = l.clone();
-    masks.set_block_lists(false);
-    assert_eq!(masks.lanes_visited(), "masks");
     for &(i, j) in &ev {
         l.step(i, j);
     }
@@ -137,9 +137,16 @@ fn block_lists_beyond_the_masks() {
     let n = 576;
     let support = Arc::new(Support::new(&table, &truth));
     let p = LearnerParams { eta: 0.1, eta_t: 2.0, eta_o: 2.0, sigma_t: 0.5, sigma_o: 0.5, ..Default::default() };
-    let [mut a, mut b, _] = three(n, p, &support, &truth, Isa::Avx2);
+    let mut a = Learner::new(n, n, p);
+    a.set_support(support.clone());
+    a.set_watch(0.1, 0.8, &truth);
+    let mut b = a.clone();
     b.set_zero_skip(false);
-    assert_eq!((a.lanes_visited(), b.lanes_visited()), ("block lists", "lines"));
+    assert_eq!(
+        (a.lanes_visited(), b.lanes_visited()),
+        ("block lists", "lines"),
+        "the engine's choice beyond the masks"
+    );
     for (k, &(i, j)) in ev.iter().enumerate() {
         a.step(i, j);
         b.step(i, j);

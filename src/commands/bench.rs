@@ -44,6 +44,9 @@ pub(crate) struct Row {
     /// instruction set, 2N lanes) divided by the exp lanes one step computes (kernel and run
     /// rows).
     pub(crate) roofline: Option<f64>,
+    /// The exp lanes one step computes on average (the support's entries of its column and row;
+    /// 2N without a support), where known (kernel and run rows).
+    pub(crate) lanes: Option<f64>,
 }
 
 impl Row {
@@ -69,28 +72,74 @@ fn steps(n: usize, count: u64) -> Result<Row> {
     let mut rng = event_rng(n as u64);
     let ev: Vec<(usize, usize)> = (0..4096).map(|_| (rng.random_range(0..n), rng.random_range(0..n))).collect();
     let diagonal = Truth::from_pairs(n, n, (0..n).map(|k| (k, k)));
-    timed_steps("learner step (random events)", params(), &diagonal, None, &ev, count, None)
+    timed_steps("learner step (random events)", params(), &diagonal, None, &ev, count, None, Visit::Chosen)
+}
+
+/// A body's events for the step rows: its truth, its sampler (with the support) and a ring of
+/// 2^16 of its events, replayed (the table's distribution without its memory traffic).
+struct BodyEvents {
+    kind: BodyKind,
+    truth: Truth,
+    sampler: TableSampler,
+    ev: Vec<(usize, usize)>,
+}
+
+impl BodyEvents {
+    fn new(kind: BodyKind, n: usize) -> Result<Self> {
+        let mut spec = BodySpec::new(kind);
+        spec.set("nt", n as f64)?;
+        spec.set("no", n as f64)?;
+        let body = spec.build()?;
+        let truth = body.truth();
+        let sampler = TableSampler::new(&body.table(), &truth);
+        let mut rng = event_rng(n as u64);
+        let ev = (0..1 << 16).map(|_| sampler.event(&mut rng)).collect();
+        Ok(BodyEvents { kind, truth, sampler, ev })
+    }
+
+    /// The exp lanes per event (see [`lanes_per_event`]).
+    fn lanes(&self) -> f64 {
+        lanes_per_event(self.truth.nt, Some(self.sampler.support()), &self.ev[..4096])
+    }
+}
+
+/// Which lanes a step row's learner visits (see [`Learner::lanes_visited`]): what the engine
+/// chooses, or the alternatives it would otherwise take, for measuring them side by side.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Visit {
+    Chosen,
+    /// The support's block lists.
+    Lists,
+    /// Every lane of both lines.
+    Lines,
 }
 
 /// Learner steps alone on events drawn from `body`'s own event table (so with its sparsity),
 /// one thread: the step's share of a run's time per event; on the kernels of `isa` where given
-/// (else the dispatched ones).
-fn table_steps(kind: BodyKind, n: usize, count: u64, isa: Option<Isa>) -> Result<Row> {
-    let mut spec = BodySpec::new(kind);
-    spec.set("nt", n as f64)?;
-    spec.set("no", n as f64)?;
-    let body = spec.build()?;
-    let truth = body.truth();
-    let s = TableSampler::new(&body.table(), &truth);
-    let mut rng = event_rng(n as u64);
-    // A ring of 2^16 events, replayed: the table's distribution without its memory traffic.
-    let ev: Vec<(usize, usize)> = (0..1 << 16).map(|_| s.event(&mut rng)).collect();
+/// (else the dispatched ones), visiting the lanes `visit` says.
+fn table_steps(body: &BodyEvents, count: u64, isa: Option<Isa>, visit: Visit) -> Result<Row> {
+    let kind = body.kind;
     let p = LearnerParams { eta: if kind == BodyKind::Slide1d { 0.2 } else { 0.1 }, ..params() };
-    let label = match isa {
-        Some(isa) => format!("learner step ({kind} events, {} kernels)", isa.name()),
-        None => format!("learner step ({kind} events)"),
+    let mut label = match isa {
+        Some(isa) => format!("learner step ({kind} events, {} kernels", isa.name()),
+        None => format!("learner step ({kind} events"),
     };
-    timed_steps(&label, p, &truth, Some(s.support()), &ev, count, isa)
+    if visit != Visit::Chosen || body.truth.nt > 100 {
+        let mut l = Learner::new(body.truth.nt, body.truth.no, p);
+        l.set_support(body.sampler.support().clone());
+        apply_visit(&mut l, visit);
+        let _ = write!(label, ", {}", l.lanes_visited());
+    }
+    label.push(')');
+    timed_steps(&label, p, &body.truth, Some(body.sampler.support()), &body.ev, count, isa, visit)
+}
+
+fn apply_visit(l: &mut Learner, visit: Visit) {
+    match visit {
+        Visit::Chosen => {}
+        Visit::Lists => l.set_block_lists(Some(true)),
+        Visit::Lines => l.set_zero_skip(false),
+    }
 }
 
 /// `count` steps over the events `ev`, counting the matching error of `truth` as runs do, with
@@ -103,6 +152,7 @@ fn timed_steps(
     ev: &[(usize, usize)],
     count: u64,
     isa: Option<Isa>,
+    visit: Visit,
 ) -> Result<Row> {
     let n = truth.nt;
     let mut l = Learner::new(n, truth.no, p);
@@ -112,6 +162,7 @@ fn timed_steps(
     if let Some(s) = support {
         l.set_support(s.clone());
     }
+    apply_visit(&mut l, visit);
     let th = Thresholds::default();
     l.set_watch(th.wrong, th.matched, truth);
     let t = Instant::now();
@@ -132,6 +183,7 @@ fn timed_steps(
         speedup: None,
         vs_scalar: None,
         roofline: None,
+        lanes: None,
     })
 }
 
@@ -312,6 +364,7 @@ impl References {
         let rate = row.events_per_s_core();
         row.vs_scalar = Some(rate / self.scalar(n));
         row.roofline = Some(rate / (self.exp(arch, n) / lanes));
+        row.lanes = Some(lanes);
         row
     }
 }
@@ -358,6 +411,7 @@ fn runs(kind: BodyKind, n: usize, trials: u64, count: u64, threads: usize, adapt
         speedup: None,
         vs_scalar: None,
         roofline: None,
+        lanes: None,
     })
 }
 
@@ -484,6 +538,7 @@ fn sweep_as(name: &str, cores: usize, sets: &[&str], table: bool) -> Result<(Row
             speedup: None,
             vs_scalar: None,
             roofline: None,
+            lanes: None,
         },
         run.peak_mb,
     ))
@@ -558,15 +613,35 @@ pub(crate) fn bench(quick: bool) -> Result<(Vec<Row>, Vec<MemoryRow>, String)> {
         let row = best_of(reps, || steps(n, 2_000_000 * k / (n as u64 / 10).max(1)), |r| r.seconds)?;
         rows.push(refs.normalise(row, n, native, 2.0 * n as f64));
     }
-    for (kind, n) in [(BodyKind::Slide1d, 10), (BodyKind::Arm2d, 25)] {
-        let row = best_of(reps, || table_steps(kind, n, 1_000_000 * k, None), |r| r.seconds)?;
-        rows.push(refs.normalise(row, n, native, lanes(kind, n)?));
+    let bodies = [BodyEvents::new(BodyKind::Slide1d, 10)?, BodyEvents::new(BodyKind::Arm2d, 25)?];
+    for body in &bodies {
+        let row = best_of(reps, || table_steps(body, 1_000_000 * k, None, Visit::Chosen), |r| r.seconds)?;
+        rows.push(refs.normalise(row, body.truth.nt, native, body.lanes()));
     }
     // The narrower kernels this processor also runs (a cluster's nodes may have only those).
     for arch in [Isa::Avx2, Isa::Baseline].into_iter().filter_map(Arch::new).filter(|&a| a != native) {
-        for (kind, n) in [(BodyKind::Slide1d, 10), (BodyKind::Arm2d, 25)] {
-            let row = best_of(reps, || table_steps(kind, n, 300_000 * k, Some(arch.isa())), |r| r.seconds)?;
-            rows.push(refs.normalise(row, n, arch, lanes(kind, n)?));
+        for body in &bodies {
+            let row = best_of(reps, || table_steps(body, 300_000 * k, Some(arch.isa()), Visit::Chosen), |r| r.seconds)?;
+            rows.push(refs.normalise(row, body.truth.nt, arch, body.lanes()));
+        }
+    }
+    // Skin-scale bodies: the chosen lanes against the alternatives, per event and per lane.
+    let sizes: &[usize] = if quick { &[100, 400, 1024] } else { &[100, 400, 1024, 4096] };
+    for &n in sizes {
+        let body = BodyEvents::new(BodyKind::Arm2d, n)?;
+        let lanes = body.lanes();
+        for visit in [Visit::Chosen, Visit::Lists, Visit::Lines] {
+            // (The block lists are the engine's choice beyond 512 nodes, where no masks exist.)
+            if (visit == Visit::Lists && !(100 < n && n <= 512)) || (visit == Visit::Lines && n > 1024) {
+                continue;
+            }
+            let count = match visit {
+                Visit::Lines => 20_000 * k * 100 / n as u64,
+                _ => 200_000 * k,
+            };
+            let row = best_of(reps, || table_steps(&body, count, None, visit), |r| r.seconds)?;
+            let whole = if visit == Visit::Lines { 2.0 * n as f64 } else { lanes };
+            rows.push(refs.normalise(row, n, native, whole));
         }
     }
     for two in [
@@ -621,12 +696,12 @@ pub(crate) fn machine() -> String {
 /// The rows as a Markdown table.
 pub(crate) fn table(rows: &[Row]) -> String {
     let mut s = String::from(
-        "| workload | N_t x N_o | runs | trials | events | seconds | threads | run-trials/s | events/s per core | ns per event | speed-up 1 -> 2 threads | x scalar step | of exp roofline |\n|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
+        "| workload | N_t x N_o | runs | trials | events | seconds | threads | run-trials/s | events/s per core | ns per event | exp lanes per event | ns per lane | speed-up 1 -> 2 threads | x scalar step | of exp roofline |\n|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
     );
     for r in rows {
         let _ = writeln!(
             s,
-            "| {} | {} | {} | {} | {} | {:.3} | {} | {} | {:.3e} | {:.0} | {} | {} | {} |",
+            "| {} | {} | {} | {} | {} | {:.3} | {} | {} | {:.3e} | {:.0} | {} | {} | {} | {} | {} |",
             r.workload,
             r.size,
             if r.runs > 0 { r.runs.to_string() } else { "-".into() },
@@ -637,6 +712,8 @@ pub(crate) fn table(rows: &[Row]) -> String {
             if r.trials > 0 { format!("{:.3e}", r.run_trials_per_s()) } else { "-".into() },
             r.events_per_s_core(),
             1e9 / r.events_per_s_core(),
+            r.lanes.map_or("-".into(), |x| format!("{x:.1}")),
+            r.lanes.map_or("-".into(), |x| format!("{:.2}", 1e9 / r.events_per_s_core() / x)),
             r.speedup.map_or("-".into(), |x| format!("{x:.2}x")),
             r.vs_scalar.map_or("-".into(), |x| format!("{x:.2}x")),
             r.roofline.map_or("-".into(), |x| format!("{:.0}%", 100.0 * x)),
@@ -817,6 +894,7 @@ mod tests {
             speedup: None,
             vs_scalar: Some(vs),
             roofline: Some(vs / 10.0),
+            lanes: None,
         }
     }
 

@@ -191,7 +191,7 @@ pub struct Learner {
     /// See [`Learner::skips_zeros`].
     zero_skip: bool,
     /// See [`Learner::set_block_lists`].
-    lists: bool,
+    lists: Option<bool>,
     /// The blocks of the support's windows while the steps use them, [`LISTED`] while they use
     /// the support's block lists (no windows fit), else 0 (see [`Learner::uses_support`]): the
     /// step's kernel choice in one byte.
@@ -223,7 +223,7 @@ impl Learner {
             support: None,
             within_support: true,
             zero_skip: true,
-            lists: true,
+            lists: None,
             windowed: 0,
             arch: Arch::detect(),
             col_blocks: if masks_fit(nt, no) { vec![0; no] } else { Vec::new() },
@@ -280,7 +280,7 @@ impl Learner {
         self.last = None;
         self.within_support = true;
         self.zero_skip = true;
-        self.lists = true;
+        self.lists = None;
         self.arch = Arch::detect();
     }
 
@@ -402,15 +402,17 @@ impl Learner {
         let windows = self.support.as_deref().map(Support::windows);
         self.windowed = match windows {
             Some(Some(w)) if self.uses_support() => w.blocks as u8,
-            Some(None) if self.uses_support() && self.lists => LISTED,
+            Some(None) if self.uses_support() && self.lists.unwrap_or(self.col_blocks.is_empty()) => LISTED,
             _ => 0,
         };
     }
 
-    /// Lets the steps use the support's block lists where no windows fit (on by default; off,
-    /// such steps take the masks' blocks or the whole lines: for comparing their speed, and for
-    /// testing that this changes no bit).
-    pub fn set_block_lists(&mut self, on: bool) {
+    /// Whether the steps use the support's block lists where no windows fit: `None` (the
+    /// default) where the networks have no block masks (more than 512 nodes a side; measured,
+    /// the masks are faster where they exist: 510-600 against 570-660 ns an event at arm2d 20 x
+    /// 20 on one core), `Some(on)` to say (for comparing their speed, and for testing that they
+    /// change no bit).
+    pub fn set_block_lists(&mut self, on: Option<bool>) {
         self.lists = on;
         self.refresh_windowed();
     }
