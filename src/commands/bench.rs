@@ -72,7 +72,7 @@ fn steps(n: usize, count: u64) -> Result<Row> {
     let mut rng = event_rng(n as u64);
     let ev: Vec<(usize, usize)> = (0..4096).map(|_| (rng.random_range(0..n), rng.random_range(0..n))).collect();
     let diagonal = Truth::from_pairs(n, n, (0..n).map(|k| (k, k)));
-    timed_steps("learner step (random events)", params(), &diagonal, None, &ev, count, None, Visit::Chosen)
+    timed_steps("learner step (random events)", params(), &diagonal, None, &ev, count, (None, Visit::Chosen))
 }
 
 /// A body's events for the step rows: its truth, its sampler (with the support) and a ring of
@@ -131,7 +131,7 @@ fn table_steps(body: &BodyEvents, count: u64, isa: Option<Isa>, visit: Visit) ->
         let _ = write!(label, ", {}", l.lanes_visited());
     }
     label.push(')');
-    timed_steps(&label, p, &body.truth, Some(body.sampler.support()), &body.ev, count, isa, visit)
+    timed_steps(&label, p, &body.truth, Some(body.sampler.support()), &body.ev, count, (isa, visit))
 }
 
 fn apply_visit(l: &mut Learner, visit: Visit) {
@@ -151,8 +151,7 @@ fn timed_steps(
     support: Option<&Arc<Support>>,
     ev: &[(usize, usize)],
     count: u64,
-    isa: Option<Isa>,
-    visit: Visit,
+    (isa, visit): (Option<Isa>, Visit),
 ) -> Result<Row> {
     let n = truth.nt;
     let mut l = Learner::new(n, truth.no, p);
