@@ -409,6 +409,14 @@ impl<'a, 'o> RunLoop<'a, 'o> {
 
     /// The run's outcome, once it ended by `termination`.
     fn outcome(self, termination: Termination) -> Outcome {
+        let (outcome, l, m) = self.outcome_parts(termination);
+        // The learner and the metric go back to this thread's spares.
+        keep_spare(l, m);
+        outcome
+    }
+
+    /// [`RunLoop::outcome`], with the run's learner and metric as they ended.
+    fn outcome_parts(self, termination: Termination) -> (Outcome, Learner, Matching) {
         let RunLoop { truth, plan, observers, learner: l, matching: m, zero, events, .. } = self;
         let (learner, matching) = (&l, &m);
         let (sigma_t, sigma_o) = (l.params().sigma_t, l.params().sigma_o);
@@ -452,16 +460,21 @@ impl<'a, 'o> RunLoop<'a, 'o> {
                 }
             }
         };
-        // The learner and the metric go back to this thread's spares.
-        keep_spare(l, m);
-        outcome
+        (outcome, l, m)
     }
 
     /// Works through the rest of the run alone.
-    fn finish(mut self, mut ended: Option<Termination>) -> Outcome {
+    fn finish(self, ended: Option<Termination>) -> Outcome {
+        let (ended, rest) = self.until_end(ended);
+        rest.outcome(ended)
+    }
+
+    /// Works through the rest of the run alone, up to its end.
+    #[inline(always)]
+    fn until_end(mut self, mut ended: Option<Termination>) -> (Termination, Self) {
         loop {
             if let Some(termination) = ended {
-                return self.outcome(termination);
+                return (termination, self);
             }
             let n = self.next();
             ended = self.work(n);
@@ -595,22 +608,11 @@ pub fn run_pair(a: Job, b: Job) -> (Outcome, Outcome) {
 
 /// [`run_job`], also returning the final learner.
 pub(crate) fn run_with_learner(job: Job) -> (Outcome, Learner) {
-    struct Last(Option<Learner>, u64);
-    impl Observer for Last {
-        fn next_due(&self) -> Option<u64> {
-            self.0.is_none().then_some(self.1)
-        }
-        fn observe(&mut self, _: u64, s: &State) {
-            self.0 = Some(s.learner.clone());
-        }
-    }
-    let Job { source, truth, layers, params, plan, seed, observers } = job;
-    let mut last = Last(None, plan.trials);
-    let mut all: Vec<&mut dyn Observer> = observers.iter_mut().map(|o| &mut **o as &mut dyn Observer).collect();
-    all.push(&mut last);
-    let out = run(source, truth, layers, params, plan, seed, &mut all);
-    drop(all);
-    let learner = last.0.unwrap_or_else(|| Learner::new(truth.nt, truth.no, params));
+    let (termination, rest) = RunLoop::new(job).until_end(None);
+    let (nt, no, params) = (rest.truth.nt, rest.truth.no, rest.params);
+    let (out, learner, _) = rest.outcome_parts(termination);
+    // A diverged run's weights are not a result (its observers never see them either).
+    let learner = if matches!(termination, Termination::Diverged(_)) { Learner::new(nt, no, params) } else { learner };
     (out, learner)
 }
 

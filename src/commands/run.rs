@@ -209,18 +209,30 @@ fn write_run(
 /// true pairs in brackets.
 pub(crate) fn heatmap(l: &Learner, truth: &Truth) -> String {
     const SHADES: [char; 5] = [' ', '░', '▒', '▓', '█'];
+    /// The most rows and columns printed: larger networks are shown in blocks of nodes.
+    const MOST: usize = 64;
+    let (bt, bo) = (l.nt().div_ceil(MOST), l.no().div_ceil(MOST));
     let mut s = String::from(
         "W (rows: double-touching nodes, columns: self-occlusion nodes; [ ] = true pair; shade 0 ' ' .. 1 '█'):\n",
     );
-    for i in 0..l.nt() {
-        s += &format!("{i:>4} ");
-        for j in 0..l.no() {
-            let w = l.weight(i, j).clamp(0.0, 1.0);
-            let c = SHADES[((w * 4.0).round() as usize).min(4)];
-            if truth.is_true(i, j) {
-                s += &format!("[{c}{c}]");
+    if bt * bo > 1 {
+        let _ = writeln!(
+            s,
+            "(in blocks of {bt} x {bo} nodes: each cell the largest weight of its block, [ ] a block holding a true pair)"
+        );
+    }
+    for r in 0..l.nt().div_ceil(bt) {
+        let rows = r * bt..((r + 1) * bt).min(l.nt());
+        let _ = write!(s, "{:>4} ", rows.start);
+        for c in 0..l.no().div_ceil(bo) {
+            let cols = c * bo..((c + 1) * bo).min(l.no());
+            let cells = || rows.clone().flat_map(|i| cols.clone().map(move |j| (i, j)));
+            let w = cells().map(|(i, j)| l.weight(i, j).clamp(0.0, 1.0)).fold(0.0, f64::max);
+            let ch = SHADES[((w * 4.0).round() as usize).min(4)];
+            if cells().any(|(i, j)| truth.is_true(i, j)) {
+                let _ = write!(s, "[{ch}{ch}]");
             } else {
-                s += &format!(" {c}{c} ");
+                let _ = write!(s, " {ch}{ch} ");
             }
         }
         s += "\n";

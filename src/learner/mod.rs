@@ -25,8 +25,19 @@ use std::sync::Arc;
 /// Weights outside [-BOUND, BOUND] (or non-finite) mean the run diverged.
 pub const DIVERGENCE_BOUND: f64 = 1e6;
 
-/// Steps between exact re-summations of the row and column sums.
+/// Steps between exact re-summations of the row and column sums, for networks of up to 1,024
+/// nodes a side (see [`resum_interval`]).
 pub const RESUM_INTERVAL: u32 = 1024;
+
+/// Steps between exact re-summations of a network's row and column sums: [`RESUM_INTERVAL`] up
+/// to 1,024 nodes a side, and in proportion to the larger side beyond, so that a re-summation's
+/// share of the steps' time stays what it is at 1,024 (a re-summation reads every support entry,
+/// about N x the support of a line, and a step about two lines: at 4,096 nodes, every 1,024 steps,
+/// it took 27% of a run's time).
+pub fn resum_interval(nt: usize, no: usize) -> u32 {
+    let n = nt.max(no).div_ceil(1024).max(1) as u32;
+    RESUM_INTERVAL.saturating_mul(n)
+}
 
 /// How many weights of the last step's row and column (each weight once) were mismatched in
 /// the sense of [`Learner::set_watch`] before and after the step, among those it visited (the
@@ -179,6 +190,8 @@ pub struct Learner {
     rows: Vec<f64>,
     cols: Vec<f64>,
     since_resum: u32,
+    /// See [`resum_interval`].
+    resum_every: u32,
     steps: u64,
     sane: bool,
     watch: Watch,
@@ -216,6 +229,7 @@ impl Learner {
             rows: vec![0.0; nt.next_multiple_of(8)],
             cols: vec![0.0; no.next_multiple_of(8)],
             since_resum: 0,
+            resum_every: resum_interval(nt, no),
             steps: 0,
             sane: true,
             watch: Watch::none(nt, no),
@@ -503,7 +517,7 @@ impl Learner {
     fn after_update(&mut self) {
         self.steps += 1;
         self.since_resum += 1;
-        if self.since_resum >= RESUM_INTERVAL {
+        if self.since_resum >= self.resum_every {
             self.resum();
         }
     }
