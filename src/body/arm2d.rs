@@ -328,17 +328,36 @@ impl Arm2d {
             let link = self.link((px, py));
             let (x0, x1, y0, y1) = self.shadow_box(link);
             let (cols, rows) = self.o_grid;
-            let (c0, c1) = Self::cell_span(x0, x1, self.w / cols as f64, cols);
-            let (r0, r1) = Self::cell_span(y0, y1, self.h / rows as f64, rows);
+            let (cw, ch) = (self.w / cols as f64, self.h / rows as f64);
+            let (c0, c1) = Self::cell_span(x0, x1, cw, cols);
+            let (r0, r1) = Self::cell_span(y0, y1, ch, rows);
+            // Every focus of a cell lies within `half` of its centre, so its line of sight lies
+            // within `half` of the centre's (both start at the camera), and its distance to the
+            // link differs from the centre's by at most `half`: a cell whose centre's line passes
+            // farther than radius + half from the link has no occluded focus, one nearer than
+            // radius - half only occluded ones (margins far above rounding). The others are
+            // tested focus by focus. Skipping a cell adds nothing, so no sum changes a bit.
+            let half = 0.5 * (cw * cw + ch * ch).sqrt();
+            let slack = 1e-9 * (self.radius + half) + 1e-12;
+            let (near, far) = (self.radius - half - slack, self.radius + half + slack);
             // The cells in the box in increasing j, as the full loop visits them: each
             // entry's sum keeps its order.
             for r in (r0..=r1).filter(|_| c0 <= c1) {
-                let start = (r * cols + c0) * per_cell;
-                for (k, &(j, fx, fy, wc)) in foci[start..(r * cols + c1 + 1) * per_cell].iter().enumerate() {
-                    if (x0..=x1).contains(&fx) && (y0..=y1).contains(&fy) && self.occludes(link, (fx, fy)) {
-                        row[j] += wa * wc;
-                        if hand {
-                            b_row[j] += wa * wc * cover[start + k];
+                for c in c0..=c1 {
+                    let centre = [(c as f64 + 0.5) * cw, (r as f64 + 0.5) * ch, 0.0];
+                    let d = seg_seg_dist2(self.camera, centre, link.0, link.1).sqrt();
+                    if d > far {
+                        continue;
+                    }
+                    let all = d < near;
+                    let start = (r * cols + c) * per_cell;
+                    for (k, &(j, fx, fy, wc)) in foci[start..start + per_cell].iter().enumerate() {
+                        if (x0..=x1).contains(&fx) && (y0..=y1).contains(&fy) && (all || self.occludes(link, (fx, fy)))
+                        {
+                            row[j] += wa * wc;
+                            if hand {
+                                b_row[j] += wa * wc * cover[start + k];
+                            }
                         }
                     }
                 }
@@ -429,19 +448,21 @@ mod tests {
     }
 
     #[test]
-    fn the_shadow_box_skips_only_foci_that_are_not_occluded() {
+    fn the_shadow_box_and_the_cell_test_skip_only_foci_that_are_not_occluded() {
         let sets: [&[(&str, f64)]; 3] = [
             &[],
             &[("camera_x", 0.05), ("shoulder_y", -0.1), ("link_reach", 0.2)],
             &[("camera_distance", 0.2), ("link_radius", 0.05), ("shoulder_z", 0.1), ("camera_y", 0.5)],
         ];
-        for (set, (nt, no)) in sets.iter().zip([(25, 25), (12, 30), (9, 4)]) {
+        for (set, (nt, no, points)) in
+            sets.iter().zip([(25, 25, 4), (12, 30, 4), (9, 4, 4)]).chain([(&sets[0], (400, 400, 2))])
+        {
             let mut v = ParamValues::defaults(PARAMS);
             for &(k, x) in *set {
                 v.set("arm2d", k, x).unwrap();
             }
             let a = Arm2d::new(nt, no, &v).unwrap();
-            let (fast, brute) = (a.table_at(4), brute_table(&a, 4));
+            let (fast, brute) = (a.table_at(points), brute_table(&a, points));
             let bits = |t: &EventTable| t.p.iter().chain(&t.p_none).map(|x| x.to_bits()).collect::<Vec<_>>();
             assert!(fast.event_probability() > 0.0, "{set:?}: no events to compare");
             assert_eq!(bits(&fast), bits(&brute), "{set:?}: the culled quadrature differs");
