@@ -91,7 +91,8 @@ impl BodyEvents {
         spec.set("no", n as f64)?;
         let body = spec.build()?;
         let truth = body.truth();
-        let sampler = TableSampler::new(&body.table(), &truth);
+        // (Through the table cache: a 4,096-node table takes half a minute to integrate.)
+        let sampler = TableSampler::new(&crate::body::cache::table(&spec, &body, None), &truth);
         let mut rng = event_rng(n as u64);
         let ev = (0..1 << 16).map(|_| sampler.event(&mut rng)).collect();
         Ok(BodyEvents { kind, truth, sampler, ev })
@@ -625,6 +626,7 @@ pub(crate) fn bench(quick: bool) -> Result<(Vec<Row>, Vec<MemoryRow>, String)> {
         }
     }
     // Skin-scale bodies: the chosen lanes against the alternatives, per event and per lane.
+    // (4,096 only in the full bench: its table takes half a minute to integrate where no cache has it.)
     let sizes: &[usize] = if quick { &[100, 400, 1024] } else { &[100, 400, 1024, 4096] };
     for &n in sizes {
         let body = BodyEvents::new(BodyKind::Arm2d, n)?;
@@ -636,7 +638,7 @@ pub(crate) fn bench(quick: bool) -> Result<(Vec<Row>, Vec<MemoryRow>, String)> {
             }
             let count = match visit {
                 Visit::Lines => 20_000 * k * 100 / n as u64,
-                _ => 200_000 * k,
+                _ => 200_000 * k * 400 / n.max(400) as u64,
             };
             let row = best_of(reps, || table_steps(&body, count, None, visit), |r| r.seconds)?;
             let whole = if visit == Visit::Lines { 2.0 * n as f64 } else { lanes };
