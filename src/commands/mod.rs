@@ -6,7 +6,7 @@ pub(crate) mod compare;
 pub mod learn;
 pub(crate) mod map;
 pub(crate) mod output;
-pub(crate) mod reproduce;
+pub mod reproduce;
 pub(crate) mod resources;
 pub(crate) mod run;
 pub(crate) mod schema;

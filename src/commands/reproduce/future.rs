@@ -49,7 +49,7 @@ pub(crate) fn point_label(p: &Table, k: usize) -> Result<String> {
 
 /// Per point, the first curve trial at which at least 90% of its runs have no mismatched
 /// connection (`None`: never within the run), from `curves.parquet`.
-fn trials_to_bind(dir: &Path) -> Result<BTreeMap<u64, Option<u64>>> {
+pub(crate) fn trials_to_bind(dir: &Path) -> Result<BTreeMap<u64, Option<u64>>> {
     let c = Table::read(dir, schema::CURVES)?;
     let (point, trial, errors) = (c.u64s(col::POINT)?, c.u64s(col::TRIAL)?, c.u64s(col::ERRORS)?);
     // point -> trial -> (runs, runs with no error)
@@ -70,12 +70,38 @@ fn trials_to_bind(dir: &Path) -> Result<BTreeMap<u64, Option<u64>>> {
         .collect())
 }
 
+/// The band of starting σ where at least half the runs bind, per `adapt` value (see [`band`]).
+pub(crate) struct Band {
+    /// The grid's starting σs.
+    pub(crate) of: usize,
+    /// Per `adapt` value: the starting σs that bind at the η where they are most, that η, and
+    /// (for an adapting value) the points it does worse at than fixed σ.
+    pub(crate) modes: BTreeMap<String, Mode>,
+    /// The points where fixed σ (`adapt = none`) binds in at least 90% of the runs.
+    pub(crate) fixed90: usize,
+    /// The grid's span in decades.
+    span: f64,
+}
+
+/// One `adapt` value's band.
+pub(crate) struct Mode {
+    pub(crate) count: u32,
+    pub(crate) eta: f64,
+    pub(crate) worse: u32,
+}
+
+impl Band {
+    /// The band's width in decades: the share of the grid's starting σs that bind, times the
+    /// grid's span in decades.
+    pub(crate) fn decades(&self, m: &Mode) -> f64 {
+        self.span * f64::from(m.count) / self.of as f64
+    }
+}
+
 /// The band of starting σ where at least half the runs bind, per `adapt` value: its width in
-/// decades (the share of the grid's starting σs that bind, times the grid's span in decades) at
-/// the η where it is widest,
-/// and how many points that bind in >= 90% of runs without adaptation an adaptive mode does
-/// worse at (Wilson intervals that do not overlap).
-pub(crate) fn band_line(dir: &Path) -> Result<String> {
+/// decades at the η where it is widest, and how many points that bind in >= 90% of runs without
+/// adaptation an adaptive mode does worse at (Wilson intervals that do not overlap).
+pub(crate) fn band(dir: &Path) -> Result<Band> {
     let s = Sweep::load(dir)?;
     let p = &s.points;
     let no_axis = || Error::file(Manifest::path(&s.dir), format!("the sweep does not sweep {SIGMA} on a log axis"));
@@ -85,8 +111,7 @@ pub(crate) fn band_line(dir: &Path) -> Result<String> {
     if vals.len() < 2 || vals[0] <= 0.0 {
         return Err(no_axis());
     }
-    let step = (vals[vals.len() - 1] / vals[0]).log10() / (vals.len() - 1) as f64;
-    let span = step * (vals.len() - 1) as f64;
+    let span = (vals[vals.len() - 1] / vals[0]).log10();
     let (adapt, eta, sigma) = (p.strs(ADAPT)?, p.f64s(ETA)?, p.f64s(SIGMA)?);
     let (r, lo, hi) = (p.f64s(col::SUCCESS_RATE)?, p.f64s(col::SUCCESS_LO)?, p.f64s(col::SUCCESS_HI)?);
     // (adapt, eta) -> binding points; (eta, sigma) -> the lower bound of the fixed width's rate.
@@ -111,28 +136,31 @@ pub(crate) fn band_line(dir: &Path) -> Result<String> {
             }
         }
     }
-    let mut widest: BTreeMap<String, (u32, u64)> = BTreeMap::new();
+    let mut modes: BTreeMap<String, Mode> = BTreeMap::new();
     for ((a, e), n) in bands {
-        let best = widest.entry(a).or_insert((0, e));
-        if n > best.0 {
-            *best = (n, e);
+        let w = worse.get(&a).copied().unwrap_or(0);
+        let best = modes.entry(a).or_insert(Mode { count: 0, eta: f64::from_bits(e), worse: w });
+        if n > best.count {
+            (best.count, best.eta) = (n, f64::from_bits(e));
         }
     }
+    Ok(Band { of: vals.len(), modes, fixed90: fixed_at.len(), span })
+}
+
+/// SUMMARY.md's line of [`band`].
+pub(crate) fn band_line(dir: &Path) -> Result<String> {
+    let b = band(dir)?;
     let mut parts = Vec::new();
-    for (a, (n, e)) in &widest {
-        let width = span * f64::from(*n) / vals.len() as f64;
+    for (a, m) in &b.modes {
         let mut line = format!(
-            "{a}: {n} of {} starting sigmas, about {} decades (eta = {})",
-            vals.len(),
-            Style::Fixed(2).or_dash(Some(width)),
-            Style::Fixed(3).or_dash(Some(f64::from_bits(*e)))
+            "{a}: {} of {} starting sigmas, about {} decades (eta = {})",
+            m.count,
+            b.of,
+            Style::Fixed(2).or_dash(Some(b.decades(m))),
+            Style::Fixed(3).or_dash(Some(m.eta))
         );
         if a != "none" {
-            line += &format!(
-                ", worse than fixed sigma at {} of its {} points with >= 90%",
-                worse.get(a).copied().unwrap_or(0),
-                fixed_at.len()
-            );
+            line += &format!(", worse than fixed sigma at {} of its {} points with >= 90%", m.worse, b.fixed90);
         }
         parts.push(line);
     }

@@ -11,6 +11,7 @@ use crate::sweep::{Options, is_complete, run_sweep};
 use std::fmt::Write as _;
 use std::path::Path;
 
+pub mod docs;
 mod future;
 mod readout;
 
@@ -201,7 +202,24 @@ pub(crate) fn reproduce(out: &Path, progress: bool) -> Result<String> {
          Each sweep's own `REPORT.md` has its figures and numbers.\n\n{table}"
     );
     crate::fsutil::write_atomic(&out.join("SUMMARY.md"), |w| w.write_all(doc.as_bytes()))?;
+    for readme in readmes(out) {
+        if docs::refresh_file(&readme, out)? {
+            eprintln!("reproduce: rewrote the generated numbers of {}", readme.display());
+        }
+    }
     Ok(format!("{table}\nAll sweeps ran (or were found complete) in {secs:.1} s.\n"))
+}
+
+/// The documents whose generated numbers come from the tables in `out`: `out/README.md`, and
+/// the checkout's README.md when `out` is the checkout's `results/`.
+fn readmes(out: &Path) -> Vec<std::path::PathBuf> {
+    let mut v = vec![out.join("README.md")];
+    let same = |a: &Path, b: &Path| matches!((a.canonicalize(), b.canonicalize()), (Ok(a), Ok(b)) if a == b);
+    if same(out, Path::new("results")) {
+        v.push("README.md".into());
+    }
+    v.retain(|p| p.is_file());
+    v
 }
 
 /// Runs (or resumes) the adaptive map of `sweep` in `dir`; a finished map is left as it is.

@@ -47,10 +47,19 @@ impl Readout {
         }
     }
 
+    /// Point `p`'s runs whose readout is right, and its runs.
+    pub(crate) fn counts(&self, p: u64) -> (u32, u32) {
+        self.0.get(&p).map_or((0, 0), |&(ok, n, _)| (ok, n))
+    }
+
+    /// The mean share of point `p`'s t-nodes whose strongest connection is true.
+    pub(crate) fn mean(&self, p: u64) -> Option<f64> {
+        self.0.get(&p).filter(|(_, n, _)| *n > 0).map(|&(_, n, sum)| sum / f64::from(n))
+    }
+
     /// [`Readout::line`] and the mean share of t-nodes whose strongest connection is true.
     pub(crate) fn line_with_mean(&self, p: u64) -> String {
-        let mean = self.0.get(&p).filter(|(_, n, _)| *n > 0).map(|&(_, n, sum)| sum / f64::from(n));
-        format!("{}; t-nodes read out right: {} on average", self.line(p), Style::Percent.or_dash(mean))
+        format!("{}; t-nodes read out right: {} on average", self.line(p), Style::Percent.or_dash(self.mean(p)))
     }
 
     /// How many points have the readout right in at least `level` of their runs, of all points.
