@@ -142,10 +142,10 @@ const RUN: [&str; 17] = [
 fn run_converges_and_is_deterministic() {
     let a = ok(ca().args(RUN));
     assert!(
-        a.lines().any(|l| l.starts_with("final error: 0 ")),
+        a.lines().any(|l| l.starts_with("final matching error: 0 ")),
         "the paper's 1-D run should end with no mismatched connection:\n{a}"
     );
-    assert!(a.lines().any(|l| l == "status: converged"), "{a}");
+    assert!(a.lines().any(|l| l.starts_with("status: converged (bound")), "{a}");
     assert!(a.lines().any(|l| l.starts_with("mapping accuracy: 1.000 ")), "{a}");
     let b = ok(ca().args(RUN));
     assert_eq!(a, b, "the same seed printed different output");
@@ -311,7 +311,7 @@ fn learn_with_truth_prints_the_outcome_like_run() {
     assert!(out.status.success());
     let err = String::from_utf8(out.stderr).unwrap();
     // Zero weights after five small steps: the three true pairs are not yet bound.
-    for needle in ["status: not_converged", "final error: 3", "mapping accuracy:", "events: "] {
+    for needle in ["status: not_converged (not bound", "final matching error: 3", "mapping accuracy:", "events: "] {
         assert!(err.contains(needle), "{needle:?} missing from learn's stderr:\n{err}");
     }
     assert!(String::from_utf8(out.stdout).unwrap().starts_with("i,j,w\n"), "stdout keeps only the weights' CSV");

@@ -100,19 +100,25 @@ pub(crate) fn run(a: &RunArgs) -> Result<()> {
 pub(crate) fn outcome_lines(res: &Outcome, adapt: Adapt) -> String {
     let mut out = String::new();
     let opt = |v: Option<u64>| v.map_or("-".to_string(), |v| v.to_string());
-    let _ = writeln!(out, "status: {}", res.status.name());
+    let what = match res.status {
+        crate::run::Status::Converged => "bound: no mismatched connection at the last trial",
+        crate::run::Status::NotConverged => "not bound: a mismatched connection at the last trial",
+        crate::run::Status::Diverged => "the weights diverged",
+    };
+    let _ = writeln!(out, "status: {} ({what})", res.status.name());
     if let Termination::Diverged(t) = res.termination {
         let _ = writeln!(out, "diverged at trial {t}: weights left [-1e6, 1e6]");
         return out;
     }
-    let _ = writeln!(out, "final error: {} (mismatched connections at the last trial)", opt(res.final_errors));
+    let _ = writeln!(out, "final matching error: {} (mismatched connections at the last trial)", opt(res.final_errors));
     let _ = writeln!(
         out,
-        "mapping accuracy: {:.3} (share of t-nodes whose strongest connection is the true one)",
+        "mapping accuracy: {:.3} (share of the t-nodes with a true partner whose strongest connection is true)",
         res.mapping_accuracy.unwrap_or(0.0)
     );
-    let _ = writeln!(out, "first zero trial: {}", opt(res.first_zero_trial));
-    let _ = writeln!(out, "settle trial: {}", opt(res.settle_trial));
+    let _ = writeln!(out, "first zero trial: {} (the first with matching error 0)", opt(res.first_zero_trial));
+    let _ =
+        writeln!(out, "settle trial: {} (from it the matching error stays 0; bound runs only)", opt(res.settle_trial));
     let _ = writeln!(out, "events: {} (trials with a detected occlusion: the updates of W)", res.events);
     if adapt != Adapt::None {
         let _ = writeln!(out, "adapt {}: final sigma_t {:.4} sigma_o {:.4}", adapt.name(), res.sigma_t, res.sigma_o);

@@ -199,7 +199,7 @@ fn rate_section(s: &Sweep) -> Result<String> {
 
 pub(crate) fn build_report(s: &Sweep, drawing: &Drawing) -> Result<String> {
     let mut r = overview(s)?;
-    r += "Success rate: share of runs that converged, with its Wilson 95% interval. Settle trial: the trial after which the matching error stayed 0. Final mean error: mean number of mismatched connections over the replicates at the last curve trial (`curve_summary.parquet`).\n\n";
+    r += "Words as in the README: a run is *bound* (status `converged`) when its matching error, the number of mismatched connections (a wrong pair above `metrics.wrong_threshold`, default 0.1, or a true pair below `metrics.matched_threshold`, default 0.8: Fig. 10's criterion), is 0 at its last trial. Success rate: the share of a point's runs that are bound, with its Wilson 95% interval. Settle trial: the trial from which the matching error stays 0 to the end (bound runs only). Mapping accuracy: the share of the t-nodes with a true partner whose strongest connection is true. Final mean error: the mean matching error over the replicates at the last curve trial (`curve_summary.parquet`).\n\n";
     r += &points_section(s)?;
     let rates = rate_section(s)?;
     if !rates.is_empty() {

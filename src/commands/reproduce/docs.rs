@@ -177,8 +177,8 @@ impl<'a> Ctx<'a> {
 /// - a block: `interference-table`, `bindings-hold-table`, `adaptive-start-table`;
 /// - `SWEEP[SEL].QUANTITY[:FORMAT]`: SWEEP a folder of results/, SEL (optional) comma-separated
 ///   parameter values that pick its grid points (`topographic,40000`, or `KEY=VALUE` with KEY a
-///   parameter column or its last part, numbers equal within 0.5%), QUANTITY one of [`quantity`]'s.
-///   FORMAT overrides the quantity's own: `int`, `pct`, `pct1`, `c` (three digits) or a number of
+///   parameter column or its last part, numbers equal within 0.5%; `KEY~VALUE`: the point nearest on log axes), QUANTITY one of [`quantity`]'s.
+///   FORMAT overrides the quantity's own: `int`, `pct`, `pct1`, `pct2`, `c` (three digits), `signed` or a number of
 ///   decimals.
 fn value(ctx: &Ctx, name: &str) -> Result<String> {
     match name {
@@ -241,10 +241,11 @@ impl V {
             "int" => int(x),
             "pct" => Style::Percent.or_dash(Some(x)),
             "pct1" => format!("{:.1}%", x * 100.0),
+            "pct2" => format!("{:.2}%", x * 100.0),
             "c" => Style::Compact.or_dash(Some(x)),
             "signed" => format!("{x:+.2}"),
             d => Style::Fixed(d.parse().map_err(|_| {
-                Error::config("gen", format!("unknown format `{d}` (int, pct, pct1, c, signed or decimals)"))
+                Error::config("gen", format!("unknown format `{d}` (int, pct, pct1, pct2, c, signed or decimals)"))
             })?)
             .or_dash(Some(x)),
         })
@@ -281,24 +282,28 @@ fn select(points: &Table, sel: &str) -> Result<Vec<usize>> {
             (Some(lo), Some(hi)) if lo < hi => names[lo + 1..hi].iter().collect(),
             _ => return Err(Error::file(&points.path, "has no parameter columns between `point` and `runs`")),
         };
+    let named = |k: &str| -> Result<&String> {
+        let c: Vec<&String> = params.iter().copied().filter(|n| *n == k || n.rsplit('.').next() == Some(k)).collect();
+        match c.as_slice() {
+            [c] => Ok(*c),
+            _ => Err(Error::file(&points.path, format!("`{k}` names {} parameter columns, not one", c.len()))),
+        }
+    };
     let mut rows: Vec<usize> = (0..points.height()).collect();
+    // `KEY~VALUE` terms: the rows nearest to all of them on log axes.
+    let mut near: Vec<(Vec<Option<f64>>, f64)> = Vec::new();
     for term in sel.split(',').map(str::trim).filter(|t| !t.is_empty()) {
+        if let Some((k, v)) = term.split_once('~') {
+            let v: f64 = v.trim().parse().map_err(|_| Error::config("gen", format!("`{term}`: not a number")))?;
+            near.push((points.f64s(named(k.trim())?)?, v.ln()));
+            continue;
+        }
         let (key, want) = match term.split_once('=') {
             Some((k, v)) => (Some(k.trim()), v.trim()),
             None => (None, term),
         };
         let cols: Vec<&String> = match key {
-            Some(k) => {
-                let c: Vec<&String> =
-                    params.iter().copied().filter(|n| *n == k || n.rsplit('.').next() == Some(k)).collect();
-                if c.len() != 1 {
-                    return Err(Error::file(
-                        &points.path,
-                        format!("`{k}` names {} parameter columns, not one", c.len()),
-                    ));
-                }
-                c
-            }
+            Some(k) => vec![named(k)?],
             None => params.clone(),
         };
         let mut hit = vec![false; points.height()];
@@ -315,6 +320,11 @@ fn select(points: &Table, sel: &str) -> Result<Vec<usize>> {
             }
         }
         rows.retain(|&r| hit[r]);
+    }
+    if !near.is_empty() {
+        let d = |r: usize| near.iter().map(|(c, v)| (c[r].unwrap_or(f64::NAN).ln() - v).powi(2)).sum::<f64>();
+        let best = rows.iter().map(|&r| d(r)).filter(|d| !d.is_nan()).fold(f64::INFINITY, f64::min);
+        rows.retain(|&r| d(r) == best);
     }
     if rows.is_empty() {
         return Err(Error::file(&points.path, format!("no grid point has [{sel}]")));
@@ -342,13 +352,13 @@ fn one(rows: &[usize], points: &Table, q: &str) -> Result<usize> {
 ///   at the last curve trial or at TRIAL), `first.COLUMN` (at the first curve trial);
 /// - of any number of points: `points`, `bind50` and `bind90` (points binding in at least 50% or
 ///   90% of their runs), `bind50.min.PARAM` and `.max.PARAM` (over those points), `readout50`,
-///   `runs_all`, `worst` (the most mismatched connections a run ends with), `reach_zero` (runs whose error was 0 at some step), `left_zero` (of those, runs
+///   `runs_all`, `max_bound` (the most converged runs of a point), `readout_max`, `readout_min`, `worst` (the most mismatched connections a run ends with), `reach_zero` (runs whose error was 0 at some step), `left_zero` (of those, runs
 ///   with an error after it: settle trial later than the first zero, or none), `lost` (of those,
 ///   runs that end unbound);
 /// - of t-nodes (bindings.parquet, point 0): `binding.node.I` (median binding trial of t-node
 ///   I's true pairs), `binding.columns.C` (medians per grid column of C columns, "a / b / ..."),
 ///   `binding.min`, `binding.max` (of the per-t-node medians), `binding.never` and
-///   `binding.pairs` (pair-runs that never bind, and all);
+///   `binding.pairs` (pair-runs that never bind, and all), `binding.bound` (that bind);
 /// - of a sweep: `band.MODE.count|decades|worse|eta|ratio` (the starting-σ band of an
 ///   adaptive sweep, ratio against `none`), `band.of`, `band.fixed90`;
 ///   `compare(SEL_A;SEL_B).higher|lower|pairs|mean` (`crossanchor compare` of the sweep with
@@ -411,6 +421,15 @@ fn quantity(ctx: &Ctx, sweep: &str, sel: &str, q: &str) -> Result<V> {
         }
         ["runs_all"] => return Ok(V::Int(rows.iter().map(|&r| f(col::RUNS, r)).sum::<Result<f64>>()?)),
         [w @ ("reach_zero" | "left_zero" | "lost")] => return zero_counts(ctx, sweep, &rows, &ids, w),
+        [w @ ("max_bound" | "readout_max" | "readout_min")] => {
+            let r = ctx.readout(sweep)?;
+            let per = rows.iter().map(|&k| -> Result<f64> {
+                Ok(if *w == "max_bound" { f(col::CONVERGED, k)? } else { f64::from(r.counts(ids[k]).0) })
+            });
+            let per: Vec<f64> = per.collect::<Result<_>>()?;
+            let (lo, hi) = per.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| (a.min(x), b.max(x)));
+            return Ok(V::Int(if *w == "readout_min" { lo } else { hi }));
+        }
         ["worst"] => {
             let runs = ctx.table(sweep, schema::RUNS)?;
             let keep: std::collections::HashSet<u64> = rows.iter().map(|&r| ids[r]).collect();
@@ -575,6 +594,7 @@ fn binding(ctx: &Ctx, sweep: &str, q: &str) -> Result<V> {
     Ok(match q.split('.').collect::<Vec<_>>().as_slice() {
         ["pairs"] => V::Int(pairs as f64),
         ["never"] => V::Int(never as f64),
+        ["bound"] => V::Int((pairs - never) as f64),
         ["min"] => V::Int(medians.values().copied().fold(f64::INFINITY, f64::min)),
         ["max"] => V::Int(medians.values().copied().fold(f64::NEG_INFINITY, f64::max)),
         ["node", n] => {
