@@ -71,9 +71,11 @@ pub(crate) enum Command {
     Slurm(SlurmArgs),
     /// Reproduce the paper: run the sweeps listed in src/sweeps.rs into DIR (skipping complete
     /// ones), report each, and write DIR/SUMMARY.md with each claim of the paper next to what we
-    /// measured. Inside a checkout the specs are read from its sweeps/ (an edited spec runs, and
-    /// is refused if DIR holds the tables of the spec as it was: give a new --out); elsewhere the
-    /// copies compiled into the binary run.
+    /// measured; then it rewrites the generated numbers (`gen:` comments) of DIR/README.md and,
+    /// when DIR is the checkout's results/, of README.md from the tables. Inside a checkout the
+    /// specs are read from its sweeps/ (an edited spec runs, and is refused if DIR holds the
+    /// tables of the spec as it was: give a new --out); elsewhere the copies compiled into the
+    /// binary run.
     #[command(
         after_help = "Example:\n  crossanchor reproduce                 # into results/, skipping complete sweeps\n  crossanchor reproduce --out /tmp/fresh   # everything from scratch"
     )]

@@ -4,7 +4,7 @@
 
 use super::{Comparison, Val};
 use crate::error::Result;
-use crate::report::{LABEL_PX, TICK_PX, TITLE_PX, canvas, de, font, register_font};
+use crate::report::{LABEL_PX, TICK_PX, de, font, frame, register_font};
 use plotters::prelude::*;
 use std::path::Path;
 
@@ -38,18 +38,38 @@ fn levels(c: &Comparison, k: usize) -> Vec<Val> {
     v
 }
 
+/// The subtitle: what each side is, what the pairs share, and the parameters both sweeps' points
+/// all have (A's, when they are one sweep; otherwise those on which A's and B's agree).
+fn subtitle(c: &Comparison) -> Result<String> {
+    let side = |s: &super::Side, label: String| format!("{label}: {} ({})", s.name, s.dir.display());
+    let shared = crate::report::Sweep::load(&c.a.dir)?.shared(None);
+    let shared = if c.a.dir == c.b.dir {
+        shared
+    } else {
+        let b = crate::report::Sweep::load(&c.b.dir)?.shared(None);
+        let b: Vec<&str> = b.split(", ").collect();
+        shared.split(", ").filter(|p| b.contains(p)).collect::<Vec<_>>().join(", ")
+    };
+    let sides = if c.a.dir == c.b.dir {
+        format!("A = {}, B = {}, both of {} ({})", c.label_a(), c.label_b(), c.a.name, c.a.dir.display())
+    } else {
+        format!("A = {}, B = {}", side(&c.a, c.label_a()), side(&c.b, c.label_b()))
+    };
+    let key = if c.key.is_empty() { "no axis".to_string() } else { c.key.join(", ") };
+    Ok(format!("{sides}; {} pairs on {key}\n{shared}", c.pairs.len()))
+}
+
 /// Draws the difference map of `c` at `path`.
 pub(crate) fn draw(c: &Comparison, path: &Path) -> Result<()> {
     register_font();
-    let root = canvas(path, (1100, 800))?;
     let mark = if c.key.len() == 2 { "rings" } else { "filled" };
     let title = format!("success rate, {} minus {} ({mark}: significant)", c.label_b(), c.label_a());
-    let (plot, bar) = root.split_horizontally(940);
+    let (root, area) = frame::framed(path, (1100, 800), &title, &subtitle(c)?)?;
+    let (plot, bar) = area.split_horizontally(940);
     if c.key.len() == 2 {
         let (ys, xs) = (levels(c, 0), levels(c, 1));
         let (nx, ny) = (xs.len() as i32, ys.len() as i32);
         let mut chart = ChartBuilder::on(&plot)
-            .caption(&title, font(TITLE_PX))
             .margin(20)
             .x_label_area_size(70)
             .y_label_area_size(100)
@@ -93,7 +113,6 @@ pub(crate) fn draw(c: &Comparison, path: &Path) -> Result<()> {
     } else {
         let n = c.pairs.len() as f64;
         let mut chart = ChartBuilder::on(&plot)
-            .caption(&title, font(TITLE_PX))
             .margin(20)
             .x_label_area_size(70)
             .y_label_area_size(100)

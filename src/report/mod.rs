@@ -194,10 +194,9 @@ impl Sweep {
         Ok(Shown { point, replicate, why })
     }
 
-    /// The parameters of what a figure shows, for its subtitle: of `point`, every learner
-    /// parameter, its nodes and trials and its swept values; of the whole sweep (`None`), those
-    /// every point shares, then the swept axes and how many values each takes.
-    pub(crate) fn params(&self, point: Option<u64>) -> String {
+    /// The parameters of what a figure shows: of `point`, every learner parameter, its nodes and
+    /// trials and its swept values; of the whole sweep (`None`), those every point shares.
+    pub(crate) fn shared(&self, point: Option<u64>) -> String {
         let cfgs: Vec<&spec::PointConfig> = match point {
             Some(p) => usize::try_from(p).ok().and_then(|p| self.spec.points.get(p)).into_iter().collect(),
             None => self.spec.points.iter().collect(),
@@ -232,7 +231,13 @@ impl Sweep {
                 parts.push(format!("{}={}", axis_short(path), show(v)));
             }
         }
-        let mut text = parts.join(", ");
+        parts.join(", ")
+    }
+
+    /// A figure's subtitle: [`Sweep::shared`], and of the whole sweep (`None`) then the swept
+    /// axes and how many values each takes.
+    pub(crate) fn params(&self, point: Option<u64>) -> String {
+        let mut text = self.shared(point);
         if point.is_none() && !self.axes.is_empty() {
             let swept: Vec<String> = self
                 .spec
