@@ -760,7 +760,7 @@ mod tests {
         assert_eq!((ps[1].line, ps[1].name.as_str(), &doc[ps[1].text.clone()], ps[1].block), (2, "y", "\nT\n", true));
         let e = parts("x\n<!-- gen:a.runs -->5", p).err().unwrap().to_string();
         assert!(e.contains("README.md") && e.contains("line 2") && e.contains("no closing"), "{e}");
-        let e = parts("<!-- gen:a.runs -->5<!-- gen:b.runs -->", p).err().unwrap().to_string();
+        let e = parts("<!-- gen:a.runs -->5<!-- gen:b.runs --><!-- /gen -->", p).err().unwrap().to_string();
         assert!(e.contains("line 1") && e.contains("another"), "{e}");
     }
 }
