@@ -22,7 +22,7 @@ pub(crate) fn sweep_map(sweep: &Sweep, out: &Path, resume: bool, a: &SweepArgs) 
     set_threads(a.threads, a.force_threads)?;
     a.limits.check_memory(sweep)?;
     let stop = StopFlag::on_signals()?;
-    let mm = map::init(out, sweep, resume)?;
+    let mm = if a.extend { map::extend::extend(out, sweep)? } else { map::init(out, sweep, resume)? };
     if mm.done && !a.quiet {
         eprintln!("{}: map already complete in {} (nothing to do)", sweep.name, out.display());
     }

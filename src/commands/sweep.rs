@@ -86,9 +86,6 @@ pub(crate) fn sweep(a: &SweepArgs) -> Result<()> {
     let t = target(a)?;
     let (sweep, out) = (&t.sweep, &t.out);
     if sweep.map.is_some() {
-        if a.extend {
-            return Err(Error::config("--extend", "an adaptive map cannot be extended; start another --out"));
-        }
         return crate::commands::map::sweep_map(sweep, out, t.resume, a);
     }
     let (shard, slurm_threads) = match a.shard {

@@ -22,6 +22,8 @@ pub(crate) struct Comparison {
     pub(crate) differ: u64,
     /// Of [`Comparison::differ`], the map's undecided points.
     pub(crate) undecided: u64,
+    /// Of [`Comparison::undecided`], those the map measured (the others are interpolated).
+    pub(crate) undecided_measured: u64,
     /// Points whose map rate (measured or interpolated) is on the other side of the level.
     pub(crate) differ_by_rate: u64,
     pub(crate) map_runs: u64,
@@ -69,7 +71,7 @@ pub(crate) fn compare(map_dir: &Path, dense_dir: &Path) -> Result<Comparison> {
         let count = |r: usize| Count { runs: runs[r].unwrap_or(0), converged: conv[r].unwrap_or(0) };
         keys(&dense, &mm.axes)?.into_iter().enumerate().map(|(r, k)| (k, rule.class(count(r)))).collect()
     };
-    let (class, rate) = (map.strs(col::CLASS)?, map.f64s(col::SUCCESS_RATE)?);
+    let (class, rate, runs) = (map.strs(col::CLASS)?, map.f64s(col::SUCCESS_RATE)?, map.u64s(col::RUNS)?);
     let mut c = Comparison {
         level: mm.map.level,
         confidence: mm.map.confidence,
@@ -77,6 +79,7 @@ pub(crate) fn compare(map_dir: &Path, dense_dir: &Path) -> Result<Comparison> {
         left_out: 0,
         differ: 0,
         undecided: 0,
+        undecided_measured: 0,
         differ_by_rate: 0,
         map_runs: 0,
         map_trials: 0,
@@ -96,7 +99,9 @@ pub(crate) fn compare(map_dir: &Path, dense_dir: &Path) -> Result<Comparison> {
         }
         if class[r] != want.name() {
             c.differ += 1;
-            c.undecided += u64::from(class[r] == Class::Undecided.name());
+            let undecided = class[r] == Class::Undecided.name();
+            c.undecided += u64::from(undecided);
+            c.undecided_measured += u64::from(undecided && runs[r].unwrap_or(0) > 0);
         }
         let side = if rate[r].unwrap_or(f64::NAN) >= mm.map.level { Class::Above } else { Class::Below };
         c.differ_by_rate += u64::from(side != want);
@@ -114,7 +119,7 @@ fn pct(a: u64, b: u64) -> String {
 pub(crate) fn render(c: &Comparison) -> String {
     format!(
         "points: {} of the finest grid; left out {} where the dense interval ({}%) contains the level {}\n\
-         classified differently: {} of {} ({}), of them {} undecided by the map\n\
+         classified differently: {} of {} ({}), of them {} undecided by the map ({} measured, {} interpolated)\n\
          by the map's rate (measured or interpolated) against the level: {} of {} ({})\n\
          runs: map {} / dense {} ({})\n\
          run-trials: map {} / dense {} ({})\n",
@@ -126,6 +131,8 @@ pub(crate) fn render(c: &Comparison) -> String {
         c.compared(),
         pct(c.differ, c.compared()),
         c.undecided,
+        c.undecided_measured,
+        c.undecided - c.undecided_measured,
         c.differ_by_rate,
         c.compared(),
         pct(c.differ_by_rate, c.compared()),

@@ -25,6 +25,15 @@ pub(crate) struct RoundEntry {
     pub(crate) status: String,
 }
 
+/// The `[map]` values that planned the rounds numbered below `rounds` (and above any earlier
+/// stage's): what the map was before an extension (`sweep SPEC --out DIR --extend`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct Stage {
+    pub(crate) rounds: u64,
+    pub(crate) map: crate::spec::map::Settings,
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(crate) struct MapManifest {
@@ -41,6 +50,9 @@ pub(crate) struct MapManifest {
     /// The `[map]` values, defaults filled in.
     pub(crate) map: crate::spec::map::Settings,
     pub(crate) rounds: Vec<RoundEntry>,
+    /// The earlier `[map]` values of an extended map, oldest first (none if never extended).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub(crate) extended: Vec<Stage>,
 }
 
 impl MapManifest {
@@ -59,6 +71,7 @@ impl MapManifest {
             spec: sweep.recorded(dir),
             map: m.settings.clone(),
             rounds: Vec::new(),
+            extended: Vec::new(),
         }
     }
 
@@ -84,6 +97,11 @@ impl MapManifest {
     /// The map's spec, parsed again (no caps: it was checked when the map started).
     pub(crate) fn sweep(&self, dir: &Path) -> Result<Sweep> {
         crate::spec::parse_with(&self.spec, &dir.join(MANIFEST), &[], &crate::spec::Limits::NONE)
+    }
+
+    /// The `[map]` values that planned round `number`: its stage's, or the map's own.
+    pub(crate) fn settings_for(&self, number: u64) -> &crate::spec::map::Settings {
+        self.extended.iter().find(|s| number < s.rounds).map_or(&self.map, |s| &s.map)
     }
 
     /// Runs spent over the rounds planned.

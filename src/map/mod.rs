@@ -25,6 +25,7 @@
 //! round folder keeps its own curves, snapshots and bindings).
 
 pub(crate) mod compare;
+pub(crate) mod extend;
 pub(crate) mod manifest;
 pub(crate) mod plan;
 pub(crate) mod rounds;

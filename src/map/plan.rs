@@ -100,6 +100,12 @@ impl Class {
     }
 }
 
+/// An undecided point whose chance of being decided at `max_replicates` is below this is
+/// [`Rule::settled`]. Chosen on a held-out map (results/bench.md, "Maps that decide"): 0.3 left
+/// the fewest decidable points undecided at 10% of the dense runs of the values tried (0.05 to
+/// 0.6, and the earlier rule of half of `max_replicates`).
+pub(crate) const FUTILITY: f64 = 0.3;
+
 /// The decision rule of a map: the level, the interval's z, and the replicates per round / cap.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Rule {
@@ -127,20 +133,34 @@ impl Rule {
         }
     }
 
-    /// Whether an undecided point gets no more replicates: at `max_replicates`, or, from half
-    /// of them on, when its interval at `max_replicates` with the rate it has now would still
-    /// hold the level (futility: the point lies on the contour, and more runs would not decide
-    /// it; a sequential test's curtailment).
+    /// Whether an undecided point gets no more replicates in the usual rounds: at
+    /// `max_replicates`, or when the chance that its remaining runs up to `max_replicates`
+    /// decide it is below [`FUTILITY`] (futility, a sequential test's curtailment by predictive
+    /// probability: the point lies on or near the contour). The budget's remainder may still
+    /// take such a point on to `max_replicates` (see [`next_round`]).
     pub(crate) fn settled(&self, c: Count) -> bool {
-        if c.runs >= self.max_replicates {
-            return true;
-        }
-        if c.runs == 0 || 2 * c.runs < self.max_replicates {
-            return false;
-        }
-        let (p, _, _) = self.interval(c);
-        let at_max = Count { runs: self.max_replicates, converged: (p * self.max_replicates as f64).round() as u64 };
-        self.class(at_max) == Class::Undecided
+        c.runs >= self.max_replicates || (c.runs > 0 && self.decided_chance(c) < FUTILITY)
+    }
+
+    /// The chance that the point is decided at `max_replicates`: the beta-binomial predictive
+    /// of its remaining runs under the Jeffreys posterior Beta(k + 1/2, n - k + 1/2) of its
+    /// `k` converged of `n` runs, summed over the outcomes whose class at `max_replicates` is
+    /// decided. 1 or 0 for a point at `max_replicates`.
+    pub(crate) fn decided_chance(&self, c: Count) -> f64 {
+        let m = self.max_replicates.saturating_sub(c.runs);
+        let (a, b) = (c.converged as f64 + 0.5, c.runs.saturating_sub(c.converged) as f64 + 0.5);
+        let lbeta = |x: f64, y: f64| libm::lgamma(x) + libm::lgamma(y) - libm::lgamma(x + y);
+        let lchoose = |n: f64, k: f64| libm::lgamma(n + 1.0) - libm::lgamma(k + 1.0) - libm::lgamma(n - k + 1.0);
+        let mf = m as f64;
+        (0..=m)
+            .filter(|&j| {
+                self.class(Count { runs: self.max_replicates, converged: c.converged + j }) != Class::Undecided
+            })
+            .map(|j| {
+                let jf = j as f64;
+                (lchoose(mf, jf) + lbeta(jf + a, mf - jf + b) - lbeta(a, b)).exp()
+            })
+            .sum()
     }
 
     /// The side of the level a cell corner is on, for the split decision: its class when
@@ -164,6 +184,15 @@ impl Rule {
     fn distance(&self, c: Count) -> f64 {
         (self.interval(c).0 - self.level).abs()
     }
+
+    /// How far an undecided point's interval reaches past the level on its nearer side,
+    /// `min(level - lo, hi - level)`: how little it must narrow or move to leave the level, so
+    /// that more replicates decide it soonest where this is smallest (the priority of the
+    /// budget's remainder, see [`next_round`]).
+    fn margin(&self, c: Count) -> f64 {
+        let (_, lo, hi) = self.interval(c);
+        (self.level - lo).min(hi - self.level)
+    }
 }
 
 /// What a round runs (per point: finest index and first replicate) and the cells after it.
@@ -174,6 +203,7 @@ pub(crate) struct Planned {
 }
 
 /// One candidate of the next round.
+#[derive(Clone, Copy)]
 enum Item {
     /// More replicates for a measured, undecided point.
     More(u64),
@@ -187,9 +217,15 @@ enum Item {
 /// Candidates: (a) every undecided point not yet [`Rule::settled`] gets `min_replicates` more runs;
 /// (b) every splittable cell whose corners are not all on one side of the level is split at its
 /// midpoints, its new points measured at `min_replicates` (see [`Rule::side`]: a corner still
-/// getting replicates counts on the side of its rate, a settled undecided one on neither). When they exceed the budget, they
-/// are taken nearest-to-the-level first (a split by its nearest corner; ties: replicates
-/// first, then by index), skipping those that no longer fit.
+/// getting replicates counts on the side of its rate, a settled undecided one on neither). When
+/// they exceed the budget, they are taken nearest-to-the-level first (a split by its nearest
+/// corner; ties: replicates first, then by index), skipping those that no longer fit.
+///
+/// The remainder decides: when these candidates are none, or do not all fit (the map's last
+/// round), what is left of the budget goes to (c) the undecided points below `max_replicates`
+/// that (a) left out (settled by futility), `min_replicates` more each, smallest
+/// [`Rule::margin`] first (the points nearest to being decided; ties by index), while they fit.
+/// So a map stops only with its budget spent or every undecided point at `max_replicates`.
 pub(crate) fn next_round(
     grid: &Grid,
     rule: &Rule,
@@ -217,22 +253,35 @@ pub(crate) fn next_round(
         items.push((near, 1, k as u64, Item::Split(k)));
     }
     items.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)).then(a.2.cmp(&b.2)));
-    take_within(grid, rule, cells, counts, items, budget)
+    let usual = items.len();
+    if let Some((planned, taken)) = take_within(grid, rule, cells, counts, &items, budget)
+        && taken == usual
+    {
+        return Some(planned);
+    }
+    let mut rest: Vec<(f64, u8, u64, Item)> = counts
+        .iter()
+        .filter(|&(_, &c)| rule.class(c) == Class::Undecided && rule.settled(c) && c.runs < rule.max_replicates)
+        .map(|(&f, &c)| (rule.margin(c), 2, f, Item::More(f)))
+        .collect();
+    rest.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.2.cmp(&b.2)));
+    items.extend(rest);
+    take_within(grid, rule, cells, counts, &items, budget).map(|(planned, _)| planned)
 }
 
-/// Takes the sorted candidates that fit the budget into a round.
+/// Takes the sorted candidates that fit the budget into a round, and counts those taken.
 fn take_within(
     grid: &Grid,
     rule: &Rule,
     cells: &[Cell],
     counts: &BTreeMap<u64, Count>,
-    items: Vec<(f64, u8, u64, Item)>,
+    items: &[(f64, u8, u64, Item)],
     budget: u64,
-) -> Option<Planned> {
+) -> Option<(Planned, usize)> {
     let mut points: BTreeMap<u64, u64> = BTreeMap::new();
     let mut split = vec![false; cells.len()];
-    let mut spent = 0u64;
-    for (_, _, _, item) in items {
+    let (mut spent, mut taken) = (0u64, 0usize);
+    for &(_, _, _, item) in items {
         let new: Vec<(u64, u64)> = match item {
             Item::More(f) => vec![(f, counts[&f].runs)],
             Item::Split(k) => cells[k]
@@ -248,6 +297,7 @@ fn take_within(
             continue;
         }
         spent += cost;
+        taken += 1;
         points.extend(new);
         if let Item::Split(k) = item {
             split[k] = true;
@@ -265,7 +315,7 @@ fn take_within(
         }
     }
     next.sort();
-    Some(Planned { points: points.into_iter().collect(), cells: next })
+    Some((Planned { points: points.into_iter().collect(), cells: next }, taken))
 }
 
 /// The state of a map after its rounds: the cells, the counts, the runs spent, and what each
@@ -316,20 +366,73 @@ mod tests {
         assert_eq!(g.coords(g.index(&[7, 3])), vec![7, 3]);
     }
 
-    /// An undecided point stops getting replicates at max_replicates, or from half of them on
-    /// when its present rate could not be decided at max_replicates; never before half.
+    /// An undecided point stops getting replicates at max_replicates, or once its remaining
+    /// runs would decide it with a chance below FUTILITY (values from the beta-binomial by hand).
     #[test]
-    fn futile_points_settle_from_half_the_replicates_on() {
+    fn futile_points_settle_by_their_chance_of_a_decision() {
         let rule = Rule { level: 0.5, z: 1.96, min_replicates: 5, max_replicates: 50 };
         let c = |runs, converged| Count { runs, converged };
         assert!(rule.settled(c(50, 25)), "at max_replicates");
-        assert!(rule.settled(c(25, 12)), "rate 0.48: undecided at 50 runs too");
-        assert!(!rule.settled(c(20, 10)), "below half of max_replicates");
-        assert!(!rule.settled(c(25, 8)), "rate 0.32: decided below at 50 runs");
+        assert!(rule.settled(c(25, 12)), "rate 0.48 at 25 runs: chance 0.07");
+        assert!(rule.settled(c(20, 10)), "rate 0.5 at 20 runs: chance 0.12");
+        assert!(!rule.settled(c(25, 8)), "rate 0.32 at 25 runs: chance 0.77");
+        assert!(!rule.settled(c(5, 2)), "rate 0.4 at 5 runs: chance 0.56");
         assert!(!rule.settled(c(0, 0)));
+        assert_eq!(rule.decided_chance(c(50, 10)), 1.0);
+        assert_eq!(rule.decided_chance(c(50, 25)), 0.0);
+        for k in 0..=20 {
+            let p = rule.decided_chance(c(20, k));
+            assert!((0.0..=1.0 + 1e-9).contains(&p), "{k}: {p}");
+        }
         // A settled undecided corner is on neither side, so its cell is split.
         assert_eq!(rule.side(c(25, 12)), Class::Undecided);
-        assert_eq!(rule.side(c(20, 9)), Class::Below);
+        assert_eq!(rule.side(c(10, 3)), Class::Below);
+    }
+
+    /// At max_replicates a point is undecided exactly when its rate lies within the score
+    /// test's acceptance interval of the level, level +- z sqrt(level (1 - level) / n): the
+    /// Wilson interval is that test inverted.
+    #[test]
+    fn at_max_replicates_undecided_only_within_the_interval_of_the_level() {
+        for (level, n) in [(0.5, 48u64), (0.3, 40), (0.8, 25)] {
+            let rule = Rule { level, z: 1.959963984540054, min_replicates: 1, max_replicates: n };
+            let half = rule.z * (level * (1.0 - level) / n as f64).sqrt();
+            for k in 0..=n {
+                let c = Count { runs: n, converged: k };
+                let p = k as f64 / n as f64;
+                let want = if (p - level).abs() <= half {
+                    Class::Undecided
+                } else if p > level {
+                    Class::Above
+                } else {
+                    Class::Below
+                };
+                assert_eq!(rule.class(c), want, "level {level}, {k} of {n}");
+            }
+        }
+    }
+
+    /// With nothing else to do, the budget's remainder goes to the settled undecided points
+    /// below max_replicates, the one whose interval reaches least past the level first.
+    #[test]
+    fn the_remainder_goes_to_the_undecided_points_nearest_a_decision() {
+        let g = Grid { res: 3, steps: vec![2, 2] };
+        let rule = Rule { level: 0.5, z: 1.96, min_replicates: 10, max_replicates: 40 };
+        let c = |runs, converged| Count { runs, converged };
+        // All nine points measured (no split left): two settled undecided, the rest decided.
+        let mut counts: BTreeMap<u64, Count> = (0..9).map(|f| (f, c(10, 0))).collect();
+        counts.insert(4, c(20, 10)); // rate 0.5: interval reaches 0.20 past the level
+        counts.insert(7, c(20, 8)); // rate 0.4: reaches 0.11 past it
+        assert!(rule.settled(counts[&4]) && rule.settled(counts[&7]));
+        let cells: Vec<Cell> = g.coarse_cells().iter().flat_map(|c| c.children()).collect();
+        let p = next_round(&g, &rule, &cells, &counts, 10).expect("a round");
+        assert_eq!(p.points, vec![(7, 20)], "the nearer to a decision first");
+        let p = next_round(&g, &rule, &cells, &counts, 100).expect("a round");
+        assert_eq!(p.points, vec![(4, 20), (7, 20)]);
+        assert!(next_round(&g, &rule, &cells, &counts, 9).is_none(), "no round of 10 fits in 9 runs");
+        counts.insert(4, c(40, 20));
+        counts.insert(7, c(40, 16));
+        assert!(next_round(&g, &rule, &cells, &counts, 100).is_none(), "at max_replicates: done");
     }
 
     #[test]

@@ -94,17 +94,18 @@ pub(crate) fn round_data(dir: &Path, number: u64) -> Result<RoundData> {
 /// Replays the merged rounds of `mm`: the state after them, and each round's data. Fails when a
 /// round is not what the rounds before it plan (a changed folder or engine).
 pub(crate) fn replay(dir: &Path, mm: &MapManifest, sweep: &Sweep) -> Result<(State, Vec<RoundData>)> {
-    let m = map_of(sweep)?;
-    let (grid, rule) = (m.grid(), rule(m));
+    let grid = map_of(sweep)?.grid();
     let mut state = State::start(&grid);
     let mut rounds = Vec::new();
     for e in mm.rounds.iter().filter(|r| r.status == MERGED) {
         let data = round_data(dir, e.number)?;
+        // (Each round as the map's values of its time planned it: an extension keeps its past.)
+        let m = mm.settings_for(e.number);
         let want: Vec<(u64, u64)> = if e.number == 0 {
             grid.coarse_points().into_iter().map(|f| (f, 0)).collect()
         } else {
             let next =
-                plan::next_round(&grid, &rule, &state.cells, &state.counts, m.max_runs.saturating_sub(state.spent));
+                plan::next_round(&grid, &rule(m), &state.cells, &state.counts, m.max_runs.saturating_sub(state.spent));
             let next = next.unwrap_or(Planned { points: Vec::new(), cells: state.cells.clone() });
             state.cells = next.cells;
             next.points
