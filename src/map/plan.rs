@@ -139,7 +139,19 @@ impl Rule {
     /// probability: the point lies on or near the contour). The budget's remainder may still
     /// take such a point on to `max_replicates` (see [`next_round`]).
     pub(crate) fn settled(&self, c: Count) -> bool {
-        c.runs >= self.max_replicates || (c.runs > 0 && self.decided_chance(c) < FUTILITY)
+        if c.runs >= self.max_replicates {
+            return true;
+        }
+        if c.runs == 0 {
+            return false;
+        }
+        // (A planner's round asks this of every cell corner, and a replay of every round:
+        // each count's answer is computed once a thread.)
+        thread_local! {
+            static SETTLED: std::cell::RefCell<std::collections::HashMap<[u64; 5], bool>> = Default::default();
+        }
+        let key = [self.level.to_bits(), self.z.to_bits(), self.max_replicates, c.runs, c.converged];
+        SETTLED.with(|m| *m.borrow_mut().entry(key).or_insert_with(|| self.decided_chance(c) < FUTILITY))
     }
 
     /// The chance that the point is decided at `max_replicates`: the beta-binomial predictive
