@@ -74,6 +74,12 @@ pub(crate) fn slurm(a: &SlurmArgs) -> Result<()> {
         ));
     }
     if sweep.map.is_some() {
+        if a.extend {
+            return Err(Error::config(
+                "--extend",
+                "a map is extended with `crossanchor sweep SPEC --out DIR --extend` (its rounds run here); the Slurm chain does not extend one",
+            ));
+        }
         return slurm_map(&sweep, &job, &recorded);
     }
     if a.extend {

@@ -24,7 +24,10 @@ const GROWABLE: [&str; 2] = ["replicates", "run.chunk_runs"];
 /// hold the old ones. Any other change is refused naming its key.
 pub(crate) fn grown_points(old: &Sweep, new: &Sweep) -> Result<Vec<Option<u32>>> {
     if old.map.is_some() || new.map.is_some() {
-        return Err(Error::config("map", "an adaptive map cannot be extended with --extend; start another --out"));
+        return Err(Error::config(
+            "map",
+            "an adaptive map is not a sweep's grid to grow: `crossanchor sweep SPEC --out DIR --extend` extends a map by its own rules",
+        ));
     }
     let refuse = |key: &str, why: String| {
         Error::config(
