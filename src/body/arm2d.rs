@@ -366,6 +366,27 @@ impl Arm2d {
         (row, mass, b_row)
     }
 
+    /// About how many occlusion tests [`Arm2d::table_at`] makes at `points` quadrature points a
+    /// node and axis: for each t-cell, the posture at its centre casts a shadow box; its o-cells,
+    /// one more along each axis for the cell's other postures, each take a centre test and at most
+    /// `points^2` focus tests, for each of the cell's `points^2` postures. (Every focus against
+    /// every o-node, the bound before the shadow box, is 20x this at 4,096 nodes a layer.)
+    pub(crate) fn quadrature_evaluations(&self, points: f64) -> f64 {
+        let ((tc, tr), (cols, rows)) = (self.t_grid, self.o_grid);
+        let (cw, ch) = (self.w / cols as f64, self.h / rows as f64);
+        let pp = points * points;
+        let cells = |(a, b): (usize, usize), top: usize| if b < a { 0 } else { (b - a + 2).min(top) };
+        (0..self.nt)
+            .map(|i| {
+                let centre =
+                    (((i % tc) as f64 + 0.5) * self.w / tc as f64, ((i / tc) as f64 + 0.5) * self.h / tr as f64);
+                let (x0, x1, y0, y1) = self.shadow_box(self.link(centre));
+                let n = cells(Self::cell_span(x0, x1, cw, cols), cols) * cells(Self::cell_span(y0, y1, ch, rows), rows);
+                n as f64 * (1.0 + pp) * pp
+            })
+            .sum()
+    }
+
     /// Quadrature points per node and axis for [`Arm2d::table_at`] (see [`Body::table`](super::Body::table)).
     pub(crate) fn resolution(&self) -> usize {
         self.resolution

@@ -257,6 +257,15 @@ impl Body {
         }
     }
 
+    /// About how many occlusion tests building an arm2d's table at `points` quadrature points a
+    /// node and axis takes (see `Arm2d::quadrature_evaluations`); `None` for other bodies.
+    pub(crate) fn quadrature_evaluations(&self, points: f64) -> Option<f64> {
+        match self {
+            Body::Arm2d(b) => Some(b.quadrature_evaluations(points)),
+            _ => None,
+        }
+    }
+
     /// The quadrature points of [`Body::table`] (1 for a table body).
     pub(crate) fn resolution(&self) -> usize {
         match self {

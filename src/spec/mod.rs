@@ -79,7 +79,8 @@ pub(crate) fn body_needs(p: &LearnerParams, direct: bool) -> crate::body::Needs 
 }
 
 /// Fails unless building `body`'s event table is within `--max-quadrature` evaluations (its
-/// `resolution` quadrature points per node, per axis for arm2d, against every o-node).
+/// `resolution` quadrature points per node, per axis for arm2d, against every o-node; for arm2d
+/// beyond the cap, against the o-cells of each posture's shadow box).
 pub(crate) fn check_quadrature(key: &str, body: &BodySpec, limits: &Limits) -> Result<()> {
     if body.kind == BodyKind::Table {
         // Its table is read, not integrated.
@@ -87,12 +88,20 @@ pub(crate) fn check_quadrature(key: &str, body: &BodySpec, limits: &Limits) -> R
     }
     let res = body.params.get("resolution")?.max(1.0);
     let (nt, no) = (body.nt as f64, body.no as f64);
-    let evals = match body.kind {
+    let mut evals = match body.kind {
         BodyKind::Slide1d => nt * res * no,
         BodyKind::Arm2d => nt * res * res * no * res * res,
         BodyKind::Table => 0.0,
     };
-    if !(evals <= limits.max_quadrature as f64) {
+    let cap = limits.max_quadrature as f64;
+    if body.kind == BodyKind::Arm2d && !(evals <= cap) {
+        // Every focus against every o-node is only a bound: the quadrature tests the o-cells of
+        // each posture's shadow box (a large body's box is a small share of its o-nodes).
+        if let Some(e) = body.build()?.quadrature_evaluations(res) {
+            evals = e;
+        }
+    }
+    if !(evals <= cap) {
         return Err(Error::config(
             key,
             format!(
@@ -1301,5 +1310,23 @@ snapshots = [0, 500]
         let e = parse_with(&swept.replace("[0, 500]", "[0]"), Path::new("t.toml"), &[], &l).unwrap_err().to_string();
         names(&e, &["grid.run.trials", "--max-trials"]);
         assert!(parse_with(SPEC, Path::new("t.toml"), &[], &Limits::with_runs(12)).is_ok());
+    }
+
+    /// A skin-scale arm2d (4,096 nodes a layer, default resolution; its table integrates in about
+    /// 30 s of CPU) passes the default quadrature cap on its shadow-box estimate, though every
+    /// focus against every o-node is 7x the cap; twice the resolution (16x the work) is refused.
+    #[test]
+    fn the_quadrature_cap_counts_the_shadow_boxes() {
+        let mut body = BodySpec::new(BodyKind::Arm2d);
+        body.set("nt", 4096.0).unwrap();
+        body.set("no", 4096.0).unwrap();
+        let coarse = 4096f64.powi(2) * 8f64.powi(4);
+        assert!(coarse > DEFAULT_MAX_QUADRATURE as f64);
+        check_quadrature("body.resolution", &body, &Limits::DEFAULT).expect("within the cap");
+        let e = body.build().unwrap().quadrature_evaluations(8.0).unwrap();
+        assert!(e < coarse / 10.0 && e > 1e9, "{e:e}");
+        body.set("resolution", 16.0).unwrap();
+        let err = check_quadrature("body.resolution", &body, &Limits::DEFAULT).unwrap_err().to_string();
+        assert!(err.contains("body.resolution") && err.contains("--max-quadrature"), "{err}");
     }
 }
