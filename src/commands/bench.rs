@@ -72,7 +72,15 @@ fn steps(n: usize, count: u64) -> Result<Row> {
     let mut rng = event_rng(n as u64);
     let ev: Vec<(usize, usize)> = (0..4096).map(|_| (rng.random_range(0..n), rng.random_range(0..n))).collect();
     let diagonal = Truth::from_pairs(n, n, (0..n).map(|k| (k, k)));
-    timed_steps("learner step (random events)", params(), &diagonal, None, &ev, count, (None, Visit::Chosen))
+    timed_steps(
+        &|_| "learner step (random events)".into(),
+        params(),
+        &diagonal,
+        None,
+        &ev,
+        count,
+        (None, Visit::Chosen),
+    )
 }
 
 /// A body's events for the step rows: its truth, its sampler (with the support) and a ring of
@@ -121,17 +129,17 @@ enum Visit {
 fn table_steps(body: &BodyEvents, count: u64, isa: Option<Isa>, visit: Visit) -> Result<Row> {
     let kind = body.kind;
     let p = LearnerParams { eta: if kind == BodyKind::Slide1d { 0.2 } else { 0.1 }, ..params() };
-    let mut label = match isa {
-        Some(isa) => format!("learner step ({kind} events, {} kernels", isa.name()),
-        None => format!("learner step ({kind} events"),
+    // The label names the lanes the learner visits where they are not the small bodies' windows.
+    let label = |l: &Learner| {
+        let mut label = match isa {
+            Some(isa) => format!("learner step ({kind} events, {} kernels", isa.name()),
+            None => format!("learner step ({kind} events"),
+        };
+        if visit != Visit::Chosen || body.truth.nt > 100 {
+            let _ = write!(label, ", {}", l.lanes_visited());
+        }
+        label + ")"
     };
-    if visit != Visit::Chosen || body.truth.nt > 100 {
-        let mut l = Learner::new(body.truth.nt, body.truth.no, p);
-        l.set_support(body.sampler.support().clone());
-        apply_visit(&mut l, visit);
-        let _ = write!(label, ", {}", l.lanes_visited());
-    }
-    label.push(')');
     timed_steps(&label, p, &body.truth, Some(body.sampler.support()), &body.ev, count, (isa, visit))
 }
 
@@ -144,9 +152,9 @@ fn apply_visit(l: &mut Learner, visit: Visit) {
 }
 
 /// `count` steps over the events `ev`, counting the matching error of `truth` as runs do, with
-/// the support where given.
+/// the support where given; the row's workload named by `workload` of the learner as set up.
 fn timed_steps(
-    workload: &str,
+    workload: &dyn Fn(&Learner) -> String,
     p: LearnerParams,
     truth: &Truth,
     support: Option<&Arc<Support>>,
@@ -163,6 +171,7 @@ fn timed_steps(
         l.set_support(s.clone());
     }
     apply_visit(&mut l, visit);
+    let workload = workload(&l);
     let th = Thresholds::default();
     l.set_watch(th.wrong, th.matched, truth);
     let t = Instant::now();
@@ -173,7 +182,7 @@ fn timed_steps(
     let seconds = t.elapsed().as_secs_f64();
     std::hint::black_box(l.weight(0, 0));
     Ok(Row {
-        workload: workload.into(),
+        workload,
         size: format!("{n}x{n}"),
         runs: 0,
         trials: 0,
@@ -294,9 +303,7 @@ fn exp_rate(arch: Arch, lanes: usize, count: u64) -> f64 {
 /// of column j and row i (every lane of both without a support).
 fn lanes_per_event(n: usize, support: Option<&Support>, ev: &[(usize, usize)]) -> f64 {
     let Some(s) = support else { return 2.0 * n as f64 };
-    let line = |i: usize, j: usize| {
-        (0..n).filter(|&k| s.contains(k, j)).count() + (0..n).filter(|&l| s.contains(i, l)).count()
-    };
+    let line = |i: usize, j: usize| s.col_entries(j).len() + s.row_entries(i).len();
     ev.iter().map(|&(i, j)| line(i, j)).sum::<usize>() as f64 / ev.len() as f64
 }
 
