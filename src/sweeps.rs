@@ -28,3 +28,12 @@ pub const SWEEPS: [(&str, &str); 24] = [
     ("success-humanoid", include_str!("../sweeps/success-humanoid.toml")),
     ("paper-exact-humanoid", include_str!("../sweeps/paper-exact-humanoid.toml")),
 ];
+
+/// The scaling-law sweeps (bodies of 10 to 1,024 nodes a layer) that `reproduce --all` runs
+/// after [`SWEEPS`], as shipped in `sweeps/`: too long for the default `reproduce`.
+pub const SCALE_SWEEPS: [(&str, &str); 4] = [
+    ("scale-1d", include_str!("../sweeps/scale-1d.toml")),
+    ("scale-1d-paper-arm", include_str!("../sweeps/scale-1d-paper-arm.toml")),
+    ("scale-2d", include_str!("../sweeps/scale-2d.toml")),
+    ("scale-2d-paper-arm", include_str!("../sweeps/scale-2d-paper-arm.toml")),
+];

@@ -41,7 +41,7 @@ pub fn dispatch(cli: Cli) -> Result<()> {
         Command::Bench { quick, out, compare, peers } => {
             bench::command(quick, out.as_deref(), compare.as_deref(), peers)
         }
-        Command::Reproduce { out, quiet } => reproduce::reproduce(&out, !quiet).and_then(|s| emit(&s)),
+        Command::Reproduce { out, quiet, all } => reproduce::reproduce(&out, !quiet, all).and_then(|s| emit(&s)),
         Command::Map(c) => map::command(c),
         Command::Report { dir, point, replicate } => {
             emit(&crate::report::document::report(&dir, crate::report::Pick { point, replicate })?)

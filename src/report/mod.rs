@@ -11,6 +11,7 @@ pub(crate) mod format;
 pub(crate) mod frame;
 pub mod lines;
 pub mod maps;
+pub(crate) mod scaling;
 pub(crate) mod sigma;
 pub mod weights;
 
@@ -515,6 +516,7 @@ impl Default for Figures {
                 Box::new(curves::RULES),
                 Box::new(lines::SUCCESS_LINES),
                 Box::new(sigma::SIGMA),
+                Box::new(scaling::SCALING),
             ],
         }
     }

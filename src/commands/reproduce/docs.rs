@@ -7,7 +7,7 @@ use super::future;
 use super::readout::Readout;
 use crate::error::{Error, Result};
 use crate::report::lines::{self, BINDS, Fit};
-use crate::report::{Style, Sweep, Table};
+use crate::report::{Style, Sweep, Table, scaling};
 use crate::schema::{self, col};
 use std::cell::RefCell;
 use std::collections::{BTreeMap, HashMap};
@@ -174,7 +174,8 @@ impl<'a> Ctx<'a> {
 }
 
 /// The value of a part named `name`:
-/// - a block: `interference-table`, `bindings-hold-table`, `adaptive-start-table`;
+/// - a block: `interference-table`, `bindings-hold-table`, `adaptive-start-table`, `scaling-table`,
+///   `scaling-why-table`;
 /// - `SWEEP[SEL].QUANTITY[:FORMAT]`: SWEEP a folder of results/, SEL (optional) comma-separated
 ///   parameter values that pick its grid points (`topographic,40000`, or `KEY=VALUE` with KEY a
 ///   parameter column or its last part, numbers equal within 0.5%; `KEY~VALUE`: the point nearest on log axes), QUANTITY one of [`quantity`]'s.
@@ -185,6 +186,8 @@ fn value(ctx: &Ctx, name: &str) -> Result<String> {
         "interference-table" => return interference_table(ctx),
         "bindings-hold-table" => return bindings_hold_table(ctx),
         "adaptive-start-table" => return adaptive_start_table(ctx),
+        "scaling-table" => return scaling_table(ctx),
+        "scaling-why-table" => return scaling_why_table(ctx),
         _ => {}
     }
     let bad = |why: &str| Error::config("gen", why.to_string());
@@ -730,6 +733,85 @@ fn adaptive_start_table(ctx: &Ctx) -> Result<String> {
         for s in &sigmas {
             let k = (0..points.height()).find(|&k| &adapt[k] == m && sigma[k] == Some(*s) && eta[k] == Some(e));
             out += &format!(" {} |", Style::Percent.or_dash(k.and_then(|k| rate[k])));
+        }
+    }
+    Ok(out)
+}
+
+/// The scaling-law sweeps, in the order the tables show them.
+const SCALING: [&str; 4] = ["scale-1d", "scale-1d-paper-arm", "scale-2d", "scale-2d-paper-arm"];
+/// The scaling sweeps at the paper's arm, whose bodies' tables say where binding stops.
+const SCALING_PAPER_ARM: [&str; 2] = ["scale-1d-paper-arm", "scale-2d-paper-arm"];
+
+fn scaling_of(ctx: &Ctx, sweep: &str) -> Result<(Sweep, Vec<scaling::Summary>)> {
+    let s = Sweep::load(&ctx.dir(sweep)?)?;
+    let sums = scaling::summarise(&s)?
+        .ok_or_else(|| Error::file(&s.dir, "is not a sweep over at least three values of body.nt"))?;
+    Ok((s, sums))
+}
+
+/// Per scaling sweep and series: the N at which 90% of the runs bind, the fitted exponents of
+/// trials and events with their bootstrap intervals, and the first N where it fails.
+fn scaling_table(ctx: &Ctx) -> Result<String> {
+    let mut out = String::from(
+        "| sweep | anchoring | N where 90% bind | trials to bind | events to bind | first N that does not |\n|---|---|---|---|---|---:|",
+    );
+    for sweep in SCALING {
+        let (_, sums) = scaling_of(ctx, sweep)?;
+        for x in sums {
+            let bound: Vec<String> = x.at.iter().filter(|a| a.trials.is_some()).map(|a| a.n.to_string()).collect();
+            let fails =
+                x.at.iter()
+                    .find(|a| a.trials.is_none())
+                    .map_or("-".to_string(), |a| format!("{} ({} bound)", a.n, Style::Percent.of(a.bound)));
+            let law = |l: &Option<scaling::Law>| match l {
+                Some(l) if l.lo.is_finite() => format!("N^{:.2} [{:.2}, {:.2}]", l.exponent, l.lo, l.hi),
+                Some(l) => format!("N^{:.2}", l.exponent),
+                None => "-".to_string(),
+            };
+            out += &format!(
+                "\n| {sweep} | {} | {} | {} | {} | {fails} |",
+                x.name,
+                bound.join(", "),
+                law(&x.trials),
+                law(&x.events)
+            );
+        }
+    }
+    Ok(out)
+}
+
+/// Per N of the paper-arm scaling sweeps: the share of runs bound at the end (best fixed σ, and
+/// each adapting series) beside what the body's event table says.
+fn scaling_why_table(ctx: &Ctx) -> Result<String> {
+    let mut out = String::from(
+        "| sweep | N | bound at the end | true partner's share | true / strongest wrong | o-nodes a touch occludes | cue t-nodes | farthest from a cue |\n|---|---:|---|---:|---:|---:|---:|---:|",
+    );
+    for sweep in SCALING_PAPER_ARM {
+        let (s, sums) = scaling_of(ctx, sweep)?;
+        let stats = scaling::body_stats(&s)?;
+        for (n, st) in &stats {
+            let bound: Vec<String> = sums
+                .iter()
+                .filter_map(|x| {
+                    let a = x.at.iter().find(|a| a.n == *n)?;
+                    let label = if x.name.starts_with("fixed") {
+                        format!("fixed σ {}", crate::report::num(a.sigma))
+                    } else {
+                        x.name.split(' ').next().unwrap_or("").to_string()
+                    };
+                    Some(format!("{label}: {}", Style::Percent.of(a.bound)))
+                })
+                .collect();
+            out += &format!(
+                "\n| {sweep} | {n} | {} | {:.3} | {:.2} | {} | {} | {} |",
+                bound.join("; "),
+                st.share,
+                st.ratio,
+                crate::report::num(st.support),
+                st.cues,
+                st.cue_distance.map_or("-".into(), |d| d.to_string())
+            );
         }
     }
     Ok(out)

@@ -160,18 +160,21 @@ fn specs_from_checkout() -> bool {
     Path::new("sweeps").join(format!("{}.toml", crate::sweeps::SWEEPS[0].0)).is_file()
 }
 
-/// Runs every paper sweep into `out`, reports each, and writes `out/SUMMARY.md`. Returns the
-/// summary table and how long it all took (which stays out of the committed file).
-pub(crate) fn reproduce(out: &Path, progress: bool) -> Result<String> {
+/// Runs every paper sweep into `out` (and with `all` the scaling-law sweeps), reports each, and
+/// writes `out/SUMMARY.md`. Returns the summary table and how long it all took (which stays out
+/// of the committed file).
+pub(crate) fn reproduce(out: &Path, progress: bool, all: bool) -> Result<String> {
     let checkout = specs_from_checkout();
+    let scale: &[(&str, &str)] = if all { &crate::sweeps::SCALE_SWEEPS } else { &[] };
     eprintln!(
-        "reproduce: the {} sweeps of src/sweeps.rs, specs from {}",
-        crate::sweeps::SWEEPS.len(),
+        "reproduce: the {} sweeps of src/sweeps.rs{}, specs from {}",
+        crate::sweeps::SWEEPS.len() + scale.len(),
+        if all { " (with the scaling-law sweeps)" } else { "" },
         if checkout { "this checkout's sweeps/" } else { "the copies in the binary (no sweeps/ here)" }
     );
     std::fs::create_dir_all(out).map_err(|e| Error::file(out, e))?;
     let start = std::time::Instant::now();
-    for (name, embedded) in crate::sweeps::SWEEPS {
+    for &(name, embedded) in crate::sweeps::SWEEPS.iter().chain(scale) {
         let path = Path::new("sweeps").join(format!("{name}.toml"));
         let text = if checkout {
             std::fs::read_to_string(&path).map_err(|e| Error::file(&path, format!("cannot read spec: {e}")))?
