@@ -467,7 +467,7 @@ fn panel(area: &Area, picks: &[Vec<At>], laws: &[[Option<Law>; 2]], events: bool
                 let at = ((a.n as f64).ln(), y.ln());
                 chart
                     .plotting_area()
-                    .draw(&(EmptyElement::at(at) + Circle::new((0, 0), 7, look.colour.stroke_width(3))))
+                    .draw(&(EmptyElement::at(at) + Circle::new((0, 0), 7 + 3 * k as i32, look.colour.stroke_width(3))))
                     .map_err(de(path))?;
             }
         }
