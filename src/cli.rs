@@ -265,6 +265,31 @@ pub(crate) struct SweepArgs {
     pub(crate) quiet: bool,
 }
 
+/// Fewer threads than CPUs, so that a sweep's estimated peak memory stays within the cap.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct ThreadsFitted {
+    pub(crate) threads: usize,
+    pub(crate) cpus: usize,
+    /// The estimated peak on `cpus` threads, bytes.
+    pub(crate) at_cpus: f64,
+    pub(crate) cap: u64,
+    pub(crate) source: &'static str,
+}
+
+impl std::fmt::Display for ThreadsFitted {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "memory: running on {} of {} CPUs: on all of them the sweep would hold about {:.0} MB at its peak, beyond the cap of {:.0} MB ({}); --threads or --max-memory choose otherwise",
+            self.threads,
+            self.cpus,
+            self.at_cpus / 1e6,
+            self.cap as f64 / 1e6,
+            self.source
+        )
+    }
+}
+
 /// Caps on a sweep's size beyond its runs, checked before anything is allocated or written.
 #[derive(Debug, Args, Clone)]
 pub(crate) struct LimitArgs {
@@ -294,6 +319,21 @@ impl LimitArgs {
             estimate.check(cap, source)?;
         }
         Ok(estimate.total())
+    }
+
+    /// The threads to run sweep `s` on when `--threads` is not given, if fewer than the `cpus`
+    /// this process may use: the most whose estimated peak (each thread's learners and chunks in
+    /// flight grow with the threads; the tables do not depend on them) stays within the memory
+    /// cap. `None` when every CPU fits, when no cap is known, or when not even one thread fits
+    /// (then [`LimitArgs::check_memory`] refuses the sweep).
+    pub(crate) fn threads_within_cap(&self, s: &crate::spec::Sweep, cpus: usize) -> Option<ThreadsFitted> {
+        let (cap, source) = crate::sweep::memory::cap(self.max_memory)?;
+        let total = |t: usize| crate::sweep::memory::estimate(s, t).total();
+        if total(cpus) <= cap as f64 {
+            return None;
+        }
+        let threads = (1..cpus).rev().find(|&t| total(t) <= cap as f64)?;
+        Some(ThreadsFitted { threads, cpus, at_cpus: total(cpus), cap, source })
     }
 
     /// These caps with the run cap `max_runs`.

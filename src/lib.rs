@@ -35,7 +35,7 @@ pub mod eventlog;
 pub(crate) mod fastexp;
 pub(crate) mod fsutil;
 pub mod learner;
-pub(crate) mod machine;
+pub mod machine;
 pub(crate) mod map;
 pub mod metrics;
 pub(crate) mod plan;

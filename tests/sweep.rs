@@ -554,6 +554,9 @@ fn memory_estimate_covers_the_measured_peak() {
                 )
                 .replace("snapshot_replicates = 1", "snapshot_replicates = 3"),
         ),
+        // A skin-scale body, where each thread's weights dominate: 32 MB matrices, at glibc's
+        // largest dynamic mmap threshold (machine::fix_mmap_threshold).
+        ("weights", skin_spec(&base)),
     ];
     for (name, text) in cases {
         let s = write_spec(dir.path(), &format!("{name}.toml"), &text);
@@ -574,4 +577,47 @@ fn memory_estimate_covers_the_measured_peak() {
         assert!(peak <= est, "{name}: peak {peak} MB beyond the estimate {est} MB");
         assert!(est <= 3.0 * peak, "{name}: estimate {est} MB more than 3x the peak {peak} MB");
     }
+}
+
+/// slide1d 2,000 x 2,000 (two 32 MB matrices a learner), short runs, no snapshots.
+fn skin_spec(base: &str) -> String {
+    base.replace("nt = 10\nno = 10", "nt = 2000\nno = 2000")
+        .replace("snapshots = [0, 1000]", "snapshots = []")
+        .replace("curve_every = 100", "curve_every = 1000")
+}
+
+/// Without `--threads`, a sweep whose buffers would not fit the memory cap on every CPU runs on
+/// fewer, says so, and gives the tables of a run on all of them; with `--threads` it is refused.
+#[test]
+fn a_memory_cap_picks_fewer_threads() {
+    if std::thread::available_parallelism().map_or(1, |c| c.get()) != 2 {
+        eprintln!("skipped: the test sets a cap between the estimates on one and two threads of a 2-CPU machine");
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let s = write_spec(dir.path(), "skin.toml", &skin_spec(&spec(5, "")));
+    let run = |out: &str, extra: &[&str]| {
+        let mut args: Vec<std::ffi::OsString> =
+            vec!["sweep".into(), s.clone().into(), "--out".into(), dir.path().join(out).into()];
+        args.extend(extra.iter().map(|a| a.into()));
+        crossanchor(args)
+    };
+    let estimate = |threads: &str| {
+        let out = ok(run(&format!("est{threads}"), &["--threads", threads]));
+        peak_and_estimate(&String::from_utf8_lossy(&out.stderr)).1
+    };
+    let (one, two) = (estimate("1"), estimate("2"));
+    assert!(two > one + 30.0, "a second thread's learner adds its weights: {one} MB, {two} MB");
+    let cap = format!("{}", ((one + two) / 2.0 * 1e6) as u64);
+    let out = ok(run("fitted", &["--max-memory", &cap]));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("memory: running on 1 of 2 CPUs"), "{stderr}");
+    for t in ["runs", "points", "curves"] {
+        let f = format!("{t}.parquet");
+        let (a, b) =
+            (read_parquet(&dir.path().join("fitted").join(&f)), read_parquet(&dir.path().join("est2").join(&f)));
+        assert!(a.equals_missing(&b), "{f} differs between 1 thread (fitted) and 2");
+    }
+    one_line_error(run("forced", &["--max-memory", &cap, "--threads", "2"]), &["body.nt", "--max-memory"]);
+    assert!(!dir.path().join("forced").join("runs.parquet").exists());
 }

@@ -93,8 +93,18 @@ pub(crate) fn sweep(a: &SweepArgs) -> Result<()> {
         Some(ShardChoice::Auto) => slurm_shard(|k| std::env::var(k).ok())?,
         Some(ShardChoice::Only(s)) => (s, None),
     };
-    // Slurm's CPUs per task are the task's own: only an explicit --threads is checked.
-    set_threads(a.threads.or(slurm_threads), a.force_threads || a.threads.is_none())?;
+    // Slurm's CPUs per task are the task's own: only an explicit --threads is checked. Without
+    // a thread count, a sweep whose buffers would not fit the memory cap on every CPU runs on
+    // fewer (its tables do not depend on the threads; its chunk plan, part of the folder, stays).
+    let requested = a.threads.or(slurm_threads);
+    let cpus = std::thread::available_parallelism().map_or(1, |c| c.get());
+    let fitted = if requested.is_none() { a.limits.threads_within_cap(sweep, cpus) } else { None };
+    set_threads(requested.or(fitted.map(|f| f.threads)), a.force_threads || a.threads.is_none())?;
+    if let Some(f) = fitted
+        && !a.quiet
+    {
+        eprintln!("{f}");
+    }
     let estimated = a.limits.check_memory(sweep)?;
     let stop = StopFlag::on_signals()?;
     // What a signal that ends the process at once says to continue (the engine's own stop
