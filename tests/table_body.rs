@@ -453,9 +453,11 @@ fn import_makes_a_table_body_of_a_log() {
     assert!(!out.exists());
     ok(import(&["--trials", "10", "--truth", truth.to_str().unwrap()], &out));
     let events = std::fs::read_to_string(out.join("events.csv")).unwrap();
-    for row in ["0,0,3e-1", "0,1,0e0", "0,-1,1e-1", "1,0,1e-1", "1,1,2e-1", "1,-1,1e-1"] {
+    for row in ["0,0,3e-1", "0,-1,1e-1", "1,0,1e-1", "1,1,2e-1", "1,-1,1e-1"] {
         assert!(events.lines().any(|l| l == row), "{row} not in\n{events}");
     }
+    // A pair that never occurred is left out (p = 0 where a table body has no row).
+    assert!(!events.lines().any(|l| l.starts_with("0,1,")), "a zero pair is written:\n{events}");
     let m = std::fs::read_to_string(out.join("body.toml")).unwrap();
     for needle in ["trials = 10", "rows = 8", "log_sha256", "grid = [1, 2]"] {
         assert!(m.contains(needle), "{needle} not in\n{m}");

@@ -220,12 +220,29 @@ fn count(path: &Path, key: &str, v: i64) -> Result<usize> {
     Ok(v as usize)
 }
 
-/// One row of an event table: its place (a line, or a Parquet row) and `(i, j, p)`.
+/// One row of an event table: its place and `(i, j, p)` (32 bytes: a 4,096-node table has
+/// 16.8 million rows where it lists every pair).
 struct Row {
-    at: String,
+    at: Place,
     i: i64,
     j: i64,
     p: f64,
+}
+
+/// Where a row of an event table stands: a line of a CSV, or a row of a Parquet table.
+#[derive(Debug, Clone, Copy)]
+enum Place {
+    Line(usize),
+    Row(usize),
+}
+
+impl std::fmt::Display for Place {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Place::Line(k) => write!(f, "line {k}"),
+            Place::Row(k) => write!(f, "row {k}"),
+        }
+    }
 }
 
 /// The rows of an events CSV `i,j,p`.
@@ -237,7 +254,7 @@ fn csv_events(path: &Path, bytes: Vec<u8>) -> Result<Vec<Row>> {
         let int =
             |name: &str, s: &str| s.parse::<i64>().map_err(|_| bad(format!("{name} must be an integer, got {s:?}")));
         let p = rec[2].parse::<f64>().map_err(|_| bad(format!("p must be a number, got {:?}", &rec[2])))?;
-        out.push(Row { at: format!("line {line}"), i: int("i", &rec[0])?, j: int("j", &rec[1])?, p });
+        out.push(Row { at: Place::Line(line), i: int("i", &rec[0])?, j: int("j", &rec[1])?, p });
     }
     Ok(out)
 }
@@ -274,7 +291,7 @@ fn parquet_events(path: &Path, bytes: Vec<u8>) -> Result<Vec<Row>> {
     let (i, j, p) = (i.i64().map_err(pl)?, j.i64().map_err(pl)?, p.f64().map_err(pl)?);
     Ok((i.into_no_null_iter().zip(j.into_no_null_iter()).zip(p.into_no_null_iter()))
         .enumerate()
-        .map(|(k, ((i, j), p))| Row { at: format!("row {k}"), i, j, p })
+        .map(|(k, ((i, j), p))| Row { at: Place::Row(k), i, j, p })
         .collect())
 }
 
@@ -287,9 +304,11 @@ fn one_line(s: &str) -> String {
 fn event_table(path: &Path, rows: &[Row], nt: usize, no: usize) -> Result<EventTable> {
     let mut p = vec![0.0; nt * no];
     let mut p_none = vec![0.0; nt];
-    let mut seen: HashMap<(i64, i64), &str> = HashMap::new();
+    // One bit a (t-node, o-node or none) pair: whether a row gave it already (a map of the
+    // pairs took 700 MB at 4,096 nodes a layer).
+    let mut seen = vec![0u64; (nt * (no + 1)).div_ceil(64)];
     let mut sum = 0.0;
-    for r in rows {
+    for (k, r) in rows.iter().enumerate() {
         let bad = |msg: String| Error::file(path, format!("{}: {msg}", r.at));
         if !(0..nt as i64).contains(&r.i) {
             return Err(bad(format!("i = {} is out of range: body.toml has nt = {nt} (0..{})", r.i, nt - 1)));
@@ -304,9 +323,12 @@ fn event_table(path: &Path, rows: &[Row], nt: usize, no: usize) -> Result<EventT
         if !(r.p >= 0.0 && r.p <= 1.0) {
             return Err(bad(format!("p = {} is outside [0, 1]", r.p)));
         }
-        if let Some(first) = seen.insert((r.i, r.j), &r.at) {
+        let cell = r.i as usize * (no + 1) + (r.j + 1) as usize;
+        if seen[cell / 64] >> (cell % 64) & 1 == 1 {
+            let first = rows[..k].iter().find(|q| (q.i, q.j) == (r.i, r.j)).map_or(r.at, |q| q.at);
             return Err(bad(format!("duplicate row for (i, j) = ({}, {}), first at {first}", r.i, r.j)));
         }
+        seen[cell / 64] |= 1 << (cell % 64);
         let i = r.i as usize;
         if r.j < 0 {
             p_none[i] = r.p

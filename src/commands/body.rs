@@ -133,12 +133,19 @@ fn interference_shares(spec: &BodySpec, body: &Body, table: &EventTable) -> Stri
 }
 
 /// Writes the event table as CSV `i,j,p`.
-pub(crate) fn write_table(path: &Path, table: &EventTable) -> Result<()> {
+/// Writes `table` as CSV `i,j,p`, every pair (`body table --out`, what the peers read), or with
+/// `sparse` only the pairs with p > 0 and each t-node's touch without occlusion (a table body's
+/// `events.csv`, where a missing pair is 0: arm2d 4,096 x 4,096 has 16.8 million pairs, about
+/// 3% of them non-zero).
+pub(crate) fn write_table(path: &Path, table: &EventTable, sparse: bool) -> Result<()> {
     write_atomic(path, |w: &mut dyn Write| {
         writeln!(w, "i,j,p")?;
         for i in 0..table.nt {
             for j in 0..table.no {
-                writeln!(w, "{i},{j},{:e}", table.get(i, j))?;
+                let p = table.get(i, j);
+                if !sparse || p > 0.0 {
+                    writeln!(w, "{i},{j},{p:e}")?;
+                }
             }
             writeln!(w, "{i},-1,{:e}", table.p_none[i])?;
         }
@@ -157,7 +164,7 @@ pub(crate) fn table(args: &BodyArgs, out: &Path, truth: Option<&Path>, force: bo
         }
     }
     let table = crate::body::cache::table(&spec, &body, None);
-    write_table(out, &table)?;
+    write_table(out, &table, false)?;
     if let Some(t) = truth {
         crate::eventlog::write_truth(t, &body.truth())?;
     }
@@ -230,7 +237,7 @@ fn write_body_folder(
     m.insert("topology".into(), topology.into());
     m.insert("provenance".into(), provenance.into());
     let text = toml::to_string(&m).map_err(|e| Error::file(dir.join(tablebody::MANIFEST), e))?;
-    write_table(&dir.join(events), table)?;
+    write_table(&dir.join(events), table, true)?;
     crate::eventlog::write_truth(&dir.join(truth_file), truth)?;
     write_atomic(&dir.join(tablebody::MANIFEST), |w| w.write_all(text.as_bytes()))?;
     tablebody::load(dir)
