@@ -47,6 +47,11 @@ pub(crate) fn run(a: &RunArgs) -> Result<()> {
         }
     };
     spec.check_needs(crate::spec::body_needs(&params, a.direct))?;
+    let points = crate::plan::CurveSchedule::new(curve_every, plan.trials).points();
+    let estimate = crate::sweep::memory::estimate_run(spec.nt, spec.no, points, a.out.as_ref().map(|_| plan.trials));
+    if let Some((cap, source)) = crate::sweep::memory::cap(a.max_memory) {
+        estimate.check(cap, source)?;
+    }
     let body = spec.build()?;
     let truth = body.truth();
     let source = if a.direct {

@@ -29,6 +29,9 @@ const SNAPSHOT_WRITE: f64 = 192.0;
 const SUMMARY_PER_TRIAL: f64 = 600.0;
 /// ... and, in an adapting sweep, each run's two widths at that trial.
 const SUMMARY_WIDTHS_PER_RUN: f64 = 32.0;
+/// A trial of the event log `run --out` draws before writing it (measured: 10 million slide1d
+/// trials peaked at 127 MB, 48 MB of it the process).
+const LOG_RECORD: f64 = 12.0;
 /// Chunks whose runs are finished but not yet written: the writer's queue and the one it
 /// writes.
 const QUEUED_CHUNKS: f64 = 3.0;
@@ -36,6 +39,8 @@ const QUEUED_CHUNKS: f64 = 3.0;
 /// A sweep's estimated peak memory, by buffer.
 #[derive(Debug, Clone)]
 pub(crate) struct Estimate {
+    /// What is estimated: "sweep" or "run".
+    pub(crate) of: &'static str,
     /// (what, the spec key that makes it large, bytes).
     pub(crate) parts: Vec<(&'static str, &'static str, f64)>,
 }
@@ -57,7 +62,8 @@ impl Estimate {
             parts.iter().take(2).map(|(what, key, b)| format!("{what} {} ({key})", gb(*b))).collect();
         let key = parts.first().map_or("run", |p| p.1);
         let fix = match key {
-            "body.nt" => "use fewer threads (--threads) or fewer nodes",
+            "body.nt" => "use fewer nodes (a sweep: or fewer threads, --threads)",
+            "--trials" => "log fewer trials (--trials) or leave out --out",
             "run.snapshots" => {
                 "take fewer snapshots (run.snapshots, run.snapshot_replicates) or fewer runs a chunk (run.chunk_runs)"
             }
@@ -66,7 +72,8 @@ impl Estimate {
         Err(Error::config(
             key,
             format!(
-                "the sweep would hold about {} of memory at its peak ({}), beyond the cap of {} ({source}); {fix}, or raise --max-memory",
+                "the {} would hold about {} of memory at its peak ({}), beyond the cap of {} ({source}); {fix}, or raise --max-memory",
+                self.of,
                 gb(self.total()),
                 largest.join(", "),
                 gb(cap as f64)
@@ -113,12 +120,29 @@ pub(crate) fn estimate(s: &Sweep, threads: usize) -> Estimate {
         .sum();
     let learners = threads * crate::run::runs_side_by_side() as f64;
     Estimate {
+        of: "sweep",
         parts: vec![
             ("event tables", "body.nt", tables),
             ("learners", "body.nt", learners * max_cells * LEARNER_PER_CELL),
             ("curves in flight", "run.curve_every", chunk * max_points * (in_flight * CURVE_RECORD + CURVE_WRITE)),
             ("snapshots in flight", "run.snapshots", snapshot_weights * (in_flight * SNAPSHOT_RECORD + SNAPSHOT_WRITE)),
             ("curve summary", "run.curve_every", summary),
+        ],
+    }
+}
+
+/// The peak memory of one `crossanchor run` of an `nt` x `no` body: its event table, one
+/// learner, its curve of `curve_points` and, when it writes the event log (`run --out`), a
+/// record of each of its `trials` ([`LOG_RECORD`]).
+pub(crate) fn estimate_run(nt: usize, no: usize, curve_points: u64, logged_trials: Option<u64>) -> Estimate {
+    let cells = nt as f64 * no as f64;
+    Estimate {
+        of: "run",
+        parts: vec![
+            ("the event table", "body.nt", cells * TABLE_PER_CELL),
+            ("the learner", "body.nt", cells * LEARNER_PER_CELL),
+            ("the curve", "run.curve_every", curve_points as f64 * CURVE_RECORD),
+            ("the event log", "--trials", logged_trials.map_or(0.0, |t| t as f64 * LOG_RECORD)),
         ],
     }
 }
