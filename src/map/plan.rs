@@ -106,6 +106,60 @@ impl Class {
 /// 0.6, and the earlier rule of half of `max_replicates`).
 pub(crate) const FUTILITY: f64 = 0.3;
 
+/// The prior of a point's chance of a decision ([`Rule::decided_chance`]): Beta(`a`, `b`).
+/// Jeffreys' Beta(1/2, 1/2) alone, or shifted towards its neighbours' pooled rate (see
+/// [`neighbour_priors`]). It steers where runs go, never a point's class.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Prior {
+    pub(crate) a: f64,
+    pub(crate) b: f64,
+}
+
+impl Prior {
+    pub(crate) const JEFFREYS: Prior = Prior { a: 0.5, b: 0.5 };
+
+    /// Jeffreys' prior plus `weight` pseudo-runs at the rate of `pooled`'s counts (its
+    /// Jeffreys estimate `(k + 1/2) / (n + 1)`).
+    pub(crate) fn towards(pooled: Count, weight: f64) -> Prior {
+        let p = (pooled.converged as f64 + 0.5) / (pooled.runs as f64 + 1.0);
+        Prior { a: 0.5 + weight * p, b: 0.5 + weight * (1.0 - p) }
+    }
+}
+
+/// Each measured point's [`Prior`] from its neighbours: the measured corners of the cells it is
+/// a corner of (itself left out), their runs and converged runs pooled, worth `max_replicates`
+/// pseudo-runs ([`Prior::towards`]); Jeffreys' for a point with no measured neighbour.
+///
+/// The success rate varies smoothly over the grid, so a point whose neighbours lie on both sides
+/// of the level (their pooled rate near it) is likely on the contour, where more runs rarely
+/// decide it, and one whose neighbours lie on one side is likely decided by a few more. The
+/// prior only orders and curtails a point's replicates (allocation); its class is always its own
+/// runs' Wilson interval.
+pub(crate) fn neighbour_priors(
+    grid: &Grid,
+    rule: &Rule,
+    cells: &[Cell],
+    counts: &BTreeMap<u64, Count>,
+) -> BTreeMap<u64, Prior> {
+    let mut near: BTreeMap<u64, BTreeSet<u64>> = BTreeMap::new();
+    for cell in cells {
+        let fs: Vec<u64> = cell.corners().iter().map(|c| grid.index(c)).filter(|f| counts.contains_key(f)).collect();
+        for &f in &fs {
+            near.entry(f).or_default().extend(fs.iter().copied().filter(|&g| g != f));
+        }
+    }
+    near.into_iter()
+        .filter(|(_, gs)| !gs.is_empty())
+        .map(|(f, gs)| {
+            let pooled = gs.iter().fold(Count::default(), |acc, g| Count {
+                runs: acc.runs + counts[g].runs,
+                converged: acc.converged + counts[g].converged,
+            });
+            (f, Prior::towards(pooled, rule.max_replicates as f64))
+        })
+        .collect()
+}
+
 /// The decision rule of a map: the level, the interval's z, and the replicates per round / cap.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Rule {
@@ -135,32 +189,46 @@ impl Rule {
 
     /// Whether an undecided point gets no more replicates in the usual rounds: at
     /// `max_replicates`, or when the chance that its remaining runs up to `max_replicates`
-    /// decide it is below [`FUTILITY`] (futility, a sequential test's curtailment by predictive
-    /// probability: the point lies on or near the contour). The budget's remainder may still
-    /// take such a point on to `max_replicates` (see [`next_round`]).
-    pub(crate) fn settled(&self, c: Count) -> bool {
+    /// decide it (under `prior`) is below [`FUTILITY`] (futility, a sequential test's
+    /// curtailment by predictive probability: the point lies on or near the contour). The
+    /// budget's remainder may still take such a point on to `max_replicates` (see
+    /// [`next_round`]).
+    pub(crate) fn settled(&self, c: Count, prior: Prior) -> bool {
         if c.runs >= self.max_replicates {
             return true;
         }
         if c.runs == 0 {
             return false;
         }
-        // (A planner's round asks this of every cell corner, and a replay of every round:
-        // each count's answer is computed once a thread.)
-        thread_local! {
-            static SETTLED: std::cell::RefCell<std::collections::HashMap<[u64; 5], bool>> = Default::default();
-        }
-        let key = [self.level.to_bits(), self.z.to_bits(), self.max_replicates, c.runs, c.converged];
-        SETTLED.with(|m| *m.borrow_mut().entry(key).or_insert_with(|| self.decided_chance(c) < FUTILITY))
+        self.decided_chance(c, prior) < FUTILITY
     }
 
     /// The chance that the point is decided at `max_replicates`: the beta-binomial predictive
-    /// of its remaining runs under the Jeffreys posterior Beta(k + 1/2, n - k + 1/2) of its
-    /// `k` converged of `n` runs, summed over the outcomes whose class at `max_replicates` is
-    /// decided. 1 or 0 for a point at `max_replicates`.
-    pub(crate) fn decided_chance(&self, c: Count) -> f64 {
+    /// of its remaining runs under the posterior Beta(k + a, n - k + b) of its `k` converged of
+    /// `n` runs and the prior Beta(a, b), summed over the outcomes whose class at
+    /// `max_replicates` is decided. 1 or 0 for a point at `max_replicates`.
+    pub(crate) fn decided_chance(&self, c: Count, prior: Prior) -> f64 {
+        // (A planner's round asks this of every cell corner, and a replay of every round:
+        // each answer is computed once a thread.)
+        thread_local! {
+            static CHANCE: std::cell::RefCell<std::collections::HashMap<[u64; 7], f64>> = Default::default();
+        }
+        let key = [
+            self.level.to_bits(),
+            self.z.to_bits(),
+            self.max_replicates,
+            c.runs,
+            c.converged,
+            prior.a.to_bits(),
+            prior.b.to_bits(),
+        ];
+        CHANCE.with(|m| *m.borrow_mut().entry(key).or_insert_with(|| self.predictive(c, prior)))
+    }
+
+    /// [`Rule::decided_chance`], computed.
+    fn predictive(&self, c: Count, prior: Prior) -> f64 {
         let m = self.max_replicates.saturating_sub(c.runs);
-        let (a, b) = (c.converged as f64 + 0.5, c.runs.saturating_sub(c.converged) as f64 + 0.5);
+        let (a, b) = (c.converged as f64 + prior.a, c.runs.saturating_sub(c.converged) as f64 + prior.b);
         let lbeta = |x: f64, y: f64| libm::lgamma(x) + libm::lgamma(y) - libm::lgamma(x + y);
         let lchoose = |n: f64, k: f64| libm::lgamma(n + 1.0) - libm::lgamma(k + 1.0) - libm::lgamma(n - k + 1.0);
         let mf = m as f64;
@@ -179,9 +247,9 @@ impl Rule {
     /// decided; for an undecided point that will get more replicates, the side of its rate
     /// (the cell waits for those replicates unless another corner disagrees); `Undecided` once
     /// it is [`Rule::settled`], where the point lies on the contour.
-    pub(crate) fn side(&self, c: Count) -> Class {
+    pub(crate) fn side(&self, c: Count, prior: Prior) -> Class {
         match self.class(c) {
-            Class::Undecided if !self.settled(c) => {
+            Class::Undecided if !self.settled(c, prior) => {
                 if self.interval(c).0 >= self.level {
                     Class::Above
                 } else {
@@ -192,7 +260,7 @@ impl Rule {
         }
     }
 
-    /// How far the rate is from the level (the trimming priority: nearest first).
+    /// How far the rate is from the level (the order of splits: nearest first).
     fn distance(&self, c: Count) -> f64 {
         (self.interval(c).0 - self.level).abs()
     }
@@ -226,12 +294,15 @@ enum Item {
 /// The next round from the current cells and counts, within `budget` runs; `None` when nothing
 /// is left to do (or nothing fits).
 ///
+/// Each measured point's chance of a decision is taken under its [`neighbour_priors`].
 /// Candidates: (a) every undecided point not yet [`Rule::settled`] gets `min_replicates` more runs;
 /// (b) every splittable cell whose corners are not all on one side of the level is split at its
 /// midpoints, its new points measured at `min_replicates` (see [`Rule::side`]: a corner still
 /// getting replicates counts on the side of its rate, a settled undecided one on neither). When
-/// they exceed the budget, they are taken nearest-to-the-level first (a split by its nearest
-/// corner; ties: replicates first, then by index), skipping those that no longer fit.
+/// they exceed the budget, the replicates (a) are taken first, the most likely to be decided at
+/// `max_replicates` first ([`Rule::decided_chance`]: the most decisions per run), then the splits
+/// (b), nearest-to-the-level first (by its nearest corner); ties by index; skipping those that
+/// no longer fit.
 ///
 /// The remainder decides: when these candidates are none, or do not all fit (the map's last
 /// round), what is left of the budget goes to (c) the undecided points below `max_replicates`
@@ -245,38 +316,47 @@ pub(crate) fn next_round(
     counts: &BTreeMap<u64, Count>,
     budget: u64,
 ) -> Option<Planned> {
-    let mut items: Vec<(f64, u8, u64, Item)> = Vec::new();
+    let priors = neighbour_priors(grid, rule, cells, counts);
+    let prior = |f: u64| priors.get(&f).copied().unwrap_or(Prior::JEFFREYS);
+    // (Sorted by group, then key, then index: replicates by falling chance, splits by distance.)
+    let mut items: Vec<(u8, f64, u64, Item)> = Vec::new();
     for (&f, &c) in counts {
-        if rule.class(c) == Class::Undecided && !rule.settled(c) {
-            items.push((rule.distance(c), 0, f, Item::More(f)));
+        if rule.class(c) == Class::Undecided && !rule.settled(c, prior(f)) {
+            items.push((0, -rule.decided_chance(c, prior(f)), f, Item::More(f)));
         }
     }
     for (k, cell) in cells.iter().enumerate() {
         if !cell.splittable() {
             continue;
         }
-        let corners: Vec<Count> =
-            cell.corners().iter().map(|c| counts.get(&grid.index(c)).copied().unwrap_or_default()).collect();
-        let sides: BTreeSet<Class> = corners.iter().map(|&c| rule.side(c)).collect();
+        let corners: Vec<(u64, Count)> = cell
+            .corners()
+            .iter()
+            .map(|c| grid.index(c))
+            .map(|f| (f, counts.get(&f).copied().unwrap_or_default()))
+            .collect();
+        let sides: BTreeSet<Class> = corners.iter().map(|&(f, c)| rule.side(c, prior(f))).collect();
         if sides.len() == 1 && !sides.contains(&Class::Undecided) {
             continue;
         }
-        let near = corners.iter().map(|&c| rule.distance(c)).fold(f64::INFINITY, f64::min);
-        items.push((near, 1, k as u64, Item::Split(k)));
+        let near = corners.iter().map(|&(_, c)| rule.distance(c)).fold(f64::INFINITY, f64::min);
+        items.push((1, near, k as u64, Item::Split(k)));
     }
-    items.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)).then(a.2.cmp(&b.2)));
+    items.sort_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)).then(a.2.cmp(&b.2)));
     let usual = items.len();
     if let Some((planned, taken)) = take_within(grid, rule, cells, counts, &items, budget)
         && taken == usual
     {
         return Some(planned);
     }
-    let mut rest: Vec<(f64, u8, u64, Item)> = counts
+    let mut rest: Vec<(u8, f64, u64, Item)> = counts
         .iter()
-        .filter(|&(_, &c)| rule.class(c) == Class::Undecided && rule.settled(c) && c.runs < rule.max_replicates)
-        .map(|(&f, &c)| (rule.margin(c), 2, f, Item::More(f)))
+        .filter(|&(&f, &c)| {
+            rule.class(c) == Class::Undecided && rule.settled(c, prior(f)) && c.runs < rule.max_replicates
+        })
+        .map(|(&f, &c)| (2, rule.margin(c), f, Item::More(f)))
         .collect();
-    rest.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.2.cmp(&b.2)));
+    rest.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.2.cmp(&b.2)));
     items.extend(rest);
     take_within(grid, rule, cells, counts, &items, budget).map(|(planned, _)| planned)
 }
@@ -287,7 +367,7 @@ fn take_within(
     rule: &Rule,
     cells: &[Cell],
     counts: &BTreeMap<u64, Count>,
-    items: &[(f64, u8, u64, Item)],
+    items: &[(u8, f64, u64, Item)],
     budget: u64,
 ) -> Option<(Planned, usize)> {
     let mut points: BTreeMap<u64, u64> = BTreeMap::new();
@@ -360,6 +440,8 @@ impl State {
 mod tests {
     use super::*;
 
+    const J: Prior = Prior::JEFFREYS;
+
     #[test]
     fn coarse_grid_nests_and_splits_cover_the_cell() {
         let g = Grid { res: 9, steps: vec![3, 5] };
@@ -384,21 +466,49 @@ mod tests {
     fn futile_points_settle_by_their_chance_of_a_decision() {
         let rule = Rule { level: 0.5, z: 1.96, min_replicates: 5, max_replicates: 50 };
         let c = |runs, converged| Count { runs, converged };
-        assert!(rule.settled(c(50, 25)), "at max_replicates");
-        assert!(rule.settled(c(25, 12)), "rate 0.48 at 25 runs: chance 0.07");
-        assert!(rule.settled(c(20, 10)), "rate 0.5 at 20 runs: chance 0.12");
-        assert!(!rule.settled(c(25, 8)), "rate 0.32 at 25 runs: chance 0.77");
-        assert!(!rule.settled(c(5, 2)), "rate 0.4 at 5 runs: chance 0.56");
-        assert!(!rule.settled(c(0, 0)));
-        assert_eq!(rule.decided_chance(c(50, 10)), 1.0);
-        assert_eq!(rule.decided_chance(c(50, 25)), 0.0);
+        assert!(rule.settled(c(50, 25), J), "at max_replicates");
+        assert!(rule.settled(c(25, 12), J), "rate 0.48 at 25 runs: chance 0.07");
+        assert!(rule.settled(c(20, 10), J), "rate 0.5 at 20 runs: chance 0.12");
+        assert!(!rule.settled(c(25, 8), J), "rate 0.32 at 25 runs: chance 0.77");
+        assert!(!rule.settled(c(5, 2), J), "rate 0.4 at 5 runs: chance 0.56");
+        assert!(!rule.settled(c(0, 0), J));
+        assert_eq!(rule.decided_chance(c(50, 10), J), 1.0);
+        assert_eq!(rule.decided_chance(c(50, 25), J), 0.0);
         for k in 0..=20 {
-            let p = rule.decided_chance(c(20, k));
+            let p = rule.decided_chance(c(20, k), J);
             assert!((0.0..=1.0 + 1e-9).contains(&p), "{k}: {p}");
         }
         // A settled undecided corner is on neither side, so its cell is split.
-        assert_eq!(rule.side(c(25, 12)), Class::Undecided);
-        assert_eq!(rule.side(c(10, 3)), Class::Below);
+        assert_eq!(rule.side(c(25, 12), J), Class::Undecided);
+        assert_eq!(rule.side(c(10, 3), J), Class::Below);
+    }
+
+    /// A point's neighbours steer its replicates: with neighbours on both sides of the level
+    /// (pooled rate 0.5) a point at rate 0.4 after 10 runs settles, with neighbours below it
+    /// gets more runs; its class is its own interval's either way.
+    #[test]
+    fn neighbours_on_both_sides_settle_a_point_sooner() {
+        let g = Grid { res: 3, steps: vec![2, 2] };
+        let rule = Rule { level: 0.5, z: 1.96, min_replicates: 10, max_replicates: 40 };
+        let c = |runs, converged| Count { runs, converged };
+        let cells: Vec<Cell> = g.coarse_cells().iter().flat_map(|c| c.children()).collect();
+        // The centre (index 4) at 4 of 10, its eight neighbours half at 0 of 10, half at 10 of 10.
+        let mut mixed: BTreeMap<u64, Count> = (0..9).map(|f| (f, c(10, if f % 2 == 0 { 0 } else { 10 }))).collect();
+        mixed.insert(4, c(10, 4));
+        let mut below: BTreeMap<u64, Count> = (0..9).map(|f| (f, c(10, 1))).collect();
+        below.insert(4, c(10, 4));
+        let (pm, pb) =
+            (neighbour_priors(&g, &rule, &cells, &mixed)[&4], neighbour_priors(&g, &rule, &cells, &below)[&4]);
+        assert!((pm.a - pm.b).abs() < 1e-12 && pb.a < pb.b, "{pm:?} {pb:?}");
+        assert!(rule.decided_chance(c(10, 4), pm) < FUTILITY, "{}", rule.decided_chance(c(10, 4), pm));
+        assert!(rule.decided_chance(c(10, 4), pb) > rule.decided_chance(c(10, 4), J));
+        assert!(!rule.settled(c(10, 4), J) && rule.settled(c(10, 4), pm) && !rule.settled(c(10, 4), pb));
+        assert_eq!(rule.class(mixed[&4]), Class::Undecided);
+        let more = |counts: &BTreeMap<u64, Count>| {
+            next_round(&g, &rule, &cells, counts, 10).map(|p| p.points).unwrap_or_default()
+        };
+        assert_eq!(more(&below), vec![(4, 10)]);
+        assert_eq!(more(&mixed), vec![(4, 10)], "the remainder still takes it on");
     }
 
     /// At max_replicates a point is undecided exactly when its rate lies within the score
@@ -435,7 +545,7 @@ mod tests {
         let mut counts: BTreeMap<u64, Count> = (0..9).map(|f| (f, c(10, 0))).collect();
         counts.insert(4, c(20, 10)); // rate 0.5: interval reaches 0.20 past the level
         counts.insert(7, c(20, 8)); // rate 0.4: reaches 0.11 past it
-        assert!(rule.settled(counts[&4]) && rule.settled(counts[&7]));
+        assert!(rule.settled(counts[&4], J) && rule.settled(counts[&7], J));
         let cells: Vec<Cell> = g.coarse_cells().iter().flat_map(|c| c.children()).collect();
         let p = next_round(&g, &rule, &cells, &counts, 10).expect("a round");
         assert_eq!(p.points, vec![(7, 20)], "the nearer to a decision first");
