@@ -345,7 +345,8 @@ pub(crate) struct SlurmArgs {
     /// The sweep spec (TOML), for example sweeps/paper-1d.toml.
     pub(crate) spec: PathBuf,
     /// Grow the sweep in --out into SPEC's (as `sweep --extend`): the chunks whose runs the
-    /// folder has are written now, and the array runs only the shards with chunks left.
+    /// folder has are written now, and the array runs only the shards with chunks left. A map
+    /// grows as `sweep --extend` grows it (its rounds kept), and submit.sh runs its chain on.
     #[arg(long)]
     pub(crate) extend: bool,
     /// Shards of the sweep, one array task each (several per task beyond --max-array-size).

@@ -3,7 +3,8 @@
 //! spent; at `max_replicates` a point is undecided exactly when its rate is within the score
 //! interval of the level (its Wilson interval holds the level); and `sweep SPEC --out DIR
 //! --extend` grows a finished map (a higher max_replicates or max_runs) without recomputing a
-//! run, refusing any other change by its key.
+//! run, refusing any other change by its key; `crossanchor slurm SPEC --out DIR --extend` grows
+//! it the same way for its job chain.
 
 mod common;
 use common::{crossanchor, ok, one_line_error, read_parquet};
@@ -187,4 +188,74 @@ fn an_extended_map_keeps_its_runs_and_decides_at_least_as_well() {
         assert_eq!(runs(&out), all);
     }
     assert!(rounds0.len() < files(&out.join("rounds")).len() && runs0.len() < runs(&out).len() && !pts0.is_empty());
+}
+
+/// Runs the map chain's steps in `dir` as its plan job calls them (`map plan`, each round's
+/// `map run` in shards 0/2 and 1/2, then `map finish` and chain.done), without Slurm.
+fn run_chain_here(dir: &Path) {
+    let d = dir.to_str().unwrap();
+    loop {
+        let step = String::from_utf8(ok(crossanchor(["map", "plan", d])).stdout).unwrap();
+        if step.starts_with("done:") {
+            ok(crossanchor(["map", "finish", d]));
+            std::fs::write(dir.join("chain.done"), &step).unwrap();
+            return;
+        }
+        let round = step.strip_prefix("round ").and_then(|s| s.split(':').next()).expect(&step).to_string();
+        for shard in ["0/2", "1/2"] {
+            ok(crossanchor(["map", "run", d, "--round", &round, "--shard", shard, "--resume", "--quiet"]));
+        }
+    }
+}
+
+/// `crossanchor slurm SPEC --out DIR --extend` grows a map as `sweep --extend` does: the chain
+/// it rewrites (its done marker gone) runs the new rounds into the tables of a local extension,
+/// byte for byte; a change the extension refuses is refused here too, naming the key, and a
+/// folder with no map is refused.
+#[test]
+fn slurm_extends_a_map_as_sweep_extend_does() {
+    let tmp = tempfile::tempdir().unwrap();
+    let small = spec(tmp.path(), "max_replicates = 12\nmax_runs = 400\n");
+    let s = small.to_str().unwrap();
+    let (local, chain) = (tmp.path().join("local"), tmp.path().join("chain"));
+    let c = chain.to_str().unwrap();
+    ok(sweep(&small, &local, &[]));
+    let grow = ["--set", "map.max_runs=900", "--set", "map.max_replicates=24"];
+    ok(sweep(&small, &local, &[&grow[..], &["--extend"]].concat()));
+
+    ok(crossanchor(["slurm", s, "--tasks", "2", "--out", c]));
+    run_chain_here(&chain);
+    let before = files(&chain.join("rounds"));
+    let manifest = std::fs::read(chain.join("manifest.toml")).unwrap();
+    one_line_error(
+        crossanchor(["slurm", s, "--tasks", "2", "--out", c, "--set", "map.level=0.4", "--extend"]),
+        &["map.level", "cannot extend its map"],
+    );
+    assert_eq!(std::fs::read(chain.join("manifest.toml")).unwrap(), manifest, "a refused extension changed the folder");
+    assert!(chain.join("chain.done").exists());
+
+    let out = ok(crossanchor([&["slurm", s, "--tasks", "2", "--out", c][..], &grow[..], &["--extend"]].concat()));
+    assert_eq!(String::from_utf8(out.stdout).unwrap().trim(), format!("{c}/submit.sh"));
+    assert!(!chain.join("chain.done").exists(), "the earlier chain's done marker would stop submit.sh");
+    let recorded = std::fs::read_to_string(chain.join("spec.toml")).unwrap();
+    assert!(recorded.contains("max_replicates = 24"), "{recorded}");
+    assert!(std::fs::read_to_string(chain.join("manifest.toml")).unwrap().contains("[[extended]]"));
+    run_chain_here(&chain);
+    let now = files(&chain.join("rounds"));
+    assert!(now.len() > before.len(), "the extension ran no round");
+    for (p, bytes) in &before {
+        assert_eq!(now.get(p), Some(bytes), "{} changed", p.display());
+    }
+    for t in ["runs", "points", "map", "boundary"] {
+        let f = format!("{t}.parquet");
+        assert_eq!(std::fs::read(chain.join(&f)).unwrap(), std::fs::read(local.join(&f)).unwrap(), "{f} differs");
+    }
+    // Again: the map holds that spec and is done, so its chain stays done.
+    ok(crossanchor([&["slurm", s, "--tasks", "2", "--out", c][..], &grow[..], &["--extend"]].concat()));
+    assert!(chain.join("chain.done").exists());
+    let empty = tmp.path().join("empty");
+    one_line_error(
+        crossanchor(["slurm", s, "--tasks", "2", "--out", empty.to_str().unwrap(), "--extend"]),
+        &["holds no map to extend"],
+    );
 }

@@ -3,7 +3,7 @@
 
 use crate::cli::SlurmArgs;
 use crate::error::{Error, Result};
-use crate::slurm::{Job, JobOptions, LOGS_DIR};
+use crate::slurm::{CHAIN_DONE, Job, JobOptions, LOGS_DIR};
 use crate::spec::Sweep;
 use crate::sweep::manifest_for;
 use std::path::{Path, PathBuf};
@@ -74,13 +74,7 @@ pub(crate) fn slurm(a: &SlurmArgs) -> Result<()> {
         ));
     }
     if sweep.map.is_some() {
-        if a.extend {
-            return Err(Error::config(
-                "--extend",
-                "a map is extended with `crossanchor sweep SPEC --out DIR --extend` (its rounds run here); the Slurm chain does not extend one",
-            ));
-        }
-        return slurm_map(&sweep, &job, &recorded);
+        return slurm_map(&sweep, &job, &recorded, a.extend);
     }
     if a.extend {
         crate::sweep::extend_folder(&dir, &want)?;
@@ -152,9 +146,28 @@ fn report(sweep: &Sweep, job: &Job, chunks: u64) {
 }
 
 /// `slurm` of a map spec: starts (or checks) the map folder and writes the chain's scripts.
-fn slurm_map(sweep: &Sweep, job: &Job, recorded: &str) -> Result<()> {
+/// With `extend`, the folder's map grows into `sweep` first (as `sweep SPEC --out DIR
+/// --extend`: every round kept, the next ones planned with the new `[map]` values), and the
+/// earlier chain's [`CHAIN_DONE`] goes, so that `submit.sh` runs the chain on from its rounds.
+fn slurm_map(sweep: &Sweep, job: &Job, recorded: &str, extend: bool) -> Result<()> {
     // The folder must be new, empty, or hold this same map (as `crossanchor sweep --out`).
-    let mm = crate::map::init(&job.dir, sweep, true)?;
+    let mm = if extend {
+        let mm = crate::map::extend::extend(&job.dir, sweep)?;
+        let done = job.dir.join(CHAIN_DONE);
+        if !mm.done && done.exists() {
+            let was = std::fs::read_to_string(&done).unwrap_or_default();
+            std::fs::remove_file(&done).map_err(|e| Error::file(&done, format!("cannot remove: {e}")))?;
+            eprintln!(
+                "{}: extended; the earlier chain ended with {:?}, the next one goes on from its {}",
+                sweep.name,
+                was.trim(),
+                count(mm.rounds.len() as u64, "round")
+            );
+        }
+        mm
+    } else {
+        crate::map::init(&job.dir, sweep, true)?
+    };
     mkdir(&job.dir.join(LOGS_DIR))?;
     write_file(&job.spec_path(), recorded, 0o644)?;
     write_file(&job.round_script_path(), &job.round_script(), 0o755)?;

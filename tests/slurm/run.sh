@@ -13,7 +13,10 @@
 #      runs shards 1 and 5;
 #   4. runs the map sweeps/smoke-map.toml as a job chain (each round a 2-task array, then a
 #      merge-and-plan job that submits the next round; `submit.sh --wait`), and checks its
-#      tables equal those of one local `crossanchor sweep` of the same map.
+#      tables equal those of one local `crossanchor sweep` of the same map;
+#   5. extends that finished map (`crossanchor slurm ... --set map.max_replicates=16 --extend`),
+#      runs the chain on (`submit.sh --wait`), and checks its tables equal those of the local map
+#      extended by `crossanchor sweep ... --extend`, its earlier rounds untouched.
 # The daemons it started are stopped by PID on exit, also on failure. It builds nothing: the
 # binary is $CROSSANCHOR_BIN, or $CARGO_TARGET_DIR/release/crossanchor (default target/).
 # If the packages cannot be installed it says so loudly and fails when $CI is set (and exits 0
@@ -268,5 +271,27 @@ for t in "${MAP_TABLES[@]}"; do
 done
 say "map tables equal over $rounds rounds: ${MAP_TABLES[*]}"
 
+# --- 5. a map extended on the cluster -----------------------------------------------------------
+GROW=(--set map.max_replicates=16)
+"$BIN" sweep sweeps/smoke-map.toml --out "$T/map-local" --quiet "${GROW[@]}" --extend
+snap() { (cd "$1/rounds" && find . -type f -print0 | sort -z | xargs -0 sha256sum); }
+snap "$CM" >"$T/rounds-before"
+"$BIN" slurm sweeps/smoke-map.toml --tasks 2 --out "$CM" --time 10 "${GROW[@]}" --extend >/dev/null
+[ ! -f "$CM/chain.done" ] || fail "slurm --extend left the earlier chain's chain.done (submit.sh would do nothing)"
+grep -q '^\[\[extended\]\]' "$CM/manifest.toml" || fail "slurm --extend did not record the extension in $CM/manifest.toml"
+t0=$(now)
+timeout 300 "$CM/submit.sh" --wait >&2 || fail "the extended map's chain failed: $(cat "$CM/chain.failed" 2>/dev/null)"
+say "extended map chain (submit.sh --wait) took $(since "$t0") s"
+[ -f "$CM/chain.done" ] || fail "the extended chain ended without $CM/chain.done"
+grown=$(grep -c '^number = ' "$CM/manifest.toml")
+want=$(grep -c '^number = ' "$T/map-local/manifest.toml")
+[ "$grown" = "$want" ] || fail "the extended chain has $grown rounds, the local extension $want"
+[ "$grown" -gt "$rounds" ] || fail "the extension ran no round ($grown rounds, $rounds before)"
+snap "$CM" | grep -Fxf - "$T/rounds-before" | cmp -s - "$T/rounds-before" || fail "an earlier round's file changed in the extension"
+for t in "${MAP_TABLES[@]}"; do
+  cmp -s "$T/map-local/$t.parquet" "$CM/$t.parquet" || fail "$t.parquet differs between the local extension and the chain's"
+done
+say "extended map tables equal over $grown rounds ($rounds before): ${MAP_TABLES[*]}"
+
 ok=1
-echo "slurm: 4 passed, 0 failed"
+echo "slurm: 5 passed, 0 failed"
