@@ -42,6 +42,17 @@ impl Cell {
         product(&self.lo.iter().zip(&self.hi).map(|(&l, &h)| vec![l, h]).collect::<Vec<_>>())
     }
 
+    /// The finest indices of the 2^d corners, in the order of [`Cell::corners`].
+    pub(crate) fn corner_indices<'a>(&'a self, grid: &'a Grid) -> impl Iterator<Item = u64> + 'a {
+        let d = self.lo.len();
+        (0..1u64 << d).map(move |mask| {
+            (0..d).fold(0, |acc, k| {
+                let hi = mask >> (d - 1 - k) & 1 == 1;
+                acc * grid.res + if hi { self.hi[k] } else { self.lo[k] }
+            })
+        })
+    }
+
     /// Whether any axis spans more than one finest step.
     pub(crate) fn splittable(&self) -> bool {
         self.lo.iter().zip(&self.hi).any(|(&l, &h)| h - l > 1)
@@ -126,9 +137,11 @@ impl Prior {
     }
 }
 
-/// Each measured point's [`Prior`] from its neighbours: the measured corners of the cells it is
-/// a corner of (itself left out), their runs and converged runs pooled, worth `max_replicates`
-/// pseudo-runs ([`Prior::towards`]); Jeffreys' for a point with no measured neighbour.
+/// The [`Prior`] from its neighbours of each measured point that is undecided below
+/// `max_replicates` (the only points whose prior matters): the measured corners of the cells it
+/// is a corner of (itself left out), their runs and converged runs pooled, worth
+/// `max_replicates` pseudo-runs ([`Prior::towards`]); none (Jeffreys') without a measured
+/// neighbour.
 ///
 /// The success rate varies smoothly over the grid, so a point whose neighbours lie on both sides
 /// of the level (their pooled rate near it) is likely on the contour, where more runs rarely
@@ -141,10 +154,21 @@ pub(crate) fn neighbour_priors(
     cells: &[Cell],
     counts: &BTreeMap<u64, Count>,
 ) -> BTreeMap<u64, Prior> {
+    // (A replay plans every round again, so this runs often: a flag per finest point instead of
+    // lookups, each cell's corners without allocating.)
+    const MEASURED: u8 = 1;
+    const OPEN: u8 = 2;
+    let mut flag = vec![0u8; grid.len() as usize];
+    for (&f, &c) in counts {
+        let open = c.runs < rule.max_replicates && rule.class(c) == Class::Undecided;
+        flag[f as usize] = MEASURED | if open { OPEN } else { 0 };
+    }
     let mut near: BTreeMap<u64, BTreeSet<u64>> = BTreeMap::new();
+    let mut fs: Vec<u64> = Vec::new();
     for cell in cells {
-        let fs: Vec<u64> = cell.corners().iter().map(|c| grid.index(c)).filter(|f| counts.contains_key(f)).collect();
-        for &f in &fs {
+        fs.clear();
+        fs.extend(cell.corner_indices(grid).filter(|&f| flag[f as usize] & MEASURED != 0));
+        for &f in fs.iter().filter(|&&f| flag[f as usize] & OPEN != 0) {
             near.entry(f).or_default().extend(fs.iter().copied().filter(|&g| g != f));
         }
     }
@@ -329,12 +353,8 @@ pub(crate) fn next_round(
         if !cell.splittable() {
             continue;
         }
-        let corners: Vec<(u64, Count)> = cell
-            .corners()
-            .iter()
-            .map(|c| grid.index(c))
-            .map(|f| (f, counts.get(&f).copied().unwrap_or_default()))
-            .collect();
+        let corners: Vec<(u64, Count)> =
+            cell.corner_indices(grid).map(|f| (f, counts.get(&f).copied().unwrap_or_default())).collect();
         let sides: BTreeSet<Class> = corners.iter().map(|&(f, c)| rule.side(c, prior(f))).collect();
         if sides.len() == 1 && !sides.contains(&Class::Undecided) {
             continue;
@@ -450,6 +470,11 @@ mod tests {
         let c = &g.coarse_cells()[0];
         assert_eq!((c.lo.clone(), c.hi.clone()), (vec![0, 0], vec![4, 2]));
         assert_eq!(c.split_points().len(), 9);
+        let g3 = Grid { res: 9, steps: vec![3, 5, 2] };
+        for cell in g3.coarse_cells().iter().flat_map(|c| c.children()) {
+            let want: Vec<u64> = cell.corners().iter().map(|c| g3.index(c)).collect();
+            assert_eq!(cell.corner_indices(&g3).collect::<Vec<_>>(), want);
+        }
         let kids = c.children();
         assert_eq!(kids.len(), 4);
         for x in 0..=4 {
