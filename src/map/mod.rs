@@ -9,12 +9,14 @@
 //! A measured point is `above` (`below`) when its Wilson interval at `confidence` lies above
 //! (below) `level`, else `undecided`. Each later round, computed by [`plan::next_round`] from
 //! the cells and counts so far, gives every undecided point `min_replicates` more runs until it
-//! reaches `max_replicates` or, from half of them on, until more runs could not decide it (its
-//! interval at `max_replicates` with its present rate would still hold the level: the
-//! curtailment of a sequential test, [`plan::Rule::settled`]), and splits at its integer midpoints every cell wider than one
-//! finest step whose corners are not all of one decided class (python-adaptive's local
-//! refinement with an isoline criterion); the new points get `min_replicates`. When the round
-//! would pass `max_runs`, its candidates are taken nearest-to-the-level first while they fit.
+//! reaches `max_replicates` or its chance of being decided there falls below a threshold (the
+//! curtailment of a sequential test by predictive probability, under a prior at its
+//! neighbours' pooled rate: [`plan::Rule::settled`], [`plan::neighbour_priors`]), and splits at
+//! its integer midpoints every cell wider than one finest step whose corners are not all of one
+//! decided class (python-adaptive's local refinement with an isoline criterion); the new points
+//! get `min_replicates`. When the round would pass `max_runs`, its replicates are taken first
+//! (likeliest decided first), then its splits (nearest the level first), while they fit, and
+//! what remains goes to the curtailed undecided points nearest a decision ([`plan::next_round`]).
 //! The map is done when nothing is left. The cells are not stored: they are replayed from the
 //! rounds' tables (each round is checked to be what its predecessors plan), so the same spec
 //! always gives the same rounds and tables, on any threads, shards or resumes.
