@@ -250,25 +250,33 @@ compare "$T/local" "$C6"
 
 # --- 4. a map as a job chain ------------------------------------------------------------------
 MAP_TABLES=(runs points map boundary)
+wait_chain() { # DIR WHAT: runs the map chain in DIR to its end; WHAT names it
+  local t0
+  t0=$(now)
+  timeout 300 "$1/submit.sh" --wait >&2 || fail "$2 failed: $(cat "$1/chain.failed" 2>/dev/null)"
+  say "$2 (submit.sh --wait) took $(since "$t0") s"
+  [ -f "$1/chain.done" ] || fail "$2 ended without $1/chain.done"
+}
+same_map_tables() { # DIR WHAT: DIR's map tables are those of $T/map-local
+  local t
+  for t in "${MAP_TABLES[@]}"; do
+    [ -f "$1/$t.parquet" ] || fail "$1/$t.parquet is missing"
+    cmp -s "$T/map-local/$t.parquet" "$1/$t.parquet" || fail "$t.parquet differs between $2"
+  done
+}
 t0=$(now)
 "$BIN" sweep sweeps/smoke-map.toml --out "$T/map-local" --quiet
 say "local map took $(since "$t0") s"
 CM=$T/cluster-map
 "$BIN" slurm sweeps/smoke-map.toml --tasks 2 --out "$CM" --time 10 >/dev/null
 for f in round.sbatch plan.sbatch submit.sh spec.toml manifest.toml; do [ -f "$CM/$f" ] || fail "$CM/$f was not written"; done
-t0=$(now)
-timeout 300 "$CM/submit.sh" --wait >&2 || fail "the map chain failed: $(cat "$CM/chain.failed" 2>/dev/null)"
-say "map chain (submit.sh --wait) took $(since "$t0") s"
-[ -f "$CM/chain.done" ] || fail "the map chain ended without $CM/chain.done"
+wait_chain "$CM" "the map chain"
 rounds=$(grep -c '^round ' "$CM/chain.jobs")
 want=$(grep -c '^number = ' "$T/map-local/manifest.toml")
 [ "$rounds" = "$want" ] || fail "the chain ran $rounds rounds, the local map $want"
 [ "$rounds" -ge 2 ] || fail "the smoke map should take several rounds, it took $rounds"
 ls "$CM"/logs/round-000_*_1.out >/dev/null || fail "missing round 0's array task logs in $CM/logs"
-for t in "${MAP_TABLES[@]}"; do
-  [ -f "$CM/$t.parquet" ] || fail "$CM/$t.parquet is missing"
-  cmp -s "$T/map-local/$t.parquet" "$CM/$t.parquet" || fail "$t.parquet differs between the local map and the chain"
-done
+same_map_tables "$CM" "the local map and the chain"
 say "map tables equal over $rounds rounds: ${MAP_TABLES[*]}"
 
 # --- 5. a map extended on the cluster -----------------------------------------------------------
@@ -279,18 +287,13 @@ snap "$CM" >"$T/rounds-before"
 "$BIN" slurm sweeps/smoke-map.toml --tasks 2 --out "$CM" --time 10 "${GROW[@]}" --extend >/dev/null
 [ ! -f "$CM/chain.done" ] || fail "slurm --extend left the earlier chain's chain.done (submit.sh would do nothing)"
 grep -q '^\[\[extended\]\]' "$CM/manifest.toml" || fail "slurm --extend did not record the extension in $CM/manifest.toml"
-t0=$(now)
-timeout 300 "$CM/submit.sh" --wait >&2 || fail "the extended map's chain failed: $(cat "$CM/chain.failed" 2>/dev/null)"
-say "extended map chain (submit.sh --wait) took $(since "$t0") s"
-[ -f "$CM/chain.done" ] || fail "the extended chain ended without $CM/chain.done"
+wait_chain "$CM" "the extended map's chain"
 grown=$(grep -c '^number = ' "$CM/manifest.toml")
 want=$(grep -c '^number = ' "$T/map-local/manifest.toml")
 [ "$grown" = "$want" ] || fail "the extended chain has $grown rounds, the local extension $want"
 [ "$grown" -gt "$rounds" ] || fail "the extension ran no round ($grown rounds, $rounds before)"
 snap "$CM" | grep -Fxf - "$T/rounds-before" | cmp -s - "$T/rounds-before" || fail "an earlier round's file changed in the extension"
-for t in "${MAP_TABLES[@]}"; do
-  cmp -s "$T/map-local/$t.parquet" "$CM/$t.parquet" || fail "$t.parquet differs between the local extension and the chain's"
-done
+same_map_tables "$CM" "the local extension and the chain's"
 say "extended map tables equal over $grown rounds ($rounds before): ${MAP_TABLES[*]}"
 
 ok=1
