@@ -1,6 +1,7 @@
 //! Adaptive anchoring (`learner.adapt`, the paper's §6 future work): the anchoring widths
-//! sigma_t and sigma_o move during a run, one value per layer, set on the learner every
-//! max(N_t, N_o) learning steps. What an adapter reads is only what the robot knows: its
+//! sigma_t and sigma_o (and, under `competitive`, the competition coefficients eta_t and eta_o)
+//! move during a run, one value per layer, set on the learner every max(N_t, N_o) learning
+//! steps. What an adapter reads is only what the robot knows: its
 //! weights, how many events each of its own nodes has had, its trial count and plan, and the
 //! topology of its own layers (which postures are neighbours, [`crate::body::Layers`]).
 //! It never receives the ground truth (no `Truth`, no `Matching`): the runner hands it the
@@ -47,6 +48,35 @@
 //! N_t x N_o weights once every max(N_t, N_o) steps, so a step's amortised cost stays
 //! O(N_t + N_o).
 //!
+//! **`competitive`** is `topographic` that also steers the competition coefficients eta_t and
+//! eta_o, and holds what it bound. In eq. 5 a loser decays by eta eta_x (1 - rate): sigma sets
+//! the reach of the competition (which bonds count as rivals), eta_x its speed. Ambiguity is a
+//! competition too weak, lock-in (starvation, breaks) one too strong, so each rate moves the
+//! other way of its layer's width, by the same vote, [`RATE_SHARE`] times as far:
+//!
+//! ```text
+//! ln eta_x -= RATE_SHARE * (step of ln sigma_x)
+//! ```
+//!
+//! within [start / [`RATE_RANGE`], min(start * RATE_RANGE, 1 / eta)] (eta eta_x <= 1 keeps every
+//! weight >= 0). Where a loser of a line may be a node's other partner (eta_o on 12 x 6, whose
+//! o-nodes have two: a t-node's row losers include its bound weight, whose rate its o-node's
+//! other partner holds below 1), that rate does not rise above its start: a faster competition
+//! there wears bound weights down (measured while tuning, 12 x 6 at seed 777: 43 of 100 runs
+//! left zero error, 6 with the cap). The same signals, never the truth: the rates read nothing that sigma does not.
+//!
+//! *Holding the binding.* `topographic` stops narrowing when the last rival falls below the
+//! strong level, so a run reaches zero error with its rivals just below 0.1 and its widths at
+//! the edge of ambiguity, and one connection flickers back (most of the runs that left zero
+//! error did so within a few hundred trials). Once nothing else is read, `competitive` counts a
+//! line *crowded* when more of its weights than it expects partners lie above [`MARGIN`] times
+//! the strong level, and narrows that layer by [`HOLD_SHARE`] of a step (its rate rising by the
+//! rule above) until its rivals are clear of the margin too. A one-to-many layer's floor holds
+//! its partners' equilibrium [`HOLD_GAP`] of the way from 1 to the binding level
+//! ([`hold_floor`]: sigma_o >= 6.96 on 12 x 6, against 2.92), as a bound weight is a loser at
+//! each of its row's other events and wears by eta eta_o (1 - rate). Tuned on slide1d 10 x 10
+//! and 12 x 6 and arm2d at the paper's parameters with seeds no shipped sweep uses (5001-5003).
+//!
 //! **`anneal`** is the blind baseline: ln sigma falls linearly in the trial from its start value
 //! to start / [`ANNEAL_FACTOR`] at [`ANNEAL_FRACTION`] of the planned trials, then stays (as a
 //! self-organising map's neighbourhood radius shrinks on a fixed schedule). It reads nothing but
@@ -76,7 +106,53 @@ pub(crate) fn width_floor(m: usize, matched: f64) -> f64 {
     // any loser decay (12 x 6: 46 of 100 runs with every t-node's strongest weight right ended
     // unbound at 40,000 trials).
     let target = (1.0 + matched) / 2.0;
+    floor_at(m, target)
+}
+
+/// `competitive`'s floor: [`width_floor`]'s, with the partners' equilibrium [`HOLD_GAP`] of the
+/// way from 1 to `matched` rather than half (a bound weight is a loser at each of its row's
+/// other events, and wears by eta eta_x (1 - rate): so the rate its siblings leave it must be
+/// near 1 for the weight to stay clear of `matched`).
+pub(crate) fn hold_floor(m: usize, matched: f64) -> f64 {
+    if !(matched > 0.0 && matched < 1.0) {
+        return SIGMA_MIN;
+    }
+    floor_at(m, 1.0 - HOLD_GAP * (1.0 - matched))
+}
+
+/// The least width at which a node's `m - 1` other partners at `target` leave its rate at
+/// `target` (see [`width_floor`]).
+fn floor_at(m: usize, target: f64) -> f64 {
+    if m <= 1 {
+        return SIGMA_MIN;
+    }
     ((m - 1) as f64 * target / -target.ln()).sqrt().clamp(SIGMA_MIN, SIGMA_MAX)
+}
+
+/// `competitive`: the margin level, as a share of the strong level: once nothing else is read,
+/// a line with more weights above it than it expects partners is crowded.
+pub(crate) const MARGIN: f64 = 0.3;
+/// `competitive`: the step of a crowded layer's width, as a share of the largest step.
+pub(crate) const HOLD_SHARE: f64 = 0.5;
+/// `competitive`: a rate's step, as a multiple of its width's (the other way).
+pub(crate) const RATE_SHARE: f64 = 2.0;
+/// `competitive`: a rate moves within [start / RATE_RANGE, start * RATE_RANGE], and at most
+/// to 1 / eta (eta eta_x <= 1: a loser's factor 1 - eta eta_x (1 - rate) stays >= 0).
+pub(crate) const RATE_RANGE: f64 = 20.0;
+/// `competitive`: a one-to-many layer's floor keeps its partners' equilibrium this share of the
+/// way from 1 down to the binding level (`topographic`'s: half; 0.98 at 0.8).
+pub(crate) const HOLD_GAP: f64 = 0.1;
+
+/// The bounds of a competition coefficient that starts at `start` under learning rate `eta`,
+/// whose losers' lines expect `siblings` partners each: it does not rise above its start where
+/// a loser may be a sibling partner (it would wear the bound weights down), nor move where
+/// eta * start > 1 already (the zero losers' skip depends on that side of 1).
+fn rate_bounds(eta: f64, start: f64, siblings: usize) -> (f64, f64) {
+    if eta * start > 1.0 {
+        return (start, start);
+    }
+    let top = if siblings > 1 { start } else { (1.0 / eta).min(start * RATE_RANGE) };
+    (start / RATE_RANGE, top)
 }
 
 /// `anneal`: sigma ends at its start value divided by this ...
@@ -99,6 +175,10 @@ pub(crate) struct Signals {
     pub(crate) starved_t: usize,
     pub(crate) starved_o: usize,
     pub(crate) breaks: usize,
+    /// Lines with no more strong weights than they expect but more above the margin level
+    /// (`competitive`'s hold: a rival not yet clear of the wrong level).
+    pub(crate) crowded_t: usize,
+    pub(crate) crowded_o: usize,
 }
 
 impl Signals {
@@ -112,6 +192,25 @@ impl Signals {
         };
         (vote(self.ambiguous_t), vote(self.ambiguous_o))
     }
+
+    /// Whether `topographic` reads nothing: one-to-one (to the multiplicity) and continuous.
+    fn quiet(&self) -> bool {
+        self.ambiguous_t + self.ambiguous_o + self.starved_t + self.starved_o + self.breaks == 0
+    }
+
+    /// `competitive`'s change of (ln sigma_t, ln sigma_o) and of (ln eta_t, ln eta_o): the
+    /// widths as [`Signals::steps`], and once those are quiet [`HOLD_SHARE`] of `gain`
+    /// narrowing each layer whose lines are crowded; each rate the other way of its width,
+    /// [`RATE_SHARE`] times its step.
+    pub(crate) fn competitive_steps(&self, gain: f64) -> ((f64, f64), (f64, f64)) {
+        let (dt, d_o) = if self.quiet() {
+            let narrow = |crowded: usize| if crowded > 0 { -HOLD_SHARE * gain } else { 0.0 };
+            (narrow(self.crowded_t), narrow(self.crowded_o))
+        } else {
+            self.steps(gain)
+        };
+        ((dt, d_o), (-RATE_SHARE * dt, -RATE_SHARE * d_o))
+    }
 }
 
 /// No partner (a line with no strong weight, or an ambiguous one).
@@ -121,24 +220,26 @@ const NONE: u32 = u32::MAX;
 struct Lines {
     ambiguous: usize,
     starved: usize,
+    crowded: usize,
 }
 
 /// Reads each line `line(k)` (of the other layer's length) for `k` in `partner`'s range: its
-/// count of weights above `strong`, and into `partner[k]` its strongest weight's node if that
-/// count is 1..=`multiplicity` (else [`NONE`]).
+/// count of weights above `strong` (and above `margin`), and into `partner[k]` its strongest
+/// weight's node if that count is 1..=`multiplicity` (else [`NONE`]).
 fn read_lines<'a>(
     partner: &mut [u32],
     line: impl Fn(usize) -> &'a [f64],
-    strong: f64,
+    (strong, margin): (f64, f64),
     multiplicity: usize,
     events: &[u32],
 ) -> Lines {
-    let mut out = Lines { ambiguous: 0, starved: 0 };
+    let mut out = Lines { ambiguous: 0, starved: 0, crowded: 0 };
     for (k, p) in partner.iter_mut().enumerate() {
         *p = NONE;
-        let (mut count, mut best, mut at) = (0usize, f64::NEG_INFINITY, 0usize);
+        let (mut count, mut near, mut best, mut at) = (0usize, 0usize, f64::NEG_INFINITY, 0usize);
         for (m, &w) in line(k).iter().enumerate() {
             count += (w > strong) as usize;
+            near += (w > margin) as usize;
             if w > best {
                 (best, at) = (w, m);
             }
@@ -153,6 +254,7 @@ fn read_lines<'a>(
         } else if count > 0 {
             *p = at as u32;
         }
+        out.crowded += (count <= multiplicity && near > multiplicity) as usize;
     }
     out
 }
@@ -204,15 +306,15 @@ fn multiplicity(nt: usize, no: usize) -> (usize, usize) {
 #[cfg(test)]
 fn signals(learner: &Learner, strong: f64, t_events: &[u32], o_events: &[u32], grids: Layers) -> Signals {
     let mut partners = (vec![NONE; learner.nt()], vec![NONE; learner.no()]);
-    signals_in(learner, strong, (t_events, o_events), grids, &mut partners)
+    signals_in(learner, (strong, strong * MARGIN), (t_events, o_events), grids, &mut partners)
 }
 
 /// The signals of `learner`'s weights (see the module docs; `strong`, the events and `grids` as
-/// for the tests' `signals`), with each line's partner written into `partners` (N_t and N_o
-/// long), so that an evaluation allocates nothing.
+/// for the tests' `signals`, with the margin level beside `strong`), with each line's partner
+/// written into `partners` (N_t and N_o long), so that an evaluation allocates nothing.
 fn signals_in(
     learner: &Learner,
-    strong: f64,
+    strong: (f64, f64),
     (t_events, o_events): (&[u32], &[u32]),
     grids: Layers,
     partners: &mut (Vec<u32>, Vec<u32>),
@@ -231,6 +333,8 @@ fn signals_in(
         starved_t: rows.starved,
         starved_o: cols.starved,
         breaks: bt + bo,
+        crowded_t: rows.crowded,
+        crowded_o: cols.crowded,
     }
 }
 
@@ -250,8 +354,18 @@ pub(crate) struct Adapter {
     grids: Layers,
     /// Each line's partner at the last evaluation (scratch, N_t and N_o long).
     partners: (Vec<u32>, Vec<u32>),
-    /// `topographic`: each layer's [`width_floor`].
+    /// `topographic`, `competitive`: each layer's [`width_floor`].
     floor: (f64, f64),
+    /// `competitive`: each rate's bounds, (eta_t, eta_o) each.
+    rates: ((f64, f64), (f64, f64)),
+}
+
+/// What an evaluation sets: the widths, and the competition coefficients where the mode moves
+/// them.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Steer {
+    pub(crate) sigma: (f64, f64),
+    pub(crate) eta: Option<(f64, f64)>,
 }
 
 impl Adapter {
@@ -275,7 +389,11 @@ impl Adapter {
             strong: th.wrong,
             grids,
             partners: (vec![NONE; nt], vec![NONE; no]),
-            floor: (width_floor(mt, th.matched), width_floor(mo, th.matched)),
+            floor: match p.adapt {
+                Adapt::Competitive => (hold_floor(mt, th.matched), hold_floor(mo, th.matched)),
+                _ => (width_floor(mt, th.matched), width_floor(mo, th.matched)),
+            },
+            rates: (rate_bounds(p.eta, p.eta_t, mt), rate_bounds(p.eta, p.eta_o, mo)),
         })
     }
 
@@ -290,24 +408,34 @@ impl Adapter {
 
     /// The widths for the steps after `trial`, from `learner` as it stands (and the counts),
     /// within [`SIGMA_MAX`] and the mode's floor.
-    pub(crate) fn update(&mut self, trial: u64, learner: &Learner) -> (f64, f64) {
+    pub(crate) fn update(&mut self, trial: u64, learner: &Learner) -> Steer {
         self.since = 0;
         let p = learner.params();
+        let events = (&self.t_events[..], &self.o_events[..]);
         let ((st, so), (ft, fo)) = match self.mode {
             // (No adapter is made for `none`.)
-            Adapt::None => return (p.sigma_t, p.sigma_o),
+            Adapt::None => return Steer { sigma: (p.sigma_t, p.sigma_o), eta: None },
             Adapt::Anneal => {
                 let f = ANNEAL_FACTOR.powf(-(trial as f64 / self.anneal_until).min(1.0));
                 ((self.start.0 * f, self.start.1 * f), (SIGMA_MIN, SIGMA_MIN))
             }
             Adapt::Topographic => {
-                let events = (&self.t_events[..], &self.o_events[..]);
-                let sg = signals_in(learner, self.strong, events, self.grids, &mut self.partners);
+                let sg = signals_in(learner, (self.strong, self.strong), events, self.grids, &mut self.partners);
                 let (dt, d_o) = sg.steps(GAIN_PER_ETA * p.eta);
                 ((p.sigma_t * dt.exp(), p.sigma_o * d_o.exp()), self.floor)
             }
+            Adapt::Competitive => {
+                let levels = (self.strong, self.strong * MARGIN);
+                let sg = signals_in(learner, levels, events, self.grids, &mut self.partners);
+                let ((dt, d_o), (et, eo)) = sg.competitive_steps(GAIN_PER_ETA * p.eta);
+                let ((lt, ht), (lo, ho)) = self.rates;
+                let eta = ((p.eta_t * et.exp()).clamp(lt, ht), (p.eta_o * eo.exp()).clamp(lo, ho));
+                let sigma = (p.sigma_t * dt.exp(), p.sigma_o * d_o.exp());
+                let (ft, fo) = self.floor;
+                return Steer { sigma: (sigma.0.clamp(ft, SIGMA_MAX), sigma.1.clamp(fo, SIGMA_MAX)), eta: Some(eta) };
+            }
         };
-        (st.clamp(ft, SIGMA_MAX), so.clamp(fo, SIGMA_MAX))
+        Steer { sigma: (st.clamp(ft, SIGMA_MAX), so.clamp(fo, SIGMA_MAX)), eta: None }
     }
 }
 
@@ -405,6 +533,52 @@ mod tests {
         assert!(width_floor(3, 0.8) > f);
     }
 
+    /// `competitive`'s hold: a one-to-one mapping with a rival between the margin and the strong
+    /// level reads as quiet to `topographic` but crowded, and narrows that layer's width while
+    /// its rate rises; the clean mapping asks for nothing.
+    #[test]
+    fn a_rival_near_the_strong_level_is_crowded() {
+        let grids = layer_grids(BodyKind::Slide1d, 10, 10);
+        let p = LearnerParams { rule: crate::learner::Rule::Hebbian, eta: 0.05, ..Default::default() };
+        let mut l = Learner::new(10, 10, p);
+        for _ in 0..100 {
+            for i in 0..10 {
+                l.step(i, i);
+            }
+        }
+        let ev = vec![100u32; 10];
+        let clean = signals(&l, 0.1, &ev, &ev, grids);
+        assert_eq!(clean, Signals::default());
+        assert_eq!(clean.competitive_steps(0.4), ((0.0, 0.0), (0.0, 0.0)));
+        // One step of eta = 0.05 from zero: the rival at 0.05, below 0.1 and above 0.3 * 0.1.
+        l.step(3, 4);
+        let s = signals(&l, 0.1, &ev, &ev, grids);
+        assert!(s.quiet() && (s.crowded_t, s.crowded_o) == (1, 1), "{s:?}");
+        assert_eq!(s.steps(0.4), (0.0, 0.0), "topographic reads nothing");
+        let ((dt, d_o), (et, eo)) = s.competitive_steps(0.4);
+        assert!(dt < 0.0 && d_o < 0.0 && et > 0.0 && eo > 0.0, "{s:?}");
+        // Outside the quiet phase the rates move against their widths, RATE_SHARE times as far.
+        let lock = Signals { breaks: 2, ..Default::default() };
+        let ((dt, _), (et, _)) = lock.competitive_steps(0.4);
+        assert!(dt > 0.0 && (et + RATE_SHARE * dt).abs() < 1e-15);
+    }
+
+    /// A rate stays within its range and 1 / eta, does not rise where its losers may be a
+    /// node's other partners, and does not move where eta * start > 1.
+    #[test]
+    fn rates_keep_their_bounds() {
+        assert_eq!(rate_bounds(0.1, 0.5, 1), (0.5 / RATE_RANGE, 10.0));
+        assert_eq!(rate_bounds(0.1, 0.2, 1), (0.2 / RATE_RANGE, 0.2 * RATE_RANGE));
+        assert_eq!(rate_bounds(0.1, 0.25, 2), (0.25 / RATE_RANGE, 0.25));
+        assert_eq!(rate_bounds(0.5, 4.0, 1), (4.0, 4.0));
+        // 12 x 6: eta_t (column losers; a t-node has one partner) may rise, eta_o may not.
+        let p = LearnerParams { adapt: Adapt::Competitive, eta_t: 0.5, eta_o: 0.25, ..Default::default() };
+        let a = Adapter::new(&p, layer_grids(BodyKind::Slide1d, 12, 6), 4000, Thresholds::default()).unwrap();
+        assert_eq!(a.rates, ((0.5 / RATE_RANGE, 10.0), (0.25 / RATE_RANGE, 0.25)));
+        assert_eq!(a.floor.0, SIGMA_MIN);
+        assert!(((-0.98 / (a.floor.1 * a.floor.1)).exp() - 0.98).abs() < 1e-12, "{:?}", a.floor);
+    }
+
     /// The anneal schedule: the start value at trial 0, start / ANNEAL_FACTOR from
     /// ANNEAL_FRACTION of the plan on, geometric in between.
     #[test]
@@ -412,11 +586,11 @@ mod tests {
         let p = LearnerParams { adapt: Adapt::Anneal, sigma_t: 1.0, sigma_o: 2.0, ..Default::default() };
         let l = Learner::new(10, 10, p);
         let mut a = Adapter::new(&p, ((10, 1), (10, 1)), 4000, Thresholds::default()).unwrap();
-        assert_eq!(a.update(0, &l), (1.0, 2.0));
-        let (st, so) = a.update(750, &l);
+        assert_eq!(a.update(0, &l), Steer { sigma: (1.0, 2.0), eta: None });
+        let (st, so) = a.update(750, &l).sigma;
         assert!((st - 0.5f64.sqrt()).abs() < 1e-12 && (so - 2.0 * 0.5f64.sqrt()).abs() < 1e-12);
-        assert_eq!(a.update(1500, &l), (0.5, 1.0));
-        assert_eq!(a.update(4000, &l), (0.5, 1.0));
+        assert_eq!(a.update(1500, &l).sigma, (0.5, 1.0));
+        assert_eq!(a.update(4000, &l).sigma, (0.5, 1.0));
         assert!(Adapter::new(&LearnerParams::default(), ((10, 1), (10, 1)), 4000, Thresholds::default()).is_none());
     }
 }

@@ -116,6 +116,9 @@ pub struct Outcome {
     /// The anchoring widths at the end (the set ones unless `adapt` moved them).
     pub sigma_t: f64,
     pub sigma_o: f64,
+    /// The competition coefficients at the end (the set ones unless `adapt` moved them).
+    pub eta_t: f64,
+    pub eta_o: f64,
 }
 
 /// The run's state as observers see it.
@@ -131,13 +134,16 @@ pub trait Observer {
     fn observe(&mut self, trial: u64, state: &State);
 }
 
-/// A point of a run's curve: the matching error and the anchoring widths after `trial`.
+/// A point of a run's curve: the matching error, the anchoring widths and the competition
+/// coefficients after `trial`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct CurvePoint {
     pub(crate) trial: u64,
     pub(crate) errors: u64,
     pub(crate) sigma_t: f64,
     pub(crate) sigma_o: f64,
+    pub(crate) eta_t: f64,
+    pub(crate) eta_o: f64,
 }
 
 /// Records the matching error (and the widths) every `every` trials (trial 0 included) and at
@@ -169,7 +175,8 @@ impl Observer for CurveObserver {
     }
     fn observe(&mut self, trial: u64, state: &State) {
         let p = state.learner.params();
-        self.points.push(CurvePoint { trial, errors: state.matching.errors(), sigma_t: p.sigma_t, sigma_o: p.sigma_o });
+        let (sigma_t, sigma_o, eta_t, eta_o) = (p.sigma_t, p.sigma_o, p.eta_t, p.eta_o);
+        self.points.push(CurvePoint { trial, errors: state.matching.errors(), sigma_t, sigma_o, eta_t, eta_o });
         self.next = self.schedule.nth(self.points.len() as u64);
     }
 }
@@ -380,8 +387,11 @@ impl<'a, 'o> RunLoop<'a, 'o> {
                     && a.event(i, j)
                 {
                     // The adapter sees the learner only: never the truth or the metric.
-                    let (st, so) = a.update(t, &self.learner);
-                    self.learner.set_widths(st, so);
+                    let steer = a.update(t, &self.learner);
+                    self.learner.set_widths(steer.sigma.0, steer.sigma.1);
+                    if let Some((et, eo)) = steer.eta {
+                        self.learner.set_competition(et, eo);
+                    }
                 }
             }
             Next::Decay(i) => {
@@ -419,7 +429,8 @@ impl<'a, 'o> RunLoop<'a, 'o> {
     fn outcome_parts(self, termination: Termination) -> (Outcome, Learner, Matching) {
         let RunLoop { truth, plan, observers, learner: l, matching: m, zero, events, .. } = self;
         let (learner, matching) = (&l, &m);
-        let (sigma_t, sigma_o) = (l.params().sigma_t, l.params().sigma_o);
+        let (sigma_t, sigma_o, eta_t, eta_o) =
+            (l.params().sigma_t, l.params().sigma_o, l.params().eta_t, l.params().eta_o);
         let bindings =
             |m: &Matching| truth.pairs().iter().zip(m.binding_trials()).map(|(&(i, j), b)| (i, j, *b)).collect();
         let outcome = match termination {
@@ -435,6 +446,8 @@ impl<'a, 'o> RunLoop<'a, 'o> {
                 bindings: bindings(matching),
                 sigma_t,
                 sigma_o,
+                eta_t,
+                eta_o,
             },
             _ => {
                 // An early-stopped run is taken to stay converged: observers see its final state
@@ -457,6 +470,8 @@ impl<'a, 'o> RunLoop<'a, 'o> {
                     bindings: bindings(matching),
                     sigma_t,
                     sigma_o,
+                    eta_t,
+                    eta_o,
                 }
             }
         };

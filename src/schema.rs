@@ -27,7 +27,9 @@
 //! f64 after `events`;
 //! `curves` gains `sigma_t`, `sigma_o` f64 (each layer's width after that trial), and
 //! `curve_summary` gains `sigma_t_{mean,p10,p50,p90}`, `sigma_o_{...}` (f64). Other sweeps' tables
-//! have none of these columns, exactly as before adaptation existed.
+//! have none of these columns, exactly as before adaptation existed. Where some point also
+//! steers its competition coefficients (`learner.adapt = "competitive"`), `runs` gains
+//! `final_eta_t`, `final_eta_o` after the widths and `curves` `eta_t`, `eta_o` after its widths.
 //!
 //! A map folder (see `crate::map`) holds `manifest.toml` (`kind = "map"`), `rounds/NNN/` (one
 //! sweep folder per round, its `point` the round's own index) and these tables:
@@ -116,6 +118,10 @@ pub mod col {
     pub(crate) const SIGMA_O: &str = "sigma_o";
     pub(crate) const FINAL_SIGMA_T: &str = "final_sigma_t";
     pub(crate) const FINAL_SIGMA_O: &str = "final_sigma_o";
+    pub(crate) const ETA_T: &str = "eta_t";
+    pub(crate) const ETA_O: &str = "eta_o";
+    pub(crate) const FINAL_ETA_T: &str = "final_eta_t";
+    pub(crate) const FINAL_ETA_O: &str = "final_eta_o";
     // A map's columns.
     pub(crate) const ROUND: &str = "round";
     pub(crate) const DECIDED: &str = "decided";
@@ -217,6 +223,8 @@ pub(crate) const COLUMNS: &[ColumnDoc] = &[
     c(RUNS, "events", "u64", "events", "occlusions the run's trials detected"),
     c(RUNS, "final_sigma_t", "f64", "", "σ_t at the last trial (adapting sweeps only)"),
     c(RUNS, "final_sigma_o", "f64", "", "σ_o at the last trial (adapting sweeps only)"),
+    c(RUNS, "final_eta_t", "f64", "", "η_t at the last trial (sweeps with learner.adapt = competitive only)"),
+    c(RUNS, "final_eta_o", "f64", "", "η_o at the last trial (sweeps with learner.adapt = competitive only)"),
     c(POINTS, "point", "u32", "", "grid point"),
     c(POINTS, "runs", "u32", "runs", "runs of the point"),
     c(POINTS, "converged", "u32", "runs", "runs that bound (status converged)"),
@@ -245,6 +253,8 @@ pub(crate) const COLUMNS: &[ColumnDoc] = &[
     c(CURVES, "errors", "u32", "connections", "mismatched connections after that trial"),
     c(CURVES, "sigma_t", "f64", "", "σ_t after that trial (adapting sweeps only)"),
     c(CURVES, "sigma_o", "f64", "", "σ_o after that trial (adapting sweeps only)"),
+    c(CURVES, "eta_t", "f64", "", "η_t after that trial (sweeps with learner.adapt = competitive only)"),
+    c(CURVES, "eta_o", "f64", "", "η_o after that trial (sweeps with learner.adapt = competitive only)"),
     c(CURVE_SUMMARY, "point", "u32", "", "grid point"),
     c(CURVE_SUMMARY, "trial", "u64", "trials", "curve trial"),
     c(CURVE_SUMMARY, "runs", "u32", "runs", "runs with a curve value at that trial"),

@@ -41,33 +41,23 @@ fn write_log(dir: &Path, trials: u64) -> (String, String) {
     (l.display().to_string(), t.display().to_string())
 }
 
-/// The weights and the sigma trajectory of `learn` on a log are bit-identical with and without
-/// the truth (which only adds the error curve), and the widths did move.
+/// The weights and the trajectory of the widths (and, under `competitive`, of the rates) of
+/// `learn` on a log are bit-identical with and without the truth (which only adds the error
+/// curve), and the widths (and rates) did move.
 #[test]
 fn learn_adapts_without_reading_the_truth() {
+    for mode in ["topographic", "competitive"] {
+        learns_without_the_truth(mode);
+    }
+}
+
+fn learns_without_the_truth(mode: &str) {
     let tmp = tempfile::tempdir().unwrap();
     let (log, truth) = write_log(tmp.path(), 4000);
     let out = |name: &str| tmp.path().join(name).display().to_string();
     let common = [
-        "learn",
-        "--events",
-        &log,
-        "--nt",
-        "10",
-        "--no",
-        "10",
-        "--body",
-        "slide1d",
-        "--adapt",
-        "topographic",
-        "--sigma",
-        "3",
-        "--eta",
-        "0.2",
-        "--eta-t",
-        "2",
-        "--eta-o",
-        "2",
+        "learn", "--events", &log, "--nt", "10", "--no", "10", "--body", "slide1d", "--adapt", mode, "--sigma", "3",
+        "--eta", "0.2", "--eta-t", "2", "--eta-o", "2",
     ];
     let (with, without) = (out("with"), out("without"));
     ok(&[&common[..], &["--truth", &truth, "--out", &with]].concat());
@@ -75,13 +65,21 @@ fn learn_adapts_without_reading_the_truth() {
     for file in ["weights.csv", "sigma.csv"] {
         let a = std::fs::read(Path::new(&with).join(file)).unwrap();
         let b = std::fs::read(Path::new(&without).join(file)).unwrap();
-        assert!(a == b, "{file} depends on --truth");
+        assert!(a == b, "{mode}: {file} depends on --truth");
     }
     assert!(Path::new(&with).join("curve.csv").exists() && !Path::new(&without).join("curve.csv").exists());
     let sigma = std::fs::read_to_string(Path::new(&with).join("sigma.csv")).unwrap();
     let last: Vec<f64> = sigma.lines().last().unwrap().split(',').skip(1).map(|v| v.parse().unwrap()).collect();
     assert_eq!(sigma.lines().count(), 4001, "one row per logged trial");
-    assert!(last[0] < 3.0 && last[1] < 3.0, "the widths did not move: {last:?}");
+    assert!(last[0] < 3.0 && last[1] < 3.0, "{mode}: the widths did not move: {last:?}");
+    let header = sigma.lines().next().unwrap();
+    if mode == "competitive" {
+        assert_eq!(header, "trial,sigma_t,sigma_o,eta_t,eta_o");
+        // From sigma = 3 every line is ambiguous: the competition grows.
+        assert!(last[2] > 2.0 && last[3] > 2.0, "{mode}: the rates did not move: {last:?}");
+    } else {
+        assert_eq!(header, "trial,sigma_t,sigma_o");
+    }
 }
 
 /// Final widths of `seeds` topographic runs on slide1d 10x10 from `sigma` (eta 0.2,
@@ -142,7 +140,7 @@ curve_every = 100
 chunk_runs = 2
 
 [grid]
-"learner.adapt" = ["none", "anneal", "topographic"]
+"learner.adapt" = ["none", "anneal", "topographic", "competitive"]
 "learner.sigma" = [0.3, 3.0]
 "#;
 
@@ -165,7 +163,16 @@ fn adapting_sweeps_record_widths_and_do_not_depend_on_threads() {
     let runs = read(&one.join("runs.parquet"));
     let curves = read(&one.join("curves.parquet"));
     let summary = read(&one.join("curve_summary.parquet"));
-    for (df, c) in [(&runs, "final_sigma_t"), (&runs, "final_sigma_o"), (&curves, "sigma_t"), (&curves, "sigma_o")] {
+    for (df, c) in [
+        (&runs, "final_sigma_t"),
+        (&runs, "final_sigma_o"),
+        (&curves, "sigma_t"),
+        (&curves, "sigma_o"),
+        (&runs, "final_eta_t"),
+        (&runs, "final_eta_o"),
+        (&curves, "eta_t"),
+        (&curves, "eta_o"),
+    ] {
         assert!(df.column(c).is_ok(), "no column {c}");
     }
     for c in ["sigma_t_mean", "sigma_t_p10", "sigma_t_p50", "sigma_t_p90", "sigma_o_mean", "sigma_o_p90"] {
@@ -177,30 +184,52 @@ fn adapting_sweeps_record_widths_and_do_not_depend_on_threads() {
     let adapt = runs.column("learner.adapt").unwrap().str().unwrap().clone();
     let sigma = runs.column("learner.sigma").unwrap().f64().unwrap().clone();
     let fin = runs.column("final_sigma_t").unwrap().f64().unwrap().clone();
-    let mut topographic_moved = 0;
+    let eta_t = runs.column("final_eta_t").unwrap().f64().unwrap().clone();
+    let (mut topographic_moved, mut rates_moved) = (0, 0);
     for k in 0..runs.height() {
         let (a, s, f) = (adapt.get(k).unwrap(), sigma.get(k).unwrap(), fin.get(k).unwrap());
+        let e = eta_t.get(k).unwrap();
         match a {
             "none" => assert_eq!(f, s, "run {k}: a fixed width moved"),
             "anneal" => assert_ne!(f, s, "run {k} (anneal): the width did not move"),
+            "competitive" => rates_moved += usize::from(e != 2.0),
             _ => topographic_moved += usize::from(f != s),
+        }
+        if a != "competitive" {
+            assert_eq!(e, 2.0, "run {k} ({a}): eta_t moved");
         }
     }
     assert!(topographic_moved > 0, "no topographic run moved its width");
+    assert!(rates_moved > 0, "no competitive run moved its rates");
     // Without adaptation: no width columns; learner.adapt is a parameter column like every
     // other, constant "none".
     let fixed = tmp.path().join("fixed.toml");
-    std::fs::write(&fixed, SPEC.replace("\"learner.adapt\" = [\"none\", \"anneal\", \"topographic\"]\n", "")).unwrap();
+    std::fs::write(
+        &fixed,
+        SPEC.replace("\"learner.adapt\" = [\"none\", \"anneal\", \"topographic\", \"competitive\"]\n", ""),
+    )
+    .unwrap();
     let f = tmp.path().join("f");
     ok(&["sweep", &fixed.display().to_string(), "--out", &f.display().to_string()]);
     let names = |t: &str| -> Vec<String> {
         read(&f.join(format!("{t}.parquet"))).get_column_names().iter().map(|n| n.to_string()).collect()
     };
     for t in ["runs", "curves", "curve_summary", "points"] {
-        assert!(!names(t).iter().any(|n| n.contains("sigma_") && !n.starts_with("learner.")), "{t}: {:?}", names(t));
+        let adapted = |n: &String| (n.contains("sigma_") || n.contains("eta_")) && !n.starts_with("learner.");
+        assert!(!names(t).iter().any(adapted), "{t}: {:?}", names(t));
         assert_eq!(names(t).iter().any(|n| n == "learner.adapt"), t == "runs" || t == "points", "{t}: {:?}", names(t));
     }
     let runs = read(&f.join("runs.parquet"));
     let adapt = runs.column("learner.adapt").unwrap().str().unwrap().clone();
     assert!(adapt.iter().all(|a| a == Some("none")));
+    // Adapting without steering the rates: the widths' columns, not the rates'.
+    let widths = tmp.path().join("widths.toml");
+    let spec = SPEC.replace("[\"none\", \"anneal\", \"topographic\", \"competitive\"]", "[\"topographic\"]");
+    std::fs::write(&widths, spec).unwrap();
+    let w = tmp.path().join("w");
+    ok(&["sweep", &widths.display().to_string(), "--out", &w.display().to_string()]);
+    for (t, c) in [("runs", "final_eta_t"), ("curves", "eta_t")] {
+        assert!(read(&w.join(format!("{t}.parquet"))).column(c).is_err(), "{t} has {c} without competitive");
+    }
+    assert!(read(&w.join("runs.parquet")).column("final_sigma_t").is_ok());
 }

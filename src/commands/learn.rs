@@ -44,7 +44,7 @@ pub struct Replay {
     /// The run's outcome (its matching error and status mean something only with a truth).
     pub(crate) outcome: Outcome,
     pub(crate) curve: Option<Vec<(u64, u64)>>,
-    pub(crate) sigmas: Vec<(u64, f64, f64)>,
+    pub(crate) sigmas: Vec<CurvePoint>,
 }
 
 /// Runs a learner of the layers `layers` (grids of N_t and N_o nodes, see
@@ -85,7 +85,7 @@ pub fn replay(events: &[LoggedTrial], truth: Option<&Truth>, layers: Layers, par
         ));
     }
     let rows = || curve.points.iter().skip(1);
-    let sigmas = rows().map(|c: &CurvePoint| (logged(c.trial), c.sigma_t, c.sigma_o)).collect();
+    let sigmas = rows().map(|c: &CurvePoint| CurvePoint { trial: logged(c.trial), ..*c }).collect();
     let errors = truth.map(|_| rows().map(|c| (logged(c.trial), c.errors)).collect());
     Ok(Replay { learner, outcome, curve: errors, sigmas })
 }
@@ -127,10 +127,15 @@ pub(crate) fn learn(a: &LearnArgs) -> Result<()> {
                 })?;
             }
             if params.adapt != crate::learner::Adapt::None {
+                let rates = params.adapt.steers_competition();
                 write_atomic(&out.join("sigma.csv"), |w| {
-                    writeln!(w, "trial,sigma_t,sigma_o")?;
-                    for (t, st, so) in &sigmas {
-                        writeln!(w, "{t},{st},{so}")?;
+                    writeln!(w, "trial,sigma_t,sigma_o{}", if rates { ",eta_t,eta_o" } else { "" })?;
+                    for c in &sigmas {
+                        write!(w, "{},{},{}", c.trial, c.sigma_t, c.sigma_o)?;
+                        if rates {
+                            write!(w, ",{},{}", c.eta_t, c.eta_o)?;
+                        }
+                        writeln!(w)?;
                     }
                     Ok(())
                 })?;

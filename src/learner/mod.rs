@@ -331,6 +331,17 @@ impl Learner {
         (self.k.ist, self.k.iso) = (k.ist, k.iso);
     }
 
+    /// Sets the competition coefficients eta_t and eta_o for the next steps (as a learner made
+    /// with them would step). For [`crate::adapt`]; it keeps eta eta_t and eta eta_o at most 1,
+    /// so that zero losers stay zero, as they did ([`Learner::skips_zeros`]).
+    pub(crate) fn set_competition(&mut self, eta_t: f64, eta_o: f64) {
+        self.p.eta_t = eta_t;
+        self.p.eta_o = eta_o;
+        let k = Consts::new(&self.p);
+        debug_assert_eq!(k.zeros_stay, self.k.zeros_stay, "the adapter keeps eta eta_x on its side of 1");
+        (self.k.ct, self.k.co) = (k.ct, k.co);
+    }
+
     pub fn nt(&self) -> usize {
         self.w.nrows()
     }

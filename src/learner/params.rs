@@ -79,7 +79,8 @@ macro_rules! parse_enum {
 }
 parse_enum!(Rule, RULE.path, "self-decay" => Rule::SelfDecay, "winner-delta" => Rule::WinnerDelta, "hebbian" => Rule::Hebbian);
 parse_enum!(NoOcclusion, NO_OCCLUSION.path, "skip" => NoOcclusion::Skip, "decay" => NoOcclusion::Decay);
-parse_enum!(Adapt, ADAPT.path, "none" => Adapt::None, "anneal" => Adapt::Anneal, "topographic" => Adapt::Topographic);
+parse_enum!(Adapt, ADAPT.path, "none" => Adapt::None, "anneal" => Adapt::Anneal, "topographic" => Adapt::Topographic,
+    "competitive" => Adapt::Competitive);
 
 /// How the anchoring widths move during a run (see [`crate::adapt`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -90,6 +91,9 @@ pub enum Adapt {
     Anneal,
     /// Widths steered by the weights' ambiguity and topographic continuity.
     Topographic,
+    /// `topographic`'s widths and the competition coefficients eta_t and eta_o steered by the
+    /// same signals, narrowing on past the last ambiguity until the readout has a margin.
+    Competitive,
 }
 
 impl Adapt {
@@ -98,7 +102,18 @@ impl Adapt {
             Adapt::None => "none",
             Adapt::Anneal => "anneal",
             Adapt::Topographic => "topographic",
+            Adapt::Competitive => "competitive",
         }
+    }
+
+    /// Whether the mode reads the layers' neighbours (`topographic`, `competitive`).
+    pub(crate) fn reads_grids(self) -> bool {
+        matches!(self, Adapt::Topographic | Adapt::Competitive)
+    }
+
+    /// Whether the mode moves eta_t and eta_o (`competitive`): the tables then record them.
+    pub(crate) fn steers_competition(self) -> bool {
+        self == Adapt::Competitive
     }
 }
 
@@ -282,7 +297,7 @@ pub(crate) const INIT: Param = param!("init", "init", "init", Domain::Text, Alwa
     "Initial weights: zero, or uniform:SCALE for uniform random weights in [0, SCALE) from the run's own init stream",
     set |o, k, v| o.init = Some(text(k, v)?.parse()?), get Some(|p| Value::Str(p.init.label())));
 pub(crate) const ADAPT: Param = param!("adapt", "adapt", "adapt", Domain::Text, Always,
-    "Adaptive anchoring: none, anneal (sigma shrinks on a fixed schedule) or topographic (sigma steered by the weights' ambiguity and continuity)",
+    "Adaptive anchoring: none, anneal (sigma shrinks on a fixed schedule), topographic (sigma steered by the weights' ambiguity and continuity) or competitive (topographic's sigma and eta_t, eta_o steered by the same signals, with a margin past the last ambiguity)",
     set |o, k, v| o.adapt = Some(text(k, v)?.parse()?), get Some(|p| Value::Str(p.adapt.name().into())));
 
 /// Every learner parameter, in the order the spec, the flags and the checks take them.

@@ -72,10 +72,10 @@ pub(crate) fn check_trials(key: &str, trials: u64, limits: &Limits) -> Result<()
 
 /// What the learner `p` (and `direct` mode) asks of its body beyond the event table.
 pub(crate) fn body_needs(p: &LearnerParams, direct: bool) -> crate::body::Needs {
-    use crate::learner::{Adapt, NoOcclusion};
+    use crate::learner::NoOcclusion;
     let per_trial = if direct { Some("--direct") } else { None }
         .or((p.no_occlusion == NoOcclusion::Decay).then_some("learner.no_occlusion"));
-    crate::body::Needs { grid_layers: p.adapt == Adapt::Topographic, per_trial }
+    crate::body::Needs { grid_layers: p.adapt.reads_grids(), per_trial }
 }
 
 /// Fails unless building `body`'s event table is within `--max-quadrature` evaluations (its

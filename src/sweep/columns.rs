@@ -62,6 +62,12 @@ pub(crate) fn param_columns(sweep: &Sweep) -> Vec<ParamCol> {
     cols
 }
 
+/// Whether some point steers its competition coefficients: then the tables carry them too
+/// (see `schema`).
+pub(crate) fn steering(configs: &[PointConfig]) -> bool {
+    configs.iter().any(|c| c.learner.adapt.steers_competition())
+}
+
 /// Whether some point adapts its widths: then the tables carry the widths (see `schema`).
 pub(crate) fn adapting(configs: &[PointConfig]) -> bool {
     configs.iter().any(|c| c.learner.adapt != crate::learner::Adapt::None)

@@ -2,7 +2,7 @@
 //! and `bindings` (their columns are in [`crate::schema`]), which [`crate::store::parts`] writes
 //! as the chunk's parts.
 
-use super::columns::{ParamCol, adapting, build};
+use super::columns::{ParamCol, adapting, build, steering};
 use crate::run::{CurvePoint, Outcome};
 use crate::schema::{BINDINGS, CURVES, RUNS, SNAPSHOTS, col};
 use crate::spec::PointConfig;
@@ -25,21 +25,30 @@ pub(crate) fn chunk_frames(
     params: &[ParamCol],
     configs: &[PointConfig],
 ) -> PolarsResult<Vec<(&'static str, DataFrame)>> {
-    let widths = adapting(configs);
+    let recorded = Recorded { widths: adapting(configs), rates: steering(configs) };
     Ok(vec![
-        (RUNS, runs_frame(records, params, configs, widths)?),
-        (CURVES, curves_frame(records, widths)?),
+        (RUNS, runs_frame(records, params, configs, recorded)?),
+        (CURVES, curves_frame(records, recorded)?),
         (SNAPSHOTS, snapshots_frame(records)?),
         (BINDINGS, bindings_frame(records)?),
     ])
 }
 
-/// One row per run: its keys, parameters and outcome (and its final widths with `widths`).
+/// Which adapted values the per-run tables carry: the widths (an adapting sweep) and the
+/// competition coefficients (a sweep where some point steers them).
+#[derive(Debug, Clone, Copy)]
+struct Recorded {
+    widths: bool,
+    rates: bool,
+}
+
+/// One row per run: its keys, parameters and outcome (and its final widths and rates, as
+/// `recorded` says).
 fn runs_frame(
     records: &[RunRecord],
     params: &[ParamCol],
     configs: &[PointConfig],
-    widths: bool,
+    recorded: Recorded,
 ) -> PolarsResult<DataFrame> {
     let points: Vec<u32> = records.iter().map(|r| r.point).collect();
     let mut cols = vec![
@@ -64,27 +73,35 @@ fn runs_frame(
         Column::new(col::TRIALS.into(), records.iter().map(|r| r.outcome.trials).collect::<Vec<u64>>()),
         Column::new(col::EVENTS.into(), records.iter().map(|r| r.outcome.events).collect::<Vec<u64>>()),
     ]);
-    if widths {
-        let f = |f: fn(&Outcome) -> f64| records.iter().map(|r| f(&r.outcome)).collect::<Vec<f64>>();
+    let f = |f: fn(&Outcome) -> f64| records.iter().map(|r| f(&r.outcome)).collect::<Vec<f64>>();
+    if recorded.widths {
         cols.push(Column::new(col::FINAL_SIGMA_T.into(), f(|o| o.sigma_t)));
         cols.push(Column::new(col::FINAL_SIGMA_O.into(), f(|o| o.sigma_o)));
+    }
+    if recorded.rates {
+        cols.push(Column::new(col::FINAL_ETA_T.into(), f(|o| o.eta_t)));
+        cols.push(Column::new(col::FINAL_ETA_O.into(), f(|o| o.eta_o)));
     }
     frame(cols)
 }
 
-/// One row per curve point of each run (with its widths with `widths`).
-fn curves_frame(records: &[RunRecord], widths: bool) -> PolarsResult<DataFrame> {
+/// One row per curve point of each run (with its widths and rates, as `recorded` says).
+fn curves_frame(records: &[RunRecord], recorded: Recorded) -> PolarsResult<DataFrame> {
     let (mut cp, mut cr, mut ct, mut ce) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
-    let (mut st, mut so) = (Vec::new(), Vec::new());
+    let (mut st, mut so, mut et, mut eo) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     for r in records {
         for c in &r.curve {
             cp.push(r.point);
             cr.push(r.replicate);
             ct.push(c.trial);
             ce.push(c.errors as u32);
-            if widths {
+            if recorded.widths {
                 st.push(c.sigma_t);
                 so.push(c.sigma_o);
+            }
+            if recorded.rates {
+                et.push(c.eta_t);
+                eo.push(c.eta_o);
             }
         }
     }
@@ -94,9 +111,13 @@ fn curves_frame(records: &[RunRecord], widths: bool) -> PolarsResult<DataFrame> 
         Column::new(col::TRIAL.into(), ct),
         Column::new(col::ERRORS.into(), ce),
     ];
-    if widths {
+    if recorded.widths {
         cols.push(Column::new(col::SIGMA_T.into(), st));
         cols.push(Column::new(col::SIGMA_O.into(), so));
+    }
+    if recorded.rates {
+        cols.push(Column::new(col::ETA_T.into(), et));
+        cols.push(Column::new(col::ETA_O.into(), eo));
     }
     frame(cols)
 }

@@ -16,7 +16,7 @@ const TABLE_PER_CELL: f64 = 16.0;
 /// A run's learner, a cell: W and its copy.
 const LEARNER_PER_CELL: f64 = 16.0;
 /// A run's recorded curve point ([`crate::run::CurvePoint`], reserved exactly).
-const CURVE_RECORD: f64 = 32.0;
+const CURVE_RECORD: f64 = 48.0;
 /// A curve point of the chunk being written (its columns and their Parquet encoding) and of
 /// the chunk being merged (read back), together.
 const CURVE_WRITE: f64 = 144.0;
