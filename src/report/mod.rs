@@ -13,6 +13,7 @@ pub mod lines;
 pub mod maps;
 pub(crate) mod sigma;
 pub mod weights;
+pub(crate) mod zero_share;
 
 pub(crate) use crate::store::parquet::Table;
 pub use format::{Style, num};
@@ -503,7 +504,7 @@ pub(crate) struct Figures {
 
 impl Default for Figures {
     /// Every figure: weights, error curve, binding order, the success and settle maps, rules,
-    /// success against a swept value.
+    /// success against a swept value, the adapted widths, the share of runs at zero error.
     fn default() -> Self {
         Figures {
             plots: vec![
@@ -515,6 +516,7 @@ impl Default for Figures {
                 Box::new(curves::RULES),
                 Box::new(lines::SUCCESS_LINES),
                 Box::new(sigma::SIGMA),
+                Box::new(zero_share::ZERO_SHARE),
             ],
         }
     }

@@ -50,16 +50,8 @@ pub(crate) fn point_label(p: &Table, k: usize) -> Result<String> {
 /// Per point, the first curve trial at which at least 90% of its runs have no mismatched
 /// connection (`None`: never within the run), from `curves.parquet`.
 pub(crate) fn trials_to_bind(dir: &Path) -> Result<BTreeMap<u64, Option<u64>>> {
-    let c = Table::read(dir, schema::CURVES)?;
-    let (point, trial, errors) = (c.u64s(col::POINT)?, c.u64s(col::TRIAL)?, c.u64s(col::ERRORS)?);
     // point -> trial -> (runs, runs with no error)
-    let mut at: BTreeMap<u64, BTreeMap<u64, (u32, u32)>> = BTreeMap::new();
-    for k in 0..c.height() {
-        let (Some(p), Some(t)) = (point[k], trial[k]) else { continue };
-        let e = at.entry(p).or_default().entry(t).or_default();
-        e.0 += 1;
-        e.1 += u32::from(errors[k] == Some(0));
-    }
+    let at = crate::report::zero_share::zero_counts(&Table::read(dir, schema::CURVES)?)?;
     Ok(at
         .into_iter()
         .map(|(p, per)| {
