@@ -121,7 +121,11 @@ pub(crate) fn outcome_lines(res: &Outcome, adapt: Adapt) -> String {
         writeln!(out, "settle trial: {} (from it the matching error stays 0; bound runs only)", opt(res.settle_trial));
     let _ = writeln!(out, "events: {} (trials with a detected occlusion: the updates of W)", res.events);
     if adapt != Adapt::None {
-        let _ = writeln!(out, "adapt {}: final sigma_t {:.4} sigma_o {:.4}", adapt.name(), res.sigma_t, res.sigma_o);
+        let _ = write!(out, "adapt {}: final sigma_t {:.4} sigma_o {:.4}", adapt.name(), res.sigma_t, res.sigma_o);
+        if adapt.steers_competition() {
+            let _ = write!(out, " eta_t {:.4} eta_o {:.4}", res.eta_t, res.eta_o);
+        }
+        let _ = writeln!(out);
     }
     out
 }
