@@ -505,7 +505,8 @@ pub(crate) struct Figures {
 
 impl Default for Figures {
     /// Every figure: weights, error curve, binding order, the success and settle maps, rules,
-    /// success against a swept value, the adapted widths, the share of runs at zero error.
+    /// success against a swept value, the adapted widths, the share of runs at zero error, the
+    /// scaling law over N.
     fn default() -> Self {
         Figures {
             plots: vec![

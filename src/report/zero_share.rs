@@ -50,9 +50,25 @@ fn zero_share(s: &Sweep, path: &Path) -> Result<Drawn> {
     if counts.len() > MAX_LINES || counts.values().all(|per| per.len() < 3) {
         return Ok(Drawn::NotApplicable);
     }
-    let labels = point_labels(s, &[])?;
+    // The legend names what differs between the lines drawn; what they share goes to the notes.
+    let drawn: Vec<usize> = (0..ids.len()).filter(|&r| ids[r].is_some_and(|p| counts.contains_key(&p))).collect();
+    let mut shared: Vec<&str> = Vec::new();
+    for a in &s.axes {
+        let one = point_labels(s, &s.axes.iter().filter(|b| *b != a).map(String::as_str).collect::<Vec<_>>())?;
+        if drawn.windows(2).all(|w| one[w[0]] == one[w[1]]) && drawn.len() > 1 {
+            shared.push(a.as_str());
+        }
+    }
+    let labels = point_labels(s, &shared)?;
     let mut lines = Vec::new();
     let mut notes = Vec::new();
+    if !shared.is_empty()
+        && let Some(&r) = drawn.first()
+    {
+        let same =
+            point_labels(s, &s.axes.iter().map(String::as_str).filter(|a| !shared.contains(a)).collect::<Vec<_>>())?;
+        notes.push(format!("Every line drawn has {}.", same[r]));
+    }
     let mut data = frame::Data::new(&["point", "series", "trial", "runs", "at_zero", "share"]);
     for (k, (&p, per)) in counts.iter().enumerate() {
         let mut label = format!("point {p}");
