@@ -7,18 +7,26 @@ use std::collections::{BTreeMap, HashSet};
 
 pub(crate) use super::{axis_short, best_worst};
 
+/// Each point's value of the swept axis `a` as the labels write it (`None`: not a column).
+pub(crate) fn axis_values(s: &Sweep, a: &str) -> Result<Option<Vec<String>>> {
+    if !s.points.has(a) {
+        return Ok(None);
+    }
+    Ok(Some(match s.points.column(a).map(|c| c.dtype().is_numeric()) {
+        Ok(true) => s.points.f64s(a)?.into_iter().map(|v| v.map(num).unwrap_or_default()).collect(),
+        _ => s.points.strs(a)?,
+    }))
+}
+
 /// The per-point values of the swept axes, as "σ=0.4, η=0.1".
 pub(crate) fn point_labels(s: &Sweep, skip: &[&str]) -> Result<Vec<String>> {
     let n = s.points.height();
     let mut labels = vec![Vec::<String>::new(); n];
     for a in &s.axes {
-        if skip.contains(&a.as_str()) || !s.points.has(a) {
+        if skip.contains(&a.as_str()) {
             continue;
         }
-        let vals: Vec<String> = match s.points.column(a).map(|c| c.dtype().is_numeric()) {
-            Ok(true) => s.points.f64s(a)?.into_iter().map(|v| v.map(num).unwrap_or_default()).collect(),
-            _ => s.points.strs(a)?,
-        };
+        let Some(vals) = axis_values(s, a)? else { continue };
         for (l, v) in labels.iter_mut().zip(vals) {
             l.push(format!("{}={v}", axis_short(a)));
         }

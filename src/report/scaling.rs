@@ -112,6 +112,8 @@ fn best(cands: &[&Runs], settle: impl Fn(&Runs) -> Vec<Option<u64>>) -> Option<A
 /// A series: its name and, per N ascending, the group of points it chooses from.
 struct Series {
     name: String,
+    /// Whether this is the fixed-σ series (the best σ at each N).
+    fixed: bool,
     groups: BTreeMap<usize, Vec<Runs>>,
 }
 
@@ -189,7 +191,7 @@ fn series_of(s: &Sweep) -> Result<Option<Vec<Series>>> {
         e.1 += tr[k].unwrap_or(0);
         e.2 += ev[k].unwrap_or(0);
     }
-    let mut fixed = Series { name: String::new(), groups: BTreeMap::new() };
+    let mut fixed = Series { name: String::new(), fixed: true, groups: BTreeMap::new() };
     let mut adapting: BTreeMap<(String, u64), Series> = BTreeMap::new();
     let mut sigmas: Vec<f64> = Vec::new();
     for (p, cfg) in s.spec.points.iter().enumerate() {
@@ -213,7 +215,7 @@ fn series_of(s: &Sweep) -> Result<Option<Vec<Series>>> {
             let key = (l.adapt.name().to_string(), l.sigma_t.to_bits());
             adapting
                 .entry(key)
-                .or_insert_with(|| Series { name, groups: BTreeMap::new() })
+                .or_insert_with(|| Series { name, fixed: false, groups: BTreeMap::new() })
                 .groups
                 .entry(r.n)
                 .or_default()
@@ -315,6 +317,8 @@ pub(crate) fn body_stats(s: &Sweep) -> Result<BTreeMap<usize, TableStats>> {
 /// trials and of events.
 pub(crate) struct Summary {
     pub(crate) name: String,
+    /// Whether this is the fixed-σ series (the best σ at each N).
+    pub(crate) fixed: bool,
     pub(crate) at: Vec<At>,
     pub(crate) trials: Option<Law>,
     pub(crate) events: Option<Law>,
@@ -329,6 +333,7 @@ pub(crate) fn summarise(s: &Sweep) -> Result<Option<Vec<Summary>>> {
             .iter()
             .map(|x| Summary {
                 name: x.name.clone(),
+                fixed: x.fixed,
                 at: x.pick(|r| r.settle.clone()),
                 trials: law(x, s.spec.seed, false),
                 events: law(x, s.spec.seed, true),
@@ -346,10 +351,8 @@ fn draw(s: &Sweep, path: &Path) -> Result<Drawn> {
     let laws: Vec<[Option<Law>; 2]> = sums.iter().map(|x| [x.trials, x.events]).collect();
     let series = &sums;
     let title = s.title(&format!("Trials and events until {} of the runs are bound", Style::Percent.of(LEVEL)));
-    let legend_entries = legend(series, &laws);
-    let (root, area) =
-        frame::framed(path, (1400, 560 + legend_height(&legend_entries, 1400)), &title, &s.params(None))?;
-    let legend = frame::Legend::new(legend_entries, area.dim_in_pixel().0);
+    let legend = frame::Legend::new(legend(series, &laws), 1400);
+    let (root, area) = frame::framed(path, (1400, 560 + legend.height()), &title, &s.params(None))?;
     let main = legend.below(&area, path)?;
     let panels = main.split_evenly((1, 2));
     for (which, a) in panels.iter().enumerate() {
@@ -384,10 +387,6 @@ fn draw(s: &Sweep, path: &Path) -> Result<Drawn> {
     }
     d.write(path)?;
     Ok(Drawn::Figure(notes(s, series, &picks, &laws)?))
-}
-
-fn legend_height(entries: &[frame::Entry], width: u32) -> u32 {
-    frame::Legend::new(entries.to_vec(), width).height()
 }
 
 pub(crate) fn law_text(l: &Option<Law>, what: &str) -> String {

@@ -4,7 +4,9 @@
 //! `run.trials` is swept, the points of the longest runs. Drawn only for adapting sweeps whose
 //! curves have at least three trials; other reports do not mention it.
 
-use super::curves::{Curve, Line, TRIAL_DESC, curve_legend, draw_curve, point_labels, trial_builder, trial_mesh};
+use super::curves::{
+    Curve, Line, TRIAL_DESC, axis_values, curve_legend, draw_curve, point_labels, trial_builder, trial_mesh,
+};
 use super::*;
 use std::collections::BTreeMap;
 
@@ -54,8 +56,10 @@ fn zero_share(s: &Sweep, path: &Path) -> Result<Drawn> {
     let drawn: Vec<usize> = (0..ids.len()).filter(|&r| ids[r].is_some_and(|p| counts.contains_key(&p))).collect();
     let mut shared: Vec<&str> = Vec::new();
     for a in &s.axes {
-        let one = point_labels(s, &s.axes.iter().filter(|b| *b != a).map(String::as_str).collect::<Vec<_>>())?;
-        if drawn.windows(2).all(|w| one[w[0]] == one[w[1]]) && drawn.len() > 1 {
+        if drawn.len() > 1
+            && let Some(v) = axis_values(s, a)?
+            && drawn.windows(2).all(|w| v[w[0]] == v[w[1]])
+        {
             shared.push(a.as_str());
         }
     }

@@ -795,7 +795,7 @@ fn scaling_why_table(ctx: &Ctx) -> Result<String> {
                 .iter()
                 .filter_map(|x| {
                     let a = x.at.iter().find(|a| a.n == *n)?;
-                    let label = if x.name.starts_with("fixed") {
+                    let label = if x.fixed {
                         format!("fixed σ {}", crate::report::num(a.sigma))
                     } else {
                         x.name.split(' ').next().unwrap_or("").to_string()
