@@ -223,12 +223,14 @@ struct Lines {
     crowded: usize,
 }
 
-/// Reads each line `line(k)` (of the other layer's length) for `k` in `partner`'s range: its
-/// count of weights above `strong` (and above `margin`), and into `partner[k]` its strongest
-/// weight's node if that count is 1..=`multiplicity` (else [`NONE`]).
-fn read_lines<'a>(
+/// Reads each line `line(k)` (its weights with their nodes, in ascending order) for `k` in
+/// `partner`'s range: its count of weights above `strong` (and above `margin`), and into
+/// `partner[k]` its strongest weight's node if that count is 1..=`multiplicity` (else [`NONE`]).
+/// A line may leave out weights of +0: they count for nothing, and the partner is only read
+/// where some weight is above `strong` >= 0, so the strongest is one of those given.
+fn read_lines<I: Iterator<Item = (usize, f64)>>(
     partner: &mut [u32],
-    line: impl Fn(usize) -> &'a [f64],
+    line: impl Fn(usize) -> I,
     (strong, margin): (f64, f64),
     multiplicity: usize,
     events: &[u32],
@@ -237,7 +239,7 @@ fn read_lines<'a>(
     for (k, p) in partner.iter_mut().enumerate() {
         *p = NONE;
         let (mut count, mut near, mut best, mut at) = (0usize, 0usize, f64::NEG_INFINITY, 0usize);
-        for (m, &w) in line(k).iter().enumerate() {
+        for (m, w) in line(k) {
             count += (w > strong) as usize;
             near += (w > margin) as usize;
             if w > best {
@@ -323,8 +325,31 @@ fn signals_in(
     let (tg, og) = grids;
     let (pt, po) = partners;
     let (mt, mo) = multiplicity(nt, no);
-    let rows = read_lines(pt, |i| learner.row(i), strong, mt, t_events);
-    let cols = read_lines(po, |j| learner.col(j), strong, mo, o_events);
+    // Where every weight outside the support is +0, a line's support entries give the same
+    // counts and partners as the whole line (see `read_lines`), and where W is the only copy they
+    // spare gathering each row.
+    let (rows, cols) = match learner.support_in_use() {
+        Some(s) => (
+            read_lines(
+                pt,
+                |i| s.row_entries(i).iter().map(move |&l| (l as usize, learner.weight(i, l as usize))),
+                strong,
+                mt,
+                t_events,
+            ),
+            read_lines(
+                po,
+                |j| s.col_entries(j).iter().map(move |&k| (k as usize, learner.weight(k as usize, j))),
+                strong,
+                mo,
+                o_events,
+            ),
+        ),
+        None => (
+            read_lines(pt, |i| learner.row_slice(i).iter().copied().enumerate(), strong, mt, t_events),
+            read_lines(po, |j| learner.col(j).iter().copied().enumerate(), strong, mo, o_events),
+        ),
+    };
     let bt = breaks_in(tg, pt, og, tolerance(tg, og));
     let bo = breaks_in(og, po, tg, tolerance(og, tg));
     Signals {

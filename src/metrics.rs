@@ -103,7 +103,7 @@ impl Matching {
     }
 
     fn count_cross(&self, l: &Learner, i: usize, j: Option<usize>) -> u64 {
-        let mut e = self.count_line(l.row(i), self.truth.pairs_of_t(i));
+        let mut e = self.count_line(&l.row(i), self.truth.pairs_of_t(i));
         if let Some(j) = j {
             // Column j without its entry in row i, which the row already counted.
             e += self.count_line(l.col(j), self.truth.pairs_of_o(j));

@@ -1,8 +1,9 @@
 //! The step over each line's list of support blocks (skin-scale bodies, whose 2-D patches span
-//! several grid rows, so that no single window covers a line's support) against the whole-lines
-//! step and the masked step: the same bits in every weight and sum, and the same counts of the
-//! matching error, on streams of 2-D patch events over grids of up to 11 x 11 nodes, and once on
-//! a network of more than 512 nodes a side (where the masks do not exist).
+//! several grid rows, so that no single window covers a line's support), with W as the only copy
+//! of the weights and with both copies, against the whole-lines step and the masked step: the
+//! same bits in every weight and sum, and the same counts of the matching error, on streams of
+//! 2-D patch events (and decays) over grids of up to 11 x 11 nodes, and once on a network of more
+//! than 512 nodes a side (where the masks do not exist).
 
 use crossanchor::body::{EventTable, Truth};
 use crossanchor::learner::{Learner, LearnerParams, RESUM_INTERVAL, Rule};
@@ -47,9 +48,10 @@ fn counts(l: &Learner) -> Option<(usize, usize, i64, bool)> {
     l.last_step().map(|s| (s.i, s.j, s.change(), s.crossed))
 }
 
-/// Three learners on one stream: block lists (`a`), masks (`b`, lists off) and whole lines (`c`,
-/// no zero skip); `a` on `isa` where the processor has it.
-fn three(n: usize, p: LearnerParams, support: &Arc<Support>, truth: &Truth, isa: Isa) -> [Learner; 3] {
+/// Four learners on one stream: block lists with one copy of W (`a`, the default with lists) and
+/// with two (`d`), masks (`b`, lists off) and whole lines (`c`, no zero skip); `a` and `d` on
+/// `isa` where the processor has it.
+fn four(n: usize, p: LearnerParams, support: &Arc<Support>, truth: &Truth, isa: Isa) -> [Learner; 4] {
     let mut a = Learner::new(n, n, p);
     a.set_support(support.clone());
     a.set_watch(0.1, 0.8, truth);
@@ -61,7 +63,12 @@ fn three(n: usize, p: LearnerParams, support: &Arc<Support>, truth: &Truth, isa:
     if isa.available() {
         a.set_isa(isa).expect("available");
     }
-    [a, b, c]
+    let mut d = a.clone();
+    d.set_one_copy(Some(false));
+    // (Where one window holds each line's support, the steps take the windows, with two copies.)
+    assert_eq!(a.has_one_copy(), a.lanes_visited() == "block lists");
+    assert!(!d.has_one_copy() && !b.has_one_copy() && !c.has_one_copy());
+    [a, b, c, d]
 }
 
 proptest! {
@@ -80,6 +87,7 @@ proptest! {
         eta_o in 0.0..=2.0f64,
         sigma in 0.2..=3.0f64,
         isa in prop_oneof![Just(Isa::Baseline), Just(Isa::Avx2), Just(Isa::Avx512)],
+        decay_every in prop_oneof![Just(0usize), 5..=40usize],
     ) {
         let count = if long { RESUM_INTERVAL as usize + 300 } else { 200 };
         let (ev, truth, table) = patch_stream(side, radius, count, seed);
@@ -88,18 +96,24 @@ proptest! {
         let p = LearnerParams { rule: Rule::SelfDecay, eta, eta_t, eta_o, sigma_t: sigma, sigma_o: sigma, ..Default::default() }
             .validate()
             .expect("valid parameters");
-        let [mut a, mut b, mut c] = three(n, p, &support, &truth, isa);
+        let mut ls = four(n, p, &support, &truth, isa);
         for (k, &(i, j)) in ev.iter().enumerate() {
-            a.step(i, j);
-            b.step(i, j);
-            c.step(i, j);
-            prop_assert_eq!(counts(&a), counts(&c), "step {} ({}, {}): counts, {}", k + 1, i, j, a.lanes_visited());
-            prop_assert_eq!(counts(&b), counts(&c), "step {} ({}, {}): counts, {}", k + 1, i, j, b.lanes_visited());
+            // Now and then a touch with no occlusion (`no_occlusion = "decay"`) instead.
+            let decays = decay_every > 0 && k % decay_every == decay_every - 1;
+            for l in &mut ls {
+                if decays { l.decay(i) } else { l.step(i, j) }
+            }
+            let [a, b, c, d] = &ls;
+            for x in [a, b, d] {
+                prop_assert_eq!(counts(x), counts(c), "step {} ({}, {}): counts, {}", k + 1, i, j, x.lanes_visited());
+            }
             if k % 16 == 0 || k + 1 == ev.len() {
-                prop_assert_eq!(bits(&a), bits(&c), "step {}: {} changed a bit", k + 1, a.lanes_visited());
-                prop_assert_eq!(bits(&b), bits(&c), "step {}: {} changed a bit", k + 1, b.lanes_visited());
+                for (x, what) in [(a, "one copy"), (b, "masks"), (d, "two copies")] {
+                    prop_assert_eq!(bits(x), bits(c), "step {}: {} ({}) changed a bit", k + 1, x.lanes_visited(), what);
+                }
             }
         }
+        prop_assert_eq!(ls[0].has_one_copy(), ls[0].lanes_visited() == "block lists", "the lists keep one copy");
     }
 }
 
@@ -119,14 +133,24 @@ fn patch_streams_take_the_block_lists() {
     assert_eq!(l.lanes_visited(), "masks");
     l.set_block_lists(Some(true));
     assert_eq!(l.lanes_visited(), "block lists");
+    assert!(l.has_one_copy(), "the lists take one copy of W");
     for &(i, j) in &ev {
         l.step(i, j);
     }
     assert_eq!(l.lanes_visited(), "block lists");
+    let mut twin = l.clone();
+    twin.set_one_copy(Some(false));
     let outside =
         (0..64 * 64).map(|k| (k / 64, k % 64)).find(|&(i, j)| !support.contains(i, j)).expect("a pair outside");
     l.step(outside.0, outside.1);
+    twin.step(outside.0, outside.1);
     assert_eq!(l.lanes_visited(), "masks", "a step outside the support turns the lists off");
+    assert!(!l.has_one_copy(), "and rebuilds the second copy");
+    for &(i, j) in &ev[..50] {
+        l.step(i, j);
+        twin.step(i, j);
+    }
+    assert!(bits(&l) == bits(&twin), "the rebuilt copy holds W's transpose");
 }
 
 /// More than 512 nodes a side: no masks, so the alternative is the whole lines; the block lists
@@ -147,6 +171,7 @@ fn block_lists_beyond_the_masks() {
         ("block lists", "lines"),
         "the engine's choice beyond the masks"
     );
+    assert!(a.has_one_copy() && !b.has_one_copy(), "one copy of W with the lists");
     for (k, &(i, j)) in ev.iter().enumerate() {
         a.step(i, j);
         b.step(i, j);

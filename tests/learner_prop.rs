@@ -118,7 +118,7 @@ fn apply(l: &mut Learner, op: Op) {
 }
 
 fn peak_of(l: &Learner) -> f64 {
-    (0..l.nt()).flat_map(|i| l.row(i).iter().map(|w| w.abs())).fold(0.0, f64::max)
+    (0..l.nt()).map(|i| l.row(i).iter().fold(0.0, |m: f64, w| m.max(w.abs()))).fold(0.0, f64::max)
 }
 
 /// Checks the running row and column sums against sums recomputed from the weights, to

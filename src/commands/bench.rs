@@ -87,6 +87,8 @@ fn steps(n: usize, count: u64) -> Result<Row> {
 /// 2^16 of its events, replayed (the table's distribution without its memory traffic).
 struct BodyEvents {
     kind: BodyKind,
+    /// Whether the arm is scaled with the node spacing (see [`BodyEvents::scaled`]).
+    scaled: bool,
     truth: Truth,
     sampler: TableSampler,
     ev: Vec<(usize, usize)>,
@@ -94,16 +96,32 @@ struct BodyEvents {
 
 impl BodyEvents {
     fn new(kind: BodyKind, n: usize) -> Result<Self> {
+        Self::of(kind, n, false)
+    }
+
+    /// arm2d with the arm's radius and reach scaled with the node spacing, as in
+    /// sweeps/scale-2d.toml, so that a touch covers as many nodes at every N: the same work an
+    /// event at every size.
+    fn scaled(n: usize) -> Result<Self> {
+        Self::of(BodyKind::Arm2d, n, true)
+    }
+
+    fn of(kind: BodyKind, n: usize, scaled: bool) -> Result<Self> {
         let mut spec = BodySpec::new(kind);
         spec.set("nt", n as f64)?;
         spec.set("no", n as f64)?;
+        if scaled {
+            let spacing = (25.0 / n as f64).sqrt();
+            spec.set("link_radius", 0.03 * spacing)?;
+            spec.set("link_reach", 0.04 * spacing)?;
+        }
         let body = spec.build()?;
         let truth = body.truth();
         // (Through the table cache: a 4,096-node table takes half a minute to integrate.)
         let sampler = TableSampler::new(&crate::body::cache::table(&spec, &body, None), &truth);
         let mut rng = event_rng(n as u64);
         let ev = (0..1 << 16).map(|_| sampler.event(&mut rng)).collect();
-        Ok(BodyEvents { kind, truth, sampler, ev })
+        Ok(BodyEvents { kind, scaled, truth, sampler, ev })
     }
 
     /// The exp lanes per event (see [`lanes_per_event`]).
@@ -119,6 +137,8 @@ enum Visit {
     Chosen,
     /// The support's block lists.
     Lists,
+    /// The block lists with both copies of W (see [`Learner::set_one_copy`]).
+    TwoCopies,
     /// Every lane of both lines.
     Lines,
 }
@@ -131,12 +151,16 @@ fn table_steps(body: &BodyEvents, count: u64, isa: Option<Isa>, visit: Visit) ->
     let p = LearnerParams { eta: if kind == BodyKind::Slide1d { 0.2 } else { 0.1 }, ..params() };
     // The label names the lanes the learner visits where they are not the small bodies' windows.
     let label = |l: &Learner| {
+        let arm = if body.scaled { ", arm scaled" } else { "" };
         let mut label = match isa {
-            Some(isa) => format!("learner step ({kind} events, {} kernels", isa.name()),
-            None => format!("learner step ({kind} events"),
+            Some(isa) => format!("learner step ({kind} events{arm}, {} kernels", isa.name()),
+            None => format!("learner step ({kind} events{arm}"),
         };
         if visit != Visit::Chosen || body.truth.nt > 100 {
             let _ = write!(label, ", {}", l.lanes_visited());
+            if l.lanes_visited() == "block lists" {
+                label += if l.has_one_copy() { ", one copy of W" } else { ", two copies" };
+            }
         }
         label + ")"
     };
@@ -147,6 +171,10 @@ fn apply_visit(l: &mut Learner, visit: Visit) {
     match visit {
         Visit::Chosen => {}
         Visit::Lists => l.set_block_lists(Some(true)),
+        Visit::TwoCopies => {
+            l.set_block_lists(Some(true));
+            l.set_one_copy(Some(false));
+        }
         Visit::Lines => l.set_zero_skip(false),
     }
 }
@@ -638,9 +666,15 @@ pub(crate) fn bench(quick: bool) -> Result<(Vec<Row>, Vec<MemoryRow>, String)> {
     for &n in sizes {
         let body = BodyEvents::new(BodyKind::Arm2d, n)?;
         let lanes = body.lanes();
-        for visit in [Visit::Chosen, Visit::Lists, Visit::Lines] {
+        for visit in [Visit::Chosen, Visit::Lists, Visit::TwoCopies, Visit::Lines] {
             // (The block lists are the engine's choice beyond 512 nodes, where no masks exist.)
-            if (visit == Visit::Lists && !(100 < n && n <= 512)) || (visit == Visit::Lines && n > 1024) {
+            let skip = match visit {
+                Visit::Chosen => false,
+                Visit::Lists => !(100 < n && n <= 512),
+                Visit::TwoCopies => n <= 100,
+                Visit::Lines => n > 1024,
+            };
+            if skip {
                 continue;
             }
             let count = match visit {
@@ -651,6 +685,12 @@ pub(crate) fn bench(quick: bool) -> Result<(Vec<Row>, Vec<MemoryRow>, String)> {
             let whole = if visit == Visit::Lines { 2.0 * n as f64 } else { lanes };
             rows.push(refs.normalise(row, n, native, whole));
         }
+    }
+    // The same work an event at every size: the arm scaled with the node spacing.
+    for &n in sizes.iter().filter(|&&n| n <= 1024) {
+        let body = BodyEvents::scaled(n)?;
+        let row = best_of(reps, || table_steps(&body, 200_000 * k, None, Visit::Chosen), |r| r.seconds)?;
+        rows.push(refs.normalise(row, n, native, body.lanes()));
     }
     for two in [
         scaled(reps, |t| runs(BodyKind::Slide1d, 10, 4_000, 2_000 * k, t, Adapt::None))?,

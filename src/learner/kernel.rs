@@ -538,6 +538,19 @@ unsafe fn copy_lanes(src: *const f64, mut bits: u32, dst: *mut f64, stride: usiz
     }
 }
 
+/// Loads lanes `0..8` of `dst`: lane e from `src + e * stride` for each set bit e of `bits`,
+/// +0 for the others.
+///
+/// # Safety
+/// `dst` valid for writing 8 values, and `src + e * stride` for reading at every such `e`.
+#[inline(always)]
+unsafe fn gather_lanes(src: *const f64, bits: u32, stride: usize, dst: *mut f64) {
+    for e in 0..8 {
+        // SAFETY: as the caller guarantees.
+        unsafe { *dst.add(e) = if bits >> e & 1 == 1 { *src.add(e * stride) } else { 0.0 } };
+    }
+}
+
 /// A step on the kernel `K` (see [`Learner::step_with`]), for [`crate::simd::Arch::vectorize`]:
 /// one function for each kernel and instruction set, compiled with its target features.
 struct StepOn<'a, const K: u8> {
@@ -683,13 +696,18 @@ impl Learner {
         let (cs_w, cs_t) = (self.w.col_stride() as usize, self.wt.col_stride() as usize);
         let (ntb, nob) = (nt.div_ceil(8), no.div_ceil(8));
         // Fixed at construction (`padded_zeros`, `new`, `Watch`); checked in debug builds.
-        debug_assert!(cs_w >= 8 * ntb && cs_t >= 8 * nob, "faer columns padded to whole 8-lane blocks");
+        debug_assert!(cs_w >= 8 * ntb, "faer columns padded to whole 8-lane blocks");
+        debug_assert!(if self.transposed { cs_t >= 8 * nob } else { self.scratch.len() >= 8 * nob });
         debug_assert!(self.rows.len() >= 8 * ntb && self.cols.len() >= 8 * nob, "sums padded to whole blocks");
         debug_assert!(self.watch.col.len() >= no * ntb && self.watch.row.len() >= nt * nob, "a truth byte per block");
         let (wp, tp) = (self.w.as_ptr_mut(), self.wt.as_ptr_mut());
         // SAFETY: column j of W and column i of Wt hold whole blocks (i < nt, j < no, and the
-        // padding above); they are in two distinct allocations, apart from the sums.
-        let (col, row) = unsafe { (wp.add(j * cs_w), tp.add(i * cs_t)) };
+        // padding above), and so does the scratch row where W is the only copy (`fit_copies`);
+        // they are in distinct allocations, apart from the sums.
+        let (col, row) = unsafe {
+            let row = if self.transposed { tp.add(i * cs_t) } else { self.scratch.as_mut_ptr() };
+            (wp.add(j * cs_w), row)
+        };
         let (rows, cols) = (self.rows.as_mut_ptr(), self.cols.as_mut_ptr());
         let (ct, rt) = (self.watch.col.as_ptr(), self.watch.row.as_ptr());
         // SAFETY: j < no and i < nt (asserted above), and the truth holds ntb bytes a column and
@@ -816,16 +834,29 @@ impl Learner {
         let (i, j) = (at.i, at.j);
         let blocks = self.support.as_deref().expect("listed kernel").blocks();
         let (cb, rb) = (blocks.col(j), blocks.row(i));
+        if !self.transposed {
+            // W is the only copy: the row's blocks are gathered into the scratch row (its
+            // support lanes from W, the others +0, as they are in W), and scattered back below.
+            for &p in rb {
+                let b = (p >> 8) as usize * 8;
+                // SAFETY: a block's lanes lie below the padded no, within the scratch row, and
+                // its support lanes below no, so W's entries (i, l) are within W.
+                unsafe { gather_lanes(at.wp.add(b * at.cs_w + i), p & 0xff, at.cs_w, at.row_at.v.add(b)) };
+            }
+        }
         // SAFETY: as for the lines of `step_lanes`; the blocks of the support's lists lie inside
         // the lines (`LineBlocks`) and hold every non-zero weight of theirs (`uses_support`).
         let (c, r) = unsafe { update_listed::<S>(cl, cb, rl, rb) };
         // SAFETY: a block's lanes lie below nt (column) and no (row), so the mirrors stay within
-        // Wt (no x nt) and W (nt x no); the winner's lanes are left out.
+        // Wt (no x nt) and W (nt x no); the winner's lanes are left out. With one copy only the
+        // row goes back (from the scratch row into W).
         unsafe {
-            for &p in cb {
-                let b = (p >> 8) as usize * 8;
-                let bits = (p & 0xff) & !(((i / 8 == b / 8) as u32) << (i % 8));
-                copy_lanes(at.col_at.v.add(b), bits, at.tp.add(b * at.cs_t + j), at.cs_t);
+            if self.transposed {
+                for &p in cb {
+                    let b = (p >> 8) as usize * 8;
+                    let bits = (p & 0xff) & !(((i / 8 == b / 8) as u32) << (i % 8));
+                    copy_lanes(at.col_at.v.add(b), bits, at.tp.add(b * at.cs_t + j), at.cs_t);
+                }
             }
             for &p in rb {
                 let b = (p >> 8) as usize * 8;

@@ -20,6 +20,7 @@ use crate::simd::{Arch, Isa};
 use crate::support::Support;
 use faer::Mat;
 use rand::{Rng, RngExt};
+use std::borrow::Cow;
 use std::sync::Arc;
 
 /// Weights outside [-BOUND, BOUND] (or non-finite) mean the run diverged.
@@ -69,6 +70,7 @@ impl Clone for Learner {
         Self {
             w: copy(&self.w),
             wt: copy(&self.wt),
+            scratch: self.scratch.clone(),
             rows: self.rows.clone(),
             cols: self.cols.clone(),
             watch: self.watch.clone(),
@@ -177,6 +179,8 @@ impl Consts {
 
 /// The learner's state: W (N_t x N_o, column-major, so column j is contiguous) and its transpose
 /// Wt (so row i is contiguous), and the row and column sums (padded to whole 8-lane blocks).
+/// While the steps take the support's block lists, W is the only copy (see
+/// [`Learner::set_one_copy`]): Wt is empty, and a step gathers its row's support lanes.
 ///
 /// The padding of W's and Wt's columns and of the sums is zero, and every step keeps it so
 /// (a padding lane has weight 0 and rate exp(0) = 1, so it moves by exactly +0); `Clone` is
@@ -186,7 +190,14 @@ pub struct Learner {
     p: LearnerParams,
     k: Consts,
     w: Mat<f64>,
+    /// W's transpose while `transposed`, else empty (0 x 0).
     wt: Mat<f64>,
+    transposed: bool,
+    /// See [`Learner::set_one_copy`].
+    one_copy: Option<bool>,
+    /// A row's values while W is the only copy (N_o padded to whole blocks), else empty: a
+    /// listed step gathers its row's support lanes here, updates them, and scatters them back.
+    scratch: Vec<f64>,
     rows: Vec<f64>,
     cols: Vec<f64>,
     since_resum: u32,
@@ -226,6 +237,9 @@ impl Learner {
             k: Consts::new(&p),
             w: padded_zeros(nt, no),
             wt: padded_zeros(no, nt),
+            transposed: true,
+            one_copy: None,
+            scratch: Vec::new(),
             rows: vec![0.0; nt.next_multiple_of(8)],
             cols: vec![0.0; no.next_multiple_of(8)],
             since_resum: 0,
@@ -254,6 +268,7 @@ impl Learner {
         }
         self.support = None;
         self.windowed = 0;
+        self.fit_copies();
     }
 
     /// [`Learner::reset`] that keeps the support and the watch: what `reset(p)` followed by
@@ -295,6 +310,7 @@ impl Learner {
         self.within_support = true;
         self.zero_skip = true;
         self.lists = None;
+        self.one_copy = None;
         self.arch = Arch::detect();
     }
 
@@ -366,9 +382,21 @@ impl Learner {
         self.w.col_as_slice(j)
     }
 
-    /// Row `i` of W, contiguous.
+    /// Row `i` of W, contiguous: borrowed from Wt, or gathered from W where W is the only copy
+    /// (see [`Learner::set_one_copy`]).
     #[inline]
-    pub fn row(&self, i: usize) -> &[f64] {
+    pub fn row(&self, i: usize) -> Cow<'_, [f64]> {
+        if self.transposed {
+            Cow::Borrowed(self.wt.col_as_slice(i))
+        } else {
+            Cow::Owned((0..self.no()).map(|l| self.w[(i, l)]).collect())
+        }
+    }
+
+    /// Row `i` of Wt, for a reader that runs only where the learner has both copies: every
+    /// learner whose steps do not rely on the support (see [`Learner::support_in_use`]).
+    pub(crate) fn row_slice(&self, i: usize) -> &[f64] {
+        assert!(self.transposed, "row_slice of a learner with one copy; its support is in use");
         self.wt.col_as_slice(i)
     }
 
@@ -430,6 +458,52 @@ impl Learner {
             Some(None) if self.uses_support() && self.lists.unwrap_or(self.col_blocks.is_empty()) => LISTED,
             _ => 0,
         };
+        self.fit_copies();
+    }
+
+    /// Whether W is the only copy of the weights: by default while the steps take the support's
+    /// block lists (the skin-scale bodies), `Some(on)` to say (for comparing their speed, and for
+    /// testing that they change no bit; a learner that does not take the lists keeps both
+    /// copies whatever this says). With two copies a step updates its column in W and its row in
+    /// Wt, each contiguous, and writes each changed weight into the other copy too, one cache
+    /// line a lane; with one copy it gathers its row's support lanes from W, updates them, and
+    /// writes them back to the lines it read, so about half the cache lines a step, in half the
+    /// memory (measured in results/bench.md, "Skin-scale bodies").
+    pub fn set_one_copy(&mut self, on: Option<bool>) {
+        self.one_copy = on;
+        self.fit_copies();
+    }
+
+    /// Whether W is the only copy of the weights (see [`Learner::set_one_copy`]).
+    pub fn has_one_copy(&self) -> bool {
+        !self.transposed
+    }
+
+    /// Drops or rebuilds Wt as [`Learner::set_one_copy`] says: W holds every weight either way.
+    fn fit_copies(&mut self) {
+        let one = self.windowed == LISTED && self.one_copy.unwrap_or(true);
+        if one && self.transposed {
+            self.wt = Mat::zeros(0, 0);
+            self.transposed = false;
+            self.scratch = vec![0.0; self.no().next_multiple_of(8)];
+        } else if !one && !self.transposed {
+            let (nt, no) = (self.nt(), self.no());
+            let mut wt = padded_zeros(no, nt);
+            for j in 0..no {
+                for (i, &v) in self.w.col_as_slice(j).iter().enumerate() {
+                    wt[(j, i)] = v;
+                }
+            }
+            self.wt = wt;
+            self.transposed = true;
+            self.scratch = Vec::new();
+        }
+    }
+
+    /// The support while every weight outside it is +0 and the steps rely on that (see
+    /// [`Learner::set_support`]): a reader may then visit only its entries.
+    pub(crate) fn support_in_use(&self) -> Option<&Support> {
+        if self.uses_support() { self.support.as_deref() } else { None }
     }
 
     /// Whether the steps use the support's block lists where no windows fit: `None` (the
@@ -510,8 +584,13 @@ impl Learner {
                 *c = s.col_entries(j).iter().fold(0.0, |a, &k| a + col[k as usize]);
             }
             for (i, r) in self.rows[..nt].iter_mut().enumerate() {
-                let row = self.wt.col_as_slice(i);
-                *r = s.row_entries(i).iter().fold(0.0, |a, &l| a + row[l as usize]);
+                let entries = s.row_entries(i).iter().map(|&l| l as usize);
+                *r = if self.transposed {
+                    let row = self.wt.col_as_slice(i);
+                    entries.fold(0.0, |a, l| a + row[l])
+                } else {
+                    entries.fold(0.0, |a, l| a + self.w[(i, l)])
+                };
             }
             self.since_resum = 0;
             return;
@@ -559,16 +638,16 @@ impl Learner {
     /// row `i` moves by -eta w.
     pub fn decay(&mut self, i: usize) {
         let eta = self.p.eta;
-        let row = self.wt.col_as_slice_mut(i);
         let mut change = 0.0;
-        for (l, w) in row.iter_mut().enumerate() {
+        for l in 0..self.w.ncols() {
+            let w = &mut self.w[(i, l)];
             let d = -eta * *w;
             *w += d;
             self.cols[l] += d;
             change += d;
-        }
-        for l in 0..self.w.ncols() {
-            self.w[(i, l)] = self.wt[(l, i)];
+            if self.transposed {
+                self.wt[(l, i)] = self.w[(i, l)];
+            }
         }
         self.rows[i] += change;
         self.last = None;

@@ -13,7 +13,8 @@ const BASE: f64 = 48e6;
 /// A body's event table and its sampler, a (t-node, o-node) cell: the probabilities (8 B) and
 /// the sampler's buckets of the cells that can occur.
 const TABLE_PER_CELL: f64 = 16.0;
-/// A run's learner, a cell: W and its copy.
+/// A run's learner, a cell: W and its copy (beyond 512 nodes a side W is the only copy until a
+/// step leaves the support, as interference may make it do: counted as two either way).
 const LEARNER_PER_CELL: f64 = 16.0;
 /// A run's recorded curve point ([`crate::run::CurvePoint`], reserved exactly).
 const CURVE_RECORD: f64 = 48.0;
