@@ -84,8 +84,13 @@ impl Clone for Learner {
 
 /// A zero matrix whose column padding (faer pads columns to whole 64-byte lines) is zero too:
 /// the step reads whole 8-lane blocks, and zeros keep the padding lanes' exp arguments at 0.
+/// Where whole blocks would make the column stride a multiple of 1 KB, each column gets one
+/// more (never read): a step's strided accesses (one a column: the mirrors, or the gathered row)
+/// would otherwise fall into few cache sets, and at 1,024 nodes a side (8 KB) into one L1 set.
 fn padded_zeros(nrows: usize, ncols: usize) -> Mat<f64> {
-    let mut m = Mat::<f64>::zeros(nrows, ncols);
+    let blocks = nrows.next_multiple_of(8);
+    let mut m = Mat::<f64>::with_capacity(if blocks % 128 == 0 { blocks + 8 } else { blocks }, ncols);
+    m.resize_with(nrows, ncols, |_, _| 0.0);
     let stride = m.col_stride() as usize;
     assert!(stride >= nrows.next_multiple_of(8), "faer pads columns to whole 8-lane blocks");
     let p = m.as_ptr_mut();
@@ -578,19 +583,17 @@ impl Learner {
             // Every weight outside the support is +0 (and none is -0: weights stay >= 0 and an
             // update that reaches 0 gives +0), so summing the support's entries in the same
             // ascending order from +0 gives the whole line's sum, bit for bit.
+            // Row i's sum gets its entries column by column, so in ascending order too: one pass
+            // over W's contiguous columns gives both (and needs no Wt).
             let s = self.support.as_deref().expect("uses_support");
+            self.rows[..nt].fill(0.0);
             for (j, c) in self.cols[..no].iter_mut().enumerate() {
                 let col = self.w.col_as_slice(j);
-                *c = s.col_entries(j).iter().fold(0.0, |a, &k| a + col[k as usize]);
-            }
-            for (i, r) in self.rows[..nt].iter_mut().enumerate() {
-                let entries = s.row_entries(i).iter().map(|&l| l as usize);
-                *r = if self.transposed {
-                    let row = self.wt.col_as_slice(i);
-                    entries.fold(0.0, |a, l| a + row[l])
-                } else {
-                    entries.fold(0.0, |a, l| a + self.w[(i, l)])
-                };
+                *c = s.col_entries(j).iter().fold(0.0, |a, &k| {
+                    let w = col[k as usize];
+                    self.rows[k as usize] += w;
+                    a + w
+                });
             }
             self.since_resum = 0;
             return;
