@@ -89,7 +89,7 @@ impl Clone for Learner {
 /// would otherwise fall into few cache sets, and at 1,024 nodes a side (8 KB) into one L1 set.
 fn padded_zeros(nrows: usize, ncols: usize) -> Mat<f64> {
     let blocks = nrows.next_multiple_of(8);
-    let mut m = Mat::<f64>::with_capacity(if blocks % 128 == 0 { blocks + 8 } else { blocks }, ncols);
+    let mut m = Mat::<f64>::with_capacity(if blocks.is_multiple_of(128) { blocks + 8 } else { blocks }, ncols);
     m.resize_with(nrows, ncols, |_, _| 0.0);
     let stride = m.col_stride() as usize;
     assert!(stride >= nrows.next_multiple_of(8), "faer pads columns to whole 8-lane blocks");
