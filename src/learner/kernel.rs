@@ -1,7 +1,8 @@
 //! The learner's step in 8-lane kernels over [`crate::simd`]: a row's and a column's blocks
 //! (whole lines, the blocks the masks mark, each line's window of a support, or each line's
 //! list of a support's blocks), the winner's
-//! update, the mirrors into the other matrix, and the dispatch to one instruction set.
+//! update, the mirrors into the other matrix (or, with one copy, the row gathered from W and
+//! written back), and the dispatch to one instruction set.
 
 use super::{Consts, DIVERGENCE_BOUND, Learner, Rule, StepCounts};
 use crate::simd::{Simd, WithSimd};

@@ -5,6 +5,8 @@
 //! instruction set, skips zero losers where that is exact (marked blocks, or each line's window
 //! of a [`Support`]), and counts the matching error's mismatched weights as it updates them.
 //! [`Learner::step_pair`] steps two learners at once, so that their independent steps overlap.
+//! W and its transpose are both kept, so that row and column are each contiguous, except on
+//! skin-scale bodies, where W is the only copy ([`Learner::set_one_copy`]).
 //! This file holds the rule and the learner's state; the step's kernels are in `kernel.rs`.
 
 #![warn(clippy::undocumented_unsafe_blocks, clippy::missing_safety_doc)]
