@@ -345,6 +345,10 @@ fn signals_in(
                 o_events,
             ),
         ),
+        None if learner.has_one_copy() => (
+            read_lines(pt, |i| (0..no).map(move |l| (l, learner.weight(i, l))), strong, mt, t_events),
+            read_lines(po, |j| learner.col(j).iter().copied().enumerate(), strong, mo, o_events),
+        ),
         None => (
             read_lines(pt, |i| learner.row_slice(i).iter().copied().enumerate(), strong, mt, t_events),
             read_lines(po, |j| learner.col(j).iter().copied().enumerate(), strong, mo, o_events),

@@ -166,6 +166,10 @@ fn block_lists_beyond_the_masks() {
     a.set_watch(0.1, 0.8, &truth);
     let mut b = a.clone();
     b.set_zero_skip(false);
+    // With no support at all: it starts with one copy, and builds Wt at its first step.
+    let mut e = Learner::new(n, n, p);
+    e.set_watch(0.1, 0.8, &truth);
+    assert!(e.has_one_copy(), "a learner this large starts with one copy");
     assert_eq!(
         (a.lanes_visited(), b.lanes_visited()),
         ("block lists", "lines"),
@@ -175,7 +179,11 @@ fn block_lists_beyond_the_masks() {
     for (k, &(i, j)) in ev.iter().enumerate() {
         a.step(i, j);
         b.step(i, j);
+        e.step(i, j);
         assert_eq!(counts(&a), counts(&b), "step {}", k + 1);
+        assert_eq!(counts(&e), counts(&b), "step {}, no support", k + 1);
     }
+    assert!(!e.has_one_copy(), "whole lines need Wt");
     assert!(bits(&a) == bits(&b), "the block lists changed a bit of a {n}-node network");
+    assert!(bits(&e) == bits(&b), "a learner that built Wt late changed a bit");
 }

@@ -60,39 +60,60 @@ pub(crate) fn entry_path(dir: &Path, key: &str) -> PathBuf {
     dir.join(format!("{key}.table"))
 }
 
-/// An entry: magic, SHA-256 of the payload, payload (key, nt, no, p, p_none; little-endian).
-fn encode(key: &str, t: &EventTable) -> Vec<u8> {
-    let mut payload = Vec::with_capacity(64 + 16 + 8 * (t.p.len() + t.p_none.len()));
-    payload.extend_from_slice(key.as_bytes());
-    payload.extend_from_slice(&(t.nt as u64).to_le_bytes());
-    payload.extend_from_slice(&(t.no as u64).to_le_bytes());
-    for v in t.p.iter().chain(&t.p_none) {
-        payload.extend_from_slice(&v.to_le_bytes());
+/// Values a piece of an entry's payload is read or written in (64 KB).
+const PIECE: usize = 8192;
+
+/// Feeds an entry's payload (key, nt, no, p, p_none; little-endian) to `out` piece by piece, so
+/// that neither writing nor hashing it holds a copy of the table (at 4,096 nodes a side the
+/// table is 134 MB).
+fn payload<E>(key: &str, t: &EventTable, mut out: impl FnMut(&[u8]) -> Result<(), E>) -> Result<(), E> {
+    out(key.as_bytes())?;
+    out(&(t.nt as u64).to_le_bytes())?;
+    out(&(t.no as u64).to_le_bytes())?;
+    let mut buf = Vec::with_capacity(8 * PIECE);
+    for values in [&t.p, &t.p_none] {
+        for piece in values.chunks(PIECE) {
+            buf.clear();
+            piece.iter().for_each(|v| buf.extend_from_slice(&v.to_le_bytes()));
+            out(&buf)?;
+        }
     }
-    let mut out = Vec::with_capacity(MAGIC.len() + 32 + payload.len());
-    out.extend_from_slice(MAGIC);
-    out.extend_from_slice(&Sha256::digest(&payload));
-    out.extend_from_slice(&payload);
-    out
+    Ok(())
 }
 
-/// The table of an entry, when it is whole, of this key and of this shape.
-fn decode(bytes: &[u8], key: &str, nt: usize, no: usize) -> Option<EventTable> {
-    let body = bytes.strip_prefix(MAGIC.as_slice())?;
-    let (sum, payload) = body.split_at_checked(32)?;
-    if Sha256::digest(payload).as_slice() != sum {
+/// The table of an entry read from `r` (its `len` bytes), when it is whole, of this key and of
+/// this shape: read and hashed piece by piece, so that only the table itself is held.
+fn decode(mut r: impl std::io::Read, len: u64, key: &str, nt: usize, no: usize) -> Option<EventTable> {
+    let values = nt.checked_mul(no)?.checked_add(nt)?;
+    let header = MAGIC.len() + 32 + key.len() + 16;
+    if len != (header as u64).checked_add(8 * values as u64)? {
         return None;
     }
-    let rest = payload.strip_prefix(key.as_bytes())?;
-    let (shape, values) = rest.split_at_checked(16)?;
+    let mut head = vec![0u8; header];
+    r.read_exact(&mut head).ok()?;
+    let body = head.strip_prefix(MAGIC.as_slice())?;
+    let (sum, rest) = body.split_at(32);
+    let shape = rest.strip_prefix(key.as_bytes())?;
     let word = |k: usize| u64::from_le_bytes(shape[8 * k..8 * k + 8].try_into().expect("8 bytes"));
-    if (word(0), word(1)) != (nt as u64, no as u64) || values.len() != 8 * (nt * no + nt) {
+    if (word(0), word(1)) != (nt as u64, no as u64) {
         return None;
     }
-    let mut v = values.chunks_exact(8).map(|c| f64::from_le_bytes(c.try_into().expect("8 bytes")));
-    let p: Vec<f64> = v.by_ref().take(nt * no).collect();
-    let p_none: Vec<f64> = v.collect();
-    Some(EventTable { nt, no, p, p_none })
+    let mut h = Sha256::new();
+    h.update(rest);
+    let mut all: Vec<f64> = Vec::new();
+    all.try_reserve_exact(values).ok()?;
+    let mut buf = vec![0u8; 8 * PIECE];
+    while all.len() < values {
+        let n = (values - all.len()).min(PIECE);
+        r.read_exact(&mut buf[..8 * n]).ok()?;
+        h.update(&buf[..8 * n]);
+        all.extend(buf[..8 * n].chunks_exact(8).map(|c| f64::from_le_bytes(c.try_into().expect("8 bytes"))));
+    }
+    if h.finalize().as_slice() != sum {
+        return None;
+    }
+    let p_none = all.split_off(nt * no);
+    Some(EventTable { nt, no, p: all, p_none })
 }
 
 /// Reads the entry of `key` in `dir`: `None` when it is missing or fails its checks.
@@ -100,7 +121,8 @@ pub(crate) fn load(dir: &Path, key: &str, nt: usize, no: usize) -> Option<EventT
     // An entry of this key and shape has exactly this length: a longer file is not one.
     let values = (nt as u64).saturating_mul(no as u64 + 1).saturating_mul(8);
     let limit = values.saturating_add((MAGIC.len() + 32 + key.len() + 16) as u64);
-    decode(&crate::fsutil::read_regular(&entry_path(dir, key), limit).ok()?, key, nt, no)
+    let (f, len) = crate::fsutil::open_regular(&entry_path(dir, key), limit).ok()?;
+    decode(std::io::BufReader::with_capacity(1 << 16, f), len, key, nt, no)
 }
 
 /// Writes the entry of `key` into `dir` atomically (creating `dir`): a temporary file renamed
@@ -109,7 +131,21 @@ pub(crate) fn store(dir: &Path, key: &str, t: &EventTable) -> std::io::Result<()
     std::fs::create_dir_all(dir)?;
     let path = entry_path(dir, key);
     let tmp = dir.join(format!(".{key}.tmp{}", std::process::id()));
-    let res = std::fs::write(&tmp, encode(key, t)).and_then(|()| std::fs::rename(&tmp, &path));
+    let mut h = Sha256::new();
+    payload(key, t, |b| {
+        h.update(b);
+        Ok::<(), std::convert::Infallible>(())
+    })
+    .unwrap_or_else(|never| match never {});
+    let write = || {
+        use std::io::Write;
+        let mut w = std::io::BufWriter::with_capacity(1 << 16, std::fs::File::create(&tmp)?);
+        w.write_all(MAGIC)?;
+        w.write_all(&h.finalize())?;
+        payload(key, t, |b| w.write_all(b))?;
+        w.flush()
+    };
+    let res = write().and_then(|()| std::fs::rename(&tmp, &path));
     if res.is_err() {
         let _ = std::fs::remove_file(&tmp);
     }

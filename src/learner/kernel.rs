@@ -677,6 +677,10 @@ impl Learner {
             self.within_support = false;
             self.refresh_windowed();
         }
+        // Every kernel but the lists reads row i from Wt (a learner may start with one copy).
+        if !self.transposed {
+            self.fit_copies();
+        }
         if !self.skips_zeros() || self.col_blocks.is_empty() {
             return Kernel::Lines;
         }

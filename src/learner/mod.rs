@@ -237,16 +237,19 @@ pub struct Learner {
 }
 
 impl Learner {
-    /// A learner with all weights 0.
+    /// A learner with all weights 0. Beyond 512 nodes a side it starts with W as the only copy
+    /// (the block lists' layout, see [`Learner::set_one_copy`]): a step that needs Wt builds it
+    /// first, and a skin-scale run never holds both.
     pub fn new(nt: usize, no: usize, p: LearnerParams) -> Self {
+        let one = !masks_fit(nt, no);
         Self {
             p,
             k: Consts::new(&p),
             w: padded_zeros(nt, no),
-            wt: padded_zeros(no, nt),
-            transposed: true,
+            wt: if one { Mat::zeros(0, 0) } else { padded_zeros(no, nt) },
+            transposed: !one,
             one_copy: None,
-            scratch: Vec::new(),
+            scratch: if one { vec![0.0; no.next_multiple_of(8)] } else { Vec::new() },
             rows: vec![0.0; nt.next_multiple_of(8)],
             cols: vec![0.0; no.next_multiple_of(8)],
             since_resum: 0,
@@ -275,7 +278,6 @@ impl Learner {
         }
         self.support = None;
         self.windowed = 0;
-        self.fit_copies();
     }
 
     /// [`Learner::reset`] that keeps the support and the watch: what `reset(p)` followed by
@@ -324,6 +326,7 @@ impl Learner {
     /// A learner with the initial weights of `p.init`, drawn from `rng` when random.
     pub fn with_init<R: Rng + ?Sized>(nt: usize, no: usize, p: LearnerParams, rng: &mut R) -> Self {
         let mut l = Self::new(nt, no, p);
+        l.fit_copies();
         if let Init::Uniform(scale) = p.init {
             for j in 0..no {
                 for i in 0..nt {
@@ -487,6 +490,7 @@ impl Learner {
     }
 
     /// Drops or rebuilds Wt as [`Learner::set_one_copy`] says: W holds every weight either way.
+    /// (Also where a step or a re-summation needs Wt of a learner that starts with one copy.)
     fn fit_copies(&mut self) {
         let one = self.windowed == LISTED && self.one_copy.unwrap_or(true);
         if one && self.transposed {
@@ -600,6 +604,7 @@ impl Learner {
             self.since_resum = 0;
             return;
         }
+        self.fit_copies();
         for (j, c) in self.cols[..no].iter_mut().enumerate() {
             *c = self.w.col_as_slice(j).iter().sum();
         }
