@@ -326,8 +326,8 @@ fn signals_in(
     let (pt, po) = partners;
     let (mt, mo) = multiplicity(nt, no);
     // Where every weight outside the support is +0, a line's support entries give the same
-    // counts and partners as the whole line (see `read_lines`), and where W is the only copy they
-    // spare gathering each row.
+    // counts and partners as the whole line (see `read_lines`), and spare gathering the rows
+    // where W is the only copy.
     let (rows, cols) = match learner.support_in_use() {
         Some(s) => (
             read_lines(
@@ -345,12 +345,18 @@ fn signals_in(
                 o_events,
             ),
         ),
-        None if learner.has_one_copy() => (
-            read_lines(pt, |i| (0..no).map(move |l| (l, learner.weight(i, l))), strong, mt, t_events),
-            read_lines(po, |j| learner.col(j).iter().copied().enumerate(), strong, mo, o_events),
-        ),
         None => (
-            read_lines(pt, |i| learner.row_slice(i).iter().copied().enumerate(), strong, mt, t_events),
+            // (A row is borrowed from Wt, or gathered where W is the only copy.)
+            read_lines(
+                pt,
+                |i| {
+                    let row = learner.row(i);
+                    (0..row.len()).map(move |l| (l, row[l]))
+                },
+                strong,
+                mt,
+                t_events,
+            ),
             read_lines(po, |j| learner.col(j).iter().copied().enumerate(), strong, mo, o_events),
         ),
     };

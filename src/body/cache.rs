@@ -66,7 +66,7 @@ const PIECE: usize = 8192;
 /// Feeds an entry's payload (key, nt, no, p, p_none; little-endian) to `out` piece by piece, so
 /// that neither writing nor hashing it holds a copy of the table (at 4,096 nodes a side the
 /// table is 134 MB).
-fn payload<E>(key: &str, t: &EventTable, mut out: impl FnMut(&[u8]) -> Result<(), E>) -> Result<(), E> {
+fn payload(key: &str, t: &EventTable, mut out: impl FnMut(&[u8]) -> std::io::Result<()>) -> std::io::Result<()> {
     out(key.as_bytes())?;
     out(&(t.nt as u64).to_le_bytes())?;
     out(&(t.no as u64).to_le_bytes())?;
@@ -134,9 +134,8 @@ pub(crate) fn store(dir: &Path, key: &str, t: &EventTable) -> std::io::Result<()
     let mut h = Sha256::new();
     payload(key, t, |b| {
         h.update(b);
-        Ok::<(), std::convert::Infallible>(())
-    })
-    .unwrap_or_else(|never| match never {});
+        Ok(())
+    })?;
     let write = || {
         use std::io::Write;
         let mut w = std::io::BufWriter::with_capacity(1 << 16, std::fs::File::create(&tmp)?);

@@ -132,7 +132,6 @@ fn interference_shares(spec: &BodySpec, body: &Body, table: &EventTable) -> Stri
     s
 }
 
-/// Writes the event table as CSV `i,j,p`.
 /// Writes `table` as CSV `i,j,p`, every pair (`body table --out`, what the peers read), or with
 /// `sparse` only the pairs with p > 0 and each t-node's touch without occlusion (a table body's
 /// `events.csv`, where a missing pair is 0: arm2d 4,096 x 4,096 has 16.8 million pairs, about

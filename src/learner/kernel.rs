@@ -678,7 +678,7 @@ impl Learner {
             self.refresh_windowed();
         }
         // Every kernel but the lists reads row i from Wt (a learner may start with one copy).
-        if !self.transposed {
+        if !self.transposed() {
             self.fit_copies();
         }
         if !self.skips_zeros() || self.col_blocks.is_empty() {
@@ -702,7 +702,7 @@ impl Learner {
         let (ntb, nob) = (nt.div_ceil(8), no.div_ceil(8));
         // Fixed at construction (`padded_zeros`, `new`, `Watch`); checked in debug builds.
         debug_assert!(cs_w >= 8 * ntb, "faer columns padded to whole 8-lane blocks");
-        debug_assert!(if self.transposed { cs_t >= 8 * nob } else { self.scratch.len() >= 8 * nob });
+        debug_assert!(if self.transposed() { cs_t >= 8 * nob } else { self.scratch.len() >= 8 * nob });
         debug_assert!(self.rows.len() >= 8 * ntb && self.cols.len() >= 8 * nob, "sums padded to whole blocks");
         debug_assert!(self.watch.col.len() >= no * ntb && self.watch.row.len() >= nt * nob, "a truth byte per block");
         let (wp, tp) = (self.w.as_ptr_mut(), self.wt.as_ptr_mut());
@@ -710,7 +710,7 @@ impl Learner {
         // padding above), and so does the scratch row where W is the only copy (`fit_copies`);
         // they are in distinct allocations, apart from the sums.
         let (col, row) = unsafe {
-            let row = if self.transposed { tp.add(i * cs_t) } else { self.scratch.as_mut_ptr() };
+            let row = if self.transposed() { tp.add(i * cs_t) } else { self.scratch.as_mut_ptr() };
             (wp.add(j * cs_w), row)
         };
         let (rows, cols) = (self.rows.as_mut_ptr(), self.cols.as_mut_ptr());
@@ -839,7 +839,7 @@ impl Learner {
         let (i, j) = (at.i, at.j);
         let blocks = self.support.as_deref().expect("listed kernel").blocks();
         let (cb, rb) = (blocks.col(j), blocks.row(i));
-        if !self.transposed {
+        if !self.transposed() {
             // W is the only copy: the row's blocks are gathered into the scratch row (its
             // support lanes from W, the others +0, as they are in W), and scattered back below.
             for &p in rb {
@@ -856,7 +856,7 @@ impl Learner {
         // Wt (no x nt) and W (nt x no); the winner's lanes are left out. With one copy only the
         // row goes back (from the scratch row into W).
         unsafe {
-            if self.transposed {
+            if self.transposed() {
                 for &p in cb {
                     let b = (p >> 8) as usize * 8;
                     let bits = (p & 0xff) & !(((i / 8 == b / 8) as u32) << (i % 8));

@@ -197,9 +197,8 @@ pub struct Learner {
     p: LearnerParams,
     k: Consts,
     w: Mat<f64>,
-    /// W's transpose while `transposed`, else empty (0 x 0).
+    /// W's transpose, or empty (0 x 0) where W is the only copy (see [`Learner::transposed`]).
     wt: Mat<f64>,
-    transposed: bool,
     /// See [`Learner::set_one_copy`].
     one_copy: Option<bool>,
     /// A row's values while W is the only copy (N_o padded to whole blocks), else empty: a
@@ -247,7 +246,6 @@ impl Learner {
             k: Consts::new(&p),
             w: padded_zeros(nt, no),
             wt: if one { Mat::zeros(0, 0) } else { padded_zeros(no, nt) },
-            transposed: !one,
             one_copy: None,
             scratch: if one { vec![0.0; no.next_multiple_of(8)] } else { Vec::new() },
             rows: vec![0.0; nt.next_multiple_of(8)],
@@ -396,18 +394,11 @@ impl Learner {
     /// (see [`Learner::set_one_copy`]).
     #[inline]
     pub fn row(&self, i: usize) -> Cow<'_, [f64]> {
-        if self.transposed {
+        if self.transposed() {
             Cow::Borrowed(self.wt.col_as_slice(i))
         } else {
             Cow::Owned((0..self.no()).map(|l| self.w[(i, l)]).collect())
         }
-    }
-
-    /// Row `i` of Wt, for a reader that runs only where the learner has both copies: every
-    /// learner whose steps do not rely on the support (see [`Learner::support_in_use`]).
-    pub(crate) fn row_slice(&self, i: usize) -> &[f64] {
-        assert!(self.transposed, "row_slice of a learner with one copy; its support is in use");
-        self.wt.col_as_slice(i)
     }
 
     /// The instruction set of the kernels: [`crate::simd::isa`] unless set.
@@ -486,18 +477,23 @@ impl Learner {
 
     /// Whether W is the only copy of the weights (see [`Learner::set_one_copy`]).
     pub fn has_one_copy(&self) -> bool {
-        !self.transposed
+        !self.transposed()
+    }
+
+    /// Whether Wt holds W's transpose (else it is empty, and W is the only copy).
+    #[inline(always)]
+    fn transposed(&self) -> bool {
+        self.wt.ncols() == self.nt()
     }
 
     /// Drops or rebuilds Wt as [`Learner::set_one_copy`] says: W holds every weight either way.
     /// (Also where a step or a re-summation needs Wt of a learner that starts with one copy.)
     fn fit_copies(&mut self) {
         let one = self.windowed == LISTED && self.one_copy.unwrap_or(true);
-        if one && self.transposed {
+        if one && self.transposed() {
             self.wt = Mat::zeros(0, 0);
-            self.transposed = false;
             self.scratch = vec![0.0; self.no().next_multiple_of(8)];
-        } else if !one && !self.transposed {
+        } else if !one && !self.transposed() {
             let (nt, no) = (self.nt(), self.no());
             let mut wt = padded_zeros(no, nt);
             for j in 0..no {
@@ -506,7 +502,6 @@ impl Learner {
                 }
             }
             self.wt = wt;
-            self.transposed = true;
             self.scratch = Vec::new();
         }
     }
@@ -647,7 +642,7 @@ impl Learner {
     /// A touch at `i` with no detected occlusion under `no_occlusion = "decay"`: every weight of
     /// row `i` moves by -eta w.
     pub fn decay(&mut self, i: usize) {
-        let eta = self.p.eta;
+        let (eta, both) = (self.p.eta, self.transposed());
         let mut change = 0.0;
         for l in 0..self.w.ncols() {
             let w = &mut self.w[(i, l)];
@@ -655,7 +650,7 @@ impl Learner {
             *w += d;
             self.cols[l] += d;
             change += d;
-            if self.transposed {
+            if both {
                 self.wt[(l, i)] = self.w[(i, l)];
             }
         }
