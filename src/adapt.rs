@@ -77,6 +77,19 @@
 //! each of its row's other events and wears by eta eta_o (1 - rate). Tuned on slide1d 10 x 10
 //! and 12 x 6 and arm2d at the paper's parameters with seeds no shipped sweep uses (5001-5003).
 //!
+//! *Sagging partners.* Where a node expects several partners (an o-node of 12 x 6), its line
+//! *sags* while all of them are strong (and no more) but not all above the hold level, half way
+//! from the binding level to 1. Such a partner wears twice: as a loser of its row at the row's
+//! other events, by eta eta_o (1 - od), where od = exp(-(its column's other partners) /
+//! sigma_o^2) stays near 0.98 whatever the floor; and as a loser of its column at the column's
+//! other events, by eta eta_t (1 - td), td = exp(-(its row's rivals) / sigma_t^2). A partner that
+//! has just crossed the binding level sits a hair above it, and one such loss took it back
+//! (issue 29: all 14 of the 600 held-out 12 x 6 runs that left zero error, 7 once the column
+//! narrowed). While a line sags, `competitive` narrows the other layer's width, as for a
+//! crowded line (the rivals that set td fall as exp(-w / sigma_t^2)), and lowers the rate of
+//! the losses through the row, eta_o (a sagging row's: eta_t), by a hold's step. Lines of
+//! one partner never sag, so one-to-one bodies run as before.
+//!
 //! **`anneal`** is the blind baseline: ln sigma falls linearly in the trial from its start value
 //! to start / [`ANNEAL_FACTOR`] at [`ANNEAL_FRACTION`] of the planned trials, then stays (as a
 //! self-organising map's neighbourhood radius shrinks on a fixed schedule). It reads nothing but
@@ -143,6 +156,12 @@ pub(crate) const RATE_RANGE: f64 = 20.0;
 /// way from 1 down to the binding level (`topographic`'s: half; 0.98 at 0.8).
 pub(crate) const HOLD_GAP: f64 = 0.1;
 
+/// `competitive`'s hold level: half way from the binding level `matched` to 1; a line of a
+/// one-to-many layer whose expected partners are strong but not all above it is sagging.
+fn hold_level(matched: f64) -> f64 {
+    (1.0 + matched) / 2.0
+}
+
 /// The bounds of a competition coefficient that starts at `start` under learning rate `eta`,
 /// whose losers' lines expect `siblings` partners each: it does not rise above its start where
 /// a loser may be a sibling partner (it would wear the bound weights down), nor move where
@@ -179,6 +198,10 @@ pub(crate) struct Signals {
     /// (`competitive`'s hold: a rival not yet clear of the wrong level).
     pub(crate) crowded_t: usize,
     pub(crate) crowded_o: usize,
+    /// Lines of a layer whose nodes expect several partners, with all of them strong and no
+    /// more, but not all above the hold level (`competitive`: a bound partner wearing down).
+    pub(crate) sagging_t: usize,
+    pub(crate) sagging_o: usize,
 }
 
 impl Signals {
@@ -200,16 +223,24 @@ impl Signals {
 
     /// `competitive`'s change of (ln sigma_t, ln sigma_o) and of (ln eta_t, ln eta_o): the
     /// widths as [`Signals::steps`], and once those are quiet [`HOLD_SHARE`] of `gain`
-    /// narrowing each layer whose lines are crowded; each rate the other way of its width,
-    /// [`RATE_SHARE`] times its step.
+    /// narrowing each layer whose lines are crowded (or whose other layer's lines sag); each
+    /// rate the other way of its width, [`RATE_SHARE`] times its step, and a rate whose losers
+    /// include a sagging line's partners [`RATE_SHARE`] times a hold's step lower.
     pub(crate) fn competitive_steps(&self, gain: f64) -> ((f64, f64), (f64, f64)) {
-        let (dt, d_o) = if self.quiet() {
-            let narrow = |crowded: usize| if crowded > 0 { -HOLD_SHARE * gain } else { 0.0 };
-            (narrow(self.crowded_t), narrow(self.crowded_o))
-        } else {
-            self.steps(gain)
-        };
-        ((dt, d_o), (-RATE_SHARE * dt, -RATE_SHARE * d_o))
+        if !self.quiet() {
+            let (dt, d_o) = self.steps(gain);
+            return ((dt, d_o), (-RATE_SHARE * dt, -RATE_SHARE * d_o));
+        }
+        // A sagging column's partners wear as losers of the column, by eta eta_t (1 - td) with
+        // td = exp(-(their rows' rivals) / sigma_t^2): a narrower sigma_t holds those rivals down.
+        let hold = HOLD_SHARE * gain;
+        let narrow = |on: bool| if on { -hold } else { 0.0 };
+        let (dt, d_o) = (narrow(self.crowded_t + self.sagging_o > 0), narrow(self.crowded_o + self.sagging_t > 0));
+        // Its partners also wear as losers of their rows, by eta eta_o (1 - od), od held below 1
+        // by the column's other partners: that rate falls (a sagging row's, eta_t).
+        let slow = |sagging: usize| if sagging > 0 { -RATE_SHARE * hold } else { 0.0 };
+        let (et, eo) = (-RATE_SHARE * dt + slow(self.sagging_t), -RATE_SHARE * d_o + slow(self.sagging_o));
+        ((dt, d_o), (et, eo))
     }
 }
 
@@ -221,6 +252,16 @@ struct Lines {
     ambiguous: usize,
     starved: usize,
     crowded: usize,
+    sagging: usize,
+}
+
+/// The levels a line is read at: strong weights, `competitive`'s margin below, and its hold
+/// level above (half way from the binding level to 1).
+#[derive(Debug, Clone, Copy)]
+struct Levels {
+    strong: f64,
+    margin: f64,
+    hold: f64,
 }
 
 /// Reads each line `line(k)` (its weights with their nodes, in ascending order) for `k` in
@@ -231,17 +272,18 @@ struct Lines {
 fn read_lines<I: Iterator<Item = (usize, f64)>>(
     partner: &mut [u32],
     line: impl Fn(usize) -> I,
-    (strong, margin): (f64, f64),
+    Levels { strong, margin, hold }: Levels,
     multiplicity: usize,
     events: &[u32],
 ) -> Lines {
-    let mut out = Lines { ambiguous: 0, starved: 0, crowded: 0 };
+    let mut out = Lines { ambiguous: 0, starved: 0, crowded: 0, sagging: 0 };
     for (k, p) in partner.iter_mut().enumerate() {
         *p = NONE;
-        let (mut count, mut near, mut best, mut at) = (0usize, 0usize, f64::NEG_INFINITY, 0usize);
+        let (mut count, mut near, mut held, mut best, mut at) = (0usize, 0usize, 0usize, f64::NEG_INFINITY, 0usize);
         for (m, w) in line(k) {
             count += (w > strong) as usize;
             near += (w > margin) as usize;
+            held += (w > hold) as usize;
             if w > best {
                 (best, at) = (w, m);
             }
@@ -257,6 +299,7 @@ fn read_lines<I: Iterator<Item = (usize, f64)>>(
             *p = at as u32;
         }
         out.crowded += (count <= multiplicity && near > multiplicity) as usize;
+        out.sagging += (multiplicity > 1 && count == multiplicity && held < multiplicity) as usize;
     }
     out
 }
@@ -308,7 +351,8 @@ fn multiplicity(nt: usize, no: usize) -> (usize, usize) {
 #[cfg(test)]
 fn signals(learner: &Learner, strong: f64, t_events: &[u32], o_events: &[u32], grids: Layers) -> Signals {
     let mut partners = (vec![NONE; learner.nt()], vec![NONE; learner.no()]);
-    signals_in(learner, (strong, strong * MARGIN), (t_events, o_events), grids, &mut partners)
+    let levels = Levels { strong, margin: strong * MARGIN, hold: hold_level(Thresholds::default().matched) };
+    signals_in(learner, levels, (t_events, o_events), grids, &mut partners)
 }
 
 /// The signals of `learner`'s weights (see the module docs; `strong`, the events and `grids` as
@@ -316,7 +360,7 @@ fn signals(learner: &Learner, strong: f64, t_events: &[u32], o_events: &[u32], g
 /// written into `partners` (N_t and N_o long), so that an evaluation allocates nothing.
 fn signals_in(
     learner: &Learner,
-    strong: (f64, f64),
+    strong: Levels,
     (t_events, o_events): (&[u32], &[u32]),
     grids: Layers,
     partners: &mut (Vec<u32>, Vec<u32>),
@@ -370,6 +414,8 @@ fn signals_in(
         breaks: bt + bo,
         crowded_t: rows.crowded,
         crowded_o: cols.crowded,
+        sagging_t: rows.sagging,
+        sagging_o: cols.sagging,
     }
 }
 
@@ -384,8 +430,8 @@ pub(crate) struct Adapter {
     o_events: Vec<u32>,
     start: (f64, f64),
     anneal_until: f64,
-    /// The level of a strong weight (the thresholds' `wrong`).
-    strong: f64,
+    /// The levels a line is read at (strong: the thresholds' `wrong`).
+    levels: Levels,
     grids: Layers,
     /// Each line's partner at the last evaluation (scratch, N_t and N_o long).
     partners: (Vec<u32>, Vec<u32>),
@@ -421,7 +467,7 @@ impl Adapter {
             o_events: vec![0; no],
             start: (p.sigma_t, p.sigma_o),
             anneal_until: (ANNEAL_FRACTION * trials as f64).max(1.0),
-            strong: th.wrong,
+            levels: Levels { strong: th.wrong, margin: th.wrong * MARGIN, hold: hold_level(th.matched) },
             grids,
             partners: (vec![NONE; nt], vec![NONE; no]),
             floor: match p.adapt {
@@ -455,13 +501,12 @@ impl Adapter {
                 ((self.start.0 * f, self.start.1 * f), (SIGMA_MIN, SIGMA_MIN))
             }
             Adapt::Topographic => {
-                let sg = signals_in(learner, (self.strong, self.strong), events, self.grids, &mut self.partners);
+                let sg = signals_in(learner, self.levels, events, self.grids, &mut self.partners);
                 let (dt, d_o) = sg.steps(GAIN_PER_ETA * p.eta);
                 ((p.sigma_t * dt.exp(), p.sigma_o * d_o.exp()), self.floor)
             }
             Adapt::Competitive => {
-                let levels = (self.strong, self.strong * MARGIN);
-                let sg = signals_in(learner, levels, events, self.grids, &mut self.partners);
+                let sg = signals_in(learner, self.levels, events, self.grids, &mut self.partners);
                 let ((dt, d_o), (et, eo)) = sg.competitive_steps(GAIN_PER_ETA * p.eta);
                 let ((lt, ht), (lo, ho)) = self.rates;
                 let eta = ((p.eta_t * et.exp()).clamp(lt, ht), (p.eta_o * eo.exp()).clamp(lo, ho));
@@ -596,6 +641,35 @@ mod tests {
         let lock = Signals { breaks: 2, ..Default::default() };
         let ((dt, _), (et, _)) = lock.competitive_steps(0.4);
         assert!(dt > 0.0 && (et + RATE_SHARE * dt).abs() < 1e-15);
+    }
+
+    /// `competitive`'s hold of a one-to-many layer: an o-node of 12 x 6 whose second partner is
+    /// strong but below the hold level reads as sagging (and nothing else), and its column's
+    /// wear slows: sigma_t narrows, eta_o falls; both partners above it read as quiet.
+    #[test]
+    fn a_weak_second_partner_is_sagging() {
+        let grids = layer_grids(BodyKind::Slide1d, 12, 6);
+        let p = LearnerParams { rule: crate::learner::Rule::Hebbian, eta: 0.5, ..Default::default() };
+        let mut l = Learner::new(12, 6, p);
+        for _ in 0..60 {
+            for i in 0..12 {
+                if i != 7 {
+                    l.step(i, i / 2);
+                }
+            }
+        }
+        let ev = (vec![100u32; 12], vec![100u32; 6]);
+        // One step of eta = 0.5 from zero: node 7's weight to o-node 3 at 0.5.
+        l.step(7, 3);
+        let s = signals(&l, 0.1, &ev.0, &ev.1, grids);
+        assert_eq!(s, Signals { sagging_o: 1, ..Default::default() });
+        let ((dt, d_o), (et, eo)) = s.competitive_steps(0.4);
+        assert!(dt < 0.0 && d_o == 0.0 && et > 0.0 && eo < 0.0, "{s:?}");
+        assert_eq!(s.steps(0.4), (0.0, 0.0), "topographic reads nothing");
+        for _ in 0..60 {
+            l.step(7, 3);
+        }
+        assert_eq!(signals(&l, 0.1, &ev.0, &ev.1, grids), Signals::default());
     }
 
     /// A rate stays within its range and 1 / eta, does not rise where its losers may be a
