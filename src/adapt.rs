@@ -77,19 +77,20 @@
 //! each of its row's other events and wears by eta eta_o (1 - rate). Tuned on slide1d 10 x 10
 //! and 12 x 6 and arm2d at the paper's parameters with seeds no shipped sweep uses (5001-5003).
 //!
-//! *Sagging partners.* Where a node expects several partners (an o-node of 12 x 6), its line
-//! *sags* while all of them are strong (and no more) but not all above the hold level, half way
-//! from the binding level to 1. Such a partner wears twice: as a loser of its row at the row's
-//! other events, by eta eta_o (1 - od), where od = exp(-(its column's other partners) /
-//! sigma_o^2) stays near 0.98 whatever the floor; and as a loser of its column at the column's
-//! other events, by eta eta_t (1 - td), td = exp(-(its row's rivals) / sigma_t^2). A partner that
-//! has just crossed the binding level sits a hair above it, and one such loss took it back
-//! (issue 29: all 14 of the 600 held-out 12 x 6 runs that left zero error, 7 once the column
-//! narrowed). While a line sags, `competitive` narrows the other layer's width, as for a
-//! crowded line (the rivals that set td fall as exp(-w / sigma_t^2)), and lowers the rate of
-//! the losses through the row, eta_o (a sagging row's: eta_t), by a hold's step. Lines of
-//! one partner never sag, so one-to-one bodies run as before.
-//!
+//! *Weak and sagging partners.* A line is *weak* while its one expected partner is strong (and
+//! alone) but below the hold level, half way from the binding level to 1; a line of several
+//! expected partners (an o-node of 12 x 6) *sags* while all of them are strong (and no more) but
+//! not all above it. Such a partner sits a hair above the binding level just after it crossed it
+//! (on arm2d the bound weights' equilibrium itself lies near 0.8), and one loss takes it back: as
+//! a loser of its column at the column's other events, by eta eta_t (1 - td), td = exp(-(its
+//! row's rivals) / sigma_t^2), and of its row, by eta eta_o (1 - od). Issue 29 traced every one
+//! of the held-out runs that left zero error to such a crossing back (12 x 6: 14 of 600, arm2d
+//! from sigma 3: 6 of 586). While a line is weak (and nothing else is read), `competitive`
+//! narrows its layer's width as for a crowded line: the rivals that set td and od fall as
+//! exp(-w / sigma^2). A sagging column's partners' rows are weak too (sigma_t narrows), but their
+//! od is held near 0.98 by the column's other partners whatever sigma_o's floor, so the row
+//! losses' rate eta_o falls by a hold's step (a sagging row's: sigma_o narrows, eta_t falls).
+
 //! **`anneal`** is the blind baseline: ln sigma falls linearly in the trial from its start value
 //! to start / [`ANNEAL_FACTOR`] at [`ANNEAL_FRACTION`] of the planned trials, then stays (as a
 //! self-organising map's neighbourhood radius shrinks on a fixed schedule). It reads nothing but
@@ -202,6 +203,10 @@ pub(crate) struct Signals {
     /// more, but not all above the hold level (`competitive`: a bound partner wearing down).
     pub(crate) sagging_t: usize,
     pub(crate) sagging_o: usize,
+    /// The same of lines of one expected partner: it is strong and alone, but below the hold
+    /// level.
+    pub(crate) weak_t: usize,
+    pub(crate) weak_o: usize,
 }
 
 impl Signals {
@@ -223,7 +228,7 @@ impl Signals {
 
     /// `competitive`'s change of (ln sigma_t, ln sigma_o) and of (ln eta_t, ln eta_o): the
     /// widths as [`Signals::steps`], and once those are quiet [`HOLD_SHARE`] of `gain`
-    /// narrowing each layer whose lines are crowded (or whose other layer's lines sag); each
+    /// narrowing each layer whose lines are crowded or weak (or whose other layer's lines sag); each
     /// rate the other way of its width, [`RATE_SHARE`] times its step, and a rate whose losers
     /// include a sagging line's partners [`RATE_SHARE`] times a hold's step lower.
     pub(crate) fn competitive_steps(&self, gain: f64) -> ((f64, f64), (f64, f64)) {
@@ -231,13 +236,16 @@ impl Signals {
             let (dt, d_o) = self.steps(gain);
             return ((dt, d_o), (-RATE_SHARE * dt, -RATE_SHARE * d_o));
         }
-        // A sagging column's partners wear as losers of the column, by eta eta_t (1 - td) with
-        // td = exp(-(their rows' rivals) / sigma_t^2): a narrower sigma_t holds those rivals down.
+        // A bound weight wears as a loser of its column at the column's other events, by
+        // eta eta_t (1 - td) with td = exp(-(its row's rivals) / sigma_t^2), and of its row, by
+        // eta eta_o (1 - od): narrowing a width holds those rivals down (they fall as
+        // exp(-w / sigma^2)). A weak row narrows sigma_t, a weak column sigma_o; a sagging
+        // column's partners' rows are weak (narrow sigma_t), and their od is held below 1 by
+        // the column's other partners, so eta_o falls (a sagging row's: sigma_o, eta_t).
         let hold = HOLD_SHARE * gain;
-        let narrow = |on: bool| if on { -hold } else { 0.0 };
-        let (dt, d_o) = (narrow(self.crowded_t + self.sagging_o > 0), narrow(self.crowded_o + self.sagging_t > 0));
-        // Its partners also wear as losers of their rows, by eta eta_o (1 - od), od held below 1
-        // by the column's other partners: that rate falls (a sagging row's, eta_t).
+        let narrow = |on: usize| if on > 0 { -hold } else { 0.0 };
+        let dt = narrow(self.crowded_t + self.weak_t + self.sagging_o);
+        let d_o = narrow(self.crowded_o + self.weak_o + self.sagging_t);
         let slow = |sagging: usize| if sagging > 0 { -RATE_SHARE * hold } else { 0.0 };
         let (et, eo) = (-RATE_SHARE * dt + slow(self.sagging_t), -RATE_SHARE * d_o + slow(self.sagging_o));
         ((dt, d_o), (et, eo))
@@ -253,6 +261,7 @@ struct Lines {
     starved: usize,
     crowded: usize,
     sagging: usize,
+    weak: usize,
 }
 
 /// The levels a line is read at: strong weights, `competitive`'s margin below, and its hold
@@ -276,7 +285,7 @@ fn read_lines<I: Iterator<Item = (usize, f64)>>(
     multiplicity: usize,
     events: &[u32],
 ) -> Lines {
-    let mut out = Lines { ambiguous: 0, starved: 0, crowded: 0, sagging: 0 };
+    let mut out = Lines { ambiguous: 0, starved: 0, crowded: 0, sagging: 0, weak: 0 };
     for (k, p) in partner.iter_mut().enumerate() {
         *p = NONE;
         let (mut count, mut near, mut held, mut best, mut at) = (0usize, 0usize, 0usize, f64::NEG_INFINITY, 0usize);
@@ -299,7 +308,13 @@ fn read_lines<I: Iterator<Item = (usize, f64)>>(
             *p = at as u32;
         }
         out.crowded += (count <= multiplicity && near > multiplicity) as usize;
-        out.sagging += (multiplicity > 1 && count == multiplicity && held < multiplicity) as usize;
+        // Every expected partner strong, and no more, but not all of them held.
+        let faint = (count == multiplicity && held < multiplicity) as usize;
+        if multiplicity > 1 {
+            out.sagging += faint;
+        } else {
+            out.weak += faint;
+        }
     }
     out
 }
@@ -416,6 +431,8 @@ fn signals_in(
         crowded_o: cols.crowded,
         sagging_t: rows.sagging,
         sagging_o: cols.sagging,
+        weak_t: rows.weak,
+        weak_o: cols.weak,
     }
 }
 
@@ -643,6 +660,31 @@ mod tests {
         assert!(dt > 0.0 && (et + RATE_SHARE * dt).abs() < 1e-15);
     }
 
+    /// `competitive`'s hold of a one-to-one mapping: a pair strong but below the hold level
+    /// makes its row and its column weak (and nothing else), and both widths narrow as for a
+    /// crowded line, their rates rising; above the hold level it is quiet.
+    #[test]
+    fn a_pair_below_the_hold_level_is_weak() {
+        let grids = layer_grids(BodyKind::Slide1d, 10, 10);
+        let p = LearnerParams { rule: crate::learner::Rule::Hebbian, eta: 0.5, ..Default::default() };
+        let mut l = Learner::new(10, 10, p);
+        for _ in 0..60 {
+            for i in (0..10).filter(|&i| i != 4) {
+                l.step(i, i);
+            }
+        }
+        l.step(4, 4);
+        let ev = vec![100u32; 10];
+        let s = signals(&l, 0.1, &ev, &ev, grids);
+        assert_eq!(s, Signals { weak_t: 1, weak_o: 1, ..Default::default() });
+        let ((dt, d_o), (et, eo)) = s.competitive_steps(0.4);
+        assert!(dt < 0.0 && d_o < 0.0 && (et + RATE_SHARE * dt).abs() < 1e-15 && eo > 0.0, "{s:?}");
+        for _ in 0..60 {
+            l.step(4, 4);
+        }
+        assert_eq!(signals(&l, 0.1, &ev, &ev, grids), Signals::default());
+    }
+
     /// `competitive`'s hold of a one-to-many layer: an o-node of 12 x 6 whose second partner is
     /// strong but below the hold level reads as sagging (and nothing else), and its column's
     /// wear slows: sigma_t narrows, eta_o falls; both partners above it read as quiet.
@@ -662,7 +704,8 @@ mod tests {
         // One step of eta = 0.5 from zero: node 7's weight to o-node 3 at 0.5.
         l.step(7, 3);
         let s = signals(&l, 0.1, &ev.0, &ev.1, grids);
-        assert_eq!(s, Signals { sagging_o: 1, ..Default::default() });
+        // (Node 7's own row, of one partner, is weak.)
+        assert_eq!(s, Signals { sagging_o: 1, weak_t: 1, ..Default::default() });
         let ((dt, d_o), (et, eo)) = s.competitive_steps(0.4);
         assert!(dt < 0.0 && d_o == 0.0 && et > 0.0 && eo < 0.0, "{s:?}");
         assert_eq!(s.steps(0.4), (0.0, 0.0), "topographic reads nothing");
