@@ -146,12 +146,15 @@ pub(crate) fn untrack(path: &Path) {
     }
 }
 
-/// Removes every temporary in flight: the process is about to end on a signal.
-pub(crate) fn remove_temporaries() {
+/// Removes every temporary in flight: the process is about to end on a signal. The guard it
+/// returns keeps the list locked, so that no thread tracks (and then creates) a new temporary
+/// before the process ends: hold it until the exit.
+pub(crate) fn remove_temporaries() -> std::sync::MutexGuard<'static, Vec<PathBuf>> {
     let t = TEMPORARIES.lock().unwrap_or_else(|e| e.into_inner());
     for p in t.iter() {
         let _ = if p.is_dir() { std::fs::remove_dir_all(p) } else { std::fs::remove_file(p) };
     }
+    t
 }
 
 fn temp_path(path: &Path) -> PathBuf {

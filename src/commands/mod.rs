@@ -22,6 +22,15 @@ pub fn dispatch(cli: Cli) -> Result<()> {
     // One handler for every command: SIGINT, SIGTERM, SIGHUP and SIGQUIT end it with 128 + n
     // and a message, after its temporaries (or, in a sweep, its chunks in flight) are settled.
     crate::sweep::stop::StopFlag::on_signals()?;
+    let done = command(cli);
+    // A signal that ends the process at once removes the temporaries in flight: the work that
+    // finds them gone must not end the process first, with its own error.
+    crate::sweep::stop::settle();
+    done
+}
+
+/// Runs the command `cli` names.
+fn command(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Body(BodyCommand::Show(a)) => body::show(&a),
         Command::Body(BodyCommand::Table { body: b, out, truth, folder, force }) => match (folder, out) {

@@ -144,16 +144,20 @@ fn busy(dir: &Path, lock: &Path, holder: &Holder) -> Error {
 /// anyway, and a lock that came back empty or garbled is taken over as unreadable.
 fn create(path: &Path, me: &Holder) -> Result<bool> {
     let tmp = path.with_file_name(format!(".{}.tmp{}", path.file_name().unwrap_or_default().to_string_lossy(), me.pid));
+    // (Tracked, so that a signal ending the process in between removes it too.)
+    crate::fsutil::track(&tmp);
     let written = (|| -> std::io::Result<()> {
         let mut f = std::fs::File::create(&tmp)?;
         f.write_all(me.render().as_bytes())
     })();
     if let Err(e) = written {
         let _ = std::fs::remove_file(&tmp);
+        crate::fsutil::untrack(&tmp);
         return Err(Error::file(path, format!("cannot write the lock: {e}")));
     }
     let linked = std::fs::hard_link(&tmp, path);
     let _ = std::fs::remove_file(&tmp);
+    crate::fsutil::untrack(&tmp);
     match linked {
         Ok(()) => Ok(true),
         Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => Ok(false),

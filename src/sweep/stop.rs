@@ -6,7 +6,8 @@
 
 use crate::error::{Error, Result, signal_name};
 use signal_hook::consts::{SIGHUP, SIGINT, SIGQUIT, SIGTERM};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::io::Write;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex, OnceLock};
 
 /// The signal that asked to stop (0: none yet).
@@ -19,6 +20,9 @@ static HANDLED: OnceLock<StopFlag> = OnceLock::new();
 static CHECKING: AtomicUsize = AtomicUsize::new(0);
 /// The command that continues what a stop interrupts, for the message.
 static CONTINUE: Mutex<Option<String>> = Mutex::new(None);
+
+/// Set once a signal ends the process ([`end_now`]), before its temporaries are removed.
+static ENDING: AtomicBool = AtomicBool::new(false);
 
 /// The signals the handler takes.
 const SIGNALS: [i32; 4] = [SIGINT, SIGTERM, SIGHUP, SIGQUIT];
@@ -102,15 +106,27 @@ pub(crate) fn continue_with(command: String) {
     *CONTINUE.lock().unwrap_or_else(|e| e.into_inner()) = Some(command);
 }
 
+/// Where a command ends: if a signal is ending the process, waits for the handler to exit with
+/// the signal's status. (A worker that found its temporaries removed returns an error, which
+/// would otherwise end the process first with status 1 and the wrong message.)
+pub(crate) fn settle() {
+    while ENDING.load(Ordering::SeqCst) {
+        std::thread::park();
+    }
+}
+
 /// Ends the process on signal `sig`: removes the temporaries in flight, says so on one line, and
 /// exits with `128 + sig`.
 fn end_now(sig: i32) -> ! {
-    crate::fsutil::remove_temporaries();
+    ENDING.store(true, Ordering::SeqCst);
+    let _held = crate::fsutil::remove_temporaries();
     let again = CONTINUE.lock().ok().and_then(|c| c.clone()).unwrap_or_else(|| {
         let args: Vec<String> = std::env::args().skip(1).collect();
         format!("crossanchor {}", args.join(" "))
     });
-    eprintln!(
+    // (Not `eprintln!`, which panics on a closed stderr: the exit must come, or `settle` waits.)
+    let _ = writeln!(
+        std::io::stderr(),
         "error: stopped by {}: temporaries removed, every finished file kept; continue with `{again}`",
         signal_name(sig)
     );
