@@ -422,13 +422,27 @@ fn dead_pid() -> u32 {
 #[test]
 fn one_writer_per_folder_and_stale_locks_are_taken_over() {
     let h = Harness::new();
-    let dir = h.tmp.path().join("locked");
-    let first = h.sweep(&dir, &["--threads", "1"]);
-    let start = Instant::now();
-    while !dir.join("lock").exists() {
-        assert!(start.elapsed() < TIMEOUT, "no lock");
-        std::thread::sleep(Duration::from_millis(1));
-    }
+    // The first sweep is stopped (SIGSTOP) while it holds the lock, so that it still holds it
+    // when the others start, however loaded the machine (it took a few hundred milliseconds and
+    // could end first); one that ends before it is stopped is tried again in a fresh folder.
+    let (dir, first) = (0..5)
+        .find_map(|attempt| {
+            let dir = h.tmp.path().join(format!("locked-{attempt}"));
+            let first = h.sweep(&dir, &["--threads", "1"]);
+            let start = Instant::now();
+            while !dir.join("lock").exists() && !dir.join("runs.parquet").exists() {
+                assert!(start.elapsed() < TIMEOUT, "no lock");
+                std::thread::sleep(Duration::from_millis(1));
+            }
+            first.signal(libc::SIGSTOP);
+            if dir.join("lock").exists() && !dir.join("runs.parquet").exists() {
+                return Some((dir, first));
+            }
+            first.signal(libc::SIGCONT);
+            first.wait();
+            None
+        })
+        .expect("the first sweep ended before it could be stopped, five times");
     let holder = format!("process {}", first.child.id());
     for extra in [&[][..], &["--resume"][..]] {
         let (code, err) = h.sweep(&dir, extra).wait();
