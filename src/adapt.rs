@@ -544,10 +544,18 @@ mod tests {
     /// A learner whose weights are 1 at `pairs` and 0 elsewhere (by direct steps of eta = 1 from
     /// zero under the hebbian rule: each winner moves to 1, nothing else moves).
     fn with_pairs(nt: usize, no: usize, pairs: &[(usize, usize)]) -> Learner {
-        let p = LearnerParams { rule: crate::learner::Rule::Hebbian, eta: 1.0, ..Default::default() };
+        stepped(nt, no, 1.0, pairs, 1)
+    }
+
+    /// A learner stepped `rounds` times over `pairs` by the hebbian rule at `eta` from zero: a
+    /// pair's weight is 1 - (1 - eta)^(its steps), and nothing else moves.
+    fn stepped(nt: usize, no: usize, eta: f64, pairs: &[(usize, usize)], rounds: usize) -> Learner {
+        let p = LearnerParams { rule: crate::learner::Rule::Hebbian, eta, ..Default::default() };
         let mut l = Learner::new(nt, no, p);
-        for &(i, j) in pairs {
-            l.step(i, j);
+        for _ in 0..rounds {
+            for &(i, j) in pairs {
+                l.step(i, j);
+            }
         }
         l
     }
@@ -636,13 +644,8 @@ mod tests {
     #[test]
     fn a_rival_near_the_strong_level_is_crowded() {
         let grids = layer_grids(BodyKind::Slide1d, 10, 10);
-        let p = LearnerParams { rule: crate::learner::Rule::Hebbian, eta: 0.05, ..Default::default() };
-        let mut l = Learner::new(10, 10, p);
-        for _ in 0..100 {
-            for i in 0..10 {
-                l.step(i, i);
-            }
-        }
+        let id: Vec<(usize, usize)> = (0..10).map(|i| (i, i)).collect();
+        let mut l = stepped(10, 10, 0.05, &id, 100);
         let ev = vec![100u32; 10];
         let clean = signals(&l, 0.1, &ev, &ev, grids);
         assert_eq!(clean, Signals::default());
@@ -666,13 +669,8 @@ mod tests {
     #[test]
     fn a_pair_below_the_hold_level_is_weak() {
         let grids = layer_grids(BodyKind::Slide1d, 10, 10);
-        let p = LearnerParams { rule: crate::learner::Rule::Hebbian, eta: 0.5, ..Default::default() };
-        let mut l = Learner::new(10, 10, p);
-        for _ in 0..60 {
-            for i in (0..10).filter(|&i| i != 4) {
-                l.step(i, i);
-            }
-        }
+        let but_4: Vec<(usize, usize)> = (0..10).filter(|&i| i != 4).map(|i| (i, i)).collect();
+        let mut l = stepped(10, 10, 0.5, &but_4, 60);
         l.step(4, 4);
         let ev = vec![100u32; 10];
         let s = signals(&l, 0.1, &ev, &ev, grids);
@@ -691,15 +689,8 @@ mod tests {
     #[test]
     fn a_weak_second_partner_is_sagging() {
         let grids = layer_grids(BodyKind::Slide1d, 12, 6);
-        let p = LearnerParams { rule: crate::learner::Rule::Hebbian, eta: 0.5, ..Default::default() };
-        let mut l = Learner::new(12, 6, p);
-        for _ in 0..60 {
-            for i in 0..12 {
-                if i != 7 {
-                    l.step(i, i / 2);
-                }
-            }
-        }
+        let but_7: Vec<(usize, usize)> = (0..12).filter(|&i| i != 7).map(|i| (i, i / 2)).collect();
+        let mut l = stepped(12, 6, 0.5, &but_7, 60);
         let ev = (vec![100u32; 12], vec![100u32; 6]);
         // One step of eta = 0.5 from zero: node 7's weight to o-node 3 at 0.5.
         l.step(7, 3);
