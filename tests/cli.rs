@@ -435,3 +435,28 @@ fn schema_lists_every_column_of_every_table() {
         }
     }
 }
+
+/// A skin-scale arm2d run says what it held at its peak and what was estimated before it
+/// started: the estimate (W alone, the table's dense probabilities only until its sampler is
+/// built) covers the peak, and is not so loose that `--max-memory` refuses runs that would fit.
+#[test]
+fn a_skin_scale_run_is_estimated_within_its_peak_and_half_again() {
+    for n in ["1024", "2048"] {
+        let out = ca()
+            .env("CROSSANCHOR_CACHE", "off")
+            .args(["run", "--body", "arm2d", "--nt", n, "--no", n, "--trials", "200000", "--eta", "0.1"])
+            .args(["--eta-t", "2", "--eta-o", "2", "--sigma", "0.5"])
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        let num = |after: &str| -> f64 {
+            let at = stderr.find(after).unwrap_or_else(|| panic!("no {after:?} in {stderr}")) + after.len();
+            stderr[at..].split_whitespace().next().unwrap().parse().unwrap()
+        };
+        let (peak, est) = (num("peak memory "), num("estimated "));
+        eprintln!("arm2d {n}: peak {peak} MB, estimated {est} MB");
+        assert!(peak <= est, "arm2d {n}: peak {peak} MB beyond the estimate {est} MB");
+        assert!(est <= 1.5 * peak, "arm2d {n}: estimate {est} MB more than 1.5x the peak {peak} MB");
+    }
+}

@@ -268,10 +268,7 @@ impl Arm2d {
     /// terms (the same quadrature weighted by the closed-form cover probability) only when `hand`.
     pub(crate) fn parts_at(&self, points: usize, hand: bool) -> Parts {
         let (nt, no) = (self.nt, self.no);
-        let foci: Vec<(usize, f64, f64, f64)> = (0..no)
-            .flat_map(|j| self.cell_points(self.o_grid, j, points).map(move |(x, y)| (j, x, y)))
-            .map(|(j, x, y)| (j, x, y, self.cam.density(x, y)))
-            .collect();
+        let foci = self.foci(points);
         let r = self.interference.radius;
         let cover: Vec<f64> = if hand {
             foci.iter().map(|&(_, x, y, _)| interf::disc_cover(x, y, r, self.w, self.h)).collect()
@@ -304,6 +301,34 @@ impl Arm2d {
             h,
             b: rows.iter().flat_map(|r| r.2.iter().map(|b| b / (z_arm * z_cam))).collect(),
         }
+    }
+
+    /// Every o-cell's quadrature points `(j, x, y, camera density)`, in increasing j.
+    fn foci(&self, points: usize) -> Vec<(usize, f64, f64, f64)> {
+        (0..self.no)
+            .flat_map(|j| self.cell_points(self.o_grid, j, points).map(move |(x, y)| (j, x, y)))
+            .map(|(j, x, y)| (j, x, y, self.cam.density(x, y)))
+            .collect()
+    }
+
+    /// Whether a row of the clean table (a t-cell's o-cells of non-zero probability) spans more
+    /// than `lanes` o-nodes, judged from five rows (the t-cells at the patch's centre and quarter
+    /// points) of the table's own quadrature: `true` is certain, `false` only says that none of
+    /// them does (and so does interference, which changes the table). A few milliseconds at
+    /// 4,096 nodes a layer, against half a minute for the table.
+    pub(crate) fn a_row_spans_beyond(&self, lanes: usize) -> bool {
+        if !self.interference.is_off() {
+            return false;
+        }
+        let foci = self.foci(self.resolution);
+        let (cols, rows) = self.t_grid;
+        [(2, 2), (1, 1), (3, 1), (1, 3), (3, 3)].into_iter().any(|(a, b)| {
+            let i = (rows * b / 4).min(rows - 1) * cols + (cols * a / 4).min(cols - 1);
+            let row = self.row(i, self.resolution, &foci, &[]).0;
+            let first = row.iter().position(|&v| v > 0.0);
+            let last = row.iter().rposition(|&v| v > 0.0);
+            first.zip(last).is_some_and(|(f, l)| l - f + 1 > lanes)
+        })
     }
 
     /// T-cell `i`'s unnormalised row of [`Arm2d::parts_at`]: the occluded mass per o-cell, the

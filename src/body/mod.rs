@@ -266,6 +266,16 @@ impl Body {
         }
     }
 
+    /// Whether some line of the support of [`Body::table`] (the pairs of non-zero probability)
+    /// surely spans more than `lanes` nodes: known from a few rows of a clean arm2d's table (its
+    /// support is a 2-D patch, over several grid rows); `false` (not known) for the other bodies.
+    pub(crate) fn a_line_spans_beyond(&self, lanes: usize) -> bool {
+        match self {
+            Body::Arm2d(b) => b.a_row_spans_beyond(lanes),
+            Body::Slide1d(_) | Body::Table(_) => false,
+        }
+    }
+
     /// The quadrature points of [`Body::table`] (1 for a table body).
     pub(crate) fn resolution(&self) -> usize {
         match self {

@@ -48,7 +48,8 @@ pub(crate) fn run(a: &RunArgs) -> Result<()> {
     };
     spec.check_needs(crate::spec::body_needs(&params, a.direct))?;
     let points = crate::plan::CurveSchedule::new(curve_every, plan.trials).points();
-    let estimate = crate::sweep::memory::estimate_run(spec.nt, spec.no, points, a.out.as_ref().map(|_| plan.trials));
+    let logged = a.out.as_ref().map(|_| plan.trials);
+    let estimate = crate::sweep::memory::estimate_run(&spec, &params, a.direct, points, logged);
     if let Some((cap, source)) = crate::sweep::memory::cap(a.max_memory) {
         estimate.check(cap, source)?;
     }
@@ -97,7 +98,11 @@ pub(crate) fn run(a: &RunArgs) -> Result<()> {
     if !matches!(res.termination, Termination::Diverged(_)) {
         let _ = write!(out, "{}", heatmap(&learner, &truth));
     }
-    super::output::emit(&out)
+    super::output::emit(&out)?;
+    if let Some(note) = super::output::memory_note(estimate.total()) {
+        eprintln!("run: {note}");
+    }
+    Ok(())
 }
 
 /// A run's outcome as `run` prints it (and `learn --truth`): status, the final matching error,

@@ -136,7 +136,7 @@ pub(crate) fn sweep(a: &SweepArgs) -> Result<()> {
             s.runs_run,
             s.trials_run,
             s.seconds,
-            memory_note(estimated)
+            super::output::memory_note(estimated).map_or(String::new(), |n| format!(", {n}"))
         );
     } else {
         eprintln!(
@@ -162,11 +162,4 @@ pub(crate) fn merge(dir: &Path) -> Result<()> {
     let m = merge_locked(dir, &crate::slurm::rerun_hint)?;
     eprintln!("merged {} runs ({} converged, {} diverged) into {}", m.runs, m.converged, m.diverged, dir.display());
     Ok(())
-}
-
-/// ", peak memory X MB, estimated Y MB" (`estimated` in bytes), where this process's peak is
-/// known.
-fn memory_note(estimated: f64) -> String {
-    let Some(peak) = crate::machine::peak_resident() else { return String::new() };
-    format!(", peak memory {:.0} MB, estimated {:.0} MB", peak as f64 / 1e6, estimated / 1e6)
 }

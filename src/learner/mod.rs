@@ -157,6 +157,28 @@ fn masks_fit(nt: usize, no: usize) -> bool {
     nt <= 512 && no <= 512
 }
 
+/// Whether the steps of a learner of `nt` x `no` take the support's block lists by default where
+/// its support has no windows (see [`Learner::set_block_lists`]): where the networks have no
+/// block masks. W is then its only copy unless told otherwise ([`Learner::set_one_copy`]).
+fn lists_by_default(nt: usize, no: usize) -> bool {
+    !masks_fit(nt, no)
+}
+
+/// The bytes of the weights a learner of `nt` x `no` with `p` holds at its peak: W, padded as
+/// [`padded_zeros`] pads it, and its transpose, or, where its steps take the block lists by
+/// default and never leave the support (a support known to have no windows, `windowless`, zero
+/// initial weights and zero losers that stay zero), W alone and the row it gathers. A learner
+/// that steps outside its support (or has none) rebuilds Wt, so that counts two copies.
+pub(crate) fn weight_bytes(nt: usize, no: usize, p: &LearnerParams, windowless: bool) -> f64 {
+    let padded = |rows: usize| {
+        let blocks = rows.next_multiple_of(8);
+        (if blocks.is_multiple_of(128) { blocks + 8 } else { blocks }) as f64
+    };
+    let listed = windowless && lists_by_default(nt, no) && Consts::new(p).zeros_stay && p.init == Init::Zero;
+    let (w, wt) = (padded(nt) * no as f64, padded(no) * nt as f64);
+    8.0 * if listed { w + no.next_multiple_of(8) as f64 } else { w + wt }
+}
+
 /// What every step uses of the parameters, computed once (the same operations as in the step,
 /// so the same bits).
 #[derive(Debug, Clone, Copy)]
@@ -240,7 +262,7 @@ impl Learner {
     /// (the block lists' layout, see [`Learner::set_one_copy`]): a step that needs Wt builds it
     /// first, and a skin-scale run never holds both.
     pub fn new(nt: usize, no: usize, p: LearnerParams) -> Self {
-        let one = !masks_fit(nt, no);
+        let one = lists_by_default(nt, no);
         Self {
             p,
             k: Consts::new(&p),
@@ -456,7 +478,7 @@ impl Learner {
         let windows = self.support.as_deref().map(Support::windows);
         self.windowed = match windows {
             Some(Some(w)) if self.uses_support() => w.blocks as u8,
-            Some(None) if self.uses_support() && self.lists.unwrap_or(self.col_blocks.is_empty()) => LISTED,
+            Some(None) if self.uses_support() && self.lists.unwrap_or(lists_by_default(self.nt(), self.no())) => LISTED,
             _ => 0,
         };
         self.fit_copies();

@@ -1,21 +1,27 @@
 //! The memory a sweep holds at its peak, estimated from its spec and thread count before it
 //! starts, buffer by buffer (event tables, each thread's weights, the curves and snapshots of the
 //! chunks in flight, the curve summary the merge builds), and checked against `--max-memory`.
-//! The per-item sizes are measured (see results/bench.md, "Memory"), not derived.
+//! The per-item sizes are measured (see results/bench.md, "Memory"), not derived, except a
+//! learner's weights, which [`crate::learner::weight_bytes`] counts as the learner lays them out.
 
+use crate::body::BodySpec;
 use crate::error::{Error, Result};
+use crate::learner::LearnerParams;
 use crate::plan::CurveSchedule;
 use crate::spec::{PointConfig, Sweep};
 use crate::store::plan::ChunkPlan;
 
 /// What the process holds before any sweep buffer: the binary, the thread pools, polars.
 const BASE: f64 = 48e6;
-/// A body's event table and its sampler, a (t-node, o-node) cell: the probabilities (8 B) and
-/// the sampler's buckets of the cells that can occur.
+/// ... before any buffer of a `crossanchor run`: measured, 9.7 MB at the peak of a slide1d 10 x
+/// 10 run (with or without `--out`), and an arm2d 4,096 run integrating its table holds 11 MB
+/// beyond its buffers (its quadrature points).
+const RUN_BASE: f64 = 24e6;
+/// A body's event table and its sampler, a (t-node, o-node) cell: the probabilities (8 B,
+/// [`DENSE_PER_CELL`]) and the sampler's buckets of the cells that can occur.
 const TABLE_PER_CELL: f64 = 16.0;
-/// A run's learner, a cell: W and its copy (beyond 512 nodes a side W is the only copy until a
-/// step leaves the support, as interference may make it do: counted as two either way).
-const LEARNER_PER_CELL: f64 = 16.0;
+/// ... of which the dense probabilities, which a run drops once its sampler is built.
+const DENSE_PER_CELL: f64 = 8.0;
 /// A run's recorded curve point ([`crate::run::CurvePoint`], reserved exactly).
 const CURVE_RECORD: f64 = 48.0;
 /// A curve point of the chunk being written (its columns and their Parquet encoding) and of
@@ -42,13 +48,15 @@ const QUEUED_CHUNKS: f64 = 3.0;
 pub(crate) struct Estimate {
     /// What is estimated: "sweep" or "run".
     pub(crate) of: &'static str,
+    /// What the process holds before any of the parts ([`BASE`], [`RUN_BASE`]).
+    base: f64,
     /// (what, the spec key that makes it large, bytes).
     pub(crate) parts: Vec<(&'static str, &'static str, f64)>,
 }
 
 impl Estimate {
     pub(crate) fn total(&self) -> f64 {
-        BASE + self.parts.iter().map(|p| p.2).sum::<f64>()
+        self.base + self.parts.iter().map(|p| p.2).sum::<f64>()
     }
 
     /// Fails with the largest buffers named when the total is beyond `cap` bytes (`source`
@@ -99,6 +107,13 @@ pub(crate) fn estimate(s: &Sweep, threads: usize) -> Estimate {
         }
     }
     let tables: f64 = bodies.iter().map(|b| b.nt as f64 * b.no as f64 * TABLE_PER_CELL).sum();
+    let windowless: Vec<bool> = bodies.iter().map(|b| windowless(b)).collect();
+    let weights = |p: &PointConfig| {
+        let on_windowless =
+            windowless[bodies.iter().position(|b| *b == &p.body).expect("every point's body is listed")];
+        crate::learner::weight_bytes(p.body.nt, p.body.no, &p.learner, on_windowless)
+    };
+    let max_weights = s.points.iter().map(weights).fold(0.0, f64::max);
     let max_cells = s.points.iter().map(cells).fold(0.0, f64::max);
     let trials = s.points.iter().map(|p| p.plan.trials).max().unwrap_or(1);
     let chunk = ChunkPlan::new(s.runs(), trials, s.run.chunk_runs).chunk_runs as f64;
@@ -122,9 +137,10 @@ pub(crate) fn estimate(s: &Sweep, threads: usize) -> Estimate {
     let learners = threads * crate::run::runs_side_by_side() as f64;
     Estimate {
         of: "sweep",
+        base: BASE,
         parts: vec![
             ("event tables", "body.nt", tables),
-            ("learners", "body.nt", learners * max_cells * LEARNER_PER_CELL),
+            ("learners", "body.nt", learners * max_weights),
             ("curves in flight", "run.curve_every", chunk * max_points * (in_flight * CURVE_RECORD + CURVE_WRITE)),
             ("snapshots in flight", "run.snapshots", snapshot_weights * (in_flight * SNAPSHOT_RECORD + SNAPSHOT_WRITE)),
             ("curve summary", "run.curve_every", summary),
@@ -132,20 +148,38 @@ pub(crate) fn estimate(s: &Sweep, threads: usize) -> Estimate {
     }
 }
 
-/// The peak memory of one `crossanchor run` of an `nt` x `no` body: its event table, one
-/// learner, its curve of `curve_points` and, when it writes the event log (`run --out`), a
-/// record of each of its `trials` ([`LOG_RECORD`]).
-pub(crate) fn estimate_run(nt: usize, no: usize, curve_points: u64, logged_trials: Option<u64>) -> Estimate {
-    let cells = nt as f64 * no as f64;
+/// The peak memory of one `crossanchor run` of body `spec` with learner `p`: its event table
+/// (the dense probabilities only until the sampler is built), one learner (stepping on the table's support unless `direct`), its curve of `curve_points`
+/// and, when it writes the event log (`run --out`), a record of each of its `trials`
+/// ([`LOG_RECORD`]).
+pub(crate) fn estimate_run(
+    spec: &BodySpec,
+    p: &LearnerParams,
+    direct: bool,
+    curve_points: u64,
+    logged_trials: Option<u64>,
+) -> Estimate {
+    let cells = spec.nt as f64 * spec.no as f64;
+    let weights = crate::learner::weight_bytes(spec.nt, spec.no, p, !direct && windowless(spec));
+    // The dense table is dropped before the learner is made: the run holds the larger of them.
+    let dense = cells * DENSE_PER_CELL;
     Estimate {
         of: "run",
+        base: RUN_BASE,
         parts: vec![
-            ("the event table", "body.nt", cells * TABLE_PER_CELL),
-            ("the learner", "body.nt", cells * LEARNER_PER_CELL),
+            ("the event table", "body.nt", cells * (TABLE_PER_CELL - DENSE_PER_CELL) + (dense - weights).max(0.0)),
+            ("the learner", "body.nt", weights),
             ("the curve", "run.curve_every", curve_points as f64 * CURVE_RECORD),
             ("the event log", "--trials", logged_trials.map_or(0.0, |t| t as f64 * LOG_RECORD)),
         ],
     }
+}
+
+/// Whether the support of `spec`'s table surely has no windows (a line spans more than a
+/// window's lanes), so that a learner beyond 512 nodes a side steps on the block lists with one
+/// copy of W (see [`crate::learner::weight_bytes`]).
+fn windowless(spec: &BodySpec) -> bool {
+    spec.build().is_ok_and(|b| b.a_line_spans_beyond(8 * crate::support::MAX_WINDOW_BLOCKS))
 }
 
 /// The cap `--max-memory` gives, or else 90% of the memory this machine has available (no cap
@@ -156,5 +190,104 @@ pub(crate) fn cap(max_memory: Option<u64>) -> Option<(u64, &'static str)> {
         None => {
             crate::machine::available().map(|m| ((m as f64 * 0.9) as u64, "90% of this machine's available memory"))
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::body::BodyKind;
+    use crate::learner::{Init, Learner};
+    use crate::sampler::TableSampler;
+
+    fn arm(n: f64, sets: &[(&str, f64)]) -> BodySpec {
+        let mut b = BodySpec::new(BodyKind::Arm2d);
+        for (k, v) in [("nt", n), ("no", n), ("resolution", 4.0)].iter().chain(sets) {
+            b.set(k, *v).unwrap();
+        }
+        b
+    }
+
+    fn params(init: Init) -> LearnerParams {
+        LearnerParams { eta: 0.1, eta_t: 2.0, eta_o: 2.0, sigma_t: 0.5, sigma_o: 0.5, init, ..LearnerParams::default() }
+    }
+
+    /// The learner's weights as the estimate counts them cover what a learner on the body's own
+    /// support really holds (one copy of W or two), and are that where it takes one copy.
+    #[test]
+    fn the_estimate_counts_the_copies_the_learner_keeps() {
+        let slide = {
+            let mut b = BodySpec::new(BodyKind::Slide1d);
+            b.set("nt", 600.0).unwrap();
+            b.set("no", 600.0).unwrap();
+            b
+        };
+        let cases = [
+            ("arm2d 24 x 24", arm(576.0, &[]), params(Init::Zero), Some(1)),
+            ("arm2d 24 x 24, random init", arm(576.0, &[]), params(Init::Uniform(0.01)), Some(2)),
+            // Interference changes the table: its windows are not judged, and two copies counted.
+            ("arm2d, interference", arm(576.0, &[("false_touch_rate", 0.01)]), params(Init::Zero), None),
+            ("arm2d 20 x 20 (block masks)", arm(400.0, &[]), params(Init::Zero), Some(2)),
+            // An arm far thinner than a node: its support may have windows, so two are counted.
+            (
+                "arm2d, a thin arm",
+                arm(576.0, &[("link_radius", 0.0005), ("link_reach", 0.0)]),
+                params(Init::Zero),
+                None,
+            ),
+            // slide1d's rows are not judged (its learner takes one copy here, two are counted).
+            ("slide1d 600", slide, params(Init::Zero), None),
+        ];
+        for (name, spec, p, copies) in cases {
+            let body = spec.build().unwrap();
+            let (truth, table) = (body.truth(), body.table());
+            let sampler = TableSampler::new(&table, &truth);
+            let mut l = Learner::with_init(spec.nt, spec.no, p, &mut rand::rng());
+            l.set_support(sampler.support().clone());
+            let held = if l.has_one_copy() { 1.0 } else { 2.0 } * 8.0 * (spec.nt * spec.no) as f64;
+            let run = estimate_run(&spec, &p, false, 1, None);
+            let counted = run.parts.iter().find(|x| x.0 == "the learner").unwrap().2;
+            assert!(counted >= held, "{name}: counted {counted} bytes, the learner holds {held}");
+            let two = 2.0 * 8.0 * (spec.nt * spec.no) as f64;
+            assert!(
+                counted < 1.01 * held || counted < 1.01 * two && copies.is_none(),
+                "{name}: counted {counted} bytes for {held}"
+            );
+            if let Some(c) = copies {
+                assert_eq!(held, c as f64 * 8.0 * (spec.nt * spec.no) as f64, "{name}: copies of W");
+            }
+            let direct = estimate_run(&spec, &p, true, 1, None);
+            assert!(direct.parts[1].2 >= 2.0 * 8.0 * (spec.nt * spec.no) as f64, "{name}: direct mode has no support");
+        }
+    }
+
+    /// At a cap between the estimates of one and two copies of W on two threads, a sweep whose
+    /// learners take one copy runs on both threads, where two copies would run on one.
+    #[test]
+    fn one_copy_lets_more_threads_fit_the_cap() {
+        let text = |init: &str| {
+            format!(
+                "name = \"skin\"\nseed = 1\nreplicates = 4\n[body]\nkind = \"arm2d\"\nnt = 1024\nno = 1024\n[learner]\n\
+                 eta = 0.1\neta_t = 2.0\neta_o = 2.0\nsigma = 0.5\ninit = \"{init}\"\n[run]\ntrials = 1000\n\
+                 curve_every = 1000\nsnapshots = []\n"
+            )
+        };
+        let sweep = |init: &str| {
+            crate::spec::parse_with(&text(init), std::path::Path::new("skin.toml"), &[], &crate::spec::Limits::NONE)
+                .unwrap()
+        };
+        let (one, two) = (sweep("zero"), sweep("uniform:0.01"));
+        let (e1, e2) = (estimate(&one, 2).total(), estimate(&two, 2).total());
+        let per_copy = 2.0 * crate::run::runs_side_by_side() as f64 * 8.0 * 1024.0 * 1024.0;
+        assert!(e2 - e1 >= per_copy, "the second copy of each thread's learners: {e1} against {e2}");
+        let limits = |cap: f64| crate::cli::LimitArgs {
+            max_trials: u64::MAX,
+            max_table_bytes: u64::MAX,
+            max_quadrature: u64::MAX,
+            max_memory: Some(cap as u64),
+        };
+        let cap = limits((e1 + e2) / 2.0);
+        assert!(cap.threads_within_cap(&one, 2).is_none(), "one copy: both threads fit");
+        assert_eq!(cap.threads_within_cap(&two, 2).map(|f| f.threads), Some(1), "two copies: one thread fits");
     }
 }
