@@ -32,6 +32,14 @@ pub(crate) struct LineWindows {
     pub(crate) blocks: usize,
     pub(crate) col: Vec<Window>,
     pub(crate) row: Vec<Window>,
+    /// The most support lanes of any line's window.
+    pub(crate) lanes: usize,
+    /// Each line's support lanes (offsets in its window), ascending, then the last one repeated
+    /// up to [`LineWindows::lanes`]: a mirror copies exactly `lanes` of them, a trip count the
+    /// same at every step (a loop over a line's own bits ends where the branch predictor
+    /// cannot tell), and copying a lane twice writes the same value twice.
+    pub(crate) col_lanes: Vec<[u8; 32]>,
+    pub(crate) row_lanes: Vec<[u8; 32]>,
 }
 
 const _: () = assert!(8 * MAX_WINDOW_BLOCKS <= 32, "a window's lanes are the bits of a u32");
@@ -65,11 +73,21 @@ impl LineWindows {
                 |f: &dyn Fn(usize) -> bool| (0..8 * blocks).filter(|&e| f(start + e)).fold(0u32, |m, e| m | 1 << e);
             Window { start: start as u32, blocks: nb as u32, bits: bits(&|k| v.contains(&k)), truth: bits(is_true) }
         };
-        Some(LineWindows {
-            blocks,
-            col: (0..no).map(|j| window(&col_lines[j], ntp, &|k| k < nt && truth.is_true(k, j))).collect(),
-            row: (0..nt).map(|i| window(&row_lines[i], nop, &|l| l < no && truth.is_true(i, l))).collect(),
-        })
+        let col: Vec<Window> =
+            (0..no).map(|j| window(&col_lines[j], ntp, &|k| k < nt && truth.is_true(k, j))).collect();
+        let row: Vec<Window> =
+            (0..nt).map(|i| window(&row_lines[i], nop, &|l| l < no && truth.is_true(i, l))).collect();
+        let lanes = col.iter().chain(&row).map(|w| w.bits.count_ones() as usize).max().unwrap_or(0);
+        let listed = |w: &Window| {
+            let mut l = [0u8; 32];
+            let set: Vec<u8> = (0..32u8).filter(|&e| w.bits >> e & 1 == 1).collect();
+            for (k, slot) in l.iter_mut().enumerate() {
+                *slot = set.get(k).or(set.last()).copied().unwrap_or(0);
+            }
+            l
+        };
+        let (col_lanes, row_lanes) = (col.iter().map(listed).collect(), row.iter().map(listed).collect());
+        Some(LineWindows { blocks, col, row, lanes, col_lanes, row_lanes })
     }
 }
 

@@ -459,10 +459,18 @@ struct StepAt {
 /// blocks the masks mark (the whole lines with `None`).
 #[derive(Clone, Copy)]
 enum Mirror {
-    Windows(crate::support::Window, crate::support::Window),
+    /// The two lines' windows, and their lanes (see [`LineWindows::lanes`]) in the learner's
+    /// support, which the step does not change.
+    Windows(crate::support::Window, crate::support::Window, (*const [u8; 32], *const [u8; 32], usize)),
     Blocks(Option<(u64, u64)>),
     /// Mirrored by the kernel already.
     Done,
+}
+
+/// The mirror of a windowed step at (i, j) (see [`Mirror::Windows`]).
+#[inline(always)]
+fn mirror_of(w: &LineWindows, i: usize, j: usize) -> Mirror {
+    Mirror::Windows(w.col[j], w.row[i], (&w.col_lanes[j], &w.row_lanes[i], w.lanes))
 }
 
 /// [`update_windowed`] for two steps' columns and rows at once, block by block, so that the two
@@ -534,6 +542,19 @@ unsafe fn copy_lanes(src: *const f64, mut bits: u32, dst: *mut f64, stride: usiz
     while bits != 0 {
         let e = bits.trailing_zeros() as usize;
         bits &= bits - 1;
+        // SAFETY: as the caller guarantees.
+        unsafe { *dst.add(e * stride) = *src.add(e) };
+    }
+}
+
+/// Copies lane `e` of `src` to `dst + e * stride` for the first `n` offsets `e` of `lanes`.
+///
+/// # Safety
+/// `src` valid for reading, and `dst + e * stride` for writing, at every such `e`.
+#[inline(always)]
+unsafe fn copy_listed(src: *const f64, lanes: &[u8; 32], n: usize, dst: *mut f64, stride: usize) {
+    for &e in &lanes[..n.min(32)] {
+        let e = e as usize;
         // SAFETY: as the caller guarantees.
         unsafe { *dst.add(e * stride) = *src.add(e) };
     }
@@ -650,7 +671,7 @@ impl Learner {
             x.support.as_deref().and_then(Support::windows).expect("windowed kernel")
         }
         let (wa, wb) = (windows(a), windows(b));
-        let (ma, mb) = (Mirror::Windows(wa.col[j], wa.row[i]), Mirror::Windows(wb.col[l], wb.row[k]));
+        let (ma, mb) = (mirror_of(wa, i, j), mirror_of(wb, k, l));
         let (ca, ra) = a.window_lines(s, &ata, wa);
         let (cb, rb) = b.window_lines(s, &atb, wb);
         // SAFETY: as for the windowed kernel of `step_lanes`, for each learner.
@@ -821,7 +842,7 @@ impl Learner {
             Rule::WinnerDelta => self.winner_delta_lines(s, &at),
         };
         let mirror = match windows {
-            Some(w) => Mirror::Windows(w.col[j], w.row[i]),
+            Some(w) => mirror_of(w, i, j),
             None => Mirror::Blocks(marked),
         };
         self.finish_step(at, (c, r), delta, mirror);
@@ -919,10 +940,12 @@ impl Learner {
             match mirror {
                 // Only the support's lanes of the two windows can have changed; the winner's
                 // two copies are stored above.
-                Mirror::Windows(cw, rw) => {
+                // (The winner's lanes among them copy its new weight, stored in both lines above.)
+                Mirror::Windows(cw, rw, (cl, rl, n)) => {
                     let (cs, rs) = (cw.start as usize, rw.start as usize);
-                    copy_lanes(col.add(cs), cw.bits & !(1 << (i - cs)), tp.add(cs * cs_t + j), cs_t);
-                    copy_lanes(row.add(rs), rw.bits & !(1 << (j - rs)), wp.add(rs * cs_w + i), cs_w);
+                    // (The lane lists are the support's, alive as long as the learner.)
+                    copy_listed(col.add(cs), &*cl, n, tp.add(cs * cs_t + j), cs_t);
+                    copy_listed(row.add(rs), &*rl, n, wp.add(rs * cs_w + i), cs_w);
                 }
                 Mirror::Blocks(marked) => {
                     copy_strided(col, nt, marked.map(|m| m.0), tp.add(j), cs_t);
