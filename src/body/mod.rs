@@ -267,12 +267,13 @@ impl Body {
     }
 
     /// Whether some line of the support of [`Body::table`] (the pairs of non-zero probability)
-    /// surely spans more than `lanes` nodes: known from a few rows of a clean arm2d's table (its
-    /// support is a 2-D patch, over several grid rows); `false` (not known) for the other bodies.
+    /// surely spans more than `lanes` nodes: known from a few rows of a clean arm2d's or slide1d's
+    /// table, computed as the table computes them; `false` (not known) for a table body.
     pub(crate) fn a_line_spans_beyond(&self, lanes: usize) -> bool {
         match self {
             Body::Arm2d(b) => b.a_row_spans_beyond(lanes),
-            Body::Slide1d(_) | Body::Table(_) => false,
+            Body::Slide1d(b) => b.a_row_spans_beyond(lanes),
+            Body::Table(_) => false,
         }
     }
 

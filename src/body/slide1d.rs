@@ -191,32 +191,7 @@ impl Slide1d {
             .zip(p_none.par_iter_mut())
             .enumerate()
             .map(|(i, (row, none))| {
-                let mut b_row = if hand { vec![0.0; no] } else { Vec::new() };
-                for m in 0..points {
-                    let s = len * (i as f64 + (m as f64 + 0.5) / points as f64) / nt as f64;
-                    let [a, b] = self.shadows(s);
-                    // Union of the two intervals, clipped to the trunk.
-                    let mut ivs = vec![a, b];
-                    ivs.sort_by(|x, y| x.0.total_cmp(&y.0));
-                    let merged = if ivs[1].0 <= ivs[0].1 { vec![(ivs[0].0, ivs[0].1.max(ivs[1].1))] } else { ivs };
-                    for (lo, hi) in merged {
-                        let (lo, hi) = (lo.max(0.0), hi.min(len));
-                        if hi <= lo {
-                            continue;
-                        }
-                        let (alo, ahi) = (self.angle_of(lo), self.angle_of(hi));
-                        for j in bin(lo, 0.0, len, no)..=bin(hi, 0.0, len, no) {
-                            let overlap = ahi.min(edges[j + 1]) - alo.max(edges[j]);
-                            if overlap > 0.0 {
-                                row[j] += overlap * w;
-                                if hand {
-                                    let (f0, f1) = foci(j);
-                                    b_row[j] += self.cover_angle(lo.max(f0), hi.min(f1)) * w;
-                                }
-                            }
-                        }
-                    }
-                }
+                let b_row = self.row(i, points, (&edges, w), hand, row);
                 *none = 1.0 / nt as f64 - row.iter().sum::<f64>();
                 b_row
             })
@@ -229,6 +204,62 @@ impl Slide1d {
             h,
             b: b_rows.concat(),
         }
+    }
+
+    /// T-node `i`'s row of [`Slide1d::parts_at`], added into `row` (the o-nodes' camera-angle
+    /// `edges`, `w` the quadrature weight), and its hand terms when `hand` (else empty).
+    fn row(&self, i: usize, points: usize, (edges, w): (&[f64], f64), hand: bool, row: &mut [f64]) -> Vec<f64> {
+        let (nt, no, len) = (self.nt, self.no, self.len);
+        let foci = |j: usize| (len * j as f64 / no as f64, len * (j + 1) as f64 / no as f64);
+        let mut b_row = if hand { vec![0.0; no] } else { Vec::new() };
+        for m in 0..points {
+            let s = len * (i as f64 + (m as f64 + 0.5) / points as f64) / nt as f64;
+            let [a, b] = self.shadows(s);
+            // Union of the two intervals, clipped to the trunk.
+            let mut ivs = vec![a, b];
+            ivs.sort_by(|x, y| x.0.total_cmp(&y.0));
+            let merged = if ivs[1].0 <= ivs[0].1 { vec![(ivs[0].0, ivs[0].1.max(ivs[1].1))] } else { ivs };
+            for (lo, hi) in merged {
+                let (lo, hi) = (lo.max(0.0), hi.min(len));
+                if hi <= lo {
+                    continue;
+                }
+                let (alo, ahi) = (self.angle_of(lo), self.angle_of(hi));
+                for j in bin(lo, 0.0, len, no)..=bin(hi, 0.0, len, no) {
+                    let overlap = ahi.min(edges[j + 1]) - alo.max(edges[j]);
+                    if overlap > 0.0 {
+                        row[j] += overlap * w;
+                        if hand {
+                            let (f0, f1) = foci(j);
+                            b_row[j] += self.cover_angle(lo.max(f0), hi.min(f1)) * w;
+                        }
+                    }
+                }
+            }
+        }
+        b_row
+    }
+
+    /// Whether a row of the clean table (a t-node's o-nodes of non-zero probability) spans more
+    /// than `lanes` o-nodes, judged from the rows of the t-nodes at a quarter, half and three
+    /// quarters of the trunk, computed with the table's own quadrature: `true` is certain,
+    /// `false` only says that none of them does (and so does interference, which changes the
+    /// table).
+    pub(crate) fn a_row_spans_beyond(&self, lanes: usize) -> bool {
+        if !self.interference.is_off() {
+            return false;
+        }
+        let (nt, no, len, points) = (self.nt, self.no, self.len, self.resolution);
+        let total = self.angle_of(len) - self.angle_of(0.0);
+        let edges: Vec<f64> = (0..=no).map(|j| self.angle_of(len * j as f64 / no as f64)).collect();
+        let w = 1.0 / (nt as f64 * points as f64 * total);
+        [1, 2, 3].into_iter().any(|q| {
+            let mut row = vec![0.0; no];
+            self.row((nt * q / 4).min(nt - 1), points, (&edges, w), false, &mut row);
+            let first = row.iter().position(|&v| v > 0.0);
+            let last = row.iter().rposition(|&v| v > 0.0);
+            first.zip(last).is_some_and(|(f, l)| l - f + 1 > lanes)
+        })
     }
 
     /// The integral over the camera angle of the probability that the other agent's hand covers

@@ -160,7 +160,7 @@ fn masks_fit(nt: usize, no: usize) -> bool {
 /// Whether the steps of a learner of `nt` x `no` take the support's block lists by default where
 /// its support has no windows (see [`Learner::set_block_lists`]): where the networks have no
 /// block masks. W is then its only copy unless told otherwise ([`Learner::set_one_copy`]).
-fn lists_by_default(nt: usize, no: usize) -> bool {
+pub(crate) fn lists_by_default(nt: usize, no: usize) -> bool {
     !masks_fit(nt, no)
 }
 

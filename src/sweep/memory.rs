@@ -177,9 +177,11 @@ pub(crate) fn estimate_run(
 
 /// Whether the support of `spec`'s table surely has no windows (a line spans more than a
 /// window's lanes), so that a learner beyond 512 nodes a side steps on the block lists with one
-/// copy of W (see [`crate::learner::weight_bytes`]).
+/// copy of W (see [`crate::learner::weight_bytes`]). Judged only where that could be (the rows
+/// it computes cost a few rows of the table, not nothing: the table may take minutes).
 fn windowless(spec: &BodySpec) -> bool {
-    spec.build().is_ok_and(|b| b.a_line_spans_beyond(8 * crate::support::MAX_WINDOW_BLOCKS))
+    crate::learner::lists_by_default(spec.nt, spec.no)
+        && spec.build().is_ok_and(|b| b.a_line_spans_beyond(8 * crate::support::MAX_WINDOW_BLOCKS))
 }
 
 /// The cap `--max-memory` gives, or else 90% of the memory this machine has available (no cap
@@ -216,12 +218,16 @@ mod tests {
     /// support really holds (one copy of W or two), and are that where it takes one copy.
     #[test]
     fn the_estimate_counts_the_copies_the_learner_keeps() {
-        let slide = {
+        let slide = |sets: &[(&str, f64)]| {
             let mut b = BodySpec::new(BodyKind::Slide1d);
-            b.set("nt", 600.0).unwrap();
-            b.set("no", 600.0).unwrap();
+            for (k, v) in [("nt", 600.0), ("no", 600.0)].iter().chain(sets) {
+                b.set(k, *v).unwrap();
+            }
             b
         };
+        // scale-1d's arm at 1,000 nodes: a touch covers a few nodes, and the windows fit.
+        let small =
+            [("effector_radius", 0.00015), ("link_thickness", 0.0001), ("link_depth", 0.0001), ("link_reach", 0.0003)];
         let cases = [
             ("arm2d 24 x 24", arm(576.0, &[]), params(Init::Zero), Some(1)),
             ("arm2d 24 x 24, random init", arm(576.0, &[]), params(Init::Uniform(0.01)), Some(2)),
@@ -235,8 +241,8 @@ mod tests {
                 params(Init::Zero),
                 None,
             ),
-            // slide1d's rows are not judged (its learner takes one copy here, two are counted).
-            ("slide1d 600", slide, params(Init::Zero), None),
+            ("slide1d 600", slide(&[]), params(Init::Zero), Some(1)),
+            ("slide1d 600, a scaled arm (windows)", slide(&small), params(Init::Zero), Some(2)),
         ];
         for (name, spec, p, copies) in cases {
             let body = spec.build().unwrap();
