@@ -437,10 +437,11 @@ fn schema_lists_every_column_of_every_table() {
 }
 
 /// A skin-scale arm2d run says what it held at its peak and what was estimated before it
-/// started: the estimate (W alone, the table's dense probabilities only until its sampler is
-/// built) covers the peak, and is not so loose that `--max-memory` refuses runs that would fit.
+/// started: the estimate (W alone) covers the peak, and is not so loose that `--max-memory`
+/// refuses runs that would fit (at most 2x: it counts the sampler as if its support were
+/// slide1d's, wider than arm2d's).
 #[test]
-fn a_skin_scale_run_is_estimated_within_its_peak_and_half_again() {
+fn a_skin_scale_run_is_estimated_within_its_peak_and_twice_it() {
     for n in ["1024", "2048"] {
         let out = ca()
             .env("CROSSANCHOR_CACHE", "off")
@@ -457,6 +458,6 @@ fn a_skin_scale_run_is_estimated_within_its_peak_and_half_again() {
         let (peak, est) = (num("peak memory "), num("estimated "));
         eprintln!("arm2d {n}: peak {peak} MB, estimated {est} MB");
         assert!(peak <= est, "arm2d {n}: peak {peak} MB beyond the estimate {est} MB");
-        assert!(est <= 1.5 * peak, "arm2d {n}: estimate {est} MB more than 1.5x the peak {peak} MB");
+        assert!(est <= 2.0 * peak, "arm2d {n}: estimate {est} MB more than 2x the peak {peak} MB");
     }
 }

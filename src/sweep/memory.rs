@@ -17,11 +17,11 @@ const BASE: f64 = 48e6;
 /// 10 run (with or without `--out`), and an arm2d 4,096 run integrating its table holds 11 MB
 /// beyond its buffers (its quadrature points).
 const RUN_BASE: f64 = 24e6;
-/// A body's event table and its sampler, a (t-node, o-node) cell: the probabilities (8 B,
-/// [`DENSE_PER_CELL`]) and the sampler's buckets of the cells that can occur.
+/// A body's event table and its sampler, a (t-node, o-node) cell: the probabilities (8 B) and
+/// the sampler's buckets of the cells that can occur. (A run drops the probabilities once the
+/// sampler is built, but the sampler alone can take as much: slide1d 4,096 x 4,096, whose touch
+/// covers about 400 nodes, held 360 MB at its peak, 134 MB of it W and some 216 MB the sampler.)
 const TABLE_PER_CELL: f64 = 16.0;
-/// ... of which the dense probabilities, which a run drops once its sampler is built.
-const DENSE_PER_CELL: f64 = 8.0;
 /// A run's recorded curve point ([`crate::run::CurvePoint`], reserved exactly).
 const CURVE_RECORD: f64 = 48.0;
 /// A curve point of the chunk being written (its columns and their Parquet encoding) and of
@@ -149,7 +149,7 @@ pub(crate) fn estimate(s: &Sweep, threads: usize) -> Estimate {
 }
 
 /// The peak memory of one `crossanchor run` of body `spec` with learner `p`: its event table
-/// (the dense probabilities only until the sampler is built), one learner (stepping on the table's support unless `direct`), its curve of `curve_points`
+/// and sampler, one learner (stepping on the table's support unless `direct`), its curve of `curve_points`
 /// and, when it writes the event log (`run --out`), a record of each of its `trials`
 /// ([`LOG_RECORD`]).
 pub(crate) fn estimate_run(
@@ -161,13 +161,11 @@ pub(crate) fn estimate_run(
 ) -> Estimate {
     let cells = spec.nt as f64 * spec.no as f64;
     let weights = crate::learner::weight_bytes(spec.nt, spec.no, p, !direct && windowless(spec));
-    // The dense table is dropped before the learner is made: the run holds the larger of them.
-    let dense = cells * DENSE_PER_CELL;
     Estimate {
         of: "run",
         base: RUN_BASE,
         parts: vec![
-            ("the event table", "body.nt", cells * (TABLE_PER_CELL - DENSE_PER_CELL) + (dense - weights).max(0.0)),
+            ("the event table", "body.nt", cells * TABLE_PER_CELL),
             ("the learner", "body.nt", weights),
             ("the curve", "run.curve_every", curve_points as f64 * CURVE_RECORD),
             ("the event log", "--trials", logged_trials.map_or(0.0, |t| t as f64 * LOG_RECORD)),
