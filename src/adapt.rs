@@ -90,7 +90,10 @@
 //! exp(-w / sigma^2). A sagging column's partners' rows are weak too (sigma_t narrows), but their
 //! od is held near 0.98 by the column's other partners whatever sigma_o's floor, so the row
 //! losses' rate eta_o falls by a hold's step (a sagging row's: sigma_o narrows, eta_t falls).
-
+//! Once a run is bound its lines stay weak where the equilibrium lies below the hold level
+//! (arm2d), so its widths narrow to [`SIGMA_MIN`] and its rates rise to their tops: every rival
+//! is then held at exactly 0 and the binding is frozen (measured stable to 300,000 trials).
+//!
 //! **`anneal`** is the blind baseline: ln sigma falls linearly in the trial from its start value
 //! to start / [`ANNEAL_FACTOR`] at [`ANNEAL_FRACTION`] of the planned trials, then stays (as a
 //! self-organising map's neighbourhood radius shrinks on a fixed schedule). It reads nothing but
@@ -157,8 +160,8 @@ pub(crate) const RATE_RANGE: f64 = 20.0;
 /// way from 1 down to the binding level (`topographic`'s: half; 0.98 at 0.8).
 pub(crate) const HOLD_GAP: f64 = 0.1;
 
-/// `competitive`'s hold level: half way from the binding level `matched` to 1; a line of a
-/// one-to-many layer whose expected partners are strong but not all above it is sagging.
+/// `competitive`'s hold level: half way from the binding level `matched` to 1; a line whose
+/// expected partners are strong but not all above it is weak (one partner) or sagging (several).
 fn hold_level(matched: f64) -> f64 {
     (1.0 + matched) / 2.0
 }
