@@ -24,8 +24,11 @@ pub fn dispatch(cli: Cli) -> Result<()> {
     crate::sweep::stop::StopFlag::on_signals()?;
     let done = command(cli);
     // A signal that ends the process at once removes the temporaries in flight: the work that
-    // finds them gone must not end the process first, with its own error.
-    crate::sweep::stop::settle();
+    // finds them gone must not end the process first, with its own error. (A command that
+    // finished ends as it would have: its output is out, and it has no temporaries left.)
+    if done.is_err() {
+        crate::sweep::stop::settle();
+    }
     done
 }
 

@@ -106,7 +106,7 @@ pub(crate) fn continue_with(command: String) {
     *CONTINUE.lock().unwrap_or_else(|e| e.into_inner()) = Some(command);
 }
 
-/// Where a command ends: if a signal is ending the process, waits for the handler to exit with
+/// Where a command ends in an error: if a signal is ending the process, waits for the handler to exit with
 /// the signal's status. (A worker that found its temporaries removed returns an error, which
 /// would otherwise end the process first with status 1 and the wrong message.)
 pub(crate) fn settle() {
