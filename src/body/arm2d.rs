@@ -325,9 +325,7 @@ impl Arm2d {
         [(2, 2), (1, 1), (3, 1), (1, 3), (3, 3)].into_iter().any(|(a, b)| {
             let i = (rows * b / 4).min(rows - 1) * cols + (cols * a / 4).min(cols - 1);
             let row = self.row(i, self.resolution, &foci, &[]).0;
-            let first = row.iter().position(|&v| v > 0.0);
-            let last = row.iter().rposition(|&v| v > 0.0);
-            first.zip(last).is_some_and(|(f, l)| l - f + 1 > lanes)
+            super::spans_beyond(&row, lanes)
         })
     }
 

@@ -256,9 +256,7 @@ impl Slide1d {
         [1, 2, 3].into_iter().any(|q| {
             let mut row = vec![0.0; no];
             self.row((nt * q / 4).min(nt - 1), points, (&edges, w), false, &mut row);
-            let first = row.iter().position(|&v| v > 0.0);
-            let last = row.iter().rposition(|&v| v > 0.0);
-            first.zip(last).is_some_and(|(f, l)| l - f + 1 > lanes)
+            super::spans_beyond(&row, lanes)
         })
     }
 

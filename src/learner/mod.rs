@@ -90,8 +90,7 @@ impl Clone for Learner {
 /// more (never read): a step's strided accesses (one a column: the mirrors, or the gathered row)
 /// would otherwise fall into few cache sets, and at 1,024 nodes a side (8 KB) into one L1 set.
 fn padded_zeros(nrows: usize, ncols: usize) -> Mat<f64> {
-    let blocks = nrows.next_multiple_of(8);
-    let mut m = Mat::<f64>::with_capacity(if blocks.is_multiple_of(128) { blocks + 8 } else { blocks }, ncols);
+    let mut m = Mat::<f64>::with_capacity(padded_rows(nrows), ncols);
     m.resize_with(nrows, ncols, |_, _| 0.0);
     let stride = m.col_stride() as usize;
     assert!(stride >= nrows.next_multiple_of(8), "faer pads columns to whole 8-lane blocks");
@@ -164,16 +163,20 @@ pub(crate) fn lists_by_default(nt: usize, no: usize) -> bool {
     !masks_fit(nt, no)
 }
 
+/// The rows a column of `nrows` weights takes in [`padded_zeros`]: whole 8-lane blocks, and one
+/// block more where that would make the stride a multiple of 1 KB.
+fn padded_rows(nrows: usize) -> usize {
+    let blocks = nrows.next_multiple_of(8);
+    if blocks.is_multiple_of(128) { blocks + 8 } else { blocks }
+}
+
 /// The bytes of the weights a learner of `nt` x `no` with `p` holds at its peak: W, padded as
 /// [`padded_zeros`] pads it, and its transpose, or, where its steps take the block lists by
 /// default and never leave the support (a support known to have no windows, `windowless`, zero
 /// initial weights and zero losers that stay zero), W alone and the row it gathers. A learner
 /// that steps outside its support (or has none) rebuilds Wt, so that counts two copies.
 pub(crate) fn weight_bytes(nt: usize, no: usize, p: &LearnerParams, windowless: bool) -> f64 {
-    let padded = |rows: usize| {
-        let blocks = rows.next_multiple_of(8);
-        (if blocks.is_multiple_of(128) { blocks + 8 } else { blocks }) as f64
-    };
+    let padded = |rows: usize| padded_rows(rows) as f64;
     let listed = windowless && lists_by_default(nt, no) && Consts::new(p).zeros_stay && p.init == Init::Zero;
     let (w, wt) = (padded(nt) * no as f64, padded(no) * nt as f64);
     8.0 * if listed { w + no.next_multiple_of(8) as f64 } else { w + wt }
