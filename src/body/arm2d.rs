@@ -5,7 +5,7 @@
 
 use super::interference::{self as interf, Interference, Parts};
 use super::params::{ParamDef, ParamValues, param as p};
-use super::table::{EventTable, Truth, bin, grid_dims};
+use super::table::{EventTable, Truth, bin, grid_dims, spans_beyond};
 use crate::error::{Error, Result};
 use rand::{Rng, RngExt};
 use rayon::prelude::*;
@@ -325,7 +325,7 @@ impl Arm2d {
         [(2, 2), (1, 1), (3, 1), (1, 3), (3, 3)].into_iter().any(|(a, b)| {
             let i = (rows * b / 4).min(rows - 1) * cols + (cols * a / 4).min(cols - 1);
             let row = self.row(i, self.resolution, &foci, &[]).0;
-            super::spans_beyond(&row, lanes)
+            spans_beyond(&row, lanes)
         })
     }
 

@@ -211,13 +211,6 @@ pub enum Body {
     Table(Arc<tablebody::TableBody>),
 }
 
-/// Whether a table row's non-zero entries span more than `lanes` nodes, first to last.
-fn spans_beyond(row: &[f64], lanes: usize) -> bool {
-    let first = row.iter().position(|&v| v > 0.0);
-    let last = row.iter().rposition(|&v| v > 0.0);
-    first.zip(last).is_some_and(|(f, l)| l - f + 1 > lanes)
-}
-
 impl Body {
     pub fn kind(&self) -> BodyKind {
         match self {

@@ -5,7 +5,7 @@
 
 use super::interference::{self as interf, Interference, Parts};
 use super::params::{ParamDef, ParamValues, param as p};
-use super::table::{EventTable, Truth, bin};
+use super::table::{EventTable, Truth, bin, spans_beyond};
 use crate::error::{Error, Result};
 use rand::{Rng, RngExt};
 use rayon::prelude::*;
@@ -256,7 +256,7 @@ impl Slide1d {
         [1, 2, 3].into_iter().any(|q| {
             let mut row = vec![0.0; no];
             self.row((nt * q / 4).min(nt - 1), points, (&edges, w), false, &mut row);
-            super::spans_beyond(&row, lanes)
+            spans_beyond(&row, lanes)
         })
     }
 

@@ -216,3 +216,10 @@ pub(crate) fn grid_dims(n: usize) -> (usize, usize) {
     let rows = rows.max(1);
     (n / rows, rows)
 }
+
+/// Whether a table row's non-zero entries span more than `lanes` nodes, first to last.
+pub(crate) fn spans_beyond(row: &[f64], lanes: usize) -> bool {
+    let first = row.iter().position(|&v| v > 0.0);
+    let last = row.iter().rposition(|&v| v > 0.0);
+    first.zip(last).is_some_and(|(f, l)| l - f + 1 > lanes)
+}
