@@ -684,8 +684,8 @@ pub(crate) struct RunArgs {
     #[arg(long, default_value_t = crate::spec::DEFAULT_MAX_TRIALS, allow_negative_numbers = true, value_parser = positive_arg::<u64>)]
     pub(crate) max_trials: u64,
     /// Refuse a run whose estimated peak memory (its event table, W and its copy, or W alone where
-    /// a skin-scale arm2d run keeps one, the curve, and with --out the event log) is beyond this
-    /// many bytes [default: 90% of the memory the machine has available].
+    /// a skin-scale arm2d run keeps one, and the curve; --out writes its event log trial by trial)
+    /// is beyond this many bytes [default: 90% of the memory the machine has available].
     #[arg(long, allow_negative_numbers = true, value_parser = positive_arg::<u64>)]
     pub(crate) max_memory: Option<u64>,
     /// Seed of the run [default: 1].

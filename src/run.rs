@@ -43,31 +43,28 @@ fn draws_per_trial(params: &LearnerParams, source: &EventSource) -> bool {
 /// given no event from a stream of their own ([`TableSampler::idle_trial`]).
 ///
 /// [`TableSampler::idle_trial`]: crate::sampler::TableSampler::idle_trial
-pub(crate) fn logged_trials(
-    source: &EventSource,
+pub(crate) fn logged_trials<'a>(
+    source: &'a EventSource,
     params: &LearnerParams,
     seed: u64,
     last: u64,
-) -> Vec<crate::sampler::Trial> {
+) -> Box<dyn Iterator<Item = crate::sampler::Trial> + 'a> {
     let mut rng = event_rng(seed);
     if draws_per_trial(params, source) {
-        return (0..last).map_while(|t| source.trial(t, &mut rng)).collect();
+        return Box::new((0..last).map_while(move |t| source.trial(t, &mut rng)));
     }
     let EventSource::Table(s) = source else { unreachable!("only a table's runs draw gaps") };
-    let mut drawn: Vec<Option<crate::sampler::Trial>> = vec![None; last as usize];
-    let mut t = 0u64;
-    while let Some((g, (i, j))) = s.next_event(&mut rng) {
-        t = t.saturating_add(g);
-        if t > last {
-            break;
-        }
-        drawn[t as usize - 1] = Some(crate::sampler::Trial { t: i as u32, o: Some(j as u32) });
-    }
+    // One trial at a time, so that a log of millions of trials is written without being held:
+    // the next event and its trial (gaps are at least 1), and between events an idle touch.
+    let mut next = s.next_event(&mut rng);
     let mut idle = idle_rng(seed);
-    drawn
-        .into_iter()
-        .map(|d| d.unwrap_or_else(|| s.idle_trial(&mut idle).expect("a trial without an event has a touch")))
-        .collect()
+    Box::new((1..=last).map(move |t| match next {
+        Some((at, (i, j))) if at == t => {
+            next = s.next_event(&mut rng).map(|(g, e)| (at.saturating_add(g), e));
+            crate::sampler::Trial { t: i as u32, o: Some(j as u32) }
+        }
+        _ => s.idle_trial(&mut idle).expect("a trial without an event has a touch"),
+    }))
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -90,9 +90,10 @@ fn cases() -> Vec<Case> {
         // naming the largest buffer's key.
         cli_case("sweep {spec} --out {out} --quiet --max-memory 1000000", &["run.curve_every", "MB", "--max-memory"]),
         cli_case("sweep {spec} --out {out} --quiet --max-memory 0", &["--max-memory", ">= 1"]),
-        // ... and of one run: its weights, or the event log that `run --out` keeps.
+        // ... and of one run: its weights. (Its event log, `run --out`, is written trial by
+        // trial; only its size on disk is bounded.)
         cli_case("run --body arm2d --nt 4096 --no 4096 --max-memory 100000000", &["body.nt", "MB", "--max-memory"]),
-        cli_case("run --trials 100000000 --out {out} --max-memory 1000000000", &["--trials", "--out", "--max-memory"]),
+        cli_case("run --trials 100000000 --out {out}", &["--out", "100000000 trials", "lower --trials"]),
         cli_case("sweep {spec} --out {out} --quiet --max-quadrature 18446744073709551615", &["--max-quadrature", "ceiling"]),
         spec_case(axis("\"run.trials\" = [100, 2000000000]"), &["grid.run.trials", "--max-trials"]),
         spec_case(axis("\"body.resolution\" = [8, 1e13]"), &["grid.body.resolution", "--max-quadrature"]),

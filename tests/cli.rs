@@ -461,3 +461,25 @@ fn a_skin_scale_run_is_estimated_within_its_peak_and_twice_it() {
         assert!(est <= 2.0 * peak, "arm2d {n}: estimate {est} MB more than 2x the peak {peak} MB");
     }
 }
+
+/// `run --out` writes its event log trial by trial: a log of 5 million trials (60 MB, were it
+/// held) keeps the run within its estimate, which counts no log, and the log holds every trial.
+#[test]
+fn a_long_event_log_is_written_without_being_held() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("run");
+    let out = ca().args(["run", "--trials", "5000000", "--out"]).arg(&dir).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("(5000000 trials)"), "{stderr}");
+    let num = |after: &str| -> f64 {
+        let at = stderr.find(after).unwrap_or_else(|| panic!("no {after:?} in {stderr}")) + after.len();
+        stderr[at..].split_whitespace().next().unwrap().parse().unwrap()
+    };
+    let (peak, est) = (num("peak memory "), num("estimated "));
+    assert!(peak <= est, "peak {peak} MB beyond the estimate {est} MB");
+    let log = std::fs::read_to_string(dir.join("events.csv")).unwrap();
+    let last = log.lines().last().unwrap();
+    assert_eq!(log.lines().count(), 5_000_001, "a header and a row a trial");
+    assert!(last.starts_with("5000000,"), "the last row is the last trial: {last}");
+}

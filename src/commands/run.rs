@@ -48,8 +48,7 @@ pub(crate) fn run(a: &RunArgs) -> Result<()> {
     };
     spec.check_needs(crate::spec::body_needs(&params, a.direct))?;
     let points = crate::plan::CurveSchedule::new(curve_every, plan.trials).points();
-    let logged = a.out.as_ref().map(|_| plan.trials);
-    let estimate = crate::sweep::memory::estimate_run(&spec, &params, a.direct, points, logged);
+    let estimate = crate::sweep::memory::estimate_run(&spec, &params, a.direct, points);
     if let Some((cap, source)) = crate::sweep::memory::cap(a.max_memory) {
         estimate.check(cap, source)?;
     }
@@ -76,7 +75,7 @@ pub(crate) fn run(a: &RunArgs) -> Result<()> {
     });
     if let Some(out) = &a.out {
         let trials = logged_trials(&source, &params, seed, res.trials);
-        write_run(out, &spec, &params, &learner, &truth, &curve, &trials)?;
+        write_run(out, &spec, &params, &learner, &truth, &curve, trials)?;
     }
     let mut out = String::new();
     let _ = writeln!(
@@ -181,7 +180,7 @@ fn write_run(
     learner: &Learner,
     truth: &Truth,
     curve: &CurveObserver,
-    trials: &[Trial],
+    trials: impl Iterator<Item = Trial>,
 ) -> Result<()> {
     write_atomic(&out.join("curve.csv"), |w| {
         writeln!(w, "trial,errors,sigma_t,sigma_o")?;
@@ -192,9 +191,11 @@ fn write_run(
     })?;
     write_atomic(&out.join("weights.csv"), |w| super::learn::write_weights(w, learner))?;
     write_truth(&out.join("truth.csv"), truth)?;
+    let mut logged = 0;
     write_atomic(&out.join("events.csv"), |w| {
         writeln!(w, "trial,t_node,o_node")?;
-        for (k, tr) in trials.iter().enumerate() {
+        for (k, tr) in trials.enumerate() {
+            logged = k + 1;
             match tr.o {
                 Some(j) => writeln!(w, "{},{},{j}", k + 1, tr.t)?,
                 None => writeln!(w, "{},{},", k + 1, tr.t)?,
@@ -219,7 +220,7 @@ fn write_run(
     eprintln!(
         "wrote {} ({} trials); `sh {} --out DIR` replays it into DIR",
         out.display(),
-        trials.len(),
+        logged,
         sh(&out.join("replay.sh"))
     );
     Ok(())

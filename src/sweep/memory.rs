@@ -36,9 +36,6 @@ const SNAPSHOT_WRITE: f64 = 192.0;
 const SUMMARY_PER_TRIAL: f64 = 600.0;
 /// ... and, in an adapting sweep, each run's two widths at that trial.
 const SUMMARY_WIDTHS_PER_RUN: f64 = 32.0;
-/// A trial of the event log `run --out` draws before writing it (measured: 10 million slide1d
-/// trials peaked at 127 MB, 48 MB of it the process).
-const LOG_RECORD: f64 = 12.0;
 /// Chunks whose runs are finished but not yet written: the writer's queue and the one it
 /// writes.
 const QUEUED_CHUNKS: f64 = 3.0;
@@ -149,16 +146,9 @@ pub(crate) fn estimate(s: &Sweep, threads: usize) -> Estimate {
 }
 
 /// The peak memory of one `crossanchor run` of body `spec` with learner `p`: its event table
-/// and sampler, one learner (stepping on the table's support unless `direct`), its curve of `curve_points`
-/// and, when it writes the event log (`run --out`), a record of each of its `trials`
-/// ([`LOG_RECORD`]).
-pub(crate) fn estimate_run(
-    spec: &BodySpec,
-    p: &LearnerParams,
-    direct: bool,
-    curve_points: u64,
-    logged_trials: Option<u64>,
-) -> Estimate {
+/// and sampler, one learner (stepping on the table's support unless `direct`) and its curve of
+/// `curve_points` (the event log of `run --out` is written trial by trial, not held).
+pub(crate) fn estimate_run(spec: &BodySpec, p: &LearnerParams, direct: bool, curve_points: u64) -> Estimate {
     let cells = spec.nt as f64 * spec.no as f64;
     let weights = crate::learner::weight_bytes(spec.nt, spec.no, p, !direct && windowless(spec));
     Estimate {
@@ -168,7 +158,6 @@ pub(crate) fn estimate_run(
             ("the event table", "body.nt", cells * TABLE_PER_CELL),
             ("the learner", "body.nt", weights),
             ("the curve", "run.curve_every", curve_points as f64 * CURVE_RECORD),
-            ("the event log", "--trials", logged_trials.map_or(0.0, |t| t as f64 * LOG_RECORD)),
         ],
     }
 }
@@ -249,7 +238,7 @@ mod tests {
             let mut l = Learner::with_init(spec.nt, spec.no, p, &mut rand::rng());
             l.set_support(sampler.support().clone());
             let held = if l.has_one_copy() { 1.0 } else { 2.0 } * 8.0 * (spec.nt * spec.no) as f64;
-            let run = estimate_run(&spec, &p, false, 1, None);
+            let run = estimate_run(&spec, &p, false, 1);
             let counted = run.parts.iter().find(|x| x.0 == "the learner").unwrap().2;
             assert!(counted >= held, "{name}: counted {counted} bytes, the learner holds {held}");
             let two = 2.0 * 8.0 * (spec.nt * spec.no) as f64;
@@ -260,7 +249,7 @@ mod tests {
             if let Some(c) = copies {
                 assert_eq!(held, c as f64 * 8.0 * (spec.nt * spec.no) as f64, "{name}: copies of W");
             }
-            let direct = estimate_run(&spec, &p, true, 1, None);
+            let direct = estimate_run(&spec, &p, true, 1);
             assert!(direct.parts[1].2 >= 2.0 * 8.0 * (spec.nt * spec.no) as f64, "{name}: direct mode has no support");
         }
     }
