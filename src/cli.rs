@@ -77,14 +77,14 @@ pub(crate) enum Command {
     /// tables of the spec as it was: give a new --out); elsewhere the copies compiled into the
     /// binary run.
     #[command(
-        after_help = "Example:\n  crossanchor reproduce                 # into results/, skipping complete sweeps\n  crossanchor reproduce --out /tmp/fresh   # everything from scratch\n  crossanchor reproduce --all           # also the scaling-law sweeps (about 25 minutes on 2 cores)"
+        after_help = "Example:\n  crossanchor reproduce                 # into results/, skipping complete sweeps\n  crossanchor reproduce --out /tmp/fresh   # everything from scratch\n  crossanchor reproduce --all           # also the scaling-law sweeps (about 6 minutes on 2 cores)"
     )]
     Reproduce {
         /// Output folder.
         #[arg(long, default_value = "results")]
         out: PathBuf,
         /// Also run the scaling-law sweeps of src/sweeps.rs (`SCALE_SWEEPS`: bodies of up to
-        /// 1,024 nodes a layer, about 25 minutes on 2 cores from scratch).
+        /// 1,024 nodes a layer, about 6 minutes on 2 cores from scratch).
         #[arg(long)]
         all: bool,
         /// No progress bars.
