@@ -557,6 +557,15 @@ fn memory_estimate_covers_the_measured_peak() {
         // A skin-scale body, where each thread's weights dominate: 32 MB matrices, at glibc's
         // largest dynamic mmap threshold (machine::fix_mmap_threshold).
         ("weights", skin_spec(&base)),
+        // Many short runs of a large body, where the binding trials dominate: 4,000 runs of
+        // 1,000 true pairs each, 4 million rows, about 1,000 runs a chunk.
+        (
+            "bindings",
+            base.replace("nt = 10\nno = 10", "nt = 1000\nno = 1000")
+                .replace("replicates = 3", "replicates = 1000")
+                .replace("trials = 2000", "trials = 100")
+                .replace("snapshots = [0, 1000]", "snapshots = []"),
+        ),
     ];
     for (name, text) in cases {
         let s = write_spec(dir.path(), &format!("{name}.toml"), &text);

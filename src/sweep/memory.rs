@@ -1,5 +1,5 @@
 //! The memory a sweep holds at its peak, estimated from its spec and thread count before it
-//! starts, buffer by buffer (event tables, each thread's weights, the curves and snapshots of the
+//! starts, buffer by buffer (event tables, each thread's weights, the curves, snapshots and bindings of the
 //! chunks in flight, the curve summary the merge builds), and checked against `--max-memory`.
 //! The per-item sizes are measured (see results/bench.md, "Memory"), not derived, except a
 //! learner's weights, which [`crate::learner::weight_bytes`] counts as the learner lays them out.
@@ -36,6 +36,12 @@ const SNAPSHOT_WRITE: f64 = 192.0;
 const SUMMARY_PER_TRIAL: f64 = 600.0;
 /// ... and, in an adapting sweep, each run's two widths at that trial.
 const SUMMARY_WIDTHS_PER_RUN: f64 = 32.0;
+/// A run's binding trial of one true pair: its record in the run's outcome (32 B), and its row of
+/// the chunk being written and merged. Measured (results/bench.md, "Memory"): a slide1d 1,000 x
+/// 1,000 sweep of 8,000 short runs, 8 million binding rows, peaked 114 MB above its estimate
+/// without them, about 22 B a row of the 5 chunks in flight; these constants bound it by 1.4x.
+const BINDING_RECORD: f64 = 32.0;
+const BINDING_WRITE: f64 = 32.0;
 /// Chunks whose runs are finished but not yet written: the writer's queue and the one it
 /// writes.
 const QUEUED_CHUNKS: f64 = 3.0;
@@ -117,6 +123,9 @@ pub(crate) fn estimate(s: &Sweep, threads: usize) -> Estimate {
     let in_flight = (threads + QUEUED_CHUNKS).min(s.runs().max(1) as f64 / chunk).max(1.0);
     let run_points = |p: &PointConfig| CurveSchedule::new(s.run.curve_every, p.plan.trials).points() as f64;
     let max_points = s.points.iter().map(run_points).fold(0.0, f64::max);
+    // A run has a binding trial for each true pair: at most one for each node of the larger
+    // layer on the built-in bodies (one-to-one, or one-to-many either way).
+    let max_pairs = s.points.iter().map(|p| p.body.nt.max(p.body.no) as f64).fold(0.0, f64::max);
     let mut snaps = s.run.snapshots.clone();
     snaps.sort_unstable();
     snaps.dedup();
@@ -140,6 +149,7 @@ pub(crate) fn estimate(s: &Sweep, threads: usize) -> Estimate {
             ("learners", "body.nt", learners * max_weights),
             ("curves in flight", "run.curve_every", chunk * max_points * (in_flight * CURVE_RECORD + CURVE_WRITE)),
             ("snapshots in flight", "run.snapshots", snapshot_weights * (in_flight * SNAPSHOT_RECORD + SNAPSHOT_WRITE)),
+            ("bindings in flight", "body.nt", chunk * max_pairs * (in_flight * BINDING_RECORD + BINDING_WRITE)),
             ("curve summary", "run.curve_every", summary),
         ],
     }
