@@ -178,13 +178,10 @@ impl Slide1d {
     /// The quadrature of [`Slide1d::table_at`] in the terms of the interference model, the hand
     /// terms (exact camera-angle integrals of the cover probability) only when `hand`.
     pub(crate) fn parts_at(&self, points: usize, hand: bool) -> Parts {
-        let (nt, no, len) = (self.nt, self.no, self.len);
-        let total = self.angle_of(len) - self.angle_of(0.0);
-        let edges: Vec<f64> = (0..=no).map(|j| self.angle_of(len * j as f64 / no as f64)).collect();
-        let foci = |j: usize| (len * j as f64 / no as f64, len * (j + 1) as f64 / no as f64);
+        let (nt, no) = (self.nt, self.no);
+        let (edges, w, total) = self.quadrature(points);
         let mut p = vec![0.0; nt * no];
         let mut p_none = vec![0.0; nt];
-        let w = 1.0 / (nt as f64 * points as f64 * total);
         // Each t-node's row on its own (a row's sums keep their order).
         let b_rows: Vec<Vec<f64>> = p
             .par_chunks_mut(no)
@@ -196,7 +193,11 @@ impl Slide1d {
                 b_row
             })
             .collect();
-        let h = if hand { (0..no).map(|j| self.cover_angle(foci(j).0, foci(j).1) / total).collect() } else { vec![] };
+        let h = if hand {
+            (0..no).map(|j| self.cover_angle(self.focus(j).0, self.focus(j).1) / total).collect()
+        } else {
+            vec![]
+        };
         Parts {
             clean: EventTable { nt, no, p, p_none },
             m: vec![1.0 / nt as f64; nt],
@@ -206,11 +207,25 @@ impl Slide1d {
         }
     }
 
+    /// The quadrature of a table of `points` postures a t-node: the o-nodes' camera-angle edges,
+    /// the weight of a posture's angle, and the whole camera angle.
+    fn quadrature(&self, points: usize) -> (Vec<f64>, f64, f64) {
+        let (nt, no, len) = (self.nt, self.no, self.len);
+        let total = self.angle_of(len) - self.angle_of(0.0);
+        let edges = (0..=no).map(|j| self.angle_of(len * j as f64 / no as f64)).collect();
+        (edges, 1.0 / (nt as f64 * points as f64 * total), total)
+    }
+
+    /// O-node `j`'s stretch of the trunk.
+    fn focus(&self, j: usize) -> (f64, f64) {
+        let (no, len) = (self.no, self.len);
+        (len * j as f64 / no as f64, len * (j + 1) as f64 / no as f64)
+    }
+
     /// T-node `i`'s row of [`Slide1d::parts_at`], added into `row` (the o-nodes' camera-angle
     /// `edges`, `w` the quadrature weight), and its hand terms when `hand` (else empty).
     fn row(&self, i: usize, points: usize, (edges, w): (&[f64], f64), hand: bool, row: &mut [f64]) -> Vec<f64> {
         let (nt, no, len) = (self.nt, self.no, self.len);
-        let foci = |j: usize| (len * j as f64 / no as f64, len * (j + 1) as f64 / no as f64);
         let mut b_row = if hand { vec![0.0; no] } else { Vec::new() };
         for m in 0..points {
             let s = len * (i as f64 + (m as f64 + 0.5) / points as f64) / nt as f64;
@@ -230,7 +245,7 @@ impl Slide1d {
                     if overlap > 0.0 {
                         row[j] += overlap * w;
                         if hand {
-                            let (f0, f1) = foci(j);
+                            let (f0, f1) = self.focus(j);
                             b_row[j] += self.cover_angle(lo.max(f0), hi.min(f1)) * w;
                         }
                     }
@@ -249,10 +264,8 @@ impl Slide1d {
         if !self.interference.is_off() {
             return false;
         }
-        let (nt, no, len, points) = (self.nt, self.no, self.len, self.resolution);
-        let total = self.angle_of(len) - self.angle_of(0.0);
-        let edges: Vec<f64> = (0..=no).map(|j| self.angle_of(len * j as f64 / no as f64)).collect();
-        let w = 1.0 / (nt as f64 * points as f64 * total);
+        let (nt, no, points) = (self.nt, self.no, self.resolution);
+        let (edges, w, _) = self.quadrature(points);
         [1, 2, 3].into_iter().any(|q| {
             let mut row = vec![0.0; no];
             self.row((nt * q / 4).min(nt - 1), points, (&edges, w), false, &mut row);

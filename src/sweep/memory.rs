@@ -1,6 +1,7 @@
 //! The memory a sweep holds at its peak, estimated from its spec and thread count before it
-//! starts, buffer by buffer (event tables, each thread's weights, the curves, snapshots and bindings of the
-//! chunks in flight, the curve summary the merge builds), and checked against `--max-memory`.
+//! starts, buffer by buffer (event tables, each thread's weights, the curves, snapshots and
+//! bindings of the chunks in flight, the curve summary the merge builds), and checked against
+//! `--max-memory`.
 //! The per-item sizes are measured (see results/bench.md, "Memory"), not derived, except a
 //! learner's weights, which [`crate::learner::weight_bytes`] counts as the learner lays them out.
 
