@@ -536,12 +536,18 @@ fn start(source: &EventSource, truth: &Truth, params: LearnerParams, th: Thresho
     (learner, matching)
 }
 
-/// The most weights (N_t x N_o) of a spare learner: W and Wt of 512 KB each.
-const SPARE_MAX_WEIGHTS: usize = 1 << 16;
+/// The most weights (N_t x N_o) of a spare learner: W and Wt of up to 4 MB each, glibc's mmap
+/// threshold ([`crate::machine::fix_mmap_threshold`]). Below it the matrices come from the heap,
+/// and a new learner for every run left the heap growing by about a matrix a run (the aligned
+/// blocks did not reuse the holes the last runs left): arm2d 20 x 20, 1,000 short runs, peaked
+/// at 1,359 MB with a limit of 512 KB a matrix, 75 MB with this one. Above it each matrix is its
+/// own mapping, returned when freed.
+pub(crate) const SPARE_MAX_WEIGHTS: usize = 1 << 19;
 
-/// Puts a finished run's learner and metric among this thread's spares (two, for a pair) if the
-/// learner is small: a large network's run costs far more than its allocation, and a thread
-/// should not hold on to 2 x 2 x N_t x N_o weights after its sweep.
+/// Puts a finished run's learner and metric among this thread's spares (two, for a pair) if its
+/// matrices come from the heap (see [`SPARE_MAX_WEIGHTS`]): a larger network's run costs far
+/// more than its allocation, and a thread should not hold on to 2 x 2 x N_t x N_o weights
+/// after its sweep.
 fn keep_spare(learner: Learner, matching: Matching) {
     if learner.nt() * learner.no() <= SPARE_MAX_WEIGHTS {
         SPARES.with_borrow_mut(|s| {

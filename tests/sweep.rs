@@ -589,6 +589,24 @@ fn memory_estimate_covers_the_measured_peak() {
 }
 
 /// slide1d 2,000 x 2,000 (two 32 MB matrices a learner), short runs, no snapshots.
+/// Many short runs of a body whose learners come from the heap (arm2d 20 x 20: matrices of
+/// 1.3 MB, below glibc's mmap threshold) stay within the estimate: each thread reuses its
+/// learner. (A new learner a run grew the heap by about a matrix a run: 1,359 MB for 1,000 runs.)
+#[test]
+fn many_runs_of_a_mid_sized_body_stay_within_the_estimate() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = spec(5, "")
+        .replace("kind = \"slide1d\"\nnt = 10\nno = 10", "kind = \"arm2d\"\nnt = 400\nno = 400")
+        .replace("replicates = 3", "replicates = 250")
+        .replace("snapshots = [0, 1000]", "snapshots = []");
+    assert!(text.contains("arm2d"), "the spec's body was replaced");
+    let s = write_spec(dir.path(), "mid.toml", &text);
+    let out = ok(crossanchor(["sweep".as_ref(), s.as_os_str(), "--out".as_ref(), dir.path().join("mid").as_os_str()]));
+    let (peak, est) = peak_and_estimate(&String::from_utf8_lossy(&out.stderr));
+    eprintln!("arm2d 20 x 20, 1,000 runs: peak {peak} MB, estimated {est} MB");
+    assert!(peak <= est, "peak {peak} MB beyond the estimate {est} MB");
+}
+
 fn skin_spec(base: &str) -> String {
     base.replace("nt = 10\nno = 10", "nt = 2000\nno = 2000")
         .replace("snapshots = [0, 1000]", "snapshots = []")

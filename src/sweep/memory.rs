@@ -118,6 +118,10 @@ pub(crate) fn estimate(s: &Sweep, threads: usize) -> Estimate {
         crate::learner::weight_bytes(p.body.nt, p.body.no, &p.learner, on_windowless)
     };
     let max_weights = s.points.iter().map(weights).fold(0.0, f64::max);
+    // A thread keeps up to two finished learners whose matrices come from the heap, for its
+    // next runs (`run::keep_spare`): beside the one it runs, of another point's size.
+    let spare = |p: &&PointConfig| p.body.nt * p.body.no <= crate::run::SPARE_MAX_WEIGHTS;
+    let max_spare = s.points.iter().filter(spare).map(weights).fold(0.0, f64::max);
     let max_cells = s.points.iter().map(cells).fold(0.0, f64::max);
     let trials = s.points.iter().map(|p| p.plan.trials).max().unwrap_or(1);
     let chunk = ChunkPlan::new(s.runs(), trials, s.run.chunk_runs).chunk_runs as f64;
@@ -148,6 +152,7 @@ pub(crate) fn estimate(s: &Sweep, threads: usize) -> Estimate {
         parts: vec![
             ("event tables", "body.nt", tables),
             ("learners", "body.nt", learners * max_weights),
+            ("spare learners", "body.nt", threads * 2.0 * max_spare),
             ("curves in flight", "run.curve_every", chunk * max_points * (in_flight * CURVE_RECORD + CURVE_WRITE)),
             ("snapshots in flight", "run.snapshots", snapshot_weights * (in_flight * SNAPSHOT_RECORD + SNAPSHOT_WRITE)),
             ("bindings in flight", "body.nt", chunk * max_pairs * (in_flight * BINDING_RECORD + BINDING_WRITE)),
